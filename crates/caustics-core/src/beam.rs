@@ -1,0 +1,1 @@
+//! Beam geometry: compression ratio, tessellation-factor policy and triangular beam hulls.

@@ -1,0 +1,1 @@
+//! Reflection, refraction with total internal reflection, and dielectric Fresnel.

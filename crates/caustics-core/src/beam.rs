@@ -64,11 +64,13 @@ pub fn compression_ratio(water: [Vec3; 3], refracted: [Vec3; 3], light_dir: Vec3
         return 0.0;
     }
     let water_area = projected_area(water, light_dir);
-    if !(water_area > 0.5 * DEGENERATE_RELATIVE_AREA * longest_edge_squared(water)) {
+    let water_floor = 0.5 * DEGENERATE_RELATIVE_AREA * longest_edge_squared(water);
+    if !water_area.is_finite() || water_area <= water_floor {
         return 0.0;
     }
     let refracted_area = triangle_area(refracted);
-    if !(refracted_area > 0.5 * DEGENERATE_RELATIVE_AREA * longest_edge_squared(refracted)) {
+    let refracted_floor = 0.5 * DEGENERATE_RELATIVE_AREA * longest_edge_squared(refracted);
+    if refracted_area.is_nan() || refracted_area <= refracted_floor {
         return MAX_COMPRESSION;
     }
     (water_area / refracted_area).min(MAX_COMPRESSION)
@@ -136,7 +138,7 @@ impl TessellationPolicy {
     /// and an infinite ratio gives `max_factor`.
     pub fn factor(&self, ratio: f32) -> u32 {
         let cap = self.max_factor.clamp(1, Self::MAX_HARDWARE_FACTOR);
-        if !(ratio > 0.0) {
+        if ratio.is_nan() || ratio <= 0.0 {
             return 1;
         }
         let reference = if self.reference_ratio.is_finite() && self.reference_ratio > 0.0 {
@@ -171,8 +173,8 @@ impl Default for TessellationPolicy {
 /// the given vertex order and its signed volume (divergence theorem) decides whether the order
 /// is reversed. Side quads of a twisted beam are not planar; each is split along the diagonal
 /// that makes its fold convex (the fourth vertex lies behind the plane of the first triangle),
-/// so the hull of a beam whose caps are convex and whose twist is moderate (up to 60 degrees
-/// for equilateral caps) is convex. A convex hull is what the beam shaders need: a view ray
+/// so the hull of a beam whose caps are convex and whose twist is moderate (tested up to 60
+/// degrees for equilateral caps) is convex. A convex hull is what the beam shaders need: a view ray
 /// then enters it through exactly one front face, so in-scattering is added once. A planar
 /// quad takes the diagonal from top vertex `i` to bottom vertex `i + 1`.
 pub fn beam_hull(top: [Vec3; 3], bottom: [Vec3; 3]) -> [[Vec3; 3]; 8] {
@@ -324,7 +326,7 @@ mod tests {
         // the water triangle, so r = cos 45 = 0.707107: the floor receives E cos(45).
         let (water, floor, _) = refract_onto(Vec3::new(0.0, 0.0, -2.0), Vec3::Z);
         let r = compression_ratio(water, floor, Vec3::new(1.0, 0.0, -1.0).normalize());
-        assert!((r - 0.707_107).abs() < 1e-5, "{r}");
+        assert!((r - std::f32::consts::FRAC_1_SQRT_2).abs() < 1e-5, "{r}");
         // A receiver perpendicular to the refracted rays: r = cos 45 / cos theta_t with
         // sin theta_t = sin 45 / 1.33, i.e. 0.707107 / 0.846958 = 0.834878.
         let t0 = refract_onto(Vec3::ZERO, Vec3::Z).2;

@@ -254,9 +254,14 @@ mod tests {
         }
         // Going into the denser medium never reflects totally, even at grazing.
         assert!(
-            refract(dir_at(1.5707), Vec3::Z, 1.0, WATER)
-                .direction()
-                .is_some()
+            refract(
+                dir_at(std::f32::consts::FRAC_PI_2 - 1e-4),
+                Vec3::Z,
+                1.0,
+                WATER
+            )
+            .direction()
+            .is_some()
         );
     }
 
@@ -334,7 +339,7 @@ mod tests {
                 0.002_736_00,
                 0.027_521_38,
             ),
-            (60.0, 1.0, WATER, 0.113_897_9, 0.004_353_30, 0.059_125_60),
+            (60.0, 1.0, WATER, 0.113_897_9, 0.004_353_30, 0.059_125_6),
             (80.0, 1.0, WATER, 0.455_190_3, 0.238_641_9, 0.346_916_1),
             (30.0, WATER, 1.0, 0.045_493_94, 0.004_685_79, 0.025_089_87),
             (45.0, WATER, 1.0, 0.219_981_5, 0.048_391_88, 0.134_186_7),

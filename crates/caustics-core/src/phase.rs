@@ -61,7 +61,8 @@ impl PhaseFunction {
     ///   `3 / (8 pi) (1 - g^2) (1 + cos^2) / ((2 + g^2) (1 + g^2 - 2 g cos)^(3/2))`.
     ///   This constant is the one that normalises it over the sphere: the HG moments
     ///   `<1> = 1` and `<cos^2> = (1 + 2 g^2) / 3` give `<1 + cos^2>_HG = 2 (2 + g^2) / 3`.
-    ///   Some published forms use `3 / (2 (2 + g^2))` without the `1 / (4 pi)`; the test
+    ///   Some published forms use `3 / (2 (2 + g^2))` without the `1 / (4 pi)`, normalised to
+    ///   `4 pi` instead of 1; the test
     ///   `every_function_integrates_to_one` checks this one numerically.
     ///
     /// Call [`validate`](Self::validate) first: parameters outside (-1, 1) give meaningless
@@ -128,7 +129,7 @@ impl PhaseFunction {
     ///   `sum_n 2 k^(2n+1) / ((2n + 1)(2n + 3))`.
     /// - Cornette-Shanks: `3 g (4 + g^2) / (5 (2 + g^2))`, from the HG moments
     ///   `<cos> = g`, `<cos^3> = (3 g + 2 g^3) / 5` (Legendre coefficients `g^l`). Note this is
-    ///   not `g`: Cornette-Shanks with `g = 0.9` has mean cosine about 0.84.
+    ///   not `g`: Cornette-Shanks with `g = 0.9` has mean cosine about 0.924.
     pub fn mean_cosine(&self) -> f32 {
         match *self {
             PhaseFunction::Isotropic | PhaseFunction::Rayleigh => 0.0,
@@ -214,7 +215,7 @@ fn sample_rayleigh_cos(u: f32) -> f32 {
 
 fn sample_cornette_shanks_cos(g: f32, u: Vec2) -> f32 {
     let seed = splitmix64(((u.x.to_bits() as u64) << 32) | u.y.to_bits() as u64);
-    let mut rng = Pcg32::new(seed, 0x5eed_c5);
+    let mut rng = Pcg32::new(seed, 0x5eed_c0de);
     let mut c = sample_hg_cos(g, u.x).clamp(-1.0, 1.0);
     for _ in 1..32 {
         if 2.0 * rng.next_f32() < 1.0 + c * c {

@@ -1,0 +1,350 @@
+//! Tessendorf FFT ocean ("Simulating Ocean Water", 2001) on a periodic square tile.
+//!
+//! Input: an [`FftOcean`] (spectrum, wind, seed, tile side L, choppiness lambda, amplitude
+//! scale), an FFT size M (a power of two) and a time. Output: [`OceanFields`], the height,
+//! slope, choppy displacement and displacement-derivative fields sampled on the M x M tile,
+//! and from them a [`WaterGrid`].
+//!
+//! # Conventions
+//!
+//! Bin (n, m), n and m in [-M/2, M/2), has wave vector k = 2 pi (n, m) / L and lives at array
+//! index `a + M b` with a = n mod M (x) and b = m mod M (z); the same layout holds for the
+//! spatial samples, sample (a, b) sitting at world (a L / M, b L / M) + any multiple of L (the
+//! tile is anchored at the world origin and repeats). Fields are
+//! `f(x) = sum_k f~(k) exp(i k . x)` with no 1/M^2 factor, which is rustfft's unnormalised
+//! inverse transform. The bin k = 0 (the mean height) and the Nyquist row and column
+//! (n or m = -M/2, whose -k aliases onto itself, so i k h~ would not be real there) are zero.
+//!
+//! # Amplitudes
+//!
+//! With Psi the directional spectrum of [`super::spectrum`] (integral of Psi over the k plane
+//! = height variance) and dk = 2 pi / L,
+//!
+//! ```text
+//! h0(k) = amplitude_scale * sqrt(Psi(-k) dk^2 / 2) * (xi_r + i xi_i) / sqrt(2),
+//! h~(k, t) = h0(k) e^{i w t} + conj(h0(-k)) e^{-i w t},   w = sqrt(g |k|),
+//! ```
+//!
+//! xi_r, xi_i independent standard normals (Box-Muller on [`Pcg32`]). In Tessendorf's
+//! notation Ph(k) = Psi dk^2 / 2. Two details matter:
+//! - With this e^{+i w t} convention the term h0(k) e^{i(k.x + w t)} travels along -k, so h0(k)
+//!   takes its energy from Psi(-k), the spectrum in the direction it actually travels; the
+//!   conjugate term of bin -k carries the same wave, so waves travel downwind for the
+//!   one-sided JONSWAP spreading (Phillips' cos^2 is even and does not care).
+//! - E|h~(k,t)|^2 = E|h0(k)|^2 + E|h0(-k)|^2 = (Psi(k) + Psi(-k)) dk^2 / 2, so by Parseval the
+//!   expected spatial variance (1/M^2) sum_x h(x)^2 is sum_k Psi(k) dk^2 over the kept bins,
+//!   the Riemann sum of the spectrum's integral. The factor 1/2 in h0 is what makes that hold.
+//!
+//! Every bin draws its normals from its own PCG stream, `(n + 32768) * 65536 + (m + 32768)`,
+//! so a bin's h0 depends only on the seed and (n, m): changing M keeps the common waves.
+//!
+//! # Fields and normals
+//!
+//! From h~: height h, slope (dh/dx, dh/dz) = i k h~, Tessendorf's displacement
+//! D = -i k/|k| h~ and its derivatives dDx/dx = kx^2/|k| h~, dDz/dz = kz^2/|k| h~ and
+//! dDx/dz = dDz/dx = kx kz/|k| h~, eight real fields packed pairwise as re + i im into four
+//! complex inverse FFTs. The surface point of rest position x0 is
+//! `P = (x0 - lambda Dx, h, z0 - lambda Dz)`: Tessendorf writes x + lambda D and notes lambda
+//! must make crests sharp; with his D that takes the minus sign (for h = A cos(k x), D = A
+//! sin(k x), and x - lambda D is his own Gerstner wave), which moves points toward crests.
+//! Normals are the Jacobian-correct cross product of the analytic tangents
+//! `dP/dz0 x dP/dx0`, `dP/dx0 = (1 - lambda dDx/dx, dh/dx, -lambda dDz/dx)` and
+//! `dP/dz0 = (-lambda dDx/dz, dh/dz, 1 - lambda dDz/dz)`, whose y component is the Jacobian
+//! determinant of the horizontal map: where strong choppiness folds the surface (J < 0) the
+//! normal points down, consistently with the folded triangles there.
+//!
+//! Grid vertices that fall between FFT samples take all eight fields by bilinear
+//! interpolation with wrap-around, and the normal from the interpolated derivatives.
+
+use std::f64::consts::{FRAC_1_SQRT_2, TAU};
+
+use glam::{DVec2, DVec3, Vec2, Vec3};
+use rustfft::num_complex::{Complex32, Complex64};
+use rustfft::{Fft, FftPlanner};
+
+use super::spectrum::{deep_water_omega, directional_spectrum};
+use super::{SurfaceSample, WaterGrid, build_grid, surface_normal};
+use crate::rng::Pcg32;
+use crate::scene::{FftOcean, Water};
+
+/// The smallest FFT size [`fft_size_for`] and [`OceanTile::new`] use.
+pub const MIN_FFT_SIZE: usize = 16;
+/// The largest FFT size [`fft_size_for`] and [`OceanTile::new`] use.
+pub const MAX_FFT_SIZE: usize = 512;
+
+/// The FFT size for a water grid: the smallest power of two whose sample spacing L/M is no
+/// coarser than the grid's finer vertex spacing, `M >= (resolution - 1) L / min(size.x,
+/// size.y)`, clamped to [16, 512]. Finer FFT samples would only add waves the grid aliases;
+/// coarser ones would leave the grid interpolating. For the seed demo's 128-vertex grid over
+/// one tile this gives 128.
+pub fn fft_size_for(water: &Water, ocean: &FftOcean) -> usize {
+    let n = water.resolution.max(2) as f64;
+    let side = water.size.x.min(water.size.y) as f64;
+    clamp_fft_size((n - 1.0) * ocean.tile_size as f64 / side)
+}
+
+fn clamp_fft_size(wanted: f64) -> usize {
+    let clamped = wanted.ceil().clamp(MIN_FFT_SIZE as f64, MAX_FFT_SIZE as f64);
+    let size = if clamped.is_nan() { MIN_FFT_SIZE } else { clamped as usize };
+    size.next_power_of_two()
+}
+
+/// The signed wave index of array index `a` of an FFT of size `m`.
+fn signed(a: usize, m: usize) -> i64 {
+    if a < m / 2 { a as i64 } else { a as i64 - m as i64 }
+}
+
+/// The array index of bin -k for the bin at `idx`.
+fn negated(idx: usize, m: usize) -> usize {
+    let (a, b) = (idx % m, idx / m);
+    (m - a) % m + m * ((m - b) % m)
+}
+
+/// Two independent standard normals for bin (n, m) by Box-Muller.
+fn gaussian_pair(seed: u64, n: i64, m: i64) -> (f64, f64) {
+    let stream = ((n + 32_768) as u64) << 16 | (m + 32_768) as u64;
+    let mut rng = Pcg32::new(seed, stream);
+    // 1 - u lies in (0, 1], so the logarithm is finite.
+    let r = (-2.0 * (1.0 - rng.next_f64()).ln()).sqrt();
+    let (s, c) = (TAU * rng.next_f64()).sin_cos();
+    (r * c, r * s)
+}
+
+/// The time-independent part of an FFT ocean: h0(k) and w(k) on an M x M tile.
+#[derive(Clone, Debug)]
+pub struct OceanTile {
+    size: usize,
+    tile: f64,
+    choppiness: f64,
+    h0: Vec<Complex32>,
+    omega: Vec<f32>,
+}
+
+impl OceanTile {
+    /// Draws h0 for `ocean` on an FFT of `fft_size` (rounded up to a power of two and clamped
+    /// to [16, 512]). Reuse the tile across frames: only [`OceanTile::fields`] depends on time.
+    pub fn new(ocean: &FftOcean, fft_size: usize) -> Self {
+        let m = clamp_fft_size(fft_size as f64);
+        let tile = ocean.tile_size as f64;
+        let dk = TAU / tile;
+        let scale = ocean.amplitude_scale as f64;
+        let mut h0 = vec![Complex32::ZERO; m * m];
+        let mut omega = vec![0.0; m * m];
+        for idx in 0..m * m {
+            let (n, mm) = (signed(idx % m, m), signed(idx / m, m));
+            let k = DVec2::new(n as f64, mm as f64) * dk;
+            omega[idx] = deep_water_omega(k.length()) as f32;
+            let nyquist = -(m as i64) / 2;
+            if (n == 0 && mm == 0) || n == nyquist || mm == nyquist {
+                continue;
+            }
+            let psi = directional_spectrum(ocean, -k);
+            let amp = (0.5 * psi * dk * dk).sqrt() * FRAC_1_SQRT_2 * scale;
+            if !(amp.is_finite() && amp != 0.0) {
+                continue;
+            }
+            let (xr, xi) = gaussian_pair(ocean.seed, n, mm);
+            h0[idx] = Complex32::new((amp * xr) as f32, (amp * xi) as f32);
+        }
+        Self { size: m, tile, choppiness: ocean.choppiness as f64, h0, omega }
+    }
+
+    /// FFT size M.
+    pub fn fft_size(&self) -> usize {
+        self.size
+    }
+
+    /// Tile side L in metres.
+    pub fn tile_size(&self) -> f32 {
+        self.tile as f32
+    }
+
+    /// h0(k) in the layout of the module header (index a + M b); what a GPU evolution pass
+    /// uploads.
+    pub fn h0(&self) -> &[Complex32] {
+        &self.h0
+    }
+
+    /// w(k) = sqrt(g |k|) in the same layout.
+    pub fn omega(&self) -> &[f32] {
+        &self.omega
+    }
+
+    /// h~(k, t) = h0(k) e^{i w t} + conj(h0(-k)) e^{-i w t} for every bin.
+    pub fn spectrum(&self, t: f64) -> Vec<Complex64> {
+        let m = self.size;
+        (0..m * m)
+            .map(|idx| {
+                let (s, c) = (self.omega[idx] as f64 * t).sin_cos();
+                let e = Complex64::new(c, s);
+                let h = self.h0[idx];
+                let hn = self.h0[negated(idx, m)];
+                Complex64::new(h.re as f64, h.im as f64) * e
+                    + Complex64::new(hn.re as f64, -hn.im as f64) * e.conj()
+            })
+            .collect()
+    }
+
+    /// The eight real fields at time `t` by four complex inverse FFTs.
+    pub fn fields(&self, t: f64) -> OceanFields {
+        let m = self.size;
+        let dk = TAU / self.tile;
+        let ht = self.spectrum(t);
+        let mut packed: [Vec<Complex32>; 4] = std::array::from_fn(|_| vec![Complex32::ZERO; m * m]);
+        for (idx, &h) in ht.iter().enumerate() {
+            let kx = signed(idx % m, m) as f64 * dk;
+            let kz = signed(idx / m, m) as f64 * dk;
+            let kk = (kx * kx + kz * kz).sqrt();
+            if !(kk > 0.0 && kk.is_finite()) {
+                continue;
+            }
+            let ih = Complex64::new(-h.im, h.re);
+            let spectra = [
+                h,
+                ih * kx,
+                ih * kz,
+                -ih * (kx / kk),
+                -ih * (kz / kk),
+                h * (kx * kx / kk),
+                h * (kz * kz / kk),
+                h * (kx * kz / kk),
+            ];
+            for (p, out) in packed.iter_mut().enumerate() {
+                // Field pair (2p, 2p + 1) as f_a + i f_b: both fields are real, so the
+                // inverse transform returns f_a in the real and f_b in the imaginary part.
+                let (fa, fb) = (spectra[2 * p], spectra[2 * p + 1]);
+                let z = fa + Complex64::new(-fb.im, fb.re);
+                out[idx] = Complex32::new(z.re as f32, z.im as f32);
+            }
+        }
+        let fft = FftPlanner::<f32>::new().plan_fft_inverse(m);
+        let mut scratch = vec![Complex32::ZERO; fft.get_inplace_scratch_len()];
+        let mut transposed = vec![Complex32::ZERO; m * m];
+        let mut samples = vec![[0.0f32; 8]; m * m];
+        for (p, data) in packed.iter_mut().enumerate() {
+            inverse_fft_2d(data, &mut transposed, m, fft.as_ref(), &mut scratch);
+            for (s, z) in samples.iter_mut().zip(data.iter()) {
+                s[2 * p] = z.re;
+                s[2 * p + 1] = z.im;
+            }
+        }
+        OceanFields { size: m, tile: self.tile, samples }
+    }
+
+    /// The water grid of `water` at time `t` (seconds, already including `water.time`).
+    pub fn grid(&self, water: &Water, t: f64) -> WaterGrid {
+        let fields = self.fields(t);
+        let chop = self.choppiness;
+        build_grid(water, |p| fields.sample(p.x, p.y).surface(chop))
+    }
+}
+
+/// In-place 2-D inverse FFT of the row-major `m x m` array `data`: rows, then columns through
+/// a transpose.
+fn inverse_fft_2d(
+    data: &mut [Complex32],
+    transposed: &mut [Complex32],
+    m: usize,
+    fft: &dyn Fft<f32>,
+    scratch: &mut [Complex32],
+) {
+    fft.process_with_scratch(data, scratch);
+    transpose(data, transposed, m);
+    fft.process_with_scratch(transposed, scratch);
+    transpose(transposed, data, m);
+}
+
+fn transpose(src: &[Complex32], dst: &mut [Complex32], m: usize) {
+    for b in 0..m {
+        for a in 0..m {
+            dst[b + m * a] = src[a + m * b];
+        }
+    }
+}
+
+/// The eight ocean fields on the M x M samples of one tile at one time.
+#[derive(Clone, Debug)]
+pub struct OceanFields {
+    size: usize,
+    tile: f64,
+    /// Per sample: h, dh/dx, dh/dz, Dx, Dz, dDx/dx, dDz/dz, dDx/dz.
+    samples: Vec<[f32; 8]>,
+}
+
+/// The ocean fields at one point.
+#[derive(Clone, Copy, Debug, Default, PartialEq)]
+pub struct FieldSample {
+    /// Height above the mean, metres.
+    pub height: f32,
+    /// (dh/dx, dh/dz).
+    pub slope: Vec2,
+    /// Tessendorf's D = (Dx, Dz); the surface moves by -choppiness * D.
+    pub displacement: Vec2,
+    /// (dDx/dx, dDz/dz, dDx/dz = dDz/dx).
+    pub displacement_derivatives: Vec3,
+}
+
+impl FieldSample {
+    fn from_array(f: [f32; 8]) -> Self {
+        Self {
+            height: f[0],
+            slope: Vec2::new(f[1], f[2]),
+            displacement: Vec2::new(f[3], f[4]),
+            displacement_derivatives: Vec3::new(f[5], f[6], f[7]),
+        }
+    }
+
+    /// The surface displacement and Jacobian-correct normal for `choppiness` lambda.
+    pub fn surface(&self, choppiness: f64) -> SurfaceSample {
+        let l = choppiness;
+        let d = self.displacement.as_dvec2();
+        let dd = self.displacement_derivatives.as_dvec3();
+        let slope = self.slope.as_dvec2();
+        let tx = DVec3::new(1.0 - l * dd.x, slope.x, -l * dd.z);
+        let tz = DVec3::new(-l * dd.z, slope.y, 1.0 - l * dd.y);
+        SurfaceSample {
+            displacement: DVec3::new(-l * d.x, self.height as f64, -l * d.y),
+            normal: surface_normal(tx, tz),
+        }
+    }
+
+    /// Jacobian determinant of the horizontal map x0 -> x0 - lambda D; below 0 the surface
+    /// folds (Tessendorf's foam and breaking indicator).
+    pub fn jacobian(&self, choppiness: f32) -> f32 {
+        let dd = self.displacement_derivatives * choppiness;
+        (1.0 - dd.x) * (1.0 - dd.y) - dd.z * dd.z
+    }
+}
+
+impl OceanFields {
+    pub fn fft_size(&self) -> usize {
+        self.size
+    }
+
+    /// The fields at sample (a, b), i.e. world (a L / M, b L / M) modulo the tile.
+    pub fn at(&self, a: usize, b: usize) -> FieldSample {
+        let m = self.size;
+        FieldSample::from_array(self.samples[a % m + m * (b % m)])
+    }
+
+    /// The fields at world (x, z) by bilinear interpolation of the periodic samples.
+    pub fn sample(&self, x: f64, z: f64) -> FieldSample {
+        let m = self.size;
+        let per_metre = m as f64 / self.tile;
+        let split = |u: f64| {
+            let f = u.floor();
+            let a0 = (f as i64).rem_euclid(m as i64) as usize;
+            (a0, (a0 + 1) % m, (u - f) as f32)
+        };
+        let (a0, a1, fa) = split(x * per_metre);
+        let (b0, b1, fb) = split(z * per_metre);
+        let s = |a: usize, b: usize| self.samples[a + m * b];
+        let (s00, s10, s01, s11) = (s(a0, b0), s(a1, b0), s(a0, b1), s(a1, b1));
+        let f = std::array::from_fn(|i| {
+            let lo = s00[i] + (s10[i] - s00[i]) * fa;
+            let hi = s01[i] + (s11[i] - s01[i]) * fa;
+            lo + (hi - lo) * fb
+        });
+        FieldSample::from_array(f)
+    }
+}

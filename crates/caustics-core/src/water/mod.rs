@@ -30,10 +30,10 @@ mod ocean;
 mod spectrum;
 mod waves;
 
-pub use ocean::{
-    FieldSample, MAX_FFT_SIZE, MIN_FFT_SIZE, OceanFields, OceanTile, fft_size_for,
+pub use ocean::{FieldSample, MAX_FFT_SIZE, MIN_FFT_SIZE, OceanFields, OceanTile, fft_size_for};
+pub use spectrum::{
+    GRAVITY, PHILLIPS_ALPHA, deep_water_omega, directional_spectrum, donelan_banner,
 };
-pub use spectrum::{GRAVITY, PHILLIPS_ALPHA, deep_water_omega, directional_spectrum, donelan_banner};
 pub use waves::WaveSet;
 
 use glam::{DVec2, DVec3, Vec3};
@@ -147,7 +147,12 @@ fn build_grid(water: &Water, surface: impl Fn(DVec2) -> SurfaceSample) -> WaterG
             normals.push(s.normal.as_vec3().normalize_or(Vec3::Y));
         }
     }
-    WaterGrid { positions, normals, indices: grid_indices(n as u32), resolution: n as u32 }
+    WaterGrid {
+        positions,
+        normals,
+        indices: grid_indices(n as u32),
+        resolution: n as u32,
+    }
 }
 
 /// The unit normal dP/dz0 x dP/dx0 of a surface with tangents `tx` = dP/dx0 and `tz` = dP/dz0
@@ -162,7 +167,13 @@ fn surface_normal(tx: DVec3, tz: DVec3) -> DVec3 {
 pub fn max_slope(grid: &WaterGrid) -> f32 {
     grid.normals
         .iter()
-        .map(|n| if n.y > 0.0 { (1.0 - n.y * n.y).max(0.0).sqrt() / n.y } else { f32::INFINITY })
+        .map(|n| {
+            if n.y > 0.0 {
+                (1.0 - n.y * n.y).max(0.0).sqrt() / n.y
+            } else {
+                f32::INFINITY
+            }
+        })
         .fold(0.0, f32::max)
 }
 
@@ -206,7 +217,10 @@ mod tests {
             assert!(n.y > 0.0 && n.x == 0.0 && n.z == 0.0, "triangle {t}: {n}");
             area += 0.5 * n.length() as f64;
         }
-        assert!((area - 48.0).abs() < 1e-9, "triangles must tile the rectangle: {area}");
+        assert!(
+            (area - 48.0).abs() < 1e-9,
+            "triangles must tile the rectangle: {area}"
+        );
         // Cell (1, 2) owns triangles 2c, 2c+1 with c = 1 + 4 * 2, corners as documented.
         let c = 9;
         assert_eq!(&g.indices[6 * c..6 * c + 6], &[11, 16, 17, 11, 17, 12]);
@@ -219,7 +233,10 @@ mod tests {
     fn resolution_below_two_is_clamped() {
         for r in [0, 1] {
             let g = generate(&water(SurfaceKind::Flat, r), 0.0);
-            assert_eq!((g.resolution, g.positions.len(), g.indices.len()), (2, 4, 6));
+            assert_eq!(
+                (g.resolution, g.positions.len(), g.indices.len()),
+                (2, 4, 6)
+            );
         }
         assert_eq!(grid_indices(0), vec![0, 2, 3, 0, 3, 1]);
     }
@@ -227,8 +244,20 @@ mod tests {
     #[test]
     fn waves_grid_uses_time_offset_and_analytic_normals() {
         let waves = vec![
-            Wave { amplitude: 0.2, wavelength: 3.0, direction_deg: 20.0, phase: 0.1, steepness: 0.6 },
-            Wave { amplitude: 0.1, wavelength: 1.3, direction_deg: 110.0, phase: 0.0, steepness: 0.0 },
+            Wave {
+                amplitude: 0.2,
+                wavelength: 3.0,
+                direction_deg: 20.0,
+                phase: 0.1,
+                steepness: 0.6,
+            },
+            Wave {
+                amplitude: 0.1,
+                wavelength: 1.3,
+                direction_deg: 110.0,
+                phase: 0.0,
+                steepness: 0.0,
+            },
         ];
         let mut w = water(SurfaceKind::Waves(waves.clone()), 33);
         w.time = 1.25;
@@ -243,7 +272,11 @@ mod tests {
         let s = set.sample(rest_position(&w, 33, 7, 12), 1.75);
         let v = 7 + 33 * 12;
         assert!((a.normals[v].as_dvec3() - s.normal).length() < 1e-6);
-        assert!(a.normals.iter().all(|n| (n.length() - 1.0).abs() < 1e-5 && n.y > 0.0));
+        assert!(
+            a.normals
+                .iter()
+                .all(|n| (n.length() - 1.0).abs() < 1e-5 && n.y > 0.0)
+        );
         for t in 0..a.triangle_count() {
             let [p, q, r] = a.triangle(t);
             assert!((q - p).cross(r - p).y > 0.0);
@@ -252,7 +285,13 @@ mod tests {
 
     #[test]
     fn max_slope_of_a_sine_wave_is_amplitude_times_k() {
-        let wave = Wave { amplitude: 0.1, wavelength: 2.0, direction_deg: 0.0, phase: 0.0, steepness: 0.0 };
+        let wave = Wave {
+            amplitude: 0.1,
+            wavelength: 2.0,
+            direction_deg: 0.0,
+            phase: 0.0,
+            steepness: 0.0,
+        };
         // Vertices every 0.05 m from x = -2 include the zero crossings where the slope peaks.
         let mut w = water(SurfaceKind::Waves(vec![wave]), 161);
         w.center = Vec2::ZERO;
@@ -271,9 +310,18 @@ mod tests {
             Some(vec![0, 1, 2]),
         )
         .unwrap();
-        let w = water(SurfaceKind::Mesh { path: "m.gltf".into(), mesh: Arc::new(mesh.clone()) }, 64);
+        let w = water(
+            SurfaceKind::Mesh {
+                path: "m.gltf".into(),
+                mesh: Arc::new(mesh.clone()),
+            },
+            64,
+        );
         let g = generate(&w, 3.0);
         assert_eq!(g.resolution, 0);
-        assert_eq!((g.positions, g.normals, g.indices), (mesh.positions, mesh.normals, mesh.indices));
+        assert_eq!(
+            (g.positions, g.normals, g.indices),
+            (mesh.positions, mesh.normals, mesh.indices)
+        );
     }
 }

@@ -84,14 +84,24 @@ pub fn fft_size_for(water: &Water, ocean: &FftOcean) -> usize {
 }
 
 fn clamp_fft_size(wanted: f64) -> usize {
-    let clamped = wanted.ceil().clamp(MIN_FFT_SIZE as f64, MAX_FFT_SIZE as f64);
-    let size = if clamped.is_nan() { MIN_FFT_SIZE } else { clamped as usize };
+    let clamped = wanted
+        .ceil()
+        .clamp(MIN_FFT_SIZE as f64, MAX_FFT_SIZE as f64);
+    let size = if clamped.is_nan() {
+        MIN_FFT_SIZE
+    } else {
+        clamped as usize
+    };
     size.next_power_of_two()
 }
 
 /// The signed wave index of array index `a` of an FFT of size `m`.
 fn signed(a: usize, m: usize) -> i64 {
-    if a < m / 2 { a as i64 } else { a as i64 - m as i64 }
+    if a < m / 2 {
+        a as i64
+    } else {
+        a as i64 - m as i64
+    }
 }
 
 /// The array index of bin -k for the bin at `idx`.
@@ -146,7 +156,13 @@ impl OceanTile {
             let (xr, xi) = gaussian_pair(ocean.seed, n, mm);
             h0[idx] = Complex32::new((amp * xr) as f32, (amp * xi) as f32);
         }
-        Self { size: m, tile, choppiness: ocean.choppiness as f64, h0, omega }
+        Self {
+            size: m,
+            tile,
+            choppiness: ocean.choppiness as f64,
+            h0,
+            omega,
+        }
     }
 
     /// FFT size M.
@@ -228,7 +244,11 @@ impl OceanTile {
                 s[2 * p + 1] = z.im;
             }
         }
-        OceanFields { size: m, tile: self.tile, samples }
+        OceanFields {
+            size: m,
+            tile: self.tile,
+            samples,
+        }
     }
 
     /// The water grid of `water` at time `t` (seconds, already including `water.time`).
@@ -346,5 +366,363 @@ impl OceanFields {
             lo + (hi - lo) * fb
         });
         FieldSample::from_array(f)
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use glam::Vec2;
+
+    use super::*;
+    use crate::scene::{Spectrum, SurfaceKind};
+    use crate::water::{GRAVITY, generate};
+
+    fn ocean(spectrum: Spectrum, seed: u64, tile: f32, choppiness: f32) -> FftOcean {
+        FftOcean {
+            wind_speed: 6.0,
+            wind_direction_deg: 35.0,
+            seed,
+            choppiness,
+            spectrum,
+            tile_size: tile,
+            amplitude_scale: 1.0,
+        }
+    }
+
+    const JONSWAP: Spectrum = Spectrum::Jonswap {
+        gamma: 3.3,
+        fetch: 5000.0,
+    };
+
+    fn water_over(o: FftOcean, center: Vec2, size: f32, resolution: u32) -> Water {
+        Water {
+            height: -0.5,
+            center,
+            size: Vec2::splat(size),
+            resolution,
+            ior: Vec3::splat(1.333),
+            surface: SurfaceKind::Fft(o),
+            time: 0.0,
+        }
+    }
+
+    /// The fields evaluated by a direct (slow) sum over the bins, in f64, with h~(k, t)
+    /// rebuilt here from h0 by Tessendorf's formula so that the FFT path is checked against an
+    /// independent evaluation.
+    struct Dft {
+        bins: Vec<(DVec2, Complex64)>,
+        choppiness: f64,
+    }
+
+    impl Dft {
+        fn new(tile: &OceanTile, t: f64) -> Self {
+            let m = tile.fft_size();
+            let dk = TAU / tile.tile_size() as f64;
+            let h0 = |n: i64, mm: i64| {
+                let z = tile.h0()
+                    [n.rem_euclid(m as i64) as usize + m * mm.rem_euclid(m as i64) as usize];
+                Complex64::new(z.re as f64, z.im as f64)
+            };
+            let mut bins = Vec::new();
+            for mm in -(m as i64) / 2..(m as i64) / 2 {
+                for n in -(m as i64) / 2..(m as i64) / 2 {
+                    let k = DVec2::new(n as f64, mm as f64) * dk;
+                    let w = (GRAVITY * k.length()).sqrt();
+                    let e = Complex64::new((w * t).cos(), (w * t).sin());
+                    bins.push((k, h0(n, mm) * e + h0(-n, -mm).conj() * e.conj()));
+                }
+            }
+            Self {
+                bins,
+                choppiness: tile.choppiness,
+            }
+        }
+
+        /// (h, dh/dx, dh/dz, Dx, Dz) at world `x`.
+        fn eval(&self, x: DVec2) -> [f64; 5] {
+            let mut f = [Complex64::ZERO; 5];
+            for &(k, h) in &self.bins {
+                let kk = k.length();
+                if kk == 0.0 {
+                    continue;
+                }
+                let e = Complex64::new(k.dot(x).cos(), k.dot(x).sin()) * h;
+                let ie = Complex64::new(-e.im, e.re);
+                f[0] += e;
+                f[1] += ie * k.x;
+                f[2] += ie * k.y;
+                f[3] += -ie * (k.x / kk);
+                f[4] += -ie * (k.y / kk);
+            }
+            f.map(|z| z.re)
+        }
+
+        fn position(&self, x0: DVec2) -> DVec3 {
+            let f = self.eval(x0);
+            DVec3::new(
+                x0.x - self.choppiness * f[3],
+                f[0],
+                x0.y - self.choppiness * f[4],
+            )
+        }
+    }
+
+    #[test]
+    fn fft_size_follows_grid_spacing() {
+        let o = ocean(Spectrum::Phillips, 1, 50.0, 1.0);
+        let size = |res: u32, water_size: f32| {
+            fft_size_for(&water_over(o, Vec2::ZERO, water_size, res), &o)
+        };
+        assert_eq!(size(128, 50.0), 128);
+        assert_eq!(size(129, 50.0), 128);
+        assert_eq!(size(128, 20.0), 512);
+        assert_eq!(size(128, 200.0), 32);
+        assert_eq!(size(2, 50.0), 16);
+        assert_eq!(size(5000, 50.0), 512);
+        assert_eq!(OceanTile::new(&o, 100).fft_size(), 128);
+        assert_eq!(OceanTile::new(&o, 0).fft_size(), 16);
+    }
+
+    #[test]
+    fn fft_fields_match_direct_dft() {
+        for spectrum in [Spectrum::Phillips, JONSWAP] {
+            let tile = OceanTile::new(&ocean(spectrum, 9, 30.0, 1.0), 32);
+            let t = 2.3;
+            let fields = tile.fields(t);
+            let dft = Dft::new(&tile, t);
+            let scale = (0..32 * 32)
+                .map(|i| fields.at(i % 32, i / 32).height.abs())
+                .fold(0.0f32, f32::max);
+            assert!(scale > 0.05, "the test ocean must have waves");
+            for (a, b) in [(0, 0), (3, 17), (31, 5), (16, 16), (9, 30)] {
+                let x = DVec2::new(a as f64, b as f64) * (30.0 / 32.0);
+                let want = dft.eval(x);
+                let s = fields.at(a, b);
+                let got = [
+                    s.height,
+                    s.slope.x,
+                    s.slope.y,
+                    s.displacement.x,
+                    s.displacement.y,
+                ];
+                for (g, w) in got.iter().zip(want) {
+                    assert!(
+                        (*g as f64 - w).abs() < 1e-5,
+                        "{spectrum:?} at ({a}, {b}): {got:?} vs {want:?}"
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn generated_grid_matches_continuous_surface_and_its_normals() {
+        // A grid over exactly one tile, anchored at the origin, with M + 1 vertices per side:
+        // vertex (i, j) sits on FFT sample (i, j), so no interpolation is involved.
+        let (l, m) = (30.0f32, 32usize);
+        let o = ocean(JONSWAP, 4, l, 1.3);
+        let w = water_over(o, Vec2::splat(l / 2.0), l, m as u32 + 1);
+        let t = 0.9;
+        let g = generate(&w, t as f32);
+        let dft = Dft::new(&OceanTile::new(&o, m), t);
+        let e = 1e-4;
+        let mut max_horizontal: f64 = 0.0;
+        for (i, j) in [
+            (0, 0),
+            (5, 7),
+            (17, 2),
+            (31, 31),
+            (12, 25),
+            (32, 32),
+            (8, 16),
+        ] {
+            let x0 = DVec2::new(i as f64, j as f64) * (l as f64 / m as f64);
+            let v = i + (m + 1) * j;
+            let want = dft.position(x0) + DVec3::new(0.0, -0.5, 0.0);
+            assert!(
+                (g.positions[v].as_dvec3() - want).length() < 1e-4,
+                "vertex ({i}, {j})"
+            );
+            max_horizontal = max_horizontal.max((want.x - x0.x).abs());
+            let tx =
+                (dft.position(x0 + DVec2::X * e) - dft.position(x0 - DVec2::X * e)) / (2.0 * e);
+            let tz =
+                (dft.position(x0 + DVec2::Y * e) - dft.position(x0 - DVec2::Y * e)) / (2.0 * e);
+            let fd = tz.cross(tx).normalize();
+            let n = g.normals[v].as_dvec3();
+            assert!(
+                n.dot(fd) > (1e-3f64).cos(),
+                "vertex ({i}, {j}): {n} vs {fd}"
+            );
+        }
+        assert!(
+            max_horizontal > 0.02,
+            "the choppy test ocean must move vertices sideways"
+        );
+    }
+
+    #[test]
+    fn tiles_periodically_and_is_deterministic_per_seed() {
+        // Two tiles, offset from the sample lattice so vertices interpolate; vertices 32
+        // apart are exactly one tile apart.
+        let l = 40.0;
+        let o = ocean(Spectrum::Phillips, 3, l, 0.8);
+        let w = water_over(o, Vec2::new(l + 0.37, l - 1.1), 2.0 * l, 65);
+        let g = generate(&w, 1.5);
+        let p = |i: usize, j: usize| g.positions[i + 65 * j];
+        for j in (0..33).step_by(4) {
+            for i in (0..33).step_by(3) {
+                assert!((p(i + 32, j) - p(i, j) - Vec3::new(l, 0.0, 0.0)).length() < 1e-4);
+                assert!((p(i, j + 32) - p(i, j) - Vec3::new(0.0, 0.0, l)).length() < 1e-4);
+                assert!((g.normals[i + 32 + 65 * j] - g.normals[i + 65 * j]).length() < 1e-5);
+            }
+        }
+        assert_eq!(g, generate(&w, 1.5));
+        let other = generate(
+            &water_over(FftOcean { seed: 4, ..o }, w.center, w.size.x, 65),
+            1.5,
+        );
+        let rms = |g: &WaterGrid| {
+            (g.positions
+                .iter()
+                .map(|p| ((p.y + 0.5) as f64).powi(2))
+                .sum::<f64>()
+                / g.positions.len() as f64)
+                .sqrt()
+        };
+        let diff = g
+            .positions
+            .iter()
+            .zip(&other.positions)
+            .map(|(a, b)| (a.y - b.y).abs())
+            .fold(0.0f32, f32::max);
+        assert!(
+            rms(&g) > 0.05 && diff as f64 > 0.5 * rms(&g),
+            "rms {} diff {diff}",
+            rms(&g)
+        );
+    }
+
+    /// Mean over seeds of the spatial height variance against sum_k Psi(k) dk^2, within four
+    /// standard deviations of the estimate (each pair of bins +-k carries an exponentially
+    /// distributed |h~|^2, so the variance of the estimate follows from the spectrum).
+    fn check_parseval(spectrum: Spectrum, wind: f32, tile: f32, m: usize, seeds: u64) {
+        let scale = 1.7f64;
+        let base = FftOcean {
+            amplitude_scale: scale as f32,
+            wind_speed: wind,
+            ..ocean(spectrum, 0, tile, 1.0)
+        };
+        let dk = TAU / tile as f64;
+        let (mut expected, mut spread) = (0.0, 0.0);
+        for idx in 0..m * m {
+            let (n, mm) = (signed(idx % m, m), signed(idx / m, m));
+            let nyquist = -(m as i64) / 2;
+            if n == nyquist || mm == nyquist {
+                continue;
+            }
+            let k = DVec2::new(n as f64, mm as f64) * dk;
+            let psi = |k| directional_spectrum(&base, k) * dk * dk * scale * scale;
+            let mu = 0.5 * (psi(k) + psi(-k));
+            expected += mu;
+            spread += 2.0 * mu * mu;
+        }
+        let rel_sigma = spread.sqrt() / expected / (seeds as f64).sqrt();
+        assert!(
+            rel_sigma < 0.012,
+            "test too noisy to be meaningful: {rel_sigma}"
+        );
+        let mean_var = (0..seeds)
+            .map(|seed| {
+                let fields = OceanTile::new(&FftOcean { seed, ..base }, m).fields(4.1);
+                (0..m * m)
+                    .map(|i| (fields.at(i % m, i / m).height as f64).powi(2))
+                    .sum::<f64>()
+                    / (m * m) as f64
+            })
+            .sum::<f64>()
+            / seeds as f64;
+        let err = mean_var / expected - 1.0;
+        assert!(
+            err.abs() < 4.0 * rel_sigma,
+            "{spectrum:?}: variance {mean_var} vs {expected} ({err:+.4}, sigma {rel_sigma:.4})"
+        );
+    }
+
+    #[test]
+    fn height_variance_matches_spectrum_energy() {
+        check_parseval(Spectrum::Phillips, 2.0, 60.0, 64, 24);
+        check_parseval(JONSWAP, 6.0, 120.0, 128, 24);
+    }
+
+    #[test]
+    fn choppiness_zero_gives_no_horizontal_displacement() {
+        let w = water_over(ocean(JONSWAP, 5, 25.0, 0.0), Vec2::new(0.3, 7.0), 18.0, 40);
+        let flat = generate(
+            &Water {
+                surface: SurfaceKind::Flat,
+                ..w.clone()
+            },
+            0.0,
+        );
+        let g = generate(&w, 2.0);
+        for (p, q) in g.positions.iter().zip(&flat.positions) {
+            assert_eq!((p.x, p.z), (q.x, q.z));
+        }
+        assert!(g.positions.iter().any(|p| (p.y + 0.5).abs() > 0.05));
+    }
+
+    #[test]
+    fn choppy_displacement_moves_points_toward_crests() {
+        // With P = x0 - lambda D, the horizontal displacement runs up the height gradient
+        // (its correlation with grad h is lambda sum_k |k| |h~|^2 > 0); the sign of
+        // Tessendorf's x0 + lambda D would round the crests and sharpen the troughs.
+        let fields = OceanTile::new(&ocean(JONSWAP, 2, 40.0, 1.0), 64).fields(0.3);
+        let (mut dot, mut norm_d, mut norm_g) = (0.0, 0.0, 0.0);
+        for i in 0..64 * 64 {
+            let f = fields.at(i % 64, i / 64);
+            let d = f.surface(1.0).displacement;
+            let g = f.slope.as_dvec2();
+            dot += d.x * g.x + d.z * g.y;
+            norm_d += d.x * d.x + d.z * d.z;
+            norm_g += g.length_squared();
+        }
+        assert!(
+            dot / (norm_d * norm_g).sqrt() > 0.5,
+            "{}",
+            dot / (norm_d * norm_g).sqrt()
+        );
+    }
+
+    #[test]
+    fn jonswap_waves_travel_downwind() {
+        // For h(x - c t) along +x, dh/dt = -c dh/dx: the time derivative anticorrelates with
+        // the slope along the wind.
+        let o = FftOcean {
+            wind_direction_deg: 0.0,
+            ..ocean(JONSWAP, 6, 40.0, 0.0)
+        };
+        let tile = OceanTile::new(&o, 64);
+        let (a, b) = (tile.fields(1.0), tile.fields(1.01));
+        let (mut dot, mut nt, mut nx) = (0.0f64, 0.0f64, 0.0f64);
+        for i in 0..64 * 64 {
+            let (fa, fb) = (a.at(i % 64, i / 64), b.at(i % 64, i / 64));
+            let dt = (fb.height - fa.height) as f64;
+            let dx = fa.slope.x as f64;
+            dot += dt * dx;
+            nt += dt * dt;
+            nx += dx * dx;
+        }
+        assert!(dot / (nt * nx).sqrt() < -0.5, "{}", dot / (nt * nx).sqrt());
+    }
+
+    #[test]
+    fn bilinear_sampling_wraps_and_interpolates() {
+        let fields = OceanTile::new(&ocean(Spectrum::Phillips, 1, 16.0, 1.0), 16).fields(0.0);
+        // Sample spacing is 1 m: x = -0.25 lies between samples 15 (at -1) and 0 of the tile.
+        let s = fields.sample(-0.25, 3.0);
+        let want = 0.25 * fields.at(15, 3).height + 0.75 * fields.at(0, 3).height;
+        assert!((s.height - want).abs() < 1e-6);
+        assert_eq!(fields.sample(5.0, 2.0), fields.at(5, 2));
     }
 }

@@ -48,7 +48,11 @@ pub fn directional_spectrum(ocean: &FftOcean, k: DVec2) -> f64 {
             Jonswap::new(wind, fetch as f64, gamma as f64).directional(kk, theta)
         }
     };
-    if value.is_finite() && value > 0.0 { value } else { 0.0 }
+    if value.is_finite() && value > 0.0 {
+        value
+    } else {
+        0.0
+    }
 }
 
 /// Phillips spectrum, Tessendorf's form
@@ -65,7 +69,9 @@ fn phillips(k: f64, cos_to_wind: f64, wind: f64) -> f64 {
     let l = wind * wind / GRAVITY;
     let small = l / 1000.0;
     let kl = k * l;
-    PHILLIPS_ALPHA / TAU * k.powi(-4) * (-1.0 / (kl * kl)).exp()
+    PHILLIPS_ALPHA / TAU
+        * k.powi(-4)
+        * (-1.0 / (kl * kl)).exp()
         * cos_to_wind
         * cos_to_wind
         * (-(k * small) * (k * small)).exp()
@@ -95,13 +101,16 @@ impl Jonswap {
     /// `r = exp(-(omega - omega_p)^2 / (2 sigma^2 omega_p^2))`, sigma 0.07 below the peak and
     /// 0.09 above it.
     pub fn frequency(&self, omega: f64) -> f64 {
-        if !(omega > 0.0) {
+        if omega.is_nan() || omega <= 0.0 {
             return 0.0;
         }
         let wp = self.omega_p;
         let sigma = if omega <= wp { 0.07 } else { 0.09 };
         let r = (-(omega - wp) * (omega - wp) / (2.0 * sigma * sigma * wp * wp)).exp();
-        self.alpha * GRAVITY * GRAVITY * omega.powi(-5)
+        self.alpha
+            * GRAVITY
+            * GRAVITY
+            * omega.powi(-5)
             * (-1.25 * (wp / omega).powi(4)).exp()
             * self.gamma.powf(r)
     }
@@ -129,7 +138,7 @@ pub fn donelan_banner(theta: f64, ratio: f64) -> f64 {
     } else {
         10f64.powf(-0.4 + 0.8393 * (-0.567 * (ratio * ratio).ln()).exp())
     };
-    if !(beta > 1e-9) {
+    if beta.is_nan() || beta <= 1e-9 {
         // The limit of the normalised lobe as beta -> 0 is the uniform spreading.
         return 1.0 / TAU;
     }
@@ -163,7 +172,13 @@ mod tests {
         let mut total = 0.0;
         for i in 0..=nr {
             let k = (a + i as f64 * h).exp();
-            let w = if i == 0 || i == nr { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 };
+            let w = if i == 0 || i == nr {
+                1.0
+            } else if i % 2 == 1 {
+                4.0
+            } else {
+                2.0
+            };
             let ring: f64 = (0..nt)
                 .map(|j| f(k, TAU * j as f64 / nt as f64))
                 .sum::<f64>()
@@ -187,7 +202,13 @@ mod tests {
     #[test]
     fn jonswap_k_plane_energy_equals_frequency_spectrum_energy() {
         let (wind, fetch, gamma) = (8.0, 20_000.0, 3.3);
-        let o = ocean(Spectrum::Jonswap { gamma: gamma as f32, fetch: fetch as f32 }, 8.0);
+        let o = ocean(
+            Spectrum::Jonswap {
+                gamma: gamma as f32,
+                fetch: fetch as f32,
+            },
+            8.0,
+        );
         let j = Jonswap::new(wind, fetch, gamma);
         // Peak of S(omega) at omega_p, with the enhancement gamma there.
         let s_p = j.frequency(j.omega_p);
@@ -203,7 +224,13 @@ mod tests {
         let var_w: f64 = (0..=n)
             .map(|i| {
                 let w = (a + i as f64 * h).exp();
-                let c = if i == 0 || i == n { 1.0 } else if i % 2 == 1 { 4.0 } else { 2.0 };
+                let c = if i == 0 || i == n {
+                    1.0
+                } else if i % 2 == 1 {
+                    4.0
+                } else {
+                    2.0
+                };
                 c * j.frequency(w) * w
             })
             .sum::<f64>()

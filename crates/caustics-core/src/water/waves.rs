@@ -55,17 +55,24 @@ impl WaveSet {
     /// wavelength contribute nothing (the parser rejects them; this keeps the evaluation free
     /// of NaNs regardless). Steepness is clamped to [0, 1].
     pub fn new(waves: &[Wave]) -> Self {
-        let valid = |w: &&Wave| {
-            w.wavelength > 0.0 && w.wavelength.is_finite() && w.amplitude != 0.0
-        };
-        let gerstner = waves.iter().filter(valid).filter(|w| w.steepness > 0.0).count();
+        let valid =
+            |w: &&Wave| w.wavelength > 0.0 && w.wavelength.is_finite() && w.amplitude != 0.0;
+        let gerstner = waves
+            .iter()
+            .filter(valid)
+            .filter(|w| w.steepness > 0.0)
+            .count();
         let waves = waves
             .iter()
             .filter(valid)
             .map(|w| {
                 let k = std::f64::consts::TAU / w.wavelength as f64;
                 let q = (w.steepness as f64).clamp(0.0, 1.0);
-                let horizontal = if q > 0.0 { q / (k * gerstner as f64) } else { 0.0 };
+                let horizontal = if q > 0.0 {
+                    q / (k * gerstner as f64)
+                } else {
+                    0.0
+                };
                 PreparedWave {
                     amplitude: w.amplitude as f64,
                     k,
@@ -90,14 +97,21 @@ impl WaveSet {
             let theta = w.k * w.dir.dot(x0) - w.omega * t + w.phase;
             let (s, c) = theta.sin_cos();
             let (dx, dz) = (w.dir.x, w.dir.y);
-            displacement += DVec3::new(w.horizontal * dx * c, w.amplitude * s, w.horizontal * dz * c);
+            displacement += DVec3::new(
+                w.horizontal * dx * c,
+                w.amplitude * s,
+                w.horizontal * dz * c,
+            );
             // d theta / d x0 = k D, so d cos / d x0 = -k D sin and d sin / d x0 = k D cos.
             let hk = w.horizontal * w.k * s;
             let ak = w.amplitude * w.k * c;
             tx += DVec3::new(-hk * dx * dx, ak * dx, -hk * dx * dz);
             tz += DVec3::new(-hk * dz * dx, ak * dz, -hk * dz * dz);
         }
-        SurfaceSample { displacement, normal: super::surface_normal(tx, tz) }
+        SurfaceSample {
+            displacement,
+            normal: super::surface_normal(tx, tz),
+        }
     }
 }
 
@@ -106,8 +120,20 @@ mod tests {
     use super::*;
     use crate::water::spectrum::GRAVITY;
 
-    fn wave(amplitude: f32, wavelength: f32, direction_deg: f32, phase: f32, steepness: f32) -> Wave {
-        Wave { amplitude, wavelength, direction_deg, phase, steepness }
+    fn wave(
+        amplitude: f32,
+        wavelength: f32,
+        direction_deg: f32,
+        phase: f32,
+        steepness: f32,
+    ) -> Wave {
+        Wave {
+            amplitude,
+            wavelength,
+            direction_deg,
+            phase,
+            steepness,
+        }
     }
 
     fn angle(a: DVec3, b: DVec3) -> f64 {
@@ -127,7 +153,10 @@ mod tests {
     fn points() -> impl Iterator<Item = DVec2> {
         (0..400).map(|i| {
             let f = i as f64;
-            DVec2::new((f * 0.618_034).fract() * 17.0 - 5.0, (f * 0.414_214).fract() * 13.0 - 2.0)
+            DVec2::new(
+                (f * 0.618_034).fract() * 17.0 - 5.0,
+                (f * 0.414_214).fract() * 13.0 - 2.0,
+            )
         })
     }
 
@@ -171,7 +200,10 @@ mod tests {
             assert!(angle(s.normal, fd) < 1e-6, "at {p}: {} vs {fd}", s.normal);
             max_horizontal = max_horizontal.max(s.displacement.x.abs() + s.displacement.z.abs());
         }
-        assert!(max_horizontal > 0.1, "Gerstner waves must move points sideways");
+        assert!(
+            max_horizontal > 0.1,
+            "Gerstner waves must move points sideways"
+        );
     }
 
     #[test]
@@ -187,10 +219,21 @@ mod tests {
         assert!((stretch(crest + 2.5) - 1.8).abs() < 1e-6);
         assert!(set.sample(DVec2::new(crest, 0.0), 0.0).displacement.y > 0.2999);
         // Steepness 1 everywhere is the folding limit: normals stay on the upper side.
-        let steep = WaveSet::new(&mixed(1.0).into_iter().map(|w| Wave { steepness: 1.0, ..w }).collect::<Vec<_>>());
+        let steep = WaveSet::new(
+            &mixed(1.0)
+                .into_iter()
+                .map(|w| Wave {
+                    steepness: 1.0,
+                    ..w
+                })
+                .collect::<Vec<_>>(),
+        );
         for i in 0..20_000 {
             let f = i as f64;
-            let p = DVec2::new((f * 0.618_034).fract() * 40.0, (f * 0.754_878).fract() * 40.0);
+            let p = DVec2::new(
+                (f * 0.618_034).fract() * 40.0,
+                (f * 0.754_878).fract() * 40.0,
+            );
             assert!(steep.sample(p, 0.4).normal.y >= -1e-12);
         }
     }
@@ -206,7 +249,9 @@ mod tests {
             let h = |s: f64| set.sample(d * s, t).displacement.y;
             let step = 0.01;
             let n = (wavelength as f64 / step) as usize;
-            let i = (0..n).max_by(|&a, &b| h(a as f64 * step).total_cmp(&h(b as f64 * step))).unwrap();
+            let i = (0..n)
+                .max_by(|&a, &b| h(a as f64 * step).total_cmp(&h(b as f64 * step)))
+                .unwrap();
             let s = i as f64 * step;
             let (l, c, r) = (h(s - step), h(s), h(s + step));
             s + 0.5 * step * (l - r) / (l - 2.0 * c + r)
@@ -214,7 +259,11 @@ mod tests {
         let dt = 0.3;
         let moved = (crest(2.0 + dt) - crest(2.0)).rem_euclid(wavelength as f64);
         let c = (GRAVITY / k).sqrt();
-        assert!((moved - c * dt).abs() < 1e-4, "moved {moved}, expected {}", c * dt);
+        assert!(
+            (moved - c * dt).abs() < 1e-4,
+            "moved {moved}, expected {}",
+            c * dt
+        );
     }
 
     #[test]

@@ -1,6 +1,45 @@
 //! Scenes: the validated model, the TOML scene-file parser with its errors, glTF loading,
 //! built-in primitive meshes and the built-in default scene.
+//!
+//! Inputs: a scene file (docs/scene-format.md) or its text. Output: a validated [`Scene`]
+//! or a [`SceneError`] that names the file, the key and what to change.
 
+mod error;
+mod gltf;
 mod model;
+mod parse;
+pub mod primitives;
+mod reader;
 
+use std::path::Path;
+
+pub use error::SceneError;
+pub use gltf::{load_gltf, merge_parts};
 pub use model::*;
+pub use parse::{DEFAULT_ALBEDO, DEFAULT_SPHERE_SEGMENTS, DEFAULT_TERRAIN_RESOLUTION, parse};
+
+/// The text of the built-in default scene.
+pub const DEFAULT_SCENE_TOML: &str = include_str!("default.toml");
+
+/// Reads and parses the scene file at `path`; relative paths inside it are resolved against
+/// its folder, and the returned scene's `source` is `path`.
+pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|source| SceneError::Io { path: path.to_owned(), source })?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let mut scene = parse(&text, base, &path.display().to_string())?;
+    scene.source = Some(path.to_owned());
+    Ok(scene)
+}
+
+impl Scene {
+    /// The built-in default scene: a pool with pillars, rocks and a bobbing box under an FFT
+    /// ocean, lit by a sun 50 degrees above the horizon, with camera presets `above` and
+    /// `below`. It uses only built-in meshes, so it never touches the file system.
+    pub fn builtin_default() -> Scene {
+        parse(DEFAULT_SCENE_TOML, Path::new("."), "<built-in default scene>")
+            .expect("the embedded default scene parses (checked by a unit test)")
+    }
+}
+#[cfg(test)]
+mod tests;

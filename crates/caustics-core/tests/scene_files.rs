@@ -1,0 +1,102 @@
+//! The scene files under tests/scenes: every good one loads, and every file under
+//! tests/scenes/bad fails with the error its first line announces
+//! (`# expect: VARIANT DETAILS...`).
+
+use std::path::{Path, PathBuf};
+
+use caustics_core::scene::{self, Light, Scene, SceneError, SurfaceKind};
+
+fn scenes_dir() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes")
+}
+
+fn toml_files(dir: &Path) -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(dir)
+        .unwrap()
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
+        .collect();
+    files.sort();
+    files
+}
+
+fn load(name: &str) -> Scene {
+    scene::load(&scenes_dir().join(name)).unwrap_or_else(|e| panic!("{name}: {e}"))
+}
+
+#[test]
+fn every_good_scene_file_loads() {
+    let files = toml_files(&scenes_dir());
+    assert!(files.len() >= 5, "{files:?}");
+    for f in &files {
+        let s = scene::load(f).unwrap_or_else(|e| panic!("{}: {e}", f.display()));
+        assert_eq!(s.source.as_deref(), Some(f.as_path()));
+        for (name, _) in &s.camera_presets {
+            assert!(s.camera_named(name).is_some());
+        }
+    }
+}
+
+#[test]
+fn test_scenes_have_the_features_they_are_named_for() {
+    let flat = load("flat_pool.toml");
+    assert!(matches!(flat.water.surface, SurfaceKind::Flat));
+    assert_eq!(flat.objects.len(), 5);
+    assert!(flat.camera_named("below").unwrap().position.y < flat.water.height);
+
+    let spot = load("spot.toml");
+    assert!(matches!(spot.light, Light::Spot { cone_angle_deg: 25.0, .. }));
+    assert!(matches!(&spot.water.surface, SurfaceKind::Waves(w) if w.len() == 2));
+
+    let disp = load("dispersion.toml");
+    assert!(disp.water.has_dispersion());
+    assert_eq!(disp.water.ior.to_array(), [1.330, 1.336, 1.343]);
+
+    let thin = load("thin_occluder.toml");
+    let plank = &thin.objects[1];
+    let (lo, hi) = plank.parts[0].mesh.bounds();
+    let m = plank.world_transform(0.0);
+    let thickness = m.transform_point3(hi).y - m.transform_point3(lo).y;
+    assert!(thickness <= 0.011 && m.transform_point3(hi).y < thin.water.height);
+
+    let g = load("gltf_objects.toml");
+    assert_eq!(g.objects.len(), 3);
+    assert!(g.objects.iter().all(|o| o.parts.len() == 2));
+    // The third object's albedo overrides the file's red and green materials.
+    assert!(g.objects[2].parts.iter().all(|p| p.albedo.to_array() == [0.3, 0.3, 0.9]));
+    assert_ne!(g.objects[0].parts[0].albedo, g.objects[0].parts[1].albedo);
+}
+
+#[test]
+fn every_bad_scene_file_fails_as_announced() {
+    let files = toml_files(&scenes_dir().join("bad"));
+    assert!(files.len() >= 10);
+    for f in files {
+        let text = std::fs::read_to_string(&f).unwrap();
+        let expect = text
+            .lines()
+            .next()
+            .and_then(|l| l.strip_prefix("# expect: "))
+            .unwrap_or_else(|| panic!("{} lacks an `# expect:` first line", f.display()));
+        let mut words = expect.split_whitespace();
+        let variant = words.next().unwrap();
+        let details: Vec<&str> = words.collect();
+        let err = scene::load(&f).map(|_| ()).expect_err(&f.display().to_string());
+        let msg = err.to_string();
+        let ok = match (&err, variant) {
+            (SceneError::Syntax { line, column, .. }, "Syntax") => format!("{line}:{column}") == details[0],
+            (SceneError::UnknownKey { table, key, suggestion, .. }, "UnknownKey") => {
+                table == details[0] && key == details[1] && suggestion.as_deref() == details.get(2).copied()
+            }
+            (SceneError::Type { key, .. }, "Type") => key == details[0],
+            (SceneError::Invalid { key, .. }, "Invalid") => key == details[0],
+            (SceneError::MissingKey { key, .. }, "MissingKey") => key == details[0],
+            (SceneError::Gltf { .. }, "Gltf") => msg.contains(&details.join(" ")),
+            _ => false,
+        };
+        assert!(ok, "{}: expected {expect}, got {err:?}", f.display());
+        // Messages name the file they are about (the scene file, or the glTF file).
+        let stem = f.file_stem().unwrap().to_string_lossy().into_owned();
+        assert!(msg.contains(&stem) || matches!(err, SceneError::Gltf { .. }), "{msg}");
+    }
+}

@@ -45,7 +45,13 @@ fn test_scenes_have_the_features_they_are_named_for() {
     assert!(flat.camera_named("below").unwrap().position.y < flat.water.height);
 
     let spot = load("spot.toml");
-    assert!(matches!(spot.light, Light::Spot { cone_angle_deg: 25.0, .. }));
+    assert!(matches!(
+        spot.light,
+        Light::Spot {
+            cone_angle_deg: 25.0,
+            ..
+        }
+    ));
     assert!(matches!(&spot.water.surface, SurfaceKind::Waves(w) if w.len() == 2));
 
     let disp = load("dispersion.toml");
@@ -63,7 +69,12 @@ fn test_scenes_have_the_features_they_are_named_for() {
     assert_eq!(g.objects.len(), 3);
     assert!(g.objects.iter().all(|o| o.parts.len() == 2));
     // The third object's albedo overrides the file's red and green materials.
-    assert!(g.objects[2].parts.iter().all(|p| p.albedo.to_array() == [0.3, 0.3, 0.9]));
+    assert!(
+        g.objects[2]
+            .parts
+            .iter()
+            .all(|p| p.albedo.to_array() == [0.3, 0.3, 0.9])
+    );
     assert_ne!(g.objects[0].parts[0].albedo, g.objects[0].parts[1].albedo);
 }
 
@@ -81,12 +92,26 @@ fn every_bad_scene_file_fails_as_announced() {
         let mut words = expect.split_whitespace();
         let variant = words.next().unwrap();
         let details: Vec<&str> = words.collect();
-        let err = scene::load(&f).map(|_| ()).expect_err(&f.display().to_string());
+        let err = scene::load(&f)
+            .map(|_| ())
+            .expect_err(&f.display().to_string());
         let msg = err.to_string();
         let ok = match (&err, variant) {
-            (SceneError::Syntax { line, column, .. }, "Syntax") => format!("{line}:{column}") == details[0],
-            (SceneError::UnknownKey { table, key, suggestion, .. }, "UnknownKey") => {
-                table == details[0] && key == details[1] && suggestion.as_deref() == details.get(2).copied()
+            (SceneError::Syntax { line, column, .. }, "Syntax") => {
+                format!("{line}:{column}") == details[0]
+            }
+            (
+                SceneError::UnknownKey {
+                    table,
+                    key,
+                    suggestion,
+                    ..
+                },
+                "UnknownKey",
+            ) => {
+                table == details[0]
+                    && key == details[1]
+                    && suggestion.as_deref() == details.get(2).copied()
             }
             (SceneError::Type { key, .. }, "Type") => key == details[0],
             (SceneError::Invalid { key, .. }, "Invalid") => key == details[0],
@@ -97,6 +122,9 @@ fn every_bad_scene_file_fails_as_announced() {
         assert!(ok, "{}: expected {expect}, got {err:?}", f.display());
         // Messages name the file they are about (the scene file, or the glTF file).
         let stem = f.file_stem().unwrap().to_string_lossy().into_owned();
-        assert!(msg.contains(&stem) || matches!(err, SceneError::Gltf { .. }), "{msg}");
+        assert!(
+            msg.contains(&stem) || matches!(err, SceneError::Gltf { .. }),
+            "{msg}"
+        );
     }
 }

@@ -19,7 +19,12 @@ pub enum SceneError {
 
     /// The text is not valid TOML. `line` and `column` are 1-based; `column` counts characters.
     #[error("{file}:{line}:{column}: TOML syntax error: {message}; fix the text at that position")]
-    Syntax { file: String, line: usize, column: usize, message: String },
+    Syntax {
+        file: String,
+        line: usize,
+        column: usize,
+        message: String,
+    },
 
     /// A key that the table does not have; `table` is a path such as `water.waves[1]`.
     #[error(
@@ -29,16 +34,30 @@ pub enum SceneError {
             None => "; remove it (docs/scene-format.md lists the valid keys)".to_owned(),
         }
     )]
-    UnknownKey { file: String, table: String, key: String, suggestion: Option<String> },
+    UnknownKey {
+        file: String,
+        table: String,
+        key: String,
+        suggestion: Option<String>,
+    },
 
     /// A value of the wrong TOML type.
     #[error("{file}: `{key}` must be {expected}, but it is {found}")]
-    Type { file: String, key: String, expected: String, found: String },
+    Type {
+        file: String,
+        key: String,
+        expected: String,
+        found: String,
+    },
 
     /// A value of the right type that is not allowed (NaN, infinite, out of range, ...).
     /// `message` names the key and value and says which values are allowed.
     #[error("{file}: {message}")]
-    Invalid { file: String, key: String, message: String },
+    Invalid {
+        file: String,
+        key: String,
+        message: String,
+    },
 
     /// A glTF file (object mesh or water mesh) that could not be used.
     #[error("glTF file `{}`: {message}", path.display())]
@@ -46,5 +65,9 @@ pub enum SceneError {
 
     /// A required key or table is absent.
     #[error("{file}: missing required {what} `{key}`; add it (docs/scene-format.md describes it)")]
-    MissingKey { file: String, key: String, what: &'static str },
+    MissingKey {
+        file: String,
+        key: String,
+        what: &'static str,
+    },
 }

@@ -24,7 +24,10 @@ use crate::mesh::Mesh;
 const MAX_NODE_DEPTH: usize = 256;
 
 fn gltf_error(path: &Path, message: impl Into<String>) -> SceneError {
-    SceneError::Gltf { path: path.to_owned(), message: message.into() }
+    SceneError::Gltf {
+        path: path.to_owned(),
+        message: message.into(),
+    }
 }
 
 /// Loads every triangle primitive of the glTF file at `path`; see the module header.
@@ -37,25 +40,43 @@ pub fn load_gltf(path: &Path) -> Result<Vec<ObjectPart>, SceneError> {
     })?;
     // The gltf crate indexes a few slices directly; a malformed file must become an error,
     // never a panic that takes the application down.
-    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| load_gltf_bytes(path, &bytes)))
-        .unwrap_or_else(|_| Err(gltf_error(path, "is malformed (the glTF reader failed on it); re-export the file")))
+    std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+        load_gltf_bytes(path, &bytes)
+    }))
+    .unwrap_or_else(|_| {
+        Err(gltf_error(
+            path,
+            "is malformed (the glTF reader failed on it); re-export the file",
+        ))
+    })
 }
 
 fn load_gltf_bytes(path: &Path, bytes: &[u8]) -> Result<Vec<ObjectPart>, SceneError> {
-    let gltf = gltf::Gltf::from_slice(bytes)
-        .map_err(|e| gltf_error(path, format!("could not be parsed: {e}; check that it is valid glTF 2.0")))?;
+    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| {
+        gltf_error(
+            path,
+            format!("could not be parsed: {e}; check that it is valid glTF 2.0"),
+        )
+    })?;
     let base = path.parent().unwrap_or(Path::new("."));
     check_buffer_uris(path, &gltf.document)?;
     let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone())
         .map_err(|e| gltf_error(path, format!("has a buffer that could not be loaded: {e}")))?;
     let doc = &gltf.document;
 
-    let mut loader = Loader { path, buffers: &buffers, cache: HashMap::new(), parts: Vec::new() };
+    let mut loader = Loader {
+        path,
+        buffers: &buffers,
+        cache: HashMap::new(),
+        parts: Vec::new(),
+    };
     let roots: Vec<(gltf::Node, Affine3A)> = match doc.default_scene() {
         Some(scene) => scene.nodes().map(|n| (n, Affine3A::IDENTITY)).collect(),
-        None if doc.scenes().len() > 0 => {
-            doc.scenes().flat_map(|s| s.nodes()).map(|n| (n, Affine3A::IDENTITY)).collect()
-        }
+        None if doc.scenes().len() > 0 => doc
+            .scenes()
+            .flat_map(|s| s.nodes())
+            .map(|n| (n, Affine3A::IDENTITY))
+            .collect(),
         None => Vec::new(),
     };
     if doc.scenes().len() == 0 {
@@ -79,28 +100,39 @@ fn load_gltf_bytes(path: &Path, bytes: &[u8]) -> Result<Vec<ObjectPart>, SceneEr
 /// such URIs first with a proper message.
 fn check_buffer_uris(path: &Path, doc: &gltf::Document) -> Result<(), SceneError> {
     for buffer in doc.buffers() {
-        if let gltf::buffer::Source::Uri(uri) = buffer.source() {
-            if !uri.contains(':') && percent_decode(uri).is_none() {
-                return Err(gltf_error(
-                    path,
-                    format!("buffer {} has a malformed URI `{uri}`; fix the file name", buffer.index()),
-                ));
-            }
+        let gltf::buffer::Source::Uri(uri) = buffer.source() else {
+            continue;
+        };
+        if !uri.contains(':') && percent_decode(uri).is_none() {
+            return Err(gltf_error(
+                path,
+                format!(
+                    "buffer {} has a URI `{uri}` that is not UTF-8 once percent-decoded; fix the file name",
+                    buffer.index()
+                ),
+            ));
         }
     }
     Ok(())
 }
 
+/// Percent-decodes `s` as the gltf crate does (a `%` without two hex digits stays as it is);
+/// `None` when the result is not UTF-8.
 fn percent_decode(s: &str) -> Option<String> {
-    let mut out = Vec::with_capacity(s.len());
-    let mut bytes = s.bytes();
-    while let Some(b) = bytes.next() {
-        if b == b'%' {
-            let hi = (bytes.next()? as char).to_digit(16)?;
-            let lo = (bytes.next()? as char).to_digit(16)?;
-            out.push((hi * 16 + lo) as u8);
-        } else {
-            out.push(b);
+    let bytes = s.as_bytes();
+    let mut out = Vec::with_capacity(bytes.len());
+    let mut i = 0;
+    while i < bytes.len() {
+        let hex = |k: usize| bytes.get(k).and_then(|&b| (b as char).to_digit(16));
+        match (bytes[i], hex(i + 1), hex(i + 2)) {
+            (b'%', Some(hi), Some(lo)) => {
+                out.push((hi * 16 + lo) as u8);
+                i += 3;
+            }
+            (b, _, _) => {
+                out.push(b);
+                i += 1;
+            }
         }
     }
     String::from_utf8(out).ok()
@@ -115,18 +147,28 @@ struct Loader<'a> {
 }
 
 impl Loader<'_> {
-    fn add_node(&mut self, node: &gltf::Node, parent: Affine3A, depth: usize) -> Result<(), SceneError> {
+    fn add_node(
+        &mut self,
+        node: &gltf::Node,
+        parent: Affine3A,
+        depth: usize,
+    ) -> Result<(), SceneError> {
         if depth > MAX_NODE_DEPTH {
             return Err(gltf_error(
                 self.path,
-                format!("has a node hierarchy deeper than {MAX_NODE_DEPTH} levels (a cycle?); fix the file"),
+                format!(
+                    "has a node hierarchy deeper than {MAX_NODE_DEPTH} levels (a cycle?); fix the file"
+                ),
             ));
         }
         let local = Mat4::from_cols_array_2d(&node.transform().matrix());
         if !local.is_finite() {
             return Err(gltf_error(
                 self.path,
-                format!("node {} has a non-finite transform; fix the file", node.index()),
+                format!(
+                    "node {} has a non-finite transform; fix the file",
+                    node.index()
+                ),
             ));
         }
         let world = parent * Affine3A::from_mat4(local);
@@ -155,22 +197,40 @@ impl Loader<'_> {
             };
             let [r, g, b, _] = prim.material().pbr_metallic_roughness().base_color_factor();
             let albedo = Vec3::new(r, g, b);
-            let albedo = if albedo.is_finite() { albedo.clamp(Vec3::ZERO, Vec3::ONE) } else { Vec3::ONE };
-            self.parts.push(ObjectPart { mesh: m, local: world, albedo });
+            let albedo = if albedo.is_finite() {
+                albedo.clamp(Vec3::ZERO, Vec3::ONE)
+            } else {
+                Vec3::ONE
+            };
+            self.parts.push(ObjectPart {
+                mesh: m,
+                local: world,
+                albedo,
+            });
         }
         Ok(())
     }
 
-    fn read_primitive(&self, mesh: &gltf::Mesh, prim: &gltf::Primitive) -> Result<Mesh, SceneError> {
+    fn read_primitive(
+        &self,
+        mesh: &gltf::Mesh,
+        prim: &gltf::Primitive,
+    ) -> Result<Mesh, SceneError> {
         let name = format!(
             "{}#{}/{}",
-            self.path.file_name().map_or_else(String::new, |f| f.to_string_lossy().into_owned()),
-            mesh.name().map_or_else(|| mesh.index().to_string(), str::to_owned),
+            self.path
+                .file_name()
+                .map_or_else(String::new, |f| f.to_string_lossy().into_owned()),
+            mesh.name()
+                .map_or_else(|| mesh.index().to_string(), str::to_owned),
             prim.index()
         );
         let where_ = format!("mesh {} primitive {}", mesh.index(), prim.index());
         let Some(pos) = prim.get(&gltf::Semantic::Positions) else {
-            return Err(gltf_error(self.path, format!("{where_} has no POSITION attribute")));
+            return Err(gltf_error(
+                self.path,
+                format!("{where_} has no POSITION attribute"),
+            ));
         };
         self.check_vec3(&pos, &where_, "POSITION")?;
         if let Some(n) = prim.get(&gltf::Semantic::Normals) {
@@ -179,13 +239,26 @@ impl Loader<'_> {
         let reader = prim.reader(|b| self.buffers.get(b.index()).map(|d| &d.0[..]));
         let positions: Vec<Vec3> = reader
             .read_positions()
-            .ok_or_else(|| gltf_error(self.path, format!("{where_}: POSITION data could not be read")))?
+            .ok_or_else(|| {
+                gltf_error(
+                    self.path,
+                    format!("{where_}: POSITION data could not be read"),
+                )
+            })?
             .map(Vec3::from)
             .collect();
-        let normals = reader.read_normals().map(|n| n.map(Vec3::from).collect::<Vec<_>>());
-        let indices = reader.read_indices().map(|i| i.into_u32().collect::<Vec<_>>());
-        Mesh::new(name, positions, normals, indices)
-            .map_err(|e| gltf_error(self.path, format!("{where_} is not a valid triangle mesh: {e}")))
+        let normals = reader
+            .read_normals()
+            .map(|n| n.map(Vec3::from).collect::<Vec<_>>());
+        let indices = reader
+            .read_indices()
+            .map(|i| i.into_u32().collect::<Vec<_>>());
+        Mesh::new(name, positions, normals, indices).map_err(|e| {
+            gltf_error(
+                self.path,
+                format!("{where_} is not a valid triangle mesh: {e}"),
+            )
+        })
     }
 
     fn check_vec3(&self, a: &gltf::Accessor, where_: &str, what: &str) -> Result<(), SceneError> {
@@ -212,7 +285,12 @@ pub fn merge_parts(name: &str, parts: &[ObjectPart]) -> Result<Mesh, crate::mesh
     for part in parts {
         let base = positions.len() as u32;
         let normal_matrix = glam::Mat3::from(part.local.matrix3).inverse().transpose();
-        positions.extend(part.mesh.positions.iter().map(|&p| part.local.transform_point3(p)));
+        positions.extend(
+            part.mesh
+                .positions
+                .iter()
+                .map(|&p| part.local.transform_point3(p)),
+        );
         normals.extend(part.mesh.normals.iter().map(|&n| normal_matrix * n));
         indices.extend(part.mesh.indices.iter().map(|&i| base + i));
     }

@@ -24,8 +24,10 @@ pub const DEFAULT_SCENE_TOML: &str = include_str!("default.toml");
 /// Reads and parses the scene file at `path`; relative paths inside it are resolved against
 /// its folder, and the returned scene's `source` is `path`.
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|source| SceneError::Io { path: path.to_owned(), source })?;
+    let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
+        path: path.to_owned(),
+        source,
+    })?;
     let base = path.parent().unwrap_or(Path::new("."));
     let mut scene = parse(&text, base, &path.display().to_string())?;
     scene.source = Some(path.to_owned());
@@ -37,8 +39,12 @@ impl Scene {
     /// ocean, lit by a sun 50 degrees above the horizon, with camera presets `above` and
     /// `below`. It uses only built-in meshes, so it never touches the file system.
     pub fn builtin_default() -> Scene {
-        parse(DEFAULT_SCENE_TOML, Path::new("."), "<built-in default scene>")
-            .expect("the embedded default scene parses (checked by a unit test)")
+        parse(
+            DEFAULT_SCENE_TOML,
+            Path::new("."),
+            "<built-in default scene>",
+        )
+        .expect("the embedded default scene parses (checked by a unit test)")
     }
 }
 #[cfg(test)]

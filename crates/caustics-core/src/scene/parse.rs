@@ -21,26 +21,67 @@ use crate::medium::Medium;
 use crate::mesh::Mesh;
 use crate::phase::PhaseFunction;
 
-const TOP_KEYS: &[&str] = &["camera", "light", "water", "medium", "object", "render", "environment"];
+const TOP_KEYS: &[&str] = &[
+    "camera",
+    "light",
+    "water",
+    "medium",
+    "object",
+    "render",
+    "environment",
+];
 const CAMERA_KEYS: &[&str] = &["position", "look_at", "fov_y", "presets"];
 const PRESET_KEYS: &[&str] = &["position", "look_at", "fov_y"];
 const DIRECTIONAL_KEYS: &[&str] = &["type", "direction", "irradiance"];
 const SPOT_KEYS: &[&str] = &["type", "position", "direction", "cone_angle", "intensity"];
-const WATER_COMMON_KEYS: &[&str] = &["height", "center", "size", "resolution", "ior", "surface", "time"];
+const WATER_COMMON_KEYS: &[&str] = &[
+    "height",
+    "center",
+    "size",
+    "resolution",
+    "ior",
+    "surface",
+    "time",
+];
 const WAVES_KEYS: &[&str] = &["waves"];
 const FFT_KEYS: &[&str] = &[
-    "wind_speed", "wind_direction", "seed", "choppiness", "spectrum", "tile_size", "amplitude", "gamma",
+    "wind_speed",
+    "wind_direction",
+    "seed",
+    "choppiness",
+    "spectrum",
+    "tile_size",
+    "amplitude",
+    "gamma",
     "fetch",
 ];
 const MESH_SURFACE_KEYS: &[&str] = &["path"];
 const WAVE_KEYS: &[&str] = &["amplitude", "wavelength", "direction", "phase", "steepness"];
 const MEDIUM_KEYS: &[&str] = &["scattering", "absorption", "phase"];
-const OBJECT_KEYS: &[&str] =
-    &["mesh", "translation", "rotation", "scale", "albedo", "animation", "segments", "resolution", "seed"];
+const OBJECT_KEYS: &[&str] = &[
+    "mesh",
+    "translation",
+    "rotation",
+    "scale",
+    "albedo",
+    "animation",
+    "segments",
+    "resolution",
+    "seed",
+];
 const ANIMATION_KEYS: &[&str] = &["spin_axis", "spin_deg_per_s", "bob_amplitude", "bob_period"];
 const RENDER_KEYS: &[&str] = &[
-    "width", "height", "caustics_map", "max_tessellation", "bounce", "reflected", "denoise", "photons",
-    "kernel_radius", "seed", "exposure",
+    "width",
+    "height",
+    "caustics_map",
+    "max_tessellation",
+    "bounce",
+    "reflected",
+    "denoise",
+    "photons",
+    "kernel_radius",
+    "seed",
+    "exposure",
 ];
 const ENVIRONMENT_KEYS: &[&str] = &["sky_horizon", "sky_zenith"];
 const SURFACES: &[&str] = &["flat", "waves", "fft", "mesh"];
@@ -66,7 +107,12 @@ pub fn parse(text: &str, base_dir: &Path, file_label: &str) -> Result<Scene, Sce
             message: e.message().trim().to_owned(),
         }
     })?;
-    Parser { file: file_label, base_dir, meshes: HashMap::new() }.scene(&root)
+    Parser {
+        file: file_label,
+        base_dir,
+        meshes: HashMap::new(),
+    }
+    .scene(&root)
 }
 
 /// 1-based line and column (in characters) of byte offset `offset` in `text`.
@@ -96,7 +142,11 @@ impl<'a> Parser<'a> {
         TableReader::new(self.file, path, table)
     }
 
-    fn required_table<'t>(&self, root: &TableReader<'t>, key: &str) -> Result<&'t Table, SceneError> {
+    fn required_table<'t>(
+        &self,
+        root: &TableReader<'t>,
+        key: &str,
+    ) -> Result<&'t Table, SceneError> {
         root.table_opt(key)?.ok_or_else(|| SceneError::MissingKey {
             file: self.file.to_owned(),
             key: format!("[{key}]"),
@@ -128,7 +178,17 @@ impl<'a> Parser<'a> {
             Some(t) => self.environment(t)?,
             None => Environment::default(),
         };
-        Ok(Scene { camera, camera_presets, light, water, medium, objects, render, environment, source: None })
+        Ok(Scene {
+            camera,
+            camera_presets,
+            light,
+            water,
+            medium,
+            objects,
+            render,
+            environment,
+            source: None,
+        })
     }
 
     fn camera(&self, t: &Table) -> Result<(Camera, Vec<(String, Camera)>), SceneError> {
@@ -152,7 +212,9 @@ impl<'a> Parser<'a> {
                     return Err(SceneError::Invalid {
                         file: self.file.to_owned(),
                         key: path.clone(),
-                        message: format!("{path}: the name `default` is reserved for [camera] itself; pick another name"),
+                        message: format!(
+                            "{path}: the name `default` is reserved for [camera] itself; pick another name"
+                        ),
                     });
                 }
                 pr.check_keys(PRESET_KEYS)?;
@@ -170,7 +232,11 @@ impl<'a> Parser<'a> {
         let Some(view) = (look_at - position).try_normalize() else {
             return Err(r.invalid(
                 "look_at",
-                format!("{} equals position {}: the camera needs a view direction", r.key_path("look_at"), show_vec3(position)),
+                format!(
+                    "{} equals position {}: the camera needs a view direction",
+                    r.key_path("look_at"),
+                    show_vec3(position)
+                ),
             ));
         };
         // The camera's up vector is +Y; a view along it leaves the image orientation undefined.
@@ -183,7 +249,11 @@ impl<'a> Parser<'a> {
                 ),
             ));
         }
-        Ok(Camera { position, look_at, fov_y_deg })
+        Ok(Camera {
+            position,
+            look_at,
+            fov_y_deg,
+        })
     }
 
     fn light(&self, t: &Table) -> Result<Light, SceneError> {
@@ -193,14 +263,20 @@ impl<'a> Parser<'a> {
             "directional" => {
                 r.check_keys(DIRECTIONAL_KEYS)?;
                 let direction = r.direction("direction", r.vec3_req("direction")?)?;
-                let irradiance = r.vec3_non_negative("irradiance", r.splat3_or("irradiance", Vec3::ONE)?)?;
-                Ok(Light::Directional { direction, irradiance })
+                let irradiance =
+                    r.vec3_non_negative("irradiance", r.splat3_or("irradiance", Vec3::ONE)?)?;
+                Ok(Light::Directional {
+                    direction,
+                    irradiance,
+                })
             }
             "spot" => {
                 r.check_keys(SPOT_KEYS)?;
                 let position = r.vec3_req("position")?;
                 let direction = r.direction("direction", r.vec3_req("direction")?)?;
-                let cone_angle_deg = r.f32_opt("cone_angle")?.ok_or_else(|| r.missing("cone_angle"))?;
+                let cone_angle_deg = r
+                    .f32_opt("cone_angle")?
+                    .ok_or_else(|| r.missing("cone_angle"))?;
                 if !(cone_angle_deg > 0.0 && cone_angle_deg <= 90.0) {
                     return Err(r.invalid(
                         "cone_angle",
@@ -209,8 +285,14 @@ impl<'a> Parser<'a> {
                         ),
                     ));
                 }
-                let intensity = r.vec3_non_negative("intensity", r.splat3_or("intensity", Vec3::ONE)?)?;
-                Ok(Light::Spot { position, direction, cone_angle_deg, intensity })
+                let intensity =
+                    r.vec3_non_negative("intensity", r.splat3_or("intensity", Vec3::ONE)?)?;
+                Ok(Light::Spot {
+                    position,
+                    direction,
+                    cone_angle_deg,
+                    intensity,
+                })
             }
             other => Err(self.bad_choice(&r, "type", other, &["directional", "spot"])),
         }
@@ -218,9 +300,20 @@ impl<'a> Parser<'a> {
 
     /// An Invalid error for a string that is not one of `choices`, with the nearest one.
     fn bad_choice(&self, r: &TableReader, key: &str, value: &str, choices: &[&str]) -> SceneError {
-        let list = choices.iter().map(|c| format!("\"{c}\"")).collect::<Vec<_>>().join(", ");
-        let hint = suggest(value, choices).map_or_else(String::new, |s| format!(" (did you mean \"{s}\"?)"));
-        r.invalid(key, format!("{} = \"{value}\" is not one of {list}{hint}", r.key_path(key)))
+        let list = choices
+            .iter()
+            .map(|c| format!("\"{c}\""))
+            .collect::<Vec<_>>()
+            .join(", ");
+        let hint = suggest(value, choices)
+            .map_or_else(String::new, |s| format!(" (did you mean \"{s}\"?)"));
+        r.invalid(
+            key,
+            format!(
+                "{} = \"{value}\" is not one of {list}{hint}",
+                r.key_path(key)
+            ),
+        )
     }
 
     fn water(&mut self, t: &Table) -> Result<Water, SceneError> {
@@ -238,9 +331,13 @@ impl<'a> Parser<'a> {
             if WATER_COMMON_KEYS.contains(&key.as_str()) || specific.contains(&key.as_str()) {
                 continue;
             }
-            let owner = [("waves", WAVES_KEYS), ("fft", FFT_KEYS), ("mesh", MESH_SURFACE_KEYS)]
-                .into_iter()
-                .find(|(_, keys)| keys.contains(&key.as_str()));
+            let owner = [
+                ("waves", WAVES_KEYS),
+                ("fft", FFT_KEYS),
+                ("mesh", MESH_SURFACE_KEYS),
+            ]
+            .into_iter()
+            .find(|(_, keys)| keys.contains(&key.as_str()));
             if let Some((owner, _)) = owner {
                 return Err(r.invalid(
                     key,
@@ -259,7 +356,10 @@ impl<'a> Parser<'a> {
         if size.min_element() <= 0.0 {
             return Err(r.invalid(
                 "size",
-                format!("water.size = [{}, {}] must have both sides greater than 0 (metres)", size.x, size.y),
+                format!(
+                    "water.size = [{}, {}] must have both sides greater than 0 (metres)",
+                    size.x, size.y
+                ),
             ));
         }
         let resolution = r.u32_in("resolution", 2, 1024, 128)?;
@@ -267,7 +367,10 @@ impl<'a> Parser<'a> {
         if ior.min_element() < 1.0 || ior.max_element() > 3.0 {
             return Err(r.invalid(
                 "ior",
-                format!("water.ior = {} is out of range: use values from 1 to 3 (water is about 1.33)", show_vec3(ior)),
+                format!(
+                    "water.ior = {} is out of range: use values from 1 to 3 (water is about 1.33)",
+                    show_vec3(ior)
+                ),
             ));
         }
         let time = r.f32_or("time", 0.0)?;
@@ -278,13 +381,29 @@ impl<'a> Parser<'a> {
                 let rel = r.str_req("path")?;
                 let path = self.base_dir.join(rel);
                 let parts = super::gltf::load_gltf(&path)?;
-                let mesh = super::gltf::merge_parts(&format!("water:{rel}"), &parts)
-                    .map_err(|e| SceneError::Gltf { path: path.clone(), message: e.to_string() })?;
-                SurfaceKind::Mesh { path, mesh: Arc::new(mesh) }
+                let mesh =
+                    super::gltf::merge_parts(&format!("water:{rel}"), &parts).map_err(|e| {
+                        SceneError::Gltf {
+                            path: path.clone(),
+                            message: e.to_string(),
+                        }
+                    })?;
+                SurfaceKind::Mesh {
+                    path,
+                    mesh: Arc::new(mesh),
+                }
             }
             _ => SurfaceKind::Flat,
         };
-        Ok(Water { height, center, size, resolution, ior, surface, time })
+        Ok(Water {
+            height,
+            center,
+            size,
+            resolution,
+            ior,
+            surface,
+            time,
+        })
     }
 
     fn waves(&self, water: &TableReader) -> Result<Vec<Wave>, SceneError> {
@@ -301,12 +420,26 @@ impl<'a> Parser<'a> {
             let path = format!("water.waves[{i}]");
             let r = self.reader(&path, t);
             r.check_keys(WAVE_KEYS)?;
-            let amplitude = r.non_negative("amplitude", r.f32_opt("amplitude")?.ok_or_else(|| r.missing("amplitude"))?)?;
-            let wavelength = r.positive("wavelength", r.f32_opt("wavelength")?.ok_or_else(|| r.missing("wavelength"))?)?;
+            let amplitude = r.non_negative(
+                "amplitude",
+                r.f32_opt("amplitude")?
+                    .ok_or_else(|| r.missing("amplitude"))?,
+            )?;
+            let wavelength = r.positive(
+                "wavelength",
+                r.f32_opt("wavelength")?
+                    .ok_or_else(|| r.missing("wavelength"))?,
+            )?;
             let direction_deg = r.f32_or("direction", 0.0)?;
             let phase = r.f32_or("phase", 0.0)?;
             let steepness = r.in_range("steepness", r.f32_or("steepness", 0.0)?, 0.0, 1.0)?;
-            waves.push(Wave { amplitude, wavelength, direction_deg, phase, steepness });
+            waves.push(Wave {
+                amplitude,
+                wavelength,
+                direction_deg,
+                phase,
+                steepness,
+            });
         }
         Ok(waves)
     }
@@ -336,14 +469,24 @@ impl<'a> Parser<'a> {
         };
         let tile_size = r.positive("tile_size", r.f32_or("tile_size", size.max_element())?)?;
         let amplitude_scale = r.non_negative("amplitude", r.f32_or("amplitude", 1.0)?)?;
-        Ok(FftOcean { wind_speed, wind_direction_deg, seed, choppiness, spectrum, tile_size, amplitude_scale })
+        Ok(FftOcean {
+            wind_speed,
+            wind_direction_deg,
+            seed,
+            choppiness,
+            spectrum,
+            tile_size,
+            amplitude_scale,
+        })
     }
 
     fn medium(&self, t: &Table) -> Result<Medium, SceneError> {
         let r = self.reader("medium", t);
         r.check_keys(MEDIUM_KEYS)?;
-        let scattering = r.vec3_non_negative("scattering", r.splat3_or("scattering", Vec3::ZERO)?)?;
-        let absorption = r.vec3_non_negative("absorption", r.splat3_or("absorption", Vec3::ZERO)?)?;
+        let scattering =
+            r.vec3_non_negative("scattering", r.splat3_or("scattering", Vec3::ZERO)?)?;
+        let absorption =
+            r.vec3_non_negative("absorption", r.splat3_or("absorption", Vec3::ZERO)?)?;
         let phase = match r.get("phase") {
             None => PhaseFunction::Isotropic,
             // Parameterless phase functions may be written as a bare string.
@@ -359,9 +502,19 @@ impl<'a> Parser<'a> {
                 other => return Err(self.bad_choice(&r, "phase", other, PHASES)),
             },
             Some(toml::Value::Table(pt)) => self.phase(pt)?,
-            Some(v) => return Err(r.type_error("phase", "a table such as { type = \"hg\", g = 0.7 } or a string", v)),
+            Some(v) => {
+                return Err(r.type_error(
+                    "phase",
+                    "a table such as { type = \"hg\", g = 0.7 } or a string",
+                    v,
+                ));
+            }
         };
-        Ok(Medium { scattering, absorption, phase })
+        Ok(Medium {
+            scattering,
+            absorption,
+            phase,
+        })
     }
 
     fn phase(&self, t: &Table) -> Result<PhaseFunction, SceneError> {
@@ -374,7 +527,11 @@ impl<'a> Parser<'a> {
         match kind {
             "isotropic" | "rayleigh" => {
                 r.check_keys(&["type"])?;
-                Ok(if kind == "rayleigh" { PhaseFunction::Rayleigh } else { PhaseFunction::Isotropic })
+                Ok(if kind == "rayleigh" {
+                    PhaseFunction::Rayleigh
+                } else {
+                    PhaseFunction::Isotropic
+                })
             }
             "hg" => {
                 r.check_keys(&["type", "g"])?;
@@ -401,7 +558,10 @@ impl<'a> Parser<'a> {
             if r.has(key) && source != kind {
                 return Err(r.invalid(
                     key,
-                    format!("{} applies only to mesh = \"{kind}\", but mesh = \"{source}\"; remove it", r.key_path(key)),
+                    format!(
+                        "{} applies only to mesh = \"{kind}\", but mesh = \"{source}\"; remove it",
+                        r.key_path(key)
+                    ),
                 ));
             }
             Ok(())
@@ -420,7 +580,9 @@ impl<'a> Parser<'a> {
             "terrain" => {
                 let n = r.u32_in("resolution", 2, 1024, DEFAULT_TERRAIN_RESOLUTION)?;
                 let seed = r.u64_or("seed", 0, 1)?;
-                self.cached(format!("terrain:{n}:{seed}"), || primitives::terrain(n, seed))
+                self.cached(format!("terrain:{n}:{seed}"), || {
+                    primitives::terrain(n, seed)
+                })
             }
             file => {
                 let lower = file.to_lowercase();
@@ -451,7 +613,10 @@ impl<'a> Parser<'a> {
             // An albedo in the scene file overrides the file's materials.
             Some(a) => {
                 let a = r.vec3_unit_range("albedo", a)?;
-                parts.into_iter().map(|p| ObjectPart { albedo: a, ..p }).collect()
+                parts
+                    .into_iter()
+                    .map(|p| ObjectPart { albedo: a, ..p })
+                    .collect()
             }
             None => parts,
         };
@@ -462,7 +627,16 @@ impl<'a> Parser<'a> {
             None => None,
             Some(at) => Some(self.animation(&format!("{path}.animation"), at)?),
         };
-        Ok(Object { source, parts, transform: Transform { translation, rotation_deg, scale }, animation })
+        Ok(Object {
+            source,
+            parts,
+            transform: Transform {
+                translation,
+                rotation_deg,
+                scale,
+            },
+            animation,
+        })
     }
 
     /// The parts of a built-in primitive, generated once per parse.
@@ -470,7 +644,11 @@ impl<'a> Parser<'a> {
         self.meshes
             .entry(key)
             .or_insert_with(|| {
-                vec![ObjectPart { mesh: Arc::new(make()), local: glam::Affine3A::IDENTITY, albedo: DEFAULT_ALBEDO }]
+                vec![ObjectPart {
+                    mesh: Arc::new(make()),
+                    local: glam::Affine3A::IDENTITY,
+                    albedo: DEFAULT_ALBEDO,
+                }]
             })
             .clone()
     }
@@ -482,7 +660,12 @@ impl<'a> Parser<'a> {
         let spin_deg_per_s = r.f32_or("spin_deg_per_s", 0.0)?;
         let bob_amplitude = r.non_negative("bob_amplitude", r.f32_or("bob_amplitude", 0.0)?)?;
         let bob_period = r.positive("bob_period", r.f32_or("bob_period", 1.0)?)?;
-        Ok(Animation { spin_axis, spin_deg_per_s, bob_amplitude, bob_period })
+        Ok(Animation {
+            spin_axis,
+            spin_deg_per_s,
+            bob_amplitude,
+            bob_period,
+        })
     }
 
     fn render(&self, t: &Table) -> Result<RenderSettings, SceneError> {
@@ -491,7 +674,11 @@ impl<'a> Parser<'a> {
         let d = RenderSettings::default();
         let caustics_map = match r.get("caustics_map") {
             None => d.caustics_map,
-            Some(toml::Value::Integer(i)) if (16..=4096).contains(i) && (*i as u32).is_power_of_two() => *i as u32,
+            Some(toml::Value::Integer(i))
+                if (16..=4096).contains(i) && (*i as u32).is_power_of_two() =>
+            {
+                *i as u32
+            }
             Some(toml::Value::Integer(i)) => {
                 return Err(r.invalid(
                     "caustics_map",
@@ -509,7 +696,8 @@ impl<'a> Parser<'a> {
             reflected: r.bool_or("reflected", d.reflected)?,
             denoise: r.bool_or("denoise", d.denoise)?,
             photons: r.u64_or("photons", 1, d.photons)?,
-            kernel_radius: r.non_negative("kernel_radius", r.f32_or("kernel_radius", d.kernel_radius)?)?,
+            kernel_radius: r
+                .non_negative("kernel_radius", r.f32_or("kernel_radius", d.kernel_radius)?)?,
             seed: r.u64_or("seed", 0, d.seed)?,
             exposure: r.f32_or("exposure", d.exposure)?,
         })
@@ -520,8 +708,10 @@ impl<'a> Parser<'a> {
         r.check_keys(ENVIRONMENT_KEYS)?;
         let d = Environment::default();
         Ok(Environment {
-            sky_horizon: r.vec3_non_negative("sky_horizon", r.splat3_or("sky_horizon", d.sky_horizon)?)?,
-            sky_zenith: r.vec3_non_negative("sky_zenith", r.splat3_or("sky_zenith", d.sky_zenith)?)?,
+            sky_horizon: r
+                .vec3_non_negative("sky_horizon", r.splat3_or("sky_horizon", d.sky_horizon)?)?,
+            sky_zenith: r
+                .vec3_non_negative("sky_zenith", r.splat3_or("sky_zenith", d.sky_zenith)?)?,
         })
     }
 }

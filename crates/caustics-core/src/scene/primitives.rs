@@ -16,7 +16,8 @@ pub const TERRAIN_AMPLITUDE: f32 = 0.1;
 
 /// Builds a mesh from data these functions generated; it is valid by construction.
 fn build(name: &str, positions: Vec<Vec3>, normals: Option<Vec<Vec3>>, indices: Vec<u32>) -> Mesh {
-    Mesh::new(name, positions, normals, Some(indices)).expect("built-in primitives are valid meshes")
+    Mesh::new(name, positions, normals, Some(indices))
+        .expect("built-in primitives are valid meshes")
 }
 
 /// The unit square [-0.5, 0.5]^2 in the xz plane at y = 0, facing +Y: two triangles.
@@ -27,7 +28,12 @@ pub fn plane() -> Mesh {
         Vec3::new(0.5, 0.0, 0.5),
         Vec3::new(-0.5, 0.0, 0.5),
     ];
-    build("plane", positions, Some(vec![Vec3::Y; 4]), vec![0, 3, 2, 0, 2, 1])
+    build(
+        "plane",
+        positions,
+        Some(vec![Vec3::Y; 4]),
+        vec![0, 3, 2, 0, 2, 1],
+    )
 }
 
 /// The unit cube [-0.5, 0.5]^3, flat-shaded: 4 vertices per face (24 in all) so every face
@@ -66,7 +72,11 @@ pub fn sphere(segments: u32) -> Mesh {
         let theta = std::f32::consts::PI * i as f32 / rings as f32;
         for j in 0..=sectors {
             let phi = std::f32::consts::TAU * j as f32 / sectors as f32;
-            positions.push(Vec3::new(theta.sin() * phi.cos(), theta.cos(), theta.sin() * phi.sin()));
+            positions.push(Vec3::new(
+                theta.sin() * phi.cos(),
+                theta.cos(),
+                theta.sin() * phi.sin(),
+            ));
         }
     }
     let normals = positions.clone();
@@ -103,7 +113,11 @@ pub fn terrain(resolution: u32, seed: u64) -> Mesh {
         for ix in 0..n {
             let x = ix as f32 / (n - 1) as f32 - 0.5;
             let z = iz as f32 / (n - 1) as f32 - 0.5;
-            positions.push(Vec3::new(x, TERRAIN_AMPLITUDE * terrain_noise(x, z, seed), z));
+            positions.push(Vec3::new(
+                x,
+                TERRAIN_AMPLITUDE * terrain_noise(x, z, seed),
+                z,
+            ));
         }
     }
     let mut indices = Vec::with_capacity(6 * ((n - 1) * (n - 1)) as usize);
@@ -127,7 +141,12 @@ fn terrain_noise(x: f32, z: f32, seed: u64) -> f32 {
     let mut total = 0.0;
     for octave in 0..3u64 {
         let f = 3.0 * (1u32 << octave) as f32;
-        sum += weight * lattice_noise(x * f, z * f, seed.wrapping_add(octave.wrapping_mul(0x9E37_79B9)));
+        sum += weight
+            * lattice_noise(
+                x * f,
+                z * f,
+                seed.wrapping_add(octave.wrapping_mul(0x9E37_79B9)),
+            );
         total += weight;
         weight *= 0.5;
     }
@@ -182,7 +201,10 @@ mod tests {
         for t in 0..2 {
             let [a, b, c] = m.triangle(t);
             let n = (b - a).cross(c - a);
-            assert!(n.normalize().abs_diff_eq(Vec3::Y, 1e-6), "triangle {t} normal {n}");
+            assert!(
+                n.normalize().abs_diff_eq(Vec3::Y, 1e-6),
+                "triangle {t} normal {n}"
+            );
             area += 0.5 * n.length() as f64;
         }
         assert!((area - 1.0).abs() < 1e-9);
@@ -228,7 +250,10 @@ mod tests {
         }
         for t in 0..m.triangle_count() {
             let [a, b, c] = m.triangle(t);
-            assert!((b - a).cross(c - a).dot(a + b + c) > 0.0, "triangle {t} winds inwards");
+            assert!(
+                (b - a).cross(c - a).dot(a + b + c) > 0.0,
+                "triangle {t} winds inwards"
+            );
         }
     }
 
@@ -242,7 +267,10 @@ mod tests {
         assert_eq!(a.triangle_count(), 2 * 16 * 16);
         let heights: Vec<f32> = a.positions.iter().map(|p| p.y).collect();
         let max = heights.iter().fold(0.0f32, |m, h| m.max(h.abs()));
-        assert!(max <= TERRAIN_AMPLITUDE && max > 0.2 * TERRAIN_AMPLITUDE, "max |y| {max}");
+        assert!(
+            max <= TERRAIN_AMPLITUDE && max > 0.2 * TERRAIN_AMPLITUDE,
+            "max |y| {max}"
+        );
         let (lo, hi) = a.bounds();
         assert!((lo.x + 0.5).abs() < 1e-6 && (hi.z - 0.5).abs() < 1e-6);
         assert!(a.normals.iter().all(|n| n.y > 0.5));

@@ -31,7 +31,11 @@ pub(super) fn show_vec3(v: Vec3) -> String {
 /// "a string", "an integer", ... for the TOML type of `v`.
 fn type_phrase(v: &Value) -> String {
     let t = v.type_str();
-    let article = if t.starts_with(['a', 'e', 'i', 'o', 'u']) { "an" } else { "a" };
+    let article = if t.starts_with(['a', 'e', 'i', 'o', 'u']) {
+        "an"
+    } else {
+        "a"
+    };
     format!("{article} {t}")
 }
 
@@ -74,7 +78,11 @@ impl<'a> TableReader<'a> {
 
     /// The dotted path of `key` inside this table.
     pub fn key_path(&self, key: &str) -> String {
-        if self.path.is_empty() { key.to_owned() } else { format!("{}.{key}", self.path) }
+        if self.path.is_empty() {
+            key.to_owned()
+        } else {
+            format!("{}.{key}", self.path)
+        }
     }
 
     pub fn has(&self, key: &str) -> bool {
@@ -91,7 +99,11 @@ impl<'a> TableReader<'a> {
             None => Ok(()),
             Some(key) => Err(SceneError::UnknownKey {
                 file: self.file.to_owned(),
-                table: if self.path.is_empty() { "top level".to_owned() } else { self.path.to_owned() },
+                table: if self.path.is_empty() {
+                    "top level".to_owned()
+                } else {
+                    self.path.to_owned()
+                },
                 key: key.clone(),
                 suggestion: suggest(key, known),
             }),
@@ -99,7 +111,11 @@ impl<'a> TableReader<'a> {
     }
 
     pub fn invalid(&self, key: &str, message: String) -> SceneError {
-        SceneError::Invalid { file: self.file.to_owned(), key: self.key_path(key), message }
+        SceneError::Invalid {
+            file: self.file.to_owned(),
+            key: self.key_path(key),
+            message,
+        }
     }
 
     pub fn type_error(&self, key: &str, expected: &str, found: &Value) -> SceneError {
@@ -112,7 +128,11 @@ impl<'a> TableReader<'a> {
     }
 
     pub fn missing(&self, key: &str) -> SceneError {
-        SceneError::MissingKey { file: self.file.to_owned(), key: self.key_path(key), what: "key" }
+        SceneError::MissingKey {
+            file: self.file.to_owned(),
+            key: self.key_path(key),
+            what: "key",
+        }
     }
 
     /// A finite f32 from a TOML integer or float; NaN, infinities and values beyond f32 are
@@ -127,14 +147,19 @@ impl<'a> TableReader<'a> {
         if !x.is_finite() || !y.is_finite() {
             return Err(self.invalid(
                 key,
-                format!("{} = {x} is not a finite number: use a finite value", self.key_path(key)),
+                format!(
+                    "{} = {x} is not a finite number: use a finite value",
+                    self.key_path(key)
+                ),
             ));
         }
         Ok(y)
     }
 
     pub fn f32_opt(&self, key: &str) -> Result<Option<f32>, SceneError> {
-        self.get(key).map(|v| self.number(key, v, "a number")).transpose()
+        self.get(key)
+            .map(|v| self.number(key, v, "a number"))
+            .transpose()
     }
 
     pub fn f32_or(&self, key: &str, default: f32) -> Result<f32, SceneError> {
@@ -144,7 +169,9 @@ impl<'a> TableReader<'a> {
     /// An array of exactly `N` numbers.
     fn array<const N: usize>(&self, key: &str, v: &Value) -> Result<[f32; N], SceneError> {
         let expected = format!("an array of {N} numbers");
-        let Value::Array(items) = v else { return Err(self.type_error(key, &expected, v)) };
+        let Value::Array(items) = v else {
+            return Err(self.type_error(key, &expected, v));
+        };
         if items.len() != N {
             return Err(SceneError::Type {
                 file: self.file.to_owned(),
@@ -161,7 +188,9 @@ impl<'a> TableReader<'a> {
     }
 
     pub fn vec3_opt(&self, key: &str) -> Result<Option<Vec3>, SceneError> {
-        self.get(key).map(|v| self.array::<3>(key, v).map(Vec3::from)).transpose()
+        self.get(key)
+            .map(|v| self.array::<3>(key, v).map(Vec3::from))
+            .transpose()
     }
 
     pub fn vec3_req(&self, key: &str) -> Result<Vec3, SceneError> {
@@ -173,7 +202,11 @@ impl<'a> TableReader<'a> {
     }
 
     pub fn vec2_or(&self, key: &str, default: Vec2) -> Result<Vec2, SceneError> {
-        Ok(self.get(key).map(|v| self.array::<2>(key, v).map(Vec2::from)).transpose()?.unwrap_or(default))
+        Ok(self
+            .get(key)
+            .map(|v| self.array::<2>(key, v).map(Vec2::from))
+            .transpose()?
+            .unwrap_or(default))
     }
 
     /// Either one number (used for all three components) or an array of three.
@@ -181,7 +214,9 @@ impl<'a> TableReader<'a> {
         match self.get(key) {
             None => Ok(None),
             Some(Value::Array(_)) => self.vec3_opt(key),
-            Some(v) => self.number(key, v, "a number or an array of 3 numbers").map(|x| Some(Vec3::splat(x))),
+            Some(v) => self
+                .number(key, v, "a number or an array of 3 numbers")
+                .map(|x| Some(Vec3::splat(x))),
         }
     }
 
@@ -198,7 +233,13 @@ impl<'a> TableReader<'a> {
     }
 
     /// An integer in `lo..=hi`; `hint` says which values are allowed when it is not.
-    pub fn int_in(&self, key: &str, lo: i64, hi: i64, hint: &str) -> Result<Option<i64>, SceneError> {
+    pub fn int_in(
+        &self,
+        key: &str,
+        lo: i64,
+        hi: i64,
+        hint: &str,
+    ) -> Result<Option<i64>, SceneError> {
         match self.get(key) {
             None => Ok(None),
             Some(Value::Integer(i)) if (lo..=hi).contains(i) => Ok(Some(*i)),
@@ -212,13 +253,17 @@ impl<'a> TableReader<'a> {
 
     pub fn u32_in(&self, key: &str, lo: u32, hi: u32, default: u32) -> Result<u32, SceneError> {
         let hint = format!("use an integer from {lo} to {hi}");
-        Ok(self.int_in(key, lo.into(), hi.into(), &hint)?.map_or(default, |i| i as u32))
+        Ok(self
+            .int_in(key, lo.into(), hi.into(), &hint)?
+            .map_or(default, |i| i as u32))
     }
 
     /// A non-negative integer such as a seed or a photon count.
     pub fn u64_or(&self, key: &str, min: u64, default: u64) -> Result<u64, SceneError> {
         let hint = format!("use an integer >= {min}");
-        Ok(self.int_in(key, min as i64, i64::MAX, &hint)?.map_or(default, |i| i as u64))
+        Ok(self
+            .int_in(key, min as i64, i64::MAX, &hint)?
+            .map_or(default, |i| i as u64))
     }
 
     pub fn str_opt(&self, key: &str) -> Result<Option<&'a str>, SceneError> {
@@ -263,7 +308,14 @@ impl<'a> TableReader<'a> {
         if v > 0.0 {
             Ok(v)
         } else {
-            Err(self.invalid(key, format!("{} = {} must be greater than 0", self.key_path(key), show_f32(v))))
+            Err(self.invalid(
+                key,
+                format!(
+                    "{} = {} must be greater than 0",
+                    self.key_path(key),
+                    show_f32(v)
+                ),
+            ))
         }
     }
 
@@ -271,7 +323,10 @@ impl<'a> TableReader<'a> {
         if v >= 0.0 {
             Ok(v)
         } else {
-            Err(self.invalid(key, format!("{} = {} must be 0 or more", self.key_path(key), show_f32(v))))
+            Err(self.invalid(
+                key,
+                format!("{} = {} must be 0 or more", self.key_path(key), show_f32(v)),
+            ))
         }
     }
 
@@ -281,7 +336,11 @@ impl<'a> TableReader<'a> {
         } else {
             Err(self.invalid(
                 key,
-                format!("{} = {} is out of range: use a value from {lo} to {hi}", self.key_path(key), show_f32(v)),
+                format!(
+                    "{} = {} is out of range: use a value from {lo} to {hi}",
+                    self.key_path(key),
+                    show_f32(v)
+                ),
             ))
         }
     }
@@ -306,7 +365,14 @@ impl<'a> TableReader<'a> {
         if v.min_element() >= 0.0 {
             Ok(v)
         } else {
-            Err(self.invalid(key, format!("{} = {} must have every component 0 or more", self.key_path(key), show_vec3(v))))
+            Err(self.invalid(
+                key,
+                format!(
+                    "{} = {} must have every component 0 or more",
+                    self.key_path(key),
+                    show_vec3(v)
+                ),
+            ))
         }
     }
 
@@ -316,7 +382,11 @@ impl<'a> TableReader<'a> {
         } else {
             Err(self.invalid(
                 key,
-                format!("{} = {} must have every component greater than 0", self.key_path(key), show_vec3(v)),
+                format!(
+                    "{} = {} must have every component greater than 0",
+                    self.key_path(key),
+                    show_vec3(v)
+                ),
             ))
         }
     }
@@ -327,7 +397,11 @@ impl<'a> TableReader<'a> {
         } else {
             Err(self.invalid(
                 key,
-                format!("{} = {} is out of range: every component must be from 0 to 1", self.key_path(key), show_vec3(v)),
+                format!(
+                    "{} = {} is out of range: every component must be from 0 to 1",
+                    self.key_path(key),
+                    show_vec3(v)
+                ),
             ))
         }
     }
@@ -335,7 +409,14 @@ impl<'a> TableReader<'a> {
     /// A direction, normalised; the zero vector has no direction and is rejected.
     pub fn direction(&self, key: &str, v: Vec3) -> Result<Vec3, SceneError> {
         v.try_normalize().ok_or_else(|| {
-            self.invalid(key, format!("{} = {} has no direction: use a non-zero vector", self.key_path(key), show_vec3(v)))
+            self.invalid(
+                key,
+                format!(
+                    "{} = {} has no direction: use a non-zero vector",
+                    self.key_path(key),
+                    show_vec3(v)
+                ),
+            )
         })
     }
 }

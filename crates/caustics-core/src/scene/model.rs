@@ -251,8 +251,8 @@ impl Default for RenderSettings {
     }
 }
 
-/// What the camera sees where no geometry is: the sky is a backdrop of constant radiance
-/// that does not light the scene.
+/// What the camera sees where no geometry is: the sky is a backdrop that does not light the
+/// scene. The defaults suit a sun of about 1000 W/m^2.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Environment {
     /// Sky radiance at the horizon and at the zenith, W m^-2 sr^-1, blended by elevation.
@@ -262,7 +262,7 @@ pub struct Environment {
 
 impl Default for Environment {
     fn default() -> Self {
-        Self { sky_horizon: Vec3::new(0.9, 1.0, 1.1), sky_zenith: Vec3::new(0.25, 0.45, 0.9) }
+        Self { sky_horizon: Vec3::new(70.0, 80.0, 95.0), sky_zenith: Vec3::new(25.0, 45.0, 90.0) }
     }
 }
 

@@ -6,4 +6,4 @@
 
 pub mod cpu;
 
-pub use cpu::{CpuScene, Hit, InstanceDesc, Ray};
+pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, TraceError};

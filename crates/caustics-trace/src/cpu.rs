@@ -122,7 +122,12 @@ struct Blas {
 /// Per-instance data the queries need, derived from the transform.
 #[derive(Clone, Copy, Debug)]
 struct Placement {
-    world_to_object: Affine3A,
+    /// The inverse of the linear part. The ray enters object space as
+    /// `inverse_linear * (origin - translation)` rather than through a full inverse affine:
+    /// the subtraction is exact for rays near the instance, so instances far from the world
+    /// origin (1e4) keep their object-space precision.
+    inverse_linear: Mat3A,
+    translation: Vec3A,
     /// The inverse transpose of the linear part: carries normals to world space.
     normal_to_world: Mat3A,
     /// `None` when the transform is not invertible or the mesh has no hittable triangle.
@@ -290,8 +295,8 @@ impl CpuScene {
             return None;
         }
         let p = &self.placements[inst as usize];
-        let origin = p.world_to_object.transform_point3a(ray.origin.into());
-        let direction = p.world_to_object.transform_vector3a(ray.direction.into());
+        let origin = p.inverse_linear * (Vec3A::from(ray.origin) - p.translation);
+        let direction = p.inverse_linear * Vec3A::from(ray.direction);
         // An extreme transform can underflow or overflow the direction; such a ray cannot
         // be traced meaningfully in this instance.
         if direction == Vec3A::ZERO || !direction.is_finite() || !origin.is_finite() {
@@ -359,11 +364,11 @@ impl Blas {
 impl Placement {
     fn new(transform: Affine3A, blas: &Blas) -> Placement {
         let det = transform.matrix3.determinant();
-        let world_to_object = transform.inverse();
+        let inverse_linear = transform.matrix3.inverse();
         let invertible = transform.is_finite()
             && det != 0.0
             && det.is_finite()
-            && world_to_object.is_finite();
+            && inverse_linear.is_finite();
         let world_bounds = blas.bvh.bounds().filter(|_| invertible).map(|(lo, hi)| {
             let mut b = Aabb::empty();
             for k in 0..8 {
@@ -381,8 +386,9 @@ impl Placement {
             Aabb::new(b.min - pad, b.max + pad)
         });
         Placement {
-            world_to_object,
-            normal_to_world: world_to_object.matrix3.transpose(),
+            inverse_linear,
+            translation: transform.translation,
+            normal_to_world: inverse_linear.transpose(),
             world_bounds,
         }
     }

@@ -313,9 +313,9 @@ fn transformed_instances_match_brute_force() {
 fn far_from_origin_and_tiny_scenes_match_brute_force() {
     let mut rng = Pcg32::new(6, 1);
     let far = Vec3::new(1.0e4, -2.0e4, 1.5e4);
-    // At 1e4 an f32 ulp is ~1e-3, so t (~2) is only good to a few 1e-4 absolute: the
-    // tolerance is relative to max(t, 1) and reflects the inputs' own rounding.
-    check_many(mixed_instances(&mut rng, 1.0, far), far, 2.0, 1500, 1e-2);
+    // At 1e4 an f32 ulp is ~1e-3; the ray enters each instance relative to the instance's
+    // translation, so the full 1e-4 agreement still holds there.
+    check_many(mixed_instances(&mut rng, 1.0, far), far, 2.0, 1500, 1e-4);
     let mut rng = Pcg32::new(6, 2);
     let tiny = mixed_instances(&mut rng, 1e-3, Vec3::ZERO);
     check_many(tiny, Vec3::ZERO, 2e-3, 1500, 1e-4);

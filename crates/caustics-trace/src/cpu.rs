@@ -68,7 +68,13 @@ pub struct Ray {
 impl Ray {
     /// An unbounded ray, `t` in `(0, inf)`, that sees every instance.
     pub fn new(origin: Vec3, direction: Vec3) -> Self {
-        Self { origin, direction, t_min: 0.0, t_max: f32::INFINITY, mask: u32::MAX }
+        Self {
+            origin,
+            direction,
+            t_min: 0.0,
+            t_max: f32::INFINITY,
+            mask: u32::MAX,
+        }
     }
 
     /// Whether the query is meaningful; invalid rays miss everything.
@@ -231,23 +237,27 @@ impl CpuScene {
         let mut t_max = ray.t_max;
         // (instance, BVH slot, u, v) of the closest hit so far; `t_max` holds its t.
         let mut best: Option<(u32, u32, f32, f32)> = None;
-        self.tlas.traverse(&world, &mut t_max, |first, count, t_max| {
-            let range = first as usize..(first + count) as usize;
-            for &inst in &self.tlas_instances[range] {
-                let Some((local, blas)) = self.enter(ray, inst) else { continue };
-                blas.bvh.traverse(&local, t_max, |first, count, t_max| {
-                    for slot in first..first + count {
-                        if let Some((t, u, v)) = local.intersect(&blas.tris[slot as usize], *t_max)
-                        {
-                            *t_max = t;
-                            best = Some((inst, slot, u, v));
+        self.tlas
+            .traverse(&world, &mut t_max, |first, count, t_max| {
+                let range = first as usize..(first + count) as usize;
+                for &inst in &self.tlas_instances[range] {
+                    let Some((local, blas)) = self.enter(ray, inst) else {
+                        continue;
+                    };
+                    blas.bvh.traverse(&local, t_max, |first, count, t_max| {
+                        for slot in first..first + count {
+                            if let Some((t, u, v)) =
+                                local.intersect(&blas.tris[slot as usize], *t_max)
+                            {
+                                *t_max = t;
+                                best = Some((inst, slot, u, v));
+                            }
                         }
-                    }
-                    Flow::Continue
-                });
-            }
-            Flow::Continue
-        });
+                        Flow::Continue
+                    });
+                }
+                Flow::Continue
+            });
         best.map(|(inst, slot, u, v)| self.make_hit(ray, t_max, inst, slot, u, v))
     }
 
@@ -260,32 +270,43 @@ impl CpuScene {
         let world = RaySpace::new(ray.origin.into(), ray.direction.into(), ray.t_min);
         let mut t_max = ray.t_max;
         let mut found = false;
-        self.tlas.traverse(&world, &mut t_max, |first, count, t_max| {
-            let range = first as usize..(first + count) as usize;
-            for &inst in &self.tlas_instances[range] {
-                let Some((local, blas)) = self.enter(ray, inst) else { continue };
-                blas.bvh.traverse(&local, t_max, |first, count, t_max| {
-                    let tris = &blas.tris[first as usize..(first + count) as usize];
-                    found = tris.iter().any(|tri| local.intersect(tri, *t_max).is_some());
-                    if found { Flow::Stop } else { Flow::Continue }
-                });
-                if found {
-                    return Flow::Stop;
+        self.tlas
+            .traverse(&world, &mut t_max, |first, count, t_max| {
+                let range = first as usize..(first + count) as usize;
+                for &inst in &self.tlas_instances[range] {
+                    let Some((local, blas)) = self.enter(ray, inst) else {
+                        continue;
+                    };
+                    blas.bvh.traverse(&local, t_max, |first, count, t_max| {
+                        let tris = &blas.tris[first as usize..(first + count) as usize];
+                        found = tris
+                            .iter()
+                            .any(|tri| local.intersect(tri, *t_max).is_some());
+                        if found { Flow::Stop } else { Flow::Continue }
+                    });
+                    if found {
+                        return Flow::Stop;
+                    }
                 }
-            }
-            Flow::Continue
-        });
+                Flow::Continue
+            });
         found
     }
 
     /// [`CpuScene::closest_hit`] for many rays, in parallel over the rayon pool.
     pub fn closest_hits(&self, rays: &[Ray]) -> Vec<Option<Hit>> {
-        rays.par_iter().with_min_len(256).map(|r| self.closest_hit(r)).collect()
+        rays.par_iter()
+            .with_min_len(256)
+            .map(|r| self.closest_hit(r))
+            .collect()
     }
 
     /// [`CpuScene::any_hit`] for many rays, in parallel over the rayon pool.
     pub fn any_hits(&self, rays: &[Ray]) -> Vec<bool> {
-        rays.par_iter().with_min_len(256).map(|r| self.any_hit(r)).collect()
+        rays.par_iter()
+            .with_min_len(256)
+            .map(|r| self.any_hit(r))
+            .collect()
     }
 
     /// The ray in instance `inst`'s object space, if the mask lets it in.
@@ -310,7 +331,8 @@ impl CpuScene {
         let p = &self.placements[inst as usize];
         let blas = &self.blases[self.instance_blas[inst as usize] as usize];
         let primitive = blas.prims[slot as usize];
-        let [a, b, c] = blas.tris[slot as usize].map(|k| DVec3::new(k[0].into(), k[1].into(), k[2].into()));
+        let [a, b, c] =
+            blas.tris[slot as usize].map(|k| DVec3::new(k[0].into(), k[1].into(), k[2].into()));
         // f64 so that tiny (but non-zero, hence hittable) triangles still get a direction.
         let n_object = (b - a).cross(c - a).normalize_or_zero().as_vec3();
         let geometric_normal = (p.normal_to_world * Vec3A::from(n_object)).normalize_or(Vec3A::Y);
@@ -349,7 +371,11 @@ impl Blas {
             .collect();
         let aabbs: Vec<Aabb> = candidates.iter().map(|&(_, b)| b).collect();
         let bvh = Bvh::build(&aabbs, BvhBuildParams::medium_build());
-        let prims: Vec<u32> = bvh.order.iter().map(|&k| candidates[k as usize].0).collect();
+        let prims: Vec<u32> = bvh
+            .order
+            .iter()
+            .map(|&k| candidates[k as usize].0)
+            .collect();
         let tris = prims
             .iter()
             .map(|&t| {
@@ -365,10 +391,8 @@ impl Placement {
     fn new(transform: Affine3A, blas: &Blas) -> Placement {
         let det = transform.matrix3.determinant();
         let inverse_linear = transform.matrix3.inverse();
-        let invertible = transform.is_finite()
-            && det != 0.0
-            && det.is_finite()
-            && inverse_linear.is_finite();
+        let invertible =
+            transform.is_finite() && det != 0.0 && det.is_finite() && inverse_linear.is_finite();
         let world_bounds = blas.bvh.bounds().filter(|_| invertible).map(|(lo, hi)| {
             let mut b = Aabb::empty();
             for k in 0..8 {

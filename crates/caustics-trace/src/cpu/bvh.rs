@@ -66,7 +66,14 @@ impl Node {
         let far = Vec3A::select(ray.neg, lo, hi);
         let t_near = (near - ray.origin) * ray.inv_dir;
         let t_far = (far - ray.origin) * ray.inv_dir;
-        let t_far = t_far + t_far.abs() * EXIT_SLACK;
+        // Enlarging by a factor (not `+ |t| * slack`, which turns -inf into NaN) moves every
+        // exit later, whatever its sign.
+        let grow = Vec3A::select(
+            t_far.cmpgt(Vec3A::ZERO),
+            Vec3A::splat(1.0 + EXIT_SLACK),
+            Vec3A::splat(1.0 - EXIT_SLACK),
+        );
+        let t_far = t_far * grow;
         // A NaN lane (origin exactly on a slab plane of a parallel ray: 0 * inf) fails the
         // comparison and takes the ray's own bound, which treats the slab as containing the
         // ray, the right answer for closed boxes.
@@ -74,8 +81,18 @@ impl Node {
         let t_max_v = Vec3A::splat(t_max);
         let entry = Vec3A::select(t_near.cmpgt(t_min_v), t_near, t_min_v).max_element();
         let exit = Vec3A::select(t_far.cmplt(t_max_v), t_far, t_max_v).min_element();
-        (entry <= exit).then_some(entry)
+        #[cfg(test)]
+        BOX_TESTS.with(|c| c.set(c.get() + 1));
+        // An infinite entry means a parallel ray outside a slab (`(lo - o) * inf`): it never
+        // reaches the box, even though `inf <= inf` for an unbounded ray.
+        (entry <= exit && entry < f32::INFINITY).then_some(entry)
     }
+}
+
+#[cfg(test)]
+thread_local! {
+    /// Box tests done by this thread, so tests can check that traversal culls.
+    pub(crate) static BOX_TESTS: std::cell::Cell<u64> = const { std::cell::Cell::new(0) };
 }
 
 /// What a leaf callback tells the traversal.
@@ -106,7 +123,11 @@ impl Bvh {
             .iter()
             .map(|n| Node::new(n.aabb(), n.first_index, n.prim_count))
             .collect();
-        let mut this = Self { nodes, order: bvh2.primitive_indices, depth: 0 };
+        let mut this = Self {
+            nodes,
+            order: bvh2.primitive_indices,
+            depth: 0,
+        };
         this.depth = this.measure_depth();
         this
     }
@@ -158,7 +179,9 @@ impl Bvh {
         t_max: &mut f32,
         leaf: &mut impl FnMut(u32, u32, &mut f32) -> Flow,
     ) {
-        let Some(root) = self.nodes.first() else { return };
+        let Some(root) = self.nodes.first() else {
+            return;
+        };
         if root.hit(ray, *t_max).is_none() {
             return;
         }

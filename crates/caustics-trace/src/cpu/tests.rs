@@ -16,7 +16,11 @@ fn mesh(name: &str, positions: Vec<Vec3>, indices: Vec<u32>) -> Arc<Mesh> {
 }
 
 fn inst(mesh: &Arc<Mesh>, transform: Affine3A) -> InstanceDesc {
-    InstanceDesc { mesh: mesh.clone(), transform, mask: u32::MAX }
+    InstanceDesc {
+        mesh: mesh.clone(),
+        transform,
+        mask: u32::MAX,
+    }
 }
 
 /// Indexes a triangle soup by merging bit-identical positions, so shared edges share vertices.
@@ -40,7 +44,14 @@ fn indexed(tris: &[[Vec3; 3]]) -> (Vec<Vec3>, Vec<u32>) {
 /// The closed cube [-1, 1]^3 with outward counter-clockwise winding and shared vertices.
 fn cube() -> Arc<Mesh> {
     let mut tris = Vec::new();
-    for n in [Vec3::X, Vec3::NEG_X, Vec3::Y, Vec3::NEG_Y, Vec3::Z, Vec3::NEG_Z] {
+    for n in [
+        Vec3::X,
+        Vec3::NEG_X,
+        Vec3::Y,
+        Vec3::NEG_Y,
+        Vec3::Z,
+        Vec3::NEG_Z,
+    ] {
         let s = n.any_orthonormal_vector();
         let t = n.cross(s);
         let q = [n - s - t, n + s - t, n + s + t, n - s + t];
@@ -109,13 +120,18 @@ fn flatten(instances: &[InstanceDesc]) -> Vec<WorldTri> {
         // The transform is applied in f64 so that the oracle's world triangles (and normals)
         // are not themselves rounded to f32 far from the origin.
         let m = inst.transform;
-        let cols = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis].map(|c| Vec3::from(c).as_dvec3());
+        let cols = [m.matrix3.x_axis, m.matrix3.y_axis, m.matrix3.z_axis]
+            .map(|c| Vec3::from(c).as_dvec3());
         let translation = Vec3::from(m.translation).as_dvec3();
         let apply = |p: Vec3| {
             let p = p.as_dvec3();
             cols[0] * p.x + cols[1] * p.y + cols[2] * p.z + translation
         };
-        let flip = if m.matrix3.determinant() < 0.0 { -1.0 } else { 1.0 };
+        let flip = if m.matrix3.determinant() < 0.0 {
+            -1.0
+        } else {
+            1.0
+        };
         for t in 0..inst.mesh.triangle_count() {
             let corners = inst.mesh.triangle(t).map(apply);
             let [a, b, c] = corners;
@@ -161,7 +177,11 @@ fn oracle(tris: &[WorldTri], ray: &Ray) -> Option<(usize, f64, f64)> {
         }
         if let Some((t, u, v)) = oracle_tri(o, d, tri.corners) {
             let m = margin(u, v);
-            if m >= 0.0 && t > ray.t_min as f64 && t < ray.t_max as f64 && best.is_none_or(|b| t < b.1) {
+            if m >= 0.0
+                && t > ray.t_min as f64
+                && t < ray.t_max as f64
+                && best.is_none_or(|b| t < b.1)
+            {
                 best = Some((k, t, m));
             }
         }
@@ -177,7 +197,11 @@ fn check(scene: &CpuScene, tris: &[WorldTri], ray: &Ray, t_tol: f64) -> bool {
     let slack = t_tol.max(1e-4);
     let got = scene.closest_hit(ray);
     let want = oracle(tris, ray);
-    assert_eq!(got.is_some(), scene.any_hit(ray), "any_hit disagrees for {ray:?}");
+    assert_eq!(
+        got.is_some(),
+        scene.any_hit(ray),
+        "any_hit disagrees for {ray:?}"
+    );
     let lookup = |h: &Hit| {
         tris.iter()
             .position(|w| w.instance == h.instance && w.primitive == h.primitive)
@@ -207,7 +231,10 @@ fn check(scene: &CpuScene, tris: &[WorldTri], ray: &Ray, t_tol: f64) -> bool {
                 false
             } else {
                 let (t2, m2) = reported_margin(&h).expect("reported triangle is parallel");
-                assert!(m2 >= -slack && (t2 - t).abs() <= t_tol * t.max(1.0), "{h:?} vs {k}: margin {m2} t {t2} vs {t}");
+                assert!(
+                    m2 >= -slack && (t2 - t).abs() <= t_tol * t.max(1.0),
+                    "{h:?} vs {k}: margin {m2} t {t2} vs {t}"
+                );
                 true
             }
         }
@@ -224,7 +251,13 @@ fn check(scene: &CpuScene, tris: &[WorldTri], ray: &Ray, t_tol: f64) -> bool {
 }
 
 /// Rays half aimed at random points of random triangles (so most hit), half random.
-fn random_rays(rng: &mut Pcg32, tris: &[WorldTri], centre: Vec3, extent: f32, n: usize) -> Vec<Ray> {
+fn random_rays(
+    rng: &mut Pcg32,
+    tris: &[WorldTri],
+    centre: Vec3,
+    extent: f32,
+    n: usize,
+) -> Vec<Ray> {
     (0..n)
         .map(|i| {
             let origin = centre + (rand_vec(rng) * 2.0 - 1.0) * extent * 1.5;
@@ -258,12 +291,52 @@ fn mixed_instances(rng: &mut Pcg32, scale: f32, offset: Vec3) -> Vec<InstanceDes
         )
     };
     vec![
-        inst(&cube, place(Vec3::new(0.5, 0.3, 0.8), Vec3::Y, 0.4, Vec3::new(1.0, 0.0, 0.0))),
-        inst(&cube, place(Vec3::new(0.2, 0.9, 0.4), Vec3::new(1.0, 1.0, 0.0), 1.1, Vec3::new(-1.0, 0.5, 0.3))),
-        inst(&wavy, place(Vec3::new(3.0, 1.0, 2.0), Vec3::X, 0.2, Vec3::new(-1.5, -1.0, -1.0))),
-        inst(&soup, place(Vec3::new(0.7, 0.7, 1.3), Vec3::new(0.2, 1.0, 0.5), 2.3, Vec3::new(0.0, 1.0, -0.5))),
+        inst(
+            &cube,
+            place(
+                Vec3::new(0.5, 0.3, 0.8),
+                Vec3::Y,
+                0.4,
+                Vec3::new(1.0, 0.0, 0.0),
+            ),
+        ),
+        inst(
+            &cube,
+            place(
+                Vec3::new(0.2, 0.9, 0.4),
+                Vec3::new(1.0, 1.0, 0.0),
+                1.1,
+                Vec3::new(-1.0, 0.5, 0.3),
+            ),
+        ),
+        inst(
+            &wavy,
+            place(
+                Vec3::new(3.0, 1.0, 2.0),
+                Vec3::X,
+                0.2,
+                Vec3::new(-1.5, -1.0, -1.0),
+            ),
+        ),
+        inst(
+            &soup,
+            place(
+                Vec3::new(0.7, 0.7, 1.3),
+                Vec3::new(0.2, 1.0, 0.5),
+                2.3,
+                Vec3::new(0.0, 1.0, -0.5),
+            ),
+        ),
         // A mirror (negative determinant): the normal must still face the object-space side.
-        inst(&soup, place(Vec3::new(-0.5, 0.6, 0.6), Vec3::Z, 0.7, Vec3::new(0.5, -0.5, 1.0))),
+        inst(
+            &soup,
+            place(
+                Vec3::new(-0.5, 0.6, 0.6),
+                Vec3::Z,
+                0.7,
+                Vec3::new(0.5, -0.5, 1.0),
+            ),
+        ),
     ]
 }
 
@@ -339,9 +412,17 @@ fn rays_through_shared_edges_and_vertices_never_leak() {
             for s in 0..=400 {
                 let f = s as f32 / 400.0 * 0.98 + 0.01;
                 let k = j as f32 / n as f32;
-                for p in [Vec3::new(k, 0.0, f), Vec3::new(f, 0.0, k), Vec3::new(f, 0.0, f)] {
+                for p in [
+                    Vec3::new(k, 0.0, f),
+                    Vec3::new(f, 0.0, k),
+                    Vec3::new(f, 0.0, f),
+                ] {
                     let target = transform.transform_point3(p);
-                    for d in [Vec3::new(0.0, -1.0, 0.0), Vec3::new(0.3, -1.0, 0.2), Vec3::new(-0.7, -0.4, 0.5)] {
+                    for d in [
+                        Vec3::new(0.0, -1.0, 0.0),
+                        Vec3::new(0.3, -1.0, 0.2),
+                        Vec3::new(-0.7, -0.4, 0.5),
+                    ] {
                         let d = transform.transform_vector3(d);
                         let ray = Ray::new(target - 2.0 * d, d);
                         let hit = scene.closest_hit(&ray);
@@ -379,7 +460,9 @@ fn rays_from_inside_a_closed_mesh_hit_its_inside() {
                 transform.transform_point3(target) - origin
             };
             let ray = Ray::new(origin, direction);
-            let hit = scene.closest_hit(&ray).unwrap_or_else(|| panic!("leak {ray:?}"));
+            let hit = scene
+                .closest_hit(&ray)
+                .unwrap_or_else(|| panic!("leak {ray:?}"));
             // Outward normals: from inside, the ray hits the back side.
             assert!(hit.geometric_normal.dot(direction) > 0.0);
             assert!(scene.any_hit(&ray));
@@ -390,10 +473,19 @@ fn rays_from_inside_a_closed_mesh_hit_its_inside() {
 #[test]
 fn masks_select_instances() {
     let cube = cube();
-    let near = InstanceDesc { mask: 0b01, ..inst(&cube, Affine3A::from_translation(Vec3::Z * -3.0)) };
-    let far = InstanceDesc { mask: 0b10, ..inst(&cube, Affine3A::from_translation(Vec3::Z * -6.0)) };
+    let near = InstanceDesc {
+        mask: 0b01,
+        ..inst(&cube, Affine3A::from_translation(Vec3::Z * -3.0))
+    };
+    let far = InstanceDesc {
+        mask: 0b10,
+        ..inst(&cube, Affine3A::from_translation(Vec3::Z * -6.0))
+    };
     let scene = CpuScene::new(vec![near, far]);
-    let ray = |mask| Ray { mask, ..Ray::new(Vec3::ZERO, Vec3::NEG_Z) };
+    let ray = |mask| Ray {
+        mask,
+        ..Ray::new(Vec3::ZERO, Vec3::NEG_Z)
+    };
     assert_eq!(scene.closest_hit(&ray(0b01)).unwrap().instance, 0);
     assert_eq!(scene.closest_hit(&ray(0b11)).unwrap().instance, 0);
     let hit = scene.closest_hit(&ray(0b10)).unwrap();
@@ -406,12 +498,25 @@ fn masks_select_instances() {
 #[test]
 fn interval_bounds_are_exclusive() {
     // Two parallel planes (unit squares) at z = -1 and z = -2.
-    let sq = mesh("sq", vec![Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(1.0, 1.0, 0.0), Vec3::new(-1.0, 1.0, 0.0)], vec![0, 1, 2, 0, 2, 3]);
+    let sq = mesh(
+        "sq",
+        vec![
+            Vec3::new(-1.0, -1.0, 0.0),
+            Vec3::new(1.0, -1.0, 0.0),
+            Vec3::new(1.0, 1.0, 0.0),
+            Vec3::new(-1.0, 1.0, 0.0),
+        ],
+        vec![0, 1, 2, 0, 2, 3],
+    );
     let scene = CpuScene::new(vec![
         inst(&sq, Affine3A::from_translation(Vec3::Z * -1.0)),
         inst(&sq, Affine3A::from_translation(Vec3::Z * -2.0)),
     ]);
-    let ray = |t_min, t_max| Ray { t_min, t_max, ..Ray::new(Vec3::new(0.1, 0.2, 0.0), Vec3::NEG_Z) };
+    let ray = |t_min, t_max| Ray {
+        t_min,
+        t_max,
+        ..Ray::new(Vec3::new(0.1, 0.2, 0.0), Vec3::NEG_Z)
+    };
     let t = |r: Ray| scene.closest_hit(&r).map(|h| h.t);
     assert_eq!(t(ray(0.0, f32::INFINITY)), Some(1.0));
     assert_eq!(t(ray(0.0, 1.0)), None);
@@ -467,7 +572,10 @@ fn empty_scene_misses_everything() {
     assert_eq!(scene.update_transforms(&[]), Ok(()));
     assert_eq!(
         scene.update_transforms(&[Affine3A::IDENTITY]),
-        Err(TraceError::TransformCount { expected: 0, got: 1 })
+        Err(TraceError::TransformCount {
+            expected: 0,
+            got: 1
+        })
     );
 }
 
@@ -476,13 +584,26 @@ fn degenerate_triangles_never_hit() {
     // Triangles 0 and 2 are degenerate (a repeated vertex, three collinear points), 1 is
     // a real triangle in the z = 0 plane.
     let p = vec![
-        Vec3::ZERO, Vec3::X, Vec3::X,
-        Vec3::new(-1.0, -1.0, 0.0), Vec3::new(1.0, -1.0, 0.0), Vec3::new(0.0, 1.0, 0.0),
-        Vec3::new(-1.0, 0.0, 0.0), Vec3::new(0.0, 0.0, 0.0), Vec3::new(1.0, 0.0, 0.0),
+        Vec3::ZERO,
+        Vec3::X,
+        Vec3::X,
+        Vec3::new(-1.0, -1.0, 0.0),
+        Vec3::new(1.0, -1.0, 0.0),
+        Vec3::new(0.0, 1.0, 0.0),
+        Vec3::new(-1.0, 0.0, 0.0),
+        Vec3::new(0.0, 0.0, 0.0),
+        Vec3::new(1.0, 0.0, 0.0),
     ];
     let m = mesh("mixed", p, (0..9).collect());
-    let only_degenerate = mesh("flat", vec![Vec3::ZERO, Vec3::X, Vec3::X * 2.0], vec![0, 1, 2]);
-    let scene = CpuScene::new(vec![inst(&m, Affine3A::IDENTITY), inst(&only_degenerate, Affine3A::IDENTITY)]);
+    let only_degenerate = mesh(
+        "flat",
+        vec![Vec3::ZERO, Vec3::X, Vec3::X * 2.0],
+        vec![0, 1, 2],
+    );
+    let scene = CpuScene::new(vec![
+        inst(&m, Affine3A::IDENTITY),
+        inst(&only_degenerate, Affine3A::IDENTITY),
+    ]);
     let mut rng = Pcg32::new(3, 3);
     for _ in 0..2000 {
         let target = Vec3::new(rng.next_f32() * 2.0 - 1.0, rng.next_f32() * 0.2 - 0.1, 0.0);
@@ -492,7 +613,10 @@ fn degenerate_triangles_never_hit() {
         }
         // Rays aimed exactly at the degenerate segment y = 0, x in [-1, 1].
         let on_line = Vec3::new(target.x, 0.0, 0.0);
-        let ray = Ray::new(on_line + Vec3::new(0.3, 0.2, 1.0), Vec3::new(-0.3, -0.2, -1.0));
+        let ray = Ray::new(
+            on_line + Vec3::new(0.3, 0.2, 1.0),
+            Vec3::new(-0.3, -0.2, -1.0),
+        );
         let h = scene.closest_hit(&ray);
         if target.x.abs() < 0.45 {
             assert_eq!(h.map(|h| (h.instance, h.primitive)), Some((0, 1)));
@@ -500,16 +624,33 @@ fn degenerate_triangles_never_hit() {
             assert!(h.is_none(), "{h:?}");
         }
     }
-    assert!(scene.closest_hit(&Ray::new(Vec3::new(0.5, 0.0, 1.0), Vec3::NEG_Z)).is_some());
+    assert!(
+        scene
+            .closest_hit(&Ray::new(Vec3::new(0.5, 0.0, 1.0), Vec3::NEG_Z))
+            .is_some()
+    );
 }
 
 #[test]
 fn non_invertible_transforms_are_never_hit() {
     let cube = cube();
     let flat = Affine3A::from_scale(Vec3::new(1.0, 0.0, 1.0));
-    let scene = CpuScene::new(vec![inst(&cube, flat), inst(&cube, Affine3A::from_translation(Vec3::X * 5.0))]);
-    assert!(scene.closest_hit(&Ray::new(Vec3::Y * 3.0, Vec3::NEG_Y)).is_none());
-    assert_eq!(scene.closest_hit(&Ray::new(Vec3::ZERO, Vec3::X)).unwrap().instance, 1);
+    let scene = CpuScene::new(vec![
+        inst(&cube, flat),
+        inst(&cube, Affine3A::from_translation(Vec3::X * 5.0)),
+    ]);
+    assert!(
+        scene
+            .closest_hit(&Ray::new(Vec3::Y * 3.0, Vec3::NEG_Y))
+            .is_none()
+    );
+    assert_eq!(
+        scene
+            .closest_hit(&Ray::new(Vec3::ZERO, Vec3::X))
+            .unwrap()
+            .instance,
+        1
+    );
 }
 
 #[test]
@@ -522,18 +663,58 @@ fn update_transforms_moves_hits() {
     ]);
     let ray = Ray::new(Vec3::ZERO, Vec3::X);
     assert_eq!(scene.closest_hit(&ray).unwrap().t, 4.0);
-    let moved = [Affine3A::from_translation(Vec3::X * 8.0), Affine3A::from_rotation_z(PI / 2.0)];
+    let moved = [
+        Affine3A::from_translation(Vec3::X * 8.0),
+        Affine3A::from_rotation_z(PI / 2.0),
+    ];
     scene.update_transforms(&moved).unwrap();
     assert_eq!(scene.instances()[0].transform, moved[0]);
     let hit = scene.closest_hit(&ray).unwrap();
     assert_eq!((hit.instance, hit.t), (0, 7.0));
     // The grid, rotated a quarter turn about z, now stands in the x = 0 plane... up to
     // rounding of the rotation, so the ray from +x toward -x hits it near t = 1.
-    let hit = scene.closest_hit(&Ray::new(Vec3::new(1.0, 0.5, 0.5), Vec3::NEG_X)).unwrap();
+    let hit = scene
+        .closest_hit(&Ray::new(Vec3::new(1.0, 0.5, 0.5), Vec3::NEG_X))
+        .unwrap();
     assert_eq!(hit.instance, 1);
     assert!((hit.t - (1.0 + 0.5 * 0.5)).abs() < 1e-5, "{}", hit.t);
     assert_eq!(
         scene.update_transforms(&moved[..1]),
-        Err(TraceError::TransformCount { expected: 2, got: 1 })
+        Err(TraceError::TransformCount {
+            expected: 2,
+            got: 1
+        })
     );
+}
+
+#[test]
+fn traversal_culls_for_axis_aligned_and_oblique_rays() {
+    // A 128 x 128-quad grid (32k triangles): a well-culled traversal tests a few dozen
+    // boxes per ray, brute force would test tens of thousands. Axis-aligned rays have
+    // infinite reciprocal components, the case that once made every box look hit.
+    let terrain = grid(128, |x, z| 0.05 * (9.0 * x).sin() * (7.0 * z).cos());
+    let scene = CpuScene::new(vec![inst(&terrain, Affine3A::IDENTITY)]);
+    let mut rng = Pcg32::new(1, 4);
+    for d in [
+        Vec3::NEG_Y,
+        Vec3::new(0.0, -1.0, 0.3),
+        Vec3::new(0.2, -1.0, 0.1),
+        Vec3::NEG_X,
+    ] {
+        let before = super::bvh::BOX_TESTS.with(|c| c.get());
+        let n = 200;
+        for _ in 0..n {
+            let o = Vec3::new(rng.next_f32(), 0.5, rng.next_f32());
+            let o = if d == Vec3::NEG_X {
+                Vec3::new(2.0, 0.0, o.z)
+            } else {
+                o
+            };
+            let ray = Ray::new(o, d);
+            let _ = scene.closest_hit(&ray);
+            let _ = scene.any_hit(&ray);
+        }
+        let per_ray = (super::bvh::BOX_TESTS.with(|c| c.get()) - before) / (2 * n);
+        assert!(per_ray < 400, "{per_ray} box tests per ray along {d}");
+    }
 }

@@ -19,7 +19,11 @@ pub(crate) type TriCorners = [[f32; 4]; 3];
 
 /// Builds the padded corner triple of a triangle.
 pub(crate) fn corners(a: glam::Vec3, b: glam::Vec3, c: glam::Vec3) -> TriCorners {
-    [a.extend(0.0).to_array(), b.extend(0.0).to_array(), c.extend(0.0).to_array()]
+    [
+        a.extend(0.0).to_array(),
+        b.extend(0.0).to_array(),
+        c.extend(0.0).to_array(),
+    ]
 }
 
 /// A ray prepared for traversal and the watertight test in one coordinate space (world for
@@ -198,6 +202,10 @@ mod tests {
             assert!(r.intersect(&point, f32::INFINITY).is_none());
         }
         let tri = corners(Vec3::ZERO, Vec3::X, Vec3::Y);
-        assert!(ray(Vec3::new(-1.0, 0.2, 0.0), Vec3::X).intersect(&tri, 9.0).is_none());
+        assert!(
+            ray(Vec3::new(-1.0, 0.2, 0.0), Vec3::X)
+                .intersect(&tri, 9.0)
+                .is_none()
+        );
     }
 }

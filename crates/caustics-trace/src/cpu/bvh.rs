@@ -213,10 +213,8 @@ impl Bvh {
             if let Some(tf) = t_far {
                 if far.count() != 0 {
                     // The near leaf may have moved t_max in front of this box.
-                    if tf <= *t_max {
-                        if let Flow::Stop = leaf(far.first(), far.count(), t_max) {
-                            return;
-                        }
+                    if tf <= *t_max && matches!(leaf(far.first(), far.count(), t_max), Flow::Stop) {
+                        return;
                     }
                 } else if next.is_none() {
                     next = Some(far.first());

@@ -18,7 +18,8 @@
 //! * Triangles are double-sided. The geometric normal is that of the counter-clockwise
 //!   winding, `(b - a) x (c - a)` carried by the inverse transpose, and it is *not* flipped
 //!   toward the ray: `dot(ray.direction, geometric_normal) > 0` tells the caller the ray hit
-//!   the back side (for example it is leaving water).
+//!   the back side (for example it is leaving water). Under a mirroring transform (negative
+//!   determinant) the inverse transpose keeps the object-space side, so outward stays outward.
 //! * The intersection test is watertight (see `watertight.rs`): rays through shared edges or
 //!   vertices of a closed mesh never slip through. Zero-area triangles never hit.
 //! * Rays with a non-finite origin, a zero or non-finite direction, a NaN bound or an empty

@@ -136,7 +136,7 @@ fn in_scattering_by_fluence_grid_matches_quadrature() {
             let eta = 1.0 / N_WATER;
             let cos_r = (1.0 - eta * eta * (1.0 - cos_v * cos_v)).sqrt();
             let r = (v * eta as f32 + Vec3::Y * (eta * cos_v - cos_r) as f32).normalize();
-            let to_floor = depth / cos_r;
+            let to_floor = depth as f64 / cos_r;
             let view = (1.0 - fresnel(cos_v, 1.0, N_WATER)) / (N_WATER * N_WATER);
             want += in_scatter_quadrature(&medium, hit, r, to_floor, 3.0) * (view / 64.0) as f32;
         }

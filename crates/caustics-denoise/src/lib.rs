@@ -1,1 +1,92 @@
-//! `caustics-denoise`.
+//! `caustics-denoise`: CPU reference implementations of the denoising passes of step 7
+//! (seed section 14.3): iterated cross-bilateral blur of the surface caustics, bilateral
+//! upsampling from half resolution, and the final combine.
+//!
+//! Inputs are [`caustics_core::image::Image`]s plus a G-buffer [`Guide`] (linear view depth,
+//! world normal and world position per pixel); outputs are new images. The GPU passes of a
+//! later milestone (`shaders/denoise/`) implement the same formulas and are tested against
+//! these functions, so every weight is spelled out in the module docs.
+//!
+//! - [`blur`]: [`cross_bilateral_blur`], edge-avoiding à-trous iterations.
+//! - [`upsample`]: [`bilateral_upsample`], 2x joint-bilateral upsampling.
+//! - [`combine`]: [`combine()`], surface irradiance to radiance and the volumetric sum.
+
+pub mod blur;
+pub mod combine;
+pub mod guide;
+pub mod upsample;
+
+pub use blur::{BlurParams, cross_bilateral_blur};
+pub use combine::{CombineInputs, combine};
+pub use guide::Guide;
+pub use upsample::{UpsampleParams, bilateral_upsample, bilateral_upsample_with};
+
+/// Why a denoise function refused its inputs.
+#[derive(Debug, thiserror::Error, PartialEq)]
+pub enum DenoiseError {
+    /// Two images that must cover the same pixels do not.
+    #[error("{what} is {got_w}x{got_h} but must be {want_w}x{want_h} to match {reference}")]
+    SizeMismatch {
+        what: &'static str,
+        got_w: u32,
+        got_h: u32,
+        reference: &'static str,
+        want_w: u32,
+        want_h: u32,
+    },
+    /// An image's pixel vector does not hold width x height pixels.
+    #[error("{what} claims {width}x{height} pixels but holds {len}; build it with Image::new")]
+    BadPixelCount {
+        what: &'static str,
+        width: u32,
+        height: u32,
+        len: usize,
+    },
+    /// A parameter is outside its valid range.
+    #[error("{name} = {value} is invalid: {expected}")]
+    BadParam {
+        name: &'static str,
+        value: f32,
+        expected: &'static str,
+    },
+}
+
+/// Checks that `img` holds exactly `width * height` pixels.
+pub(crate) fn check_pixels<T>(
+    what: &'static str,
+    img: &caustics_core::image::Image<T>,
+) -> Result<(), DenoiseError> {
+    if img.pixels.len() == img.width as usize * img.height as usize {
+        Ok(())
+    } else {
+        Err(DenoiseError::BadPixelCount {
+            what,
+            width: img.width,
+            height: img.height,
+            len: img.pixels.len(),
+        })
+    }
+}
+
+/// Checks that `img` is `w` x `h` and holds that many pixels.
+pub(crate) fn check_size<T>(
+    what: &'static str,
+    img: &caustics_core::image::Image<T>,
+    reference: &'static str,
+    w: u32,
+    h: u32,
+) -> Result<(), DenoiseError> {
+    check_pixels(what, img)?;
+    if img.width == w && img.height == h {
+        Ok(())
+    } else {
+        Err(DenoiseError::SizeMismatch {
+            what,
+            got_w: img.width,
+            got_h: img.height,
+            reference,
+            want_w: w,
+            want_h: h,
+        })
+    }
+}

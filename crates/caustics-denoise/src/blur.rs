@@ -1,0 +1,386 @@
+//! Iterated cross-bilateral blur: the edge-avoiding à-trous wavelet filter of Dammertz et
+//! al. 2010 ("Edge-Avoiding À-Trous Wavelet Transform for fast Global Illumination
+//! Filtering"), guided by the G-buffer only. Used on the half-resolution surface caustics
+//! and on the volumetric in-scattering before they are upsampled and combined.
+//!
+//! Inputs: a noisy linear RGB image, a [`Guide`] of the same size, [`BlurParams`], an
+//! iteration count. Output: the filtered image (a new one; the input is untouched). GPU
+//! counterpart: `shaders/denoise/blur.comp` (later milestone), one dispatch per iteration.
+//!
+//! Iteration `i` (from 0) convolves with the 5x5 B3-spline kernel `h = [1, 4, 6, 4, 1] / 16`
+//! per axis, its taps `2^i` pixels apart ("step doubling"), so `n` iterations reach
+//! `2 * (2^n - 1)` pixels at the cost of 25 taps each. Every tap `q` of centre `p` is weighed
+//!
+//! ```text
+//! w(p, q) = h(dx) h(dy)                                         spatial
+//!         * exp(-|z_q - z_p| / (sigma_depth * z_p))              depth (relative)
+//!         * max(0, n_p . n_q)^normal_power                       normal
+//!         * exp(-|P_q - P_p|^2 / sigma_position^2)               world position
+//! ```
+//!
+//! and `w = 0` outright when `|z_q - z_p| / z_p > depth_edge`, so no iteration ever mixes
+//! the two sides of a depth edge, however far its taps reach. The result is
+//! `sum w(p,q) c_q / sum w(p,q)`; the centre tap always has weight > 0. Taps outside the
+//! image or on background pixels are skipped (the weights renormalise), and background
+//! pixels are passed through unchanged.
+//!
+//! There is deliberately no weight on the colour itself: in the caustics signal the noise
+//! *is* the colour variation, so a colour weight would keep the noise. Caustic detail is
+//! bounded instead by the world-space reach `sigma_position`.
+
+use caustics_core::image::ImageRgb;
+use glam::Vec3;
+use rayon::prelude::*;
+
+use crate::guide::{Guide, geometry_weight, is_geometry_depth};
+use crate::{DenoiseError, check_size};
+
+/// The B3-spline taps of one axis, for offsets -2..=2.
+const B3: [f32; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
+
+/// Edge-stopping parameters of [`cross_bilateral_blur`]; see the module docs for the
+/// weights they enter.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BlurParams {
+    /// Scale of the depth weight as a fraction of the centre's depth, > 0.
+    pub sigma_depth: f32,
+    /// Relative depth difference above which a tap gets weight 0, >= 0: the depth edges the
+    /// blur never crosses.
+    pub depth_edge: f32,
+    /// Exponent of the normal weight `max(0, n_p . n_q)^p`, >= 0.
+    pub normal_power: f32,
+    /// World distance in metres over which detail is averaged away, > 0; `f32::INFINITY`
+    /// turns the position weight off.
+    pub sigma_position: f32,
+}
+
+impl Default for BlurParams {
+    fn default() -> Self {
+        Self {
+            sigma_depth: 0.02,
+            depth_edge: 0.1,
+            normal_power: 64.0,
+            sigma_position: 0.5,
+        }
+    }
+}
+
+impl BlurParams {
+    fn validate(&self) -> Result<(), DenoiseError> {
+        let bad = |name, value, expected| {
+            Err(DenoiseError::BadParam {
+                name,
+                value,
+                expected,
+            })
+        };
+        if !(self.sigma_depth > 0.0) {
+            return bad("sigma_depth", self.sigma_depth, "must be > 0");
+        }
+        if !(self.depth_edge >= 0.0) {
+            return bad("depth_edge", self.depth_edge, "must be >= 0");
+        }
+        if !(self.normal_power >= 0.0) || self.normal_power.is_infinite() {
+            return bad("normal_power", self.normal_power, "must be finite and >= 0");
+        }
+        if !(self.sigma_position > 0.0) {
+            return bad(
+                "sigma_position",
+                self.sigma_position,
+                "must be > 0 (infinity disables it)",
+            );
+        }
+        Ok(())
+    }
+}
+
+/// Runs `iterations` à-trous iterations (steps 1, 2, 4, ...) of the guided blur over
+/// `input`. Zero iterations return a copy.
+pub fn cross_bilateral_blur(
+    input: &ImageRgb,
+    guide: &Guide,
+    params: &BlurParams,
+    iterations: u32,
+) -> Result<ImageRgb, DenoiseError> {
+    guide.validate()?;
+    check_size(
+        "blur input",
+        input,
+        "the guide",
+        guide.width(),
+        guide.height(),
+    )?;
+    params.validate()?;
+    let mut src = input.clone();
+    let mut dst = input.clone();
+    for i in 0..iterations {
+        // Beyond 2^30 every tap but the centre is outside any image, so clamp the shift.
+        let step = 1i64 << i.min(30);
+        atrous_pass(&src, &mut dst, guide, params, step);
+        std::mem::swap(&mut src, &mut dst);
+    }
+    Ok(src)
+}
+
+/// One iteration with taps `step` pixels apart, rows in parallel.
+fn atrous_pass(src: &ImageRgb, dst: &mut ImageRgb, guide: &Guide, params: &BlurParams, step: i64) {
+    let (w, h) = (src.width as i64, src.height as i64);
+    if w == 0 || h == 0 {
+        return;
+    }
+    let inv_pos2 = 1.0 / (params.sigma_position * params.sigma_position);
+    dst.pixels
+        .par_chunks_mut(w as usize)
+        .enumerate()
+        .for_each(|(y, row)| {
+            let y = y as i64;
+            for (x, out) in row.iter_mut().enumerate() {
+                let x = x as i64;
+                let p = (y * w + x) as usize;
+                let z_p = guide.depth.pixels[p];
+                if !is_geometry_depth(z_p) {
+                    *out = src.pixels[p];
+                    continue;
+                }
+                let n_p = guide.normal.pixels[p];
+                let pos_p = guide.position.pixels[p];
+                let mut sum = Vec3::ZERO;
+                let mut weight_sum = 0.0f32;
+                for (ky, hy) in B3.iter().enumerate() {
+                    let qy = y + (ky as i64 - 2) * step;
+                    if qy < 0 || qy >= h {
+                        continue;
+                    }
+                    for (kx, hx) in B3.iter().enumerate() {
+                        let qx = x + (kx as i64 - 2) * step;
+                        if qx < 0 || qx >= w {
+                            continue;
+                        }
+                        let q = (qy * w + qx) as usize;
+                        let z_q = guide.depth.pixels[q];
+                        if !is_geometry_depth(z_q) {
+                            continue;
+                        }
+                        let g = geometry_weight(
+                            z_p,
+                            n_p,
+                            z_q,
+                            guide.normal.pixels[q],
+                            params.sigma_depth,
+                            params.depth_edge,
+                            params.normal_power,
+                        );
+                        if g == 0.0 {
+                            continue;
+                        }
+                        let d2 = (guide.position.pixels[q] - pos_p).length_squared();
+                        let wq = hx * hy * g * (-d2 * inv_pos2).exp();
+                        sum += wq * src.pixels[q];
+                        weight_sum += wq;
+                    }
+                }
+                // The centre tap has weight h(0)^2 > 0, so weight_sum > 0 here.
+                *out = sum / weight_sum;
+            }
+        });
+}
+
+#[cfg(test)]
+pub(crate) mod tests {
+    use super::*;
+    use caustics_core::image::Image;
+    use caustics_core::rng::Pcg32;
+
+    /// Camera-facing planes: pixel (x, y) at depth `depth(x, y)` sits at world position
+    /// `((x, y) - centre) * pitch * depth` on the plane `z = -depth`, normal +z, the geometry a
+    /// pinhole camera looking down -z with angular pixel pitch `pitch` would see.
+    pub(crate) fn planes_guide(
+        w: u32,
+        h: u32,
+        pitch: f32,
+        depth: impl Fn(u32, u32) -> f32,
+    ) -> Guide {
+        let mut g = Guide {
+            depth: Image::new(w, h, 0.0),
+            normal: Image::new(w, h, Vec3::Z),
+            position: Image::new(w, h, Vec3::ZERO),
+        };
+        for y in 0..h {
+            for x in 0..w {
+                let z = depth(x, y);
+                *g.depth.get_mut(x, y) = z;
+                let px = (x as f32 + 0.5 - w as f32 / 2.0) * pitch * z;
+                let py = (h as f32 / 2.0 - y as f32 - 0.5) * pitch * z;
+                *g.position.get_mut(x, y) = Vec3::new(px, py, -z);
+            }
+        }
+        g
+    }
+
+    /// Per-channel mean and standard deviation of the pixels `keep` selects, in f64.
+    pub(crate) fn stats(img: &ImageRgb, keep: impl Fn(u32, u32) -> bool) -> (f64, f64) {
+        let (mut n, mut s, mut s2) = (0f64, 0f64, 0f64);
+        for y in 0..img.height {
+            for x in 0..img.width {
+                if keep(x, y) {
+                    for c in img.get(x, y).to_array() {
+                        n += 1.0;
+                        s += c as f64;
+                        s2 += c as f64 * c as f64;
+                    }
+                }
+            }
+        }
+        let mean = s / n;
+        (mean, (s2 / n - mean * mean).max(0.0).sqrt())
+    }
+
+    fn noisy(w: u32, h: u32, mean: f32, amplitude: f32, seed: u64) -> ImageRgb {
+        let mut rng = Pcg32::new(seed, 7);
+        let mut img = Image::new(w, h, Vec3::ZERO);
+        for p in &mut img.pixels {
+            *p = Vec3::new(
+                mean + amplitude * (rng.next_f32() - 0.5),
+                mean + amplitude * (rng.next_f32() - 0.5),
+                mean + amplitude * (rng.next_f32() - 0.5),
+            );
+        }
+        img
+    }
+
+    const PITCH: f32 = 0.002;
+
+    #[test]
+    fn constant_image_stays_constant() {
+        // A guide with a depth edge, a tilted normal patch and background, to exercise every
+        // weight; a normalised filter must still return the constant.
+        let mut guide = planes_guide(40, 30, PITCH, |x, _| if x < 20 { 2.0 } else { 3.0 });
+        for y in 10..20 {
+            for x in 5..15 {
+                *guide.normal.get_mut(x, y) = Vec3::new(0.0, 0.6, 0.8);
+            }
+        }
+        *guide.depth.get_mut(0, 0) = f32::INFINITY;
+        let c = Vec3::new(0.25, 1.5, 7.0);
+        let out = cross_bilateral_blur(&Image::new(40, 30, c), &guide, &BlurParams::default(), 5)
+            .unwrap();
+        for p in &out.pixels {
+            assert!(
+                (*p - c).abs().max_element() <= 1e-5 * c.max_element(),
+                "{p} != {c}"
+            );
+        }
+    }
+
+    #[test]
+    fn depth_edge_is_preserved_and_flat_noise_is_reduced() {
+        let (w, h) = (64, 48);
+        let near = |x: u32, _y: u32| x < 32;
+        let guide = planes_guide(w, h, PITCH, |x, y| if near(x, y) { 2.0 } else { 2.5 });
+        // Noise on the near side, a clean bright value on the far side.
+        let mut img = noisy(w, h, 1.0, 0.8, 3);
+        for y in 0..h {
+            for x in 32..w {
+                *img.get_mut(x, y) = Vec3::splat(100.0);
+            }
+        }
+        let params = BlurParams::default();
+        let out = cross_bilateral_blur(&img, &guide, &params, 5).unwrap();
+
+        // Nothing of the far side's 100 reaches the near side: the noisy values lie in
+        // [0.6, 1.4] and a blur only averages them, so any leak would push a pixel above that.
+        for y in 0..h {
+            for x in 0..32 {
+                let v = out.get(x, y).max_element();
+                assert!(v <= 1.4 + 1e-5, "far side leaked into ({x}, {y}): {v}");
+            }
+            // Averaging equal values leaves only f32 rounding (~1e-5 here); the smallest
+            // non-zero depth weight across this edge, exp(-0.2 / 0.02), would leak ~1e-3.
+            for x in 32..w {
+                let v = *out.get(x, y);
+                let err = (v - Vec3::splat(100.0)).abs().max_element();
+                assert!(err < 1e-4, "near noise leaked into ({x}, {y}): {v}");
+            }
+        }
+
+        // Noise reduction on the near side, away from the image border (measured: std
+        // 0.2328 -> 0.0083, a factor of 28 with the default parameters and 5 iterations).
+        let interior = |x: u32, y: u32| (4..28).contains(&x) && (4..44).contains(&y);
+        let (_, std_in) = stats(&img, interior);
+        let (_, std_out) = stats(&out, interior);
+        let factor = std_in / std_out;
+        assert!(
+            factor >= 20.0,
+            "noise reduced by only {factor:.2} ({std_in:.4} -> {std_out:.4})"
+        );
+    }
+
+    #[test]
+    fn normal_crease_is_preserved() {
+        // Same depth, perpendicular normals: the normal weight alone must stop the blur.
+        let mut guide = planes_guide(32, 16, PITCH, |_, _| 2.0);
+        for y in 0..16 {
+            for x in 16..32 {
+                *guide.normal.get_mut(x, y) = Vec3::X;
+            }
+        }
+        let mut img = Image::new(32, 16, Vec3::ONE);
+        for y in 0..16 {
+            for x in 16..32 {
+                *img.get_mut(x, y) = Vec3::splat(50.0);
+            }
+        }
+        let out = cross_bilateral_blur(&img, &guide, &BlurParams::default(), 4).unwrap();
+        for (o, i) in out.pixels.iter().zip(&img.pixels) {
+            assert!(
+                (*o - *i).abs().max_element() <= 1e-5 * i.max_element(),
+                "{o} != {i}"
+            );
+        }
+    }
+
+    #[test]
+    fn mean_is_preserved_on_a_flat_region() {
+        let guide = planes_guide(64, 64, PITCH, |_, _| 3.0);
+        let img = noisy(64, 64, 2.0, 1.5, 11);
+        let out = cross_bilateral_blur(&img, &guide, &BlurParams::default(), 5).unwrap();
+        let (m_in, _) = stats(&img, |_, _| true);
+        let (m_out, _) = stats(&out, |_, _| true);
+        assert!(
+            ((m_out - m_in) / m_in).abs() < 0.01,
+            "mean {m_in} -> {m_out}"
+        );
+    }
+
+    #[test]
+    fn position_weight_limits_world_reach() {
+        // A single bright pixel on a flat plane: with a tiny world-space reach the blur may
+        // not spread it, with the default reach it must.
+        let guide = planes_guide(33, 33, PITCH, |_, _| 2.0);
+        let mut img = Image::new(33, 33, Vec3::ZERO);
+        *img.get_mut(16, 16) = Vec3::ONE;
+        let tight = BlurParams {
+            sigma_position: 1e-5,
+            ..BlurParams::default()
+        };
+        assert_eq!(cross_bilateral_blur(&img, &guide, &tight, 3).unwrap(), img);
+        let wide = cross_bilateral_blur(&img, &guide, &BlurParams::default(), 3).unwrap();
+        assert!(wide.get(16, 16).x < 0.2 && wide.get(20, 16).x > 0.0);
+    }
+
+    #[test]
+    fn bad_inputs_are_errors() {
+        let guide = planes_guide(8, 8, PITCH, |_, _| 1.0);
+        let small = Image::new(8, 7, Vec3::ZERO);
+        assert!(matches!(
+            cross_bilateral_blur(&small, &guide, &BlurParams::default(), 1),
+            Err(DenoiseError::SizeMismatch { .. })
+        ));
+        let bad = BlurParams {
+            sigma_depth: f32::NAN,
+            ..BlurParams::default()
+        };
+        let err = cross_bilateral_blur(&Image::new(8, 8, Vec3::ZERO), &guide, &bad, 1).unwrap_err();
+        assert!(err.to_string().contains("sigma_depth"), "{err}");
+    }
+}

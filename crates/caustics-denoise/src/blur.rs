@@ -33,7 +33,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::guide::{Guide, geometry_weight, is_geometry_depth};
-use crate::{DenoiseError, check_size};
+use crate::{DenoiseError, check_edge_params, check_size, require};
 
 /// The B3-spline taps of one axis, for offsets -2..=2.
 const B3: [f32; 5] = [1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0];
@@ -67,30 +67,14 @@ impl Default for BlurParams {
 
 impl BlurParams {
     fn validate(&self) -> Result<(), DenoiseError> {
-        let bad = |name, value, expected| {
-            Err(DenoiseError::BadParam {
-                name,
-                value,
-                expected,
-            })
-        };
-        if !(self.sigma_depth > 0.0) {
-            return bad("sigma_depth", self.sigma_depth, "must be > 0");
-        }
-        if !(self.depth_edge >= 0.0) {
-            return bad("depth_edge", self.depth_edge, "must be >= 0");
-        }
-        if !(self.normal_power >= 0.0) || self.normal_power.is_infinite() {
-            return bad("normal_power", self.normal_power, "must be finite and >= 0");
-        }
-        if !(self.sigma_position > 0.0) {
-            return bad(
-                "sigma_position",
-                self.sigma_position,
-                "must be > 0 (infinity disables it)",
-            );
-        }
-        Ok(())
+        check_edge_params(self.sigma_depth, self.depth_edge, self.normal_power)?;
+        let s = self.sigma_position;
+        require(
+            "sigma_position",
+            s,
+            s > 0.0,
+            "must be > 0 (infinity disables it)",
+        )
     }
 }
 

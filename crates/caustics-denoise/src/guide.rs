@@ -82,8 +82,8 @@ pub(crate) fn geometry_weight(
     normal_power: f32,
 ) -> f32 {
     let rel = (z_q - z_p).abs() / z_p;
-    // Written as a negated `<=` so that a NaN difference also counts as an edge.
-    if !(rel <= depth_edge) {
+    // A NaN difference (from a NaN depth) counts as an edge too.
+    if rel.is_nan() || rel > depth_edge {
         return 0.0;
     }
     let cos = n_p.dot(n_q);
@@ -124,6 +124,11 @@ mod tests {
         );
         assert_eq!(w(1.7, Vec3::Z), 0.0, "the edge test is symmetric in sign");
         assert_eq!(w(2.0, Vec3::X), 0.0, "perpendicular normals");
+        assert_eq!(
+            w(2.0, -Vec3::Z),
+            0.0,
+            "opposite normals, though (-1)^32 = 1"
+        );
         assert_eq!(w(f32::NAN, Vec3::Z), 0.0);
         let tilted = Vec3::new(0.0, 0.6, 0.8);
         assert!((w(2.0, tilted) - 0.8f32.powf(32.0)).abs() < 1e-9);

@@ -90,3 +90,39 @@ pub(crate) fn check_size<T>(
         })
     }
 }
+
+/// `Ok` when `ok` holds, else the error naming the parameter. Callers write the condition in
+/// the positive form (`v > 0.0`) so that NaN fails it.
+pub(crate) fn require(
+    name: &'static str,
+    value: f32,
+    ok: bool,
+    expected: &'static str,
+) -> Result<(), DenoiseError> {
+    if ok {
+        Ok(())
+    } else {
+        Err(DenoiseError::BadParam {
+            name,
+            value,
+            expected,
+        })
+    }
+}
+
+/// Checks the edge-stopping parameters that blur and upsampling share.
+pub(crate) fn check_edge_params(
+    sigma_depth: f32,
+    depth_edge: f32,
+    normal_power: f32,
+) -> Result<(), DenoiseError> {
+    require("sigma_depth", sigma_depth, sigma_depth > 0.0, "must be > 0")?;
+    require("depth_edge", depth_edge, depth_edge >= 0.0, "must be >= 0")?;
+    let finite = normal_power.is_finite() && normal_power >= 0.0;
+    require(
+        "normal_power",
+        normal_power,
+        finite,
+        "must be finite and >= 0",
+    )
+}

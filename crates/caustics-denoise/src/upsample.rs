@@ -25,7 +25,7 @@ use glam::Vec3;
 use rayon::prelude::*;
 
 use crate::guide::{Guide, geometry_weight, is_geometry_depth};
-use crate::{DenoiseError, check_size};
+use crate::{DenoiseError, check_edge_params, check_size};
 
 /// Edge-stopping parameters of [`bilateral_upsample_with`]; the weights are those of the
 /// blur (see `crate::blur`) without the position term, which the 2x2 footprint makes moot.
@@ -77,26 +77,7 @@ pub fn bilateral_upsample_with(
         lh,
     )?;
     check_size("low image", low, "the low guide", lw, lh)?;
-    let bad = |name, value, expected| {
-        Err(DenoiseError::BadParam {
-            name,
-            value,
-            expected,
-        })
-    };
-    if !(params.sigma_depth > 0.0) {
-        return bad("sigma_depth", params.sigma_depth, "must be > 0");
-    }
-    if !(params.depth_edge >= 0.0) {
-        return bad("depth_edge", params.depth_edge, "must be >= 0");
-    }
-    if !(params.normal_power >= 0.0) || params.normal_power.is_infinite() {
-        return bad(
-            "normal_power",
-            params.normal_power,
-            "must be finite and >= 0",
-        );
-    }
+    check_edge_params(params.sigma_depth, params.depth_edge, params.normal_power)?;
 
     let mut out = Image::new(hw, hh, Vec3::ZERO);
     if hw == 0 || hh == 0 {

@@ -83,6 +83,16 @@ apt_quiet() {
 }
 
 install_dependencies() {
+    # Without dpkg the packages cannot be checked, let alone installed: require only what the
+    # tests cannot run without and leave the Vulkan stack to the developer.
+    if ! command -v dpkg-query >/dev/null 2>&1 || ! command -v apt-get >/dev/null 2>&1; then
+        command -v glslangValidator >/dev/null 2>&1 || die "glslangValidator is not on PATH and \
+this machine has no apt/dpkg, so ci/test.sh cannot install it. Install by hand: glslangValidator \
+(glslang), the Vulkan loader, the Khronos validation layers, vulkaninfo (vulkan-tools), and \
+Mesa >= $MIN_MESA with lavapipe (its software Vulkan driver)."
+        say "no apt/dpkg here: not checking the Vulkan packages; the GPU tests need the Vulkan loader, validation layers and Mesa >= $MIN_MESA lavapipe (or a GPU driver)"
+        return
+    fi
     local missing=()
     command -v glslangValidator >/dev/null 2>&1 || missing+=(glslang-tools)
     local pkg
@@ -99,11 +109,6 @@ install_dependencies() {
 
     local wanted="${missing[*]}"
     $need_mesa && wanted="$wanted mesa-vulkan-drivers>=$MIN_MESA"
-    if ! command -v apt-get >/dev/null 2>&1 || ! command -v dpkg >/dev/null 2>&1; then
-        die "missing:${wanted}. This machine has no apt/dpkg, so ci/test.sh cannot install them.
-Install by hand: glslangValidator (glslang), the Vulkan loader, the Khronos validation layers,
-vulkaninfo (vulkan-tools), and Mesa >= $MIN_MESA with lavapipe (its software Vulkan driver)."
-    fi
     say "installing:${wanted} (a few minutes; apt output is shown only on failure)"
 
     local codename=""

@@ -22,7 +22,7 @@ deps_only=false
 for arg in "$@"; do
     case "$arg" in
         --deps-only) deps_only=true ;;
-        -h|--help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "ci/test.sh: unknown argument '$arg' (try --help)" >&2; exit 2 ;;
     esac
 done

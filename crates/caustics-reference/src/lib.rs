@@ -13,7 +13,9 @@
 //! - Light tracing: where the camera sees a surface or a stretch of water along a straight
 //!   line (no specular vertex on the camera side), each photon hit is connected to the
 //!   camera, and each beam is splatted into the image with equiangular samples towards the
-//!   camera, about one per pixel it crosses. For a delta light this is unbiased.
+//!   camera, about one per pixel it crosses. For a delta light this is unbiased; the stretch
+//!   of water within a small ball about the camera is left to the fluence grid, which keeps
+//!   the variance bounded (see `near_camera_radius`).
 //! - Photon density: where the camera path reaches a surface or the water through the water
 //!   surface (a specular vertex), no unbiased connection exists, so surface irradiance is a
 //!   kernel estimate from the stored photon hits ([`density::PhotonMap`]) and in-scattering
@@ -211,6 +213,17 @@ pub fn render(
             seconds: start.elapsed().as_secs_f64(),
         },
     })
+}
+
+/// Radius of the ball about the camera inside which in-scattering is gathered from the
+/// fluence grid instead of light-traced.
+///
+/// A light tracer's variance for beams passing a pinhole camera grows like the integral of
+/// ds/s over the distance s from the camera, which diverges at the camera. Handing the
+/// innermost stretch of every eye ray to the (biased, but smooth) grid estimate bounds the
+/// variance; the ball holds a few percent of a typical eye ray, so the bias it adds is small.
+pub(crate) fn near_camera_radius(frame: &FrameScene) -> f32 {
+    0.02 * frame.scene_radius()
 }
 
 /// Adds `b` into `a` pixel by pixel.

@@ -70,6 +70,7 @@ struct Paths<'a> {
     photons: &'a PhotonMap,
     fluence: Option<&'a FluenceGrid>,
     dispersive: bool,
+    near_radius: f32,
 }
 
 pub fn trace(
@@ -85,6 +86,7 @@ pub fn trace(
         photons,
         fluence,
         dispersive: frame.ior.x != frame.ior.y || frame.ior.y != frame.ior.z,
+        near_radius: crate::near_camera_radius(frame),
     };
     let camera_in_water = frame.in_water(cam.position);
     let spp = options.samples_per_pixel.max(1);
@@ -167,10 +169,13 @@ impl Paths<'_> {
             if b.in_water
                 && let Some((t0, t1)) = frame.water_interval(b.origin, b.dir, t_end)
             {
-                if b.specular > 0
-                    && let Some(grid) = self.fluence
-                {
-                    sum.volume += beta * grid.in_scatter(medium, b.origin, b.dir, t0, t1, rng);
+                if let Some(grid) = self.fluence {
+                    // A straight underwater stretch from the camera is light-traced, except
+                    // within the near ball; after a specular vertex all of it is gathered.
+                    let t1 = if b.specular == 0 { t1.min(self.near_radius) } else { t1 };
+                    if t1 > t0 {
+                        sum.volume += beta * grid.in_scatter(medium, b.origin, b.dir, t0, t1, rng);
+                    }
                 }
                 beta *= medium.transmittance(t1 - t0);
             }

@@ -231,6 +231,8 @@ struct Tracer<'a> {
     splat_volume: bool,
     /// The IOR differs per channel, so refraction splits photons per channel.
     dispersive: bool,
+    /// Beam points closer to the camera than this are left to the camera paths.
+    near_radius: f32,
     min_flux: f32,
 }
 
@@ -251,6 +253,7 @@ pub fn trace(
         camera_in_water,
         splat_volume: camera_in_water && frame.medium.scatters(),
         dispersive: frame.ior.x != frame.ior.y || frame.ior.y != frame.ior.z,
+        near_radius: crate::near_camera_radius(frame),
         min_flux: probe.max_element() * MIN_WEIGHT,
     };
     let chunks = options.photons.div_ceil(CHUNK);
@@ -528,6 +531,10 @@ impl Tracer<'_> {
             let to_cam = c - x;
             let d2 = to_cam.length_squared();
             let d = d2.sqrt();
+            if d < self.near_radius {
+                // The camera paths gather this part from the fluence grid.
+                continue;
+            }
             let Some((px, py, omega)) = cam.project(x) else { continue };
             if !self.frame.visible(x, c) {
                 continue;

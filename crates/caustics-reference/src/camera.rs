@@ -50,23 +50,17 @@ impl PinholeCamera {
         (self.forward + x * self.right + y * self.up).normalize()
     }
 
-    /// The pixel that sees world point `p`, and the solid angle of that pixel as seen along
-    /// the direction to `p` (pixel area at unit distance times cos^3 of the off-axis angle).
-    pub fn project(&self, p: Vec3) -> Option<(u32, u32, f32)> {
+    /// The image position (pixels) that sees world point `p`, if inside the image, and the
+    /// solid angle of a pixel as seen along the direction to `p` (pixel area at unit distance
+    /// times cos^3 of the off-axis angle).
+    pub fn project(&self, p: Vec3) -> Option<(Vec2, f32)> {
+        let q = self.image_position(p)?;
+        if !(q.x >= 0.0 && q.y >= 0.0 && q.x < self.width as f32 && q.y < self.height as f32) {
+            return None;
+        }
         let v = p - self.position;
-        let z = v.dot(self.forward);
-        if z <= 1e-6 {
-            return None;
-        }
-        let x = v.dot(self.right) / z;
-        let y = v.dot(self.up) / z;
-        let px = (x / (self.tan_half * self.aspect) + 1.0) * 0.5 * self.width as f32;
-        let py = (1.0 - y / self.tan_half) * 0.5 * self.height as f32;
-        if !(px >= 0.0 && py >= 0.0 && px < self.width as f32 && py < self.height as f32) {
-            return None;
-        }
-        let cos = z / v.length();
-        Some((px as u32, py as u32, self.pixel_area * cos * cos * cos))
+        let cos = v.dot(self.forward) / v.length();
+        Some((q, self.pixel_area * cos * cos * cos))
     }
 
     /// Image-plane position of `p` in pixels, unclipped; `None` behind the camera.
@@ -168,7 +162,7 @@ mod tests {
         for y in 0..cam.height() {
             for x in 0..cam.width() {
                 let d = cam.ray_direction(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
-                let (_, _, omega) = cam.project(cam.position + d).unwrap();
+                let (_, omega) = cam.project(cam.position + d).unwrap();
                 sum += omega as f64;
             }
         }

@@ -83,7 +83,7 @@ impl RenderOptions {
             height: r.height,
             photons: r.photons,
             kernel_radius: r.kernel_radius,
-            samples_per_pixel: 4,
+            samples_per_pixel: 16,
             seed: r.seed,
             time,
             bounce: r.bounce,
@@ -132,6 +132,11 @@ pub enum RenderError {
          the water; move `light.position` above `water.height`"
     )]
     LightUnderWater,
+    #[error(
+        "the sun shines upwards or along the horizon (light.direction y = {0}): give it a \
+         downward direction, y < 0, the way its light travels"
+    )]
+    SunNotAbove(f32),
     #[error("image size {0}x{1} is empty: width and height must be at least 1")]
     EmptyImage(u32, u32),
     #[error("the camera `{0}` looks at its own position: move `look_at` away from `position`")]
@@ -172,6 +177,11 @@ pub fn render(
     let frame = FrameScene::build(scene, options.time);
     if frame.light_under_water() {
         return Err(RenderError::LightUnderWater);
+    }
+    if let caustics_core::scene::Light::Directional { direction, .. } = frame.light
+        && direction.y >= -1e-3
+    {
+        return Err(RenderError::SunNotAbove(direction.y));
     }
     // Photons dominate the cost; camera paths are weighted as a tenth of it.
     let camera_work = options.width as u64 * options.height as u64;

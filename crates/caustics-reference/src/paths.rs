@@ -103,8 +103,9 @@ pub fn trace(
                     let mut surface = None;
                     for s in 0..spp {
                         let cell = Vec2::new((s % strata) as f32, (s / strata) as f32);
-                        let jitter = (cell + rng.next_vec2()) / strata as f32;
-                        let dir = cam.ray_direction(Vec2::new(x as f32, y as f32) + jitter);
+                        let u = (cell + rng.next_vec2()) / strata as f32;
+                        let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
+                        let dir = cam.ray_direction(centre + Vec2::new(tent(u.x), tent(u.y)));
                         let first = paths.sample(cam.position, dir, camera_in_water, &mut rng, &mut sum);
                         if s == 0 {
                             surface = first;
@@ -143,6 +144,12 @@ pub fn trace(
         }
     }
     out
+}
+
+/// Maps a uniform number in [0, 1) to the tent filter on [-1, 1], the pixel filter the light
+/// tracer's splats use too (crate::photons::splat_tent).
+fn tent(u: f32) -> f32 {
+    if u < 0.5 { (2.0 * u).sqrt() - 1.0 } else { 1.0 - (2.0 - 2.0 * u).sqrt() }
 }
 
 impl Paths<'_> {

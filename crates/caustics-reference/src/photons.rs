@@ -102,28 +102,19 @@ impl Emitter {
         let n = photons.max(1) as f32;
         match frame.light {
             Light::Directional { direction, irradiance } => {
-                let [u, v] = orthonormal_basis(direction);
+                // Photons start on the water rectangle's xz extent at the surface's highest
+                // point, moved back along the light past everything above the water, so
+                // geometry above it still shadows the water. That footprint's area
+                // perpendicular to the light is its area times |d_y|.
                 let (lo, hi) = frame.water_bounds;
-                let (mut u0, mut u1, mut v0, mut v1) =
-                    (f32::INFINITY, f32::NEG_INFINITY, f32::INFINITY, f32::NEG_INFINITY);
-                for corner in 0..8 {
-                    let c = Vec3::new(
-                        if corner & 1 == 0 { lo.x } else { hi.x },
-                        if corner & 2 == 0 { lo.y } else { hi.y },
-                        if corner & 4 == 0 { lo.z } else { hi.z },
-                    );
-                    u0 = u0.min(c.dot(u));
-                    u1 = u1.max(c.dot(u));
-                    v0 = v0.min(c.dot(v));
-                    v1 = v1.max(c.dot(v));
-                }
-                // Start beyond everything, so that geometry above the water shadows it.
-                let back = frame.scene_center().dot(direction) - 2.0 * frame.scene_radius();
-                let area = (u1 - u0) * (v1 - v0);
+                let top = frame.scene_bounds.1.y + 1.0;
+                let back = (top - hi.y) / -direction.y;
+                let size = hi - lo;
+                let area = size.x * size.z * -direction.y;
                 Emitter::Sun {
-                    corner: u * u0 + v * v0 + direction * back,
-                    edge_u: u * (u1 - u0),
-                    edge_v: v * (v1 - v0),
+                    corner: Vec3::new(lo.x, hi.y, lo.z) - direction * back,
+                    edge_u: Vec3::new(size.x, 0.0, 0.0),
+                    edge_v: Vec3::new(0.0, 0.0, size.z),
                     direction,
                     flux: irradiance * area / n,
                 }
@@ -480,7 +471,7 @@ impl Tracer<'_> {
         if cos_o <= 0.0 {
             return;
         }
-        let Some((px, py, omega)) = self.cam.project(hit.position) else { return };
+        let Some((p, omega)) = self.cam.project(hit.position) else { return };
         let origin = hit.position + hit.normal * EPSILON;
         if !self.frame.visible(origin, self.cam.position) {
             return;
@@ -491,7 +482,7 @@ impl Tracer<'_> {
             Vec3::ONE
         };
         let value = hit.flux * albedo * (std::f32::consts::FRAC_1_PI * cos_o / (omega * d2)) * t;
-        *image.get_mut(px, py) += value;
+        splat_tent(image, p, value);
     }
 
     /// Splats a beam's single scattering towards an underwater camera with equiangular
@@ -535,7 +526,7 @@ impl Tracer<'_> {
                 // The camera paths gather this part from the fluence grid.
                 continue;
             }
-            let Some((px, py, omega)) = cam.project(x) else { continue };
+            let Some((p, omega)) = cam.project(x) else { continue };
             if !self.frame.visible(x, c) {
                 continue;
             }
@@ -544,7 +535,28 @@ impl Tracer<'_> {
             let t_light = medium.transmittance(t - beam.t0);
             let t_cam = medium.transmittance(self.frame.medium_length(x, dir_cam, d));
             let weight = phase / (omega * d2 * pdf * samples as f32);
-            *image.get_mut(px, py) += beam.flux * sigma_s * t_light * t_cam * weight;
+            splat_tent(image, p, beam.flux * sigma_s * t_light * t_cam * weight);
+        }
+    }
+}
+
+/// Adds `value` at continuous image position `p` with the pixel filter every layer uses: a
+/// tent of radius one pixel, i.e. bilinear weights on the four nearest pixel centres. Weight
+/// falling outside the image is lost, as it would be for a camera sample there.
+pub(crate) fn splat_tent(image: &mut ImageRgb, p: Vec2, value: Vec3) {
+    let q = p - Vec2::splat(0.5);
+    let base = q.floor();
+    let f = q - base;
+    let (x0, y0) = (base.x as i64, base.y as i64);
+    for (dx, dy, w) in [
+        (0, 0, (1.0 - f.x) * (1.0 - f.y)),
+        (1, 0, f.x * (1.0 - f.y)),
+        (0, 1, (1.0 - f.x) * f.y),
+        (1, 1, f.x * f.y),
+    ] {
+        let (x, y) = (x0 + dx, y0 + dy);
+        if x >= 0 && y >= 0 && x < image.width as i64 && y < image.height as i64 && w > 0.0 {
+            *image.get_mut(x as u32, y as u32) += value * w;
         }
     }
 }

@@ -50,12 +50,14 @@ impl PinholeCamera {
         (self.forward + x * self.right + y * self.up).normalize()
     }
 
-    /// The image position (pixels) that sees world point `p`, if inside the image, and the
-    /// solid angle of a pixel as seen along the direction to `p` (pixel area at unit distance
-    /// times cos^3 of the off-axis angle).
+    /// The image position (pixels) that sees world point `p`, if inside the image or within
+    /// one pixel of it (the pixel filter's reach), and the solid angle of a pixel as seen
+    /// along the direction to `p` (pixel area at unit distance times cos^3 of the off-axis
+    /// angle).
     pub fn project(&self, p: Vec3) -> Option<(Vec2, f32)> {
         let q = self.image_position(p)?;
-        if !(q.x >= 0.0 && q.y >= 0.0 && q.x < self.width as f32 && q.y < self.height as f32) {
+        let (w, h) = (self.width as f32, self.height as f32);
+        if !(q.x > -1.0 && q.y > -1.0 && q.x < w + 1.0 && q.y < h + 1.0) {
             return None;
         }
         let v = p - self.position;
@@ -79,11 +81,12 @@ impl PinholeCamera {
     }
 
     /// The parameter range `[s0, s1]` within `[0, 1]` of the segment `a + s (b - a)` that lies
-    /// inside the view frustum (in front of a near plane at `near`), or `None`.
+    /// inside the view frustum grown by one pixel on every side (the pixel filter's reach) and
+    /// in front of a near plane at `near`, or `None`.
     pub fn clip_to_frustum(&self, a: Vec3, b: Vec3, near: f32) -> Option<(f32, f32)> {
         let (ta, tb) = (a - self.position, b - self.position);
-        let sx = self.tan_half * self.aspect;
-        let sy = self.tan_half;
+        let sx = self.tan_half * self.aspect * (1.0 + 2.0 / self.width as f32);
+        let sy = self.tan_half * (1.0 + 2.0 / self.height as f32);
         // Each plane as a linear function that is non-negative inside.
         let planes = [
             (self.forward, -near),
@@ -145,6 +148,7 @@ mod tests {
         for k in 0..=200 {
             let s = k as f32 / 200.0;
             let inside = cam.project(a + (b - a) * s).is_some();
+            // Both include the one-pixel margin of the pixel filter.
             let kept = s > s0 + 1e-3 && s < s1 - 1e-3;
             let dropped = s < s0 - 1e-3 || s > s1 + 1e-3;
             assert!(!(kept && !inside) && !(dropped && inside), "s = {s}, [{s0}, {s1}]");

@@ -259,3 +259,55 @@ fn layers_add_up_and_renders_repeat_bit_for_bit() {
     assert!(a.surface_caustics.mean().max_element() > 0.0);
     assert!(a.volumetric.mean().max_element() > 0.0);
 }
+
+#[test]
+fn one_diffuse_bounce_lights_what_direct_caustics_cannot() {
+    // Overhead sun: the pool walls are parallel to the light, so only bounced light from the
+    // floor can reach them.
+    let scene = closed_pool(Vec3::NEG_Y, Medium::VACUUM);
+    let camera = Camera { position: Vec3::new(-1.5, -0.5, 0.0), look_at: Vec3::new(2.0, -0.5, 0.0), fov_y_deg: 10.0 };
+    let mut o = options(16, 16, 200_000, 1);
+    let plain = render(&scene, &camera, &o, &no_progress).unwrap();
+    o.bounce = true;
+    let bounced = render(&scene, &camera, &o, &no_progress).unwrap();
+    // The camera looks at the +x wall under water.
+    assert_eq!(plain.surface_caustics.mean(), Vec3::ZERO, "no first-order caustics on the walls");
+    assert!(bounced.surface_caustics.mean().x > 0.0, "the bounce lights the wall");
+    let floor = plain.stats.photons.flux_on_wet_surfaces;
+    let extra = bounced.stats.photons.flux_on_wet_surfaces - floor;
+    // The floor (albedo 0.5) re-emits half its flux; part of it escapes through the water.
+    assert!(extra.x > 0.1 * floor.x && extra.x < 0.5 * floor.x, "bounced flux {extra} of {floor}");
+}
+
+#[test]
+fn reflected_caustics_land_above_the_water_and_can_be_switched_off() {
+    let scene = closed_pool(sun(30.0), Medium::VACUUM);
+    let camera = scene.camera;
+    let mut o = options(8, 8, 200_000, 1);
+    let on = render(&scene, &camera, &o, &no_progress).unwrap().stats.photons;
+    o.reflected = false;
+    let off = render(&scene, &camera, &o, &no_progress).unwrap().stats.photons;
+    assert!(on.flux_on_dry_surfaces.x > 0.0, "the far wall catches the reflection");
+    assert_eq!(off.flux_on_dry_surfaces, Vec3::ZERO);
+    // The reflected flux is F(60 deg) of what reached the water, at most.
+    let f = fresnel(60f64.to_radians().cos(), 1.0, N_WATER) as f32;
+    let reaching = on.flux_into_water / (1.0 - f);
+    assert!(on.flux_on_dry_surfaces.x <= f * reaching.x * 1.001, "{} > {}", on.flux_on_dry_surfaces, f * reaching);
+    assert_eq!(on.flux_on_wet_surfaces, off.flux_on_wet_surfaces, "the toggle leaves the refracted light alone");
+}
+
+#[test]
+fn animated_objects_move_between_frames() {
+    let scene = caustics_core::scene::Scene::builtin_default();
+    let camera = *scene.camera_named("below").unwrap();
+    let mut o = options(48, 27, 50_000, 1);
+    let a = render(&scene, &camera, &o, &no_progress).unwrap();
+    o.time = 1.0;
+    let b = render(&scene, &camera, &o, &no_progress).unwrap();
+    // The bobbing box and the ocean both change the image.
+    assert!(rms_difference(&a.beauty, &b.beauty) > 0.01 * a.beauty.mean().x as f64);
+    let moving = scene.objects.iter().find(|o| o.animation.is_some()).expect("an animated object");
+    let p0 = moving.world_transform(0.0).translation;
+    let p1 = moving.world_transform(1.0).translation;
+    assert!((p1 - p0).length() > 0.05, "the box bobs: {p0} -> {p1}");
+}

@@ -12,14 +12,18 @@ fn photons_per_second(c: &mut Criterion) {
     group.sample_size(10);
     group.throughput(Throughput::Elements(photons));
     for preset in ["above", "below"] {
-        let camera = *scene.camera_named(preset).expect("the default scene has this preset");
+        let camera = *scene
+            .camera_named(preset)
+            .expect("the default scene has this preset");
         let mut options = RenderOptions::from_scene(&scene, 0.0);
         options.photons = photons;
         options.width = 160;
         options.height = 90;
         options.samples_per_pixel = 1;
         group.bench_function(preset, |b| {
-            b.iter(|| render(&scene, &camera, &options, &|_| {}).expect("the default scene renders"))
+            b.iter(|| {
+                render(&scene, &camera, &options, &|_| {}).expect("the default scene renders")
+            })
         });
     }
     group.finish();

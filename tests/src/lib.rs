@@ -36,8 +36,16 @@ pub fn sun(elevation_deg: f32) -> Vec3 {
 pub fn object(mesh: Mesh, translation: Vec3, scale: Vec3, albedo: Vec3) -> Object {
     Object {
         source: mesh.name.clone(),
-        parts: vec![ObjectPart { mesh: Arc::new(mesh), local: Affine3A::IDENTITY, albedo }],
-        transform: Transform { translation, rotation_deg: Vec3::ZERO, scale },
+        parts: vec![ObjectPart {
+            mesh: Arc::new(mesh),
+            local: Affine3A::IDENTITY,
+            albedo,
+        }],
+        transform: Transform {
+            translation,
+            rotation_deg: Vec3::ZERO,
+            scale,
+        },
         animation: None,
     }
 }
@@ -46,9 +54,16 @@ pub fn object(mesh: Mesh, translation: Vec3, scale: Vec3, albedo: Vec3) -> Objec
 /// wide enough to catch all refracted light, lit by a sun of irradiance `e`.
 pub fn flat_water(size: f32, depth: f32, sun_dir: Vec3, e: Vec3, medium: Medium) -> Scene {
     Scene {
-        camera: Camera { position: Vec3::new(0.0, 1.0, 0.0), look_at: Vec3::ZERO, fov_y_deg: 40.0 },
+        camera: Camera {
+            position: Vec3::new(0.0, 1.0, 0.0),
+            look_at: Vec3::ZERO,
+            fov_y_deg: 40.0,
+        },
         camera_presets: Vec::new(),
-        light: Light::Directional { direction: sun_dir.normalize(), irradiance: e },
+        light: Light::Directional {
+            direction: sun_dir.normalize(),
+            irradiance: e,
+        },
         water: Water {
             height: 0.0,
             center: Vec2::ZERO,
@@ -65,7 +80,11 @@ pub fn flat_water(size: f32, depth: f32, sun_dir: Vec3, e: Vec3, medium: Medium)
             Vec3::splat(size * 4.0),
             Vec3::splat(0.5),
         )],
-        render: RenderSettings { width: 32, height: 32, ..RenderSettings::default() },
+        render: RenderSettings {
+            width: 32,
+            height: 32,
+            ..RenderSettings::default()
+        },
         environment: Environment::default(),
         source: None,
     }
@@ -73,7 +92,11 @@ pub fn flat_water(size: f32, depth: f32, sun_dir: Vec3, e: Vec3, medium: Medium)
 
 /// A clear medium with RGB absorption, isotropic.
 pub fn absorbing(absorption: Vec3) -> Medium {
-    Medium { scattering: Vec3::ZERO, absorption, phase: PhaseFunction::Isotropic }
+    Medium {
+        scattering: Vec3::ZERO,
+        absorption,
+        phase: PhaseFunction::Isotropic,
+    }
 }
 
 /// Render options for a test: small, fixed seed, stratified photons.
@@ -104,7 +127,11 @@ pub fn window_mean(image: &ImageRgb, x0: u32, y0: u32, x1: u32, y1: u32) -> Vec3
         }
     }
     let n = ((x1 - x0) * (y1 - y0)) as f64;
-    Vec3::new((sum[0] / n) as f32, (sum[1] / n) as f32, (sum[2] / n) as f32)
+    Vec3::new(
+        (sum[0] / n) as f32,
+        (sum[1] / n) as f32,
+        (sum[2] / n) as f32,
+    )
 }
 
 /// Root-mean-square of the per-pixel luminance difference of two images.

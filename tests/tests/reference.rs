@@ -22,29 +22,48 @@ fn incidence() -> (f64, f64) {
 
 fn assert_close(got: Vec3, want: Vec3, tolerance: f32, what: &str) {
     let rel = ((got - want) / want).abs().max_element();
-    assert!(rel < tolerance, "{what}: got {got}, want {want} (relative error {rel:.4})");
+    assert!(
+        rel < tolerance,
+        "{what}: got {got}, want {want} (relative error {rel:.4})"
+    );
 }
 
 #[test]
 fn flat_floor_irradiance_light_traced_from_below() {
     let scene = flat_water(4.0, 1.0, sun(50.0), E, Medium::VACUUM);
     // Refraction shifts the lit patch by tan(theta_t) = 0.55 m along +x; look at its middle.
-    let camera = Camera { position: Vec3::new(0.5, -0.6, 0.0), look_at: Vec3::new(0.5, -1.0, 0.01), fov_y_deg: 40.0 };
+    let camera = Camera {
+        position: Vec3::new(0.5, -0.6, 0.0),
+        look_at: Vec3::new(0.5, -1.0, 0.01),
+        fov_y_deg: 40.0,
+    };
     let layers = render(&scene, &camera, &options(32, 32, 400_000, 1), &no_progress).unwrap();
     let (cos_i, _) = incidence();
     let t = 1.0 - fresnel(cos_i, 1.0, N_WATER);
     // Floor irradiance E T cos(theta_i); diffuse radiance albedo/pi times that.
     let want = E * (0.5 / std::f64::consts::PI * t * cos_i) as f32;
     assert_close(layers.surface_caustics.mean(), want, 0.01, "floor radiance");
-    assert_eq!(layers.direct.mean(), Vec3::ZERO, "no direct sun reaches under flat water");
-    assert_eq!(layers.volumetric.mean(), Vec3::ZERO, "vacuum scatters nothing");
+    assert_eq!(
+        layers.direct.mean(),
+        Vec3::ZERO,
+        "no direct sun reaches under flat water"
+    );
+    assert_eq!(
+        layers.volumetric.mean(),
+        Vec3::ZERO,
+        "vacuum scatters nothing"
+    );
 }
 
 #[test]
 fn flat_floor_irradiance_by_photon_density_from_above() {
     let scene = flat_water(4.0, 1.0, sun(50.0), E, Medium::VACUUM);
     // Looking straight down through the water at the middle of the lit patch.
-    let camera = Camera { position: Vec3::new(0.5, 1.0, 0.0), look_at: Vec3::new(0.5, -1.0, 0.01), fov_y_deg: 20.0 };
+    let camera = Camera {
+        position: Vec3::new(0.5, 1.0, 0.0),
+        look_at: Vec3::new(0.5, -1.0, 0.01),
+        fov_y_deg: 20.0,
+    };
     let layers = render(&scene, &camera, &options(32, 32, 400_000, 1), &no_progress).unwrap();
     let (cos_i, _) = incidence();
     let floor = 0.5 / std::f64::consts::PI * (1.0 - fresnel(cos_i, 1.0, N_WATER)) * cos_i;
@@ -100,7 +119,11 @@ fn murky() -> Medium {
 fn in_scattering_light_traced_matches_quadrature() {
     let medium = murky();
     let scene = flat_water(6.0, 3.0, sun(50.0), E, medium);
-    let camera = Camera { position: Vec3::new(-1.5, -0.6, 0.0), look_at: Vec3::new(2.0, -0.6, 0.0), fov_y_deg: 8.0 };
+    let camera = Camera {
+        position: Vec3::new(-1.5, -0.6, 0.0),
+        look_at: Vec3::new(2.0, -0.6, 0.0),
+        fov_y_deg: 8.0,
+    };
     let (w, h) = (16, 16);
     let cam = PinholeCamera::new(&camera, w, h).unwrap();
     let layers = render(&scene, &camera, &options(w, h, 1_000_000, 1), &no_progress).unwrap();
@@ -124,7 +147,11 @@ fn in_scattering_by_fluence_grid_matches_quadrature() {
     let depth = 2.0;
     let scene = flat_water(6.0, depth, sun(50.0), E, medium);
     // Looking down at 60 degrees from the horizontal, away from the sun.
-    let camera = Camera { position: Vec3::new(0.0, 0.5, 0.0), look_at: Vec3::new(-0.5774, -0.5, 0.0), fov_y_deg: 6.0 };
+    let camera = Camera {
+        position: Vec3::new(0.0, 0.5, 0.0),
+        look_at: Vec3::new(-0.5774, -0.5, 0.0),
+        fov_y_deg: 6.0,
+    };
     let (w, h) = (16, 16);
     let layers = render(&scene, &camera, &options(w, h, 1_000_000, 1), &no_progress).unwrap();
     let cam = PinholeCamera::new(&camera, w, h).unwrap();
@@ -176,28 +203,62 @@ fn energy_in_a_closed_pool() {
     let s = layers.stats.photons;
     let t0 = 1.0 - fresnel(1.0, 1.0, N_WATER);
     let incident = E * 16.0;
-    assert_close(s.flux_into_water, incident * t0 as f32, 0.01, "flux through the surface");
+    assert_close(
+        s.flux_into_water,
+        incident * t0 as f32,
+        0.01,
+        "flux through the surface",
+    );
     let attenuation = Vec3::new((-0.1f32).exp(), (-0.2f32).exp(), (-0.4f32).exp());
-    assert_close(s.flux_on_wet_surfaces, incident * t0 as f32 * attenuation, 0.01, "flux on the floor");
+    assert_close(
+        s.flux_on_wet_surfaces,
+        incident * t0 as f32 * attenuation,
+        0.01,
+        "flux on the floor",
+    );
 
     // Oblique sun, no extinction: all flux that enters lands on the floor or the walls.
     let scene = closed_pool(sun(35.0), Medium::VACUUM);
     let layers = render(&scene, &camera, &options(8, 8, 200_000, 3), &no_progress).unwrap();
     let s = layers.stats.photons;
-    assert!(s.flux_into_water.x > 0.3 * incident.x * t0 as f32, "walls shadow only part of the water");
-    assert_close(s.flux_on_wet_surfaces, s.flux_into_water, 0.001, "flux is conserved under water");
+    assert!(
+        s.flux_into_water.x > 0.3 * incident.x * t0 as f32,
+        "walls shadow only part of the water"
+    );
+    assert_close(
+        s.flux_on_wet_surfaces,
+        s.flux_into_water,
+        0.001,
+        "flux is conserved under water",
+    );
 }
 
 fn wavy(scene: &mut caustics_core::scene::Scene) {
     scene.water.resolution = 64;
     scene.water.surface = SurfaceKind::Waves(vec![
-        Wave { amplitude: 0.02, wavelength: 0.9, direction_deg: 20.0, phase: 0.0, steepness: 0.0 },
-        Wave { amplitude: 0.015, wavelength: 0.6, direction_deg: 110.0, phase: 1.0, steepness: 0.0 },
+        Wave {
+            amplitude: 0.02,
+            wavelength: 0.9,
+            direction_deg: 20.0,
+            phase: 0.0,
+            steepness: 0.0,
+        },
+        Wave {
+            amplitude: 0.015,
+            wavelength: 0.6,
+            direction_deg: 110.0,
+            phase: 1.0,
+            steepness: 0.0,
+        },
     ]);
 }
 
 fn below_floor_camera() -> Camera {
-    Camera { position: Vec3::new(0.5, -0.3, 0.0), look_at: Vec3::new(0.5, -1.0, 0.3), fov_y_deg: 50.0 }
+    Camera {
+        position: Vec3::new(0.5, -0.3, 0.0),
+        look_at: Vec3::new(0.5, -1.0, 0.3),
+        fov_y_deg: 50.0,
+    }
 }
 
 #[test]
@@ -215,10 +276,16 @@ fn light_tracing_error_falls_as_one_over_sqrt_photons() {
     };
     // Independent photons: the difference of two seeds is pure noise, 1/sqrt(N).
     let ratio = noise(200_000, Sampler::Random) / noise(50_000, Sampler::Random);
-    assert!((0.4..0.62).contains(&ratio), "4x photons changed the noise by {ratio:.3}, expected ~0.5");
+    assert!(
+        (0.4..0.62).contains(&ratio),
+        "4x photons changed the noise by {ratio:.3}, expected ~0.5"
+    );
     // The default stratified photons converge at least as fast.
     let ratio = noise(200_000, Sampler::Stratified) / noise(50_000, Sampler::Stratified);
-    assert!(ratio < 0.6, "stratified: 4x photons changed the noise by {ratio:.3}");
+    assert!(
+        ratio < 0.6,
+        "stratified: 4x photons changed the noise by {ratio:.3}"
+    );
 }
 
 #[test]
@@ -233,11 +300,22 @@ fn two_seeds_agree_within_their_noise() {
         ("volumetric", &a.volumetric, &b.volumetric),
     ] {
         let n = x.pixels.len() as f64;
-        let diff: Vec<f64> = x.pixels.iter().zip(&y.pixels).map(|(p, q)| (p.x - q.x) as f64).collect();
+        let diff: Vec<f64> = x
+            .pixels
+            .iter()
+            .zip(&y.pixels)
+            .map(|(p, q)| (p.x - q.x) as f64)
+            .collect();
         let mean = diff.iter().sum::<f64>() / n;
         let sd = (diff.iter().map(|d| (d - mean) * (d - mean)).sum::<f64>() / (n - 1.0)).sqrt();
-        assert!(sd > 0.0, "{name}: different seeds must give different noise");
-        assert!(mean.abs() < 4.0 * sd / n.sqrt(), "{name}: seeds disagree by {mean} (noise {sd})");
+        assert!(
+            sd > 0.0,
+            "{name}: different seeds must give different noise"
+        );
+        assert!(
+            mean.abs() < 4.0 * sd / n.sqrt(),
+            "{name}: seeds disagree by {mean} (noise {sd})"
+        );
         assert!(x.mean().x > 0.0, "{name} is black");
     }
 }
@@ -246,16 +324,28 @@ fn two_seeds_agree_within_their_noise() {
 fn layers_add_up_and_renders_repeat_bit_for_bit() {
     let mut scene = flat_water(4.0, 1.0, sun(50.0), E, murky());
     wavy(&mut scene);
-    let camera = Camera { position: Vec3::new(-2.5, 1.0, 0.3), look_at: Vec3::new(0.5, -1.0, 0.0), fov_y_deg: 50.0 };
+    let camera = Camera {
+        position: Vec3::new(-2.5, 1.0, 0.3),
+        look_at: Vec3::new(0.5, -1.0, 0.0),
+        fov_y_deg: 50.0,
+    };
     let o = options(24, 16, 50_000, 5);
     let a = render(&scene, &camera, &o, &no_progress).unwrap();
     let b = render(&scene, &camera, &o, &no_progress).unwrap();
     assert_eq!(a.beauty.pixels, b.beauty.pixels, "same seed, same image");
     for i in 0..a.beauty.pixels.len() {
-        let sum = a.direct.pixels[i] + a.surface_caustics.pixels[i] + a.volumetric.pixels[i] + a.environment.pixels[i];
-        assert!((sum - a.beauty.pixels[i]).abs().max_element() <= 1e-4 * sum.max_element().max(1.0));
+        let sum = a.direct.pixels[i]
+            + a.surface_caustics.pixels[i]
+            + a.volumetric.pixels[i]
+            + a.environment.pixels[i];
+        assert!(
+            (sum - a.beauty.pixels[i]).abs().max_element() <= 1e-4 * sum.max_element().max(1.0)
+        );
     }
-    assert!(a.environment.mean().max_element() > 0.0, "the sky reflects in the water");
+    assert!(
+        a.environment.mean().max_element() > 0.0,
+        "the sky reflects in the water"
+    );
     assert!(a.surface_caustics.mean().max_element() > 0.0);
     assert!(a.volumetric.mean().max_element() > 0.0);
 }
@@ -265,18 +355,32 @@ fn one_diffuse_bounce_lights_what_direct_caustics_cannot() {
     // Overhead sun: the pool walls are parallel to the light, so only bounced light from the
     // floor can reach them.
     let scene = closed_pool(Vec3::NEG_Y, Medium::VACUUM);
-    let camera = Camera { position: Vec3::new(-1.5, -0.5, 0.0), look_at: Vec3::new(2.0, -0.5, 0.0), fov_y_deg: 10.0 };
+    let camera = Camera {
+        position: Vec3::new(-1.5, -0.5, 0.0),
+        look_at: Vec3::new(2.0, -0.5, 0.0),
+        fov_y_deg: 10.0,
+    };
     let mut o = options(16, 16, 200_000, 1);
     let plain = render(&scene, &camera, &o, &no_progress).unwrap();
     o.bounce = true;
     let bounced = render(&scene, &camera, &o, &no_progress).unwrap();
     // The camera looks at the +x wall under water.
-    assert_eq!(plain.surface_caustics.mean(), Vec3::ZERO, "no first-order caustics on the walls");
-    assert!(bounced.surface_caustics.mean().x > 0.0, "the bounce lights the wall");
+    assert_eq!(
+        plain.surface_caustics.mean(),
+        Vec3::ZERO,
+        "no first-order caustics on the walls"
+    );
+    assert!(
+        bounced.surface_caustics.mean().x > 0.0,
+        "the bounce lights the wall"
+    );
     let floor = plain.stats.photons.flux_on_wet_surfaces;
     let extra = bounced.stats.photons.flux_on_wet_surfaces - floor;
     // The floor (albedo 0.5) re-emits half its flux; part of it escapes through the water.
-    assert!(extra.x > 0.1 * floor.x && extra.x < 0.5 * floor.x, "bounced flux {extra} of {floor}");
+    assert!(
+        extra.x > 0.1 * floor.x && extra.x < 0.5 * floor.x,
+        "bounced flux {extra} of {floor}"
+    );
 }
 
 #[test]
@@ -284,16 +388,33 @@ fn reflected_caustics_land_above_the_water_and_can_be_switched_off() {
     let scene = closed_pool(sun(30.0), Medium::VACUUM);
     let camera = scene.camera;
     let mut o = options(8, 8, 200_000, 1);
-    let on = render(&scene, &camera, &o, &no_progress).unwrap().stats.photons;
+    let on = render(&scene, &camera, &o, &no_progress)
+        .unwrap()
+        .stats
+        .photons;
     o.reflected = false;
-    let off = render(&scene, &camera, &o, &no_progress).unwrap().stats.photons;
-    assert!(on.flux_on_dry_surfaces.x > 0.0, "the far wall catches the reflection");
+    let off = render(&scene, &camera, &o, &no_progress)
+        .unwrap()
+        .stats
+        .photons;
+    assert!(
+        on.flux_on_dry_surfaces.x > 0.0,
+        "the far wall catches the reflection"
+    );
     assert_eq!(off.flux_on_dry_surfaces, Vec3::ZERO);
     // The reflected flux is F(60 deg) of what reached the water, at most.
     let f = fresnel(60f64.to_radians().cos(), 1.0, N_WATER) as f32;
     let reaching = on.flux_into_water / (1.0 - f);
-    assert!(on.flux_on_dry_surfaces.x <= f * reaching.x * 1.001, "{} > {}", on.flux_on_dry_surfaces, f * reaching);
-    assert_eq!(on.flux_on_wet_surfaces, off.flux_on_wet_surfaces, "the toggle leaves the refracted light alone");
+    assert!(
+        on.flux_on_dry_surfaces.x <= f * reaching.x * 1.001,
+        "{} > {}",
+        on.flux_on_dry_surfaces,
+        f * reaching
+    );
+    assert_eq!(
+        on.flux_on_wet_surfaces, off.flux_on_wet_surfaces,
+        "the toggle leaves the refracted light alone"
+    );
 }
 
 #[test]
@@ -306,7 +427,11 @@ fn animated_objects_move_between_frames() {
     let b = render(&scene, &camera, &o, &no_progress).unwrap();
     // The bobbing box and the ocean both change the image.
     assert!(rms_difference(&a.beauty, &b.beauty) > 0.01 * a.beauty.mean().x as f64);
-    let moving = scene.objects.iter().find(|o| o.animation.is_some()).expect("an animated object");
+    let moving = scene
+        .objects
+        .iter()
+        .find(|o| o.animation.is_some())
+        .expect("an animated object");
     let p0 = moving.world_transform(0.0).translation;
     let p1 = moving.world_transform(1.0).translation;
     assert!((p1 - p0).length() > 0.05, "the box bobs: {p0} -> {p1}");

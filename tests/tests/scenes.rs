@@ -9,7 +9,9 @@ use glam::Vec3;
 
 /// Renders `scene` from camera `preset` small and fast, and checks the layers are sane.
 fn check_scene(scene: &Scene, preset: &str) -> Layers {
-    let camera = *scene.camera_named(preset).unwrap_or_else(|| panic!("no camera {preset}"));
+    let camera = *scene
+        .camera_named(preset)
+        .unwrap_or_else(|| panic!("no camera {preset}"));
     let mut o = options(64, 36, 100_000, 1);
     o.bounce = scene.render.bounce;
     o.reflected = scene.render.reflected;
@@ -22,7 +24,10 @@ fn check_scene(scene: &Scene, preset: &str) -> Layers {
         ("environment", &layers.environment),
     ] {
         assert!(
-            image.pixels.iter().all(|p| p.is_finite() && p.min_element() >= 0.0),
+            image
+                .pixels
+                .iter()
+                .all(|p| p.is_finite() && p.min_element() >= 0.0),
             "{preset}: {name} has a negative or non-finite pixel"
         );
     }
@@ -38,9 +43,15 @@ fn default_scene_shows_both_caustic_kinds_from_above_and_below() {
     let scene = Scene::builtin_default();
     for preset in ["above", "below"] {
         let l = check_scene(&scene, preset);
-        assert!(lit(&l.surface_caustics) > 0.0, "{preset}: no surface caustics");
+        assert!(
+            lit(&l.surface_caustics) > 0.0,
+            "{preset}: no surface caustics"
+        );
         assert!(lit(&l.volumetric) > 0.0, "{preset}: no light shafts");
-        assert!(lit(&l.environment) > 0.0, "{preset}: no sky or Snell's window");
+        assert!(
+            lit(&l.environment) > 0.0,
+            "{preset}: no sky or Snell's window"
+        );
     }
     let above = check_scene(&scene, "above");
     assert!(lit(&above.direct) > 0.0, "the sunlit pool deck is missing");
@@ -48,7 +59,13 @@ fn default_scene_shows_both_caustic_kinds_from_above_and_below() {
 
 #[test]
 fn every_scene_file_renders() {
-    for name in ["flat_pool", "spot", "dispersion", "thin_occluder", "gltf_objects"] {
+    for name in [
+        "flat_pool",
+        "spot",
+        "dispersion",
+        "thin_occluder",
+        "gltf_objects",
+    ] {
         let scene = load_scene(name);
         let l = check_scene(&scene, "default");
         assert!(lit(&l.beauty) > 0.0, "{name} is black");
@@ -66,7 +83,11 @@ fn dispersion_separates_the_colours() {
     grey.water.ior = Vec3::splat(scene.water.ior.y);
     let g = check_scene(&grey, "default");
     let spread = |img: &ImageRgb| {
-        img.pixels.iter().map(|p| (p.x - p.z).abs() as f64).sum::<f64>() / img.pixels.len() as f64
+        img.pixels
+            .iter()
+            .map(|p| (p.x - p.z).abs() as f64)
+            .sum::<f64>()
+            / img.pixels.len() as f64
     };
     assert!(
         spread(&l.surface_caustics) > 1.5 * spread(&g.surface_caustics),
@@ -84,11 +105,20 @@ fn a_thin_occluder_casts_a_complete_shadow() {
     let at = |p: Vec3| {
         let (q, _) = cam.project(p).expect("the floor point is in view");
         let c = q.floor();
-        window_mean(&layers.surface_caustics, c.x as u32 - 1, c.y as u32 - 1, c.x as u32 + 2, c.y as u32 + 2)
+        window_mean(
+            &layers.surface_caustics,
+            c.x as u32 - 1,
+            c.y as u32 - 1,
+            c.x as u32 + 2,
+            c.y as u32 + 2,
+        )
     };
     // The plank spans |x| < 0.75, |z| < 0.2 half a metre above the 1.5 m deep floor.
     let shadow = at(Vec3::new(0.0, -1.5, 0.05));
     let light = at(Vec3::new(0.0, -1.5, -0.5));
     assert!(light.x > 0.0, "the open floor is lit");
-    assert!(shadow.x < 0.01 * light.x, "light leaks under the plank: {shadow} vs {light}");
+    assert!(
+        shadow.x < 0.01 * light.x,
+        "light leaks under the plank: {shadow} vs {light}"
+    );
 }

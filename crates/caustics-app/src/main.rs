@@ -15,7 +15,11 @@ use caustics_reference::RenderOptions;
 use clap::{Parser, Subcommand, ValueEnum};
 
 #[derive(Parser)]
-#[command(name = "caustics", version, about = "Surface and volumetric water caustics renderer")]
+#[command(
+    name = "caustics",
+    version,
+    about = "Surface and volumetric water caustics renderer"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -101,7 +105,9 @@ fn load_scene(path: Option<&Path>) -> Result<Scene> {
 
 fn render(args: RenderArgs) -> Result<()> {
     if args.backend == Backend::Gpu {
-        bail!("the GPU backend is not part of this build yet: use `--backend reference` (the default)");
+        bail!(
+            "the GPU backend is not part of this build yet: use `--backend reference` (the default)"
+        );
     }
     let scene = load_scene(args.scene.as_deref())?;
     let camera = match &args.camera {
@@ -110,11 +116,17 @@ fn render(args: RenderArgs) -> Result<()> {
             let names: Vec<&str> = std::iter::once("default")
                 .chain(scene.camera_presets.iter().map(|(n, _)| n.as_str()))
                 .collect();
-            format!("the scene has no camera `{name}`: use one of {}", names.join(", "))
+            format!(
+                "the scene has no camera `{name}`: use one of {}",
+                names.join(", ")
+            )
         })?,
     };
     if !args.time.is_finite() {
-        bail!("--time must be a finite number of seconds, got {}", args.time);
+        bail!(
+            "--time must be a finite number of seconds, got {}",
+            args.time
+        );
     }
     let mut options = RenderOptions::from_scene(&scene, args.time);
     if let Some(w) = args.width {
@@ -123,7 +135,8 @@ fn render(args: RenderArgs) -> Result<()> {
     if let Some(h) = args.height {
         options.height = h;
     }
-    if options.width == 0 || options.height == 0 || options.width > 16384 || options.height > 16384 {
+    if options.width == 0 || options.height == 0 || options.width > 16384 || options.height > 16384
+    {
         bail!(
             "image size {}x{} is out of range: width and height must be 1 to 16384",
             options.width,
@@ -144,16 +157,24 @@ fn render(args: RenderArgs) -> Result<()> {
         bail!("--exposure must be a finite number of stops, got {exposure}");
     }
     for (flag, path, ext) in [("--out", &args.out, "png"), ("--exr", &args.exr, "exr")] {
-        if path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase).as_deref() != Some(ext) {
+        if path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+            != Some(ext)
+        {
             bail!("{flag} `{}` must end in .{ext}", path.display());
         }
     }
 
     let bar = indicatif::ProgressBar::new(1000);
     bar.set_style(
-        indicatif::ProgressStyle::with_template("{spinner} rendering [{bar:40}] {percent:>3}% {elapsed} (eta {eta})")
-            .expect("the progress template is valid")
-            .progress_chars("=> "),
+        indicatif::ProgressStyle::with_template(
+            "{spinner} rendering [{bar:40}] {percent:>3}% {elapsed} (eta {eta})",
+        )
+        .expect("the progress template is valid")
+        .progress_chars("=> "),
     );
     let report = |fraction: f64| bar.set_position((fraction * 1000.0) as u64);
     let layers = match args.backend {
@@ -167,7 +188,12 @@ fn render(args: RenderArgs) -> Result<()> {
     let s = &layers.stats;
     eprintln!(
         "rendered {}x{} with {} photons ({} reached the water) in {:.1} s; kernel radius {:.4} m",
-        options.width, options.height, s.photons.emitted, s.photons.reached_water, s.seconds, s.kernel_radius
+        options.width,
+        options.height,
+        s.photons.emitted,
+        s.photons.reached_water,
+        s.seconds,
+        s.kernel_radius
     );
     eprintln!("wrote {} and {}", args.out.display(), args.exr.display());
     Ok(())
@@ -180,16 +206,32 @@ fn info(path: Option<&Path>) -> Result<()> {
         None => println!("scene: built-in default"),
     }
     let c = &scene.camera;
-    println!("camera: position {} look_at {} fov_y {} deg", c.position, c.look_at, c.fov_y_deg);
+    println!(
+        "camera: position {} look_at {} fov_y {} deg",
+        c.position, c.look_at, c.fov_y_deg
+    );
     for (name, c) in &scene.camera_presets {
-        println!("  preset {name}: position {} look_at {} fov_y {} deg", c.position, c.look_at, c.fov_y_deg);
+        println!(
+            "  preset {name}: position {} look_at {} fov_y {} deg",
+            c.position, c.look_at, c.fov_y_deg
+        );
     }
     match scene.light {
-        Light::Directional { direction, irradiance } => {
+        Light::Directional {
+            direction,
+            irradiance,
+        } => {
             let elevation = (-direction.y).asin().to_degrees();
-            println!("light: directional, {elevation:.1} deg above the horizon, irradiance {irradiance} W/m^2");
+            println!(
+                "light: directional, {elevation:.1} deg above the horizon, irradiance {irradiance} W/m^2"
+            );
         }
-        Light::Spot { position, direction, cone_angle_deg, intensity } => println!(
+        Light::Spot {
+            position,
+            direction,
+            cone_angle_deg,
+            intensity,
+        } => println!(
             "light: spot at {position} towards {direction}, cone {cone_angle_deg} deg, intensity {intensity} W/sr"
         ),
     }
@@ -197,7 +239,10 @@ fn info(path: Option<&Path>) -> Result<()> {
     let surface = match &w.surface {
         SurfaceKind::Flat => "flat".to_string(),
         SurfaceKind::Waves(waves) => format!("{} waves", waves.len()),
-        SurfaceKind::Fft(f) => format!("FFT ocean, wind {} m/s, choppiness {}", f.wind_speed, f.choppiness),
+        SurfaceKind::Fft(f) => format!(
+            "FFT ocean, wind {} m/s, choppiness {}",
+            f.wind_speed, f.choppiness
+        ),
         SurfaceKind::Mesh { path, .. } => format!("mesh {}", path.display()),
     };
     println!(
@@ -205,16 +250,34 @@ fn info(path: Option<&Path>) -> Result<()> {
         w.height, w.size.x, w.size.y, w.resolution, w.ior
     );
     let m = &scene.medium;
-    println!("medium: scattering {} /m, absorption {} /m, phase {:?}", m.scattering, m.absorption, m.phase);
-    let triangles: usize = scene.objects.iter().flat_map(|o| &o.parts).map(|p| p.mesh.triangle_count()).sum();
+    println!(
+        "medium: scattering {} /m, absorption {} /m, phase {:?}",
+        m.scattering, m.absorption, m.phase
+    );
+    let triangles: usize = scene
+        .objects
+        .iter()
+        .flat_map(|o| &o.parts)
+        .map(|p| p.mesh.triangle_count())
+        .sum();
     println!("objects: {} ({} triangles)", scene.objects.len(), triangles);
     let r = &scene.render;
     println!(
         "render: {}x{}, caustics map {}^2, max tessellation {}, bounce {}, reflected {}, denoise {}, {} photons",
-        r.width, r.height, r.caustics_map, r.max_tessellation, r.bounce, r.reflected, r.denoise, r.photons
+        r.width,
+        r.height,
+        r.caustics_map,
+        r.max_tessellation,
+        r.bounce,
+        r.reflected,
+        r.denoise,
+        r.photons
     );
     println!("backends:");
-    println!("  reference (CPU light tracing + photon density): available, {} threads", rayon_threads());
+    println!(
+        "  reference (CPU light tracing + photon density): available, {} threads",
+        rayon_threads()
+    );
     println!("  gpu (Vulkan): not built yet in this version; `render --backend reference` is used");
     Ok(())
 }

@@ -24,7 +24,11 @@ pub fn exposure_scale(beauty: &ImageRgb, exposure_ev: f32) -> f32 {
             count += 1;
         }
     }
-    let log_average = if count == 0 { 1.0 } else { (sum / count as f64).exp() as f32 };
+    let log_average = if count == 0 {
+        1.0
+    } else {
+        (sum / count as f64).exp() as f32
+    };
     KEY / log_average * exposure_ev.exp2()
 }
 
@@ -39,7 +43,11 @@ fn filmic(x: f32) -> f32 {
 }
 
 fn srgb_encode(x: f32) -> f32 {
-    if x <= 0.003_130_8 { 12.92 * x } else { 1.055 * x.powf(1.0 / 2.4) - 0.055 }
+    if x <= 0.003_130_8 {
+        12.92 * x
+    } else {
+        1.055 * x.powf(1.0 / 2.4) - 0.055
+    }
 }
 
 /// Tone-maps `image` to 8-bit sRGB.
@@ -68,7 +76,9 @@ pub fn write_png(path: &Path, image: &ImageRgb, exposure_ev: f32) -> Result<()> 
     writer
         .write_image_data(&tonemap(image, scale))
         .with_context(|| format!("cannot write `{}`", path.display()))?;
-    writer.finish().with_context(|| format!("cannot write `{}`", path.display()))?;
+    writer
+        .finish()
+        .with_context(|| format!("cannot write `{}`", path.display()))?;
     Ok(())
 }
 
@@ -80,22 +90,37 @@ pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
     let mut rgb = |name: &str, image: &ImageRgb, names: [&str; 3]| {
         for (k, c) in names.iter().enumerate() {
             let samples = image.pixels.iter().map(|p| p[k]).collect();
-            channels.push(AnyChannel::new(format!("{name}.{c}").as_str(), FlatSamples::F32(samples)));
+            channels.push(AnyChannel::new(
+                format!("{name}.{c}").as_str(),
+                FlatSamples::F32(samples),
+            ));
         }
     };
     rgb("beauty", &layers.beauty, ["R", "G", "B"]);
     rgb("direct", &layers.direct, ["R", "G", "B"]);
-    rgb("surface_caustics", &layers.surface_caustics, ["R", "G", "B"]);
+    rgb(
+        "surface_caustics",
+        &layers.surface_caustics,
+        ["R", "G", "B"],
+    );
     rgb("volumetric", &layers.volumetric, ["R", "G", "B"]);
     rgb("environment", &layers.environment, ["R", "G", "B"]);
     rgb("normal", &layers.normal, ["X", "Y", "Z"]);
     rgb("albedo", &layers.albedo, ["R", "G", "B"]);
-    channels.push(AnyChannel::new("depth.Z", FlatSamples::F32(layers.depth.pixels.clone())));
+    channels.push(AnyChannel::new(
+        "depth.Z",
+        FlatSamples::F32(layers.depth.pixels.clone()),
+    ));
     let mut attributes = LayerAttributes::named("caustics");
     attributes.comments = Some(Text::from(
         "linear radiance in W m^-2 sr^-1; beauty = direct + surface_caustics + volumetric + environment",
     ));
-    let layer = Layer::new((w, h), attributes, Encoding::FAST_LOSSLESS, AnyChannels::sort(channels.into()));
+    let layer = Layer::new(
+        (w, h),
+        attributes,
+        Encoding::FAST_LOSSLESS,
+        AnyChannels::sort(channels.into()),
+    );
     Image::from_layer(layer)
         .write()
         .to_file(path)

@@ -15,7 +15,11 @@ pub type ImageRgb = Image<Vec3>;
 
 impl<T: Clone> Image<T> {
     pub fn new(width: u32, height: u32, fill: T) -> Self {
-        Self { width, height, pixels: vec![fill; width as usize * height as usize] }
+        Self {
+            width,
+            height,
+            pixels: vec![fill; width as usize * height as usize],
+        }
     }
 
     pub fn get(&self, x: u32, y: u32) -> &T {
@@ -28,7 +32,11 @@ impl<T: Clone> Image<T> {
 
     /// A new image of the same size with `f` applied to each pixel.
     pub fn map<U>(&self, f: impl Fn(&T) -> U) -> Image<U> {
-        Image { width: self.width, height: self.height, pixels: self.pixels.iter().map(f).collect() }
+        Image {
+            width: self.width,
+            height: self.height,
+            pixels: self.pixels.iter().map(f).collect(),
+        }
     }
 }
 

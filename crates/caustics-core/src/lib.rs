@@ -6,8 +6,8 @@
 //! sign, a missing cosine or a wrong normalisation.
 
 pub mod beam;
-pub mod medium;
 pub mod image;
+pub mod medium;
 pub mod mesh;
 pub mod optics;
 pub mod phase;

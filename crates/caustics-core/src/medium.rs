@@ -51,7 +51,11 @@ pub fn transmittance(sigma_t: Vec3, distance: f32) -> Vec3 {
 }
 
 fn attenuate(sigma: f32, d: f32) -> f32 {
-    if sigma == 0.0 { 1.0 } else { (-sigma * d).exp() }
+    if sigma == 0.0 {
+        1.0
+    } else {
+        (-sigma * d).exp()
+    }
 }
 
 #[cfg(test)]

@@ -26,9 +26,17 @@ pub enum MeshError {
     #[error("mesh `{name}` has {len} indices, which is not a multiple of 3")]
     IndexCount { name: String, len: usize },
     #[error("mesh `{name}` index {index} is out of range for {vertices} vertices")]
-    IndexOutOfRange { name: String, index: u32, vertices: usize },
+    IndexOutOfRange {
+        name: String,
+        index: u32,
+        vertices: usize,
+    },
     #[error("mesh `{name}` has {normals} normals for {positions} positions")]
-    NormalCount { name: String, normals: usize, positions: usize },
+    NormalCount {
+        name: String,
+        normals: usize,
+        positions: usize,
+    },
     #[error("mesh `{name}` has a non-finite position at vertex {vertex}")]
     NonFinite { name: String, vertex: usize },
 }
@@ -47,11 +55,18 @@ impl Mesh {
         if indices.is_empty() {
             return Err(MeshError::NoTriangles(name));
         }
-        if indices.len() % 3 != 0 {
-            return Err(MeshError::IndexCount { name, len: indices.len() });
+        if !indices.len().is_multiple_of(3) {
+            return Err(MeshError::IndexCount {
+                name,
+                len: indices.len(),
+            });
         }
         if let Some(&index) = indices.iter().find(|&&i| i as usize >= positions.len()) {
-            return Err(MeshError::IndexOutOfRange { name, index, vertices: positions.len() });
+            return Err(MeshError::IndexOutOfRange {
+                name,
+                index,
+                vertices: positions.len(),
+            });
         }
         if let Some(vertex) = positions.iter().position(|p| !p.is_finite()) {
             return Err(MeshError::NonFinite { name, vertex });
@@ -70,7 +85,12 @@ impl Mesh {
                 .collect(),
             None => vertex_normals(&positions, &indices),
         };
-        Ok(Self { name, positions, normals, indices })
+        Ok(Self {
+            name,
+            positions,
+            normals,
+            indices,
+        })
     }
 
     pub fn triangle_count(&self) -> usize {
@@ -119,7 +139,10 @@ pub fn vertex_normals(positions: &[Vec3], indices: &[u32]) -> Vec<Vec3> {
             normals[i as usize] += n;
         }
     }
-    normals.into_iter().map(|n| n.normalize_or(Vec3::Y)).collect()
+    normals
+        .into_iter()
+        .map(|n| n.normalize_or(Vec3::Y))
+        .collect()
 }
 
 #[cfg(test)]
@@ -134,7 +157,10 @@ mod tests {
         assert!((m.normals[0] - Vec3::NEG_Y).length() < 1e-6);
         assert_eq!(
             Mesh::new("t", p.clone(), None, Some(vec![0, 1])),
-            Err(MeshError::IndexCount { name: "t".into(), len: 2 })
+            Err(MeshError::IndexCount {
+                name: "t".into(),
+                len: 2
+            })
         );
         assert!(matches!(
             Mesh::new("t", p.clone(), None, Some(vec![0, 1, 3])),

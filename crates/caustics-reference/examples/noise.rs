@@ -11,7 +11,12 @@ use caustics_reference::{RenderOptions, render};
 
 fn noise(a: &ImageRgb, b: &ImageRgb) -> f64 {
     let lum = |p: glam::Vec3| (0.2126 * p.x + 0.7152 * p.y + 0.0722 * p.z) as f64;
-    let mean: f64 = a.pixels.iter().zip(&b.pixels).map(|(p, q)| 0.5 * (lum(*p) + lum(*q))).sum::<f64>()
+    let mean: f64 = a
+        .pixels
+        .iter()
+        .zip(&b.pixels)
+        .map(|(p, q)| 0.5 * (lum(*p) + lum(*q)))
+        .sum::<f64>()
         / a.pixels.len() as f64;
     let (mut err, mut sig, mut n) = (0.0, 0.0, 0usize);
     for (p, q) in a.pixels.iter().zip(&b.pixels) {
@@ -23,11 +28,18 @@ fn noise(a: &ImageRgb, b: &ImageRgb) -> f64 {
             n += 1;
         }
     }
-    if n == 0 { 0.0 } else { (err / n as f64).sqrt() / (sig / n as f64) }
+    if n == 0 {
+        0.0
+    } else {
+        (err / n as f64).sqrt() / (sig / n as f64)
+    }
 }
 
 fn main() {
-    let args: Vec<u64> = std::env::args().skip(1).map(|a| a.parse().expect("numbers")).collect();
+    let args: Vec<u64> = std::env::args()
+        .skip(1)
+        .map(|a| a.parse().expect("numbers"))
+        .collect();
     let scene = Scene::builtin_default();
     let mut options = RenderOptions::from_scene(&scene, 0.0);
     if let [w, h, photons] = args[..] {
@@ -35,14 +47,28 @@ fn main() {
         options.height = h as u32;
         options.photons = photons;
     }
-    println!("{}x{}, {} photons, {} threads", options.width, options.height, options.photons, rayon::current_num_threads());
+    println!(
+        "{}x{}, {} photons, {} threads",
+        options.width,
+        options.height,
+        options.photons,
+        rayon::current_num_threads()
+    );
     println!("| camera | seconds | beauty | surface caustics | volumetric |");
     println!("|---|---|---|---|---|");
     for preset in ["above", "below"] {
         let camera = *scene.camera_named(preset).expect("preset");
         let a = render(&scene, &camera, &options, &|_| {}).expect("render");
-        let b = render(&scene, &camera, &RenderOptions { seed: options.seed + 1, ..options }, &|_| {})
-            .expect("render");
+        let b = render(
+            &scene,
+            &camera,
+            &RenderOptions {
+                seed: options.seed + 1,
+                ..options
+            },
+            &|_| {},
+        )
+        .expect("render");
         println!(
             "| {preset} | {:.1} | {:.2} % | {:.2} % | {:.2} % |",
             a.stats.seconds,

@@ -25,7 +25,11 @@ impl PinholeCamera {
     pub fn new(camera: &Camera, width: u32, height: u32) -> Option<Self> {
         let forward = (camera.look_at - camera.position).try_normalize()?;
         // Looking straight up or down, world +Z stands in for the up vector.
-        let world_up = if forward.y.abs() > 0.999 { Vec3::Z } else { Vec3::Y };
+        let world_up = if forward.y.abs() > 0.999 {
+            Vec3::Z
+        } else {
+            Vec3::Y
+        };
         let right = forward.cross(world_up).normalize();
         let up = right.cross(forward);
         let tan_half = (camera.fov_y_deg.to_radians() * 0.5).tan();
@@ -125,7 +129,11 @@ mod tests {
     use super::*;
 
     fn camera() -> PinholeCamera {
-        let c = Camera { position: Vec3::new(1.0, 2.0, 3.0), look_at: Vec3::ZERO, fov_y_deg: 50.0 };
+        let c = Camera {
+            position: Vec3::new(1.0, 2.0, 3.0),
+            look_at: Vec3::ZERO,
+            fov_y_deg: 50.0,
+        };
         PinholeCamera::new(&c, 64, 48).unwrap()
     }
 
@@ -151,10 +159,20 @@ mod tests {
             // Both include the one-pixel margin of the pixel filter.
             let kept = s > s0 + 1e-3 && s < s1 - 1e-3;
             let dropped = s < s0 - 1e-3 || s > s1 + 1e-3;
-            assert!(!(kept && !inside) && !(dropped && inside), "s = {s}, [{s0}, {s1}]");
+            assert!(
+                !kept || inside,
+                "kept an invisible point: s = {s}, [{s0}, {s1}]"
+            );
+            assert!(
+                !dropped || !inside,
+                "dropped a visible point: s = {s}, [{s0}, {s1}]"
+            );
         }
         let behind = cam.position - cam.ray_direction(Vec2::new(32.0, 24.0));
-        assert!(cam.clip_to_frustum(behind, behind * 2.0 - cam.position, 0.01).is_none());
+        assert!(
+            cam.clip_to_frustum(behind, behind * 2.0 - cam.position, 0.01)
+                .is_none()
+        );
     }
 
     #[test]

@@ -77,7 +77,12 @@ impl PhotonMap {
             photons[fill[k] as usize] = *h;
             fill[k] += 1;
         }
-        Self { radius, mask, starts, photons }
+        Self {
+            radius,
+            mask,
+            starts,
+            photons,
+        }
     }
 
     pub fn radius(&self) -> f32 {
@@ -133,7 +138,9 @@ impl FluenceGrid {
         // The top face sits exactly at the highest water point, so the top cells hold no air
         // that would dilute their fluence; the spare fraction of a cell goes below the floor.
         lo.y = hi.y - dims.y as f32 * cell;
-        let slab_count = (rayon::current_num_threads() * 2).min(dims.x as usize).max(1);
+        let slab_count = (rayon::current_num_threads() * 2)
+            .min(dims.x as usize)
+            .max(1);
         let slab_width = dims.x.div_ceil(slab_count as u32);
         let sigma_t = frame.medium.extinction();
         let inv_volume = 1.0 / (cell * cell * cell);
@@ -147,7 +154,13 @@ impl FluenceGrid {
                 let n = ((x1.saturating_sub(x0)) * dims.y * dims.z) as usize;
                 let mut fluence = vec![Vec3::ZERO; n];
                 let mut direction = vec![Vec3::ZERO; n];
-                let grid = GridWalk { origin: lo, cell, dims, x0, x1 };
+                let grid = GridWalk {
+                    origin: lo,
+                    cell,
+                    dims,
+                    x0,
+                    x1,
+                };
                 for beam in beams {
                     grid.walk(beam, |index, ta, tb| {
                         let flux = integrate_decay(beam.flux, sigma_t, ta - beam.t0, tb - ta);
@@ -165,7 +178,13 @@ impl FluenceGrid {
             fluence.extend(f);
             direction.extend(d);
         }
-        Self { origin: lo, cell, dims, fluence, direction }
+        Self {
+            origin: lo,
+            cell,
+            dims,
+            fluence,
+            direction,
+        }
     }
 
     pub fn cell_size(&self) -> f32 {
@@ -203,7 +222,15 @@ impl FluenceGrid {
     /// In-scattered radiance towards `-dir` gathered along `origin + t dir`, t in [t0, t1],
     /// attenuated from t0 (the caller attenuates up to t0), by jittered midpoint steps of half
     /// a cell.
-    pub fn in_scatter(&self, medium: &Medium, origin: Vec3, dir: Vec3, t0: f32, t1: f32, rng: &mut Pcg32) -> Vec3 {
+    pub fn in_scatter(
+        &self,
+        medium: &Medium,
+        origin: Vec3,
+        dir: Vec3,
+        t0: f32,
+        t1: f32,
+        rng: &mut Pcg32,
+    ) -> Vec3 {
         let length = t1 - t0;
         if length <= 0.0 {
             return Vec3::ZERO;
@@ -248,7 +275,7 @@ impl GridWalk {
         let tb = (hi - beam.origin) * inv;
         let t_enter = ta.min(tb).max_element().max(beam.t0);
         let t_exit = ta.max(tb).min_element().min(beam.t1);
-        if !(t_exit > t_enter) {
+        if t_exit.partial_cmp(&t_enter) != Some(std::cmp::Ordering::Greater) {
             return;
         }
         let start = beam.origin + beam.dir * (0.5 * (t_enter + t_exit.min(t_enter + 1e-4)));
@@ -303,7 +330,11 @@ fn integrate_decay(flux: Vec3, sigma_t: Vec3, s: f32, len: f32) -> Vec3 {
             phi * (-sigma * s).exp() * (1.0 - (-sigma * len).exp()) / sigma
         }
     };
-    Vec3::new(f(flux.x, sigma_t.x), f(flux.y, sigma_t.y), f(flux.z, sigma_t.z))
+    Vec3::new(
+        f(flux.x, sigma_t.x),
+        f(flux.y, sigma_t.y),
+        f(flux.z, sigma_t.z),
+    )
 }
 
 #[cfg(test)]
@@ -319,10 +350,18 @@ mod tests {
         let mut want = Vec3::ZERO;
         for k in 0..n {
             let u = 0.5 + 1.5 * (k as f32 + 0.5) / n as f32;
-            want += flux * Vec3::new((-sigma.x * u).exp(), (-sigma.y * u).exp(), (-sigma.z * u).exp());
+            want += flux
+                * Vec3::new(
+                    (-sigma.x * u).exp(),
+                    (-sigma.y * u).exp(),
+                    (-sigma.z * u).exp(),
+                );
         }
         want *= 1.5 / n as f32;
-        assert!(((got - want) / want).abs().max_element() < 1e-4, "{got} vs {want}");
+        assert!(
+            ((got - want) / want).abs().max_element() < 1e-4,
+            "{got} vs {want}"
+        );
     }
 
     #[test]

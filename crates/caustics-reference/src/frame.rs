@@ -71,7 +71,11 @@ impl FrameScene {
                     scene_bounds.0 = scene_bounds.0.min(w);
                     scene_bounds.1 = scene_bounds.1.max(w);
                 }
-                instances.push(InstanceDesc { mesh: part.mesh.clone(), transform, mask: MASK_OBJECTS });
+                instances.push(InstanceDesc {
+                    mesh: part.mesh.clone(),
+                    transform,
+                    mask: MASK_OBJECTS,
+                });
                 albedo.push(part.albedo);
             }
         }
@@ -91,7 +95,13 @@ impl FrameScene {
     }
 
     pub fn closest(&self, origin: Vec3, direction: Vec3, t_max: f32, mask: u32) -> Option<Hit> {
-        self.bvh.closest_hit(&Ray { origin, direction, t_min: EPSILON, t_max, mask })
+        self.bvh.closest_hit(&Ray {
+            origin,
+            direction,
+            t_min: EPSILON,
+            t_max,
+            mask,
+        })
     }
 
     /// True when nothing blocks the open segment from `a` to `b`.
@@ -125,7 +135,10 @@ impl FrameScene {
     }
 
     fn in_rectangle(&self, p: Vec3) -> bool {
-        p.x >= self.water_min.x && p.x <= self.water_max.x && p.z >= self.water_min.y && p.z <= self.water_max.y
+        p.x >= self.water_min.x
+            && p.x <= self.water_max.x
+            && p.z >= self.water_min.y
+            && p.z <= self.water_max.y
     }
 
     /// The part `[t0, t1]` of the ray `origin + t dir`, `t` in `[0, t_end]`, inside the
@@ -154,7 +167,8 @@ impl FrameScene {
     /// Length of the ray `[0, t_end]` that runs through the medium, for a ray that starts
     /// below the water surface and meets no water surface before `t_end`.
     pub fn medium_length(&self, origin: Vec3, dir: Vec3, t_end: f32) -> f32 {
-        self.water_interval(origin, dir, t_end).map_or(0.0, |(a, b)| b - a)
+        self.water_interval(origin, dir, t_end)
+            .map_or(0.0, |(a, b)| b - a)
     }
 
     /// True when the light itself is below the water surface (unsupported).
@@ -169,16 +183,31 @@ impl FrameScene {
     /// occlusion, and the point the shadow ray must reach (towards the light).
     pub fn light_at(&self, p: Vec3, n: Vec3) -> (Vec3, Vec3) {
         match self.light {
-            Light::Directional { direction, irradiance } => {
+            Light::Directional {
+                direction,
+                irradiance,
+            } => {
                 let reach = self.scene_radius() * 4.0;
-                (irradiance * n.dot(-direction).max(0.0), p - direction * reach)
+                (
+                    irradiance * n.dot(-direction).max(0.0),
+                    p - direction * reach,
+                )
             }
-            Light::Spot { position, direction, cone_angle_deg, intensity } => {
+            Light::Spot {
+                position,
+                direction,
+                cone_angle_deg,
+                intensity,
+            } => {
                 let to_light = position - p;
                 let d2 = to_light.length_squared();
                 let l = to_light / d2.sqrt();
                 let inside = direction.dot(-l) >= cone_angle_deg.to_radians().cos();
-                let e = if inside { intensity * n.dot(l).max(0.0) / d2 } else { Vec3::ZERO };
+                let e = if inside {
+                    intensity * n.dot(l).max(0.0) / d2
+                } else {
+                    Vec3::ZERO
+                };
                 (e, position)
             }
         }

@@ -152,7 +152,11 @@ pub struct Progress<'a> {
 
 impl<'a> Progress<'a> {
     pub fn new(total: u64, callback: &'a (dyn Fn(f64) + Sync)) -> Self {
-        Self { total: total.max(1), done: AtomicU64::new(0), callback }
+        Self {
+            total: total.max(1),
+            done: AtomicU64::new(0),
+            callback,
+        }
     }
 
     pub fn advance(&self, amount: u64) {
@@ -198,7 +202,14 @@ pub fn render(
         .medium
         .scatters()
         .then(|| density::FluenceGrid::build(&frame, &traced.beams, kernel_radius));
-    let gathered = paths::trace(&frame, &cam, options, &photon_map, fluence.as_ref(), &progress);
+    let gathered = paths::trace(
+        &frame,
+        &cam,
+        options,
+        &photon_map,
+        fluence.as_ref(),
+        &progress,
+    );
 
     let mut surface_caustics = traced.surface_caustics;
     accumulate(&mut surface_caustics, &gathered.surface_caustics);

@@ -106,7 +106,8 @@ pub fn trace(
                         let u = (cell + rng.next_vec2()) / strata as f32;
                         let centre = Vec2::new(x as f32 + 0.5, y as f32 + 0.5);
                         let dir = cam.ray_direction(centre + Vec2::new(tent(u.x), tent(u.y)));
-                        let first = paths.sample(cam.position, dir, camera_in_water, &mut rng, &mut sum);
+                        let first =
+                            paths.sample(cam.position, dir, camera_in_water, &mut rng, &mut sum);
                         if s == 0 {
                             surface = first;
                         }
@@ -149,13 +150,24 @@ pub fn trace(
 /// Maps a uniform number in [0, 1) to the tent filter on [-1, 1], the pixel filter the light
 /// tracer's splats use too (crate::photons::splat_tent).
 fn tent(u: f32) -> f32 {
-    if u < 0.5 { (2.0 * u).sqrt() - 1.0 } else { 1.0 - (2.0 - 2.0 * u).sqrt() }
+    if u < 0.5 {
+        (2.0 * u).sqrt() - 1.0
+    } else {
+        1.0 - (2.0 - 2.0 * u).sqrt()
+    }
 }
 
 impl Paths<'_> {
     /// Adds one camera sample's radiance to `sum`; returns the main branch's first diffuse
     /// surface.
-    fn sample(&self, origin: Vec3, dir: Vec3, in_water: bool, rng: &mut Pcg32, sum: &mut PixelSum) -> Option<Surface> {
+    fn sample(
+        &self,
+        origin: Vec3,
+        dir: Vec3,
+        in_water: bool,
+        rng: &mut Pcg32,
+        sum: &mut PixelSum,
+    ) -> Option<Surface> {
         let frame = self.frame;
         let medium = &frame.medium;
         let mut surface = None;
@@ -179,7 +191,11 @@ impl Paths<'_> {
                 if let Some(grid) = self.fluence {
                     // A straight underwater stretch from the camera is light-traced, except
                     // within the near ball; after a specular vertex all of it is gathered.
-                    let t1 = if b.specular == 0 { t1.min(self.near_radius) } else { t1 };
+                    let t1 = if b.specular == 0 {
+                        t1.min(self.near_radius)
+                    } else {
+                        t1
+                    };
                     if t1 > t0 {
                         sum.volume += beta * grid.in_scatter(medium, b.origin, b.dir, t0, t1, rng);
                     }
@@ -202,7 +218,11 @@ impl Paths<'_> {
             };
             let albedo = frame.albedo[hit.instance as usize];
             if b.main && surface.is_none() {
-                surface = Some(Surface { depth: length, normal: n, albedo });
+                surface = Some(Surface {
+                    depth: length,
+                    normal: n,
+                    albedo,
+                });
             }
             let brdf = albedo * std::f32::consts::FRAC_1_PI;
             let (e, target) = frame.light_at(hit.position, n);
@@ -225,7 +245,16 @@ impl Paths<'_> {
             for c in 0..3 {
                 let mut beta = Vec3::ZERO;
                 beta[c] = b.beta[c];
-                self.interface(Branch { beta, channel: Some(c), main: b.main && c == 1, ..b }, hit, stack);
+                self.interface(
+                    Branch {
+                        beta,
+                        channel: Some(c),
+                        main: b.main && c == 1,
+                        ..b
+                    },
+                    hit,
+                    stack,
+                );
             }
             return;
         }
@@ -239,7 +268,11 @@ impl Paths<'_> {
             n = hit.geometric_normal * -hit.geometric_normal.dot(b.dir).signum();
         }
         let cos_i = (-b.dir.dot(n)).clamp(0.0, 1.0);
-        let next = Branch { origin: hit.position, specular: b.specular + 1, ..b };
+        let next = Branch {
+            origin: hit.position,
+            specular: b.specular + 1,
+            ..b
+        };
         let (f, transmitted) = match refract(b.dir, n, n_i, n_t) {
             Refraction::TotalInternalReflection => (1.0, None),
             Refraction::Refracted(t) => (fresnel_dielectric(cos_i, n_i, n_t), Some(t)),

@@ -92,16 +92,30 @@ pub struct Traced {
 /// Where photons start and how much flux each carries.
 enum Emitter {
     /// Uniform over a rectangle perpendicular to the sun that covers the water.
-    Sun { corner: Vec3, edge_u: Vec3, edge_v: Vec3, direction: Vec3, flux: Vec3 },
+    Sun {
+        corner: Vec3,
+        edge_u: Vec3,
+        edge_v: Vec3,
+        direction: Vec3,
+        flux: Vec3,
+    },
     /// Uniform over the cone's solid angle.
-    Spot { position: Vec3, frame: [Vec3; 3], cos_cone: f32, flux: Vec3 },
+    Spot {
+        position: Vec3,
+        frame: [Vec3; 3],
+        cos_cone: f32,
+        flux: Vec3,
+    },
 }
 
 impl Emitter {
     fn new(frame: &FrameScene, photons: u64) -> Self {
         let n = photons.max(1) as f32;
         match frame.light {
-            Light::Directional { direction, irradiance } => {
+            Light::Directional {
+                direction,
+                irradiance,
+            } => {
                 // Photons start on the water rectangle's xz extent at the surface's highest
                 // point, moved back along the light past everything above the water, so
                 // geometry above it still shadows the water. That footprint's area
@@ -119,7 +133,12 @@ impl Emitter {
                     flux: irradiance * area / n,
                 }
             }
-            Light::Spot { position, direction, cone_angle_deg, intensity } => {
+            Light::Spot {
+                position,
+                direction,
+                cone_angle_deg,
+                intensity,
+            } => {
                 let cos_cone = cone_angle_deg.to_radians().cos();
                 let solid_angle = std::f32::consts::TAU * (1.0 - cos_cone);
                 let [u, v] = orthonormal_basis(direction);
@@ -136,14 +155,24 @@ impl Emitter {
     /// Origin, unit direction and flux of one photon from two uniform numbers.
     fn emit(&self, u: Vec2) -> (Vec3, Vec3, Vec3) {
         match *self {
-            Emitter::Sun { corner, edge_u, edge_v, direction, flux } => {
-                (corner + u.x * edge_u + u.y * edge_v, direction, flux)
-            }
-            Emitter::Spot { position, frame, cos_cone, flux } => {
+            Emitter::Sun {
+                corner,
+                edge_u,
+                edge_v,
+                direction,
+                flux,
+            } => (corner + u.x * edge_u + u.y * edge_v, direction, flux),
+            Emitter::Spot {
+                position,
+                frame,
+                cos_cone,
+                flux,
+            } => {
                 let cos = 1.0 - u.x * (1.0 - cos_cone);
                 let sin = (1.0 - cos * cos).max(0.0).sqrt();
                 let phi = std::f32::consts::TAU * u.y;
-                let d = frame[0] * (sin * phi.cos()) + frame[1] * (sin * phi.sin()) + frame[2] * cos;
+                let d =
+                    frame[0] * (sin * phi.cos()) + frame[1] * (sin * phi.sin()) + frame[2] * cos;
                 (position, d, flux)
             }
         }
@@ -164,7 +193,9 @@ impl Sequence {
             Sampler::Random => None,
             Sampler::Stratified => {
                 let mut rng = Pcg32::new(seed, u64::MAX);
-                Some(Self { offset: [rng.next_f64(), rng.next_f64()] })
+                Some(Self {
+                    offset: [rng.next_f64(), rng.next_f64()],
+                })
             }
         }
     }
@@ -328,7 +359,13 @@ impl Tracer<'_> {
         if s.in_water {
             let end = if t_end.is_finite() { t_end } else { 1e4 };
             if let Some((t0, t1)) = frame.water_interval(s.origin, s.dir, end) {
-                let beam = Beam { origin: s.origin, dir: s.dir, t0, t1, flux: s.flux };
+                let beam = Beam {
+                    origin: s.origin,
+                    dir: s.dir,
+                    t0,
+                    t1,
+                    flux: s.flux,
+                };
                 if self.splat_volume {
                     self.splat_beam(&beam, rng, &mut out.volume);
                 }
@@ -349,7 +386,11 @@ impl Tracer<'_> {
             // Direct light: the camera paths account for it exactly.
             return;
         }
-        let facing = if hit.geometric_normal.dot(s.dir) < 0.0 { 1.0 } else { -1.0 };
+        let facing = if hit.geometric_normal.dot(s.dir) < 0.0 {
+            1.0
+        } else {
+            -1.0
+        };
         let normal = hit.geometric_normal * facing;
         let deposit = SurfaceHit {
             position: hit.position,
@@ -400,7 +441,16 @@ impl Tracer<'_> {
                 let mut mono = Vec3::ZERO;
                 mono[c] = flux[c];
                 if mono[c] > 0.0 {
-                    self.interface(State { channel: Some(c), ..s }, mono, hit, stack, flux_into_water);
+                    self.interface(
+                        State {
+                            channel: Some(c),
+                            ..s
+                        },
+                        mono,
+                        hit,
+                        stack,
+                        flux_into_water,
+                    );
                 }
             }
             return;
@@ -471,13 +521,17 @@ impl Tracer<'_> {
         if cos_o <= 0.0 {
             return;
         }
-        let Some((p, omega)) = self.cam.project(hit.position) else { return };
+        let Some((p, omega)) = self.cam.project(hit.position) else {
+            return;
+        };
         let origin = hit.position + hit.normal * EPSILON;
         if !self.frame.visible(origin, self.cam.position) {
             return;
         }
         let t = if hit.under_water {
-            self.frame.medium.transmittance(self.frame.medium_length(origin, to_cam / d, d))
+            self.frame
+                .medium
+                .transmittance(self.frame.medium_length(origin, to_cam / d, d))
         } else {
             Vec3::ONE
         };
@@ -492,8 +546,13 @@ impl Tracer<'_> {
         let medium = &self.frame.medium;
         let c = cam.position;
         // Only the part of the beam inside the view frustum can scatter into a pixel.
-        let (a, b) = (beam.origin + beam.dir * beam.t0, beam.origin + beam.dir * beam.t1);
-        let Some((s0, s1)) = cam.clip_to_frustum(a, b, 1e-3) else { return };
+        let (a, b) = (
+            beam.origin + beam.dir * beam.t0,
+            beam.origin + beam.dir * beam.t1,
+        );
+        let Some((s0, s1)) = cam.clip_to_frustum(a, b, 1e-3) else {
+            return;
+        };
         let length = beam.t1 - beam.t0;
         let (t0, t1) = (beam.t0 + s0 * length, beam.t0 + s1 * length);
         let (Some(pa), Some(pb)) = (
@@ -526,7 +585,9 @@ impl Tracer<'_> {
                 // The camera paths gather this part from the fluence grid.
                 continue;
             }
-            let Some((p, omega)) = cam.project(x) else { continue };
+            let Some((p, omega)) = cam.project(x) else {
+                continue;
+            };
             if !self.frame.visible(x, c) {
                 continue;
             }

@@ -6,8 +6,8 @@ use std::sync::Arc;
 
 use glam::{Affine3A, EulerRot, Quat, Vec2, Vec3};
 
-use crate::mesh::Mesh;
 pub use crate::medium::Medium;
+use crate::mesh::Mesh;
 
 /// A complete, validated scene.
 #[derive(Clone, Debug)]
@@ -33,7 +33,10 @@ impl Scene {
         if name == "default" {
             return Some(&self.camera);
         }
-        self.camera_presets.iter().find(|(n, _)| n == name).map(|(_, c)| c)
+        self.camera_presets
+            .iter()
+            .find(|(n, _)| n == name)
+            .map(|(_, c)| c)
     }
 }
 
@@ -55,7 +58,12 @@ pub enum Light {
     Directional { direction: Vec3, irradiance: Vec3 },
     /// A spot light at `position` shining along unit `direction`, with half-angle
     /// `cone_angle_deg` and radiant `intensity` (W/sr), uniform inside the cone.
-    Spot { position: Vec3, direction: Vec3, cone_angle_deg: f32, intensity: Vec3 },
+    Spot {
+        position: Vec3,
+        direction: Vec3,
+        cone_angle_deg: f32,
+        intensity: Vec3,
+    },
 }
 
 /// The water surface and its optical properties.
@@ -92,7 +100,10 @@ pub enum SurfaceKind {
     /// A Tessendorf FFT ocean.
     Fft(FftOcean),
     /// A triangle mesh loaded from a file, placed as-is in world space.
-    Mesh { path: PathBuf, mesh: Arc<Mesh> },
+    Mesh {
+        path: PathBuf,
+        mesh: Arc<Mesh>,
+    },
 }
 
 /// One sinusoidal (or Gerstner, with `steepness > 0`) wave.
@@ -115,7 +126,10 @@ pub struct Wave {
 pub enum Spectrum {
     Phillips,
     /// JONSWAP with peak enhancement `gamma` (3.3 typical) and `fetch` in metres.
-    Jonswap { gamma: f32, fetch: f32 },
+    Jonswap {
+        gamma: f32,
+        fetch: f32,
+    },
 }
 
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -174,7 +188,11 @@ pub struct Transform {
 
 impl Default for Transform {
     fn default() -> Self {
-        Self { translation: Vec3::ZERO, rotation_deg: Vec3::ZERO, scale: Vec3::ONE }
+        Self {
+            translation: Vec3::ZERO,
+            rotation_deg: Vec3::ZERO,
+            scale: Vec3::ONE,
+        }
     }
 }
 
@@ -204,8 +222,7 @@ impl Animation {
         let angle = (self.spin_deg_per_s * t).to_radians();
         let spin = Quat::from_axis_angle(self.spin_axis.normalize_or(Vec3::Y), angle);
         let bob = self.bob_amplitude * (std::f32::consts::TAU * t / self.bob_period).sin();
-        Affine3A::from_translation(Vec3::new(0.0, bob, 0.0))
-            * Affine3A::from_quat(spin)
+        Affine3A::from_translation(Vec3::new(0.0, bob, 0.0)) * Affine3A::from_quat(spin)
     }
 }
 
@@ -262,7 +279,10 @@ pub struct Environment {
 
 impl Default for Environment {
     fn default() -> Self {
-        Self { sky_horizon: Vec3::new(70.0, 80.0, 95.0), sky_zenith: Vec3::new(25.0, 45.0, 90.0) }
+        Self {
+            sky_horizon: Vec3::new(70.0, 80.0, 95.0),
+            sky_zenith: Vec3::new(25.0, 45.0, 90.0),
+        }
     }
 }
 

@@ -9,6 +9,7 @@ use std::f32::consts::{PI, TAU};
 use std::sync::Arc;
 
 use caustics_core::mesh::Mesh;
+use caustics_core::optics::refract;
 use caustics_trace::{CpuScene, InstanceDesc, Ray};
 use glam::{Affine3A, Quat, Vec3};
 
@@ -107,14 +108,6 @@ pub fn cube() -> Mesh {
     Mesh::new("cube", corners, None, Some(indices)).expect("generated mesh is valid")
 }
 
-/// Snell refraction of unit `incident` through unit `normal` (facing against `incident`)
-/// with relative index `eta = n_from / n_to`; `None` on total internal reflection.
-pub fn refract(incident: Vec3, normal: Vec3, eta: f32) -> Option<Vec3> {
-    let cos_i = -normal.dot(incident);
-    let k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
-    (k >= 0.0).then(|| eta * incident + (eta * cos_i - k.sqrt()) * normal)
-}
-
 /// A pool: a 10 x 10 floor at y = -2 (a 64 x 64 terrain grid), a handful of boxes on it, and
 /// a `water_n` x `water_n`-quad wavy water surface at y = 0.
 pub struct CausticScene {
@@ -183,7 +176,7 @@ impl CausticScene {
                 } else {
                     -hit.shading_normal
                 };
-                if let Some(dir) = refract(sun, normal, 1.0 / 1.333) {
+                if let Some(dir) = refract(sun, normal, 1.0, 1.333).direction() {
                     rays.push(Ray {
                         mask: MASK_POOL,
                         ..Ray::new(hit.position, dir)

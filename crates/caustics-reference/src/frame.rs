@@ -6,6 +6,7 @@
 use std::sync::Arc;
 
 use caustics_core::medium::Medium;
+use caustics_core::optics::{Refraction, fresnel_dielectric, reflect, refract};
 use caustics_core::scene::{Environment, Light, Scene};
 use caustics_core::water;
 use caustics_trace::{CpuScene, Hit, InstanceDesc, Ray};
@@ -20,6 +21,30 @@ pub const MASK_ALL: u32 = MASK_WATER | MASK_OBJECTS;
 
 /// Ray offsets in metres that keep secondary rays off the surface they start on.
 pub const EPSILON: f32 = 1e-4;
+
+/// The outcome of meeting the water surface.
+#[derive(Clone, Copy, Debug)]
+pub struct Interface {
+    /// Mirror direction.
+    pub reflected: Vec3,
+    /// Fresnel reflectance (1 under total internal reflection).
+    pub reflectance: f32,
+    /// Refracted direction; `None` under total internal reflection.
+    pub refracted: Option<Vec3>,
+    /// n_i / n_t: IOR on the incoming side over the IOR on the far side.
+    pub eta: f32,
+}
+
+/// The eight corners of the box `[lo, hi]`.
+pub fn box_corners(lo: Vec3, hi: Vec3) -> [Vec3; 8] {
+    std::array::from_fn(|i| {
+        Vec3::new(
+            if i & 1 == 0 { lo.x } else { hi.x },
+            if i & 2 == 0 { lo.y } else { hi.y },
+            if i & 4 == 0 { lo.z } else { hi.z },
+        )
+    })
+}
 
 /// A frame of the scene in world space.
 pub struct FrameScene {
@@ -61,12 +86,7 @@ impl FrameScene {
             for part in &object.parts {
                 let transform = world * part.local;
                 let (lo, hi) = part.mesh.bounds();
-                for corner in 0..8 {
-                    let c = Vec3::new(
-                        if corner & 1 == 0 { lo.x } else { hi.x },
-                        if corner & 2 == 0 { lo.y } else { hi.y },
-                        if corner & 4 == 0 { lo.z } else { hi.z },
-                    );
+                for c in box_corners(lo, hi) {
                     let w = transform.transform_point3(c);
                     scene_bounds.0 = scene_bounds.0.min(w);
                     scene_bounds.1 = scene_bounds.1.max(w);
@@ -220,6 +240,40 @@ impl FrameScene {
 
     pub fn scene_center(&self) -> Vec3 {
         0.5 * (self.scene_bounds.0 + self.scene_bounds.1)
+    }
+
+    /// Reflection and refraction of a ray travelling along unit `dir` that meets the water
+    /// surface at `hit`, from inside the water when `in_water`, for RGB channel `channel`
+    /// (all channels share channel 0's IOR when `None`).
+    pub fn interface(
+        &self,
+        hit: &Hit,
+        dir: Vec3,
+        in_water: bool,
+        channel: Option<usize>,
+    ) -> Interface {
+        let ior = self.ior[channel.unwrap_or(0)];
+        let (n_i, n_t) = if in_water { (ior, 1.0) } else { (1.0, ior) };
+        // Shade with the smooth normal on the side the ray came from; fall back to the
+        // geometric normal where interpolation tilts the normal past the ray.
+        let mut n = hit.shading_normal;
+        if n.dot(dir) > 0.0 {
+            n = -n;
+        }
+        if n.dot(dir) > -1e-4 {
+            n = hit.geometric_normal * -hit.geometric_normal.dot(dir).signum();
+        }
+        let cos_i = (-dir.dot(n)).clamp(0.0, 1.0);
+        let (reflectance, refracted) = match refract(dir, n, n_i, n_t) {
+            Refraction::TotalInternalReflection => (1.0, None),
+            Refraction::Refracted(t) => (fresnel_dielectric(cos_i, n_i, n_t), Some(t)),
+        };
+        Interface {
+            reflected: reflect(dir, n),
+            reflectance,
+            refracted,
+            eta: n_i / n_t,
+        }
     }
 
     /// True when `hit` is on the water surface.

@@ -8,7 +8,6 @@
 //! (crate::photons), so each light path is counted exactly once.
 
 use caustics_core::image::{Image, ImageRgb};
-use caustics_core::optics::{Refraction, fresnel_dielectric, reflect, refract};
 use caustics_core::rng::Pcg32;
 use glam::{Vec2, Vec3};
 use rayon::prelude::*;
@@ -258,30 +257,16 @@ impl Paths<'_> {
             }
             return;
         }
-        let ior = self.frame.ior[b.channel.unwrap_or(0)];
-        let (n_i, n_t) = if b.in_water { (ior, 1.0) } else { (1.0, ior) };
-        let mut n = hit.shading_normal;
-        if n.dot(b.dir) > 0.0 {
-            n = -n;
-        }
-        if n.dot(b.dir) > -1e-4 {
-            n = hit.geometric_normal * -hit.geometric_normal.dot(b.dir).signum();
-        }
-        let cos_i = (-b.dir.dot(n)).clamp(0.0, 1.0);
+        let interface = self.frame.interface(hit, b.dir, b.in_water, b.channel);
         let next = Branch {
             origin: hit.position,
             specular: b.specular + 1,
             ..b
         };
-        let (f, transmitted) = match refract(b.dir, n, n_i, n_t) {
-            Refraction::TotalInternalReflection => (1.0, None),
-            Refraction::Refracted(t) => (fresnel_dielectric(cos_i, n_i, n_t), Some(t)),
-        };
-        if let Some(t) = transmitted {
+        if let Some(t) = interface.refracted {
             // Radiance crossing an interface scales by (n_i / n_t)^2, seen from the camera
             // side i: the same flux fills a solid angle compressed by the refraction.
-            let ratio = n_i / n_t;
-            let beta = b.beta * (1.0 - f) * ratio * ratio;
+            let beta = b.beta * (1.0 - interface.reflectance) * interface.eta * interface.eta;
             if beta.max_element() > MIN_THROUGHPUT {
                 stack.push(Branch {
                     origin: next.origin + t * EPSILON,
@@ -292,14 +277,14 @@ impl Paths<'_> {
                 });
             }
         }
-        let beta = b.beta * f;
+        let beta = b.beta * interface.reflectance;
         if beta.max_element() > MIN_THROUGHPUT {
-            let r = reflect(b.dir, n);
+            let r = interface.reflected;
             stack.push(Branch {
                 origin: next.origin + r * EPSILON,
                 dir: r,
                 beta,
-                main: b.main && transmitted.is_none(),
+                main: b.main && interface.refracted.is_none(),
                 ..next
             });
         }

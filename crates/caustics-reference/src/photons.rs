@@ -10,7 +10,6 @@
 //! water surface, which is what defines the caustics layers.
 
 use caustics_core::image::ImageRgb;
-use caustics_core::optics::{Refraction, fresnel_dielectric, reflect, refract};
 use caustics_core::rng::Pcg32;
 use caustics_core::scene::Light;
 use glam::{Vec2, Vec3};
@@ -455,50 +454,34 @@ impl Tracer<'_> {
             }
             return;
         }
-        let ior = frame.ior[s.channel.unwrap_or(0)];
-        let (n_i, n_t) = if s.in_water { (ior, 1.0) } else { (1.0, ior) };
-        // Shade with the smooth normal on the side the photon came from; fall back to the
-        // geometric normal where interpolation tilts the normal past the ray.
-        let mut n = hit.shading_normal;
-        if n.dot(s.dir) > 0.0 {
-            n = -n;
-        }
-        if n.dot(s.dir) > -1e-4 {
-            n = hit.geometric_normal * -hit.geometric_normal.dot(s.dir).signum();
-        }
-        let cos_i = (-s.dir.dot(n)).clamp(0.0, 1.0);
+        let interface = frame.interface(hit, s.dir, s.in_water, s.channel);
         let base = State {
             origin: hit.position,
             specular: s.specular + 1,
             met_water: true,
             ..s
         };
-        let (reflected_flux, refracted) = match refract(s.dir, n, n_i, n_t) {
-            Refraction::TotalInternalReflection => (flux, None),
-            Refraction::Refracted(t) => {
-                let f = fresnel_dielectric(cos_i, n_i, n_t);
-                (flux * f, Some((t, flux * (1.0 - f))))
+        let reflected_flux = flux * interface.reflectance;
+        if let Some(t) = interface.refracted {
+            let f = flux * (1.0 - interface.reflectance);
+            if f.max_element() > self.min_flux {
+                if !s.in_water {
+                    *flux_into_water += f;
+                }
+                stack.push(State {
+                    origin: base.origin + t * EPSILON,
+                    dir: t,
+                    flux: f,
+                    in_water: !s.in_water,
+                    ..base
+                });
             }
-        };
-        if let Some((t, f)) = refracted
-            && f.max_element() > self.min_flux
-        {
-            if !s.in_water {
-                *flux_into_water += f;
-            }
-            stack.push(State {
-                origin: base.origin + t * EPSILON,
-                dir: t,
-                flux: f,
-                in_water: !s.in_water,
-                ..base
-            });
         }
         // Light reflected up from the top of the water is the reflected-caustics path; it
         // can be switched off. Reflection from below (TIR included) always stays.
         let keep_reflection = s.in_water || self.options.reflected;
         if keep_reflection && reflected_flux.max_element() > self.min_flux {
-            let r = reflect(s.dir, n);
+            let r = interface.reflected;
             stack.push(State {
                 origin: base.origin + r * EPSILON,
                 dir: r,

@@ -112,6 +112,7 @@ pub fn options(width: u32, height: u32, photons: u64, seed: u64) -> RenderOption
         bounce: false,
         reflected: true,
         sampler: Sampler::Stratified,
+        beam_stride: 1,
     }
 }
 

@@ -126,7 +126,6 @@ fn in_scattering_light_traced_matches_quadrature() {
     };
     let (w, h) = (16, 16);
     let cam = PinholeCamera::new(&camera, w, h).unwrap();
-    let layers = render(&scene, &camera, &options(w, h, 1_000_000, 1), &no_progress).unwrap();
     let mut want = Vec3::ZERO;
     for y in 4..12 {
         for x in 4..12 {
@@ -135,10 +134,22 @@ fn in_scattering_light_traced_matches_quadrature() {
             want += in_scatter_quadrature(&medium, camera.position, dir, 6.0, 3.0) / 64.0;
         }
     }
-    let got = window_mean(&layers.volumetric, 4, 4, 12, 12);
-    // Measured: 0.2 % error at 2M photons over four seeds, so 1 % leaves room for noise
-    // while a constant phase function (3x too bright here) or a missing extinction term fails.
-    assert_close(got, want, 0.01, "in-scattered radiance (light traced)");
+    // Every beam splatted, and every fourth one at four times the weight (the default).
+    for (photons, beam_stride) in [(1_000_000, 1), (2_000_000, 4)] {
+        let mut o = options(w, h, photons, 1);
+        o.beam_stride = beam_stride;
+        let layers = render(&scene, &camera, &o, &no_progress).unwrap();
+        let got = window_mean(&layers.volumetric, 4, 4, 12, 12);
+        // Measured: 0.2 % error at 2M photons over four seeds, so 1 % leaves room for noise
+        // while a constant phase function (3x too bright here) or a missing extinction term
+        // fails.
+        assert_close(
+            got,
+            want,
+            0.01,
+            &format!("in-scattered radiance (light traced, stride {beam_stride})"),
+        );
+    }
 }
 
 #[test]

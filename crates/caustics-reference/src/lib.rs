@@ -62,6 +62,10 @@ pub struct RenderOptions {
     pub reflected: bool,
     /// How photon origins are sampled on the light.
     pub sampler: Sampler,
+    /// Only every `beam_stride`-th photon splats its beams to an underwater camera, with
+    /// `beam_stride` times the weight. Beam splats cost a visibility ray per pixel crossed
+    /// while surface hits cost one ray, so this balances the noise of the two layers.
+    pub beam_stride: u64,
 }
 
 /// Photon emission sampling.
@@ -89,6 +93,7 @@ impl RenderOptions {
             bounce: r.bounce,
             reflected: r.reflected,
             sampler: Sampler::Stratified,
+            beam_stride: 4,
         }
     }
 }

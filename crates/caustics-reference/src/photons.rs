@@ -233,6 +233,8 @@ struct State {
     bounced: bool,
     /// True once the photon has met the water surface.
     met_water: bool,
+    /// True when this photon's beams are splatted towards an underwater camera.
+    splat_beams: bool,
 }
 
 /// Per-chunk output.
@@ -254,6 +256,8 @@ struct Tracer<'a> {
     dispersive: bool,
     /// Beam points closer to the camera than this are left to the camera paths.
     near_radius: f32,
+    /// Every `beam_stride`-th photon splats its beams, with that much more weight.
+    beam_stride: u64,
     min_flux: f32,
 }
 
@@ -275,6 +279,7 @@ pub fn trace(
         splat_volume: camera_in_water && frame.medium.scatters(),
         dispersive: frame.ior.x != frame.ior.y || frame.ior.y != frame.ior.z,
         near_radius: crate::near_camera_radius(frame),
+        beam_stride: options.beam_stride.max(1),
         min_flux: probe.max_element() * MIN_WEIGHT,
     };
     let chunks = options.photons.div_ceil(CHUNK);
@@ -332,6 +337,7 @@ impl Tracer<'_> {
             };
             let (origin, dir, flux) = emitter.emit(u);
             out.stats.emitted += 1;
+            let index = chunk * CHUNK + i;
             stack.push(State {
                 origin,
                 dir,
@@ -341,6 +347,7 @@ impl Tracer<'_> {
                 specular: 0,
                 bounced: false,
                 met_water: false,
+                splat_beams: index % self.beam_stride == 0,
             });
             while let Some(s) = stack.pop() {
                 self.step(s, &mut stack, &mut rng, &mut out);
@@ -365,7 +372,7 @@ impl Tracer<'_> {
                     t1,
                     flux: s.flux,
                 };
-                if self.splat_volume {
+                if self.splat_volume && s.splat_beams {
                     self.splat_beam(&beam, rng, &mut out.volume);
                 }
                 flux_end = s.flux * frame.medium.transmittance(t1 - t0);
@@ -578,7 +585,7 @@ impl Tracer<'_> {
             let phase = medium.phase.eval(beam.dir.dot(dir_cam));
             let t_light = medium.transmittance(t - beam.t0);
             let t_cam = medium.transmittance(self.frame.medium_length(x, dir_cam, d));
-            let weight = phase / (omega * d2 * pdf * samples as f32);
+            let weight = phase * self.beam_stride as f32 / (omega * d2 * pdf * samples as f32);
             splat_tent(image, p, beam.flux * sigma_s * t_light * t_cam * weight);
         }
     }

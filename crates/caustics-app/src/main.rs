@@ -70,6 +70,9 @@ struct RenderArgs {
     /// Photons traced from the light (overrides `render.photons`).
     #[arg(long)]
     photons: Option<u64>,
+    /// Camera samples per pixel of the reference renderer (default 64).
+    #[arg(long)]
+    spp: Option<u32>,
     /// Output PNG (tone-mapped beauty).
     #[arg(long, default_value = "caustics.png")]
     out: PathBuf,
@@ -151,6 +154,12 @@ fn render(args: RenderArgs) -> Result<()> {
             bail!("--photons must be at least 1");
         }
         options.photons = n;
+    }
+    if let Some(spp) = args.spp {
+        if spp == 0 || spp > 4096 {
+            bail!("--spp must be from 1 to 4096, got {spp}");
+        }
+        options.samples_per_pixel = spp;
     }
     let exposure = args.exposure.unwrap_or(scene.render.exposure);
     if !exposure.is_finite() {

@@ -85,6 +85,7 @@ fn missing_and_unreadable_files_exit_2() {
 fn bad_arguments_exit_2() {
     expect_error(&["render", "--width", "0"], &["width"]);
     expect_error(&["render", "--photons", "0"], &["--photons"]);
+    expect_error(&["render", "--spp", "0"], &["--spp"]);
     expect_error(&["render", "--time", "NaN"], &["--time"]);
     expect_error(&["render", "--exposure", "inf"], &["--exposure"]);
     expect_error(

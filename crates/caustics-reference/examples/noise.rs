@@ -3,7 +3,7 @@
 //! render, sqrt(mean((a - b)^2) / 2) / mean((a + b) / 2), over pixels whose mean is above 5 %
 //! of the layer's mean.
 //!
-//! `cargo run --release -p caustics-reference --example noise -- [WIDTH HEIGHT PHOTONS]`
+//! `cargo run --release -p caustics-reference --example noise -- [WIDTH HEIGHT PHOTONS [SPP]]`
 
 use caustics_core::image::ImageRgb;
 use caustics_core::scene::Scene;
@@ -42,16 +42,20 @@ fn main() {
         .collect();
     let scene = Scene::builtin_default();
     let mut options = RenderOptions::from_scene(&scene, 0.0);
-    if let [w, h, photons] = args[..] {
+    if let [w, h, photons, ..] = args[..] {
         options.width = w as u32;
         options.height = h as u32;
         options.photons = photons;
     }
+    if let Some(&spp) = args.get(3) {
+        options.samples_per_pixel = spp as u32;
+    }
     println!(
-        "{}x{}, {} photons, {} threads",
+        "{}x{}, {} photons, {} samples per pixel, {} threads",
         options.width,
         options.height,
         options.photons,
+        options.samples_per_pixel,
         rayon::current_num_threads()
     );
     println!("| camera | seconds | beauty | surface caustics | volumetric |");

@@ -19,17 +19,25 @@ use rayon::prelude::*;
 use crate::frame::FrameScene;
 use crate::photons::{Beam, SurfaceHit};
 
-/// Photons expected inside one gather disc on a surface lit at the water's mean density.
+/// Photons expected inside one gather disc, at [`KERNEL_REFERENCE_PHOTONS`] photons, on a
+/// surface lit at the water's mean density.
 const PHOTONS_PER_KERNEL: f32 = 100.0;
+const KERNEL_REFERENCE_PHOTONS: f32 = 1.0e6;
+/// Most lookups one gather along a camera ray makes.
+pub const MAX_MARCH_STEPS: u32 = 256;
 /// Cap on fluence-grid cells, to bound memory (each cell holds two `Vec3`).
 const MAX_GRID_CELLS: f32 = 8.0e6;
 
-/// A gather radius from the photon count: the radius whose disc holds
-/// [`PHOTONS_PER_KERNEL`] photons when they spread evenly over the water's area.
+/// A gather radius from the photon count. The disc holds [`PHOTONS_PER_KERNEL`] photons
+/// at a million photons when they spread evenly over the water, and that count grows as the
+/// cube root of the photon count (the radius shrinks as N^(-1/3), as in progressive photon
+/// mapping with alpha = 2/3), so both the noise and the blur fall as photons are added.
 pub fn auto_kernel_radius(frame: &FrameScene, photons: u64) -> f32 {
     let size = frame.water_max - frame.water_min;
-    let density = photons.max(1) as f32 / (size.x * size.y).max(1e-6);
-    (PHOTONS_PER_KERNEL / (std::f32::consts::PI * density)).sqrt()
+    let n = photons.max(1) as f32;
+    let density = n / (size.x * size.y).max(1e-6);
+    let per_kernel = PHOTONS_PER_KERNEL * (n / KERNEL_REFERENCE_PHOTONS).cbrt();
+    (per_kernel / (std::f32::consts::PI * density)).sqrt()
 }
 
 /// Photon hits hashed by grid cell of side `radius`.
@@ -126,9 +134,9 @@ pub struct FluenceGrid {
 }
 
 impl FluenceGrid {
-    /// Deposits every beam into a grid over the water body, cells about twice the kernel
-    /// radius (larger if memory demands).
-    pub fn build(frame: &FrameScene, beams: &[Beam], kernel_radius: f32) -> Self {
+    /// Deposits every beam, each standing for `weight` photons, into a grid over the water
+    /// body, cells about twice the kernel radius (larger if memory demands).
+    pub fn build(frame: &FrameScene, beams: &[Beam], weight: f32, kernel_radius: f32) -> Self {
         let mut lo = Vec3::new(frame.water_min.x, frame.scene_bounds.0.y, frame.water_min.y);
         let hi = Vec3::new(frame.water_max.x, frame.water_bounds.1.y, frame.water_max.y);
         let extent = (hi - lo).max(Vec3::splat(1e-3));
@@ -143,7 +151,7 @@ impl FluenceGrid {
             .max(1);
         let slab_width = dims.x.div_ceil(slab_count as u32);
         let sigma_t = frame.medium.extinction();
-        let inv_volume = 1.0 / (cell * cell * cell);
+        let inv_volume = weight / (cell * cell * cell);
         // Each task owns a slab of cells in x and walks every beam through it, so no two
         // tasks write the same cell and the result is independent of scheduling.
         let slabs: Vec<(Vec<Vec3>, Vec<Vec3>)> = (0..slab_count as u32)
@@ -220,8 +228,9 @@ impl FluenceGrid {
     }
 
     /// In-scattered radiance towards `-dir` gathered along `origin + t dir`, t in [t0, t1],
-    /// attenuated from t0 (the caller attenuates up to t0), by jittered midpoint steps of half
-    /// a cell.
+    /// attenuated from t0 (the caller attenuates up to t0), by jittered midpoint steps of one
+    /// cell (the grid's own resolution; trilinear lookups make finer steps pointless), at
+    /// most [`MAX_MARCH_STEPS`].
     pub fn in_scatter(
         &self,
         medium: &Medium,
@@ -235,7 +244,7 @@ impl FluenceGrid {
         if length <= 0.0 {
             return Vec3::ZERO;
         }
-        let steps = ((length / (0.5 * self.cell)).ceil() as u32).clamp(1, 4096);
+        let steps = ((length / self.cell).ceil() as u32).clamp(1, MAX_MARCH_STEPS);
         let h = length / steps as f32;
         let jitter = rng.next_f32();
         let mut sum = Vec3::ZERO;

@@ -62,9 +62,11 @@ pub struct RenderOptions {
     pub reflected: bool,
     /// How photon origins are sampled on the light.
     pub sampler: Sampler,
-    /// Only every `beam_stride`-th photon splats its beams to an underwater camera, with
-    /// `beam_stride` times the weight. Beam splats cost a visibility ray per pixel crossed
-    /// while surface hits cost one ray, so this balances the noise of the two layers.
+    /// Only every `beam_stride`-th photon splats its beams to an underwater camera and adds
+    /// them to the fluence grid, with `beam_stride` times the weight. A beam costs a
+    /// visibility ray per pixel it crosses, or a grid cell per few centimetres, while a
+    /// surface hit costs one ray, so this balances the noise of the volumetric and surface
+    /// layers for the time spent.
     pub beam_stride: u64,
 }
 
@@ -87,7 +89,7 @@ impl RenderOptions {
             height: r.height,
             photons: r.photons,
             kernel_radius: r.kernel_radius,
-            samples_per_pixel: 16,
+            samples_per_pixel: 64,
             seed: r.seed,
             time,
             bounce: r.bounce,
@@ -203,10 +205,14 @@ pub fn render(
         density::auto_kernel_radius(&frame, options.photons)
     };
     let photon_map = density::PhotonMap::build(&traced.hits, kernel_radius);
-    let fluence = frame
-        .medium
-        .scatters()
-        .then(|| density::FluenceGrid::build(&frame, &traced.beams, kernel_radius));
+    let fluence = frame.medium.scatters().then(|| {
+        density::FluenceGrid::build(
+            &frame,
+            &traced.beams,
+            options.beam_stride.max(1) as f32,
+            kernel_radius,
+        )
+    });
     let gathered = paths::trace(
         &frame,
         &cam,

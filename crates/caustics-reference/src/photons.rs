@@ -84,6 +84,7 @@ pub struct Traced {
     pub surface_caustics: ImageRgb,
     pub volumetric: ImageRgb,
     pub hits: Vec<SurfaceHit>,
+    /// The beams of one photon in `beam_stride`, each standing for `beam_stride` photons.
     pub beams: Vec<Beam>,
     pub stats: PhotonStats,
 }
@@ -233,7 +234,8 @@ struct State {
     bounced: bool,
     /// True once the photon has met the water surface.
     met_water: bool,
-    /// True when this photon's beams are splatted towards an underwater camera.
+    /// True when this photon's beams are splatted towards an underwater camera and kept for
+    /// the fluence grid (one photon in `beam_stride`).
     splat_beams: bool,
 }
 
@@ -376,7 +378,9 @@ impl Tracer<'_> {
                     self.splat_beam(&beam, rng, &mut out.volume);
                 }
                 flux_end = s.flux * frame.medium.transmittance(t1 - t0);
-                out.beams.push(beam);
+                if s.splat_beams {
+                    out.beams.push(beam);
+                }
                 out.stats.beams += 1;
             }
         }

@@ -133,7 +133,7 @@ fn default_scene_parses_and_matches_its_description() {
     assert_eq!(tops_above_water, 4);
     assert_eq!(
         (s.render.width, s.render.height, s.render.photons),
-        (480, 270, 8_000_000)
+        (480, 270, 4_000_000)
     );
     // Repeated primitives share one mesh.
     let boxes: Vec<_> = s.objects.iter().filter(|o| o.source == "box").collect();

@@ -186,10 +186,8 @@ fn render(args: RenderArgs) -> Result<()> {
         .progress_chars("=> "),
     );
     let report = |fraction: f64| bar.set_position((fraction * 1000.0) as u64);
-    let layers = match args.backend {
-        Backend::Reference => caustics_reference::render(&scene, &camera, &options, &report)?,
-        Backend::Gpu => unreachable!("rejected before loading the scene"),
-    };
+    // The GPU backend was turned away above, before any work.
+    let layers = caustics_reference::render(&scene, &camera, &options, &report)?;
     bar.finish_and_clear();
 
     output::write_png(&args.out, &layers.beauty, exposure)?;

@@ -447,3 +447,45 @@ fn animated_objects_move_between_frames() {
     let p1 = moving.world_transform(1.0).translation;
     assert!((p1 - p0).length() > 0.05, "the box bobs: {p0} -> {p1}");
 }
+
+#[test]
+fn the_sky_lights_surfaces_only_when_asked() {
+    // Overhead sun: the underwater walls get neither direct sun nor first-order caustics, so
+    // all their light in the environment layer is skylight through the water.
+    let mut scene = closed_pool(Vec3::NEG_Y, murky());
+    let camera = Camera {
+        position: Vec3::new(-1.5, -0.5, 0.0),
+        look_at: Vec3::new(2.0, -0.5, 0.0),
+        fov_y_deg: 10.0,
+    };
+    let o = options(16, 16, 50_000, 1);
+    scene.environment.lights_scene = true;
+    let lit = render(&scene, &camera, &o, &no_progress).unwrap();
+    scene.environment.lights_scene = false;
+    let dark = render(&scene, &camera, &o, &no_progress).unwrap();
+    assert_eq!(
+        dark.environment.mean(),
+        Vec3::ZERO,
+        "a backdrop sky lights nothing"
+    );
+    let sky = lit.environment.mean();
+    assert!(
+        sky.min_element() > 0.0,
+        "skylight reaches the walls through the water"
+    );
+    // Below the zenith sky's radiance times the wall albedo: the wall sees half the sky at
+    // most, through the water's transmission and the medium's extinction.
+    let zenith = scene
+        .environment
+        .sky_zenith
+        .max(scene.environment.sky_horizon);
+    assert!(
+        sky.x < 0.5 * 0.5 * zenith.x,
+        "skylight {sky} is brighter than physically possible"
+    );
+    assert_eq!(
+        lit.surface_caustics.mean(),
+        dark.surface_caustics.mean(),
+        "skylight stays out of the caustics layer"
+    );
+}

@@ -1,8 +1,9 @@
 //! Camera paths: primary rays followed through specular reflection and refraction at the
 //! water (split deterministically, per channel under dispersion) to the first diffuse
 //! surface, where direct light is evaluated with a shadow ray and, if the path met the water,
-//! caustic light is gathered from the photon map; underwater stretches after a specular
-//! vertex gather in-scattering from the fluence grid; paths that escape see the sky.
+//! caustic light is gathered from the photon map, and (when the sky lights the scene) one
+//! cosine-sampled ray looks for the sky; underwater stretches after a specular vertex gather
+//! in-scattering from the fluence grid; paths that escape see the sky.
 //!
 //! Stretches and surfaces the camera sees along a straight line are the light tracer's
 //! (crate::photons), so each light path is counted exactly once.
@@ -15,6 +16,7 @@ use rayon::prelude::*;
 use crate::camera::PinholeCamera;
 use crate::density::{FluenceGrid, PhotonMap};
 use crate::frame::{EPSILON, FrameScene, MASK_ALL};
+use crate::photons::cosine_direction;
 use crate::{Progress, RenderOptions, black};
 
 /// Specular vertices followed per camera path.
@@ -47,6 +49,8 @@ struct Branch {
     length: f32,
     /// The branch the G-buffer follows: transmission where it exists, else reflection.
     main: bool,
+    /// A cosine-sampled ray from a diffuse surface that only looks for the sky.
+    sky_probe: bool,
 }
 
 #[derive(Default, Clone, Copy)]
@@ -179,6 +183,7 @@ impl Paths<'_> {
             channel: None,
             length: 0.0,
             main: true,
+            sky_probe: false,
         }];
         while let Some(b) = stack.pop() {
             let hit = frame.closest(b.origin, b.dir, f32::INFINITY, MASK_ALL);
@@ -187,7 +192,7 @@ impl Paths<'_> {
             if b.in_water
                 && let Some((t0, t1)) = frame.water_interval(b.origin, b.dir, t_end)
             {
-                if let Some(grid) = self.fluence {
+                if let Some(grid) = self.fluence.filter(|_| !b.sky_probe) {
                     // A straight underwater stretch from the camera is light-traced, except
                     // within the near ball; after a specular vertex all of it is gathered.
                     let t1 = if b.specular == 0 {
@@ -210,6 +215,10 @@ impl Paths<'_> {
                 self.interface(Branch { beta, length, ..b }, &hit, &mut stack);
                 continue;
             }
+            if b.sky_probe {
+                // Sky light reaches surfaces in one diffuse bounce only.
+                continue;
+            }
             let n = if hit.geometric_normal.dot(b.dir) < 0.0 {
                 hit.geometric_normal
             } else {
@@ -230,6 +239,21 @@ impl Paths<'_> {
             }
             if b.specular > 0 {
                 sum.caustics += beta * brdf * self.photons.irradiance(hit.position, n);
+            }
+            if frame.environment.lights_scene {
+                // One cosine-distributed direction: albedo/pi * cos / (cos/pi) = albedo. It
+                // follows the water's reflection and refraction, so the sky lights the pool
+                // through the surface, attenuated by the medium.
+                let dir = cosine_direction(n, rng.next_vec2());
+                stack.push(Branch {
+                    origin: hit.position + n * EPSILON,
+                    dir,
+                    beta: beta * albedo,
+                    length,
+                    main: false,
+                    sky_probe: true,
+                    ..b
+                });
             }
         }
         surface

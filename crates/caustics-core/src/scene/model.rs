@@ -268,13 +268,16 @@ impl Default for RenderSettings {
     }
 }
 
-/// What the camera sees where no geometry is: the sky is a backdrop that does not light the
-/// scene. The defaults suit a sun of about 1000 W/m^2.
+/// The sky: what the camera sees where no geometry is, and, when `lights_scene` is set, a
+/// source of light on diffuse surfaces (shadowed, and through the water surface too). The
+/// defaults suit a sun of about 1000 W/m^2.
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct Environment {
     /// Sky radiance at the horizon and at the zenith, W m^-2 sr^-1, blended by elevation.
     pub sky_horizon: Vec3,
     pub sky_zenith: Vec3,
+    /// The sky lights diffuse surfaces (in the environment layer), not only the backdrop.
+    pub lights_scene: bool,
 }
 
 impl Default for Environment {
@@ -282,6 +285,7 @@ impl Default for Environment {
         Self {
             sky_horizon: Vec3::new(70.0, 80.0, 95.0),
             sky_zenith: Vec3::new(25.0, 45.0, 90.0),
+            lights_scene: true,
         }
     }
 }

@@ -83,7 +83,7 @@ const RENDER_KEYS: &[&str] = &[
     "seed",
     "exposure",
 ];
-const ENVIRONMENT_KEYS: &[&str] = &["sky_horizon", "sky_zenith"];
+const ENVIRONMENT_KEYS: &[&str] = &["sky_horizon", "sky_zenith", "lights_scene"];
 const SURFACES: &[&str] = &["flat", "waves", "fft", "mesh"];
 const PRIMITIVES: &[&str] = &["plane", "box", "sphere", "terrain"];
 const PHASES: &[&str] = &["isotropic", "hg", "schlick", "rayleigh", "cornette-shanks"];
@@ -712,6 +712,7 @@ impl<'a> Parser<'a> {
                 .vec3_non_negative("sky_horizon", r.splat3_or("sky_horizon", d.sky_horizon)?)?,
             sky_zenith: r
                 .vec3_non_negative("sky_zenith", r.splat3_or("sky_zenith", d.sky_zenith)?)?,
+            lights_scene: r.bool_or("lights_scene", d.lights_scene)?,
         })
     }
 }

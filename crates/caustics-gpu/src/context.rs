@@ -1,0 +1,841 @@
+//! The Vulkan context: instance, device, queue, allocator, pipeline cache, debug names and
+//! validation messages.
+//!
+//! Inputs: [`ContextOptions`] and the environment variable `CAUSTICS_DEVICE=<index>`.
+//! Outputs: a [`Context`] on the chosen device with every optional feature of [`Features`]
+//! that the device has enabled. The Vulkan loader is loaded at run time, so a binary linked
+//! against this crate starts on machines without libvulkan and gets
+//! [`GpuError::LoaderMissing`] here.
+//!
+//! Device choice: `ContextOptions::device_index` when set, else `CAUSTICS_DEVICE`, else the
+//! first usable device of the best kind (discrete, integrated, virtual, CPU).
+
+use std::ffi::{CStr, CString, c_void};
+use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::{Arc, Mutex, MutexGuard};
+
+use ash::{ext, khr, vk};
+use gpu_allocator::vulkan::{Allocator, AllocatorCreateDesc};
+use gpu_allocator::{AllocationSizes, AllocatorDebugSettings};
+
+use crate::error::{GpuError, Result, VkContext};
+use crate::features::{self, DeviceInfo, Features, TARGET_API};
+
+/// The environment variable that picks a device by index.
+pub const DEVICE_VARIABLE: &str = "CAUSTICS_DEVICE";
+const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+
+/// How to create a [`Context`].
+#[derive(Clone, Debug, Default)]
+pub struct ContextOptions {
+    /// Device index in the loader's list (see `caustics info`); overrides `CAUSTICS_DEVICE`.
+    pub device_index: Option<usize>,
+    /// Enable VK_LAYER_KHRONOS_validation and collect its messages.
+    pub validation: bool,
+}
+
+/// Validation messages collected by the debug messenger.
+#[derive(Default)]
+struct Messages {
+    errors: Vec<String>,
+    warnings: Vec<String>,
+}
+
+/// What every object made by the context shares: it stays alive until the last buffer,
+/// pipeline or timer is gone, so dropping those can never touch a destroyed device.
+pub(crate) struct Shared {
+    _entry: ash::Entry,
+    pub(crate) instance: ash::Instance,
+    pub(crate) physical_device: vk::PhysicalDevice,
+    pub(crate) device: ash::Device,
+    pub(crate) allocator: Mutex<Option<Allocator>>,
+    debug_instance: Option<ext::debug_utils::Instance>,
+    messenger: vk::DebugUtilsMessengerEXT,
+    pub(crate) debug_device: Option<ext::debug_utils::Device>,
+    /// Boxed so the messenger's user-data pointer stays valid while `Shared` moves.
+    messages: Box<Mutex<Messages>>,
+    pub(crate) live_buffers: AtomicUsize,
+}
+
+impl Shared {
+    pub(crate) fn allocator(&self) -> MutexGuard<'_, Option<Allocator>> {
+        // A panic while the lock was held leaves the allocator consistent (every call into it
+        // is a single operation), so a poisoned lock is still usable.
+        self.allocator.lock().unwrap_or_else(|e| e.into_inner())
+    }
+
+    pub(crate) fn set_name<H: vk::Handle>(&self, handle: H, name: &str) {
+        let Some(debug) = &self.debug_device else {
+            return;
+        };
+        let Ok(name) = CString::new(name.replace('\0', " ")) else {
+            return;
+        };
+        let info = vk::DebugUtilsObjectNameInfoEXT::default()
+            .object_handle(handle)
+            .object_name(&name);
+        // SAFETY: the handle belongs to this device; a failure to name is not worth an error.
+        let _ = unsafe { debug.set_debug_utils_object_name(&info) };
+    }
+
+    pub(crate) fn begin_label(&self, cmd: vk::CommandBuffer, name: &str) {
+        if let (Some(debug), Ok(name)) = (&self.debug_device, CString::new(name.replace('\0', " ")))
+        {
+            let label = vk::DebugUtilsLabelEXT::default().label_name(&name);
+            // SAFETY: `cmd` is recording on this device.
+            unsafe { debug.cmd_begin_debug_utils_label(cmd, &label) };
+        }
+    }
+
+    pub(crate) fn end_label(&self, cmd: vk::CommandBuffer) {
+        if let Some(debug) = &self.debug_device {
+            // SAFETY: paired with `begin_label` on the same command buffer.
+            unsafe { debug.cmd_end_debug_utils_label(cmd) };
+        }
+    }
+}
+
+impl Drop for Shared {
+    fn drop(&mut self) {
+        // SAFETY: every object made from this device holds an Arc to `Shared`, so none is
+        // alive now; the allocator frees its blocks before the device goes.
+        unsafe {
+            let _ = self.device.device_wait_idle();
+            self.allocator().take();
+            self.device.destroy_device(None);
+            if let Some(d) = &self.debug_instance {
+                d.destroy_debug_utils_messenger(self.messenger, None);
+            }
+            self.instance.destroy_instance(None);
+        }
+    }
+}
+
+/// Leaks found at shutdown (or whenever asked): live allocations and buffers.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct LeakReport {
+    /// Live gpu-allocator allocations as (name, size in bytes).
+    pub allocations: Vec<(String, u64)>,
+    /// Buffers created by the context and not dropped yet.
+    pub live_buffers: usize,
+}
+
+impl LeakReport {
+    pub fn is_empty(&self) -> bool {
+        self.allocations.is_empty() && self.live_buffers == 0
+    }
+}
+
+impl std::fmt::Display for LeakReport {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "{} live buffer(s), {} live allocation(s)",
+            self.live_buffers,
+            self.allocations.len()
+        )?;
+        for (name, size) in &self.allocations {
+            write!(f, "; `{name}` {size} bytes")?;
+        }
+        Ok(())
+    }
+}
+
+/// Optional extension entry points, present when the matching feature is.
+pub struct Extensions {
+    pub acceleration_structure: Option<khr::acceleration_structure::Device>,
+    pub ray_tracing_pipeline: Option<khr::ray_tracing_pipeline::Device>,
+    pub mesh_shader: Option<ext::mesh_shader::Device>,
+}
+
+/// The Vulkan context. Create one per renderer (or per test); it is `Send + Sync`, with
+/// submissions serialised inside.
+pub struct Context {
+    pub(crate) shared: Arc<Shared>,
+    queue: Mutex<vk::Queue>,
+    queue_family: u32,
+    command_pool: Mutex<vk::CommandPool>,
+    pipeline_cache: vk::PipelineCache,
+    devices: Vec<DeviceInfo>,
+    chosen: usize,
+    features: Features,
+    api_version: u32,
+    extensions: Extensions,
+    validation: bool,
+}
+
+/// Lists the Vulkan devices without creating one (for reports such as `caustics info`).
+pub fn enumerate_devices() -> Result<Vec<DeviceInfo>> {
+    let entry = load_entry()?;
+    let instance_api = instance_api(&entry)?;
+    let app = vk::ApplicationInfo::default().api_version(instance_api);
+    let info = vk::InstanceCreateInfo::default().application_info(&app);
+    // SAFETY: a plain instance, destroyed below before `entry` goes.
+    let instance =
+        unsafe { entry.create_instance(&info, None) }.what("creating a Vulkan instance")?;
+    let list = unsafe { instance.enumerate_physical_devices() }
+        .what("listing Vulkan devices")
+        .map(|pds| {
+            pds.iter()
+                .enumerate()
+                .map(|(i, pd)| features::describe(&instance, instance_api, i, *pd))
+                .collect::<Vec<_>>()
+        });
+    unsafe { instance.destroy_instance(None) };
+    list
+}
+
+fn load_entry() -> Result<ash::Entry> {
+    // SAFETY: loading the system's Vulkan loader runs its initialisers, which is the point.
+    unsafe { ash::Entry::load() }.map_err(|e| GpuError::LoaderMissing {
+        reason: e.to_string(),
+    })
+}
+
+fn instance_api(entry: &ash::Entry) -> Result<u32> {
+    // SAFETY: a global query.
+    let found = unsafe { entry.try_enumerate_instance_version() }
+        .what("querying the Vulkan instance version")?
+        .unwrap_or(vk::API_VERSION_1_0);
+    if found < vk::API_VERSION_1_2 {
+        return Err(GpuError::InstanceTooOld {
+            found: features::ApiVersion::from_vk(found).to_string(),
+        });
+    }
+    Ok(found.min(TARGET_API))
+}
+
+unsafe extern "system" fn debug_callback(
+    severity: vk::DebugUtilsMessageSeverityFlagsEXT,
+    types: vk::DebugUtilsMessageTypeFlagsEXT,
+    data: *const vk::DebugUtilsMessengerCallbackDataEXT<'_>,
+    user: *mut c_void,
+) -> vk::Bool32 {
+    if data.is_null() || user.is_null() {
+        return vk::FALSE;
+    }
+    // SAFETY: `user` is the `Mutex<Messages>` boxed in `Shared`, alive until the messenger is
+    // destroyed; `data` is valid for the duration of the call.
+    let (messages, data) = unsafe { (&*(user as *const Mutex<Messages>), &*data) };
+    let text = unsafe { data.message_as_c_str() }
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let line = format!("[{types:?}] {text}");
+    let mut m = messages.lock().unwrap_or_else(|e| e.into_inner());
+    if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::ERROR) {
+        m.errors.push(line);
+    } else if severity.contains(vk::DebugUtilsMessageSeverityFlagsEXT::WARNING) {
+        m.warnings.push(line);
+    }
+    vk::FALSE
+}
+
+impl Context {
+    /// Creates the instance and the device; see the module header for the device choice.
+    pub fn new(options: &ContextOptions) -> Result<Context> {
+        let requested = match options.device_index {
+            Some(i) => Some(i),
+            None => match std::env::var(DEVICE_VARIABLE) {
+                Ok(v) if !v.trim().is_empty() => Some(
+                    v.trim()
+                        .parse::<usize>()
+                        .map_err(|_| GpuError::BadDeviceVariable { value: v.clone() })?,
+                ),
+                _ => None,
+            },
+        };
+
+        let entry = load_entry()?;
+        let instance_api = instance_api(&entry)?;
+
+        // SAFETY: global queries.
+        let layers =
+            unsafe { entry.enumerate_instance_layer_properties() }.what("listing Vulkan layers")?;
+        let has_layer = |name: &CStr| {
+            layers
+                .iter()
+                .any(|l| l.layer_name_as_c_str().is_ok_and(|n| n == name))
+        };
+        if options.validation && !has_layer(VALIDATION_LAYER) {
+            return Err(GpuError::ValidationLayerMissing);
+        }
+        let instance_exts = unsafe { entry.enumerate_instance_extension_properties(None) }
+            .what("listing Vulkan instance extensions")?;
+        let has_debug_utils = instance_exts.iter().any(|e| {
+            e.extension_name_as_c_str()
+                .is_ok_and(|n| n == ext::debug_utils::NAME)
+        });
+
+        let messages: Box<Mutex<Messages>> = Box::default();
+        let user = &*messages as *const Mutex<Messages> as *mut c_void;
+        let mut messenger_info = vk::DebugUtilsMessengerCreateInfoEXT::default()
+            .message_severity(
+                vk::DebugUtilsMessageSeverityFlagsEXT::ERROR
+                    | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
+            )
+            .message_type(
+                vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                    | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                    | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+            )
+            .pfn_user_callback(Some(debug_callback))
+            .user_data(user);
+
+        let app_name = c"caustics";
+        let app = vk::ApplicationInfo::default()
+            .application_name(app_name)
+            .engine_name(app_name)
+            .api_version(instance_api);
+        let layer_ptrs: Vec<*const i8> = if options.validation {
+            vec![VALIDATION_LAYER.as_ptr()]
+        } else {
+            Vec::new()
+        };
+        let ext_ptrs: Vec<*const i8> = if has_debug_utils {
+            vec![ext::debug_utils::NAME.as_ptr()]
+        } else {
+            Vec::new()
+        };
+        let mut instance_info = vk::InstanceCreateInfo::default()
+            .application_info(&app)
+            .enabled_layer_names(&layer_ptrs)
+            .enabled_extension_names(&ext_ptrs);
+        if has_debug_utils && options.validation {
+            // Chained so that messages from instance creation and destruction are caught too.
+            instance_info = instance_info.push_next(&mut messenger_info);
+        }
+        // SAFETY: all pointers in the create info live until the call returns.
+        let instance = unsafe { entry.create_instance(&instance_info, None) }
+            .what("creating the Vulkan instance")?;
+        // From here on a failure must destroy the instance; `Guard` does it.
+        let guard = InstanceGuard(Some(instance.clone()));
+
+        let (debug_instance, messenger) = if has_debug_utils && options.validation {
+            let d = ext::debug_utils::Instance::new(&entry, &instance);
+            let messenger_info = vk::DebugUtilsMessengerCreateInfoEXT {
+                p_next: std::ptr::null(),
+                ..messenger_info
+            };
+            // SAFETY: `user` points into `messages`, which outlives the messenger.
+            let m = unsafe { d.create_debug_utils_messenger(&messenger_info, None) }
+                .what("creating the debug messenger")?;
+            (Some(d), m)
+        } else if has_debug_utils {
+            (
+                Some(ext::debug_utils::Instance::new(&entry, &instance)),
+                vk::DebugUtilsMessengerEXT::null(),
+            )
+        } else {
+            (None, vk::DebugUtilsMessengerEXT::null())
+        };
+        let messenger_guard = MessengerGuard(debug_instance.clone(), messenger);
+
+        let pds =
+            unsafe { instance.enumerate_physical_devices() }.what("listing Vulkan devices")?;
+        if pds.is_empty() {
+            return Err(GpuError::NoDevice);
+        }
+        let devices: Vec<DeviceInfo> = pds
+            .iter()
+            .enumerate()
+            .map(|(i, pd)| features::describe(&instance, instance_api, i, *pd))
+            .collect();
+        let chosen = match requested {
+            Some(index) => {
+                let d = devices.get(index).ok_or(GpuError::DeviceIndexOutOfRange {
+                    index,
+                    count: devices.len(),
+                })?;
+                if let Some(missing) = &d.missing {
+                    return Err(GpuError::DeviceUnsuitable {
+                        index,
+                        name: d.name.clone(),
+                        missing: missing.clone(),
+                    });
+                }
+                index
+            }
+            None => devices
+                .iter()
+                .filter(|d| d.is_suitable())
+                .min_by_key(|d| (d.kind, d.index))
+                .map(|d| d.index)
+                .ok_or_else(|| GpuError::NoSuitableDevice {
+                    details: devices
+                        .iter()
+                        .map(|d| format!("{} lacks {}", d.name, d.missing.as_deref().unwrap_or("")))
+                        .collect::<Vec<_>>()
+                        .join("; "),
+                })?,
+        };
+        let pd = pds[chosen];
+        let api_version = instance_api.min(
+            // SAFETY: `pd` comes from this instance.
+            unsafe { instance.get_physical_device_properties(pd) }.api_version,
+        );
+        let (queue_family, family_props) = features::pick_queue_family(&instance, pd)
+            .expect("`describe` marked devices without a compute queue unsuitable");
+
+        let (device, features) = create_device(&instance, pd, queue_family, &family_props)?;
+        let device_guard = DeviceGuard(Some(device.clone()));
+
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.clone(),
+            device: device.clone(),
+            physical_device: pd,
+            debug_settings: AllocatorDebugSettings {
+                log_leaks_on_shutdown: false,
+                ..Default::default()
+            },
+            buffer_device_address: true,
+            allocation_sizes: AllocationSizes::default(),
+        })
+        .map_err(|source| GpuError::Allocation {
+            what: "the allocator".to_string(),
+            source,
+        })?;
+
+        let debug_device =
+            has_debug_utils.then(|| ext::debug_utils::Device::new(&instance, &device));
+        let extensions = Extensions {
+            acceleration_structure: features
+                .acceleration_structure
+                .then(|| khr::acceleration_structure::Device::new(&instance, &device)),
+            ray_tracing_pipeline: features
+                .ray_tracing_pipeline
+                .then(|| khr::ray_tracing_pipeline::Device::new(&instance, &device)),
+            mesh_shader: features
+                .mesh_shader
+                .then(|| ext::mesh_shader::Device::new(&instance, &device)),
+        };
+
+        // Every guard is disarmed: `Shared` owns the instance, messenger and device now.
+        std::mem::forget(device_guard);
+        std::mem::forget(messenger_guard);
+        std::mem::forget(guard);
+        let shared = Arc::new(Shared {
+            _entry: entry,
+            instance,
+            physical_device: pd,
+            device,
+            allocator: Mutex::new(Some(allocator)),
+            debug_instance,
+            messenger,
+            debug_device,
+            messages,
+            live_buffers: AtomicUsize::new(0),
+        });
+        let d = &shared.device;
+        // SAFETY: the family and queue index exist (queue_count > 0 was checked).
+        let queue = unsafe { d.get_device_queue(queue_family, 0) };
+        shared.set_name(queue, "main queue");
+        shared.set_name(shared.device.handle(), "caustics device");
+        let pool_info = vk::CommandPoolCreateInfo::default()
+            .queue_family_index(queue_family)
+            .flags(vk::CommandPoolCreateFlags::TRANSIENT);
+        let command_pool =
+            unsafe { d.create_command_pool(&pool_info, None) }.what("creating the command pool")?;
+        shared.set_name(command_pool, "one-shot command pool");
+        let pipeline_cache =
+            match unsafe { d.create_pipeline_cache(&vk::PipelineCacheCreateInfo::default(), None) }
+            {
+                Ok(c) => c,
+                Err(result) => {
+                    unsafe { d.destroy_command_pool(command_pool, None) };
+                    return Err(GpuError::Vulkan {
+                        what: "creating the pipeline cache".to_string(),
+                        result,
+                    });
+                }
+            };
+        shared.set_name(pipeline_cache, "pipeline cache");
+
+        Ok(Context {
+            shared,
+            queue: Mutex::new(queue),
+            queue_family,
+            command_pool: Mutex::new(command_pool),
+            pipeline_cache,
+            devices,
+            chosen,
+            features,
+            api_version,
+            extensions,
+            validation: options.validation,
+        })
+    }
+
+    pub fn instance(&self) -> &ash::Instance {
+        &self.shared.instance
+    }
+
+    pub fn device(&self) -> &ash::Device {
+        &self.shared.device
+    }
+
+    pub fn physical_device(&self) -> vk::PhysicalDevice {
+        self.shared.physical_device
+    }
+
+    pub fn queue_family(&self) -> u32 {
+        self.queue_family
+    }
+
+    /// The pipeline cache every pipeline helper uses.
+    pub fn pipeline_cache(&self) -> vk::PipelineCache {
+        self.pipeline_cache
+    }
+
+    /// Every device the loader reported, usable or not.
+    pub fn devices(&self) -> &[DeviceInfo] {
+        &self.devices
+    }
+
+    /// The chosen device.
+    pub fn device_info(&self) -> &DeviceInfo {
+        &self.devices[self.chosen]
+    }
+
+    /// The Vulkan version the context runs at: the lower of the device's, the loader's and 1.3.
+    pub fn api_version(&self) -> features::ApiVersion {
+        features::ApiVersion::from_vk(self.api_version)
+    }
+
+    pub fn features(&self) -> &Features {
+        &self.features
+    }
+
+    pub fn extensions(&self) -> &Extensions {
+        &self.extensions
+    }
+
+    pub fn validation_enabled(&self) -> bool {
+        self.validation
+    }
+
+    /// Gives `handle` a debug name (shown by validation messages and capture tools); a no-op
+    /// without VK_EXT_debug_utils. Names are lowercase phrases: "trace refracted caustics map".
+    pub fn set_name<H: vk::Handle>(&self, handle: H, name: &str) {
+        self.shared.set_name(handle, name);
+    }
+
+    /// Every validation error so far (empty without validation).
+    pub fn validation_errors(&self) -> Vec<String> {
+        self.messages().errors.clone()
+    }
+
+    /// Every validation warning so far.
+    pub fn validation_warnings(&self) -> Vec<String> {
+        self.messages().warnings.clone()
+    }
+
+    fn messages(&self) -> MutexGuard<'_, Messages> {
+        self.shared
+            .messages
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+    }
+
+    /// Live allocations and buffers right now; empty when everything made was dropped.
+    pub fn leak_report(&self) -> LeakReport {
+        let allocations = self
+            .shared
+            .allocator()
+            .as_ref()
+            .map(|a| {
+                a.generate_report()
+                    .allocations
+                    .into_iter()
+                    .map(|r| (r.name, r.size))
+                    .collect()
+            })
+            .unwrap_or_default();
+        LeakReport {
+            allocations,
+            live_buffers: self.shared.live_buffers.load(Ordering::SeqCst),
+        }
+    }
+
+    /// Records `record` into a fresh command buffer labelled `name`, submits it and waits for
+    /// it. The buffer ends with a barrier that makes every write visible to the host, so
+    /// mapped buffers can be read right after.
+    pub fn submit_and_wait<R>(
+        &self,
+        name: &str,
+        record: impl FnOnce(vk::CommandBuffer) -> R,
+    ) -> Result<R> {
+        let d = &self.shared.device;
+        let pool = self.command_pool.lock().unwrap_or_else(|e| e.into_inner());
+        let alloc = vk::CommandBufferAllocateInfo::default()
+            .command_pool(*pool)
+            .level(vk::CommandBufferLevel::PRIMARY)
+            .command_buffer_count(1);
+        // SAFETY: the pool is locked for the whole recording and submission.
+        let cmd = unsafe { d.allocate_command_buffers(&alloc) }
+            .what(format!("allocating the command buffer for {name}"))?[0];
+        let free = || unsafe { d.free_command_buffers(*pool, &[cmd]) };
+        self.shared.set_name(cmd, name);
+        let begin = vk::CommandBufferBeginInfo::default()
+            .flags(vk::CommandBufferUsageFlags::ONE_TIME_SUBMIT);
+        if let Err(result) = unsafe { d.begin_command_buffer(cmd, &begin) } {
+            free();
+            return Err(GpuError::Vulkan {
+                what: format!("beginning the command buffer for {name}"),
+                result,
+            });
+        }
+        self.shared.begin_label(cmd, name);
+        let out = record(cmd);
+        self.shared.end_label(cmd);
+        let to_host = vk::MemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::MEMORY_WRITE)
+            .dst_access_mask(vk::AccessFlags::HOST_READ | vk::AccessFlags::MEMORY_READ);
+        let result = unsafe {
+            d.cmd_pipeline_barrier(
+                cmd,
+                vk::PipelineStageFlags::ALL_COMMANDS,
+                vk::PipelineStageFlags::HOST | vk::PipelineStageFlags::ALL_COMMANDS,
+                vk::DependencyFlags::empty(),
+                &[to_host],
+                &[],
+                &[],
+            );
+            d.end_command_buffer(cmd)
+        }
+        .what(format!("recording {name}"))
+        .and_then(|()| self.submit_one(d, cmd, name));
+        free();
+        result.map(|()| out)
+    }
+
+    fn submit_one(&self, d: &ash::Device, cmd: vk::CommandBuffer, name: &str) -> Result<()> {
+        // SAFETY: the fence is waited on and destroyed before returning.
+        let fence = unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None) }
+            .what("creating a fence")?;
+        self.shared.set_name(fence, &format!("{name} fence"));
+        let cmds = [cmd];
+        let submit = vk::SubmitInfo::default().command_buffers(&cmds);
+        let result = {
+            let queue = self.queue.lock().unwrap_or_else(|e| e.into_inner());
+            unsafe { d.queue_submit(*queue, &[submit], fence) }.what(format!("submitting {name}"))
+        }
+        .and_then(|()| {
+            unsafe { d.wait_for_fences(&[fence], true, u64::MAX) }
+                .what(format!("waiting for {name}"))
+        });
+        unsafe { d.destroy_fence(fence, None) };
+        result
+    }
+}
+
+impl Drop for Context {
+    fn drop(&mut self) {
+        let d = &self.shared.device;
+        // SAFETY: waiting idle first, so the pool's buffers and the cache are unused.
+        unsafe {
+            let _ = d.device_wait_idle();
+            d.destroy_pipeline_cache(self.pipeline_cache, None);
+            d.destroy_command_pool(
+                *self
+                    .command_pool
+                    .get_mut()
+                    .unwrap_or_else(|e| e.into_inner()),
+                None,
+            );
+        }
+        let leaks = self.leak_report();
+        if !leaks.is_empty() {
+            eprintln!("caustics-gpu: leak report at shutdown: {leaks}");
+        }
+    }
+}
+
+/// Destroys the instance if context creation fails half-way.
+struct InstanceGuard(Option<ash::Instance>);
+
+impl Drop for InstanceGuard {
+    fn drop(&mut self) {
+        if let Some(i) = self.0.take() {
+            // SAFETY: only reached on an error path, before anything else owns the instance;
+            // the messenger and device guards drop first (declared later).
+            unsafe { i.destroy_instance(None) };
+        }
+    }
+}
+
+struct MessengerGuard(
+    Option<ext::debug_utils::Instance>,
+    vk::DebugUtilsMessengerEXT,
+);
+
+impl Drop for MessengerGuard {
+    fn drop(&mut self) {
+        if let Some(d) = &self.0
+            && self.1 != vk::DebugUtilsMessengerEXT::null()
+        {
+            // SAFETY: error path only; the messenger was created from this instance.
+            unsafe { d.destroy_debug_utils_messenger(self.1, None) };
+        }
+    }
+}
+
+struct DeviceGuard(Option<ash::Device>);
+
+impl Drop for DeviceGuard {
+    fn drop(&mut self) {
+        if let Some(d) = self.0.take() {
+            // SAFETY: error path only, nothing was created on the device yet.
+            unsafe { d.destroy_device(None) };
+        }
+    }
+}
+
+/// Probes the optional features of `pd` and creates the device with all of them enabled.
+fn create_device(
+    instance: &ash::Instance,
+    pd: vk::PhysicalDevice,
+    queue_family: u32,
+    family: &vk::QueueFamilyProperties,
+) -> Result<(ash::Device, Features)> {
+    let exts = features::device_extensions(instance, pd);
+    let has = |name: &CStr| exts.contains(name);
+    let has_as = has(khr::acceleration_structure::NAME) && has(khr::deferred_host_operations::NAME);
+    let has_rtp = has_as && has(khr::ray_tracing_pipeline::NAME);
+    let has_rq = has_as && has(khr::ray_query::NAME);
+    let has_mesh = has(ext::mesh_shader::NAME);
+    let has_float = has(ext::shader_atomic_float::NAME);
+
+    // Probe: chain only the structs whose extension the device has.
+    let mut p12 = vk::PhysicalDeviceVulkan12Features::default();
+    let mut p_as = vk::PhysicalDeviceAccelerationStructureFeaturesKHR::default();
+    let mut p_rtp = vk::PhysicalDeviceRayTracingPipelineFeaturesKHR::default();
+    let mut p_rq = vk::PhysicalDeviceRayQueryFeaturesKHR::default();
+    let mut p_mesh = vk::PhysicalDeviceMeshShaderFeaturesEXT::default();
+    let mut p_float = vk::PhysicalDeviceShaderAtomicFloatFeaturesEXT::default();
+    let core = {
+        let mut p2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut p12);
+        if has_as {
+            p2 = p2.push_next(&mut p_as);
+        }
+        if has_rtp {
+            p2 = p2.push_next(&mut p_rtp);
+        }
+        if has_rq {
+            p2 = p2.push_next(&mut p_rq);
+        }
+        if has_mesh {
+            p2 = p2.push_next(&mut p_mesh);
+        }
+        if has_float {
+            p2 = p2.push_next(&mut p_float);
+        }
+        // SAFETY: every chained struct belongs to a supported extension or to Vulkan 1.2.
+        unsafe { instance.get_physical_device_features2(pd, &mut p2) };
+        p2.features
+    };
+    let on = |b: vk::Bool32| b == vk::TRUE;
+    // SAFETY: `pd` comes from this instance.
+    let limits = unsafe { instance.get_physical_device_properties(pd) }.limits;
+
+    let acceleration_structure = has_as && on(p_as.acceleration_structure);
+    let features = Features {
+        acceleration_structure,
+        ray_tracing_pipeline: acceleration_structure && has_rtp && on(p_rtp.ray_tracing_pipeline),
+        ray_query: acceleration_structure && has_rq && on(p_rq.ray_query),
+        tessellation_shader: on(core.tessellation_shader),
+        geometry_shader: on(core.geometry_shader),
+        mesh_shader: has_mesh && on(p_mesh.mesh_shader),
+        task_shader: has_mesh && on(p_mesh.mesh_shader) && on(p_mesh.task_shader),
+        float_atomic_add: has_float && on(p_float.shader_buffer_float32_atomic_add),
+        timestamps: family.timestamp_valid_bits > 0,
+        timestamp_compute_and_graphics: on(limits.timestamp_compute_and_graphics),
+        timestamp_period_ns: limits.timestamp_period,
+        timestamp_valid_bits: family.timestamp_valid_bits,
+        shader_int64: on(core.shader_int64),
+        scalar_block_layout: on(p12.scalar_block_layout),
+        vertex_pipeline_stores_and_atomics: on(core.vertex_pipeline_stores_and_atomics),
+        fragment_stores_and_atomics: on(core.fragment_stores_and_atomics),
+    };
+
+    // Enable exactly what was found.
+    let b = |x: bool| if x { vk::TRUE } else { vk::FALSE };
+    let enabled_core = vk::PhysicalDeviceFeatures {
+        tessellation_shader: b(features.tessellation_shader),
+        geometry_shader: b(features.geometry_shader),
+        shader_int64: b(features.shader_int64),
+        vertex_pipeline_stores_and_atomics: b(features.vertex_pipeline_stores_and_atomics),
+        fragment_stores_and_atomics: b(features.fragment_stores_and_atomics),
+        ..Default::default()
+    };
+    let mut e12 = vk::PhysicalDeviceVulkan12Features::default()
+        .buffer_device_address(true)
+        .scalar_block_layout(features.scalar_block_layout)
+        .host_query_reset(on(p12.host_query_reset))
+        .timeline_semaphore(on(p12.timeline_semaphore))
+        .descriptor_indexing(on(p12.descriptor_indexing))
+        .runtime_descriptor_array(on(p12.runtime_descriptor_array))
+        .shader_storage_buffer_array_non_uniform_indexing(on(
+            p12.shader_storage_buffer_array_non_uniform_indexing
+        ));
+    let mut e_as =
+        vk::PhysicalDeviceAccelerationStructureFeaturesKHR::default().acceleration_structure(true);
+    let mut e_rtp =
+        vk::PhysicalDeviceRayTracingPipelineFeaturesKHR::default().ray_tracing_pipeline(true);
+    let mut e_rq = vk::PhysicalDeviceRayQueryFeaturesKHR::default().ray_query(true);
+    let mut e_mesh = vk::PhysicalDeviceMeshShaderFeaturesEXT::default()
+        .mesh_shader(true)
+        .task_shader(features.task_shader);
+    let mut e_float = vk::PhysicalDeviceShaderAtomicFloatFeaturesEXT::default()
+        .shader_buffer_float32_atomics(on(p_float.shader_buffer_float32_atomics))
+        .shader_buffer_float32_atomic_add(true);
+
+    let mut ext_names: Vec<*const i8> = Vec::new();
+    if features.acceleration_structure {
+        ext_names.push(khr::acceleration_structure::NAME.as_ptr());
+        ext_names.push(khr::deferred_host_operations::NAME.as_ptr());
+    }
+    if features.ray_tracing_pipeline {
+        ext_names.push(khr::ray_tracing_pipeline::NAME.as_ptr());
+    }
+    if features.ray_query {
+        ext_names.push(khr::ray_query::NAME.as_ptr());
+    }
+    if features.mesh_shader {
+        ext_names.push(ext::mesh_shader::NAME.as_ptr());
+    }
+    if features.float_atomic_add {
+        ext_names.push(ext::shader_atomic_float::NAME.as_ptr());
+    }
+
+    let priorities = [1.0f32];
+    let queues = [vk::DeviceQueueCreateInfo::default()
+        .queue_family_index(queue_family)
+        .queue_priorities(&priorities)];
+    let mut e2 = vk::PhysicalDeviceFeatures2::default()
+        .features(enabled_core)
+        .push_next(&mut e12);
+    if features.acceleration_structure {
+        e2 = e2.push_next(&mut e_as);
+    }
+    if features.ray_tracing_pipeline {
+        e2 = e2.push_next(&mut e_rtp);
+    }
+    if features.ray_query {
+        e2 = e2.push_next(&mut e_rq);
+    }
+    if features.mesh_shader {
+        e2 = e2.push_next(&mut e_mesh);
+    }
+    if features.float_atomic_add {
+        e2 = e2.push_next(&mut e_float);
+    }
+    let info = vk::DeviceCreateInfo::default()
+        .queue_create_infos(&queues)
+        .enabled_extension_names(&ext_names)
+        .push_next(&mut e2);
+    // SAFETY: every enabled feature was reported by the probe above and every struct in the
+    // chain belongs to an enabled extension or to Vulkan 1.2.
+    let device =
+        unsafe { instance.create_device(pd, &info, None) }.what("creating the Vulkan device")?;
+    Ok((device, features))
+}

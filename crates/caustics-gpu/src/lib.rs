@@ -1,0 +1,29 @@
+//! The Vulkan context of the renderer (ash + gpu-allocator).
+//!
+//! - [`context`]: instance, device choice (`CAUSTICS_DEVICE`), validation messages, debug
+//!   names, the one-shot command helper and the leak report.
+//! - [`features`]: the device description and optional-feature probe, and the trace backends
+//!   a device can run.
+//! - [`buffer`]: buffers owning their allocation, staging upload and readback.
+//! - [`pipeline`]: compute pipelines from committed SPIR-V.
+//! - [`timer`]: per-pass GPU milliseconds from timestamp queries.
+//!
+//! Every object made through a [`Context`] keeps the device alive until it is dropped, so
+//! drop order never causes use-after-free; objects still alive when the context is dropped
+//! are reported as leaks on stderr.
+
+pub mod buffer;
+pub mod context;
+pub mod error;
+pub mod features;
+pub mod pipeline;
+pub mod timer;
+
+pub use ash::vk;
+pub use buffer::Buffer;
+pub use context::{Context, ContextOptions, DEVICE_VARIABLE, LeakReport, enumerate_devices};
+pub use error::{CPU_DRIVER_PACKAGE, GpuError, LOADER_PACKAGE, Result, VALIDATION_PACKAGE};
+pub use features::{ApiVersion, DeviceInfo, DeviceKind, Features, TraceBackend};
+pub use gpu_allocator::MemoryLocation;
+pub use pipeline::{ComputePipeline, ComputePipelineDesc};
+pub use timer::{GpuTimer, PassTime};

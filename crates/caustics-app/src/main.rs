@@ -34,6 +34,9 @@ enum Command {
         /// Scene file (TOML); the built-in default scene when absent.
         #[arg(long)]
         scene: Option<PathBuf>,
+        /// Enable the Vulkan validation layer and report its messages.
+        #[arg(long)]
+        validate: bool,
     },
 }
 
@@ -88,7 +91,7 @@ fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => render(args),
-        Command::Info { scene } => info(scene.as_deref()),
+        Command::Info { scene, validate } => info(scene.as_deref(), validate),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -206,7 +209,7 @@ fn render(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-fn info(path: Option<&Path>) -> Result<()> {
+fn info(path: Option<&Path>, validate: bool) -> Result<()> {
     let scene = load_scene(path)?;
     match &scene.source {
         Some(p) => println!("scene: {}", p.display()),
@@ -285,8 +288,87 @@ fn info(path: Option<&Path>) -> Result<()> {
         "  reference (CPU light tracing + photon density): available, {} threads",
         rayon_threads()
     );
-    println!("  gpu (Vulkan): not built yet in this version; `render --backend reference` is used");
+    println!(
+        "  gpu (Vulkan): the GPU renderer is not part of this build yet; `render --backend reference` is used"
+    );
+    vulkan_info(validate);
     Ok(())
+}
+
+/// Prints the Vulkan devices, the chosen one, its optional features and trace backends.
+/// A machine without Vulkan is reported, not an error: the reference renderer runs anyway.
+fn vulkan_info(validate: bool) {
+    println!("vulkan:");
+    match caustics_gpu::enumerate_devices() {
+        Ok(devices) if devices.is_empty() => {}
+        Ok(devices) => {
+            println!("  devices:");
+            for d in &devices {
+                println!("    {d}");
+            }
+        }
+        Err(e) => {
+            println!("  not available: {e}");
+            println!("  (the reference renderer does not need Vulkan)");
+            return;
+        }
+    }
+    let options = caustics_gpu::ContextOptions {
+        validation: validate,
+        ..Default::default()
+    };
+    let ctx = match caustics_gpu::Context::new(&options) {
+        Ok(ctx) => ctx,
+        Err(e) => {
+            println!("  not available: {e}");
+            println!("  (the reference renderer does not need Vulkan)");
+            return;
+        }
+    };
+    let d = ctx.device_info();
+    let how = match std::env::var(caustics_gpu::DEVICE_VARIABLE) {
+        Ok(v) if !v.trim().is_empty() => format!("{}={v}", caustics_gpu::DEVICE_VARIABLE),
+        _ => format!(
+            "automatic: discrete, integrated, then CPU; set {}=<index> to choose",
+            caustics_gpu::DEVICE_VARIABLE
+        ),
+    };
+    println!("  chosen: [{}] {} ({how})", d.index, d.name);
+    println!("  kind: {}", d.kind.as_str());
+    println!(
+        "  driver: {} {} ({})",
+        d.driver_name, d.driver_version, d.driver_info
+    );
+    println!(
+        "  api: Vulkan {} (device {})",
+        ctx.api_version(),
+        d.api_version
+    );
+    let f = ctx.features();
+    println!("  optional features:");
+    for (name, present) in f.list() {
+        println!("    {name}: {}", if present { "yes" } else { "no" });
+    }
+    if f.timestamps {
+        println!(
+            "    timestamp period: {} ns, {} valid bits",
+            f.timestamp_period_ns, f.timestamp_valid_bits
+        );
+    }
+    let backends: Vec<&str> = f.trace_backends().iter().map(|b| b.name()).collect();
+    println!("  trace backends: {}", backends.join(", "));
+    if validate {
+        let errors = ctx.validation_errors();
+        let warnings = ctx.validation_warnings();
+        println!(
+            "  validation: on, {} error(s), {} warning(s)",
+            errors.len(),
+            warnings.len()
+        );
+        for e in errors.iter().chain(&warnings) {
+            println!("    {e}");
+        }
+    }
 }
 
 fn rayon_threads() -> usize {

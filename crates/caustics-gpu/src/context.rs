@@ -171,8 +171,7 @@ pub fn enumerate_devices() -> Result<Vec<DeviceInfo>> {
     let app = vk::ApplicationInfo::default().api_version(instance_api);
     let info = vk::InstanceCreateInfo::default().application_info(&app);
     // SAFETY: a plain instance, destroyed below before `entry` goes.
-    let instance =
-        unsafe { entry.create_instance(&info, None) }.what("creating a Vulkan instance")?;
+    let instance = unsafe { entry.create_instance(&info, None) }.map_err(instance_error)?;
     let list = unsafe { instance.enumerate_physical_devices() }
         .what("listing Vulkan devices")
         .map(|pds| {
@@ -190,6 +189,17 @@ fn load_entry() -> Result<ash::Entry> {
     unsafe { ash::Entry::load() }.map_err(|e| GpuError::LoaderMissing {
         reason: e.to_string(),
     })
+}
+
+/// The loader answers `ERROR_INCOMPATIBLE_DRIVER` when it found no driver at all.
+fn instance_error(result: vk::Result) -> GpuError {
+    match result {
+        vk::Result::ERROR_INCOMPATIBLE_DRIVER => GpuError::NoDevice,
+        result => GpuError::Vulkan {
+            what: "creating the Vulkan instance".to_string(),
+            result,
+        },
+    }
 }
 
 fn instance_api(entry: &ash::Entry) -> Result<u32> {
@@ -305,8 +315,8 @@ impl Context {
             instance_info = instance_info.push_next(&mut messenger_info);
         }
         // SAFETY: all pointers in the create info live until the call returns.
-        let instance = unsafe { entry.create_instance(&instance_info, None) }
-            .what("creating the Vulkan instance")?;
+        let instance =
+            unsafe { entry.create_instance(&instance_info, None) }.map_err(instance_error)?;
         // From here on a failure must destroy the instance; `Guard` does it.
         let guard = InstanceGuard(Some(instance.clone()));
 

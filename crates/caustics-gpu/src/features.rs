@@ -343,3 +343,68 @@ pub(crate) fn describe(
         missing: (!missing.is_empty()).then(|| missing.join(", ")),
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn backends_need_acceleration_structures() {
+        let none = Features::default();
+        assert_eq!(
+            none.trace_backends(),
+            vec![TraceBackend::ComputeBvh, TraceBackend::Cpu]
+        );
+        // Ray query or RT pipeline alone are useless without acceleration structures.
+        let no_as = Features {
+            ray_query: true,
+            ray_tracing_pipeline: true,
+            ..Features::default()
+        };
+        assert_eq!(no_as.trace_backends(), none.trace_backends());
+        let rq = Features {
+            acceleration_structure: true,
+            ray_query: true,
+            ..Features::default()
+        };
+        assert_eq!(
+            rq.trace_backends(),
+            vec![
+                TraceBackend::RayQuery,
+                TraceBackend::ComputeBvh,
+                TraceBackend::Cpu
+            ]
+        );
+        let rtp = Features {
+            acceleration_structure: true,
+            ray_tracing_pipeline: true,
+            ..Features::default()
+        };
+        assert_eq!(rtp.trace_backends()[0], TraceBackend::RtPipeline);
+        assert!(!rtp.supports(TraceBackend::RayQuery));
+        let names: Vec<&str> = TraceBackend::ALL.iter().map(|b| b.name()).collect();
+        assert_eq!(names, ["rt-pipeline", "ray-query", "compute-bvh", "cpu"]);
+    }
+
+    #[test]
+    fn device_kinds_rank_discrete_first() {
+        let mut kinds = [
+            DeviceKind::Cpu,
+            DeviceKind::Other,
+            DeviceKind::Integrated,
+            DeviceKind::Virtual,
+            DeviceKind::Discrete,
+        ];
+        kinds.sort();
+        assert_eq!(
+            kinds,
+            [
+                DeviceKind::Discrete,
+                DeviceKind::Integrated,
+                DeviceKind::Virtual,
+                DeviceKind::Cpu,
+                DeviceKind::Other
+            ]
+        );
+    }
+}

@@ -27,3 +27,12 @@ pub use features::{ApiVersion, DeviceInfo, DeviceKind, Features, TraceBackend};
 pub use gpu_allocator::MemoryLocation;
 pub use pipeline::{ComputePipeline, ComputePipelineDesc};
 pub use timer::{GpuTimer, PassTime};
+
+/// The context and the objects made from it can be shared between threads.
+const _: () = {
+    const fn send_sync<T: Send + Sync>() {}
+    send_sync::<Context>();
+    send_sync::<Buffer>();
+    send_sync::<ComputePipeline>();
+    send_sync::<GpuTimer>();
+};

@@ -112,6 +112,8 @@ fn info_reports_the_default_scene_and_backends() {
         "FFT ocean",
         "reference (CPU",
         "50.0 deg",
+        "trace backends:",
+        "compute-bvh",
     ] {
         assert!(text.contains(needle), "`{needle}` missing from: {text}");
     }

@@ -349,7 +349,7 @@ impl Tracer<'_> {
                 specular: 0,
                 bounced: false,
                 met_water: false,
-                splat_beams: index % self.beam_stride == 0,
+                splat_beams: index.is_multiple_of(self.beam_stride),
             });
             while let Some(s) = stack.pop() {
                 self.step(s, &mut stack, &mut rng, &mut out);

@@ -4,8 +4,11 @@
 //! one over instances) with closest-hit and any-hit queries that report instance and
 //! primitive ids. It is the oracle the GPU backends are checked against. [`gpu_types`] holds
 //! the ray and hit records the GPU backends share, and the oracle's answers in that form.
+//! [`vulkan`] holds the Vulkan backends: the GPU scene (acceleration structures) and the
+//! ray-query tracer.
 
 pub mod cpu;
 pub mod gpu_types;
+pub mod vulkan;
 
 pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, TraceError};

@@ -1,0 +1,701 @@
+//! The scene on the GPU: vertex and index buffers, one bottom-level acceleration structure
+//! (BLAS) per distinct mesh and a top-level one (TLAS) over the instances.
+//!
+//! Inputs: a [`Context`] with VK_KHR_acceleration_structure and the same `&[InstanceDesc]`
+//! a [`crate::CpuScene`] is built from. Output: a [`GpuScene`] whose TLAS any
+//! hardware-traced backend (ray queries today, ray-tracing pipelines later) can trace, bound
+//! through the scene's descriptor set (set layout: binding 0, one
+//! `ACCELERATION_STRUCTURE_KHR`, compute stage) or reached by its device address.
+//!
+//! Conventions, chosen to match the CPU oracle (`cpu.rs`):
+//! * Instances that share an `Arc<Mesh>` share one BLAS and one pair of buffers.
+//! * Instance `i` gets `instanceCustomIndex = i`, so hits report the index into the slice
+//!   given to [`GpuScene::new`], and its transform is the affine as a row-major 3x4
+//!   `VkTransformMatrixKHR`.
+//! * Triangles are double-sided (`TRIANGLE_FACING_CULL_DISABLE`) and opaque.
+//! * Vulkan instance masks have 8 bits, so every `InstanceDesc::mask` must fit in 8 bits
+//!   (`mask <= 0xff`); [`GpuScene::new`] refuses others. A ray's cull mask is then
+//!   `ray.mask & 0xff`, which sees exactly the instances the CPU test `ray.mask & mask != 0`
+//!   lets through.
+//! * An instance whose transform is not finite and invertible gets mask 0 (and an identity
+//!   transform so the TLAS build never sees NaNs): it is never hit, as on the CPU.
+//! * An empty scene builds a TLAS of zero instances, which every ray misses.
+//!
+//! Moving objects: [`GpuScene::update_transforms`] rewrites the instance records and
+//! rebuilds the TLAS in place (same handle, same descriptor set); the BLASes are reused.
+
+use std::collections::HashMap;
+use std::sync::Arc;
+
+use ash::{khr, vk};
+use bytemuck::{Pod, Zeroable};
+use caustics_core::mesh::Mesh;
+use caustics_gpu::{Buffer, Context, GpuError, MemoryLocation, Result};
+use glam::Affine3A;
+
+use crate::InstanceDesc;
+
+/// The largest instance count: `instanceCustomIndex` has 24 bits.
+pub const MAX_INSTANCES: usize = 1 << 24;
+
+/// The largest instance mask Vulkan can hold (8 bits).
+pub const MAX_MASK: u32 = 0xff;
+
+/// `VkAccelerationStructureInstanceKHR` as plain bytes (64, no padding), so it can be
+/// written into a mapped buffer without ash's bit-packed wrapper types.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Pod, Zeroable)]
+struct InstanceRecord {
+    /// Row-major 3x4 object-to-world matrix.
+    transform: [f32; 12],
+    /// `instanceCustomIndex` in bits 0..24, `mask` in bits 24..32.
+    custom_index_and_mask: u32,
+    /// `instanceShaderBindingTableRecordOffset` in bits 0..24, flags in bits 24..32.
+    sbt_offset_and_flags: u32,
+    /// Device address of the instance's BLAS.
+    blas_address: u64,
+}
+
+const _: () = assert!(std::mem::size_of::<InstanceRecord>() == 64);
+const _: () = assert!(
+    std::mem::size_of::<InstanceRecord>()
+        == std::mem::size_of::<vk::AccelerationStructureInstanceKHR>()
+);
+
+/// An acceleration structure and the buffer holding it, destroyed together.
+struct AccelStructure {
+    loader: khr::acceleration_structure::Device,
+    raw: vk::AccelerationStructureKHR,
+    address: vk::DeviceAddress,
+    /// Declared after `raw` is destroyed (in `Drop`), so the storage outlives the handle.
+    _storage: Buffer,
+}
+
+impl Drop for AccelStructure {
+    fn drop(&mut self) {
+        // SAFETY: every submission through the context is waited for, so no build or trace
+        // uses the structure now; the storage buffer is freed after this, by field order.
+        unsafe { self.loader.destroy_acceleration_structure(self.raw, None) };
+    }
+}
+
+/// A scratch buffer whose device address is rounded up to
+/// `minAccelerationStructureScratchOffsetAlignment`.
+struct Scratch {
+    _buffer: Buffer,
+    address: vk::DeviceAddress,
+}
+
+/// One distinct mesh on the GPU.
+struct GpuMesh {
+    name: String,
+    vertices: Buffer,
+    indices: Buffer,
+    blas: AccelStructure,
+}
+
+/// The scene's geometry and acceleration structures on the GPU; see the module header.
+pub struct GpuScene {
+    device: ash::Device,
+    loader: khr::acceleration_structure::Device,
+    meshes: Vec<GpuMesh>,
+    /// Which entry of `meshes` each instance uses.
+    instance_mesh: Vec<u32>,
+    masks: Vec<u8>,
+    transforms: Vec<Affine3A>,
+    /// `max(instances, 1)` instance records, host-visible, rewritten by `write_transforms`.
+    instance_buffer: Buffer,
+    tlas: AccelStructure,
+    /// Kept for TLAS rebuilds, so moving objects allocates nothing per frame.
+    tlas_scratch: Scratch,
+    set_layout: vk::DescriptorSetLayout,
+    descriptor_pool: vk::DescriptorPool,
+    descriptor_set: vk::DescriptorSet,
+}
+
+impl Drop for GpuScene {
+    fn drop(&mut self) {
+        // SAFETY: submissions are waited for, so the set is unused; freeing the pool frees
+        // the set. The device outlives this because the buffers below still hold it.
+        unsafe {
+            self.device
+                .destroy_descriptor_pool(self.descriptor_pool, None);
+            self.device
+                .destroy_descriptor_set_layout(self.set_layout, None);
+        }
+    }
+}
+
+/// The acceleration-structure entry points, or an error naming the missing extension.
+fn loader(ctx: &Context, what: &str) -> Result<khr::acceleration_structure::Device> {
+    match (&ctx.extensions().acceleration_structure, ctx.features().acceleration_structure) {
+        (Some(l), true) => Ok(l.clone()),
+        _ => Err(GpuError::Unsupported {
+            what: what.to_string(),
+            hint: format!(
+                "device `{}` lacks VK_KHR_acceleration_structure; use the compute-BVH or CPU \
+                 trace backend, or a driver with acceleration structures (lavapipe from Mesa \
+                 >= 24.2 has them)",
+                ctx.device_info().name
+            ),
+        }),
+    }
+}
+
+/// `minAccelerationStructureScratchOffsetAlignment` of the device.
+fn scratch_alignment(ctx: &Context) -> u64 {
+    let mut as_props = vk::PhysicalDeviceAccelerationStructurePropertiesKHR::default();
+    let mut props = vk::PhysicalDeviceProperties2::default().push_next(&mut as_props);
+    // SAFETY: the struct belongs to an enabled extension of this physical device.
+    unsafe {
+        ctx.instance()
+            .get_physical_device_properties2(ctx.physical_device(), &mut props)
+    };
+    u64::from(as_props.min_acceleration_structure_scratch_offset_alignment).max(1)
+}
+
+fn align_up(x: u64, align: u64) -> u64 {
+    x.div_ceil(align) * align
+}
+
+fn vk_error(what: String) -> impl FnOnce(vk::Result) -> GpuError {
+    move |result| GpuError::Vulkan { what, result }
+}
+
+/// The descriptor set layout every scene set has: binding 0, one acceleration structure,
+/// compute stage. Pipelines built with a layout made here are compatible with every
+/// [`GpuScene::descriptor_set`] (identically defined layouts are compatible).
+pub fn create_scene_set_layout(ctx: &Context, name: &str) -> Result<vk::DescriptorSetLayout> {
+    let bindings = [vk::DescriptorSetLayoutBinding::default()
+        .binding(0)
+        .descriptor_type(vk::DescriptorType::ACCELERATION_STRUCTURE_KHR)
+        .descriptor_count(1)
+        .stage_flags(vk::ShaderStageFlags::COMPUTE)];
+    let info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings);
+    // SAFETY: a valid create info; the caller destroys the layout.
+    let layout = unsafe { ctx.device().create_descriptor_set_layout(&info, None) }
+        .map_err(vk_error(format!("creating descriptor set layout `{name}`")))?;
+    ctx.set_name(layout, name);
+    Ok(layout)
+}
+
+fn create_accel(
+    ctx: &Context,
+    loader: &khr::acceleration_structure::Device,
+    ty: vk::AccelerationStructureTypeKHR,
+    size: u64,
+    name: &str,
+) -> Result<AccelStructure> {
+    let storage = ctx.create_buffer(
+        size.max(1),
+        vk::BufferUsageFlags::ACCELERATION_STRUCTURE_STORAGE_KHR,
+        MemoryLocation::GpuOnly,
+        &format!("{name} storage"),
+    )?;
+    let info = vk::AccelerationStructureCreateInfoKHR::default()
+        .buffer(storage.raw())
+        .offset(0)
+        .size(size)
+        .ty(ty);
+    // SAFETY: the buffer has acceleration-structure storage usage and `size` bytes.
+    let raw = unsafe { loader.create_acceleration_structure(&info, None) }
+        .map_err(vk_error(format!("creating acceleration structure `{name}`")))?;
+    ctx.set_name(raw, name);
+    let address_info =
+        vk::AccelerationStructureDeviceAddressInfoKHR::default().acceleration_structure(raw);
+    // SAFETY: `raw` was just created on this device.
+    let address = unsafe { loader.get_acceleration_structure_device_address(&address_info) };
+    Ok(AccelStructure {
+        loader: loader.clone(),
+        raw,
+        address,
+        _storage: storage,
+    })
+}
+
+fn create_scratch(ctx: &Context, size: u64, align: u64, name: &str) -> Result<Scratch> {
+    // Room for rounding the start up to the alignment.
+    let buffer = ctx.create_buffer(
+        size.max(1) + align,
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::GpuOnly,
+        name,
+    )?;
+    let address = align_up(buffer.device_address(), align);
+    Ok(Scratch {
+        _buffer: buffer,
+        address,
+    })
+}
+
+/// Whether the CPU oracle would ever hit an instance with this transform.
+fn is_traceable(t: &Affine3A) -> bool {
+    let det = t.matrix3.determinant();
+    t.is_finite() && det != 0.0 && det.is_finite() && t.matrix3.inverse().is_finite()
+}
+
+fn instance_record(index: usize, mask: u8, t: &Affine3A, blas_address: u64) -> InstanceRecord {
+    let (t, mask) = if is_traceable(t) {
+        (*t, mask)
+    } else {
+        (Affine3A::IDENTITY, 0)
+    };
+    let c = [t.matrix3.x_axis, t.matrix3.y_axis, t.matrix3.z_axis];
+    let mut transform = [0.0f32; 12];
+    for row in 0..3 {
+        transform[row * 4] = c[0][row];
+        transform[row * 4 + 1] = c[1][row];
+        transform[row * 4 + 2] = c[2][row];
+        transform[row * 4 + 3] = t.translation[row];
+    }
+    let flags = vk::GeometryInstanceFlagsKHR::TRIANGLE_FACING_CULL_DISABLE
+        | vk::GeometryInstanceFlagsKHR::FORCE_OPAQUE;
+    InstanceRecord {
+        transform,
+        custom_index_and_mask: (index as u32 & 0x00ff_ffff) | (u32::from(mask) << 24),
+        sbt_offset_and_flags: (flags.as_raw() & 0xff) << 24,
+        blas_address,
+    }
+}
+
+fn triangles_geometry<'a>(
+    vertices: &Buffer,
+    indices: &Buffer,
+    vertex_count: u32,
+) -> vk::AccelerationStructureGeometryKHR<'a> {
+    let triangles = vk::AccelerationStructureGeometryTrianglesDataKHR::default()
+        .vertex_format(vk::Format::R32G32B32_SFLOAT)
+        .vertex_data(vk::DeviceOrHostAddressConstKHR {
+            device_address: vertices.device_address(),
+        })
+        .vertex_stride(12)
+        .max_vertex(vertex_count.saturating_sub(1))
+        .index_type(vk::IndexType::UINT32)
+        .index_data(vk::DeviceOrHostAddressConstKHR {
+            device_address: indices.device_address(),
+        });
+    vk::AccelerationStructureGeometryKHR::default()
+        .geometry_type(vk::GeometryTypeKHR::TRIANGLES)
+        .geometry(vk::AccelerationStructureGeometryDataKHR { triangles })
+        .flags(vk::GeometryFlagsKHR::OPAQUE)
+}
+
+fn instances_geometry<'a>(instances: &Buffer) -> vk::AccelerationStructureGeometryKHR<'a> {
+    let data = vk::AccelerationStructureGeometryInstancesDataKHR::default()
+        .array_of_pointers(false)
+        .data(vk::DeviceOrHostAddressConstKHR {
+            device_address: instances.device_address(),
+        });
+    vk::AccelerationStructureGeometryKHR::default()
+        .geometry_type(vk::GeometryTypeKHR::INSTANCES)
+        .geometry(vk::AccelerationStructureGeometryDataKHR { instances: data })
+        .flags(vk::GeometryFlagsKHR::OPAQUE)
+}
+
+const BUILD_FLAGS: vk::BuildAccelerationStructureFlagsKHR =
+    vk::BuildAccelerationStructureFlagsKHR::PREFER_FAST_TRACE;
+
+fn build_sizes(
+    loader: &khr::acceleration_structure::Device,
+    ty: vk::AccelerationStructureTypeKHR,
+    geometry: &vk::AccelerationStructureGeometryKHR<'_>,
+    primitives: u32,
+) -> vk::AccelerationStructureBuildSizesInfoKHR<'static> {
+    let geometries = std::slice::from_ref(geometry);
+    let info = vk::AccelerationStructureBuildGeometryInfoKHR::default()
+        .ty(ty)
+        .flags(BUILD_FLAGS)
+        .mode(vk::BuildAccelerationStructureModeKHR::BUILD)
+        .geometries(geometries);
+    let mut sizes = vk::AccelerationStructureBuildSizesInfoKHR::default();
+    // SAFETY: one geometry, one primitive count.
+    unsafe {
+        loader.get_acceleration_structure_build_sizes(
+            vk::AccelerationStructureBuildTypeKHR::DEVICE,
+            &info,
+            &[primitives],
+            &mut sizes,
+        )
+    };
+    sizes
+}
+
+/// A barrier between acceleration-structure builds and whatever reads or rebuilds them.
+fn accel_barrier(device: &ash::Device, cmd: vk::CommandBuffer) {
+    let barrier = vk::MemoryBarrier::default()
+        .src_access_mask(
+            vk::AccessFlags::ACCELERATION_STRUCTURE_WRITE_KHR
+                | vk::AccessFlags::ACCELERATION_STRUCTURE_READ_KHR,
+        )
+        .dst_access_mask(
+            vk::AccessFlags::ACCELERATION_STRUCTURE_READ_KHR
+                | vk::AccessFlags::ACCELERATION_STRUCTURE_WRITE_KHR,
+        );
+    // SAFETY: `cmd` is recording on this device.
+    unsafe {
+        device.cmd_pipeline_barrier(
+            cmd,
+            vk::PipelineStageFlags::ACCELERATION_STRUCTURE_BUILD_KHR
+                | vk::PipelineStageFlags::COMPUTE_SHADER,
+            vk::PipelineStageFlags::ACCELERATION_STRUCTURE_BUILD_KHR
+                | vk::PipelineStageFlags::COMPUTE_SHADER,
+            vk::DependencyFlags::empty(),
+            &[barrier],
+            &[],
+            &[],
+        )
+    };
+}
+
+impl GpuScene {
+    /// Uploads the meshes and builds the BLASes and the TLAS (one submission, waited for).
+    ///
+    /// Errors: the device lacks acceleration structures; an instance mask does not fit in
+    /// 8 bits; more than [`MAX_INSTANCES`] instances; a Vulkan or allocation failure.
+    pub fn new(ctx: &Context, instances: &[InstanceDesc]) -> Result<GpuScene> {
+        let loader = loader(ctx, "building the GPU scene (acceleration structures)")?;
+        if instances.len() > MAX_INSTANCES {
+            return Err(GpuError::Invalid(format!(
+                "the scene has {} instances, but Vulkan's instanceCustomIndex holds at most {}; \
+                 merge instances or split the scene",
+                instances.len(),
+                MAX_INSTANCES
+            )));
+        }
+        if let Some((i, inst)) = instances
+            .iter()
+            .enumerate()
+            .find(|(_, inst)| inst.mask > MAX_MASK)
+        {
+            return Err(GpuError::Invalid(format!(
+                "instance {i} (mesh `{}`) has mask {:#x}, but Vulkan instance masks have 8 bits: \
+                 use masks of at most {MAX_MASK:#x}",
+                inst.mesh.name, inst.mask
+            )));
+        }
+        let align = scratch_alignment(ctx);
+
+        // Distinct meshes, by `Arc` identity, as the CPU scene does.
+        let mut unique: HashMap<*const Mesh, u32> = HashMap::new();
+        let mut distinct: Vec<&Arc<Mesh>> = Vec::new();
+        let instance_mesh: Vec<u32> = instances
+            .iter()
+            .map(|inst| {
+                *unique.entry(Arc::as_ptr(&inst.mesh)).or_insert_with(|| {
+                    distinct.push(&inst.mesh);
+                    distinct.len() as u32 - 1
+                })
+            })
+            .collect();
+
+        let input_usage = vk::BufferUsageFlags::ACCELERATION_STRUCTURE_BUILD_INPUT_READ_ONLY_KHR
+            | vk::BufferUsageFlags::STORAGE_BUFFER;
+        let mut meshes = Vec::with_capacity(distinct.len());
+        let mut blas_scratch_offsets = Vec::with_capacity(distinct.len());
+        let mut blas_scratch_size = 0u64;
+        for (m, mesh) in distinct.iter().enumerate() {
+            let label = format!("scene mesh {m} `{}`", mesh.name);
+            let vertices = ctx.create_buffer_with_data(
+                &mesh.positions,
+                input_usage,
+                MemoryLocation::GpuOnly,
+                &format!("{label} vertices"),
+            )?;
+            let indices = ctx.create_buffer_with_data(
+                &mesh.indices,
+                input_usage,
+                MemoryLocation::GpuOnly,
+                &format!("{label} indices"),
+            )?;
+            let geometry = triangles_geometry(&vertices, &indices, mesh.positions.len() as u32);
+            let sizes = build_sizes(
+                &loader,
+                vk::AccelerationStructureTypeKHR::BOTTOM_LEVEL,
+                &geometry,
+                mesh.triangle_count() as u32,
+            );
+            let blas = create_accel(
+                ctx,
+                &loader,
+                vk::AccelerationStructureTypeKHR::BOTTOM_LEVEL,
+                sizes.acceleration_structure_size,
+                &format!("{label} blas"),
+            )?;
+            blas_scratch_offsets.push(blas_scratch_size);
+            blas_scratch_size += align_up(sizes.build_scratch_size.max(1), align);
+            meshes.push(GpuMesh {
+                name: mesh.name.clone(),
+                vertices,
+                indices,
+                blas,
+            });
+        }
+
+        let masks: Vec<u8> = instances.iter().map(|i| i.mask as u8).collect();
+        let transforms: Vec<Affine3A> = instances.iter().map(|i| i.transform).collect();
+        let instance_buffer = ctx.create_buffer(
+            (instances.len().max(1) * std::mem::size_of::<InstanceRecord>()) as u64,
+            vk::BufferUsageFlags::ACCELERATION_STRUCTURE_BUILD_INPUT_READ_ONLY_KHR,
+            MemoryLocation::CpuToGpu,
+            "scene tlas instances",
+        )?;
+        let tlas_sizes = build_sizes(
+            &loader,
+            vk::AccelerationStructureTypeKHR::TOP_LEVEL,
+            &instances_geometry(&instance_buffer),
+            instances.len() as u32,
+        );
+        let tlas = create_accel(
+            ctx,
+            &loader,
+            vk::AccelerationStructureTypeKHR::TOP_LEVEL,
+            tlas_sizes.acceleration_structure_size,
+            "scene tlas",
+        )?;
+        let tlas_scratch =
+            create_scratch(ctx, tlas_sizes.build_scratch_size, align, "scene tlas scratch")?;
+
+        let set_layout = create_scene_set_layout(ctx, "scene tlas set layout")?;
+        let (descriptor_pool, descriptor_set) = match create_scene_set(ctx, set_layout, &tlas) {
+            Ok(x) => x,
+            Err(e) => {
+                // SAFETY: not used by anything yet.
+                unsafe { ctx.device().destroy_descriptor_set_layout(set_layout, None) };
+                return Err(e);
+            }
+        };
+
+        let mut scene = GpuScene {
+            device: ctx.device().clone(),
+            loader,
+            meshes,
+            instance_mesh,
+            masks,
+            transforms,
+            instance_buffer,
+            tlas,
+            tlas_scratch,
+            set_layout,
+            descriptor_pool,
+            descriptor_set,
+        };
+        scene.write_instance_records(ctx)?;
+
+        // Every BLAS in one build command (disjoint scratch ranges), then the TLAS.
+        let blas_scratch = if distinct.is_empty() {
+            None
+        } else {
+            Some(create_scratch(
+                ctx,
+                blas_scratch_size,
+                align,
+                "scene blas scratch",
+            )?)
+        };
+        let geometries: Vec<vk::AccelerationStructureGeometryKHR<'_>> = scene
+            .meshes
+            .iter()
+            .zip(&distinct)
+            .map(|(g, m)| triangles_geometry(&g.vertices, &g.indices, m.positions.len() as u32))
+            .collect();
+        let infos: Vec<vk::AccelerationStructureBuildGeometryInfoKHR<'_>> = geometries
+            .iter()
+            .zip(&scene.meshes)
+            .zip(&blas_scratch_offsets)
+            .map(|((geometry, g), &offset)| {
+                vk::AccelerationStructureBuildGeometryInfoKHR::default()
+                    .ty(vk::AccelerationStructureTypeKHR::BOTTOM_LEVEL)
+                    .flags(BUILD_FLAGS)
+                    .mode(vk::BuildAccelerationStructureModeKHR::BUILD)
+                    .dst_acceleration_structure(g.blas.raw)
+                    .geometries(std::slice::from_ref(geometry))
+                    .scratch_data(vk::DeviceOrHostAddressKHR {
+                        device_address: blas_scratch.as_ref().map_or(0, |s| s.address) + offset,
+                    })
+            })
+            .collect();
+        let ranges: Vec<[vk::AccelerationStructureBuildRangeInfoKHR; 1]> = distinct
+            .iter()
+            .map(|m| {
+                [vk::AccelerationStructureBuildRangeInfoKHR::default()
+                    .primitive_count(m.triangle_count() as u32)]
+            })
+            .collect();
+        let range_refs: Vec<&[vk::AccelerationStructureBuildRangeInfoKHR]> =
+            ranges.iter().map(|r| r.as_slice()).collect();
+        ctx.submit_and_wait("build scene acceleration structures", |cmd| {
+            if !infos.is_empty() {
+                // SAFETY: every input buffer was uploaded (waited for) and every scratch
+                // range is disjoint and aligned.
+                unsafe {
+                    scene
+                        .loader
+                        .cmd_build_acceleration_structures(cmd, &infos, &range_refs)
+                };
+            }
+            accel_barrier(&scene.device, cmd);
+            scene.record_rebuild(cmd);
+        })?;
+        drop(blas_scratch);
+        Ok(scene)
+    }
+
+    /// Number of instances (the length of the slice given to [`GpuScene::new`]).
+    pub fn instance_count(&self) -> usize {
+        self.transforms.len()
+    }
+
+    /// Number of distinct meshes (BLASes).
+    pub fn mesh_count(&self) -> usize {
+        self.meshes.len()
+    }
+
+    /// Which distinct mesh each instance uses.
+    pub fn instance_meshes(&self) -> &[u32] {
+        &self.instance_mesh
+    }
+
+    /// The vertex (tightly packed `vec3`) and index (`uint`) buffers of distinct mesh `m`,
+    /// usable as storage buffers by hit shaders.
+    pub fn mesh_buffers(&self, m: usize) -> Option<(&Buffer, &Buffer)> {
+        self.meshes.get(m).map(|g| (&g.vertices, &g.indices))
+    }
+
+    /// The debug name of distinct mesh `m`.
+    pub fn mesh_name(&self, m: usize) -> Option<&str> {
+        self.meshes.get(m).map(|g| g.name.as_str())
+    }
+
+    /// The instances' current transforms.
+    pub fn transforms(&self) -> &[Affine3A] {
+        &self.transforms
+    }
+
+    pub fn tlas(&self) -> vk::AccelerationStructureKHR {
+        self.tlas.raw
+    }
+
+    /// The TLAS device address (for `accelerationStructureEXT(uint64_t)` in shaders).
+    pub fn tlas_address(&self) -> vk::DeviceAddress {
+        self.tlas.address
+    }
+
+    /// The layout of [`GpuScene::descriptor_set`]; see [`create_scene_set_layout`].
+    pub fn descriptor_set_layout(&self) -> vk::DescriptorSetLayout {
+        self.set_layout
+    }
+
+    /// A descriptor set with the TLAS at binding 0; stays valid across
+    /// [`GpuScene::update_transforms`], which rebuilds the TLAS in place.
+    pub fn descriptor_set(&self) -> vk::DescriptorSet {
+        self.descriptor_set
+    }
+
+    /// Stores new transforms (one per instance, in order) and writes the instance records;
+    /// the TLAS changes only when [`GpuScene::record_rebuild`] runs. The records are in
+    /// host-visible memory, so the caller must not call this while a submitted rebuild may
+    /// still read them.
+    pub fn write_transforms(&mut self, ctx: &Context, transforms: &[Affine3A]) -> Result<()> {
+        if transforms.len() != self.transforms.len() {
+            return Err(GpuError::Invalid(format!(
+                "update_transforms got {} transforms for a GPU scene of {} instances; pass \
+                 exactly one per instance, in the order the instances were given to \
+                 GpuScene::new",
+                transforms.len(),
+                self.transforms.len()
+            )));
+        }
+        self.transforms.copy_from_slice(transforms);
+        self.write_instance_records(ctx)
+    }
+
+    /// Records a TLAS rebuild from the current instance records into `cmd`, between
+    /// barriers that order it after earlier traces and builds and before later ones.
+    pub fn record_rebuild(&self, cmd: vk::CommandBuffer) {
+        accel_barrier(&self.device, cmd);
+        let geometry = instances_geometry(&self.instance_buffer);
+        let info = vk::AccelerationStructureBuildGeometryInfoKHR::default()
+            .ty(vk::AccelerationStructureTypeKHR::TOP_LEVEL)
+            .flags(BUILD_FLAGS)
+            .mode(vk::BuildAccelerationStructureModeKHR::BUILD)
+            .dst_acceleration_structure(self.tlas.raw)
+            .geometries(std::slice::from_ref(&geometry))
+            .scratch_data(vk::DeviceOrHostAddressKHR {
+                device_address: self.tlas_scratch.address,
+            });
+        let range = [vk::AccelerationStructureBuildRangeInfoKHR::default()
+            .primitive_count(self.transforms.len() as u32)];
+        // SAFETY: the TLAS and its scratch were sized for this many instances, and the BLASes
+        // the records point to live as long as the scene.
+        unsafe {
+            self.loader
+                .cmd_build_acceleration_structures(cmd, &[info], &[&range])
+        };
+        accel_barrier(&self.device, cmd);
+    }
+
+    /// Moves the instances and rebuilds the TLAS (one submission, waited for). The BLASes
+    /// are reused, so this costs a TLAS build per frame.
+    pub fn update_transforms(&mut self, ctx: &Context, transforms: &[Affine3A]) -> Result<()> {
+        self.write_transforms(ctx, transforms)?;
+        ctx.submit_and_wait("rebuild scene tlas", |cmd| self.record_rebuild(cmd))
+    }
+
+    fn write_instance_records(&mut self, ctx: &Context) -> Result<()> {
+        let records: Vec<InstanceRecord> = self
+            .transforms
+            .iter()
+            .enumerate()
+            .map(|(i, t)| {
+                let mesh = &self.meshes[self.instance_mesh[i] as usize];
+                instance_record(i, self.masks[i], t, mesh.blas.address)
+            })
+            .collect();
+        ctx.upload_slice(&mut self.instance_buffer, &records)
+    }
+}
+
+fn create_scene_set(
+    ctx: &Context,
+    layout: vk::DescriptorSetLayout,
+    tlas: &AccelStructure,
+) -> Result<(vk::DescriptorPool, vk::DescriptorSet)> {
+    let d = ctx.device();
+    let sizes = [vk::DescriptorPoolSize::default()
+        .ty(vk::DescriptorType::ACCELERATION_STRUCTURE_KHR)
+        .descriptor_count(1)];
+    let info = vk::DescriptorPoolCreateInfo::default()
+        .max_sets(1)
+        .pool_sizes(&sizes);
+    // SAFETY: a valid create info; the pool is destroyed with the scene or below.
+    let pool = unsafe { d.create_descriptor_pool(&info, None) }
+        .map_err(vk_error("creating the scene descriptor pool".to_string()))?;
+    ctx.set_name(pool, "scene tlas descriptor pool");
+    let layouts = [layout];
+    let alloc = vk::DescriptorSetAllocateInfo::default()
+        .descriptor_pool(pool)
+        .set_layouts(&layouts);
+    let set = match unsafe { d.allocate_descriptor_sets(&alloc) } {
+        Ok(s) => s[0],
+        Err(result) => {
+            unsafe { d.destroy_descriptor_pool(pool, None) };
+            return Err(GpuError::Vulkan {
+                what: "allocating the scene descriptor set".to_string(),
+                result,
+            });
+        }
+    };
+    ctx.set_name(set, "scene tlas descriptor set");
+    let structures = [tlas.raw];
+    let mut as_write = vk::WriteDescriptorSetAccelerationStructureKHR::default()
+        .acceleration_structures(&structures);
+    let write = vk::WriteDescriptorSet::default()
+        .dst_set(set)
+        .dst_binding(0)
+        .descriptor_type(vk::DescriptorType::ACCELERATION_STRUCTURE_KHR)
+        .descriptor_count(1)
+        .push_next(&mut as_write);
+    // SAFETY: the set and the TLAS are alive; nothing uses the set yet.
+    unsafe { d.update_descriptor_sets(&[write], &[]) };
+    Ok((pool, set))
+}

@@ -8,7 +8,8 @@
 // The CPU oracle's interval is exclusive, t_min < t < t_max, while Vulkan's is inclusive,
 // so the bounds move one float inward. Vulkan also needs t_min >= 0: a ray with a finite
 // negative t_min starts at origin + t_min * direction with the interval shifted to begin at
-// 0 (t is shifted back), and t_min = -inf behaves as t_min = 0.
+// 0 (t is shifted back), and t_min = -inf behaves as t_min = 0. The TLAS is built relative
+// to the scene origin in the push constants, which is subtracted from every ray origin.
 #version 460
 #extension GL_EXT_ray_query : require
 #extension GL_EXT_buffer_reference : require
@@ -31,6 +32,9 @@ layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer H
 layout(push_constant) uniform Push {
     Rays rays;
     Hits hits;
+    // The world position of the TLAS's origin (GpuScene::origin): rays are traced from
+    // origin - scene_origin, which keeps precision in scenes far from the world origin.
+    vec3 scene_origin;
     uint count;
     // Invocations per row of the 2D dispatch (groups in x times 64), for counts above the
     // 65535-group limit of one dimension.
@@ -62,7 +66,7 @@ void main() {
     GpuRay r = pc.rays.rays[i];
     GpuHit hit = trace_miss();
     if (trace_ray_is_valid(r)) {
-        vec3 origin = r.origin;
+        vec3 origin = r.origin - pc.scene_origin;
         float t_min = r.t_min;
         float t_max = r.t_max;
         float shift = 0.0;

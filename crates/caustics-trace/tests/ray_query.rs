@@ -12,7 +12,7 @@ use std::sync::Arc;
 use caustics_core::mesh::Mesh;
 use caustics_core::rng::Pcg32;
 use caustics_core::scene::primitives::{cube, plane, sphere};
-use caustics_gpu::{Context, ContextOptions, GpuError};
+use caustics_gpu::{Context, ContextOptions, GpuError, MemoryLocation, vk};
 use caustics_trace::gpu_types::{Agreement, GpuHit, GpuRay, compare, trace_cpu};
 use caustics_trace::vulkan::{GpuScene, RayQueryTracer};
 use caustics_trace::{CpuScene, InstanceDesc, Ray};
@@ -57,8 +57,7 @@ fn tracer(ctx: &Context) -> Option<RayQueryTracer> {
             assert!(!(f.acceleration_structure && f.ray_query), "{e}");
             let text = e.to_string();
             assert!(
-                text.contains("VK_KHR_ray_query")
-                    && text.contains("VK_KHR_acceleration_structure"),
+                text.contains("VK_KHR_ray_query") && text.contains("VK_KHR_acceleration_structure"),
                 "{text}"
             );
             eprintln!("skipping: {text}");
@@ -106,8 +105,7 @@ fn assert_agrees(what: &str, a: &Agreement) {
 fn max_barycentric_error(rays: &[GpuRay], got: &[GpuHit], want: &[GpuHit]) -> f32 {
     let mut worst = 0.0f32;
     for ((r, g), w) in rays.iter().zip(got).zip(want) {
-        if r.flags == 0 && !g.is_miss() && g.instance == w.instance && g.primitive == w.primitive
-        {
+        if r.flags == 0 && !g.is_miss() && g.instance == w.instance && g.primitive == w.primitive {
             for k in 0..2 {
                 worst = worst.max((g.barycentrics[k] - w.barycentrics[k]).abs());
             }
@@ -228,10 +226,17 @@ fn instanced_meshes_match_the_oracle() {
     let cpu = CpuScene::new(instances);
     let rays = rays_at(1, 4000, Vec3::new(0.0, 0.5, 0.0), 6.0, 2.5);
     let (got, want, a) = both(&ctx, &tracer, &gpu, &cpu, &rays);
-    assert!(hits(&want) > rays.len() / 2, "too few hits to test: {}", hits(&want));
+    assert!(
+        hits(&want) > rays.len() / 2,
+        "too few hits to test: {}",
+        hits(&want)
+    );
     // Every instance is hit, so custom indices and transforms are all exercised.
     for i in 0..5 {
-        assert!(got.iter().any(|h| h.instance == i), "instance {i} never hit");
+        assert!(
+            got.iter().any(|h| h.instance == i),
+            "instance {i} never hit"
+        );
     }
     assert_eq!(a.hit_miss_mismatches, 0, "{a:?}");
     assert_agrees("instanced meshes", &a);
@@ -259,6 +264,48 @@ fn empty_scene_misses_everything() {
 }
 
 #[test]
+fn record_into_caller_buffers() {
+    let ctx = context();
+    let Some(tracer) = tracer(&ctx) else {
+        return finish(ctx);
+    };
+    let instances = instanced_scene();
+    let gpu = GpuScene::new(&ctx, &instances).expect("gpu scene");
+    let cpu = CpuScene::new(instances);
+    let rays = rays_at(7, 1000, Vec3::new(0.0, 0.5, 0.0), 6.0, 2.5);
+    let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+    let ray_buffer = ctx
+        .create_buffer_with_data(&rays, usage, MemoryLocation::GpuOnly, "test rays")
+        .expect("rays");
+    let hit_bytes = (rays.len() * std::mem::size_of::<GpuHit>()) as u64;
+    let hit_buffer = ctx
+        .create_buffer(hit_bytes, usage, MemoryLocation::GpuOnly, "test hits")
+        .expect("hits");
+    let n = rays.len() as u32;
+    ctx.submit_and_wait("test trace", |cmd| {
+        tracer.record(cmd, &gpu, &ray_buffer, &hit_buffer, n)
+    })
+    .expect("submit")
+    .expect("record");
+    let got: Vec<GpuHit> = ctx.read_back(&hit_buffer).expect("read back");
+    let a = compare(&rays, &got, &trace_cpu(&cpu, &rays));
+    assert_agrees("recorded into caller buffers", &a);
+    // Buffers one record short are refused before anything is recorded.
+    let err = ctx
+        .submit_and_wait("test trace, short buffer", |cmd| {
+            tracer.record(cmd, &gpu, &ray_buffer, &hit_buffer, n + 1)
+        })
+        .expect("submit")
+        .expect_err("too small");
+    assert!(
+        err.to_string().contains("too few for 1001 records"),
+        "{err}"
+    );
+    drop((ray_buffer, hit_buffer, gpu, tracer));
+    finish(ctx);
+}
+
+#[test]
 fn masks_select_instances() {
     let ctx = context();
     let Some(tracer) = tracer(&ctx) else {
@@ -279,12 +326,26 @@ fn masks_select_instances() {
         .collect();
     let gpu = GpuScene::new(&ctx, &instances).expect("gpu scene");
     let cpu = CpuScene::new(instances.clone());
-    let ray_masks = [0u32, 0x01, 0x02, 0x12, 0x80, 0xff, 0x100, 0xffff_ff00, u32::MAX, 0x90];
+    let ray_masks = [
+        0u32,
+        0x01,
+        0x02,
+        0x12,
+        0x80,
+        0xff,
+        0x100,
+        0xffff_ff00,
+        u32::MAX,
+        0x90,
+    ];
     let mut rng = Pcg32::new(3, 1);
     let rays: Vec<GpuRay> = (0..2000)
         .map(|i| {
             let origin = Vec3::new(rng.next_f32() * 2.0 - 1.0, rng.next_f32() * 2.0 - 1.0, 1.0);
-            let mut ray = Ray::new(origin, Vec3::new(0.0, 0.0, -1.0) + random_dir(&mut rng) * 0.2);
+            let mut ray = Ray::new(
+                origin,
+                Vec3::new(0.0, 0.0, -1.0) + random_dir(&mut rng) * 0.2,
+            );
             ray.mask = ray_masks[i % ray_masks.len()];
             GpuRay::closest(&ray)
         })
@@ -347,7 +408,9 @@ fn is_edge_tie(mesh: &Mesh, g: &GpuHit, w: &GpuHit) -> bool {
     !g.is_miss()
         && g.instance == w.instance
         && (g.t - w.t).abs() <= T_RELATIVE * w.t.abs()
-        && tri(g.primitive).iter().any(|k| tri(w.primitive).contains(k))
+        && tri(g.primitive)
+            .iter()
+            .any(|k| tri(w.primitive).contains(k))
         && on_boundary(g)
         && on_boundary(w)
 }
@@ -401,14 +464,40 @@ fn grid_vertices_edges_and_grazing_rays() {
         .filter(|(g, w)| (g.instance, g.primitive) != (w.instance, w.primitive))
         .filter(|(g, w)| is_edge_tie(&mesh, g, w))
         .count();
-    eprintln!("grid: {} of {} id mismatches are edge ties", ties, a.rays - a.same_ids);
-    assert_eq!(a.hit_miss_mismatches, 0, "{a:?}");
-    // Ties are explained above, so they count as agreement; everything else must match.
+    // A point exactly on the outline of an open mesh lies on an edge that no other triangle
+    // shares; whether such a point counts is each implementation's edge rule (lavapipe's is
+    // half-open, the oracle's closed), so a hit/miss difference there is explained.
+    let on_outline = |r: &GpuRay, h: &GpuHit| {
+        let p = Vec3::from(r.origin) + h.t * Vec3::from(r.direction);
+        !h.is_miss() && (p.x.abs() - 4.0).abs().min((p.z.abs() - 4.0).abs()) < 1e-5
+    };
+    let mut outline = 0;
+    for ((r, g), w) in rays.iter().zip(&got).zip(&want) {
+        if g.is_miss() != w.is_miss() {
+            assert!(
+                on_outline(r, g) || on_outline(r, w),
+                "hit/miss mismatch inside the grid: {r:?}\n  gpu {g:?}\n  cpu {w:?}"
+            );
+            outline += 1;
+        }
+    }
+    eprintln!(
+        "grid: {} id mismatches, of which {ties} shared-edge ties and {outline} hit/miss on \
+         the open outline",
+        a.rays - a.same_ids
+    );
+    // Ties and outline points are explained above, so they count as agreement.
     let explained = Agreement {
-        same_ids: a.same_ids + ties,
+        same_ids: a.same_ids + ties + outline,
+        hit_miss_mismatches: 0,
         ..a
     };
-    assert_agrees("grid with edge ties", &explained);
+    eprintln!(
+        "grid raw: same ids {:.4} %, max t rel err {:.2e}",
+        100.0 * a.fraction_same_ids(),
+        a.max_t_relative_error
+    );
+    assert_agrees("grid, ties and outline explained", &explained);
     // Rays leaving the surface upward from it never hit it.
     for (r, h) in rays.iter().zip(&got) {
         if r.origin[1] == 0.0 && r.direction[1] > 0.0 {
@@ -428,7 +517,11 @@ fn large_and_small_coordinates() {
     let cube = Arc::new(cube());
     let ball = Arc::new(sphere(10));
     for (what, centre, scale) in [
-        ("far from the origin (1e4)", Vec3::new(1.0e4, 2.0e3, -1.0e4), 1.0f32),
+        (
+            "far from the origin (1e4)",
+            Vec3::new(1.0e4, 2.0e3, -1.0e4),
+            1.0f32,
+        ),
         ("tiny (1e-3)", Vec3::new(1.0e-3, -2.0e-3, 0.5e-3), 1.0e-3),
     ] {
         let instances = vec![
@@ -520,7 +613,8 @@ fn degenerate_rays_and_transforms() {
         // Not invertible: never hit, as on the CPU.
         inst(
             &cube,
-            Affine3A::from_scale(Vec3::new(1.0, 0.0, 1.0)) * Affine3A::from_translation(Vec3::X * 3.0),
+            Affine3A::from_scale(Vec3::new(1.0, 0.0, 1.0))
+                * Affine3A::from_translation(Vec3::X * 3.0),
             1,
         ),
     ];

@@ -20,6 +20,13 @@
 //! * An instance whose transform is not finite and invertible gets mask 0 (and an identity
 //!   transform so the TLAS build never sees NaNs): it is never hit, as on the CPU.
 //! * An empty scene builds a TLAS of zero instances, which every ray misses.
+//! * The TLAS lives in world space shifted by [`GpuScene::origin`] (the centre of the
+//!   instances' translations when the scene was built): instance translations are stored
+//!   as `translation - origin`, and shaders must trace `ray.origin - origin`. Drivers carry
+//!   rays into object space with a full inverse affine, which at coordinates of 1e4 cancels
+//!   away three decimal digits; with the shift, a scene far from the world origin keeps the
+//!   precision of one near it (the CPU oracle gets the same effect by subtracting the
+//!   translation first). `t` is unchanged by the shift.
 //!
 //! Moving objects: [`GpuScene::update_transforms`] rewrites the instance records and
 //! rebuilds the TLAS in place (same handle, same descriptor set); the BLASes are reused.
@@ -31,7 +38,7 @@ use ash::{khr, vk};
 use bytemuck::{Pod, Zeroable};
 use caustics_core::mesh::Mesh;
 use caustics_gpu::{Buffer, Context, GpuError, MemoryLocation, Result};
-use glam::Affine3A;
+use glam::{Affine3A, Vec3};
 
 use crate::InstanceDesc;
 
@@ -103,6 +110,8 @@ pub struct GpuScene {
     instance_mesh: Vec<u32>,
     masks: Vec<u8>,
     transforms: Vec<Affine3A>,
+    /// World position of the TLAS's origin; see the module header.
+    origin: Vec3,
     /// `max(instances, 1)` instance records, host-visible, rewritten by `write_transforms`.
     instance_buffer: Buffer,
     tlas: AccelStructure,
@@ -128,7 +137,10 @@ impl Drop for GpuScene {
 
 /// The acceleration-structure entry points, or an error naming the missing extension.
 fn loader(ctx: &Context, what: &str) -> Result<khr::acceleration_structure::Device> {
-    match (&ctx.extensions().acceleration_structure, ctx.features().acceleration_structure) {
+    match (
+        &ctx.extensions().acceleration_structure,
+        ctx.features().acceleration_structure,
+    ) {
         (Some(l), true) => Ok(l.clone()),
         _ => Err(GpuError::Unsupported {
             what: what.to_string(),
@@ -198,8 +210,9 @@ fn create_accel(
         .size(size)
         .ty(ty);
     // SAFETY: the buffer has acceleration-structure storage usage and `size` bytes.
-    let raw = unsafe { loader.create_acceleration_structure(&info, None) }
-        .map_err(vk_error(format!("creating acceleration structure `{name}`")))?;
+    let raw = unsafe { loader.create_acceleration_structure(&info, None) }.map_err(vk_error(
+        format!("creating acceleration structure `{name}`"),
+    ))?;
     ctx.set_name(raw, name);
     let address_info =
         vk::AccelerationStructureDeviceAddressInfoKHR::default().acceleration_structure(raw);
@@ -234,9 +247,17 @@ fn is_traceable(t: &Affine3A) -> bool {
     t.is_finite() && det != 0.0 && det.is_finite() && t.matrix3.inverse().is_finite()
 }
 
-fn instance_record(index: usize, mask: u8, t: &Affine3A, blas_address: u64) -> InstanceRecord {
+fn instance_record(
+    index: usize,
+    mask: u8,
+    t: &Affine3A,
+    origin: Vec3,
+    blas_address: u64,
+) -> InstanceRecord {
     let (t, mask) = if is_traceable(t) {
-        (*t, mask)
+        let mut shifted = *t;
+        shifted.translation -= glam::Vec3A::from(origin);
+        (shifted, mask)
     } else {
         (Affine3A::IDENTITY, 0)
     };
@@ -255,6 +276,22 @@ fn instance_record(index: usize, mask: u8, t: &Affine3A, blas_address: u64) -> I
         custom_index_and_mask: (index as u32 & 0x00ff_ffff) | (u32::from(mask) << 24),
         sbt_offset_and_flags: (flags.as_raw() & 0xff) << 24,
         blas_address,
+    }
+}
+
+/// The centre of the bounding box of the traceable instances' translations (zero for none).
+fn scene_origin(transforms: &[Affine3A]) -> Vec3 {
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for t in transforms.iter().filter(|t| is_traceable(t)) {
+        lo = lo.min(t.translation.into());
+        hi = hi.max(t.translation.into());
+    }
+    if lo.cmple(hi).all() {
+        // Halving each bound first cannot overflow.
+        lo * 0.5 + hi * 0.5
+    } else {
+        Vec3::ZERO
     }
 }
 
@@ -433,6 +470,7 @@ impl GpuScene {
 
         let masks: Vec<u8> = instances.iter().map(|i| i.mask as u8).collect();
         let transforms: Vec<Affine3A> = instances.iter().map(|i| i.transform).collect();
+        let origin = scene_origin(&transforms);
         let instance_buffer = ctx.create_buffer(
             (instances.len().max(1) * std::mem::size_of::<InstanceRecord>()) as u64,
             vk::BufferUsageFlags::ACCELERATION_STRUCTURE_BUILD_INPUT_READ_ONLY_KHR,
@@ -452,8 +490,12 @@ impl GpuScene {
             tlas_sizes.acceleration_structure_size,
             "scene tlas",
         )?;
-        let tlas_scratch =
-            create_scratch(ctx, tlas_sizes.build_scratch_size, align, "scene tlas scratch")?;
+        let tlas_scratch = create_scratch(
+            ctx,
+            tlas_sizes.build_scratch_size,
+            align,
+            "scene tlas scratch",
+        )?;
 
         let set_layout = create_scene_set_layout(ctx, "scene tlas set layout")?;
         let (descriptor_pool, descriptor_set) = match create_scene_set(ctx, set_layout, &tlas) {
@@ -472,6 +514,7 @@ impl GpuScene {
             instance_mesh,
             masks,
             transforms,
+            origin,
             instance_buffer,
             tlas,
             tlas_scratch,
@@ -566,6 +609,12 @@ impl GpuScene {
         self.meshes.get(m).map(|g| g.name.as_str())
     }
 
+    /// The world position of the TLAS's origin, fixed when the scene is built: shaders
+    /// trace rays from `ray.origin - origin()` (see the module header).
+    pub fn origin(&self) -> Vec3 {
+        self.origin
+    }
+
     /// The instances' current transforms.
     pub fn transforms(&self) -> &[Affine3A] {
         &self.transforms
@@ -648,7 +697,7 @@ impl GpuScene {
             .enumerate()
             .map(|(i, t)| {
                 let mesh = &self.meshes[self.instance_mesh[i] as usize];
-                instance_record(i, self.masks[i], t, mesh.blas.address)
+                instance_record(i, self.masks[i], t, self.origin, mesh.blas.address)
             })
             .collect();
         ctx.upload_slice(&mut self.instance_buffer, &records)

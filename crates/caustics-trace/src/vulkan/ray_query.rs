@@ -38,9 +38,12 @@ const MAX_GROUPS_X: u32 = 65535;
 struct Push {
     rays: u64,
     hits: u64,
+    /// [`GpuScene::origin`], subtracted from ray origins.
+    scene_origin: [f32; 3],
     count: u32,
     /// Invocations per row of the 2D dispatch.
     row: u32,
+    pad: u32,
 }
 
 /// The ray-query compute pipeline. Build once per context; `trace` and `record` take
@@ -172,8 +175,10 @@ impl RayQueryTracer {
         let push = Push {
             rays: rays.device_address(),
             hits: hits.device_address(),
+            scene_origin: scene.origin().to_array(),
             count,
             row: groups_x * GROUP_SIZE,
+            pad: 0,
         };
         // SAFETY: `cmd` is recording; the scene's set matches this pipeline's set 0 layout.
         unsafe {

@@ -5,6 +5,7 @@
 //! primitive ids. It is the oracle the GPU backends are checked against. [`gpu_types`] holds
 //! the ray and hit records the GPU backends share, and the oracle's answers in that form.
 
+pub mod compute_bvh;
 pub mod cpu;
 pub mod gpu_types;
 

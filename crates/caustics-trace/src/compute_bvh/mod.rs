@@ -1,0 +1,417 @@
+//! The `compute-bvh` trace backend: BVH traversal in a compute shader, on any Vulkan device.
+//!
+//! Inputs: a [`Context`], the scene as `&[InstanceDesc]` (the same input as the CPU oracle)
+//! and rays as [`GpuRay`]s. Outputs: one [`GpuHit`] per ray, closest hit or any hit
+//! (`RAY_FLAG_ANY_HIT`), with the oracle's ids, `t` and barycentrics.
+//!
+//! Structure: two levels, as in the CPU oracle. Each distinct mesh (instances sharing an
+//! `Arc<Mesh>` share it) gets an obvhs BVH2 built with the oracle's parameters, flattened
+//! into 64-byte node pairs (`layout.rs`) with its triangles in BVH order; an instance BVH
+//! over the instances' world bounds sits at the end of the same node buffer. The shader
+//! (`shaders/trace/compute_bvh.comp`) carries the ray into an instance's object space by
+//! the inverse affine map, exactly as the oracle does, so `t` means the same in both spaces.
+//!
+//! Why two levels rather than one world-space BVH rebuilt per frame: moving objects then
+//! costs one instance-BVH build over a handful of boxes and two small uploads
+//! ([`ComputeBvhScene::update_transforms`]), not a rebuild over every triangle; instanced
+//! meshes are stored once; and the object-space triangle test is bit for bit the oracle's,
+//! so ids agree on shared edges. The price is one ray transform per instance entered, which
+//! is small for the scenes of this renderer (a water mesh and a few objects).
+//!
+//! Conventions are the oracle's (see `cpu.rs`): exclusive `(t_min, t_max)`, double-sided
+//! watertight triangles, zero-area triangles and non-invertible instances never hit,
+//! invalid rays miss, `ray.mask & instance.mask != 0`. The one intended difference: where an
+//! edge function of the watertight test is exactly zero in f32, the oracle recomputes in
+//! f64 and the shader (without 64-bit floats) in f32 with fma error terms, which gets the
+//! signs right but can differ in the last bits of `t`.
+
+mod layout;
+
+use std::sync::Arc;
+
+use ash::vk;
+use caustics_core::mesh::Mesh;
+use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, MemoryLocation};
+use glam::Affine3A;
+use obvhs::aabb::Aabb;
+
+use crate::cpu::{InstanceDesc, TraceError};
+use crate::gpu_types::{GpuHit, GpuRay};
+pub use layout::{GpuInstance, GpuNode, GpuPair, GpuTriangle};
+use layout::{BlasInfo, append_blas, build_tlas, place_instance};
+
+const SPIRV: &[u8] = include_bytes!("../../../../shaders/spirv/trace/compute_bvh.comp.spv");
+
+/// Invocations per workgroup (`local_size_x` of the shader).
+pub const LOCAL_SIZE: u32 = 64;
+
+/// Entries of the shader's traversal stack (`CB_STACK_SIZE`).
+pub const STACK_SIZE: u32 = 64;
+
+/// Why the backend refused or failed.
+#[derive(Debug, thiserror::Error)]
+pub enum ComputeBvhError {
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error(transparent)]
+    Trace(#[from] TraceError),
+    #[error(
+        "the compute-bvh scene is {depth} node levels deep (instance BVH {tlas} + deepest mesh \
+         BVH {blas}), more than the shader's stack of {STACK_SIZE} entries; split the deepest \
+         mesh into smaller meshes or use another trace backend"
+    )]
+    TooDeep { depth: u32, tlas: u32, blas: u32 },
+    #[error(
+        "the compute-bvh scene has {count} {what}, more than the 2^31 the GPU records can \
+         index; split the scene"
+    )]
+    TooLarge { what: &'static str, count: usize },
+    #[error(
+        "buffer `{name}` holds {size} bytes but {rays} rays need {needed}; allocate at least \
+         that many"
+    )]
+    BufferTooSmall {
+        name: String,
+        size: u64,
+        needed: u64,
+        rays: u32,
+    },
+}
+
+pub type Result<T> = std::result::Result<T, ComputeBvhError>;
+
+/// The scene on the GPU: node pairs (every mesh BVH, then the instance BVH), triangles and
+/// instance records, each in a device-local buffer.
+pub struct ComputeBvhScene {
+    nodes: Buffer,
+    tris: Buffer,
+    instances: Buffer,
+    blases: Vec<BlasInfo>,
+    instance_blas: Vec<u32>,
+    masks: Vec<u32>,
+    /// Pairs of the mesh BVHs; the instance BVH starts at this pair index.
+    blas_pairs: u32,
+    max_blas_depth: u32,
+    /// Root pair of the instance BVH, `u32::MAX` when nothing can be hit.
+    tlas_root: u32,
+    tlas_depth: u32,
+    triangle_count: usize,
+}
+
+/// Sizes of a [`ComputeBvhScene`], for reports and benchmarks.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct SceneStats {
+    pub instances: usize,
+    pub meshes: usize,
+    pub triangles: usize,
+    /// Node pairs of all mesh BVHs.
+    pub blas_pairs: u32,
+    pub max_blas_depth: u32,
+    pub tlas_depth: u32,
+}
+
+impl ComputeBvhScene {
+    /// Builds every distinct mesh's BVH and the instance BVH and uploads them.
+    pub fn new(ctx: &Context, instances: &[InstanceDesc]) -> Result<ComputeBvhScene> {
+        if instances.len() >= 1 << 31 {
+            return Err(ComputeBvhError::TooLarge {
+                what: "instances",
+                count: instances.len(),
+            });
+        }
+        let mut unique: Vec<*const Mesh> = Vec::new();
+        let mut meshes: Vec<&Arc<Mesh>> = Vec::new();
+        let instance_blas: Vec<u32> = instances
+            .iter()
+            .map(|inst| {
+                let p = Arc::as_ptr(&inst.mesh);
+                match unique.iter().position(|&q| q == p) {
+                    Some(k) => k as u32,
+                    None => {
+                        unique.push(p);
+                        meshes.push(&inst.mesh);
+                        meshes.len() as u32 - 1
+                    }
+                }
+            })
+            .collect();
+        let mut pairs = Vec::new();
+        let mut tris = Vec::new();
+        let blases: Vec<BlasInfo> = meshes
+            .iter()
+            .map(|m| append_blas(m, &mut pairs, &mut tris))
+            .collect();
+        let total_tris: usize = meshes.iter().map(|m| m.triangle_count()).sum();
+        if total_tris >= 1 << 31 || pairs.len() >= 1 << 30 {
+            return Err(ComputeBvhError::TooLarge {
+                what: "triangles",
+                count: total_tris,
+            });
+        }
+        let blas_pairs = pairs.len() as u32;
+        let max_blas_depth = blases.iter().map(|b| b.depth).max().unwrap_or(0);
+        let masks: Vec<u32> = instances.iter().map(|i| i.mask).collect();
+        let transforms: Vec<Affine3A> = instances.iter().map(|i| i.transform).collect();
+
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        // Room for the largest instance BVH: n leaves of one instance need n - 1 pairs, a
+        // lone leaf one.
+        let capacity = blas_pairs as usize + instances.len().max(1);
+        let nodes = ctx.create_buffer(
+            (capacity * size_of::<GpuPair>()) as u64,
+            usage,
+            MemoryLocation::GpuOnly,
+            "compute-bvh nodes",
+        )?;
+        if tris.is_empty() {
+            tris.push(bytemuck::Zeroable::zeroed());
+        }
+        let tris_buffer = ctx.create_buffer_with_data(
+            &tris,
+            usage,
+            MemoryLocation::GpuOnly,
+            "compute-bvh triangles",
+        )?;
+        let instance_buffer = ctx.create_buffer(
+            (instances.len().max(1) * size_of::<GpuInstance>()) as u64,
+            usage,
+            MemoryLocation::GpuOnly,
+            "compute-bvh instances",
+        )?;
+        let mut scene = ComputeBvhScene {
+            nodes,
+            tris: tris_buffer,
+            instances: instance_buffer,
+            blases,
+            instance_blas,
+            masks,
+            blas_pairs,
+            max_blas_depth,
+            tlas_root: u32::MAX,
+            tlas_depth: 0,
+            triangle_count: total_tris,
+        };
+        scene.write_top_level(ctx, &transforms, Some(pairs))?;
+        Ok(scene)
+    }
+
+    /// Moves the instances (one transform per instance, in the order given to
+    /// [`ComputeBvhScene::new`]) and rebuilds only the instance BVH and records; the mesh
+    /// BVHs stay. Work recorded with [`ComputeBvhTracer::record`] must have completed.
+    pub fn update_transforms(&mut self, ctx: &Context, transforms: &[Affine3A]) -> Result<()> {
+        if transforms.len() != self.masks.len() {
+            return Err(TraceError::TransformCount {
+                expected: self.masks.len(),
+                got: transforms.len(),
+            }
+            .into());
+        }
+        self.write_top_level(ctx, transforms, None)
+    }
+
+    pub fn instance_count(&self) -> usize {
+        self.masks.len()
+    }
+
+    pub fn stats(&self) -> SceneStats {
+        SceneStats {
+            instances: self.masks.len(),
+            meshes: self.blases.len(),
+            triangles: self.triangle_count,
+            blas_pairs: self.blas_pairs,
+            max_blas_depth: self.max_blas_depth,
+            tlas_depth: self.tlas_depth,
+        }
+    }
+
+    /// Builds the instance level for `transforms` and uploads it (with the mesh pairs
+    /// `blas_pairs` in front on the first call) in one submission.
+    fn write_top_level(
+        &mut self,
+        ctx: &Context,
+        transforms: &[Affine3A],
+        blas_pairs: Option<Vec<GpuPair>>,
+    ) -> Result<()> {
+        let (records, bounds): (Vec<GpuInstance>, Vec<Option<Aabb>>) = transforms
+            .iter()
+            .zip(&self.instance_blas)
+            .zip(&self.masks)
+            .map(|((&t, &b), &mask)| place_instance(t, mask, &self.blases[b as usize]))
+            .unzip();
+        let tlas = build_tlas(&bounds, self.blas_pairs);
+        let (tlas_pairs, root, depth) = match tlas {
+            Some(t) => (t.pairs, t.root_pair, t.depth),
+            None => (Vec::new(), u32::MAX, 0),
+        };
+        if depth + self.max_blas_depth > STACK_SIZE {
+            return Err(ComputeBvhError::TooDeep {
+                depth: depth + self.max_blas_depth,
+                tlas: depth,
+                blas: self.max_blas_depth,
+            });
+        }
+        let (pair_offset, mut pairs) = match blas_pairs {
+            Some(p) => (0, p),
+            None => (self.blas_pairs as u64, Vec::new()),
+        };
+        pairs.extend_from_slice(&tlas_pairs);
+        let pair_bytes: &[u8] = bytemuck::cast_slice(&pairs);
+        let record_bytes: &[u8] = bytemuck::cast_slice(&records);
+        let staged = pair_bytes.len() + record_bytes.len();
+        if staged > 0 {
+            let mut staging = vec![0u8; staged];
+            staging[..pair_bytes.len()].copy_from_slice(pair_bytes);
+            staging[pair_bytes.len()..].copy_from_slice(record_bytes);
+            let staging = ctx.create_buffer_with_data(
+                &staging,
+                vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::CpuToGpu,
+                "compute-bvh top-level staging",
+            )?;
+            let node_region = vk::BufferCopy::default()
+                .src_offset(0)
+                .dst_offset(pair_offset * size_of::<GpuPair>() as u64)
+                .size(pair_bytes.len() as u64);
+            let record_region = vk::BufferCopy::default()
+                .src_offset(pair_bytes.len() as u64)
+                .dst_offset(0)
+                .size(record_bytes.len() as u64);
+            ctx.submit_and_wait("compute-bvh top-level upload", |cmd| unsafe {
+                // SAFETY: both regions lie inside their buffers (sized for the largest
+                // instance BVH and for every instance), and nothing else uses them now.
+                if !pair_bytes.is_empty() {
+                    ctx.device()
+                        .cmd_copy_buffer(cmd, staging.raw(), self.nodes.raw(), &[node_region]);
+                }
+                if !record_bytes.is_empty() {
+                    ctx.device().cmd_copy_buffer(
+                        cmd,
+                        staging.raw(),
+                        self.instances.raw(),
+                        &[record_region],
+                    );
+                }
+            })?;
+        }
+        self.tlas_root = root;
+        self.tlas_depth = depth;
+        Ok(())
+    }
+}
+
+/// Push constants of `compute_bvh.comp`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Push {
+    nodes: u64,
+    tris: u64,
+    instances: u64,
+    rays: u64,
+    hits: u64,
+    ray_count: u32,
+    tlas_root: u32,
+}
+
+/// The compute pipeline that traces rays through a [`ComputeBvhScene`].
+pub struct ComputeBvhTracer {
+    pipeline: ComputePipeline,
+}
+
+impl ComputeBvhTracer {
+    pub fn new(ctx: &Context) -> Result<ComputeBvhTracer> {
+        let pipeline = ctx.create_compute_pipeline(&ComputePipelineDesc {
+            name: "compute-bvh trace",
+            spirv: SPIRV,
+            push_constant_bytes: size_of::<Push>() as u32,
+            set_layouts: &[],
+        })?;
+        Ok(ComputeBvhTracer { pipeline })
+    }
+
+    /// Uploads `rays`, traces them and reads the hits back (one submission for the trace,
+    /// waited for). Convenient for tests and tools; frames should use
+    /// [`ComputeBvhTracer::record`].
+    pub fn trace(&self, ctx: &Context, scene: &ComputeBvhScene, rays: &[GpuRay]) -> Result<Vec<GpuHit>> {
+        if rays.is_empty() {
+            return Ok(Vec::new());
+        }
+        let count = u32::try_from(rays.len()).map_err(|_| ComputeBvhError::TooLarge {
+            what: "rays in one trace",
+            count: rays.len(),
+        })?;
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let ray_buffer =
+            ctx.create_buffer_with_data(rays, usage, MemoryLocation::GpuOnly, "compute-bvh rays")?;
+        let hit_buffer = ctx.create_buffer(
+            rays.len() as u64 * size_of::<GpuHit>() as u64,
+            usage,
+            MemoryLocation::GpuOnly,
+            "compute-bvh hits",
+        )?;
+        ctx.submit_and_wait("compute-bvh trace", |cmd| {
+            self.record(cmd, scene, &ray_buffer, &hit_buffer, count)
+        })??;
+        Ok(ctx.read_back(&hit_buffer)?)
+    }
+
+    /// Records the trace of the first `count` rays of `rays` (GpuRay records) into `hits`
+    /// (GpuHit records) into the caller's command buffer. The caller makes the rays'
+    /// writes visible to compute-shader reads before, and synchronises on the hits after;
+    /// `scene` must not change until the command buffer has completed.
+    pub fn record(
+        &self,
+        cmd: vk::CommandBuffer,
+        scene: &ComputeBvhScene,
+        rays: &Buffer,
+        hits: &Buffer,
+        count: u32,
+    ) -> Result<()> {
+        for (buffer, record) in [(rays, size_of::<GpuRay>()), (hits, size_of::<GpuHit>())] {
+            let needed = count as u64 * record as u64;
+            if buffer.size() < needed {
+                return Err(ComputeBvhError::BufferTooSmall {
+                    name: buffer.name().to_string(),
+                    size: buffer.size(),
+                    needed,
+                    rays: count,
+                });
+            }
+        }
+        if count == 0 {
+            return Ok(());
+        }
+        let push = Push {
+            nodes: scene.nodes.device_address(),
+            tris: scene.tris.device_address(),
+            instances: scene.instances.device_address(),
+            rays: rays.device_address(),
+            hits: hits.device_address(),
+            ray_count: count,
+            tlas_root: scene.tlas_root,
+        };
+        Ok(self.pipeline.dispatch(cmd, &push, dispatch_grid(count))?)
+    }
+}
+
+/// Workgroups for `count` rays: a 2D grid, since one dimension holds at most 65535 groups.
+fn dispatch_grid(count: u32) -> [u32; 3] {
+    let groups = count.div_ceil(LOCAL_SIZE);
+    let x = groups.clamp(1, 65535);
+    [x, groups.div_ceil(x), 1]
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn dispatch_grid_covers_every_ray() {
+        for count in [1u32, 63, 64, 65, 4_194_240, 4_194_241, 50_000_000] {
+            let [x, y, z] = dispatch_grid(count);
+            assert!(x <= 65535 && y <= 65535 && z == 1);
+            let threads = x as u64 * y as u64 * LOCAL_SIZE as u64;
+            assert!(threads >= count as u64, "{count}");
+            assert!(threads < count as u64 + (x as u64) * LOCAL_SIZE as u64);
+        }
+    }
+}

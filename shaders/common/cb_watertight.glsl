@@ -26,13 +26,37 @@ struct CbRaySpace {
     float sz;
 };
 
-// 1 / x, refined by one Newton step: Vulkan allows 2.5 ulp for a division, the CPU oracle
-// rounds correctly, and the shear factors must match it for edge hits to agree.
+// The exact product a * b = p + e (Dekker's two-product with Veltkamp's split). Plain
+// multiplies and adds are correctly rounded in Vulkan, but fma() may be evaluated unfused
+// (lavapipe does), so the error term cannot come from fma. Valid for |a|, |b| < 1e30.
+void cb_two_product(float a, float b, out float p, out float e) {
+    precise float pp = a * b;
+    precise float ca = 4097.0 * a;
+    precise float ah = ca - (ca - a);
+    precise float al = a - ah;
+    precise float cb = 4097.0 * b;
+    precise float bh = cb - (cb - b);
+    precise float bl = b - bh;
+    precise float ee = ((ah * bh - pp) + ah * bl + al * bh) + al * bl;
+    p = pp;
+    e = ee;
+}
+
+// 1 / x, correctly rounded in practice: Vulkan allows a division 2.5 ulp, the CPU oracle
+// rounds correctly, and the shear factors must match it bit for bit for edge hits to agree.
+// One Newton step with the exact residual 1 - x r.
 float cb_rcp(float x) {
     precise float r = 1.0 / x;
-    precise float e = fma(-x, r, 1.0);
-    precise float refined = fma(e, r, r);
-    return (isinf(r) || r == 0.0) ? r : refined;
+    float ax = abs(x);
+    if (!(ax > 1e-30 && ax < 1e30) || isinf(r)) {
+        return r;
+    }
+    float p;
+    float e;
+    cb_two_product(x, r, p, e);
+    precise float residual = (1.0 - p) - e;
+    precise float refined = r + r * residual;
+    return refined;
 }
 
 // 1 / x with a signed infinity for a signed zero, as IEEE division gives on the CPU.
@@ -93,14 +117,16 @@ bool cb_box(vec3 lo, vec3 hi, CbRaySpace r, float t_max, out float entry) {
     return entry <= exit_t && entry < CB_INF;
 }
 
-// a * b - c * d with the rounding errors of both products added back (fma gives them
-// exactly), so that its sign is right where the plain f32 value rounds to zero. The CPU
-// oracle takes this path in f64; this is its f32 stand-in.
+// a * b - c * d with the rounding errors of both products added back, so that its sign is
+// right where the plain f32 value rounds to zero. The CPU oracle takes this path in f64;
+// this is its f32 stand-in (sheared coordinates are far below 1e30).
 float cb_edge_exact(float a, float b, float c, float d) {
-    precise float p = a * b;
-    precise float ep = fma(a, b, -p);
-    precise float q = c * d;
-    precise float eq = fma(c, d, -q);
+    float p;
+    float ep;
+    float q;
+    float eq;
+    cb_two_product(a, b, p, ep);
+    cb_two_product(c, d, q, eq);
     precise float s = (p - q) + (ep - eq);
     return s;
 }

@@ -147,7 +147,8 @@ impl Tree {
         out.push([GpuNode::EMPTY; 2]);
         let root = &self.nodes[0];
         if root.count != 0 {
-            out[root_pair as usize][0] = GpuNode::new(&root.aabb, leaf_meta(root.first), root.count);
+            out[root_pair as usize][0] =
+                GpuNode::new(&root.aabb, leaf_meta(root.first), root.count);
             return (root_pair, 1);
         }
         let mut depth = 1;
@@ -228,11 +229,14 @@ pub fn append_blas(mesh: &Mesh, pairs: &mut Vec<GpuPair>, tris: &mut Vec<GpuTria
 /// An instance's GPU record and world bounds (`None`: never hit, because the transform is
 /// not invertible or the mesh has nothing hittable). Mirrors `Placement::new` of the CPU
 /// oracle, padding included, so the top levels cull identically.
-pub fn place_instance(transform: Affine3A, mask: u32, blas: &BlasInfo) -> (GpuInstance, Option<Aabb>) {
+pub fn place_instance(
+    transform: Affine3A,
+    mask: u32,
+    blas: &BlasInfo,
+) -> (GpuInstance, Option<Aabb>) {
     let det = transform.matrix3.determinant();
     let inverse: Mat3A = transform.matrix3.inverse();
-    let invertible =
-        transform.is_finite() && det != 0.0 && det.is_finite() && inverse.is_finite();
+    let invertible = transform.is_finite() && det != 0.0 && det.is_finite() && inverse.is_finite();
     let world = match (blas.bounds, blas.root_pair) {
         (Some(b), Some(_)) if invertible => {
             let mut w = Aabb::empty();
@@ -337,7 +341,9 @@ mod tests {
                 let (lo, hi) = (Vec3::from(n.min), Vec3::from(n.max));
                 if n.count == 0 {
                     for c in &pairs[n.meta as usize] {
-                        assert!(Vec3::from(c.min).cmpge(lo).all() && Vec3::from(c.max).cmple(hi).all());
+                        assert!(
+                            Vec3::from(c.min).cmpge(lo).all() && Vec3::from(c.max).cmple(hi).all()
+                        );
                     }
                     todo.push((n.meta, d + 1));
                 } else {

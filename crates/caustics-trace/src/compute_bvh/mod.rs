@@ -31,14 +31,16 @@ use std::sync::Arc;
 
 use ash::vk;
 use caustics_core::mesh::Mesh;
-use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, MemoryLocation};
+use caustics_gpu::{
+    Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, MemoryLocation,
+};
 use glam::Affine3A;
 use obvhs::aabb::Aabb;
 
 use crate::cpu::{InstanceDesc, TraceError};
 use crate::gpu_types::{GpuHit, GpuRay};
-pub use layout::{GpuInstance, GpuNode, GpuPair, GpuTriangle};
 use layout::{BlasInfo, append_blas, build_tlas, place_instance};
+pub use layout::{GpuInstance, GpuNode, GpuPair, GpuTriangle};
 
 const SPIRV: &[u8] = include_bytes!("../../../../shaders/spirv/trace/compute_bvh.comp.spv");
 
@@ -280,8 +282,12 @@ impl ComputeBvhScene {
                 // SAFETY: both regions lie inside their buffers (sized for the largest
                 // instance BVH and for every instance), and nothing else uses them now.
                 if !pair_bytes.is_empty() {
-                    ctx.device()
-                        .cmd_copy_buffer(cmd, staging.raw(), self.nodes.raw(), &[node_region]);
+                    ctx.device().cmd_copy_buffer(
+                        cmd,
+                        staging.raw(),
+                        self.nodes.raw(),
+                        &[node_region],
+                    );
                 }
                 if !record_bytes.is_empty() {
                     ctx.device().cmd_copy_buffer(
@@ -331,7 +337,12 @@ impl ComputeBvhTracer {
     /// Uploads `rays`, traces them and reads the hits back (one submission for the trace,
     /// waited for). Convenient for tests and tools; frames should use
     /// [`ComputeBvhTracer::record`].
-    pub fn trace(&self, ctx: &Context, scene: &ComputeBvhScene, rays: &[GpuRay]) -> Result<Vec<GpuHit>> {
+    pub fn trace(
+        &self,
+        ctx: &Context,
+        scene: &ComputeBvhScene,
+        rays: &[GpuRay],
+    ) -> Result<Vec<GpuHit>> {
         if rays.is_empty() {
             return Ok(Vec::new());
         }

@@ -541,3 +541,104 @@ fn record_into_caller_buffers() {
     drop((tracer, scene, ray_buffer, hit_buffer));
     finish(ctx);
 }
+
+/// Throughput on a water-sized scene: a 256 x 256 grid (131k triangles) and a few spheres,
+/// with incoherent rays. `CB_THROUGHPUT_RAYS` sets the ray count (default 4096, which keeps
+/// lavapipe quick); timing runs set it and run without validation, which would distort the
+/// timing. The oracle checks the first 4096 rays in any case.
+#[test]
+fn throughput() {
+    let count: usize = std::env::var("CB_THROUGHPUT_RAYS")
+        .ok()
+        .and_then(|s| s.parse().ok())
+        .unwrap_or(4096);
+    let ctx = Context::new(&ContextOptions {
+        validation: std::env::var_os("CB_THROUGHPUT_RAYS").is_none(),
+        ..Default::default()
+    })
+    .expect("context");
+    let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
+    let water = Arc::new(grid(256));
+    let ball = Arc::new(sphere(64));
+    let mut instances = vec![instance(
+        &water,
+        Affine3A::from_scale(Vec3::new(8.0, 1.0, 8.0)),
+        1,
+    )];
+    for k in 0..6 {
+        let a = k as f32;
+        instances.push(instance(
+            &ball,
+            Affine3A::from_translation(Vec3::new(3.0 * a.cos(), -1.5, 3.0 * a.sin())),
+            2,
+        ));
+    }
+    let scene = ComputeBvhScene::new(&ctx, &instances).expect("scene");
+    let mut rays = rays_at(11, count, Vec3::ZERO, 6.0, 6.0);
+    let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+    let mut timer = ctx
+        .create_timer("compute-bvh throughput", 4)
+        .expect("timer");
+    let mut report = Vec::new();
+    for any in [false, true] {
+        for r in &mut rays {
+            r.flags = if any { RAY_FLAG_ANY_HIT } else { 0 };
+        }
+        let ray_buffer = ctx
+            .create_buffer_with_data(&rays, usage, MemoryLocation::GpuOnly, "throughput rays")
+            .expect("rays");
+        let hit_buffer = ctx
+            .create_buffer(
+                count as u64 * 32,
+                usage,
+                MemoryLocation::GpuOnly,
+                "throughput hits",
+            )
+            .expect("hits");
+        let n = count as u32;
+        ctx.submit_and_wait("throughput", |cmd| {
+            timer.reset(cmd);
+            // A warm-up dispatch, then the timed one.
+            tracer.record(cmd, &scene, &ray_buffer, &hit_buffer, n)?;
+            let barrier = vk::MemoryBarrier::default()
+                .src_access_mask(vk::AccessFlags::SHADER_WRITE)
+                .dst_access_mask(vk::AccessFlags::SHADER_WRITE);
+            unsafe {
+                ctx.device().cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::DependencyFlags::empty(),
+                    &[barrier],
+                    &[],
+                    &[],
+                )
+            };
+            timer.begin(cmd, "trace");
+            let r = tracer.record(cmd, &scene, &ray_buffer, &hit_buffer, n);
+            timer.end(cmd);
+            r
+        })
+        .expect("submit")
+        .expect("record");
+        let ms = timer.results().expect("timestamps")[0].milliseconds;
+        let got: Vec<GpuHit> = ctx.read_back(&hit_buffer).expect("read back");
+        let check = count.min(4096);
+        let cpu = CpuScene::new(instances.clone());
+        let want = trace_cpu(&cpu, &rays[..check]);
+        let name = if any {
+            "throughput any hit"
+        } else {
+            "throughput closest"
+        };
+        assert_agrees(name, &rays[..check], &got[..check], &want);
+        report.push(format!(
+            "{name}: {count} rays in {ms:.3} ms = {:.1} Mrays/s on {}",
+            count as f64 / ms / 1e3,
+            ctx.device_info().name
+        ));
+    }
+    eprintln!("{}\nscene {:?}", report.join("\n"), scene.stats());
+    drop((tracer, scene, timer));
+    finish(ctx);
+}

@@ -27,6 +27,7 @@
 
 mod layout;
 
+use std::collections::HashMap;
 use std::sync::Arc;
 
 use ash::vk;
@@ -121,20 +122,15 @@ impl ComputeBvhScene {
                 count: instances.len(),
             });
         }
-        let mut unique: Vec<*const Mesh> = Vec::new();
+        let mut unique: HashMap<*const Mesh, u32> = HashMap::new();
         let mut meshes: Vec<&Arc<Mesh>> = Vec::new();
         let instance_blas: Vec<u32> = instances
             .iter()
             .map(|inst| {
-                let p = Arc::as_ptr(&inst.mesh);
-                match unique.iter().position(|&q| q == p) {
-                    Some(k) => k as u32,
-                    None => {
-                        unique.push(p);
-                        meshes.push(&inst.mesh);
-                        meshes.len() as u32 - 1
-                    }
-                }
+                *unique.entry(Arc::as_ptr(&inst.mesh)).or_insert_with(|| {
+                    meshes.push(&inst.mesh);
+                    meshes.len() as u32 - 1
+                })
             })
             .collect();
         let mut pairs = Vec::new();

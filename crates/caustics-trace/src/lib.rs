@@ -7,6 +7,7 @@
 //! [`vulkan`] holds the Vulkan backends: the GPU scene (acceleration structures) and the
 //! ray-query tracer.
 
+pub mod compute_bvh;
 pub mod cpu;
 pub mod gpu_types;
 pub mod vulkan;

@@ -1,0 +1,25 @@
+#!/usr/bin/env bash
+# Prepares a measurement on the GPU machine (no Rust toolchain there): builds the release
+# binaries here, strips them, and gathers them with the amd64 Vulkan loader and validation
+# layer packages into .device/ and .gl/ (both ignored by git; the device tool carries them).
+# Then run, in one device call: `ci/device/run.sh` with carry [".gl", ".device"].
+set -euo pipefail
+cd "$(dirname "${BASH_SOURCE[0]}")/../.."
+for d in .gl .device; do grep -qx "/$d/" .git/info/exclude 2>/dev/null || echo "/$d/" >> .git/info/exclude; done
+mkdir -p .gl .device /tmp/amd64/partial
+apt_amd64=(-oAPT::Architecture=amd64 -oAPT::Architectures=amd64 -oDir::State::Lists=/tmp/amd64)
+if ! ls .gl/libvulkan1_*.deb >/dev/null 2>&1; then
+    apt-get "${apt_amd64[@]}" update >/dev/null
+    (cd .gl && apt-get "${apt_amd64[@]}" download libvulkan1 libegl1 libglvnd0 libopengl0 libgl1 libglx0 libgles2)
+fi
+if ! ls .device/vulkan-validationlayers_*.deb >/dev/null 2>&1; then
+    apt-get "${apt_amd64[@]}" update >/dev/null
+    (cd .device && apt-get "${apt_amd64[@]}" download vulkan-validationlayers)
+fi
+cargo build --release -p caustics-app
+cp target/release/caustics .device/caustics
+test_bin=$(cargo test --release -p caustics-trace --test compute_bvh --no-run --message-format=json 2>/dev/null \
+    | grep -o '"executable":"[^"]*compute_bvh[^"]*"' | tail -1 | cut -d'"' -f4)
+cp "$test_bin" .device/compute_bvh_tests
+strip .device/caustics .device/compute_bvh_tests
+ls -la .gl .device

@@ -4,8 +4,8 @@
 //! one over instances) with closest-hit and any-hit queries that report instance and
 //! primitive ids. It is the oracle the GPU backends are checked against. [`gpu_types`] holds
 //! the ray and hit records the GPU backends share, and the oracle's answers in that form.
-//! [`vulkan`] holds the Vulkan backends: the GPU scene (acceleration structures) and the
-//! ray-query tracer.
+//! [`vulkan`] holds the GPU scene (acceleration structures) and the ray-query tracer;
+//! [`compute_bvh`] the compute-shader BVH tracer that runs on every Vulkan device.
 
 pub mod compute_bvh;
 pub mod cpu;

@@ -1,6 +1,6 @@
 // Records of the compute-bvh trace backend, reached through buffer device addresses. Keep in
-// step with crates/caustics-trace/src/compute_bvh/layout.rs (GpuNode, GpuInstance) and
-// gpu_types.rs (GpuRay, GpuHit).
+// step with crates/caustics-trace/src/compute_bvh/layout.rs (GpuNode, GpuInstance); the ray
+// and hit records come from trace_records.glsl.
 //
 // Nodes: the BVH is stored as *pairs* of sibling children, 64 bytes per pair (4 vec4):
 //   v[4p + 0] = (child 0 min.xyz, child 0 meta)   v[4p + 1] = (child 0 max.xyz, child 0 count)
@@ -15,40 +15,22 @@
 #ifndef CB_LAYOUT_GLSL
 #define CB_LAYOUT_GLSL
 
-struct CbRay {
-    vec3 origin;
-    float t_min;
-    vec3 direction;
-    float t_max;
-    uint mask;
-    uint flags;
-    uint pad0;
-    uint pad1;
-};
-
-struct CbHit {
-    float t;
-    uint instance;
-    uint primitive;
-    uint pad;
-    vec2 barycentrics;
-    vec2 pad2;
-};
+#include "trace_records.glsl"
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer CbVec4s {
     vec4 v[];
 };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer CbRays {
-    CbRay r[];
+    GpuRay r[];
 };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer CbHits {
-    CbHit h[];
+    GpuHit h[];
 };
 
-const uint CB_RAY_FLAG_ANY_HIT = 1u;
-const uint CB_MISS = 0xFFFFFFFFu;
+// Node and instance sentinel, equal to the miss marker of the hit records.
+const uint CB_MISS = TRACE_MISS;
 // A stack entry with this bit set is an instance to enter, not a node pair.
 const uint CB_INSTANCE_TAG = 0x80000000u;
 // Entries of the traversal stack; the host refuses scenes whose instance BVH depth plus

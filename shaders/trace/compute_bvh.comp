@@ -31,11 +31,6 @@ layout(push_constant) uniform Push {
     uint tlas_root;
 } pc;
 
-bool ray_valid(CbRay r) {
-    return cb_finite(r.origin) && cb_finite(r.direction) && r.direction != vec3(0.0)
-        && !isnan(r.t_min) && !isnan(r.t_max) && r.t_min < r.t_max;
-}
-
 void main() {
     // A 2D grid of workgroups lifts the 65535-group limit of one dimension.
     uint index = (gl_WorkGroupID.y * gl_NumWorkGroups.x + gl_WorkGroupID.x) * gl_WorkGroupSize.x
@@ -43,8 +38,8 @@ void main() {
     if (index >= pc.ray_count) {
         return;
     }
-    CbRay ray = pc.rays.r[index];
-    CbHit hit;
+    GpuRay ray = pc.rays.r[index];
+    GpuHit hit;
     hit.t = CB_INF;
     hit.instance = CB_MISS;
     hit.primitive = CB_MISS;
@@ -52,8 +47,8 @@ void main() {
     hit.barycentrics = vec2(0.0);
     hit.pad2 = vec2(0.0);
 
-    if (pc.tlas_root != CB_MISS && ray_valid(ray)) {
-        bool any_hit = (ray.flags & CB_RAY_FLAG_ANY_HIT) != 0u;
+    if (pc.tlas_root != CB_MISS && trace_ray_is_valid(ray)) {
+        bool any_hit = (ray.flags & RAY_FLAG_ANY_HIT) != 0u;
         CbRaySpace rs = cb_ray_space(ray.origin, ray.direction, ray.t_min);
         float t_max = ray.t_max;
         uint stack[CB_STACK_SIZE];

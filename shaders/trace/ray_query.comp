@@ -15,7 +15,7 @@
 #extension GL_EXT_buffer_reference : require
 #extension GL_GOOGLE_include_directive : require
 
-#include "rq_trace_records.glsl"
+#include "trace_records.glsl"
 
 layout(local_size_x = 64) in;
 

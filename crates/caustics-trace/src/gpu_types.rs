@@ -2,7 +2,7 @@
 //! storage buffers, and the CPU oracle's answer in the same form so backends can be compared
 //! record by record.
 //!
-//! GLSL declaration, in `shaders/common/rq_trace_records.glsl` (keep in step with the
+//! GLSL declaration, in `shaders/common/trace_records.glsl` (keep in step with the
 //! `#[repr(C)]` structs; the size asserts below guard the layout):
 //! ```glsl
 //! struct GpuRay { vec3 origin; float t_min; vec3 direction; float t_max; uint mask; uint flags; uint pad0; uint pad1; };

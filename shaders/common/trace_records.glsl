@@ -1,8 +1,8 @@
-// The ray and hit records of the GPU trace backends, std430, as documented in
+// The ray and hit records every GPU trace backend reads and writes, std430, as documented in
 // crates/caustics-trace/src/gpu_types.rs (keep the two in step; the Rust size asserts guard
 // the layout): GpuRay is 48 bytes, GpuHit 32 bytes.
-#ifndef RQ_TRACE_RECORDS_GLSL
-#define RQ_TRACE_RECORDS_GLSL
+#ifndef TRACE_RECORDS_GLSL
+#define TRACE_RECORDS_GLSL
 
 // GpuRay::flags: stop at the first hit found (occlusion), reporting only hit or miss.
 #define RAY_FLAG_ANY_HIT 1u

@@ -5,7 +5,6 @@
 //! `cargo run --release -p caustics-tests --example convergence`
 
 use caustics_core::medium::Medium;
-use caustics_core::scene::{Camera, SurfaceKind, Wave};
 use caustics_reference::{Sampler, render};
 use caustics_tests::*;
 use glam::Vec3;
@@ -18,28 +17,8 @@ fn main() {
         Vec3::new(1000.0, 800.0, 600.0),
         Medium::VACUUM,
     );
-    scene.water.resolution = 64;
-    scene.water.surface = SurfaceKind::Waves(vec![
-        Wave {
-            amplitude: 0.02,
-            wavelength: 0.9,
-            direction_deg: 20.0,
-            phase: 0.0,
-            steepness: 0.0,
-        },
-        Wave {
-            amplitude: 0.015,
-            wavelength: 0.6,
-            direction_deg: 110.0,
-            phase: 1.0,
-            steepness: 0.0,
-        },
-    ]);
-    let camera = Camera {
-        position: Vec3::new(0.5, -0.3, 0.0),
-        look_at: Vec3::new(0.5, -1.0, 0.3),
-        fov_y_deg: 50.0,
-    };
+    scene.water = wavy_water(&scene.water);
+    let camera = below_floor_camera();
     println!("| sampler | photons | RMS noise (W m^-2 sr^-1) | ratio to 1/4 the photons |");
     println!("|---|---|---|---|");
     for sampler in [Sampler::Random, Sampler::Stratified] {

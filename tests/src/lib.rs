@@ -10,7 +10,7 @@ use caustics_core::mesh::Mesh;
 use caustics_core::phase::PhaseFunction;
 use caustics_core::scene::{
     Camera, Environment, Light, Object, ObjectPart, RenderSettings, Scene, SurfaceKind, Transform,
-    Water, primitives,
+    Water, Wave, primitives,
 };
 use caustics_reference::{RenderOptions, Sampler};
 use glam::{Affine3A, Vec2, Vec3};
@@ -87,6 +87,40 @@ pub fn flat_water(size: f32, depth: f32, sun_dir: Vec3, e: Vec3, medium: Medium)
         },
         environment: Environment::default(),
         source: None,
+    }
+}
+
+/// `water` with two small sine waves on a 64 x 64 grid: caustics with a known, smooth
+/// structure for convergence and noise tests.
+pub fn wavy_water(water: &Water) -> Water {
+    Water {
+        resolution: 64,
+        surface: SurfaceKind::Waves(vec![
+            Wave {
+                amplitude: 0.02,
+                wavelength: 0.9,
+                direction_deg: 20.0,
+                phase: 0.0,
+                steepness: 0.0,
+            },
+            Wave {
+                amplitude: 0.015,
+                wavelength: 0.6,
+                direction_deg: 110.0,
+                phase: 1.0,
+                steepness: 0.0,
+            },
+        ]),
+        ..water.clone()
+    }
+}
+
+/// An underwater camera looking down at the floor of [`flat_water`] (depth 1).
+pub fn below_floor_camera() -> Camera {
+    Camera {
+        position: Vec3::new(0.5, -0.3, 0.0),
+        look_at: Vec3::new(0.5, -1.0, 0.3),
+        fov_y_deg: 50.0,
     }
 }
 

@@ -3,7 +3,7 @@
 
 use caustics_core::medium::Medium;
 use caustics_core::phase::PhaseFunction;
-use caustics_core::scene::{Camera, SurfaceKind, Wave};
+use caustics_core::scene::Camera;
 use caustics_reference::{PinholeCamera, Sampler, render};
 use caustics_tests::*;
 use glam::{Vec2, Vec3};
@@ -244,38 +244,10 @@ fn energy_in_a_closed_pool() {
     );
 }
 
-fn wavy(scene: &mut caustics_core::scene::Scene) {
-    scene.water.resolution = 64;
-    scene.water.surface = SurfaceKind::Waves(vec![
-        Wave {
-            amplitude: 0.02,
-            wavelength: 0.9,
-            direction_deg: 20.0,
-            phase: 0.0,
-            steepness: 0.0,
-        },
-        Wave {
-            amplitude: 0.015,
-            wavelength: 0.6,
-            direction_deg: 110.0,
-            phase: 1.0,
-            steepness: 0.0,
-        },
-    ]);
-}
-
-fn below_floor_camera() -> Camera {
-    Camera {
-        position: Vec3::new(0.5, -0.3, 0.0),
-        look_at: Vec3::new(0.5, -1.0, 0.3),
-        fov_y_deg: 50.0,
-    }
-}
-
 #[test]
 fn light_tracing_error_falls_as_one_over_sqrt_photons() {
     let mut scene = flat_water(4.0, 1.0, sun(50.0), E, Medium::VACUUM);
-    wavy(&mut scene);
+    scene.water = wavy_water(&scene.water);
     let camera = below_floor_camera();
     let noise = |photons: u64, sampler: Sampler| {
         let mut o = options(24, 24, photons, 1);
@@ -302,7 +274,7 @@ fn light_tracing_error_falls_as_one_over_sqrt_photons() {
 #[test]
 fn two_seeds_agree_within_their_noise() {
     let mut scene = flat_water(4.0, 1.0, sun(50.0), E, murky());
-    wavy(&mut scene);
+    scene.water = wavy_water(&scene.water);
     let camera = below_floor_camera();
     let a = render(&scene, &camera, &options(32, 32, 200_000, 1), &no_progress).unwrap();
     let b = render(&scene, &camera, &options(32, 32, 200_000, 2), &no_progress).unwrap();
@@ -334,7 +306,7 @@ fn two_seeds_agree_within_their_noise() {
 #[test]
 fn layers_add_up_and_renders_repeat_bit_for_bit() {
     let mut scene = flat_water(4.0, 1.0, sun(50.0), E, murky());
-    wavy(&mut scene);
+    scene.water = wavy_water(&scene.water);
     let camera = Camera {
         position: Vec3::new(-2.5, 1.0, 0.3),
         look_at: Vec3::new(0.5, -1.0, 0.0),

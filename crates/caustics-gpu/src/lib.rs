@@ -17,6 +17,7 @@ pub mod context;
 pub mod error;
 pub mod features;
 pub mod pipeline;
+pub mod testing;
 pub mod timer;
 
 pub use ash::vk;

@@ -3,38 +3,10 @@
 //! and the validation and leak checks themselves. Every test creates its own context and
 //! ends with no validation error and no leaked allocation.
 
-use caustics_gpu::{
-    CPU_DRIVER_PACKAGE, ComputePipelineDesc, Context, ContextOptions, MemoryLocation, TraceBackend,
-    vk,
-};
+use caustics_gpu::testing::{assert_clean, validated_context};
+use caustics_gpu::{ComputePipelineDesc, Context, MemoryLocation, TraceBackend, vk};
 
 const FILL_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gpu_tests/fill.comp.spv");
-
-/// A context with validation on; a machine without a Vulkan device fails here, naming the
-/// package to install.
-fn context() -> Context {
-    match Context::new(&ContextOptions {
-        validation: true,
-        ..Default::default()
-    }) {
-        Ok(ctx) => ctx,
-        Err(e) => panic!(
-            "no Vulkan context: {e}\n(GPU tests need a Vulkan device; CI uses lavapipe from `{CPU_DRIVER_PACKAGE}`, bookworm-backports, plus `vulkan-validationlayers`)"
-        ),
-    }
-}
-
-/// The end of every test: no validation error, nothing left allocated.
-fn finish(ctx: Context) {
-    let errors = ctx.validation_errors();
-    assert!(
-        errors.is_empty(),
-        "validation errors:\n{}",
-        errors.join("\n")
-    );
-    let leaks = ctx.leak_report();
-    assert!(leaks.is_empty(), "leaks: {leaks}");
-}
 
 fn is_lavapipe(ctx: &Context) -> bool {
     ctx.device_info().name.contains("llvmpipe")
@@ -42,7 +14,7 @@ fn is_lavapipe(ctx: &Context) -> bool {
 
 #[test]
 fn context_creation_with_validation() {
-    let ctx = context();
+    let ctx = validated_context();
     assert!(ctx.validation_enabled());
     let info = ctx.device_info();
     assert!(info.is_suitable(), "chosen device lacks {:?}", info.missing);
@@ -58,12 +30,12 @@ fn context_creation_with_validation() {
         .submit_and_wait("empty submission", |_cmd| 41 + 1)
         .expect("submit");
     assert_eq!(v, 42);
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn feature_probe() {
-    let ctx = context();
+    let ctx = validated_context();
     let f = *ctx.features();
     let backends = f.trace_backends();
     assert!(backends.contains(&TraceBackend::ComputeBvh));
@@ -96,12 +68,12 @@ fn feature_probe() {
     }
     let names: Vec<&str> = backends.iter().map(|b| b.name()).collect();
     assert!(names.ends_with(&["compute-bvh", "cpu"]), "{names:?}");
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn buffer_upload_copy_read_back() {
-    let ctx = context();
+    let ctx = validated_context();
     let data: Vec<u32> = (0..1000u32)
         .map(|i| i.wrapping_mul(2_654_435_761))
         .collect();
@@ -166,7 +138,7 @@ fn buffer_upload_copy_read_back() {
     assert!(ctx.upload_slice(&mut small, &[0u32; 3]).is_err());
     assert!(ctx.read_back::<[u8; 3]>(&small).is_err());
     drop((src, dst, mapped, small));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[repr(C)]
@@ -179,7 +151,7 @@ struct FillPush {
 
 #[test]
 fn compute_fill_with_timestamps() {
-    let ctx = context();
+    let ctx = validated_context();
     let count = 1000u32;
     let out = ctx
         .create_buffer(
@@ -240,12 +212,12 @@ fn compute_fill_with_timestamps() {
         .expect("malformed SPIR-V must fail");
     assert!(e.to_string().contains("cargo xtask shaders"), "{e}");
     drop((out, pipeline, timer));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn leaks_are_reported() {
-    let ctx = context();
+    let ctx = validated_context();
     let b = ctx
         .create_buffer(
             64,
@@ -264,12 +236,12 @@ fn leaks_are_reported() {
         "{report}"
     );
     drop(b);
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn validation_errors_are_collected() {
-    let ctx = context();
+    let ctx = validated_context();
     let info = vk::QueryPoolCreateInfo::default()
         .query_type(vk::QueryType::TIMESTAMP)
         .query_count(1);

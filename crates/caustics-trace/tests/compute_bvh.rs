@@ -10,35 +10,12 @@ use std::sync::Arc;
 use caustics_core::mesh::Mesh;
 use caustics_core::rng::Pcg32;
 use caustics_core::scene::primitives::{cube, plane, sphere};
-use caustics_gpu::{CPU_DRIVER_PACKAGE, Context, ContextOptions, MemoryLocation, vk};
+use caustics_gpu::testing::{assert_clean, validated_context};
+use caustics_gpu::{Context, ContextOptions, MemoryLocation, vk};
 use caustics_trace::compute_bvh::{ComputeBvhError, ComputeBvhScene, ComputeBvhTracer};
 use caustics_trace::gpu_types::{Agreement, GpuHit, GpuRay, RAY_FLAG_ANY_HIT, compare, trace_cpu};
 use caustics_trace::{CpuScene, InstanceDesc, Ray};
 use glam::{Affine3A, Quat, Vec3};
-
-fn context() -> Context {
-    match Context::new(&ContextOptions {
-        validation: true,
-        ..Default::default()
-    }) {
-        Ok(ctx) => ctx,
-        Err(e) => panic!(
-            "no Vulkan context: {e}\n(GPU tests need a Vulkan device; CI uses lavapipe from `{CPU_DRIVER_PACKAGE}` plus `vulkan-validationlayers`)"
-        ),
-    }
-}
-
-/// The end of every test: no validation error, nothing left allocated.
-fn finish(ctx: Context) {
-    let errors = ctx.validation_errors();
-    assert!(
-        errors.is_empty(),
-        "validation errors:\n{}",
-        errors.join("\n")
-    );
-    let leaks = ctx.leak_report();
-    assert!(leaks.is_empty(), "leaks: {leaks}");
-}
 
 /// Traces `rays` on both backends; returns the agreement, the GPU hits and the oracle's.
 fn run(
@@ -196,7 +173,7 @@ fn showcase() -> Vec<InstanceDesc> {
 
 #[test]
 fn instanced_meshes_match_the_oracle() {
-    let ctx = context();
+    let ctx = validated_context();
     let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
     let instances = showcase();
     let rays = rays_at(1, 4000, Vec3::new(0.0, 1.0, 0.0), 4.0, 2.5);
@@ -212,12 +189,12 @@ fn instanced_meshes_match_the_oracle() {
     }
     assert_eq!(a.rays, rays.len());
     drop(tracer);
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn empty_and_unhittable_scenes_miss() {
-    let ctx = context();
+    let ctx = validated_context();
     let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
     let rays = rays_at(2, 500, Vec3::ZERO, 3.0, 1.0);
     let empty = ComputeBvhScene::new(&ctx, &[]).expect("empty scene");
@@ -246,12 +223,12 @@ fn empty_and_unhittable_scenes_miss() {
     assert_agrees("unhittable", &rays, &got, &want);
     assert!(tracer.trace(&ctx, &empty, &[]).expect("no rays").is_empty());
     drop((tracer, empty));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn masks_select_instances() {
-    let ctx = context();
+    let ctx = validated_context();
     let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
     let mut instances = showcase();
     for (i, inst) in instances.iter_mut().enumerate() {
@@ -272,12 +249,12 @@ fn masks_select_instances() {
         }
     }
     drop(tracer);
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn grazing_vertex_edge_and_inside_rays() {
-    let ctx = context();
+    let ctx = validated_context();
     let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
     let n = 8;
     let floor = Arc::new(grid(n));
@@ -362,12 +339,12 @@ fn grazing_vertex_edge_and_inside_rays() {
         assert!(!got[k].is_miss(), "ray {k} slipped through: {:?}", rays[k]);
     }
     drop(tracer);
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn large_and_small_coordinates() {
-    let ctx = context();
+    let ctx = validated_context();
     let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
     let ball = Arc::new(sphere(12));
     let far = Vec3::new(1.0e4, -2.0e3, 1.0e4);
@@ -401,12 +378,12 @@ fn large_and_small_coordinates() {
     assert_agrees("near 1e-3", &rays, &got, &want);
     assert!(want.iter().filter(|h| !h.is_miss()).count() > 300);
     drop(tracer);
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn degenerate_triangles_are_skipped() {
-    let ctx = context();
+    let ctx = validated_context();
     let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
     // A grid with degenerate triangles woven in: repeated corners and collinear corners.
     let g = grid(4);
@@ -438,12 +415,12 @@ fn degenerate_triangles_are_skipped() {
     );
     assert!(got.iter().filter(|h| !h.is_miss()).count() > 300);
     drop(tracer);
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn update_transforms_moves_hits() {
-    let ctx = context();
+    let ctx = validated_context();
     let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
     let mut instances = showcase();
     let mut gpu = ComputeBvhScene::new(&ctx, &instances).expect("gpu scene");
@@ -475,12 +452,12 @@ fn update_transforms_moves_hits() {
     assert!(matches!(e, ComputeBvhError::Trace(_)), "{e}");
     assert_eq!(tracer.trace(&ctx, &gpu, &rays).expect("trace"), after);
     drop((tracer, gpu, rebuilt));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn any_hit_agrees_with_closest_hit() {
-    let ctx = context();
+    let ctx = validated_context();
     let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
     let instances = showcase();
     let closest = rays_at(9, 2000, Vec3::new(0.0, 1.0, 0.0), 4.0, 2.5);
@@ -506,12 +483,12 @@ fn any_hit_agrees_with_closest_hit() {
         }
     }
     drop(tracer);
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn record_into_caller_buffers() {
-    let ctx = context();
+    let ctx = validated_context();
     let tracer = ComputeBvhTracer::new(&ctx).expect("tracer");
     let instances = showcase();
     let scene = ComputeBvhScene::new(&ctx, &instances).expect("scene");
@@ -539,7 +516,7 @@ fn record_into_caller_buffers() {
     assert!(matches!(e, ComputeBvhError::BufferTooSmall { .. }), "{e}");
     assert!(e.to_string().contains("test rays"), "{e}");
     drop((tracer, scene, ray_buffer, hit_buffer));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 /// Throughput on a water-sized scene: a 256 x 256 grid (131k triangles) and a few spheres,
@@ -640,5 +617,5 @@ fn throughput() {
     }
     eprintln!("{}\nscene {:?}", report.join("\n"), scene.stats());
     drop((tracer, scene, timer));
-    finish(ctx);
+    assert_clean(ctx);
 }

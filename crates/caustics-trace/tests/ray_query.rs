@@ -12,7 +12,8 @@ use std::sync::Arc;
 use caustics_core::mesh::Mesh;
 use caustics_core::rng::Pcg32;
 use caustics_core::scene::primitives::{cube, plane, sphere};
-use caustics_gpu::{Context, ContextOptions, GpuError, MemoryLocation, vk};
+use caustics_gpu::testing::{assert_clean, validated_context};
+use caustics_gpu::{Context, GpuError, MemoryLocation, vk};
 use caustics_trace::gpu_types::{Agreement, GpuHit, GpuRay, compare, trace_cpu};
 use caustics_trace::vulkan::{GpuScene, RayQueryTracer};
 use caustics_trace::{CpuScene, InstanceDesc, Ray};
@@ -22,30 +23,6 @@ use glam::{Affine3A, Quat, Vec3};
 const SAME_IDS: f64 = 0.999;
 /// Largest relative difference of `t` where the ids agree.
 const T_RELATIVE: f32 = 1e-4;
-
-fn context() -> Context {
-    match Context::new(&ContextOptions {
-        validation: true,
-        ..Default::default()
-    }) {
-        Ok(ctx) => ctx,
-        Err(e) => panic!(
-            "no Vulkan context: {e}\n(GPU tests need a Vulkan device; CI uses lavapipe from \
-             `mesa-vulkan-drivers`, bookworm-backports, plus `vulkan-validationlayers`)"
-        ),
-    }
-}
-
-fn finish(ctx: Context) {
-    let errors = ctx.validation_errors();
-    assert!(
-        errors.is_empty(),
-        "validation errors:\n{}",
-        errors.join("\n")
-    );
-    let leaks = ctx.leak_report();
-    assert!(leaks.is_empty(), "leaks: {leaks}");
-}
 
 /// The tracer, or `None` on a device without ray queries, after checking that the error
 /// names both extensions.
@@ -214,9 +191,9 @@ fn instanced_scene() -> Vec<InstanceDesc> {
 
 #[test]
 fn instanced_meshes_match_the_oracle() {
-    let ctx = context();
+    let ctx = validated_context();
     let Some(tracer) = tracer(&ctx) else {
-        return finish(ctx);
+        return assert_clean(ctx);
     };
     let instances = instanced_scene();
     let gpu = GpuScene::new(&ctx, &instances).expect("gpu scene");
@@ -244,14 +221,14 @@ fn instanced_meshes_match_the_oracle() {
     eprintln!("instanced meshes: max barycentric difference {bary:.2e}");
     assert!(bary < 1e-3, "barycentrics differ by {bary}");
     drop((gpu, tracer));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn empty_scene_misses_everything() {
-    let ctx = context();
+    let ctx = validated_context();
     let Some(tracer) = tracer(&ctx) else {
-        return finish(ctx);
+        return assert_clean(ctx);
     };
     let gpu = GpuScene::new(&ctx, &[]).expect("empty gpu scene");
     assert_eq!((gpu.instance_count(), gpu.mesh_count()), (0, 0));
@@ -260,14 +237,14 @@ fn empty_scene_misses_everything() {
     assert!(got.iter().all(|h| *h == GpuHit::MISS), "{:?}", &got[..4]);
     assert!(tracer.trace(&ctx, &gpu, &[]).expect("no rays").is_empty());
     drop((gpu, tracer));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn record_into_caller_buffers() {
-    let ctx = context();
+    let ctx = validated_context();
     let Some(tracer) = tracer(&ctx) else {
-        return finish(ctx);
+        return assert_clean(ctx);
     };
     let instances = instanced_scene();
     let gpu = GpuScene::new(&ctx, &instances).expect("gpu scene");
@@ -302,14 +279,14 @@ fn record_into_caller_buffers() {
         "{err}"
     );
     drop((ray_buffer, hit_buffer, gpu, tracer));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn masks_select_instances() {
-    let ctx = context();
+    let ctx = validated_context();
     let Some(tracer) = tracer(&ctx) else {
-        return finish(ctx);
+        return assert_clean(ctx);
     };
     let wall = Arc::new(plane());
     // Four walls facing +z one behind the other, with one mask bit each.
@@ -371,7 +348,7 @@ fn masks_select_instances() {
         Ok(_) => panic!("a 9-bit mask was accepted"),
     }
     drop((gpu, tracer));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 /// A `cells` x `cells` grid of unit quads in the xz plane at y = 0, two triangles each,
@@ -417,9 +394,9 @@ fn is_edge_tie(mesh: &Mesh, g: &GpuHit, w: &GpuHit) -> bool {
 
 #[test]
 fn grid_vertices_edges_and_grazing_rays() {
-    let ctx = context();
+    let ctx = validated_context();
     let Some(tracer) = tracer(&ctx) else {
-        return finish(ctx);
+        return assert_clean(ctx);
     };
     let cells = 8;
     let mesh = Arc::new(grid(cells));
@@ -505,14 +482,14 @@ fn grid_vertices_edges_and_grazing_rays() {
         }
     }
     drop((gpu, tracer));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn large_and_small_coordinates() {
-    let ctx = context();
+    let ctx = validated_context();
     let Some(tracer) = tracer(&ctx) else {
-        return finish(ctx);
+        return assert_clean(ctx);
     };
     let cube = Arc::new(cube());
     let ball = Arc::new(sphere(10));
@@ -553,14 +530,14 @@ fn large_and_small_coordinates() {
         assert_agrees(what, &a);
     }
     drop(tracer);
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn update_transforms_moves_hits() {
-    let ctx = context();
+    let ctx = validated_context();
     let Some(tracer) = tracer(&ctx) else {
-        return finish(ctx);
+        return assert_clean(ctx);
     };
     let instances = instanced_scene();
     let mut gpu = GpuScene::new(&ctx, &instances).expect("gpu scene");
@@ -598,14 +575,14 @@ fn update_transforms_moves_hits() {
         .expect_err("one transform for five instances");
     assert!(err.to_string().contains("5 instances"), "{err}");
     drop((gpu, tracer));
-    finish(ctx);
+    assert_clean(ctx);
 }
 
 #[test]
 fn degenerate_rays_and_transforms() {
-    let ctx = context();
+    let ctx = validated_context();
     let Some(tracer) = tracer(&ctx) else {
-        return finish(ctx);
+        return assert_clean(ctx);
     };
     let cube = Arc::new(cube());
     let instances = vec![
@@ -657,5 +634,5 @@ fn degenerate_rays_and_transforms() {
     assert!((got[8].t + 0.5).abs() < 1e-5, "{:?}", got[8]);
     assert!(got[9].is_miss());
     drop((gpu, tracer));
-    finish(ctx);
+    assert_clean(ctx);
 }

@@ -1,0 +1,32 @@
+//! Helpers for the GPU tests of this crate and of the crates built on it: every test opens a
+//! context with validation on and ends by asserting that the validation layers reported no
+//! error and that nothing is left allocated.
+
+use crate::{CPU_DRIVER_PACKAGE, Context, ContextOptions, VALIDATION_PACKAGE};
+
+/// A context with validation on. A machine without a Vulkan device or validation layers
+/// fails here, naming the packages to install, so a GPU test never passes silently.
+pub fn validated_context() -> Context {
+    match Context::new(&ContextOptions {
+        validation: true,
+        ..Default::default()
+    }) {
+        Ok(ctx) => ctx,
+        Err(e) => panic!(
+            "no Vulkan context: {e}\n(GPU tests need a Vulkan device; CI uses lavapipe from \
+             `{CPU_DRIVER_PACKAGE}`, bookworm-backports, plus `{VALIDATION_PACKAGE}`)"
+        ),
+    }
+}
+
+/// The end of every GPU test: no validation error, nothing left allocated.
+pub fn assert_clean(ctx: Context) {
+    let errors = ctx.validation_errors();
+    assert!(
+        errors.is_empty(),
+        "validation errors:\n{}",
+        errors.join("\n")
+    );
+    let leaks = ctx.leak_report();
+    assert!(leaks.is_empty(), "leaks: {leaks}");
+}

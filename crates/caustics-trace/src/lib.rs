@@ -10,6 +10,11 @@
 pub mod compute_bvh;
 pub mod cpu;
 pub mod gpu_types;
+pub mod tracer;
 pub mod vulkan;
 
 pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, TraceError};
+pub use tracer::{
+    CpuTracer, SceneSummary, TraceChoice, Tracer, TracerError, create_tracer, preferred_backends,
+    self_test,
+};

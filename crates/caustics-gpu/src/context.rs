@@ -519,6 +519,28 @@ impl Context {
         &self.extensions
     }
 
+    /// The device's ray-tracing pipeline limits (shader group handle size and alignments,
+    /// the largest launch, the recursion depth), which shader binding tables and
+    /// `vkCmdTraceRaysKHR` launches must respect; `None` without the ray-tracing pipeline
+    /// feature. The `p_next` pointer of the result is null.
+    pub fn ray_tracing_pipeline_properties(
+        &self,
+    ) -> Option<vk::PhysicalDeviceRayTracingPipelinePropertiesKHR<'static>> {
+        if !self.features.ray_tracing_pipeline {
+            return None;
+        }
+        let mut rt = vk::PhysicalDeviceRayTracingPipelinePropertiesKHR::default();
+        let mut props = vk::PhysicalDeviceProperties2::default().push_next(&mut rt);
+        // SAFETY: the chained struct belongs to an extension the device has enabled.
+        unsafe {
+            self.shared
+                .instance
+                .get_physical_device_properties2(self.shared.physical_device, &mut props)
+        };
+        rt.p_next = std::ptr::null_mut();
+        Some(rt)
+    }
+
     pub fn validation_enabled(&self) -> bool {
         self.validation
     }

@@ -1,7 +1,8 @@
 //! The Vulkan context of the renderer (ash + gpu-allocator).
 //!
 //! - [`context`]: instance, device choice (`CAUSTICS_DEVICE`), validation messages, debug
-//!   names, the one-shot command helper and the leak report.
+//!   names, the one-shot command helper, the ray-tracing pipeline limits and the leak
+//!   report.
 //! - [`features`]: the device description and optional-feature probe, and the trace backends
 //!   a device can run.
 //! - [`buffer`]: buffers owning their allocation, staging upload and readback.

@@ -4,8 +4,10 @@
 //! one over instances) with closest-hit and any-hit queries that report instance and
 //! primitive ids. It is the oracle the GPU backends are checked against. [`gpu_types`] holds
 //! the ray and hit records the GPU backends share, and the oracle's answers in that form.
-//! [`vulkan`] holds the GPU scene (acceleration structures) and the ray-query tracer;
-//! [`compute_bvh`] the compute-shader BVH tracer that runs on every Vulkan device.
+//! [`vulkan`] holds the GPU scene (acceleration structures) and the two hardware tracers on
+//! it, ray query (compute shader) and ray-tracing pipeline (`vkCmdTraceRaysKHR`, for GPUs
+//! without ray queries); [`compute_bvh`] the compute-shader BVH tracer that runs on every
+//! Vulkan device.
 
 pub mod compute_bvh;
 pub mod cpu;

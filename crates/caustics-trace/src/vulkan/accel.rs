@@ -3,9 +3,10 @@
 //!
 //! Inputs: a [`Context`] with VK_KHR_acceleration_structure and the same `&[InstanceDesc]`
 //! a [`crate::CpuScene`] is built from. Output: a [`GpuScene`] whose TLAS any
-//! hardware-traced backend (ray queries today, ray-tracing pipelines later) can trace, bound
-//! through the scene's descriptor set (set layout: binding 0, one
-//! `ACCELERATION_STRUCTURE_KHR`, compute stage) or reached by its device address.
+//! hardware-traced backend (ray queries in compute shaders, ray-tracing pipelines) can
+//! trace, bound through the scene's descriptor set (set layout: binding 0, one
+//! `ACCELERATION_STRUCTURE_KHR`, compute stage and, on devices with ray-tracing pipelines,
+//! ray generation stage) or reached by its device address.
 //!
 //! Conventions, chosen to match the CPU oracle (`cpu.rs`):
 //! * Instances that share an `Arc<Mesh>` share one BLAS and one pair of buffers.
@@ -104,6 +105,8 @@ struct GpuMesh {
 /// The scene's geometry and acceleration structures on the GPU; see the module header.
 pub struct GpuScene {
     device: ash::Device,
+    /// The shader stages that trace the scene, for the build barriers.
+    shader_stages: vk::PipelineStageFlags,
     loader: khr::acceleration_structure::Device,
     meshes: Vec<GpuMesh>,
     /// Which entry of `meshes` each instance uses.
@@ -174,15 +177,35 @@ fn vk_error(what: String) -> impl FnOnce(vk::Result) -> GpuError {
     move |result| GpuError::Vulkan { what, result }
 }
 
+/// The shader stages that read the TLAS: compute (ray queries), and ray generation where
+/// the device has ray-tracing pipelines (the stage bit is only valid there).
+fn scene_shader_stages(ctx: &Context) -> vk::ShaderStageFlags {
+    if ctx.features().ray_tracing_pipeline {
+        vk::ShaderStageFlags::COMPUTE | vk::ShaderStageFlags::RAYGEN_KHR
+    } else {
+        vk::ShaderStageFlags::COMPUTE
+    }
+}
+
+/// The pipeline stages that read the TLAS, for barriers; see [`scene_shader_stages`].
+fn scene_pipeline_stages(ctx: &Context) -> vk::PipelineStageFlags {
+    if ctx.features().ray_tracing_pipeline {
+        vk::PipelineStageFlags::COMPUTE_SHADER | vk::PipelineStageFlags::RAY_TRACING_SHADER_KHR
+    } else {
+        vk::PipelineStageFlags::COMPUTE_SHADER
+    }
+}
+
 /// The descriptor set layout every scene set has: binding 0, one acceleration structure,
-/// compute stage. Pipelines built with a layout made here are compatible with every
-/// [`GpuScene::descriptor_set`] (identically defined layouts are compatible).
+/// compute stage plus ray generation stage on devices with ray-tracing pipelines. Pipelines
+/// built with a layout made here are compatible with every [`GpuScene::descriptor_set`] of
+/// the same context (identically defined layouts are compatible).
 pub fn create_scene_set_layout(ctx: &Context, name: &str) -> Result<vk::DescriptorSetLayout> {
     let bindings = [vk::DescriptorSetLayoutBinding::default()
         .binding(0)
         .descriptor_type(vk::DescriptorType::ACCELERATION_STRUCTURE_KHR)
         .descriptor_count(1)
-        .stage_flags(vk::ShaderStageFlags::COMPUTE)];
+        .stage_flags(scene_shader_stages(ctx))];
     let info = vk::DescriptorSetLayoutCreateInfo::default().bindings(&bindings);
     // SAFETY: a valid create info; the caller destroys the layout.
     let layout = unsafe { ctx.device().create_descriptor_set_layout(&info, None) }
@@ -358,7 +381,8 @@ fn build_sizes(
 }
 
 /// A barrier between acceleration-structure builds and whatever reads or rebuilds them.
-fn accel_barrier(device: &ash::Device, cmd: vk::CommandBuffer) {
+/// `shaders` are the stages that trace the scene ([`scene_pipeline_stages`]).
+fn accel_barrier(device: &ash::Device, cmd: vk::CommandBuffer, shaders: vk::PipelineStageFlags) {
     let barrier = vk::MemoryBarrier::default()
         .src_access_mask(
             vk::AccessFlags::ACCELERATION_STRUCTURE_WRITE_KHR
@@ -372,10 +396,8 @@ fn accel_barrier(device: &ash::Device, cmd: vk::CommandBuffer) {
     unsafe {
         device.cmd_pipeline_barrier(
             cmd,
-            vk::PipelineStageFlags::ACCELERATION_STRUCTURE_BUILD_KHR
-                | vk::PipelineStageFlags::COMPUTE_SHADER,
-            vk::PipelineStageFlags::ACCELERATION_STRUCTURE_BUILD_KHR
-                | vk::PipelineStageFlags::COMPUTE_SHADER,
+            vk::PipelineStageFlags::ACCELERATION_STRUCTURE_BUILD_KHR | shaders,
+            vk::PipelineStageFlags::ACCELERATION_STRUCTURE_BUILD_KHR | shaders,
             vk::DependencyFlags::empty(),
             &[barrier],
             &[],
@@ -509,6 +531,7 @@ impl GpuScene {
 
         let mut scene = GpuScene {
             device: ctx.device().clone(),
+            shader_stages: scene_pipeline_stages(ctx),
             loader,
             meshes,
             instance_mesh,
@@ -576,7 +599,7 @@ impl GpuScene {
                         .cmd_build_acceleration_structures(cmd, &infos, &range_refs)
                 };
             }
-            accel_barrier(&scene.device, cmd);
+            accel_barrier(&scene.device, cmd, scene.shader_stages);
             scene.record_rebuild(cmd);
         })?;
         drop(blas_scratch);
@@ -659,9 +682,10 @@ impl GpuScene {
     }
 
     /// Records a TLAS rebuild from the current instance records into `cmd`, between
-    /// barriers that order it after earlier traces and builds and before later ones.
+    /// barriers that order it after earlier traces (compute or ray-tracing shaders) and
+    /// builds and before later ones.
     pub fn record_rebuild(&self, cmd: vk::CommandBuffer) {
-        accel_barrier(&self.device, cmd);
+        accel_barrier(&self.device, cmd, self.shader_stages);
         let geometry = instances_geometry(&self.instance_buffer);
         let info = vk::AccelerationStructureBuildGeometryInfoKHR::default()
             .ty(vk::AccelerationStructureTypeKHR::TOP_LEVEL)
@@ -680,7 +704,7 @@ impl GpuScene {
             self.loader
                 .cmd_build_acceleration_structures(cmd, &[info], &[&range])
         };
-        accel_barrier(&self.device, cmd);
+        accel_barrier(&self.device, cmd, self.shader_stages);
     }
 
     /// Moves the instances and rebuilds the TLAS (one submission, waited for). The BLASes

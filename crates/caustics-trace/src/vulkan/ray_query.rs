@@ -3,7 +3,8 @@
 //! [`GpuHit`] records.
 //!
 //! Inputs: a [`Context`] with VK_KHR_acceleration_structure and VK_KHR_ray_query (lavapipe
-//! and most desktop GPUs; not the NVIDIA H100, which has only ray-tracing pipelines), a
+//! and most desktop GPUs; not the NVIDIA H100, which has only ray-tracing pipelines: use
+//! [`super::RtPipelineTracer`] there), a
 //! [`GpuScene`] and rays. Outputs: one hit record per ray, with the conventions of the CPU
 //! oracle (`cpu.rs`): exclusive `t` interval, double-sided triangles, instance index and
 //! mesh triangle index, barycentrics of the second and third corners, misses as
@@ -21,6 +22,7 @@ use caustics_gpu::{
 };
 
 use super::accel::{GpuScene, create_scene_set_layout};
+use super::check_record_buffers;
 use crate::gpu_types::{GpuHit, GpuRay};
 
 const RAY_QUERY_SPV: &[u8] = include_bytes!("../../../../shaders/spirv/trace/ray_query.comp.spv");
@@ -153,19 +155,7 @@ impl RayQueryTracer {
         hits: &Buffer,
         count: u32,
     ) -> Result<()> {
-        let need = |bytes: usize| u64::from(count) * bytes as u64;
-        for (buffer, bytes) in [
-            (rays, std::mem::size_of::<GpuRay>()),
-            (hits, std::mem::size_of::<GpuHit>()),
-        ] {
-            if buffer.size() < need(bytes) {
-                return Err(GpuError::Invalid(format!(
-                    "buffer `{}` holds {} bytes, too few for {count} records of {bytes} bytes",
-                    buffer.name(),
-                    buffer.size()
-                )));
-            }
-        }
+        check_record_buffers(rays, hits, count)?;
         if count == 0 {
             return Ok(());
         }

@@ -5,7 +5,9 @@
 # Then run, in one device call: `ci/device/run.sh` with carry [".gl", ".device"].
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
-for d in .gl .device; do grep -qx "/$d/" .git/info/exclude 2>/dev/null || echo "/$d/" >> .git/info/exclude; done
+# Through `git rev-parse`, so this works in a worktree too (where .git is a file).
+exclude=$(git rev-parse --git-path info/exclude)
+for d in .gl .device; do grep -qx "/$d/" "$exclude" 2>/dev/null || echo "/$d/" >> "$exclude"; done
 mkdir -p .gl .device /tmp/amd64/partial
 apt_amd64=(-oAPT::Architecture=amd64 -oAPT::Architectures=amd64 -oDir::State::Lists=/tmp/amd64)
 if ! ls .gl/libvulkan1_*.deb >/dev/null 2>&1; then
@@ -18,8 +20,12 @@ if ! ls .device/vulkan-validationlayers_*.deb >/dev/null 2>&1; then
 fi
 cargo build --release -p caustics-app
 cp target/release/caustics .device/caustics
-test_bin=$(cargo test --release -p caustics-trace --test compute_bvh --no-run --message-format=json 2>/dev/null \
-    | grep -o '"executable":"[^"]*compute_bvh[^"]*"' | tail -1 | cut -d'"' -f4)
-cp "$test_bin" .device/compute_bvh_tests
-strip .device/caustics .device/compute_bvh_tests
+# The trace backends' oracle suites that run there: compute-bvh, and rt-pipeline (the H100 has
+# ray-tracing pipelines but no ray queries).
+for t in compute_bvh rt_pipeline; do
+    test_bin=$(cargo test --release -p caustics-trace --test "$t" --no-run --message-format=json 2>/dev/null \
+        | grep -o "\"executable\":\"[^\"]*$t[^\"]*\"" | tail -1 | cut -d'"' -f4)
+    cp "$test_bin" ".device/${t}_tests"
+done
+strip .device/caustics .device/compute_bvh_tests .device/rt_pipeline_tests
 ls -la .gl .device

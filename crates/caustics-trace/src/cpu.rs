@@ -11,6 +11,16 @@
 //! alone when objects move. A ray enters an instance by the inverse affine transform without
 //! renormalising its direction, so `t` means the same thing in object and world space.
 //!
+//! Deforming meshes (water, cloth: same topology, vertices moving every frame): meshes listed
+//! in [`SceneOptions::deformable_meshes`] take new positions through
+//! [`CpuScene::update_mesh_positions`], which refits that mesh's BVH in place (same tree,
+//! boxes recomputed bottom-up) and rebuilds the top level. A refit costs a fraction of a
+//! rebuild (BENCHMARKS.md, "Deforming meshes") and keeps the triangle order, so every backend
+//! that refits the same tree breaks exact ties as this one does; its price is that the tree
+//! was chosen for the first shape, so a mesh that changes shape completely traces more slowly
+//! than a fresh build would (build a new scene then). A deformable mesh's BVH also keeps its
+//! zero-area triangles, which never hit but may grow an area in a later frame.
+//!
 //! Conventions, which the GPU backends must match:
 //! * A hit counts when `t_min < t < t_max`: both ends are exclusive, so a ray leaving a
 //!   surface at `t_min = 0` does not hit that surface at `t = 0`, and a shadow ray with
@@ -108,6 +118,123 @@ pub struct Hit {
     pub shading_normal: Vec3,
 }
 
+/// How a scene is built, the same for every backend (CPU, compute BVH, GPU acceleration
+/// structures), so that one description of a scene behaves alike on all of them.
+#[derive(Clone, Debug, Default, PartialEq, Eq)]
+pub struct SceneOptions {
+    /// Distinct meshes whose vertices may move later (`update_mesh_positions`), by mesh
+    /// index: the position of the mesh's first use among the instances, counting meshes
+    /// shared by several instances (the same `Arc`) once, as [`mesh_indices`] returns it.
+    /// Hardware acceleration structures of these meshes are built updatable, which costs
+    /// some memory and trace speed on some drivers, so static meshes should not be listed.
+    pub deformable_meshes: Vec<u32>,
+}
+
+impl SceneOptions {
+    /// Options with the given meshes deformable.
+    pub fn deformable(meshes: impl IntoIterator<Item = u32>) -> Self {
+        Self {
+            deformable_meshes: meshes.into_iter().collect(),
+        }
+    }
+}
+
+/// The distinct-mesh index of each instance: meshes are numbered by first use, and
+/// instances sharing an `Arc<Mesh>` share an index. Every backend numbers meshes this way.
+pub fn mesh_indices(instances: &[InstanceDesc]) -> Vec<u32> {
+    distinct_meshes(instances).0
+}
+
+/// The distinct meshes (by `Arc` identity, in order of first use) and which one each
+/// instance uses.
+pub(crate) fn distinct_meshes(instances: &[InstanceDesc]) -> (Vec<u32>, Vec<&Arc<Mesh>>) {
+    let mut unique: HashMap<*const Mesh, u32> = HashMap::new();
+    let mut meshes: Vec<&Arc<Mesh>> = Vec::new();
+    let instance_mesh = instances
+        .iter()
+        .map(|inst| {
+            *unique.entry(Arc::as_ptr(&inst.mesh)).or_insert_with(|| {
+                meshes.push(&inst.mesh);
+                meshes.len() as u32 - 1
+            })
+        })
+        .collect();
+    (instance_mesh, meshes)
+}
+
+/// Which of `mesh_count` meshes the options make deformable, or the error for an index out
+/// of range.
+pub(crate) fn deformable_flags(
+    options: &SceneOptions,
+    mesh_count: usize,
+) -> Result<Vec<bool>, TraceError> {
+    let mut flags = vec![false; mesh_count];
+    for &m in &options.deformable_meshes {
+        match flags.get_mut(m as usize) {
+            Some(f) => *f = true,
+            None => {
+                return Err(TraceError::DeformableIndex {
+                    index: m as usize,
+                    count: mesh_count,
+                });
+            }
+        }
+    }
+    Ok(flags)
+}
+
+/// What an update of one distinct mesh is checked against.
+#[derive(Clone, Copy, Debug)]
+pub(crate) struct MeshSlot<'a> {
+    pub name: &'a str,
+    pub vertices: usize,
+    pub deformable: bool,
+}
+
+/// Checks that `index` names a deformable mesh among `slots`.
+pub(crate) fn check_deformable(index: usize, slots: &[MeshSlot<'_>]) -> Result<(), TraceError> {
+    let Some(slot) = slots.get(index) else {
+        return Err(TraceError::MeshIndex {
+            index,
+            count: slots.len(),
+        });
+    };
+    if !slot.deformable {
+        return Err(TraceError::NotDeformable {
+            index,
+            name: slot.name.to_string(),
+        });
+    }
+    Ok(())
+}
+
+/// Checks an `update_mesh_positions` call: the index names a deformable mesh (see
+/// [`check_deformable`]) and `positions` are finite, one per vertex.
+pub(crate) fn check_positions(
+    index: usize,
+    slots: &[MeshSlot<'_>],
+    positions: &[Vec3],
+) -> Result<(), TraceError> {
+    check_deformable(index, slots)?;
+    let slot = &slots[index];
+    if positions.len() != slot.vertices {
+        return Err(TraceError::VertexCount {
+            index,
+            name: slot.name.to_string(),
+            expected: slot.vertices,
+            got: positions.len(),
+        });
+    }
+    if let Some(vertex) = positions.iter().position(|p| !p.is_finite()) {
+        return Err(TraceError::NonFinitePosition {
+            index,
+            name: slot.name.to_string(),
+            vertex,
+        });
+    }
+    Ok(())
+}
+
 /// Why a scene update was refused.
 #[derive(Debug, thiserror::Error, PartialEq)]
 pub enum TraceError {
@@ -116,6 +243,40 @@ pub enum TraceError {
          exactly one per instance, in the order the instances were given to CpuScene::new"
     )]
     TransformCount { expected: usize, got: usize },
+    #[error(
+        "SceneOptions::deformable_meshes names mesh {index}, but the scene has {count} \
+         distinct meshes (numbered by first use, see caustics_trace::mesh_indices)"
+    )]
+    DeformableIndex { index: usize, count: usize },
+    #[error(
+        "update_mesh_positions got mesh index {index}, but the scene has {count} distinct \
+         meshes (numbered by first use, see caustics_trace::mesh_indices)"
+    )]
+    MeshIndex { index: usize, count: usize },
+    #[error(
+        "mesh {index} `{name}` was not built deformable; list it in \
+         SceneOptions::deformable_meshes when building the scene to update its positions"
+    )]
+    NotDeformable { index: usize, name: String },
+    #[error(
+        "update_mesh_positions got {got} positions for mesh {index} `{name}` of {expected} \
+         vertices; a deforming mesh keeps its topology, so pass exactly one position per vertex"
+    )]
+    VertexCount {
+        index: usize,
+        name: String,
+        expected: usize,
+        got: usize,
+    },
+    #[error(
+        "update_mesh_positions got a non-finite position for vertex {vertex} of mesh {index} \
+         `{name}`; every position must be finite"
+    )]
+    NonFinitePosition {
+        index: usize,
+        name: String,
+        vertex: usize,
+    },
 }
 
 /// A bottom-level acceleration structure: one mesh's triangles in BVH order.
@@ -147,6 +308,10 @@ pub struct CpuScene {
     instances: Vec<InstanceDesc>,
     /// Which BLAS each instance uses.
     instance_blas: Vec<u32>,
+    /// The current mesh of each BLAS (replaced by `update_mesh_positions`).
+    meshes: Vec<Arc<Mesh>>,
+    /// Whether each BLAS may be refitted.
+    deformable: Vec<bool>,
     placements: Vec<Placement>,
     blases: Vec<Blas>,
     tlas: Bvh,
@@ -156,22 +321,40 @@ pub struct CpuScene {
 
 impl CpuScene {
     /// Builds the scene; meshes shared by several instances (same `Arc`) are built once.
+    /// No mesh is deformable; see [`CpuScene::with_options`].
     pub fn new(instances: Vec<InstanceDesc>) -> CpuScene {
-        let mut unique: HashMap<*const Mesh, u32> = HashMap::new();
-        let mut meshes: Vec<&Arc<Mesh>> = Vec::new();
-        let instance_blas = instances
-            .iter()
-            .map(|inst| {
-                *unique.entry(Arc::as_ptr(&inst.mesh)).or_insert_with(|| {
-                    meshes.push(&inst.mesh);
-                    meshes.len() as u32 - 1
-                })
-            })
+        Self::build(instances, Vec::new())
+    }
+
+    /// Builds the scene with options (deformable meshes). Errors: a deformable mesh index
+    /// out of range.
+    pub fn with_options(
+        instances: Vec<InstanceDesc>,
+        options: &SceneOptions,
+    ) -> Result<CpuScene, TraceError> {
+        let count = distinct_meshes(&instances).1.len();
+        let deformable = deformable_flags(options, count)?;
+        Ok(Self::build(instances, deformable))
+    }
+
+    fn build(instances: Vec<InstanceDesc>, deformable: Vec<bool>) -> CpuScene {
+        let (instance_blas, meshes) = distinct_meshes(&instances);
+        let meshes: Vec<Arc<Mesh>> = meshes.into_iter().cloned().collect();
+        let deformable = if deformable.is_empty() {
+            vec![false; meshes.len()]
+        } else {
+            deformable
+        };
+        let blases = meshes
+            .par_iter()
+            .zip(&deformable)
+            .map(|(m, &d)| Blas::build(m, d))
             .collect();
-        let blases = meshes.par_iter().map(|m| Blas::build(m)).collect();
         let mut scene = CpuScene {
             instances,
             instance_blas,
+            meshes,
+            deformable,
             placements: Vec::new(),
             blases,
             tlas: Bvh::default(),
@@ -197,8 +380,61 @@ impl CpuScene {
         Ok(())
     }
 
+    /// Gives distinct mesh `mesh_index` (see [`mesh_indices`]) new vertex positions, one per
+    /// vertex in its object space, and refits its BVH; the top level is rebuilt because the
+    /// instances' bounds change. The mesh's topology stays; its shading normals are
+    /// recomputed from the new positions (area-weighted, as `Mesh::new` does without
+    /// normals). The instances then hold the new mesh.
+    ///
+    /// Errors (nothing changes): the index is out of range, the mesh was not listed in
+    /// [`SceneOptions::deformable_meshes`], the vertex count differs, a position is not
+    /// finite.
+    pub fn update_mesh_positions(
+        &mut self,
+        mesh_index: usize,
+        positions: &[Vec3],
+    ) -> Result<(), TraceError> {
+        let slots: Vec<MeshSlot<'_>> = self
+            .meshes
+            .iter()
+            .zip(&self.deformable)
+            .map(|(m, &deformable)| MeshSlot {
+                name: &m.name,
+                vertices: m.positions.len(),
+                deformable,
+            })
+            .collect();
+        check_positions(mesh_index, &slots, positions)?;
+        let old = &self.meshes[mesh_index];
+        let mesh = Arc::new(Mesh {
+            name: old.name.clone(),
+            positions: positions.to_vec(),
+            normals: caustics_core::mesh::vertex_normals(positions, &old.indices),
+            indices: old.indices.clone(),
+        });
+        self.blases[mesh_index].refit(&mesh);
+        for (inst, &b) in self.instances.iter_mut().zip(&self.instance_blas) {
+            if b as usize == mesh_index {
+                inst.mesh = mesh.clone();
+            }
+        }
+        self.meshes[mesh_index] = mesh;
+        self.rebuild_top_level();
+        Ok(())
+    }
+
     pub fn instance_count(&self) -> usize {
         self.instances.len()
+    }
+
+    /// Number of distinct meshes (one BVH each).
+    pub fn mesh_count(&self) -> usize {
+        self.meshes.len()
+    }
+
+    /// Which distinct mesh each instance uses (see [`mesh_indices`]).
+    pub fn instance_meshes(&self) -> &[u32] {
+        &self.instance_blas
     }
 
     /// The instances, with their current transforms.
@@ -354,16 +590,18 @@ impl CpuScene {
 }
 
 impl Blas {
-    fn build(mesh: &Mesh) -> Blas {
-        // Zero-area triangles can never be hit, so they stay out of the BVH; the test in f64
-        // is exact for f32 inputs of similar magnitude, so no real sliver is dropped.
+    /// `deformable`: keep zero-area triangles too, since a later refit may give them an area.
+    fn build(mesh: &Mesh, deformable: bool) -> Blas {
+        // Zero-area triangles can never be hit, so they stay out of a static mesh's BVH; the
+        // test in f64 is exact for f32 inputs of similar magnitude, so no real sliver is
+        // dropped.
         let candidates: Vec<(u32, Aabb)> = (0..mesh.triangle_count())
             .into_par_iter()
             .with_min_len(4096)
             .filter_map(|t| {
                 let [a, b, c] = mesh.triangle(t);
                 let area = (b.as_dvec3() - a.as_dvec3()).cross(c.as_dvec3() - a.as_dvec3());
-                (area != DVec3::ZERO).then(|| {
+                (deformable || area != DVec3::ZERO).then(|| {
                     let lo = a.min(b).min(c);
                     let hi = a.max(b).max(c);
                     (t as u32, Aabb::new(lo.into(), hi.into()))
@@ -385,6 +623,31 @@ impl Blas {
             })
             .collect();
         Blas { bvh, tris, prims }
+    }
+
+    /// Takes the triangles' corners from `mesh` (same topology) and refits the boxes.
+    fn refit(&mut self, mesh: &Mesh) {
+        self.tris
+            .par_iter_mut()
+            .zip(&self.prims)
+            .with_min_len(4096)
+            .for_each(|(tri, &t)| {
+                let [a, b, c] = mesh.triangle(t as usize);
+                *tri = corners(a, b, c);
+            });
+        let tris = &self.tris;
+        self.bvh.refit(|first, count| {
+            let mut lo = Vec3A::splat(f32::INFINITY);
+            let mut hi = Vec3A::splat(f32::NEG_INFINITY);
+            for tri in &tris[first as usize..(first + count) as usize] {
+                for c in tri {
+                    let p = Vec3A::new(c[0], c[1], c[2]);
+                    lo = lo.min(p);
+                    hi = hi.max(p);
+                }
+            }
+            (lo, hi)
+        });
     }
 }
 

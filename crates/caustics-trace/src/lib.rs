@@ -12,4 +12,4 @@ pub mod cpu;
 pub mod gpu_types;
 pub mod vulkan;
 
-pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, TraceError};
+pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, SceneOptions, TraceError, mesh_indices};

@@ -184,14 +184,20 @@ pub struct BlasInfo {
 
 /// Appends `mesh`'s BVH pairs to `pairs` and its triangles (BVH order) to `tris`. The BVH is
 /// built exactly as the CPU oracle builds it (same candidates, same obvhs parameters), so
-/// both visit triangles in the same order and break exact ties the same way.
-pub fn append_blas(mesh: &Mesh, pairs: &mut Vec<GpuPair>, tris: &mut Vec<GpuTriangle>) -> BlasInfo {
+/// both visit triangles in the same order and break exact ties the same way; as there, a
+/// `deformable` mesh keeps its zero-area triangles, which a later refit may give an area.
+pub fn append_blas(
+    mesh: &Mesh,
+    deformable: bool,
+    pairs: &mut Vec<GpuPair>,
+    tris: &mut Vec<GpuTriangle>,
+) -> BlasInfo {
     // Zero-area triangles can never hit; the f64 test is exact for f32 corners.
     let candidates: Vec<(u32, Aabb)> = (0..mesh.triangle_count())
         .filter_map(|t| {
             let [a, b, c] = mesh.triangle(t);
             let area = (b.as_dvec3() - a.as_dvec3()).cross(c.as_dvec3() - a.as_dvec3());
-            (area != DVec3::ZERO).then(|| {
+            (deformable || area != DVec3::ZERO).then(|| {
                 (
                     t as u32,
                     Aabb::new(a.min(b).min(c).into(), a.max(b).max(c).into()),
@@ -224,6 +230,61 @@ pub fn append_blas(mesh: &Mesh, pairs: &mut Vec<GpuPair>, tris: &mut Vec<GpuTria
         depth,
         bounds: Some(tree.nodes[0].aabb),
     }
+}
+
+/// Refits one mesh BVH in place after its vertices moved (same topology): `pairs` are the
+/// mesh's pairs as [`append_blas`] appended them (root first, every pair before the pairs of
+/// its children), whose indices start at `pair_base`; `tris` its triangles, from index
+/// `tri_base`. The triangles take their corners from `positions` through the mesh's
+/// `indices`, then every box becomes the exact union of its contents, bottom-up, as the CPU
+/// oracle's refit does. Returns the new object-space bounds of the mesh.
+pub fn refit_blas(
+    positions: &[glam::Vec3],
+    indices: &[u32],
+    pairs: &mut [GpuPair],
+    pair_base: u32,
+    tris: &mut [GpuTriangle],
+    tri_base: u32,
+) -> Option<Aabb> {
+    for tri in tris.iter_mut() {
+        let prim = tri.a[3].to_bits() as usize;
+        let [a, b, c] = [0, 1, 2].map(|k| positions[indices[3 * prim + k] as usize]);
+        *tri = GpuTriangle {
+            a: a.extend(tri.a[3]).to_array(),
+            b: b.extend(0.0).to_array(),
+            c: c.extend(0.0).to_array(),
+        };
+    }
+    let node_box = |n: &GpuNode| Aabb::new(Vec3A::from(n.min), Vec3A::from(n.max));
+    for p in (0..pairs.len()).rev() {
+        for k in 0..2 {
+            let n = pairs[p][k];
+            if n == GpuNode::EMPTY {
+                continue;
+            }
+            let aabb = if n.count == 0 {
+                let children = &pairs[(n.meta - pair_base) as usize];
+                node_box(&children[0]).union(&node_box(&children[1]))
+            } else {
+                let first = (n.meta - tri_base) as usize;
+                let mut b = Aabb::empty();
+                for t in &tris[first..first + n.count as usize] {
+                    for c in [t.a, t.b, t.c] {
+                        b.extend(Vec3A::new(c[0], c[1], c[2]));
+                    }
+                }
+                b
+            };
+            pairs[p][k].min = aabb.min.to_array();
+            pairs[p][k].max = aabb.max.to_array();
+        }
+    }
+    let root = pairs.first()?;
+    let mut bounds = node_box(&root[0]);
+    if root[1] != GpuNode::EMPTY {
+        bounds = bounds.union(&node_box(&root[1]));
+    }
+    Some(bounds)
 }
 
 /// An instance's GPU record and world bounds (`None`: never hit, because the transform is
@@ -326,7 +387,7 @@ mod tests {
         let mesh = sphere(24);
         let mut pairs = vec![[GpuNode::EMPTY; 2]; 3];
         let mut tris = vec![GpuTriangle::zeroed(); 5];
-        let info = append_blas(&mesh, &mut pairs, &mut tris);
+        let info = append_blas(&mesh, false, &mut pairs, &mut tris);
         let root = info.root_pair.unwrap();
         assert_eq!(root, 3);
         let mut seen = vec![0u32; mesh.triangle_count()];

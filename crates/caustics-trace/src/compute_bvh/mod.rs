@@ -16,7 +16,15 @@
 //! ([`ComputeBvhScene::update_transforms`]), not a rebuild over every triangle; instanced
 //! meshes are stored once; and the object-space triangle test is bit for bit the oracle's,
 //! so ids agree on shared edges. The price is one ray transform per instance entered, which
-//! is small for the scenes of this renderer (a water mesh and a few objects).
+//! is small for the scenes of this renderer (a water mesh and a few objects). BENCHMARKS.md
+//! ("BVH layout") measures both layouts: a flattened BVH traces somewhat faster but its
+//! per-frame rebuild costs far more than the tracing it saves.
+//!
+//! Deforming meshes: a mesh listed in [`SceneOptions::deformable_meshes`] keeps a host copy
+//! of its pairs and triangles; [`ComputeBvhScene::update_mesh_positions`] refits that copy
+//! (same tree, exact boxes bottom-up, as the oracle's refit), uploads it over the mesh's
+//! ranges and rebuilds the instance level, all in one submission. Layout and sizes never
+//! change, so the buffers stay.
 //!
 //! Conventions are the oracle's (see `cpu.rs`): exclusive `(t_min, t_max)`, double-sided
 //! watertight triangles, zero-area triangles and non-invertible instances never hit,
@@ -27,7 +35,6 @@
 
 mod layout;
 
-use std::collections::HashMap;
 use std::sync::Arc;
 
 use ash::vk;
@@ -35,12 +42,15 @@ use caustics_core::mesh::Mesh;
 use caustics_gpu::{
     Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, MemoryLocation,
 };
-use glam::Affine3A;
+use glam::{Affine3A, Vec3};
 use obvhs::aabb::Aabb;
 
-use crate::cpu::{InstanceDesc, TraceError};
+use crate::cpu::{
+    InstanceDesc, MeshSlot, SceneOptions, TraceError, check_positions, deformable_flags,
+    distinct_meshes,
+};
 use crate::gpu_types::{GpuHit, GpuRay};
-use layout::{BlasInfo, append_blas, build_tlas, place_instance};
+use layout::{BlasInfo, append_blas, build_tlas, place_instance, refit_blas};
 pub use layout::{GpuInstance, GpuNode, GpuPair, GpuTriangle};
 
 const SPIRV: &[u8] = include_bytes!("../../../../shaders/spirv/trace/compute_bvh.comp.spv");
@@ -99,6 +109,32 @@ pub struct ComputeBvhScene {
     tlas_root: u32,
     tlas_depth: u32,
     triangle_count: usize,
+    /// The instances' current transforms (the instance level is rebuilt from them when a
+    /// mesh deforms).
+    transforms: Vec<Affine3A>,
+    /// Name and vertex count of each distinct mesh, which updates are checked against.
+    mesh_shapes: Vec<(String, usize)>,
+    /// Host copies of the deformable meshes' BVHs, `None` for static meshes.
+    host_blases: Vec<Option<HostBlas>>,
+}
+
+/// A deformable mesh's pairs and triangles as uploaded, with where they start in the
+/// shared buffers; refitted on the host and uploaded over the same ranges.
+struct HostBlas {
+    /// The mesh as built, for its indices (an update keeps them).
+    mesh: Arc<Mesh>,
+    pair_base: u32,
+    pairs: Vec<GpuPair>,
+    tri_base: u32,
+    tris: Vec<GpuTriangle>,
+}
+
+/// One copy into a device-local buffer, gathered so that one staging buffer and one
+/// submission serve all of them.
+struct Upload<'a> {
+    dst: &'a Buffer,
+    offset: u64,
+    bytes: &'a [u8],
 }
 
 /// Sizes of a [`ComputeBvhScene`], for reports and benchmarks.
@@ -114,31 +150,43 @@ pub struct SceneStats {
 }
 
 impl ComputeBvhScene {
-    /// Builds every distinct mesh's BVH and the instance BVH and uploads them.
+    /// Builds every distinct mesh's BVH and the instance BVH and uploads them. No mesh is
+    /// deformable; see [`ComputeBvhScene::with_options`].
     pub fn new(ctx: &Context, instances: &[InstanceDesc]) -> Result<ComputeBvhScene> {
+        Self::with_options(ctx, instances, &SceneOptions::default())
+    }
+
+    /// [`ComputeBvhScene::new`] with options: the meshes in
+    /// [`SceneOptions::deformable_meshes`] keep a host copy of their BVH for
+    /// [`ComputeBvhScene::update_mesh_positions`].
+    pub fn with_options(
+        ctx: &Context,
+        instances: &[InstanceDesc],
+        options: &SceneOptions,
+    ) -> Result<ComputeBvhScene> {
         if instances.len() >= 1 << 31 {
             return Err(ComputeBvhError::TooLarge {
                 what: "instances",
                 count: instances.len(),
             });
         }
-        let mut unique: HashMap<*const Mesh, u32> = HashMap::new();
-        let mut meshes: Vec<&Arc<Mesh>> = Vec::new();
-        let instance_blas: Vec<u32> = instances
-            .iter()
-            .map(|inst| {
-                *unique.entry(Arc::as_ptr(&inst.mesh)).or_insert_with(|| {
-                    meshes.push(&inst.mesh);
-                    meshes.len() as u32 - 1
-                })
-            })
-            .collect();
+        let (instance_blas, meshes) = distinct_meshes(instances);
+        let deformable = deformable_flags(options, meshes.len())?;
         let mut pairs = Vec::new();
         let mut tris = Vec::new();
-        let blases: Vec<BlasInfo> = meshes
-            .iter()
-            .map(|m| append_blas(m, &mut pairs, &mut tris))
-            .collect();
+        let mut host_blases = Vec::with_capacity(meshes.len());
+        let mut blases = Vec::with_capacity(meshes.len());
+        for (m, &d) in meshes.iter().zip(&deformable) {
+            let (pair_base, tri_base) = (pairs.len(), tris.len());
+            blases.push(append_blas(m, d, &mut pairs, &mut tris));
+            host_blases.push(d.then(|| HostBlas {
+                mesh: (*m).clone(),
+                pair_base: pair_base as u32,
+                pairs: pairs[pair_base..].to_vec(),
+                tri_base: tri_base as u32,
+                tris: tris[tri_base..].to_vec(),
+            }));
+        }
         let total_tris: usize = meshes.iter().map(|m| m.triangle_count()).sum();
         if total_tris >= 1 << 31 || pairs.len() >= 1 << 30 {
             return Err(ComputeBvhError::TooLarge {
@@ -188,9 +236,139 @@ impl ComputeBvhScene {
             tlas_root: u32::MAX,
             tlas_depth: 0,
             triangle_count: total_tris,
+            transforms: Vec::new(),
+            mesh_shapes: meshes
+                .iter()
+                .map(|m| (m.name.clone(), m.positions.len()))
+                .collect(),
+            host_blases,
         };
-        scene.write_top_level(ctx, &transforms, Some(pairs))?;
+        let top = scene.top_level(&transforms)?;
+        let pair_bytes: &[u8] = bytemuck::cast_slice(&pairs);
+        let tlas_bytes: &[u8] = bytemuck::cast_slice(&top.pairs);
+        scene.upload(
+            ctx,
+            &[
+                Upload {
+                    dst: &scene.nodes,
+                    offset: 0,
+                    bytes: pair_bytes,
+                },
+                Upload {
+                    dst: &scene.nodes,
+                    offset: pair_bytes.len() as u64,
+                    bytes: tlas_bytes,
+                },
+                Upload {
+                    dst: &scene.instances,
+                    offset: 0,
+                    bytes: bytemuck::cast_slice(&top.records),
+                },
+            ],
+        )?;
+        scene.set_top_level(top, transforms);
         Ok(scene)
+    }
+
+    /// Gives distinct mesh `mesh_index` (see [`crate::mesh_indices`]) new object-space
+    /// vertex positions, one per vertex, refits its BVH, and rebuilds the instance level
+    /// (instance bounds change with the mesh); one submission, waited for. Work recorded
+    /// with [`ComputeBvhTracer::record`] must have completed.
+    ///
+    /// Errors (nothing changes): the index is out of range, the mesh was not listed in
+    /// [`SceneOptions::deformable_meshes`], the vertex count differs, a position is not
+    /// finite.
+    pub fn update_mesh_positions(
+        &mut self,
+        ctx: &Context,
+        mesh_index: usize,
+        positions: &[Vec3],
+    ) -> Result<()> {
+        let slots: Vec<MeshSlot<'_>> = self
+            .mesh_shapes
+            .iter()
+            .zip(&self.host_blases)
+            .map(|((name, vertices), host)| MeshSlot {
+                name,
+                vertices: *vertices,
+                deformable: host.is_some(),
+            })
+            .collect();
+        check_positions(mesh_index, &slots, positions)?;
+        let host = self.host_blases[mesh_index]
+            .as_ref()
+            .expect("deformable meshes keep a host copy");
+        let mesh = host.mesh.clone();
+        // A deformable mesh's BVH holds every triangle, so its new bounds are those of the
+        // vertices the triangles use. Building the instance level from them first means a
+        // refusal (too deep) leaves everything as it was.
+        let indices = &mesh.indices;
+        let mut bounds = Aabb::empty();
+        for &i in indices {
+            bounds.extend(positions[i as usize].into());
+        }
+        let previous = self.blases[mesh_index].bounds;
+        self.blases[mesh_index].bounds = Some(bounds);
+        let top = match self.top_level(&self.transforms) {
+            Ok(top) => top,
+            Err(e) => {
+                self.blases[mesh_index].bounds = previous;
+                return Err(e);
+            }
+        };
+        let host = self.host_blases[mesh_index]
+            .as_mut()
+            .expect("deformable meshes keep a host copy");
+        let refitted = refit_blas(
+            positions,
+            indices,
+            &mut host.pairs,
+            host.pair_base,
+            &mut host.tris,
+            host.tri_base,
+        );
+        debug_assert_eq!(refitted, Some(bounds));
+        let host = self.host_blases[mesh_index]
+            .as_ref()
+            .expect("checked above");
+        self.upload(
+            ctx,
+            &[
+                Upload {
+                    dst: &self.nodes,
+                    offset: u64::from(host.pair_base) * size_of::<GpuPair>() as u64,
+                    bytes: bytemuck::cast_slice(&host.pairs),
+                },
+                Upload {
+                    dst: &self.tris,
+                    offset: u64::from(host.tri_base) * size_of::<GpuTriangle>() as u64,
+                    bytes: bytemuck::cast_slice(&host.tris),
+                },
+                Upload {
+                    dst: &self.nodes,
+                    offset: u64::from(self.blas_pairs) * size_of::<GpuPair>() as u64,
+                    bytes: bytemuck::cast_slice(&top.pairs),
+                },
+                Upload {
+                    dst: &self.instances,
+                    offset: 0,
+                    bytes: bytemuck::cast_slice(&top.records),
+                },
+            ],
+        )?;
+        let transforms = std::mem::take(&mut self.transforms);
+        self.set_top_level(top, transforms);
+        Ok(())
+    }
+
+    /// Number of distinct meshes (one BVH each).
+    pub fn mesh_count(&self) -> usize {
+        self.mesh_shapes.len()
+    }
+
+    /// Which distinct mesh each instance uses (see [`crate::mesh_indices`]).
+    pub fn instance_meshes(&self) -> &[u32] {
+        &self.instance_blas
     }
 
     /// Moves the instances (one transform per instance, in the order given to
@@ -204,7 +382,24 @@ impl ComputeBvhScene {
             }
             .into());
         }
-        self.write_top_level(ctx, transforms, None)
+        let top = self.top_level(transforms)?;
+        self.upload(
+            ctx,
+            &[
+                Upload {
+                    dst: &self.nodes,
+                    offset: u64::from(self.blas_pairs) * size_of::<GpuPair>() as u64,
+                    bytes: bytemuck::cast_slice(&top.pairs),
+                },
+                Upload {
+                    dst: &self.instances,
+                    offset: 0,
+                    bytes: bytemuck::cast_slice(&top.records),
+                },
+            ],
+        )?;
+        self.set_top_level(top, transforms.to_vec());
+        Ok(())
     }
 
     pub fn instance_count(&self) -> usize {
@@ -222,22 +417,16 @@ impl ComputeBvhScene {
         }
     }
 
-    /// Builds the instance level for `transforms` and uploads it (with the mesh pairs
-    /// `blas_pairs` in front on the first call) in one submission.
-    fn write_top_level(
-        &mut self,
-        ctx: &Context,
-        transforms: &[Affine3A],
-        blas_pairs: Option<Vec<GpuPair>>,
-    ) -> Result<()> {
+    /// Builds the instance level for `transforms` from the meshes' current bounds; the
+    /// error when the two levels together are deeper than the shader's stack.
+    fn top_level(&self, transforms: &[Affine3A]) -> Result<TopLevel> {
         let (records, bounds): (Vec<GpuInstance>, Vec<Option<Aabb>>) = transforms
             .iter()
             .zip(&self.instance_blas)
             .zip(&self.masks)
             .map(|((&t, &b), &mask)| place_instance(t, mask, &self.blases[b as usize]))
             .unzip();
-        let tlas = build_tlas(&bounds, self.blas_pairs);
-        let (tlas_pairs, root, depth) = match tlas {
+        let (pairs, root, depth) = match build_tlas(&bounds, self.blas_pairs) {
             Some(t) => (t.pairs, t.root_pair, t.depth),
             None => (Vec::new(), u32::MAX, 0),
         };
@@ -248,57 +437,70 @@ impl ComputeBvhScene {
                 blas: self.max_blas_depth,
             });
         }
-        let (pair_offset, mut pairs) = match blas_pairs {
-            Some(p) => (0, p),
-            None => (self.blas_pairs as u64, Vec::new()),
-        };
-        pairs.extend_from_slice(&tlas_pairs);
-        let pair_bytes: &[u8] = bytemuck::cast_slice(&pairs);
-        let record_bytes: &[u8] = bytemuck::cast_slice(&records);
-        let staged = pair_bytes.len() + record_bytes.len();
-        if staged > 0 {
-            let mut staging = vec![0u8; staged];
-            staging[..pair_bytes.len()].copy_from_slice(pair_bytes);
-            staging[pair_bytes.len()..].copy_from_slice(record_bytes);
-            let staging = ctx.create_buffer_with_data(
-                &staging,
-                vk::BufferUsageFlags::TRANSFER_SRC,
-                MemoryLocation::CpuToGpu,
-                "compute-bvh top-level staging",
-            )?;
-            let node_region = vk::BufferCopy::default()
-                .src_offset(0)
-                .dst_offset(pair_offset * size_of::<GpuPair>() as u64)
-                .size(pair_bytes.len() as u64);
-            let record_region = vk::BufferCopy::default()
-                .src_offset(pair_bytes.len() as u64)
-                .dst_offset(0)
-                .size(record_bytes.len() as u64);
-            ctx.submit_and_wait("compute-bvh top-level upload", |cmd| unsafe {
-                // SAFETY: both regions lie inside their buffers (sized for the largest
-                // instance BVH and for every instance), and nothing else uses them now.
-                if !pair_bytes.is_empty() {
-                    ctx.device().cmd_copy_buffer(
-                        cmd,
-                        staging.raw(),
-                        self.nodes.raw(),
-                        &[node_region],
-                    );
-                }
-                if !record_bytes.is_empty() {
-                    ctx.device().cmd_copy_buffer(
-                        cmd,
-                        staging.raw(),
-                        self.instances.raw(),
-                        &[record_region],
-                    );
-                }
-            })?;
+        Ok(TopLevel {
+            records,
+            pairs,
+            root,
+            depth,
+        })
+    }
+
+    /// Records that `top` (built for `transforms`) is what the buffers now hold.
+    fn set_top_level(&mut self, top: TopLevel, transforms: Vec<Affine3A>) {
+        self.tlas_root = top.root;
+        self.tlas_depth = top.depth;
+        self.transforms = transforms;
+    }
+
+    /// Copies every non-empty upload into its buffer through one staging buffer, in one
+    /// submission (waited for). The regions must lie inside their buffers: the node buffer
+    /// is sized for the largest instance BVH and the others for every triangle and instance.
+    fn upload(&self, ctx: &Context, uploads: &[Upload<'_>]) -> Result<()> {
+        let staged: usize = uploads.iter().map(|u| u.bytes.len()).sum();
+        if staged == 0 {
+            return Ok(());
         }
-        self.tlas_root = root;
-        self.tlas_depth = depth;
+        let mut bytes = Vec::with_capacity(staged);
+        let mut copies = Vec::new();
+        for u in uploads.iter().filter(|u| !u.bytes.is_empty()) {
+            debug_assert!(u.offset + u.bytes.len() as u64 <= u.dst.size());
+            copies.push((
+                u.dst,
+                vk::BufferCopy::default()
+                    .src_offset(bytes.len() as u64)
+                    .dst_offset(u.offset)
+                    .size(u.bytes.len() as u64),
+            ));
+            bytes.extend_from_slice(u.bytes);
+        }
+        let staging = ctx.create_buffer_with_data(
+            &bytes,
+            vk::BufferUsageFlags::TRANSFER_SRC,
+            MemoryLocation::CpuToGpu,
+            "compute-bvh upload staging",
+        )?;
+        ctx.submit_and_wait("compute-bvh upload", |cmd| {
+            for (dst, region) in &copies {
+                // SAFETY: each region lies inside its buffer (see above), and nothing else
+                // uses the buffers now.
+                unsafe {
+                    ctx.device()
+                        .cmd_copy_buffer(cmd, staging.raw(), dst.raw(), &[*region])
+                };
+            }
+        })?;
         Ok(())
     }
+}
+
+/// The instance level, built on the host and not yet uploaded.
+struct TopLevel {
+    records: Vec<GpuInstance>,
+    /// Pairs to store from pair index `blas_pairs` on.
+    pairs: Vec<GpuPair>,
+    /// Root pair, `u32::MAX` when nothing can be hit.
+    root: u32,
+    depth: u32,
 }
 
 /// Push constants of `compute_bvh.comp`.

@@ -137,6 +137,45 @@ impl Bvh {
         self.nodes.first().map(|n| (n.min(), n.max()))
     }
 
+    /// Refits every box to its contents after the primitives moved, keeping the tree:
+    /// `leaf_bounds(first, count)` gives the bounds of the primitives `first .. first + count`
+    /// (BVH order), and inner boxes become the union of their children. The boxes are exact
+    /// unions, as a fresh build's are, so traversal stays conservative; only the tree's
+    /// quality (how well it splits the primitives) can degrade when they move far.
+    pub fn refit(&mut self, leaf_bounds: impl Fn(u32, u32) -> (Vec3A, Vec3A)) {
+        if self.nodes.is_empty() {
+            return;
+        }
+        // obvhs' reinsertion leaves children anywhere in the array, so the bottom-up order
+        // is the reverse of a depth-first (parents before children) order.
+        let mut order = Vec::with_capacity(self.nodes.len());
+        let mut todo = vec![0u32];
+        while let Some(i) = todo.pop() {
+            order.push(i);
+            let n = &self.nodes[i as usize];
+            if n.count() == 0 {
+                todo.push(n.first());
+                todo.push(n.first() + 1);
+            }
+        }
+        for &i in order.iter().rev() {
+            let n = self.nodes[i as usize];
+            let (lo, hi) = if n.count() != 0 {
+                leaf_bounds(n.first(), n.count())
+            } else {
+                let (a, b) = (
+                    &self.nodes[n.first() as usize],
+                    &self.nodes[n.first() as usize + 1],
+                );
+                (a.min().min(b.min()), a.max().max(b.max()))
+            };
+            self.nodes[i as usize] = Node {
+                lo: lo.extend(n.lo.w),
+                hi: hi.extend(n.hi.w),
+            };
+        }
+    }
+
     /// The number of levels below the root, which bounds the traversal stack.
     fn measure_depth(&self) -> usize {
         let mut depth = 0;

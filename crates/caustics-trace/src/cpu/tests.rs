@@ -718,3 +718,184 @@ fn traversal_culls_for_axis_aligned_and_oblique_rays() {
         assert!(per_ray < 400, "{per_ray} box tests per ray along {d}");
     }
 }
+
+/// The positions of `grid(n, height)` (same vertex order), for deforming a grid in place.
+fn grid_positions(n: u32, height: impl Fn(f32, f32) -> f32) -> Vec<Vec3> {
+    grid(n, height).positions.clone()
+}
+
+/// A rolling wave at frame `frame`, amplitude 0.15.
+fn wave(frame: u32) -> impl Fn(f32, f32) -> f32 {
+    let phase = 0.9 * frame as f32;
+    move |x, z| 0.15 * (7.0 * x + phase).sin() * (5.0 * z - 0.5 * phase).cos()
+}
+
+#[test]
+fn deforming_mesh_follows_its_positions() {
+    let n = 24;
+    let water = grid(n, |_, _| 0.0);
+    let cube = cube();
+    let instances = vec![
+        inst(
+            &cube,
+            Affine3A::from_scale_rotation_translation(
+                Vec3::splat(0.2),
+                Quat::from_rotation_y(0.3),
+                Vec3::new(0.5, -0.5, 0.5),
+            ),
+        ),
+        // Two instances of the deforming mesh: both follow it.
+        inst(&water, Affine3A::from_scale(Vec3::new(2.0, 1.0, 2.0))),
+        inst(
+            &water,
+            Affine3A::from_translation(Vec3::new(2.5, 0.3, 0.0)) * Affine3A::from_rotation_y(0.5),
+        ),
+    ];
+    assert_eq!(mesh_indices(&instances), vec![0, 1, 1]);
+    let mut scene =
+        CpuScene::with_options(instances.clone(), &SceneOptions::deformable([1])).unwrap();
+    assert_eq!(
+        (scene.mesh_count(), scene.instance_meshes()),
+        (2, &[0, 1, 1][..])
+    );
+    let mut rng = Pcg32::new(5, 9);
+    for frame in 1..=3 {
+        let positions = grid_positions(n, wave(frame));
+        scene.update_mesh_positions(1, &positions).unwrap();
+        assert_eq!(scene.instances()[1].mesh.positions, positions);
+        assert!(Arc::ptr_eq(
+            &scene.instances()[1].mesh,
+            &scene.instances()[2].mesh
+        ));
+        // The refitted scene against brute force over the deformed triangles...
+        let tris = flatten(scene.instances());
+        let rays = random_rays(&mut rng, &tris, Vec3::new(1.5, 0.0, 1.0), 2.0, 3000);
+        let mut edge_cases = 0;
+        for ray in &rays {
+            edge_cases += check(&scene, &tris, ray, 1e-4) as usize;
+        }
+        assert!(edge_cases * 100 < rays.len(), "{edge_cases} edge cases");
+        // ...and against a scene built from scratch on the deformed mesh: the same
+        // triangles, so the same closest t bit for bit (the trees differ, so only exact ties
+        // may pick another triangle).
+        let fresh = CpuScene::new(scene.instances().to_vec());
+        let mut same_ids = 0;
+        let mut hits = 0;
+        for ray in &rays {
+            let (a, b) = (scene.closest_hit(ray), fresh.closest_hit(ray));
+            assert_eq!(a.map(|h| h.t), b.map(|h| h.t), "{ray:?}");
+            let same = a.map(|h| (h.instance, h.primitive)) == b.map(|h| (h.instance, h.primitive));
+            if same {
+                // The normals come from the new positions in both.
+                assert_eq!(a, b, "{ray:?}");
+            }
+            same_ids += same as usize;
+            hits += a.is_some() as usize;
+        }
+        assert!(hits > rays.len() / 3, "{hits} hits");
+        assert!(same_ids * 1000 >= rays.len() * 999, "{same_ids}");
+    }
+    // A ray straight down onto the wave's crest sees the new height (the grid spans
+    // [0, 2]^2 under instance 1's scale).
+    let (x, z) = (0.5f32, 0.5f32);
+    let h = wave(3)(x, z);
+    let hit = scene
+        .closest_hit(&Ray::new(Vec3::new(2.0 * x, 1.0, 2.0 * z), Vec3::NEG_Y))
+        .unwrap();
+    assert_eq!(hit.instance, 1);
+    assert!(
+        (hit.position.y - h).abs() < 2e-3,
+        "{} vs {h}",
+        hit.position.y
+    );
+}
+
+#[test]
+fn deformable_mesh_keeps_triangles_that_gain_area() {
+    // Triangle 1 starts collapsed to a point; a static build would drop it for good.
+    let p = vec![
+        Vec3::ZERO,
+        Vec3::X,
+        Vec3::Y,
+        Vec3::new(3.0, 0.0, 0.0),
+        Vec3::new(3.0, 0.0, 0.0),
+        Vec3::new(3.0, 0.0, 0.0),
+    ];
+    let m = mesh("collapsing", p.clone(), (0..6).collect());
+    let mut scene = CpuScene::with_options(
+        vec![inst(&m, Affine3A::IDENTITY)],
+        &SceneOptions::deformable([0]),
+    )
+    .unwrap();
+    let ray = Ray::new(Vec3::new(3.2, 0.2, 1.0), Vec3::NEG_Z);
+    assert!(scene.closest_hit(&ray).is_none());
+    let mut q = p;
+    q[4] = Vec3::new(4.0, 0.0, 0.0);
+    q[5] = Vec3::new(3.0, 1.0, 0.0);
+    scene.update_mesh_positions(0, &q).unwrap();
+    let hit = scene.closest_hit(&ray).unwrap();
+    assert_eq!((hit.primitive, hit.t), (1, 1.0));
+    // And collapsing a triangle makes it unhittable again.
+    q[1] = Vec3::ZERO;
+    scene.update_mesh_positions(0, &q).unwrap();
+    assert!(
+        scene
+            .closest_hit(&Ray::new(Vec3::new(0.2, 0.2, 1.0), Vec3::NEG_Z))
+            .is_none()
+    );
+    assert!(scene.closest_hit(&ray).is_some());
+}
+
+#[test]
+fn update_mesh_positions_refuses_bad_input() {
+    let water = grid(4, |_, _| 0.0);
+    let cube = cube();
+    let instances = vec![
+        inst(&cube, Affine3A::IDENTITY),
+        inst(&water, Affine3A::IDENTITY),
+    ];
+    assert_eq!(
+        CpuScene::with_options(instances.clone(), &SceneOptions::deformable([2])).err(),
+        Some(TraceError::DeformableIndex { index: 2, count: 2 })
+    );
+    let mut scene = CpuScene::with_options(instances, &SceneOptions::deformable([1])).unwrap();
+    let ray = Ray::new(Vec3::new(0.3, 5.0, 0.6), Vec3::NEG_Y);
+    let before = scene.closest_hit(&ray);
+    let good = grid_positions(4, |x, _| x);
+    assert_eq!(
+        scene.update_mesh_positions(2, &good),
+        Err(TraceError::MeshIndex { index: 2, count: 2 })
+    );
+    let err = scene.update_mesh_positions(0, &good).unwrap_err();
+    assert!(
+        matches!(err, TraceError::NotDeformable { index: 0, .. }),
+        "{err}"
+    );
+    assert!(
+        err.to_string().contains("SceneOptions::deformable_meshes"),
+        "{err}"
+    );
+    let err = scene.update_mesh_positions(1, &good[1..]).unwrap_err();
+    assert_eq!(
+        err,
+        TraceError::VertexCount {
+            index: 1,
+            name: "grid".into(),
+            expected: 25,
+            got: 24
+        }
+    );
+    assert!(err.to_string().contains("24 positions"), "{err}");
+    let mut bad = good.clone();
+    bad[7].y = f32::NAN;
+    let err = scene.update_mesh_positions(1, &bad).unwrap_err();
+    assert!(
+        matches!(err, TraceError::NonFinitePosition { vertex: 7, .. }),
+        "{err}"
+    );
+    bad[7].y = f32::INFINITY;
+    assert!(scene.update_mesh_positions(1, &bad).is_err());
+    // Nothing changed.
+    assert_eq!(scene.closest_hit(&ray), before);
+    assert_eq!(scene.instances()[1].mesh.positions, water.positions);
+}

@@ -30,6 +30,21 @@
 //!
 //! Moving objects: [`GpuScene::update_transforms`] rewrites the instance records and
 //! rebuilds the TLAS in place (same handle, same descriptor set); the BLASes are reused.
+//!
+//! Deforming meshes (water, cloth: same topology, vertices moving): a mesh listed in
+//! [`SceneOptions::deformable_meshes`] gets its BLAS built with `ALLOW_UPDATE`, a host-visible
+//! staging buffer for its positions and a share of one update scratch buffer (sized by the
+//! largest `updateScratchSize`). [`GpuScene::write_mesh_positions`] fills the staging buffer;
+//! [`GpuScene::record_mesh_refit`] records the copy into the vertex buffer and an in-place
+//! BLAS update (`mode = UPDATE`, source = destination); [`GpuScene::record_rebuild`] then
+//! rebuilds the TLAS, which must follow because instance bounds change with the BLAS.
+//! [`GpuScene::update_mesh_positions`] does all three in one submission. Positions are in
+//! the mesh's object space, as at build time: the scene origin shifts only the instance
+//! transforms. Only listed meshes are updatable because `ALLOW_UPDATE` is not free: drivers
+//! may build a larger, less tightly optimised BLAS that traces more slowly (vendors advise
+//! it only for structures that will be updated), and each such mesh keeps a staging buffer.
+//! An update keeps the BLAS's topology, so a mesh whose shape changes completely traces
+//! best after a fresh build (a new scene).
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -41,6 +56,9 @@ use caustics_gpu::{Buffer, Context, GpuError, MemoryLocation, Result};
 use glam::{Affine3A, Vec3};
 
 use crate::InstanceDesc;
+use crate::cpu::{
+    MeshSlot, SceneOptions, TraceError, check_deformable, check_positions, deformable_flags,
+};
 
 /// The largest instance count: `instanceCustomIndex` has 24 bits.
 pub const MAX_INSTANCES: usize = 1 << 24;
@@ -98,7 +116,18 @@ struct GpuMesh {
     name: String,
     vertices: Buffer,
     indices: Buffer,
+    vertex_count: u32,
+    triangle_count: u32,
     blas: AccelStructure,
+    /// Host-visible copy source for new positions; `Some` exactly for deformable meshes,
+    /// whose BLAS is built with `ALLOW_UPDATE`.
+    staging: Option<Buffer>,
+}
+
+impl GpuMesh {
+    fn flags(&self) -> vk::BuildAccelerationStructureFlagsKHR {
+        blas_flags(self.staging.is_some())
+    }
 }
 
 /// The scene's geometry and acceleration structures on the GPU; see the module header.
@@ -117,6 +146,9 @@ pub struct GpuScene {
     tlas: AccelStructure,
     /// Kept for TLAS rebuilds, so moving objects allocates nothing per frame.
     tlas_scratch: Scratch,
+    /// Scratch for BLAS updates, sized for the largest deformable mesh; `None` when no mesh
+    /// is deformable. Refits are separated by barriers, so they can share it.
+    update_scratch: Option<Scratch>,
     set_layout: vk::DescriptorSetLayout,
     descriptor_pool: vk::DescriptorPool,
     descriptor_set: vk::DescriptorSet,
@@ -332,16 +364,27 @@ fn instances_geometry<'a>(instances: &Buffer) -> vk::AccelerationStructureGeomet
 const BUILD_FLAGS: vk::BuildAccelerationStructureFlagsKHR =
     vk::BuildAccelerationStructureFlagsKHR::PREFER_FAST_TRACE;
 
+/// A BLAS's build flags: deformable meshes add `ALLOW_UPDATE`, which every later update
+/// must repeat.
+fn blas_flags(deformable: bool) -> vk::BuildAccelerationStructureFlagsKHR {
+    if deformable {
+        BUILD_FLAGS | vk::BuildAccelerationStructureFlagsKHR::ALLOW_UPDATE
+    } else {
+        BUILD_FLAGS
+    }
+}
+
 fn build_sizes(
     loader: &khr::acceleration_structure::Device,
     ty: vk::AccelerationStructureTypeKHR,
+    flags: vk::BuildAccelerationStructureFlagsKHR,
     geometry: &vk::AccelerationStructureGeometryKHR<'_>,
     primitives: u32,
 ) -> vk::AccelerationStructureBuildSizesInfoKHR<'static> {
     let geometries = std::slice::from_ref(geometry);
     let info = vk::AccelerationStructureBuildGeometryInfoKHR::default()
         .ty(ty)
-        .flags(BUILD_FLAGS)
+        .flags(flags)
         .mode(vk::BuildAccelerationStructureModeKHR::BUILD)
         .geometries(geometries);
     let mut sizes = vk::AccelerationStructureBuildSizesInfoKHR::default();
@@ -386,10 +429,22 @@ fn accel_barrier(device: &ash::Device, cmd: vk::CommandBuffer) {
 
 impl GpuScene {
     /// Uploads the meshes and builds the BLASes and the TLAS (one submission, waited for).
+    /// No mesh is deformable; see [`GpuScene::with_options`].
     ///
     /// Errors: the device lacks acceleration structures; an instance mask does not fit in
     /// 8 bits; more than [`MAX_INSTANCES`] instances; a Vulkan or allocation failure.
     pub fn new(ctx: &Context, instances: &[InstanceDesc]) -> Result<GpuScene> {
+        Self::with_options(ctx, instances, &SceneOptions::default())
+    }
+
+    /// [`GpuScene::new`] with options: the BLASes of [`SceneOptions::deformable_meshes`] are
+    /// built updatable (see the module header). Errors also for a deformable index out of
+    /// range.
+    pub fn with_options(
+        ctx: &Context,
+        instances: &[InstanceDesc],
+        options: &SceneOptions,
+    ) -> Result<GpuScene> {
         let loader = loader(ctx, "building the GPU scene (acceleration structures)")?;
         if instances.len() > MAX_INSTANCES {
             return Err(GpuError::Invalid(format!(
@@ -424,13 +479,15 @@ impl GpuScene {
                 })
             })
             .collect();
+        let deformable = deformable_flags(options, distinct.len()).map_err(invalid)?;
 
         let input_usage = vk::BufferUsageFlags::ACCELERATION_STRUCTURE_BUILD_INPUT_READ_ONLY_KHR
             | vk::BufferUsageFlags::STORAGE_BUFFER;
         let mut meshes = Vec::with_capacity(distinct.len());
         let mut blas_scratch_offsets = Vec::with_capacity(distinct.len());
         let mut blas_scratch_size = 0u64;
-        for (m, mesh) in distinct.iter().enumerate() {
+        let mut update_scratch_size = None::<u64>;
+        for (m, (mesh, &deformable)) in distinct.iter().zip(&deformable).enumerate() {
             let label = format!("scene mesh {m} `{}`", mesh.name);
             let vertices = ctx.create_buffer_with_data(
                 &mesh.positions,
@@ -448,6 +505,7 @@ impl GpuScene {
             let sizes = build_sizes(
                 &loader,
                 vk::AccelerationStructureTypeKHR::BOTTOM_LEVEL,
+                blas_flags(deformable),
                 &geometry,
                 mesh.triangle_count() as u32,
             );
@@ -460,11 +518,29 @@ impl GpuScene {
             )?;
             blas_scratch_offsets.push(blas_scratch_size);
             blas_scratch_size += align_up(sizes.build_scratch_size.max(1), align);
+            let staging = if deformable {
+                update_scratch_size = Some(
+                    update_scratch_size
+                        .unwrap_or(0)
+                        .max(sizes.update_scratch_size),
+                );
+                Some(ctx.create_buffer(
+                    vertices.size(),
+                    vk::BufferUsageFlags::TRANSFER_SRC,
+                    MemoryLocation::CpuToGpu,
+                    &format!("{label} vertex staging"),
+                )?)
+            } else {
+                None
+            };
             meshes.push(GpuMesh {
                 name: mesh.name.clone(),
                 vertices,
                 indices,
+                vertex_count: mesh.positions.len() as u32,
+                triangle_count: mesh.triangle_count() as u32,
                 blas,
+                staging,
             });
         }
 
@@ -480,6 +556,7 @@ impl GpuScene {
         let tlas_sizes = build_sizes(
             &loader,
             vk::AccelerationStructureTypeKHR::TOP_LEVEL,
+            BUILD_FLAGS,
             &instances_geometry(&instance_buffer),
             instances.len() as u32,
         );
@@ -496,6 +573,9 @@ impl GpuScene {
             align,
             "scene tlas scratch",
         )?;
+        let update_scratch = update_scratch_size
+            .map(|size| create_scratch(ctx, size, align, "scene blas update scratch"))
+            .transpose()?;
 
         let set_layout = create_scene_set_layout(ctx, "scene tlas set layout")?;
         let (descriptor_pool, descriptor_set) = match create_scene_set(ctx, set_layout, &tlas) {
@@ -518,6 +598,7 @@ impl GpuScene {
             instance_buffer,
             tlas,
             tlas_scratch,
+            update_scratch,
             set_layout,
             descriptor_pool,
             descriptor_set,
@@ -548,7 +629,7 @@ impl GpuScene {
             .map(|((geometry, g), &offset)| {
                 vk::AccelerationStructureBuildGeometryInfoKHR::default()
                     .ty(vk::AccelerationStructureTypeKHR::BOTTOM_LEVEL)
-                    .flags(BUILD_FLAGS)
+                    .flags(g.flags())
                     .mode(vk::BuildAccelerationStructureModeKHR::BUILD)
                     .dst_acceleration_structure(g.blas.raw)
                     .geometries(std::slice::from_ref(geometry))
@@ -690,6 +771,146 @@ impl GpuScene {
         ctx.submit_and_wait("rebuild scene tlas", |cmd| self.record_rebuild(cmd))
     }
 
+    /// Stores new object-space positions (one per vertex) of distinct mesh `mesh_index` (see
+    /// [`crate::mesh_indices`]) in its staging buffer; the vertex buffer and the BLAS change
+    /// only when [`GpuScene::record_mesh_refit`] runs. The staging buffer is host-visible, so
+    /// the caller must not call this while a submitted refit of this mesh may still read it.
+    ///
+    /// Errors (nothing changes): the index is out of range, the mesh was not listed in
+    /// [`SceneOptions::deformable_meshes`], the vertex count differs, a position is not
+    /// finite.
+    pub fn write_mesh_positions(
+        &mut self,
+        ctx: &Context,
+        mesh_index: usize,
+        positions: &[Vec3],
+    ) -> Result<()> {
+        self.check_deformable(mesh_index, Some(positions))?;
+        let staging = self.meshes[mesh_index]
+            .staging
+            .as_mut()
+            .expect("checked deformable");
+        ctx.upload_slice(staging, positions)
+    }
+
+    /// Records the refit of distinct mesh `mesh_index` into `cmd`: the copy of the positions
+    /// last written by [`GpuScene::write_mesh_positions`] into the vertex buffer and an
+    /// in-place BLAS update, between barriers that order them after earlier builds, traces
+    /// and vertex reads, and before later ones. Follow it (after all refits of the frame)
+    /// with [`GpuScene::record_rebuild`]: the TLAS must be rebuilt after its BLASes change.
+    ///
+    /// Errors: the index is out of range or the mesh is not deformable.
+    pub fn record_mesh_refit(&self, cmd: vk::CommandBuffer, mesh_index: usize) -> Result<()> {
+        self.check_deformable(mesh_index, None)?;
+        let g = &self.meshes[mesh_index];
+        let staging = g.staging.as_ref().expect("checked deformable");
+        let scratch = self
+            .update_scratch
+            .as_ref()
+            .expect("a deformable mesh exists");
+        // Earlier builds and shaders may still read the vertex buffer (write after read,
+        // which needs only the execution dependency); the copy writes it.
+        let before_copy =
+            vk::MemoryBarrier::default().dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
+        // The update reads the vertices as a build input (shader read in the build stage);
+        // hit shaders read them as a storage buffer.
+        let after_copy = vk::MemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+            .dst_access_mask(vk::AccessFlags::SHADER_READ);
+        let region = vk::BufferCopy::default().size(staging.size());
+        // SAFETY: `cmd` is recording on this device; both buffers are the mesh's own and
+        // have the same size.
+        unsafe {
+            self.device.cmd_pipeline_barrier(
+                cmd,
+                vk::PipelineStageFlags::ACCELERATION_STRUCTURE_BUILD_KHR
+                    | vk::PipelineStageFlags::COMPUTE_SHADER,
+                vk::PipelineStageFlags::TRANSFER,
+                vk::DependencyFlags::empty(),
+                &[before_copy],
+                &[],
+                &[],
+            );
+            self.device
+                .cmd_copy_buffer(cmd, staging.raw(), g.vertices.raw(), &[region]);
+            self.device.cmd_pipeline_barrier(
+                cmd,
+                vk::PipelineStageFlags::TRANSFER,
+                vk::PipelineStageFlags::ACCELERATION_STRUCTURE_BUILD_KHR
+                    | vk::PipelineStageFlags::COMPUTE_SHADER,
+                vk::DependencyFlags::empty(),
+                &[after_copy],
+                &[],
+                &[],
+            );
+        }
+        accel_barrier(&self.device, cmd);
+        let geometry = triangles_geometry(&g.vertices, &g.indices, g.vertex_count);
+        let info = vk::AccelerationStructureBuildGeometryInfoKHR::default()
+            .ty(vk::AccelerationStructureTypeKHR::BOTTOM_LEVEL)
+            .flags(g.flags())
+            .mode(vk::BuildAccelerationStructureModeKHR::UPDATE)
+            .src_acceleration_structure(g.blas.raw)
+            .dst_acceleration_structure(g.blas.raw)
+            .geometries(std::slice::from_ref(&geometry))
+            .scratch_data(vk::DeviceOrHostAddressKHR {
+                device_address: scratch.address,
+            });
+        let range =
+            [vk::AccelerationStructureBuildRangeInfoKHR::default()
+                .primitive_count(g.triangle_count)];
+        // SAFETY: the BLAS was built with ALLOW_UPDATE from the same geometry description
+        // and primitive count; the scratch holds the largest updateScratchSize, and the
+        // barriers around order this update against every other build using it.
+        unsafe {
+            self.loader
+                .cmd_build_acceleration_structures(cmd, &[info], &[&range])
+        };
+        accel_barrier(&self.device, cmd);
+        Ok(())
+    }
+
+    /// Gives distinct mesh `mesh_index` new object-space positions, refits its BLAS and
+    /// rebuilds the TLAS (one submission, waited for): [`GpuScene::write_mesh_positions`],
+    /// [`GpuScene::record_mesh_refit`] and [`GpuScene::record_rebuild`] in one.
+    pub fn update_mesh_positions(
+        &mut self,
+        ctx: &Context,
+        mesh_index: usize,
+        positions: &[Vec3],
+    ) -> Result<()> {
+        self.write_mesh_positions(ctx, mesh_index, positions)?;
+        ctx.submit_and_wait("refit scene mesh", |cmd| {
+            self.record_mesh_refit(cmd, mesh_index)?;
+            self.record_rebuild(cmd);
+            Ok(())
+        })?
+    }
+
+    /// Whether distinct mesh `m` was built deformable (updatable).
+    pub fn is_deformable(&self, m: usize) -> bool {
+        self.meshes.get(m).is_some_and(|g| g.staging.is_some())
+    }
+
+    /// The error for an update of a mesh that is out of range, not deformable, or (with
+    /// `positions`) given the wrong vertex count or a non-finite position.
+    fn check_deformable(&self, mesh_index: usize, positions: Option<&[Vec3]>) -> Result<()> {
+        let slots: Vec<MeshSlot<'_>> = self
+            .meshes
+            .iter()
+            .map(|g| MeshSlot {
+                name: &g.name,
+                vertices: g.vertex_count as usize,
+                deformable: g.staging.is_some(),
+            })
+            .collect();
+        match positions {
+            Some(p) => check_positions(mesh_index, &slots, p),
+            None => check_deformable(mesh_index, &slots),
+        }
+        .map_err(invalid)
+    }
+
     fn write_instance_records(&mut self, ctx: &Context) -> Result<()> {
         let records: Vec<InstanceRecord> = self
             .transforms
@@ -702,6 +923,11 @@ impl GpuScene {
             .collect();
         ctx.upload_slice(&mut self.instance_buffer, &records)
     }
+}
+
+/// A refused scene argument as the GPU error type.
+fn invalid(e: TraceError) -> GpuError {
+    GpuError::Invalid(e.to_string())
 }
 
 fn create_scene_set(

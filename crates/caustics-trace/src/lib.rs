@@ -15,7 +15,7 @@ pub mod gpu_types;
 pub mod tracer;
 pub mod vulkan;
 
-pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, TraceError};
+pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, SceneOptions, TraceError, mesh_indices};
 pub use tracer::{
     CpuTracer, SceneSummary, TraceChoice, Tracer, TracerError, create_tracer, preferred_backends,
     self_test,

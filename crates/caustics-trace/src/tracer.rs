@@ -29,9 +29,9 @@ use caustics_gpu::{Buffer, Context, DeviceKind, GpuError, TraceBackend};
 use glam::{Affine3A, Vec3};
 
 use crate::compute_bvh::{ComputeBvhError, ComputeBvhScene, ComputeBvhTracer};
-use crate::cpu::{CpuScene, InstanceDesc, Ray, TraceError};
+use crate::cpu::{CpuScene, InstanceDesc, Ray, SceneOptions, TraceError};
 use crate::gpu_types::{GpuHit, GpuRay, compare, trace_cpu};
-use crate::vulkan::{GpuScene, RayQueryTracer};
+use crate::vulkan::{GpuScene, RayQueryTracer, RtPipelineTracer};
 
 /// Why a tracer could not be made or could not trace.
 #[derive(Debug, thiserror::Error)]
@@ -105,6 +105,12 @@ pub trait Tracer: Send + Sync {
     /// `record` or `trace` sees the new positions.
     fn update_transforms(&mut self, transforms: &[Affine3A]) -> Result<()>;
 
+    /// Gives distinct mesh `mesh_index` (numbered as [`crate::mesh_indices`] does) new
+    /// object-space positions, same topology, and refits its BVH or BLAS in place; the mesh
+    /// must be listed in [`SceneOptions::deformable_meshes`]. GPU backends finish the update
+    /// before returning. Errors leave the scene unchanged.
+    fn update_mesh_positions(&mut self, mesh_index: usize, positions: &[Vec3]) -> Result<()>;
+
     /// Records the trace of the first `count` rays of `rays` (GpuRay records) into `hits`
     /// (GpuHit records) into `cmd`. The caller makes the rays' writes visible to
     /// shader reads before and waits for shader writes before reading the hits; the tracer
@@ -170,8 +176,9 @@ pub fn preferred_backends(kind: DeviceKind) -> [TraceBackend; 4] {
     }
 }
 
-/// The tracer for `instances` by `choice`. `ctx` is `None` where no Vulkan device exists:
-/// then only the CPU backend can be made (and `Auto` makes it).
+/// The tracer for `instances` by `choice`, with `options` (deformable meshes). `ctx` is
+/// `None` where no Vulkan device exists: then only the CPU backend can be made (and `Auto`
+/// makes it).
 ///
 /// Each automatic candidate must pass [`self_test`]; one that fails is reported on stderr
 /// and skipped. A named backend is made without the self-test, and one the device lacks is
@@ -180,12 +187,13 @@ pub fn create_tracer(
     ctx: Option<&Arc<Context>>,
     choice: TraceChoice,
     instances: &[InstanceDesc],
+    options: &SceneOptions,
 ) -> Result<Box<dyn Tracer>> {
     match choice {
-        TraceChoice::Backend(backend) => make(ctx, backend, instances),
+        TraceChoice::Backend(backend) => make(ctx, backend, instances, options),
         TraceChoice::Auto => {
             let Some(ctx) = ctx else {
-                return make(None, TraceBackend::Cpu, instances);
+                return make(None, TraceBackend::Cpu, instances, options);
             };
             let features = ctx.features();
             for backend in preferred_backends(ctx.device_info().kind) {
@@ -198,9 +206,9 @@ pub fn create_tracer(
                     eprintln!("warning: {e}; trying the next trace backend");
                     continue;
                 }
-                return make(Some(ctx), backend, instances);
+                return make(Some(ctx), backend, instances, options);
             }
-            make(Some(ctx), TraceBackend::Cpu, instances)
+            make(Some(ctx), TraceBackend::Cpu, instances, options)
         }
     }
 }
@@ -209,9 +217,10 @@ fn make(
     ctx: Option<&Arc<Context>>,
     backend: TraceBackend,
     instances: &[InstanceDesc],
+    options: &SceneOptions,
 ) -> Result<Box<dyn Tracer>> {
     if backend == TraceBackend::Cpu {
-        return Ok(Box::new(CpuTracer::new(instances)));
+        return Ok(Box::new(CpuTracer::with_options(instances, options)?));
     }
     let Some(ctx) = ctx else {
         return Err(TracerError::NoDevice(
@@ -221,27 +230,23 @@ fn make(
     };
     let summary = SceneSummary::of(instances);
     Ok(match backend {
-        TraceBackend::RayQuery => {
-            let tracer = RayQueryTracer::new(ctx)?;
-            let scene = GpuScene::new(ctx, instances)?;
-            Box::new(RayQueryBackend {
+        TraceBackend::RayQuery | TraceBackend::RtPipeline => {
+            let tracer = if backend == TraceBackend::RayQuery {
+                HardwareTracer::RayQuery(RayQueryTracer::new(ctx)?)
+            } else {
+                HardwareTracer::RtPipeline(RtPipelineTracer::new(ctx)?)
+            };
+            let scene = GpuScene::with_options(ctx, instances, options)?;
+            Box::new(HardwareBackend {
                 ctx: ctx.clone(),
                 tracer,
                 scene,
                 summary,
             })
         }
-        TraceBackend::RtPipeline => {
-            return Err(GpuError::Unsupported {
-                what: "the rt-pipeline trace backend".to_string(),
-                hint: "it is not built into this version yet; use ray-query, compute-bvh or cpu"
-                    .to_string(),
-            }
-            .into());
-        }
         TraceBackend::ComputeBvh => {
             let tracer = ComputeBvhTracer::new(ctx)?;
-            let scene = ComputeBvhScene::new(ctx, instances)?;
+            let scene = ComputeBvhScene::with_options(ctx, instances, options)?;
             Box::new(ComputeBvhBackend {
                 ctx: ctx.clone(),
                 tracer,
@@ -259,12 +264,18 @@ fn make(
 /// against drivers that advertise what they cannot run.
 pub fn self_test(ctx: &Arc<Context>, backend: TraceBackend) -> Result<()> {
     let instances = self_test_scene();
-    let tracer = make(Some(ctx), backend, &instances)?;
+    let tracer = make(Some(ctx), backend, &instances, &SceneOptions::default())?;
     let oracle = CpuScene::new(instances);
     let mut rays = Vec::new();
     for j in 0..8 {
         for i in 0..8 {
-            let origin = Vec3::new(-1.75 + 0.5 * i as f32, 3.0, -1.75 + 0.5 * j as f32);
+            // Offsets off the half-unit lattice keep every ray clear of shared edges, where
+            // drivers may break ties differently from the oracle and both are right.
+            let origin = Vec3::new(
+                -1.7318 + 0.4931 * i as f32,
+                3.0,
+                -1.7093 + 0.4877 * j as f32,
+            );
             let direction = Vec3::new(0.1, -1.0, 0.05 * j as f32 - 0.2).normalize();
             rays.push(GpuRay::closest(&Ray::new(origin, direction)));
             rays.push(GpuRay::any(&Ray::new(origin, direction)));
@@ -337,6 +348,14 @@ impl CpuTracer {
         }
     }
 
+    /// [`CpuTracer::new`] with options; errors for a deformable mesh index out of range.
+    pub fn with_options(instances: &[InstanceDesc], options: &SceneOptions) -> Result<CpuTracer> {
+        Ok(CpuTracer {
+            summary: SceneSummary::of(instances),
+            scene: CpuScene::with_options(instances.to_vec(), options)?,
+        })
+    }
+
     /// The oracle scene itself, for callers that want `Hit` records with normals.
     pub fn scene(&self) -> &CpuScene {
         &self.scene
@@ -356,6 +375,10 @@ impl Tracer for CpuTracer {
         Ok(self.scene.update_transforms(transforms)?)
     }
 
+    fn update_mesh_positions(&mut self, mesh_index: usize, positions: &[Vec3]) -> Result<()> {
+        Ok(self.scene.update_mesh_positions(mesh_index, positions)?)
+    }
+
     fn record(&self, _: vk::CommandBuffer, _: &Buffer, _: &Buffer, _: u32) -> Result<()> {
         Err(TracerError::HostOnly)
     }
@@ -365,17 +388,26 @@ impl Tracer for CpuTracer {
     }
 }
 
-/// The ray-query backend behind the trait.
-struct RayQueryBackend {
+/// The two backends on hardware acceleration structures share the scene.
+enum HardwareTracer {
+    RayQuery(RayQueryTracer),
+    RtPipeline(RtPipelineTracer),
+}
+
+/// The ray-query or rt-pipeline backend behind the trait.
+struct HardwareBackend {
     ctx: Arc<Context>,
-    tracer: RayQueryTracer,
+    tracer: HardwareTracer,
     scene: GpuScene,
     summary: SceneSummary,
 }
 
-impl Tracer for RayQueryBackend {
+impl Tracer for HardwareBackend {
     fn backend(&self) -> TraceBackend {
-        TraceBackend::RayQuery
+        match self.tracer {
+            HardwareTracer::RayQuery(_) => TraceBackend::RayQuery,
+            HardwareTracer::RtPipeline(_) => TraceBackend::RtPipeline,
+        }
     }
 
     fn summary(&self) -> SceneSummary {
@@ -386,6 +418,12 @@ impl Tracer for RayQueryBackend {
         Ok(self.scene.update_transforms(&self.ctx, transforms)?)
     }
 
+    fn update_mesh_positions(&mut self, mesh_index: usize, positions: &[Vec3]) -> Result<()> {
+        Ok(self
+            .scene
+            .update_mesh_positions(&self.ctx, mesh_index, positions)?)
+    }
+
     fn record(
         &self,
         cmd: vk::CommandBuffer,
@@ -393,11 +431,17 @@ impl Tracer for RayQueryBackend {
         hits: &Buffer,
         count: u32,
     ) -> Result<()> {
-        Ok(self.tracer.record(cmd, &self.scene, rays, hits, count)?)
+        Ok(match &self.tracer {
+            HardwareTracer::RayQuery(t) => t.record(cmd, &self.scene, rays, hits, count)?,
+            HardwareTracer::RtPipeline(t) => t.record(cmd, &self.scene, rays, hits, count)?,
+        })
     }
 
     fn trace(&self, rays: &[GpuRay]) -> Result<Vec<GpuHit>> {
-        Ok(self.tracer.trace(&self.ctx, &self.scene, rays)?)
+        Ok(match &self.tracer {
+            HardwareTracer::RayQuery(t) => t.trace(&self.ctx, &self.scene, rays)?,
+            HardwareTracer::RtPipeline(t) => t.trace(&self.ctx, &self.scene, rays)?,
+        })
     }
 }
 
@@ -420,6 +464,12 @@ impl Tracer for ComputeBvhBackend {
 
     fn update_transforms(&mut self, transforms: &[Affine3A]) -> Result<()> {
         Ok(self.scene.update_transforms(&self.ctx, transforms)?)
+    }
+
+    fn update_mesh_positions(&mut self, mesh_index: usize, positions: &[Vec3]) -> Result<()> {
+        Ok(self
+            .scene
+            .update_mesh_positions(&self.ctx, mesh_index, positions)?)
     }
 
     fn record(
@@ -457,7 +507,8 @@ mod tests {
     #[test]
     fn without_a_device_only_the_cpu_backend_is_made() {
         let scene = self_test_scene();
-        let auto = create_tracer(None, TraceChoice::Auto, &scene).unwrap();
+        let auto =
+            create_tracer(None, TraceChoice::Auto, &scene, &SceneOptions::default()).unwrap();
         assert_eq!(auto.backend(), TraceBackend::Cpu);
         assert_eq!(auto.summary().instances, 3);
         assert_eq!(auto.summary().meshes, 2);
@@ -466,10 +517,15 @@ mod tests {
             TraceBackend::RayQuery,
             TraceBackend::ComputeBvh,
         ] {
-            let e = create_tracer(None, TraceChoice::Backend(b), &scene)
-                .err()
-                .unwrap()
-                .to_string();
+            let e = create_tracer(
+                None,
+                TraceChoice::Backend(b),
+                &scene,
+                &SceneOptions::default(),
+            )
+            .err()
+            .unwrap()
+            .to_string();
             assert!(e.contains(b.name()) && e.contains("--trace cpu"), "{e}");
         }
     }

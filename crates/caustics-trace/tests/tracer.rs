@@ -11,7 +11,8 @@ use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{MemoryLocation, TraceBackend, vk};
 use caustics_trace::gpu_types::{GpuHit, GpuRay, compare, trace_cpu};
 use caustics_trace::{
-    CpuScene, InstanceDesc, Ray, TraceChoice, create_tracer, preferred_backends, self_test,
+    CpuScene, InstanceDesc, Ray, SceneOptions, TraceChoice, create_tracer, preferred_backends,
+    self_test,
 };
 use glam::{Affine3A, Vec3};
 
@@ -64,7 +65,13 @@ fn every_device_backend_passes_the_self_test() {
 #[test]
 fn auto_takes_the_first_preferred_backend_the_device_has() {
     let ctx = Arc::new(validated_context());
-    let tracer = create_tracer(Some(&ctx), TraceChoice::Auto, &scene()).unwrap();
+    let tracer = create_tracer(
+        Some(&ctx),
+        TraceChoice::Auto,
+        &scene(),
+        &SceneOptions::default(),
+    )
+    .unwrap();
     let want = preferred_backends(ctx.device_info().kind)
         .into_iter()
         .find(|b| ctx.features().supports(*b))
@@ -84,7 +91,13 @@ fn recorded_traces_equal_host_traces_and_follow_moved_instances() {
         if b == TraceBackend::Cpu {
             continue;
         }
-        let mut tracer = create_tracer(Some(&ctx), TraceChoice::Backend(b), &scene()).unwrap();
+        let mut tracer = create_tracer(
+            Some(&ctx),
+            TraceChoice::Backend(b),
+            &scene(),
+            &SceneOptions::default(),
+        )
+        .unwrap();
         let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
         let ray_buf = ctx
             .create_buffer_with_data(&rays, usage, MemoryLocation::CpuToGpu, "tracer test rays")
@@ -132,6 +145,7 @@ fn the_cpu_backend_traces_host_slices_and_refuses_command_buffers() {
         Some(&ctx),
         TraceChoice::Backend(TraceBackend::Cpu),
         &scene(),
+        &SceneOptions::default(),
     )
     .unwrap();
     let rays = rays();

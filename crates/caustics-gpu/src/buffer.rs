@@ -21,6 +21,7 @@ pub struct Buffer {
     raw: vk::Buffer,
     allocation: Option<Allocation>,
     size: u64,
+    usage: vk::BufferUsageFlags,
     address: vk::DeviceAddress,
     name: String,
 }
@@ -33,6 +34,11 @@ impl Buffer {
     /// Size in bytes as requested.
     pub fn size(&self) -> u64 {
         self.size
+    }
+
+    /// The usage flags it was created with, the ones the module header adds included.
+    pub fn usage(&self) -> vk::BufferUsageFlags {
+        self.usage
     }
 
     /// The buffer device address, for `GL_EXT_buffer_reference` shaders.
@@ -135,6 +141,7 @@ impl Context {
             raw,
             allocation: Some(allocation),
             size,
+            usage,
             address: 0,
             name: name.to_string(),
         };
@@ -228,7 +235,7 @@ impl Context {
 }
 
 /// Copies bytes into a vector of `T` (the bytes need not be aligned for `T`).
-fn bytes_to_vec<T: bytemuck::Pod>(bytes: &[u8]) -> Vec<T> {
+pub(crate) fn bytes_to_vec<T: bytemuck::Pod>(bytes: &[u8]) -> Vec<T> {
     let mut out = vec![T::zeroed(); bytes.len() / std::mem::size_of::<T>()];
     bytemuck::cast_slice_mut::<T, u8>(&mut out).copy_from_slice(bytes);
     out

@@ -55,6 +55,16 @@ pub(crate) struct Shared {
     /// Boxed so the messenger's user-data pointer stays valid while `Shared` moves.
     messages: Box<Mutex<Messages>>,
     pub(crate) live_buffers: AtomicUsize,
+    pub(crate) live_images: AtomicUsize,
+    /// How `vkCmdBeginRendering` is reached; `None` without dynamic rendering.
+    pub(crate) dynamic_rendering: Option<DynamicRendering>,
+}
+
+/// Where the dynamic-rendering commands come from: Vulkan 1.3 core, or the KHR extension on
+/// a 1.2 device (whose entry points have the `KHR` suffix).
+pub(crate) enum DynamicRendering {
+    Core,
+    Khr(khr::dynamic_rendering::Device),
 }
 
 impl Shared {
@@ -111,18 +121,20 @@ impl Drop for Shared {
     }
 }
 
-/// Leaks found at shutdown (or whenever asked): live allocations and buffers.
+/// Leaks found at shutdown (or whenever asked): live allocations, buffers and images.
 #[derive(Clone, Debug, Default, PartialEq, Eq)]
 pub struct LeakReport {
     /// Live gpu-allocator allocations as (name, size in bytes).
     pub allocations: Vec<(String, u64)>,
     /// Buffers created by the context and not dropped yet.
     pub live_buffers: usize,
+    /// Images created by the context and not dropped yet.
+    pub live_images: usize,
 }
 
 impl LeakReport {
     pub fn is_empty(&self) -> bool {
-        self.allocations.is_empty() && self.live_buffers == 0
+        self.allocations.is_empty() && self.live_buffers == 0 && self.live_images == 0
     }
 }
 
@@ -130,8 +142,9 @@ impl std::fmt::Display for LeakReport {
     fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
         write!(
             f,
-            "{} live buffer(s), {} live allocation(s)",
+            "{} live buffer(s), {} live image(s), {} live allocation(s)",
             self.live_buffers,
+            self.live_images,
             self.allocations.len()
         )?;
         for (name, size) in &self.allocations {
@@ -386,7 +399,8 @@ impl Context {
         let (queue_family, family_props) = features::pick_queue_family(&instance, pd)
             .expect("`describe` marked devices without a compute queue unsuitable");
 
-        let (device, features) = create_device(&instance, pd, queue_family, &family_props)?;
+        let (device, features, khr_dynamic_rendering) =
+            create_device(&instance, pd, api_version, queue_family, &family_props)?;
         let device_guard = DeviceGuard(Some(device.clone()));
 
         let allocator = Allocator::new(&AllocatorCreateDesc {
@@ -407,6 +421,13 @@ impl Context {
 
         let debug_device =
             has_debug_utils.then(|| ext::debug_utils::Device::new(&instance, &device));
+        let dynamic_rendering = match (features.dynamic_rendering, khr_dynamic_rendering) {
+            (false, _) => None,
+            (true, false) => Some(DynamicRendering::Core),
+            (true, true) => Some(DynamicRendering::Khr(khr::dynamic_rendering::Device::new(
+                &instance, &device,
+            ))),
+        };
         let extensions = Extensions {
             acceleration_structure: features
                 .acceleration_structure
@@ -434,6 +455,8 @@ impl Context {
             debug_device,
             messages,
             live_buffers: AtomicUsize::new(0),
+            live_images: AtomicUsize::new(0),
+            dynamic_rendering,
         });
         let d = &shared.device;
         // SAFETY: the family and queue index exist (queue_count > 0 was checked).
@@ -585,6 +608,7 @@ impl Context {
         LeakReport {
             allocations,
             live_buffers: self.shared.live_buffers.load(Ordering::SeqCst),
+            live_images: self.shared.live_images.load(Ordering::SeqCst),
         }
     }
 
@@ -723,12 +747,15 @@ impl Drop for DeviceGuard {
 }
 
 /// Probes the optional features of `pd` and creates the device with all of them enabled.
+/// `api_version` is the version the context runs at; the last value returned says whether
+/// dynamic rendering comes from VK_KHR_dynamic_rendering (true) rather than Vulkan 1.3.
 fn create_device(
     instance: &ash::Instance,
     pd: vk::PhysicalDevice,
+    api_version: u32,
     queue_family: u32,
     family: &vk::QueueFamilyProperties,
-) -> Result<(ash::Device, Features)> {
+) -> Result<(ash::Device, Features, bool)> {
     let exts = features::device_extensions(instance, pd);
     let has = |name: &CStr| exts.contains(name);
     let has_as = has(khr::acceleration_structure::NAME) && has(khr::deferred_host_operations::NAME);
@@ -736,6 +763,9 @@ fn create_device(
     let has_rq = has_as && has(khr::ray_query::NAME);
     let has_mesh = has(ext::mesh_shader::NAME);
     let has_float = has(ext::shader_atomic_float::NAME);
+    // Dynamic rendering is core from Vulkan 1.3; a 1.2 device may have the KHR extension.
+    let core13 = api_version >= vk::API_VERSION_1_3;
+    let has_khr_dr = !core13 && has(khr::dynamic_rendering::NAME);
 
     // Probe: chain only the structs whose extension the device has.
     let mut p12 = vk::PhysicalDeviceVulkan12Features::default();
@@ -744,6 +774,8 @@ fn create_device(
     let mut p_rq = vk::PhysicalDeviceRayQueryFeaturesKHR::default();
     let mut p_mesh = vk::PhysicalDeviceMeshShaderFeaturesEXT::default();
     let mut p_float = vk::PhysicalDeviceShaderAtomicFloatFeaturesEXT::default();
+    let mut p13 = vk::PhysicalDeviceVulkan13Features::default();
+    let mut p_dr = vk::PhysicalDeviceDynamicRenderingFeatures::default();
     let core = {
         let mut p2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut p12);
         if has_as {
@@ -761,7 +793,14 @@ fn create_device(
         if has_float {
             p2 = p2.push_next(&mut p_float);
         }
-        // SAFETY: every chained struct belongs to a supported extension or to Vulkan 1.2.
+        if core13 {
+            p2 = p2.push_next(&mut p13);
+        }
+        if has_khr_dr {
+            p2 = p2.push_next(&mut p_dr);
+        }
+        // SAFETY: every chained struct belongs to a supported extension or to the Vulkan
+        // version the context runs at.
         unsafe { instance.get_physical_device_features2(pd, &mut p2) };
         p2.features
     };
@@ -776,6 +815,8 @@ fn create_device(
         ray_query: acceleration_structure && has_rq && on(p_rq.ray_query),
         tessellation_shader: on(core.tessellation_shader),
         geometry_shader: on(core.geometry_shader),
+        dynamic_rendering: (core13 && on(p13.dynamic_rendering))
+            || (has_khr_dr && on(p_dr.dynamic_rendering)),
         mesh_shader: has_mesh && on(p_mesh.mesh_shader),
         task_shader: has_mesh && on(p_mesh.mesh_shader) && on(p_mesh.task_shader),
         float_atomic_add: has_float && on(p_float.shader_buffer_float32_atomic_add),
@@ -820,6 +861,9 @@ fn create_device(
     let mut e_float = vk::PhysicalDeviceShaderAtomicFloatFeaturesEXT::default()
         .shader_buffer_float32_atomics(on(p_float.shader_buffer_float32_atomics))
         .shader_buffer_float32_atomic_add(true);
+    let mut e13 = vk::PhysicalDeviceVulkan13Features::default().dynamic_rendering(true);
+    let mut e_dr = vk::PhysicalDeviceDynamicRenderingFeatures::default().dynamic_rendering(true);
+    let khr_dynamic_rendering = features.dynamic_rendering && !core13;
 
     let mut ext_names: Vec<*const i8> = Vec::new();
     if features.acceleration_structure {
@@ -837,6 +881,9 @@ fn create_device(
     }
     if features.float_atomic_add {
         ext_names.push(ext::shader_atomic_float::NAME.as_ptr());
+    }
+    if khr_dynamic_rendering {
+        ext_names.push(khr::dynamic_rendering::NAME.as_ptr());
     }
 
     let priorities = [1.0f32];
@@ -861,13 +908,19 @@ fn create_device(
     if features.float_atomic_add {
         e2 = e2.push_next(&mut e_float);
     }
+    if features.dynamic_rendering && core13 {
+        e2 = e2.push_next(&mut e13);
+    }
+    if khr_dynamic_rendering {
+        e2 = e2.push_next(&mut e_dr);
+    }
     let info = vk::DeviceCreateInfo::default()
         .queue_create_infos(&queues)
         .enabled_extension_names(&ext_names)
         .push_next(&mut e2);
     // SAFETY: every enabled feature was reported by the probe above and every struct in the
-    // chain belongs to an enabled extension or to Vulkan 1.2.
+    // chain belongs to an enabled extension or to the Vulkan version the context runs at.
     let device =
         unsafe { instance.create_device(pd, &info, None) }.what("creating the Vulkan device")?;
-    Ok((device, features))
+    Ok((device, features, khr_dynamic_rendering))
 }

@@ -164,6 +164,9 @@ pub struct Features {
     pub ray_query: bool,
     pub tessellation_shader: bool,
     pub geometry_shader: bool,
+    /// Dynamic rendering (Vulkan 1.3 core, else VK_KHR_dynamic_rendering): what every
+    /// graphics pipeline of this crate renders with, so no render-pass objects exist.
+    pub dynamic_rendering: bool,
     /// VK_EXT_mesh_shader: mesh shaders, and task shaders when `task_shader`.
     pub mesh_shader: bool,
     pub task_shader: bool,
@@ -216,6 +219,10 @@ impl Features {
             ("ray query (VK_KHR_ray_query)", self.ray_query),
             ("tessellation shaders", self.tessellation_shader),
             ("geometry shaders", self.geometry_shader),
+            (
+                "dynamic rendering (Vulkan 1.3 or VK_KHR_dynamic_rendering)",
+                self.dynamic_rendering,
+            ),
             ("mesh shaders (VK_EXT_mesh_shader)", self.mesh_shader),
             ("task shaders (VK_EXT_mesh_shader)", self.task_shader),
             (

@@ -6,7 +6,12 @@
 //! - [`features`]: the device description and optional-feature probe, and the trace backends
 //!   a device can run.
 //! - [`buffer`]: buffers owning their allocation, staging upload and readback.
+//! - [`image`]: 2D images owning their allocation and a view, readback through staging.
+//! - [`commands`]: the [`Recorder`] handle: access kinds and barriers, dynamic rendering,
+//!   image-to-buffer copies, debug labels.
 //! - [`pipeline`]: compute pipelines from committed SPIR-V.
+//! - [`graphics`]: graphics pipelines (vertex, optional tessellation, geometry and
+//!   fragment stages) for dynamic rendering.
 //! - [`timer`]: per-pass GPU milliseconds from timestamp queries.
 //!
 //! Every object made through a [`Context`] keeps the device alive until it is dropped, so
@@ -14,19 +19,29 @@
 //! are reported as leaks on stderr.
 
 pub mod buffer;
+pub mod commands;
 pub mod context;
 pub mod error;
 pub mod features;
+pub mod graphics;
+pub mod image;
 pub mod pipeline;
 pub mod testing;
 pub mod timer;
 
 pub use ash::vk;
 pub use buffer::Buffer;
+pub use commands::{
+    Access, BufferBarrier, ColorTarget, DepthTarget, ImageBarrier, Recorder, Rendering,
+};
 pub use context::{Context, ContextOptions, DEVICE_VARIABLE, LeakReport, enumerate_devices};
 pub use error::{CPU_DRIVER_PACKAGE, GpuError, LOADER_PACKAGE, Result, VALIDATION_PACKAGE};
 pub use features::{ApiVersion, DeviceInfo, DeviceKind, Features, TraceBackend};
 pub use gpu_allocator::MemoryLocation;
+pub use graphics::{
+    Blend, ColorAttachment, DepthAttachment, GraphicsPipeline, GraphicsPipelineDesc, Tessellation,
+};
+pub use image::{Image, ImageDesc, format_aspect, texel_bytes};
 pub use pipeline::{ComputePipeline, ComputePipelineDesc};
 pub use timer::{GpuTimer, PassTime};
 
@@ -36,5 +51,8 @@ const _: () = {
     send_sync::<Context>();
     send_sync::<Buffer>();
     send_sync::<ComputePipeline>();
+    send_sync::<GraphicsPipeline>();
+    send_sync::<Image>();
+    send_sync::<Recorder>();
     send_sync::<GpuTimer>();
 };

@@ -61,6 +61,7 @@ fn feature_probe() {
         assert!(f.mesh_shader, "lavapipe has mesh shaders");
         assert!(f.float_atomic_add, "lavapipe has float atomic add");
         assert!(f.tessellation_shader && f.geometry_shader);
+        assert!(f.dynamic_rendering, "lavapipe has dynamic rendering");
         assert!(f.timestamps && f.timestamp_period_ns > 0.0);
         assert_eq!(backends, TraceBackend::ALL.to_vec());
         assert!(ctx.extensions().acceleration_structure.is_some());

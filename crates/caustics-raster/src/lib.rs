@@ -1,9 +1,19 @@
 //! `caustics-raster`: the rasterisation side of the caustics renderer.
 //!
-//! This milestone holds the CPU math the GPU passes will use: [`light_view`], the view of the
-//! water from the light that the caustics map (step 2 of seed section 14.3) is rendered
-//! with, and the flux each caustics-map texel carries.
+//! - [`light_view`]: the view of the water from the light that the caustics map (step 2 of
+//!   seed section 14.3) is rendered with, and the flux each caustics-map texel carries (CPU
+//!   math, shared with the shaders through `LightView::view_proj`).
+//! - [`water_mesh`]: the frame's water mesh in GPU buffers.
+//! - [`caustics_map`]: step 2 on the GPU, the water's positions and normals seen from the
+//!   light, as render targets and as the storage buffers step 3 traces from.
+//!
+//! Passes follow one shape: created once with `new(ctx, ..)`, recorded every frame into the
+//! caller's command buffer with `record(&mut self, cmd, &Inputs) -> Outputs`.
 
+pub mod caustics_map;
 pub mod light_view;
+pub mod water_mesh;
 
+pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
 pub use light_view::{LightView, LightViewError, Projection};
+pub use water_mesh::{WaterMeshBuffers, grid_bounds};

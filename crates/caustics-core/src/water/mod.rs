@@ -26,9 +26,12 @@
 //! Both are wound so that the geometric normal (b - a) x (c - a) of flat water is +y
 //! (z x x = +y); the renderer relies on that.
 
+pub mod gpu;
 pub mod ocean;
 pub mod spectrum;
 pub mod waves;
+
+pub use gpu::WaterVertex;
 
 pub use ocean::{FieldSample, MAX_FFT_SIZE, MIN_FFT_SIZE, OceanFields, OceanTile, fft_size_for};
 pub use spectrum::{

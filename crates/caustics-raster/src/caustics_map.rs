@@ -1,0 +1,427 @@
+//! Step 2 of the method (seed section 14.3): the caustics map, the water surface seen from
+//! the light.
+//!
+//! Inputs ([`CausticsMapInputs`]): the current frame's water mesh, a vertex buffer of
+//! [`WaterVertex`] records (world space; `vec4 position` with w = 1, `vec4 normal` with
+//! w = 0, 32 bytes, see `caustics_core::water::gpu`) with `VERTEX_BUFFER` usage and a u32
+//! triangle-list index buffer with `INDEX_BUFFER` usage (as [`crate::WaterMeshBuffers`]
+//! makes them), and the [`LightView`]: for the sun a parallel projection along its direction
+//! fitted to the water's bounds, for a spot a square perspective frustum of the cone's
+//! half-angle. The caller makes the buffers' writes visible to [`Access::VertexInput`].
+//!
+//! Outputs ([`CausticsMapOutputs`]), all `size x size` texels, `size` being
+//! `render.caustics_map` (1 to [`MAX_SIZE`]):
+//! * two `R32G32B32A32_SFLOAT` render targets: `position` holds the world position of the
+//!   water nearest the light along the texel's centre ray with w = 1, or (0, 0, 0, 0) where
+//!   the ray misses the water (or, for a spot, leaves the cone: those texels carry no flux);
+//!   `normal` holds the interpolated vertex normal there, renormalised, with w = the index of
+//!   the water triangle hit (triangle `t` of the index buffer, exact as a float up to 2^24),
+//!   and (0, 0, 0, 0) where invalid;
+//! * the same texels copied into two storage buffers, `vec4 position_valid[size * size]` and
+//!   `vec4 normal[size * size]`, texel `(x, y)` at index `x + size * y`: what the step-3
+//!   trace reads.
+//!
+//! Orientation: row `y` of the images and buffers is the texel row `y` of
+//! [`LightView::world_to_texel`]: it covers NDC y in `[2y/n - 1, 2(y+1)/n - 1]`, i.e.
+//! light-space `v = (ndc.y + 1) / 2` in `[y/n, (y+1)/n)`, row 0 at NDC y = -1 (Vulkan's
+//! viewport with a positive height), and column `x` likewise covers `u = (ndc.x + 1) / 2`.
+//! For the sun, `u` follows world x and `v` world z across the fitted rectangle on the mean
+//! water plane (row 0 at its smallest z). For a spot, `u` follows the light frame's `right =
+//! normalize(d x Y)` and `v` its `up = right x d` (with Z in place of Y for a light pointing
+//! straight up or down, where d x Y vanishes), `d` the light's direction. Texel `(x, y)`'s
+//! centre ray is [`LightView::texel_to_ray`]`(x, y, size)`.
+//!
+//! After [`CausticsMapPass::record`] the images are in [`Access::ShaderRead`]
+//! (`SHADER_READ_ONLY_OPTIMAL`) and both buffers' writes are visible to shader reads of
+//! any later stage and pipeline. The depth test (less, D32) keeps the water nearest the
+//! light where waves hide each other. The pass is labelled and timed as [`PASS_NAME`].
+//!
+//! Shaders: `shaders/caustics_map/caustics_map.vert` and `.frag`, push constants in
+//! `shaders/common/caustics_map.glsl`, vertex layout in `shaders/common/water_vertex.glsl`.
+
+use caustics_core::water::WaterVertex;
+use caustics_gpu::{
+    Access, Buffer, BufferBarrier, ColorAttachment, ColorTarget, Context, DepthAttachment,
+    DepthTarget, GpuError, GpuTimer, GraphicsPipeline, GraphicsPipelineDesc, Image, ImageBarrier,
+    ImageDesc, MemoryLocation, Recorder, Rendering, vk,
+};
+use glam::Mat4;
+
+use crate::light_view::{LightView, Projection};
+
+const VERT: &[u8] = include_bytes!("../../../shaders/spirv/caustics_map/caustics_map.vert.spv");
+const FRAG: &[u8] = include_bytes!("../../../shaders/spirv/caustics_map/caustics_map.frag.spv");
+
+/// The name of the pass in debug labels and timings.
+pub const PASS_NAME: &str = "caustics map";
+
+/// The largest map side, as `render.caustics_map` allows.
+pub const MAX_SIZE: u32 = 4096;
+
+/// Format of both render targets.
+pub const MAP_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+
+/// Format of the depth buffer the nearest water is found with.
+pub const DEPTH_FORMAT: vk::Format = vk::Format::D32_SFLOAT;
+
+/// Bytes of one texel of either output buffer (a vec4).
+pub const TEXEL_BYTES: u64 = 16;
+
+/// The most triangles whose index the normal's w holds exactly (floats count to 2^24).
+pub const MAX_TRIANGLES: u32 = 1 << 24;
+
+/// Why the pass could not be built or recorded.
+#[derive(Debug, thiserror::Error)]
+pub enum CausticsMapError {
+    #[error(
+        "caustics map size {0} is out of range: render.caustics_map must be 1 to {MAX_SIZE} \
+         texels per side"
+    )]
+    BadSize(u32),
+    #[error(
+        "the caustics map needs geometry shaders (its fragment shader reads gl_PrimitiveID, \
+         which SPIR-V ties to the Geometry capability); use a device with geometryShader"
+    )]
+    NoGeometryShader,
+    #[error("caustics map input: {0}")]
+    BadInput(String),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}
+
+pub type Result<T, E = CausticsMapError> = std::result::Result<T, E>;
+
+/// What the pass draws in one frame.
+#[derive(Clone, Copy)]
+pub struct CausticsMapInputs<'a> {
+    /// `WaterVertex[]`, world space, with `VERTEX_BUFFER` usage.
+    pub vertices: &'a Buffer,
+    /// `uint[index_count]`, a triangle list, with `INDEX_BUFFER` usage; every index must be
+    /// below the vertex count (the GPU cannot check it).
+    pub indices: &'a Buffer,
+    pub index_count: u32,
+    pub view: &'a LightView,
+}
+
+/// The maps of one frame; see the module header for contents, orientation and state.
+#[derive(Clone, Copy)]
+pub struct CausticsMapOutputs<'a> {
+    /// Texels per side.
+    pub size: u32,
+    /// World position, w = 1 valid / 0 invalid.
+    pub position: &'a Image,
+    /// World unit normal, w = triangle index (valid texels only).
+    pub normal: &'a Image,
+    /// `vec4 position_valid[size * size]`, texel `(x, y)` at `x + size * y`.
+    pub position_buffer: &'a Buffer,
+    /// `vec4 normal[size * size]`, same indexing.
+    pub normal_buffer: &'a Buffer,
+}
+
+/// Push constants of both shaders (`shaders/common/caustics_map.glsl`).
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Push {
+    view_proj: Mat4,
+    map_size: u32,
+    cone_mask: u32,
+    pad: [u32; 2],
+}
+
+const _: () = assert!(size_of::<Push>() == 80);
+
+/// The caustics-map pass: its pipeline, render targets and output buffers.
+pub struct CausticsMapPass {
+    rec: Recorder,
+    pipeline: GraphicsPipeline,
+    position: Image,
+    normal: Image,
+    depth: Image,
+    position_buffer: Buffer,
+    normal_buffer: Buffer,
+    size: u32,
+}
+
+impl CausticsMapPass {
+    /// Builds the pipeline and allocates a `size x size` map (render targets, depth, output
+    /// buffers: 68 bytes per texel, 1.06 GiB at 4096).
+    pub fn new(ctx: &Context, size: u32) -> Result<Self> {
+        if size == 0 || size > MAX_SIZE {
+            return Err(CausticsMapError::BadSize(size));
+        }
+        if !ctx.features().geometry_shader {
+            return Err(CausticsMapError::NoGeometryShader);
+        }
+        let bindings = [vk::VertexInputBindingDescription {
+            binding: 0,
+            stride: size_of::<WaterVertex>() as u32,
+            input_rate: vk::VertexInputRate::VERTEX,
+        }];
+        let attributes = [
+            vk::VertexInputAttributeDescription {
+                location: 0,
+                binding: 0,
+                format: vk::Format::R32G32B32_SFLOAT,
+                offset: std::mem::offset_of!(WaterVertex, position) as u32,
+            },
+            vk::VertexInputAttributeDescription {
+                location: 1,
+                binding: 0,
+                format: vk::Format::R32G32B32_SFLOAT,
+                offset: std::mem::offset_of!(WaterVertex, normal) as u32,
+            },
+        ];
+        let colors = [
+            ColorAttachment {
+                format: MAP_FORMAT,
+                blend: None,
+            },
+            ColorAttachment {
+                format: MAP_FORMAT,
+                blend: None,
+            },
+        ];
+        let pipeline = ctx.create_graphics_pipeline(&GraphicsPipelineDesc {
+            name: PASS_NAME,
+            vertex: VERT,
+            fragment: Some(FRAG),
+            vertex_bindings: &bindings,
+            vertex_attributes: &attributes,
+            topology: vk::PrimitiveTopology::TRIANGLE_LIST,
+            // The light view may mirror and the water is seen from either side, so nothing
+            // is culled.
+            cull_mode: vk::CullModeFlags::NONE,
+            push_constant_bytes: size_of::<Push>() as u32,
+            color_attachments: &colors,
+            depth: Some(DepthAttachment {
+                format: DEPTH_FORMAT,
+                compare: Some(vk::CompareOp::LESS),
+                write: true,
+            }),
+            ..Default::default()
+        })?;
+        let extent = vk::Extent2D {
+            width: size,
+            height: size,
+        };
+        let target = |name: &str, format, usage| {
+            ctx.create_image(&ImageDesc {
+                name,
+                format,
+                extent,
+                usage,
+            })
+        };
+        let map_usage = vk::ImageUsageFlags::COLOR_ATTACHMENT | vk::ImageUsageFlags::SAMPLED;
+        let position = target("caustics map positions", MAP_FORMAT, map_usage)?;
+        let normal = target("caustics map normals", MAP_FORMAT, map_usage)?;
+        let depth = target(
+            "caustics map depth",
+            DEPTH_FORMAT,
+            vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
+        )?;
+        let bytes = size as u64 * size as u64 * TEXEL_BYTES;
+        let buffer = |name: &str| {
+            ctx.create_buffer(
+                bytes,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+                name,
+            )
+        };
+        let position_buffer = buffer("caustics map position buffer")?;
+        let normal_buffer = buffer("caustics map normal buffer")?;
+        Ok(Self {
+            rec: ctx.recorder(),
+            pipeline,
+            position,
+            normal,
+            depth,
+            position_buffer,
+            normal_buffer,
+            size,
+        })
+    }
+
+    /// Texels per side.
+    pub fn size(&self) -> u32 {
+        self.size
+    }
+
+    /// Records the pass into `cmd` under the debug label [`PASS_NAME`]. Bad inputs are
+    /// refused before anything is recorded.
+    pub fn record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &CausticsMapInputs<'_>,
+    ) -> Result<CausticsMapOutputs<'_>> {
+        self.check(inputs)?;
+        self.rec.begin_label(cmd, PASS_NAME);
+        let result = self.record_checked(cmd, inputs);
+        self.rec.end_label(cmd);
+        result?;
+        Ok(self.outputs())
+    }
+
+    /// As [`CausticsMapPass::record`], inside a scope of `timer` named [`PASS_NAME`] (which
+    /// also labels it).
+    pub fn record_timed(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &CausticsMapInputs<'_>,
+        timer: &mut GpuTimer,
+    ) -> Result<CausticsMapOutputs<'_>> {
+        self.check(inputs)?;
+        timer.begin(cmd, PASS_NAME);
+        let result = self.record_checked(cmd, inputs);
+        timer.end(cmd);
+        result?;
+        Ok(self.outputs())
+    }
+
+    /// The maps as the last record left them (unspecified before the first).
+    pub fn outputs(&self) -> CausticsMapOutputs<'_> {
+        CausticsMapOutputs {
+            size: self.size,
+            position: &self.position,
+            normal: &self.normal,
+            position_buffer: &self.position_buffer,
+            normal_buffer: &self.normal_buffer,
+        }
+    }
+
+    fn check(&self, inputs: &CausticsMapInputs<'_>) -> Result<()> {
+        let bad = |msg: String| Err(CausticsMapError::BadInput(msg));
+        let (v, i) = (inputs.vertices, inputs.indices);
+        let stride = size_of::<WaterVertex>() as u64;
+        if !v.usage().contains(vk::BufferUsageFlags::VERTEX_BUFFER) {
+            return bad(format!(
+                "vertex buffer `{}` lacks VERTEX_BUFFER usage",
+                v.name()
+            ));
+        }
+        if !v.size().is_multiple_of(stride) {
+            return bad(format!(
+                "vertex buffer `{}` holds {} bytes, not a whole number of {stride}-byte \
+                 WaterVertex records",
+                v.name(),
+                v.size()
+            ));
+        }
+        if !i.usage().contains(vk::BufferUsageFlags::INDEX_BUFFER) {
+            return bad(format!(
+                "index buffer `{}` lacks INDEX_BUFFER usage",
+                i.name()
+            ));
+        }
+        let count = inputs.index_count;
+        if count == 0 || !count.is_multiple_of(3) {
+            return bad(format!(
+                "{count} indices do not make a triangle list (a non-zero multiple of 3)"
+            ));
+        }
+        if count as u64 * 4 > i.size() {
+            return bad(format!(
+                "{count} indices need {} bytes, index buffer `{}` holds {}",
+                count as u64 * 4,
+                i.name(),
+                i.size()
+            ));
+        }
+        if count / 3 > MAX_TRIANGLES {
+            return bad(format!(
+                "{} triangles are more than the {MAX_TRIANGLES} whose index a float holds",
+                count / 3
+            ));
+        }
+        if !inputs.view.view_proj.is_finite() {
+            return bad("the light view's matrix is not finite".to_string());
+        }
+        Ok(())
+    }
+
+    fn record_checked(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &CausticsMapInputs<'_>,
+    ) -> Result<()> {
+        let rec = &self.rec;
+        let (pos, nrm, depth) = (&self.position, &self.normal, &self.depth);
+        let (pos_buf, nrm_buf) = (&self.position_buffer, &self.normal_buffer);
+        let push = Push {
+            view_proj: inputs.view.view_proj,
+            map_size: self.size,
+            cone_mask: matches!(inputs.view.projection, Projection::Perspective { .. }) as u32,
+            pad: [0; 2],
+        };
+        // Binding and pushing may come before the rendering begins; a failed push then
+        // leaves nothing half-recorded.
+        self.pipeline.bind(cmd);
+        self.pipeline.push(cmd, &push)?;
+        // The targets are cleared, so their contents are discarded; the barrier still waits
+        // for the previous frame's readers (any shader) and depth writes.
+        rec.barrier(
+            cmd,
+            &[
+                ImageBarrier::discard(pos, Access::ShaderRead, Access::ColorAttachment),
+                ImageBarrier::discard(nrm, Access::ShaderRead, Access::ColorAttachment),
+                ImageBarrier::discard(depth, Access::DepthAttachment, Access::DepthAttachment),
+            ],
+            &[],
+        )?;
+        rec.begin_rendering(
+            cmd,
+            &Rendering {
+                name: PASS_NAME,
+                colors: &[
+                    ColorTarget {
+                        image: pos,
+                        clear: Some([0.0; 4]),
+                    },
+                    ColorTarget {
+                        image: nrm,
+                        clear: Some([0.0; 4]),
+                    },
+                ],
+                depth: Some(DepthTarget {
+                    image: depth,
+                    clear: Some(1.0),
+                }),
+            },
+        )?;
+        let d = rec.device();
+        // SAFETY: `cmd` is recording inside the rendering begun above; the buffers were
+        // checked for usage and size, and the pipeline's vertex input matches them.
+        unsafe {
+            d.cmd_bind_vertex_buffers(cmd, 0, &[inputs.vertices.raw()], &[0]);
+            d.cmd_bind_index_buffer(cmd, inputs.indices.raw(), 0, vk::IndexType::UINT32);
+            d.cmd_draw_indexed(cmd, inputs.index_count, 1, 0, 0, 0);
+        }
+        rec.end_rendering(cmd);
+        rec.barrier(
+            cmd,
+            &[
+                ImageBarrier::new(pos, Access::ColorAttachment, Access::TransferRead),
+                ImageBarrier::new(nrm, Access::ColorAttachment, Access::TransferRead),
+            ],
+            &[
+                BufferBarrier::new(pos_buf, Access::ShaderRead, Access::TransferWrite),
+                BufferBarrier::new(nrm_buf, Access::ShaderRead, Access::TransferWrite),
+            ],
+        )?;
+        rec.copy_image_to_buffer(cmd, pos, pos_buf, 0)?;
+        rec.copy_image_to_buffer(cmd, nrm, nrm_buf, 0)?;
+        rec.barrier(
+            cmd,
+            &[
+                ImageBarrier::new(pos, Access::TransferRead, Access::ShaderRead),
+                ImageBarrier::new(nrm, Access::TransferRead, Access::ShaderRead),
+            ],
+            &[
+                BufferBarrier::new(pos_buf, Access::TransferWrite, Access::ShaderRead),
+                BufferBarrier::new(nrm_buf, Access::TransferWrite, Access::ShaderRead),
+            ],
+        )?;
+        Ok(())
+    }
+}

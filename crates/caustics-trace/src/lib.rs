@@ -5,7 +5,9 @@
 //! primitive ids. It is the oracle the GPU backends are checked against. [`gpu_types`] holds
 //! the ray and hit records the GPU backends share, and the oracle's answers in that form.
 //! [`vulkan`] holds the GPU scene (acceleration structures) and the ray-query tracer;
-//! [`compute_bvh`] the compute-shader BVH tracer that runs on every Vulkan device.
+//! [`compute_bvh`] the compute-shader BVH tracer that runs on every Vulkan device. Every
+//! scene takes the same [`SceneOptions`]; meshes it declares deformable (water, cloth) take
+//! new vertex positions each frame through `update_mesh_positions`, which refits their BVH.
 
 pub mod compute_bvh;
 pub mod cpu;

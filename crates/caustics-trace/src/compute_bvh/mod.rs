@@ -17,8 +17,9 @@
 //! meshes are stored once; and the object-space triangle test is bit for bit the oracle's,
 //! so ids agree on shared edges. The price is one ray transform per instance entered, which
 //! is small for the scenes of this renderer (a water mesh and a few objects). BENCHMARKS.md
-//! ("BVH layout") measures both layouts: a flattened BVH traces somewhat faster but its
-//! per-frame rebuild costs far more than the tracing it saves.
+//! ("BVH layout") measures both layouts: a flattened BVH traces up to 39 % more rays per
+//! second in this shader on lavapipe, but at this renderer's ray counts its per-frame
+//! rebuild costs far more than the tracing it saves.
 //!
 //! Deforming meshes: a mesh listed in [`SceneOptions::deformable_meshes`] keeps a host copy
 //! of its pairs and triangles; [`ComputeBvhScene::update_mesh_positions`] refits that copy

@@ -7,7 +7,10 @@
 //! [`vulkan`] holds the GPU scene (acceleration structures) and the two hardware tracers on
 //! it, ray query (compute shader) and ray-tracing pipeline (`vkCmdTraceRaysKHR`, for GPUs
 //! without ray queries); [`compute_bvh`] the compute-shader BVH tracer that runs on every
-//! Vulkan device.
+//! Vulkan device. [`tracer`] puts all four behind the [`Tracer`] trait and chooses one.
+//! Every scene takes the same [`SceneOptions`]; meshes it declares deformable (water, cloth)
+//! take new vertex positions each frame through `update_mesh_positions`, which refits their
+//! BVH.
 
 pub mod compute_bvh;
 pub mod cpu;

@@ -1,11 +1,16 @@
 #!/usr/bin/env bash
 # Runs on the GPU machine, from the repository root, after ci/device/prepare.sh here:
 # unpacks the Vulkan loader, points the loader at the NVIDIA driver if needed, and runs
-#   1. `caustics info` (device, features, trace backends),
+#   1. `caustics info` (device, features, every trace backend with its self-test),
 #   2. the compute-BVH backend's test suite against the CPU oracle, validation on,
 #   3. compute-BVH throughput on 4M caustic-style rays (GPU timestamps),
 #   4. one CPU reference render, for the machine's CPU time,
-# then prints a short table. Everything also lands in $OUT for the caller.
+#   5. `caustics bench --trace` of rt-pipeline and compute-bvh at the default sizes (10k, 100k
+#      and 1M triangles; 64^2 to 2048^2 rays; GPU timestamps), and of the CPU backend on the
+#      16 cores up to 1024^2 rays (well under a minute together; a backend that cannot be
+#      made is reported with its reason and the rest still run),
+# then prints a short table. Everything also lands in $OUT for the caller (8 files, the most
+# that come back).
 set -uo pipefail
 out=${OUT:-/tmp/out}
 mkdir -p "$out"
@@ -29,13 +34,33 @@ grep -E 'Mrays/s' "$out/throughput.txt"
 root=$PWD
 TIMEFORMAT=%R
 render_s=$( { time (cd "$out" && "$root/.device/caustics" render --camera below --out below.png --exr below.exr > render.txt 2>&1); } 2>&1 )
+# Trace-backend throughput; the tables go to the terminal, the rows to the final table.
+bench_gpu=$(.device/caustics bench --trace --backends rt-pipeline,compute-bvh --json "$out/bench_trace.json" 2>&1)
+echo "$bench_gpu"
+bench_cpu=$(.device/caustics bench --trace --backends cpu --rays 64,256,1024 --json "$out/bench_trace_cpu.json" 2>&1)
+echo "$bench_cpu"
+# One final-table row per bench row ("| backend | clock | triangles | rays | median ms | p95 ms
+# | Mrays/s | same hits as CPU oracle |") and per backend that could not run.
+bench_rows() {
+    awk -F' *[|] *' '
+        /^[|] (rt-pipeline|ray-query|compute-bvh|cpu) [|]/ {
+            printf "| bench --trace %s, %s triangles, %s rays, %s | %s ms median, %s Mrays/s, oracle %s |\n", $2, $4, $5, $3, $6, $8, $9
+        }
+        /^(rt-pipeline|ray-query|compute-bvh|cpu): (not available|failed)/ {
+            name = $0; sub(/: .*/, "", name); why = $0; sub(/^[^:]*: /, "", why)
+            printf "| bench --trace %s | %s |\n", name, why
+        }'
+}
 echo
 echo "| what | result |"
 echo "|---|---|"
 echo "| GPU | $gpu |"
 echo "| chosen Vulkan device | $(grep -m1 'chosen:' "$out/info.txt" | sed 's/^ *chosen: //') |"
-echo "| trace backends | $(grep -m1 'trace backends:' "$out/info.txt" | sed 's/^ *trace backends: //') |"
+echo "| usable trace backends | $(grep -m1 'usable trace backends:' "$out/info.txt" | sed 's/^ *usable trace backends: //') |"
+echo "| --trace auto | $(grep -m1 -- '--trace auto:' "$out/info.txt" | sed 's/^ *--trace auto: //') |"
 echo "| validation | $(grep -m1 'validation:' "$out/info.txt" | sed 's/^ *validation: //') |"
 echo "| compute-bvh suite vs CPU oracle | ${suite:-did not run} |"
 grep -E 'Mrays/s' "$out/throughput.txt" | while read -r line; do echo "| compute-bvh ${line%%:*} | ${line#*: } |"; done
 echo "| CPU reference render, below, $(nproc) cores | ${render_s} s |"
+echo "$bench_gpu" | bench_rows
+echo "$bench_cpu" | bench_rows

@@ -1,17 +1,23 @@
-//! The `caustics` binary: `render` (headless, PNG + multi-layer EXR) and `info` (scene and
-//! backend report).
+//! The `caustics` binary: `render` (headless, PNG + multi-layer EXR), `info` (scene,
+//! device and trace-backend report, with `--trace` one backend's self-test) and
+//! `bench --trace` (trace-backend throughput, `bench.rs`).
 //!
 //! Every failure prints one message naming the problem and what to do, and exits with
 //! code 2; nothing the user types makes it panic.
 
+mod bench;
 mod output;
+mod trace;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
+use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use caustics_core::scene::{self, Light, Scene, SurfaceKind};
+use caustics_gpu::TraceBackend;
 use caustics_reference::RenderOptions;
+use caustics_trace::{InstanceDesc, TraceChoice, preferred_backends, self_test};
 use clap::{Parser, Subcommand, ValueEnum};
 
 #[derive(Parser)]
@@ -37,7 +43,14 @@ enum Command {
         /// Enable the Vulkan validation layer and report its messages.
         #[arg(long)]
         validate: bool,
+        /// Report only this trace backend (auto, rt-pipeline, ray-query, compute-bvh or cpu):
+        /// which one would be used here, made for the scene's objects, and its self-test
+        /// against the CPU oracle. Fails (exit code 2) when it cannot run here.
+        #[arg(long, value_name = "BACKEND", value_parser = trace::parse_choice)]
+        trace: Option<TraceChoice>,
     },
+    /// Benchmark: `--trace` measures the trace backends' throughput on caustic rays.
+    Bench(BenchArgs),
 }
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
@@ -85,13 +98,64 @@ struct RenderArgs {
     /// Exposure offset in stops for the PNG (overrides `render.exposure`).
     #[arg(long)]
     exposure: Option<f32>,
+    /// Trace backend of the GPU renderer: auto, rt-pipeline, ray-query, compute-bvh or cpu.
+    /// `auto` takes the first of the device kind's preference order that the device has and
+    /// that passes a self-test against the CPU oracle.
+    #[arg(long, value_name = "BACKEND", value_parser = trace::parse_choice, default_value = "auto")]
+    trace: TraceChoice,
+}
+
+#[derive(clap::Args)]
+struct BenchArgs {
+    /// Measure the trace backends (Mrays/s on caustic rays, checked against the CPU oracle).
+    /// Required: the per-pass timings of the GPU renderer come with that renderer.
+    #[arg(long)]
+    trace: bool,
+    /// Backends to measure, comma-separated (rt-pipeline, ray-query, compute-bvh, cpu);
+    /// default every one this device can make. One that cannot be made is reported and left
+    /// out.
+    #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = trace::parse_backend)]
+    backends: Option<Vec<TraceBackend>>,
+    /// Ray-grid sides, comma-separated: N traces N x N rays from the water plane.
+    #[arg(
+        long,
+        value_name = "LIST",
+        value_delimiter = ',',
+        value_parser = bench::parse_grid,
+        default_values = ["64", "256", "1024", "2048"]
+    )]
+    rays: Vec<u32>,
+    /// Floor triangles of each scene, comma-separated (k and M suffixes allowed).
+    #[arg(
+        long,
+        value_name = "LIST",
+        value_delimiter = ',',
+        value_parser = bench::parse_triangles,
+        default_values = ["10k", "100k", "1M"]
+    )]
+    triangles: Vec<usize>,
+    /// Timed runs per measurement, after one warm-up run.
+    #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    repeat: u32,
+    /// Also write the device, the driver and every row as JSON to this file.
+    #[arg(long, value_name = "FILE")]
+    json: Option<PathBuf>,
+    /// Enable the Vulkan validation layer (slower; checks the benchmark's Vulkan use) and
+    /// fail on any validation error.
+    #[arg(long)]
+    validate: bool,
 }
 
 fn main() -> ExitCode {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Render(args) => render(args),
-        Command::Info { scene, validate } => info(scene.as_deref(), validate),
+        Command::Info {
+            scene,
+            validate,
+            trace,
+        } => info(scene.as_deref(), validate, trace),
+        Command::Bench(args) => bench_trace(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -110,7 +174,25 @@ fn load_scene(path: Option<&Path>) -> Result<Scene> {
 }
 
 fn render(args: RenderArgs) -> Result<()> {
+    if args.backend == Backend::Reference && args.trace != TraceChoice::Auto {
+        bail!(
+            "--trace {} applies to the GPU backend (`--backend gpu`): the reference renderer \
+             always traces with its own CPU BVH, so leave --trace out",
+            args.trace
+        );
+    }
     if args.backend == Backend::Gpu {
+        // The GPU renderer will make its tracer with this choice; a device that lacks the
+        // named backend is reported now, as it will be then.
+        if let TraceChoice::Backend(b) = args.trace
+            && b != TraceBackend::Cpu
+        {
+            let ctx = caustics_gpu::Context::new(&caustics_gpu::ContextOptions::default())
+                .with_context(|| format!("--trace {b} needs a Vulkan device"))?;
+            if let Some(reason) = trace::lacks(&ctx, b) {
+                return Err(trace::unavailable(b, &reason));
+            }
+        }
         bail!(
             "the GPU backend is not part of this build yet: use `--backend reference` (the default)"
         );
@@ -209,7 +291,7 @@ fn render(args: RenderArgs) -> Result<()> {
     Ok(())
 }
 
-fn info(path: Option<&Path>, validate: bool) -> Result<()> {
+fn info(path: Option<&Path>, validate: bool, trace: Option<TraceChoice>) -> Result<()> {
     let scene = load_scene(path)?;
     match &scene.source {
         Some(p) => println!("scene: {}", p.display()),
@@ -291,14 +373,27 @@ fn info(path: Option<&Path>, validate: bool) -> Result<()> {
     println!(
         "  gpu (Vulkan): the GPU renderer is not part of this build yet; `render --backend reference` is used"
     );
-    vulkan_info(validate);
-    Ok(())
+    vulkan_info(validate, trace, &trace::scene_instances(&scene))
 }
 
-/// Prints the Vulkan devices, the chosen one, its optional features and trace backends.
-/// A machine without Vulkan is reported, not an error: the reference renderer runs anyway.
-fn vulkan_info(validate: bool) {
+/// Prints the Vulkan devices, the chosen one, its optional features and the trace backends
+/// (every one, or with `trace` the one asked for). A machine without Vulkan is reported, not
+/// an error: the reference renderer runs anyway. Asking for a trace backend that cannot run
+/// here, or that fails its self-test, is an error.
+fn vulkan_info(
+    validate: bool,
+    trace: Option<TraceChoice>,
+    instances: &[InstanceDesc],
+) -> Result<()> {
     println!("vulkan:");
+    let no_vulkan = |e: &dyn std::fmt::Display| -> Result<()> {
+        println!("  not available: {e}");
+        println!("  (the reference renderer does not need Vulkan)");
+        match trace {
+            Some(choice) => trace_choice_report(None, choice, instances),
+            None => Ok(()),
+        }
+    };
     match caustics_gpu::enumerate_devices() {
         Ok(devices) if devices.is_empty() => {}
         Ok(devices) => {
@@ -307,23 +402,15 @@ fn vulkan_info(validate: bool) {
                 println!("    {d}");
             }
         }
-        Err(e) => {
-            println!("  not available: {e}");
-            println!("  (the reference renderer does not need Vulkan)");
-            return;
-        }
+        Err(e) => return no_vulkan(&e),
     }
     let options = caustics_gpu::ContextOptions {
         validation: validate,
         ..Default::default()
     };
     let ctx = match caustics_gpu::Context::new(&options) {
-        Ok(ctx) => ctx,
-        Err(e) => {
-            println!("  not available: {e}");
-            println!("  (the reference renderer does not need Vulkan)");
-            return;
-        }
+        Ok(ctx) => Arc::new(ctx),
+        Err(e) => return no_vulkan(&e),
     };
     let d = ctx.device_info();
     let how = match std::env::var(caustics_gpu::DEVICE_VARIABLE) {
@@ -355,8 +442,13 @@ fn vulkan_info(validate: bool) {
             f.timestamp_period_ns, f.timestamp_valid_bits
         );
     }
-    let backends: Vec<&str> = f.trace_backends().iter().map(|b| b.name()).collect();
-    println!("  trace backends: {}", backends.join(", "));
+    let traced = match trace {
+        None => {
+            trace_backends_report(&ctx);
+            Ok(())
+        }
+        Some(choice) => trace_choice_report(Some(&ctx), choice, instances),
+    };
     if validate {
         let errors = ctx.validation_errors();
         let warnings = ctx.validation_warnings();
@@ -369,6 +461,141 @@ fn vulkan_info(validate: bool) {
             println!("    {e}");
         }
     }
+    traced
+}
+
+/// Every trace backend on this device: whether it can be made and its self-test against the
+/// CPU oracle, then the ones usable and the one `--trace auto` takes.
+fn trace_backends_report(ctx: &Arc<caustics_gpu::Context>) {
+    println!("  trace backends:");
+    let mut usable = Vec::new();
+    for b in TraceBackend::ALL {
+        match trace::probe(ctx, b) {
+            trace::Status::Available(Ok(())) if b == TraceBackend::Cpu => {
+                println!("    cpu: available (the CPU oracle the others are tested against)");
+                usable.push(b);
+            }
+            trace::Status::Available(Ok(())) => {
+                println!("    {b}: available, self-test passed");
+                usable.push(b);
+            }
+            trace::Status::Available(Err(details)) => {
+                println!("    {b}: available, self-test FAILED ({details})");
+            }
+            trace::Status::Unavailable(reason) => println!("    {b}: not available: {reason}"),
+        }
+    }
+    let names: Vec<&str> = usable.iter().map(|b| b.name()).collect();
+    println!("  usable trace backends: {}", names.join(", "));
+    let order = preferred_backends(ctx.device_info().kind);
+    // `create_tracer` takes the first of the order that the device has and that passes the
+    // self-test, which is the first usable one.
+    if let Some(auto) = order.iter().find(|b| usable.contains(b)) {
+        let order: Vec<&str> = order.iter().map(|b| b.name()).collect();
+        println!(
+            "  --trace auto: {auto} (the first usable of {} on a {})",
+            order.join(", "),
+            ctx.device_info().kind.as_str()
+        );
+    }
+}
+
+/// `info --trace CHOICE`: the backend that would be used, made for the scene's objects, and
+/// its self-test. Errors when it cannot be made or fails the self-test.
+fn trace_choice_report(
+    ctx: Option<&Arc<caustics_gpu::Context>>,
+    choice: TraceChoice,
+    instances: &[InstanceDesc],
+) -> Result<()> {
+    let tracer = trace::make(ctx, choice, instances)?;
+    let backend = tracer.backend();
+    let s = tracer.summary();
+    drop(tracer);
+    let place = match ctx {
+        Some(ctx) => format!("on device `{}`", ctx.device_info().name),
+        None => "without a Vulkan device".to_string(),
+    };
+    match choice {
+        TraceChoice::Auto => println!("  trace: --trace auto uses {backend} {place}"),
+        TraceChoice::Backend(_) => println!("  trace: {backend} {place}"),
+    }
+    println!(
+        "    made for the scene's objects: {} instances of {} meshes, {} triangles",
+        s.instances, s.meshes, s.triangles
+    );
+    let Some(ctx) = ctx.filter(|_| backend != TraceBackend::Cpu) else {
+        println!(
+            "    self-test: none (cpu is the CPU oracle the other backends are tested against)"
+        );
+        return Ok(());
+    };
+    match self_test(ctx, backend) {
+        Ok(()) => {
+            println!("    self-test against the CPU oracle: passed");
+            Ok(())
+        }
+        Err(e) => {
+            println!("    self-test against the CPU oracle: FAILED");
+            Err(e.into())
+        }
+    }
+}
+
+/// `bench --trace`: runs the trace benchmark, prints its table and writes the JSON.
+fn bench_trace(args: BenchArgs) -> Result<()> {
+    if !args.trace {
+        bail!(
+            "`caustics bench` needs --trace: the per-pass timings of the GPU renderer are not \
+             part of this build yet; `caustics bench --trace` measures the trace backends"
+        );
+    }
+    if let Some(path) = &args.json
+        && let Some(dir) = path.parent()
+        && !dir.as_os_str().is_empty()
+        && !dir.is_dir()
+    {
+        bail!(
+            "--json `{}`: the folder `{}` does not exist",
+            path.display(),
+            dir.display()
+        );
+    }
+    let config = bench::Config {
+        backends: args.backends.clone(),
+        triangles: dedup(&args.triangles),
+        grids: dedup(&args.rays),
+        repeat: args.repeat as usize,
+        validate: args.validate,
+    };
+    let report = bench::run(&config)?;
+    print!("{}", output::bench_table(&report));
+    if let Some(path) = &args.json {
+        let command = std::iter::once("caustics".to_string())
+            .chain(std::env::args().skip(1))
+            .collect::<Vec<_>>()
+            .join(" ");
+        output::write_bench_json(path, &report, &command)?;
+        eprintln!("wrote {}", path.display());
+    }
+    if !report.validation_errors.is_empty() {
+        bail!(
+            "validation reported {} error(s) during the benchmark:\n{}",
+            report.validation_errors.len(),
+            report.validation_errors.join("\n")
+        );
+    }
+    Ok(())
+}
+
+/// `v` without repeats, in first-seen order.
+fn dedup<T: PartialEq + Copy>(v: &[T]) -> Vec<T> {
+    let mut out = Vec::new();
+    for x in v {
+        if !out.contains(x) {
+            out.push(*x);
+        }
+    }
+    out
 }
 
 fn rayon_threads() -> usize {

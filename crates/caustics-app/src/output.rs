@@ -1,13 +1,20 @@
-//! Writing renders: a tone-mapped 8-bit sRGB PNG of the beauty layer and a linear
+//! Writing results. Renders: a tone-mapped 8-bit sRGB PNG of the beauty layer and a linear
 //! single-part multi-layer OpenEXR file whose channels are named `layer.channel`
 //! (`beauty.R`, `direct.G`, `depth.Z`, `normal.X`, ...), which compositors read as layers.
+//! Trace benchmarks (`bench::Report`): a Markdown table for the terminal and BENCHMARKS.md,
+//! and a JSON file with the device, the driver and every row (written by hand: the
+//! workspace has no JSON dependency).
 
+use std::fmt::Write as _;
 use std::path::Path;
 
 use anyhow::{Context, Result};
 use caustics_core::image::ImageRgb;
+use caustics_gpu::TraceBackend;
 use caustics_reference::Layers;
 use glam::Vec3;
+
+use crate::bench::{self, Clock, Report, Row};
 
 /// Middle grey the log-average luminance maps to before the exposure offset.
 const KEY: f32 = 0.18;
@@ -126,4 +133,287 @@ pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
         .to_file(path)
         .with_context(|| format!("cannot write `{}`", path.display()))?;
     Ok(())
+}
+
+/// Milliseconds with about four significant digits.
+fn ms(v: f64) -> String {
+    if v < 1.0 {
+        format!("{v:.4}")
+    } else if v < 100.0 {
+        format!("{v:.3}")
+    } else {
+        format!("{v:.1}")
+    }
+}
+
+fn mrays(v: f64) -> String {
+    if v < 10.0 {
+        format!("{v:.3}")
+    } else {
+        format!("{v:.1}")
+    }
+}
+
+/// How a row compares with the CPU oracle, for the table.
+fn agreement_cell(row: &Row) -> String {
+    if row.backend == TraceBackend::Cpu {
+        return "(is the oracle)".to_string();
+    }
+    let a = &row.agreement;
+    let mut cell = format!("{:.2} % of {}", 100.0 * a.fraction_same_ids(), a.rays);
+    if a.hit_miss_mismatches > 0 {
+        let _ = write!(cell, ", {} hit/miss differ", a.hit_miss_mismatches);
+    }
+    if !row.agrees() {
+        cell.push_str(" DISAGREES");
+    }
+    cell
+}
+
+/// The benchmark as a Markdown table, one row per measurement, then notes: how each clock
+/// works, the device, backends left out and failed measurements.
+pub fn bench_table(report: &Report) -> String {
+    let mut t = String::new();
+    let _ = writeln!(
+        t,
+        "| backend | clock | triangles | rays | median ms | p95 ms | Mrays/s | same hits as CPU oracle |"
+    );
+    let _ = writeln!(t, "|---|---|---|---|---|---|---|---|");
+    for r in &report.rows {
+        let clock = match r.clock {
+            Clock::GpuTimestamps => "gpu".to_string(),
+            Clock::Host => format!("host, {} threads", report.host_threads),
+        };
+        let _ = writeln!(
+            t,
+            "| {} | {} | {} | {} ({}^2) | {} | {} | {} | {} |",
+            r.backend,
+            clock,
+            r.scene.triangles,
+            r.rays,
+            r.grid,
+            ms(r.median_ms),
+            r.p95_ms.map_or("-".to_string(), ms),
+            mrays(r.mrays_per_s),
+            agreement_cell(r)
+        );
+    }
+    let _ = writeln!(t);
+    let _ = writeln!(
+        t,
+        "Median and p95 of {} timed runs after 1 warm-up (p95 from {} runs up). gpu: GPU \
+         timestamps around Tracer::record, one submission per run. host: wall clock of \
+         Tracer::trace on the host (or of the whole submission, on a device without \
+         timestamps). The oracle check compares up to {} evenly spaced rays.",
+        report.repeat,
+        bench::P95_MIN_RUNS,
+        bench::ORACLE_SAMPLE
+    );
+    match (&report.device, &report.no_device) {
+        (Some(d), _) => {
+            let _ = writeln!(
+                t,
+                "Device: {} ({}), driver {}, Vulkan {}{}.",
+                d.name,
+                d.kind,
+                d.driver,
+                d.api,
+                if report.validation {
+                    ", validation on (timings are not representative)"
+                } else {
+                    ""
+                }
+            );
+        }
+        (None, Some(why)) => {
+            let _ = writeln!(t, "Device: none ({why}).");
+        }
+        (None, None) => {
+            let _ = writeln!(
+                t,
+                "Device: none opened (only the CPU backend was asked for)."
+            );
+        }
+    }
+    for s in &report.skipped {
+        let what = match (s.triangles, s.grid) {
+            (None, _) => "not available".to_string(),
+            (Some(n), None) => format!("failed on {n} triangles"),
+            (Some(n), Some(g)) => format!("failed on {n} triangles, {g}^2 rays"),
+        };
+        let _ = writeln!(t, "{}: {what}: {}", s.backend, s.reason);
+    }
+    let disagree: Vec<String> = report
+        .rows
+        .iter()
+        .filter(|r| !r.agrees())
+        .map(|r| {
+            format!(
+                "{} ({} triangles, {}^2 rays)",
+                r.backend, r.scene.triangles, r.grid
+            )
+        })
+        .collect();
+    if !disagree.is_empty() {
+        let _ = writeln!(
+            t,
+            "WARNING: hits differ from the CPU oracle beyond {:.1} %: {}",
+            100.0 * (1.0 - bench::AGREEMENT_BAR),
+            disagree.join(", ")
+        );
+    }
+    t
+}
+
+/// A JSON string literal.
+fn json_str(s: &str) -> String {
+    let mut out = String::with_capacity(s.len() + 2);
+    out.push('"');
+    for c in s.chars() {
+        match c {
+            '"' => out.push_str("\\\""),
+            '\\' => out.push_str("\\\\"),
+            '\n' => out.push_str("\\n"),
+            '\r' => out.push_str("\\r"),
+            '\t' => out.push_str("\\t"),
+            c if (c as u32) < 0x20 => {
+                let _ = write!(out, "\\u{:04x}", c as u32);
+            }
+            c => out.push(c),
+        }
+    }
+    out.push('"');
+    out
+}
+
+/// A JSON number; JSON has no NaN or infinity, so those become `null`.
+fn json_num(v: f64) -> String {
+    if v.is_finite() {
+        format!("{v}")
+    } else {
+        "null".to_string()
+    }
+}
+
+fn json_opt_str(v: Option<&str>) -> String {
+    v.map_or("null".to_string(), json_str)
+}
+
+/// The benchmark as JSON: the command line, the device and driver, the settings, every row
+/// (with all run times) and every backend left out.
+pub fn bench_json(report: &Report, command: &str) -> String {
+    let mut j = String::new();
+    let d = report.device.as_ref();
+    let _ = writeln!(j, "{{");
+    let _ = writeln!(j, "  \"command\": {},", json_str(command));
+    let _ = writeln!(
+        j,
+        "  \"device\": {},",
+        json_opt_str(d.map(|d| d.name.as_str()))
+    );
+    let _ = writeln!(
+        j,
+        "  \"device_kind\": {},",
+        json_opt_str(d.map(|d| d.kind.as_str()))
+    );
+    let _ = writeln!(
+        j,
+        "  \"driver\": {},",
+        json_opt_str(d.map(|d| d.driver.as_str()))
+    );
+    let _ = writeln!(
+        j,
+        "  \"vulkan\": {},",
+        json_opt_str(d.map(|d| d.api.as_str()))
+    );
+    let _ = writeln!(
+        j,
+        "  \"no_device\": {},",
+        json_opt_str(report.no_device.as_deref())
+    );
+    let _ = writeln!(j, "  \"host_threads\": {},", report.host_threads);
+    let _ = writeln!(j, "  \"validation\": {},", report.validation);
+    let _ = writeln!(j, "  \"repeat\": {},", report.repeat);
+    let _ = writeln!(j, "  \"warmup_runs\": 1,");
+    let _ = writeln!(j, "  \"oracle_sample\": {},", bench::ORACLE_SAMPLE);
+    let _ = writeln!(j, "  \"rows\": [");
+    for (k, r) in report.rows.iter().enumerate() {
+        let a = &r.agreement;
+        let times: Vec<String> = r.times_ms.iter().map(|t| json_num(*t)).collect();
+        let _ = writeln!(j, "    {{");
+        let _ = writeln!(j, "      \"backend\": {},", json_str(r.backend.name()));
+        let _ = writeln!(j, "      \"clock\": {},", json_str(r.clock.name()));
+        let _ = writeln!(j, "      \"triangles\": {},", r.scene.triangles);
+        let _ = writeln!(j, "      \"instances\": {},", r.scene.instances);
+        let _ = writeln!(j, "      \"meshes\": {},", r.scene.meshes);
+        let _ = writeln!(j, "      \"build_ms\": {},", json_num(r.build_ms));
+        let _ = writeln!(j, "      \"ray_grid\": {},", r.grid);
+        let _ = writeln!(j, "      \"rays\": {},", r.rays);
+        let _ = writeln!(j, "      \"median_ms\": {},", json_num(r.median_ms));
+        let _ = writeln!(
+            j,
+            "      \"p95_ms\": {},",
+            r.p95_ms.map_or("null".to_string(), json_num)
+        );
+        let _ = writeln!(j, "      \"min_ms\": {},", json_num(r.min_ms));
+        let _ = writeln!(j, "      \"mrays_per_s\": {},", json_num(r.mrays_per_s));
+        let _ = writeln!(j, "      \"times_ms\": [{}],", times.join(", "));
+        let _ = writeln!(j, "      \"oracle_checked_rays\": {},", a.rays);
+        let _ = writeln!(j, "      \"oracle_same_ids\": {},", a.same_ids);
+        let _ = writeln!(
+            j,
+            "      \"oracle_hit_miss_mismatches\": {},",
+            a.hit_miss_mismatches
+        );
+        let _ = writeln!(
+            j,
+            "      \"oracle_max_t_relative_error\": {},",
+            json_num(f64::from(a.max_t_relative_error))
+        );
+        let _ = writeln!(
+            j,
+            "      \"oracle_hit_fraction\": {},",
+            json_num(r.oracle_hit_fraction)
+        );
+        let _ = writeln!(j, "      \"agrees_with_oracle\": {}", r.agrees());
+        let comma = if k + 1 < report.rows.len() { "," } else { "" };
+        let _ = writeln!(j, "    }}{comma}");
+    }
+    let _ = writeln!(j, "  ],");
+    let _ = writeln!(j, "  \"skipped\": [");
+    for (k, s) in report.skipped.iter().enumerate() {
+        let comma = if k + 1 < report.skipped.len() {
+            ","
+        } else {
+            ""
+        };
+        let _ = writeln!(
+            j,
+            "    {{\"backend\": {}, \"triangles\": {}, \"ray_grid\": {}, \"reason\": {}}}{comma}",
+            json_str(s.backend.name()),
+            s.triangles.map_or("null".to_string(), |n| n.to_string()),
+            s.grid.map_or("null".to_string(), |n| n.to_string()),
+            json_str(&s.reason)
+        );
+    }
+    let _ = writeln!(j, "  ]");
+    let _ = writeln!(j, "}}");
+    j
+}
+
+pub fn write_bench_json(path: &Path, report: &Report, command: &str) -> Result<()> {
+    std::fs::write(path, bench_json(report, command))
+        .with_context(|| format!("cannot write `{}`", path.display()))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn json_strings_are_escaped() {
+        assert_eq!(json_str("a\"b\\c\n\u{1}"), "\"a\\\"b\\\\c\\n\\u0001\"");
+        assert_eq!(json_num(f64::NAN), "null");
+        assert_eq!(json_num(0.5), "0.5");
+    }
 }

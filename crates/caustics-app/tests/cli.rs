@@ -1,5 +1,8 @@
 //! The `caustics` binary as a user runs it: every class of bad input gives one clear message
-//! and exit code 2, never a panic; a small render writes a valid PNG and a layered EXR.
+//! and exit code 2, never a panic; a small render writes a valid PNG and a layered EXR;
+//! `info` reports every trace backend and `info --trace` one, consistently; `bench --trace`
+//! at tiny sizes prints its table and writes JSON on the machine's Vulkan device (lavapipe
+//! in CI).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -101,6 +104,43 @@ fn bad_arguments_exit_2() {
 }
 
 #[test]
+fn bad_trace_arguments_exit_2() {
+    for name in ["optix", "auto-bvh", ""] {
+        expect_error(&["render", "--trace", name], &["--trace", "compute-bvh"]);
+        expect_error(&["info", "--trace", name], &["--trace", "compute-bvh"]);
+    }
+    // The reference renderer has its own CPU BVH; a named backend would be silently unused.
+    expect_error(
+        &["render", "--trace", "compute-bvh"],
+        &["--trace compute-bvh", "GPU backend", "--backend gpu"],
+    );
+    expect_error(
+        &["render", "--trace", "auto", "--backend", "gpu"],
+        &["GPU backend", "--backend reference"],
+    );
+    expect_error(
+        &["render", "--trace", "compute-bvh", "--backend", "gpu"],
+        &["GPU backend", "--backend reference"],
+    );
+    expect_error(&["bench"], &["--trace"]);
+    expect_error(&["bench", "--rays", "64"], &["--trace"]);
+    expect_error(&["bench", "--trace", "--rays", "0"], &["--rays", "1 to"]);
+    expect_error(&["bench", "--trace", "--rays", "64,x"], &["--rays", "`x`"]);
+    expect_error(&["bench", "--trace", "--triangles", "lots"], &["lots"]);
+    expect_error(&["bench", "--trace", "--triangles", "1"], &["out of range"]);
+    expect_error(&["bench", "--trace", "--repeat", "0"], &["--repeat"]);
+    expect_error(
+        &["bench", "--trace", "--backends", "auto"],
+        &["not a backend"],
+    );
+    expect_error(&["bench", "--trace", "--backends", "cpu,optix"], &["optix"]);
+    expect_error(
+        &["bench", "--trace", "--json", "/nonexistent/dir/bench.json"],
+        &["/nonexistent/dir"],
+    );
+}
+
+#[test]
 fn info_reports_the_default_scene_and_backends() {
     let out = caustics(&["info"]);
     assert!(out.status.success());
@@ -113,16 +153,273 @@ fn info_reports_the_default_scene_and_backends() {
         "reference (CPU",
         "50.0 deg",
         "trace backends:",
-        "compute-bvh",
+        "compute-bvh: available, self-test passed",
+        "cpu: available",
+        "usable trace backends:",
+        "--trace auto:",
     ] {
         assert!(text.contains(needle), "`{needle}` missing from: {text}");
     }
 }
 
+/// The status `info` gives trace backend `name` (the text after `name: `).
+fn backend_status(info: &str, name: &str) -> String {
+    let prefix = format!("    {name}: ");
+    info.lines()
+        .find_map(|l| l.strip_prefix(&prefix))
+        .unwrap_or_else(|| panic!("no `{name}` line in: {info}"))
+        .to_string()
+}
+
+#[test]
+fn info_trace_agrees_with_the_backend_list() {
+    let out = caustics(&["info"]);
+    assert!(out.status.success());
+    let info = String::from_utf8_lossy(&out.stdout).into_owned();
+    for name in ["rt-pipeline", "ray-query", "compute-bvh", "cpu"] {
+        let status = backend_status(&info, name);
+        let out = caustics(&["info", "--trace", name]);
+        let stdout = String::from_utf8_lossy(&out.stdout);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(!stderr.contains("panicked"), "{name}: {stderr}");
+        if let Some(reason) = status.strip_prefix("not available: ") {
+            // A backend that cannot be made here is an error with the same reason (for a
+            // device lacking an extension, the extension's name).
+            assert_eq!(out.status.code(), Some(2), "{name}: {stdout}{stderr}");
+            assert!(
+                stderr.contains(reason)
+                    && stderr.contains(&format!("--trace {name} cannot run here")),
+                "{name}: `{reason}` missing from: {stderr}"
+            );
+        } else if let Some(details) = status
+            .strip_prefix("available, self-test FAILED (")
+            .and_then(|d| d.strip_suffix(')'))
+        {
+            // Made, but wrong on this device: reported, and an error when asked for by name.
+            assert_eq!(out.status.code(), Some(2), "{name}: {stdout}{stderr}");
+            assert!(
+                stdout.contains("self-test against the CPU oracle: FAILED"),
+                "{stdout}"
+            );
+            assert!(
+                stderr.contains(details) && stderr.contains("self-test"),
+                "{name}: `{details}` missing from: {stderr}"
+            );
+        } else if name == "cpu" {
+            assert!(out.status.success(), "{stderr}");
+            assert!(stdout.contains("trace: cpu"), "{stdout}");
+            assert!(stdout.contains("self-test: none"), "{stdout}");
+        } else {
+            assert_eq!(status, "available, self-test passed", "{name}");
+            assert!(out.status.success(), "{name}: {stderr}");
+            assert!(
+                stdout.contains(&format!("trace: {name} on device")),
+                "{stdout}"
+            );
+            assert!(
+                stdout.contains("self-test against the CPU oracle: passed"),
+                "{stdout}"
+            );
+            assert!(stdout.contains("made for the scene's objects"), "{stdout}");
+        }
+    }
+    // `--trace auto` uses the backend the list says it takes.
+    let auto = info
+        .lines()
+        .find_map(|l| l.strip_prefix("  --trace auto: "))
+        .and_then(|l| l.split(' ').next())
+        .unwrap_or_else(|| panic!("no auto line in: {info}"))
+        .to_string();
+    let out = caustics(&["info", "--trace", "auto", "--validate"]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        stdout.contains(&format!("--trace auto uses {auto} on device")),
+        "`{auto}` expected in: {stdout}"
+    );
+    assert!(stdout.contains("validation: on, 0 error(s)"), "{stdout}");
+}
+
+fn temp_dir(name: &str) -> PathBuf {
+    let dir = std::env::temp_dir().join(format!("caustics-cli-{name}-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    dir
+}
+
+/// The table rows of `bench --trace` output whose backend is `name`.
+fn table_rows<'a>(stdout: &'a str, name: &str) -> Vec<&'a str> {
+    let prefix = format!("| {name} |");
+    stdout.lines().filter(|l| l.starts_with(&prefix)).collect()
+}
+
+#[test]
+fn bench_trace_prints_a_table_and_writes_json() {
+    let dir = temp_dir("bench");
+    let json = dir.join("bench.json");
+    let out = caustics(&[
+        "bench",
+        "--trace",
+        "--rays",
+        "64",
+        "--triangles",
+        "1000",
+        "--repeat",
+        "2",
+        "--validate",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stdout}{stderr}");
+    assert!(
+        stdout.contains("| backend | clock | triangles | rays | median ms | p95 ms | Mrays/s |"),
+        "{stdout}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).expect("valid JSON");
+    assert!(
+        report["device"].as_str().is_some_and(|d| !d.is_empty()),
+        "{report}"
+    );
+    assert!(
+        report["driver"].as_str().is_some_and(|d| !d.is_empty()),
+        "{report}"
+    );
+    assert_eq!(report["repeat"], 2);
+    assert_eq!(report["validation"], true);
+    let rows = report["rows"].as_array().unwrap();
+    let skipped = report["skipped"].as_array().unwrap();
+    // Every backend either ran once (one scene, one ray count) or says why not.
+    for name in ["rt-pipeline", "ray-query", "compute-bvh", "cpu"] {
+        let ran: Vec<_> = rows.iter().filter(|r| r["backend"] == name).collect();
+        let why: Vec<_> = skipped.iter().filter(|s| s["backend"] == name).collect();
+        assert_eq!(ran.len() + why.len(), 1, "{name}: {report}");
+        assert_eq!(
+            table_rows(&stdout, name).len(),
+            ran.len(),
+            "{name}: {stdout}"
+        );
+        for s in why {
+            let reason = s["reason"].as_str().unwrap();
+            assert!(!reason.is_empty());
+            assert!(
+                stdout.contains(&format!("{name}: not available: {reason}")),
+                "{stdout}"
+            );
+        }
+    }
+    for name in ["compute-bvh", "cpu"] {
+        assert!(
+            rows.iter().any(|r| r["backend"] == name),
+            "{name}: {report}"
+        );
+    }
+    for r in rows {
+        let name = r["backend"].as_str().unwrap();
+        assert_eq!(r["rays"], 64 * 64, "{r}");
+        assert_eq!(r["ray_grid"], 64, "{r}");
+        let triangles = r["triangles"].as_u64().unwrap();
+        assert!((1000..1200).contains(&triangles), "{r}");
+        assert_eq!(r["times_ms"].as_array().unwrap().len(), 2, "{r}");
+        assert!(r["median_ms"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(r["mrays_per_s"].as_f64().unwrap() > 0.0, "{r}");
+        assert!(r["p95_ms"].is_null(), "two runs give no p95: {r}");
+        assert_eq!(r["oracle_checked_rays"], 4096, "{r}");
+        assert_eq!(
+            r["agrees_with_oracle"], true,
+            "{name} disagrees with the oracle: {r}"
+        );
+        assert!(r["oracle_hit_fraction"].as_f64().unwrap() > 0.99, "{r}");
+        let clock = r["clock"].as_str().unwrap();
+        if name == "cpu" {
+            assert_eq!(clock, "host wall clock");
+        } else {
+            assert_eq!(clock, "gpu timestamps", "lavapipe has timestamp queries");
+        }
+        let row = table_rows(&stdout, name)[0];
+        assert!(row.contains("4096 (64^2)"), "{row}");
+        assert!(row.contains("| - |"), "{row}");
+    }
+    assert!(table_rows(&stdout, "cpu")[0].contains("(is the oracle)"));
+    assert!(
+        table_rows(&stdout, "compute-bvh")[0].contains("100.00 % of 4096"),
+        "{stdout}"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+#[test]
+fn bench_trace_cpu_only_needs_no_device_and_reports_p95() {
+    let out = caustics(&[
+        "bench",
+        "--trace",
+        "--backends",
+        "cpu",
+        "--rays",
+        "16,8",
+        "--triangles",
+        "2k",
+        "--repeat",
+        "5",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let rows = table_rows(&stdout, "cpu");
+    assert_eq!(rows.len(), 2, "{stdout}");
+    assert!(
+        rows[0].contains("256 (16^2)") && rows[1].contains("64 (8^2)"),
+        "{stdout}"
+    );
+    assert!(!rows[0].contains("| - |"), "five runs give a p95: {stdout}");
+    assert!(
+        stdout.contains("only the CPU backend was asked for"),
+        "{stdout}"
+    );
+}
+
+/// The shape of the GPU machine's step (`ci/device/run.sh`): rt-pipeline either runs or is
+/// reported with its reason, and the others run regardless.
+#[test]
+fn bench_trace_reports_a_backend_that_cannot_be_made_and_goes_on() {
+    let out = caustics(&[
+        "bench",
+        "--trace",
+        "--backends",
+        "rt-pipeline,compute-bvh",
+        "--rays",
+        "16",
+        "--triangles",
+        "1000",
+        "--repeat",
+        "1",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(table_rows(&stdout, "compute-bvh").len(), 1, "{stdout}");
+    let rt = table_rows(&stdout, "rt-pipeline").len();
+    assert!(
+        rt == 1 || stdout.contains("rt-pipeline: not available: "),
+        "{stdout}"
+    );
+    assert!(table_rows(&stdout, "cpu").is_empty(), "{stdout}");
+}
+
 #[test]
 fn render_writes_png_and_layered_exr() {
-    let dir = std::env::temp_dir().join(format!("caustics-cli-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = temp_dir("render");
     let png = dir.join("t.png");
     let exr = dir.join("t.exr");
     let out = caustics(&[

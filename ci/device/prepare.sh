@@ -5,7 +5,10 @@
 # Then run, in one device call: `ci/device/run.sh` with carry [".gl", ".device"].
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
-for d in .gl .device; do grep -qx "/$d/" .git/info/exclude 2>/dev/null || echo "/$d/" >> .git/info/exclude; done
+# Through git, since in a worktree .git is a file and the exclude list lives in the common dir.
+exclude=$(git rev-parse --git-path info/exclude)
+mkdir -p "$(dirname "$exclude")"
+for d in .gl .device; do grep -qx "/$d/" "$exclude" 2>/dev/null || echo "/$d/" >> "$exclude"; done
 mkdir -p .gl .device /tmp/amd64/partial
 apt_amd64=(-oAPT::Architecture=amd64 -oAPT::Architectures=amd64 -oDir::State::Lists=/tmp/amd64)
 if ! ls .gl/libvulkan1_*.deb >/dev/null 2>&1; then

@@ -35,10 +35,12 @@ root=$PWD
 TIMEFORMAT=%R
 render_s=$( { time (cd "$out" && "$root/.device/caustics" render --camera below --out below.png --exr below.exr > render.txt 2>&1); } 2>&1 )
 # Trace-backend throughput; the tables go to the terminal, the rows to the final table.
+bench_start=$SECONDS
 bench_gpu=$(.device/caustics bench --trace --backends rt-pipeline,compute-bvh --json "$out/bench_trace.json" 2>&1)
 echo "$bench_gpu"
 bench_cpu=$(.device/caustics bench --trace --backends cpu --rays 64,256,1024 --json "$out/bench_trace_cpu.json" 2>&1)
 echo "$bench_cpu"
+bench_s=$((SECONDS - bench_start))
 # One final-table row per bench row ("| backend | clock | triangles | rays | median ms | p95 ms
 # | Mrays/s | same hits as CPU oracle |") and per backend that could not run.
 bench_rows() {
@@ -64,3 +66,4 @@ grep -E 'Mrays/s' "$out/throughput.txt" | while read -r line; do echo "| compute
 echo "| CPU reference render, below, $(nproc) cores | ${render_s} s |"
 echo "$bench_gpu" | bench_rows
 echo "$bench_cpu" | bench_rows
+echo "| bench --trace, both runs, wall time | ${bench_s} s |"

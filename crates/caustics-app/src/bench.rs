@@ -45,6 +45,12 @@ pub const MAX_GRID: u32 = 4096;
 pub const MAX_TRIANGLES: usize = 16_000_000;
 pub const MIN_TRIANGLES: usize = 2;
 
+/// The workload in one sentence, for reports.
+pub const WORKLOAD: &str = "closest-hit caustic rays: an N x N grid on a water plane 3 m above \
+    the floor, the sun (50 degrees up, 30 degrees azimuth) refracted with IOR 1.33 through a \
+    wavy normal; scene: a displaced terrain grid of the given triangles (20 x 20 m, +-0.5 m) \
+    and nine instances of one box";
+
 /// Side of the square floor in metres.
 const FLOOR_SIZE: f32 = 20.0;
 /// Height of the water plane the rays start on, above the floor's mean level.

@@ -306,6 +306,7 @@ pub fn bench_json(report: &Report, command: &str) -> String {
     let d = report.device.as_ref();
     let _ = writeln!(j, "{{");
     let _ = writeln!(j, "  \"command\": {},", json_str(command));
+    let _ = writeln!(j, "  \"workload\": {},", json_str(bench::WORKLOAD));
     let _ = writeln!(
         j,
         "  \"device\": {},",

@@ -291,6 +291,12 @@ fn bench_trace_prints_a_table_and_writes_json() {
         "{report}"
     );
     assert_eq!(report["repeat"], 2);
+    assert!(
+        report["workload"]
+            .as_str()
+            .is_some_and(|w| w.contains("IOR 1.33")),
+        "{report}"
+    );
     assert_eq!(report["validation"], true);
     let rows = report["rows"].as_array().unwrap();
     let skipped = report["skipped"].as_array().unwrap();

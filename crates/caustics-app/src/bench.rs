@@ -213,7 +213,7 @@ pub fn scene(triangles: usize) -> Vec<InstanceDesc> {
         mask: 0xff,
     }];
     let block: Arc<Mesh> = Arc::new(cube());
-    // Pillars on a ring, rising through the floor's relief to 1.5-2.4 m.
+    // Pillars on a ring, from below the floor's lowest point (-0.5 m) up to 1.4-2.0 m.
     for k in 0..6 {
         let a = k as f32 * std::f32::consts::TAU / 6.0 + 0.3;
         let height = 2.0 + 0.3 * (k % 3) as f32;

@@ -5,8 +5,9 @@
 # Then run, in one device call: `ci/device/run.sh` with carry [".gl", ".device"].
 set -euo pipefail
 cd "$(dirname "${BASH_SOURCE[0]}")/../.."
-# Through `git rev-parse`, so this works in a worktree too (where .git is a file).
+# Through git, since in a worktree .git is a file and the exclude list lives in the common dir.
 exclude=$(git rev-parse --git-path info/exclude)
+mkdir -p "$(dirname "$exclude")"
 for d in .gl .device; do grep -qx "/$d/" "$exclude" 2>/dev/null || echo "/$d/" >> "$exclude"; done
 mkdir -p .gl .device /tmp/amd64/partial
 apt_amd64=(-oAPT::Architecture=amd64 -oAPT::Architectures=amd64 -oDir::State::Lists=/tmp/amd64)
@@ -20,12 +21,14 @@ if ! ls .device/vulkan-validationlayers_*.deb >/dev/null 2>&1; then
 fi
 cargo build --release -p caustics-app
 cp target/release/caustics .device/caustics
-# The trace backends' oracle suites that run there: compute-bvh, and rt-pipeline (the H100 has
-# ray-tracing pipelines but no ray queries).
-for t in compute_bvh rt_pipeline; do
-    test_bin=$(cargo test --release -p caustics-trace --test "$t" --no-run --message-format=json 2>/dev/null \
+# The suites that run there: the trace backends' oracle suites, compute-bvh and rt-pipeline
+# (the H100 has ray-tracing pipelines but no ray queries), and the graphics-pipeline and
+# caustics-map suites of the raster passes.
+for pt in caustics-trace:compute_bvh caustics-trace:rt_pipeline caustics-gpu:graphics caustics-raster:caustics_map; do
+    p=${pt%%:*} t=${pt#*:}
+    test_bin=$(cargo test --release -p "$p" --test "$t" --no-run --message-format=json 2>/dev/null \
         | grep -o "\"executable\":\"[^\"]*$t[^\"]*\"" | tail -1 | cut -d'"' -f4)
     cp "$test_bin" ".device/${t}_tests"
 done
-strip .device/caustics .device/compute_bvh_tests .device/rt_pipeline_tests
+strip .device/caustics .device/*_tests
 ls -la .gl .device

@@ -5,7 +5,8 @@
 //!
 //! Inputs: a noisy linear RGB image, a [`Guide`] of the same size, [`BlurParams`], an
 //! iteration count. Output: the filtered image (a new one; the input is untouched). GPU
-//! counterpart: `shaders/denoise/blur.comp` (later milestone), one dispatch per iteration.
+//! counterpart: [`crate::gpu::BlurPass`] (`shaders/denoise/blur.comp`), one dispatch per
+//! iteration, tested against this function.
 //!
 //! Iteration `i` (from 0) convolves with the 5x5 B3-spline kernel `h = [1, 4, 6, 4, 1] / 16`
 //! per axis, its taps `2^i` pixels apart ("step doubling"), so `n` iterations reach
@@ -66,7 +67,7 @@ impl Default for BlurParams {
 }
 
 impl BlurParams {
-    fn validate(&self) -> Result<(), DenoiseError> {
+    pub(crate) fn validate(&self) -> Result<(), DenoiseError> {
         check_edge_params(self.sigma_depth, self.depth_edge, self.normal_power)?;
         let s = self.sigma_position;
         require(

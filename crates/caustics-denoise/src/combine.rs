@@ -3,7 +3,8 @@
 //!
 //! Inputs: full-resolution images of one size (see [`CombineInputs`]). Output: the lit
 //! image, linear radiance in W m^-2 sr^-1 per channel. GPU counterpart:
-//! `shaders/denoise/combine.comp` (later milestone).
+//! [`crate::gpu::CombinePass`] (`shaders/denoise/combine.comp`), tested against this
+//! function.
 //!
 //! Radiometry. The caustics passes splat flux into pixels and divide by each pixel's
 //! world-space footprint, so the caustics image holds *irradiance* E (W/m^2) arriving at the

@@ -1,18 +1,22 @@
-//! `caustics-denoise`: CPU reference implementations of the denoising passes of step 7
-//! (seed section 14.3): iterated cross-bilateral blur of the surface caustics, bilateral
-//! upsampling from half resolution, and the final combine.
+//! `caustics-denoise`: the denoising passes of step 7 (seed section 14.3): iterated
+//! cross-bilateral blur of the surface caustics and volumetrics, bilateral upsampling from
+//! half resolution, and the final combine, each as a CPU reference and as a GPU pass.
 //!
-//! Inputs are [`caustics_core::image::Image`]s plus a G-buffer [`Guide`] (linear view depth,
-//! world normal and world position per pixel); outputs are new images. The GPU passes of a
-//! later milestone (`shaders/denoise/`) implement the same formulas and are tested against
-//! these functions, so every weight is spelled out in the module docs.
+//! CPU references: inputs are [`caustics_core::image::Image`]s plus a G-buffer [`Guide`]
+//! (linear view depth, world normal and world position per pixel); outputs are new images.
+//! Every weight is spelled out in the module docs, and the GPU passes implement the same
+//! formulas and are tested against these functions (`tests/gpu.rs`).
 //!
 //! - [`blur`]: [`cross_bilateral_blur`], edge-avoiding à-trous iterations.
 //! - [`upsample`]: [`bilateral_upsample`], 2x joint-bilateral upsampling.
-//! - [`combine`]: [`combine()`], surface irradiance to radiance and the volumetric sum.
+//! - [`combine`](mod@combine): [`combine()`], surface irradiance to radiance and the volumetric sum.
+//! - [`gpu`]: the same three as compute passes on storage buffers reached by device address
+//!   (`shaders/denoise/{blur,upsample,combine}.comp`), recorded into the caller's command
+//!   buffer; [`gpu`]'s header documents the buffer layouts other passes write them in.
 
 pub mod blur;
 pub mod combine;
+pub mod gpu;
 pub mod guide;
 pub mod upsample;
 

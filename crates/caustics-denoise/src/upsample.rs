@@ -4,7 +4,8 @@
 //! Inputs: the low-resolution image and its [`Guide`], the high-resolution [`Guide`] (its
 //! size is twice the low one, rounded up: `ceil(high / 2) == low` per axis, so odd full
 //! resolutions work). Output: a high-resolution image. GPU counterpart:
-//! `shaders/denoise/upsample.comp` (later milestone).
+//! [`crate::gpu::UpsamplePass`] (`shaders/denoise/upsample.comp`), tested against this
+//! function.
 //!
 //! High pixel `(x, y)` has its centre at low-resolution texel coordinate
 //! `u = (x + 0.5) / 2 - 0.5` (likewise `v`), between the 2x2 low texels `q` around it. Each gets

@@ -1,0 +1,89 @@
+// One iteration of the edge-avoiding à-trous blur (crates/caustics-denoise/src/blur.rs, whose
+// module docs give the weights): 5x5 B3-spline taps `step` pixels apart, weighed by depth,
+// normal and world position, taps outside the image or on background skipped, background
+// passed through. One invocation per pixel; the host dispatches one iteration per call,
+// ping-ponging between buffers.
+//
+// Inputs (push constants, buffer device addresses): the source image, the guide
+// (position_depth, normal), the size, the step and the edge-stopping parameters. A step of 0
+// copies the source (the zero-iteration blur). Output: the filtered image (w = 0).
+#version 460
+#extension GL_EXT_buffer_reference : require
+#extension GL_GOOGLE_include_directive : require
+
+#include "denoise.glsl"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+// Keep in step with `BlurPush` in crates/caustics-denoise/src/gpu/blur.rs (64 bytes).
+layout(push_constant) uniform Push {
+    DenoiseIn src;
+    DenoiseOut dst;
+    DenoiseIn position_depth;
+    DenoiseIn normal;
+    uint width;
+    uint height;
+    // Pixels between taps; the host clamps it to max(width, height), past which only the
+    // centre tap is inside the image anyway, so that tap offsets never overflow.
+    int step;
+    float sigma_depth;
+    float depth_edge;
+    float normal_power;
+    // 1 / sigma_position^2 as the CPU computes it (0 when sigma_position is infinite).
+    float inv_position2;
+    uint pad;
+} pc;
+
+// The B3-spline taps of one axis, for offsets -2..=2; exact in binary.
+const float B3[5] = float[5](1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0);
+
+void main() {
+    uvec2 p = gl_GlobalInvocationID.xy;
+    if (p.x >= pc.width || p.y >= pc.height) {
+        return;
+    }
+    uint i = p.x + pc.width * p.y;
+    vec3 c_p = pc.src.v[i].xyz;
+    vec4 pd_p = pc.position_depth.v[i];
+    float z_p = pd_p.w;
+    if (pc.step == 0 || !denoise_is_geometry(z_p)) {
+        pc.dst.v[i] = vec4(c_p, 0.0);
+        return;
+    }
+    vec3 n_p = pc.normal.v[i].xyz;
+    precise vec3 sum = vec3(0.0);
+    precise float weight_sum = 0.0;
+    // The loops and the order of the sums are the CPU's (rows, then columns), so the
+    // floating-point sums round alike.
+    for (int ky = 0; ky < 5; ky++) {
+        int qy = int(p.y) + (ky - 2) * pc.step;
+        if (qy < 0 || qy >= int(pc.height)) {
+            continue;
+        }
+        for (int kx = 0; kx < 5; kx++) {
+            int qx = int(p.x) + (kx - 2) * pc.step;
+            if (qx < 0 || qx >= int(pc.width)) {
+                continue;
+            }
+            uint q = uint(qx) + pc.width * uint(qy);
+            vec4 pd_q = pc.position_depth.v[q];
+            if (!denoise_is_geometry(pd_q.w)) {
+                continue;
+            }
+            float g = denoise_geometry_weight(
+                z_p, n_p, pd_q.w, pc.normal.v[q].xyz,
+                pc.sigma_depth, pc.depth_edge, pc.normal_power);
+            if (g == 0.0) {
+                continue;
+            }
+            precise vec3 d = pd_q.xyz - pd_p.xyz;
+            precise float d2 = d.x * d.x + d.y * d.y + d.z * d.z;
+            precise float wq = B3[kx] * B3[ky] * g * exp(-d2 * pc.inv_position2);
+            sum += wq * pc.src.v[q].xyz;
+            weight_sum += wq;
+        }
+    }
+    // The centre tap has weight h(0)^2 > 0, so weight_sum > 0 here.
+    precise vec3 result = sum / weight_sum;
+    pc.dst.v[i] = vec4(result, 0.0);
+}

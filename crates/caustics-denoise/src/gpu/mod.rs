@@ -12,7 +12,8 @@
 //! - [`combine`]: [`CombinePass`], [`crate::combine()`] (`shaders/denoise/combine.comp`),
 //!   labelled [`COMBINE`].
 //!
-//! Shared GLSL (buffer types, background test, geometric weight): `shaders/common/denoise.glsl`.
+//! Shared GLSL (buffer types, background test, geometric weight):
+//! `shaders/common/denoise.glsl`.
 //!
 //! Every pass is built once for one size (`new(ctx, name, width, height)`), owns its pipeline
 //! and output buffers, and records into the caller's command buffer with
@@ -45,9 +46,9 @@
 //!
 //! # Synchronisation
 //!
-//! The caller makes its writes to the input buffers visible to [`Access::ShaderRead`](caustics_gpu::Access::ShaderRead) before
+//! The caller makes its writes to the input buffers visible to [`Access::ShaderRead`] before
 //! the pass runs. After `record` the output buffer's writes are visible to shader reads of
-//! any later stage and pipeline ([`Access::ShaderRead`](caustics_gpu::Access::ShaderRead)); the pass itself waits for earlier
+//! any later stage and pipeline ([`Access::ShaderRead`]); the pass itself waits for earlier
 //! readers of its own buffers before overwriting them, so a pass may be recorded again (next
 //! frame, or twice in one command buffer) without further barriers. A pass's output can never
 //! be fed back to the same pass: the output borrows the pass, which `record` takes mutably.
@@ -56,10 +57,14 @@
 //!
 //! The shaders evaluate the CPU's expressions in the CPU's order, and the values the CPU
 //! computes without fused multiply-adds are `precise` in GLSL, so only `exp`, `pow` and
-//! division differ, by the device's few ulp (Vulkan allows more for `pow`). The tests bound
-//! the difference at 1e-5 relative per pixel. One consequence to know: a tap whose relative
-//! depth difference lies within an ulp of `depth_edge` can fall on the other side of the
-//! cutoff on a device whose division is not correctly rounded.
+//! division differ, by the device's few ulp (Vulkan allows more for `pow`, whose error grows
+//! with the exponent `normal_power`). The tests bound the difference at 1e-5 relative per
+//! channel; on lavapipe the largest seen is 5e-6, in the blur with `normal_power` 64 next to
+//! a firefly (a 40x brighter neighbour magnifies its weight's rounding). One consequence to
+//! know: a tap whose relative depth difference lies within an ulp of `depth_edge` can fall on
+//! the other side of the cutoff on a device whose division is not correctly rounded.
+//!
+//! [`Access::ShaderRead`]: caustics_gpu::Access::ShaderRead
 
 pub mod blur;
 pub mod combine;

@@ -76,6 +76,38 @@ pub fn compression_ratio(water: [Vec3; 3], refracted: [Vec3; 3], light_dir: Vec3
     (water_area / refracted_area).min(MAX_COMPRESSION)
 }
 
+/// The compression ratio of the beam whose rays leave the water corners `water[k]` along
+/// `directions[k]` and land after `distances[k]` (in units of the direction's length):
+/// [`compression_ratio`] of the water triangle and the landed triangle.
+///
+/// The landed triangle is built relative to its first corner, as
+/// `(water[k] - water[0]) + ((t_k - t_0) d_k + t_0 (d_k - d_0))` with `t` the distances and
+/// `d` the directions, rather than from absolute hit points. The ratio is the same (areas do
+/// not depend on translation); only its precision improves, in two ways. Far from the world
+/// origin (1e4) the hit points themselves are rounded to about 1e-3, while differences of
+/// nearby water corners are exact. And near a focus the landed edges are tiny differences of
+/// long rays: `t_k d_k - t_0 d_0` computed as written loses all but a few bits of them,
+/// while `t_k - t_0` and `d_k - d_0` are exact (Sterbenz) for neighbouring rays, so every
+/// rounding error stays proportional to the small quantities. This is the formula of step 1
+/// (the refracted water mesh) on the CPU and in `shaders/common/optics.glsl`.
+pub fn compression_ratio_of_rays(
+    water: [Vec3; 3],
+    directions: [Vec3; 3],
+    distances: [f32; 3],
+    light_dir: Vec3,
+) -> f32 {
+    let landed = [0, 1, 2].map(|k| {
+        if k == 0 {
+            Vec3::ZERO
+        } else {
+            let (t, t0) = (distances[k], distances[0]);
+            (water[k] - water[0])
+                + ((t - t0) * directions[k] + t0 * (directions[k] - directions[0]))
+        }
+    });
+    compression_ratio(water, landed, light_dir)
+}
+
 /// True when a beam of compression ratio `ratio` is bright enough to draw: `ratio` is the
 /// beam's irradiance relative to the unrefracted light (before Fresnel and extinction), so
 /// `threshold` is a relative-irradiance cutoff such as 1e-3. Zero, negative and NaN ratios
@@ -364,6 +396,30 @@ mod tests {
         assert_eq!(compression_ratio(inf, half, -Vec3::Z), 0.0);
         assert_eq!(compression_ratio(water, half, Vec3::NAN), 0.0);
         assert_eq!(compression_ratio(water, half, Vec3::ZERO), 0.0);
+    }
+
+    #[test]
+    fn compression_ratio_of_rays_matches_hit_points_and_keeps_precision_far_away() {
+        let (water, floor, t) = refract_onto(Vec3::new(0.0, 0.0, -2.0), Vec3::new(0.1, 0.2, 1.0));
+        let l = Vec3::new(1.0, 0.0, -1.0).normalize();
+        let distances = [0, 1, 2].map(|k| (floor[k] - water[k]).dot(t));
+        let r = compression_ratio_of_rays(water, [t; 3], distances, l);
+        assert!((r - compression_ratio(water, floor, l)).abs() < 1e-5, "{r}");
+        // 1e4 metres from the origin the absolute hit points are rounded to about 1e-3, which
+        // a 1 m triangle turns into a ratio error near 1e-3; the ray form stays exact.
+        // Compared with the same (rounded) corners moved back to the origin, exactly.
+        let far = Vec3::new(1.0e4, -2.0e4, 1.5e4);
+        let far_water = water.map(|p| p + far);
+        let near_water = far_water.map(|p| p - far);
+        let far_ratio = compression_ratio_of_rays(far_water, [t; 3], distances, l);
+        let near_ratio = compression_ratio_of_rays(near_water, [t; 3], distances, l);
+        assert!(
+            (far_ratio - near_ratio).abs() < 1e-6 * near_ratio,
+            "{far_ratio} vs {near_ratio}"
+        );
+        let hits = [0, 1, 2].map(|k| far_water[k] + distances[k] * t);
+        let naive = compression_ratio(far_water, hits, l);
+        assert!((naive - near_ratio).abs() > 10.0 * (far_ratio - near_ratio).abs());
     }
 
     #[test]

@@ -529,6 +529,18 @@ impl Context {
         self.shared.set_name(handle, name);
     }
 
+    /// Opens a debug label named `name` (a lowercase pass phrase) in `cmd`, shown by capture
+    /// tools and validation messages; a no-op without VK_EXT_debug_utils. Close it with
+    /// [`Context::end_label`] in the same command buffer.
+    pub fn begin_label(&self, cmd: vk::CommandBuffer, name: &str) {
+        self.shared.begin_label(cmd, name);
+    }
+
+    /// Closes the innermost debug label opened by [`Context::begin_label`].
+    pub fn end_label(&self, cmd: vk::CommandBuffer) {
+        self.shared.end_label(cmd);
+    }
+
     /// Every validation error so far (empty without validation).
     pub fn validation_errors(&self) -> Vec<String> {
         self.messages().errors.clone()

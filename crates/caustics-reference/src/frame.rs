@@ -9,7 +9,7 @@ use caustics_core::medium::Medium;
 use caustics_core::optics::{Refraction, fresnel_dielectric, reflect, refract};
 use caustics_core::scene::{Environment, Light, Scene};
 use caustics_core::water;
-use caustics_trace::{CpuScene, Hit, InstanceDesc, Ray};
+use caustics_trace::{CpuScene, Hit, InstanceDesc, Ray, object_instances};
 use glam::{Affine3A, Vec2, Vec3};
 
 /// Ray mask bit of the water surface instance.
@@ -80,24 +80,21 @@ impl FrameScene {
             mask: MASK_WATER,
         }];
         let mut albedo = vec![Vec3::ZERO];
+        albedo.extend(
+            scene
+                .objects
+                .iter()
+                .flat_map(|o| o.parts.iter().map(|p| p.albedo)),
+        );
         let mut scene_bounds = water_bounds;
-        for object in &scene.objects {
-            let world = object.world_transform(time);
-            for part in &object.parts {
-                let transform = world * part.local;
-                let (lo, hi) = part.mesh.bounds();
-                for c in box_corners(lo, hi) {
-                    let w = transform.transform_point3(c);
-                    scene_bounds.0 = scene_bounds.0.min(w);
-                    scene_bounds.1 = scene_bounds.1.max(w);
-                }
-                instances.push(InstanceDesc {
-                    mesh: part.mesh.clone(),
-                    transform,
-                    mask: MASK_OBJECTS,
-                });
-                albedo.push(part.albedo);
+        for inst in object_instances(scene, time, MASK_OBJECTS) {
+            let (lo, hi) = inst.mesh.bounds();
+            for c in box_corners(lo, hi) {
+                let w = inst.transform.transform_point3(c);
+                scene_bounds.0 = scene_bounds.0.min(w);
+                scene_bounds.1 = scene_bounds.1.max(w);
             }
+            instances.push(inst);
         }
         let half = scene.water.size * 0.5;
         Self {

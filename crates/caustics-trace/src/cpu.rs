@@ -36,6 +36,7 @@ use std::collections::HashMap;
 use std::sync::Arc;
 
 use caustics_core::mesh::Mesh;
+use caustics_core::scene::Scene;
 use glam::{Affine3A, DVec3, Mat3A, Vec2, Vec3, Vec3A};
 use obvhs::{BvhBuildParams, aabb::Aabb};
 use rayon::prelude::*;
@@ -51,6 +52,24 @@ pub struct InstanceDesc {
     /// Visibility mask: a ray sees this instance only when `ray.mask & mask != 0`
     /// (as Vulkan's cull mask).
     pub mask: u32,
+}
+
+/// The scene's objects at frame time `time` as instances: one per object part, in the order
+/// of `scene.objects` and their parts, each with the object's (animated) transform times the
+/// part's own and visibility mask `mask`. The water surface is not among them.
+pub fn object_instances(scene: &Scene, time: f32, mask: u32) -> Vec<InstanceDesc> {
+    scene
+        .objects
+        .iter()
+        .flat_map(|object| {
+            let world = object.world_transform(time);
+            object.parts.iter().map(move |part| InstanceDesc {
+                mesh: part.mesh.clone(),
+                transform: world * part.local,
+                mask,
+            })
+        })
+        .collect()
 }
 
 /// A ray with its valid interval and cull mask.

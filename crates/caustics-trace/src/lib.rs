@@ -12,8 +12,9 @@ pub mod cpu;
 pub mod gpu_types;
 pub mod tracer;
 pub mod vulkan;
+pub mod workloads;
 
-pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, TraceError};
+pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, TraceError, object_instances};
 pub use tracer::{
     CpuTracer, SceneSummary, TraceChoice, Tracer, TracerError, create_tracer, preferred_backends,
     self_test,

@@ -1,0 +1,361 @@
+//! `#[repr(C)]` structs shared with the shaders of the trace workloads (steps 1 and 3 of the
+//! method) and the passes that read their outputs: the water vertex, the light, the refracted
+//! water-mesh vertex and the caustics-map hit, with the status codes they carry.
+//!
+//! Inputs and outputs are plain data; nothing here knows of Vulkan. Every struct is std430
+//! (16-byte aligned vectors, sizes a multiple of 16), guarded by the size and offset asserts
+//! below. The GLSL declarations are in `shaders/common/shader_types.glsl`; keep the two in
+//! step (a unit test checks that the GLSL declares every struct with these fields):
+//!
+//! ```glsl
+//! struct WaterVertex { vec4 position; vec4 normal; };                                  // 32 B
+//! struct LightDesc { vec3 direction; uint kind; vec3 position; float pad; };          // 32 B
+//! struct RefractedVertex { vec3 direction; float distance; uint instance; uint primitive;
+//!                          uint status; float transmittance; };                       // 32 B
+//! struct CausticsMapHit { vec3 position; float distance; vec3 normal; float fresnel;
+//!                         uint instance; uint primitive; uint status; uint pad; };    // 48 B
+//! ```
+
+use bytemuck::{Pod, Zeroable};
+use glam::Vec3;
+
+use crate::scene::Light;
+use crate::water::WaterGrid;
+
+/// [`LightDesc::kind`] of the sun: parallel light along `direction`.
+pub const LIGHT_DIRECTIONAL: u32 = 0;
+/// [`LightDesc::kind`] of a spot: light from `position` outward.
+pub const LIGHT_SPOT: u32 = 1;
+
+/// `instance` and `primitive` of a record that hit nothing.
+pub const NO_HIT: u32 = u32::MAX;
+
+/// Why a record holds what it holds: the `status` of [`RefractedVertex`] and
+/// [`CausticsMapHit`]. Only [`Status::Hit`] records carry a hit; every other status has
+/// `instance == primitive == NO_HIT`.
+#[repr(u32)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum Status {
+    /// The ray hit the scene: position, distance, ids (and normal) are valid.
+    Hit = 0,
+    /// The ray was traced and hit nothing.
+    Miss = 1,
+    /// Total internal reflection at the water: no refracted ray exists.
+    TotalInternalReflection = 2,
+    /// The light meets the surface from below (or grazing, or has no direction there, as at
+    /// a spot's own position): no light enters the water here.
+    FromBelow = 3,
+    /// No water here: an invalid caustics-map texel (w = 0) or a non-finite vertex.
+    NoWater = 4,
+    /// Shadow culling found geometry between the water point and the light.
+    Shadowed = 5,
+    /// A one-bounce record whose refracted ray hit nothing, so there was nothing to bounce.
+    NoBounce = 6,
+}
+
+impl Status {
+    pub const ALL: [Status; 7] = [
+        Status::Hit,
+        Status::Miss,
+        Status::TotalInternalReflection,
+        Status::FromBelow,
+        Status::NoWater,
+        Status::Shadowed,
+        Status::NoBounce,
+    ];
+
+    /// The status of a record's raw `status` field; `None` for a value no shader writes.
+    pub fn from_raw(raw: u32) -> Option<Status> {
+        Status::ALL.into_iter().find(|s| *s as u32 == raw)
+    }
+}
+
+/// One vertex of the water mesh as the trace workloads read it: world-space `position.xyz`
+/// and unit `normal.xyz` (pointing up, into the air). Both `w` are ignored. 32 bytes, std430.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct WaterVertex {
+    pub position: [f32; 4],
+    pub normal: [f32; 4],
+}
+
+impl WaterVertex {
+    pub fn new(position: Vec3, normal: Vec3) -> WaterVertex {
+        WaterVertex {
+            position: position.extend(1.0).to_array(),
+            normal: normal.extend(0.0).to_array(),
+        }
+    }
+
+    pub fn position(&self) -> Vec3 {
+        Vec3::from_slice(&self.position)
+    }
+
+    pub fn normal(&self) -> Vec3 {
+        Vec3::from_slice(&self.normal)
+    }
+
+    /// The grid's vertices in this layout (its index buffer is used as it is).
+    pub fn from_grid(grid: &WaterGrid) -> Vec<WaterVertex> {
+        grid.positions
+            .iter()
+            .zip(&grid.normals)
+            .map(|(&p, &n)| WaterVertex::new(p, n))
+            .collect()
+    }
+}
+
+/// The light as the shaders see it. 32 bytes, std430.
+///
+/// `kind` is [`LIGHT_DIRECTIONAL`] (the sun; `direction` is the unit direction its light
+/// travels, `position` unused) or [`LIGHT_SPOT`] (`position` is the spot, light travels from
+/// it to each point; `direction` is the unit cone axis, which bounds the caustics map's
+/// frustum and which the traces do not use: what lies outside the cone is simply absent
+/// from the map).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct LightDesc {
+    pub direction: [f32; 3],
+    pub kind: u32,
+    pub position: [f32; 3],
+    pub pad: f32,
+}
+
+impl LightDesc {
+    /// The sun, its light travelling along `direction` (normalised here).
+    pub fn directional(direction: Vec3) -> LightDesc {
+        LightDesc {
+            direction: direction.normalize_or_zero().to_array(),
+            kind: LIGHT_DIRECTIONAL,
+            position: [0.0; 3],
+            pad: 0.0,
+        }
+    }
+
+    /// A spot at `position` with cone axis `axis` (normalised here).
+    pub fn spot(position: Vec3, axis: Vec3) -> LightDesc {
+        LightDesc {
+            direction: axis.normalize_or_zero().to_array(),
+            kind: LIGHT_SPOT,
+            position: position.to_array(),
+            pad: 0.0,
+        }
+    }
+
+    /// The scene's light in this form.
+    pub fn from_light(light: &Light) -> LightDesc {
+        match *light {
+            Light::Directional { direction, .. } => LightDesc::directional(direction),
+            Light::Spot {
+                position,
+                direction,
+                ..
+            } => LightDesc::spot(position, direction),
+        }
+    }
+
+    pub fn direction(&self) -> Vec3 {
+        Vec3::from(self.direction)
+    }
+
+    pub fn position(&self) -> Vec3 {
+        Vec3::from(self.position)
+    }
+
+    /// The unit direction the light travels when it arrives at `p`; zero for a spot at `p`
+    /// itself. The shaders' `light_incident` is the same formula.
+    pub fn incident(&self, p: Vec3) -> Vec3 {
+        if self.kind == LIGHT_SPOT {
+            (p - self.position()).normalize_or_zero()
+        } else {
+            self.direction()
+        }
+    }
+
+    /// The direction whose perpendicular plane measures a water triangle's share of the
+    /// light in [`crate::beam::compression_ratio`]: the sun's direction, or for a spot the
+    /// direction from the spot to the triangle's centroid.
+    pub fn area_direction(&self, triangle: [Vec3; 3]) -> Vec3 {
+        if self.kind == LIGHT_SPOT {
+            let centroid = (triangle[0] + triangle[1] + triangle[2]) / 3.0;
+            (centroid - self.position()).normalize_or_zero()
+        } else {
+            self.direction()
+        }
+    }
+}
+
+/// One vertex of the refracted water mesh (step 1): the refracted ray from water vertex `i`
+/// and where it landed. 32 bytes, std430.
+///
+/// `direction` is the unit refracted direction (zero when there is none: total internal
+/// reflection, light from below, no water); `distance` the distance from the water vertex to
+/// the hit (0 unless `status` is [`Status::Hit`]); `instance` and `primitive` the hit's ids
+/// ([`NO_HIT`] otherwise); `transmittance` the Fresnel transmittance `1 - R` of the light
+/// entering the water there (0 where no light enters).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct RefractedVertex {
+    pub direction: [f32; 3],
+    pub distance: f32,
+    pub instance: u32,
+    pub primitive: u32,
+    pub status: u32,
+    pub transmittance: f32,
+}
+
+impl RefractedVertex {
+    pub fn status(&self) -> Option<Status> {
+        Status::from_raw(self.status)
+    }
+
+    pub fn is_hit(&self) -> bool {
+        self.status == Status::Hit as u32
+    }
+}
+
+/// One record of a caustics-map trace (step 3): refracted, one-bounce and reflected maps all
+/// use it. 48 bytes, std430.
+///
+/// For a [`Status::Hit`]: world-space hit `position`, `distance` along the ray, the shading
+/// `normal` (interpolated vertex normal in world space, unit, not flipped toward the ray),
+/// `instance` and `primitive`. Every other status has zero position, distance and normal and
+/// [`NO_HIT`] ids. `fresnel` is the fraction of the texel's light the record carries: the
+/// Fresnel transmittance `1 - R` for refracted and one-bounce records (the one-bounce record
+/// repeats its refracted ray's), the reflectance `R` for reflected records; it is set
+/// wherever the water point is lit from above, even when the ray then missed, and 0 where
+/// no light arrives (no water, light from below, shadowed) or under total internal
+/// reflection of a refracted ray.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct CausticsMapHit {
+    pub position: [f32; 3],
+    pub distance: f32,
+    pub normal: [f32; 3],
+    pub fresnel: f32,
+    pub instance: u32,
+    pub primitive: u32,
+    pub status: u32,
+    pub pad: u32,
+}
+
+impl CausticsMapHit {
+    /// A record without a hit, for `status`, carrying `fresnel`.
+    pub fn empty(status: Status, fresnel: f32) -> CausticsMapHit {
+        CausticsMapHit {
+            position: [0.0; 3],
+            distance: 0.0,
+            normal: [0.0; 3],
+            fresnel,
+            instance: NO_HIT,
+            primitive: NO_HIT,
+            status: status as u32,
+            pad: 0,
+        }
+    }
+
+    pub fn status(&self) -> Option<Status> {
+        Status::from_raw(self.status)
+    }
+
+    pub fn is_hit(&self) -> bool {
+        self.status == Status::Hit as u32
+    }
+
+    pub fn position(&self) -> Vec3 {
+        Vec3::from(self.position)
+    }
+
+    pub fn normal(&self) -> Vec3 {
+        Vec3::from(self.normal)
+    }
+}
+
+const _: () = {
+    use std::mem::{offset_of, size_of};
+    assert!(size_of::<WaterVertex>() == 32);
+    assert!(offset_of!(WaterVertex, normal) == 16);
+    assert!(size_of::<LightDesc>() == 32);
+    assert!(offset_of!(LightDesc, kind) == 12);
+    assert!(offset_of!(LightDesc, position) == 16);
+    assert!(size_of::<RefractedVertex>() == 32);
+    assert!(offset_of!(RefractedVertex, distance) == 12);
+    assert!(offset_of!(RefractedVertex, instance) == 16);
+    assert!(offset_of!(RefractedVertex, status) == 24);
+    assert!(offset_of!(RefractedVertex, transmittance) == 28);
+    assert!(size_of::<CausticsMapHit>() == 48);
+    assert!(offset_of!(CausticsMapHit, distance) == 12);
+    assert!(offset_of!(CausticsMapHit, normal) == 16);
+    assert!(offset_of!(CausticsMapHit, fresnel) == 28);
+    assert!(offset_of!(CausticsMapHit, instance) == 32);
+    assert!(offset_of!(CausticsMapHit, status) == 40);
+};
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    const GLSL: &str = include_str!("../../../shaders/common/shader_types.glsl");
+
+    /// The GLSL file with comments dropped and white space collapsed, so declarations can be
+    /// matched as text.
+    fn glsl_code() -> String {
+        GLSL.lines()
+            .map(|l| l.split("//").next().unwrap_or(""))
+            .collect::<Vec<_>>()
+            .join(" ")
+            .split_whitespace()
+            .collect::<Vec<_>>()
+            .join(" ")
+    }
+
+    #[test]
+    fn glsl_declares_the_same_structs_and_constants() {
+        let code = glsl_code();
+        for decl in [
+            "struct WaterVertex { vec4 position; vec4 normal; };",
+            "struct LightDesc { vec3 direction; uint kind; vec3 position; float pad; };",
+            "struct RefractedVertex { vec3 direction; float distance; uint instance; uint \
+             primitive; uint status; float transmittance; };",
+            "struct CausticsMapHit { vec3 position; float distance; vec3 normal; float \
+             fresnel; uint instance; uint primitive; uint status; uint pad; };",
+        ] {
+            assert!(code.contains(decl), "shader_types.glsl lacks `{decl}`");
+        }
+        let mut defines = vec![
+            format!("#define LIGHT_DIRECTIONAL {LIGHT_DIRECTIONAL}u"),
+            format!("#define LIGHT_SPOT {LIGHT_SPOT}u"),
+            "#define NO_HIT 0xFFFFFFFFu".to_string(),
+        ];
+        for (s, name) in Status::ALL.into_iter().zip([
+            "STATUS_HIT",
+            "STATUS_MISS",
+            "STATUS_TIR",
+            "STATUS_FROM_BELOW",
+            "STATUS_NO_WATER",
+            "STATUS_SHADOWED",
+            "STATUS_NO_BOUNCE",
+        ]) {
+            defines.push(format!("#define {name} {}u", s as u32));
+        }
+        for d in defines {
+            assert!(code.contains(&d), "shader_types.glsl lacks `{d}`");
+        }
+    }
+
+    #[test]
+    fn light_directions() {
+        let sun = LightDesc::directional(Vec3::new(0.0, -2.0, 0.0));
+        assert_eq!(sun.incident(Vec3::new(5.0, 1.0, 2.0)), Vec3::NEG_Y);
+        let spot = LightDesc::spot(Vec3::new(0.0, 4.0, 0.0), Vec3::NEG_Y);
+        assert!(
+            (spot.incident(Vec3::new(3.0, 0.0, 0.0)) - Vec3::new(0.6, -0.8, 0.0)).length() < 1e-6
+        );
+        assert_eq!(spot.incident(spot.position()), Vec3::ZERO);
+        let tri =
+            [Vec3::ZERO, Vec3::X, Vec3::Z].map(|p| p + Vec3::new(-1.0 / 3.0, 0.0, -1.0 / 3.0));
+        assert!((spot.area_direction(tri) - Vec3::NEG_Y).length() < 1e-6);
+        assert_eq!(Status::from_raw(5), Some(Status::Shadowed));
+        assert_eq!(Status::from_raw(7), None);
+    }
+}

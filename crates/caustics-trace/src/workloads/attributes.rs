@@ -1,0 +1,188 @@
+//! The scene's shading attributes on the GPU: what a hit record needs beyond the tracer's ids
+//! and barycentrics to report the interpolated vertex normal in world space.
+//!
+//! Input: the same `&[InstanceDesc]` the tracer was made from. Outputs: three device-local
+//! buffers: every distinct mesh's vertices (object-space `vec4 position, vec4 normal`,
+//! 32 bytes each) and indices (u32), concatenated, and one [`InstanceAttributes`] record
+//! (80 bytes) per instance with the columns of its normal matrix (inverse transpose of the
+//! linear part, as the CPU oracle uses) and the device addresses of its mesh's vertices and
+//! indices. Shaders reach the table by its device address ([`SceneAttributes::table`]) and
+//! read it with `scene_shading_normal` of `shaders/common/scene_attributes.glsl`, whose
+//! struct this file's asserts keep in step.
+
+use std::collections::HashMap;
+
+use ash::vk;
+use bytemuck::{Pod, Zeroable};
+use caustics_core::mesh::Mesh;
+use caustics_gpu::{Buffer, Context, MemoryLocation};
+use glam::Affine3A;
+
+use super::{Result, WorkloadError};
+use crate::cpu::InstanceDesc;
+
+/// One instance's record: 80 bytes, std430 (GLSL `InstanceAttributes`).
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct InstanceAttributes {
+    /// Columns of the inverse transpose of the instance's linear part (w unused).
+    pub normal_to_world: [[f32; 4]; 3],
+    /// Device address of the mesh's first vertex (`vec4 position, vec4 normal`).
+    pub vertices: u64,
+    /// Device address of the mesh's first index.
+    pub indices: u64,
+    pub vertex_count: u32,
+    pub triangle_count: u32,
+    pub pad: [u32; 2],
+}
+
+const _: () = {
+    assert!(size_of::<InstanceAttributes>() == 80);
+    assert!(std::mem::offset_of!(InstanceAttributes, vertices) == 48);
+    assert!(std::mem::offset_of!(InstanceAttributes, vertex_count) == 64);
+};
+
+/// Where one distinct mesh sits in the concatenated buffers.
+#[derive(Clone, Copy, Debug)]
+struct MeshSlot {
+    first_vertex: u64,
+    first_index: u64,
+    vertex_count: u32,
+    triangle_count: u32,
+}
+
+/// Per-instance shading attributes on the GPU; see the module header.
+pub struct SceneAttributes {
+    vertices: Buffer,
+    indices: Buffer,
+    table: Buffer,
+    /// The mesh slot of each instance.
+    instance_slots: Vec<MeshSlot>,
+}
+
+impl SceneAttributes {
+    /// Uploads every distinct mesh once (instances sharing an `Arc<Mesh>` share it) and the
+    /// instance table.
+    pub fn new(ctx: &Context, instances: &[InstanceDesc]) -> Result<SceneAttributes> {
+        let mut unique: HashMap<*const Mesh, MeshSlot> = HashMap::new();
+        let mut vertex_data: Vec<[f32; 4]> = Vec::new();
+        let mut index_data: Vec<u32> = Vec::new();
+        let mut instance_slots = Vec::with_capacity(instances.len());
+        for inst in instances {
+            let mesh = &inst.mesh;
+            let slot = *unique
+                .entry(std::sync::Arc::as_ptr(mesh))
+                .or_insert_with(|| {
+                    let slot = MeshSlot {
+                        first_vertex: (vertex_data.len() / 2) as u64,
+                        first_index: index_data.len() as u64,
+                        vertex_count: mesh.positions.len() as u32,
+                        triangle_count: mesh.triangle_count() as u32,
+                    };
+                    for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
+                        vertex_data.push(p.extend(1.0).to_array());
+                        vertex_data.push(n.extend(0.0).to_array());
+                    }
+                    index_data.extend_from_slice(&mesh.indices);
+                    slot
+                });
+            instance_slots.push(slot);
+        }
+        if vertex_data.len() / 2 > u32::MAX as usize || index_data.len() > u32::MAX as usize {
+            return Err(WorkloadError::BadInput {
+                workload: "scene attributes",
+                problem: format!(
+                    "{} vertices and {} indices exceed the 2^32 a shader can index; split the \
+                     scene",
+                    vertex_data.len() / 2,
+                    index_data.len()
+                ),
+            });
+        }
+        // Zero-length buffers do not exist; an empty scene gets one unused element.
+        if vertex_data.is_empty() {
+            vertex_data.resize(2, [0.0; 4]);
+        }
+        if index_data.is_empty() {
+            index_data.push(0);
+        }
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+        let vertices = ctx.create_buffer_with_data(
+            &vertex_data,
+            usage,
+            MemoryLocation::GpuOnly,
+            "scene attributes vertices",
+        )?;
+        let indices = ctx.create_buffer_with_data(
+            &index_data,
+            usage,
+            MemoryLocation::GpuOnly,
+            "scene attributes indices",
+        )?;
+        let table = ctx.create_buffer(
+            (instances.len().max(1) * size_of::<InstanceAttributes>()) as u64,
+            usage,
+            MemoryLocation::GpuOnly,
+            "scene attributes instances",
+        )?;
+        let mut attributes = SceneAttributes {
+            vertices,
+            indices,
+            table,
+            instance_slots,
+        };
+        let transforms: Vec<Affine3A> = instances.iter().map(|i| i.transform).collect();
+        attributes.update_transforms(ctx, &transforms)?;
+        Ok(attributes)
+    }
+
+    /// Rewrites the normal matrices after instances moved: one transform per instance, in
+    /// the order they were given (as [`crate::Tracer::update_transforms`]). Waits for the
+    /// upload, so the caller must not have pending work reading the table.
+    pub fn update_transforms(&mut self, ctx: &Context, transforms: &[Affine3A]) -> Result<()> {
+        if transforms.len() != self.instance_slots.len() {
+            return Err(WorkloadError::BadInput {
+                workload: "scene attributes",
+                problem: format!(
+                    "update_transforms got {} transforms for {} instances; pass one per \
+                     instance, in order",
+                    transforms.len(),
+                    self.instance_slots.len()
+                ),
+            });
+        }
+        let vertex_base = self.vertices.device_address();
+        let index_base = self.indices.device_address();
+        let mut records: Vec<InstanceAttributes> = transforms
+            .iter()
+            .zip(&self.instance_slots)
+            .map(|(t, slot)| {
+                // As the oracle's Placement: the inverse transpose of the linear part. A
+                // singular transform gives non-finite columns; such instances are never hit.
+                let m = t.matrix3.inverse().transpose();
+                InstanceAttributes {
+                    normal_to_world: [m.x_axis, m.y_axis, m.z_axis]
+                        .map(|c| glam::Vec3::from(c).extend(0.0).to_array()),
+                    vertices: vertex_base + slot.first_vertex * 32,
+                    indices: index_base + slot.first_index * 4,
+                    vertex_count: slot.vertex_count,
+                    triangle_count: slot.triangle_count,
+                    pad: [0; 2],
+                }
+            })
+            .collect();
+        if records.is_empty() {
+            records.push(InstanceAttributes::default());
+        }
+        Ok(ctx.upload_slice(&mut self.table, &records)?)
+    }
+
+    /// The instance table (an array of [`InstanceAttributes`]).
+    pub fn table(&self) -> &Buffer {
+        &self.table
+    }
+
+    pub fn instance_count(&self) -> u32 {
+        self.instance_slots.len() as u32
+    }
+}

@@ -1,0 +1,387 @@
+//! Step 1, the refracted water mesh: one refracted ray per water vertex, from the water
+//! positions and normals of the current frame.
+//!
+//! Inputs ([`RefractedMeshInputs`]): the water vertices (a device buffer of
+//! [`WaterVertex`]: world-space `vec4 position, vec4 normal`, 32 bytes each, `w` ignored),
+//! the water index buffer (u32 triangles, as `caustics_core::water` lays it out), the light
+//! ([`LightDesc`]: a sun's travel direction, or a spot whose light travels from its position
+//! to each vertex), the relative IOR `n_water / n_air` (any positive value: one below 1
+//! provokes total internal reflection) and the ray mask (which should exclude the water
+//! surface itself if it is in the traced scene).
+//!
+//! Outputs ([`RefractedMeshOutputs`]), device-local buffers owned by the workload:
+//! - `positions`: `vec4` per vertex, the refracted mesh (draw it with the water's index
+//!   buffer): xyz = hit point and w = 1, or xyz = the water vertex and w = 0 where there is
+//!   no hit (total internal reflection, light from below, the ray missed, no finite data).
+//! - `vertices`: a [`RefractedVertex`] per vertex: unit refracted direction (for the beam
+//!   sides of later passes; kept for misses), distance, instance and primitive, status and
+//!   Fresnel transmittance.
+//! - `ratios`: f32 per triangle, the compression ratio `a_perp(Tw) / a(Tr)`
+//!   (`caustics_core::beam::compression_ratio_of_rays`), the water triangle's area measured
+//!   perpendicular to the light; 0 when any corner has no hit.
+//!
+//! Shaders: `shaders/refracted_mesh/rays.comp` (ray per vertex), the tracer, then
+//! `resolve.comp` (per vertex) and `ratio.comp` (per triangle), under the debug label
+//! "trace refracted water mesh". CPU twin: [`refracted_mesh_cpu`].
+
+use std::sync::Arc;
+
+use ash::vk;
+use bytemuck::{Pod, Zeroable};
+use caustics_core::beam::compression_ratio_of_rays;
+use caustics_core::optics::{Refraction, fresnel_dielectric, refract};
+use caustics_core::shader_types::{LightDesc, NO_HIT, RefractedVertex, Status, WaterVertex};
+use caustics_gpu::{Buffer, ComputePipeline, Context};
+use glam::Vec3;
+use rayon::prelude::*;
+
+use super::{
+    Grown, Result, Scratch, WorkloadError, check_ior, check_light, check_recordable, check_size,
+    dispatch, labelled, pipeline, read_prefix, shader_barrier, trace_stages, upload_padded,
+};
+use crate::cpu::{CpuScene, Ray};
+use crate::tracer::Tracer;
+
+const RAYS_SPV: &[u8] = include_bytes!("../../../../shaders/spirv/refracted_mesh/rays.comp.spv");
+const RESOLVE_SPV: &[u8] =
+    include_bytes!("../../../../shaders/spirv/refracted_mesh/resolve.comp.spv");
+const RATIO_SPV: &[u8] = include_bytes!("../../../../shaders/spirv/refracted_mesh/ratio.comp.spv");
+
+const NAME: &str = "trace refracted water mesh";
+
+/// What the refraction depends on besides the mesh.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct RefractedMeshParams {
+    pub light: LightDesc,
+    /// n_water / n_air.
+    pub ior: f32,
+    /// Cull mask of the refracted rays.
+    pub mask: u32,
+}
+
+/// The water mesh of this frame, on the device.
+#[derive(Clone, Copy)]
+pub struct RefractedMeshInputs<'a> {
+    /// `vertex_count` [`WaterVertex`] records.
+    pub vertices: &'a Buffer,
+    /// `3 * triangle_count` u32 indices.
+    pub indices: &'a Buffer,
+    pub vertex_count: u32,
+    pub triangle_count: u32,
+    pub params: RefractedMeshParams,
+}
+
+/// The workload's output buffers (see the module header), valid once the recording ran.
+#[derive(Clone, Copy)]
+pub struct RefractedMeshOutputs<'a> {
+    /// `vec4` per vertex.
+    pub positions: &'a Buffer,
+    /// [`RefractedVertex`] per vertex.
+    pub vertices: &'a Buffer,
+    /// f32 per triangle.
+    pub ratios: &'a Buffer,
+    pub vertex_count: u32,
+    pub triangle_count: u32,
+}
+
+/// The outputs on the host, from [`RefractedMesh::run`] or the CPU twin.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct RefractedMeshResult {
+    pub positions: Vec<[f32; 4]>,
+    pub vertices: Vec<RefractedVertex>,
+    pub ratios: Vec<f32>,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct RaysPush {
+    vertices: u64,
+    rays: u64,
+    light: LightDesc,
+    count: u32,
+    ior: f32,
+    mask: u32,
+    pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct ResolvePush {
+    rays: u64,
+    hits: u64,
+    positions: u64,
+    vertices: u64,
+    count: u32,
+    pad: [u32; 3],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct RatioPush {
+    indices: u64,
+    rays: u64,
+    hits: u64,
+    ratios: u64,
+    light: LightDesc,
+    triangle_count: u32,
+    vertex_count: u32,
+    pad: [u32; 2],
+}
+
+const _: () = {
+    assert!(size_of::<RaysPush>() == 64);
+    assert!(std::mem::offset_of!(RaysPush, light) == 16);
+    assert!(size_of::<ResolvePush>() == 48);
+    assert!(size_of::<RatioPush>() == 80);
+    assert!(std::mem::offset_of!(RatioPush, light) == 32);
+};
+
+/// The step-1 workload: its pipelines, scratch and output buffers.
+pub struct RefractedMesh {
+    ctx: Arc<Context>,
+    rays: ComputePipeline,
+    resolve: ComputePipeline,
+    ratio: ComputePipeline,
+    scratch: Scratch,
+    positions: Grown,
+    vertices: Grown,
+    ratios: Grown,
+}
+
+impl RefractedMesh {
+    pub fn new(ctx: &Arc<Context>) -> Result<RefractedMesh> {
+        Ok(RefractedMesh {
+            rays: pipeline(
+                ctx,
+                "refracted water mesh rays",
+                RAYS_SPV,
+                size_of::<RaysPush>(),
+            )?,
+            resolve: pipeline(
+                ctx,
+                "refracted water mesh resolve",
+                RESOLVE_SPV,
+                size_of::<ResolvePush>(),
+            )?,
+            ratio: pipeline(
+                ctx,
+                "refracted water mesh compression ratios",
+                RATIO_SPV,
+                size_of::<RatioPush>(),
+            )?,
+            scratch: Scratch::new("refracted water mesh"),
+            positions: Grown::new("refracted water mesh positions"),
+            vertices: Grown::new("refracted water mesh vertices"),
+            ratios: Grown::new("refracted water mesh compression ratios"),
+            ctx: ctx.clone(),
+        })
+    }
+
+    /// Records the workload into `cmd` (see the module header of `workloads` for the barriers
+    /// the caller owes). `tracer` must be a GPU backend made for the scene to refract onto,
+    /// and must outlive the command buffer's execution.
+    pub fn record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        tracer: &dyn Tracer,
+        inputs: &RefractedMeshInputs<'_>,
+    ) -> Result<RefractedMeshOutputs<'_>> {
+        check_recordable(NAME, tracer)?;
+        check_ior(NAME, inputs.params.ior)?;
+        check_light(NAME, &inputs.params.light)?;
+        let (v, t) = (inputs.vertex_count, inputs.triangle_count);
+        check_size(
+            NAME,
+            "water vertices",
+            inputs.vertices,
+            u64::from(v) * size_of::<WaterVertex>() as u64,
+        )?;
+        check_size(NAME, "water indices", inputs.indices, u64::from(t) * 12)?;
+        let ctx = &*self.ctx;
+        let (rays, hits) = self.scratch.get(ctx, v)?;
+        let positions = self.positions.get(ctx, u64::from(v) * 16)?;
+        let vertices = self.vertices.get(ctx, u64::from(v) * 32)?;
+        let ratios = self.ratios.get(ctx, u64::from(t) * 4)?;
+        let stages = trace_stages(tracer.backend());
+        labelled(ctx, cmd, NAME, || {
+            shader_barrier(ctx, cmd, stages);
+            let push = RaysPush {
+                vertices: inputs.vertices.device_address(),
+                rays: rays.device_address(),
+                light: inputs.params.light,
+                count: v,
+                ior: inputs.params.ior,
+                mask: inputs.params.mask,
+                pad: 0,
+            };
+            dispatch(&self.rays, cmd, &push, v)?;
+            shader_barrier(ctx, cmd, stages);
+            tracer.record(cmd, rays, hits, v)?;
+            shader_barrier(ctx, cmd, stages);
+            let push = ResolvePush {
+                rays: rays.device_address(),
+                hits: hits.device_address(),
+                positions: positions.device_address(),
+                vertices: vertices.device_address(),
+                count: v,
+                pad: [0; 3],
+            };
+            dispatch(&self.resolve, cmd, &push, v)?;
+            let push = RatioPush {
+                indices: inputs.indices.device_address(),
+                rays: rays.device_address(),
+                hits: hits.device_address(),
+                ratios: ratios.device_address(),
+                light: inputs.params.light,
+                triangle_count: t,
+                vertex_count: v,
+                pad: [0; 2],
+            };
+            dispatch(&self.ratio, cmd, &push, t)
+        })?;
+        Ok(RefractedMeshOutputs {
+            positions,
+            vertices,
+            ratios,
+            vertex_count: v,
+            triangle_count: t,
+        })
+    }
+
+    /// One-shot: uploads `vertices` and `indices`, records, submits, waits and reads the
+    /// outputs back. For tests and tools; frames should use [`RefractedMesh::record`].
+    pub fn run(
+        &mut self,
+        tracer: &dyn Tracer,
+        vertices: &[WaterVertex],
+        indices: &[u32],
+        params: &RefractedMeshParams,
+    ) -> Result<RefractedMeshResult> {
+        if !indices.len().is_multiple_of(3) {
+            return Err(WorkloadError::BadInput {
+                workload: NAME,
+                problem: format!(
+                    "{} indices is not a whole number of triangles",
+                    indices.len()
+                ),
+            });
+        }
+        let ctx = self.ctx.clone();
+        let vertex_buffer = upload_padded(&ctx, vertices, "refracted water mesh input vertices")?;
+        let index_buffer = upload_padded(&ctx, indices, "refracted water mesh input indices")?;
+        let inputs = RefractedMeshInputs {
+            vertices: &vertex_buffer,
+            indices: &index_buffer,
+            vertex_count: vertices.len() as u32,
+            triangle_count: (indices.len() / 3) as u32,
+            params: *params,
+        };
+        ctx.submit_and_wait(NAME, |cmd| self.record(cmd, tracer, &inputs).map(|_| ()))??;
+        let (v, t) = (vertices.len(), indices.len() / 3);
+        fn buffer(g: &Grown) -> &Buffer {
+            g.buffer.as_ref().expect("record made it")
+        }
+        Ok(RefractedMeshResult {
+            positions: read_prefix(&ctx, buffer(&self.positions), v)?,
+            vertices: read_prefix(&ctx, buffer(&self.vertices), v)?,
+            ratios: read_prefix(&ctx, buffer(&self.ratios), t)?,
+        })
+    }
+}
+
+/// The CPU twin of [`RefractedMesh`]: the same records from the same formulas, traced by
+/// the oracle. Index values out of range give a ratio of 0, as on the GPU.
+pub fn refracted_mesh_cpu(
+    scene: &CpuScene,
+    vertices: &[WaterVertex],
+    indices: &[u32],
+    params: &RefractedMeshParams,
+) -> RefractedMeshResult {
+    let (positions, records): (Vec<[f32; 4]>, Vec<RefractedVertex>) = vertices
+        .par_iter()
+        .with_min_len(256)
+        .map(|v| refract_vertex(scene, v, params))
+        .unzip();
+    let ratios = indices
+        .par_chunks_exact(3)
+        .with_min_len(256)
+        .map(|tri| {
+            let mut corners = [(Vec3::ZERO, Vec3::ZERO, 0.0f32); 3];
+            for (k, &i) in tri.iter().enumerate() {
+                let Some(rec) = records.get(i as usize).filter(|r| r.is_hit()) else {
+                    return 0.0;
+                };
+                corners[k] = (
+                    vertices[i as usize].position(),
+                    Vec3::from(rec.direction),
+                    rec.distance,
+                );
+            }
+            let water = corners.map(|c| c.0);
+            let light_dir = params.light.area_direction(water);
+            compression_ratio_of_rays(water, corners.map(|c| c.1), corners.map(|c| c.2), light_dir)
+        })
+        .collect();
+    RefractedMeshResult {
+        positions,
+        vertices: records,
+        ratios,
+    }
+}
+
+/// One vertex of the twin: the refracted mesh position and the record.
+fn refract_vertex(
+    scene: &CpuScene,
+    v: &WaterVertex,
+    params: &RefractedMeshParams,
+) -> ([f32; 4], RefractedVertex) {
+    let p = v.position();
+    let raw_normal = v.normal();
+    let n = raw_normal.normalize_or_zero();
+    let mut record = RefractedVertex {
+        direction: [0.0; 3],
+        distance: 0.0,
+        instance: NO_HIT,
+        primitive: NO_HIT,
+        status: Status::Hit as u32,
+        transmittance: 0.0,
+    };
+    let water_position = p.extend(0.0).to_array();
+    if !p.is_finite() || !raw_normal.is_finite() || n == Vec3::ZERO {
+        record.status = Status::NoWater as u32;
+        return (water_position, record);
+    }
+    let d = params.light.incident(p);
+    let cos_i = d.dot(n);
+    // A NaN cosine counts as light from below, as in the shader.
+    let from_above = cos_i < 0.0;
+    if !from_above {
+        record.status = Status::FromBelow as u32;
+        return (water_position, record);
+    }
+    let Refraction::Refracted(t) = refract(d, n, 1.0, params.ior) else {
+        record.status = Status::TotalInternalReflection as u32;
+        return (water_position, record);
+    };
+    record.direction = t.to_array();
+    record.transmittance = 1.0 - fresnel_dielectric(-cos_i, 1.0, params.ior);
+    let ray = Ray {
+        origin: p,
+        direction: t,
+        t_min: 0.0,
+        t_max: f32::INFINITY,
+        mask: params.mask,
+    };
+    match scene.closest_hit(&ray) {
+        None => {
+            record.status = Status::Miss as u32;
+            (water_position, record)
+        }
+        Some(hit) => {
+            record.distance = hit.t;
+            record.instance = hit.instance;
+            record.primitive = hit.primitive;
+            (hit.position.extend(1.0).to_array(), record)
+        }
+    }
+}

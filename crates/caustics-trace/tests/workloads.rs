@@ -1,0 +1,1193 @@
+//! The trace workloads of steps 1 and 3 (refracted water mesh, caustics-map traces) and the
+//! visibility query on the machine's Vulkan device (lavapipe in CI), validation on, over
+//! every GPU trace backend the device has, each against its CPU twin (the oracle):
+//!
+//! - same instance and primitive on >= 99.9 % of records, the same status (hit, miss, total
+//!   internal reflection, light from below, no water, shadowed, no bounce) on every record;
+//! - where the ids agree: distance within 1e-4 relative, hit position within 1e-4 of its
+//!   magnitude, shading normals within 1e-4, Fresnel factors within 1e-5, refracted
+//!   directions within 1e-5; compression ratios within 1e-4 relative on every triangle whose
+//!   corners agree;
+//!
+//! on flat water over a floor (also against the analytic hit points, ratios and Fresnel
+//! factors), wavy water over the default scene's geometry (sun and spot), and adversarial
+//! inputs: total internal reflection everywhere, light from below, rays that miss
+//! everything, one and zero valid texels, coordinates near 1e4. Every test ends with no
+//! validation error and nothing leaked.
+
+use std::sync::Arc;
+
+use caustics_core::beam::compression_ratio_of_rays;
+use caustics_core::optics::{fresnel_dielectric, refract};
+use caustics_core::scene::primitives::plane;
+use caustics_core::scene::{Light, Scene, SurfaceKind, Water, Wave};
+use caustics_core::shader_types::{
+    CausticsMapHit, LightDesc, NO_HIT, RefractedVertex, Status, WaterVertex,
+};
+use caustics_core::water::{self, WaterGrid};
+use caustics_gpu::testing::{assert_clean, validated_context};
+use caustics_gpu::{Context, MemoryLocation, TraceBackend, vk};
+use caustics_raster::light_view::LightView;
+use caustics_trace::workloads::{
+    CausticsMapFlags, CausticsMapParams, CausticsMapResult, CausticsMapTrace, RefractedMesh,
+    RefractedMeshInputs, RefractedMeshParams, RefractedMeshResult, SceneAttributes, Toward,
+    Visibility, WorkloadError, caustics_map_cpu, refracted_mesh_cpu, visibility_cpu,
+};
+use caustics_trace::{
+    CpuScene, InstanceDesc, TraceChoice, Tracer, create_tracer, object_instances,
+};
+use glam::{Affine3A, DVec3, Vec2, Vec3, Vec4};
+
+const MASK_OBJECTS: u32 = 2;
+
+/// A tracer for every GPU backend the device has, in preference order. The one place that
+/// skips a backend: `rt-pipeline` while `create_tracer` reports that it is not built into
+/// this version yet (it is being written); every other failure fails the test.
+fn gpu_tracers(ctx: &Arc<Context>, instances: &[InstanceDesc]) -> Vec<Box<dyn Tracer>> {
+    let mut tracers = Vec::new();
+    for backend in ctx.features().trace_backends() {
+        if backend == TraceBackend::Cpu {
+            continue;
+        }
+        match create_tracer(Some(ctx), TraceChoice::Backend(backend), instances) {
+            Ok(t) => tracers.push(t),
+            Err(e)
+                if backend == TraceBackend::RtPipeline
+                    && e.to_string().contains("not built into this version yet") =>
+            {
+                eprintln!("note: skipping the rt-pipeline backend: {e}");
+            }
+            Err(e) => panic!("{backend}: {e}"),
+        }
+    }
+    assert!(
+        tracers
+            .iter()
+            .any(|t| t.backend() == TraceBackend::ComputeBvh),
+        "compute-bvh runs on every device"
+    );
+    tracers
+}
+
+fn close(a: f32, b: f32, relative: f32) -> bool {
+    (a - b).abs() <= relative * a.abs().max(b.abs()) || a == b
+}
+
+fn vec_close(a: [f32; 3], b: [f32; 3], tolerance: f32) -> bool {
+    (Vec3::from(a) - Vec3::from(b)).abs().max_element() <= tolerance
+}
+
+/// Counts of one comparison, printed for the record.
+#[derive(Default, Debug)]
+struct Tally {
+    records: usize,
+    hits: usize,
+    id_mismatches: usize,
+    max_distance_error: f32,
+    max_normal_error: f32,
+    max_fresnel_error: f32,
+}
+
+/// The bar for two lists of caustics-map records (GPU `got`, twin `want`). For one-bounce
+/// records `parents` are the twin's refracted records: a bounce starts where its refracted
+/// ray landed, which the two sides place within their own distance error, so a bounce's
+/// distance is held to 1e-4 of the whole path from the water (a bounce of millimetres onto a
+/// nearby rock would otherwise inherit the parent's error as a large relative one).
+fn assert_records_agree(
+    name: &str,
+    got: &[CausticsMapHit],
+    want: &[CausticsMapHit],
+    parents: Option<&[CausticsMapHit]>,
+) -> Tally {
+    assert_eq!(got.len(), want.len(), "{name}: record count");
+    let mut t = Tally {
+        records: got.len(),
+        ..Tally::default()
+    };
+    for (i, (g, w)) in got.iter().zip(want).enumerate() {
+        assert_eq!(
+            g.status(),
+            w.status(),
+            "{name}: record {i} status\n gpu {g:?}\n cpu {w:?}"
+        );
+        assert!(
+            (g.fresnel - w.fresnel).abs() <= 1e-5,
+            "{name}: record {i} Fresnel {} vs {}",
+            g.fresnel,
+            w.fresnel
+        );
+        t.max_fresnel_error = t.max_fresnel_error.max((g.fresnel - w.fresnel).abs());
+        if !w.is_hit() {
+            assert_eq!(*g, *w, "{name}: record {i} without a hit");
+            continue;
+        }
+        t.hits += 1;
+        if (g.instance, g.primitive) != (w.instance, w.primitive) {
+            t.id_mismatches += 1;
+            continue;
+        }
+        let scale = w.position().abs().max_element().max(1.0);
+        let path = w.distance + parents.map_or(0.0, |p| p[i].distance);
+        assert!(
+            (g.distance - w.distance).abs() <= 1e-4 * path,
+            "{name}: record {i} distance {} vs {} (path {path})",
+            g.distance,
+            w.distance
+        );
+        assert!(
+            vec_close(g.position, w.position, 1e-4 * scale),
+            "{name}: record {i} position {:?} vs {:?}",
+            g.position,
+            w.position
+        );
+        assert!(
+            vec_close(g.normal, w.normal, 1e-4),
+            "{name}: record {i} normal {:?} vs {:?}",
+            g.normal,
+            w.normal
+        );
+        t.max_distance_error = t
+            .max_distance_error
+            .max((g.distance - w.distance).abs() / w.distance.abs().max(1e-6));
+        t.max_normal_error = t
+            .max_normal_error
+            .max((g.normal() - w.normal()).abs().max_element());
+    }
+    eprintln!("{name}: {t:?}");
+    assert!(
+        t.id_mismatches as f64 <= 0.001 * t.records as f64,
+        "{name}: {} of {} records hit other primitives",
+        t.id_mismatches,
+        t.records
+    );
+    t
+}
+
+fn assert_maps_agree(name: &str, got: &CausticsMapResult, want: &CausticsMapResult) {
+    assert_eq!(got.channels, want.channels, "{name}: channels");
+    assert_records_agree(
+        &format!("{name} refracted"),
+        &got.refracted,
+        &want.refracted,
+        None,
+    );
+    assert_records_agree(
+        &format!("{name} one-bounce"),
+        &got.one_bounce,
+        &want.one_bounce,
+        Some(&want.refracted),
+    );
+    assert_records_agree(
+        &format!("{name} reflected"),
+        &got.reflected,
+        &want.reflected,
+        None,
+    );
+}
+
+/// How close to a line a triangle is: its longest squared edge over twice its area (about
+/// 1.15 for an equilateral triangle, unbounded for slivers).
+fn sliver(t: &[DVec3; 3]) -> f64 {
+    let l2 = (t[1] - t[0])
+        .length_squared()
+        .max((t[2] - t[1]).length_squared())
+        .max((t[0] - t[2]).length_squared());
+    l2 / (t[1] - t[0]).cross(t[2] - t[0]).length()
+}
+
+/// The bar for the refracted water mesh.
+fn assert_meshes_agree(
+    name: &str,
+    vertices: &[WaterVertex],
+    indices: &[u32],
+    light: &LightDesc,
+    got: &RefractedMeshResult,
+    want: &RefractedMeshResult,
+) {
+    assert_eq!(got.vertices.len(), want.vertices.len(), "{name}: vertices");
+    assert_eq!(got.ratios.len(), want.ratios.len(), "{name}: triangles");
+    let mut mismatched = vec![false; want.vertices.len()];
+    let mut id_mismatches = 0;
+    for (i, (g, w)) in got.vertices.iter().zip(&want.vertices).enumerate() {
+        let describe = || format!("{name}: vertex {i}\n gpu {g:?}\n cpu {w:?}");
+        assert_eq!(g.status(), w.status(), "{}", describe());
+        assert!(vec_close(g.direction, w.direction, 1e-5), "{}", describe());
+        assert!(
+            (g.transmittance - w.transmittance).abs() <= 1e-5,
+            "{}",
+            describe()
+        );
+        let (gp, wp) = (Vec4::from(got.positions[i]), Vec4::from(want.positions[i]));
+        assert_eq!(gp.w, wp.w, "{}: validity", describe());
+        if !w.is_hit() {
+            assert_eq!(g, w, "{}", describe());
+            assert_eq!(
+                gp,
+                wp,
+                "{}: an invalid vertex keeps its water position",
+                describe()
+            );
+            continue;
+        }
+        if (g.instance, g.primitive) != (w.instance, w.primitive) {
+            id_mismatches += 1;
+            mismatched[i] = true;
+            continue;
+        }
+        assert!(close(g.distance, w.distance, 1e-4), "{}", describe());
+        let scale = wp.truncate().abs().max_element().max(1.0);
+        assert!(
+            (gp - wp).abs().max_element() <= 1e-4 * scale,
+            "{}: position {gp} vs {wp}",
+            describe()
+        );
+    }
+    // Ratios, two ways. (1) The shader's formula: the GPU ratio against caustics-core's
+    // compression_ratio_of_rays of the GPU's own corners, 1e-4 relative on every triangle.
+    // (2) End to end against the twin: 1e-4 relative, plus the change in the landed area
+    // that the corners' measured disagreement can cause. Near a focus the landed triangle is
+    // tiny and r = a_perp(Tw) / a(Tr) is ill-conditioned: moving a corner by delta changes
+    // a(Tr) by up to perimeter * delta / 2, so the two sides' position differences, each
+    // within the distance bar, legitimately move r by perimeter * delta / (2 a(Tr)) relative.
+    let landed = |result: &RefractedMeshResult, corners: &[u32; 3]| {
+        let c = corners.map(|v| {
+            let rec = &result.vertices[v as usize];
+            (
+                vertices[v as usize].position().as_dvec3(),
+                Vec3::from(rec.direction).as_dvec3() * rec.distance as f64,
+            )
+        });
+        [
+            DVec3::ZERO,
+            (c[1].0 - c[0].0) + (c[1].1 - c[0].1),
+            (c[2].0 - c[0].0) + (c[2].1 - c[0].1),
+        ]
+    };
+    let mut max_formula_error = 0.0f32;
+    let mut max_ratio_error = 0.0f32;
+    let mut conditioned = 0;
+    let mut skipped = 0;
+    for (t, (g, w)) in got.ratios.iter().zip(&want.ratios).enumerate() {
+        let corners: [u32; 3] = indices[3 * t..3 * t + 3].try_into().unwrap();
+        let valid = corners.iter().all(|&v| got.vertices[v as usize].is_hit());
+        let formula = if valid {
+            let water = corners.map(|v| vertices[v as usize].position());
+            let rec = corners.map(|v| got.vertices[v as usize]);
+            compression_ratio_of_rays(
+                water,
+                rec.map(|r| Vec3::from(r.direction)),
+                rec.map(|r| r.distance),
+                light.area_direction(water),
+            )
+        } else {
+            0.0
+        };
+        if valid {
+            // Evaluated in f32 on both sides from the same inputs, the ratio of a sliver
+            // (corners nearly on a line, as along a caustic) still differs by the rounding of
+            // its cross product, about eps * L^2 / (2 a) relative.
+            let allowed = 1e-4 + 8.0 * f64::from(f32::EPSILON) * sliver(&landed(got, &corners));
+            let error = (*g as f64 - formula as f64).abs() / (formula as f64).max(1e-30);
+            assert!(
+                error <= allowed,
+                "{name}: triangle {t} ratio {g}, formula {formula}: {error:.2e} > {allowed:.2e}"
+            );
+        } else {
+            assert_eq!(*g, 0.0, "{name}: triangle {t} with an invalid corner");
+        }
+        max_formula_error = max_formula_error.max((g - formula).abs() / formula.abs().max(1e-12));
+        if corners.iter().any(|&v| mismatched[v as usize]) {
+            skipped += 1;
+            continue;
+        }
+        assert_eq!(
+            *g == 0.0,
+            *w == 0.0,
+            "{name}: triangle {t} ratio {g} vs {w}"
+        );
+        if *w == 0.0 {
+            continue;
+        }
+        let tri = landed(want, &corners);
+        let area = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).length();
+        let perimeter =
+            (tri[1] - tri[0]).length() + (tri[2] - tri[1]).length() + (tri[0] - tri[2]).length();
+        // The corners' disagreement, measured from the water vertex (absolute hit points far
+        // from the origin are rounded to more than it).
+        let delta = corners
+            .iter()
+            .map(|&v| {
+                let ray =
+                    |r: &RefractedVertex| Vec3::from(r.direction).as_dvec3() * r.distance as f64;
+                let (g, w) = (&got.vertices[v as usize], &want.vertices[v as usize]);
+                (ray(g) - ray(w)).abs().max_element()
+            })
+            .fold(0.0, f64::max);
+        // Both sides round the landed corners too (1e-7 of the path, 3 ulps).
+        let rounding = 4e-7
+            * corners
+                .iter()
+                .map(|&v| want.vertices[v as usize].distance as f64)
+                .fold(0.0, f64::max);
+        let allowed = 1e-4
+            + perimeter * (delta + rounding) / (2.0 * area)
+            + 8.0 * f64::from(f32::EPSILON) * sliver(&tri);
+        let error = (*g as f64 - *w as f64).abs() / (*w as f64);
+        assert!(
+            error <= allowed,
+            "{name}: triangle {t} ratio {g} vs {w}: {error:.2e} > {allowed:.2e} allowed"
+        );
+        if error > 1e-4 {
+            conditioned += 1;
+        }
+        max_ratio_error = max_ratio_error.max(error as f32);
+    }
+    let hits = want.vertices.iter().filter(|v| v.is_hit()).count();
+    eprintln!(
+        "{name}: {} vertices, {hits} hits, {id_mismatches} id mismatches, {} triangles \
+         ({skipped} with a mismatched corner), ratio vs formula {max_formula_error:.2e}, vs \
+         twin {max_ratio_error:.2e} ({conditioned} triangles beyond 1e-4, all within their \
+         conditioning)",
+        want.vertices.len(),
+        want.ratios.len()
+    );
+    assert!(
+        id_mismatches as f64 <= 0.001 * want.vertices.len() as f64,
+        "{name}: {id_mismatches} vertices hit other primitives"
+    );
+}
+
+/// Runs step 1 on every GPU backend and compares each with the twin; returns the twin's.
+fn check_refracted_mesh(
+    ctx: &Arc<Context>,
+    name: &str,
+    instances: &[InstanceDesc],
+    vertices: &[WaterVertex],
+    indices: &[u32],
+    params: &RefractedMeshParams,
+) -> RefractedMeshResult {
+    let want = refracted_mesh_cpu(
+        &CpuScene::new(instances.to_vec()),
+        vertices,
+        indices,
+        params,
+    );
+    let mut workload = RefractedMesh::new(ctx).unwrap();
+    for tracer in gpu_tracers(ctx, instances) {
+        let got = workload
+            .run(tracer.as_ref(), vertices, indices, params)
+            .unwrap_or_else(|e| panic!("{name} {}: {e}", tracer.backend()));
+        assert_meshes_agree(
+            &format!("{name} [{}]", tracer.backend()),
+            vertices,
+            indices,
+            &params.light,
+            &got,
+            &want,
+        );
+    }
+    want
+}
+
+/// Runs step 3 on every GPU backend and compares each with the twin; returns the twin's.
+fn check_caustics_map(
+    ctx: &Arc<Context>,
+    name: &str,
+    instances: &[InstanceDesc],
+    positions: &[Vec4],
+    normals: &[Vec4],
+    params: &CausticsMapParams,
+) -> CausticsMapResult {
+    let want = caustics_map_cpu(
+        &CpuScene::new(instances.to_vec()),
+        positions,
+        normals,
+        params,
+    );
+    let attributes = SceneAttributes::new(ctx, instances).unwrap();
+    let mut workload = CausticsMapTrace::new(ctx).unwrap();
+    for tracer in gpu_tracers(ctx, instances) {
+        let got = workload
+            .run(tracer.as_ref(), &attributes, positions, normals, params)
+            .unwrap_or_else(|e| panic!("{name} {}: {e}", tracer.backend()));
+        assert_maps_agree(&format!("{name} [{}]", tracer.backend()), &got, &want);
+    }
+    want
+}
+
+/// A water grid as vertices and indices.
+fn grid_mesh(grid: &WaterGrid) -> (Vec<WaterVertex>, Vec<u32>) {
+    (WaterVertex::from_grid(grid), grid.indices.clone())
+}
+
+fn flat_water(center: Vec2, height: f32, size: f32, resolution: u32) -> Water {
+    Water {
+        height,
+        center,
+        size: Vec2::splat(size),
+        resolution,
+        ior: Vec3::splat(1.33),
+        surface: SurfaceKind::Flat,
+        time: 0.0,
+    }
+}
+
+/// A wide floor at height `y` under the water, centred below `center`.
+fn floor(center: Vec3, y: f32) -> Vec<InstanceDesc> {
+    vec![InstanceDesc {
+        mesh: Arc::new(plane()),
+        transform: Affine3A::from_scale_rotation_translation(
+            Vec3::new(40.0, 1.0, 40.0),
+            glam::Quat::IDENTITY,
+            Vec3::new(center.x, y, center.z),
+        ),
+        mask: MASK_OBJECTS,
+    }]
+}
+
+/// The sun at `elevation` degrees, azimuth `azimuth` degrees from +x toward +z.
+fn sun(elevation: f64, azimuth: f64) -> Vec3 {
+    let (e, a) = (elevation.to_radians(), azimuth.to_radians());
+    DVec3::new(e.cos() * a.cos(), -e.sin(), e.cos() * a.sin()).as_vec3()
+}
+
+/// A caustics map of `size` x `size` texels of the water grid seen from `light`: each texel's
+/// light-view ray (caustics-raster's LightView) meets the water mesh at its position
+/// (w = 1) with the interpolated water normal; texels whose ray misses the water are
+/// invalid. This stands in for step 2's raster pass.
+fn caustics_map(grid: &WaterGrid, light: &Light, size: u32) -> (Vec<Vec4>, Vec<Vec4>) {
+    let mesh = Arc::new(grid.to_mesh("water"));
+    let (lo, hi) = mesh.bounds();
+    let mean = grid.positions.iter().map(|p| p.y).sum::<f32>() / grid.positions.len() as f32;
+    let view = LightView::from_bounds(light, lo, hi, mean).unwrap();
+    let scene = CpuScene::new(vec![InstanceDesc {
+        mesh,
+        transform: Affine3A::IDENTITY,
+        mask: 1,
+    }]);
+    let mut positions = Vec::new();
+    let mut normals = Vec::new();
+    for y in 0..size {
+        for x in 0..size {
+            let (o, d) = view.texel_to_ray(x, y, size);
+            match scene.closest_hit(&caustics_trace::Ray::new(o - d * 1.0, d)) {
+                Some(h) => {
+                    positions.push(h.position.extend(1.0));
+                    normals.push(h.shading_normal.extend(0.0));
+                }
+                None => {
+                    positions.push(Vec4::ZERO);
+                    normals.push(Vec4::ZERO);
+                }
+            }
+        }
+    }
+    (positions, normals)
+}
+
+fn all_flags() -> CausticsMapFlags {
+    CausticsMapFlags {
+        one_bounce: true,
+        reflected: true,
+        dispersion: true,
+        shadow_culling: true,
+    }
+}
+
+fn count_status(records: &[CausticsMapHit], status: Status) -> usize {
+    records
+        .iter()
+        .filter(|r| r.status() == Some(status))
+        .count()
+}
+
+/// The refracted direction and Fresnel transmittance of `sun_dir` into flat water, in f64.
+fn analytic_refraction(sun_dir: Vec3, ior: f64) -> (DVec3, f64) {
+    let d = sun_dir.as_dvec3().normalize();
+    let cos_i = -d.y;
+    let sin_t = (1.0 - cos_i * cos_i).sqrt() / ior;
+    let cos_t = (1.0 - sin_t * sin_t).sqrt();
+    let horizontal = DVec3::new(d.x, 0.0, d.z).normalize_or_zero();
+    let t = horizontal * sin_t - DVec3::Y * cos_t;
+    let rs = (cos_i - ior * cos_t) / (cos_i + ior * cos_t);
+    let rp = (ior * cos_i - cos_t) / (ior * cos_i + cos_t);
+    (t, 1.0 - 0.5 * (rs * rs + rp * rp))
+}
+
+/// Flat water at height `h` over a floor at `h - depth`, at an offset from the origin:
+/// steps 1 and 3 against the twin and against the analytic answers.
+fn flat_water_over_a_floor(ctx: &Arc<Context>, name: &str, offset: Vec3) {
+    let depth = 2.0;
+    let water = flat_water(Vec2::new(offset.x, offset.z), offset.y, 4.0, 17);
+    let grid = water::generate(&water, 0.0);
+    let (vertices, indices) = grid_mesh(&grid);
+    let instances = floor(offset, offset.y - depth);
+    let sun_dir = sun(50.0, 30.0);
+    let params = RefractedMeshParams {
+        light: LightDesc::directional(sun_dir),
+        ior: 1.33,
+        mask: MASK_OBJECTS,
+    };
+    let mesh = check_refracted_mesh(ctx, name, &instances, &vertices, &indices, &params);
+    let (t_dir, transmittance) = analytic_refraction(sun_dir, 1.33);
+    for (i, v) in mesh.vertices.iter().enumerate() {
+        assert_eq!(v.status(), Some(Status::Hit), "{name}: vertex {i}");
+        let p = vertices[i].position().as_dvec3();
+        let expect = p + t_dir * (depth as f64 / -t_dir.y);
+        let got = Vec4::from(mesh.positions[i]).truncate().as_dvec3();
+        let scale = p.abs().max_element().max(1.0);
+        assert!(
+            (got - expect).abs().max_element() < 1e-5 * scale,
+            "{name}: vertex {i} lands at {got}, expected {expect}"
+        );
+        assert!((v.transmittance as f64 - transmittance).abs() < 1e-5);
+    }
+    // Parallel rays onto a parallel floor: the landed triangle is a copy of the water
+    // triangle, so r is the light-perpendicular share of its area, |sun.y|.
+    for (t, r) in mesh.ratios.iter().enumerate() {
+        assert!(
+            (r - -sun_dir.y).abs() < 1e-4 * -sun_dir.y,
+            "{name}: triangle {t} ratio {r}, expected {}",
+            -sun_dir.y
+        );
+    }
+    // Step 3 on a hand-made map of the same water: every texel valid, normal up.
+    let size = 12u32;
+    let mut positions = Vec::new();
+    for y in 0..size {
+        for x in 0..size {
+            let u = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) / size as f32 - 0.5;
+            positions.push((offset + Vec3::new(4.0 * u.x, 0.0, 4.0 * u.y)).extend(1.0));
+        }
+    }
+    let normals = vec![Vec4::new(0.0, 1.0, 0.0, 0.0); positions.len()];
+    let map_params = CausticsMapParams {
+        width: size,
+        height: size,
+        light: LightDesc::directional(sun_dir),
+        ior: Vec3::splat(1.33),
+        mask: MASK_OBJECTS,
+        flags: all_flags(),
+    };
+    let maps = check_caustics_map(ctx, name, &instances, &positions, &normals, &map_params);
+    assert_eq!(maps.channels, 1, "equal IORs give one channel");
+    let reflectance = fresnel_dielectric(-sun_dir.y, 1.0, 1.33);
+    for (i, r) in maps.refracted.iter().enumerate() {
+        assert_eq!(r.status(), Some(Status::Hit));
+        let p = positions[i].truncate().as_dvec3();
+        let expect = p + t_dir * (depth as f64 / -t_dir.y);
+        let scale = p.abs().max_element().max(1.0);
+        assert!((r.position().as_dvec3() - expect).abs().max_element() < 1e-5 * scale);
+        assert!((r.normal() - Vec3::Y).length() < 1e-6);
+        assert!((r.fresnel as f64 - transmittance).abs() < 1e-5);
+        // The bounce leaves the floor upward and meets nothing; the reflection too.
+        assert_eq!(maps.one_bounce[i].status(), Some(Status::Miss));
+        assert_eq!(maps.one_bounce[i].fresnel, r.fresnel);
+        assert_eq!(maps.reflected[i].status(), Some(Status::Miss));
+        assert!((maps.reflected[i].fresnel - reflectance).abs() < 1e-6);
+    }
+}
+
+#[test]
+fn flat_water_over_a_floor_matches_the_twin_and_the_analytic_answer() {
+    let ctx = Arc::new(validated_context());
+    flat_water_over_a_floor(&ctx, "flat water", Vec3::ZERO);
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn coordinates_near_1e4_keep_their_precision() {
+    let ctx = Arc::new(validated_context());
+    flat_water_over_a_floor(&ctx, "flat water at 1e4", Vec3::new(1.0e4, 2.0e3, -1.0e4));
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+/// The default scene's geometry under wavy water (two sine waves on a 64 x 64 grid), the
+/// water rectangle inset 5 cm from the pool walls so no ray starts on a wall.
+fn wavy_default_scene() -> (Vec<InstanceDesc>, WaterGrid, Scene) {
+    let scene = Scene::builtin_default();
+    let water = Water {
+        resolution: 64,
+        size: scene.water.size - 0.1,
+        surface: SurfaceKind::Waves(vec![
+            Wave {
+                amplitude: 0.05,
+                wavelength: 1.3,
+                direction_deg: 20.0,
+                phase: 0.0,
+                steepness: 0.0,
+            },
+            Wave {
+                amplitude: 0.03,
+                wavelength: 0.7,
+                direction_deg: 110.0,
+                phase: 1.0,
+                steepness: 0.3,
+            },
+        ]),
+        ..scene.water.clone()
+    };
+    let grid = water::generate(&water, 0.0);
+    (object_instances(&scene, 0.0, MASK_OBJECTS), grid, scene)
+}
+
+#[test]
+fn wavy_water_over_the_default_scene_refracts_like_the_twin() {
+    let ctx = Arc::new(validated_context());
+    let (instances, grid, scene) = wavy_default_scene();
+    let (vertices, indices) = grid_mesh(&grid);
+    let sun = RefractedMeshParams {
+        light: LightDesc::from_light(&scene.light),
+        ior: 1.33,
+        mask: MASK_OBJECTS,
+    };
+    let mesh = check_refracted_mesh(&ctx, "wavy sun", &instances, &vertices, &indices, &sun);
+    // Waves focus and spread the light: ratios on both sides of the flat value |sun.y|.
+    let flat = -sun.light.direction()[1];
+    assert!(mesh.ratios.iter().any(|&r| r > 1.2 * flat));
+    assert!(mesh.ratios.iter().any(|&r| r > 0.0 && r < 0.8 * flat));
+    assert!(
+        mesh.vertices.iter().all(|v| v.is_hit()),
+        "the pool catches every ray"
+    );
+    let spot = RefractedMeshParams {
+        light: LightDesc::spot(Vec3::new(0.5, 3.0, -0.4), Vec3::NEG_Y),
+        ior: 1.33,
+        mask: MASK_OBJECTS,
+    };
+    check_refracted_mesh(&ctx, "wavy spot", &instances, &vertices, &indices, &spot);
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn wavy_water_over_the_default_scene_traces_caustics_maps_like_the_twin() {
+    let ctx = Arc::new(validated_context());
+    let (instances, grid, scene) = wavy_default_scene();
+    let (positions, normals) = caustics_map(&grid, &scene.light, 80);
+    let params = CausticsMapParams {
+        width: 80,
+        height: 80,
+        light: LightDesc::from_light(&scene.light),
+        ior: Vec3::new(1.331, 1.336, 1.343),
+        mask: MASK_OBJECTS,
+        flags: all_flags(),
+    };
+    let maps = check_caustics_map(&ctx, "wavy sun", &instances, &positions, &normals, &params);
+    assert_eq!(maps.channels, 3);
+    // The walls above the water shade part of it, and reflected light lands on the walls.
+    let shadowed = count_status(&maps.refracted, Status::Shadowed);
+    let reflected_hits = count_status(&maps.reflected, Status::Hit);
+    let bounce_hits = count_status(&maps.one_bounce, Status::Hit);
+    eprintln!("shadowed {shadowed}, reflected hits {reflected_hits}, bounce hits {bounce_hits}");
+    assert!(shadowed > 0 && reflected_hits > 0 && bounce_hits > 0);
+    // Dispersion: the three channels land apart.
+    let n = 80 * 80;
+    let spread = (0..n)
+        .filter(|&i| maps.refracted[i].is_hit() && maps.refracted[i + 2 * n].is_hit())
+        .map(|i| (maps.refracted[i].position() - maps.refracted[i + 2 * n].position()).length())
+        .fold(0.0f32, f32::max);
+    assert!(spread > 1e-3, "red and blue land {spread} m apart");
+    // Without culling and dispersion: one channel, nothing shadowed.
+    let plain = CausticsMapParams {
+        flags: CausticsMapFlags {
+            one_bounce: false,
+            reflected: true,
+            dispersion: false,
+            shadow_culling: false,
+        },
+        ..params
+    };
+    let maps = check_caustics_map(
+        &ctx,
+        "wavy sun plain",
+        &instances,
+        &positions,
+        &normals,
+        &plain,
+    );
+    assert_eq!(maps.channels, 1);
+    assert!(maps.one_bounce.is_empty());
+    assert_eq!(count_status(&maps.refracted, Status::Shadowed), 0);
+    // A spot light above the pool.
+    let spot_light = Light::Spot {
+        position: Vec3::new(0.5, 3.0, -0.4),
+        direction: Vec3::NEG_Y,
+        cone_angle_deg: 50.0,
+        intensity: Vec3::splat(100.0),
+    };
+    let (positions, normals) = caustics_map(&grid, &spot_light, 48);
+    let spot = CausticsMapParams {
+        width: 48,
+        height: 48,
+        light: LightDesc::from_light(&spot_light),
+        ..params
+    };
+    check_caustics_map(&ctx, "wavy spot", &instances, &positions, &normals, &spot);
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn total_internal_reflection_everywhere() {
+    let ctx = Arc::new(validated_context());
+    // From air into a medium of relative IOR 0.75 at a grazing 10 degree sun: sin_t = 1.31.
+    let water = flat_water(Vec2::ZERO, 0.0, 4.0, 9);
+    let (vertices, indices) = grid_mesh(&water::generate(&water, 0.0));
+    let instances = floor(Vec3::ZERO, -2.0);
+    let sun_dir = sun(10.0, 0.0);
+    assert!(refract(sun_dir, Vec3::Y, 1.0, 0.75).direction().is_none());
+    let params = RefractedMeshParams {
+        light: LightDesc::directional(sun_dir),
+        ior: 0.75,
+        mask: MASK_OBJECTS,
+    };
+    let mesh = check_refracted_mesh(&ctx, "tir", &instances, &vertices, &indices, &params);
+    for (v, p) in mesh.vertices.iter().zip(&mesh.positions) {
+        assert_eq!(v.status(), Some(Status::TotalInternalReflection));
+        assert_eq!((v.direction, v.transmittance, p[3]), ([0.0; 3], 0.0, 0.0));
+    }
+    assert!(mesh.ratios.iter().all(|&r| r == 0.0));
+    let positions: Vec<Vec4> = vertices.iter().map(|v| v.position().extend(1.0)).collect();
+    let normals = vec![Vec4::Y; positions.len()];
+    let map = CausticsMapParams {
+        width: 9,
+        height: 9,
+        light: params.light,
+        ior: Vec3::new(0.74, 0.75, 0.76),
+        mask: MASK_OBJECTS,
+        flags: all_flags(),
+    };
+    let maps = check_caustics_map(&ctx, "tir", &instances, &positions, &normals, &map);
+    assert_eq!(
+        count_status(&maps.refracted, Status::TotalInternalReflection),
+        3 * 81
+    );
+    assert_eq!(
+        count_status(&maps.one_bounce, Status::TotalInternalReflection),
+        3 * 81
+    );
+    // Everything is reflected (and rises into an empty sky).
+    assert!(
+        maps.reflected
+            .iter()
+            .all(|r| r.status() == Some(Status::Miss) && r.fresnel == 1.0)
+    );
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn light_from_below_the_surface_enters_nowhere() {
+    let ctx = Arc::new(validated_context());
+    let water = flat_water(Vec2::ZERO, 0.0, 4.0, 9);
+    let (vertices, indices) = grid_mesh(&water::generate(&water, 0.0));
+    let instances = floor(Vec3::ZERO, -2.0);
+    let positions: Vec<Vec4> = vertices.iter().map(|v| v.position().extend(1.0)).collect();
+    let normals = vec![Vec4::Y; positions.len()];
+    for (name, light) in [
+        (
+            "sun from below",
+            LightDesc::directional(Vec3::new(0.2, 1.0, 0.1)),
+        ),
+        (
+            "spot below",
+            LightDesc::spot(Vec3::new(0.3, -1.0, 0.2), Vec3::Y),
+        ),
+    ] {
+        let params = RefractedMeshParams {
+            light,
+            ior: 1.33,
+            mask: MASK_OBJECTS,
+        };
+        let mesh = check_refracted_mesh(&ctx, name, &instances, &vertices, &indices, &params);
+        assert!(
+            mesh.vertices
+                .iter()
+                .all(|v| v.status() == Some(Status::FromBelow))
+        );
+        assert!(mesh.ratios.iter().all(|&r| r == 0.0));
+        let map = CausticsMapParams {
+            width: 9,
+            height: 9,
+            light,
+            ior: Vec3::splat(1.33),
+            mask: MASK_OBJECTS,
+            flags: all_flags(),
+        };
+        let maps = check_caustics_map(&ctx, name, &instances, &positions, &normals, &map);
+        for records in [&maps.refracted, &maps.one_bounce, &maps.reflected] {
+            assert!(
+                records
+                    .iter()
+                    .all(|r| r.status() == Some(Status::FromBelow))
+            );
+        }
+    }
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn rays_that_miss_everything() {
+    let ctx = Arc::new(validated_context());
+    let (instances, grid, scene) = wavy_default_scene();
+    let (vertices, indices) = grid_mesh(&grid);
+    // A mask no instance has.
+    let params = RefractedMeshParams {
+        light: LightDesc::from_light(&scene.light),
+        ior: 1.33,
+        mask: 0x4,
+    };
+    let mesh = check_refracted_mesh(&ctx, "masked out", &instances, &vertices, &indices, &params);
+    assert!(
+        mesh.vertices
+            .iter()
+            .all(|v| v.status() == Some(Status::Miss))
+    );
+    assert!(
+        mesh.vertices
+            .iter()
+            .all(|v| v.distance == 0.0 && v.instance == NO_HIT)
+    );
+    assert!(mesh.positions.iter().all(|p| p[3] == 0.0));
+    assert!(mesh.ratios.iter().all(|&r| r == 0.0));
+    let (positions, normals) = caustics_map(&grid, &scene.light, 24);
+    let map = CausticsMapParams {
+        width: 24,
+        height: 24,
+        light: params.light,
+        ior: Vec3::splat(1.33),
+        mask: 0x4,
+        flags: all_flags(),
+    };
+    let maps = check_caustics_map(&ctx, "masked out", &instances, &positions, &normals, &map);
+    let valid = positions.iter().filter(|p| p.w == 1.0).count();
+    assert_eq!(count_status(&maps.refracted, Status::Miss), valid);
+    assert_eq!(count_status(&maps.one_bounce, Status::NoBounce), valid);
+    assert_eq!(count_status(&maps.reflected, Status::Miss), valid);
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn one_valid_texel_and_none() {
+    let ctx = Arc::new(validated_context());
+    let instances = floor(Vec3::ZERO, -2.0);
+    let mut positions = vec![Vec4::new(0.1, 0.0, 0.2, 0.0); 7 * 5];
+    let normals = vec![Vec4::Y; positions.len()];
+    let mut params = CausticsMapParams {
+        width: 7,
+        height: 5,
+        light: LightDesc::directional(sun(60.0, 10.0)),
+        ior: Vec3::new(1.32, 1.33, 1.34),
+        mask: MASK_OBJECTS,
+        flags: all_flags(),
+    };
+    let maps = check_caustics_map(
+        &ctx,
+        "no valid texel",
+        &instances,
+        &positions,
+        &normals,
+        &params,
+    );
+    for records in [&maps.refracted, &maps.one_bounce, &maps.reflected] {
+        assert_eq!(records.len(), 3 * 35);
+        assert!(
+            records
+                .iter()
+                .all(|r| *r == CausticsMapHit::empty(Status::NoWater, 0.0))
+        );
+    }
+    positions[23].w = 1.0;
+    let maps = check_caustics_map(
+        &ctx,
+        "one valid texel",
+        &instances,
+        &positions,
+        &normals,
+        &params,
+    );
+    for c in 0..3 {
+        for i in 0..35 {
+            let r = maps.refracted[i + 35 * c];
+            assert_eq!(r.is_hit(), i == 23, "texel {i} channel {c}");
+        }
+    }
+    // A 1 x 1 map.
+    params.width = 1;
+    params.height = 1;
+    let one = [positions[23]];
+    let maps = check_caustics_map(&ctx, "1x1 map", &instances, &one, &normals[..1], &params);
+    assert_eq!(maps.refracted.len(), 3);
+    assert!(maps.refracted.iter().all(|r| r.is_hit()));
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn visibility_matches_the_twin() {
+    let ctx = Arc::new(validated_context());
+    let (instances, _, scene) = wavy_default_scene();
+    let oracle = CpuScene::new(instances.clone());
+    // Points over the pool floor and in mid-water, some invalid.
+    let mut points = Vec::new();
+    let mut targets = Vec::new();
+    for j in 0..40 {
+        for i in 0..40 {
+            let x = -3.9 + 7.8 * i as f32 / 39.0;
+            let z = -3.9 + 7.8 * j as f32 / 39.0;
+            let w = if (i + j) % 17 == 0 { 0.0 } else { 1.0 };
+            points.push(Vec4::new(x, -2.5 + 1e-3, z, w));
+            targets.push(Vec4::new(-z, 0.3, x, 1.0));
+        }
+    }
+    let light = LightDesc::from_light(&scene.light);
+    let mut workload = Visibility::new(&ctx).unwrap();
+    for tracer in gpu_tracers(&ctx, &instances) {
+        for (name, toward) in [
+            ("toward the sun", Toward::light(&light)),
+            ("toward a point", Toward::Point(Vec3::new(0.3, -0.5, 0.2))),
+            ("toward per-point targets", Toward::PerPoint),
+        ] {
+            let got = workload
+                .run(
+                    tracer.as_ref(),
+                    &points,
+                    &targets,
+                    toward,
+                    1e-3,
+                    MASK_OBJECTS,
+                )
+                .unwrap();
+            let want = visibility_cpu(&oracle, &points, &targets, toward, 1e-3, MASK_OBJECTS);
+            let differ = got.iter().zip(&want).filter(|(g, w)| g != w).count();
+            let visible = want.iter().filter(|&&v| v == 1).count();
+            eprintln!(
+                "visibility {name} [{}]: {visible} of {} visible, {differ} differ",
+                tracer.backend(),
+                want.len()
+            );
+            assert!(
+                differ as f64 <= 0.001 * want.len() as f64,
+                "{name}: {differ} differ"
+            );
+            assert!(
+                visible > 0 && visible < want.len(),
+                "{name}: a mix of lit and shaded"
+            );
+            for (k, p) in points.iter().enumerate() {
+                if p.w == 0.0 {
+                    assert_eq!(got[k], 0, "invalid points are not visible");
+                }
+            }
+        }
+    }
+    drop(workload);
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn outputs_grow_and_recording_into_a_caller_command_buffer_reads_device_buffers() {
+    let ctx = Arc::new(validated_context());
+    let instances = floor(Vec3::ZERO, -2.0);
+    let tracer = create_tracer(
+        Some(&ctx),
+        TraceChoice::Backend(TraceBackend::ComputeBvh),
+        &instances,
+    )
+    .unwrap();
+    let oracle = CpuScene::new(instances.clone());
+    let mut workload = RefractedMesh::new(&ctx).unwrap();
+    let params = RefractedMeshParams {
+        light: LightDesc::directional(sun(40.0, 70.0)),
+        ior: 1.33,
+        mask: MASK_OBJECTS,
+    };
+    // Small, then larger, then small again: the buffers grow and the prefix stays right.
+    for resolution in [3, 12, 5] {
+        let water = flat_water(Vec2::ZERO, 0.0, 3.0, resolution);
+        let (vertices, indices) = grid_mesh(&water::generate(&water, 0.0));
+        let got = workload
+            .run(tracer.as_ref(), &vertices, &indices, &params)
+            .unwrap();
+        let want = refracted_mesh_cpu(&oracle, &vertices, &indices, &params);
+        assert_meshes_agree(
+            &format!("resolution {resolution}"),
+            &vertices,
+            &indices,
+            &params.light,
+            &got,
+            &want,
+        );
+    }
+    // The caller's own device-local buffers and command buffer.
+    let water = flat_water(Vec2::ZERO, 0.0, 3.0, 6);
+    let (vertices, indices) = grid_mesh(&water::generate(&water, 0.0));
+    let usage = vk::BufferUsageFlags::STORAGE_BUFFER;
+    let vb = ctx
+        .create_buffer_with_data(
+            &vertices,
+            usage,
+            MemoryLocation::GpuOnly,
+            "test water vertices",
+        )
+        .unwrap();
+    let ib = ctx
+        .create_buffer_with_data(
+            &indices,
+            usage,
+            MemoryLocation::GpuOnly,
+            "test water indices",
+        )
+        .unwrap();
+    let inputs = RefractedMeshInputs {
+        vertices: &vb,
+        indices: &ib,
+        vertex_count: vertices.len() as u32,
+        triangle_count: (indices.len() / 3) as u32,
+        params,
+    };
+    let ratios: Vec<f32> = {
+        let w = &mut workload;
+        let t = tracer.as_ref();
+        let out = ctx
+            .submit_and_wait("test frame", move |cmd| w.record(cmd, t, &inputs))
+            .unwrap()
+            .unwrap();
+        assert_eq!(out.triangle_count, inputs.triangle_count);
+        ctx.read_back::<f32>(out.ratios).unwrap()[..indices.len() / 3].to_vec()
+    };
+    let want = refracted_mesh_cpu(&oracle, &vertices, &indices, &params);
+    assert_eq!(ratios.len(), want.ratios.len());
+    for (g, w) in ratios.iter().zip(&want.ratios) {
+        assert!(close(*g, *w, 1e-4));
+    }
+    drop((vb, ib, workload, tracer));
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn bad_inputs_are_clear_errors() {
+    let ctx = Arc::new(validated_context());
+    let instances = floor(Vec3::ZERO, -2.0);
+    let water = flat_water(Vec2::ZERO, 0.0, 3.0, 4);
+    let (vertices, indices) = grid_mesh(&water::generate(&water, 0.0));
+    let gpu = create_tracer(
+        Some(&ctx),
+        TraceChoice::Backend(TraceBackend::ComputeBvh),
+        &instances,
+    )
+    .unwrap();
+    let cpu = create_tracer(
+        Some(&ctx),
+        TraceChoice::Backend(TraceBackend::Cpu),
+        &instances,
+    )
+    .unwrap();
+    let mut mesh = RefractedMesh::new(&ctx).unwrap();
+    let good = RefractedMeshParams {
+        light: LightDesc::directional(sun(40.0, 0.0)),
+        ior: 1.33,
+        mask: MASK_OBJECTS,
+    };
+    let message = |e: WorkloadError| e.to_string();
+    let e = message(
+        mesh.run(cpu.as_ref(), &vertices, &indices, &good)
+            .unwrap_err(),
+    );
+    assert!(e.contains("cpu") && e.contains("twin"), "{e}");
+    for ior in [0.0, -1.0, f32::NAN, f32::INFINITY] {
+        let e = message(
+            mesh.run(
+                gpu.as_ref(),
+                &vertices,
+                &indices,
+                &RefractedMeshParams { ior, ..good },
+            )
+            .unwrap_err(),
+        );
+        assert!(e.contains("IOR"), "{e}");
+    }
+    let dark = RefractedMeshParams {
+        light: LightDesc::directional(Vec3::ZERO),
+        ..good
+    };
+    let e = message(
+        mesh.run(gpu.as_ref(), &vertices, &indices, &dark)
+            .unwrap_err(),
+    );
+    assert!(e.contains("light"), "{e}");
+    let e = message(
+        mesh.run(gpu.as_ref(), &vertices, &indices[..4], &good)
+            .unwrap_err(),
+    );
+    assert!(e.contains("triangles"), "{e}");
+    // A vertex buffer too small for the count.
+    let small = ctx
+        .create_buffer(
+            64,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuOnly,
+            "small",
+        )
+        .unwrap();
+    let inputs = RefractedMeshInputs {
+        vertices: &small,
+        indices: &small,
+        vertex_count: 100,
+        triangle_count: 1,
+        params: good,
+    };
+    let e = ctx
+        .submit_and_wait("bad", |cmd| {
+            mesh.record(cmd, gpu.as_ref(), &inputs).map(|_| ())
+        })
+        .unwrap()
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("small") && e.contains("3200"), "{e}");
+    // Caustics maps: empty size, wrong slice lengths.
+    let attributes = SceneAttributes::new(&ctx, &instances).unwrap();
+    let mut maps = CausticsMapTrace::new(&ctx).unwrap();
+    let params = CausticsMapParams {
+        width: 0,
+        height: 4,
+        light: good.light,
+        ior: Vec3::splat(1.33),
+        mask: MASK_OBJECTS,
+        flags: CausticsMapFlags::default(),
+    };
+    let e = message(
+        maps.run(gpu.as_ref(), &attributes, &[], &[], &params)
+            .unwrap_err(),
+    );
+    assert!(e.contains("0x4"), "{e}");
+    let params = CausticsMapParams { width: 2, ..params };
+    let e = message(
+        maps.run(
+            gpu.as_ref(),
+            &attributes,
+            &[Vec4::ZERO; 3],
+            &[Vec4::ZERO; 8],
+            &params,
+        )
+        .unwrap_err(),
+    );
+    assert!(e.contains("8 positions"), "{e}");
+    let mut vis = Visibility::new(&ctx).unwrap();
+    let e = message(
+        vis.run(
+            gpu.as_ref(),
+            &[Vec4::ONE],
+            &[],
+            Toward::Direction(Vec3::ZERO),
+            0.0,
+            1,
+        )
+        .unwrap_err(),
+    );
+    assert!(e.contains("direction"), "{e}");
+    let e = message(
+        vis.run(gpu.as_ref(), &[Vec4::ONE], &[], Toward::PerPoint, 0.0, 1)
+            .unwrap_err(),
+    );
+    assert!(e.contains("targets"), "{e}");
+    drop((small, attributes, maps, vis, mesh, gpu, cpu));
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}

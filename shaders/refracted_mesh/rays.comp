@@ -1,0 +1,61 @@
+// Step 1, refracted water mesh, ray generation: one refracted ray per water vertex.
+//
+// Inputs (push constants): the water vertices (WaterVertex, world space), the light, the
+// relative IOR n_water / n_air and the ray mask. Output: rays[i] for every vertex i < count:
+// from the vertex along the refracted light direction, t in (0, inf); a vertex the light
+// meets from below, with total internal reflection or without finite data gets a null ray
+// (which every tracer misses without tracing). pad0 holds the vertex's status (STATUS_HIT
+// means "traced"), pad1 the bits of the Fresnel transmittance, for resolve.comp and
+// ratio.comp.
+#version 460
+#extension GL_EXT_buffer_reference : require
+#extension GL_GOOGLE_include_directive : require
+
+#include "trace_records.glsl"
+#include "shader_types.glsl"
+#include "optics.glsl"
+#include "workload_buffers.glsl"
+
+layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
+
+layout(push_constant) uniform Push {
+    WaterVertexArray vertices;
+    RayArray rays;
+    LightDesc light;
+    uint count;
+    float ior;
+    uint mask;
+    uint pad;
+} pc;
+
+void main() {
+    uint i = workload_index();
+    if (i >= pc.count) {
+        return;
+    }
+    WaterVertex v = pc.vertices.v[i];
+    vec3 p = v.position.xyz;
+    GpuRay ray = null_ray(p, pc.mask);
+    uint status = STATUS_HIT;
+    float transmittance = 0.0;
+    vec3 n = normalize_or_zero(v.normal.xyz);
+    if (!all_finite(p) || !all_finite(v.normal.xyz) || n == vec3(0.0)) {
+        status = STATUS_NO_WATER;
+    } else {
+        vec3 d = light_incident(pc.light, p);
+        float cos_i = dot(d, n);
+        vec3 refracted;
+        if (!(cos_i < 0.0)) {
+            status = STATUS_FROM_BELOW;
+        } else if (!optics_refract(d, n, 1.0, pc.ior, refracted)) {
+            status = STATUS_TIR;
+        } else {
+            transmittance = 1.0 - fresnel_dielectric(-cos_i, 1.0, pc.ior);
+            ray.direction = refracted;
+            ray.t_max = uintBitsToFloat(0x7F800000u);
+        }
+    }
+    ray.pad0 = status;
+    ray.pad1 = floatBitsToUint(transmittance);
+    pc.rays.rays[i] = ray;
+}

@@ -1,0 +1,52 @@
+// Step 1, refracted water mesh, per-vertex results: the refracted mesh's positions and the
+// refracted-vertex records.
+//
+// Inputs: the rays of rays.comp (origin = water vertex, pad0 = status, pad1 = transmittance)
+// and the tracer's hits. Outputs, for every vertex i < count: positions[i] = (hit point, 1)
+// for a hit, (water vertex, 0) otherwise; vertices[i] = RefractedVertex (direction, distance,
+// ids, final status: a traced ray that hit nothing becomes STATUS_MISS, transmittance).
+#version 460
+#extension GL_EXT_buffer_reference : require
+#extension GL_GOOGLE_include_directive : require
+
+#include "trace_records.glsl"
+#include "shader_types.glsl"
+#include "optics.glsl"
+#include "workload_buffers.glsl"
+
+layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
+
+layout(push_constant) uniform Push {
+    RayArray rays;
+    HitArray hits;
+    Vec4Array positions;
+    RefractedVertexArray vertices;
+    uint count;
+    uint pad0;
+    uint pad1;
+    uint pad2;
+} pc;
+
+void main() {
+    uint i = workload_index();
+    if (i >= pc.count) {
+        return;
+    }
+    GpuRay ray = pc.rays.rays[i];
+    GpuHit hit = pc.hits.hits[i];
+    RefractedVertex out_v = RefractedVertex(ray.direction, 0.0, NO_HIT, NO_HIT, ray.pad0,
+                                            uintBitsToFloat(ray.pad1));
+    vec4 position = vec4(ray.origin, 0.0);
+    if (ray.pad0 == STATUS_HIT) {
+        if (hit.instance == TRACE_MISS) {
+            out_v.status = STATUS_MISS;
+        } else {
+            out_v.distance = hit.t;
+            out_v.instance = hit.instance;
+            out_v.primitive = hit.primitive;
+            position = vec4(ray.origin + hit.t * ray.direction, 1.0);
+        }
+    }
+    pc.positions.v[i] = position;
+    pc.vertices.v[i] = out_v;
+}

@@ -9,6 +9,7 @@
 // GpuHit::instance and ::primitive of a ray that hit nothing.
 #define TRACE_MISS 0xFFFFFFFFu
 
+// Every backend ignores pad0 and pad1; callers may keep per-ray data there.
 struct GpuRay {
     vec3 origin;
     float t_min;

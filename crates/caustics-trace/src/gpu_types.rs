@@ -20,7 +20,8 @@ pub const RAY_FLAG_ANY_HIT: u32 = 1;
 /// `GpuHit::instance` of a ray that hit nothing.
 pub const MISS: u32 = u32::MAX;
 
-/// One ray: 48 bytes, std430.
+/// One ray: 48 bytes, std430. Every backend ignores `pad`, so the caller may keep per-ray
+/// data there (the workloads keep a status and a Fresnel term).
 #[repr(C)]
 #[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
 pub struct GpuRay {

@@ -726,6 +726,15 @@ fn wavy_water_over_the_default_scene_traces_caustics_maps_like_the_twin() {
     assert_clean(Arc::into_inner(ctx).unwrap());
 }
 
+fn mesh_all_tir_but(mesh: &RefractedMeshResult, except: usize) {
+    for (i, (v, p)) in mesh.vertices.iter().zip(&mesh.positions).enumerate() {
+        if i != except {
+            assert_eq!(v.status(), Some(Status::TotalInternalReflection));
+        }
+        assert_eq!((v.direction, v.transmittance, p[3]), ([0.0; 3], 0.0, 0.0));
+    }
+}
+
 #[test]
 fn total_internal_reflection_everywhere() {
     let ctx = Arc::new(validated_context());
@@ -740,11 +749,12 @@ fn total_internal_reflection_everywhere() {
         ior: 0.75,
         mask: MASK_OBJECTS,
     };
+    // One vertex without a usable normal counts as no water.
+    let mut vertices = vertices;
+    vertices[40].normal = [0.0; 4];
     let mesh = check_refracted_mesh(&ctx, "tir", &instances, &vertices, &indices, &params);
-    for (v, p) in mesh.vertices.iter().zip(&mesh.positions) {
-        assert_eq!(v.status(), Some(Status::TotalInternalReflection));
-        assert_eq!((v.direction, v.transmittance, p[3]), ([0.0; 3], 0.0, 0.0));
-    }
+    assert_eq!(mesh.vertices[40].status(), Some(Status::NoWater));
+    mesh_all_tir_but(&mesh, 40);
     assert!(mesh.ratios.iter().all(|&r| r == 0.0));
     let positions: Vec<Vec4> = vertices.iter().map(|v| v.position().extend(1.0)).collect();
     let normals = vec![Vec4::Y; positions.len()];
@@ -917,6 +927,94 @@ fn one_valid_texel_and_none() {
     let maps = check_caustics_map(&ctx, "1x1 map", &instances, &one, &normals[..1], &params);
     assert_eq!(maps.refracted.len(), 3);
     assert!(maps.refracted.iter().all(|r| r.is_hit()));
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn moved_instances_move_hits_and_normals() {
+    let ctx = Arc::new(validated_context());
+    let place = |angle: f32, x: f32| {
+        Affine3A::from_scale_rotation_translation(
+            Vec3::splat(0.8),
+            glam::Quat::from_euler(glam::EulerRot::XYZ, 0.4, angle, 0.2),
+            Vec3::new(x, -1.0, 0.1),
+        )
+    };
+    let mut instances = floor(Vec3::ZERO, -2.0);
+    instances.push(InstanceDesc {
+        mesh: Arc::new(caustics_core::scene::primitives::sphere(10)),
+        transform: place(0.0, -0.6),
+        mask: MASK_OBJECTS,
+    });
+    let water = flat_water(Vec2::ZERO, 0.0, 3.0, 24);
+    let (vertices, indices) = grid_mesh(&water::generate(&water, 0.0));
+    let positions: Vec<Vec4> = vertices.iter().map(|v| v.position().extend(1.0)).collect();
+    let normals = vec![Vec4::Y; positions.len()];
+    let light = LightDesc::directional(sun(55.0, 200.0));
+    let mesh_params = RefractedMeshParams {
+        light,
+        ior: 1.33,
+        mask: MASK_OBJECTS,
+    };
+    let map_params = CausticsMapParams {
+        width: 24,
+        height: 24,
+        light,
+        ior: Vec3::splat(1.33),
+        mask: MASK_OBJECTS,
+        flags: CausticsMapFlags {
+            one_bounce: true,
+            ..CausticsMapFlags::default()
+        },
+    };
+    let mut mesh = RefractedMesh::new(&ctx).unwrap();
+    let mut maps = CausticsMapTrace::new(&ctx).unwrap();
+    for mut tracer in gpu_tracers(&ctx, &instances) {
+        let b = tracer.backend();
+        let mut oracle = CpuScene::new(instances.clone());
+        let mut attributes = SceneAttributes::new(&ctx, &instances).unwrap();
+        let mut before: Option<CausticsMapResult> = None;
+        for (frame, transform) in [place(0.0, -0.6), place(1.1, 0.5)].into_iter().enumerate() {
+            let moved = [instances[0].transform, transform];
+            tracer.update_transforms(&moved).unwrap();
+            attributes.update_transforms(&ctx, &moved).unwrap();
+            oracle.update_transforms(&moved).unwrap();
+            let name = format!("moved frame {frame} [{b}]");
+            let got = mesh
+                .run(tracer.as_ref(), &vertices, &indices, &mesh_params)
+                .unwrap();
+            let want = refracted_mesh_cpu(&oracle, &vertices, &indices, &mesh_params);
+            assert_meshes_agree(&name, &vertices, &indices, &light, &got, &want);
+            let got = maps
+                .run(
+                    tracer.as_ref(),
+                    &attributes,
+                    &positions,
+                    &normals,
+                    &map_params,
+                )
+                .unwrap();
+            let want = caustics_map_cpu(&oracle, &positions, &normals, &map_params);
+            assert_maps_agree(&name, &got, &want);
+            let on_sphere = got.refracted.iter().filter(|r| r.instance == 1).count();
+            assert!(
+                on_sphere > 10,
+                "{name}: {on_sphere} texels land on the sphere"
+            );
+            if let Some(before) = &before {
+                let moved_normals = before
+                    .refracted
+                    .iter()
+                    .zip(&got.refracted)
+                    .filter(|(a, b)| a.instance == 1 && b.instance == 1)
+                    .filter(|(a, b)| (a.normal() - b.normal()).length() > 0.1)
+                    .count();
+                assert!(moved_normals > 0, "{name}: the sphere's normals turned");
+            }
+            before = Some(got);
+        }
+    }
+    drop((mesh, maps));
     assert_clean(Arc::into_inner(ctx).unwrap());
 }
 
@@ -1170,6 +1268,19 @@ fn bad_inputs_are_clear_errors() {
         .unwrap_err(),
     );
     assert!(e.contains("8 positions"), "{e}");
+    let empty = SceneAttributes::new(&ctx, &[]).unwrap();
+    let e = message(
+        maps.run(
+            gpu.as_ref(),
+            &empty,
+            &[Vec4::ZERO; 8],
+            &[Vec4::ZERO; 8],
+            &params,
+        )
+        .unwrap_err(),
+    );
+    assert!(e.contains("same InstanceDesc list"), "{e}");
+    drop(empty);
     let mut vis = Visibility::new(&ctx).unwrap();
     let e = message(
         vis.run(

@@ -237,6 +237,17 @@ impl CausticsMapTrace {
             inputs.normals,
             u64::from(n) * 16,
         )?;
+        let traced = tracer.summary().instances;
+        if inputs.attributes.instance_count() as usize != traced {
+            return Err(WorkloadError::BadInput {
+                workload: NAME,
+                problem: format!(
+                    "the scene attributes describe {} instances but the tracer traces {traced}; \
+                     build both from the same InstanceDesc list",
+                    inputs.attributes.instance_count()
+                ),
+            });
+        }
         let ctx = &*self.ctx;
         let map_bytes = u64::from(channels) * u64::from(n) * RECORD_BYTES;
         self.refracted.get(ctx, map_bytes)?;

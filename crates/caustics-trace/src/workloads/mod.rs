@@ -129,10 +129,11 @@ fn trace_stages(backend: TraceBackend) -> vk::PipelineStageFlags {
 }
 
 /// A global barrier from shader writes of `stages` to shader reads and writes of `stages`:
-/// between a workload's dispatches and traces, and before the first.
+/// between a workload's dispatches and traces, and before the first. Earlier reads need no
+/// access bits: the execution dependency alone orders later writes after them.
 fn shader_barrier(ctx: &Context, cmd: vk::CommandBuffer, stages: vk::PipelineStageFlags) {
     let barrier = vk::MemoryBarrier::default()
-        .src_access_mask(vk::AccessFlags::SHADER_WRITE | vk::AccessFlags::SHADER_READ)
+        .src_access_mask(vk::AccessFlags::SHADER_WRITE)
         .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
     // SAFETY: `cmd` is recording on this device, outside a render pass.
     unsafe {

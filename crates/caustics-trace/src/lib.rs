@@ -5,7 +5,17 @@
 //! primitive ids. It is the oracle the GPU backends are checked against. [`gpu_types`] holds
 //! the ray and hit records the GPU backends share, and the oracle's answers in that form.
 //! [`vulkan`] holds the GPU scene (acceleration structures) and the ray-query tracer;
-//! [`compute_bvh`] the compute-shader BVH tracer that runs on every Vulkan device.
+//! [`compute_bvh`] the compute-shader BVH tracer that runs on every Vulkan device; [`tracer`]
+//! the [`Tracer`] trait over all backends and the automatic backend choice.
+//!
+//! [`workloads`] is what the method traces, through the trait on any GPU backend, recorded
+//! into the caller's command buffer: step 1's refracted water mesh with compression ratios
+//! ([`workloads::RefractedMesh`]), step 3's refracted, one-bounce and reflected caustics maps
+//! with dispersion and shadow culling ([`workloads::CausticsMapTrace`]), the any-hit
+//! visibility query ([`workloads::Visibility`]) and the shading attributes hit records need
+//! ([`workloads::SceneAttributes`]); each has a CPU twin over [`CpuScene`] that is its test
+//! oracle. [`object_instances`] turns a scene's objects into the instances every backend
+//! takes.
 
 pub mod compute_bvh;
 pub mod cpu;

@@ -12,9 +12,9 @@
 //! - [`SceneAttributes`] (`attributes.rs`): per-instance normal matrices and mesh vertex and
 //!   index data on the GPU, for the shading normals of hit records.
 //!
-//! Each workload is a compute shader that writes [`GpuRay`](crate::gpu_types::GpuRay)
+//! Each workload is a compute shader that writes [`GpuRay`]
 //! records from its inputs, a [`Tracer::record`] of those rays into
-//! [`GpuHit`](crate::gpu_types::GpuHit) records, and a compute shader that resolves the
+//! [`GpuHit`] records, and a compute shader that resolves the
 //! hits into the outputs (shaders under `shaders/refracted_mesh/`,
 //! `shaders/caustics_trace/`, `shaders/visibility/`; shared GLSL in `shaders/common/`:
 //! `shader_types.glsl`, `optics.glsl`, `workload_buffers.glsl`, `scene_attributes.glsl`). Rays

@@ -94,8 +94,10 @@ pub struct CausticsMapParams {
 }
 
 impl CausticsMapParams {
+    /// `width * height` (saturating; the workload refuses maps whose records a shader
+    /// cannot index).
     pub fn texels(&self) -> u32 {
-        self.width * self.height
+        self.width.saturating_mul(self.height)
     }
 
     /// Records per texel in every output: 3 under dispersion with differing IORs, else 1.
@@ -378,6 +380,7 @@ impl CausticsMapTrace {
         normals: &[Vec4],
         params: &CausticsMapParams,
     ) -> Result<CausticsMapResult> {
+        check_params(params)?;
         let n = params.texels() as usize;
         if positions.len() != n || normals.len() != n {
             return Err(WorkloadError::BadInput {

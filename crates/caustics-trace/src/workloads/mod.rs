@@ -149,7 +149,7 @@ fn shader_barrier(ctx: &Context, cmd: vk::CommandBuffer, stages: vk::PipelineSta
     };
 }
 
-/// Records `dispatch` inside a debug label named `name`.
+/// Runs `record` (which records commands into `cmd`) inside a debug label named `name`.
 fn labelled<T>(
     ctx: &Context,
     cmd: vk::CommandBuffer,

@@ -1,6 +1,7 @@
 //! The water mesh as the GPU passes read it: one [`WaterVertex`] per grid vertex.
 //!
-//! Input: a [`WaterGrid`]. Output: `Vec<WaterVertex>` for a vertex (and storage) buffer; the
+//! Input: a [`WaterGrid`]. Output: `Vec<WaterVertex>` (the struct lives in
+//! [`crate::shader_types`] with the other shader-shared types) for a vertex (and storage) buffer; the
 //! grid's `indices` are the index buffer unchanged (u32, three per triangle, triangle `t`
 //! at indices `3t..3t + 3`). The GLSL side is `shaders/common/water_vertex.glsl`.
 //!
@@ -10,26 +11,9 @@
 //! so the same buffer serves as vertex input (`R32G32B32_SFLOAT` attributes at offsets 0 and
 //! 16, stride 32) and as a storage buffer for compute passes.
 
-use bytemuck::{Pod, Zeroable};
-use glam::Vec4;
+pub use crate::shader_types::WaterVertex;
 
 use super::WaterGrid;
-
-/// One water vertex; see the module header for the layout.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct WaterVertex {
-    /// World-space position, w = 1.
-    pub position: Vec4,
-    /// World-space unit normal, w = 0.
-    pub normal: Vec4,
-}
-
-const _: () = {
-    assert!(size_of::<WaterVertex>() == 32);
-    assert!(std::mem::offset_of!(WaterVertex, position) == 0);
-    assert!(std::mem::offset_of!(WaterVertex, normal) == 16);
-};
 
 impl WaterGrid {
     /// The vertices in the GPU layout, in vertex order.
@@ -37,10 +21,7 @@ impl WaterGrid {
         self.positions
             .iter()
             .zip(&self.normals)
-            .map(|(p, n)| WaterVertex {
-                position: p.extend(1.0),
-                normal: n.extend(0.0),
-            })
+            .map(|(&p, &n)| WaterVertex::new(p, n))
             .collect()
     }
 }
@@ -49,7 +30,6 @@ impl WaterGrid {
 mod tests {
     use glam::{Vec2, Vec3};
 
-    use super::*;
     use crate::scene::{SurfaceKind, Water};
 
     #[test]
@@ -68,8 +48,8 @@ mod tests {
         assert_eq!(v.len(), 9);
         assert_eq!(bytemuck::cast_slice::<_, u8>(&v).len(), 9 * 32);
         for (g, p) in v.iter().zip(&grid.positions) {
-            assert_eq!(g.position, p.extend(1.0));
-            assert_eq!(g.normal, Vec4::new(0.0, 1.0, 0.0, 0.0));
+            assert_eq!(g.position, p.extend(1.0).to_array());
+            assert_eq!(g.normal, [0.0, 1.0, 0.0, 0.0]);
         }
     }
 }

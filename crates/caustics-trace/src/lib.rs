@@ -11,14 +11,26 @@
 //! Every scene takes the same [`SceneOptions`]; meshes it declares deformable (water, cloth)
 //! take new vertex positions each frame through `update_mesh_positions`, which refits their
 //! BVH.
+//!
+//! [`workloads`] is what the method traces, through the trait on any GPU backend, recorded
+//! into the caller's command buffer: step 1's refracted water mesh with compression ratios
+//! ([`workloads::RefractedMesh`]), step 3's refracted, one-bounce and reflected caustics maps
+//! with dispersion and shadow culling ([`workloads::CausticsMapTrace`]), the any-hit
+//! visibility query ([`workloads::Visibility`]) and the shading attributes hit records need
+//! ([`workloads::SceneAttributes`]); each has a CPU twin over [`CpuScene`] that is its test
+//! oracle. [`object_instances`] turns a scene's objects into the instances every backend
+//! takes.
 
 pub mod compute_bvh;
 pub mod cpu;
 pub mod gpu_types;
 pub mod tracer;
 pub mod vulkan;
+pub mod workloads;
 
-pub use cpu::{CpuScene, Hit, InstanceDesc, Ray, SceneOptions, TraceError, mesh_indices};
+pub use cpu::{
+    CpuScene, Hit, InstanceDesc, Ray, SceneOptions, TraceError, mesh_indices, object_instances,
+};
 pub use tracer::{
     CpuTracer, SceneSummary, TraceChoice, Tracer, TracerError, create_tracer, preferred_backends,
     self_test,

@@ -11,7 +11,7 @@
 //! 16, stride 32) and as a storage buffer for compute passes.
 
 use bytemuck::{Pod, Zeroable};
-use glam::Vec4;
+use glam::{Vec3, Vec4};
 
 use super::WaterGrid;
 
@@ -31,16 +31,39 @@ const _: () = {
     assert!(std::mem::offset_of!(WaterVertex, normal) == 16);
 };
 
+impl WaterVertex {
+    /// The vertex at `position` with unit `normal`.
+    pub fn new(position: Vec3, normal: Vec3) -> WaterVertex {
+        WaterVertex {
+            position: position.extend(1.0),
+            normal: normal.extend(0.0),
+        }
+    }
+
+    /// The world-space position.
+    pub fn position(&self) -> Vec3 {
+        self.position.truncate()
+    }
+
+    /// The world-space normal.
+    pub fn normal(&self) -> Vec3 {
+        self.normal.truncate()
+    }
+
+    /// The grid's vertices in this layout (its index buffer is used as it is); the same as
+    /// [`WaterGrid::gpu_vertices`].
+    pub fn from_grid(grid: &WaterGrid) -> Vec<WaterVertex> {
+        grid.gpu_vertices()
+    }
+}
+
 impl WaterGrid {
     /// The vertices in the GPU layout, in vertex order.
     pub fn gpu_vertices(&self) -> Vec<WaterVertex> {
         self.positions
             .iter()
             .zip(&self.normals)
-            .map(|(p, n)| WaterVertex {
-                position: p.extend(1.0),
-                normal: n.extend(0.0),
-            })
+            .map(|(&p, &n)| WaterVertex::new(p, n))
             .collect()
     }
 }

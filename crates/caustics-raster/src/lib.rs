@@ -6,14 +6,24 @@
 //! - [`water_mesh`]: the frame's water mesh in GPU buffers.
 //! - [`caustics_map`]: step 2 on the GPU, the water's positions and normals seen from the
 //!   light, as render targets and as the storage buffers step 3 traces from.
+//! - [`gbuffer`]: the camera G-buffer by ray tracing through the `Tracer` trait (denoise guide
+//!   layout, albedo, instance and primitive ids), straight camera rays.
+//! - [`splat`]: step 3's surface caustics, caustics-map hit records splatted with float
+//!   atomics into the half-resolution screen and divided by the pixel footprint.
 //!
 //! Passes follow one shape: created once with `new(ctx, ..)`, recorded every frame into the
 //! caller's command buffer with `record(&mut self, cmd, &Inputs) -> Outputs`.
 
 pub mod caustics_map;
+pub mod gbuffer;
 pub mod light_view;
+pub mod splat;
 pub mod water_mesh;
 
 pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
+pub use gbuffer::{
+    CameraBasis, GBufferError, GBufferInputs, GBufferOutputs, GBufferPass, PinholeCamera,
+};
 pub use light_view::{LightView, LightViewError, Projection};
+pub use splat::{Accept, SplatError, SplatInputs, SplatMap, SplatOutputs, SplatPass};
 pub use water_mesh::{WaterMeshBuffers, grid_bounds};

@@ -1,0 +1,419 @@
+//! The camera G-buffer by ray tracing: one pinhole camera ray per pixel centre, traced
+//! through the [`Tracer`] trait (so it runs on every GPU trace backend) and resolved into the
+//! denoise guide layout plus albedo and ids.
+//!
+//! Inputs ([`GBufferInputs`]): the camera ([`CameraBasis`], from a [`PinholeCamera`]), the
+//! tracer and the [`SceneAttributes`] of the same instances (shading normals), a colour
+//! table of `vec4` per instance (rgb base colour) and the camera rays' cull mask.
+//!
+//! Outputs ([`GBufferOutputs`]), device-local storage buffers owned by the pass, pixel
+//! `(x, y)` at `x + width * y`, row 0 at the top (the layout of `caustics-denoise`'s
+//! `gpu/mod.rs`):
+//! - `position_depth`: `vec4` (xyz world position, w linear view depth `t * dot(dir,
+//!   forward)`; background xyz 0 and w +inf);
+//! - `normal`: `vec4` (unit world shading normal turned toward the camera, w 0; background 0);
+//! - `albedo`: `vec4` (rgb from the colour table, w 0; background and instances past the
+//!   table 0);
+//! - `ids`: `uvec2` (instance, primitive; [`NO_HIT`] for the background).
+//!
+//! Resolution: a pass traces exactly its own pixel centres. The half-resolution G-buffer the
+//! splat and the denoiser use is a second `GBufferPass` made at `(width / 2, height / 2)`
+//! with the same camera, not a subsample of the full one: its pixels' centres are where its
+//! guide values are meant, and the splat's footprint division needs the surface at that
+//! pixel's centre ray. The cost is a second, quarter-size trace.
+//!
+//! Straight camera rays only: rays are not refracted at the water surface yet (the water
+//! mesh is expected to be left out of the traced scene or masked out with `mask`), so views
+//! through the water surface are not right yet.
+//!
+//! Shaders: `shaders/gbuffer/rays.comp` and `shaders/gbuffer/resolve.comp`, around
+//! [`Tracer::record`], under the debug label "camera g-buffer". Synchronisation as the trace
+//! workloads (`caustics_trace::workloads`): a compute (and ray-tracing for `rt-pipeline`)
+//! shader barrier before and between the steps; the caller's reads wait for compute writes.
+//!
+//! [`NO_HIT`]: caustics_core::shader_types::NO_HIT
+
+use std::sync::Arc;
+
+use ash::vk;
+use bytemuck::{Pod, Zeroable};
+use caustics_gpu::{
+    Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, MemoryLocation, TraceBackend,
+};
+use caustics_trace::gpu_types::{GpuHit, GpuRay};
+use caustics_trace::workloads::SceneAttributes;
+use caustics_trace::{Tracer, TracerError};
+use glam::{Vec3, Vec4};
+
+const RAYS_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gbuffer/rays.comp.spv");
+const RESOLVE_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gbuffer/resolve.comp.spv");
+
+const NAME: &str = "camera g-buffer";
+
+/// Invocations per workgroup of the pass shaders (`WORKLOAD_GROUP_SIZE`).
+const GROUP_SIZE: u32 = 64;
+
+/// Why the G-buffer pass refused its inputs or failed.
+#[derive(Debug, thiserror::Error)]
+pub enum GBufferError {
+    #[error(
+        "camera g-buffer: size {0}x{1} is not usable: both sides must be at least 1 and the pixel count at most 2^26"
+    )]
+    BadSize(u32, u32),
+    #[error("camera g-buffer: {0}")]
+    BadInput(String),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+    #[error(transparent)]
+    Tracer(#[from] TracerError),
+}
+
+pub type Result<T, E = GBufferError> = std::result::Result<T, E>;
+
+/// A pinhole camera as a user places it.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct PinholeCamera {
+    pub position: Vec3,
+    pub look_at: Vec3,
+    /// World up; must not be parallel to the view direction.
+    pub up: Vec3,
+    /// Full vertical field of view in degrees, in (0, 180).
+    pub fov_y_deg: f32,
+}
+
+impl PinholeCamera {
+    /// The orthonormal basis the shaders take, for an image `width / height` wide.
+    pub fn basis(&self, width: u32, height: u32) -> Result<CameraBasis> {
+        let forward = (self.look_at - self.position).normalize_or_zero();
+        let right = forward.cross(self.up).normalize_or_zero();
+        let ok = forward != Vec3::ZERO
+            && right != Vec3::ZERO
+            && self.position.is_finite()
+            && self.fov_y_deg > 0.0
+            && self.fov_y_deg < 180.0
+            && width > 0
+            && height > 0;
+        if !ok {
+            return Err(GBufferError::BadInput(format!(
+                "camera {self:?} for a {width}x{height} image: needs distinct position and \
+                 look_at, an up vector not along the view, a field of view in (0, 180) degrees \
+                 and a non-empty image"
+            )));
+        }
+        Ok(CameraBasis {
+            origin: self.position,
+            right,
+            up: right.cross(forward),
+            forward,
+            tan_half_y: (0.5 * self.fov_y_deg.to_radians()).tan(),
+            aspect: width as f32 / height as f32,
+        })
+    }
+}
+
+/// The camera as the shaders see it: unit `right`, `up`, `forward` (right-handed: `forward =
+/// up x right`), tan of half the vertical field of view and the aspect width / height. Pixel
+/// `(x, y)` of a `w x h` image looks along `forward + u right + v up` with `u = (2 (x + 0.5) /
+/// w - 1) tan_half_y aspect`, `v = (1 - 2 (y + 0.5) / h) tan_half_y`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct CameraBasis {
+    pub origin: Vec3,
+    pub right: Vec3,
+    pub up: Vec3,
+    pub forward: Vec3,
+    pub tan_half_y: f32,
+    pub aspect: f32,
+}
+
+impl CameraBasis {
+    /// The unit direction of pixel `(x, y)`'s centre ray in a `width x height` image.
+    pub fn pixel_direction(&self, x: u32, y: u32, width: u32, height: u32) -> Vec3 {
+        let tan_x = self.tan_half_y * self.aspect;
+        let u = (2.0 * (x as f32 + 0.5) / width as f32 - 1.0) * tan_x;
+        let v = (1.0 - 2.0 * (y as f32 + 0.5) / height as f32) * self.tan_half_y;
+        (self.forward + u * self.right + v * self.up).normalize()
+    }
+
+    /// The pixel that `p` projects into, `None` behind the camera or outside the image (the
+    /// splat shader's projection).
+    pub fn project(&self, p: Vec3, width: u32, height: u32) -> Option<(u32, u32)> {
+        let v = p - self.origin;
+        let z = v.dot(self.forward);
+        if z <= 0.0 {
+            return None;
+        }
+        let sx = v.dot(self.right) / (z * self.tan_half_y * self.aspect);
+        let sy = v.dot(self.up) / (z * self.tan_half_y);
+        if sx.abs() >= 1.0 || sy.abs() >= 1.0 {
+            return None;
+        }
+        let px = (((sx + 1.0) * 0.5 * width as f32) as u32).min(width - 1);
+        let py = (((1.0 - sy) * 0.5 * height as f32) as u32).min(height - 1);
+        Some((px, py))
+    }
+
+    /// The vec4s of the push constants: origin (w tan_half_y), right (w aspect), up (w
+    /// `up_w`), forward (w 0).
+    pub(crate) fn push(&self, up_w: f32) -> [Vec4; 4] {
+        [
+            self.origin.extend(self.tan_half_y),
+            self.right.extend(self.aspect),
+            self.up.extend(up_w),
+            self.forward.extend(0.0),
+        ]
+    }
+}
+
+/// What one G-buffer trace depends on.
+#[derive(Clone, Copy)]
+pub struct GBufferInputs<'a> {
+    pub camera: CameraBasis,
+    /// Shading attributes of the instances `tracer` traces, in the same order.
+    pub attributes: &'a SceneAttributes,
+    /// `colour_count` `vec4`: rgb base colour of instance `i` at `i` (w ignored).
+    pub colours: &'a Buffer,
+    pub colour_count: u32,
+    /// Cull mask of the camera rays.
+    pub mask: u32,
+}
+
+/// The pass's output buffers (see the module header), valid once the recording ran.
+#[derive(Clone, Copy)]
+pub struct GBufferOutputs<'a> {
+    pub position_depth: &'a Buffer,
+    pub normal: &'a Buffer,
+    pub albedo: &'a Buffer,
+    pub ids: &'a Buffer,
+    pub width: u32,
+    pub height: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct RaysPush {
+    camera: [Vec4; 4],
+    rays: u64,
+    width: u32,
+    height: u32,
+    mask: u32,
+    pad: [u32; 3],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct ResolvePush {
+    forward: Vec4,
+    rays: u64,
+    hits: u64,
+    attributes: u64,
+    colours: u64,
+    position_depth: u64,
+    normal: u64,
+    albedo: u64,
+    ids: u64,
+    count: u32,
+    instance_count: u32,
+    colour_count: u32,
+    pad: u32,
+}
+
+const _: () = {
+    assert!(size_of::<RaysPush>() == 96);
+    assert!(size_of::<ResolvePush>() == 96);
+    assert!(std::mem::offset_of!(ResolvePush, count) == 80);
+};
+
+/// The camera G-buffer pass: pipelines, ray and hit scratch and the outputs, all sized for
+/// `width x height` at creation.
+pub struct GBufferPass {
+    ctx: Arc<Context>,
+    width: u32,
+    height: u32,
+    rays_pipeline: ComputePipeline,
+    resolve_pipeline: ComputePipeline,
+    rays: Buffer,
+    hits: Buffer,
+    position_depth: Buffer,
+    normal: Buffer,
+    albedo: Buffer,
+    ids: Buffer,
+}
+
+impl GBufferPass {
+    /// A pass for `width x height` pixels; `name` prefixes the buffers' debug names
+    /// ("full", "half").
+    pub fn new(ctx: &Arc<Context>, name: &str, width: u32, height: u32) -> Result<Self> {
+        let pixels = u64::from(width) * u64::from(height);
+        if width == 0 || height == 0 || pixels > 1 << 26 {
+            return Err(GBufferError::BadSize(width, height));
+        }
+        let buffer = |bytes: u64, what: &str| {
+            ctx.create_buffer(
+                bytes,
+                vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::GpuOnly,
+                &format!("{name} g-buffer {what}"),
+            )
+        };
+        Ok(GBufferPass {
+            rays_pipeline: pipeline(ctx, "g-buffer rays", RAYS_SPV, size_of::<RaysPush>())?,
+            resolve_pipeline: pipeline(
+                ctx,
+                "g-buffer resolve",
+                RESOLVE_SPV,
+                size_of::<ResolvePush>(),
+            )?,
+            rays: buffer(pixels * size_of::<GpuRay>() as u64, "rays")?,
+            hits: buffer(pixels * size_of::<GpuHit>() as u64, "hits")?,
+            position_depth: buffer(pixels * 16, "position_depth")?,
+            normal: buffer(pixels * 16, "normal")?,
+            albedo: buffer(pixels * 16, "albedo")?,
+            ids: buffer(pixels * 8, "ids")?,
+            width,
+            height,
+            ctx: ctx.clone(),
+        })
+    }
+
+    pub fn size(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// The output buffers (valid after a recorded trace has executed).
+    pub fn outputs(&self) -> GBufferOutputs<'_> {
+        GBufferOutputs {
+            position_depth: &self.position_depth,
+            normal: &self.normal,
+            albedo: &self.albedo,
+            ids: &self.ids,
+            width: self.width,
+            height: self.height,
+        }
+    }
+
+    /// Records the G-buffer trace into `cmd`. `tracer` must be a GPU backend made for the
+    /// same instances as `inputs.attributes` and must outlive the command buffer's execution.
+    pub fn record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        tracer: &dyn Tracer,
+        inputs: &GBufferInputs<'_>,
+    ) -> Result<GBufferOutputs<'_>> {
+        if tracer.backend() == TraceBackend::Cpu {
+            return Err(GBufferError::BadInput(
+                "the cpu trace backend cannot record GPU work; use a GPU backend".to_string(),
+            ));
+        }
+        let traced = tracer.summary().instances;
+        if inputs.attributes.instance_count() as usize != traced {
+            return Err(GBufferError::BadInput(format!(
+                "the scene attributes describe {} instances but the tracer traces {traced}",
+                inputs.attributes.instance_count()
+            )));
+        }
+        if inputs.colours.size() < u64::from(inputs.colour_count) * 16 {
+            return Err(GBufferError::BadInput(format!(
+                "colour table `{}` holds {} bytes, too few for {} vec4 colours",
+                inputs.colours.name(),
+                inputs.colours.size(),
+                inputs.colour_count
+            )));
+        }
+        let ctx = &*self.ctx;
+        let count = self.width * self.height;
+        let stages = trace_stages(tracer.backend());
+        ctx.begin_label(cmd, NAME);
+        let result = (|| -> Result<()> {
+            shader_barrier(ctx, cmd, stages);
+            let rays_push = RaysPush {
+                camera: inputs.camera.push(0.0),
+                rays: self.rays.device_address(),
+                width: self.width,
+                height: self.height,
+                mask: inputs.mask,
+                pad: [0; 3],
+            };
+            self.rays_pipeline
+                .dispatch(cmd, &rays_push, dispatch_grid(count))?;
+            shader_barrier(ctx, cmd, stages);
+            tracer.record(cmd, &self.rays, &self.hits, count)?;
+            shader_barrier(ctx, cmd, stages);
+            let resolve_push = ResolvePush {
+                forward: inputs.camera.forward.extend(0.0),
+                rays: self.rays.device_address(),
+                hits: self.hits.device_address(),
+                attributes: inputs.attributes.table().device_address(),
+                colours: inputs.colours.device_address(),
+                position_depth: self.position_depth.device_address(),
+                normal: self.normal.device_address(),
+                albedo: self.albedo.device_address(),
+                ids: self.ids.device_address(),
+                count,
+                instance_count: inputs.attributes.instance_count(),
+                colour_count: inputs.colour_count,
+                pad: 0,
+            };
+            self.resolve_pipeline
+                .dispatch(cmd, &resolve_push, dispatch_grid(count))?;
+            Ok(())
+        })();
+        ctx.end_label(cmd);
+        result?;
+        Ok(self.outputs())
+    }
+}
+
+/// Workgroups for `count` items of 64-wide groups in a 2D grid (one dimension holds at most
+/// 65535 groups; `workload_index()` in `workload_buffers.glsl` undoes it).
+pub(crate) fn dispatch_grid(count: u32) -> [u32; 3] {
+    let groups = count.div_ceil(GROUP_SIZE);
+    let x = groups.clamp(1, 65535);
+    [x, groups.div_ceil(x).max(1), 1]
+}
+
+/// The stages a trace by `backend` reads rays and writes hits in.
+pub(crate) fn trace_stages(backend: TraceBackend) -> vk::PipelineStageFlags {
+    match backend {
+        TraceBackend::RtPipeline => {
+            vk::PipelineStageFlags::COMPUTE_SHADER | vk::PipelineStageFlags::RAY_TRACING_SHADER_KHR
+        }
+        _ => vk::PipelineStageFlags::COMPUTE_SHADER,
+    }
+}
+
+/// A global barrier from shader writes of `stages` to shader reads and writes of `stages`.
+pub(crate) fn shader_barrier(
+    ctx: &Context,
+    cmd: vk::CommandBuffer,
+    stages: vk::PipelineStageFlags,
+) {
+    let barrier = vk::MemoryBarrier::default()
+        .src_access_mask(vk::AccessFlags::SHADER_WRITE)
+        .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
+    // SAFETY: `cmd` is recording on this device, outside a render pass.
+    unsafe {
+        ctx.device().cmd_pipeline_barrier(
+            cmd,
+            stages,
+            stages,
+            vk::DependencyFlags::empty(),
+            &[barrier],
+            &[],
+            &[],
+        )
+    };
+}
+
+pub(crate) fn pipeline(
+    ctx: &Context,
+    name: &str,
+    spirv: &[u8],
+    push_bytes: usize,
+) -> Result<ComputePipeline, GpuError> {
+    ctx.create_compute_pipeline(&ComputePipelineDesc {
+        name,
+        spirv,
+        push_constant_bytes: push_bytes as u32,
+        set_layouts: &[],
+    })
+}

@@ -24,7 +24,7 @@ cp target/release/caustics .device/caustics
 # The suites that run there: the trace backends' oracle suites, compute-bvh and rt-pipeline
 # (the H100 has ray-tracing pipelines but no ray queries), and the graphics-pipeline and
 # caustics-map suites of the raster passes.
-for pt in caustics-trace:compute_bvh caustics-trace:rt_pipeline caustics-gpu:graphics caustics-raster:caustics_map; do
+for pt in caustics-trace:compute_bvh caustics-trace:rt_pipeline caustics-trace:tracer caustics-trace:workloads caustics-gpu:graphics caustics-raster:caustics_map; do
     p=${pt%%:*} t=${pt#*:}
     test_bin=$(cargo test --release -p "$p" --test "$t" --no-run --message-format=json 2>/dev/null \
         | grep -o "\"executable\":\"[^\"]*$t[^\"]*\"" | tail -1 | cut -d'"' -f4)

@@ -31,7 +31,7 @@ sed -n '/^vulkan:/,$p' "$out/info.txt"
 # The oracle suites and throughputs of both trace backends, and the graphics-pipeline and
 # caustics-map suites of the raster passes, into two files (8 files come back at most).
 suites="$out/suites.txt"; : > "$suites"
-for t in compute_bvh rt_pipeline graphics caustics_map; do
+for t in compute_bvh rt_pipeline tracer workloads graphics caustics_map; do
     echo "== $t" >> "$suites"
     .device/${t}_tests --test-threads 1 >> "$suites" 2>&1
 done
@@ -70,7 +70,7 @@ echo "| chosen Vulkan device | $(grep -m1 'chosen:' "$out/info.txt" | sed 's/^ *
 echo "| usable trace backends | $(grep -m1 'usable trace backends:' "$out/info.txt" | sed 's/^ *usable trace backends: //') |"
 echo "| --trace auto | $(grep -m1 -- '--trace auto:' "$out/info.txt" | sed 's/^ *--trace auto: //') |"
 echo "| validation | $(grep -m1 'validation:' "$out/info.txt" | sed 's/^ *validation: //') |"
-for t in compute_bvh rt_pipeline graphics caustics_map; do echo "| $t tests (validation on) | $(suite_result $t) |"; done
+for t in compute_bvh rt_pipeline tracer workloads graphics caustics_map; do echo "| $t tests (validation on) | $(suite_result $t) |"; done
 grep -E 'Mrays/s' "$out/throughput.txt" | while read -r line; do echo "| compute-bvh ${line%%:*} | ${line#*: } |"; done
 grep -E 'Mrays/s' "$out/rtp_throughput.txt" | while read -r line; do echo "| rt-pipeline ${line%%:*} | ${line#*: } |"; done
 echo "| CPU reference render, below, $(nproc) cores | ${render_s} s |"

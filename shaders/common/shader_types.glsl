@@ -20,8 +20,9 @@
 #define STATUS_SHADOWED 5u
 #define STATUS_NO_BOUNCE 6u
 
-// A water vertex: world-space position.xyz and unit normal.xyz (up, into the air); w ignored.
-struct WaterVertex { vec4 position; vec4 normal; };
+// A water vertex (world-space position, w = 1, and unit normal up into the air, w = 0) is the
+// one WaterVertex of water_vertex.glsl, shared with the raster passes.
+#include "water_vertex.glsl"
 
 // The light: kind LIGHT_DIRECTIONAL (direction = unit travel direction) or LIGHT_SPOT
 // (position = the spot; direction = the cone axis, unused by the traces).

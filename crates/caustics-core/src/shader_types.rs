@@ -20,7 +20,6 @@ use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
 use crate::scene::Light;
-use crate::water::WaterGrid;
 
 /// [`LightDesc::kind`] of the sun: parallel light along `direction`.
 pub const LIGHT_DIRECTIONAL: u32 = 0;
@@ -70,40 +69,11 @@ impl Status {
     }
 }
 
-/// One vertex of the water mesh as the trace workloads read it: world-space `position.xyz`
-/// and unit `normal.xyz` (pointing up, into the air). Both `w` are ignored. 32 bytes, std430.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct WaterVertex {
-    pub position: [f32; 4],
-    pub normal: [f32; 4],
-}
-
-impl WaterVertex {
-    pub fn new(position: Vec3, normal: Vec3) -> WaterVertex {
-        WaterVertex {
-            position: position.extend(1.0).to_array(),
-            normal: normal.extend(0.0).to_array(),
-        }
-    }
-
-    pub fn position(&self) -> Vec3 {
-        Vec3::from_slice(&self.position)
-    }
-
-    pub fn normal(&self) -> Vec3 {
-        Vec3::from_slice(&self.normal)
-    }
-
-    /// The grid's vertices in this layout (its index buffer is used as it is).
-    pub fn from_grid(grid: &WaterGrid) -> Vec<WaterVertex> {
-        grid.positions
-            .iter()
-            .zip(&grid.normals)
-            .map(|(&p, &n)| WaterVertex::new(p, n))
-            .collect()
-    }
-}
+/// One vertex of the water mesh as the trace workloads read it. This is the one
+/// [`crate::water::WaterVertex`] (32 bytes, std430: `vec4 position` with w = 1, `vec4 normal`
+/// with w = 0) that the raster passes read too, re-exported here beside the other shared
+/// records; its GLSL is `shaders/common/water_vertex.glsl`, which `shader_types.glsl` includes.
+pub use crate::water::WaterVertex;
 
 /// The light as the shaders see it. 32 bytes, std430.
 ///
@@ -295,7 +265,10 @@ const _: () = {
 mod tests {
     use super::*;
 
-    const GLSL: &str = include_str!("../../../shaders/common/shader_types.glsl");
+    const GLSL: &str = concat!(
+        include_str!("../../../shaders/common/water_vertex.glsl"),
+        include_str!("../../../shaders/common/shader_types.glsl")
+    );
 
     /// The GLSL file with comments dropped and white space collapsed, so declarations can be
     /// matched as text.
@@ -314,6 +287,7 @@ mod tests {
         let code = glsl_code();
         for decl in [
             "struct WaterVertex { vec4 position; vec4 normal; };",
+            "#include \"water_vertex.glsl\"",
             "struct LightDesc { vec3 direction; uint kind; vec3 position; float pad; };",
             "struct RefractedVertex { vec3 direction; float distance; uint instance; uint \
              primitive; uint status; float transmittance; };",

@@ -749,7 +749,7 @@ fn total_internal_reflection_everywhere() {
     };
     // One vertex without a usable normal counts as no water.
     let mut vertices = vertices;
-    vertices[40].normal = [0.0; 4];
+    vertices[40].normal = Vec4::ZERO;
     let mesh = check_refracted_mesh(&ctx, "tir", &instances, &vertices, &indices, &params);
     assert_eq!(mesh.vertices[40].status(), Some(Status::NoWater));
     mesh_all_tir_but(&mesh, 40);

@@ -1,7 +1,6 @@
 //! The water mesh as the GPU passes read it: one [`WaterVertex`] per grid vertex.
 //!
-//! Input: a [`WaterGrid`]. Output: `Vec<WaterVertex>` (the struct lives in
-//! [`crate::shader_types`] with the other shader-shared types) for a vertex (and storage) buffer; the
+//! Input: a [`WaterGrid`]. Output: `Vec<WaterVertex>` for a vertex (and storage) buffer; the
 //! grid's `indices` are the index buffer unchanged (u32, three per triangle, triangle `t`
 //! at indices `3t..3t + 3`). The GLSL side is `shaders/common/water_vertex.glsl`.
 //!
@@ -11,9 +10,52 @@
 //! so the same buffer serves as vertex input (`R32G32B32_SFLOAT` attributes at offsets 0 and
 //! 16, stride 32) and as a storage buffer for compute passes.
 
-pub use crate::shader_types::WaterVertex;
+use bytemuck::{Pod, Zeroable};
+use glam::{Vec3, Vec4};
 
 use super::WaterGrid;
+
+/// One water vertex; see the module header for the layout.
+#[repr(C)]
+#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
+pub struct WaterVertex {
+    /// World-space position, w = 1.
+    pub position: Vec4,
+    /// World-space unit normal, w = 0.
+    pub normal: Vec4,
+}
+
+const _: () = {
+    assert!(size_of::<WaterVertex>() == 32);
+    assert!(std::mem::offset_of!(WaterVertex, position) == 0);
+    assert!(std::mem::offset_of!(WaterVertex, normal) == 16);
+};
+
+impl WaterVertex {
+    /// The vertex at `position` with unit `normal`.
+    pub fn new(position: Vec3, normal: Vec3) -> WaterVertex {
+        WaterVertex {
+            position: position.extend(1.0),
+            normal: normal.extend(0.0),
+        }
+    }
+
+    /// The world-space position.
+    pub fn position(&self) -> Vec3 {
+        self.position.truncate()
+    }
+
+    /// The world-space normal.
+    pub fn normal(&self) -> Vec3 {
+        self.normal.truncate()
+    }
+
+    /// The grid's vertices in this layout (its index buffer is used as it is); the same as
+    /// [`WaterGrid::gpu_vertices`].
+    pub fn from_grid(grid: &WaterGrid) -> Vec<WaterVertex> {
+        grid.gpu_vertices()
+    }
+}
 
 impl WaterGrid {
     /// The vertices in the GPU layout, in vertex order.
@@ -30,6 +72,7 @@ impl WaterGrid {
 mod tests {
     use glam::{Vec2, Vec3};
 
+    use super::*;
     use crate::scene::{SurfaceKind, Water};
 
     #[test]
@@ -48,8 +91,8 @@ mod tests {
         assert_eq!(v.len(), 9);
         assert_eq!(bytemuck::cast_slice::<_, u8>(&v).len(), 9 * 32);
         for (g, p) in v.iter().zip(&grid.positions) {
-            assert_eq!(g.position, p.extend(1.0).to_array());
-            assert_eq!(g.normal, [0.0, 1.0, 0.0, 0.0]);
+            assert_eq!(g.position, p.extend(1.0));
+            assert_eq!(g.normal, Vec4::new(0.0, 1.0, 0.0, 0.0));
         }
     }
 }

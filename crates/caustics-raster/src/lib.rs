@@ -6,14 +6,18 @@
 //! - [`water_mesh`]: the frame's water mesh in GPU buffers.
 //! - [`caustics_map`]: step 2 on the GPU, the water's positions and normals seen from the
 //!   light, as render targets and as the storage buffers step 3 traces from.
+//! - [`beams`]: steps 4 to 6 on the GPU, adaptive tessellation of the water triangles,
+//!   beam hulls in a geometry shader and additive in-scattering into a radiance target.
 //!
 //! Passes follow one shape: created once with `new(ctx, ..)`, recorded every frame into the
 //! caller's command buffer with `record(&mut self, cmd, &Inputs) -> Outputs`.
 
+pub mod beams;
 pub mod caustics_map;
 pub mod light_view;
 pub mod water_mesh;
 
+pub use beams::{BeamCamera, BeamError, BeamInputs, BeamOutputs, BeamPass, BeamSettings};
 pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
 pub use light_view::{LightView, LightViewError, Projection};
 pub use water_mesh::{WaterMeshBuffers, grid_bounds};

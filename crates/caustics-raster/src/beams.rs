@@ -1,0 +1,449 @@
+//! Steps 4 to 6 of the method (seed sections 14.3.4 to 14.3.6): adaptive tessellation of the
+//! water triangles, one beam hull per tessellated triangle in a geometry shader, and additive
+//! blending of the in-scattered light of every beam into a (half-resolution) radiance target.
+//!
+//! Inputs ([`BeamInputs`]): the frame's water mesh ([`WaterVertex`] buffer and u32 triangle
+//! indices) and the outputs of step 1 in the layout `caustics_trace::workloads::RefractedMesh`
+//! writes them: `vec4` refracted positions per vertex (xyz hit, w = 1 valid / 0 not),
+//! [`RefractedVertex`] records per vertex (only `transmittance` is read) and one f32
+//! compression ratio per triangle; the sun (unit travel direction, irradiance E perpendicular
+//! to it), the medium and a pinhole [`BeamCamera`]. All buffers need device addresses; the
+//! caller makes their writes visible to shader reads ([`Access::ShaderRead`]).
+//!
+//! Output ([`BeamOutputs`]): an `RGBA32F` image of the settings' size (the caller picks half
+//! the screen's resolution), rgb = in-scattered radiance, a = how many chords were added,
+//! left in [`Access::ShaderRead`]; and a buffer of two u32 counters: tessellated triangles
+//! that reached the geometry shader and hulls it emitted.
+//!
+//! Step 4 (`beam.tesc`): factor of `caustics_core::beam::TessellationPolicy` from the
+//! triangle's ratio; level 0 (culled) when a corner has no refracted hit or the ratio is not
+//! above the threshold (`caustics_core::beam::carries_light`). Step 5 (`beam.tese`,
+//! `beam.geom`): the tessellated vertices interpolate the coarse corners' water points,
+//! refracted hits and transmittances at the tessellated barycentrics (the refracted mesh is
+//! interpolated, not re-traced); caps at 0.1 % and 99.9 % of each water->hit segment; the
+//! 8-triangle hull of `caustics_core::beam::beam_hull` (same orientation test, order and
+//! diagonal choice). Step 6 (`beam.frag`), the estimator: the eye ray is clipped against the
+//! hull's 8 planes, so the chord [t0, t1] through the beam is exact for a convex hull (side
+//! quads of a twisted beam are split convexly, but their two halves are not coplanar, so the
+//! chord is that of the polyhedron, not of a ruled surface). Front faces add, and back faces
+//! add only when the eye is inside the beam, so each beam counts once per pixel. The chord is
+//! integrated by the midpoint rule M:
+//! `sigma_s * p_HG(g, d . -v) * E_beam(M) * exp(-sigma_t (l_light(M) + |M - eye|)) * (t1 - t0)`,
+//! with `E_beam(M) = E * T * a_perp,light(water triangle) / a_perp,d(cross-section through M)`
+//! (E times T times the compression ratio at M, measured perpendicular to the beam's mean
+//! direction d) and `l_light(M)` the mean distance from the water to that cross-section
+//! along the rays. The error is that of the midpoint rule over one chord: relative
+//! `(sigma_t h)^2 / 24` for a chord h, below 1e-3 for chords under a tenth of a mean free
+//! path. Only the sun is supported (a spot's beams would need I / d^2 per corner); the phase
+//! function is Henyey-Greenstein with the medium's mean cosine as g (exact for HG, the
+//! matching-asymmetry approximation for other phase functions). No depth test against the
+//! scene: the pass assumes nothing occludes the beams (the caller clips by depth later).
+//!
+//! Shaders: `shaders/beams/beam.vert`, `.tesc`, `.tese`, `.geom`, `.frag`; shared push
+//! constants and hull in `shaders/common/beams.glsl`.
+
+use caustics_core::beam::TessellationPolicy;
+use caustics_core::medium::Medium;
+use caustics_core::shader_types::{RefractedVertex, WaterVertex};
+use caustics_gpu::{
+    Access, Blend, Buffer, BufferBarrier, ColorAttachment, ColorTarget, Context, GpuError,
+    GraphicsPipeline, GraphicsPipelineDesc, Image, ImageBarrier, ImageDesc, MemoryLocation,
+    Recorder, Rendering, Tessellation, vk,
+};
+use glam::{Mat4, Vec3};
+
+const VERT: &[u8] = include_bytes!("../../../shaders/spirv/beams/beam.vert.spv");
+const TESC: &[u8] = include_bytes!("../../../shaders/spirv/beams/beam.tesc.spv");
+const TESE: &[u8] = include_bytes!("../../../shaders/spirv/beams/beam.tese.spv");
+const GEOM: &[u8] = include_bytes!("../../../shaders/spirv/beams/beam.geom.spv");
+const FRAG: &[u8] = include_bytes!("../../../shaders/spirv/beams/beam.frag.spv");
+
+/// The name of the pass in debug labels.
+pub const PASS_NAME: &str = "volumetric beams";
+
+/// Format of the radiance target.
+pub const RADIANCE_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
+
+const IGNORE_COMPRESSION: u32 = 1;
+const BLEND_BACK_FACES: u32 = 2;
+
+/// Why the pass could not be built or recorded.
+#[derive(Debug, thiserror::Error)]
+pub enum BeamError {
+    #[error("the beam pass needs {0}, which this device lacks")]
+    MissingFeature(&'static str),
+    #[error("beam target size {0}x{1} is out of range (1 to 16384 per side)")]
+    BadSize(u32, u32),
+    #[error("beam pass input: {0}")]
+    BadInput(String),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}
+
+pub type Result<T, E = BeamError> = std::result::Result<T, E>;
+
+/// A pinhole camera: eye position and the world-to-clip matrix (Vulkan clip space, depth
+/// 0..1) of the target the beams are drawn into.
+#[derive(Clone, Copy, Debug)]
+pub struct BeamCamera {
+    pub position: Vec3,
+    pub view_proj: Mat4,
+}
+
+/// How the pass is built.
+#[derive(Clone, Copy, Debug)]
+pub struct BeamSettings {
+    /// Width and height of the radiance target (half the screen in the renderer).
+    pub width: u32,
+    pub height: u32,
+    /// Step 4's factor rule; `max_factor` is `render.max_tessellation` (seed demo: 16).
+    pub policy: TessellationPolicy,
+    /// Ratios not above this carry no light and are culled (`carries_light`).
+    pub threshold: f32,
+    /// Diagnostics for tests: treat every beam as uncompressed (E_beam = E * T).
+    pub ignore_compression: bool,
+    /// Diagnostics for tests: add the chord on back faces too (counts beams twice).
+    pub blend_back_faces: bool,
+}
+
+impl BeamSettings {
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            policy: TessellationPolicy::default(),
+            threshold: 0.0,
+            ignore_compression: false,
+            blend_back_faces: false,
+        }
+    }
+}
+
+/// What the pass draws in one frame; see the module header.
+#[derive(Clone, Copy)]
+pub struct BeamInputs<'a> {
+    /// `WaterVertex[vertex_count]`.
+    pub water: &'a Buffer,
+    /// `uint[3 * triangle_count]`.
+    pub indices: &'a Buffer,
+    pub vertex_count: u32,
+    pub triangle_count: u32,
+    /// `vec4[vertex_count]`, step 1's refracted positions (w = valid).
+    pub refracted_positions: &'a Buffer,
+    /// `RefractedVertex[vertex_count]`.
+    pub refracted_vertices: &'a Buffer,
+    /// `float[triangle_count]`, step 1's compression ratios.
+    pub ratios: &'a Buffer,
+    /// Unit direction the sun's light travels.
+    pub light_direction: Vec3,
+    /// Sun irradiance E (RGB) on a plane perpendicular to its direction.
+    pub irradiance: Vec3,
+    pub medium: &'a Medium,
+    pub camera: BeamCamera,
+}
+
+/// The pass's results, valid once the recording ran.
+#[derive(Clone, Copy)]
+pub struct BeamOutputs<'a> {
+    /// `RGBA32F`, rgb in-scattered radiance, a = chords added; in [`Access::ShaderRead`].
+    pub radiance: &'a Image,
+    /// `uint[2]`: tessellated triangles seen by the geometry shader, hulls emitted.
+    pub counters: &'a Buffer,
+}
+
+/// `BeamParams` of `shaders/common/beams.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Params {
+    view_proj: [f32; 16],
+    camera: [f32; 4],
+    light_dir: [f32; 4],
+    irradiance: [f32; 4],
+    sigma_s: [f32; 4],
+    sigma_t: [f32; 4],
+}
+
+/// `BeamPush` of `shaders/common/beams.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct Push {
+    indices: u64,
+    water: u64,
+    refracted: u64,
+    records: u64,
+    ratios: u64,
+    counters: u64,
+    params: u64,
+    triangle_count: u32,
+    vertex_count: u32,
+    max_factor: u32,
+    reference_ratio: f32,
+    threshold: f32,
+    flags: u32,
+}
+
+const _: () = {
+    assert!(size_of::<Params>() == 144);
+    assert!(size_of::<Push>() == 80);
+};
+
+/// The beam pass: pipeline, parameter and counter buffers and the radiance target.
+pub struct BeamPass {
+    rec: Recorder,
+    pipeline: GraphicsPipeline,
+    radiance: Image,
+    params: Buffer,
+    counters: Buffer,
+    settings: BeamSettings,
+}
+
+impl BeamPass {
+    pub fn new(ctx: &Context, settings: &BeamSettings) -> Result<Self> {
+        let f = ctx.features();
+        if !f.tessellation_shader {
+            return Err(BeamError::MissingFeature("tessellationShader"));
+        }
+        if !f.geometry_shader {
+            return Err(BeamError::MissingFeature("geometryShader"));
+        }
+        if !f.vertex_pipeline_stores_and_atomics {
+            return Err(BeamError::MissingFeature(
+                "vertexPipelineStoresAndAtomics (the geometry shader counts its beams)",
+            ));
+        }
+        if !f.shader_int64 {
+            return Err(BeamError::MissingFeature("shaderInt64"));
+        }
+        let (w, h) = (settings.width, settings.height);
+        if w == 0 || h == 0 || w > 16384 || h > 16384 {
+            return Err(BeamError::BadSize(w, h));
+        }
+        let colors = [ColorAttachment {
+            format: RADIANCE_FORMAT,
+            blend: Some(Blend::Additive),
+        }];
+        let pipeline = ctx.create_graphics_pipeline(&GraphicsPipelineDesc {
+            name: PASS_NAME,
+            vertex: VERT,
+            tessellation: Some(Tessellation {
+                control: TESC,
+                evaluation: TESE,
+                patch_control_points: 3,
+            }),
+            geometry: Some(GEOM),
+            fragment: Some(FRAG),
+            topology: vk::PrimitiveTopology::PATCH_LIST,
+            // Faces are told apart in the fragment shader from the hull's outward normals, so
+            // the result does not depend on the projection's handedness; nothing is culled.
+            cull_mode: vk::CullModeFlags::NONE,
+            push_constant_bytes: size_of::<Push>() as u32,
+            color_attachments: &colors,
+            ..Default::default()
+        })?;
+        let radiance = ctx.create_image(&ImageDesc {
+            name: "beam in-scattered radiance",
+            format: RADIANCE_FORMAT,
+            extent: vk::Extent2D {
+                width: w,
+                height: h,
+            },
+            usage: vk::ImageUsageFlags::COLOR_ATTACHMENT
+                | vk::ImageUsageFlags::SAMPLED
+                | vk::ImageUsageFlags::TRANSFER_SRC,
+        })?;
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::TRANSFER_DST
+            | vk::BufferUsageFlags::TRANSFER_SRC
+            | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
+        let params = ctx.create_buffer(
+            size_of::<Params>() as u64,
+            usage,
+            MemoryLocation::GpuOnly,
+            "beam parameters",
+        )?;
+        let counters = ctx.create_buffer(16, usage, MemoryLocation::GpuOnly, "beam counters")?;
+        Ok(Self {
+            rec: ctx.recorder(),
+            pipeline,
+            radiance,
+            params,
+            counters,
+            settings: *settings,
+        })
+    }
+
+    /// The settings the pass was built with.
+    pub fn settings(&self) -> &BeamSettings {
+        &self.settings
+    }
+
+    /// Records the pass into `cmd` under the debug label [`PASS_NAME`]: clears the target,
+    /// draws every water triangle's beams and leaves the target and counters readable.
+    pub fn record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BeamInputs<'_>,
+    ) -> Result<BeamOutputs<'_>> {
+        self.check(inputs)?;
+        self.rec.begin_label(cmd, PASS_NAME);
+        let result = self.record_checked(cmd, inputs);
+        self.rec.end_label(cmd);
+        result?;
+        Ok(self.outputs())
+    }
+
+    /// The outputs as the last record left them.
+    pub fn outputs(&self) -> BeamOutputs<'_> {
+        BeamOutputs {
+            radiance: &self.radiance,
+            counters: &self.counters,
+        }
+    }
+
+    fn check(&self, i: &BeamInputs<'_>) -> Result<()> {
+        let need = |b: &Buffer, bytes: u64, what: &str| -> Result<()> {
+            if b.size() < bytes {
+                return Err(BeamError::BadInput(format!(
+                    "{what} `{}` holds {} bytes, {bytes} needed",
+                    b.name(),
+                    b.size()
+                )));
+            }
+            Ok(())
+        };
+        let (v, t) = (u64::from(i.vertex_count), u64::from(i.triangle_count));
+        if t == 0 {
+            return Err(BeamError::BadInput("no water triangles".into()));
+        }
+        need(i.water, v * size_of::<WaterVertex>() as u64, "water vertices")?;
+        need(i.indices, t * 12, "water indices")?;
+        need(i.refracted_positions, v * 16, "refracted positions")?;
+        need(
+            i.refracted_vertices,
+            v * size_of::<RefractedVertex>() as u64,
+            "refracted vertices",
+        )?;
+        need(i.ratios, t * 4, "compression ratios")?;
+        let l = i.light_direction;
+        if !l.is_finite() || (l.length() - 1.0).abs() > 1e-3 {
+            return Err(BeamError::BadInput(format!(
+                "light direction {l} is not a unit vector"
+            )));
+        }
+        if !i.irradiance.is_finite() || !i.camera.position.is_finite() {
+            return Err(BeamError::BadInput(
+                "irradiance or camera position is not finite".into(),
+            ));
+        }
+        if !i.camera.view_proj.is_finite() {
+            return Err(BeamError::BadInput("camera matrix is not finite".into()));
+        }
+        Ok(())
+    }
+
+    fn record_checked(&mut self, cmd: vk::CommandBuffer, i: &BeamInputs<'_>) -> Result<()> {
+        let s = &self.settings;
+        let m = i.medium;
+        let params = Params {
+            view_proj: i.camera.view_proj.to_cols_array(),
+            camera: i.camera.position.extend(1.0).to_array(),
+            light_dir: i.light_direction.extend(0.0).to_array(),
+            irradiance: i.irradiance.extend(0.0).to_array(),
+            sigma_s: m.scattering.extend(m.phase.mean_cosine()).to_array(),
+            sigma_t: m.extinction().extend(0.0).to_array(),
+        };
+        let flags = if s.ignore_compression {
+            IGNORE_COMPRESSION
+        } else {
+            0
+        } | if s.blend_back_faces {
+            BLEND_BACK_FACES
+        } else {
+            0
+        };
+        let reference = s.policy.reference_ratio;
+        let push = Push {
+            indices: i.indices.device_address(),
+            water: i.water.device_address(),
+            refracted: i.refracted_positions.device_address(),
+            records: i.refracted_vertices.device_address(),
+            ratios: i.ratios.device_address(),
+            counters: self.counters.device_address(),
+            params: self.params.device_address(),
+            triangle_count: i.triangle_count,
+            vertex_count: i.vertex_count,
+            max_factor: s
+                .policy
+                .max_factor
+                .clamp(1, TessellationPolicy::MAX_HARDWARE_FACTOR),
+            reference_ratio: if reference.is_finite() && reference > 0.0 {
+                reference
+            } else {
+                1.0
+            },
+            threshold: s.threshold,
+            flags,
+        };
+        let rec = &self.rec;
+        let d = rec.device();
+        // The previous frame's shaders may still read the parameters and counters.
+        rec.barrier(
+            cmd,
+            &[],
+            &[
+                BufferBarrier::new(&self.params, Access::ShaderRead, Access::TransferWrite),
+                BufferBarrier::new(&self.counters, Access::ShaderReadWrite, Access::TransferWrite),
+            ],
+        )?;
+        // SAFETY: both buffers have TRANSFER_DST usage and the sizes written fit them.
+        unsafe {
+            d.cmd_update_buffer(cmd, self.params.raw(), 0, bytemuck::bytes_of(&params));
+            d.cmd_fill_buffer(cmd, self.counters.raw(), 0, 16, 0);
+        }
+        rec.barrier(
+            cmd,
+            &[ImageBarrier::discard(
+                &self.radiance,
+                Access::ShaderRead,
+                Access::ColorAttachment,
+            )],
+            &[
+                BufferBarrier::new(&self.params, Access::TransferWrite, Access::ShaderRead),
+                BufferBarrier::new(&self.counters, Access::TransferWrite, Access::ShaderReadWrite),
+            ],
+        )?;
+        self.pipeline.bind(cmd);
+        self.pipeline.push(cmd, &push)?;
+        rec.begin_rendering(
+            cmd,
+            &Rendering {
+                name: PASS_NAME,
+                colors: &[ColorTarget {
+                    image: &self.radiance,
+                    clear: Some([0.0; 4]),
+                }],
+                depth: None,
+            },
+        )?;
+        // SAFETY: recording inside the rendering begun above; the pipeline has no vertex
+        // input and reads every buffer through checked device addresses.
+        unsafe {
+            d.cmd_draw(cmd, 3 * i.triangle_count, 1, 0, 0);
+        }
+        rec.end_rendering(cmd);
+        rec.barrier(
+            cmd,
+            &[ImageBarrier::new(
+                &self.radiance,
+                Access::ColorAttachment,
+                Access::ShaderRead,
+            )],
+            &[BufferBarrier::new(
+                &self.counters,
+                Access::ShaderReadWrite,
+                Access::ShaderRead,
+            )],
+        )?;
+        Ok(())
+    }
+}

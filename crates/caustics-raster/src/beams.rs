@@ -315,7 +315,11 @@ impl BeamPass {
         if t == 0 {
             return Err(BeamError::BadInput("no water triangles".into()));
         }
-        need(i.water, v * size_of::<WaterVertex>() as u64, "water vertices")?;
+        need(
+            i.water,
+            v * size_of::<WaterVertex>() as u64,
+            "water vertices",
+        )?;
         need(i.indices, t * 12, "water indices")?;
         need(i.refracted_positions, v * 16, "refracted positions")?;
         need(
@@ -392,7 +396,11 @@ impl BeamPass {
             &[],
             &[
                 BufferBarrier::new(&self.params, Access::ShaderRead, Access::TransferWrite),
-                BufferBarrier::new(&self.counters, Access::ShaderReadWrite, Access::TransferWrite),
+                BufferBarrier::new(
+                    &self.counters,
+                    Access::ShaderReadWrite,
+                    Access::TransferWrite,
+                ),
             ],
         )?;
         // SAFETY: both buffers have TRANSFER_DST usage and the sizes written fit them.
@@ -409,7 +417,11 @@ impl BeamPass {
             )],
             &[
                 BufferBarrier::new(&self.params, Access::TransferWrite, Access::ShaderRead),
-                BufferBarrier::new(&self.counters, Access::TransferWrite, Access::ShaderReadWrite),
+                BufferBarrier::new(
+                    &self.counters,
+                    Access::TransferWrite,
+                    Access::ShaderReadWrite,
+                ),
             ],
         )?;
         self.pipeline.bind(cmd);

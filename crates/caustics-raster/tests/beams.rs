@@ -1,0 +1,379 @@
+//! Steps 4-6 on the GPU (`caustics_raster::beams`), on lavapipe with validation on.
+//!
+//! The refracted water mesh is step 1's CPU twin (`caustics_trace::workloads::
+//! refracted_mesh_cpu`) uploaded in the exact layout the GPU workload writes. Scene: flat
+//! water 20 m x 20 m at y = 0, a floor at y = -4, the sun 50 degrees high along +x, a camera
+//! 2 m under the water outside the lit volume looking along +x through it.
+//!
+//! (a) pixel radiance vs the single-scattering integral by quadrature along the pixel's eye
+//! ray, within BOUND; (b) the same comparison fails by more than BOUND when the compression
+//! ratio is ignored, when the phase function is isotropic instead of HG(0.8), and when back
+//! faces are blended too; (c) the geometry shader's triangle count follows the tessellation
+//! policy; flux through the floor summed over beams equals E * T * a_perp(water).
+
+use std::sync::Arc;
+
+use caustics_core::beam::{TessellationPolicy, projected_area, triangle_area};
+use caustics_core::medium::Medium;
+use caustics_core::optics::fresnel_dielectric;
+use caustics_core::phase::PhaseFunction;
+use caustics_core::scene::primitives::plane;
+use caustics_core::scene::{SurfaceKind, Water};
+use caustics_core::shader_types::{LightDesc, WaterVertex};
+use caustics_core::water;
+use caustics_gpu::testing::{assert_clean, validated_context};
+use caustics_gpu::{Access, Buffer, Context, MemoryLocation, vk};
+use caustics_raster::{BeamCamera, BeamInputs, BeamPass, BeamSettings};
+use caustics_trace::workloads::{RefractedMeshParams, RefractedMeshResult, refracted_mesh_cpu};
+use caustics_trace::{CpuScene, InstanceDesc};
+use glam::{Affine3A, DVec3, Mat4, Vec2, Vec3, Vec4};
+
+/// Relative agreement required of (a): the midpoint rule over chords of about 1.4 m at
+/// sigma_t = 0.15 errs by (0.21)^2 / 24 < 0.2 %, and the pixel sees the lit volume's lateral
+/// edge only at its far side, where the integrand is down by exp(-3); 2 % leaves room for
+/// f32 plane clipping.
+const BOUND: f64 = 0.02;
+const SIZE: u32 = 33;
+const FLOOR_Y: f32 = -4.0;
+const IOR: f32 = 1.33;
+const E: Vec3 = Vec3::new(1.0, 0.8, 0.6);
+
+fn sun() -> Vec3 {
+    let e = 50f32.to_radians();
+    Vec3::new(e.cos(), -e.sin(), 0.0)
+}
+
+fn medium(g: f32) -> Medium {
+    Medium {
+        scattering: Vec3::new(0.05, 0.08, 0.1),
+        absorption: Vec3::new(0.1, 0.07, 0.05),
+        phase: PhaseFunction::HenyeyGreenstein { g },
+    }
+}
+
+fn camera() -> BeamCamera {
+    let eye = Vec3::new(-16.0, -2.0, 0.0);
+    // Looking along +x with y up: right = +z, Vulkan clip space (y down, depth 0..1), a
+    // 20-degree vertical field of view.
+    let f = 1.0 / 10f32.to_radians().tan();
+    let (near, far) = (0.1f32, 100.0f32);
+    let a = far / (far - near);
+    let rows = Mat4::from_cols(
+        Vec4::new(0.0, 0.0, f, 0.0),
+        Vec4::new(0.0, -f, 0.0, 0.0),
+        Vec4::new(a, 0.0, 0.0, -a * near),
+        Vec4::new(1.0, 0.0, 0.0, 0.0),
+    );
+    let view_proj = rows.transpose() * Mat4::from_translation(-eye);
+    BeamCamera {
+        position: eye,
+        view_proj,
+    }
+}
+
+struct Mesh {
+    vertices: Vec<WaterVertex>,
+    indices: Vec<u32>,
+    refracted: RefractedMeshResult,
+}
+
+fn mesh(surface: SurfaceKind) -> Mesh {
+    let w = Water {
+        height: 0.0,
+        center: Vec2::ZERO,
+        size: Vec2::splat(20.0),
+        resolution: 17,
+        ior: Vec3::splat(IOR),
+        surface,
+        time: 0.0,
+    };
+    let grid = water::generate(&w, 0.0);
+    let vertices = WaterVertex::from_grid(&grid);
+    let indices = grid.indices.clone();
+    let scene = CpuScene::new(vec![InstanceDesc {
+        mesh: Arc::new(plane()),
+        transform: Affine3A::from_scale_rotation_translation(
+            Vec3::new(80.0, 1.0, 80.0),
+            glam::Quat::IDENTITY,
+            Vec3::new(0.0, FLOOR_Y, 0.0),
+        ),
+        mask: 2,
+    }]);
+    let params = RefractedMeshParams {
+        light: LightDesc::directional(sun()),
+        ior: IOR,
+        mask: 2,
+    };
+    let refracted = refracted_mesh_cpu(&scene, &vertices, &indices, &params);
+    Mesh {
+        vertices,
+        indices,
+        refracted,
+    }
+}
+
+struct Uploaded {
+    water: Buffer,
+    indices: Buffer,
+    positions: Buffer,
+    records: Buffer,
+    ratios: Buffer,
+}
+
+fn upload(ctx: &Context, m: &Mesh) -> Uploaded {
+    let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
+    let up = |bytes: &[u8], name: &str| {
+        ctx.create_buffer_with_data(bytes, usage, MemoryLocation::GpuOnly, name)
+            .unwrap()
+    };
+    Uploaded {
+        water: up(bytemuck::cast_slice(&m.vertices), "test water vertices"),
+        indices: up(bytemuck::cast_slice(&m.indices), "test water indices"),
+        positions: up(
+            bytemuck::cast_slice(&m.refracted.positions),
+            "test refracted positions",
+        ),
+        records: up(
+            bytemuck::cast_slice(&m.refracted.vertices),
+            "test refracted records",
+        ),
+        ratios: up(bytemuck::cast_slice(&m.refracted.ratios), "test ratios"),
+    }
+}
+
+/// Renders the beams; returns the radiance image (rgba per pixel) and the two counters.
+fn render(
+    ctx: &Context,
+    m: &Mesh,
+    b: &Uploaded,
+    settings: &BeamSettings,
+    medium: &Medium,
+) -> (Vec<[f32; 4]>, [u32; 2]) {
+    let mut pass = BeamPass::new(ctx, settings).unwrap();
+    let inputs = BeamInputs {
+        water: &b.water,
+        indices: &b.indices,
+        vertex_count: m.vertices.len() as u32,
+        triangle_count: (m.indices.len() / 3) as u32,
+        refracted_positions: &b.positions,
+        refracted_vertices: &b.records,
+        ratios: &b.ratios,
+        light_direction: sun(),
+        irradiance: E,
+        medium,
+        camera: camera(),
+    };
+    ctx.submit_and_wait("beams test", |cmd| pass.record(cmd, &inputs).map(|_| ()))
+        .unwrap()
+        .unwrap();
+    let out = pass.outputs();
+    let image = ctx
+        .read_back_image::<[f32; 4]>(out.radiance, Access::ShaderRead)
+        .unwrap();
+    let counters: Vec<u32> = ctx.read_back(out.counters).unwrap();
+    (image, [counters[0], counters[1]])
+}
+
+/// The eye ray of pixel (x, y): origin and unit direction.
+fn pixel_ray(x: u32, y: u32) -> (DVec3, DVec3) {
+    let cam = camera();
+    let inv = cam.view_proj.inverse().as_dmat4();
+    let ndc = |p: f64| (p + 0.5) / SIZE as f64 * 2.0 - 1.0;
+    let far = inv.project_point3(DVec3::new(ndc(x as f64), ndc(y as f64), 1.0));
+    let o = cam.position.as_dvec3();
+    (o, (far - o).normalize())
+}
+
+/// The single-scattering integral along pixel (x, y)'s eye ray through the lit volume of
+/// flat water: sigma_s p(theta) E T r exp(-sigma_t (l_light + s)) ds, r = cos(theta_i) /
+/// cos(theta_t) the beam's perpendicular compression, by the midpoint rule on 40 000 steps.
+fn reference(x: u32, y: u32, med: &Medium) -> DVec3 {
+    let (o, v) = pixel_ray(x, y);
+    let l = sun().as_dvec3();
+    let cos_i = -l.y;
+    let n = IOR as f64;
+    let sin_t = (1.0 - cos_i * cos_i).sqrt() / n;
+    let cos_t = (1.0 - sin_t * sin_t).sqrt();
+    let d = DVec3::new(sin_t, -cos_t, 0.0);
+    let t = 1.0 - fresnel_dielectric(cos_i as f32, 1.0, IOR) as f64;
+    let r = cos_i / cos_t;
+    let phase = med.phase.eval((d.dot(-v)) as f32) as f64;
+    let (ss, st) = (med.scattering.as_dvec3(), med.extinction().as_dvec3());
+    let (steps, len) = (40_000, 60.0);
+    let ds = len / steps as f64;
+    let mut sum = DVec3::ZERO;
+    for i in 0..steps {
+        let s = (i as f64 + 0.5) * ds;
+        let p = o + v * s;
+        if p.y > 0.0 || p.y < FLOOR_Y as f64 {
+            continue;
+        }
+        let back = p.y / d.y;
+        let w = p - d * back;
+        if w.x.abs() > 10.0 || w.z.abs() > 10.0 {
+            continue;
+        }
+        let ext = (-st * (back + s)).exp();
+        sum += ss * phase * E.as_dvec3() * t * r * ext * ds;
+    }
+    sum
+}
+
+const PIXELS: [(u32, u32); 5] = [(16, 16), (16, 10), (16, 22), (10, 16), (22, 16)];
+
+/// The largest relative error over PIXELS and channels.
+fn worst(image: &[[f32; 4]], med: &Medium) -> f64 {
+    let mut worst = 0.0f64;
+    for (x, y) in PIXELS {
+        let got = image[(x + SIZE * y) as usize];
+        let want = reference(x, y, med);
+        for c in 0..3 {
+            let rel = (got[c] as f64 - want[c]).abs() / want[c];
+            eprintln!(
+                "pixel ({x}, {y}) channel {c}: gpu {} reference {} rel {rel:.4}",
+                got[c], want[c]
+            );
+            worst = worst.max(rel);
+        }
+    }
+    worst
+}
+
+#[test]
+fn flat_water_in_scattering_matches_the_single_scattering_integral_and_ablations_fail() {
+    let ctx = validated_context();
+    let m = mesh(SurfaceKind::Flat);
+    let b = upload(&ctx, &m);
+    let settings = BeamSettings::new(SIZE, SIZE);
+    let hg = medium(0.8);
+    let (image, _) = render(&ctx, &m, &b, &settings, &hg);
+    let err = worst(&image, &hg);
+    assert!(err < BOUND, "in-scattering off by {err} (bound {BOUND})");
+
+    let ignore = BeamSettings {
+        ignore_compression: true,
+        ..settings
+    };
+    let (image, _) = render(&ctx, &m, &b, &ignore, &hg);
+    let err = worst(&image, &hg);
+    assert!(
+        err > 3.0 * BOUND,
+        "ignoring the compression ratio went unnoticed ({err})"
+    );
+
+    let (image, _) = render(&ctx, &m, &b, &settings, &medium(0.0));
+    let err = worst(&image, &hg);
+    assert!(
+        err > 3.0 * BOUND,
+        "an isotropic phase function went unnoticed ({err})"
+    );
+
+    let back = BeamSettings {
+        blend_back_faces: true,
+        ..settings
+    };
+    let (image, _) = render(&ctx, &m, &b, &back, &hg);
+    let err = worst(&image, &hg);
+    assert!(
+        err > 3.0 * BOUND,
+        "blending back faces went unnoticed ({err})"
+    );
+    drop(b);
+    assert_clean(ctx);
+}
+
+/// Triangles a triangle patch of integer level n (all levels equal, equal spacing) is cut
+/// into: concentric rings of 3n + 3(n - 2) triangles down to a point (n = 2: 6) or a single
+/// triangle (n = 1).
+fn tessellated_triangles(n: u32) -> u32 {
+    match n {
+        0 => 0,
+        1 => 1,
+        2 => 6,
+        n => 6 * n - 6 + tessellated_triangles(n - 2),
+    }
+}
+
+#[test]
+fn tessellation_follows_the_policy() {
+    let ctx = validated_context();
+    let m = mesh(SurfaceKind::Flat);
+    let b = upload(&ctx, &m);
+    for (max, reference) in [(16, 1.0), (16, 0.2), (16, 0.05), (3, 0.05), (64, 0.002)] {
+        let policy = TessellationPolicy::new(max).with_reference_ratio(reference);
+        let settings = BeamSettings {
+            policy,
+            ..BeamSettings::new(SIZE, SIZE)
+        };
+        let (_, counters) = render(&ctx, &m, &b, &settings, &medium(0.8));
+        let want: u32 = m
+            .refracted
+            .ratios
+            .iter()
+            .map(|&r| tessellated_triangles(policy.factor(r)))
+            .sum();
+        assert_eq!(counters[0], want, "max {max}, reference ratio {reference}");
+        // Every tessellated triangle gets a hull, except (at level 20, lavapipe) about 0.1 %
+        // that are degenerate in f32 (zero light-perpendicular area) and carry no flux.
+        assert!(counters[1] <= counters[0]);
+        if max <= 16 {
+            assert_eq!(counters[1], want, "max {max}, reference ratio {reference}");
+        } else {
+            assert!(counters[1] as f64 >= 0.99 * want as f64, "{counters:?}");
+        }
+    }
+    // A threshold above every ratio culls everything.
+    let settings = BeamSettings {
+        threshold: 10.0,
+        ..BeamSettings::new(SIZE, SIZE)
+    };
+    let (image, counters) = render(&ctx, &m, &b, &settings, &medium(0.8));
+    assert_eq!(counters, [0, 0]);
+    assert!(image.iter().all(|p| p[0] == 0.0));
+    drop(b);
+    assert_clean(ctx);
+}
+
+/// Flux through the floor summed over beams, E * T * r * a(refracted triangle), equals the
+/// flux entering the water, E * T * a_perp(water triangle), summed (within 1 %), for flat
+/// water (where it is also E * T * A * cos(theta_i)) and for a focusing wavy surface.
+#[test]
+fn beam_flux_is_conserved() {
+    for surface in [SurfaceKind::Flat, wavy()] {
+        let m = mesh(surface);
+        let (mut through_floor, mut entering) = (0.0f64, 0.0f64);
+        for (t, tri) in m.indices.chunks(3).enumerate() {
+            let w = [0, 1, 2].map(|k| m.vertices[tri[k] as usize].position());
+            let h =
+                [0, 1, 2].map(|k| Vec4::from(m.refracted.positions[tri[k] as usize]).truncate());
+            let tr = tri
+                .iter()
+                .map(|&i| m.refracted.vertices[i as usize].transmittance as f64)
+                .sum::<f64>()
+                / 3.0;
+            through_floor += tr * m.refracted.ratios[t] as f64 * triangle_area(h) as f64;
+            entering += tr * projected_area(w, sun()) as f64;
+        }
+        let rel = (through_floor - entering).abs() / entering;
+        assert!(rel < 0.01, "flux through the floor off by {rel}");
+    }
+    let m = mesh(SurfaceKind::Flat);
+    let t = 1.0 - fresnel_dielectric(-sun().y, 1.0, IOR) as f64;
+    let expect = t * 400.0 * (-sun().y) as f64;
+    let mut got = 0.0;
+    for (k, tri) in m.indices.chunks(3).enumerate() {
+        let h = [0, 1, 2].map(|k| Vec4::from(m.refracted.positions[tri[k] as usize]).truncate());
+        got += t * m.refracted.ratios[k] as f64 * triangle_area(h) as f64;
+    }
+    assert!((got - expect).abs() / expect < 0.01, "{got} vs {expect}");
+}
+
+fn wavy() -> SurfaceKind {
+    SurfaceKind::Waves(vec![caustics_core::scene::Wave {
+        amplitude: 0.2,
+        wavelength: 5.0,
+        direction_deg: 15.0,
+        phase: 0.0,
+        steepness: 0.0,
+    }])
+}

@@ -10,16 +10,20 @@
 //!   layout, albedo, instance and primitive ids), straight camera rays.
 //! - [`splat`]: step 3's surface caustics, caustics-map hit records splatted with float
 //!   atomics into the half-resolution screen and divided by the pixel footprint.
+//! - [`beams`]: steps 4 to 6 on the GPU, adaptive tessellation of the water triangles,
+//!   beam hulls in a geometry shader and additive in-scattering into a radiance target.
 //!
 //! Passes follow one shape: created once with `new(ctx, ..)`, recorded every frame into the
 //! caller's command buffer with `record(&mut self, cmd, &Inputs) -> Outputs`.
 
+pub mod beams;
 pub mod caustics_map;
 pub mod gbuffer;
 pub mod light_view;
 pub mod splat;
 pub mod water_mesh;
 
+pub use beams::{BeamCamera, BeamError, BeamInputs, BeamOutputs, BeamPass, BeamSettings};
 pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
 pub use gbuffer::{
     CameraBasis, GBufferError, GBufferInputs, GBufferOutputs, GBufferPass, PinholeCamera,

@@ -232,9 +232,9 @@ fn make(
     Ok(match backend {
         TraceBackend::RayQuery | TraceBackend::RtPipeline => {
             let tracer = if backend == TraceBackend::RayQuery {
-                HardwareTracer::RayQuery(RayQueryTracer::new(ctx)?)
+                HardwareTracer::RayQuery(Box::new(RayQueryTracer::new(ctx)?))
             } else {
-                HardwareTracer::RtPipeline(RtPipelineTracer::new(ctx)?)
+                HardwareTracer::RtPipeline(Box::new(RtPipelineTracer::new(ctx)?))
             };
             let scene = GpuScene::with_options(ctx, instances, options)?;
             Box::new(HardwareBackend {
@@ -388,10 +388,11 @@ impl Tracer for CpuTracer {
     }
 }
 
-/// The two backends on hardware acceleration structures share the scene.
+/// The two backends on hardware acceleration structures share the scene. Boxed: the
+/// pipeline tracer carries its binding-table layout and is much larger than the other.
 enum HardwareTracer {
-    RayQuery(RayQueryTracer),
-    RtPipeline(RtPipelineTracer),
+    RayQuery(Box<RayQueryTracer>),
+    RtPipeline(Box<RtPipelineTracer>),
 }
 
 /// The ray-query or rt-pipeline backend behind the trait.
@@ -431,10 +432,11 @@ impl Tracer for HardwareBackend {
         hits: &Buffer,
         count: u32,
     ) -> Result<()> {
-        Ok(match &self.tracer {
+        match &self.tracer {
             HardwareTracer::RayQuery(t) => t.record(cmd, &self.scene, rays, hits, count)?,
             HardwareTracer::RtPipeline(t) => t.record(cmd, &self.scene, rays, hits, count)?,
-        })
+        }
+        Ok(())
     }
 
     fn trace(&self, rays: &[GpuRay]) -> Result<Vec<GpuHit>> {

@@ -6,6 +6,7 @@
 //! code 2; nothing the user types makes it panic.
 
 mod bench;
+mod gpu_frame;
 mod output;
 mod trace;
 
@@ -103,6 +104,10 @@ struct RenderArgs {
     /// that passes a self-test against the CPU oracle.
     #[arg(long, value_name = "BACKEND", value_parser = trace::parse_choice, default_value = "auto")]
     trace: TraceChoice,
+    /// GPU backend: enable the Vulkan validation layers; any validation error or leaked
+    /// allocation makes the render fail.
+    #[arg(long)]
+    validate: bool,
 }
 
 #[derive(clap::Args)]
@@ -166,6 +171,64 @@ fn main() -> ExitCode {
     }
 }
 
+/// `render --backend gpu`: one frame of the GPU pipeline (`gpu_frame.rs`), written as the
+/// reference backend writes its layers (PNG of the beauty, multi-layer EXR).
+fn render_gpu(
+    args: &RenderArgs,
+    scene: &Scene,
+    camera: &scene::Camera,
+    options: &RenderOptions,
+    exposure: f32,
+) -> Result<()> {
+    let ctx = caustics_gpu::Context::new(&caustics_gpu::ContextOptions {
+        validation: args.validate,
+        ..Default::default()
+    })
+    .context("the GPU backend needs a Vulkan device")?;
+    let ctx = Arc::new(ctx);
+    let settings = gpu_frame::GpuRenderSettings {
+        width: options.width,
+        height: options.height,
+        caustics_map: scene.render.caustics_map,
+        max_tessellation: scene.render.max_tessellation,
+        denoise: scene.render.denoise,
+        trace: args.trace,
+    };
+    let start = std::time::Instant::now();
+    let images = {
+        let mut renderer = gpu_frame::GpuRenderer::new(ctx.clone(), scene, camera, &settings)?;
+        renderer.render_frame(args.time)?
+    };
+    let seconds = start.elapsed().as_secs_f64();
+    output::write_png(&args.out, &images.beauty, exposure)?;
+    output::write_gpu_exr(&args.exr, &images)?;
+    eprintln!(
+        "rendered {}x{} on the GPU ({}, caustics map {}^2) in {seconds:.2} s",
+        options.width,
+        options.height,
+        ctx.device_info().name,
+        settings.caustics_map
+    );
+    for t in &images.times {
+        eprintln!("  {:<28} {:>9.3} ms", t.name, t.milliseconds);
+    }
+    eprintln!("wrote {} and {}", args.out.display(), args.exr.display());
+    drop(images);
+    if args.validate {
+        let ctx = Arc::into_inner(ctx).context("the GPU context is still shared")?;
+        let errors = ctx.validation_errors();
+        if !errors.is_empty() {
+            bail!("validation errors:\n{}", errors.join("\n"));
+        }
+        let leaks = ctx.leak_report();
+        if !leaks.is_empty() {
+            bail!("leaked GPU objects: {leaks}");
+        }
+        eprintln!("validation: no errors, no leaks");
+    }
+    Ok(())
+}
+
 fn load_scene(path: Option<&Path>) -> Result<Scene> {
     match path {
         None => Ok(Scene::builtin_default()),
@@ -181,21 +244,16 @@ fn render(args: RenderArgs) -> Result<()> {
             args.trace
         );
     }
-    if args.backend == Backend::Gpu {
-        // The GPU renderer will make its tracer with this choice; a device that lacks the
-        // named backend is reported now, as it will be then.
-        if let TraceChoice::Backend(b) = args.trace
-            && b != TraceBackend::Cpu
-        {
-            let ctx = caustics_gpu::Context::new(&caustics_gpu::ContextOptions::default())
-                .with_context(|| format!("--trace {b} needs a Vulkan device"))?;
-            if let Some(reason) = trace::lacks(&ctx, b) {
-                return Err(trace::unavailable(b, &reason));
-            }
+    if args.backend == Backend::Gpu
+        && let TraceChoice::Backend(b) = args.trace
+        && b != TraceBackend::Cpu
+    {
+        // A device that lacks the named trace backend is reported before any work.
+        let ctx = caustics_gpu::Context::new(&caustics_gpu::ContextOptions::default())
+            .with_context(|| format!("--trace {b} needs a Vulkan device"))?;
+        if let Some(reason) = trace::lacks(&ctx, b) {
+            return Err(trace::unavailable(b, &reason));
         }
-        bail!(
-            "the GPU backend is not part of this build yet: use `--backend reference` (the default)"
-        );
     }
     let scene = load_scene(args.scene.as_deref())?;
     let camera = match &args.camera {
@@ -262,6 +320,9 @@ fn render(args: RenderArgs) -> Result<()> {
         }
     }
 
+    if args.backend == Backend::Gpu {
+        return render_gpu(&args, &scene, &camera, &options, exposure);
+    }
     let bar = indicatif::ProgressBar::new(1000);
     bar.set_style(
         indicatif::ProgressStyle::with_template(
@@ -271,7 +332,6 @@ fn render(args: RenderArgs) -> Result<()> {
         .progress_chars("=> "),
     );
     let report = |fraction: f64| bar.set_position((fraction * 1000.0) as u64);
-    // The GPU backend was turned away above, before any work.
     let layers = caustics_reference::render(&scene, &camera, &options, &report)?;
     bar.finish_and_clear();
 

@@ -135,6 +135,53 @@ pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
     Ok(())
 }
 
+/// Writes the GPU frame's layers as one multi-layer EXR, channels named as in [`write_exr`].
+/// It has `beauty`, `direct`, `surface_caustics` (radiance), `volumetric`, `normal`, `albedo`
+/// and `depth`, plus `surface_irradiance` (W/m^2, before the albedo / pi); there is no
+/// `environment` layer yet (the GPU path traces no sky), so that layer is left out rather
+/// than written as zeros.
+pub fn write_gpu_exr(path: &Path, images: &crate::gpu_frame::FrameImages) -> Result<()> {
+    use exr::prelude::*;
+    let (w, h) = (images.beauty.width as usize, images.beauty.height as usize);
+    let mut channels: Vec<AnyChannel<FlatSamples>> = Vec::new();
+    let mut rgb = |name: &str, image: &ImageRgb, names: [&str; 3]| {
+        for (k, c) in names.iter().enumerate() {
+            let samples = image.pixels.iter().map(|p| p[k]).collect();
+            channels.push(AnyChannel::new(
+                format!("{name}.{c}").as_str(),
+                FlatSamples::F32(samples),
+            ));
+        }
+    };
+    rgb("beauty", &images.beauty, ["R", "G", "B"]);
+    rgb("direct", &images.direct, ["R", "G", "B"]);
+    rgb("surface_caustics", &images.surface_caustics, ["R", "G", "B"]);
+    rgb("surface_irradiance", &images.surface_irradiance, ["R", "G", "B"]);
+    rgb("volumetric", &images.volumetric, ["R", "G", "B"]);
+    rgb("normal", &images.normal, ["X", "Y", "Z"]);
+    rgb("albedo", &images.albedo, ["R", "G", "B"]);
+    channels.push(AnyChannel::new(
+        "depth.Z",
+        FlatSamples::F32(images.depth.clone()),
+    ));
+    let mut attributes = LayerAttributes::named("caustics");
+    attributes.comments = Some(Text::from(
+        "GPU path; linear radiance in W m^-2 sr^-1; beauty = direct + surface_caustics + volumetric; \
+         surface_irradiance in W m^-2; no environment layer yet",
+    ));
+    let layer = Layer::new(
+        (w, h),
+        attributes,
+        Encoding::FAST_LOSSLESS,
+        AnyChannels::sort(channels.into()),
+    );
+    Image::from_layer(layer)
+        .write()
+        .to_file(path)
+        .with_context(|| format!("cannot write `{}`", path.display()))?;
+    Ok(())
+}
+
 /// Milliseconds with about four significant digits.
 fn ms(v: f64) -> String {
     if v < 1.0 {

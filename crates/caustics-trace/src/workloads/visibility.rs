@@ -120,6 +120,12 @@ pub struct Visibility {
 }
 
 impl Visibility {
+    /// The flags of the last record (`None` before the first), for a caller that reads them
+    /// back after the command buffer ran.
+    pub fn output(&self) -> Option<&Buffer> {
+        self.visible.buffer.as_ref()
+    }
+
     pub fn new(ctx: &Arc<Context>) -> Result<Visibility> {
         Ok(Visibility {
             rays: pipeline(ctx, "visibility rays", RAYS_SPV, size_of::<RaysPush>())?,

@@ -1,0 +1,650 @@
+//! The first end-to-end GPU frame: every GPU pass of the method recorded into one command
+//! buffer, each in a `GpuTimer` scope, then read back into the layers `render --backend gpu`
+//! writes.
+//!
+//! It lives in the app because it joins `caustics-raster` and `caustics-denoise`, and the
+//! lower layers never name each other (ARCHITECTURE.md, "Invariants").
+//!
+//! Inputs: a validated [`Scene`] (sun only: a spot light is refused with
+//! [`GpuFrameError::SpotLight`]), [`GpuRenderSettings`], a frame time. Per frame:
+//! 1. the water grid of time t (`caustics_core::water::generate`) is uploaded, and moved
+//!    objects' transforms go to the tracer and the scene attributes (both wait on the host,
+//!    before recording);
+//! 2. one command buffer records, with a full memory barrier between passes (simple and
+//!    correct; finer barriers are a later optimisation): "trace refracted water mesh"
+//!    (`RefractedMesh`), "caustics map" (`CausticsMapPass`), the camera G-buffers (full and
+//!    half resolution, inside the "surface splat" scope since they serve it), "trace
+//!    caustics maps" (`CausticsMapTrace`), "surface splat" (`SplatPass`, half resolution),
+//!    "beams" (`BeamPass`, full resolution, then copied into a buffer for the combine),
+//!    "denoise surface caustics" (`BlurPass`, skipped when denoise is off), "upsample"
+//!    (`UpsamplePass`, half to full), sun visibility of the full G-buffer (`Visibility`, in
+//!    the "combine" scope) and "combine" (`CombinePass`);
+//! 3. read-back: [`FrameImages`] with beauty, the surface-caustics irradiance and radiance,
+//!    the volumetric radiance, direct light, the G-buffer's depth, normal and albedo, and
+//!    the per-pass GPU milliseconds.
+//!
+//! Simplifications, each to be lifted by a later pass:
+//! - Camera rays are straight (the G-buffer does not refract at the water yet), so a camera
+//!   above the water sees the pool floor as if there were no surface; no environment layer.
+//! - Direct light is evaluated on the host from the read-back full G-buffer and the GPU sun
+//!   visibility: `albedo / pi * E * max(0, n . -d) * visible` for points above the mean
+//!   water height, zero below it, because light below the surface reached it through the
+//!   water and is the surface-caustics layer (the reference renderer's partition). The
+//!   combine runs with a zero `direct` input and no view transmittance, so the beauty is the
+//!   combine's output plus that direct term (the combine is linear in `direct`, T = 1).
+//! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
+//!   caustics-map trace (step 3) takes all three.
+//! - Beams are drawn at full resolution and not blurred ("denoise volumetrics" is not run).
+
+use std::f32::consts::PI;
+use std::sync::Arc;
+
+use caustics_core::image::ImageRgb;
+use caustics_core::scene::{Light, Scene};
+use caustics_core::shader_types::LightDesc;
+use caustics_core::water;
+use caustics_denoise::gpu::{
+    BlurInputs, BlurPass, CombinePass, CombinePassInputs, GuideView, UpsampleInputs, UpsamplePass,
+};
+use caustics_denoise::{BlurParams, UpsampleParams};
+use caustics_gpu::{
+    Access, Buffer, BufferBarrier, Context, GpuTimer, ImageBarrier, MemoryLocation, PassTime,
+    Recorder, vk,
+};
+use caustics_raster::{
+    Accept, BeamCamera, BeamInputs, BeamPass, BeamSettings, CausticsMapInputs, CausticsMapPass,
+    CameraBasis, GBufferInputs, GBufferOutputs, GBufferPass, LightView, PinholeCamera, SplatInputs, SplatMap,
+    SplatPass, WaterMeshBuffers, grid_bounds,
+};
+use caustics_trace::workloads::{
+    CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh, RefractedMeshInputs,
+    RefractedMeshParams, SceneAttributes, Toward, Visibility, VisibilityInputs,
+    secondary_ray_offset,
+};
+use caustics_trace::{InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, object_instances};
+use glam::{Affine3A, Mat4, Vec3, Vec4};
+
+/// Ray mask of every scene object (the water is not an instance of the GPU scene).
+const MASK_OBJECTS: u32 = 2;
+/// Cross-bilateral iterations of the surface-caustics denoise.
+const BLUR_ITERATIONS: u32 = 3;
+
+/// Why the GPU frame could not be made or rendered.
+#[derive(Debug, thiserror::Error)]
+pub enum GpuFrameError {
+    #[error(
+        "spot lights are not yet supported by the GPU path (steps 4-6 are sun only): use \
+         `--backend reference` for this scene"
+    )]
+    SpotLight,
+    #[error("image size {0}x{1} is too small for the GPU path: width and height must be at least 2")]
+    BadSize(u32, u32),
+    #[error("the GPU frame needs a GPU trace backend; `--trace cpu` has no command buffers")]
+    CpuTracer,
+    #[error("{0}")]
+    Pass(String),
+}
+
+type Result<T> = std::result::Result<T, GpuFrameError>;
+
+fn pass_err(what: &str) -> impl Fn(&dyn std::fmt::Display) -> GpuFrameError + '_ {
+    move |e| GpuFrameError::Pass(format!("{what}: {e}"))
+}
+
+/// What the GPU renderer is asked for.
+#[derive(Clone, Copy, Debug)]
+pub struct GpuRenderSettings {
+    pub width: u32,
+    pub height: u32,
+    /// Caustics-map side in texels.
+    pub caustics_map: u32,
+    /// Largest tessellation factor of the beams.
+    pub max_tessellation: u32,
+    /// Run the cross-bilateral blur on the surface caustics.
+    pub denoise: bool,
+    pub trace: TraceChoice,
+}
+
+/// One frame's read-back results, all `width x height`, row 0 at the top.
+pub struct FrameImages {
+    pub beauty: ImageRgb,
+    pub direct: ImageRgb,
+    /// Surface-caustics irradiance (W/m^2) on the surface each pixel sees.
+    pub surface_irradiance: ImageRgb,
+    /// Surface-caustics radiance: albedo / pi times the irradiance.
+    pub surface_caustics: ImageRgb,
+    pub volumetric: ImageRgb,
+    /// Linear view depth; infinity where the camera ray hit nothing.
+    pub depth: Vec<f32>,
+    pub normal: ImageRgb,
+    pub albedo: ImageRgb,
+    /// GPU time of each pass scope, in recording order.
+    pub times: Vec<PassTime>,
+}
+
+/// The GPU renderer: every pass, the tracer and the per-frame buffers of one scene.
+pub struct GpuRenderer {
+    ctx: Arc<Context>,
+    scene: Scene,
+    settings: GpuRenderSettings,
+    camera: PinholeCamera,
+    tracer: Box<dyn Tracer>,
+    attributes: SceneAttributes,
+    colours: Buffer,
+    instance_count: u32,
+    refracted: RefractedMesh,
+    caustics_map: CausticsMapPass,
+    map_trace: CausticsMapTrace,
+    gbuffer: GBufferPass,
+    gbuffer_half: GBufferPass,
+    splat: SplatPass,
+    beams: BeamPass,
+    blur: BlurPass,
+    upsample: UpsamplePass,
+    combine: CombinePass,
+    visibility: Visibility,
+    /// Zero `direct` input of the combine (direct light is added on the host).
+    zero_direct: Buffer,
+    /// The beam radiance image copied into the denoise passes' buffer layout.
+    volumetric: Buffer,
+    timer: GpuTimer,
+    rec: Recorder,
+}
+
+impl GpuRenderer {
+    /// Makes every pass for `scene` seen through `camera` at `settings`' size.
+    pub fn new(
+        ctx: Arc<Context>,
+        scene: &Scene,
+        camera: &caustics_core::scene::Camera,
+        settings: &GpuRenderSettings,
+    ) -> Result<Self> {
+        if matches!(scene.light, Light::Spot { .. }) {
+            return Err(GpuFrameError::SpotLight);
+        }
+        let (w, h) = (settings.width, settings.height);
+        if w < 2 || h < 2 {
+            return Err(GpuFrameError::BadSize(w, h));
+        }
+        let (hw, hh) = (w.div_ceil(2), h.div_ceil(2));
+        let instances = object_instances(scene, 0.0, MASK_OBJECTS);
+        let tracer = create_tracer(
+            Some(&ctx),
+            settings.trace,
+            &instances,
+            &SceneOptions::default(),
+        )
+        .map_err(|e| pass_err("making the tracer")(&e))?;
+        if tracer.backend() == caustics_gpu::TraceBackend::Cpu {
+            return Err(GpuFrameError::CpuTracer);
+        }
+        let attributes = SceneAttributes::new(&ctx, &instances)
+            .map_err(|e| pass_err("scene attributes")(&e))?;
+        let colours: Vec<Vec4> = scene
+            .objects
+            .iter()
+            .flat_map(|o| o.parts.iter().map(|p| p.albedo.extend(0.0)))
+            .collect();
+        let colours = if colours.is_empty() {
+            vec![Vec4::ZERO]
+        } else {
+            colours
+        };
+        let colour_buffer = ctx
+            .create_buffer_with_data(
+                &colours,
+                vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
+                MemoryLocation::GpuOnly,
+                "gpu frame instance colours",
+            )
+            .map_err(|e| pass_err("instance colours")(&e))?;
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
+            | vk::BufferUsageFlags::TRANSFER_DST;
+        let pixels = u64::from(w) * u64::from(h) * 16;
+        let zero_direct = ctx
+            .create_buffer_with_data(
+                &vec![Vec4::ZERO; (w * h) as usize],
+                usage,
+                MemoryLocation::GpuOnly,
+                "gpu frame zero direct",
+            )
+            .map_err(|e| pass_err("direct buffer")(&e))?;
+        let volumetric = ctx
+            .create_buffer(pixels, usage, MemoryLocation::GpuOnly, "gpu frame volumetric")
+            .map_err(|e| pass_err("volumetric buffer")(&e))?;
+        let mut beam_settings = BeamSettings::new(w, h);
+        beam_settings.policy.max_factor = settings.max_tessellation.max(1);
+        let timer = ctx
+            .create_timer("gpu frame timer", 16)
+            .map_err(|e| pass_err("timer")(&e))?;
+        let rec = ctx.recorder();
+        Ok(Self {
+            refracted: RefractedMesh::new(&ctx).map_err(|e| pass_err("step 1")(&e))?,
+            caustics_map: CausticsMapPass::new(&ctx, settings.caustics_map)
+                .map_err(|e| pass_err("step 2")(&e))?,
+            map_trace: CausticsMapTrace::new(&ctx).map_err(|e| pass_err("step 3")(&e))?,
+            gbuffer: GBufferPass::new(&ctx, "full", w, h).map_err(|e| pass_err("G-buffer")(&e))?,
+            gbuffer_half: GBufferPass::new(&ctx, "half", hw, hh)
+                .map_err(|e| pass_err("G-buffer")(&e))?,
+            splat: SplatPass::new(&ctx, hw, hh).map_err(|e| pass_err("splat")(&e))?,
+            beams: BeamPass::new(&ctx, &beam_settings).map_err(|e| pass_err("beams")(&e))?,
+            blur: BlurPass::new(&ctx, "denoise surface caustics", hw, hh)
+                .map_err(|e| pass_err("blur")(&e))?,
+            upsample: UpsamplePass::new(&ctx, "upsample", w, h)
+                .map_err(|e| pass_err("upsample")(&e))?,
+            combine: CombinePass::new(&ctx, w, h).map_err(|e| pass_err("combine")(&e))?,
+            visibility: Visibility::new(&ctx).map_err(|e| pass_err("visibility")(&e))?,
+            camera: PinholeCamera {
+                position: camera.position,
+                look_at: camera.look_at,
+                up: Vec3::Y,
+                fov_y_deg: camera.fov_y_deg,
+            },
+            instance_count: colours.len() as u32,
+            scene: scene.clone(),
+            settings: *settings,
+            tracer,
+            attributes,
+            colours: colour_buffer,
+            zero_direct,
+            volumetric,
+            timer,
+            rec,
+            ctx,
+        })
+    }
+
+    /// Renders the frame at time `t` seconds (water and animation) and reads it back.
+    pub fn render_frame(&mut self, t: f32) -> Result<FrameImages> {
+        let ctx = self.ctx.clone();
+        let scene = self.scene.clone();
+        let scene = &scene;
+        let Light::Directional {
+            direction,
+            irradiance,
+        } = scene.light
+        else {
+            return Err(GpuFrameError::SpotLight);
+        };
+        let (w, h) = (self.settings.width, self.settings.height);
+        let mut water_desc = scene.water.clone();
+        water_desc.time = t;
+        let grid = water::generate(&water_desc, t);
+        let mesh = WaterMeshBuffers::upload(&ctx, &grid, "gpu frame water")
+            .map_err(|e| pass_err("water upload")(&e))?;
+        let (min, max) = grid_bounds(&grid)
+            .ok_or_else(|| GpuFrameError::Pass("the water grid is empty".to_string()))?;
+        let view = LightView::from_bounds(&scene.light, min, max, scene.water.height)
+            .map_err(|e| pass_err("light view")(&e))?;
+        if scene.objects.iter().any(|o| o.animation.is_some()) {
+            let transforms: Vec<Affine3A> = object_instances(scene, t, MASK_OBJECTS)
+                .iter()
+                .map(|i: &InstanceDesc| i.transform)
+                .collect();
+            self.tracer
+                .update_transforms(&transforms)
+                .map_err(|e| pass_err("moving objects")(&e))?;
+            self.attributes
+                .update_transforms(&ctx, &transforms)
+                .map_err(|e| pass_err("moving objects")(&e))?;
+        }
+        let basis = self
+            .camera
+            .basis(w, h)
+            .map_err(|e| pass_err("camera")(&e))?;
+        let (hw, hh) = self.gbuffer_half.size();
+        let basis_half = self
+            .camera
+            .basis(hw, hh)
+            .map_err(|e| pass_err("camera")(&e))?;
+        let light = LightDesc::directional(direction);
+        let map_size = self.caustics_map.size();
+        let texel_flux = view.texel_flux(0, 0, map_size);
+        let medium = scene.medium.clone();
+        let sigma_t = medium.extinction();
+        let ior = scene.water.ior;
+        let triangle_count = mesh.index_count / 3;
+        let denoise = self.settings.denoise;
+        let beam_camera = beam_camera(&basis);
+        let this = &mut *self;
+        let tracer = &*this.tracer;
+        ctx.submit_and_wait("gpu frame", |cmd| -> Result<()> {
+            let full = |rec: &Recorder| full_barrier(rec, cmd);
+            this.timer.reset(cmd);
+            let timer = &mut this.timer;
+            // Step 1.
+            timer.begin(cmd, "trace refracted water mesh");
+            let refr = this
+                .refracted
+                .record(
+                    cmd,
+                    tracer,
+                    &RefractedMeshInputs {
+                        vertices: &mesh.vertices,
+                        indices: &mesh.indices,
+                        vertex_count: mesh.vertex_count,
+                        triangle_count,
+                        params: RefractedMeshParams {
+                            light,
+                            ior: ior.y,
+                            mask: MASK_OBJECTS,
+                        },
+                    },
+                )
+                .map_err(|e| pass_err("step 1")(&e))?;
+            timer.end(cmd);
+            // Step 2.
+            let map = this
+                .caustics_map
+                .record_timed(
+                    cmd,
+                    &CausticsMapInputs {
+                        vertices: &mesh.vertices,
+                        indices: &mesh.indices,
+                        index_count: mesh.index_count,
+                        view: &view,
+                    },
+                    timer,
+                )
+                .map_err(|e| pass_err("step 2")(&e))?;
+            full(&this.rec);
+            // Step 3.
+            timer.begin(cmd, "trace caustics maps");
+            let maps = this
+                .map_trace
+                .record(
+                    cmd,
+                    tracer,
+                    &caustics_trace::workloads::CausticsMapInputs {
+                        positions: map.position_buffer,
+                        normals: map.normal_buffer,
+                        attributes: &this.attributes,
+                        params: CausticsMapParams {
+                            width: map.size,
+                            height: map.size,
+                            light,
+                            ior,
+                            mask: MASK_OBJECTS,
+                            flags: CausticsMapFlags::default(),
+                        },
+                    },
+                )
+                .map_err(|e| pass_err("step 3")(&e))?;
+            timer.end(cmd);
+            // The camera G-buffers serve the splat, the denoise and the combine.
+            timer.begin(cmd, "surface splat");
+            let g_inputs = |camera| GBufferInputs {
+                camera,
+                attributes: &this.attributes,
+                colours: &this.colours,
+                colour_count: this.instance_count,
+                mask: MASK_OBJECTS,
+            };
+            let g = this
+                .gbuffer
+                .record(cmd, tracer, &g_inputs(basis))
+                .map_err(|e| pass_err("G-buffer")(&e))?;
+            let gh = this
+                .gbuffer_half
+                .record(cmd, tracer, &g_inputs(basis_half))
+                .map_err(|e| pass_err("G-buffer")(&e))?;
+            full(&this.rec);
+            let splat_maps = [SplatMap {
+                records: maps.refracted,
+                texels: maps.texels,
+                channels: maps.channels,
+                texel_flux,
+            }];
+            let splat = this
+                .splat
+                .record(
+                    cmd,
+                    &SplatInputs {
+                        gbuffer: gh,
+                        camera: basis_half,
+                        maps: &splat_maps,
+                        sigma_t,
+                        accept: Accept::Ids,
+                    },
+                )
+                .map_err(|e| pass_err("splat")(&e))?;
+            timer.end(cmd);
+            full(&this.rec);
+            // Steps 4-6.
+            timer.begin(cmd, "beams");
+            let beams = this
+                .beams
+                .record(
+                    cmd,
+                    &BeamInputs {
+                        water: &mesh.vertices,
+                        indices: &mesh.indices,
+                        vertex_count: mesh.vertex_count,
+                        triangle_count,
+                        refracted_positions: refr.positions,
+                        refracted_vertices: refr.vertices,
+                        ratios: refr.ratios,
+                        light_direction: direction,
+                        irradiance,
+                        medium: &medium,
+                        camera: beam_camera,
+                    },
+                )
+                .map_err(|e| pass_err("beams")(&e))?;
+            let radiance = beams.radiance;
+            this.rec
+                .barrier(
+                    cmd,
+                    &[ImageBarrier::new(radiance, Access::ShaderRead, Access::TransferRead)],
+                    &[BufferBarrier::new(
+                        &this.volumetric,
+                        Access::ShaderRead,
+                        Access::TransferWrite,
+                    )],
+                )
+                .map_err(|e| pass_err("beams")(&e))?;
+            this.rec
+                .copy_image_to_buffer(cmd, radiance, &this.volumetric, 0)
+                .map_err(|e| pass_err("beams")(&e))?;
+            this.rec
+                .barrier(
+                    cmd,
+                    &[ImageBarrier::new(radiance, Access::TransferRead, Access::ShaderRead)],
+                    &[BufferBarrier::new(
+                        &this.volumetric,
+                        Access::TransferWrite,
+                        Access::ShaderRead,
+                    )],
+                )
+                .map_err(|e| pass_err("beams")(&e))?;
+            timer.end(cmd);
+            // Step 7.
+            let half_guide = guide(&gh);
+            let full_guide = guide(&g);
+            let blur_params = BlurParams::default();
+            let low = if denoise {
+                this.blur
+                    .record_timed(
+                        cmd,
+                        &BlurInputs {
+                            image: splat.irradiance,
+                            guide: half_guide,
+                            params: &blur_params,
+                            iterations: BLUR_ITERATIONS,
+                        },
+                        timer,
+                    )
+                    .map_err(|e| pass_err("denoise")(&e))?
+                    .image
+            } else {
+                splat.irradiance
+            };
+            full(&this.rec);
+            let up_params = UpsampleParams::default();
+            let up = this
+                .upsample
+                .record_timed(
+                    cmd,
+                    &UpsampleInputs {
+                        low,
+                        low_guide: half_guide,
+                        high_guide: full_guide,
+                        params: &up_params,
+                    },
+                    timer,
+                )
+                .map_err(|e| pass_err("upsample")(&e))?;
+            full(&this.rec);
+            timer.begin(cmd, "sun visibility");
+            this.visibility
+                .record(
+                    cmd,
+                    tracer,
+                    &VisibilityInputs {
+                        points: g.position_depth,
+                        targets: None,
+                        count: w * h,
+                        toward: Toward::Direction(-direction),
+                        offset: secondary_ray_offset(scene.water.height * Vec3::Y + max),
+                        mask: MASK_OBJECTS,
+                    },
+                )
+                .map_err(|e| pass_err("visibility")(&e))?;
+            timer.end(cmd);
+            full(&this.rec);
+            this.combine
+                .record_timed(
+                    cmd,
+                    &CombinePassInputs {
+                        direct: &this.zero_direct,
+                        albedo: g.albedo,
+                        caustics_irradiance: up.image,
+                        view_transmittance: None,
+                        volumetric: &this.volumetric,
+                    },
+                    timer,
+                )
+                .map_err(|e| pass_err("combine")(&e))?;
+            full(&this.rec);
+            Ok(())
+        })
+        .map_err(|e| pass_err("submitting the frame")(&e))??;
+        drop(mesh);
+
+        let read = |b: &Buffer| -> Result<Vec<Vec4>> {
+            ctx.read_back(b).map_err(|e| pass_err("read-back")(&e))
+        };
+        let g = self.gbuffer.outputs();
+        let position_depth = read(g.position_depth)?;
+        let normal = read(g.normal)?;
+        let albedo = read(g.albedo)?;
+        let visible: Vec<u32> = ctx
+            .read_back(self.visibility_output()?)
+            .map_err(|e| pass_err("read-back")(&e))?;
+        let irr = read(self.upsample.outputs().image)?;
+        let combined = read(self.combine.outputs().image)?;
+        let volumetric = read(&self.volumetric)?;
+        let times = self
+            .timer
+            .results()
+            .map_err(|e| pass_err("timer")(&e))?;
+
+        let n = (w * h) as usize;
+        let to_rgb = |f: &dyn Fn(usize) -> Vec3| -> ImageRgb {
+            let mut img = ImageRgb::new(w, h, Vec3::ZERO);
+            for (i, p) in img.pixels.iter_mut().enumerate().take(n) {
+                *p = f(i);
+            }
+            img
+        };
+        let water_y = self.scene.water.height;
+        let direct_at = |i: usize| -> Vec3 {
+            let p = position_depth[i];
+            let hit = p.w.is_finite() && p.w > 0.0;
+            if !hit || p.y <= water_y || visible[i] == 0 {
+                return Vec3::ZERO;
+            }
+            let cos = normal[i].truncate().dot(-direction).max(0.0);
+            albedo[i].truncate() / PI * irradiance * cos
+        };
+        let direct = to_rgb(&direct_at);
+        Ok(FrameImages {
+            beauty: to_rgb(&|i| combined[i].truncate() + direct_at(i)),
+            surface_irradiance: to_rgb(&|i| irr[i].truncate()),
+            surface_caustics: to_rgb(&|i| albedo[i].truncate() / PI * irr[i].truncate()),
+            volumetric: to_rgb(&|i| volumetric[i].truncate()),
+            direct,
+            depth: position_depth
+                .iter()
+                .map(|p| {
+                    if p.w.is_finite() && p.w > 0.0 {
+                        p.w
+                    } else {
+                        f32::INFINITY
+                    }
+                })
+                .collect(),
+            normal: to_rgb(&|i| normal[i].truncate()),
+            albedo: to_rgb(&|i| albedo[i].truncate()),
+            times,
+        })
+    }
+
+    fn visibility_output(&self) -> Result<&Buffer> {
+        self.visibility
+            .output()
+            .ok_or_else(|| GpuFrameError::Pass("the visibility pass has not run".to_string()))
+    }
+}
+
+/// The denoise passes' view of a G-buffer.
+fn guide<'a>(g: &GBufferOutputs<'a>) -> GuideView<'a> {
+    GuideView {
+        width: g.width,
+        height: g.height,
+        position_depth: g.position_depth,
+        normal: g.normal,
+    }
+}
+
+/// A barrier from every earlier write to every later read or write: the passes hand each
+/// other buffers and images in many ways, and one frame is short enough that exact
+/// barriers can wait.
+fn full_barrier(rec: &Recorder, cmd: vk::CommandBuffer) {
+    let barrier = vk::MemoryBarrier::default()
+        .src_access_mask(vk::AccessFlags::MEMORY_WRITE)
+        .dst_access_mask(vk::AccessFlags::MEMORY_READ | vk::AccessFlags::MEMORY_WRITE);
+    // SAFETY: `cmd` is recording on this device, outside a rendering.
+    unsafe {
+        rec.device().cmd_pipeline_barrier(
+            cmd,
+            vk::PipelineStageFlags::ALL_COMMANDS,
+            vk::PipelineStageFlags::ALL_COMMANDS,
+            vk::DependencyFlags::empty(),
+            &[barrier],
+            &[],
+            &[],
+        );
+    }
+}
+
+/// The beam pass's camera: a Vulkan perspective of the G-buffer's pinhole (depth 0..1,
+/// pixel row 0 at NDC y = -1 looking along the basis' `up`, as `CameraBasis::pixel_direction`).
+fn beam_camera(b: &CameraBasis) -> BeamCamera {
+    let (near, far) = (0.01f32, 1.0e4f32);
+    let a = far / (far - near);
+    let sx = b.right / (b.tan_half_y * b.aspect);
+    let sy = -b.up / b.tan_half_y;
+    // Rows of the projection times the rotation into the camera frame.
+    let rows = Mat4::from_cols(
+        sx.extend(0.0),
+        sy.extend(0.0),
+        (b.forward * a).extend(-a * near),
+        b.forward.extend(0.0),
+    );
+    BeamCamera {
+        position: b.origin,
+        view_proj: rows.transpose() * Mat4::from_translation(-b.origin),
+    }
+}

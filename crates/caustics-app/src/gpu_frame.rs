@@ -52,20 +52,30 @@ use caustics_gpu::{
     Recorder, vk,
 };
 use caustics_raster::{
-    Accept, BeamCamera, BeamInputs, BeamPass, BeamSettings, CausticsMapInputs, CausticsMapPass,
-    CameraBasis, GBufferInputs, GBufferOutputs, GBufferPass, LightView, PinholeCamera, SplatInputs, SplatMap,
-    SplatPass, WaterMeshBuffers, grid_bounds,
+    Accept, BeamCamera, BeamInputs, BeamPass, BeamSettings, CameraBasis, CausticsMapInputs,
+    CausticsMapPass, GBufferInputs, GBufferOutputs, GBufferPass, LightView, PinholeCamera,
+    SplatInputs, SplatMap, SplatPass, WaterMeshBuffers, grid_bounds,
 };
 use caustics_trace::workloads::{
     CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh, RefractedMeshInputs,
     RefractedMeshParams, SceneAttributes, Toward, Visibility, VisibilityInputs,
     secondary_ray_offset,
 };
-use caustics_trace::{InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, object_instances};
+use caustics_trace::{
+    InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, object_instances,
+};
 use glam::{Affine3A, Mat4, Vec3, Vec4};
 
 /// Ray mask of every scene object (the water is not an instance of the GPU scene).
 const MASK_OBJECTS: u32 = 2;
+/// Which splatted hits a pixel keeps: a relative depth tolerance rather than the
+/// instance+primitive id match, because with ids every triangle edge inside a pixel rejects
+/// the hits on the far side of it (all of them on meshes finer than the pixels), and the blur
+/// then spreads that loss; 5 % covers the depth spread of a half-resolution pixel on a floor
+/// seen at 45 degrees from a few metres.
+const SPLAT_ACCEPT: Accept = Accept::Depth {
+    relative_tolerance: 0.05,
+};
 /// Cross-bilateral iterations of the surface-caustics denoise.
 const BLUR_ITERATIONS: u32 = 3;
 
@@ -77,7 +87,9 @@ pub enum GpuFrameError {
          `--backend reference` for this scene"
     )]
     SpotLight,
-    #[error("image size {0}x{1} is too small for the GPU path: width and height must be at least 2")]
+    #[error(
+        "image size {0}x{1} is too small for the GPU path: width and height must be at least 2"
+    )]
     BadSize(u32, u32),
     #[error("the GPU frame needs a GPU trace backend; `--trace cpu` has no command buffers")]
     CpuTracer,
@@ -178,8 +190,8 @@ impl GpuRenderer {
         if tracer.backend() == caustics_gpu::TraceBackend::Cpu {
             return Err(GpuFrameError::CpuTracer);
         }
-        let attributes = SceneAttributes::new(&ctx, &instances)
-            .map_err(|e| pass_err("scene attributes")(&e))?;
+        let attributes =
+            SceneAttributes::new(&ctx, &instances).map_err(|e| pass_err("scene attributes")(&e))?;
         let colours: Vec<Vec4> = scene
             .objects
             .iter()
@@ -211,7 +223,12 @@ impl GpuRenderer {
             )
             .map_err(|e| pass_err("direct buffer")(&e))?;
         let volumetric = ctx
-            .create_buffer(pixels, usage, MemoryLocation::GpuOnly, "gpu frame volumetric")
+            .create_buffer(
+                pixels,
+                usage,
+                MemoryLocation::GpuOnly,
+                "gpu frame volumetric",
+            )
             .map_err(|e| pass_err("volumetric buffer")(&e))?;
         let mut beam_settings = BeamSettings::new(w, h);
         beam_settings.policy.max_factor = settings.max_tessellation.max(1);
@@ -405,7 +422,7 @@ impl GpuRenderer {
                         camera: basis_half,
                         maps: &splat_maps,
                         sigma_t,
-                        accept: Accept::Ids,
+                        accept: SPLAT_ACCEPT,
                     },
                 )
                 .map_err(|e| pass_err("splat")(&e))?;
@@ -436,7 +453,11 @@ impl GpuRenderer {
             this.rec
                 .barrier(
                     cmd,
-                    &[ImageBarrier::new(radiance, Access::ShaderRead, Access::TransferRead)],
+                    &[ImageBarrier::new(
+                        radiance,
+                        Access::ShaderRead,
+                        Access::TransferRead,
+                    )],
                     &[BufferBarrier::new(
                         &this.volumetric,
                         Access::ShaderRead,
@@ -450,7 +471,11 @@ impl GpuRenderer {
             this.rec
                 .barrier(
                     cmd,
-                    &[ImageBarrier::new(radiance, Access::TransferRead, Access::ShaderRead)],
+                    &[ImageBarrier::new(
+                        radiance,
+                        Access::TransferRead,
+                        Access::ShaderRead,
+                    )],
                     &[BufferBarrier::new(
                         &this.volumetric,
                         Access::TransferWrite,
@@ -545,10 +570,7 @@ impl GpuRenderer {
         let irr = read(self.upsample.outputs().image)?;
         let combined = read(self.combine.outputs().image)?;
         let volumetric = read(&self.volumetric)?;
-        let times = self
-            .timer
-            .results()
-            .map_err(|e| pass_err("timer")(&e))?;
+        let times = self.timer.results().map_err(|e| pass_err("timer")(&e))?;
 
         let n = (w * h) as usize;
         let to_rgb = |f: &dyn Fn(usize) -> Vec3| -> ImageRgb {

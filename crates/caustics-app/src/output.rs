@@ -155,8 +155,16 @@ pub fn write_gpu_exr(path: &Path, images: &crate::gpu_frame::FrameImages) -> Res
     };
     rgb("beauty", &images.beauty, ["R", "G", "B"]);
     rgb("direct", &images.direct, ["R", "G", "B"]);
-    rgb("surface_caustics", &images.surface_caustics, ["R", "G", "B"]);
-    rgb("surface_irradiance", &images.surface_irradiance, ["R", "G", "B"]);
+    rgb(
+        "surface_caustics",
+        &images.surface_caustics,
+        ["R", "G", "B"],
+    );
+    rgb(
+        "surface_irradiance",
+        &images.surface_irradiance,
+        ["R", "G", "B"],
+    );
     rgb("volumetric", &images.volumetric, ["R", "G", "B"]);
     rgb("normal", &images.normal, ["X", "Y", "Z"]);
     rgb("albedo", &images.albedo, ["R", "G", "B"]);

@@ -95,10 +95,6 @@ fn bad_arguments_exit_2() {
         &["render", "--camera", "sideways"],
         &["sideways", "above", "below"],
     );
-    expect_error(
-        &["render", "--backend", "gpu"],
-        &["GPU backend", "--backend reference"],
-    );
     expect_error(&["render", "--out", "image.jpg"], &["--out", ".png"]);
     expect_error(&["render", "--frobnicate"], &["--frobnicate"]);
 }
@@ -114,13 +110,25 @@ fn bad_trace_arguments_exit_2() {
         &["render", "--trace", "compute-bvh"],
         &["--trace compute-bvh", "GPU backend", "--backend gpu"],
     );
+    // The GPU frame records command buffers, which the CPU backend has not; spot lights
+    // are not on the GPU path yet.
     expect_error(
-        &["render", "--trace", "auto", "--backend", "gpu"],
-        &["GPU backend", "--backend reference"],
+        &["render", "--trace", "cpu", "--backend", "gpu"],
+        &["GPU trace backend", "--trace cpu"],
     );
+    let spot = repo().join("tests/scenes/spot.toml");
     expect_error(
-        &["render", "--trace", "compute-bvh", "--backend", "gpu"],
-        &["GPU backend", "--backend reference"],
+        &[
+            "render",
+            "--backend",
+            "gpu",
+            "--scene",
+            spot.to_str().unwrap(),
+        ],
+        &[
+            "spot lights are not yet supported by the GPU path",
+            "--backend reference",
+        ],
     );
     expect_error(&["bench"], &["--trace"]);
     expect_error(&["bench", "--rays", "64"], &["--trace"]);
@@ -476,5 +484,169 @@ fn render_writes_png_and_layered_exr() {
             "{name} missing from {names:?}"
         );
     }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+const RGB: [&str; 3] = ["R", "G", "B"];
+
+/// Reads the three-channel layer `layer` of an EXR as pixels, row 0 first.
+fn exr_layer(path: &Path, layer: &str, names: [&str; 3]) -> (Vec<[f32; 3]>, usize, usize) {
+    use exr::prelude::*;
+    let image = read_all_data_from_file(path).expect("the EXR reads back");
+    let data = &image.layer_data[0];
+    let (w, h) = (data.size.width(), data.size.height());
+    let mut out = vec![[0f32; 3]; w * h];
+    for (k, c) in names.iter().enumerate() {
+        let name = format!("{layer}.{c}");
+        let channel = data
+            .channel_data
+            .list
+            .iter()
+            .find(|ch| ch.name.to_string() == name)
+            .unwrap_or_else(|| panic!("{name} missing"));
+        for (i, v) in channel.sample_data.levels_as_slice()[0]
+            .values_as_f32()
+            .enumerate()
+        {
+            out[i][k] = v;
+        }
+    }
+    (out, w, h)
+}
+
+/// Flat water at y = 0 over a floor at y = -1.5, wider than the water so that the middle of
+/// the view is open floor.
+const FLAT_FLOOR: &str = r#"
+[camera]
+position = [0.0, 4.0, -3.0]
+look_at = [0.0, -1.5, 0.0]
+fov_y = 40.0
+
+[light]
+type = "directional"
+direction = [0.3, -1.0, 0.2]
+irradiance = [1000.0, 1000.0, 1000.0]
+
+[water]
+height = 0.0
+size = [8.0, 8.0]
+resolution = 32
+ior = 1.33
+surface = "flat"
+
+[medium]
+scattering = [0.1, 0.1, 0.1]
+absorption = [0.2, 0.05, 0.02]
+phase = "isotropic"
+
+[[object]]
+mesh = "plane"
+translation = [0.0, -1.5, 0.0]
+scale = [12.0, 1.0, 12.0]
+
+[render]
+width = 64
+height = 36
+caustics_map = 128
+"#;
+
+/// `render --backend gpu` of flat water over a floor at 64x36 with a 128^2 caustics map on this
+/// machine's Vulkan device (lavapipe in CI), validation on: it completes without validation
+/// errors or leaks, the beauty is not black, and the floor in the middle of the image has
+/// the analytic surface-caustics irradiance E T(theta_i) cos(theta_i) exp(-sigma_t L) of
+/// flat water within 5 %.
+#[test]
+fn gpu_render_of_flat_water_matches_the_analytic_floor_irradiance() {
+    use caustics_core::optics::fresnel_dielectric;
+    let dir = std::env::temp_dir().join(format!("caustics-gpu-cli-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let (png, exr) = (dir.join("gpu.png"), dir.join("gpu.exr"));
+    // Flat water over a wide floor under the sun, seen from above: the middle of the image
+    // is open floor, lit by the refracted sun alone (no walls to shadow it).
+    let scene_path = dir.join("flat_floor.toml");
+    std::fs::write(&scene_path, FLAT_FLOOR).unwrap();
+    let out = caustics(&[
+        "render",
+        "--backend",
+        "gpu",
+        "--validate",
+        "--scene",
+        scene_path.to_str().unwrap(),
+        "--width",
+        "64",
+        "--height",
+        "36",
+        "--out",
+        png.to_str().unwrap(),
+        "--exr",
+        exr.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    eprintln!("{stderr}");
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("validation: no errors, no leaks"),
+        "{stderr}"
+    );
+    for pass in [
+        "trace refracted water mesh",
+        "caustics map",
+        "trace caustics maps",
+        "surface splat",
+        "beams",
+        "denoise surface caustics",
+        "upsample",
+        "combine",
+    ] {
+        assert!(stderr.contains(pass), "no GPU time for `{pass}`: {stderr}");
+    }
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let (beauty, w, h) = exr_layer(&exr, "beauty", RGB);
+    assert_eq!((w, h), (64, 36));
+    let lit = beauty.iter().filter(|p| p.iter().any(|&c| c > 0.0)).count();
+    // Beyond the pool there is only sky, which the GPU path does not render yet.
+    assert!(
+        lit > w * h / 4,
+        "the beauty is mostly black: {lit} lit pixels"
+    );
+    // FLAT_FLOOR: sun along (0.3, -1, 0.2), E = 1000, water at y = 0 with IOR 1.33,
+    // floor at y = -1.5, sigma_t = scattering + absorption.
+    let d = glam::Vec3::new(0.3, -1.0, 0.2).normalize();
+    let cos_i = -d.y;
+    let t = 1.0 - fresnel_dielectric(cos_i, 1.0, 1.33);
+    let sin_t = (1.0 - cos_i * cos_i).sqrt() / 1.33;
+    let path = 1.5 / (1.0 - sin_t * sin_t).sqrt();
+    let sigma_t = glam::Vec3::new(0.3, 0.15, 0.12);
+    let want = 1000.0 * t * cos_i * (-sigma_t * path).exp();
+    let (irr, _, _) = exr_layer(&exr, "surface_irradiance", RGB);
+    let (normal, _, _) = exr_layer(&exr, "normal", ["X", "Y", "Z"]);
+    let (direct, _, _) = exr_layer(&exr, "direct", RGB);
+    // The middle 16x12 pixels, all open floor (facing up, below the water: no direct
+    // light); the median keeps a pixel on the floor plane's diagonal, whose hits the
+    // primitive-id match may split, out.
+    let floor: Vec<usize> = (h / 2 - 6..h / 2 + 6)
+        .flat_map(|y| (w / 2 - 8..w / 2 + 8).map(move |x| x + w * y))
+        .collect();
+    for &i in &floor {
+        assert!(
+            normal[i][1] > 0.999 && direct[i] == [0.0; 3],
+            "pixel {i} is not floor"
+        );
+    }
+    let mut worst = 0f32;
+    for k in 0..3 {
+        let mut v: Vec<f32> = floor.iter().map(|&i| irr[i][k]).collect();
+        v.sort_by(f32::total_cmp);
+        let got = v[v.len() / 2];
+        let err = (got - want[k]).abs() / want[k];
+        eprintln!(
+            "channel {k}: median floor irradiance {got} over {} pixels vs analytic {} ({err:.4})",
+            floor.len(),
+            want[k]
+        );
+        worst = worst.max(err);
+    }
+    assert!(worst < 0.05, "floor irradiance off by {worst}");
     std::fs::remove_dir_all(&dir).ok();
 }

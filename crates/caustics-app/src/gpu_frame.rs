@@ -17,8 +17,8 @@
 //!    caustics maps" (`CausticsMapTrace`), "surface splat" (`SplatPass`, half resolution),
 //!    "beams" (`BeamPass`, full resolution, then copied into a buffer for the combine),
 //!    "denoise surface caustics" (`BlurPass`, skipped when denoise is off), "upsample"
-//!    (`UpsamplePass`, half to full), sun visibility of the full G-buffer (`Visibility`, in
-//!    the "combine" scope) and "combine" (`CombinePass`);
+//!    (`UpsamplePass`, half to full), "sun visibility" of the full G-buffer
+//!    (`Visibility`) and "combine" (`CombinePass`);
 //! 3. read-back: [`FrameImages`] with beauty, the surface-caustics irradiance and radiance,
 //!    the volumetric radiance, direct light, the G-buffer's depth, normal and albedo, and
 //!    the per-pass GPU milliseconds.
@@ -318,7 +318,7 @@ impl GpuRenderer {
         let light = LightDesc::directional(direction);
         let map_size = self.caustics_map.size();
         let texel_flux = view.texel_flux(0, 0, map_size);
-        let medium = scene.medium.clone();
+        let medium = scene.medium;
         let sigma_t = medium.extinction();
         let ior = scene.water.ior;
         let triangle_count = mesh.index_count / 3;

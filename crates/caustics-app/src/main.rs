@@ -431,7 +431,8 @@ fn info(path: Option<&Path>, validate: bool, trace: Option<TraceChoice>) -> Resu
         rayon_threads()
     );
     println!(
-        "  gpu (Vulkan): the GPU renderer is not part of this build yet; `render --backend reference` is used"
+        "  gpu (Vulkan): `render --backend gpu`, sun light only (spot lights: not yet); \
+         `--backend reference` is the default"
     );
     vulkan_info(validate, trace, &trace::scene_instances(&scene))
 }

@@ -610,6 +610,21 @@ fn gpu_render_of_flat_water_matches_the_analytic_floor_irradiance() {
         lit > w * h / 4,
         "the beauty is mostly black: {lit} lit pixels"
     );
+    // The beams add in-scattered light over the water, and every layer is finite.
+    let (volumetric, _, _) = exr_layer(&exr, "volumetric", RGB);
+    let scattered = volumetric.iter().filter(|p| p[1] > 0.0).count();
+    assert!(
+        scattered > w * h / 4,
+        "only {scattered} pixels have volumetric light"
+    );
+    assert!(
+        beauty
+            .iter()
+            .chain(&volumetric)
+            .flatten()
+            .all(|v| v.is_finite()),
+        "a layer is not finite"
+    );
     // FLAT_FLOOR: sun along (0.3, -1, 0.2), E = 1000, water at y = 0 with IOR 1.33,
     // floor at y = -1.5, sigma_t = scattering + absorption.
     let d = glam::Vec3::new(0.3, -1.0, 0.2).normalize();

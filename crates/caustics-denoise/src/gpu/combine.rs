@@ -11,12 +11,11 @@
 //! ([`CombineOutputs`]): the lit image in the pass's buffer, valid until the next record.
 //! Layouts: the module header of [`super`]. One dispatch of `shaders/denoise/combine.comp`.
 
-use caustics_gpu::{
-    Access, Buffer, BufferBarrier, ComputePipeline, ComputePipelineDesc, Context, GpuTimer,
-    Recorder, vk,
-};
+use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuTimer, Recorder, vk};
 
-use super::{COMBINE, Result, Scope, check_buffer, check_side, groups, output_buffer};
+use super::{
+    COMBINE, Result, Scope, check_buffer, check_side, dispatch_into, groups, output_buffer,
+};
 
 const SPIRV: &[u8] = include_bytes!("../../../../shaders/spirv/denoise/combine.comp.spv");
 
@@ -167,27 +166,13 @@ impl CombinePass {
             has_transmittance: inputs.view_transmittance.is_some() as u32,
             pad: 0,
         };
-        let out = &self.output;
-        self.rec.barrier(
+        dispatch_into(
+            &self.rec,
             cmd,
-            &[],
-            &[BufferBarrier::new(
-                out,
-                Access::ShaderRead,
-                Access::ShaderReadWrite,
-            )],
-        )?;
-        self.pipeline
-            .dispatch(cmd, &push, groups(self.width, self.height))?;
-        self.rec.barrier(
-            cmd,
-            &[],
-            &[BufferBarrier::new(
-                out,
-                Access::ShaderReadWrite,
-                Access::ShaderRead,
-            )],
-        )?;
-        Ok(())
+            &self.pipeline,
+            &push,
+            &self.output,
+            groups(self.width, self.height),
+        )
     }
 }

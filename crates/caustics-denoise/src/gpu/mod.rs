@@ -75,7 +75,10 @@ pub use combine::{CombineOutputs, CombinePass, CombinePassInputs};
 pub use upsample::{UpsampleInputs, UpsampleOutputs, UpsamplePass};
 
 use caustics_core::image::{Image, ImageRgb};
-use caustics_gpu::{Buffer, Context, GpuError, GpuTimer, MemoryLocation, Recorder, vk};
+use caustics_gpu::{
+    Access, Buffer, BufferBarrier, ComputePipeline, Context, GpuError, GpuTimer, MemoryLocation,
+    Recorder, vk,
+};
 use glam::Vec4;
 
 use crate::{DenoiseError, Guide};
@@ -316,6 +319,39 @@ pub(crate) fn output_buffer(ctx: &Context, width: u32, height: u32, name: &str) 
         MemoryLocation::GpuOnly,
         name,
     )?)
+}
+
+/// One dispatch of `pipeline` writing `out`: the previous record's readers of `out` finish
+/// before it is overwritten, and after the dispatch `out` is readable by any later shader.
+/// The shape of every single-output pass (upsample, combine).
+pub(crate) fn dispatch_into<P: bytemuck::Pod>(
+    rec: &Recorder,
+    cmd: vk::CommandBuffer,
+    pipeline: &ComputePipeline,
+    push: &P,
+    out: &Buffer,
+    groups: [u32; 3],
+) -> Result<()> {
+    rec.barrier(
+        cmd,
+        &[],
+        &[BufferBarrier::new(
+            out,
+            Access::ShaderRead,
+            Access::ShaderReadWrite,
+        )],
+    )?;
+    pipeline.dispatch(cmd, push, groups)?;
+    rec.barrier(
+        cmd,
+        &[],
+        &[BufferBarrier::new(
+            out,
+            Access::ShaderReadWrite,
+            Access::ShaderRead,
+        )],
+    )?;
+    Ok(())
 }
 
 /// Workgroups covering `width x height` pixels.

@@ -9,13 +9,11 @@
 //! module header of [`super`]. One dispatch of `shaders/denoise/upsample.comp`, one
 //! invocation per high pixel.
 
-use caustics_gpu::{
-    Access, Buffer, BufferBarrier, ComputePipeline, ComputePipelineDesc, Context, GpuTimer,
-    Recorder, vk,
-};
+use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuTimer, Recorder, vk};
 
 use super::{
-    GuideView, Result, Scope, check_buffer, check_guide, check_side, groups, output_buffer,
+    GuideView, Result, Scope, check_buffer, check_guide, check_side, dispatch_into, groups,
+    output_buffer,
 };
 use crate::{UpsampleParams, check_edge_params};
 
@@ -191,28 +189,13 @@ impl UpsamplePass {
             normal_power: p.normal_power,
             pad: 0,
         };
-        let out = &self.output;
-        // The previous record's readers finish before the output is overwritten.
-        self.rec.barrier(
+        dispatch_into(
+            &self.rec,
             cmd,
-            &[],
-            &[BufferBarrier::new(
-                out,
-                Access::ShaderRead,
-                Access::ShaderReadWrite,
-            )],
-        )?;
-        self.pipeline
-            .dispatch(cmd, &push, groups(self.width, self.height))?;
-        self.rec.barrier(
-            cmd,
-            &[],
-            &[BufferBarrier::new(
-                out,
-                Access::ShaderReadWrite,
-                Access::ShaderRead,
-            )],
-        )?;
-        Ok(())
+            &self.pipeline,
+            &push,
+            &self.output,
+            groups(self.width, self.height),
+        )
     }
 }

@@ -21,7 +21,8 @@ pub use accel::GpuScene;
 pub use ray_query::RayQueryTracer;
 pub use rt_pipeline::RtPipelineTracer;
 
-use caustics_gpu::{Buffer, GpuError, Result};
+use ash::vk;
+use caustics_gpu::{Buffer, Context, GpuError, MemoryLocation, Result};
 
 use crate::gpu_types::{GpuHit, GpuRay};
 
@@ -42,4 +43,35 @@ pub(crate) fn check_record_buffers(rays: &Buffer, hits: &Buffer, count: u32) -> 
         }
     }
     Ok(())
+}
+
+/// The host path both tracers' `trace` take: uploads `rays`, records the trace with
+/// `record(cmd, rays, hits, count)` in one submission named `label`, waits and reads the
+/// hits back. Buffers are named "`name` rays" and "`name` hits".
+pub(crate) fn trace_once(
+    ctx: &Context,
+    name: &str,
+    label: &str,
+    rays: &[GpuRay],
+    record: impl FnOnce(vk::CommandBuffer, &Buffer, &Buffer, u32) -> Result<()>,
+) -> Result<Vec<GpuHit>> {
+    if rays.is_empty() {
+        return Ok(Vec::new());
+    }
+    let ray_buffer = ctx.create_buffer_with_data(
+        rays,
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::CpuToGpu,
+        &format!("{name} rays"),
+    )?;
+    let hit_buffer = ctx.create_buffer(
+        (rays.len() * std::mem::size_of::<GpuHit>()) as u64,
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::GpuToCpu,
+        &format!("{name} hits"),
+    )?;
+    ctx.submit_and_wait(label, |cmd| {
+        record(cmd, &ray_buffer, &hit_buffer, rays.len() as u32)
+    })??;
+    ctx.read_back(&hit_buffer)
 }

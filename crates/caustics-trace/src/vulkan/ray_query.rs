@@ -17,12 +17,10 @@
 
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
-use caustics_gpu::{
-    Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, MemoryLocation, Result,
-};
+use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, Result};
 
 use super::accel::{GpuScene, create_scene_set_layout};
-use super::check_record_buffers;
+use super::{check_record_buffers, trace_once};
 use crate::gpu_types::{GpuHit, GpuRay};
 
 const RAY_QUERY_SPV: &[u8] = include_bytes!("../../../../shaders/spirv/trace/ray_query.comp.spv");
@@ -121,25 +119,9 @@ impl RayQueryTracer {
     /// Traces `rays` against `scene` and returns one hit per ray (one submission, waited
     /// for). Allocates its buffers per call; the renderer should use [`RayQueryTracer::record`].
     pub fn trace(&self, ctx: &Context, scene: &GpuScene, rays: &[GpuRay]) -> Result<Vec<GpuHit>> {
-        if rays.is_empty() {
-            return Ok(Vec::new());
-        }
-        let ray_buffer = ctx.create_buffer_with_data(
-            rays,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
-            MemoryLocation::CpuToGpu,
-            "ray query rays",
-        )?;
-        let hit_buffer = ctx.create_buffer(
-            (rays.len() * std::mem::size_of::<GpuHit>()) as u64,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
-            MemoryLocation::GpuToCpu,
-            "ray query hits",
-        )?;
-        ctx.submit_and_wait("trace ray query", |cmd| {
-            self.record(cmd, scene, &ray_buffer, &hit_buffer, rays.len() as u32)
-        })??;
-        ctx.read_back(&hit_buffer)
+        trace_once(ctx, "ray query", "trace ray query", rays, |cmd, r, h, n| {
+            self.record(cmd, scene, r, h, n)
+        })
     }
 
     /// Records the trace of `count` rays from `rays` into `hits` (both caller-owned, with

@@ -38,7 +38,7 @@ use bytemuck::{Pod, Zeroable};
 use caustics_gpu::{Buffer, Context, GpuError, MemoryLocation, Result};
 
 use super::accel::{GpuScene, create_scene_set_layout};
-use super::check_record_buffers;
+use super::{check_record_buffers, trace_once};
 use crate::gpu_types::{GpuHit, GpuRay};
 
 const RGEN_SPV: &[u8] = include_bytes!("../../../../shaders/spirv/trace/rt_pipeline.rgen.spv");
@@ -447,25 +447,9 @@ impl RtPipelineTracer {
     /// for). Allocates its buffers per call; the renderer should use
     /// [`RtPipelineTracer::record`].
     pub fn trace(&self, ctx: &Context, scene: &GpuScene, rays: &[GpuRay]) -> Result<Vec<GpuHit>> {
-        if rays.is_empty() {
-            return Ok(Vec::new());
-        }
-        let ray_buffer = ctx.create_buffer_with_data(
-            rays,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
-            MemoryLocation::CpuToGpu,
-            "rt pipeline rays",
-        )?;
-        let hit_buffer = ctx.create_buffer(
-            (rays.len() * std::mem::size_of::<GpuHit>()) as u64,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
-            MemoryLocation::GpuToCpu,
-            "rt pipeline hits",
-        )?;
-        ctx.submit_and_wait(NAME, |cmd| {
-            self.record(cmd, scene, &ray_buffer, &hit_buffer, rays.len() as u32)
-        })??;
-        ctx.read_back(&hit_buffer)
+        trace_once(ctx, "rt pipeline", NAME, rays, |cmd, r, h, n| {
+            self.record(cmd, scene, r, h, n)
+        })
     }
 
     /// Records the trace of `count` rays from `rays` into `hits` (both caller-owned, with

@@ -89,12 +89,22 @@ pub fn write_png(path: &Path, image: &ImageRgb, exposure_ev: f32) -> Result<()> 
     Ok(())
 }
 
-/// Writes every radiance layer and the auxiliary buffers as one multi-layer EXR.
-pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
+/// The channel names of colour layers and of the normal layer.
+const RGB: [&str; 3] = ["R", "G", "B"];
+const XYZ: [&str; 3] = ["X", "Y", "Z"];
+
+/// Writes one multi-layer EXR: each `(name, image, channel names)` becomes channels
+/// `name.R` and so on, plus `depth.Z`, with `comment` in the header.
+fn write_layers(
+    path: &Path,
+    (w, h): (u32, u32),
+    layers: &[(&str, &ImageRgb, [&str; 3])],
+    depth: &[f32],
+    comment: &str,
+) -> Result<()> {
     use exr::prelude::*;
-    let (w, h) = (layers.beauty.width as usize, layers.beauty.height as usize);
     let mut channels: Vec<AnyChannel<FlatSamples>> = Vec::new();
-    let mut rgb = |name: &str, image: &ImageRgb, names: [&str; 3]| {
+    for (name, image, names) in layers {
         for (k, c) in names.iter().enumerate() {
             let samples = image.pixels.iter().map(|p| p[k]).collect();
             channels.push(AnyChannel::new(
@@ -102,28 +112,12 @@ pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
                 FlatSamples::F32(samples),
             ));
         }
-    };
-    rgb("beauty", &layers.beauty, ["R", "G", "B"]);
-    rgb("direct", &layers.direct, ["R", "G", "B"]);
-    rgb(
-        "surface_caustics",
-        &layers.surface_caustics,
-        ["R", "G", "B"],
-    );
-    rgb("volumetric", &layers.volumetric, ["R", "G", "B"]);
-    rgb("environment", &layers.environment, ["R", "G", "B"]);
-    rgb("normal", &layers.normal, ["X", "Y", "Z"]);
-    rgb("albedo", &layers.albedo, ["R", "G", "B"]);
-    channels.push(AnyChannel::new(
-        "depth.Z",
-        FlatSamples::F32(layers.depth.pixels.clone()),
-    ));
+    }
+    channels.push(AnyChannel::new("depth.Z", FlatSamples::F32(depth.to_vec())));
     let mut attributes = LayerAttributes::named("caustics");
-    attributes.comments = Some(Text::from(
-        "linear radiance in W m^-2 sr^-1; beauty = direct + surface_caustics + volumetric + environment",
-    ));
+    attributes.comments = Some(Text::from(comment));
     let layer = Layer::new(
-        (w, h),
+        (w as usize, h as usize),
         attributes,
         Encoding::FAST_LOSSLESS,
         AnyChannels::sort(channels.into()),
@@ -135,59 +129,47 @@ pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
     Ok(())
 }
 
+/// Writes every radiance layer and the auxiliary buffers as one multi-layer EXR.
+pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
+    write_layers(
+        path,
+        (layers.beauty.width, layers.beauty.height),
+        &[
+            ("beauty", &layers.beauty, RGB),
+            ("direct", &layers.direct, RGB),
+            ("surface_caustics", &layers.surface_caustics, RGB),
+            ("volumetric", &layers.volumetric, RGB),
+            ("environment", &layers.environment, RGB),
+            ("normal", &layers.normal, XYZ),
+            ("albedo", &layers.albedo, RGB),
+        ],
+        &layers.depth.pixels,
+        "linear radiance in W m^-2 sr^-1; beauty = direct + surface_caustics + volumetric + environment",
+    )
+}
+
 /// Writes the GPU frame's layers as one multi-layer EXR, channels named as in [`write_exr`].
 /// It has `beauty`, `direct`, `surface_caustics` (radiance), `volumetric`, `normal`, `albedo`
 /// and `depth`, plus `surface_irradiance` (W/m^2, before the albedo / pi); there is no
 /// `environment` layer yet (the GPU path traces no sky), so that layer is left out rather
 /// than written as zeros.
 pub fn write_gpu_exr(path: &Path, images: &crate::gpu_frame::FrameImages) -> Result<()> {
-    use exr::prelude::*;
-    let (w, h) = (images.beauty.width as usize, images.beauty.height as usize);
-    let mut channels: Vec<AnyChannel<FlatSamples>> = Vec::new();
-    let mut rgb = |name: &str, image: &ImageRgb, names: [&str; 3]| {
-        for (k, c) in names.iter().enumerate() {
-            let samples = image.pixels.iter().map(|p| p[k]).collect();
-            channels.push(AnyChannel::new(
-                format!("{name}.{c}").as_str(),
-                FlatSamples::F32(samples),
-            ));
-        }
-    };
-    rgb("beauty", &images.beauty, ["R", "G", "B"]);
-    rgb("direct", &images.direct, ["R", "G", "B"]);
-    rgb(
-        "surface_caustics",
-        &images.surface_caustics,
-        ["R", "G", "B"],
-    );
-    rgb(
-        "surface_irradiance",
-        &images.surface_irradiance,
-        ["R", "G", "B"],
-    );
-    rgb("volumetric", &images.volumetric, ["R", "G", "B"]);
-    rgb("normal", &images.normal, ["X", "Y", "Z"]);
-    rgb("albedo", &images.albedo, ["R", "G", "B"]);
-    channels.push(AnyChannel::new(
-        "depth.Z",
-        FlatSamples::F32(images.depth.clone()),
-    ));
-    let mut attributes = LayerAttributes::named("caustics");
-    attributes.comments = Some(Text::from(
+    write_layers(
+        path,
+        (images.beauty.width, images.beauty.height),
+        &[
+            ("beauty", &images.beauty, RGB),
+            ("direct", &images.direct, RGB),
+            ("surface_caustics", &images.surface_caustics, RGB),
+            ("surface_irradiance", &images.surface_irradiance, RGB),
+            ("volumetric", &images.volumetric, RGB),
+            ("normal", &images.normal, XYZ),
+            ("albedo", &images.albedo, RGB),
+        ],
+        &images.depth,
         "GPU path; linear radiance in W m^-2 sr^-1; beauty = direct + surface_caustics + volumetric; \
          surface_irradiance in W m^-2; no environment layer yet",
-    ));
-    let layer = Layer::new(
-        (w, h),
-        attributes,
-        Encoding::FAST_LOSSLESS,
-        AnyChannels::sort(channels.into()),
-    );
-    Image::from_layer(layer)
-        .write()
-        .to_file(path)
-        .with_context(|| format!("cannot write `{}`", path.display()))?;
-    Ok(())
+    )
 }
 
 /// Milliseconds with about four significant digits.

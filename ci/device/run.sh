@@ -5,7 +5,8 @@
 #   2. the compute-BVH and RT-pipeline backends' test suites against the CPU oracle, and the
 #      graphics-pipeline and caustics-map suites, validation on,
 #   3. compute-BVH and RT-pipeline throughput on 4M caustic-style rays (GPU timestamps),
-#   4. one CPU reference render, for the machine's CPU time,
+#   4. one CPU reference render, for the machine's CPU time, and the GPU frame of the default
+#      scene at 1920x1080 with its 2048^2 map (per-pass timestamps; rt-pipeline, compute-bvh),
 #   5. `caustics bench --trace` of rt-pipeline and compute-bvh at the default sizes (10k, 100k
 #      and 1M triangles; 64^2 to 2048^2 rays; GPU timestamps), and of the CPU backend on the
 #      16 cores up to 1024^2 rays (well under a minute together; a backend that cannot be
@@ -37,12 +38,25 @@ for t in compute_bvh rt_pipeline tracer workloads graphics caustics_map; do
 done
 suite_result() { awk -v t="$1" '$0 == "== " t {on=1; next} /^== / {on=0} on && /^test result/ {r=$0} END {print r}' "$suites"; }
 CB_THROUGHPUT_RAYS=4194304 .device/compute_bvh_tests throughput --nocapture > "$out/throughput.txt" 2>&1
-RTP_THROUGHPUT_RAYS=4194304 .device/rt_pipeline_tests throughput --nocapture > "$out/rtp_throughput.txt" 2>&1
-grep -E 'Mrays/s' "$out/throughput.txt" "$out/rtp_throughput.txt"
+RTP_THROUGHPUT_RAYS=4194304 .device/rt_pipeline_tests throughput --nocapture > /tmp/rtp_throughput.txt 2>&1
+grep -E 'Mrays/s' "$out/throughput.txt" /tmp/rtp_throughput.txt
+cat /tmp/rtp_throughput.txt >> "$out/throughput.txt"
 root=$PWD
 TIMEFORMAT=%R
 mkdir -p /tmp/render
 render_s=$( { time (cd /tmp/render && "$root/.device/caustics" render --camera below --out below.png --exr below.exr > "$out/render.txt" 2>&1); } 2>&1 )
+# The GPU frame of the default scene at 1920x1080 with its 2048^2 caustics map, from above
+# with both trace backends (per-pass GPU timestamps), the last one validated, and its PNG.
+for tr in rt-pipeline compute-bvh; do
+    echo "== render --backend gpu --trace $tr --width 1920 --height 1080" >> "$out/render.txt"
+    (cd /tmp/render && "$root/.device/caustics" render --backend gpu --trace "$tr" --width 1920 --height 1080 \
+        --out "gpu_$tr.png" --exr "gpu_$tr.exr" > "/tmp/render/gpu_$tr.txt" 2>&1)
+    cat "/tmp/render/gpu_$tr.txt" >> "$out/render.txt"
+done
+(cd /tmp/render && "$root/.device/caustics" render --backend gpu --validate --width 480 --height 270 \
+    --out gpu_validate.png --exr gpu_validate.exr > /tmp/render/gpu_validate.txt 2>&1)
+cat /tmp/render/gpu_validate.txt >> "$out/render.txt"
+cp /tmp/render/gpu_rt-pipeline.png "$out/gpu_frame.png" 2>/dev/null
 # Trace-backend throughput; the tables go to the terminal, the rows to the final table.
 bench_start=$SECONDS
 bench_gpu=$(.device/caustics bench --trace --backends rt-pipeline,compute-bvh --json "$out/bench_trace.json" 2>&1)
@@ -72,8 +86,14 @@ echo "| --trace auto | $(grep -m1 -- '--trace auto:' "$out/info.txt" | sed 's/^ 
 echo "| validation | $(grep -m1 'validation:' "$out/info.txt" | sed 's/^ *validation: //') |"
 for t in compute_bvh rt_pipeline tracer workloads graphics caustics_map; do echo "| $t tests (validation on) | $(suite_result $t) |"; done
 grep -E 'Mrays/s' "$out/throughput.txt" | while read -r line; do echo "| compute-bvh ${line%%:*} | ${line#*: } |"; done
-grep -E 'Mrays/s' "$out/rtp_throughput.txt" | while read -r line; do echo "| rt-pipeline ${line%%:*} | ${line#*: } |"; done
+grep -E 'Mrays/s' /tmp/rtp_throughput.txt | while read -r line; do echo "| rt-pipeline ${line%%:*} | ${line#*: } |"; done
 echo "| CPU reference render, below, $(nproc) cores | ${render_s} s |"
+for tr in rt-pipeline compute-bvh; do
+    echo "| GPU frame 1920x1080, map 2048^2, --trace $tr | $(grep -m1 -E '^rendered|^error' "/tmp/render/gpu_$tr.txt") |"
+    awk -v tr="$tr" '/^  [a-z].* ms$/ {v = $(NF-1); n = $0; sub(/ +[0-9.]+ ms$/, "", n); sub(/^ +/, "", n)
+        printf "| ... %s: %s | %s ms |\n", tr, n, v}' "/tmp/render/gpu_$tr.txt"
+done
+echo "| GPU frame 480x270 --validate | $(tail -1 /tmp/render/gpu_validate.txt) |"
 echo "$bench_gpu" | bench_rows
 echo "$bench_cpu" | bench_rows
 echo "| bench --trace, both runs, wall time | ${bench_s} s |"

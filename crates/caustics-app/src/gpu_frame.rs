@@ -6,12 +6,16 @@
 //! lower layers never name each other (ARCHITECTURE.md, "Invariants").
 //!
 //! Inputs: a validated [`Scene`] (sun only: a spot light is refused with
-//! [`GpuFrameError::SpotLight`]), [`GpuRenderSettings`], a frame time. Per frame:
-//! 1. the water grid of time t (`caustics_core::water::generate`) is uploaded, and moved
-//!    objects' transforms go to the tracer and the scene attributes (both wait on the host,
-//!    before recording);
+//! [`GpuFrameError::SpotLight`]), [`GpuRenderSettings`], a frame time. Per frame
+//! ([`GpuRenderer::run_frame`]):
+//! 1. the water grid of time t (`caustics_core::water::generate`) is written into a
+//!    host-visible staging buffer, and moved objects' transforms go to the tracer and the
+//!    scene attributes (both wait on the host, before recording). The water's vertex and
+//!    index buffers are made once in [`GpuRenderer::new`] (the grid's topology does not
+//!    change with time), so a long sequence allocates nothing for the water per frame;
 //! 2. one command buffer records, with a full memory barrier between passes (simple and
-//!    correct; finer barriers are a later optimisation): "trace refracted water mesh"
+//!    correct; finer barriers are a later optimisation): "upload water" (the staging buffer
+//!    copied into the vertex buffer), "trace refracted water mesh"
 //!    (`RefractedMesh`), "caustics map" (`CausticsMapPass`), the camera G-buffers (full and
 //!    half resolution, inside the "surface splat" scope since they serve it), "trace
 //!    caustics maps" (`CausticsMapTrace`), "surface splat" (`SplatPass`, half resolution),
@@ -19,7 +23,10 @@
 //!    "denoise surface caustics" (`BlurPass`, skipped when denoise is off), "upsample"
 //!    (`UpsamplePass`, half to full), "sun visibility" of the full G-buffer
 //!    (`Visibility`) and "combine" (`CombinePass`);
-//! 3. read-back: [`FrameImages`] with beauty, the surface-caustics irradiance and radiance,
+//!    It is submitted and waited for, and returns the per-pass GPU milliseconds, so a
+//!    benchmark can time frames without reading them back;
+//! 3. read-back ([`GpuRenderer::read_back`], or both steps as
+//!    [`GpuRenderer::render_frame`]): [`FrameImages`] with beauty, the surface-caustics irradiance and radiance,
 //!    the volumetric radiance, direct light, the G-buffer's depth, normal and albedo, and
 //!    the per-pass GPU milliseconds.
 //!
@@ -137,7 +144,8 @@ pub struct FrameImages {
 /// The GPU renderer: every pass, the tracer and the per-frame buffers of one scene.
 pub struct GpuRenderer {
     ctx: Arc<Context>,
-    scene: Scene,
+    /// Shared so a frame can hold it while the passes are borrowed mutably.
+    scene: Arc<Scene>,
     settings: GpuRenderSettings,
     camera: PinholeCamera,
     tracer: Box<dyn Tracer>,
@@ -161,6 +169,16 @@ pub struct GpuRenderer {
     volumetric: Buffer,
     timer: GpuTimer,
     rec: Recorder,
+    /// The water mesh, made once and re-filled every frame from `water_staging`.
+    water: WaterMeshBuffers,
+    /// Host-visible copy of the water vertices, written by the host each frame and copied
+    /// into `water.vertices` at the start of the frame's command buffer.
+    water_staging: Buffer,
+    /// The water grid's triangle indices, to check that later frames keep the topology the
+    /// index buffer holds.
+    water_indices: Vec<u32>,
+    /// Whether a frame has run, so `read_back` has something to read.
+    frame_ran: bool,
 }
 
 impl GpuRenderer {
@@ -236,6 +254,17 @@ impl GpuRenderer {
             .create_timer("gpu frame timer", 16)
             .map_err(|e| pass_err("timer")(&e))?;
         let rec = ctx.recorder();
+        let grid = water::generate(&scene.water, 0.0);
+        let water = WaterMeshBuffers::upload(&ctx, &grid, "gpu frame water")
+            .map_err(|e| pass_err("water buffers")(&e))?;
+        let water_staging = ctx
+            .create_buffer(
+                water.vertices.size(),
+                vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::CpuToGpu,
+                "gpu frame water staging",
+            )
+            .map_err(|e| pass_err("water buffers")(&e))?;
         Ok(Self {
             refracted: RefractedMesh::new(&ctx).map_err(|e| pass_err("step 1")(&e))?,
             caustics_map: CausticsMapPass::new(&ctx, settings.caustics_map)
@@ -259,7 +288,7 @@ impl GpuRenderer {
                 fov_y_deg: camera.fov_y_deg,
             },
             instance_count: colours.len() as u32,
-            scene: scene.clone(),
+            scene: Arc::new(scene.clone()),
             settings: *settings,
             tracer,
             attributes,
@@ -268,12 +297,29 @@ impl GpuRenderer {
             volumetric,
             timer,
             rec,
+            water,
+            water_staging,
+            water_indices: grid.indices,
+            frame_ran: false,
             ctx,
         })
     }
 
+    /// The trace backend the passes use (`--trace auto` resolved).
+    pub fn trace_backend(&self) -> caustics_gpu::TraceBackend {
+        self.tracer.backend()
+    }
+
     /// Renders the frame at time `t` seconds (water and animation) and reads it back.
     pub fn render_frame(&mut self, t: f32) -> Result<FrameImages> {
+        self.run_frame(t)?;
+        self.read_back()
+    }
+
+    /// Records, submits and waits for the frame at time `t` seconds (water and animation),
+    /// and returns each pass scope's GPU time; the images stay on the GPU until
+    /// [`GpuRenderer::read_back`].
+    pub fn run_frame(&mut self, t: f32) -> Result<Vec<PassTime>> {
         let ctx = self.ctx.clone();
         let scene = self.scene.clone();
         let scene = &scene;
@@ -285,10 +331,17 @@ impl GpuRenderer {
             return Err(GpuFrameError::SpotLight);
         };
         let (w, h) = (self.settings.width, self.settings.height);
-        let mut water_desc = scene.water.clone();
-        water_desc.time = t;
-        let grid = water::generate(&water_desc, t);
-        let mesh = WaterMeshBuffers::upload(&ctx, &grid, "gpu frame water")
+        // The water's own time offset plus the frame time, as the reference renderer.
+        let grid = water::generate(&scene.water, t);
+        if grid.indices != self.water_indices {
+            return Err(GpuFrameError::Pass(format!(
+                "the water grid of time {t} s has other triangles than the one the water \
+                 buffers were made for ({} indices, then {})",
+                self.water_indices.len(),
+                grid.indices.len()
+            )));
+        }
+        ctx.upload_slice(&mut self.water_staging, &grid.gpu_vertices())
             .map_err(|e| pass_err("water upload")(&e))?;
         let (min, max) = grid_bounds(&grid)
             .ok_or_else(|| GpuFrameError::Pass("the water grid is empty".to_string()))?;
@@ -321,15 +374,30 @@ impl GpuRenderer {
         let medium = scene.medium;
         let sigma_t = medium.extinction();
         let ior = scene.water.ior;
-        let triangle_count = mesh.index_count / 3;
+        let triangle_count = self.water.index_count / 3;
         let denoise = self.settings.denoise;
         let beam_camera = beam_camera(&basis);
         let this = &mut *self;
         let tracer = &*this.tracer;
+        let mesh = &this.water;
         ctx.submit_and_wait("gpu frame", |cmd| -> Result<()> {
             let full = |rec: &Recorder| full_barrier(rec, cmd);
             this.timer.reset(cmd);
             let timer = &mut this.timer;
+            timer.begin(cmd, "upload water");
+            let region = vk::BufferCopy::default().size(this.water_staging.size());
+            // SAFETY: both buffers live in `self`; the previous frame that read the vertex
+            // buffer was waited for, and the host wrote the staging buffer before submission.
+            unsafe {
+                ctx.device().cmd_copy_buffer(
+                    cmd,
+                    this.water_staging.raw(),
+                    mesh.vertices.raw(),
+                    &[region],
+                )
+            };
+            full(&this.rec);
+            timer.end(cmd);
             // Step 1.
             timer.begin(cmd, "trace refracted water mesh");
             let refr = this
@@ -555,8 +623,27 @@ impl GpuRenderer {
             Ok(())
         })
         .map_err(|e| pass_err("submitting the frame")(&e))??;
-        drop(mesh);
+        self.frame_ran = true;
+        self.timer.results().map_err(|e| pass_err("timer")(&e))
+    }
 
+    /// Reads the last frame [`GpuRenderer::run_frame`] ran back into its layers, with its
+    /// pass times.
+    pub fn read_back(&self) -> Result<FrameImages> {
+        if !self.frame_ran {
+            return Err(GpuFrameError::Pass(
+                "read_back before any frame ran: call run_frame first".to_string(),
+            ));
+        }
+        let ctx = &self.ctx;
+        let Light::Directional {
+            direction,
+            irradiance,
+        } = self.scene.light
+        else {
+            return Err(GpuFrameError::SpotLight);
+        };
+        let (w, h) = (self.settings.width, self.settings.height);
         let read = |b: &Buffer| -> Result<Vec<Vec4>> {
             ctx.read_back(b).map_err(|e| pass_err("read-back")(&e))
         };

@@ -136,6 +136,7 @@ impl Context {
         };
         // From here the buffer owns both, so an error below frees them through `Drop`.
         shared.live_buffers.fetch_add(1, Ordering::SeqCst);
+        shared.created.fetch_add(1, Ordering::SeqCst);
         let mut buffer = Buffer {
             shared: shared.clone(),
             raw,

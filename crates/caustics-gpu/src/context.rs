@@ -11,7 +11,7 @@
 //! first usable device of the best kind (discrete, integrated, virtual, CPU).
 
 use std::ffi::{CStr, CString, c_void};
-use std::sync::atomic::{AtomicUsize, Ordering};
+use std::sync::atomic::{AtomicU64, AtomicUsize, Ordering};
 use std::sync::{Arc, Mutex, MutexGuard};
 
 use ash::{ext, khr, vk};
@@ -56,6 +56,9 @@ pub(crate) struct Shared {
     messages: Box<Mutex<Messages>>,
     pub(crate) live_buffers: AtomicUsize,
     pub(crate) live_images: AtomicUsize,
+    /// Buffers and images created since the device was made, dropped ones included: how
+    /// much a loop allocates per iteration, which [`Context::memory_usage`] reports.
+    pub(crate) created: AtomicU64,
     /// How `vkCmdBeginRendering` is reached; `None` without dynamic rendering.
     pub(crate) dynamic_rendering: Option<DynamicRendering>,
 }
@@ -152,6 +155,24 @@ impl std::fmt::Display for LeakReport {
         }
         Ok(())
     }
+}
+
+/// What the allocator holds right now, and how many buffers and images were ever made: two
+/// snapshots taken a number of frames apart show whether a frame loop leaks or churns.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct MemoryUsage {
+    /// Live gpu-allocator allocations.
+    pub allocations: usize,
+    /// Bytes of those allocations.
+    pub allocated_bytes: u64,
+    /// Bytes of the memory blocks the allocator holds, free space included.
+    pub reserved_bytes: u64,
+    /// Memory blocks the allocator holds.
+    pub blocks: usize,
+    pub live_buffers: usize,
+    pub live_images: usize,
+    /// Buffers and images created since the context was made, dropped ones included.
+    pub created: u64,
 }
 
 /// Optional extension entry points, present when the matching feature is.
@@ -456,6 +477,7 @@ impl Context {
             messages,
             live_buffers: AtomicUsize::new(0),
             live_images: AtomicUsize::new(0),
+            created: AtomicU64::new(0),
             dynamic_rendering,
         });
         let d = &shared.device;
@@ -621,6 +643,34 @@ impl Context {
             allocations,
             live_buffers: self.shared.live_buffers.load(Ordering::SeqCst),
             live_images: self.shared.live_images.load(Ordering::SeqCst),
+        }
+    }
+
+    /// The allocator's live allocations and blocks and the object counters right now (see
+    /// [`MemoryUsage`]).
+    pub fn memory_usage(&self) -> MemoryUsage {
+        let (allocations, allocated_bytes, reserved_bytes, blocks) = self
+            .shared
+            .allocator()
+            .as_ref()
+            .map(|a| {
+                let r = a.generate_report();
+                (
+                    r.allocations.len(),
+                    r.total_allocated_bytes,
+                    r.total_reserved_bytes,
+                    r.blocks.len(),
+                )
+            })
+            .unwrap_or_default();
+        MemoryUsage {
+            allocations,
+            allocated_bytes,
+            reserved_bytes,
+            blocks,
+            live_buffers: self.shared.live_buffers.load(Ordering::SeqCst),
+            live_images: self.shared.live_images.load(Ordering::SeqCst),
+            created: self.shared.created.load(Ordering::SeqCst),
         }
     }
 

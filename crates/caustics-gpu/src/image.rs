@@ -260,6 +260,7 @@ impl Context {
         };
         // From here the image owns both, so an error below frees them through `Drop`.
         shared.live_images.fetch_add(1, Ordering::SeqCst);
+        shared.created.fetch_add(1, Ordering::SeqCst);
         let mut image = Image {
             shared: shared.clone(),
             raw,

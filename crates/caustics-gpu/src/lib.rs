@@ -1,8 +1,8 @@
 //! The Vulkan context of the renderer (ash + gpu-allocator).
 //!
 //! - [`context`]: instance, device choice (`CAUSTICS_DEVICE`), validation messages, debug
-//!   names, the one-shot command helper, the ray-tracing pipeline limits and the leak
-//!   report.
+//!   names, the one-shot command helper, the ray-tracing pipeline limits, the leak
+//!   report and the memory-usage snapshot.
 //! - [`features`]: the device description and optional-feature probe, and the trace backends
 //!   a device can run.
 //! - [`buffer`]: buffers owning their allocation, staging upload and readback.
@@ -34,7 +34,9 @@ pub use buffer::Buffer;
 pub use commands::{
     Access, BufferBarrier, ColorTarget, DepthTarget, ImageBarrier, Recorder, Rendering,
 };
-pub use context::{Context, ContextOptions, DEVICE_VARIABLE, LeakReport, enumerate_devices};
+pub use context::{
+    Context, ContextOptions, DEVICE_VARIABLE, LeakReport, MemoryUsage, enumerate_devices,
+};
 pub use error::{CPU_DRIVER_PACKAGE, GpuError, LOADER_PACKAGE, Result, VALIDATION_PACKAGE};
 pub use features::{ApiVersion, DeviceInfo, DeviceKind, Features, TraceBackend};
 pub use gpu_allocator::MemoryLocation;

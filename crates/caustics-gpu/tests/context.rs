@@ -240,6 +240,36 @@ fn leaks_are_reported() {
     assert_clean(ctx);
 }
 
+/// `memory_usage` counts live allocations and their bytes, and `created` keeps counting
+/// buffers that were dropped, so a loop that allocates per iteration shows.
+#[test]
+fn memory_usage_counts_allocations_and_creations() {
+    let ctx = validated_context();
+    let before = ctx.memory_usage();
+    let b = ctx
+        .create_buffer(
+            4096,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuOnly,
+            "counted buffer",
+        )
+        .expect("buffer");
+    let during = ctx.memory_usage();
+    assert_eq!(during.allocations, before.allocations + 1);
+    assert!(during.allocated_bytes >= before.allocated_bytes + 4096);
+    assert!(during.reserved_bytes >= during.allocated_bytes);
+    assert!(during.blocks >= 1);
+    assert_eq!(during.live_buffers, before.live_buffers + 1);
+    assert_eq!(during.created, before.created + 1);
+    drop(b);
+    let after = ctx.memory_usage();
+    assert_eq!(after.allocations, before.allocations);
+    assert_eq!(after.allocated_bytes, before.allocated_bytes);
+    assert_eq!(after.live_buffers, before.live_buffers);
+    assert_eq!(after.created, before.created + 1);
+    assert_clean(ctx);
+}
+
 #[test]
 fn validation_errors_are_collected() {
     let ctx = validated_context();

@@ -147,6 +147,19 @@ pub struct Device {
     pub api: String,
 }
 
+impl Device {
+    /// The context's device as reports name it.
+    pub fn of(ctx: &Context) -> Device {
+        let d = ctx.device_info();
+        Device {
+            name: d.name.clone(),
+            kind: d.kind.as_str().to_string(),
+            driver: format!("{} {} ({})", d.driver_name, d.driver_version, d.driver_info),
+            api: ctx.api_version().to_string(),
+        }
+    }
+}
+
 /// Everything a bench run found.
 #[derive(Clone, Debug)]
 pub struct Report {
@@ -631,15 +644,7 @@ pub fn run(config: &Config) -> Result<Report> {
     }
     drop(rig);
 
-    let device = ctx.as_ref().map(|ctx| {
-        let d = ctx.device_info();
-        Device {
-            name: d.name.clone(),
-            kind: d.kind.as_str().to_string(),
-            driver: format!("{} {} ({})", d.driver_name, d.driver_version, d.driver_info),
-            api: ctx.api_version().to_string(),
-        }
-    });
+    let device = ctx.as_ref().map(|ctx| Device::of(ctx));
     let validation_errors = ctx
         .as_ref()
         .map(|c| c.validation_errors())

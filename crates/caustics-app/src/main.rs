@@ -1,11 +1,16 @@
-//! The `caustics` binary: `render` (headless, PNG + multi-layer EXR), `info` (scene,
-//! device and trace-backend report, with `--trace` one backend's self-test) and
-//! `bench --trace` (trace-backend throughput, `bench.rs`).
+//! The `caustics` binary: `render` (headless, PNG + multi-layer EXR, one frame or an
+//! animation sequence, on the GPU frame of `gpu_frame.rs` or the CPU reference renderer),
+//! `info` (scene, device and trace-backend report, with `--trace` one backend's self-test),
+//! `bench` (per-pass GPU times of the GPU frame, `frame_bench.rs`) and `bench --trace`
+//! (trace-backend throughput, `bench.rs`).
 //!
 //! Every failure prints one message naming the problem and what to do, and exits with
 //! code 2; nothing the user types makes it panic.
 
 mod bench;
+mod frame_bench;
+#[cfg(test)]
+mod frame_loop_tests;
 mod gpu_frame;
 mod output;
 mod trace;
@@ -34,7 +39,8 @@ struct Cli {
 
 #[derive(Subcommand)]
 enum Command {
-    /// Render a scene to a tone-mapped PNG and a multi-layer linear EXR.
+    /// Render a scene (or an animation sequence) to tone-mapped PNGs and multi-layer linear
+    /// EXRs.
     Render(RenderArgs),
     /// Print the scene summary and which backends can run here.
     Info {
@@ -50,7 +56,8 @@ enum Command {
         #[arg(long, value_name = "BACKEND", value_parser = trace::parse_choice)]
         trace: Option<TraceChoice>,
     },
-    /// Benchmark: `--trace` measures the trace backends' throughput on caustic rays.
+    /// Benchmark: per-pass GPU times of the GPU frame; with `--trace`, the trace backends'
+    /// throughput on caustic rays.
     Bench(BenchArgs),
 }
 
@@ -70,7 +77,9 @@ struct RenderArgs {
     /// Camera preset from the scene (`[camera.presets.NAME]`), or `default`.
     #[arg(long)]
     camera: Option<String>,
-    #[arg(long, value_enum, default_value_t = Backend::Reference)]
+    /// Renderer: `gpu` (the Vulkan pipeline; needs a Vulkan device, lavapipe works) or
+    /// `reference` (the CPU reference renderer).
+    #[arg(long, value_enum, default_value_t = Backend::Gpu)]
     backend: Backend,
     /// Image width in pixels (overrides `render.width`).
     #[arg(long)]
@@ -78,16 +87,29 @@ struct RenderArgs {
     /// Image height in pixels (overrides `render.height`).
     #[arg(long)]
     height: Option<u32>,
-    /// Frame time in seconds (water simulation and animation).
+    /// Frame time in seconds (water simulation and animation); of the first frame of a
+    /// sequence.
     #[arg(long, default_value_t = 0.0)]
     time: f32,
-    /// Random seed (overrides `render.seed`).
+    /// Frames to render. More than one writes an animation sequence, frame i at
+    /// --time + i / --fps, to numbered files: `--out caustics.png` becomes
+    /// `caustics_0000.png`, `caustics_0001.png`, ... (the same for --exr).
+    #[arg(long, value_name = "N", default_value_t = 1)]
+    frames: u32,
+    /// Frames per second of a sequence (--frames).
+    #[arg(long, value_name = "F", default_value_t = 30.0)]
+    fps: f32,
+    /// GPU backend: caustics-map side in texels, a power of two from 16 to 4096 (overrides
+    /// `render.caustics_map`).
+    #[arg(long, value_name = "N")]
+    caustics_map: Option<u32>,
+    /// Reference backend: random seed (overrides `render.seed`).
     #[arg(long)]
     seed: Option<u64>,
-    /// Photons traced from the light (overrides `render.photons`).
+    /// Reference backend: photons traced from the light (overrides `render.photons`).
     #[arg(long)]
     photons: Option<u64>,
-    /// Camera samples per pixel of the reference renderer (default 64).
+    /// Reference backend: camera samples per pixel (default 64).
     #[arg(long)]
     spp: Option<u32>,
     /// Output PNG (tone-mapped beauty).
@@ -112,41 +134,58 @@ struct RenderArgs {
 
 #[derive(clap::Args)]
 struct BenchArgs {
-    /// Measure the trace backends (Mrays/s on caustic rays, checked against the CPU oracle).
-    /// Required: the per-pass timings of the GPU renderer come with that renderer.
+    /// Measure the trace backends (Mrays/s on caustic rays, checked against the CPU oracle)
+    /// instead of the GPU frame.
     #[arg(long)]
     trace: bool,
-    /// Backends to measure, comma-separated (rt-pipeline, ray-query, compute-bvh, cpu);
-    /// default every one this device can make. One that cannot be made is reported and left
-    /// out.
+    /// `--trace`: backends to measure, comma-separated (rt-pipeline, ray-query, compute-bvh,
+    /// cpu); default every one this device can make. One that cannot be made is reported
+    /// and left out.
     #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = trace::parse_backend)]
     backends: Option<Vec<TraceBackend>>,
-    /// Ray-grid sides, comma-separated: N traces N x N rays from the water plane.
-    #[arg(
-        long,
-        value_name = "LIST",
-        value_delimiter = ',',
-        value_parser = bench::parse_grid,
-        default_values = ["64", "256", "1024", "2048"]
-    )]
-    rays: Vec<u32>,
-    /// Floor triangles of each scene, comma-separated (k and M suffixes allowed).
-    #[arg(
-        long,
-        value_name = "LIST",
-        value_delimiter = ',',
-        value_parser = bench::parse_triangles,
-        default_values = ["10k", "100k", "1M"]
-    )]
-    triangles: Vec<usize>,
-    /// Timed runs per measurement, after one warm-up run.
-    #[arg(long, default_value_t = 9, value_parser = clap::value_parser!(u32).range(1..=1000))]
-    repeat: u32,
-    /// Also write the device, the driver and every row as JSON to this file.
+    /// `--trace`: ray-grid sides, comma-separated: N traces N x N rays from the water plane
+    /// (default 64,256,1024,2048).
+    #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = bench::parse_grid)]
+    rays: Option<Vec<u32>>,
+    /// `--trace`: floor triangles of each scene, comma-separated, k and M suffixes allowed
+    /// (default 10k,100k,1M).
+    #[arg(long, value_name = "LIST", value_delimiter = ',', value_parser = bench::parse_triangles)]
+    triangles: Option<Vec<usize>>,
+    /// `--trace`: timed runs per measurement, after one warm-up run (default 9).
+    #[arg(long, value_parser = clap::value_parser!(u32).range(1..=1000))]
+    repeat: Option<u32>,
+    /// GPU frame: scene file (TOML); the built-in default scene when absent.
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// GPU frame: camera preset from the scene, or `default`.
+    #[arg(long)]
+    camera: Option<String>,
+    /// GPU frame: image width in pixels (default 1920).
+    #[arg(long)]
+    width: Option<u32>,
+    /// GPU frame: image height in pixels (default 1080).
+    #[arg(long)]
+    height: Option<u32>,
+    /// GPU frame: caustics-map side, a power of two from 16 to 4096 (default the scene's
+    /// `render.caustics_map`, 2048 in the default scene).
+    #[arg(long, value_name = "N")]
+    caustics_map: Option<u32>,
+    /// GPU frame: timed frames (default 100); frame k is the scene at k/60 s.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=100_000))]
+    frames: Option<u32>,
+    /// GPU frame: untimed frames before the timed ones (default 10).
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(0..=10_000))]
+    warmup: Option<u32>,
+    /// GPU frame: trace backend of the renderer (auto, rt-pipeline, ray-query, compute-bvh),
+    /// as `render --trace`; named differently because `--trace` picks the trace benchmark.
+    #[arg(long, value_name = "BACKEND", value_parser = trace::parse_choice)]
+    tracer: Option<TraceChoice>,
+    /// Also write the device, the driver, the settings and every row or pass as JSON to this
+    /// file.
     #[arg(long, value_name = "FILE")]
     json: Option<PathBuf>,
     /// Enable the Vulkan validation layer (slower; checks the benchmark's Vulkan use) and
-    /// fail on any validation error.
+    /// fail on any validation error (and, for the GPU frame, any leaked allocation).
     #[arg(long)]
     validate: bool,
 }
@@ -160,7 +199,7 @@ fn main() -> ExitCode {
             validate,
             trace,
         } => info(scene.as_deref(), validate, trace),
-        Command::Bench(args) => bench_trace(args),
+        Command::Bench(args) => bench(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -171,62 +210,198 @@ fn main() -> ExitCode {
     }
 }
 
-/// `render --backend gpu`: one frame of the GPU pipeline (`gpu_frame.rs`), written as the
-/// reference backend writes its layers (PNG of the beauty, multi-layer EXR).
+/// The output files of frame `index` of a render of `frames` frames: the names given, or
+/// numbered ones for a sequence.
+fn frame_files(args: &RenderArgs, index: u32) -> (PathBuf, PathBuf) {
+    if args.frames == 1 {
+        return (args.out.clone(), args.exr.clone());
+    }
+    let digits = output::frame_digits(args.frames);
+    (
+        output::frame_path(&args.out, index, digits),
+        output::frame_path(&args.exr, index, digits),
+    )
+}
+
+/// A progress bar over `len` steps on stderr (drawn only when stderr is a terminal).
+fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
+    let bar = indicatif::ProgressBar::new(len);
+    bar.set_style(
+        indicatif::ProgressStyle::with_template(template)
+            .expect("the progress template is valid")
+            .progress_chars("=> "),
+    );
+    bar
+}
+
+/// "wrote A and B", or the first and last files of a sequence.
+fn wrote_message(args: &RenderArgs) -> String {
+    if args.frames == 1 {
+        return format!("wrote {} and {}", args.out.display(), args.exr.display());
+    }
+    let (first_png, first_exr) = frame_files(args, 0);
+    let (last_png, last_exr) = frame_files(args, args.frames - 1);
+    format!(
+        "wrote {} frames: {} .. {} and {} .. {}",
+        args.frames,
+        first_png.display(),
+        last_png.display(),
+        first_exr.display(),
+        last_exr.display()
+    )
+}
+
+/// After a validated GPU run: fails on any validation error or anything left allocated once
+/// every user of `ctx` is gone.
+fn finish_validation(ctx: Arc<caustics_gpu::Context>) -> Result<()> {
+    let ctx = Arc::into_inner(ctx).context("the GPU context is still shared")?;
+    let errors = ctx.validation_errors();
+    if !errors.is_empty() {
+        bail!("validation errors:\n{}", errors.join("\n"));
+    }
+    let leaks = ctx.leak_report();
+    if !leaks.is_empty() {
+        bail!("leaked GPU objects: {leaks}");
+    }
+    eprintln!("validation: no errors, no leaks");
+    Ok(())
+}
+
+/// The GPU context of `render` and `bench`, with what to do when there is none.
+fn gpu_context(validate: bool, what: &str) -> Result<Arc<caustics_gpu::Context>> {
+    let ctx = caustics_gpu::Context::new(&caustics_gpu::ContextOptions {
+        validation: validate,
+        ..Default::default()
+    })
+    .with_context(|| format!("{what} needs a Vulkan device"))?;
+    Ok(Arc::new(ctx))
+}
+
+/// `render --backend gpu` (the default): the frames of the GPU pipeline (`gpu_frame.rs`), one
+/// renderer for the whole sequence, written as the reference backend writes its layers (PNG
+/// of the beauty, multi-layer EXR).
 fn render_gpu(
     args: &RenderArgs,
     scene: &Scene,
     camera: &scene::Camera,
     options: &RenderOptions,
     exposure: f32,
+    caustics_map: u32,
+    times: &[f32],
 ) -> Result<()> {
-    let ctx = caustics_gpu::Context::new(&caustics_gpu::ContextOptions {
-        validation: args.validate,
-        ..Default::default()
-    })
-    .context("the GPU backend needs a Vulkan device")?;
-    let ctx = Arc::new(ctx);
+    let ctx = gpu_context(
+        args.validate,
+        "the GPU backend (the default; `--backend reference` renders on the CPU without one)",
+    )?;
     let settings = gpu_frame::GpuRenderSettings {
         width: options.width,
         height: options.height,
-        caustics_map: scene.render.caustics_map,
+        caustics_map,
         max_tessellation: scene.render.max_tessellation,
         denoise: scene.render.denoise,
         trace: args.trace,
     };
     let start = std::time::Instant::now();
-    let images = {
-        let mut renderer = gpu_frame::GpuRenderer::new(ctx.clone(), scene, camera, &settings)?;
-        renderer.render_frame(args.time)?
+    let mut renderer = match gpu_frame::GpuRenderer::new(ctx.clone(), scene, camera, &settings) {
+        Ok(r) => r,
+        // That one already names the way out.
+        Err(e @ gpu_frame::GpuFrameError::SpotLight) => return Err(e.into()),
+        Err(e) => {
+            return Err(anyhow::Error::new(e).context(format!(
+                "the GPU path cannot run on `{}` (`--backend reference` renders with the CPU \
+                 reference renderer)",
+                ctx.device_info().name
+            )));
+        }
     };
-    let seconds = start.elapsed().as_secs_f64();
-    output::write_png(&args.out, &images.beauty, exposure)?;
-    output::write_gpu_exr(&args.exr, &images)?;
-    eprintln!(
-        "rendered {}x{} on the GPU ({}, caustics map {}^2) in {seconds:.2} s",
-        options.width,
-        options.height,
-        ctx.device_info().name,
-        settings.caustics_map
-    );
-    for t in &images.times {
-        eprintln!("  {:<28} {:>9.3} ms", t.name, t.milliseconds);
+    let backend = renderer.trace_backend();
+    let bar = if times.len() > 1 {
+        progress_bar(
+            times.len() as u64,
+            "{spinner} rendering [{bar:40}] {pos}/{len} frames {elapsed} (eta {eta})",
+        )
+    } else {
+        indicatif::ProgressBar::hidden()
+    };
+    let mut frame_times = Vec::with_capacity(times.len());
+    for (i, &t) in times.iter().enumerate() {
+        let images = renderer
+            .render_frame(t)
+            .with_context(|| format!("frame {i} (t = {t} s)"))?;
+        let (png, exr) = frame_files(args, i as u32);
+        output::write_png(&png, &images.beauty, exposure)?;
+        output::write_gpu_exr(&exr, &images)?;
+        frame_times.push(images.times);
+        bar.inc(1);
     }
-    eprintln!("wrote {} and {}", args.out.display(), args.exr.display());
-    drop(images);
+    bar.finish_and_clear();
+    drop(renderer);
+    let seconds = start.elapsed().as_secs_f64();
+    let device = &ctx.device_info().name;
+    if let [times] = frame_times.as_slice() {
+        eprintln!(
+            "rendered {}x{} on the GPU ({device}, caustics map {caustics_map}^2, --trace \
+             {backend}) in {seconds:.2} s",
+            options.width, options.height,
+        );
+        for t in times {
+            eprintln!("  {:<28} {:>9.3} ms", t.name, t.milliseconds);
+        }
+    } else {
+        eprintln!(
+            "rendered {} frames of {}x{} on the GPU ({device}, caustics map {caustics_map}^2, \
+             --trace {backend}) at {} fps (t = {} to {} s) in {seconds:.2} s ({:.3} s per \
+             frame); median GPU ms per pass:",
+            times.len(),
+            options.width,
+            options.height,
+            args.fps,
+            times[0],
+            times[times.len() - 1],
+            seconds / times.len() as f64,
+        );
+        let names: Vec<&str> = frame_times[0].iter().map(|p| p.name.as_str()).collect();
+        for name in names {
+            let samples: Vec<f64> = frame_times
+                .iter()
+                .map(|f| {
+                    f.iter()
+                        .filter(|p| p.name == name)
+                        .map(|p| p.milliseconds)
+                        .sum()
+                })
+                .collect();
+            let (median, _, _) = bench::statistics(&samples);
+            eprintln!("  {name:<28} {median:>9.3} ms");
+        }
+    }
+    eprintln!("{}", wrote_message(args));
     if args.validate {
-        let ctx = Arc::into_inner(ctx).context("the GPU context is still shared")?;
-        let errors = ctx.validation_errors();
-        if !errors.is_empty() {
-            bail!("validation errors:\n{}", errors.join("\n"));
-        }
-        let leaks = ctx.leak_report();
-        if !leaks.is_empty() {
-            bail!("leaked GPU objects: {leaks}");
-        }
-        eprintln!("validation: no errors, no leaks");
+        finish_validation(ctx)?;
     }
     Ok(())
+}
+
+/// A caustics-map side from the command line: what the scene files allow
+/// (`render.caustics_map`).
+fn check_caustics_map(flag: &str, n: u32) -> Result<u32> {
+    if !(16..=4096).contains(&n) || !n.is_power_of_two() {
+        bail!("{flag} {n} is out of range: use a power of two from 16 to 4096");
+    }
+    Ok(n)
+}
+
+/// The scene's camera `name` (a preset or `default`), or an error listing them.
+fn pick_camera(scene: &Scene, name: &str) -> Result<scene::Camera> {
+    scene.camera_named(name).copied().with_context(|| {
+        let names: Vec<&str> = std::iter::once("default")
+            .chain(scene.camera_presets.iter().map(|(n, _)| n.as_str()))
+            .collect();
+        format!(
+            "the scene has no camera `{name}`: use one of {}",
+            names.join(", ")
+        )
+    })
 }
 
 fn load_scene(path: Option<&Path>) -> Result<Scene> {
@@ -244,6 +419,39 @@ fn render(args: RenderArgs) -> Result<()> {
             args.trace
         );
     }
+    if args.backend == Backend::Reference && args.caustics_map.is_some() {
+        bail!(
+            "--caustics-map applies to the GPU backend (`--backend gpu`): the reference \
+             renderer has no caustics map, so leave it out"
+        );
+    }
+    if args.backend == Backend::Gpu {
+        for (flag, given) in [
+            ("--photons", args.photons.is_some()),
+            ("--spp", args.spp.is_some()),
+            ("--seed", args.seed.is_some()),
+        ] {
+            if given {
+                bail!(
+                    "{flag} applies to the reference renderer (`--backend reference`); the GPU \
+                     backend, the default, does not use it"
+                );
+            }
+        }
+    }
+    if args.frames == 0 {
+        bail!("--frames must be at least 1, got 0");
+    }
+    if !(args.fps.is_finite() && args.fps > 0.0) {
+        bail!(
+            "--fps must be a positive number of frames per second, got {}",
+            args.fps
+        );
+    }
+    let caustics_map = args
+        .caustics_map
+        .map(|n| check_caustics_map("--caustics-map", n))
+        .transpose()?;
     if args.backend == Backend::Gpu
         && let TraceChoice::Backend(b) = args.trace
         && b != TraceBackend::Cpu
@@ -258,15 +466,7 @@ fn render(args: RenderArgs) -> Result<()> {
     let scene = load_scene(args.scene.as_deref())?;
     let camera = match &args.camera {
         None => scene.camera,
-        Some(name) => *scene.camera_named(name).with_context(|| {
-            let names: Vec<&str> = std::iter::once("default")
-                .chain(scene.camera_presets.iter().map(|(n, _)| n.as_str()))
-                .collect();
-            format!(
-                "the scene has no camera `{name}`: use one of {}",
-                names.join(", ")
-            )
-        })?,
+        Some(name) => pick_camera(&scene, name)?,
     };
     if !args.time.is_finite() {
         bail!(
@@ -320,34 +520,67 @@ fn render(args: RenderArgs) -> Result<()> {
         }
     }
 
-    if args.backend == Backend::Gpu {
-        return render_gpu(&args, &scene, &camera, &options, exposure);
+    // Frame i of a sequence is at t0 + i / fps; a sum in f64 keeps late frames on the grid.
+    let times: Vec<f32> = (0..args.frames)
+        .map(|i| (f64::from(args.time) + f64::from(i) / f64::from(args.fps)) as f32)
+        .collect();
+    if let Some(t) = times.iter().find(|t| !t.is_finite()) {
+        bail!("--time, --frames and --fps give a frame time of {t} s, which is not finite");
     }
-    let bar = indicatif::ProgressBar::new(1000);
-    bar.set_style(
-        indicatif::ProgressStyle::with_template(
-            "{spinner} rendering [{bar:40}] {percent:>3}% {elapsed} (eta {eta})",
-        )
-        .expect("the progress template is valid")
-        .progress_chars("=> "),
-    );
-    let report = |fraction: f64| bar.set_position((fraction * 1000.0) as u64);
-    let layers = caustics_reference::render(&scene, &camera, &options, &report)?;
-    bar.finish_and_clear();
 
-    output::write_png(&args.out, &layers.beauty, exposure)?;
-    output::write_exr(&args.exr, &layers)?;
-    let s = &layers.stats;
-    eprintln!(
-        "rendered {}x{} with {} photons ({} reached the water) in {:.1} s; kernel radius {:.4} m",
-        options.width,
-        options.height,
-        s.photons.emitted,
-        s.photons.reached_water,
-        s.seconds,
-        s.kernel_radius
+    if args.backend == Backend::Gpu {
+        let map = caustics_map.unwrap_or(scene.render.caustics_map);
+        return render_gpu(&args, &scene, &camera, &options, exposure, map, &times);
+    }
+    let frames = u64::from(args.frames);
+    let bar = progress_bar(
+        frames * 1000,
+        if frames == 1 {
+            "{spinner} rendering [{bar:40}] {percent:>3}% {elapsed} (eta {eta})"
+        } else {
+            "{spinner} rendering [{bar:40}] {percent:>3}% frame {msg} {elapsed} (eta {eta})"
+        },
     );
-    eprintln!("wrote {} and {}", args.out.display(), args.exr.display());
+    let mut seconds = 0.0;
+    for (i, &t) in times.iter().enumerate() {
+        options.time = t;
+        bar.set_message(format!("{}/{frames}", i + 1));
+        let base = i as u64 * 1000;
+        let report = |fraction: f64| bar.set_position(base + (fraction * 1000.0) as u64);
+        let layers = caustics_reference::render(&scene, &camera, &options, &report)?;
+        let (png, exr) = frame_files(&args, i as u32);
+        output::write_png(&png, &layers.beauty, exposure)?;
+        output::write_exr(&exr, &layers)?;
+        let s = &layers.stats;
+        seconds += s.seconds;
+        if frames == 1 {
+            bar.finish_and_clear();
+            eprintln!(
+                "rendered {}x{} with {} photons ({} reached the water) in {:.1} s; kernel \
+                 radius {:.4} m",
+                options.width,
+                options.height,
+                s.photons.emitted,
+                s.photons.reached_water,
+                s.seconds,
+                s.kernel_radius
+            );
+        }
+    }
+    bar.finish_and_clear();
+    if frames > 1 {
+        eprintln!(
+            "rendered {frames} frames of {}x{} with {} photons each at {} fps (t = {} to {} s) \
+             in {seconds:.1} s",
+            options.width,
+            options.height,
+            options.photons,
+            args.fps,
+            times[0],
+            times[times.len() - 1]
+        );
+    }
+    eprintln!("{}", wrote_message(&args));
     Ok(())
 }
 
@@ -431,8 +664,8 @@ fn info(path: Option<&Path>, validate: bool, trace: Option<TraceChoice>) -> Resu
         rayon_threads()
     );
     println!(
-        "  gpu (Vulkan): `render --backend gpu`, sun light only (spot lights: not yet); \
-         `--backend reference` is the default"
+        "  gpu (Vulkan): the default of `render` (`--backend gpu`), sun light only (spot \
+         lights: not yet, use `--backend reference`)"
     );
     vulkan_info(validate, trace, &trace::scene_instances(&scene))
 }
@@ -602,12 +835,36 @@ fn trace_choice_report(
     }
 }
 
-/// `bench --trace`: runs the trace benchmark, prints its table and writes the JSON.
-fn bench_trace(args: BenchArgs) -> Result<()> {
-    if !args.trace {
+/// `bench`: the GPU-frame benchmark, or with `--trace` the trace benchmark. Options of the
+/// other one are refused rather than ignored.
+fn bench(args: BenchArgs) -> Result<()> {
+    let trace_only = [
+        ("--backends", args.backends.is_some()),
+        ("--rays", args.rays.is_some()),
+        ("--triangles", args.triangles.is_some()),
+        ("--repeat", args.repeat.is_some()),
+    ];
+    let frame_only = [
+        ("--scene", args.scene.is_some()),
+        ("--camera", args.camera.is_some()),
+        ("--width", args.width.is_some()),
+        ("--height", args.height.is_some()),
+        ("--caustics-map", args.caustics_map.is_some()),
+        ("--frames", args.frames.is_some()),
+        ("--warmup", args.warmup.is_some()),
+        ("--tracer", args.tracer.is_some()),
+    ];
+    if args.trace {
+        if let Some((flag, _)) = frame_only.iter().find(|(_, given)| *given) {
+            bail!(
+                "{flag} applies to the GPU-frame benchmark (`caustics bench` without --trace), \
+                 not to `bench --trace`"
+            );
+        }
+    } else if let Some((flag, _)) = trace_only.iter().find(|(_, given)| *given) {
         bail!(
-            "`caustics bench` needs --trace: the per-pass timings of the GPU renderer are not \
-             part of this build yet; `caustics bench --trace` measures the trace backends"
+            "{flag} applies to the trace benchmark: add --trace (`caustics bench --trace \
+             {flag} ...`)"
         );
     }
     if let Some(path) = &args.json
@@ -621,21 +878,94 @@ fn bench_trace(args: BenchArgs) -> Result<()> {
             dir.display()
         );
     }
+    if args.trace {
+        bench_trace(&args)
+    } else {
+        bench_frame(&args)
+    }
+}
+
+/// The command line as typed, for the JSON reports.
+fn command_line() -> String {
+    std::iter::once("caustics".to_string())
+        .chain(std::env::args().skip(1))
+        .collect::<Vec<_>>()
+        .join(" ")
+}
+
+/// `bench` without `--trace`: the GPU frame's per-pass times, table and JSON.
+fn bench_frame(args: &BenchArgs) -> Result<()> {
+    let scene = load_scene(args.scene.as_deref())?;
+    let (camera, camera_name) = match &args.camera {
+        None => (scene.camera, "default".to_string()),
+        Some(name) => (pick_camera(&scene, name)?, name.clone()),
+    };
+    let width = args.width.unwrap_or(frame_bench::DEFAULT_WIDTH);
+    let height = args.height.unwrap_or(frame_bench::DEFAULT_HEIGHT);
+    if !(2..=16384).contains(&width) || !(2..=16384).contains(&height) {
+        bail!(
+            "image size {width}x{height} is out of range: width and height must be 2 to 16384"
+        );
+    }
+    let caustics_map = match args.caustics_map {
+        Some(n) => check_caustics_map("--caustics-map", n)?,
+        None => scene.render.caustics_map,
+    };
+    let config = frame_bench::Config {
+        scene: &scene,
+        scene_name: match &scene.source {
+            Some(p) => p.display().to_string(),
+            None => "built-in default".to_string(),
+        },
+        camera,
+        camera_name,
+        width,
+        height,
+        caustics_map,
+        frames: args.frames.unwrap_or(frame_bench::DEFAULT_FRAMES),
+        warmup: args.warmup.unwrap_or(frame_bench::DEFAULT_WARMUP),
+        trace: args.tracer.unwrap_or(TraceChoice::Auto),
+        validate: args.validate,
+    };
+    let report = frame_bench::run(&config)?;
+    print!("{}", output::frame_bench_table(&report));
+    if let Some(path) = &args.json {
+        output::write_frame_bench_json(path, &report, &command_line())?;
+        eprintln!("wrote {}", path.display());
+    }
+    if !report.validation_errors.is_empty() {
+        bail!(
+            "validation reported {} error(s) during the benchmark:\n{}",
+            report.validation_errors.len(),
+            report.validation_errors.join("\n")
+        );
+    }
+    if let Some(leaks) = &report.leaks {
+        bail!("leaked GPU objects after the benchmark: {leaks}");
+    }
+    if args.validate {
+        eprintln!("validation: no errors, no leaks");
+    }
+    Ok(())
+}
+
+/// `bench --trace`: runs the trace benchmark, prints its table and writes the JSON.
+fn bench_trace(args: &BenchArgs) -> Result<()> {
     let config = bench::Config {
         backends: args.backends.clone(),
-        triangles: dedup(&args.triangles),
-        grids: dedup(&args.rays),
-        repeat: args.repeat as usize,
+        triangles: dedup(
+            args.triangles
+                .as_deref()
+                .unwrap_or(&[10_000, 100_000, 1_000_000]),
+        ),
+        grids: dedup(args.rays.as_deref().unwrap_or(&[64, 256, 1024, 2048])),
+        repeat: args.repeat.unwrap_or(9) as usize,
         validate: args.validate,
     };
     let report = bench::run(&config)?;
     print!("{}", output::bench_table(&report));
     if let Some(path) = &args.json {
-        let command = std::iter::once("caustics".to_string())
-            .chain(std::env::args().skip(1))
-            .collect::<Vec<_>>()
-            .join(" ");
-        output::write_bench_json(path, &report, &command)?;
+        output::write_bench_json(path, &report, &command_line())?;
         eprintln!("wrote {}", path.display());
     }
     if !report.validation_errors.is_empty() {

@@ -1,12 +1,12 @@
 //! Writing results. Renders: a tone-mapped 8-bit sRGB PNG of the beauty layer and a linear
 //! single-part multi-layer OpenEXR file whose channels are named `layer.channel`
 //! (`beauty.R`, `direct.G`, `depth.Z`, `normal.X`, ...), which compositors read as layers.
-//! Trace benchmarks (`bench::Report`): a Markdown table for the terminal and BENCHMARKS.md,
-//! and a JSON file with the device, the driver and every row (written by hand: the
-//! workspace has no JSON dependency).
+//! Trace benchmarks (`bench::Report`) and GPU-frame benchmarks (`frame_bench::Report`): a
+//! Markdown table for the terminal and BENCHMARKS.md, and a JSON file with the device, the
+//! driver and every row or pass (written by hand: the workspace has no JSON dependency).
 
 use std::fmt::Write as _;
-use std::path::Path;
+use std::path::{Path, PathBuf};
 
 use anyhow::{Context, Result};
 use caustics_core::image::ImageRgb;
@@ -15,6 +15,28 @@ use caustics_reference::Layers;
 use glam::Vec3;
 
 use crate::bench::{self, Clock, Report, Row};
+use crate::frame_bench::{Report as FrameReport, Series};
+
+/// Zero-padded digits of the frame numbers of a sequence of `frames`: at least four, more
+/// when the last frame number needs them.
+pub fn frame_digits(frames: u32) -> usize {
+    frames.saturating_sub(1).to_string().len().max(4)
+}
+
+/// `path` with `_` and frame `index` (zero-padded to `digits`) before its extension:
+/// `caustics.png` becomes `caustics_0007.png`.
+pub fn frame_path(path: &Path, index: u32, digits: usize) -> PathBuf {
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy().into_owned())
+        .unwrap_or_default();
+    let mut name = format!("{stem}_{index:0digits$}");
+    if let Some(ext) = path.extension() {
+        name.push('.');
+        name.push_str(&ext.to_string_lossy());
+    }
+    path.with_file_name(name)
+}
 
 /// Middle grey the log-average luminance maps to before the exposure offset.
 const KEY: f32 = 0.18;
@@ -444,9 +466,179 @@ pub fn write_bench_json(path: &Path, report: &Report, command: &str) -> Result<(
         .with_context(|| format!("cannot write `{}`", path.display()))
 }
 
+/// The frame benchmark as a Markdown table (one row per pass, then the total and the host
+/// time), then notes: how it was measured, the settings and the device.
+pub fn frame_bench_table(report: &FrameReport) -> String {
+    let mut t = String::new();
+    let _ = writeln!(t, "| pass | median ms | p95 ms | min ms | max ms |");
+    let _ = writeln!(t, "|---|---|---|---|---|");
+    let row = |t: &mut String, s: &Series, bold: bool| {
+        let name = if bold {
+            format!("**{}**", s.name)
+        } else {
+            s.name.clone()
+        };
+        let _ = writeln!(
+            t,
+            "| {name} | {} | {} | {} | {} |",
+            ms(s.median_ms),
+            s.p95_ms.map_or("-".to_string(), ms),
+            ms(s.min_ms),
+            ms(s.max_ms)
+        );
+    };
+    for p in &report.passes {
+        row(&mut t, p, false);
+    }
+    row(&mut t, &report.total, true);
+    row(&mut t, &report.host, false);
+    let _ = writeln!(t);
+    let d = &report.device;
+    let _ = writeln!(
+        t,
+        "GPU milliseconds per pass from timestamp queries, median and p95 over {} frames after \
+         {} warm-up frames (p95 from {} frames up); total: each frame's passes summed; host \
+         frame: wall clock of one frame's water, uploads, recording, submission and wait (no \
+         read-back). Frame k is the scene at k/60 s.",
+        report.frames,
+        report.warmup,
+        bench::P95_MIN_RUNS
+    );
+    let _ = writeln!(
+        t,
+        "Settings: {}x{}, caustics map {}^2, scene {}, camera {}, trace backend {}.",
+        report.width,
+        report.height,
+        report.caustics_map,
+        report.scene,
+        report.camera,
+        report.trace_backend
+    );
+    let _ = writeln!(
+        t,
+        "Device: {} ({}), driver {}, Vulkan {}{}.",
+        d.name,
+        d.kind,
+        d.driver,
+        d.api,
+        if report.validation {
+            ", validation on (timings are not representative)"
+        } else {
+            ""
+        }
+    );
+    t
+}
+
+fn json_series(s: &Series, indent: &str) -> String {
+    let samples: Vec<String> = s.samples_ms.iter().map(|v| json_num(*v)).collect();
+    format!(
+        "{{\"name\": {}, \"median_ms\": {}, \"p95_ms\": {}, \"min_ms\": {}, \"max_ms\": {},\n{indent}  \"samples_ms\": [{}]}}",
+        json_str(&s.name),
+        json_num(s.median_ms),
+        s.p95_ms.map_or("null".to_string(), json_num),
+        json_num(s.min_ms),
+        json_num(s.max_ms),
+        samples.join(", ")
+    )
+}
+
+fn json_memory(m: &caustics_gpu::MemoryUsage) -> String {
+    format!(
+        "{{\"allocations\": {}, \"allocated_bytes\": {}, \"reserved_bytes\": {}, \"blocks\": {}, \"live_buffers\": {}, \"live_images\": {}, \"objects_created\": {}}}",
+        m.allocations,
+        m.allocated_bytes,
+        m.reserved_bytes,
+        m.blocks,
+        m.live_buffers,
+        m.live_images,
+        m.created
+    )
+}
+
+/// The frame benchmark as JSON: the command line, the device and driver, the settings, every
+/// pass with its statistics and all samples, the total and host series, and the allocator
+/// after the warm-up and after the last frame.
+pub fn frame_bench_json(report: &FrameReport, command: &str) -> String {
+    let mut j = String::new();
+    let d = &report.device;
+    let _ = writeln!(j, "{{");
+    let _ = writeln!(j, "  \"command\": {},", json_str(command));
+    let _ = writeln!(j, "  \"benchmark\": \"gpu frame\",");
+    let _ = writeln!(j, "  \"device\": {},", json_str(&d.name));
+    let _ = writeln!(j, "  \"device_kind\": {},", json_str(&d.kind));
+    let _ = writeln!(j, "  \"driver\": {},", json_str(&d.driver));
+    let _ = writeln!(j, "  \"vulkan\": {},", json_str(&d.api));
+    let _ = writeln!(j, "  \"validation\": {},", report.validation);
+    let _ = writeln!(j, "  \"settings\": {{");
+    let _ = writeln!(j, "    \"scene\": {},", json_str(&report.scene));
+    let _ = writeln!(j, "    \"camera\": {},", json_str(&report.camera));
+    let _ = writeln!(j, "    \"width\": {},", report.width);
+    let _ = writeln!(j, "    \"height\": {},", report.height);
+    let _ = writeln!(j, "    \"caustics_map\": {},", report.caustics_map);
+    let _ = writeln!(
+        j,
+        "    \"trace_backend\": {},",
+        json_str(report.trace_backend.name())
+    );
+    let _ = writeln!(j, "    \"frames\": {},", report.frames);
+    let _ = writeln!(j, "    \"warmup_frames\": {},", report.warmup);
+    let _ = writeln!(
+        j,
+        "    \"frame_step_s\": {}",
+        json_num(crate::frame_bench::FRAME_STEP_S)
+    );
+    let _ = writeln!(j, "  }},");
+    let _ = writeln!(j, "  \"passes\": [");
+    for (k, p) in report.passes.iter().enumerate() {
+        let comma = if k + 1 < report.passes.len() { "," } else { "" };
+        let _ = writeln!(j, "    {}{comma}", json_series(p, "    "));
+    }
+    let _ = writeln!(j, "  ],");
+    let _ = writeln!(j, "  \"total\": {},", json_series(&report.total, "  "));
+    let _ = writeln!(j, "  \"host_frame\": {},", json_series(&report.host, "  "));
+    let _ = writeln!(
+        j,
+        "  \"memory_after_warmup\": {},",
+        json_memory(&report.memory_after_warmup)
+    );
+    let _ = writeln!(
+        j,
+        "  \"memory_after_last_frame\": {},",
+        json_memory(&report.memory_after_last)
+    );
+    let _ = writeln!(
+        j,
+        "  \"objects_created_per_frame\": {}",
+        json_num(report.objects_created_per_frame())
+    );
+    let _ = writeln!(j, "}}");
+    j
+}
+
+pub fn write_frame_bench_json(path: &Path, report: &FrameReport, command: &str) -> Result<()> {
+    std::fs::write(path, frame_bench_json(report, command))
+        .with_context(|| format!("cannot write `{}`", path.display()))
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn frame_paths_are_zero_padded_before_the_extension() {
+        assert_eq!(frame_digits(1), 4);
+        assert_eq!(frame_digits(10_000), 4);
+        assert_eq!(frame_digits(10_001), 5);
+        assert_eq!(
+            frame_path(Path::new("caustics.png"), 7, 4),
+            PathBuf::from("caustics_0007.png")
+        );
+        assert_eq!(
+            frame_path(Path::new("out/run.1.exr"), 12345, 5),
+            PathBuf::from("out/run.1_12345.exr")
+        );
+    }
 
     #[test]
     fn json_strings_are_escaped() {

@@ -62,8 +62,7 @@ fn a_thousand_frames_leak_nothing_and_keep_the_allocator_steady() {
     let seconds = start.elapsed().as_secs_f64();
     let last = ctx.memory_usage();
     let (settled, settled_beauty) = settled.expect("frame 10 ran");
-    let created_per_frame =
-        (last.created - settled.created) as f64 / f64::from(FRAMES - SETTLED);
+    let created_per_frame = (last.created - settled.created) as f64 / f64::from(FRAMES - SETTLED);
     eprintln!(
         "{FRAMES} frames on {} with --trace {} in {seconds:.1} s; after frame {SETTLED}: \
          {settled:?}; after frame {FRAMES}: {last:?}; {created_per_frame:.2} transient \
@@ -93,7 +92,10 @@ fn a_thousand_frames_leak_nothing_and_keep_the_allocator_steady() {
     );
     // The last frame is still a frame: finite, and another one than frame 10 (the water and
     // the box moved).
-    let beauty = renderer.read_back().expect("the last frame reads back").beauty;
+    let beauty = renderer
+        .read_back()
+        .expect("the last frame reads back")
+        .beauty;
     assert!(
         beauty.pixels.iter().all(|p| p.is_finite()),
         "the last frame is not finite"

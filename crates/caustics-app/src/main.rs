@@ -89,15 +89,25 @@ struct RenderArgs {
     height: Option<u32>,
     /// Frame time in seconds (water simulation and animation); of the first frame of a
     /// sequence.
-    #[arg(long, default_value_t = 0.0)]
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
     time: f32,
     /// Frames to render. More than one writes an animation sequence, frame i at
     /// --time + i / --fps, to numbered files: `--out caustics.png` becomes
     /// `caustics_0000.png`, `caustics_0001.png`, ... (the same for --exr).
-    #[arg(long, value_name = "N", default_value_t = 1)]
+    #[arg(
+        long,
+        value_name = "N",
+        default_value_t = 1,
+        allow_negative_numbers = true
+    )]
     frames: u32,
     /// Frames per second of a sequence (--frames).
-    #[arg(long, value_name = "F", default_value_t = 30.0)]
+    #[arg(
+        long,
+        value_name = "F",
+        default_value_t = 30.0,
+        allow_negative_numbers = true
+    )]
     fps: f32,
     /// GPU backend: caustics-map side in texels, a power of two from 16 to 4096 (overrides
     /// `render.caustics_map`).
@@ -903,9 +913,7 @@ fn bench_frame(args: &BenchArgs) -> Result<()> {
     let width = args.width.unwrap_or(frame_bench::DEFAULT_WIDTH);
     let height = args.height.unwrap_or(frame_bench::DEFAULT_HEIGHT);
     if !(2..=16384).contains(&width) || !(2..=16384).contains(&height) {
-        bail!(
-            "image size {width}x{height} is out of range: width and height must be 2 to 16384"
-        );
+        bail!("image size {width}x{height} is out of range: width and height must be 2 to 16384");
     }
     let caustics_map = match args.caustics_map {
         Some(n) => check_caustics_map("--caustics-map", n)?,

@@ -1,8 +1,8 @@
 //! The `caustics` binary as a user runs it: every class of bad input gives one clear message
-//! and exit code 2, never a panic; a small render writes a valid PNG and a layered EXR;
-//! `info` reports every trace backend and `info --trace` one, consistently; `bench --trace`
-//! at tiny sizes prints its table and writes JSON on the machine's Vulkan device (lavapipe
-//! in CI).
+//! and exit code 2, never a panic; a small render writes a valid PNG and a layered EXR, and
+//! a sequence numbered ones; `info` reports every trace backend and `info --trace` one,
+//! consistently; `bench` (the GPU frame) and `bench --trace` at tiny sizes print their
+//! tables and write JSON on the machine's Vulkan device (lavapipe in CI).
 
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
@@ -87,8 +87,37 @@ fn missing_and_unreadable_files_exit_2() {
 #[test]
 fn bad_arguments_exit_2() {
     expect_error(&["render", "--width", "0"], &["width"]);
-    expect_error(&["render", "--photons", "0"], &["--photons"]);
-    expect_error(&["render", "--spp", "0"], &["--spp"]);
+    let reference = ["render", "--backend", "reference"];
+    expect_error(
+        &[&reference[..], &["--photons", "0"]].concat(),
+        &["--photons"],
+    );
+    expect_error(&[&reference[..], &["--spp", "0"]].concat(), &["--spp"]);
+    // Options of the other renderer are refused rather than silently unused.
+    for flag in ["--photons", "--spp", "--seed"] {
+        expect_error(
+            &["render", flag, "5"],
+            &[flag, "reference renderer", "--backend reference"],
+        );
+    }
+    expect_error(
+        &[&reference[..], &["--caustics-map", "64"]].concat(),
+        &["--caustics-map", "GPU backend"],
+    );
+    for bad in ["100", "8", "8192"] {
+        expect_error(
+            &["render", "--caustics-map", bad],
+            &["--caustics-map", bad, "power of two from 16 to 4096"],
+        );
+    }
+    expect_error(&["render", "--frames", "0"], &["--frames", "at least 1"]);
+    expect_error(&["render", "--frames", "-2"], &["--frames"]);
+    for bad in ["0", "-30", "NaN", "inf"] {
+        expect_error(
+            &["render", "--frames", "3", "--fps", bad],
+            &["--fps", "positive"],
+        );
+    }
     expect_error(&["render", "--time", "NaN"], &["--time"]);
     expect_error(&["render", "--exposure", "inf"], &["--exposure"]);
     expect_error(
@@ -107,7 +136,7 @@ fn bad_trace_arguments_exit_2() {
     }
     // The reference renderer has its own CPU BVH; a named backend would be silently unused.
     expect_error(
-        &["render", "--trace", "compute-bvh"],
+        &["render", "--backend", "reference", "--trace", "compute-bvh"],
         &["--trace compute-bvh", "GPU backend", "--backend gpu"],
     );
     // The GPU frame records command buffers, which the CPU backend has not; spot lights
@@ -130,8 +159,28 @@ fn bad_trace_arguments_exit_2() {
             "--backend reference",
         ],
     );
-    expect_error(&["bench"], &["--trace"]);
-    expect_error(&["bench", "--rays", "64"], &["--trace"]);
+    // Each benchmark refuses the other one's options.
+    expect_error(&["bench", "--rays", "64"], &["--rays", "--trace"]);
+    expect_error(&["bench", "--repeat", "3"], &["--repeat", "--trace"]);
+    expect_error(
+        &["bench", "--trace", "--width", "64"],
+        &["--width", "GPU-frame benchmark"],
+    );
+    expect_error(
+        &["bench", "--trace", "--tracer", "compute-bvh"],
+        &["--tracer", "GPU-frame benchmark"],
+    );
+    expect_error(&["bench", "--frames", "0"], &["--frames"]);
+    expect_error(&["bench", "--width", "1"], &["1x1080", "2 to 16384"]);
+    expect_error(
+        &["bench", "--caustics-map", "3000"],
+        &["--caustics-map", "power of two"],
+    );
+    expect_error(
+        &["bench", "--tracer", "optix"],
+        &["--tracer", "compute-bvh"],
+    );
+    expect_error(&["bench", "--camera", "sideways"], &["sideways", "above"]);
     expect_error(&["bench", "--trace", "--rays", "0"], &["--rays", "1 to"]);
     expect_error(&["bench", "--trace", "--rays", "64,x"], &["--rays", "`x`"]);
     expect_error(&["bench", "--trace", "--triangles", "lots"], &["lots"]);
@@ -438,6 +487,8 @@ fn render_writes_png_and_layered_exr() {
     let exr = dir.join("t.exr");
     let out = caustics(&[
         "render",
+        "--backend",
+        "reference",
         "--camera",
         "below",
         "--width",
@@ -663,5 +714,234 @@ fn gpu_render_of_flat_water_matches_the_analytic_floor_irradiance() {
         worst = worst.max(err);
     }
     assert!(worst < 0.05, "floor irradiance off by {worst}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The default scene with its water grid cut from 128^2 to 16^2 vertices, written into
+/// `dir`: the beams of the full grid take seconds a frame on lavapipe, which a test of the
+/// benchmark's plumbing does not need.
+fn small_default_scene(dir: &Path) -> PathBuf {
+    let text = std::fs::read_to_string(repo().join("crates/caustics-core/src/scene/default.toml"))
+        .unwrap();
+    let small = text.replacen("resolution = 128", "resolution = 16", 1);
+    assert_ne!(small, text, "the default scene's water resolution moved");
+    let path = dir.join("small_default.toml");
+    std::fs::write(&path, small).unwrap();
+    path
+}
+
+/// Pass scopes every GPU frame records.
+const GPU_PASSES: [&str; 10] = [
+    "upload water",
+    "trace refracted water mesh",
+    "caustics map",
+    "trace caustics maps",
+    "surface splat",
+    "beams",
+    "denoise surface caustics",
+    "upsample",
+    "sun visibility",
+    "combine",
+];
+
+/// `render --frames 3 --fps 30` (the GPU backend, the default) writes three numbered PNGs and
+/// EXRs of the animated default scene, and the frames differ because the water moves.
+#[test]
+fn render_sequence_writes_numbered_png_and_exr() {
+    let dir = temp_dir("sequence");
+    let out = caustics(&[
+        "render",
+        "--frames",
+        "3",
+        "--fps",
+        "30",
+        "--width",
+        "16",
+        "--height",
+        "16",
+        "--caustics-map",
+        "64",
+        "--validate",
+        "--out",
+        dir.join("seq.png").to_str().unwrap(),
+        "--exr",
+        dir.join("seq.exr").to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("rendered 3 frames of 16x16 on the GPU")
+            && stderr.contains("caustics map 64^2")
+            && stderr.contains("t = 0 to 0.06666667 s"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("seq_0000.png .. "), "{stderr}");
+    assert!(
+        stderr.contains("validation: no errors, no leaks"),
+        "{stderr}"
+    );
+    let mut beauties = Vec::new();
+    for i in 0..3 {
+        let png = dir.join(format!("seq_{i:04}.png"));
+        let bytes = std::fs::read(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        let (beauty, w, h) = exr_layer(&dir.join(format!("seq_{i:04}.exr")), "beauty", RGB);
+        assert_eq!((w, h), (16, 16));
+        assert!(beauty.iter().flatten().all(|v| v.is_finite()));
+        beauties.push(beauty);
+    }
+    assert!(!dir.join("seq_0003.png").exists() && !dir.join("seq.png").exists());
+    assert_ne!(beauties[0], beauties[2], "the water did not move");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--backend reference` renders a sequence too, by looping the reference renderer.
+#[test]
+fn reference_sequence_writes_numbered_files() {
+    let dir = temp_dir("reference-sequence");
+    let out = caustics(&[
+        "render",
+        "--backend",
+        "reference",
+        "--frames",
+        "2",
+        "--fps",
+        "10",
+        "--time",
+        "1.5",
+        "--width",
+        "8",
+        "--height",
+        "6",
+        "--photons",
+        "2000",
+        "--spp",
+        "1",
+        "--out",
+        dir.join("r.png").to_str().unwrap(),
+        "--exr",
+        dir.join("r.exr").to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("rendered 2 frames of 8x6") && stderr.contains("t = 1.5 to 1.6 s"),
+        "{stderr}"
+    );
+    for name in ["r_0000.png", "r_0001.png", "r_0000.exr", "r_0001.exr"] {
+        assert!(dir.join(name).is_file(), "{name} missing: {stderr}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `caustics bench` (the GPU frame) at a tiny size: the table has every pass, the total and
+/// the device, and the JSON has the settings and every pass with finite median <= p95 and
+/// one sample per frame.
+#[test]
+fn bench_frame_prints_every_pass_and_writes_json() {
+    let dir = temp_dir("bench-frame");
+    let json = dir.join("frame.json");
+    let scene = small_default_scene(&dir);
+    let out = caustics(&[
+        "bench",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--camera",
+        "below",
+        "--width",
+        "16",
+        "--height",
+        "12",
+        "--caustics-map",
+        "64",
+        "--frames",
+        "6",
+        "--warmup",
+        "2",
+        "--validate",
+        "--json",
+        json.to_str().unwrap(),
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stdout}{stderr}");
+    assert!(
+        stdout.contains("| pass | median ms | p95 ms | min ms | max ms |"),
+        "{stdout}"
+    );
+    for pass in GPU_PASSES.iter().chain(&["**total**", "host frame"]) {
+        assert!(
+            stdout
+                .lines()
+                .any(|l| l.starts_with(&format!("| {pass} |"))),
+            "no row for `{pass}`: {stdout}"
+        );
+    }
+    assert!(
+        stdout.contains("Settings: 16x12, caustics map 64^2"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("Device: "), "{stdout}");
+    assert!(
+        stderr.contains("validation: no errors, no leaks"),
+        "{stderr}"
+    );
+    let report: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).expect("valid JSON");
+    assert!(
+        report["device"].as_str().is_some_and(|d| !d.is_empty()),
+        "{report}"
+    );
+    assert_eq!(report["benchmark"], "gpu frame");
+    assert_eq!(report["validation"], true);
+    let settings = &report["settings"];
+    assert_eq!(settings["width"], 16);
+    assert_eq!(settings["height"], 12);
+    assert_eq!(settings["caustics_map"], 64);
+    assert_eq!(settings["frames"], 6);
+    assert_eq!(settings["warmup_frames"], 2);
+    assert_eq!(settings["camera"], "below");
+    assert!(
+        settings["trace_backend"]
+            .as_str()
+            .is_some_and(|b| b != "cpu")
+    );
+    let passes = report["passes"].as_array().unwrap();
+    let check = |s: &serde_json::Value| {
+        let median = s["median_ms"].as_f64().unwrap();
+        let p95 = s["p95_ms"].as_f64().unwrap();
+        let (min, max) = (s["min_ms"].as_f64().unwrap(), s["max_ms"].as_f64().unwrap());
+        assert!(median.is_finite() && p95.is_finite(), "{s}");
+        assert!(
+            0.0 <= min && min <= median && median <= p95 && p95 <= max,
+            "{s}"
+        );
+        assert_eq!(s["samples_ms"].as_array().unwrap().len(), 6, "{s}");
+    };
+    for name in GPU_PASSES {
+        let p = passes
+            .iter()
+            .find(|p| p["name"] == name)
+            .unwrap_or_else(|| panic!("no pass `{name}`: {report}"));
+        check(p);
+    }
+    check(&report["total"]);
+    check(&report["host_frame"]);
+    // The total is the sum of the passes, frame by frame.
+    let sum: f64 = passes
+        .iter()
+        .map(|p| p["samples_ms"][0].as_f64().unwrap())
+        .sum();
+    let total = report["total"]["samples_ms"][0].as_f64().unwrap();
+    assert!(
+        (sum - total).abs() <= 1e-9 * total.max(1.0),
+        "{sum} vs {total}"
+    );
+    let (warm, last) = (
+        &report["memory_after_warmup"],
+        &report["memory_after_last_frame"],
+    );
+    assert_eq!(warm["allocations"], last["allocations"], "{report}");
+    assert_eq!(warm["allocated_bytes"], last["allocated_bytes"], "{report}");
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -277,13 +277,16 @@ fn finish_validation(ctx: Arc<caustics_gpu::Context>) -> Result<()> {
     Ok(())
 }
 
-/// The GPU context of `render` and `bench`, with what to do when there is none.
-fn gpu_context(validate: bool, what: &str) -> Result<Arc<caustics_gpu::Context>> {
+/// The GPU context of `render`, saying what to do when there is none.
+fn gpu_context(validate: bool) -> Result<Arc<caustics_gpu::Context>> {
     let ctx = caustics_gpu::Context::new(&caustics_gpu::ContextOptions {
         validation: validate,
         ..Default::default()
     })
-    .with_context(|| format!("{what} needs a Vulkan device"))?;
+    .context(
+        "the GPU backend (the default) needs a Vulkan device (use `--backend reference` to \
+         render on the CPU without one)",
+    )?;
     Ok(Arc::new(ctx))
 }
 
@@ -299,10 +302,7 @@ fn render_gpu(
     caustics_map: u32,
     times: &[f32],
 ) -> Result<()> {
-    let ctx = gpu_context(
-        args.validate,
-        "the GPU backend (the default; `--backend reference` renders on the CPU without one)",
-    )?;
+    let ctx = gpu_context(args.validate)?;
     let settings = gpu_frame::GpuRenderSettings {
         width: options.width,
         height: options.height,

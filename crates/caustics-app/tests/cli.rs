@@ -128,6 +128,42 @@ fn bad_arguments_exit_2() {
     expect_error(&["render", "--frobnicate"], &["--frobnicate"]);
 }
 
+/// Without a Vulkan device the GPU backend (the default of `render`) and the GPU-frame
+/// benchmark say so and name the CPU way out; the loader is pointed at a driver list that
+/// does not exist.
+#[test]
+fn no_vulkan_device_suggests_the_reference_renderer() {
+    let run = |args: &[&str]| {
+        Command::new(env!("CARGO_BIN_EXE_caustics"))
+            .args(args)
+            .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
+            .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
+            .output()
+            .expect("the caustics binary runs")
+    };
+    for (args, needles) in [
+        (
+            &["render", "--width", "8", "--height", "8"][..],
+            &["GPU backend", "Vulkan device", "--backend reference"][..],
+        ),
+        (
+            &["bench", "--width", "8", "--height", "8"][..],
+            &["GPU frame", "Vulkan device", "--backends cpu"][..],
+        ),
+    ] {
+        let out = run(args);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
+        for needle in needles {
+            assert!(
+                stderr.contains(needle),
+                "{args:?}: `{needle}` missing: {stderr}"
+            );
+        }
+    }
+}
+
 #[test]
 fn bad_trace_arguments_exit_2() {
     for name in ["optix", "auto-bvh", ""] {

@@ -11,6 +11,9 @@
 #      and 1M triangles; 64^2 to 2048^2 rays; GPU timestamps), and of the CPU backend on the
 #      16 cores up to 1024^2 rays (well under a minute together; a backend that cannot be
 #      made is reported with its reason and the rest still run),
+#   6. `caustics bench`: the GPU frame at its defaults (default scene, 1920x1080, 2048^2 map,
+#      10 warm-up and 100 timed frames at 1/60 s steps; per-pass median and p95 from GPU
+#      timestamps),
 # then prints a short table. Everything also lands in $OUT for the caller (8 files, the most
 # that come back).
 set -uo pipefail
@@ -44,7 +47,7 @@ cat /tmp/rtp_throughput.txt >> "$out/throughput.txt"
 root=$PWD
 TIMEFORMAT=%R
 mkdir -p /tmp/render
-render_s=$( { time (cd /tmp/render && "$root/.device/caustics" render --camera below --out below.png --exr below.exr > "$out/render.txt" 2>&1); } 2>&1 )
+render_s=$( { time (cd /tmp/render && "$root/.device/caustics" render --backend reference --camera below --out below.png --exr below.exr > "$out/render.txt" 2>&1); } 2>&1 )
 # The GPU frame of the default scene at 1920x1080 with its 2048^2 caustics map, from above
 # with both trace backends (per-pass GPU timestamps), the last one validated, and its PNG.
 for tr in rt-pipeline compute-bvh; do
@@ -64,6 +67,11 @@ echo "$bench_gpu"
 bench_cpu=$(.device/caustics bench --trace --backends cpu --rays 64,256,1024 --json "$out/bench_trace_cpu.json" 2>&1)
 echo "$bench_cpu"
 bench_s=$((SECONDS - bench_start))
+# The GPU frame, pass by pass (its table to the terminal, its rows to the final table).
+frame_start=$SECONDS
+bench_frame=$(.device/caustics bench --json "$out/bench_frame.json" 2>&1)
+echo "$bench_frame"
+frame_s=$((SECONDS - frame_start))
 # One final-table row per bench row ("| backend | clock | triangles | rays | median ms | p95 ms
 # | Mrays/s | same hits as CPU oracle |") and per backend that could not run.
 bench_rows() {
@@ -97,3 +105,8 @@ echo "| GPU frame 480x270 --validate | $(tail -1 /tmp/render/gpu_validate.txt) |
 echo "$bench_gpu" | bench_rows
 echo "$bench_cpu" | bench_rows
 echo "| bench --trace, both runs, wall time | ${bench_s} s |"
+echo "$bench_frame" | awk -F' *[|] *' '
+    /^[|] pass [|]/ || /^[|]---/ {next}
+    /^[|] / {printf "| bench (GPU frame 1920x1080, map 2048^2): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}
+    /^error/ {printf "| bench (GPU frame) | %s |\n", $0}'
+echo "| bench (GPU frame) $(echo "$bench_frame" | grep -m1 '^Settings:') wall time | ${frame_s} s |"

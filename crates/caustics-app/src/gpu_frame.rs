@@ -26,9 +26,9 @@
 //!    It is submitted and waited for, and returns the per-pass GPU milliseconds, so a
 //!    benchmark can time frames without reading them back;
 //! 3. read-back ([`GpuRenderer::read_back`], or both steps as
-//!    [`GpuRenderer::render_frame`]): [`FrameImages`] with beauty, the surface-caustics irradiance and radiance,
-//!    the volumetric radiance, direct light, the G-buffer's depth, normal and albedo, and
-//!    the per-pass GPU milliseconds.
+//!    [`GpuRenderer::render_frame`]): [`FrameImages`] with beauty, the surface-caustics
+//!    irradiance and radiance, the volumetric radiance, direct light, the G-buffer's depth,
+//!    normal and albedo, and the per-pass GPU milliseconds.
 //!
 //! Simplifications, each to be lifted by a later pass:
 //! - Camera rays are straight (the G-buffer does not refract at the water yet), so a camera
@@ -320,6 +320,8 @@ impl GpuRenderer {
     /// and returns each pass scope's GPU time; the images stay on the GPU until
     /// [`GpuRenderer::read_back`].
     pub fn run_frame(&mut self, t: f32) -> Result<Vec<PassTime>> {
+        // A frame that fails part-way leaves nothing whole to read back.
+        self.frame_ran = false;
         let ctx = self.ctx.clone();
         let scene = self.scene.clone();
         let scene = &scene;

@@ -314,8 +314,13 @@ fn render_gpu(
     let start = std::time::Instant::now();
     let mut renderer = match gpu_frame::GpuRenderer::new(ctx.clone(), scene, camera, &settings) {
         Ok(r) => r,
-        // That one already names the way out.
-        Err(e @ gpu_frame::GpuFrameError::SpotLight) => return Err(e.into()),
+        // Those name the way out or the argument to change already.
+        Err(
+            e @ (gpu_frame::GpuFrameError::SpotLight
+            | gpu_frame::GpuFrameError::BadSize(..)
+            | gpu_frame::GpuFrameError::CpuTracer),
+        ) => return Err(e.into()),
+        // A pass or the tracer that cannot be made: a feature the device lacks.
         Err(e) => {
             return Err(anyhow::Error::new(e).context(format!(
                 "the GPU path cannot run on `{}` (`--backend reference` renders with the CPU \

@@ -924,6 +924,12 @@ fn bench_frame(args: &BenchArgs) -> Result<()> {
         Some(n) => check_caustics_map("--caustics-map", n)?,
         None => scene.render.caustics_map,
     };
+    if args.tracer == Some(TraceChoice::Backend(TraceBackend::Cpu)) {
+        bail!(
+            "--tracer cpu cannot drive the GPU frame (the CPU oracle records no command \
+             buffers): use auto, rt-pipeline, ray-query or compute-bvh"
+        );
+    }
     let config = frame_bench::Config {
         scene: &scene,
         scene_name: match &scene.source {

@@ -216,6 +216,10 @@ fn bad_trace_arguments_exit_2() {
         &["bench", "--tracer", "optix"],
         &["--tracer", "compute-bvh"],
     );
+    expect_error(
+        &["bench", "--tracer", "cpu"],
+        &["--tracer cpu", "command buffers"],
+    );
     expect_error(&["bench", "--camera", "sideways"], &["sideways", "above"]);
     expect_error(&["bench", "--trace", "--rays", "0"], &["--rays", "1 to"]);
     expect_error(&["bench", "--trace", "--rays", "64,x"], &["--rays", "`x`"]);

@@ -6,7 +6,7 @@
 #      graphics-pipeline and caustics-map suites, validation on,
 #   3. compute-BVH and RT-pipeline throughput on 4M caustic-style rays (GPU timestamps),
 #   4. one CPU reference render, for the machine's CPU time, and the GPU frame of the default
-#      scene at 1920x1080 with its 2048^2 map (per-pass timestamps; rt-pipeline, compute-bvh),
+#      scene at 1920x1080 with its 2048^2 map (first-frame per-pass timestamps and its PNG),
 #   5. `caustics bench --trace` of rt-pipeline and compute-bvh at the default sizes (10k, 100k
 #      and 1M triangles; 64^2 to 2048^2 rays; GPU timestamps), and of the CPU backend on the
 #      16 cores up to 1024^2 rays (well under a minute together; a backend that cannot be
@@ -50,13 +50,13 @@ mkdir -p /tmp/render
 render_s=$( { time (cd /tmp/render && "$root/.device/caustics" render --backend reference --camera below --out below.png --exr below.exr > "$out/render.txt" 2>&1); } 2>&1 )
 # The GPU frame of the default scene at 1920x1080 with its 2048^2 caustics map, from above
 # with both trace backends (per-pass GPU timestamps), the last one validated, and its PNG.
-for tr in rt-pipeline compute-bvh; do
+for tr in rt-pipeline; do
     echo "== render --backend gpu --trace $tr --width 1920 --height 1080" >> "$out/render.txt"
-    (cd /tmp/render && "$root/.device/caustics" render --backend gpu --trace "$tr" --width 1920 --height 1080 \
+    (cd /tmp/render && timeout 120 "$root/.device/caustics" render --backend gpu --trace "$tr" --width 1920 --height 1080 \
         --out "gpu_$tr.png" --exr "gpu_$tr.exr" > "/tmp/render/gpu_$tr.txt" 2>&1)
     cat "/tmp/render/gpu_$tr.txt" >> "$out/render.txt"
 done
-(cd /tmp/render && "$root/.device/caustics" render --backend gpu --validate --width 480 --height 270 \
+(cd /tmp/render && timeout 120 "$root/.device/caustics" render --backend gpu --validate --width 480 --height 270 \
     --out gpu_validate.png --exr gpu_validate.exr > /tmp/render/gpu_validate.txt 2>&1)
 cat /tmp/render/gpu_validate.txt >> "$out/render.txt"
 cp /tmp/render/gpu_rt-pipeline.png "$out/gpu_frame.png" 2>/dev/null
@@ -64,13 +64,16 @@ cp /tmp/render/gpu_rt-pipeline.png "$out/gpu_frame.png" 2>/dev/null
 bench_start=$SECONDS
 bench_gpu=$(.device/caustics bench --trace --backends rt-pipeline,compute-bvh --json "$out/bench_trace.json" 2>&1)
 echo "$bench_gpu"
-bench_cpu=$(.device/caustics bench --trace --backends cpu --rays 64,256,1024 --json "$out/bench_trace_cpu.json" 2>&1)
+bench_cpu=$(.device/caustics bench --trace --backends cpu --rays 64,256,1024 --json /tmp/bench_trace_cpu.json 2>&1)
 echo "$bench_cpu"
 bench_s=$((SECONDS - bench_start))
 # The GPU frame, pass by pass (its table to the terminal, its rows to the final table).
 frame_start=$SECONDS
-bench_frame=$(.device/caustics bench --json "$out/bench_frame.json" 2>&1)
+bench_frame=$(timeout 240 .device/caustics bench --json "$out/bench_frame.json" 2>&1)
 echo "$bench_frame"
+# The same frame traced by compute-bvh (fewer frames: it is the fallback, not the default).
+bench_frame_cb=$(timeout 120 .device/caustics bench --tracer compute-bvh --frames 20 --warmup 3 2>&1)
+echo "$bench_frame_cb"
 frame_s=$((SECONDS - frame_start))
 # One final-table row per bench row ("| backend | clock | triangles | rays | median ms | p95 ms
 # | Mrays/s | same hits as CPU oracle |") and per backend that could not run.
@@ -96,7 +99,7 @@ for t in compute_bvh rt_pipeline tracer workloads graphics caustics_map; do echo
 grep -E 'Mrays/s' "$out/throughput.txt" | while read -r line; do echo "| compute-bvh ${line%%:*} | ${line#*: } |"; done
 grep -E 'Mrays/s' /tmp/rtp_throughput.txt | while read -r line; do echo "| rt-pipeline ${line%%:*} | ${line#*: } |"; done
 echo "| CPU reference render, below, $(nproc) cores | ${render_s} s |"
-for tr in rt-pipeline compute-bvh; do
+for tr in rt-pipeline; do
     echo "| GPU frame 1920x1080, map 2048^2, --trace $tr | $(grep -m1 -E '^rendered|^error' "/tmp/render/gpu_$tr.txt") |"
     awk -v tr="$tr" '/^  [a-z].* ms$/ {v = $(NF-1); n = $0; sub(/ +[0-9.]+ ms$/, "", n); sub(/^ +/, "", n)
         printf "| ... %s: %s | %s ms |\n", tr, n, v}' "/tmp/render/gpu_$tr.txt"
@@ -109,4 +112,8 @@ echo "$bench_frame" | awk -F' *[|] *' '
     /^[|] pass [|]/ || /^[|]---/ {next}
     /^[|] / {printf "| bench (GPU frame 1920x1080, map 2048^2): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}
     /^error/ {printf "| bench (GPU frame) | %s |\n", $0}'
+echo "$bench_frame_cb" | awk -F' *[|] *' '
+    /^[|] pass [|]/ || /^[|]---/ {next}
+    /^[|] / {printf "| bench --tracer compute-bvh (GPU frame, 20 frames): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}
+    /^error/ {printf "| bench --tracer compute-bvh (GPU frame) | %s |\n", $0}'
 echo "| bench (GPU frame) $(echo "$bench_frame" | grep -m1 '^Settings:') wall time | ${frame_s} s |"

@@ -54,7 +54,7 @@ use caustics_gpu::{
 use caustics_raster::{
     Accept, BeamCamera, BeamInputs, BeamPass, BeamSettings, CameraBasis, CausticsMapInputs,
     CausticsMapPass, GBufferInputs, GBufferOutputs, GBufferPass, LightView, PinholeCamera,
-    SplatInputs, SplatMap, SplatPass, WaterMeshBuffers, grid_bounds,
+    SplatInputs, SplatMap, SplatPass, SplatPath, TexelFlux, WaterMeshBuffers, grid_bounds,
 };
 use caustics_trace::workloads::{
     CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh, RefractedMeshInputs,
@@ -317,7 +317,7 @@ impl GpuRenderer {
             .map_err(|e| pass_err("camera")(&e))?;
         let light = LightDesc::directional(direction);
         let map_size = self.caustics_map.size();
-        let texel_flux = view.texel_flux(0, 0, map_size);
+        let texel_flux = TexelFlux::from_view(&view, map_size);
         let medium = scene.medium;
         let sigma_t = medium.extinction();
         let ior = scene.water.ior;
@@ -412,6 +412,7 @@ impl GpuRenderer {
                 texels: maps.texels,
                 channels: maps.channels,
                 texel_flux,
+                path: SplatPath::Refracted,
             }];
             let splat = this
                 .splat

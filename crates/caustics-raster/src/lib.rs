@@ -29,5 +29,8 @@ pub use gbuffer::{
     CameraBasis, GBufferError, GBufferInputs, GBufferOutputs, GBufferPass, PinholeCamera,
 };
 pub use light_view::{LightView, LightViewError, Projection};
-pub use splat::{Accept, SplatError, SplatInputs, SplatMap, SplatOutputs, SplatPass};
+pub use splat::{
+    Accept, Accumulation, SplatError, SplatInputs, SplatMap, SplatOutputs, SplatPass, SplatPath,
+    TexelFlux,
+};
 pub use water_mesh::{WaterMeshBuffers, grid_bounds};

@@ -19,7 +19,7 @@ use caustics_gpu::{Buffer, Context, MemoryLocation, TraceBackend, vk};
 use caustics_raster::light_view::LightView;
 use caustics_raster::{
     Accept, GBufferError, GBufferInputs, GBufferPass, PinholeCamera, SplatError, SplatInputs,
-    SplatMap, SplatPass,
+    SplatMap, SplatPass, SplatPath, TexelFlux,
 };
 use caustics_trace::workloads::{
     CausticsMapFlags, CausticsMapInputs, CausticsMapParams, CausticsMapTrace, SceneAttributes,
@@ -198,7 +198,8 @@ fn run(ctx: &Arc<Context>, map_size: u32, occluder: bool, valid: bool, accept: A
             records: maps.refracted,
             texels: maps.texels,
             channels: maps.channels,
-            texel_flux,
+            texel_flux: TexelFlux::Uniform(texel_flux),
+            path: SplatPath::Refracted,
         }];
         splat
             .record(
@@ -362,7 +363,8 @@ fn bad_sizes_are_errors() {
                 records: &small,
                 texels: 1,
                 channels: 1,
-                texel_flux: Vec3::ONE,
+                texel_flux: TexelFlux::Uniform(Vec3::ONE),
+                path: SplatPath::Refracted,
             }];
             splat
                 .record(
@@ -388,7 +390,8 @@ fn bad_sizes_are_errors() {
                 records: &small,
                 texels: 2,
                 channels: 1,
-                texel_flux: Vec3::ONE,
+                texel_flux: TexelFlux::Uniform(Vec3::ONE),
+                path: SplatPath::Refracted,
             }];
             splat
                 .record(

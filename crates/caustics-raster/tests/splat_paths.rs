@@ -1,0 +1,510 @@
+//! The surface-caustics splat (step 3) under a spot light, its fixed-point accumulation and
+//! its one-bounce and reflected maps, on lavapipe with validation on and no leaks.
+//!
+//! Scene: flat water at y = 1 over a floor at y = 0 (one big triangle, albedo 0.5), a ceiling
+//! at y = 2.8 (one big triangle, facing down), a spot 1.5 m above the water pointing down with
+//! a 30-degree cone. The caustics map is the CPU twin of step 2 (each texel's centre ray from
+//! the spot meets the water plane; texels outside the cone are invalid, as the raster pass
+//! discards them); step 3's `CausticsMapTrace` traces it on the compute-bvh backend.
+//!
+//! (a) The floor irradiance seen from under the water against the analytic
+//! `I T(theta_i) exp(-sigma_t l) dOmega/dA` of a point source refracted by a flat interface;
+//! (b) fixed-point against float accumulation, pixel by pixel; (c) the reflected and
+//! one-bounce maps seen on the ceiling against a CPU twin of the splat's weights, the reflected
+//! irradiance against the mirror image's `I R(theta_i) cos / d^2`, and no ceiling light when
+//! only the refracted map is splatted (the maps toggled off).
+
+use std::sync::Arc;
+
+use caustics_core::mesh::Mesh;
+use caustics_core::optics::fresnel_dielectric;
+use caustics_core::scene::{Light, SurfaceKind, Water};
+use caustics_core::shader_types::{CausticsMapHit, LightDesc};
+use caustics_gpu::testing::{assert_clean, validated_context};
+use caustics_gpu::{Buffer, Context, MemoryLocation, TraceBackend, vk};
+use caustics_raster::light_view::LightView;
+use caustics_raster::{
+    Accept, Accumulation, CameraBasis, GBufferInputs, GBufferPass, PinholeCamera, SplatInputs,
+    SplatMap, SplatPass, SplatPath, TexelFlux,
+};
+use caustics_trace::workloads::{
+    CausticsMapFlags, CausticsMapInputs, CausticsMapParams, CausticsMapTrace, SceneAttributes,
+};
+use caustics_trace::{InstanceDesc, SceneOptions, TraceChoice, create_tracer};
+use glam::{Affine3A, Vec2, Vec3, Vec4};
+
+const MASK: u32 = 2;
+const I: Vec3 = Vec3::new(40.0, 30.0, 20.0);
+const SIGMA_T: Vec3 = Vec3::new(0.1, 0.2, 0.4);
+const N_WATER: f32 = 1.33;
+const WATER_Y: f32 = 1.0;
+const SPOT_Y: f32 = 2.5;
+const CEILING_Y: f32 = 2.8;
+const CONE_DEG: f32 = 30.0;
+const FLOOR_ALBEDO: f32 = 0.5;
+/// The half-resolution screen the splat writes.
+const W: u32 = 32;
+const H: u32 = 32;
+
+fn spot() -> Light {
+    Light::Spot {
+        position: Vec3::new(0.0, SPOT_Y, 0.0),
+        direction: -Vec3::Y,
+        cone_angle_deg: CONE_DEG,
+        intensity: I,
+    }
+}
+
+/// Looking down at the floor from under the water, 0.8 m either side of the axis.
+fn floor_camera() -> PinholeCamera {
+    PinholeCamera {
+        position: Vec3::new(0.0, 0.6, 0.0),
+        look_at: Vec3::ZERO,
+        up: Vec3::Z,
+        fov_y_deg: 2.0 * (0.8f32 / 0.6).atan().to_degrees(),
+    }
+}
+
+/// Looking up at the ceiling from above the water.
+fn ceiling_camera() -> PinholeCamera {
+    PinholeCamera {
+        position: Vec3::new(0.0, 1.6, 0.0),
+        look_at: Vec3::new(0.0, CEILING_Y, 0.0),
+        up: Vec3::Z,
+        fov_y_deg: 90.0,
+    }
+}
+
+fn big_triangle(name: &str, y: f32, up: bool) -> InstanceDesc {
+    let (a, b) = (Vec3::new(30.0, y, -10.0), Vec3::new(-10.0, y, 30.0));
+    let c = Vec3::new(-10.0, y, -10.0);
+    let (n, order) = if up {
+        (Vec3::Y, vec![0, 2, 1])
+    } else {
+        (-Vec3::Y, vec![0, 1, 2])
+    };
+    InstanceDesc {
+        mesh: Arc::new(Mesh::new(name, vec![a, b, c], Some(vec![n; 3]), Some(order)).unwrap()),
+        transform: Affine3A::IDENTITY,
+        mask: MASK,
+    }
+}
+
+struct Run {
+    flux: Vec<Vec4>,
+    irradiance: Vec<Vec4>,
+    ids: Vec<[u32; 2]>,
+    refracted: Vec<CausticsMapHit>,
+    reflected: Vec<CausticsMapHit>,
+    bounce: Vec<CausticsMapHit>,
+    texel_flux: TexelFlux,
+}
+
+fn upload(ctx: &Context, data: &[Vec4], name: &str) -> Buffer {
+    ctx.create_buffer_with_data(
+        data,
+        vk::BufferUsageFlags::STORAGE_BUFFER,
+        MemoryLocation::CpuToGpu,
+        name,
+    )
+    .unwrap()
+}
+
+#[derive(Clone, Copy, PartialEq)]
+enum Maps {
+    Refracted,
+    Reflected,
+    ReflectedAndBounce,
+}
+
+fn run(
+    ctx: &Arc<Context>,
+    map_size: u32,
+    camera: PinholeCamera,
+    maps: Maps,
+    accumulation: Accumulation,
+) -> Run {
+    let water = Water {
+        height: WATER_Y,
+        center: Vec2::ZERO,
+        size: Vec2::splat(6.0),
+        resolution: 8,
+        ior: Vec3::splat(N_WATER),
+        surface: SurfaceKind::Flat,
+        time: 0.0,
+    };
+    let view = LightView::new(&spot(), &water, 0.0).unwrap();
+    let mut positions = Vec::new();
+    for y in 0..map_size {
+        for x in 0..map_size {
+            let (o, d) = view.texel_to_ray(x, y, map_size);
+            let p = o + d * ((WATER_Y - o.y) / d.y);
+            let ndc = (Vec2::new(x as f32, y as f32) + 0.5) * (2.0 / map_size as f32) - 1.0;
+            positions.push(p.extend(if ndc.dot(ndc) <= 1.0 { 1.0 } else { 0.0 }));
+        }
+    }
+    let normals = vec![Vec4::new(0.0, 1.0, 0.0, 0.0); positions.len()];
+    let instances = vec![
+        big_triangle("floor", 0.0, true),
+        big_triangle("ceiling", CEILING_Y, false),
+    ];
+    let tracer = create_tracer(
+        Some(ctx),
+        TraceChoice::Backend(TraceBackend::ComputeBvh),
+        &instances,
+        &SceneOptions::default(),
+    )
+    .unwrap();
+    let attributes = SceneAttributes::new(ctx, &instances).unwrap();
+    let albedo = [
+        Vec4::new(FLOOR_ALBEDO, FLOOR_ALBEDO, FLOOR_ALBEDO, 0.0),
+        Vec4::new(0.7, 0.7, 0.7, 0.0),
+    ];
+    let colours = upload(ctx, &albedo, "instance colours");
+    let position_buffer = upload(ctx, &positions, "caustics map positions");
+    let normal_buffer = upload(ctx, &normals, "caustics map normals");
+    let mut trace = CausticsMapTrace::new(ctx).unwrap();
+    let mut gbuffer = GBufferPass::new(ctx, "half", W, H).unwrap();
+    let mut splat = SplatPass::with_accumulation(ctx, W, H, accumulation).unwrap();
+    assert_eq!(splat.accumulation(), accumulation);
+    let basis = camera.basis(W, H).unwrap();
+    let Light::Spot {
+        position,
+        direction,
+        ..
+    } = spot()
+    else {
+        unreachable!()
+    };
+    let params = CausticsMapParams {
+        width: map_size,
+        height: map_size,
+        light: LightDesc::spot(position, direction),
+        ior: Vec3::splat(N_WATER),
+        mask: MASK,
+        flags: CausticsMapFlags {
+            one_bounce: true,
+            reflected: true,
+            ..CausticsMapFlags::default()
+        },
+    };
+    let texel_flux = TexelFlux::from_view(&view, map_size);
+    ctx.submit_and_wait("splat paths test", |cmd| -> Result<(), String> {
+        let out = trace
+            .record(
+                cmd,
+                &*tracer,
+                &CausticsMapInputs {
+                    positions: &position_buffer,
+                    normals: &normal_buffer,
+                    attributes: &attributes,
+                    params,
+                },
+            )
+            .map_err(|e| e.to_string())?;
+        let g = gbuffer
+            .record(
+                cmd,
+                &*tracer,
+                &GBufferInputs {
+                    camera: basis,
+                    attributes: &attributes,
+                    colours: &colours,
+                    colour_count: 2,
+                    mask: MASK,
+                },
+            )
+            .map_err(|e| e.to_string())?;
+        let map = |records, path| SplatMap {
+            records,
+            texels: out.texels,
+            channels: out.channels,
+            texel_flux,
+            path,
+        };
+        let splat_maps = match maps {
+            Maps::Refracted => vec![map(out.refracted, SplatPath::Refracted)],
+            Maps::Reflected => vec![map(out.reflected.unwrap(), SplatPath::Reflected)],
+            Maps::ReflectedAndBounce => vec![
+                map(out.reflected.unwrap(), SplatPath::Reflected),
+                map(
+                    out.one_bounce.unwrap(),
+                    SplatPath::Bounce {
+                        parents: out.refracted,
+                        albedo: &colours,
+                        albedo_count: 2,
+                    },
+                ),
+            ],
+        };
+        splat
+            .record(
+                cmd,
+                &SplatInputs {
+                    gbuffer: g,
+                    camera: basis,
+                    maps: &splat_maps,
+                    sigma_t: SIGMA_T,
+                    accept: Accept::Ids,
+                },
+            )
+            .map_err(|e| e.to_string())?;
+        Ok(())
+    })
+    .unwrap()
+    .unwrap();
+    let out = splat.outputs();
+    let records = trace
+        .run(&*tracer, &attributes, &positions, &normals, &params)
+        .unwrap();
+    Run {
+        flux: ctx.read_back(out.flux).unwrap(),
+        irradiance: ctx.read_back(out.irradiance).unwrap(),
+        ids: ctx.read_back(gbuffer.outputs().ids).unwrap(),
+        refracted: records.refracted,
+        reflected: records.reflected,
+        bounce: records.one_bounce,
+        texel_flux,
+    }
+}
+
+/// Where the ray from the spot that refracts into the floor at horizontal distance `rho`
+/// from the axis meets the water: its incidence angle, by bisection on
+/// `rho(theta_i) = h tan(theta_i) + d tan(theta_t)`, which grows with theta_i.
+fn incidence_for(rho: f64) -> f64 {
+    let (h, d, n) = ((SPOT_Y - WATER_Y) as f64, WATER_Y as f64, N_WATER as f64);
+    let rho_of = |ti: f64| {
+        let tt = (ti.sin() / n).asin();
+        h * ti.tan() + d * tt.tan()
+    };
+    let (mut lo, mut hi) = (0.0f64, 1.5f64);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if rho_of(mid) < rho {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    0.5 * (lo + hi)
+}
+
+/// Floor irradiance at horizontal distance `rho` from the axis: the spot's flux
+/// `I T sin(theta_i) dtheta_i dphi` lands on `rho drho dphi`, so
+/// `E = I T(theta_i) exp(-sigma_t l) sin(theta_i) / (rho drho/dtheta_i)`, with
+/// `drho/dtheta_i = h / cos^2(theta_i) + d / cos^2(theta_t) * cos(theta_i) / (n cos(theta_t))`
+/// and `l = d / cos(theta_t)` the path in the water.
+fn analytic_floor(rho: f64) -> [f64; 3] {
+    let (h, d, n) = ((SPOT_Y - WATER_Y) as f64, WATER_Y as f64, N_WATER as f64);
+    let ti = incidence_for(rho);
+    let tt = (ti.sin() / n).asin();
+    let drho = h / ti.cos().powi(2) + d / tt.cos().powi(2) * ti.cos() / (n * tt.cos());
+    let t = 1.0 - fresnel_dielectric(ti.cos() as f32, 1.0, N_WATER) as f64;
+    let l = d / tt.cos();
+    let geometry = if rho > 1e-9 {
+        ti.sin() / (rho * drho)
+    } else {
+        // On the axis sin(theta_i) / rho -> 1 / drho/dtheta_i at 0.
+        1.0 / (drho * drho)
+    };
+    [0, 1, 2].map(|c| I[c] as f64 * t * (-(SIGMA_T[c] as f64) * l).exp() * geometry)
+}
+
+/// Where pixel (x, y)'s centre ray meets the plane y = `plane_y`.
+fn pixel_point(basis: &CameraBasis, x: u32, y: u32, plane_y: f32) -> Vec3 {
+    let d = basis.pixel_direction(x, y, W, H);
+    basis.origin + d * ((plane_y - basis.origin.y) / d.y)
+}
+
+#[test]
+fn spot_floor_irradiance_matches_the_point_source_through_flat_water() {
+    let ctx = Arc::new(validated_context());
+    let r = run(
+        &ctx,
+        1024,
+        floor_camera(),
+        Maps::Refracted,
+        Accumulation::Float,
+    );
+    assert!(
+        r.ids.iter().all(|id| id[0] == 0),
+        "every pixel sees the floor"
+    );
+    let basis = floor_camera().basis(W, H).unwrap();
+    // Ratios of splatted to analytic irradiance over the whole view and over 4x4 blocks of
+    // 8x8 pixels.
+    let mut blocks = [[0.0f64; 2]; 16];
+    let mut all = [0.0f64; 2];
+    for y in 0..H {
+        for x in 0..W {
+            let p = pixel_point(&basis, x, y, 0.0);
+            let want = analytic_floor(Vec2::new(p.x, p.z).length() as f64);
+            let got = r.irradiance[(x + W * y) as usize];
+            // Every channel carries its own extinction; the red one is compared per block, the
+            // three channels' means below.
+            let b = &mut blocks[((x / 8) + 4 * (y / 8)) as usize];
+            b[0] += got.x as f64;
+            b[1] += want[0];
+            all[0] += got.x as f64 + got.y as f64 + got.z as f64;
+            all[1] += want[0] + want[1] + want[2];
+        }
+    }
+    let whole = all[0] / all[1] - 1.0;
+    let worst_block = blocks
+        .iter()
+        .map(|b| (b[0] / b[1] - 1.0).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "spot floor irradiance: whole view {whole:+.5}, worst 8x8 block {worst_block:.5} \
+         (1024^2 map)"
+    );
+    // The bound: the splat's error is the aliasing of a regular texel grid onto pixels, each
+    // pixel collecting ~230 texels (~3700 per block) with one texel row more or less along
+    // its edges, 2 / sqrt(3700) = 3 % per block at worst, and far less over the whole view
+    // (the edges cancel); the pixel-centre evaluation of a field varying on the metre scale
+    // over 5 cm pixels is 1e-3; the A cos^3 solid angle 1e-6.
+    assert!(whole.abs() < 0.01, "whole view off by {whole}");
+    assert!(worst_block < 0.03, "a block off by {worst_block}");
+    // The profile has the shape to test: the view's corner receives well under the axis.
+    let centre = analytic_floor(0.0)[0];
+    let corner = analytic_floor(0.8 * 2f64.sqrt())[0];
+    assert!(corner < 0.8 * centre, "{corner} vs {centre}");
+    drop(r);
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn fixed_point_splat_agrees_with_float_atomics() {
+    let ctx = Arc::new(validated_context());
+    for (camera, maps) in [
+        (floor_camera(), Maps::Refracted),
+        (ceiling_camera(), Maps::ReflectedAndBounce),
+    ] {
+        let float = run(&ctx, 256, camera, maps, Accumulation::Float);
+        let fixed = run(&ctx, 256, camera, maps, Accumulation::FixedPoint);
+        let max = float
+            .flux
+            .iter()
+            .map(|v| v.truncate().max_element())
+            .fold(0.0f32, f32::max);
+        assert!(max > 0.0, "nothing was splatted");
+        let mut worst = 0.0f32;
+        for (a, b) in float.flux.iter().zip(&fixed.flux) {
+            let (a, b) = (a.truncate(), b.truncate());
+            let scale = a.abs().max(b.abs()).max(Vec3::splat(1e-6 * max));
+            worst = worst.max(((a - b).abs() / scale).max_element());
+        }
+        eprintln!("fixed point vs float: worst relative pixel difference {worst:.3e}");
+        // Both paths round each record's flux in f32 (2^-24) and the float path rounds each
+        // of a pixel's ~100 additions again; the fixed-point unit is 1e-10 of a texel's
+        // flux. 1e-4 is far above both and far below any real error (one record more or
+        // less in a pixel is 1 %).
+        assert!(worst < 1e-4, "fixed point and float differ by {worst}");
+    }
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+/// The splat's weight for reflected record `i` on the CPU: texel flux x reflectance, no
+/// extinction (air).
+fn reflected_weight(r: &Run, i: usize) -> Vec3 {
+    r.texel_flux.at(i as u32) * r.reflected[i].fresnel
+}
+
+/// The splat's weight for one-bounce record `i` on the CPU: texel flux x the parent's
+/// transmittance x extinction along both segments x the floor's albedo.
+fn bounce_weight(r: &Run, i: usize) -> Vec3 {
+    let rec = &r.bounce[i];
+    let parent = &r.refracted[i];
+    assert_eq!(parent.instance, 0, "refracted rays land on the floor");
+    r.texel_flux.at(i as u32)
+        * rec.fresnel
+        * (-SIGMA_T * rec.distance).exp()
+        * FLOOR_ALBEDO
+        * (-SIGMA_T * parent.distance).exp()
+}
+
+#[test]
+fn reflected_and_bounce_maps_land_on_the_ceiling_with_their_flux() {
+    let ctx = Arc::new(validated_context());
+    let map_size = 512;
+    let basis = ceiling_camera().basis(W, H).unwrap();
+    let r = run(
+        &ctx,
+        map_size,
+        ceiling_camera(),
+        Maps::ReflectedAndBounce,
+        Accumulation::Float,
+    );
+    assert!(
+        r.ids.iter().all(|id| id[0] == 1),
+        "every pixel sees the ceiling"
+    );
+    // The CPU twin: every hit record that projects into the view adds its weight.
+    let mut want = Vec3::ZERO;
+    let (mut reflected_hits, mut bounce_hits) = (0, 0);
+    for i in 0..r.reflected.len() {
+        for (rec, bounce) in [(&r.reflected[i], false), (&r.bounce[i], true)] {
+            if !rec.is_hit() || basis.project(rec.position(), W, H).is_none() {
+                continue;
+            }
+            assert_eq!(rec.instance, 1, "the ceiling is hit");
+            if bounce {
+                bounce_hits += 1;
+                want += bounce_weight(&r, i);
+            } else {
+                reflected_hits += 1;
+                want += reflected_weight(&r, i);
+            }
+        }
+    }
+    let got = r.flux.iter().fold(Vec3::ZERO, |s, v| s + v.truncate());
+    let rel = ((got - want).abs() / want).max_element();
+    eprintln!(
+        "ceiling flux {got} vs CPU twin {want} ({reflected_hits} reflected, {bounce_hits} \
+         bounce records): {rel:.2e}"
+    );
+    assert!(reflected_hits > 1000 && bounce_hits > 1000);
+    // One record is 1/165 000 = 6e-6 of the sum; f32 rounding can put a record on the view's
+    // border on the other side in the shader than in `CameraBasis::project`, and the two sums
+    // round differently. 3e-4 allows some 50 such records, while a dropped albedo (x2 on the
+    // bounce part), extinction or Fresnel factor moves the sum by percents.
+    assert!(rel < 3e-4, "ceiling flux off by {rel}");
+
+    // The reflected irradiance alone against the mirror image of the spot at
+    // y = 2 WATER_Y - SPOT_Y: I R(theta_i) cos / d^2 on the ceiling, in air.
+    let refl = run(
+        &ctx,
+        map_size,
+        ceiling_camera(),
+        Maps::Reflected,
+        Accumulation::Float,
+    );
+    let image = Vec3::new(0.0, 2.0 * WATER_Y - SPOT_Y, 0.0);
+    let (mut got, mut want) = (0.0f64, 0.0f64);
+    for y in 0..H {
+        for x in 0..W {
+            let p = pixel_point(&basis, x, y, CEILING_Y);
+            let d = (p - image).length() as f64;
+            let cos = (CEILING_Y - image.y) as f64 / d;
+            let reflectance = fresnel_dielectric(cos as f32, 1.0, N_WATER) as f64;
+            want += I.x as f64 * reflectance * cos / (d * d);
+            got += refl.irradiance[(x + W * y) as usize].x as f64;
+        }
+    }
+    let rel = got / want - 1.0;
+    eprintln!("reflected ceiling irradiance vs the mirror image: {rel:+.5}");
+    // The whole-view mean as in the floor test (aliasing cancels over the view): 1 %.
+    assert!(rel.abs() < 0.01, "reflected irradiance off by {rel}");
+
+    // Only the refracted map (the optional maps toggled off): nothing reaches the ceiling.
+    let off = run(
+        &ctx,
+        64,
+        ceiling_camera(),
+        Maps::Refracted,
+        Accumulation::Float,
+    );
+    assert!(off.flux.iter().all(|v| v.truncate() == Vec3::ZERO));
+    drop((r, refl, off));
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}

@@ -3,7 +3,9 @@
 // side quads). Top cap at 0.1 % and bottom cap at 99.9 % of each corner's water->hit segment.
 // Every output vertex carries the oriented caps (flat), the face index and split bits, the
 // beam's E * T and the light-perpendicular area of its water triangle (its flux is their
-// product), and its world position.
+// product), and its world position. A spot lights the triangle from its position: E = I / r^2
+// and the area perpendicular to the direction from the spot to the triangle's centroid at
+// distance r (so the flux is I * solid angle * T); a centroid outside the cone emits nothing.
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
@@ -64,13 +66,24 @@ void main() {
         }
     }
     vec3 wn = cross(e_water[1] - e_water[0], e_water[2] - e_water[0]);
-    float water_area = 0.5 * abs(dot(wn, p.light_dir.xyz));
+    vec3 light_dir = p.light_dir.xyz;
+    vec3 e = p.irradiance.rgb;
+    if (p.light_position.w > 0.5) {
+        vec3 to_centroid = (e_water[0] + e_water[1] + e_water[2]) / 3.0 - p.light_position.xyz;
+        float r2 = dot(to_centroid, to_centroid);
+        light_dir = to_centroid * inversesqrt(r2);
+        if (!(r2 > 0.0) || !(dot(light_dir, p.light_dir.xyz) >= p.light_dir.w)) {
+            return;
+        }
+        e /= r2;
+    }
+    float water_area = 0.5 * abs(dot(wn, light_dir));
     float transmittance = (e_transmittance[0] + e_transmittance[1] + e_transmittance[2]) / 3.0;
     if (!(water_area > 0.0) || !(transmittance > 0.0)) {
         return;
     }
     atomicAdd(pc.counters.u[1], 1u);
-    vec3 et = p.irradiance.rgb * transmittance;
+    vec3 et = e * transmittance;
     for (uint f = 0u; f < 8u; ++f) {
         vec3 t[3];
         hull_triangle(f, a, b, diag, t[0], t[1], t[2]);

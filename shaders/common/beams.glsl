@@ -12,14 +12,15 @@
 #define BEAM_IGNORE_COMPRESSION 1u
 #define BEAM_BLEND_BACK_FACES 2u
 
-// The per-frame parameters the host writes (`Params` in beams.rs), 144 bytes.
+// The per-frame parameters the host writes (`Params` in beams.rs), 160 bytes.
 struct BeamParams {
     mat4 view_proj;
-    vec4 camera;      // xyz eye position
-    vec4 light_dir;   // xyz unit direction the sun's light travels
-    vec4 irradiance;  // rgb sun irradiance E on a plane perpendicular to light_dir
-    vec4 sigma_s;     // rgb scattering coefficient, w = HG g
-    vec4 sigma_t;     // rgb extinction coefficient
+    vec4 camera;          // xyz eye position
+    vec4 light_dir;       // xyz sun: unit travel direction; spot: unit cone axis, w = cos(half-angle)
+    vec4 irradiance;      // rgb sun: irradiance E perpendicular to light_dir; spot: intensity I
+    vec4 sigma_s;         // rgb scattering coefficient, w = HG g
+    vec4 sigma_t;         // rgb extinction coefficient
+    vec4 light_position;  // xyz spot position, w = 1 for a spot, 0 for the sun
 };
 
 layout(buffer_reference, std430, buffer_reference_align = 4) buffer UintArray {

@@ -6,8 +6,9 @@
 //! indices) and the outputs of step 1 in the layout `caustics_trace::workloads::RefractedMesh`
 //! writes them: `vec4` refracted positions per vertex (xyz hit, w = 1 valid / 0 not),
 //! [`RefractedVertex`] records per vertex (only `transmittance` is read) and one f32
-//! compression ratio per triangle; the sun (unit travel direction, irradiance E perpendicular
-//! to it), the medium and a pinhole [`BeamCamera`]. All buffers need device addresses; the
+//! compression ratio per triangle; the scene's [`Light`] (the sun: unit travel direction,
+//! irradiance E perpendicular to it; a spot: position, cone axis and half-angle, intensity I),
+//! the medium and a pinhole [`BeamCamera`]. All buffers need device addresses; the
 //! caller makes their writes visible to shader reads ([`Access::ShaderRead`]).
 //!
 //! Output ([`BeamOutputs`]): an `RGBA32F` image of the settings' size (the caller picks half
@@ -34,7 +35,17 @@
 //! direction d) and `l_light(M)` the mean distance from the water to that cross-section
 //! along the rays. The error is that of the midpoint rule over one chord: relative
 //! `(sigma_t h)^2 / 24` for a chord h, below 1e-3 for chords under a tenth of a mean free
-//! path. Only the sun is supported (a spot's beams would need I / d^2 per corner); the phase
+//! path. For a spot, each tessellated water triangle is lit from the spot's position: `l` is
+//! the unit direction from the spot to the triangle's centroid at distance `r`, `E = I / r^2`
+//! and `a_perp,light` the area perpendicular to `l`, so the beam carries `I * Omega * T` with
+//! `Omega = a_perp / r^2` the triangle's solid angle (to first order in its size, as
+//! `caustics_core::beam::compression_ratio` says for a spot); a triangle whose centroid lies
+//! outside the cone is culled (the spot emits uniformly inside its cone and nothing outside,
+//! as `caustics_core::scene::Light::Spot` defines it). The beam directions are step 1's
+//! refracted rays, which already start from the spot's position. Under a spot the side quads
+//! of beams through a refracting surface twist (about 1.5 % of their width, whatever the
+//! cell size), and the convex split makes neighbouring beams overlap slightly: the spot test
+//! measures 2-4 % too much in-scattering (tests/beams.rs). The phase
 //! function is Henyey-Greenstein with the medium's mean cosine as g (exact for HG, the
 //! matching-asymmetry approximation for other phase functions). No depth test against the
 //! scene: the pass assumes nothing occludes the beams (the caller clips by depth later).
@@ -44,6 +55,7 @@
 
 use caustics_core::beam::TessellationPolicy;
 use caustics_core::medium::Medium;
+use caustics_core::scene::Light;
 use caustics_core::shader_types::{RefractedVertex, WaterVertex};
 use caustics_gpu::{
     Access, Blend, Buffer, BufferBarrier, ColorAttachment, ColorTarget, Context, GpuError,
@@ -134,10 +146,9 @@ pub struct BeamInputs<'a> {
     pub refracted_vertices: &'a Buffer,
     /// `float[triangle_count]`, step 1's compression ratios.
     pub ratios: &'a Buffer,
-    /// Unit direction the sun's light travels.
-    pub light_direction: Vec3,
-    /// Sun irradiance E (RGB) on a plane perpendicular to its direction.
-    pub irradiance: Vec3,
+    /// The sun (unit travel direction, irradiance E on a plane perpendicular to it) or a spot
+    /// (position, cone axis and half-angle, intensity I in W/sr).
+    pub light: Light,
     pub medium: &'a Medium,
     pub camera: BeamCamera,
 }
@@ -161,6 +172,7 @@ struct Params {
     irradiance: [f32; 4],
     sigma_s: [f32; 4],
     sigma_t: [f32; 4],
+    light_position: [f32; 4],
 }
 
 /// `BeamPush` of `shaders/common/beams.glsl`.
@@ -183,7 +195,7 @@ struct Push {
 }
 
 const _: () = {
-    assert!(size_of::<Params>() == 144);
+    assert!(size_of::<Params>() == 160);
     assert!(size_of::<Push>() == 80);
 };
 
@@ -195,6 +207,38 @@ pub struct BeamPass {
     params: Buffer,
     counters: Buffer,
     settings: BeamSettings,
+}
+
+/// The light's part of [`Params`]: the sun's direction and irradiance (w 0), or the spot's
+/// axis with w = cos(half-angle), intensity, and position with w = 1.
+fn light_params(light: &Light) -> Params {
+    let (light_dir, irradiance, light_position) = match *light {
+        Light::Directional {
+            direction,
+            irradiance,
+        } => (direction.extend(0.0), irradiance, [0.0; 4]),
+        Light::Spot {
+            position,
+            direction,
+            cone_angle_deg,
+            intensity,
+        } => (
+            direction
+                .normalize_or_zero()
+                .extend(cone_angle_deg.to_radians().cos()),
+            intensity,
+            position.extend(1.0).to_array(),
+        ),
+    };
+    Params {
+        view_proj: [0.0; 16],
+        camera: [0.0; 4],
+        light_dir: light_dir.to_array(),
+        irradiance: irradiance.extend(0.0).to_array(),
+        sigma_s: [0.0; 4],
+        sigma_t: [0.0; 4],
+        light_position,
+    }
 }
 
 impl BeamPass {
@@ -328,16 +372,34 @@ impl BeamPass {
             "refracted vertices",
         )?;
         need(i.ratios, t * 4, "compression ratios")?;
-        let l = i.light_direction;
+        let (l, power, position, cone) = match i.light {
+            Light::Directional {
+                direction,
+                irradiance,
+            } => (direction, irradiance, Vec3::ZERO, None),
+            Light::Spot {
+                position,
+                direction,
+                cone_angle_deg,
+                intensity,
+            } => (direction, intensity, position, Some(cone_angle_deg)),
+        };
         if !l.is_finite() || (l.length() - 1.0).abs() > 1e-3 {
             return Err(BeamError::BadInput(format!(
                 "light direction {l} is not a unit vector"
             )));
         }
-        if !i.irradiance.is_finite() || !i.camera.position.is_finite() {
+        if !power.is_finite() || !position.is_finite() || !i.camera.position.is_finite() {
             return Err(BeamError::BadInput(
-                "irradiance or camera position is not finite".into(),
+                "the light's power or position or the camera position is not finite".into(),
             ));
+        }
+        if let Some(cone) = cone
+            && !(cone > 0.0 && cone <= 90.0)
+        {
+            return Err(BeamError::BadInput(format!(
+                "the spot's cone angle {cone} degrees is not in (0, 90]"
+            )));
         }
         if !i.camera.view_proj.is_finite() {
             return Err(BeamError::BadInput("camera matrix is not finite".into()));
@@ -351,10 +413,9 @@ impl BeamPass {
         let params = Params {
             view_proj: i.camera.view_proj.to_cols_array(),
             camera: i.camera.position.extend(1.0).to_array(),
-            light_dir: i.light_direction.extend(0.0).to_array(),
-            irradiance: i.irradiance.extend(0.0).to_array(),
             sigma_s: m.scattering.extend(m.phase.mean_cosine()).to_array(),
             sigma_t: m.extinction().extend(0.0).to_array(),
+            ..light_params(&i.light)
         };
         let flags = if s.ignore_compression {
             IGNORE_COMPRESSION

@@ -5,8 +5,9 @@
 //! It lives in the app because it joins `caustics-raster` and `caustics-denoise`, and the
 //! lower layers never name each other (ARCHITECTURE.md, "Invariants").
 //!
-//! Inputs: a validated [`Scene`] (sun only: a spot light is refused with
-//! [`GpuFrameError::SpotLight`]), [`GpuRenderSettings`], a frame time. Per frame:
+//! Inputs: a validated [`Scene`] (sun or spot light; its `[render]` toggles `bounce` and
+//! `reflected` add the one-bounce and reflected caustics maps), [`GpuRenderSettings`], a frame
+//! time. Per frame:
 //! 1. the water grid of time t (`caustics_core::water::generate`) is uploaded, and moved
 //!    objects' transforms go to the tracer and the scene attributes (both wait on the host,
 //!    before recording);
@@ -14,11 +15,13 @@
 //!    correct; finer barriers are a later optimisation): "trace refracted water mesh"
 //!    (`RefractedMesh`), "caustics map" (`CausticsMapPass`), the camera G-buffers (full and
 //!    half resolution, inside the "surface splat" scope since they serve it), "trace
-//!    caustics maps" (`CausticsMapTrace`), "surface splat" (`SplatPass`, half resolution),
+//!    caustics maps" (`CausticsMapTrace`: the refracted map, plus the one-bounce and reflected
+//!    maps when toggled on), "surface splat" (`SplatPass`, half resolution, every traced map
+//!    with its light path's weights),
 //!    "beams" (`BeamPass`, full resolution, then copied into a buffer for the combine),
 //!    "denoise surface caustics" (`BlurPass`, skipped when denoise is off), "upsample"
-//!    (`UpsamplePass`, half to full), "sun visibility" of the full G-buffer
-//!    (`Visibility`) and "combine" (`CombinePass`);
+//!    (`UpsamplePass`, half to full), "sun visibility" of the full G-buffer toward the
+//!    light (`Visibility`) and "combine" (`CombinePass`);
 //! 3. read-back: [`FrameImages`] with beauty, the surface-caustics irradiance and radiance,
 //!    the volumetric radiance, direct light, the G-buffer's depth, normal and albedo, and
 //!    the per-pass GPU milliseconds.
@@ -26,12 +29,17 @@
 //! Simplifications, each to be lifted by a later pass:
 //! - Camera rays are straight (the G-buffer does not refract at the water yet), so a camera
 //!   above the water sees the pool floor as if there were no surface; no environment layer.
-//! - Direct light is evaluated on the host from the read-back full G-buffer and the GPU sun
-//!   visibility: `albedo / pi * E * max(0, n . -d) * visible` for points above the mean
+//! - Direct light is evaluated on the host from the read-back full G-buffer and the GPU
+//!   visibility toward the light: `albedo / pi * E * max(0, n . -d) * visible` for the sun,
+//!   `albedo / pi * I * max(0, n . -d) / r^2 * visible` inside a spot's cone (`d` from the spot
+//!   to the point at distance r), for points above the mean
 //!   water height, zero below it, because light below the surface reached it through the
 //!   water and is the surface-caustics layer (the reference renderer's partition). The
 //!   combine runs with a zero `direct` input and no view transmittance, so the beauty is the
 //!   combine's output plus that direct term (the combine is linear in `direct`, T = 1).
+//! - The one-bounce map (`[render] bounce`) sends the albedo times the light a surface
+//!   receives along the mirror direction (the seed's one-bounce map), where the reference
+//!   renderer scatters it diffusely: the same flux, spread differently.
 //! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
 //!   caustics-map trace (step 3) takes all three.
 //! - Beams are drawn at full resolution and not blurred ("denoise volumetrics" is not run).
@@ -82,11 +90,6 @@ const BLUR_ITERATIONS: u32 = 3;
 /// Why the GPU frame could not be made or rendered.
 #[derive(Debug, thiserror::Error)]
 pub enum GpuFrameError {
-    #[error(
-        "spot lights are not yet supported by the GPU path (steps 4-6 are sun only): use \
-         `--backend reference` for this scene"
-    )]
-    SpotLight,
     #[error(
         "image size {0}x{1} is too small for the GPU path: width and height must be at least 2"
     )]
@@ -171,9 +174,6 @@ impl GpuRenderer {
         camera: &caustics_core::scene::Camera,
         settings: &GpuRenderSettings,
     ) -> Result<Self> {
-        if matches!(scene.light, Light::Spot { .. }) {
-            return Err(GpuFrameError::SpotLight);
-        }
         let (w, h) = (settings.width, settings.height);
         if w < 2 || h < 2 {
             return Err(GpuFrameError::BadSize(w, h));
@@ -277,13 +277,6 @@ impl GpuRenderer {
         let ctx = self.ctx.clone();
         let scene = self.scene.clone();
         let scene = &scene;
-        let Light::Directional {
-            direction,
-            irradiance,
-        } = scene.light
-        else {
-            return Err(GpuFrameError::SpotLight);
-        };
         let (w, h) = (self.settings.width, self.settings.height);
         let mut water_desc = scene.water.clone();
         water_desc.time = t;
@@ -315,7 +308,7 @@ impl GpuRenderer {
             .camera
             .basis(hw, hh)
             .map_err(|e| pass_err("camera")(&e))?;
-        let light = LightDesc::directional(direction);
+        let light = LightDesc::from_light(&scene.light);
         let map_size = self.caustics_map.size();
         let texel_flux = TexelFlux::from_view(&view, map_size);
         let medium = scene.medium;
@@ -383,7 +376,11 @@ impl GpuRenderer {
                             light,
                             ior,
                             mask: MASK_OBJECTS,
-                            flags: CausticsMapFlags::default(),
+                            flags: CausticsMapFlags {
+                                one_bounce: scene.render.bounce,
+                                reflected: scene.render.reflected,
+                                ..CausticsMapFlags::default()
+                            },
                         },
                     },
                 )
@@ -407,13 +404,27 @@ impl GpuRenderer {
                 .record(cmd, tracer, &g_inputs(basis_half))
                 .map_err(|e| pass_err("G-buffer")(&e))?;
             full(&this.rec);
-            let splat_maps = [SplatMap {
-                records: maps.refracted,
+            let splat_map = |records, path| SplatMap {
+                records,
                 texels: maps.texels,
                 channels: maps.channels,
                 texel_flux,
-                path: SplatPath::Refracted,
-            }];
+                path,
+            };
+            let mut splat_maps = vec![splat_map(maps.refracted, SplatPath::Refracted)];
+            if let Some(reflected) = maps.reflected {
+                splat_maps.push(splat_map(reflected, SplatPath::Reflected));
+            }
+            if let Some(bounce) = maps.one_bounce {
+                splat_maps.push(splat_map(
+                    bounce,
+                    SplatPath::Bounce {
+                        parents: maps.refracted,
+                        albedo: &this.colours,
+                        albedo_count: this.instance_count,
+                    },
+                ));
+            }
             let splat = this
                 .splat
                 .record(
@@ -530,7 +541,7 @@ impl GpuRenderer {
                         points: g.position_depth,
                         targets: None,
                         count: w * h,
-                        toward: Toward::Direction(-direction),
+                        toward: Toward::light(&light),
                         offset: secondary_ray_offset(scene.water.height * Vec3::Y + max),
                         mask: MASK_OBJECTS,
                     },
@@ -587,8 +598,8 @@ impl GpuRenderer {
             if !hit || p.y <= water_y || visible[i] == 0 {
                 return Vec3::ZERO;
             }
-            let cos = normal[i].truncate().dot(-direction).max(0.0);
-            albedo[i].truncate() / PI * irradiance * cos
+            albedo[i].truncate() / PI
+                * direct_irradiance(&scene.light, p.truncate(), normal[i].truncate())
         };
         let direct = to_rgb(&direct_at);
         Ok(FrameImages {
@@ -617,6 +628,33 @@ impl GpuRenderer {
         self.visibility
             .output()
             .ok_or_else(|| GpuFrameError::Pass("the visibility pass has not run".to_string()))
+    }
+}
+
+/// The irradiance the light sends straight onto a point `p` with normal `n` if nothing is in
+/// the way: `E max(0, n . -d)` from the sun; from a spot inside its cone (uniform intensity, as
+/// `Light::Spot` defines it) `I max(0, n . -d) / r^2`, `d` the unit direction from the spot
+/// to `p` at distance `r`.
+fn direct_irradiance(light: &Light, p: Vec3, n: Vec3) -> Vec3 {
+    match *light {
+        Light::Directional {
+            direction,
+            irradiance,
+        } => irradiance * n.dot(-direction).max(0.0),
+        Light::Spot {
+            position,
+            direction,
+            cone_angle_deg,
+            intensity,
+        } => {
+            let v = p - position;
+            let r2 = v.length_squared();
+            let d = v.normalize_or_zero();
+            if r2 <= 0.0 || d.dot(direction) < cone_angle_deg.to_radians().cos() {
+                return Vec3::ZERO;
+            }
+            intensity * n.dot(-d).max(0.0) / r2
+        }
     }
 }
 

@@ -431,7 +431,7 @@ fn info(path: Option<&Path>, validate: bool, trace: Option<TraceChoice>) -> Resu
         rayon_threads()
     );
     println!(
-        "  gpu (Vulkan): `render --backend gpu`, sun light only (spot lights: not yet); \
+        "  gpu (Vulkan): `render --backend gpu`, sun and spot lights; \
          `--backend reference` is the default"
     );
     vulkan_info(validate, trace, &trace::scene_instances(&scene))

@@ -110,25 +110,10 @@ fn bad_trace_arguments_exit_2() {
         &["render", "--trace", "compute-bvh"],
         &["--trace compute-bvh", "GPU backend", "--backend gpu"],
     );
-    // The GPU frame records command buffers, which the CPU backend has not; spot lights
-    // are not on the GPU path yet.
+    // The GPU frame records command buffers, which the CPU backend has not.
     expect_error(
         &["render", "--trace", "cpu", "--backend", "gpu"],
         &["GPU trace backend", "--trace cpu"],
-    );
-    let spot = repo().join("tests/scenes/spot.toml");
-    expect_error(
-        &[
-            "render",
-            "--backend",
-            "gpu",
-            "--scene",
-            spot.to_str().unwrap(),
-        ],
-        &[
-            "spot lights are not yet supported by the GPU path",
-            "--backend reference",
-        ],
     );
     expect_error(&["bench"], &["--trace"]);
     expect_error(&["bench", "--rays", "64"], &["--trace"]);
@@ -663,5 +648,281 @@ fn gpu_render_of_flat_water_matches_the_analytic_floor_irradiance() {
         worst = worst.max(err);
     }
     assert!(worst < 0.05, "floor irradiance off by {worst}");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A spot 2.5 m above flat water over a wide floor 1.5 m down, seen from above; `{MAPS}` is
+/// replaced by the `[render]` toggles, and `{CEILING}` by a ceiling object or nothing.
+const FLAT_SPOT: &str = r#"
+[camera]
+position = {CAMERA}
+
+[light]
+type = "spot"
+position = [0.0, 2.5, 0.0]
+direction = [0.0, -1.0, 0.0]
+cone_angle = 30.0
+intensity = [40.0, 40.0, 40.0]
+
+[water]
+height = 0.0
+size = [8.0, 8.0]
+resolution = 32
+ior = 1.33
+surface = "flat"
+
+[medium]
+scattering = [0.1, 0.1, 0.1]
+absorption = [0.2, 0.05, 0.02]
+phase = "isotropic"
+
+[[object]]
+mesh = "plane"
+translation = [0.0, -1.5, 0.0]
+scale = [12.0, 1.0, 12.0]
+albedo = [0.5, 0.5, 0.5]
+{CEILING}
+[render]
+width = 64
+height = 36
+caustics_map = 256
+denoise = false
+{MAPS}
+"#;
+
+const SPOT_Y: f64 = 2.5;
+const SPOT_DEPTH: f64 = 1.5;
+
+/// Renders FLAT_SPOT with `--backend gpu --validate` at 64x36 into `dir` and returns the EXR's
+/// path.
+fn render_spot(dir: &Path, name: &str, camera: &str, ceiling: bool, maps: &str) -> PathBuf {
+    let ceiling = if ceiling {
+        "[[object]]\nmesh = \"plane\"\ntranslation = [0.0, 3.0, 0.0]\nrotation = [180.0, 0.0, 0.0]\nscale = [12.0, 1.0, 12.0]\n"
+    } else {
+        ""
+    };
+    let scene = FLAT_SPOT
+        .replace("{CAMERA}", camera)
+        .replace("{CEILING}", ceiling)
+        .replace("{MAPS}", maps);
+    let scene_path = dir.join(format!("{name}.toml"));
+    std::fs::write(&scene_path, scene).unwrap();
+    let (png, exr) = (
+        dir.join(format!("{name}.png")),
+        dir.join(format!("{name}.exr")),
+    );
+    let out = caustics(&[
+        "render",
+        "--backend",
+        "gpu",
+        "--validate",
+        "--scene",
+        scene_path.to_str().unwrap(),
+        "--out",
+        png.to_str().unwrap(),
+        "--exr",
+        exr.to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{name}: {stderr}");
+    assert!(
+        stderr.contains("validation: no errors, no leaks"),
+        "{name}: {stderr}"
+    );
+    exr
+}
+
+/// Where pixel (x, y) of the 64x36 render of `camera` (looking at `look_at`, 40 degrees)
+/// meets the plane y = `plane_y`: the G-buffer's pinhole (`caustics_raster::CameraBasis`).
+fn pixel_on_plane(camera: [f32; 3], look_at: [f32; 3], x: u32, y: u32, plane_y: f32) -> glam::Vec3 {
+    let basis = caustics_raster::PinholeCamera {
+        position: camera.into(),
+        look_at: look_at.into(),
+        up: glam::Vec3::Y,
+        fov_y_deg: 40.0,
+    }
+    .basis(64, 36)
+    .unwrap();
+    let d = basis.pixel_direction(x, y, 64, 36);
+    basis.origin + d * ((plane_y - basis.origin.y) / d.y)
+}
+
+/// The floor irradiance of a point source `SPOT_Y` above flat water of IOR 1.33 at
+/// horizontal distance `rho` from its axis, `SPOT_DEPTH` under the water, per channel of
+/// sigma_t: `I T(theta_i) exp(-sigma_t l) sin(theta_i) / (rho drho/dtheta_i)` with
+/// `rho(theta_i) = h tan(theta_i) + d tan(theta_t)` solved by bisection (the flux
+/// `I T dOmega` of the cone's annulus lands on the floor's annulus), `l = d / cos(theta_t)`.
+fn point_source_floor(rho: f64, sigma_t: [f64; 3]) -> [f64; 3] {
+    use caustics_core::optics::fresnel_dielectric;
+    let (h, d, n) = (SPOT_Y, SPOT_DEPTH, 1.33f64);
+    let rho_of = |ti: f64| h * ti.tan() + d * (ti.sin() / n).asin().tan();
+    let (mut lo, mut hi) = (0.0f64, 1.5f64);
+    for _ in 0..100 {
+        let mid = 0.5 * (lo + hi);
+        if rho_of(mid) < rho {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let ti = 0.5 * (lo + hi);
+    let tt = (ti.sin() / n).asin();
+    let drho = h / ti.cos().powi(2) + d * ti.cos() / (n * tt.cos().powi(3));
+    let t = 1.0 - fresnel_dielectric(ti.cos() as f32, 1.0, 1.33) as f64;
+    let geometry = if rho > 1e-9 {
+        ti.sin() / (rho * drho)
+    } else {
+        1.0 / (drho * drho)
+    };
+    sigma_t.map(|s| 40.0 * t * (-s * d / tt.cos()).exp() * geometry)
+}
+
+/// `render --backend gpu` of a spot over flat water on this machine's device (lavapipe in
+/// CI), validation on: the floor in the middle of the image has the point source's refracted
+/// irradiance within 5 % (the median over the pixels of the ratio to the analytic value),
+/// the light falls off away from the axis, the beams add volumetric light and every layer is
+/// finite.
+#[test]
+fn gpu_render_under_a_spot_matches_the_point_source_floor_irradiance() {
+    let dir = temp_dir("gpu-spot");
+    let (camera, look_at) = ([0.0f32, 4.0, -3.0], [0.0f32, -1.5, 0.0]);
+    let exr = render_spot(
+        &dir,
+        "spot",
+        "[0.0, 4.0, -3.0]\nlook_at = [0.0, -1.5, 0.0]\nfov_y = 40.0",
+        false,
+        "reflected = false",
+    );
+    let (irr, w, h) = exr_layer(&exr, "surface_irradiance", RGB);
+    let (normal, _, _) = exr_layer(&exr, "normal", ["X", "Y", "Z"]);
+    let (volumetric, _, _) = exr_layer(&exr, "volumetric", RGB);
+    assert_eq!((w, h), (64, 36));
+    let sigma_t = [0.3, 0.15, 0.12];
+    // Floor pixels whose point lies within 1 m of the axis (the lit disc's radius is
+    // 2.5 tan 30 + 1.5 tan 22 = 2.05 m; the half-resolution splat and upsampling blur its
+    // rim).
+    let mut ratios = [Vec::new(), Vec::new(), Vec::new()];
+    let (mut centre, mut rim) = (0.0f32, 0.0f32);
+    for y in 0..h as u32 {
+        for x in 0..w as u32 {
+            let i = x as usize + w * y as usize;
+            let p = pixel_on_plane(camera, look_at, x, y, -1.5);
+            let rho = (p.x as f64).hypot(p.z as f64);
+            if normal[i][1] < 0.999 || rho > 1.0 {
+                continue;
+            }
+            let want = point_source_floor(rho, sigma_t);
+            for k in 0..3 {
+                ratios[k].push(irr[i][k] as f64 / want[k]);
+            }
+            if rho < 0.2 {
+                centre = centre.max(irr[i][0]);
+            }
+            if rho > 0.9 {
+                rim = rim.max(irr[i][0]);
+            }
+        }
+    }
+    let mut worst = 0f64;
+    for (k, r) in ratios.iter_mut().enumerate() {
+        assert!(r.len() > 50, "only {} floor pixels near the axis", r.len());
+        r.sort_by(f64::total_cmp);
+        let median = r[r.len() / 2];
+        eprintln!(
+            "channel {k}: median ratio to the point source {median:.4} over {} pixels",
+            r.len()
+        );
+        worst = worst.max((median - 1.0).abs());
+    }
+    assert!(worst < 0.05, "spot floor irradiance off by {worst}");
+    assert!(rim < centre, "no falloff: rim {rim} vs centre {centre}");
+    let scattered = volumetric.iter().filter(|p| p[1] > 0.0).count();
+    assert!(scattered > w * h / 10, "only {scattered} volumetric pixels");
+    assert!(
+        irr.iter()
+            .chain(&volumetric)
+            .flatten()
+            .all(|v| v.is_finite()),
+        "a layer is not finite"
+    );
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The `[render]` toggles on the GPU path: a ceiling 0.5 m above the spot (which points
+/// down, so it lights the ceiling only through the water), seen from above the water. With
+/// `reflected` and `bounce` off no caustic light reaches it; with `reflected` on, the water's
+/// mirror image of the spot lights it with `I R(theta_i) cos / d^2` (within 10 %: the
+/// half-resolution splat at 256^2); with `bounce` on alone, light refracted to the floor and
+/// mirrored up reaches it.
+#[test]
+fn gpu_render_splats_the_reflected_and_bounce_maps_when_toggled_on() {
+    use caustics_core::optics::fresnel_dielectric;
+    let dir = temp_dir("gpu-toggles");
+    let (camera, look_at) = ([0.0f32, 1.0, -2.0], [0.0f32, 3.0, 0.0]);
+    let camera_toml = "[0.0, 1.0, -2.0]\nlook_at = [0.0, 3.0, 0.0]\nfov_y = 40.0";
+    let ceiling_light = |name: &str, maps: &str| -> (Vec<[f32; 3]>, Vec<usize>) {
+        let exr = render_spot(&dir, name, camera_toml, true, maps);
+        let (irr, w, h) = exr_layer(&exr, "surface_irradiance", RGB);
+        let (normal, _, _) = exr_layer(&exr, "normal", ["X", "Y", "Z"]);
+        let ceiling: Vec<usize> = (0..w * h).filter(|&i| normal[i][1] < -0.999).collect();
+        assert!(
+            ceiling.len() > w * h / 2,
+            "{name}: the camera sees the ceiling"
+        );
+        (irr, ceiling)
+    };
+    let sum = |irr: &[[f32; 3]], px: &[usize]| px.iter().map(|&i| irr[i][1] as f64).sum::<f64>();
+
+    let (off, ceiling) = ceiling_light("off", "reflected = false\nbounce = false");
+    assert_eq!(
+        sum(&off, &ceiling),
+        0.0,
+        "light reached the ceiling with both maps off"
+    );
+
+    let (reflected, ceiling) = ceiling_light("reflected", "reflected = true\nbounce = false");
+    assert!(sum(&reflected, &ceiling) > 0.0);
+    // The mirror image of the spot at y = -2.5, over the ceiling pixels within 1 m of the
+    // axis (the lit disc is 5.5 tan 30 = 3.2 m wide).
+    let image = glam::Vec3::new(0.0, -2.5, 0.0);
+    let mut ratios = Vec::new();
+    for &i in &ceiling {
+        let (x, y) = ((i % 64) as u32, (i / 64) as u32);
+        let p = pixel_on_plane(camera, look_at, x, y, 3.0);
+        if p.x.hypot(p.z) > 1.0 {
+            continue;
+        }
+        let d = (p - image).length();
+        let cos = (3.0 - image.y) / d;
+        let want = 40.0 * fresnel_dielectric(cos, 1.0, 1.33) * cos / (d * d);
+        ratios.push(reflected[i][1] / want);
+    }
+    assert!(
+        ratios.len() > 50,
+        "only {} ceiling pixels near the axis",
+        ratios.len()
+    );
+    ratios.sort_by(f32::total_cmp);
+    let median = ratios[ratios.len() / 2];
+    eprintln!(
+        "reflected caustics on the ceiling: median ratio to the mirror image {median:.4} over \
+         {} pixels",
+        ratios.len()
+    );
+    assert!(
+        (median - 1.0).abs() < 0.1,
+        "reflected irradiance off by {median}"
+    );
+
+    let (bounce, ceiling) = ceiling_light("bounce", "reflected = false\nbounce = true");
+    let bounced = sum(&bounce, &ceiling);
+    eprintln!(
+        "ceiling irradiance sums: off 0, reflected {}, bounce {bounced}",
+        sum(&reflected, &ceiling)
+    );
+    assert!(
+        bounced > 0.0,
+        "the one-bounce map put no light on the ceiling"
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -8,10 +8,12 @@
 //!   light, as render targets and as the storage buffers step 3 traces from.
 //! - [`gbuffer`]: the camera G-buffer by ray tracing through the `Tracer` trait (denoise guide
 //!   layout, albedo, instance and primitive ids), straight camera rays.
-//! - [`splat`]: step 3's surface caustics, caustics-map hit records splatted with float
-//!   atomics into the half-resolution screen and divided by the pixel footprint.
+//! - [`splat`]: step 3's surface caustics, caustics-map hit records (refracted, reflected,
+//!   one-bounce; sun or spot) splatted with float atomics, or fixed point where the device
+//!   lacks them, into the half-resolution screen and divided by the pixel footprint.
 //! - [`beams`]: steps 4 to 6 on the GPU, adaptive tessellation of the water triangles,
-//!   beam hulls in a geometry shader and additive in-scattering into a radiance target.
+//!   beam hulls in a geometry shader and additive in-scattering into a radiance target, under
+//!   the sun or a spot.
 //!
 //! Passes follow one shape: created once with `new(ctx, ..)`, recorded every frame into the
 //! caller's command buffer with `record(&mut self, cmd, &Inputs) -> Outputs`.

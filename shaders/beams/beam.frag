@@ -1,7 +1,9 @@
 // Step 6 of the method (beams.rs): the in-scattered radiance one beam adds to a pixel.
 //
-// The eye ray (camera -> this fragment) is clipped against the hull's 8 planes, giving its
-// chord [t0, t1] through the (convex) beam. A front face adds the chord from its entry
+// The eye ray (camera -> this fragment) is clipped against the planes of the two caps and
+// one plane per side quad (through its centroid, normal to both diagonals), giving its chord
+// [t0, t1] through the beam; the rasterised hull (the convex split of beam_hull) only
+// decides which fragment counts. A front face adds the chord from its entry
 // (or the eye, when the eye is inside); a back face adds only when the eye is inside the
 // beam (then no front face of it is seen), so every beam adds its chord once. The chord is
 // integrated by the midpoint rule:
@@ -37,24 +39,40 @@ void main() {
     vec3 eye = p.camera.xyz;
     vec3 v = normalize(g_world - eye);
 
-    // Clip the eye ray against every hull plane (convex hull: the chord is the interval
-    // where the ray is behind all of them).
+    // Which way the rasterised hull triangle faces decides whether this fragment counts.
+    vec3 q0, q1, q2;
+    hull_triangle(face, a, b, diag, q0, q1, q2);
+    bool front = dot(cross(q1 - q0, q2 - q0), v) < 0.0;
+
+    // Clip the eye ray against the caps' planes and one plane per side quad: the chord is
+    // the interval where the ray is behind all five. A side quad twists where the beam's
+    // rays are not coplanar (under a spot, behind refraction); its plane is the one through
+    // the quad's centroid normal to both diagonals, which depends on the four corners alone,
+    // so the two beams sharing the quad clip against the same plane and neither counts the
+    // other's light (the convex split's two triangles, by contrast, bulge into both beams).
     float t0 = 0.0;
     float t1 = 1e30;
-    bool front = false;
-    for (uint f = 0u; f < 8u; ++f) {
-        vec3 q0, q1, q2;
-        hull_triangle(f, a, b, diag, q0, q1, q2);
-        vec3 n = cross(q1 - q0, q2 - q0);
-        float nn = dot(n, n);
-        if (!(nn > 0.0)) {
+    for (uint f = 0u; f < 5u; ++f) {
+        vec3 n;
+        vec3 o;
+        if (f == 0u) {
+            n = cross(a[1] - a[0], a[2] - a[0]);
+            o = a[0];
+        } else if (f == 1u) {
+            n = cross(b[2] - b[0], b[1] - b[0]);
+            o = b[0];
+        } else {
+            uint i = f - 2u;
+            uint j = (i + 1u) % 3u;
+            // Outward for the hull's orientation: (b_i - a_i) x (a_j - a_i) on a planar quad.
+            n = cross(b[j] - a[i], a[j] - b[i]);
+            o = 0.25 * (a[i] + a[j] + b[i] + b[j]);
+        }
+        if (!(dot(n, n) > 0.0)) {
             continue;
         }
         float dn = dot(n, v);
-        float t = dot(n, q0 - eye) / dn;
-        if (f == face) {
-            front = dn < 0.0;
-        }
+        float t = dot(n, o - eye) / dn;
         if (dn < 0.0) {
             t0 = max(t0, t);
         } else if (dn > 0.0) {

@@ -23,11 +23,18 @@
 //! refracted hits and transmittances at the tessellated barycentrics (the refracted mesh is
 //! interpolated, not re-traced); caps at 0.1 % and 99.9 % of each water->hit segment; the
 //! 8-triangle hull of `caustics_core::beam::beam_hull` (same orientation test, order and
-//! diagonal choice). Step 6 (`beam.frag`), the estimator: the eye ray is clipped against the
-//! hull's 8 planes, so the chord [t0, t1] through the beam is exact for a convex hull (side
-//! quads of a twisted beam are split convexly, but their two halves are not coplanar, so the
-//! chord is that of the polyhedron, not of a ruled surface). Front faces add, and back faces
-//! add only when the eye is inside the beam, so each beam counts once per pixel. The chord is
+//! diagonal choice). Step 6 (`beam.frag`), the estimator: the eye ray is clipped against five
+//! planes, the two caps' and one per side quad, through the quad's centroid and normal to
+//! both its diagonals, giving the chord [t0, t1]. Where the beam's rays are not coplanar
+//! (under a spot, behind refraction) a side quad twists; its plane depends on its four
+//! corners alone, so the two beams sharing it clip against the same plane and the beams
+//! tile the volume up to second-order slivers at their edges, where the convex split's two
+//! triangles would make both neighbours bulge into each other and count the overlap twice
+//! (measured: 2-4 % too much light under a spot, whose quads twist by about 1.5 % of their
+//! width whatever the cell size). On planar quads (the sun through flat water) both are the
+//! hull's own planes. The rasterised hull only decides which fragment counts: front faces
+//! add, and back faces add only when the eye is inside the beam, so each beam counts once
+//! per pixel. The chord is
 //! integrated by the midpoint rule M:
 //! `sigma_s * p_HG(g, d . -v) * E_beam(M) * exp(-sigma_t (l_light(M) + |M - eye|)) * (t1 - t0)`,
 //! with `E_beam(M) = E * T * a_perp,light(water triangle) / a_perp,d(cross-section through M)`
@@ -42,10 +49,7 @@
 //! `caustics_core::beam::compression_ratio` says for a spot); a triangle whose centroid lies
 //! outside the cone is culled (the spot emits uniformly inside its cone and nothing outside,
 //! as `caustics_core::scene::Light::Spot` defines it). The beam directions are step 1's
-//! refracted rays, which already start from the spot's position. Under a spot the side quads
-//! of beams through a refracting surface twist (about 1.5 % of their width, whatever the
-//! cell size), and the convex split makes neighbouring beams overlap slightly: the spot test
-//! measures 2-4 % too much in-scattering (tests/beams.rs). The phase
+//! refracted rays, which already start from the spot's position. The phase
 //! function is Henyey-Greenstein with the medium's mean cosine as g (exact for HG, the
 //! matching-asymmetry approximation for other phase functions). No depth test against the
 //! scene: the pass assumes nothing occludes the beams (the caller clips by depth later).

@@ -9,7 +9,10 @@
 //! ray, within BOUND; (b) the same comparison fails by more than BOUND when the compression
 //! ratio is ignored, when the phase function is isotropic instead of HG(0.8), and when back
 //! faces are blended too; (c) the geometry shader's triangle count follows the tessellation
-//! policy; flux through the floor summed over beams equals E * T * a_perp(water).
+//! policy; flux through the floor summed over beams equals E * T * a_perp(water); (d) under
+//! a spot 6 m above the water, pixel radiance vs the point source's single-scattering
+//! integral within SPOT_BOUND, the sun's model for the same beams failing it, the cone
+//! culling, and the per-triangle beam irradiance model vs the point source's.
 
 use std::sync::Arc;
 
@@ -33,9 +36,9 @@ use glam::{Affine3A, DVec3, Mat4, Vec2, Vec3, Vec4};
 /// edge only at its far side, where the integrand is down by exp(-3); 2 % leaves room for
 /// f32 plane clipping.
 const BOUND: f64 = 0.02;
-/// Relative agreement required of the spot's in-scattering (see the test for why it is
-/// wider than BOUND).
-const SPOT_BOUND: f64 = 0.05;
+/// Relative agreement required of the spot's in-scattering: its cells are small and nothing
+/// is seen edge-on (see the test).
+const SPOT_BOUND: f64 = 0.01;
 const SIZE: u32 = 33;
 const FLOOR_Y: f32 = -4.0;
 const IOR: f32 = 1.33;
@@ -467,8 +470,8 @@ fn spot_reference(x: u32, y: u32, med: &Medium) -> DVec3 {
 /// Beams under a spot light against the point source's single-scattering integral: the beam
 /// irradiance `I / r^2` per triangle, its light-perpendicular area toward the spot and step 1's
 /// rays from the spot's position (caustics_core::beam's compression ratio for a spot) must
-/// reproduce it. The sun's model (one direction, E constant) is far off, and a cone that
-/// leaves the view's beams out culls them.
+/// reproduce it. The sun's model for the same beams (one direction, E = I / h^2 everywhere)
+/// fails the bound, and a narrow cone culls the beams outside it.
 #[test]
 fn spot_in_scattering_matches_the_point_source_integral() {
     let ctx = validated_context();
@@ -493,17 +496,39 @@ fn spot_in_scattering_matches_the_point_source_integral() {
             worst = worst.max(rel);
         }
     }
-    // Measured: 2.3 % to 3.7 % too bright, independent of the water's resolution (65^2:
-    // 0.6-2.0 % with rays along grid lines, 128^2: 2.3-3.7 %). The beam irradiance model
-    // itself agrees with the point source to 1e-3 (the test below), so the excess is the
-    // hull's: under a point light the refracted rays of a diagonal edge's two corners are
-    // not coplanar (their back-extensions cross the axis at different heights), the side
-    // quads twist by about 1.5 % of their width whatever the cell size, and the convex split
-    // of `beam_hull` makes both beams sharing a quad bulge into each other, counting the
-    // overlap twice. Until the hulls split shared quads consistently, the bound is 5 %.
+    // The beam irradiance model agrees with the point source to 1e-3 (the test below); the
+    // midpoint rule over chords of a few cm adds far less. Under a point light the refracted
+    // rays of a diagonal edge's two corners are not coplanar (their back-extensions cross the
+    // axis at different heights), so the side quads twist by about 1.5 % of their width
+    // whatever the cell size: clipped against the convex split's triangles, both beams sharing
+    // a quad bulged into each other and this test measured 2.3-3.7 % too much light; clipped
+    // against the quad's shared plane (beam.frag) it measures 0.03 %. SPOT_BOUND is 1 %.
     assert!(
         worst < SPOT_BOUND,
         "spot in-scattering off by {worst} (bound {SPOT_BOUND})"
+    );
+
+    // The same beams lit by the sun's model: straight down with the spot's on-axis E.
+    let as_sun = Mesh {
+        light: Light::Directional {
+            direction: -Vec3::Y,
+            irradiance: SPOT_I / (SPOT_Y * SPOT_Y) as f32,
+        },
+        ..lit_mesh(SurfaceKind::Flat, spot(75.0), 128)
+    };
+    let (image_sun, _) = render(&ctx, &as_sun, &b, &settings, &hg);
+    let sun_err = PIXELS
+        .iter()
+        .map(|&(x, y)| {
+            let got = image_sun[(x + SIZE * y) as usize][0] as f64;
+            let want = spot_reference(x, y, &hg).x;
+            (got - want).abs() / want
+        })
+        .fold(0.0, f64::max);
+    eprintln!("the sun's model for the spot's beams: off by {sun_err:.4}");
+    assert!(
+        sun_err > 3.0 * SPOT_BOUND,
+        "the sun's model went unnoticed ({sun_err})"
     );
 
     // A 10-degree cone lights only the triangles within 1.06 m of the axis.

@@ -49,10 +49,11 @@
 //! saturates there). So even if every record of every map landed in one pixel, a channel's
 //! sum stays at or below 2^62 < 2^64: it cannot wrap, whatever the map size. At three maps
 //! of three channels of 4096^2 texels (R = 1.5e8 = 2^27.2) one unit is `B * 2^-34.8 =
-//! 3.3e-11 B`. The quantisation error of a pixel is then at most `n` units for `n` records
-//! (truncation) plus the f32 rounding of each scaled record (relative 2^-24 of it), the same
-//! order as the float path's own rounding, so the two paths agree to about `1e-6` of a pixel's
-//! flux (tests/splat.rs checks 1e-4).
+//! 3.3e-11 B`. The quantisation error of a pixel of `n` records is then under `n` units
+//! (truncation) plus the f32 rounding of each scaled record and of the conversion back (four
+//! roundings of 2^-24 of the pixel's flux `S` in all), while the float path's `n` additions
+//! each round by up to 2^-24 of `S`: the two agree within `(n + 4) 2^-24 S + n` units, about
+//! `1e-5 S` for a pixel of 100 records (tests/splat_paths.rs checks that bound).
 //!
 //! Shaders: `shaders/splat/splat.comp` or `splat_fixed.comp` (one dispatch per map; body in
 //! `shaders/common/splat.glsl`), `fixed_to_float.comp` (fixed point only) and

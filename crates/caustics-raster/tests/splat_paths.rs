@@ -382,24 +382,47 @@ fn fixed_point_splat_agrees_with_float_atomics() {
     ] {
         let float = run(&ctx, 256, camera, maps, Accumulation::Float);
         let fixed = run(&ctx, 256, camera, maps, Accumulation::FixedPoint);
-        let max = float
-            .flux
-            .iter()
-            .map(|v| v.truncate().max_element())
-            .fold(0.0f32, f32::max);
-        assert!(max > 0.0, "nothing was splatted");
-        let mut worst = 0.0f32;
-        for (a, b) in float.flux.iter().zip(&fixed.flux) {
-            let (a, b) = (a.truncate(), b.truncate());
-            let scale = a.abs().max(b.abs()).max(Vec3::splat(1e-6 * max));
-            worst = worst.max(((a - b).abs() / scale).max_element());
+        let basis = camera.basis(W, H).unwrap();
+        // Records landing in each pixel (the CPU projection; a record on a pixel border may
+        // land next door on the GPU, hence the margin below).
+        let mut hits = vec![0u32; (W * H) as usize];
+        let splatted: Vec<&CausticsMapHit> = match maps {
+            Maps::Refracted => float.refracted.iter().collect(),
+            _ => float.reflected.iter().chain(&float.bounce).collect(),
+        };
+        for h in splatted.iter().filter(|h| h.is_hit()) {
+            if let Some((x, y)) = basis.project(h.position(), W, H) {
+                hits[(x + W * y) as usize] += 1;
+            }
         }
-        eprintln!("fixed point vs float: worst relative pixel difference {worst:.3e}");
-        // Both paths round each record's flux in f32 (2^-24) and the float path rounds each
-        // of a pixel's ~100 additions again; the fixed-point unit is 1e-10 of a texel's
-        // flux. 1e-4 is far above both and far below any real error (one record more or
-        // less in a pixel is 1 %).
-        assert!(worst < 1e-4, "fixed point and float differ by {worst}");
+        let maps_count = if maps == Maps::Refracted { 1.0 } else { 2.0 };
+        // One fixed-point unit: R B / 2^62 watts (splat.rs, "Fixed point").
+        let unit = maps_count * (256.0 * 256.0) * float.texel_flux.bound() as f64 / 2f64.powi(62);
+        let eps = 2f64.powi(-24);
+        let (mut worst, mut total) = (0.0f64, 0.0f32);
+        for (p, (a, b)) in float.flux.iter().zip(&fixed.flux).enumerate() {
+            for c in 0..3 {
+                let (a, b) = (a[c] as f64, b[c] as f64);
+                total += a as f32;
+                // Float atomics: each of n additions rounds by at most 2^-24 of the sum. Fixed
+                // point: each record's scaled f32 value is the float path's flux rounded once
+                // more (2^-24 of it), truncated by under a unit, summed exactly, converted
+                // back with three more f32 roundings of the sum. So
+                // |a - b| <= (n + 4) 2^-24 S + n units, with 8 records of margin.
+                let n = f64::from(hits[p] + 8);
+                let bound = (n + 4.0) * eps * a.max(b) + n * unit;
+                worst = worst.max((a - b).abs() / bound);
+            }
+        }
+        assert!(total > 0.0, "nothing was splatted");
+        eprintln!(
+            "fixed point vs float: worst pixel difference {worst:.3} of the stated bound \
+             (unit {unit:.2e} W)"
+        );
+        assert!(
+            worst <= 1.0,
+            "fixed point and float differ by {worst} bounds"
+        );
     }
     assert_clean(Arc::into_inner(ctx).unwrap());
 }

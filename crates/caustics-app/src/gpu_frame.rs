@@ -20,7 +20,7 @@
 //!    with its light path's weights),
 //!    "beams" (`BeamPass`, full resolution, then copied into a buffer for the combine),
 //!    "denoise surface caustics" (`BlurPass`, skipped when denoise is off), "upsample"
-//!    (`UpsamplePass`, half to full), "sun visibility" of the full G-buffer toward the
+//!    (`UpsamplePass`, half to full), "light visibility" of the full G-buffer toward the
 //!    light (`Visibility`) and "combine" (`CombinePass`);
 //! 3. read-back: [`FrameImages`] with beauty, the surface-caustics irradiance and radiance,
 //!    the volumetric radiance, direct light, the G-buffer's depth, normal and albedo, and
@@ -39,7 +39,10 @@
 //!   combine's output plus that direct term (the combine is linear in `direct`, T = 1).
 //! - The one-bounce map (`[render] bounce`) sends the albedo times the light a surface
 //!   receives along the mirror direction (the seed's one-bounce map), where the reference
-//!   renderer scatters it diffusely: the same flux, spread differently.
+//!   renderer scatters it diffusely: the same flux, spread differently. Its rays are traced
+//!   against the objects only (the water is not in the traced scene), so a bounce that leaves
+//!   the water is neither refracted nor Fresnel-weighted there and keeps the medium's
+//!   extinction over its whole length.
 //! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
 //!   caustics-map trace (step 3) takes all three.
 //! - Beams are drawn at full resolution and not blurred ("denoise volumetrics" is not run).
@@ -532,7 +535,7 @@ impl GpuRenderer {
                 )
                 .map_err(|e| pass_err("upsample")(&e))?;
             full(&this.rec);
-            timer.begin(cmd, "sun visibility");
+            timer.begin(cmd, "light visibility");
             this.visibility
                 .record(
                     cmd,

@@ -315,11 +315,9 @@ fn render_gpu(
     let mut renderer = match gpu_frame::GpuRenderer::new(ctx.clone(), scene, camera, &settings) {
         Ok(r) => r,
         // Those name the way out or the argument to change already.
-        Err(
-            e @ (gpu_frame::GpuFrameError::SpotLight
-            | gpu_frame::GpuFrameError::BadSize(..)
-            | gpu_frame::GpuFrameError::CpuTracer),
-        ) => return Err(e.into()),
+        Err(e @ (gpu_frame::GpuFrameError::BadSize(..) | gpu_frame::GpuFrameError::CpuTracer)) => {
+            return Err(e.into());
+        }
         // A pass or the tracer that cannot be made: a feature the device lacks.
         Err(e) => {
             return Err(anyhow::Error::new(e).context(format!(
@@ -678,10 +676,7 @@ fn info(path: Option<&Path>, validate: bool, trace: Option<TraceChoice>) -> Resu
         "  reference (CPU light tracing + photon density): available, {} threads",
         rayon_threads()
     );
-    println!(
-        "  gpu (Vulkan): the default of `render` (`--backend gpu`), sun light only (spot \
-         lights: not yet, use `--backend reference`)"
-    );
+    println!("  gpu (Vulkan): the default of `render` (`--backend gpu`), sun and spot lights");
     vulkan_info(validate, trace, &trace::scene_instances(&scene))
 }
 

@@ -6,8 +6,9 @@
 //! indices) and the outputs of step 1 in the layout `caustics_trace::workloads::RefractedMesh`
 //! writes them: `vec4` refracted positions per vertex (xyz hit, w = 1 valid / 0 not),
 //! [`RefractedVertex`] records per vertex (only `transmittance` is read) and one f32
-//! compression ratio per triangle; the sun (unit travel direction, irradiance E perpendicular
-//! to it), the medium and a pinhole [`BeamCamera`]. All buffers need device addresses; the
+//! compression ratio per triangle; the scene's [`Light`] (the sun: unit travel direction,
+//! irradiance E perpendicular to it; a spot: position, cone axis and half-angle, intensity I),
+//! the medium and a pinhole [`BeamCamera`]. All buffers need device addresses; the
 //! caller makes their writes visible to shader reads ([`Access::ShaderRead`]).
 //!
 //! Output ([`BeamOutputs`]): an `RGBA32F` image of the settings' size (the caller picks half
@@ -22,11 +23,18 @@
 //! refracted hits and transmittances at the tessellated barycentrics (the refracted mesh is
 //! interpolated, not re-traced); caps at 0.1 % and 99.9 % of each water->hit segment; the
 //! 8-triangle hull of `caustics_core::beam::beam_hull` (same orientation test, order and
-//! diagonal choice). Step 6 (`beam.frag`), the estimator: the eye ray is clipped against the
-//! hull's 8 planes, so the chord [t0, t1] through the beam is exact for a convex hull (side
-//! quads of a twisted beam are split convexly, but their two halves are not coplanar, so the
-//! chord is that of the polyhedron, not of a ruled surface). Front faces add, and back faces
-//! add only when the eye is inside the beam, so each beam counts once per pixel. The chord is
+//! diagonal choice). Step 6 (`beam.frag`), the estimator: the eye ray is clipped against five
+//! planes, the two caps' and one per side quad, through the quad's centroid and normal to
+//! both its diagonals, giving the chord [t0, t1]. Where the beam's rays are not coplanar
+//! (under a spot, behind refraction) a side quad twists; its plane depends on its four
+//! corners alone, so the two beams sharing it clip against the same plane and the beams
+//! tile the volume up to second-order slivers at their edges, where the convex split's two
+//! triangles would make both neighbours bulge into each other and count the overlap twice
+//! (measured: 2-4 % too much light under a spot, whose quads twist by about 1.5 % of their
+//! width whatever the cell size). On planar quads (the sun through flat water) both are the
+//! hull's own planes. The rasterised hull only decides which fragment counts: front faces
+//! add, and back faces add only when the eye is inside the beam, so each beam counts once
+//! per pixel. The chord is
 //! integrated by the midpoint rule M:
 //! `sigma_s * p_HG(g, d . -v) * E_beam(M) * exp(-sigma_t (l_light(M) + |M - eye|)) * (t1 - t0)`,
 //! with `E_beam(M) = E * T * a_perp,light(water triangle) / a_perp,d(cross-section through M)`
@@ -34,7 +42,14 @@
 //! direction d) and `l_light(M)` the mean distance from the water to that cross-section
 //! along the rays. The error is that of the midpoint rule over one chord: relative
 //! `(sigma_t h)^2 / 24` for a chord h, below 1e-3 for chords under a tenth of a mean free
-//! path. Only the sun is supported (a spot's beams would need I / d^2 per corner); the phase
+//! path. For a spot, each tessellated water triangle is lit from the spot's position: `l` is
+//! the unit direction from the spot to the triangle's centroid at distance `r`, `E = I / r^2`
+//! and `a_perp,light` the area perpendicular to `l`, so the beam carries `I * Omega * T` with
+//! `Omega = a_perp / r^2` the triangle's solid angle (to first order in its size, as
+//! `caustics_core::beam::compression_ratio` says for a spot); a triangle whose centroid lies
+//! outside the cone is culled (the spot emits uniformly inside its cone and nothing outside,
+//! as `caustics_core::scene::Light::Spot` defines it). The beam directions are step 1's
+//! refracted rays, which already start from the spot's position. The phase
 //! function is Henyey-Greenstein with the medium's mean cosine as g (exact for HG, the
 //! matching-asymmetry approximation for other phase functions). No depth test against the
 //! scene: the pass assumes nothing occludes the beams (the caller clips by depth later).
@@ -44,6 +59,7 @@
 
 use caustics_core::beam::TessellationPolicy;
 use caustics_core::medium::Medium;
+use caustics_core::scene::Light;
 use caustics_core::shader_types::{RefractedVertex, WaterVertex};
 use caustics_gpu::{
     Access, Blend, Buffer, BufferBarrier, ColorAttachment, ColorTarget, Context, GpuError,
@@ -134,10 +150,9 @@ pub struct BeamInputs<'a> {
     pub refracted_vertices: &'a Buffer,
     /// `float[triangle_count]`, step 1's compression ratios.
     pub ratios: &'a Buffer,
-    /// Unit direction the sun's light travels.
-    pub light_direction: Vec3,
-    /// Sun irradiance E (RGB) on a plane perpendicular to its direction.
-    pub irradiance: Vec3,
+    /// The sun (unit travel direction, irradiance E on a plane perpendicular to it) or a spot
+    /// (position, cone axis and half-angle, intensity I in W/sr).
+    pub light: Light,
     pub medium: &'a Medium,
     pub camera: BeamCamera,
 }
@@ -161,6 +176,7 @@ struct Params {
     irradiance: [f32; 4],
     sigma_s: [f32; 4],
     sigma_t: [f32; 4],
+    light_position: [f32; 4],
 }
 
 /// `BeamPush` of `shaders/common/beams.glsl`.
@@ -183,7 +199,7 @@ struct Push {
 }
 
 const _: () = {
-    assert!(size_of::<Params>() == 144);
+    assert!(size_of::<Params>() == 160);
     assert!(size_of::<Push>() == 80);
 };
 
@@ -195,6 +211,38 @@ pub struct BeamPass {
     params: Buffer,
     counters: Buffer,
     settings: BeamSettings,
+}
+
+/// The light's part of [`Params`]: the sun's direction and irradiance (w 0), or the spot's
+/// axis with w = cos(half-angle), intensity, and position with w = 1.
+fn light_params(light: &Light) -> Params {
+    let (light_dir, irradiance, light_position) = match *light {
+        Light::Directional {
+            direction,
+            irradiance,
+        } => (direction.extend(0.0), irradiance, [0.0; 4]),
+        Light::Spot {
+            position,
+            direction,
+            cone_angle_deg,
+            intensity,
+        } => (
+            direction
+                .normalize_or_zero()
+                .extend(cone_angle_deg.to_radians().cos()),
+            intensity,
+            position.extend(1.0).to_array(),
+        ),
+    };
+    Params {
+        view_proj: [0.0; 16],
+        camera: [0.0; 4],
+        light_dir: light_dir.to_array(),
+        irradiance: irradiance.extend(0.0).to_array(),
+        sigma_s: [0.0; 4],
+        sigma_t: [0.0; 4],
+        light_position,
+    }
 }
 
 impl BeamPass {
@@ -328,16 +376,34 @@ impl BeamPass {
             "refracted vertices",
         )?;
         need(i.ratios, t * 4, "compression ratios")?;
-        let l = i.light_direction;
+        let (l, power, position, cone) = match i.light {
+            Light::Directional {
+                direction,
+                irradiance,
+            } => (direction, irradiance, Vec3::ZERO, None),
+            Light::Spot {
+                position,
+                direction,
+                cone_angle_deg,
+                intensity,
+            } => (direction, intensity, position, Some(cone_angle_deg)),
+        };
         if !l.is_finite() || (l.length() - 1.0).abs() > 1e-3 {
             return Err(BeamError::BadInput(format!(
                 "light direction {l} is not a unit vector"
             )));
         }
-        if !i.irradiance.is_finite() || !i.camera.position.is_finite() {
+        if !power.is_finite() || !position.is_finite() || !i.camera.position.is_finite() {
             return Err(BeamError::BadInput(
-                "irradiance or camera position is not finite".into(),
+                "the light's power or position or the camera position is not finite".into(),
             ));
+        }
+        if let Some(cone) = cone
+            && !(cone > 0.0 && cone <= 90.0)
+        {
+            return Err(BeamError::BadInput(format!(
+                "the spot's cone angle {cone} degrees is not in (0, 90]"
+            )));
         }
         if !i.camera.view_proj.is_finite() {
             return Err(BeamError::BadInput("camera matrix is not finite".into()));
@@ -351,10 +417,9 @@ impl BeamPass {
         let params = Params {
             view_proj: i.camera.view_proj.to_cols_array(),
             camera: i.camera.position.extend(1.0).to_array(),
-            light_dir: i.light_direction.extend(0.0).to_array(),
-            irradiance: i.irradiance.extend(0.0).to_array(),
             sigma_s: m.scattering.extend(m.phase.mean_cosine()).to_array(),
             sigma_t: m.extinction().extend(0.0).to_array(),
+            ..light_params(&i.light)
         };
         let flags = if s.ignore_compression {
             IGNORE_COMPRESSION

@@ -21,7 +21,11 @@
 //!    (`Visibility`) and "combine" (`CombinePass`);
 //! 3. read-back: [`FrameImages`] with beauty, the surface-caustics irradiance and radiance,
 //!    the volumetric radiance, direct light, the G-buffer's depth, normal and albedo, and
-//!    the per-pass GPU milliseconds.
+//!    the per-pass GPU milliseconds; [`GpuRenderer::intermediate`] reads back any pass's
+//!    output of that frame on request ([`Intermediate`], for golden-image tests).
+//!
+//! [`GpuRenderSettings::breakage`] (hidden) breaks one pass on purpose, for the negative
+//! controls of `tests/frame_reference.rs`.
 //!
 //! Simplifications, each to be lifted by a later pass:
 //! - Camera rays are straight (the G-buffer does not refract at the water yet), so a camera
@@ -40,8 +44,10 @@ use std::f32::consts::PI;
 use std::sync::Arc;
 
 use caustics_core::image::ImageRgb;
+use caustics_core::medium::Medium;
+use caustics_core::phase::PhaseFunction;
 use caustics_core::scene::{Light, Scene};
-use caustics_core::shader_types::LightDesc;
+use caustics_core::shader_types::{CausticsMapHit, LightDesc, Status};
 use caustics_core::water;
 use caustics_denoise::gpu::{
     BlurInputs, BlurPass, CombinePass, CombinePassInputs, GuideView, UpsampleInputs, UpsamplePass,
@@ -115,6 +121,69 @@ pub struct GpuRenderSettings {
     /// Run the cross-bilateral blur on the surface caustics.
     pub denoise: bool,
     pub trace: TraceChoice,
+    /// A deliberate fault for the reference tests' negative controls; `None` for real use.
+    #[doc(hidden)]
+    pub breakage: Option<Breakage>,
+}
+
+/// A deliberate fault in one pass, for the negative controls of `tests/frame_reference.rs`:
+/// each must make the comparison with the reference renderer fail, which shows that its
+/// tolerances can catch a broken pass.
+#[doc(hidden)]
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Breakage {
+    /// Beams: `E_beam = E * T`, the compression ratio ignored (`BeamSettings::ignore_compression`).
+    IgnoreCompression,
+    /// Beams: an isotropic (constant) phase function whatever the medium's.
+    ConstantPhase,
+    /// Beams: the chord added on back faces too, so every beam counts twice
+    /// (`BeamSettings::blend_back_faces`).
+    BeamsTwice,
+    /// Splat: the splatted flux (W) is passed on as irradiance, not divided by the pixel's
+    /// world-space footprint.
+    NoFootprint,
+}
+
+/// An intermediate buffer of the last frame, for debug read-back
+/// ([`GpuRenderer::intermediate`]).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Intermediate {
+    /// Step 2, `map x map`: the water's unit normal seen from the light, zero where no water.
+    CausticsMap,
+    /// Step 3, `map x map`: the fraction of each texel's flux that reaches the scene,
+    /// `fresnel * exp(-sigma_t * distance)` per channel, zero without a hit.
+    RefractedCausticsMap,
+    /// Step 3's splat at half resolution: surface-caustics irradiance (W/m^2) before denoise.
+    SurfaceSplat,
+    /// Steps 4-6 at full resolution: in-scattered radiance (W m^-2 sr^-1).
+    Beams,
+    /// Step 7's blur at half resolution: denoised irradiance (the splat when denoise is off).
+    Denoised,
+    /// Step 7's combine at full resolution: radiance without the host's direct light.
+    Final,
+}
+
+impl Intermediate {
+    pub const ALL: [Intermediate; 6] = [
+        Intermediate::CausticsMap,
+        Intermediate::RefractedCausticsMap,
+        Intermediate::SurfaceSplat,
+        Intermediate::Beams,
+        Intermediate::Denoised,
+        Intermediate::Final,
+    ];
+
+    /// A lowercase name for files and messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            Intermediate::CausticsMap => "caustics_map",
+            Intermediate::RefractedCausticsMap => "refracted_caustics_map",
+            Intermediate::SurfaceSplat => "surface_splat",
+            Intermediate::Beams => "beams",
+            Intermediate::Denoised => "denoised",
+            Intermediate::Final => "final",
+        }
+    }
 }
 
 /// One frame's read-back results, all `width x height`, row 0 at the top.
@@ -161,6 +230,8 @@ pub struct GpuRenderer {
     volumetric: Buffer,
     timer: GpuTimer,
     rec: Recorder,
+    /// Records per texel of the last frame's refracted caustics map (for read-back).
+    map_channels: u32,
 }
 
 impl GpuRenderer {
@@ -232,6 +303,8 @@ impl GpuRenderer {
             .map_err(|e| pass_err("volumetric buffer")(&e))?;
         let mut beam_settings = BeamSettings::new(w, h);
         beam_settings.policy.max_factor = settings.max_tessellation.max(1);
+        beam_settings.ignore_compression = settings.breakage == Some(Breakage::IgnoreCompression);
+        beam_settings.blend_back_faces = settings.breakage == Some(Breakage::BeamsTwice);
         let timer = ctx
             .create_timer("gpu frame timer", 16)
             .map_err(|e| pass_err("timer")(&e))?;
@@ -268,6 +341,7 @@ impl GpuRenderer {
             volumetric,
             timer,
             rec,
+            map_channels: 1,
             ctx,
         })
     }
@@ -320,6 +394,14 @@ impl GpuRenderer {
         let texel_flux = view.texel_flux(0, 0, map_size);
         let medium = scene.medium;
         let sigma_t = medium.extinction();
+        let beam_medium = match self.settings.breakage {
+            Some(Breakage::ConstantPhase) => Medium {
+                phase: PhaseFunction::Isotropic,
+                ..medium
+            },
+            _ => medium,
+        };
+        let no_footprint = self.settings.breakage == Some(Breakage::NoFootprint);
         let ior = scene.water.ior;
         let triangle_count = mesh.index_count / 3;
         let denoise = self.settings.denoise;
@@ -383,7 +465,14 @@ impl GpuRenderer {
                             light,
                             ior,
                             mask: MASK_OBJECTS,
-                            flags: CausticsMapFlags::default(),
+                            // One ray per channel under dispersion, and no light from water
+                            // that geometry above it shadows (the pool walls), as the
+                            // reference renderer's photons see it.
+                            flags: CausticsMapFlags {
+                                dispersion: true,
+                                shadow_culling: true,
+                                ..CausticsMapFlags::default()
+                            },
                         },
                     },
                 )
@@ -407,6 +496,7 @@ impl GpuRenderer {
                 .record(cmd, tracer, &g_inputs(basis_half))
                 .map_err(|e| pass_err("G-buffer")(&e))?;
             full(&this.rec);
+            this.map_channels = maps.channels;
             let splat_maps = [SplatMap {
                 records: maps.refracted,
                 texels: maps.texels,
@@ -426,6 +516,11 @@ impl GpuRenderer {
                     },
                 )
                 .map_err(|e| pass_err("splat")(&e))?;
+            let surface = if no_footprint {
+                splat.flux
+            } else {
+                splat.irradiance
+            };
             timer.end(cmd);
             full(&this.rec);
             // Steps 4-6.
@@ -444,7 +539,7 @@ impl GpuRenderer {
                         ratios: refr.ratios,
                         light_direction: direction,
                         irradiance,
-                        medium: &medium,
+                        medium: &beam_medium,
                         camera: beam_camera,
                     },
                 )
@@ -493,7 +588,7 @@ impl GpuRenderer {
                     .record_timed(
                         cmd,
                         &BlurInputs {
-                            image: splat.irradiance,
+                            image: surface,
                             guide: half_guide,
                             params: &blur_params,
                             iterations: BLUR_ITERATIONS,
@@ -503,7 +598,7 @@ impl GpuRenderer {
                     .map_err(|e| pass_err("denoise")(&e))?
                     .image
             } else {
-                splat.irradiance
+                surface
             };
             full(&this.rec);
             let up_params = UpsampleParams::default();
@@ -610,6 +705,83 @@ impl GpuRenderer {
             normal: to_rgb(&|i| normal[i].truncate()),
             albedo: to_rgb(&|i| albedo[i].truncate()),
             times,
+        })
+    }
+
+    /// Reads back one intermediate buffer of the last [`GpuRenderer::render_frame`] (see
+    /// [`Intermediate`] for sizes and contents), row 0 first as the buffers store it. The
+    /// passes keep their outputs between frames, so this costs nothing unless called.
+    pub fn intermediate(&self, which: Intermediate) -> Result<ImageRgb> {
+        let ctx = &self.ctx;
+        let read = |b: &Buffer| -> Result<Vec<Vec4>> {
+            ctx.read_back(b).map_err(|e| pass_err("read-back")(&e))
+        };
+        let image = |w: u32, h: u32, data: Vec<Vec3>| -> ImageRgb {
+            let mut img = ImageRgb::new(w, h, Vec3::ZERO);
+            for (p, v) in img.pixels.iter_mut().zip(data) {
+                *p = v;
+            }
+            img
+        };
+        let (w, h) = (self.settings.width, self.settings.height);
+        let (hw, hh) = self.gbuffer_half.size();
+        let rgb = |v: Vec<Vec4>| v.into_iter().map(Vec4::truncate).collect::<Vec<_>>();
+        Ok(match which {
+            Intermediate::CausticsMap => {
+                let map = self.caustics_map.outputs();
+                let n = map.size;
+                let valid = read(map.position_buffer)?;
+                let normal = read(map.normal_buffer)?;
+                let texels = (n * n) as usize;
+                let data = (0..texels)
+                    .map(|i| {
+                        if valid[i].w > 0.5 {
+                            normal[i].truncate()
+                        } else {
+                            Vec3::ZERO
+                        }
+                    })
+                    .collect();
+                image(n, n, data)
+            }
+            Intermediate::RefractedCausticsMap => {
+                let n = self.caustics_map.size();
+                let texels = (n * n) as usize;
+                let buffer = self.map_trace.refracted_output().ok_or_else(|| {
+                    GpuFrameError::Pass("no frame has been rendered yet".to_string())
+                })?;
+                let records: Vec<CausticsMapHit> = ctx
+                    .read_back(buffer)
+                    .map_err(|e| pass_err("read-back")(&e))?;
+                let channels = self.map_channels as usize;
+                let sigma_t = self.scene.medium.extinction();
+                let data = (0..texels)
+                    .map(|i| {
+                        Vec3::from_array(std::array::from_fn(|c| {
+                            let r = &records[i + texels * c.min(channels - 1)];
+                            if r.status == Status::Hit as u32 {
+                                r.fresnel * (-sigma_t[c] * r.distance).exp()
+                            } else {
+                                0.0
+                            }
+                        }))
+                    })
+                    .collect();
+                image(n, n, data)
+            }
+            Intermediate::SurfaceSplat => {
+                image(hw, hh, rgb(read(self.splat.outputs().irradiance)?))
+            }
+            Intermediate::Beams => image(w, h, rgb(read(&self.volumetric)?)),
+            Intermediate::Denoised => {
+                let b = if self.settings.denoise {
+                    self.blur.outputs().image
+                } else {
+                    self.splat.outputs().irradiance
+                };
+                image(hw, hh, rgb(read(b)?))
+            }
+            Intermediate::Final => image(w, h, rgb(read(self.combine.outputs().image)?)),
         })
     }
 

@@ -6,7 +6,6 @@
 //! code 2; nothing the user types makes it panic.
 
 mod bench;
-mod gpu_frame;
 mod output;
 mod trace;
 
@@ -15,6 +14,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
+use caustics_app::gpu_frame;
 use caustics_core::scene::{self, Light, Scene, SurfaceKind};
 use caustics_gpu::TraceBackend;
 use caustics_reference::RenderOptions;
@@ -193,6 +193,7 @@ fn render_gpu(
         max_tessellation: scene.render.max_tessellation,
         denoise: scene.render.denoise,
         trace: args.trace,
+        breakage: None,
     };
     let start = std::time::Instant::now();
     let images = {

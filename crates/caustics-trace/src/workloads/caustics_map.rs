@@ -213,6 +213,13 @@ impl CausticsMapTrace {
         })
     }
 
+    /// The refracted map's records as the last recording left them (`None` before the
+    /// first), `channels * texels` records in [`CausticsMapOutputs::refracted`]'s layout;
+    /// for debug read-back of the frame's intermediates.
+    pub fn refracted_output(&self) -> Option<&Buffer> {
+        self.refracted.buffer.as_ref()
+    }
+
     /// Records the traces into `cmd` (see the module header of `workloads` for the barriers
     /// the caller owes). `tracer` must be a GPU backend made for the same instances as
     /// `inputs.attributes`, and must outlive the command buffer's execution.

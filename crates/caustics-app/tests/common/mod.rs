@@ -1,0 +1,243 @@
+//! What the GPU frame's end-to-end tests share: scene files by name, the GPU renderer and
+//! the reference renderer at the same small settings (fixed seed, frame time 0), and the
+//! block error metric.
+
+#![allow(dead_code)]
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::{Arc, Mutex, OnceLock};
+
+use caustics_app::gpu_frame::{
+    Breakage, FrameImages, GpuFrameError, GpuRenderSettings, GpuRenderer, Intermediate,
+};
+use caustics_core::image::ImageRgb;
+use caustics_core::scene::{self, Camera, Scene};
+use caustics_gpu::testing::{assert_clean, validated_context};
+use caustics_reference::{Layers, PinholeCamera, RenderOptions};
+use caustics_trace::TraceChoice;
+use glam::{Vec2, Vec3};
+
+/// Image size of every comparison: 16 x 9 blocks of 8 x 8 pixels.
+pub const WIDTH: u32 = 128;
+pub const HEIGHT: u32 = 72;
+/// Side of the blocks the metric averages over.
+pub const BLOCK: u32 = 8;
+/// The caustics map of the comparisons unless a test says otherwise.
+pub const MAP: u32 = 256;
+/// Photons of the reference renders (see `tests/frame_reference.rs` for the noise this
+/// leaves).
+pub const PHOTONS: u64 = 1_000_000;
+/// Seed of every reference render.
+pub const SEED: u64 = 1;
+
+/// The repository's root (two levels above this crate).
+pub fn repo_root() -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../..")
+        .canonicalize()
+        .expect("the repository root exists")
+}
+
+/// `default` is the built-in scene; any other name is `tests/scenes/<name>.toml`.
+pub fn load_scene(name: &str) -> Scene {
+    if name == "default" {
+        return Scene::builtin_default();
+    }
+    let path = repo_root()
+        .join("tests/scenes")
+        .join(format!("{name}.toml"));
+    scene::load(&path).unwrap_or_else(|e| panic!("scene {}: {e}", path.display()))
+}
+
+/// The camera preset `camera` of `scene` (`default` is the `[camera]` table).
+pub fn camera(scene: &Scene, name: &str) -> Camera {
+    *scene
+        .camera_named(name)
+        .unwrap_or_else(|| panic!("the scene has no camera preset `{name}`"))
+}
+
+/// One GPU frame and the intermediates asked for.
+pub struct GpuFrame {
+    pub images: FrameImages,
+    pub intermediates: Vec<ImageRgb>,
+}
+
+/// Renders `scene` from `camera` on a validated context at [`WIDTH`] x [`HEIGHT`], frame time
+/// 0, denoise as the scene asks, and reads back `capture`; fails the test on any validation
+/// error or leak.
+pub fn render_gpu(
+    scene: &Scene,
+    camera: &Camera,
+    map: u32,
+    breakage: Option<Breakage>,
+    capture: &[Intermediate],
+) -> Result<GpuFrame, GpuFrameError> {
+    let ctx = Arc::new(validated_context());
+    let settings = GpuRenderSettings {
+        width: WIDTH,
+        height: HEIGHT,
+        caustics_map: map,
+        max_tessellation: scene.render.max_tessellation,
+        denoise: scene.render.denoise,
+        trace: TraceChoice::Auto,
+        breakage,
+    };
+    let result = (|| {
+        let mut renderer = GpuRenderer::new(ctx.clone(), scene, camera, &settings)?;
+        let images = renderer.render_frame(0.0)?;
+        let intermediates = capture
+            .iter()
+            .map(|&which| renderer.intermediate(which))
+            .collect::<Result<Vec<_>, _>>()?;
+        Ok(GpuFrame {
+            images,
+            intermediates,
+        })
+    })();
+    assert_clean(Arc::into_inner(ctx).expect("the renderer is dropped"));
+    result
+}
+
+/// The reference render of `scene_name` from `camera_name` with `photons` photons, made once
+/// per test process (several tests compare with the same one). Reflected caustics and the
+/// diffuse bounce are off, as in the GPU frame; 4 camera samples per pixel (the camera-path
+/// part of the compared layers is small for the views used).
+pub fn reference(scene_name: &str, camera_name: &str, photons: u64) -> Arc<Layers> {
+    type Cache = Mutex<HashMap<(String, String, u64), Arc<OnceLock<Arc<Layers>>>>>;
+    static CACHE: OnceLock<Cache> = OnceLock::new();
+    let slot = CACHE
+        .get_or_init(Default::default)
+        .lock()
+        .unwrap()
+        .entry((scene_name.to_string(), camera_name.to_string(), photons))
+        .or_default()
+        .clone();
+    slot.get_or_init(|| {
+        let scene = load_scene(scene_name);
+        let camera = camera(&scene, camera_name);
+        let mut options = RenderOptions::from_scene(&scene, 0.0);
+        options.width = WIDTH;
+        options.height = HEIGHT;
+        options.photons = photons;
+        options.samples_per_pixel = 4;
+        options.seed = SEED;
+        options.reflected = false;
+        options.bounce = false;
+        Arc::new(
+            caustics_reference::render(&scene, &camera, &options, &|_| {})
+                .unwrap_or_else(|e| panic!("reference render of {scene_name}: {e}")),
+        )
+    })
+    .clone()
+}
+
+/// Pixels where both renderers see the same diffuse surface along the straight camera ray:
+/// both hit something, at distances within 5 % (the reference's depth is its first sample's
+/// path length, jittered within the pixel filter, the GPU's the linear view depth at the
+/// pixel centre) and with normals within 25 degrees. Pixels whose reference path bent at the
+/// water (a refracted or reflected view) fail the distance or normal test.
+pub fn same_surface_mask(camera: &Camera, gpu: &FrameImages, reference: &Layers) -> Vec<bool> {
+    let cam = PinholeCamera::new(camera, WIDTH, HEIGHT).expect("a valid camera");
+    let forward = (camera.look_at - camera.position).normalize();
+    (0..HEIGHT)
+        .flat_map(|y| (0..WIDTH).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let i = (x + WIDTH * y) as usize;
+            let dir = cam.ray_direction(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
+            let gpu_distance = gpu.depth[i] / dir.dot(forward);
+            let ref_distance = reference.depth.pixels[i];
+            gpu_distance.is_finite()
+                && ref_distance.is_finite()
+                && (gpu_distance - ref_distance).abs() < 0.05 * ref_distance
+                && gpu.normal.pixels[i].dot(reference.normal.pixels[i]) > 0.9
+        })
+        .collect()
+}
+
+/// Every pixel.
+pub fn all_pixels() -> Vec<bool> {
+    vec![true; (WIDTH * HEIGHT) as usize]
+}
+
+/// The comparison of one layer.
+#[derive(Clone, Copy, Debug)]
+pub struct BlockError {
+    /// Mean over the compared blocks of the block relative error.
+    pub mean: f32,
+    /// The largest block relative error.
+    pub worst: f32,
+    /// Blocks compared.
+    pub blocks: usize,
+}
+
+impl std::fmt::Display for BlockError {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        write!(
+            f,
+            "mean {:.4}, worst {:.4} over {} blocks",
+            self.mean, self.worst, self.blocks
+        )
+    }
+}
+
+/// Fraction of a block's pixels that must be in the mask for it to count.
+const MIN_BLOCK_COVERAGE: f32 = 0.5;
+/// Blocks darker than this fraction of the mean block are measured against it.
+const DARK_FLOOR: f32 = 0.05;
+
+/// 8x8-block mean relative error of `gpu` against `reference` over the `mask`ed pixels.
+///
+/// The image is cut into [`BLOCK`] x [`BLOCK`] blocks; a block counts when at least half its
+/// pixels are in the mask, and its value is the mean RGB of those pixels, `G_b` and `R_b`.
+/// Its error is `|G_b - R_b|_1 / max(|R_b|_1, 0.05 * mean_b |R_b|_1)`: relative, with the
+/// denominator floored at 5 % of the mean compared block so that blocks where the
+/// reference is (near) zero, such as shadows, count their absolute error on the scale of
+/// the image instead of dividing by noise. The L1 norm over channels sees colour shifts
+/// (dispersion) that a luminance would not. Averaging over blocks keeps the comparison
+/// about the estimators (photon noise, map resolution, blur) rather than the pixel filter,
+/// which differs: the reference tent-filters every sample, the GPU samples pixel centres.
+/// Returns the mean and the worst block error; no compared block is an error of
+/// `f32::INFINITY` (a view where nothing compares must not pass).
+pub fn block_error(gpu: &ImageRgb, reference: &ImageRgb, mask: &[bool]) -> BlockError {
+    assert_eq!((gpu.width, gpu.height), (reference.width, reference.height));
+    let (bw, bh) = (gpu.width / BLOCK, gpu.height / BLOCK);
+    let mut blocks = Vec::new();
+    for by in 0..bh {
+        for bx in 0..bw {
+            let (mut g, mut r, mut n) = (Vec3::ZERO, Vec3::ZERO, 0u32);
+            for y in by * BLOCK..(by + 1) * BLOCK {
+                for x in bx * BLOCK..(bx + 1) * BLOCK {
+                    let i = (x + gpu.width * y) as usize;
+                    if mask[i] {
+                        g += gpu.pixels[i];
+                        r += reference.pixels[i];
+                        n += 1;
+                    }
+                }
+            }
+            if n as f32 >= MIN_BLOCK_COVERAGE * (BLOCK * BLOCK) as f32 {
+                blocks.push((g / n as f32, r / n as f32));
+            }
+        }
+    }
+    if blocks.is_empty() {
+        return BlockError {
+            mean: f32::INFINITY,
+            worst: f32::INFINITY,
+            blocks: 0,
+        };
+    }
+    let l1 = |v: Vec3| v.x.abs() + v.y.abs() + v.z.abs();
+    let scale = blocks.iter().map(|&(_, r)| l1(r)).sum::<f32>() / blocks.len() as f32;
+    let floor = (DARK_FLOOR * scale).max(f32::MIN_POSITIVE);
+    let errors: Vec<f32> = blocks
+        .iter()
+        .map(|&(g, r)| l1(g - r) / l1(r).max(floor))
+        .collect();
+    BlockError {
+        mean: errors.iter().sum::<f32>() / errors.len() as f32,
+        worst: errors.iter().copied().fold(0.0, f32::max),
+        blocks: errors.len(),
+    }
+}

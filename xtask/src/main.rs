@@ -5,6 +5,9 @@
 //!   SPIR-V in `shaders/spirv/` (see [`shaders`]), so `cargo build` never needs glslang.
 //! - `cargo xtask shaders --check`: compiles into a temporary folder and fails, naming the
 //!   stale files, when the committed SPIR-V differs from what the sources give.
+//! - `cargo xtask golden`: runs the golden-image tests of the GPU frame's intermediates
+//!   (`crates/caustics-app/tests/goldens.rs`); `--bless` runs them with `CAUSTICS_BLESS=1`,
+//!   which rewrites `tests/goldens/*.png` from this machine's render instead of comparing.
 //!
 //! Following matklad's xtask pattern it has no dependencies beyond std; arguments are parsed
 //! by hand.
@@ -20,6 +23,8 @@ usage: cargo xtask <command>
 commands:
   shaders          compile shaders/**/*.{comp,vert,frag,...} to shaders/spirv/**/*.spv
   shaders --check  fail if the committed SPIR-V is stale (CI runs this)
+  golden           compare the GPU frame's intermediates with tests/goldens/*.png (FLIP)
+  golden --bless   rewrite tests/goldens/*.png from this machine's render
   help             print this message";
 
 fn main() -> ExitCode {
@@ -34,6 +39,8 @@ fn main() -> ExitCode {
             println!("{r}");
             r.is_clean()
         })),
+        ["golden"] => finish(golden(false)),
+        ["golden", "--bless"] => finish(golden(true)),
         ["help" | "--help" | "-h"] | [] => {
             println!("{USAGE}");
             ExitCode::SUCCESS
@@ -64,4 +71,28 @@ fn shaders_dir() -> PathBuf {
         .parent()
         .expect("xtask/ has a parent folder")
         .join("shaders")
+}
+
+/// Runs the golden-image tests (`cargo test -p caustics-app --test goldens`), in bless mode
+/// through the `CAUSTICS_BLESS` variable the test reads.
+fn golden(bless: bool) -> Result<bool, String> {
+    let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
+    let root = shaders_dir()
+        .parent()
+        .expect("shaders/ has a parent folder")
+        .to_path_buf();
+    let mut command = std::process::Command::new(cargo);
+    command
+        .current_dir(&root)
+        .args(["test", "-p", "caustics-app", "--test", "goldens"]);
+    if bless {
+        command.env("CAUSTICS_BLESS", "1");
+    }
+    let status = command
+        .status()
+        .map_err(|e| format!("cannot run cargo test: {e}"))?;
+    if bless && status.success() {
+        println!("blessed tests/goldens/*.png; look at them before committing");
+    }
+    Ok(status.success())
 }

@@ -769,20 +769,29 @@ impl GpuRenderer {
                     .collect();
                 image(n, n, data)
             }
-            Intermediate::SurfaceSplat => {
-                image(hw, hh, rgb(read(self.splat.outputs().irradiance)?))
-            }
+            Intermediate::SurfaceSplat => image(hw, hh, rgb(read(self.splat_result())?)),
             Intermediate::Beams => image(w, h, rgb(read(&self.volumetric)?)),
             Intermediate::Denoised => {
                 let b = if self.settings.denoise {
                     self.blur.outputs().image
                 } else {
-                    self.splat.outputs().irradiance
+                    self.splat_result()
                 };
                 image(hw, hh, rgb(read(b)?))
             }
             Intermediate::Final => image(w, h, rgb(read(self.combine.outputs().image)?)),
         })
+    }
+
+    /// The splat's buffer the frame passes on: its irradiance, or its flux under
+    /// [`Breakage::NoFootprint`].
+    fn splat_result(&self) -> &Buffer {
+        let splat = self.splat.outputs();
+        if self.settings.breakage == Some(Breakage::NoFootprint) {
+            splat.flux
+        } else {
+            splat.irradiance
+        }
     }
 
     fn visibility_output(&self) -> Result<&Buffer> {

@@ -2,11 +2,11 @@
 # The project's test command, run by CI (`.ci/run`) and by developers alike.
 #
 # 1. Installs what the tests need, only when it is missing: glslangValidator (shader
-#    compilation), the Vulkan loader, the validation layers, vulkan-tools, and lavapipe from
-#    Mesa >= 24.2 (the software Vulkan driver with ray query, ray-tracing pipelines,
-#    tessellation, geometry and mesh shaders). On Debian 12 that Mesa comes from
-#    bookworm-backports, which is added by deriving the mirror from the machine's own apt
-#    sources, so no mirror host is ever written into this repository.
+#    compilation), a C++ compiler (the golden tests' FLIP crate), the Vulkan loader, the
+#    validation layers, vulkan-tools, and lavapipe from Mesa >= 24.2 (the software Vulkan
+#    driver with ray query, ray-tracing pipelines, tessellation, geometry and mesh
+#    shaders). On Debian 12 that Mesa comes from bookworm-backports, which is added by
+#    deriving the mirror from the machine's own apt sources (no mirror host in this repo).
 # 2. Runs `cargo test --workspace` and `cargo xtask shaders --check`.
 #
 # Usage: ci/test.sh            install missing dependencies, then test
@@ -95,6 +95,8 @@ Mesa >= $MIN_MESA with lavapipe (its software Vulkan driver)."
     fi
     local missing=()
     command -v glslangValidator >/dev/null 2>&1 || missing+=(glslang-tools)
+    # The golden-image tests' FLIP crate (nv-flip) compiles C++.
+    command -v c++ >/dev/null 2>&1 || missing+=(g++)
     local pkg
     for pkg in libvulkan1 vulkan-validationlayers vulkan-tools; do
         installed "$pkg" 2>/dev/null || missing+=("$pkg")

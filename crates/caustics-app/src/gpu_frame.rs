@@ -39,6 +39,9 @@
 //! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
 //!   caustics-map trace (step 3) takes all three.
 //! - Beams are drawn at full resolution and not blurred ("denoise volumetrics" is not run).
+//! - Beams start from every water vertex: step 1 has no shadow test, so water that geometry
+//!   above it shadows (the default pool's walls) still sends beams, while the caustics-map
+//!   trace culls it (`shadow_culling`).
 
 use std::f32::consts::PI;
 use std::sync::Arc;

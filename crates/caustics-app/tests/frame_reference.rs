@@ -104,7 +104,9 @@ const THIN_OCCLUDER_BELOW: Case = Case {
 
 /// Per-channel IOR over a deep floor, from under the water (no medium: the volumetric layer
 /// is black in both). Measured: surface 0.048 (worst block 0.71 at the floor's far edge);
-/// seed to seed 0.0007.
+/// seed to seed 0.0007. The blocks do not see the fringes (without dispersion the GPU
+/// measures 0.050), so [`dispersion_from_below_matches_the_reference`] checks their colour
+/// too.
 const DISPERSION_BELOW: Case = Case {
     scene: "dispersion",
     camera: "below",
@@ -145,6 +147,8 @@ const DEFAULT_ABOVE: Case = Case {
 struct Errors {
     surface: BlockError,
     volumetric: BlockError,
+    /// `common::chroma` of the surface-caustics layer: GPU, reference.
+    surface_chroma: [f32; 2],
 }
 
 /// Multiplies an underwater camera's GPU surface-caustics radiance by the extinction along
@@ -191,6 +195,10 @@ fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, 
     let errors = Errors {
         surface: block_error(&gpu.surface_caustics, &reference.surface_caustics, &mask),
         volumetric: block_error(&gpu.volumetric, &reference.volumetric, &mask),
+        surface_chroma: [
+            chroma(&gpu.surface_caustics, &mask),
+            chroma(&reference.surface_caustics, &mask),
+        ],
     };
     eprintln!(
         "{}:{} map {map}^2{}: surface {} (tolerance {}); volumetric {} (tolerance {})",
@@ -205,8 +213,9 @@ fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, 
     Ok(errors)
 }
 
-/// Renders `case` with both renderers and asserts both layers are within its tolerances.
-fn check_scene(case: &Case) {
+/// Renders `case` with both renderers, asserts both layers are within its tolerances and
+/// returns the errors.
+fn check_scene(case: &Case) -> Errors {
     let e = compare(case, MAP, None)
         .unwrap_or_else(|e| panic!("{}:{}: the GPU frame failed: {e}", case.scene, case.camera));
     let t = case.tolerance;
@@ -221,6 +230,7 @@ fn check_scene(case: &Case) {
         e.volumetric,
         t.volumetric
     );
+    e
 }
 
 #[test]
@@ -233,9 +243,22 @@ fn thin_occluder_from_below_matches_the_reference() {
     check_scene(&THIN_OCCLUDER_BELOW);
 }
 
+/// Largest relative difference of the surface layer's `chroma` in the dispersion case.
+/// Measured: the GPU's 0.0236 against the reference's 0.0230 at a 256^2 map (0.0377 at
+/// 128^2, where texel aliasing adds colour noise, 0.0171 at 512^2); the reference's seeds 1
+/// and 2 agree to 1e-4; without dispersion the GPU measures 0.
+const CHROMA_TOLERANCE: f32 = 0.5;
+
+/// The dispersion case matches block by block, and its fringes are as coloured as the
+/// reference's.
 #[test]
 fn dispersion_from_below_matches_the_reference() {
-    check_scene(&DISPERSION_BELOW);
+    let [gpu, reference] = check_scene(&DISPERSION_BELOW).surface_chroma;
+    assert!(
+        (gpu / reference - 1.0).abs() < CHROMA_TOLERANCE,
+        "dispersion fringes: the GPU's surface caustics have colour contrast {gpu}, the \
+         reference's {reference}"
+    );
 }
 
 /// The surface caustics of the default scene from below match; its volumetric layer does

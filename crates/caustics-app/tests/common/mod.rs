@@ -241,3 +241,19 @@ pub fn block_error(gpu: &ImageRgb, reference: &ImageRgb, mask: &[bool]) -> Block
         blocks: errors.len(),
     }
 }
+
+/// How coloured `image` is over the `mask`ed pixels: `sum |R - B| / sum (R + B)`. Dispersion
+/// fringes on a white floor under white light raise it from 0; blocks of 8x8 pixels are too
+/// coarse to see them (the fringes are millimetres to centimetres wide), this is not.
+pub fn chroma(image: &ImageRgb, mask: &[bool]) -> f32 {
+    let (mut contrast, mut sum) = (0.0f64, 0.0f64);
+    for (p, _) in image.pixels.iter().zip(mask).filter(|(_, m)| **m) {
+        contrast += f64::from((p.x - p.z).abs());
+        sum += f64::from(p.x + p.z);
+    }
+    if sum > 0.0 {
+        (contrast / sum) as f32
+    } else {
+        0.0
+    }
+}

@@ -75,9 +75,13 @@ struct Case {
 /// lines); reference seed 1 against seed 2: 0.0004. Volumetric 0.145, the GPU about 13 %
 /// brighter everywhere (it does not change with the map, which the beams do not use); seed
 /// 1 against seed 2: 0.024 (only one photon in four splats its beams). That 13 % is a
-/// systematic difference the noise does not explain (flat water agrees to 1.7 %,
-/// `THIN_OCCLUDER_BELOW`), left for the beams' owners; the tolerance holds it with room for
-/// the reference's noise. The breakages measure: compression ratio ignored 0.35, constant
+/// systematic difference of the beams that grows with the waves' focusing: the same scene
+/// with flat water agrees to 0.011 (seed to seed 0.016), with a quarter of the amplitude
+/// the GPU is 4 % brighter, with twice the amplitude 18 % darker (mean block error 0.20),
+/// while the surface layer agrees within 4 % at every amplitude. Beams that fold through a
+/// focus are not convex, which the hull's plane clipping assumes (`beams.rs` header); that
+/// is left to the beams' owners, and the tolerance holds today's error with room for the
+/// reference's noise. The breakages measure: compression ratio ignored 0.35, constant
 /// phase 5.2, beams twice 1.2, splat without footprint 0.99.
 const WAVES_BELOW: Case = Case {
     scene: "waves_below",

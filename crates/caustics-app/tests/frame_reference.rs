@@ -78,9 +78,9 @@ struct Case {
 /// systematic difference of the beams that grows with the waves' focusing: the same scene
 /// with flat water agrees to 0.011 (seed to seed 0.016), with a quarter of the amplitude
 /// the GPU is 4 % brighter, with twice the amplitude 18 % darker (mean block error 0.20),
-/// while the surface layer agrees within 4 % at every amplitude. Beams that fold through a
-/// focus are not convex, which the hull's plane clipping assumes (`beams.rs` header); that
-/// is left to the beams' owners, and the tolerance holds today's error with room for the
+/// while the surface layer agrees within 4 % at every amplitude. A likely cause: beams that
+/// fold through a focus are not convex, which the hull's plane clipping assumes (`beams.rs`
+/// header). That is left to the beams' owners, and the tolerance holds today's error with room for the
 /// reference's noise. The breakages measure: compression ratio ignored 0.35, constant
 /// phase 5.2, beams twice 1.2, splat without footprint 0.99.
 const WAVES_BELOW: Case = Case {

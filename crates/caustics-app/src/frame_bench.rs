@@ -25,7 +25,7 @@ use caustics_gpu::{ContextOptions, MemoryUsage, TraceBackend};
 use caustics_trace::TraceChoice;
 
 use crate::bench::{self, Device};
-use crate::gpu_frame::{GpuRenderSettings, GpuRenderer};
+use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer};
 
 /// Seconds of animation time between two benchmark frames (60 frames per second).
 pub const FRAME_STEP_S: f64 = 1.0 / 60.0;
@@ -136,6 +136,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         max_tessellation: config.scene.render.max_tessellation,
         denoise: config.scene.render.denoise,
         trace: config.trace,
+        breakage: None,
     };
     let mut renderer = GpuRenderer::new(ctx.clone(), config.scene, &config.camera, &settings)
         .with_context(|| format!("the GPU frame cannot run on `{}`", device.name))?;

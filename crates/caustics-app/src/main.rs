@@ -11,7 +11,6 @@ mod bench;
 mod frame_bench;
 #[cfg(test)]
 mod frame_loop_tests;
-mod gpu_frame;
 mod output;
 mod trace;
 
@@ -20,6 +19,7 @@ use std::process::ExitCode;
 use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
+use caustics_app::gpu_frame;
 use caustics_core::scene::{self, Light, Scene, SurfaceKind};
 use caustics_gpu::TraceBackend;
 use caustics_reference::RenderOptions;
@@ -310,6 +310,7 @@ fn render_gpu(
         max_tessellation: scene.render.max_tessellation,
         denoise: scene.render.denoise,
         trace: args.trace,
+        breakage: None,
     };
     let start = std::time::Instant::now();
     let mut renderer = match gpu_frame::GpuRenderer::new(ctx.clone(), scene, camera, &settings) {

@@ -11,6 +11,7 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "denoise.glsl"
+#include "upsample_taps.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
@@ -45,69 +46,8 @@ void main() {
     // The high pixel's centre in low texel coordinates; fx and fy are 0.25 or 0.75.
     precise float u = (float(p.x) + 0.5) * 0.5 - 0.5;
     precise float v = (float(p.y) + 0.5) * 0.5 - 0.5;
-    int x0 = int(floor(u));
-    int y0 = int(floor(v));
-    precise float fx = u - float(x0);
-    precise float fy = v - float(y0);
-
-    precise vec3 sum = vec3(0.0);
-    precise float weight_sum = 0.0;
-    // The fallback: the tap of least depth mismatch, ties to the larger bilinear weight, then
-    // to the earlier tap (the CPU's tuple order on (mismatch, -bilinear)).
-    bool have_nearest = false;
-    float nearest_mismatch = 0.0;
-    float nearest_key = 0.0;
-    uint nearest = 0u;
-    for (int dy = 0; dy < 2; dy++) {
-        int qy = y0 + dy;
-        if (qy < 0 || qy >= int(pc.low_height)) {
-            continue;
-        }
-        precise float wy = dy == 0 ? 1.0 - fy : fy;
-        for (int dx = 0; dx < 2; dx++) {
-            int qx = x0 + dx;
-            if (qx < 0 || qx >= int(pc.low_width)) {
-                continue;
-            }
-            precise float wx = dx == 0 ? 1.0 - fx : fx;
-            uint q = uint(qx) + pc.low_width * uint(qy);
-            float z_q = pc.low_position_depth.v[q].w;
-            bool q_is_geometry = denoise_is_geometry(z_q);
-            precise float bilinear = wx * wy;
-            precise float w;
-            float mismatch;
-            if (p_is_geometry && q_is_geometry) {
-                float g = denoise_geometry_weight(
-                    z_p, n_p, z_q, pc.low_normal.v[q].xyz,
-                    pc.sigma_depth, pc.depth_edge, pc.normal_power);
-                w = bilinear * g;
-                mismatch = abs(z_q - z_p);
-            } else if (!p_is_geometry && !q_is_geometry) {
-                w = bilinear;
-                mismatch = 0.0;
-            } else {
-                w = 0.0;
-                mismatch = DENOISE_INF;
-            }
-            sum += w * pc.low.v[q].xyz;
-            weight_sum += w;
-            float key = -bilinear;
-            if (!have_nearest || mismatch < nearest_mismatch
-                || (mismatch == nearest_mismatch && key < nearest_key)) {
-                have_nearest = true;
-                nearest_mismatch = mismatch;
-                nearest_key = key;
-                nearest = q;
-            }
-        }
-    }
-    vec3 result;
-    if (weight_sum > 0.0) {
-        precise vec3 mean = sum / weight_sum;
-        result = mean;
-    } else {
-        // Some tap is always in bounds because ceil(high / 2) == low.
-        result = pc.low.v[nearest].xyz;
-    }
+    vec3 result = upsample_taps(pc.low, pc.low_position_depth, pc.low_normal, pc.low_width,
+                                pc.low_height, u, v, z_p, n_p, p_is_geometry,
+                                pc.sigma_depth, pc.depth_edge, pc.normal_power);
     pc.dst.v[i] = vec4(result, 0.0);
 }

@@ -39,12 +39,15 @@
 use std::f32::consts::PI;
 use std::sync::Arc;
 
+use caustics_core::mesh::Mesh;
+
 use caustics_core::image::ImageRgb;
 use caustics_core::scene::{Light, Scene};
 use caustics_core::shader_types::LightDesc;
 use caustics_core::water;
 use caustics_denoise::gpu::{
-    BlurInputs, BlurPass, CombinePass, CombinePassInputs, GuideView, UpsampleInputs, UpsamplePass,
+    BlurInputs, BlurPass, CombinePass, CombinePassInputs, GuideView, LowCamera, UpsampleInputs,
+    UpsamplePass,
 };
 use caustics_denoise::{BlurParams, UpsampleParams};
 use caustics_gpu::{
@@ -53,8 +56,9 @@ use caustics_gpu::{
 };
 use caustics_raster::{
     Accept, BeamCamera, BeamInputs, BeamPass, BeamSettings, CameraBasis, CausticsMapInputs,
-    CausticsMapPass, GBufferInputs, GBufferOutputs, GBufferPass, LightView, PinholeCamera,
-    SplatInputs, SplatMap, SplatPass, WaterMeshBuffers, grid_bounds,
+    CausticsMapPass, DirectInputs, DirectPass, GBufferInputs, GBufferOutputs, GBufferPass,
+    GBufferWater, LightView, PinholeCamera, SplatInputs, SplatMap, SplatPass, WaterMeshBuffers,
+    grid_bounds,
 };
 use caustics_trace::workloads::{
     CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh, RefractedMeshInputs,
@@ -62,12 +66,18 @@ use caustics_trace::workloads::{
     secondary_ray_offset,
 };
 use caustics_trace::{
-    InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, object_instances,
+    InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, mesh_indices, object_instances,
 };
-use glam::{Affine3A, Mat4, Vec3, Vec4};
+use glam::{Affine3A, Mat4, Vec2, Vec3, Vec4};
 
-/// Ray mask of every scene object (the water is not an instance of the GPU scene).
+/// Ray mask bit of the water surface instance (caustics-reference's `MASK_WATER`).
+const MASK_WATER: u32 = 1;
+/// Ray mask of every scene object (caustics-reference's `MASK_OBJECTS`). Steps 1 and 3, their
+/// shadow culling and the splat's straight G-buffer trace the objects alone.
 const MASK_OBJECTS: u32 = 2;
+/// Both: the camera's primary rays and the sun visibility of the direct light, which the
+/// water surface blocks as in the reference (light under the water is surface caustics).
+const MASK_ALL: u32 = MASK_WATER | MASK_OBJECTS;
 /// Which splatted hits a pixel keeps: a relative depth tolerance rather than the
 /// instance+primitive id match, because with ids every triangle edge inside a pixel rejects
 /// the hits on the far side of it (all of them on meshes finer than the pixels), and the blur
@@ -117,15 +127,25 @@ pub struct GpuRenderSettings {
     pub trace: TraceChoice,
 }
 
-/// One frame's read-back results, all `width x height`, row 0 at the top.
+/// One frame's read-back results, all `width x height`, row 0 at the top. The radiance
+/// layers add up to the beauty: `beauty = direct + surface_caustics + volumetric +
+/// environment`, as the reference renderer's.
 pub struct FrameImages {
     pub beauty: ImageRgb,
+    /// Direct sunlight the camera receives: at the surface seen (times the view
+    /// transmittance) and in the water's mirror image.
     pub direct: ImageRgb,
     /// Surface-caustics irradiance (W/m^2) on the surface each pixel sees.
     pub surface_irradiance: ImageRgb,
-    /// Surface-caustics radiance: albedo / pi times the irradiance.
+    /// Surface-caustics radiance the camera receives: view transmittance x albedo / pi x
+    /// the irradiance.
     pub surface_caustics: ImageRgb,
     pub volumetric: ImageRgb,
+    /// The sky seen directly, through the water surface or in its mirror image.
+    pub environment: ImageRgb,
+    /// RGB throughput from the camera to the surface seen: Fresnel transmittance and
+    /// exp(-sigma_t l) through the water.
+    pub view_transmittance: ImageRgb,
     /// Linear view depth; infinity where the camera ray hit nothing.
     pub depth: Vec<f32>,
     pub normal: ImageRgb,
@@ -155,8 +175,11 @@ pub struct GpuRenderer {
     upsample: UpsamplePass,
     combine: CombinePass,
     visibility: Visibility,
-    /// Zero `direct` input of the combine (direct light is added on the host).
-    zero_direct: Buffer,
+    direct: DirectPass,
+    /// The water surface's instance index in the traced scene (after the objects) and its
+    /// distinct-mesh index, deformable.
+    water_instance: u32,
+    water_mesh: usize,
     /// The beam radiance image copied into the denoise passes' buffer layout.
     volumetric: Buffer,
     timer: GpuTimer,
@@ -179,12 +202,15 @@ impl GpuRenderer {
             return Err(GpuFrameError::BadSize(w, h));
         }
         let (hw, hh) = (w.div_ceil(2), h.div_ceil(2));
-        let instances = object_instances(scene, 0.0, MASK_OBJECTS);
+        let instances =
+            scene_instances(scene, 0.0, &water::generate(&scene.water, scene.water.time));
+        let water_instance = (instances.len() - 1) as u32;
+        let water_mesh = mesh_indices(&instances)[water_instance as usize];
         let tracer = create_tracer(
             Some(&ctx),
             settings.trace,
             &instances,
-            &SceneOptions::default(),
+            &SceneOptions::deformable([water_mesh]),
         )
         .map_err(|e| pass_err("making the tracer")(&e))?;
         if tracer.backend() == caustics_gpu::TraceBackend::Cpu {
@@ -192,6 +218,7 @@ impl GpuRenderer {
         }
         let attributes =
             SceneAttributes::new(&ctx, &instances).map_err(|e| pass_err("scene attributes")(&e))?;
+        // The water instance comes after the table, so the G-buffer gives it no albedo.
         let colours: Vec<Vec4> = scene
             .objects
             .iter()
@@ -214,14 +241,6 @@ impl GpuRenderer {
             | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
             | vk::BufferUsageFlags::TRANSFER_DST;
         let pixels = u64::from(w) * u64::from(h) * 16;
-        let zero_direct = ctx
-            .create_buffer_with_data(
-                &vec![Vec4::ZERO; (w * h) as usize],
-                usage,
-                MemoryLocation::GpuOnly,
-                "gpu frame zero direct",
-            )
-            .map_err(|e| pass_err("direct buffer")(&e))?;
         let volumetric = ctx
             .create_buffer(
                 pixels,
@@ -252,6 +271,9 @@ impl GpuRenderer {
                 .map_err(|e| pass_err("upsample")(&e))?,
             combine: CombinePass::new(&ctx, w, h).map_err(|e| pass_err("combine")(&e))?,
             visibility: Visibility::new(&ctx).map_err(|e| pass_err("visibility")(&e))?,
+            direct: DirectPass::new(&ctx, w, h).map_err(|e| pass_err("direct light")(&e))?,
+            water_instance,
+            water_mesh: water_mesh as usize,
             camera: PinholeCamera {
                 position: camera.position,
                 look_at: camera.look_at,
@@ -264,7 +286,6 @@ impl GpuRenderer {
             tracer,
             attributes,
             colours: colour_buffer,
-            zero_direct,
             volumetric,
             timer,
             rec,
@@ -294,8 +315,12 @@ impl GpuRenderer {
             .ok_or_else(|| GpuFrameError::Pass("the water grid is empty".to_string()))?;
         let view = LightView::from_bounds(&scene.light, min, max, scene.water.height)
             .map_err(|e| pass_err("light view")(&e))?;
+        // The water is deformable in the traced scene: its positions of time t, refitted.
+        self.tracer
+            .update_mesh_positions(self.water_mesh, &grid.positions)
+            .map_err(|e| pass_err("water surface")(&e))?;
         if scene.objects.iter().any(|o| o.animation.is_some()) {
-            let transforms: Vec<Affine3A> = object_instances(scene, t, MASK_OBJECTS)
+            let transforms: Vec<Affine3A> = scene_instances(scene, t, &grid)
                 .iter()
                 .map(|i: &InstanceDesc| i.transform)
                 .collect();
@@ -322,6 +347,32 @@ impl GpuRenderer {
         let sigma_t = medium.extinction();
         let ior = scene.water.ior;
         let triangle_count = mesh.index_count / 3;
+        let camera_in_water = point_in_water(&grid, &scene.water, basis.origin);
+        // caustics-reference's camera paths: channel 0's IOR, or under dispersion the green
+        // channel's, the branch its G-buffer follows.
+        let dispersive = ior.x != ior.y || ior.y != ior.z;
+        let camera_ior = if dispersive { ior.y } else { ior.x };
+        let half_size = scene.water.size * 0.5;
+        let water_view = GBufferWater {
+            vertices: &mesh.vertices,
+            indices: &mesh.indices,
+            triangle_count,
+            instance: self.water_instance,
+            primary_mask: MASK_ALL,
+            ior: camera_ior,
+            camera_in_water,
+            sigma_t,
+            rect_min: scene.water.center - half_size,
+            rect_max: scene.water.center + half_size,
+            environment: scene.environment,
+        };
+        let low_camera = LowCamera {
+            origin: basis_half.origin,
+            right: basis_half.right,
+            up: basis_half.up,
+            tan_half_y: basis_half.tan_half_y,
+            aspect: basis_half.aspect,
+        };
         let denoise = self.settings.denoise;
         let beam_camera = beam_camera(&basis);
         let this = &mut *self;
@@ -389,7 +440,9 @@ impl GpuRenderer {
                 )
                 .map_err(|e| pass_err("step 3")(&e))?;
             timer.end(cmd);
-            // The camera G-buffers serve the splat, the denoise and the combine.
+            // The camera G-buffers serve the splat, the denoise and the combine: the half one
+            // is the straight view of the objects the splat projects into, the full one sees
+            // through the water and gathers the caustics from it by reprojection.
             timer.begin(cmd, "surface splat");
             let g_inputs = |camera| GBufferInputs {
                 camera,
@@ -400,7 +453,7 @@ impl GpuRenderer {
             };
             let g = this
                 .gbuffer
-                .record(cmd, tracer, &g_inputs(basis))
+                .record_through_water(cmd, tracer, &g_inputs(basis), &water_view)
                 .map_err(|e| pass_err("G-buffer")(&e))?;
             let gh = this
                 .gbuffer_half
@@ -509,7 +562,7 @@ impl GpuRenderer {
             let up_params = UpsampleParams::default();
             let up = this
                 .upsample
-                .record_timed(
+                .record_reprojected(
                     cmd,
                     &UpsampleInputs {
                         low,
@@ -517,36 +570,60 @@ impl GpuRenderer {
                         high_guide: full_guide,
                         params: &up_params,
                     },
+                    &low_camera,
                     timer,
                 )
                 .map_err(|e| pass_err("upsample")(&e))?;
             full(&this.rec);
+            let gw = this
+                .gbuffer
+                .water_outputs()
+                .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
             timer.begin(cmd, "sun visibility");
-            this.visibility
+            let visible = this
+                .visibility
                 .record(
                     cmd,
                     tracer,
                     &VisibilityInputs {
-                        points: g.position_depth,
+                        points: gw.shade_points,
                         targets: None,
-                        count: w * h,
+                        count: 2 * w * h,
                         toward: Toward::Direction(-direction),
                         offset: secondary_ray_offset(scene.water.height * Vec3::Y + max),
-                        mask: MASK_OBJECTS,
+                        mask: MASK_ALL,
                     },
                 )
                 .map_err(|e| pass_err("visibility")(&e))?;
+            timer.end(cmd);
+            full(&this.rec);
+            timer.begin(cmd, "direct light");
+            let g = this.gbuffer.outputs();
+            let lit = this
+                .direct
+                .record(
+                    cmd,
+                    &DirectInputs {
+                        gbuffer: g,
+                        water: gw,
+                        visible,
+                        volumetric: &this.volumetric,
+                        sun_direction: direction,
+                        irradiance,
+                    },
+                )
+                .map_err(|e| pass_err("direct light")(&e))?;
             timer.end(cmd);
             full(&this.rec);
             this.combine
                 .record_timed(
                     cmd,
                     &CombinePassInputs {
-                        direct: &this.zero_direct,
+                        direct: lit.direct,
                         albedo: g.albedo,
                         caustics_irradiance: up.image,
-                        view_transmittance: None,
-                        volumetric: &this.volumetric,
+                        view_transmittance: Some(gw.transmittance),
+                        volumetric: lit.additive,
                     },
                     timer,
                 )
@@ -561,12 +638,16 @@ impl GpuRenderer {
             ctx.read_back(b).map_err(|e| pass_err("read-back")(&e))
         };
         let g = self.gbuffer.outputs();
+        let gw = self
+            .gbuffer
+            .water_outputs()
+            .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
         let position_depth = read(g.position_depth)?;
         let normal = read(g.normal)?;
         let albedo = read(g.albedo)?;
-        let visible: Vec<u32> = ctx
-            .read_back(self.visibility_output()?)
-            .map_err(|e| pass_err("read-back")(&e))?;
+        let transmittance = read(gw.transmittance)?;
+        let environment = read(gw.environment)?;
+        let direct = read(self.direct.outputs().direct_layer)?;
         let irr = read(self.upsample.outputs().image)?;
         let combined = read(self.combine.outputs().image)?;
         let volumetric = read(&self.volumetric)?;
@@ -580,23 +661,17 @@ impl GpuRenderer {
             }
             img
         };
-        let water_y = self.scene.water.height;
-        let direct_at = |i: usize| -> Vec3 {
-            let p = position_depth[i];
-            let hit = p.w.is_finite() && p.w > 0.0;
-            if !hit || p.y <= water_y || visible[i] == 0 {
-                return Vec3::ZERO;
-            }
-            let cos = normal[i].truncate().dot(-direction).max(0.0);
-            albedo[i].truncate() / PI * irradiance * cos
-        };
-        let direct = to_rgb(&direct_at);
+        let rgb = |v: &[Vec4]| to_rgb(&|i| v[i].truncate());
         Ok(FrameImages {
-            beauty: to_rgb(&|i| combined[i].truncate() + direct_at(i)),
-            surface_irradiance: to_rgb(&|i| irr[i].truncate()),
-            surface_caustics: to_rgb(&|i| albedo[i].truncate() / PI * irr[i].truncate()),
-            volumetric: to_rgb(&|i| volumetric[i].truncate()),
-            direct,
+            beauty: rgb(&combined),
+            surface_irradiance: rgb(&irr),
+            surface_caustics: to_rgb(&|i| {
+                transmittance[i].truncate() * (albedo[i].truncate() * irr[i].truncate() / PI)
+            }),
+            volumetric: rgb(&volumetric),
+            direct: rgb(&direct),
+            environment: rgb(&environment),
+            view_transmittance: rgb(&transmittance),
             depth: position_depth
                 .iter()
                 .map(|p| {
@@ -607,17 +682,64 @@ impl GpuRenderer {
                     }
                 })
                 .collect(),
-            normal: to_rgb(&|i| normal[i].truncate()),
-            albedo: to_rgb(&|i| albedo[i].truncate()),
+            normal: rgb(&normal),
+            albedo: rgb(&albedo),
             times,
         })
     }
+}
 
-    fn visibility_output(&self) -> Result<&Buffer> {
-        self.visibility
-            .output()
-            .ok_or_else(|| GpuFrameError::Pass("the visibility pass has not run".to_string()))
+/// The traced scene at time `t`: the objects (mask [`MASK_OBJECTS`]) and then the water
+/// surface of `grid` (mask [`MASK_WATER`], world space), its last instance.
+fn scene_instances(scene: &Scene, t: f32, grid: &water::WaterGrid) -> Vec<InstanceDesc> {
+    let mut instances = object_instances(scene, t, MASK_OBJECTS);
+    instances.push(InstanceDesc {
+        mesh: Arc::new(Mesh {
+            name: "water surface".to_string(),
+            positions: grid.positions.clone(),
+            normals: grid.normals.clone(),
+            indices: grid.indices.clone(),
+        }),
+        transform: Affine3A::IDENTITY,
+        mask: MASK_WATER,
+    });
+    instances
+}
+
+/// True when `p` is in the water body, as caustics-reference's `FrameScene::in_water`
+/// decides: inside the water rectangle and below the surface straight above it (the first
+/// water triangle over `p` in xz, found by a scan: once per frame, for the camera).
+fn point_in_water(grid: &water::WaterGrid, desc: &caustics_core::scene::Water, p: Vec3) -> bool {
+    let half = desc.size * 0.5;
+    let (lo, hi) = (desc.center - half, desc.center + half);
+    let q = Vec2::new(p.x, p.z);
+    if q.x < lo.x || q.x > hi.x || q.y < lo.y || q.y > hi.y {
+        return false;
     }
+    let mut above = f32::INFINITY;
+    for t in 0..grid.triangle_count() {
+        let [a, b, c] = grid.triangle(t);
+        let (a2, b2, c2) = (
+            Vec2::new(a.x, a.z),
+            Vec2::new(b.x, b.z),
+            Vec2::new(c.x, c.z),
+        );
+        let cross = |u: Vec2, v: Vec2| u.x * v.y - u.y * v.x;
+        let area = cross(b2 - a2, c2 - a2);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let u = cross(q - a2, c2 - a2) / area;
+        let v = cross(b2 - a2, q - a2) / area;
+        if u < 0.0 || v < 0.0 || u + v > 1.0 {
+            continue;
+        }
+        let y = a.y + u * (b.y - a.y) + v * (c.y - a.y);
+        if y >= p.y {
+            above = above.min(y);
+        }
+    }
+    above.is_finite()
 }
 
 /// The denoise passes' view of a G-buffer.

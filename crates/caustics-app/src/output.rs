@@ -148,11 +148,12 @@ pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
     )
 }
 
-/// Writes the GPU frame's layers as one multi-layer EXR, channels named as in [`write_exr`].
-/// It has `beauty`, `direct`, `surface_caustics` (radiance), `volumetric`, `normal`, `albedo`
-/// and `depth`, plus `surface_irradiance` (W/m^2, before the albedo / pi); there is no
-/// `environment` layer yet (the GPU path traces no sky), so that layer is left out rather
-/// than written as zeros.
+/// Writes the GPU frame's layers as one multi-layer EXR, channels named as in [`write_exr`]:
+/// `beauty`, `direct`, `surface_caustics` (radiance), `volumetric`, `environment` (the sky
+/// seen directly, through the water and in its mirror image), `normal`, `albedo` and
+/// `depth`, the reference renderer's layers; plus `surface_irradiance` (W/m^2 on the surface
+/// seen, before the albedo / pi and the view transmittance) and `view_transmittance` (RGB
+/// throughput from the camera to that surface).
 pub fn write_gpu_exr(path: &Path, images: &crate::gpu_frame::FrameImages) -> Result<()> {
     write_layers(
         path,
@@ -163,12 +164,14 @@ pub fn write_gpu_exr(path: &Path, images: &crate::gpu_frame::FrameImages) -> Res
             ("surface_caustics", &images.surface_caustics, RGB),
             ("surface_irradiance", &images.surface_irradiance, RGB),
             ("volumetric", &images.volumetric, RGB),
+            ("environment", &images.environment, RGB),
+            ("view_transmittance", &images.view_transmittance, RGB),
             ("normal", &images.normal, XYZ),
             ("albedo", &images.albedo, RGB),
         ],
         &images.depth,
-        "GPU path; linear radiance in W m^-2 sr^-1; beauty = direct + surface_caustics + volumetric; \
-         surface_irradiance in W m^-2; no environment layer yet",
+        "GPU path; linear radiance in W m^-2 sr^-1; beauty = direct + surface_caustics + \
+         volumetric + environment; surface_irradiance in W m^-2; view_transmittance unitless",
     )
 }
 

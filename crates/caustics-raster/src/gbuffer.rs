@@ -22,9 +22,23 @@
 //! guide values are meant, and the splat's footprint division needs the surface at that
 //! pixel's centre ray. The cost is a second, quarter-size trace.
 //!
-//! Straight camera rays only: rays are not refracted at the water surface yet (the water
-//! mesh is expected to be left out of the traced scene or masked out with `mask`), so views
-//! through the water surface are not right yet.
+//! Two ways to trace:
+//! - [`GBufferPass::record`]: straight camera rays (the water mesh left out of the traced
+//!   scene or masked out with `mask`), the view the surface-caustics splat projects into.
+//! - [`GBufferPass::record_through_water`] ([`GBufferWater`]): the camera rays see the water
+//!   surface (its instance in the traced scene, with a live copy of its vertices for the
+//!   normals) and follow it as caustics-reference's camera paths do: where a ray meets the
+//!   water first it splits by Fresnel into the refracted ray (the main branch, whose first
+//!   object gives the pixel's position, normal, albedo, ids and depth) and the mirror ray
+//!   (under total internal reflection, seen from below outside Snell's window, the mirror ray
+//!   is the main branch). Extra outputs ([`GBufferWaterOutputs`]): the view transmittance
+//!   (Fresnel (1 - R) (n_i / n_t)^2 times exp(-sigma_t l) through the medium), the
+//!   environment radiance of the branches that escape (the sky, caustics_core's
+//!   `Environment::sky`), both branches' surface points for the sun visibility, the mirror
+//!   branch's normal and throughput x albedo, and the water hit (point and R, mirror
+//!   direction). One meeting with the water per camera path: the secondary rays trace the
+//!   objects only. Shaders `interface.comp` between the primary and the secondary trace and
+//!   `water_resolve.comp` (parameters in `shaders/common/gbuffer_water.glsl`).
 //!
 //! Shaders: `shaders/gbuffer/rays.comp` and `shaders/gbuffer/resolve.comp`, around
 //! [`Tracer::record`], under the debug label "camera g-buffer". Synchronisation as the trace
@@ -37,16 +51,20 @@ use std::sync::Arc;
 
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
+use caustics_core::scene::Environment;
 use caustics_gpu::{
     Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, MemoryLocation, TraceBackend,
 };
 use caustics_trace::gpu_types::{GpuHit, GpuRay};
 use caustics_trace::workloads::SceneAttributes;
 use caustics_trace::{Tracer, TracerError};
-use glam::{Vec3, Vec4};
+use glam::{Vec2, Vec3, Vec4};
 
 const RAYS_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gbuffer/rays.comp.spv");
 const RESOLVE_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gbuffer/resolve.comp.spv");
+const INTERFACE_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gbuffer/interface.comp.spv");
+const WATER_RESOLVE_SPV: &[u8] =
+    include_bytes!("../../../shaders/spirv/gbuffer/water_resolve.comp.spv");
 
 const NAME: &str = "camera g-buffer";
 
@@ -188,6 +206,103 @@ pub struct GBufferOutputs<'a> {
     pub height: u32,
 }
 
+/// The water surface and what lies beyond it, for [`GBufferPass::record_through_water`].
+#[derive(Clone, Copy)]
+pub struct GBufferWater<'a> {
+    /// The water's vertices as traced this frame (`WaterVertex`: vec4 position, vec4 unit
+    /// normal, world space) and its u32 indices, in the traced mesh's triangle order.
+    pub vertices: &'a Buffer,
+    pub indices: &'a Buffer,
+    pub triangle_count: u32,
+    /// The water's instance index in the traced scene.
+    pub instance: u32,
+    /// Cull mask of the primary rays (objects and water); the secondary rays use
+    /// [`GBufferInputs::mask`], which must leave the water out.
+    pub primary_mask: u32,
+    /// Index of refraction the camera rays follow (caustics-reference: channel 0's, or the
+    /// green channel's main branch under dispersion).
+    pub ior: f32,
+    /// True when the camera is in the water body (its first stretch runs in the medium).
+    pub camera_in_water: bool,
+    /// Extinction of the medium (1/m, RGB).
+    pub sigma_t: Vec3,
+    /// The water rectangle in xz, min and max corners (the medium's slab).
+    pub rect_min: Vec2,
+    pub rect_max: Vec2,
+    pub environment: Environment,
+}
+
+/// The extra outputs of [`GBufferPass::record_through_water`] (see the module header and
+/// `shaders/gbuffer/water_resolve.comp`), pixel `i` of `count = width * height`:
+/// `transmittance[i]`, `environment[i]` (rgb, w 0); `shade_points[i]` and
+/// `shade_points[count + i]` (main and mirror surface points, w 1 where there is one);
+/// `reflection[i]` (mirror surface normal) and `reflection[count + i]` (mirror throughput x
+/// albedo); `water_hit[i]` (water point, w Fresnel R) and `water_hit[count + i]` (mirror
+/// direction, w 1 where the camera ray met the water first, else all 0).
+#[derive(Clone, Copy)]
+pub struct GBufferWaterOutputs<'a> {
+    pub transmittance: &'a Buffer,
+    pub environment: &'a Buffer,
+    pub shade_points: &'a Buffer,
+    pub reflection: &'a Buffer,
+    pub water_hit: &'a Buffer,
+}
+
+/// `WaterParams` of `shaders/common/gbuffer_water.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct WaterParams {
+    camera: Vec4,
+    forward: Vec4,
+    sigma_t: Vec4,
+    rect: Vec4,
+    sky_horizon: Vec4,
+    sky_zenith: Vec4,
+    rays: u64,
+    hits: u64,
+    secondary_rays: u64,
+    secondary_hits: u64,
+    branch: u64,
+    water_vertices: u64,
+    water_indices: u64,
+    attributes: u64,
+    colours: u64,
+    position_depth: u64,
+    normal: u64,
+    albedo: u64,
+    ids: u64,
+    transmittance: u64,
+    environment: u64,
+    shade_points: u64,
+    reflection: u64,
+    water_hit: u64,
+    count: u32,
+    water_instance: u32,
+    water_triangles: u32,
+    instance_count: u32,
+    colour_count: u32,
+    mask: u32,
+    pad: [u32; 2],
+}
+
+const _: () = {
+    assert!(size_of::<WaterParams>() == 272);
+    assert!(std::mem::offset_of!(WaterParams, count) == 240);
+};
+
+/// The buffers only a trace through the water uses.
+struct WaterBuffers {
+    params: Buffer,
+    secondary_rays: Buffer,
+    secondary_hits: Buffer,
+    branch: Buffer,
+    transmittance: Buffer,
+    environment: Buffer,
+    shade_points: Buffer,
+    reflection: Buffer,
+    water_hit: Buffer,
+}
+
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
 struct RaysPush {
@@ -237,6 +352,10 @@ pub struct GBufferPass {
     normal: Buffer,
     albedo: Buffer,
     ids: Buffer,
+    interface_pipeline: ComputePipeline,
+    water_resolve_pipeline: ComputePipeline,
+    /// Made by the first trace through the water.
+    water: Option<WaterBuffers>,
 }
 
 impl GBufferPass {
@@ -269,10 +388,216 @@ impl GBufferPass {
             normal: buffer(pixels * 16, "normal")?,
             albedo: buffer(pixels * 16, "albedo")?,
             ids: buffer(pixels * 8, "ids")?,
+            interface_pipeline: pipeline(ctx, "g-buffer water interface", INTERFACE_SPV, 8)?,
+            water_resolve_pipeline: pipeline(ctx, "g-buffer water resolve", WATER_RESOLVE_SPV, 8)?,
+            water: None,
             width,
             height,
             ctx: ctx.clone(),
         })
+    }
+
+    /// The extra outputs of the last [`GBufferPass::record_through_water`]; `None` before
+    /// the first.
+    pub fn water_outputs(&self) -> Option<GBufferWaterOutputs<'_>> {
+        self.water.as_ref().map(|w| GBufferWaterOutputs {
+            transmittance: &w.transmittance,
+            environment: &w.environment,
+            shade_points: &w.shade_points,
+            reflection: &w.reflection,
+            water_hit: &w.water_hit,
+        })
+    }
+
+    fn water_buffers(&mut self) -> Result<&WaterBuffers> {
+        if self.water.is_none() {
+            let pixels = u64::from(self.width) * u64::from(self.height);
+            let ctx = &self.ctx;
+            let buffer = |bytes: u64, what: &str, usage: vk::BufferUsageFlags| {
+                ctx.create_buffer(
+                    bytes,
+                    usage | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
+                    MemoryLocation::GpuOnly,
+                    &format!("g-buffer water {what} ({}x{})", self.width, self.height),
+                )
+            };
+            let storage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC;
+            self.water = Some(WaterBuffers {
+                params: buffer(
+                    size_of::<WaterParams>() as u64,
+                    "params",
+                    vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_DST,
+                )?,
+                secondary_rays: buffer(2 * pixels * size_of::<GpuRay>() as u64, "rays", storage)?,
+                secondary_hits: buffer(2 * pixels * size_of::<GpuHit>() as u64, "hits", storage)?,
+                branch: buffer(2 * pixels * 16, "branch throughput", storage)?,
+                transmittance: buffer(pixels * 16, "transmittance", storage)?,
+                environment: buffer(pixels * 16, "environment", storage)?,
+                shade_points: buffer(2 * pixels * 16, "shade points", storage)?,
+                reflection: buffer(2 * pixels * 16, "reflection", storage)?,
+                water_hit: buffer(2 * pixels * 16, "hit", storage)?,
+            });
+        }
+        Ok(self.water.as_ref().expect("made above"))
+    }
+
+    /// Records the G-buffer trace through the water surface into `cmd` (see the module
+    /// header): primary rays with `water.primary_mask`, the water split, secondary rays with
+    /// `inputs.mask`. `tracer` must trace the water as instance `water.instance`; its
+    /// vertex buffer must hold the positions the tracer was last given. The parameter block
+    /// is written into the command buffer (`vkCmdUpdateBuffer`), so a recording must execute
+    /// before the next one of this pass.
+    pub fn record_through_water(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        tracer: &dyn Tracer,
+        inputs: &GBufferInputs<'_>,
+        water: &GBufferWater<'_>,
+    ) -> Result<GBufferOutputs<'_>> {
+        self.check(tracer, inputs)?;
+        let traced = tracer.summary().instances;
+        if water.instance as usize >= traced
+            || inputs.mask & water.primary_mask == water.primary_mask
+        {
+            return Err(GBufferError::BadInput(format!(
+                "the water instance {} must be one of the {traced} traced instances, and the \
+                 secondary mask {:#x} must leave out some bit of the primary mask {:#x}",
+                water.instance, inputs.mask, water.primary_mask
+            )));
+        }
+        if water.vertices.size() < 32 * 3
+            || water.indices.size() < u64::from(water.triangle_count) * 12
+        {
+            return Err(GBufferError::BadInput(format!(
+                "water buffers `{}` ({} bytes) and `{}` ({} bytes) are too small for {} \
+                 triangles",
+                water.vertices.name(),
+                water.vertices.size(),
+                water.indices.name(),
+                water.indices.size(),
+                water.triangle_count
+            )));
+        }
+        let count = self.width * self.height;
+        let camera = inputs.camera;
+        self.water_buffers()?;
+        let w = self.water.as_ref().expect("made above");
+        let params = WaterParams {
+            camera: camera
+                .origin
+                .extend(if water.camera_in_water { 1.0 } else { 0.0 }),
+            forward: camera.forward.extend(water.ior),
+            sigma_t: water.sigma_t.extend(0.0),
+            rect: Vec4::new(
+                water.rect_min.x,
+                water.rect_min.y,
+                water.rect_max.x,
+                water.rect_max.y,
+            ),
+            sky_horizon: water.environment.sky_horizon.extend(0.0),
+            sky_zenith: water.environment.sky_zenith.extend(0.0),
+            rays: self.rays.device_address(),
+            hits: self.hits.device_address(),
+            secondary_rays: w.secondary_rays.device_address(),
+            secondary_hits: w.secondary_hits.device_address(),
+            branch: w.branch.device_address(),
+            water_vertices: water.vertices.device_address(),
+            water_indices: water.indices.device_address(),
+            attributes: inputs.attributes.table().device_address(),
+            colours: inputs.colours.device_address(),
+            position_depth: self.position_depth.device_address(),
+            normal: self.normal.device_address(),
+            albedo: self.albedo.device_address(),
+            ids: self.ids.device_address(),
+            transmittance: w.transmittance.device_address(),
+            environment: w.environment.device_address(),
+            shade_points: w.shade_points.device_address(),
+            reflection: w.reflection.device_address(),
+            water_hit: w.water_hit.device_address(),
+            count,
+            water_instance: water.instance,
+            water_triangles: water.triangle_count,
+            instance_count: inputs.attributes.instance_count(),
+            colour_count: inputs.colour_count,
+            mask: inputs.mask,
+            pad: [0; 2],
+        };
+        let ctx = &*self.ctx;
+        let stages = trace_stages(tracer.backend());
+        let params_address = w.params.device_address();
+        ctx.begin_label(cmd, NAME);
+        let result = (|| -> Result<()> {
+            // SAFETY: `cmd` is recording outside a render pass; the params buffer is a
+            // transfer destination of the struct's size, a multiple of 4 bytes.
+            unsafe {
+                ctx.device()
+                    .cmd_update_buffer(cmd, w.params.raw(), 0, bytemuck::bytes_of(&params));
+            }
+            let update = vk::MemoryBarrier::default()
+                .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+                .dst_access_mask(vk::AccessFlags::SHADER_READ);
+            // SAFETY: as above.
+            unsafe {
+                ctx.device().cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::DependencyFlags::empty(),
+                    &[update],
+                    &[],
+                    &[],
+                )
+            };
+            shader_barrier(ctx, cmd, stages);
+            let rays_push = RaysPush {
+                camera: camera.push(0.0),
+                rays: self.rays.device_address(),
+                width: self.width,
+                height: self.height,
+                mask: water.primary_mask,
+                pad: [0; 3],
+            };
+            self.rays_pipeline
+                .dispatch(cmd, &rays_push, dispatch_grid(count))?;
+            shader_barrier(ctx, cmd, stages);
+            tracer.record(cmd, &self.rays, &self.hits, count)?;
+            shader_barrier(ctx, cmd, stages);
+            self.interface_pipeline
+                .dispatch(cmd, &params_address, dispatch_grid(count))?;
+            shader_barrier(ctx, cmd, stages);
+            tracer.record(cmd, &w.secondary_rays, &w.secondary_hits, 2 * count)?;
+            shader_barrier(ctx, cmd, stages);
+            self.water_resolve_pipeline
+                .dispatch(cmd, &params_address, dispatch_grid(count))?;
+            Ok(())
+        })();
+        ctx.end_label(cmd);
+        result?;
+        Ok(self.outputs())
+    }
+
+    fn check(&self, tracer: &dyn Tracer, inputs: &GBufferInputs<'_>) -> Result<()> {
+        if tracer.backend() == TraceBackend::Cpu {
+            return Err(GBufferError::BadInput(
+                "the cpu trace backend cannot record GPU work; use a GPU backend".to_string(),
+            ));
+        }
+        let traced = tracer.summary().instances;
+        if inputs.attributes.instance_count() as usize != traced {
+            return Err(GBufferError::BadInput(format!(
+                "the scene attributes describe {} instances but the tracer traces {traced}",
+                inputs.attributes.instance_count()
+            )));
+        }
+        if inputs.colours.size() < u64::from(inputs.colour_count) * 16 {
+            return Err(GBufferError::BadInput(format!(
+                "colour table `{}` holds {} bytes, too few for {} vec4 colours",
+                inputs.colours.name(),
+                inputs.colours.size(),
+                inputs.colour_count
+            )));
+        }
+        Ok(())
     }
 
     pub fn size(&self) -> (u32, u32) {
@@ -299,26 +624,7 @@ impl GBufferPass {
         tracer: &dyn Tracer,
         inputs: &GBufferInputs<'_>,
     ) -> Result<GBufferOutputs<'_>> {
-        if tracer.backend() == TraceBackend::Cpu {
-            return Err(GBufferError::BadInput(
-                "the cpu trace backend cannot record GPU work; use a GPU backend".to_string(),
-            ));
-        }
-        let traced = tracer.summary().instances;
-        if inputs.attributes.instance_count() as usize != traced {
-            return Err(GBufferError::BadInput(format!(
-                "the scene attributes describe {} instances but the tracer traces {traced}",
-                inputs.attributes.instance_count()
-            )));
-        }
-        if inputs.colours.size() < u64::from(inputs.colour_count) * 16 {
-            return Err(GBufferError::BadInput(format!(
-                "colour table `{}` holds {} bytes, too few for {} vec4 colours",
-                inputs.colours.name(),
-                inputs.colours.size(),
-                inputs.colour_count
-            )));
-        }
+        self.check(tracer, inputs)?;
         let ctx = &*self.ctx;
         let count = self.width * self.height;
         let stages = trace_stages(tracer.backend());

@@ -7,7 +7,10 @@
 //! - [`caustics_map`]: step 2 on the GPU, the water's positions and normals seen from the
 //!   light, as render targets and as the storage buffers step 3 traces from.
 //! - [`gbuffer`]: the camera G-buffer by ray tracing through the `Tracer` trait (denoise guide
-//!   layout, albedo, instance and primitive ids), straight camera rays.
+//!   layout, albedo, instance and primitive ids): straight camera rays, or rays that
+//!   refract and reflect at the water surface with the view transmittance and the sky.
+//! - [`direct`]: direct sunlight of the G-buffer's surfaces (both water branches) from a
+//!   sun visibility query, into the combine's inputs and the direct layer.
 //! - [`splat`]: step 3's surface caustics, caustics-map hit records splatted with float
 //!   atomics into the half-resolution screen and divided by the pixel footprint.
 //! - [`beams`]: steps 4 to 6 on the GPU, adaptive tessellation of the water triangles,
@@ -18,6 +21,7 @@
 
 pub mod beams;
 pub mod caustics_map;
+pub mod direct;
 pub mod gbuffer;
 pub mod light_view;
 pub mod splat;
@@ -25,8 +29,10 @@ pub mod water_mesh;
 
 pub use beams::{BeamCamera, BeamError, BeamInputs, BeamOutputs, BeamPass, BeamSettings};
 pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
+pub use direct::{DirectError, DirectInputs, DirectOutputs, DirectPass};
 pub use gbuffer::{
-    CameraBasis, GBufferError, GBufferInputs, GBufferOutputs, GBufferPass, PinholeCamera,
+    CameraBasis, GBufferError, GBufferInputs, GBufferOutputs, GBufferPass, GBufferWater,
+    GBufferWaterOutputs, PinholeCamera,
 };
 pub use light_view::{LightView, LightViewError, Projection};
 pub use splat::{Accept, SplatError, SplatInputs, SplatMap, SplatOutputs, SplatPass};

@@ -72,7 +72,7 @@ pub mod upsample;
 
 pub use blur::{BlurInputs, BlurOutputs, BlurPass, MAX_ITERATIONS};
 pub use combine::{CombineOutputs, CombinePass, CombinePassInputs};
-pub use upsample::{UpsampleInputs, UpsampleOutputs, UpsamplePass};
+pub use upsample::{LowCamera, UpsampleInputs, UpsampleOutputs, UpsamplePass};
 
 use caustics_core::image::{Image, ImageRgb};
 use caustics_gpu::{

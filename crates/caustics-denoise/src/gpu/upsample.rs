@@ -8,6 +8,15 @@
 //! high-resolution image in the pass's buffer, valid until the next record. Layouts: the
 //! module header of [`super`]. One dispatch of `shaders/denoise/upsample.comp`, one
 //! invocation per high pixel.
+//!
+//! [`UpsamplePass::record_reprojected`] is the same blend with the low coordinates and
+//! depth of each high pixel found by projecting its guide position into the low image's
+//! pinhole camera ([`LowCamera`]; `shaders/denoise/reproject.comp`), for a high guide that
+//! sees other surface points than its pixel positions would say: the full-resolution
+//! G-buffer seen through the water surface, gathering the surface caustics splatted and
+//! denoised in the straight half-resolution view. Points behind that camera or outside its
+//! image get 0. For the same camera seen straight at an even size it is plain upsampling
+//! up to the projection's rounding (`tests/gpu.rs`).
 
 use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuTimer, Recorder, vk};
 
@@ -18,6 +27,33 @@ use super::{
 use crate::{UpsampleParams, check_edge_params};
 
 const SPIRV: &[u8] = include_bytes!("../../../../shaders/spirv/denoise/upsample.comp.spv");
+const REPROJECT_SPIRV: &[u8] =
+    include_bytes!("../../../../shaders/spirv/denoise/reproject.comp.spv");
+
+/// The pinhole camera of the low image, for [`UpsamplePass::record_reprojected`]: pixel
+/// `(x, y)` of a `w x h` image looks along `forward + u right + v up`, `u = (2 (x + 0.5) / w
+/// - 1) tan_half_y aspect`, `v = (1 - 2 (y + 0.5) / h) tan_half_y`, `forward = up x right`
+/// (caustics-raster's `CameraBasis`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct LowCamera {
+    pub origin: glam::Vec3,
+    pub right: glam::Vec3,
+    pub up: glam::Vec3,
+    pub tan_half_y: f32,
+    pub aspect: f32,
+}
+
+/// Push constants of `reproject.comp`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct ReprojectPush {
+    upsample: UpsamplePush,
+    origin: [f32; 4],
+    right: [f32; 4],
+    up: [f32; 4],
+}
+
+const _: () = assert!(size_of::<ReprojectPush>() == 128);
 
 /// What one upsampling reads.
 #[derive(Clone, Copy)]
@@ -65,6 +101,7 @@ const _: () = assert!(size_of::<UpsamplePush>() == 80);
 pub struct UpsamplePass {
     rec: Recorder,
     pipeline: ComputePipeline,
+    reproject_pipeline: ComputePipeline,
     output: Buffer,
     width: u32,
     height: u32,
@@ -83,9 +120,16 @@ impl UpsamplePass {
             push_constant_bytes: size_of::<UpsamplePush>() as u32,
             set_layouts: &[],
         })?;
+        let reproject_pipeline = ctx.create_compute_pipeline(&ComputePipelineDesc {
+            name: &format!("{name} (reprojected)"),
+            spirv: REPROJECT_SPIRV,
+            push_constant_bytes: size_of::<ReprojectPush>() as u32,
+            set_layouts: &[],
+        })?;
         Ok(Self {
             rec: ctx.recorder(),
             pipeline,
+            reproject_pipeline,
             output: output_buffer(ctx, width, height, &format!("{name} output"))?,
             width,
             height,
@@ -140,6 +184,37 @@ impl UpsamplePass {
         Ok(self.outputs())
     }
 
+    /// As [`UpsamplePass::record_timed`], but each high pixel's low coordinates and depth
+    /// come from projecting its guide position into `camera`, the low image's camera (see
+    /// the module header).
+    pub fn record_reprojected(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &UpsampleInputs<'_>,
+        camera: &LowCamera,
+        timer: &mut GpuTimer,
+    ) -> Result<UpsampleOutputs<'_>> {
+        self.check(inputs)?;
+        let name = self.name.clone();
+        let push = ReprojectPush {
+            upsample: self.push(inputs),
+            origin: camera.origin.extend(camera.tan_half_y).to_array(),
+            right: camera.right.extend(camera.aspect).to_array(),
+            up: camera.up.extend(0.0).to_array(),
+        };
+        Scope::Timer(timer).run(cmd, &name, || {
+            dispatch_into(
+                &self.rec,
+                cmd,
+                &self.reproject_pipeline,
+                &push,
+                &self.output,
+                groups(self.width, self.height),
+            )
+        })?;
+        Ok(self.outputs())
+    }
+
     /// The result of the last record (unspecified before the first).
     pub fn outputs(&self) -> UpsampleOutputs<'_> {
         UpsampleOutputs {
@@ -171,9 +246,21 @@ impl UpsamplePass {
         cmd: vk::CommandBuffer,
         inputs: &UpsampleInputs<'_>,
     ) -> Result<()> {
+        let push = self.push(inputs);
+        dispatch_into(
+            &self.rec,
+            cmd,
+            &self.pipeline,
+            &push,
+            &self.output,
+            groups(self.width, self.height),
+        )
+    }
+
+    fn push(&self, inputs: &UpsampleInputs<'_>) -> UpsamplePush {
         let (lw, lh) = self.low_size();
         let p = inputs.params;
-        let push = UpsamplePush {
+        UpsamplePush {
             low: inputs.low.device_address(),
             low_position_depth: inputs.low_guide.position_depth.device_address(),
             low_normal: inputs.low_guide.normal.device_address(),
@@ -188,14 +275,6 @@ impl UpsamplePass {
             depth_edge: p.depth_edge,
             normal_power: p.normal_power,
             pad: 0,
-        };
-        dispatch_into(
-            &self.rec,
-            cmd,
-            &self.pipeline,
-            &push,
-            &self.output,
-            groups(self.width, self.height),
-        )
+        }
     }
 }

@@ -1,0 +1,204 @@
+//! Direct sunlight of the camera G-buffer on the GPU, the direct layer of caustics-reference's
+//! camera paths: at the surface each camera branch reaches (the main branch of
+//! [`GBufferPass::record_through_water`] and its mirror branch),
+//! `albedo / pi * E * max(0, n . -d)` where the sun sees the point, times the branch's
+//! throughput. The visibility comes from a `Visibility` query of the G-buffer's
+//! `shade_points` toward the sun with the objects' and the water's masks, as the reference's
+//! shadow rays: light reaching a point under the water came through the surface and belongs
+//! to the surface-caustics layer.
+//!
+//! Inputs ([`DirectInputs`]): the G-buffer's outputs and water outputs, the visibility
+//! (`u32` per shade point, 1 visible), the volumetric radiance and the sun. Outputs
+//! ([`DirectOutputs`], `vec4 rgb[width * height]`, w 0, the denoise layout): `direct` (the
+//! main surface's radiance before the eye path: the combine's `direct`, which it multiplies
+//! by the view transmittance), `direct_layer` (transmittance x that plus the mirror branch's
+//! direct light: the direct layer the camera receives) and `additive` (volumetric +
+//! environment + the mirror branch's direct light: the combine's `volumetric` input, added
+//! after the transmittance), so the combine's output is the beauty.
+//!
+//! Shader: `shaders/direct/direct.comp`, one invocation per pixel, under the debug label
+//! "direct light"; the caller's reads wait for compute writes.
+//!
+//! [`GBufferPass::record_through_water`]: crate::GBufferPass::record_through_water
+
+use std::sync::Arc;
+
+use ash::vk;
+use bytemuck::{Pod, Zeroable};
+use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
+use glam::Vec3;
+
+use crate::gbuffer::{
+    GBufferOutputs, GBufferWaterOutputs, dispatch_grid, pipeline, shader_barrier,
+};
+
+const SPV: &[u8] = include_bytes!("../../../shaders/spirv/direct/direct.comp.spv");
+
+const NAME: &str = "direct light";
+
+/// Why the direct-light pass refused its inputs or failed.
+#[derive(Debug, thiserror::Error)]
+pub enum DirectError {
+    #[error("direct light: {0}")]
+    BadInput(String),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}
+
+pub type Result<T, E = DirectError> = std::result::Result<T, E>;
+
+/// What the pass reads.
+#[derive(Clone, Copy)]
+pub struct DirectInputs<'a> {
+    pub gbuffer: GBufferOutputs<'a>,
+    pub water: GBufferWaterOutputs<'a>,
+    /// `2 * width * height` u32: the sun visibility of `water.shade_points`.
+    pub visible: &'a Buffer,
+    /// `vec4 rgb[width * height]` in-scattered radiance.
+    pub volumetric: &'a Buffer,
+    /// Unit direction the sunlight travels and its irradiance (W/m^2, RGB).
+    pub sun_direction: Vec3,
+    pub irradiance: Vec3,
+}
+
+/// The pass's images (see the module header), valid once the recording ran.
+#[derive(Clone, Copy)]
+pub struct DirectOutputs<'a> {
+    pub direct: &'a Buffer,
+    pub direct_layer: &'a Buffer,
+    pub additive: &'a Buffer,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct DirectPush {
+    shade_points: u64,
+    normal: u64,
+    albedo: u64,
+    transmittance: u64,
+    environment: u64,
+    reflection: u64,
+    visible: u64,
+    volumetric: u64,
+    direct: u64,
+    direct_layer: u64,
+    additive: u64,
+    pad0: [u32; 2],
+    sun_direction: [f32; 3],
+    count: u32,
+    irradiance: [f32; 3],
+    pad1: u32,
+}
+
+const _: () = {
+    assert!(size_of::<DirectPush>() == 128);
+    assert!(std::mem::offset_of!(DirectPush, sun_direction) == 96);
+};
+
+/// The direct-light pass: its pipeline and output images for one size.
+pub struct DirectPass {
+    ctx: Arc<Context>,
+    width: u32,
+    height: u32,
+    pipeline: ComputePipeline,
+    direct: Buffer,
+    direct_layer: Buffer,
+    additive: Buffer,
+}
+
+impl DirectPass {
+    pub fn new(ctx: &Arc<Context>, width: u32, height: u32) -> Result<Self> {
+        let pixels = u64::from(width) * u64::from(height);
+        if pixels == 0 || pixels > 1 << 26 {
+            return Err(DirectError::BadInput(format!(
+                "size {width}x{height}: both sides must be at least 1 and the pixel count at most 2^26"
+            )));
+        }
+        let buffer = |what: &str| {
+            ctx.create_buffer(
+                pixels * 16,
+                vk::BufferUsageFlags::STORAGE_BUFFER
+                    | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
+                    | vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::GpuOnly,
+                &format!("direct light {what}"),
+            )
+        };
+        Ok(Self {
+            pipeline: pipeline(ctx, NAME, SPV, size_of::<DirectPush>())?,
+            direct: buffer("direct")?,
+            direct_layer: buffer("direct layer")?,
+            additive: buffer("additive")?,
+            width,
+            height,
+            ctx: ctx.clone(),
+        })
+    }
+
+    pub fn outputs(&self) -> DirectOutputs<'_> {
+        DirectOutputs {
+            direct: &self.direct,
+            direct_layer: &self.direct_layer,
+            additive: &self.additive,
+        }
+    }
+
+    /// Records the pass into `cmd`; the inputs' writes must be visible to compute reads.
+    pub fn record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &DirectInputs<'_>,
+    ) -> Result<DirectOutputs<'_>> {
+        let g = &inputs.gbuffer;
+        if (g.width, g.height) != (self.width, self.height) {
+            return Err(DirectError::BadInput(format!(
+                "the G-buffer is {}x{} but the pass is {}x{}",
+                g.width, g.height, self.width, self.height
+            )));
+        }
+        let count = self.width * self.height;
+        let pixels = u64::from(count);
+        for (what, b, bytes) in [
+            ("visibility", inputs.visible, 8 * pixels),
+            ("volumetric", inputs.volumetric, 16 * pixels),
+            ("shade points", inputs.water.shade_points, 32 * pixels),
+            ("reflection", inputs.water.reflection, 32 * pixels),
+        ] {
+            if b.size() < bytes {
+                return Err(DirectError::BadInput(format!(
+                    "{what} buffer `{}` holds {} bytes, fewer than the {bytes} of {}x{} pixels",
+                    b.name(),
+                    b.size(),
+                    self.width,
+                    self.height
+                )));
+            }
+        }
+        let push = DirectPush {
+            shade_points: inputs.water.shade_points.device_address(),
+            normal: g.normal.device_address(),
+            albedo: g.albedo.device_address(),
+            transmittance: inputs.water.transmittance.device_address(),
+            environment: inputs.water.environment.device_address(),
+            reflection: inputs.water.reflection.device_address(),
+            visible: inputs.visible.device_address(),
+            volumetric: inputs.volumetric.device_address(),
+            direct: self.direct.device_address(),
+            direct_layer: self.direct_layer.device_address(),
+            additive: self.additive.device_address(),
+            pad0: [0; 2],
+            sun_direction: inputs.sun_direction.normalize_or_zero().to_array(),
+            count,
+            irradiance: inputs.irradiance.to_array(),
+            pad1: 0,
+        };
+        let ctx = &*self.ctx;
+        ctx.begin_label(cmd, NAME);
+        shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+        let result = self.pipeline.dispatch(cmd, &push, dispatch_grid(count));
+        shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+        ctx.end_label(cmd);
+        result?;
+        Ok(self.outputs())
+    }
+}

@@ -15,12 +15,16 @@
 //! mean moves by at most its weights' relative error, and iterations and chained passes add
 //! up a handful of those. `weights_are_all_tested` shows that dropping any one weight from
 //! the CPU reference moves it from the GPU by far more than `TOL`.
+//!
+//! Upsampling by reprojection (`UpsamplePass::record_reprojected`) has no CPU twin of its
+//! own: for a high guide seen straight by the low image's camera at an even size it must be
+//! the plain upsampling, up to the projection's rounding of the tap coordinates.
 
 use caustics_core::image::{Image, ImageRgb};
 use caustics_core::rng::Pcg32;
 use caustics_denoise::gpu::{
     self, BlurInputs, BlurPass, CombinePass, CombinePassInputs, GpuDenoiseError, GuideBuffers,
-    MAX_ITERATIONS, MAX_SIDE, UpsampleInputs, UpsamplePass,
+    LowCamera, MAX_ITERATIONS, MAX_SIDE, UpsampleInputs, UpsamplePass,
 };
 use caustics_denoise::{
     BlurParams, CombineInputs, Guide, UpsampleParams, bilateral_upsample_with, combine,
@@ -375,6 +379,74 @@ fn upsample_matches_cpu_reference() {
         }
     }
     eprintln!("upsample: largest relative error {worst:e}");
+    assert_clean(ctx);
+}
+
+#[test]
+fn reprojected_upsampling_of_a_straight_view_is_the_plain_upsampling() {
+    let ctx = validated_context();
+    let mut timer = ctx.create_timer("reproject test timer", 4).unwrap();
+    let mut worst = 0.0f32;
+    for (w, h) in [(64, 48), (38, 24)] {
+        let mut high = scene_guide(w, h, 1.0);
+        let low_guide = scene_guide(w, h, 2.0);
+        let (lw, lh) = (low_guide.width(), low_guide.height());
+        // One geometry pixel moved behind the camera: it has no low texel and gets 0.
+        let behind = high
+            .depth
+            .pixels
+            .iter()
+            .position(|z| z.is_finite())
+            .unwrap();
+        high.position.pixels[behind] = Vec3::new(0.0, 0.0, 1.0);
+        let low = noisy(lw, lh, 77);
+        let gl = GuideBuffers::upload(&ctx, &low_guide, "reproject test low guide").unwrap();
+        let gh = GuideBuffers::upload(&ctx, &high, "reproject test high guide").unwrap();
+        let low_buffer = upload(&ctx, &low, "reproject test low image");
+        let mut pass = UpsamplePass::new(&ctx, gpu::UPSAMPLE_SURFACE_CAUSTICS, w, h).unwrap();
+        let params = UpsampleParams::default();
+        let inputs = UpsampleInputs {
+            low: &low_buffer,
+            low_guide: gl.view(),
+            high_guide: gh.view(),
+            params: &params,
+        };
+        // The camera of scene_guide: at the origin looking down -z, y up.
+        let camera = LowCamera {
+            origin: Vec3::ZERO,
+            right: Vec3::X,
+            up: Vec3::Y,
+            tan_half_y: (FOV_Y_DEG.to_radians() / 2.0).tan(),
+            aspect: lw as f32 / lh as f32,
+        };
+        ctx.submit_and_wait("reproject test", |cmd| {
+            timer.reset(cmd);
+            pass.record_reprojected(cmd, &inputs, &camera, &mut timer)
+                .map(|_| ())
+        })
+        .expect("submit")
+        .expect("record");
+        let got = read(&ctx, pass.outputs().image, w, h);
+        let want = bilateral_upsample_with(&low, &low_guide, &high, &params).unwrap();
+        for (i, (g, c)) in got.pixels.iter().zip(&want.pixels).enumerate() {
+            if i == behind || !high.is_geometry(i) {
+                assert_eq!(
+                    *g,
+                    Vec3::ZERO,
+                    "pixel {i}: no surface seen by the low camera"
+                );
+                continue;
+            }
+            let e = ((*g - *c).abs() / c.abs().max(Vec3::splat(1e-3))).max_element();
+            worst = worst.max(e);
+        }
+    }
+    eprintln!("reprojected against plain upsampling: largest relative error {worst:e}");
+    assert!(
+        worst < 1e-4,
+        "reprojection is off the upsampling by {worst}"
+    );
+    drop(timer);
     assert_clean(ctx);
 }
 

@@ -6,32 +6,56 @@
 //! lower layers never name each other (ARCHITECTURE.md, "Invariants").
 //!
 //! Inputs: a validated [`Scene`] (sun only: a spot light is refused with
-//! [`GpuFrameError::SpotLight`]), [`GpuRenderSettings`], a frame time. Per frame:
-//! 1. the water grid of time t (`caustics_core::water::generate`) is uploaded, and moved
-//!    objects' transforms go to the tracer and the scene attributes (both wait on the host,
-//!    before recording);
+//! [`GpuFrameError::SpotLight`]), [`GpuRenderSettings`], a frame time. The traced scene is
+//! the objects (mask 2, caustics-reference's `MASK_OBJECTS`) and, as the last instance, the
+//! water surface (mask 1, `MASK_WATER`), a deformable mesh. Per frame:
+//! 1. the water grid of time t (`caustics_core::water::generate`) is uploaded and given to
+//!    the tracer (`Tracer::update_mesh_positions`, a refit), moved objects' transforms go to
+//!    the tracer and the scene attributes (all wait on the host, before recording), and
+//!    whether the camera is in the water is decided on the host from the grid;
 //! 2. one command buffer records, with a full memory barrier between passes (simple and
 //!    correct; finer barriers are a later optimisation): "trace refracted water mesh"
-//!    (`RefractedMesh`), "caustics map" (`CausticsMapPass`), the camera G-buffers (full and
-//!    half resolution, inside the "surface splat" scope since they serve it), "trace
-//!    caustics maps" (`CausticsMapTrace`), "surface splat" (`SplatPass`, half resolution),
-//!    "beams" (`BeamPass`, full resolution, then copied into a buffer for the combine),
-//!    "denoise surface caustics" (`BlurPass`, skipped when denoise is off), "upsample"
-//!    (`UpsamplePass`, half to full), "sun visibility" of the full G-buffer
-//!    (`Visibility`) and "combine" (`CombinePass`);
-//! 3. read-back: [`FrameImages`] with beauty, the surface-caustics irradiance and radiance,
-//!    the volumetric radiance, direct light, the G-buffer's depth, normal and albedo, and
-//!    the per-pass GPU milliseconds.
+//!    (`RefractedMesh`), "caustics map" (`CausticsMapPass`), "trace caustics maps"
+//!    (`CausticsMapTrace`), the camera G-buffers (inside the "surface splat" scope since
+//!    they serve it), "surface splat" (`SplatPass`, half resolution), "beams" (`BeamPass`,
+//!    full resolution, then copied into a buffer for the combine), "denoise surface
+//!    caustics" (`BlurPass`, skipped when denoise is off), "upsample" (`UpsamplePass`, half
+//!    to full by reprojection), "sun visibility" (`Visibility`), "direct light"
+//!    (`DirectPass`) and "combine" (`CombinePass`), whose output is the beauty;
+//! 3. read-back: [`FrameImages`] with beauty, direct, surface caustics (radiance, and the
+//!    irradiance), volumetric and environment layers, the view transmittance, the G-buffer's
+//!    depth (path length), normal and albedo, and the per-pass GPU milliseconds.
+//!
+//! The camera and the layers follow caustics-reference's camera paths (paths.rs):
+//! - Steps 1 and 3, step 3's shadow culling and the half-resolution G-buffer trace the
+//!   objects alone (mask 2). The half G-buffer is the straight view the splat projects the
+//!   caustics-map hits into and the blur denoises in; it is the camera's view of the
+//!   surfaces themselves, not of their image through the water.
+//! - The full G-buffer's camera rays see the water (`GBufferPass::record_through_water`):
+//!   at the water a ray splits by Fresnel into the refracted ray (the IOR of channel 0, or
+//!   the green one under dispersion, as the reference's main branch) and the mirror ray;
+//!   outside Snell's window seen from below, total internal reflection makes the mirror ray
+//!   the main one. The main branch's first object is the pixel's surface, with the view
+//!   transmittance (Fresnel (1 - R) (n_i / n_t)^2 and exp(-sigma_t l) through the medium);
+//!   branches that escape see the sky (the environment layer). The full-resolution surface
+//!   caustics are the straight half-resolution ones gathered at each pixel's surface point
+//!   (`UpsamplePass::record_reprojected`: the point projected into the half view, joint-
+//!   bilateral weights), so that the caustics seen through the waves sit where the light
+//!   landed; points the straight view does not see (outside its frustum, hidden) get none.
+//! - Direct light (`DirectPass`): `albedo / pi * E * max(0, n . -d)` at the main and the
+//!   mirror surfaces where the sun sees them past the objects and the water (the sun
+//!   visibility traces both masks, as the reference's shadow rays: light under the surface
+//!   came through it and is the surface-caustics layer), times each branch's throughput.
+//!   The combine takes the main surface's direct light and the view transmittance, and adds
+//!   the volumetric, environment and mirror-image direct radiance after it: beauty = direct
+//!   + surface caustics + volumetric + environment.
 //!
 //! Simplifications, each to be lifted by a later pass:
-//! - Camera rays are straight (the G-buffer does not refract at the water yet), so a camera
-//!   above the water sees the pool floor as if there were no surface; no environment layer.
-//! - Direct light is evaluated on the host from the read-back full G-buffer and the GPU sun
-//!   visibility: `albedo / pi * E * max(0, n . -d) * visible` for points above the mean
-//!   water height, zero below it, because light below the surface reached it through the
-//!   water and is the surface-caustics layer (the reference renderer's partition). The
-//!   combine runs with a zero `direct` input and no view transmittance, so the beauty is the
-//!   combine's output plus that direct term (the combine is linear in `direct`, T = 1).
+//! - One meeting with the water per camera path (the reference follows up to six), no
+//!   surface caustics on surfaces seen in the water's mirror image, and no sky light on
+//!   diffuse surfaces (the reference's `environment.lights_scene`).
+//! - The beams' eye rays are straight: the volumetric layer of a camera above the water is
+//!   neither refracted nor dimmed by the Fresnel transmittance.
 //! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
 //!   caustics-map trace (step 3) takes all three.
 //! - Beams are drawn at full resolution and not blurred ("denoise volumetrics" is not run).
@@ -39,9 +63,8 @@
 use std::f32::consts::PI;
 use std::sync::Arc;
 
-use caustics_core::mesh::Mesh;
-
 use caustics_core::image::ImageRgb;
+use caustics_core::mesh::Mesh;
 use caustics_core::scene::{Light, Scene};
 use caustics_core::shader_types::LightDesc;
 use caustics_core::water;
@@ -146,7 +169,8 @@ pub struct FrameImages {
     /// RGB throughput from the camera to the surface seen: Fresnel transmittance and
     /// exp(-sigma_t l) through the water.
     pub view_transmittance: ImageRgb,
-    /// Linear view depth; infinity where the camera ray hit nothing.
+    /// Path length in metres from the camera to the surface seen, through the water where
+    /// the ray met it (the reference renderer's depth); infinity where only sky is seen.
     pub depth: Vec<f32>,
     pub normal: ImageRgb,
     pub albedo: ImageRgb,
@@ -646,6 +670,7 @@ impl GpuRenderer {
         let normal = read(g.normal)?;
         let albedo = read(g.albedo)?;
         let transmittance = read(gw.transmittance)?;
+        let water_hit = read(gw.water_hit)?;
         let environment = read(gw.environment)?;
         let direct = read(self.direct.outputs().direct_layer)?;
         let irr = read(self.upsample.outputs().image)?;
@@ -672,13 +697,16 @@ impl GpuRenderer {
             direct: rgb(&direct),
             environment: rgb(&environment),
             view_transmittance: rgb(&transmittance),
-            depth: position_depth
-                .iter()
-                .map(|p| {
-                    if p.w.is_finite() && p.w > 0.0 {
-                        p.w
-                    } else {
+            depth: (0..n)
+                .map(|i| {
+                    let (p, cam) = (position_depth[i], self.camera.position);
+                    if !(p.w.is_finite() && p.w > 0.0) {
                         f32::INFINITY
+                    } else if water_hit[n + i].w == 1.0 {
+                        let at = water_hit[i].truncate();
+                        (at - cam).length() + (p.truncate() - at).length()
+                    } else {
+                        (p.truncate() - cam).length()
                     }
                 })
                 .collect(),

@@ -605,10 +605,11 @@ fn gpu_render_of_flat_water_matches_the_analytic_floor_irradiance() {
     let (beauty, w, h) = exr_layer(&exr, "beauty", RGB);
     assert_eq!((w, h), (64, 36));
     let lit = beauty.iter().filter(|p| p.iter().any(|&c| c > 0.0)).count();
-    // Beyond the pool there is only sky, which the GPU path does not render yet.
+    // Every pixel sees the floor through the water, lit by the refracted sun, or the sky.
     assert!(
-        lit > w * h / 4,
-        "the beauty is mostly black: {lit} lit pixels"
+        lit == w * h,
+        "the beauty has black pixels: {lit} lit of {}",
+        w * h
     );
     // The beams add in-scattered light over the water, and every layer is finite.
     let (volumetric, _, _) = exr_layer(&exr, "volumetric", RGB);

@@ -41,7 +41,11 @@
 //!   caustics are the straight half-resolution ones gathered at each pixel's surface point
 //!   (`UpsamplePass::record_reprojected`: the point projected into the half view, joint-
 //!   bilateral weights), so that the caustics seen through the waves sit where the light
-//!   landed; points the straight view does not see (outside its frustum, hidden) get none.
+//!   landed (screen-space refraction of the caustics, with ray-traced hit points). Points
+//!   the straight view does not see are the limit of this: outside its frustum they get no
+//!   caustics, and where an object hides them (the floor just behind a pool wall that a
+//!   camera outside the pool looks over: refraction bends the view down behind it) they get
+//!   the nearest-depth tap's value, the occluder's.
 //! - Direct light (`DirectPass`): `albedo / pi * E * max(0, n . -d)` at the main and the
 //!   mirror surfaces where the sun sees them past the objects and the water (the sun
 //!   visibility traces both masks, as the reference's shadow rays: light under the surface
@@ -51,6 +55,9 @@
 //!   + surface caustics + volumetric + environment.
 //!
 //! Simplifications, each to be lifted by a later pass:
+//! - Surface caustics on points hidden from the straight view (above); a splat into the
+//!   view through the water would need each caustics-map hit's pixel found through the
+//!   waves, where the view's mapping folds.
 //! - One meeting with the water per camera path (the reference follows up to six), no
 //!   surface caustics on surfaces seen in the water's mirror image, and no sky light on
 //!   diffuse surfaces (the reference's `environment.lights_scene`).

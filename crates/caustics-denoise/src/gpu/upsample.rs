@@ -15,7 +15,8 @@
 //! sees other surface points than its pixel positions would say: the full-resolution
 //! G-buffer seen through the water surface, gathering the surface caustics splatted and
 //! denoised in the straight half-resolution view. Points behind that camera or outside its
-//! image get 0. For the same camera seen straight at an even size it is plain upsampling
+//! image get 0; points another surface hides in the low view blend no tap and take the
+//! nearest-depth fallback, the occluder's value. For the same camera seen straight at an even size it is plain upsampling
 //! up to the projection's rounding (`tests/gpu.rs`).
 
 use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuTimer, Recorder, vk};

@@ -5,7 +5,9 @@
 //!   exp(-sigma_t l), Fresnel reflectance and sky seen in the mirror image;
 //! - from below: Snell's window (refraction inside the critical angle asin(1/n) from the
 //!   zenith, total internal reflection outside it, where the G-buffer sees the floor in the
-//!   mirror with transmittance exp(-sigma_t l) and no Fresnel factor), the same quantities.
+//!   mirror with transmittance exp(-sigma_t l) and no Fresnel factor), the same quantities;
+//! - secondary rays that would see the water again, or a water instance the tracer does not
+//!   have, are refused before anything is recorded.
 //!
 //! Tolerances: positions within 2e-5 m, transmittance and sky radiance within 1e-5 relative,
 //! R within 1e-6: the shaders port the reference's formulas operation for operation, so only
@@ -341,5 +343,80 @@ fn from_below_snells_window_and_total_internal_reflection_match_the_reference() 
     eprintln!("{inside} pixels inside Snell's window ({critical:.2} degrees), {outside} outside");
     assert!(inside > 100 && outside > 100, "{inside} {outside}");
     drop(px);
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn bad_water_inputs_are_refused() {
+    let ctx = Arc::new(validated_context());
+    {
+        let scene = scene();
+        let grid = caustics_core::water::generate(&scene.water, 0.0);
+        let mut instances = object_instances(&scene, 0.0, MASK_OBJECTS);
+        instances.push(InstanceDesc {
+            mesh: Arc::new(grid.to_mesh("water surface")),
+            transform: Affine3A::IDENTITY,
+            mask: MASK_WATER,
+        });
+        let tracer = create_tracer(
+            Some(&ctx),
+            TraceChoice::Backend(TraceBackend::ComputeBvh),
+            &instances,
+            &SceneOptions::default(),
+        )
+        .unwrap();
+        let attributes = SceneAttributes::new(&ctx, &instances).unwrap();
+        let colours = ctx
+            .create_buffer_with_data(
+                &[Vec4::ONE],
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::CpuToGpu,
+                "instance colours",
+            )
+            .unwrap();
+        let mesh = WaterMeshBuffers::upload(&ctx, &grid, "test water").unwrap();
+        let mut pass = GBufferPass::new(&ctx, "full", 4, 4).unwrap();
+        let camera = PinholeCamera {
+            position: scene.camera.position,
+            look_at: scene.camera.look_at,
+            up: Vec3::Y,
+            fov_y_deg: 50.0,
+        };
+        let inputs = |mask| GBufferInputs {
+            camera: camera.basis(4, 4).unwrap(),
+            attributes: &attributes,
+            colours: &colours,
+            colour_count: 1,
+            mask,
+        };
+        let half = scene.water.size * 0.5;
+        let water = |instance| GBufferWater {
+            vertices: &mesh.vertices,
+            indices: &mesh.indices,
+            triangle_count: mesh.index_count / 3,
+            instance,
+            primary_mask: MASK_WATER | MASK_OBJECTS,
+            ior: IOR,
+            camera_in_water: false,
+            sigma_t: Vec3::splat(0.1),
+            rect_min: -half,
+            rect_max: half,
+            environment: scene.environment,
+        };
+        for (mask, instance) in [(MASK_WATER | MASK_OBJECTS, 1), (MASK_OBJECTS, 7)] {
+            let err = ctx
+                .submit_and_wait("bad water inputs", |cmd| {
+                    pass.record_through_water(cmd, &*tracer, &inputs(mask), &water(instance))
+                        .map(|_| ())
+                })
+                .unwrap()
+                .unwrap_err()
+                .to_string();
+            assert!(
+                err.contains("water instance") && err.contains("secondary mask"),
+                "{err}"
+            );
+        }
+    }
     assert_clean(Arc::into_inner(ctx).unwrap());
 }

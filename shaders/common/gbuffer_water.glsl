@@ -50,7 +50,9 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer WaterParams
     uint instance_count;
     uint colour_count;
     uint mask;
-    uint pad0;
+    // 1 for sky probes (probes.comp): rays leave surfaces, in the water exactly when their
+    // first hit is the water seen from below (camera.w is then 0).
+    uint probe_mode;
     uint pad1;
 };
 

@@ -9,7 +9,8 @@
 //
 // Inputs: the parameter block of gbuffer_water.glsl (primary rays and hits, the water's
 // vertices and indices, its instance index, the IOR followed, whether the camera is in the
-// water). Outputs: secondary_rays[i] (main branch; pad0 = WATER_CROSSED, pad1 = 1 when it
+// water; for sky probes, probe_mode, whether each ray comes from below). Outputs:
+// secondary_rays[i] (main branch; pad0 = WATER_CROSSED, pad1 = 1 when it
 // runs in the water; pixels whose ray did not meet the water first get a null ray with
 // pad0 = 0) and secondary_rays[count + i] (the mirror branch, or a null ray), traced with
 // `mask` (objects only: a second meeting with the water is not followed); branch[i] and
@@ -48,12 +49,7 @@ void main() {
     vec4 water_point = vec4(0.0);
     vec4 water_mirror = vec4(0.0);
     if (hit.instance == p.water_instance && hit.primitive < p.water_triangles) {
-        bool in_water = p.camera.w > 0.5;
         vec3 d = ray.direction;
-        vec3 beta = vec3(1.0);
-        if (in_water) {
-            beta *= water_transmittance(p, ray.origin, d, hit.t);
-        }
         vec3 hp = ray.origin + d * hit.t;
         uint i0 = p.water_indices.i[3u * hit.primitive];
         uint i1 = p.water_indices.i[3u * hit.primitive + 1u];
@@ -72,6 +68,12 @@ void main() {
         }
         if (dot(nrm, d) > -1e-4) {
             nrm = geometric * -sign(dot(geometric, d));
+        }
+        // The grid's geometric normals face up: a ray meeting it along them comes from below.
+        bool in_water = p.probe_mode != 0u ? dot(geometric, d) > 0.0 : p.camera.w > 0.5;
+        vec3 beta = vec3(1.0);
+        if (in_water) {
+            beta *= water_transmittance(p, ray.origin, d, hit.t);
         }
         float ior = p.forward.w;
         float n_i = in_water ? ior : 1.0;

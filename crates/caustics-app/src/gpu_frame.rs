@@ -87,8 +87,8 @@ use caustics_gpu::{
 use caustics_raster::{
     Accept, BeamCamera, BeamInputs, BeamPass, BeamSettings, CameraBasis, CausticsMapInputs,
     CausticsMapPass, DirectInputs, DirectPass, GBufferInputs, GBufferOutputs, GBufferPass,
-    GBufferWater, LightView, PinholeCamera, SplatInputs, SplatMap, SplatPass, WaterMeshBuffers,
-    grid_bounds,
+    GBufferWater, LightView, PinholeCamera, SkyProbes, SplatInputs, SplatMap, SplatPass,
+    WaterMeshBuffers, grid_bounds,
 };
 use caustics_trace::workloads::{
     CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh, RefractedMeshInputs,
@@ -118,6 +118,16 @@ const SPLAT_ACCEPT: Accept = Accept::Depth {
 };
 /// Cross-bilateral iterations of the surface-caustics denoise.
 const BLUR_ITERATIONS: u32 = 3;
+/// Sky-light probes per half-resolution pixel (a square: they are stratified), about one
+/// per full-resolution pixel before the blur.
+const SKY_PROBES: u32 = 4;
+
+/// The sky-light passes, made when the sky lights the scene (`environment.lights_scene`).
+struct SkyLight {
+    probes: GBufferPass,
+    blur: BlurPass,
+    upsample: UpsamplePass,
+}
 
 /// Why the GPU frame could not be made or rendered.
 #[derive(Debug, thiserror::Error)]
@@ -207,6 +217,7 @@ pub struct GpuRenderer {
     combine: CombinePass,
     visibility: Visibility,
     direct: DirectPass,
+    sky: Option<SkyLight>,
     /// The water surface's instance index in the traced scene (after the objects) and its
     /// distinct-mesh index, deformable.
     water_instance: u32,
@@ -303,6 +314,18 @@ impl GpuRenderer {
             combine: CombinePass::new(&ctx, w, h).map_err(|e| pass_err("combine")(&e))?,
             visibility: Visibility::new(&ctx).map_err(|e| pass_err("visibility")(&e))?,
             direct: DirectPass::new(&ctx, w, h).map_err(|e| pass_err("direct light")(&e))?,
+            sky: if scene.environment.lights_scene {
+                Some(SkyLight {
+                    probes: GBufferPass::new(&ctx, "sky probes", SKY_PROBES * hw, hh)
+                        .map_err(|e| pass_err("sky light")(&e))?,
+                    blur: BlurPass::new(&ctx, "denoise sky light", hw, hh)
+                        .map_err(|e| pass_err("sky light")(&e))?,
+                    upsample: UpsamplePass::new(&ctx, "upsample sky light", w, h)
+                        .map_err(|e| pass_err("sky light")(&e))?,
+                })
+            } else {
+                None
+            },
             water_instance,
             water_mesh: water_mesh as usize,
             camera: PinholeCamera {
@@ -606,6 +629,63 @@ impl GpuRenderer {
                 )
                 .map_err(|e| pass_err("upsample")(&e))?;
             full(&this.rec);
+            // Sky light on diffuse surfaces (the reference's `lights_scene`): probes from the
+            // straight half view's surfaces, denoised there and gathered as the caustics are.
+            let seed = scene.render.seed as u32;
+            let sky_irradiance = match this.sky.as_mut() {
+                None => None,
+                Some(sky) => {
+                    timer.begin(cmd, "sky light");
+                    let probes = SkyProbes {
+                        position_depth: gh.position_depth,
+                        normal: gh.normal,
+                        width: hw,
+                        height: hh,
+                        per_pixel: SKY_PROBES,
+                        seed,
+                    };
+                    let irradiance = sky
+                        .probes
+                        .record_sky_probes(cmd, tracer, &g_inputs(basis_half), &water_view, &probes)
+                        .map_err(|e| pass_err("sky light")(&e))?;
+                    timer.end(cmd);
+                    full(&this.rec);
+                    let low = if denoise {
+                        sky.blur
+                            .record_timed(
+                                cmd,
+                                &BlurInputs {
+                                    image: irradiance,
+                                    guide: half_guide,
+                                    params: &blur_params,
+                                    iterations: BLUR_ITERATIONS,
+                                },
+                                timer,
+                            )
+                            .map_err(|e| pass_err("sky light")(&e))?
+                            .image
+                    } else {
+                        irradiance
+                    };
+                    full(&this.rec);
+                    let up = sky
+                        .upsample
+                        .record_reprojected(
+                            cmd,
+                            &UpsampleInputs {
+                                low,
+                                low_guide: half_guide,
+                                high_guide: full_guide,
+                                params: &up_params,
+                            },
+                            &low_camera,
+                            timer,
+                        )
+                        .map_err(|e| pass_err("sky light")(&e))?;
+                    full(&this.rec);
+                    Some(up.image)
+                }
+            };
             let gw = this
                 .gbuffer
                 .water_outputs()
@@ -639,6 +719,7 @@ impl GpuRenderer {
                         water: gw,
                         visible,
                         volumetric: &this.volumetric,
+                        sky_irradiance,
                         sun_direction: direction,
                         irradiance,
                     },
@@ -678,7 +759,19 @@ impl GpuRenderer {
         let albedo = read(g.albedo)?;
         let transmittance = read(gw.transmittance)?;
         let water_hit = read(gw.water_hit)?;
-        let environment = read(gw.environment)?;
+        let mut environment = read(gw.environment)?;
+        // The sky light of the main surface belongs to the environment layer, as in the
+        // reference (the GPU adds it into the beauty in the direct-light pass).
+        if let Some(sky) = &self.sky {
+            let e_sky = read(sky.upsample.outputs().image)?;
+            let visible_surface = read(gw.shade_points)?;
+            for (i, env) in environment.iter_mut().enumerate() {
+                if visible_surface[i].w > 0.5 {
+                    let (t, a) = (transmittance[i].truncate(), albedo[i].truncate());
+                    *env += (t * a * e_sky[i].truncate() / PI).extend(0.0);
+                }
+            }
+        }
         let direct = read(self.direct.outputs().direct_layer)?;
         let irr = read(self.upsample.outputs().image)?;
         let combined = read(self.combine.outputs().image)?;

@@ -4,9 +4,10 @@
 //! Both backends render through the `caustics` binary into EXRs; the layers are compared as
 //! means over 8x8-pixel blocks (the reference jitters its camera samples over a tent pixel
 //! filter, the GPU traces pixel centres, so only block means are expected to agree). The
-//! scene is the built-in one with `lights_scene = false` (the GPU frame has no sky light on
-//! diffuse surfaces), a 128^2 caustics map (these layers do not depend on it) and few photons
-//! (nor on them). An ablation (IOR 1 for the GPU render: no refraction, no Fresnel split)
+//! scene is the built-in one with a 128^2 caustics map (these layers do not depend on it)
+//! and few photons (nor do they), with the sky lighting the surfaces (its default: the
+//! environment layer then holds the GPU's denoised sky probes against the reference's
+//! cosine-sampled ones) and without (backdrop and mirror images of the sky alone). An ablation (IOR 1 for the GPU render: no refraction, no Fresnel split)
 //! must fail the same bounds, which shows they see what the water does to the camera rays.
 
 use std::path::{Path, PathBuf};
@@ -17,7 +18,7 @@ const W: usize = 64;
 const H: usize = 40;
 const BLOCK: usize = 8;
 /// The GPU frame renders at this many times the size in each axis, and its blocks are that
-/// much larger: the GPU traces one ray per pixel centre, the reference 16 per pixel, and
+/// much larger: the GPU traces one ray per pixel centre, the reference 64 per pixel, and
 /// through a wavy surface seen from below the sparse sunlit bits need the samples.
 const GPU_SCALE: usize = 2;
 /// Block errors are relative to the larger of the reference block and 5 % of this: the sky's
@@ -41,16 +42,17 @@ fn temp_dir(name: &str) -> PathBuf {
     dir
 }
 
-/// The default scene for this test, with the water's IOR replaced by `ior`.
-fn scene_text(ior: &str) -> String {
+/// The default scene for this test, with the water's IOR replaced by `ior` and the sky
+/// lighting the surfaces or not.
+fn scene_text(ior: &str, lights_scene: bool) -> String {
     let text = DEFAULT_SCENE
         .replace("caustics_map = 2048", "caustics_map = 128")
         .replace("ior = 1.33", &format!("ior = {ior}"))
         .replace(
             "sky_zenith = [25.0, 45.0, 90.0]",
-            "sky_zenith = [25.0, 45.0, 90.0]\nlights_scene = false",
+            &format!("sky_zenith = [25.0, 45.0, 90.0]\nlights_scene = {lights_scene}"),
         );
-    assert!(text.contains("lights_scene = false") && text.contains("caustics_map = 128"));
+    assert!(text.contains("lights_scene =") && text.contains("caustics_map = 128"));
     text
 }
 
@@ -110,7 +112,7 @@ fn render(dir: &Path, scene: &str, backend: &str, camera: &str) -> PathBuf {
     if backend == "gpu" {
         args.push("--validate");
     } else {
-        args.extend(["--photons", "2000", "--spp", "16"]);
+        args.extend(["--photons", "2000", "--spp", "64"]);
     }
     let out = caustics(&args);
     let stderr = String::from_utf8_lossy(&out.stderr);
@@ -165,9 +167,9 @@ struct Comparison {
     environment: (f32, f32),
 }
 
-fn compare(dir: &Path, camera: &str, gpu_ior: &str) -> Comparison {
-    let reference = render(dir, &scene_text("1.33"), "reference", camera);
-    let gpu = render(dir, &scene_text(gpu_ior), "gpu", camera);
+fn compare(dir: &Path, camera: &str, gpu_ior: &str, lights_scene: bool) -> Comparison {
+    let reference = render(dir, &scene_text("1.33", lights_scene), "reference", camera);
+    let gpu = render(dir, &scene_text(gpu_ior, lights_scene), "gpu", camera);
     let layer = |name| {
         block_errors(
             &exr_layer(&gpu, name, GPU_SCALE),
@@ -179,20 +181,35 @@ fn compare(dir: &Path, camera: &str, gpu_ior: &str) -> Comparison {
         environment: layer("environment"),
     };
     eprintln!(
-        "{camera}, GPU IOR {gpu_ior}: direct block error mean {:.4} max {:.4}; environment \
+        "{camera}, GPU IOR {gpu_ior}, sky lights the scene {lights_scene}: direct block error mean {:.4} max {:.4}; environment \
          mean {:.4} max {:.4}",
         c.direct.0, c.direct.1, c.environment.0, c.environment.1
     );
     c
 }
 
-/// Bounds on the (mean, max) block error of each layer. Measured on lavapipe: at most 0.014
-/// mean and 0.13 max (direct, from above), the rest from pixel-centre against jittered tent
+/// Bounds on the (mean, max) block error of each layer. Measured on lavapipe: at most 0.013
+/// mean and 0.12 max (direct, from above), the rest from pixel-centre against jittered tent
 /// sampling at wall silhouettes, shadow edges and the rim of Snell's window; without
-/// refraction the environment layer from above is 0.16 / 0.43 and from below both layers
-/// are past 0.2 / 2.6, so the bounds sit between with a margin either way.
+/// refraction the environment layer from above is 0.16 / 0.43 (0.08 / 0.60 with sky light)
+/// and from below both layers are past 0.2 / 2.6, so the bounds sit between with a margin
+/// either way.
 const DIRECT_BOUND: (f32, f32) = (0.03, 0.2);
 const ENVIRONMENT_BOUND: (f32, f32) = (0.03, 0.2);
+/// With the sky lighting the surfaces the environment layer also holds the sky probes: four
+/// per half-resolution pixel, denoised and gathered like the caustics, against the
+/// reference's 64 cosine-sampled probes per pixel. Measured 0.042 mean, 0.16 max (from below,
+/// where the sky light is a small signal: the blur's spreading of it across shadow edges,
+/// the half resolution and both sides' noise); without refraction 0.08 / 0.60 from above.
+const SKY_LIT_ENVIRONMENT_BOUND: (f32, f32) = (0.06, 0.25);
+
+fn environment_bound(lights_scene: bool) -> (f32, f32) {
+    if lights_scene {
+        SKY_LIT_ENVIRONMENT_BOUND
+    } else {
+        ENVIRONMENT_BOUND
+    }
+}
 
 fn within(e: (f32, f32), bound: (f32, f32)) -> bool {
     e.0 <= bound.0 && e.1 <= bound.1
@@ -201,16 +218,22 @@ fn within(e: (f32, f32), bound: (f32, f32)) -> bool {
 #[test]
 fn gpu_direct_and_environment_match_the_reference_from_above_and_below() {
     let dir = temp_dir("match");
-    for camera in ["above", "below"] {
-        let c = compare(&dir, camera, "1.33");
+    for (camera, lights_scene) in [
+        ("above", false),
+        ("below", false),
+        ("above", true),
+        ("below", true),
+    ] {
+        let c = compare(&dir, camera, "1.33", lights_scene);
         assert!(
             within(c.direct, DIRECT_BOUND),
             "{camera}: direct layer block errors {:?} past {DIRECT_BOUND:?}",
             c.direct
         );
+        let bound = environment_bound(lights_scene);
         assert!(
-            within(c.environment, ENVIRONMENT_BOUND),
-            "{camera}: environment layer block errors {:?} past {ENVIRONMENT_BOUND:?}",
+            within(c.environment, bound),
+            "{camera}: environment layer block errors {:?} past {bound:?}",
             c.environment
         );
     }
@@ -221,9 +244,9 @@ fn gpu_direct_and_environment_match_the_reference_from_above_and_below() {
 fn the_layer_bounds_fail_without_refraction() {
     let dir = temp_dir("ablation");
     for camera in ["above", "below"] {
-        let c = compare(&dir, camera, "1.0");
+        let c = compare(&dir, camera, "1.0", true);
         assert!(
-            !within(c.direct, DIRECT_BOUND) || !within(c.environment, ENVIRONMENT_BOUND),
+            !within(c.direct, DIRECT_BOUND) || !within(c.environment, environment_bound(true)),
             "{camera}: the GPU frame without refraction still passes: {:?} {:?}",
             c.direct,
             c.environment

@@ -13,8 +13,11 @@
 //! main surface's radiance before the eye path: the combine's `direct`, which it multiplies
 //! by the view transmittance), `direct_layer` (transmittance x that plus the mirror branch's
 //! direct light: the direct layer the camera receives) and `additive` (volumetric +
-//! environment + the mirror branch's direct light: the combine's `volumetric` input, added
-//! after the transmittance), so the combine's output is the beauty.
+//! environment + sky light + the mirror branch's direct light: the combine's `volumetric`
+//! input, added after the transmittance), so the combine's output is the beauty. With a sky
+//! irradiance input (sky probes, `GBufferPass::record_sky_probes`, denoised and gathered at
+//! full resolution) the sky light of the main surface, transmittance x albedo / pi x E_sky,
+//! joins the additive radiance: the reference's sky-lit part of the environment layer.
 //!
 //! Shader: `shaders/direct/direct.comp`, one invocation per pixel, under the debug label
 //! "direct light"; the caller's reads wait for compute writes.
@@ -56,6 +59,9 @@ pub struct DirectInputs<'a> {
     pub visible: &'a Buffer,
     /// `vec4 rgb[width * height]` in-scattered radiance.
     pub volumetric: &'a Buffer,
+    /// `vec4 rgb[width * height]` sky irradiance (W/m^2) at the main surface, or `None`
+    /// where the sky lights no surface.
+    pub sky_irradiance: Option<&'a Buffer>,
     /// Unit direction the sunlight travels and its irradiance (W/m^2, RGB).
     pub sun_direction: Vec3,
     pub irradiance: Vec3,
@@ -83,11 +89,11 @@ struct DirectPush {
     direct: u64,
     direct_layer: u64,
     additive: u64,
-    pad0: [u32; 2],
+    sky_irradiance: u64,
     sun_direction: [f32; 3],
     count: u32,
     irradiance: [f32; 3],
-    pad1: u32,
+    has_sky: u32,
 }
 
 const _: () = {
@@ -163,6 +169,11 @@ impl DirectPass {
             ("volumetric", inputs.volumetric, 16 * pixels),
             ("shade points", inputs.water.shade_points, 32 * pixels),
             ("reflection", inputs.water.reflection, 32 * pixels),
+            (
+                "sky irradiance",
+                inputs.sky_irradiance.unwrap_or(inputs.volumetric),
+                16 * pixels,
+            ),
         ] {
             if b.size() < bytes {
                 return Err(DirectError::BadInput(format!(
@@ -186,11 +197,11 @@ impl DirectPass {
             direct: self.direct.device_address(),
             direct_layer: self.direct_layer.device_address(),
             additive: self.additive.device_address(),
-            pad0: [0; 2],
+            sky_irradiance: inputs.sky_irradiance.map_or(0, |b| b.device_address()),
             sun_direction: inputs.sun_direction.normalize_or_zero().to_array(),
             count,
             irradiance: inputs.irradiance.to_array(),
-            pad1: 0,
+            has_sky: u32::from(inputs.sky_irradiance.is_some()),
         };
         let ctx = &*self.ctx;
         ctx.begin_label(cmd, NAME);

@@ -65,6 +65,9 @@ const RESOLVE_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gbuffer/resolv
 const INTERFACE_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gbuffer/interface.comp.spv");
 const WATER_RESOLVE_SPV: &[u8] =
     include_bytes!("../../../shaders/spirv/gbuffer/water_resolve.comp.spv");
+const PROBES_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gbuffer/probes.comp.spv");
+const PROBE_AVERAGE_SPV: &[u8] =
+    include_bytes!("../../../shaders/spirv/gbuffer/probe_average.comp.spv");
 
 const NAME: &str = "camera g-buffer";
 
@@ -248,6 +251,44 @@ pub struct GBufferWaterOutputs<'a> {
     pub water_hit: &'a Buffer,
 }
 
+/// Sky-light probes for [`GBufferPass::record_sky_probes`]: `per_pixel` cosine-distributed
+/// rays from each surface point of a guide (`vec4 position_depth`, `vec4` camera-facing
+/// normal, `width x height`), caustics-reference's sky probes.
+#[derive(Clone, Copy)]
+pub struct SkyProbes<'a> {
+    pub position_depth: &'a Buffer,
+    pub normal: &'a Buffer,
+    pub width: u32,
+    pub height: u32,
+    /// Probes per pixel, a square (1, 4, 9, ...): they are stratified on a square grid.
+    pub per_pixel: u32,
+    /// Seeds the per-pixel rotation of the strata.
+    pub seed: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct ProbesPush {
+    position_depth: u64,
+    normal: u64,
+    rays: u64,
+    width: u32,
+    height: u32,
+    per_pixel: u32,
+    mask: u32,
+    seed: u32,
+    pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct AveragePush {
+    environment: u64,
+    irradiance: u64,
+    pixels: u32,
+    per_pixel: u32,
+}
+
 /// `WaterParams` of `shaders/common/gbuffer_water.glsl`.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -282,7 +323,8 @@ struct WaterParams {
     instance_count: u32,
     colour_count: u32,
     mask: u32,
-    pad: [u32; 2],
+    probe_mode: u32,
+    pad: u32,
 }
 
 const _: () = {
@@ -301,6 +343,8 @@ struct WaterBuffers {
     shade_points: Buffer,
     reflection: Buffer,
     water_hit: Buffer,
+    /// The sky irradiance per guide pixel of [`GBufferPass::record_sky_probes`].
+    probe_irradiance: Buffer,
 }
 
 #[repr(C)]
@@ -354,6 +398,8 @@ pub struct GBufferPass {
     ids: Buffer,
     interface_pipeline: ComputePipeline,
     water_resolve_pipeline: ComputePipeline,
+    probes_pipeline: ComputePipeline,
+    probe_average_pipeline: ComputePipeline,
     /// Made by the first trace through the water.
     water: Option<WaterBuffers>,
 }
@@ -390,6 +436,18 @@ impl GBufferPass {
             ids: buffer(pixels * 8, "ids")?,
             interface_pipeline: pipeline(ctx, "g-buffer water interface", INTERFACE_SPV, 8)?,
             water_resolve_pipeline: pipeline(ctx, "g-buffer water resolve", WATER_RESOLVE_SPV, 8)?,
+            probes_pipeline: pipeline(
+                ctx,
+                "g-buffer sky probes",
+                PROBES_SPV,
+                size_of::<ProbesPush>(),
+            )?,
+            probe_average_pipeline: pipeline(
+                ctx,
+                "g-buffer sky probe average",
+                PROBE_AVERAGE_SPV,
+                size_of::<AveragePush>(),
+            )?,
             water: None,
             width,
             height,
@@ -436,6 +494,7 @@ impl GBufferPass {
                 shade_points: buffer(2 * pixels * 16, "shade points", storage)?,
                 reflection: buffer(2 * pixels * 16, "reflection", storage)?,
                 water_hit: buffer(2 * pixels * 16, "hit", storage)?,
+                probe_irradiance: buffer(pixels * 16, "probe irradiance", storage)?,
             });
         }
         Ok(self.water.as_ref().expect("made above"))
@@ -454,6 +513,69 @@ impl GBufferPass {
         inputs: &GBufferInputs<'_>,
         water: &GBufferWater<'_>,
     ) -> Result<GBufferOutputs<'_>> {
+        self.record_water(cmd, tracer, inputs, water, None)?;
+        Ok(self.outputs())
+    }
+
+    /// Records sky-light probes into `cmd`: instead of camera rays, `probes.per_pixel`
+    /// cosine-distributed rays from each guide surface point (`shaders/gbuffer/probes.comp`),
+    /// followed through the water as [`GBufferPass::record_through_water`] follows camera
+    /// rays (a probe is in the water when its first hit is the water seen from below), and
+    /// each guide pixel's sky irradiance `E = pi / K * sum_k L_k` over its `K` probes'
+    /// escaping radiance (`probe_average.comp`). Returns that irradiance, `vec4 rgb[width *
+    /// height]` of the guide's size. Sky light on a diffuse surface is then `albedo / pi * E`
+    /// (the reference's `environment.lights_scene`). The pass must have been made with
+    /// `per_pixel * width * height` pixels; `inputs.camera` is unused but for its origin.
+    pub fn record_sky_probes(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        tracer: &dyn Tracer,
+        inputs: &GBufferInputs<'_>,
+        water: &GBufferWater<'_>,
+        probes: &SkyProbes<'_>,
+    ) -> Result<&Buffer> {
+        let side = (probes.per_pixel as f32).sqrt().round() as u32;
+        let pixels = u64::from(probes.width) * u64::from(probes.height);
+        if probes.per_pixel == 0
+            || side * side != probes.per_pixel
+            || pixels * u64::from(probes.per_pixel) != u64::from(self.width * self.height)
+            || probes.position_depth.size() < pixels * 16
+            || probes.normal.size() < pixels * 16
+        {
+            return Err(GBufferError::BadInput(format!(
+                "sky probes: {} per pixel (a square) over a {}x{} guide must fill the pass's \
+                 {}x{} rays, and the guide buffers must hold its pixels",
+                probes.per_pixel, probes.width, probes.height, self.width, self.height
+            )));
+        }
+        self.record_water(cmd, tracer, inputs, water, Some(probes))?;
+        let w = self.water.as_ref().expect("made by record_water");
+        let push = AveragePush {
+            environment: w.environment.device_address(),
+            irradiance: w.probe_irradiance.device_address(),
+            pixels: pixels as u32,
+            per_pixel: probes.per_pixel,
+        };
+        let ctx = &*self.ctx;
+        ctx.begin_label(cmd, "sky light probes average");
+        shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+        let result = self
+            .probe_average_pipeline
+            .dispatch(cmd, &push, dispatch_grid(pixels as u32));
+        shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+        ctx.end_label(cmd);
+        result?;
+        Ok(&w.probe_irradiance)
+    }
+
+    fn record_water(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        tracer: &dyn Tracer,
+        inputs: &GBufferInputs<'_>,
+        water: &GBufferWater<'_>,
+        probes: Option<&SkyProbes<'_>>,
+    ) -> Result<()> {
         self.check(tracer, inputs)?;
         let traced = tracer.summary().instances;
         if water.instance as usize >= traced
@@ -485,7 +607,11 @@ impl GBufferPass {
         let params = WaterParams {
             camera: camera
                 .origin
-                .extend(if water.camera_in_water { 1.0 } else { 0.0 }),
+                .extend(if water.camera_in_water && probes.is_none() {
+                    1.0
+                } else {
+                    0.0
+                }),
             forward: camera.forward.extend(water.ior),
             sigma_t: water.sigma_t.extend(0.0),
             rect: Vec4::new(
@@ -520,7 +646,8 @@ impl GBufferPass {
             instance_count: inputs.attributes.instance_count(),
             colour_count: inputs.colour_count,
             mask: inputs.mask,
-            pad: [0; 2],
+            probe_mode: u32::from(probes.is_some()),
+            pad: 0,
         };
         let ctx = &*self.ctx;
         let stages = trace_stages(tracer.backend());
@@ -549,16 +676,35 @@ impl GBufferPass {
                 )
             };
             shader_barrier(ctx, cmd, stages);
-            let rays_push = RaysPush {
-                camera: camera.push(0.0),
-                rays: self.rays.device_address(),
-                width: self.width,
-                height: self.height,
-                mask: water.primary_mask,
-                pad: [0; 3],
-            };
-            self.rays_pipeline
-                .dispatch(cmd, &rays_push, dispatch_grid(count))?;
+            match probes {
+                None => {
+                    let rays_push = RaysPush {
+                        camera: camera.push(0.0),
+                        rays: self.rays.device_address(),
+                        width: self.width,
+                        height: self.height,
+                        mask: water.primary_mask,
+                        pad: [0; 3],
+                    };
+                    self.rays_pipeline
+                        .dispatch(cmd, &rays_push, dispatch_grid(count))?;
+                }
+                Some(p) => {
+                    let probes_push = ProbesPush {
+                        position_depth: p.position_depth.device_address(),
+                        normal: p.normal.device_address(),
+                        rays: self.rays.device_address(),
+                        width: p.width,
+                        height: p.height,
+                        per_pixel: p.per_pixel,
+                        mask: water.primary_mask,
+                        seed: p.seed,
+                        pad: 0,
+                    };
+                    self.probes_pipeline
+                        .dispatch(cmd, &probes_push, dispatch_grid(count))?;
+                }
+            }
             shader_barrier(ctx, cmd, stages);
             tracer.record(cmd, &self.rays, &self.hits, count)?;
             shader_barrier(ctx, cmd, stages);
@@ -572,8 +718,7 @@ impl GBufferPass {
             Ok(())
         })();
         ctx.end_label(cmd);
-        result?;
-        Ok(self.outputs())
+        result
     }
 
     fn check(&self, tracer: &dyn Tracer, inputs: &GBufferInputs<'_>) -> Result<()> {

@@ -32,7 +32,7 @@ pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, 
 pub use direct::{DirectError, DirectInputs, DirectOutputs, DirectPass};
 pub use gbuffer::{
     CameraBasis, GBufferError, GBufferInputs, GBufferOutputs, GBufferPass, GBufferWater,
-    GBufferWaterOutputs, PinholeCamera,
+    GBufferWaterOutputs, PinholeCamera, SkyProbes,
 };
 pub use light_view::{LightView, LightViewError, Projection};
 pub use splat::{Accept, SplatError, SplatInputs, SplatMap, SplatOutputs, SplatPass};

@@ -20,8 +20,10 @@
 //!    they serve it), "surface splat" (`SplatPass`, half resolution), "beams" (`BeamPass`,
 //!    full resolution, then copied into a buffer for the combine), "denoise surface
 //!    caustics" (`BlurPass`, skipped when denoise is off), "upsample" (`UpsamplePass`, half
-//!    to full by reprojection), "sun visibility" (`Visibility`), "direct light"
-//!    (`DirectPass`) and "combine" (`CombinePass`), whose output is the beauty;
+//!    to full by reprojection), when the sky lights the scene "sky light" (sky probes,
+//!    `GBufferPass::record_sky_probes`), "denoise sky light" and "upsample sky light",
+//!    then "sun visibility" (`Visibility`), "direct light" (`DirectPass`) and "combine"
+//!    (`CombinePass`), whose output is the beauty;
 //! 3. read-back: [`FrameImages`] with beauty, direct, surface caustics (radiance, and the
 //!    irradiance), volumetric and environment layers, the view transmittance, the G-buffer's
 //!    depth (path length), normal and albedo, and the per-pass GPU milliseconds.
@@ -53,14 +55,21 @@
 //!   The combine takes the main surface's direct light and the view transmittance, and adds
 //!   the volumetric, environment and mirror-image direct radiance after it: beauty = direct
 //!   + surface caustics + volumetric + environment.
+//! - Sky light on diffuse surfaces (`environment.lights_scene`, the reference's sky probes):
+//!   four cosine-distributed probes per half-resolution pixel from the straight view's
+//!   surfaces, followed through the water like camera rays (Snell's window from below),
+//!   averaged into irradiance, denoised and gathered by reprojection like the caustics; the
+//!   main surface's `T * albedo / pi * E_sky` joins the environment layer.
 //!
 //! Simplifications, each to be lifted by a later pass:
 //! - Surface caustics on points hidden from the straight view (above); a splat into the
 //!   view through the water would need each caustics-map hit's pixel found through the
 //!   waves, where the view's mapping folds.
-//! - One meeting with the water per camera path (the reference follows up to six), no
-//!   surface caustics on surfaces seen in the water's mirror image, and no sky light on
-//!   diffuse surfaces (the reference's `environment.lights_scene`).
+//! - One meeting with the water per camera path and per sky probe (the reference follows up
+//!   to six), and neither surface caustics nor sky light on surfaces seen in the water's
+//!   mirror image. A sky probe is taken to be in the water only when its first hit is the
+//!   surface seen from below: one that leaves the water body sideways under the surface's
+//!   edge (no pool walls) sees the sky unattenuated.
 //! - The beams' eye rays are straight: the volumetric layer of a camera above the water is
 //!   neither refracted nor dimmed by the Fresnel transmittance.
 //! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
@@ -181,7 +190,8 @@ pub struct FrameImages {
     /// the irradiance.
     pub surface_caustics: ImageRgb,
     pub volumetric: ImageRgb,
-    /// The sky seen directly, through the water surface or in its mirror image.
+    /// The sky seen directly, through the water surface or in its mirror image, and (when
+    /// the scene's sky lights it) the sky light on the surface seen.
     pub environment: ImageRgb,
     /// RGB throughput from the camera to the surface seen: Fresnel transmittance and
     /// exp(-sigma_t l) through the water.

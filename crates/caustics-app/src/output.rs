@@ -150,7 +150,8 @@ pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
 
 /// Writes the GPU frame's layers as one multi-layer EXR, channels named as in [`write_exr`]:
 /// `beauty`, `direct`, `surface_caustics` (radiance), `volumetric`, `environment` (the sky
-/// seen directly, through the water and in its mirror image), `normal`, `albedo` and
+/// seen directly, through the water and in its mirror image, and the sky light on the
+/// surfaces when the scene's sky lights it), `normal`, `albedo` and
 /// `depth`, the reference renderer's layers; plus `surface_irradiance` (W/m^2 on the surface
 /// seen, before the albedo / pi and the view transmittance) and `view_transmittance` (RGB
 /// throughput from the camera to that surface).

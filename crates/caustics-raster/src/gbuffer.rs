@@ -39,6 +39,10 @@
 //!   direction). One meeting with the water per camera path: the secondary rays trace the
 //!   objects only. Shaders `interface.comp` between the primary and the secondary trace and
 //!   `water_resolve.comp` (parameters in `shaders/common/gbuffer_water.glsl`).
+//! - [`GBufferPass::record_sky_probes`] ([`SkyProbes`]): the same through the water, with
+//!   cosine-distributed rays from a guide's surface points (`probes.comp`) in place of
+//!   camera rays, averaged into each guide pixel's sky irradiance (`probe_average.comp`):
+//!   caustics-reference's sky probes of `environment.lights_scene`.
 //!
 //! Shaders: `shaders/gbuffer/rays.comp` and `shaders/gbuffer/resolve.comp`, around
 //! [`Tracer::record`], under the debug label "camera g-buffer". Synchronisation as the trace
@@ -465,6 +469,12 @@ impl GBufferPass {
             reflection: &w.reflection,
             water_hit: &w.water_hit,
         })
+    }
+
+    /// The sky irradiance of the last [`GBufferPass::record_sky_probes`] (`vec4 rgb` per
+    /// guide pixel); `None` before the first trace through the water.
+    pub fn sky_irradiance(&self) -> Option<&Buffer> {
+        self.water.as_ref().map(|w| &w.probe_irradiance)
     }
 
     fn water_buffers(&mut self) -> Result<&WaterBuffers> {

@@ -6,6 +6,9 @@
 //! - from below: Snell's window (refraction inside the critical angle asin(1/n) from the
 //!   zenith, total internal reflection outside it, where the G-buffer sees the floor in the
 //!   mirror with transmittance exp(-sigma_t l) and no Fresnel factor), the same quantities;
+//! - sky probes (`record_sky_probes`) from a floor under flat water see the uniform sky
+//!   through Snell's window only: their irradiance is the integral of n^2 (1 - R) L
+//!   exp(-sigma_t d / cos) cos over the window;
 //! - secondary rays that would see the water again, or a water instance the tracer does not
 //!   have, are refused before anything is recorded.
 //!
@@ -19,7 +22,8 @@ use caustics_core::scene::{Environment, Scene, parse};
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{Context, MemoryLocation, TraceBackend, vk};
 use caustics_raster::{
-    CameraBasis, GBufferInputs, GBufferPass, GBufferWater, PinholeCamera, WaterMeshBuffers,
+    CameraBasis, GBufferInputs, GBufferPass, GBufferWater, PinholeCamera, SkyProbes,
+    WaterMeshBuffers,
 };
 use caustics_reference::{FrameScene, MASK_OBJECTS, MASK_WATER};
 use caustics_trace::workloads::SceneAttributes;
@@ -69,6 +73,31 @@ albedo = [0.5, 0.6, 0.7]
 fn scene() -> Scene {
     parse(SCENE, std::path::Path::new("."), "gbuffer_water test").unwrap()
 }
+
+/// Walls around the water, from the floor to just below the surface: probes too low to reach
+/// the surface inside the water rectangle end on them rather than passing under its edge,
+/// and no wall stands in the way of light leaving the surface near the horizon.
+const WALLS: &str = r#"
+[[object]]
+mesh = "box"
+translation = [4.1, -0.76, 0.0]
+scale = [0.2, 1.48, 8.4]
+
+[[object]]
+mesh = "box"
+translation = [-4.1, -0.76, 0.0]
+scale = [0.2, 1.48, 8.4]
+
+[[object]]
+mesh = "box"
+translation = [0.0, -0.76, 4.1]
+scale = [8.4, 1.48, 0.2]
+
+[[object]]
+mesh = "box"
+translation = [0.0, -0.76, -4.1]
+scale = [8.4, 1.48, 0.2]
+"#;
 
 /// What the G-buffer wrote, per pixel.
 struct Pixels {
@@ -418,5 +447,131 @@ fn bad_water_inputs_are_refused() {
             );
         }
     }
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+#[test]
+fn sky_probes_under_flat_water_see_snells_window() {
+    use caustics_core::optics::fresnel_dielectric;
+    let ctx = Arc::new(validated_context());
+    let text = format!("{SCENE}{WALLS}");
+    let mut scene = parse(&text, std::path::Path::new("."), "sky probes test").unwrap();
+    let sky = Vec3::new(100.0, 120.0, 140.0);
+    scene.environment = Environment {
+        sky_horizon: sky,
+        sky_zenith: sky,
+        lights_scene: true,
+    };
+    const K: u32 = 16;
+    const SIDE: u32 = 32;
+    let e_sky: Vec<Vec4> = {
+        let grid = caustics_core::water::generate(&scene.water, 0.0);
+        let mut instances = object_instances(&scene, 0.0, MASK_OBJECTS);
+        instances.push(InstanceDesc {
+            mesh: Arc::new(grid.to_mesh("water surface")),
+            transform: Affine3A::IDENTITY,
+            mask: MASK_WATER,
+        });
+        let tracer = create_tracer(
+            Some(&ctx),
+            TraceChoice::Backend(TraceBackend::ComputeBvh),
+            &instances,
+            &SceneOptions::default(),
+        )
+        .unwrap();
+        let attributes = SceneAttributes::new(&ctx, &instances).unwrap();
+        let colours = ctx
+            .create_buffer_with_data(
+                &[Vec4::ONE; 5],
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::CpuToGpu,
+                "instance colours",
+            )
+            .unwrap();
+        let mesh = WaterMeshBuffers::upload(&ctx, &grid, "test water").unwrap();
+        // The floor straight below, within 1.7 m of the pool's centre: every probe that
+        // reaches the surface does so inside the water rectangle.
+        let camera = PinholeCamera {
+            position: Vec3::new(0.0, 3.0, 0.0),
+            look_at: Vec3::new(0.0, -1.5, 0.0),
+            up: Vec3::Z,
+            fov_y_deg: 40.0,
+        };
+        let mut view = GBufferPass::new(&ctx, "half", SIDE, SIDE).unwrap();
+        let mut probes = GBufferPass::new(&ctx, "sky probes", K * SIDE, SIDE).unwrap();
+        let half = scene.water.size * 0.5;
+        let water = GBufferWater {
+            vertices: &mesh.vertices,
+            indices: &mesh.indices,
+            triangle_count: mesh.index_count / 3,
+            instance: instances.len() as u32 - 1,
+            primary_mask: MASK_WATER | MASK_OBJECTS,
+            ior: IOR,
+            camera_in_water: false,
+            sigma_t: scene.medium.extinction(),
+            rect_min: -half,
+            rect_max: half,
+            environment: scene.environment,
+        };
+        let inputs = GBufferInputs {
+            camera: camera.basis(SIDE, SIDE).unwrap(),
+            attributes: &attributes,
+            colours: &colours,
+            colour_count: 1,
+            mask: MASK_OBJECTS,
+        };
+        ctx.submit_and_wait("sky probes test", |cmd| -> Result<(), String> {
+            let g = view
+                .record(cmd, &*tracer, &inputs)
+                .map_err(|e| e.to_string())?;
+            let guide = SkyProbes {
+                position_depth: g.position_depth,
+                normal: g.normal,
+                width: SIDE,
+                height: SIDE,
+                per_pixel: K,
+                seed: 5,
+            };
+            probes
+                .record_sky_probes(cmd, &*tracer, &inputs, &water, &guide)
+                .map_err(|e| e.to_string())?;
+            Ok(())
+        })
+        .unwrap()
+        .unwrap();
+        // The shader's average of each pixel's probes is pi / K times their radiance sum.
+        let all: Vec<Vec4> = ctx
+            .read_back(probes.water_outputs().unwrap().environment)
+            .unwrap();
+        let mut e: Vec<Vec4> = ctx.read_back(probes.sky_irradiance().unwrap()).unwrap();
+        for p in 0..(SIDE * SIDE) as usize {
+            let sum: Vec4 = all[p * K as usize..(p + 1) * K as usize]
+                .iter()
+                .copied()
+                .sum();
+            let want = sum * (std::f32::consts::PI / K as f32);
+            assert!((e[p] - want).abs().max_element() <= 1e-4 * want.abs().max_element());
+        }
+        e.truncate((SIDE * SIDE) as usize);
+        e
+    };
+    // The window integral: 2 pi int_0^theta_c n^2 (1 - R) L exp(-sigma_t d / cos) cos sin.
+    let (n, d) = (IOR, 1.5f32);
+    let sigma_t = scene.medium.extinction();
+    let critical = (1.0 / n).asin();
+    let steps = 4000;
+    let mut want = Vec3::ZERO;
+    for k in 0..steps {
+        let theta = critical * (k as f32 + 0.5) / steps as f32;
+        let (s, c) = theta.sin_cos();
+        let t = 1.0 - fresnel_dielectric(c, n, 1.0);
+        want += n * n * t * sky * (-sigma_t * (d / c)).exp() * c * s;
+    }
+    want *= std::f32::consts::TAU * critical / steps as f32;
+    let got = e_sky.iter().map(|v| v.truncate()).sum::<Vec3>() / e_sky.len() as f32;
+    let err = ((got - want).abs() / want).max_element();
+    eprintln!("sky irradiance under flat water {got} vs the window integral {want} ({err:.4})");
+    // 1024 pixels x 16 stratified probes: the Monte Carlo error is well under 1 %.
+    assert!(err < 0.01, "sky irradiance {got}, want {want}");
     assert_clean(Arc::into_inner(ctx).unwrap());
 }

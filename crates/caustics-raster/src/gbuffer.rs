@@ -10,7 +10,8 @@
 //! `(x, y)` at `x + width * y`, row 0 at the top (the layout of `caustics-denoise`'s
 //! `gpu/mod.rs`):
 //! - `position_depth`: `vec4` (xyz world position, w linear view depth `t * dot(dir,
-//!   forward)`; background xyz 0 and w +inf);
+//!   forward)`, for a surface seen through the water `dot(P - camera, forward)`; background
+//!   xyz 0 and w +inf);
 //! - `normal`: `vec4` (unit world shading normal turned toward the camera, w 0; background 0);
 //! - `albedo`: `vec4` (rgb from the colour table, w 0; background and instances past the
 //!   table 0);

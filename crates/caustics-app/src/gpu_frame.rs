@@ -269,8 +269,9 @@ impl GpuRenderer {
             return Err(GpuFrameError::CpuTracer);
         }
         // The attributes describe every traced instance, as the passes check; the water's
-        // entry keeps the first frame's vertices, which nothing reads: only the camera rays
-        // hit the water, and the G-buffer takes its normals from the frame's water buffers.
+        // entry keeps the first frame's vertices, which nothing reads: the camera rays and
+        // sky probes that meet the water take its normals from the frame's water buffers, and
+        // the sun visibility asks only whether anything is hit.
         let attributes =
             SceneAttributes::new(&ctx, &instances).map_err(|e| pass_err("scene attributes")(&e))?;
         // The water instance comes after the table, so the G-buffer gives it no albedo.

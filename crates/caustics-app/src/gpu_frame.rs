@@ -7,51 +7,87 @@
 //!
 //! Inputs: a validated [`Scene`] (sun or spot light; its `[render]` toggles `bounce` and
 //! `reflected` add the one-bounce and reflected caustics maps), [`GpuRenderSettings`], a frame
-//! time. Per frame ([`GpuRenderer::run_frame`]):
-//! 1. the water grid of time t (`caustics_core::water::generate`) is written into a
-//!    host-visible staging buffer, and moved objects' transforms go to the tracer and the
-//!    scene attributes (both wait on the host, before recording). The water's vertex and
-//!    index buffers are made once in [`GpuRenderer::new`] (the grid's topology does not
-//!    change with time), so a long sequence allocates nothing for the water per frame;
+//! time. The traced scene is
+//! the objects (mask 2, caustics-reference's `MASK_OBJECTS`) and, as the last instance, the
+//! water surface (mask 1, `MASK_WATER`), a deformable mesh. Per frame:
+//! 1. the water grid of time t (`caustics_core::water::generate`) is uploaded and given to
+//!    the tracer (`Tracer::update_mesh_positions`, a refit), moved objects' transforms go to
+//!    the tracer and the scene attributes (all wait on the host, before recording), and
+//!    whether the camera is in the water is decided on the host from the grid;
 //! 2. one command buffer records, with a full memory barrier between passes (simple and
 //!    correct; finer barriers are a later optimisation): "upload water" (the staging buffer
-//!    copied into the vertex buffer), "trace refracted water mesh"
-//!    (`RefractedMesh`), "caustics map" (`CausticsMapPass`), the camera G-buffers (full and
-//!    half resolution, inside the "surface splat" scope since they serve it), "trace
-//!    caustics maps" (`CausticsMapTrace`: the refracted map, plus the one-bounce and reflected
-//!    maps when toggled on), "surface splat" (`SplatPass`, half resolution, every traced map
-//!    with its light path's weights),
-//!    "beams" (`BeamPass`, full resolution, then copied into a buffer for the combine),
-//!    "denoise surface caustics" (`BlurPass`, skipped when denoise is off), "upsample"
-//!    (`UpsamplePass`, half to full), "light visibility" of the full G-buffer toward the
-//!    light (`Visibility`) and "combine" (`CombinePass`);
-//!    It is submitted and waited for, and returns the per-pass GPU milliseconds, so a
-//!    benchmark can time frames without reading them back;
+//!    copied into the vertex buffer), "trace refracted water mesh" (`RefractedMesh`),
+//!    "caustics map" (`CausticsMapPass`), "trace caustics maps" (`CausticsMapTrace`: the
+//!    refracted map, plus the one-bounce and reflected maps when toggled on), the camera
+//!    G-buffers (inside the "surface splat" scope since they serve it), "surface splat"
+//!    (`SplatPass`, half resolution, every traced map with its light path's weights), "beams" (`BeamPass`,
+//!    full resolution, then copied into a buffer for the combine), "denoise surface
+//!    caustics" (`BlurPass`, skipped when denoise is off), "upsample" (`UpsamplePass`, half
+//!    to full by reprojection), when the sky lights the scene "sky light" (sky probes,
+//!    `GBufferPass::record_sky_probes`), "denoise sky light" and "upsample sky light",
+//!    then "light visibility" (`Visibility` toward the sun or the spot), "direct light"
+//!    (`DirectPass`) and "combine" (`CombinePass`), whose output is the beauty. It is
+//!    submitted and waited for, and returns the per-pass GPU milliseconds, so a benchmark
+//!    can time frames without reading them back;
 //! 3. read-back ([`GpuRenderer::read_back`], or both steps as
-//!    [`GpuRenderer::render_frame`]): [`FrameImages`] with beauty, the surface-caustics
-//!    irradiance and radiance, the volumetric radiance, direct light, the G-buffer's depth,
-//!    normal and albedo, and the per-pass GPU milliseconds; [`GpuRenderer::intermediate`]
-//!    reads back any pass's output of that frame on request ([`Intermediate`], for
-//!    golden-image tests).
+//!    [`GpuRenderer::render_frame`]): [`FrameImages`] with beauty, direct, surface caustics
+//!    (radiance, and the irradiance), volumetric and environment layers, the view
+//!    transmittance, the G-buffer's depth (path length), normal and albedo, and the per-pass
+//!    GPU milliseconds; [`GpuRenderer::intermediate`] reads back any pass's output of that
+//!    frame on request ([`Intermediate`], for golden-image tests).
 //!
 //! [`GpuRenderSettings::breakage`] (hidden) breaks one pass on purpose, for the negative
 //! controls of `tests/frame_reference.rs`.
 //!
+//! The camera and the layers follow caustics-reference's camera paths (paths.rs):
+//! - Steps 1 and 3, step 3's shadow culling and the half-resolution G-buffer trace the
+//!   objects alone (mask 2). The half G-buffer is the straight view the splat projects the
+//!   caustics-map hits into and the blur denoises in; it is the camera's view of the
+//!   surfaces themselves, not of their image through the water.
+//! - The full G-buffer's camera rays see the water (`GBufferPass::record_through_water`):
+//!   at the water a ray splits by Fresnel into the refracted ray (the IOR of channel 0, or
+//!   the green one under dispersion, as the reference's main branch) and the mirror ray;
+//!   outside Snell's window seen from below, total internal reflection makes the mirror ray
+//!   the main one. The main branch's first object is the pixel's surface, with the view
+//!   transmittance (Fresnel (1 - R) (n_i / n_t)^2 and exp(-sigma_t l) through the medium);
+//!   branches that escape see the sky (the environment layer). The full-resolution surface
+//!   caustics are the straight half-resolution ones gathered at each pixel's surface point
+//!   (`UpsamplePass::record_reprojected`: the point projected into the half view, joint-
+//!   bilateral weights), so that the caustics seen through the waves sit where the light
+//!   landed (screen-space refraction of the caustics, with ray-traced hit points). Points
+//!   the straight view does not see are the limit of this: outside its frustum they get no
+//!   caustics, and where an object hides them (the floor just behind a pool wall that a
+//!   camera outside the pool looks over: refraction bends the view down behind it) they get
+//!   the nearest-depth tap's value, the occluder's.
+//! - Direct light (`DirectPass`): `albedo / pi * E * max(0, n . -d)` for the sun, or
+//!   `albedo / pi * I * max(0, n . -d) / r^2` inside a spot's cone, at the main and the
+//!   mirror surfaces where the light sees them past the objects and the water (the sun
+//!   visibility traces both masks, as the reference's shadow rays: light under the surface
+//!   came through it and is the surface-caustics layer), times each branch's throughput.
+//!   The combine takes the main surface's direct light and the view transmittance, and adds
+//!   the volumetric, environment and mirror-image direct radiance after it: beauty = direct
+//!   + surface caustics + volumetric + environment.
+//! - Sky light on diffuse surfaces (`environment.lights_scene`, the reference's sky probes):
+//!   four cosine-distributed probes per half-resolution pixel from the straight view's
+//!   surfaces, followed through the water like camera rays (Snell's window from below),
+//!   averaged into irradiance, denoised and gathered by reprojection like the caustics; the
+//!   main surface's `T * albedo / pi * E_sky` joins the environment layer.
+//!
 //! Simplifications, each to be lifted by a later pass:
-//! - Camera rays are straight (the G-buffer does not refract at the water yet), so a camera
-//!   above the water sees the pool floor as if there were no surface; no environment layer.
-//! - Direct light is evaluated on the host from the read-back full G-buffer and the GPU
-//!   visibility toward the light: `albedo / pi * E * max(0, n . -d) * visible` for the sun,
-//!   `albedo / pi * I * max(0, n . -d) / r^2 * visible` inside a spot's cone (`d` from the spot
-//!   to the point at distance r), for points above the mean
-//!   water height, zero below it, because light below the surface reached it through the
-//!   water and is the surface-caustics layer (the reference renderer's partition). The
-//!   combine runs with a zero `direct` input and no view transmittance, so the beauty is the
-//!   combine's output plus that direct term (the combine is linear in `direct`, T = 1).
+//! - Surface caustics on points hidden from the straight view (above); a splat into the
+//!   view through the water would need each caustics-map hit's pixel found through the
+//!   waves, where the view's mapping folds.
+//! - One meeting with the water per camera path and per sky probe (the reference follows up
+//!   to six), and neither surface caustics nor sky light on surfaces seen in the water's
+//!   mirror image. A sky probe is taken to be in the water only when its first hit is the
+//!   surface seen from below: one that leaves the water body sideways under the surface's
+//!   edge (no pool walls) sees the sky unattenuated.
+//! - The beams' eye rays are straight: the volumetric layer of a camera above the water is
+//!   neither refracted nor dimmed by the Fresnel transmittance.
 //! - The one-bounce map (`[render] bounce`) sends the albedo times the light a surface
 //!   receives along the mirror direction (the seed's one-bounce map), where the reference
 //!   renderer scatters it diffusely: the same flux, spread differently. Its rays are traced
-//!   against the objects only (the water is not in the traced scene), so a bounce that leaves
+//!   against the objects only (mask 2), so a bounce that leaves
 //!   the water is neither refracted nor Fresnel-weighted there and keeps the medium's
 //!   extinction over its whole length.
 //! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
@@ -66,12 +102,14 @@ use std::sync::Arc;
 
 use caustics_core::image::ImageRgb;
 use caustics_core::medium::Medium;
+use caustics_core::mesh::Mesh;
 use caustics_core::phase::PhaseFunction;
-use caustics_core::scene::{Light, Scene};
+use caustics_core::scene::Scene;
 use caustics_core::shader_types::{CausticsMapHit, LightDesc, Status};
 use caustics_core::water;
 use caustics_denoise::gpu::{
-    BlurInputs, BlurPass, CombinePass, CombinePassInputs, GuideView, UpsampleInputs, UpsamplePass,
+    BlurInputs, BlurPass, CombinePass, CombinePassInputs, GuideView, LowCamera, UpsampleInputs,
+    UpsamplePass,
 };
 use caustics_denoise::{BlurParams, UpsampleParams};
 use caustics_gpu::{
@@ -80,8 +118,9 @@ use caustics_gpu::{
 };
 use caustics_raster::{
     Accept, BeamCamera, BeamInputs, BeamPass, BeamSettings, CameraBasis, CausticsMapInputs,
-    CausticsMapPass, GBufferInputs, GBufferOutputs, GBufferPass, LightView, PinholeCamera,
-    SplatInputs, SplatMap, SplatPass, SplatPath, TexelFlux, WaterMeshBuffers, grid_bounds,
+    CausticsMapPass, DirectInputs, DirectPass, GBufferInputs, GBufferOutputs, GBufferPass,
+    GBufferWater, LightView, PinholeCamera, SkyProbes, SplatInputs, SplatMap, SplatPass, SplatPath,
+    TexelFlux, WaterMeshBuffers, grid_bounds,
 };
 use caustics_trace::workloads::{
     CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh, RefractedMeshInputs,
@@ -89,12 +128,18 @@ use caustics_trace::workloads::{
     secondary_ray_offset,
 };
 use caustics_trace::{
-    InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, object_instances,
+    InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, mesh_indices, object_instances,
 };
-use glam::{Affine3A, Mat4, Vec3, Vec4};
+use glam::{Affine3A, Mat4, Vec2, Vec3, Vec4};
 
-/// Ray mask of every scene object (the water is not an instance of the GPU scene).
+/// Ray mask bit of the water surface instance (caustics-reference's `MASK_WATER`).
+const MASK_WATER: u32 = 1;
+/// Ray mask of every scene object (caustics-reference's `MASK_OBJECTS`). Steps 1 and 3, their
+/// shadow culling and the splat's straight G-buffer trace the objects alone.
 const MASK_OBJECTS: u32 = 2;
+/// Both: the camera's primary rays and the sun visibility of the direct light, which the
+/// water surface blocks as in the reference (light under the water is surface caustics).
+const MASK_ALL: u32 = MASK_WATER | MASK_OBJECTS;
 /// Which splatted hits a pixel keeps: a relative depth tolerance rather than the
 /// instance+primitive id match, because with ids every triangle edge inside a pixel rejects
 /// the hits on the far side of it (all of them on meshes finer than the pixels), and the blur
@@ -105,6 +150,16 @@ const SPLAT_ACCEPT: Accept = Accept::Depth {
 };
 /// Cross-bilateral iterations of the surface-caustics denoise.
 const BLUR_ITERATIONS: u32 = 3;
+/// Sky-light probes per half-resolution pixel (a square: they are stratified), about one
+/// per full-resolution pixel before the blur.
+const SKY_PROBES: u32 = 4;
+
+/// The sky-light passes, made when the sky lights the scene (`environment.lights_scene`).
+struct SkyLight {
+    probes: GBufferPass,
+    blur: BlurPass,
+    upsample: UpsamplePass,
+}
 
 /// Why the GPU frame could not be made or rendered.
 #[derive(Debug, thiserror::Error)]
@@ -175,7 +230,7 @@ pub enum Intermediate {
     Beams,
     /// Step 7's blur at half resolution: denoised irradiance (the splat when denoise is off).
     Denoised,
-    /// Step 7's combine at full resolution: radiance without the host's direct light.
+    /// Step 7's combine at full resolution: the beauty (every layer, as the camera sees it).
     Final,
 }
 
@@ -202,16 +257,28 @@ impl Intermediate {
     }
 }
 
-/// One frame's read-back results, all `width x height`, row 0 at the top.
+/// One frame's read-back results, all `width x height`, row 0 at the top. The radiance
+/// layers add up to the beauty: `beauty = direct + surface_caustics + volumetric +
+/// environment`, as the reference renderer's.
 pub struct FrameImages {
     pub beauty: ImageRgb,
+    /// Direct sunlight the camera receives: at the surface seen (times the view
+    /// transmittance) and in the water's mirror image.
     pub direct: ImageRgb,
     /// Surface-caustics irradiance (W/m^2) on the surface each pixel sees.
     pub surface_irradiance: ImageRgb,
-    /// Surface-caustics radiance: albedo / pi times the irradiance.
+    /// Surface-caustics radiance the camera receives: view transmittance x albedo / pi x
+    /// the irradiance.
     pub surface_caustics: ImageRgb,
     pub volumetric: ImageRgb,
-    /// Linear view depth; infinity where the camera ray hit nothing.
+    /// The sky seen directly, through the water surface or in its mirror image, and (when
+    /// the scene's sky lights it) the sky light on the surface seen.
+    pub environment: ImageRgb,
+    /// RGB throughput from the camera to the surface seen: Fresnel transmittance and
+    /// exp(-sigma_t l) through the water.
+    pub view_transmittance: ImageRgb,
+    /// Path length in metres from the camera to the surface seen, through the water where
+    /// the ray met it (the reference renderer's depth); infinity where only sky is seen.
     pub depth: Vec<f32>,
     pub normal: ImageRgb,
     pub albedo: ImageRgb,
@@ -241,8 +308,12 @@ pub struct GpuRenderer {
     upsample: UpsamplePass,
     combine: CombinePass,
     visibility: Visibility,
-    /// Zero `direct` input of the combine (direct light is added on the host).
-    zero_direct: Buffer,
+    direct: DirectPass,
+    sky: Option<SkyLight>,
+    /// The water surface's instance index in the traced scene (after the objects) and its
+    /// distinct-mesh index, deformable.
+    water_instance: u32,
+    water_mesh: usize,
     /// The beam radiance image copied into the denoise passes' buffer layout.
     volumetric: Buffer,
     timer: GpuTimer,
@@ -274,19 +345,26 @@ impl GpuRenderer {
             return Err(GpuFrameError::BadSize(w, h));
         }
         let (hw, hh) = (w.div_ceil(2), h.div_ceil(2));
-        let instances = object_instances(scene, 0.0, MASK_OBJECTS);
+        let instances = scene_instances(scene, 0.0, &water::generate(&scene.water, 0.0));
+        let water_instance = (instances.len() - 1) as u32;
+        let water_mesh = mesh_indices(&instances)[water_instance as usize];
         let tracer = create_tracer(
             Some(&ctx),
             settings.trace,
             &instances,
-            &SceneOptions::default(),
+            &SceneOptions::deformable([water_mesh]),
         )
         .map_err(|e| pass_err("making the tracer")(&e))?;
         if tracer.backend() == caustics_gpu::TraceBackend::Cpu {
             return Err(GpuFrameError::CpuTracer);
         }
+        // The attributes describe every traced instance, as the passes check; the water's
+        // entry keeps the first frame's vertices, which nothing reads: the camera rays and
+        // sky probes that meet the water take its normals from the frame's water buffers, and
+        // the sun visibility asks only whether anything is hit.
         let attributes =
             SceneAttributes::new(&ctx, &instances).map_err(|e| pass_err("scene attributes")(&e))?;
+        // The water instance comes after the table, so the G-buffer gives it no albedo.
         let colours: Vec<Vec4> = scene
             .objects
             .iter()
@@ -309,14 +387,6 @@ impl GpuRenderer {
             | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
             | vk::BufferUsageFlags::TRANSFER_DST;
         let pixels = u64::from(w) * u64::from(h) * 16;
-        let zero_direct = ctx
-            .create_buffer_with_data(
-                &vec![Vec4::ZERO; (w * h) as usize],
-                usage,
-                MemoryLocation::GpuOnly,
-                "gpu frame zero direct",
-            )
-            .map_err(|e| pass_err("direct buffer")(&e))?;
         let volumetric = ctx
             .create_buffer(
                 pixels,
@@ -360,6 +430,21 @@ impl GpuRenderer {
                 .map_err(|e| pass_err("upsample")(&e))?,
             combine: CombinePass::new(&ctx, w, h).map_err(|e| pass_err("combine")(&e))?,
             visibility: Visibility::new(&ctx).map_err(|e| pass_err("visibility")(&e))?,
+            direct: DirectPass::new(&ctx, w, h).map_err(|e| pass_err("direct light")(&e))?,
+            sky: if scene.environment.lights_scene {
+                Some(SkyLight {
+                    probes: GBufferPass::new(&ctx, "sky probes", SKY_PROBES * hw, hh)
+                        .map_err(|e| pass_err("sky light")(&e))?,
+                    blur: BlurPass::new(&ctx, "denoise sky light", hw, hh)
+                        .map_err(|e| pass_err("sky light")(&e))?,
+                    upsample: UpsamplePass::new(&ctx, "upsample sky light", w, h)
+                        .map_err(|e| pass_err("sky light")(&e))?,
+                })
+            } else {
+                None
+            },
+            water_instance,
+            water_mesh: water_mesh as usize,
             camera: PinholeCamera {
                 position: camera.position,
                 look_at: camera.look_at,
@@ -372,7 +457,6 @@ impl GpuRenderer {
             tracer,
             attributes,
             colours: colour_buffer,
-            zero_direct,
             volumetric,
             timer,
             rec,
@@ -422,8 +506,12 @@ impl GpuRenderer {
             .ok_or_else(|| GpuFrameError::Pass("the water grid is empty".to_string()))?;
         let view = LightView::from_bounds(&scene.light, min, max, scene.water.height)
             .map_err(|e| pass_err("light view")(&e))?;
+        // The water is deformable in the traced scene: its positions of time t, refitted.
+        self.tracer
+            .update_mesh_positions(self.water_mesh, &grid.positions)
+            .map_err(|e| pass_err("water surface")(&e))?;
         if scene.objects.iter().any(|o| o.animation.is_some()) {
-            let transforms: Vec<Affine3A> = object_instances(scene, t, MASK_OBJECTS)
+            let transforms: Vec<Affine3A> = scene_instances(scene, t, &grid)
                 .iter()
                 .map(|i: &InstanceDesc| i.transform)
                 .collect();
@@ -458,11 +546,37 @@ impl GpuRenderer {
         let no_footprint = self.settings.breakage == Some(Breakage::NoFootprint);
         let ior = scene.water.ior;
         let triangle_count = self.water.index_count / 3;
+        let camera_in_water = point_in_water(&grid, &scene.water, basis.origin);
+        // caustics-reference's camera paths: channel 0's IOR, or under dispersion the green
+        // channel's, the branch its G-buffer follows.
+        let dispersive = ior.x != ior.y || ior.y != ior.z;
+        let camera_ior = if dispersive { ior.y } else { ior.x };
+        let half_size = scene.water.size * 0.5;
+        let low_camera = LowCamera {
+            origin: basis_half.origin,
+            right: basis_half.right,
+            up: basis_half.up,
+            tan_half_y: basis_half.tan_half_y,
+            aspect: basis_half.aspect,
+        };
         let denoise = self.settings.denoise;
         let beam_camera = beam_camera(&basis);
         let this = &mut *self;
         let tracer = &*this.tracer;
         let mesh = &this.water;
+        let water_view = GBufferWater {
+            vertices: &mesh.vertices,
+            indices: &mesh.indices,
+            triangle_count,
+            instance: this.water_instance,
+            primary_mask: MASK_ALL,
+            ior: camera_ior,
+            camera_in_water,
+            sigma_t,
+            rect_min: scene.water.center - half_size,
+            rect_max: scene.water.center + half_size,
+            environment: scene.environment,
+        };
         ctx.submit_and_wait("gpu frame", |cmd| -> Result<()> {
             let full = |rec: &Recorder| full_barrier(rec, cmd);
             this.timer.reset(cmd);
@@ -542,14 +656,15 @@ impl GpuRenderer {
                                 shadow_culling: true,
                                 one_bounce: scene.render.bounce,
                                 reflected: scene.render.reflected,
-                                ..CausticsMapFlags::default()
                             },
                         },
                     },
                 )
                 .map_err(|e| pass_err("step 3")(&e))?;
             timer.end(cmd);
-            // The camera G-buffers serve the splat, the denoise and the combine.
+            // The camera G-buffers serve the splat, the denoise and the combine: the half one
+            // is the straight view of the objects the splat projects into, the full one sees
+            // through the water and gathers the caustics from it by reprojection.
             timer.begin(cmd, "surface splat");
             let g_inputs = |camera| GBufferInputs {
                 camera,
@@ -560,7 +675,7 @@ impl GpuRenderer {
             };
             let g = this
                 .gbuffer
-                .record(cmd, tracer, &g_inputs(basis))
+                .record_through_water(cmd, tracer, &g_inputs(basis), &water_view)
                 .map_err(|e| pass_err("G-buffer")(&e))?;
             let gh = this
                 .gbuffer_half
@@ -689,7 +804,7 @@ impl GpuRenderer {
             let up_params = UpsampleParams::default();
             let up = this
                 .upsample
-                .record_timed(
+                .record_reprojected(
                     cmd,
                     &UpsampleInputs {
                         low,
@@ -697,36 +812,117 @@ impl GpuRenderer {
                         high_guide: full_guide,
                         params: &up_params,
                     },
+                    &low_camera,
                     timer,
                 )
                 .map_err(|e| pass_err("upsample")(&e))?;
             full(&this.rec);
+            // Sky light on diffuse surfaces (the reference's `lights_scene`): probes from the
+            // straight half view's surfaces, denoised there and gathered as the caustics are.
+            let seed = scene.render.seed as u32;
+            let sky_irradiance = match this.sky.as_mut() {
+                None => None,
+                Some(sky) => {
+                    timer.begin(cmd, "sky light");
+                    let probes = SkyProbes {
+                        position_depth: gh.position_depth,
+                        normal: gh.normal,
+                        width: hw,
+                        height: hh,
+                        per_pixel: SKY_PROBES,
+                        seed,
+                    };
+                    let irradiance = sky
+                        .probes
+                        .record_sky_probes(cmd, tracer, &g_inputs(basis_half), &water_view, &probes)
+                        .map_err(|e| pass_err("sky light")(&e))?;
+                    timer.end(cmd);
+                    full(&this.rec);
+                    let low = if denoise {
+                        sky.blur
+                            .record_timed(
+                                cmd,
+                                &BlurInputs {
+                                    image: irradiance,
+                                    guide: half_guide,
+                                    params: &blur_params,
+                                    iterations: BLUR_ITERATIONS,
+                                },
+                                timer,
+                            )
+                            .map_err(|e| pass_err("sky light")(&e))?
+                            .image
+                    } else {
+                        irradiance
+                    };
+                    full(&this.rec);
+                    let up = sky
+                        .upsample
+                        .record_reprojected(
+                            cmd,
+                            &UpsampleInputs {
+                                low,
+                                low_guide: half_guide,
+                                high_guide: full_guide,
+                                params: &up_params,
+                            },
+                            &low_camera,
+                            timer,
+                        )
+                        .map_err(|e| pass_err("sky light")(&e))?;
+                    full(&this.rec);
+                    Some(up.image)
+                }
+            };
+            let gw = this
+                .gbuffer
+                .water_outputs()
+                .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
             timer.begin(cmd, "light visibility");
-            this.visibility
+            let visible = this
+                .visibility
                 .record(
                     cmd,
                     tracer,
                     &VisibilityInputs {
-                        points: g.position_depth,
+                        points: gw.shade_points,
                         targets: None,
-                        count: w * h,
+                        count: 2 * w * h,
                         toward: Toward::light(&light),
                         offset: secondary_ray_offset(scene.water.height * Vec3::Y + max),
-                        mask: MASK_OBJECTS,
+                        mask: MASK_ALL,
                     },
                 )
                 .map_err(|e| pass_err("visibility")(&e))?;
+            timer.end(cmd);
+            full(&this.rec);
+            timer.begin(cmd, "direct light");
+            let g = this.gbuffer.outputs();
+            let lit = this
+                .direct
+                .record(
+                    cmd,
+                    &DirectInputs {
+                        gbuffer: g,
+                        water: gw,
+                        visible,
+                        volumetric: &this.volumetric,
+                        sky_irradiance,
+                        light: scene.light,
+                    },
+                )
+                .map_err(|e| pass_err("direct light")(&e))?;
             timer.end(cmd);
             full(&this.rec);
             this.combine
                 .record_timed(
                     cmd,
                     &CombinePassInputs {
-                        direct: &this.zero_direct,
+                        direct: lit.direct,
                         albedo: g.albedo,
                         caustics_irradiance: up.image,
-                        view_transmittance: None,
-                        volumetric: &this.volumetric,
+                        view_transmittance: Some(gw.transmittance),
+                        volumetric: lit.additive,
                     },
                     timer,
                 )
@@ -748,18 +944,34 @@ impl GpuRenderer {
             ));
         }
         let ctx = &self.ctx;
-        let scene = &self.scene;
         let (w, h) = (self.settings.width, self.settings.height);
         let read = |b: &Buffer| -> Result<Vec<Vec4>> {
             ctx.read_back(b).map_err(|e| pass_err("read-back")(&e))
         };
         let g = self.gbuffer.outputs();
+        let gw = self
+            .gbuffer
+            .water_outputs()
+            .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
         let position_depth = read(g.position_depth)?;
         let normal = read(g.normal)?;
         let albedo = read(g.albedo)?;
-        let visible: Vec<u32> = ctx
-            .read_back(self.visibility_output()?)
-            .map_err(|e| pass_err("read-back")(&e))?;
+        let transmittance = read(gw.transmittance)?;
+        let water_hit = read(gw.water_hit)?;
+        let mut environment = read(gw.environment)?;
+        // The sky light of the main surface belongs to the environment layer, as in the
+        // reference (the GPU adds it into the beauty in the direct-light pass).
+        if let Some(sky) = &self.sky {
+            let e_sky = read(sky.upsample.outputs().image)?;
+            let visible_surface = read(gw.shade_points)?;
+            for (i, env) in environment.iter_mut().enumerate() {
+                if visible_surface[i].w > 0.5 {
+                    let (t, a) = (transmittance[i].truncate(), albedo[i].truncate());
+                    *env += (t * a * e_sky[i].truncate() / PI).extend(0.0);
+                }
+            }
+        }
+        let direct = read(self.direct.outputs().direct_layer)?;
         let irr = read(self.upsample.outputs().image)?;
         let combined = read(self.combine.outputs().image)?;
         let volumetric = read(&self.volumetric)?;
@@ -773,35 +985,32 @@ impl GpuRenderer {
             }
             img
         };
-        let water_y = self.scene.water.height;
-        let direct_at = |i: usize| -> Vec3 {
-            let p = position_depth[i];
-            let hit = p.w.is_finite() && p.w > 0.0;
-            if !hit || p.y <= water_y || visible[i] == 0 {
-                return Vec3::ZERO;
-            }
-            albedo[i].truncate() / PI
-                * direct_irradiance(&scene.light, p.truncate(), normal[i].truncate())
-        };
-        let direct = to_rgb(&direct_at);
+        let rgb = |v: &[Vec4]| to_rgb(&|i| v[i].truncate());
         Ok(FrameImages {
-            beauty: to_rgb(&|i| combined[i].truncate() + direct_at(i)),
-            surface_irradiance: to_rgb(&|i| irr[i].truncate()),
-            surface_caustics: to_rgb(&|i| albedo[i].truncate() / PI * irr[i].truncate()),
-            volumetric: to_rgb(&|i| volumetric[i].truncate()),
-            direct,
-            depth: position_depth
-                .iter()
-                .map(|p| {
-                    if p.w.is_finite() && p.w > 0.0 {
-                        p.w
-                    } else {
+            beauty: rgb(&combined),
+            surface_irradiance: rgb(&irr),
+            surface_caustics: to_rgb(&|i| {
+                transmittance[i].truncate() * (albedo[i].truncate() * irr[i].truncate() / PI)
+            }),
+            volumetric: rgb(&volumetric),
+            direct: rgb(&direct),
+            environment: rgb(&environment),
+            view_transmittance: rgb(&transmittance),
+            depth: (0..n)
+                .map(|i| {
+                    let (p, cam) = (position_depth[i], self.camera.position);
+                    if !(p.w.is_finite() && p.w > 0.0) {
                         f32::INFINITY
+                    } else if water_hit[n + i].w == 1.0 {
+                        let at = water_hit[i].truncate();
+                        (at - cam).length() + (p.truncate() - at).length()
+                    } else {
+                        (p.truncate() - cam).length()
                     }
                 })
                 .collect(),
-            normal: to_rgb(&|i| normal[i].truncate()),
-            albedo: to_rgb(&|i| albedo[i].truncate()),
+            normal: rgb(&normal),
+            albedo: rgb(&albedo),
             times,
         })
     }
@@ -891,39 +1100,59 @@ impl GpuRenderer {
             splat.irradiance
         }
     }
-
-    fn visibility_output(&self) -> Result<&Buffer> {
-        self.visibility
-            .output()
-            .ok_or_else(|| GpuFrameError::Pass("the visibility pass has not run".to_string()))
-    }
 }
 
-/// The irradiance the light sends straight onto a point `p` with normal `n` if nothing is in
-/// the way: `E max(0, n . -d)` from the sun; from a spot inside its cone (uniform intensity, as
-/// `Light::Spot` defines it) `I max(0, n . -d) / r^2`, `d` the unit direction from the spot
-/// to `p` at distance `r`.
-fn direct_irradiance(light: &Light, p: Vec3, n: Vec3) -> Vec3 {
-    match *light {
-        Light::Directional {
-            direction,
-            irradiance,
-        } => irradiance * n.dot(-direction).max(0.0),
-        Light::Spot {
-            position,
-            direction,
-            cone_angle_deg,
-            intensity,
-        } => {
-            let v = p - position;
-            let r2 = v.length_squared();
-            let d = v.normalize_or_zero();
-            if r2 <= 0.0 || d.dot(direction) < cone_angle_deg.to_radians().cos() {
-                return Vec3::ZERO;
-            }
-            intensity * n.dot(-d).max(0.0) / r2
+/// The traced scene at time `t`: the objects (mask [`MASK_OBJECTS`]) and then the water
+/// surface of `grid` (mask [`MASK_WATER`], world space), its last instance.
+fn scene_instances(scene: &Scene, t: f32, grid: &water::WaterGrid) -> Vec<InstanceDesc> {
+    let mut instances = object_instances(scene, t, MASK_OBJECTS);
+    instances.push(InstanceDesc {
+        mesh: Arc::new(Mesh {
+            name: "water surface".to_string(),
+            positions: grid.positions.clone(),
+            normals: grid.normals.clone(),
+            indices: grid.indices.clone(),
+        }),
+        transform: Affine3A::IDENTITY,
+        mask: MASK_WATER,
+    });
+    instances
+}
+
+/// True when `p` is in the water body, as caustics-reference's `FrameScene::in_water`
+/// decides: inside the water rectangle and below the surface straight above it (the first
+/// water triangle over `p` in xz, found by a scan: once per frame, for the camera).
+fn point_in_water(grid: &water::WaterGrid, desc: &caustics_core::scene::Water, p: Vec3) -> bool {
+    let half = desc.size * 0.5;
+    let (lo, hi) = (desc.center - half, desc.center + half);
+    let q = Vec2::new(p.x, p.z);
+    if q.x < lo.x || q.x > hi.x || q.y < lo.y || q.y > hi.y {
+        return false;
+    }
+    let mut above = f32::INFINITY;
+    for t in 0..grid.triangle_count() {
+        let [a, b, c] = grid.triangle(t);
+        let (a2, b2, c2) = (
+            Vec2::new(a.x, a.z),
+            Vec2::new(b.x, b.z),
+            Vec2::new(c.x, c.z),
+        );
+        let cross = |u: Vec2, v: Vec2| u.x * v.y - u.y * v.x;
+        let area = cross(b2 - a2, c2 - a2);
+        if area.abs() < 1e-12 {
+            continue;
+        }
+        let u = cross(q - a2, c2 - a2) / area;
+        let v = cross(b2 - a2, q - a2) / area;
+        if u < 0.0 || v < 0.0 || u + v > 1.0 {
+            continue;
+        }
+        let y = a.y + u * (b.y - a.y) + v * (c.y - a.y);
+        if y >= p.y {
+            above = above.min(y);
         }
     }
+    above.is_finite()
 }
 
 /// The denoise passes' view of a G-buffer.

@@ -37,11 +37,11 @@ sed -n '/^vulkan:/,$p' "$out/info.txt"
 suites="$out/suites.txt"; : > "$suites"
 for t in compute_bvh rt_pipeline tracer workloads graphics caustics_map; do
     echo "== $t" >> "$suites"
-    .device/${t}_tests --test-threads 1 >> "$suites" 2>&1
+    timeout 90 .device/${t}_tests --test-threads 1 >> "$suites" 2>&1
 done
 suite_result() { awk -v t="$1" '$0 == "== " t {on=1; next} /^== / {on=0} on && /^test result/ {r=$0} END {print r}' "$suites"; }
-CB_THROUGHPUT_RAYS=4194304 .device/compute_bvh_tests throughput --nocapture > "$out/throughput.txt" 2>&1
-RTP_THROUGHPUT_RAYS=4194304 .device/rt_pipeline_tests throughput --nocapture > /tmp/rtp_throughput.txt 2>&1
+CB_THROUGHPUT_RAYS=4194304 timeout 60 .device/compute_bvh_tests throughput --nocapture > "$out/throughput.txt" 2>&1
+RTP_THROUGHPUT_RAYS=4194304 timeout 60 .device/rt_pipeline_tests throughput --nocapture > /tmp/rtp_throughput.txt 2>&1
 grep -E 'Mrays/s' "$out/throughput.txt" /tmp/rtp_throughput.txt
 cat /tmp/rtp_throughput.txt >> "$out/throughput.txt"
 root=$PWD
@@ -62,9 +62,9 @@ cat /tmp/render/gpu_validate.txt >> "$out/render.txt"
 cp /tmp/render/gpu_rt-pipeline.png "$out/gpu_frame.png" 2>/dev/null
 # Trace-backend throughput; the tables go to the terminal, the rows to the final table.
 bench_start=$SECONDS
-bench_gpu=$(.device/caustics bench --trace --backends rt-pipeline,compute-bvh --json "$out/bench_trace.json" 2>&1)
+bench_gpu=$(timeout 150 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --json "$out/bench_trace.json" 2>&1)
 echo "$bench_gpu"
-bench_cpu=$(.device/caustics bench --trace --backends cpu --rays 64,256,1024 --json /tmp/bench_trace_cpu.json 2>&1)
+bench_cpu=$(timeout 60 .device/caustics bench --trace --backends cpu --rays 64,256,1024 --json /tmp/bench_trace_cpu.json 2>&1)
 echo "$bench_cpu"
 bench_s=$((SECONDS - bench_start))
 # The GPU frame, pass by pass (its table to the terminal, its rows to the final table).

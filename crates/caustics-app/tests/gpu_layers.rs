@@ -168,8 +168,26 @@ struct Comparison {
 }
 
 fn compare(dir: &Path, camera: &str, gpu_ior: &str, lights_scene: bool) -> Comparison {
-    let reference = render(dir, &scene_text("1.33", lights_scene), "reference", camera);
-    let gpu = render(dir, &scene_text(gpu_ior, lights_scene), "gpu", camera);
+    compare_scenes(
+        dir,
+        camera,
+        &scene_text("1.33", lights_scene),
+        &scene_text(gpu_ior, lights_scene),
+        &format!("GPU IOR {gpu_ior}, sky lights the scene {lights_scene}"),
+    )
+}
+
+/// Renders `reference_scene` with the reference renderer and `gpu_scene` with the GPU frame
+/// from `camera`, and compares their direct and environment layers.
+fn compare_scenes(
+    dir: &Path,
+    camera: &str,
+    reference_scene: &str,
+    gpu_scene: &str,
+    what: &str,
+) -> Comparison {
+    let reference = render(dir, reference_scene, "reference", camera);
+    let gpu = render(dir, gpu_scene, "gpu", camera);
     let layer = |name| {
         block_errors(
             &exr_layer(&gpu, name, GPU_SCALE),
@@ -181,7 +199,7 @@ fn compare(dir: &Path, camera: &str, gpu_ior: &str, lights_scene: bool) -> Compa
         environment: layer("environment"),
     };
     eprintln!(
-        "{camera}, GPU IOR {gpu_ior}, sky lights the scene {lights_scene}: direct block error mean {:.4} max {:.4}; environment \
+        "{camera}, {what}: direct block error mean {:.4} max {:.4}; environment \
          mean {:.4} max {:.4}",
         c.direct.0, c.direct.1, c.environment.0, c.environment.1
     );
@@ -249,6 +267,61 @@ fn the_layer_bounds_fail_without_refraction() {
             !within(c.direct, DIRECT_BOUND) || !within(c.environment, environment_bound(true)),
             "{camera}: the GPU frame without refraction still passes: {:?} {:?}",
             c.direct,
+            c.environment
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// The default scene lit by a spot instead of the sun: 36 kW/sr from 4 m above the water at
+/// the pool's -z/+x corner, aimed at its middle with a 35 degree cone, so the walls' tops and
+/// inner faces above the water get about the sun's 1000 W/m^2 at 6 m and fall off as 1/r^2,
+/// and the cone's edge crosses the pool.
+const SPOT_LIGHT: &str = r#"[light]
+type = "spot"
+position = [3.0, 4.0, -3.0]
+direction = [-0.5145, -0.6860, 0.5145]
+cone_angle = 35.0
+intensity = [36000.0, 34000.0, 32000.0]
+"#;
+
+/// The default scene's text with [`SPOT_LIGHT`] for its sun, the sky not lighting the scene
+/// and the water's IOR `ior`.
+fn spot_scene_text(ior: &str) -> String {
+    let text = scene_text(ior, false);
+    let start = text.find("[light]").expect("the default scene has a light");
+    let end = start + text[start..].find("\n[water]").expect("the light precedes the water");
+    let spot = format!("{}{SPOT_LIGHT}{}", &text[..start], &text[end..]);
+    assert!(spot.contains("type = \"spot\"") && !spot.contains("directional"));
+    spot
+}
+
+/// The GPU direct-light pass under a spot (`I / r^2` inside the cone, nothing outside) matches
+/// the reference's direct layer from above and below, within the sun's bounds: the error
+/// sources (silhouettes, shadow edges, Snell's window's rim) are the same, plus the cone's
+/// hard edge, a line like a shadow edge. The lit surfaces lie between about 3 and 9 m from
+/// the spot, so its 1/r^2 falloff varies their irradiance about ninefold: lighting them as a
+/// sun (one direction, no falloff) or ignoring the cone could not stay within 0.03.
+#[test]
+fn gpu_direct_light_of_a_spot_matches_the_reference() {
+    let dir = temp_dir("spot");
+    for camera in ["above", "below"] {
+        let c = compare_scenes(
+            &dir,
+            camera,
+            &spot_scene_text("1.33"),
+            &spot_scene_text("1.33"),
+            "spot light",
+        );
+        assert!(
+            within(c.direct, DIRECT_BOUND),
+            "{camera}: direct layer under a spot, block errors {:?} past {DIRECT_BOUND:?}",
+            c.direct
+        );
+        assert!(
+            within(c.environment, ENVIRONMENT_BOUND),
+            "{camera}: environment layer under a spot, block errors {:?} past \
+             {ENVIRONMENT_BOUND:?}",
             c.environment
         );
     }

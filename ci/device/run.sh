@@ -14,7 +14,8 @@
 #   6. `caustics bench`: the GPU frame at its defaults (default scene, 1920x1080, 2048^2 map,
 #      10 warm-up and 100 timed frames at 1/60 s steps; per-pass median and p95 from GPU
 #      timestamps),
-# then prints a short table. Everything also lands in $OUT for the caller (8 files, the most
+# in the order 1, 5, 6, 2, 3, 4 (the benchmarks first, so a run cut short keeps them), each
+# step under a timeout, then prints a short table. Everything also lands in $OUT for the caller (8 files, the most
 # that come back).
 set -uo pipefail
 out=${OUT:-/tmp/out}
@@ -32,34 +33,6 @@ fi
 gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/null | head -1)
 .device/caustics info --validate > "$out/info.txt" 2>&1
 sed -n '/^vulkan:/,$p' "$out/info.txt"
-# The oracle suites and throughputs of both trace backends, and the graphics-pipeline and
-# caustics-map suites of the raster passes, into two files (8 files come back at most).
-suites="$out/suites.txt"; : > "$suites"
-for t in compute_bvh rt_pipeline tracer workloads graphics caustics_map; do
-    echo "== $t" >> "$suites"
-    timeout 90 .device/${t}_tests --test-threads 1 >> "$suites" 2>&1
-done
-suite_result() { awk -v t="$1" '$0 == "== " t {on=1; next} /^== / {on=0} on && /^test result/ {r=$0} END {print r}' "$suites"; }
-CB_THROUGHPUT_RAYS=4194304 timeout 60 .device/compute_bvh_tests throughput --nocapture > "$out/throughput.txt" 2>&1
-RTP_THROUGHPUT_RAYS=4194304 timeout 60 .device/rt_pipeline_tests throughput --nocapture > /tmp/rtp_throughput.txt 2>&1
-grep -E 'Mrays/s' "$out/throughput.txt" /tmp/rtp_throughput.txt
-cat /tmp/rtp_throughput.txt >> "$out/throughput.txt"
-root=$PWD
-TIMEFORMAT=%R
-mkdir -p /tmp/render
-render_s=$( { time (cd /tmp/render && "$root/.device/caustics" render --backend reference --camera below --out below.png --exr below.exr > "$out/render.txt" 2>&1); } 2>&1 )
-# The GPU frame of the default scene at 1920x1080 with its 2048^2 caustics map, from above
-# with both trace backends (per-pass GPU timestamps), the last one validated, and its PNG.
-for tr in rt-pipeline; do
-    echo "== render --backend gpu --trace $tr --width 1920 --height 1080" >> "$out/render.txt"
-    (cd /tmp/render && timeout 120 "$root/.device/caustics" render --backend gpu --trace "$tr" --width 1920 --height 1080 \
-        --out "gpu_$tr.png" --exr "gpu_$tr.exr" > "/tmp/render/gpu_$tr.txt" 2>&1)
-    cat "/tmp/render/gpu_$tr.txt" >> "$out/render.txt"
-done
-(cd /tmp/render && timeout 120 "$root/.device/caustics" render --backend gpu --validate --width 480 --height 270 \
-    --out gpu_validate.png --exr gpu_validate.exr > /tmp/render/gpu_validate.txt 2>&1)
-cat /tmp/render/gpu_validate.txt >> "$out/render.txt"
-cp /tmp/render/gpu_rt-pipeline.png "$out/gpu_frame.png" 2>/dev/null
 # Trace-backend throughput; the tables go to the terminal, the rows to the final table.
 bench_start=$SECONDS
 bench_gpu=$(timeout 150 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --json "$out/bench_trace.json" 2>&1)
@@ -72,9 +45,38 @@ frame_start=$SECONDS
 bench_frame=$(timeout 240 .device/caustics bench --json "$out/bench_frame.json" 2>&1)
 echo "$bench_frame"
 # The same frame traced by compute-bvh (fewer frames: it is the fallback, not the default).
-bench_frame_cb=$(timeout 120 .device/caustics bench --tracer compute-bvh --frames 20 --warmup 3 2>&1)
+bench_frame_cb=$(timeout 90 .device/caustics bench --tracer compute-bvh --frames 20 --warmup 3 2>&1)
 echo "$bench_frame_cb"
 frame_s=$((SECONDS - frame_start))
+# The slower checks come after the benchmarks, so that a run cut short still has those.
+# The oracle suites and throughputs of both trace backends, and the graphics-pipeline and
+# caustics-map suites of the raster passes, into two files (8 files come back at most).
+suites="$out/suites.txt"; : > "$suites"
+for t in compute_bvh rt_pipeline tracer workloads graphics caustics_map; do
+    echo "== $t" >> "$suites"
+    timeout 60 .device/${t}_tests --test-threads 1 >> "$suites" 2>&1
+done
+suite_result() { awk -v t="$1" '$0 == "== " t {on=1; next} /^== / {on=0} on && /^test result/ {r=$0} END {print r}' "$suites"; }
+CB_THROUGHPUT_RAYS=4194304 timeout 60 .device/compute_bvh_tests throughput --nocapture > "$out/throughput.txt" 2>&1
+RTP_THROUGHPUT_RAYS=4194304 timeout 60 .device/rt_pipeline_tests throughput --nocapture > /tmp/rtp_throughput.txt 2>&1
+grep -E 'Mrays/s' "$out/throughput.txt" /tmp/rtp_throughput.txt
+cat /tmp/rtp_throughput.txt >> "$out/throughput.txt"
+root=$PWD
+TIMEFORMAT=%R
+mkdir -p /tmp/render
+render_s=$( { time (cd /tmp/render && timeout 90 "$root/.device/caustics" render --backend reference --camera below --out below.png --exr below.exr > "$out/render.txt" 2>&1); } 2>&1 )
+# The GPU frame of the default scene at 1920x1080 with its 2048^2 caustics map, from above
+# with both trace backends (per-pass GPU timestamps), the last one validated, and its PNG.
+for tr in rt-pipeline; do
+    echo "== render --backend gpu --trace $tr --width 1920 --height 1080" >> "$out/render.txt"
+    (cd /tmp/render && timeout 120 "$root/.device/caustics" render --backend gpu --trace "$tr" --width 1920 --height 1080 \
+        --out "gpu_$tr.png" --exr "gpu_$tr.exr" > "/tmp/render/gpu_$tr.txt" 2>&1)
+    cat "/tmp/render/gpu_$tr.txt" >> "$out/render.txt"
+done
+(cd /tmp/render && timeout 120 "$root/.device/caustics" render --backend gpu --validate --width 480 --height 270 \
+    --out gpu_validate.png --exr gpu_validate.exr > /tmp/render/gpu_validate.txt 2>&1)
+cat /tmp/render/gpu_validate.txt >> "$out/render.txt"
+cp /tmp/render/gpu_rt-pipeline.png "$out/gpu_frame.png" 2>/dev/null
 # One final-table row per bench row ("| backend | clock | triangles | rays | median ms | p95 ms
 # | Mrays/s | same hits as CPU oracle |") and per backend that could not run.
 bench_rows() {

@@ -38,7 +38,7 @@ use glam::Vec2;
 /// the surface and the camera. When the combine gets its view transmittance, set this to
 /// true: the comparisons then fail until it is, because [`view_transmittance`] would apply
 /// it twice.
-const GPU_FRAME_APPLIES_VIEW_TRANSMITTANCE: bool = false;
+const GPU_FRAME_APPLIES_VIEW_TRANSMITTANCE: bool = true;
 
 /// Which pixels a case compares.
 #[derive(Clone, Copy, Debug)]

@@ -255,6 +255,18 @@ fn gpu_direct_and_environment_match_the_reference_from_above_and_below() {
             c.environment
         );
     }
+    let sun = compare_scenes(
+        &dir,
+        "above",
+        &spot_scene_text("1.33"),
+        &scene_text("1.33", false),
+        "reference spot, GPU sun (ablation)",
+    );
+    assert!(
+        !within(sun.direct, DIRECT_BOUND),
+        "the direct bound does not tell the spot from the sun: {:?}",
+        sun.direct
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -270,6 +282,18 @@ fn the_layer_bounds_fail_without_refraction() {
             c.environment
         );
     }
+    let sun = compare_scenes(
+        &dir,
+        "above",
+        &spot_scene_text("1.33"),
+        &scene_text("1.33", false),
+        "reference spot, GPU sun (ablation)",
+    );
+    assert!(
+        !within(sun.direct, DIRECT_BOUND),
+        "the direct bound does not tell the spot from the sun: {:?}",
+        sun.direct
+    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -290,7 +314,10 @@ intensity = [36000.0, 34000.0, 32000.0]
 fn spot_scene_text(ior: &str) -> String {
     let text = scene_text(ior, false);
     let start = text.find("[light]").expect("the default scene has a light");
-    let end = start + text[start..].find("\n[water]").expect("the light precedes the water");
+    let end = start
+        + text[start..]
+            .find("\n[water]")
+            .expect("the light precedes the water");
     let spot = format!("{}{SPOT_LIGHT}{}", &text[..start], &text[end..]);
     assert!(spot.contains("type = \"spot\"") && !spot.contains("directional"));
     spot
@@ -301,7 +328,9 @@ fn spot_scene_text(ior: &str) -> String {
 /// sources (silhouettes, shadow edges, Snell's window's rim) are the same, plus the cone's
 /// hard edge, a line like a shadow edge. The lit surfaces lie between about 3 and 9 m from
 /// the spot, so its 1/r^2 falloff varies their irradiance about ninefold: lighting them as a
-/// sun (one direction, no falloff) or ignoring the cone could not stay within 0.03.
+/// sun (one direction, no falloff) or ignoring the cone could not stay within 0.03; the
+/// ablation renders the GPU frame with the default scene's sun against the reference's spot
+/// and must fail the direct bound from above.
 #[test]
 fn gpu_direct_light_of_a_spot_matches_the_reference() {
     let dir = temp_dir("spot");
@@ -325,5 +354,17 @@ fn gpu_direct_light_of_a_spot_matches_the_reference() {
             c.environment
         );
     }
+    let sun = compare_scenes(
+        &dir,
+        "above",
+        &spot_scene_text("1.33"),
+        &scene_text("1.33", false),
+        "reference spot, GPU sun (ablation)",
+    );
+    assert!(
+        !within(sun.direct, DIRECT_BOUND),
+        "the direct bound does not tell the spot from the sun: {:?}",
+        sun.direct
+    );
     std::fs::remove_dir_all(&dir).ok();
 }

@@ -1247,3 +1247,60 @@ fn gpu_render_splats_the_reflected_and_bounce_maps_when_toggled_on() {
     );
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// Every hardware trace backend drives the whole GPU frame (the RT pipeline and ray queries
+/// where the device has them, the compute BVH everywhere): `render --trace X --validate` of
+/// the flat-floor scene with each of them on this machine's device (lavapipe has all three)
+/// gives the same image. They trace the same rays against the same triangles, so beyond
+/// float differences in the hits (ray-box and ray-triangle tests are the backends' own) the
+/// frames agree: the beauty's mean within 0.1 % and 99 % of its pixels within 1 % of the
+/// compute-bvh frame's.
+#[test]
+fn every_trace_backend_drives_the_gpu_frame() {
+    let dir = temp_dir("gpu-backends");
+    let scene_path = dir.join("flat_floor.toml");
+    std::fs::write(&scene_path, FLAT_FLOOR).unwrap();
+    let render = |trace: &str| -> Vec<[f32; 3]> {
+        let exr = dir.join(format!("{trace}.exr"));
+        let out = caustics(&[
+            "render",
+            "--trace",
+            trace,
+            "--validate",
+            "--scene",
+            scene_path.to_str().unwrap(),
+            "--out",
+            dir.join(format!("{trace}.png")).to_str().unwrap(),
+            "--exr",
+            exr.to_str().unwrap(),
+        ]);
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert!(out.status.success(), "--trace {trace}: {stderr}");
+        assert!(
+            stderr.contains(&format!("--trace {trace}")) && stderr.contains("no errors, no leaks"),
+            "--trace {trace}: {stderr}"
+        );
+        exr_layer(&exr, "beauty", RGB).0
+    };
+    let reference = render("compute-bvh");
+    let mean = |img: &[[f32; 3]]| img.iter().flatten().map(|&v| f64::from(v)).sum::<f64>();
+    for trace in ["rt-pipeline", "ray-query"] {
+        let img = render(trace);
+        let (a, b) = (mean(&img), mean(&reference));
+        assert!(
+            (a - b).abs() <= 1e-3 * b,
+            "--trace {trace}: beauty sum {a} vs compute-bvh {b}"
+        );
+        let close = img
+            .iter()
+            .zip(&reference)
+            .filter(|(p, q)| (0..3).all(|k| (p[k] - q[k]).abs() <= 0.01 * q[k].abs().max(1e-3)))
+            .count();
+        assert!(
+            close * 100 >= img.len() * 99,
+            "--trace {trace}: only {close} of {} pixels within 1 % of compute-bvh's",
+            img.len()
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -4,14 +4,16 @@
 // projected into the low camera): the 2x2 low texels around low coordinates (u, v) blended
 // with bilinear x depth x normal weights against the high pixel's depth z_p and normal n_p,
 // the low texel of nearest depth when every weight vanishes, background only from
-// background. Some tap must lie inside the low image. Needs denoise.glsl.
+// background. Some tap must lie inside the low image. `blended` tells which: true when some
+// tap had a weight, false when the nearest-depth fallback gave the value (no low texel sees
+// a surface like the high pixel's). Needs denoise.glsl.
 #ifndef UPSAMPLE_TAPS_GLSL
 #define UPSAMPLE_TAPS_GLSL
 
 vec3 upsample_taps(DenoiseIn low, DenoiseIn low_position_depth, DenoiseIn low_normal,
                    uint low_width, uint low_height, float u, float v, float z_p, vec3 n_p,
                    bool p_is_geometry, float sigma_depth, float depth_edge,
-                   float normal_power) {
+                   float normal_power, out bool blended) {
     int x0 = int(floor(u));
     int y0 = int(floor(v));
     precise float fx = u - float(x0);
@@ -69,7 +71,8 @@ vec3 upsample_taps(DenoiseIn low, DenoiseIn low_position_depth, DenoiseIn low_no
         }
     }
     vec3 result;
-    if (weight_sum > 0.0) {
+    blended = weight_sum > 0.0;
+    if (blended) {
         precise vec3 mean = sum / weight_sum;
         result = mean;
     } else {

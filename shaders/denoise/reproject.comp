@@ -11,7 +11,10 @@
 // guide, both sizes, the edge-stopping parameters and the low camera (origin, tan of half
 // the vertical field of view in origin.w; unit right, aspect in right.w; unit up; forward =
 // cross(up, right)). A high pixel whose point is background, behind the low camera or
-// outside its image gets 0. Output: the high-resolution image (w = 0).
+// outside its image gets 0. Output: the high-resolution image, w = 1 where the value was
+// blended from low texels that see a surface like the high pixel's (its point is seen by the
+// low view), w = 0 where it is 0 or the nearest-depth fallback's (the point is hidden in the
+// low view, as the floor behind a pool wall, or on a silhouette finer than the low pixels).
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_GOOGLE_include_directive : require
@@ -51,6 +54,7 @@ void main() {
     vec4 pd = pc.high_position_depth.v[i];
     vec3 n_p = pc.high_normal.v[i].xyz;
     vec3 result = vec3(0.0);
+    bool blended = false;
     if (denoise_is_geometry(pd.w)) {
         vec3 forward = cross(pc.up.xyz, pc.right.xyz);
         vec3 to_p = pd.xyz - pc.origin.xyz;
@@ -65,8 +69,8 @@ void main() {
             float v = (1.0 - sy) * 0.5 * float(pc.low_height) - 0.5;
             result = upsample_taps(pc.low, pc.low_position_depth, pc.low_normal, pc.low_width,
                                    pc.low_height, u, v, z_p, n_p, true,
-                                   pc.sigma_depth, pc.depth_edge, pc.normal_power);
+                                   pc.sigma_depth, pc.depth_edge, pc.normal_power, blended);
         }
     }
-    pc.dst.v[i] = vec4(result, 0.0);
+    pc.dst.v[i] = vec4(result, blended ? 1.0 : 0.0);
 }

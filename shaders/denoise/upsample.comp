@@ -46,8 +46,11 @@ void main() {
     // The high pixel's centre in low texel coordinates; fx and fy are 0.25 or 0.75.
     precise float u = (float(p.x) + 0.5) * 0.5 - 0.5;
     precise float v = (float(p.y) + 0.5) * 0.5 - 0.5;
+    // Plain upsampling keeps w = 0 (the module header's image layout); only reprojection
+    // reports whether a tap was blended.
+    bool blended;
     vec3 result = upsample_taps(pc.low, pc.low_position_depth, pc.low_normal, pc.low_width,
                                 pc.low_height, u, v, z_p, n_p, p_is_geometry,
-                                pc.sigma_depth, pc.depth_edge, pc.normal_power);
+                                pc.sigma_depth, pc.depth_edge, pc.normal_power, blended);
     pc.dst.v[i] = vec4(result, 0.0);
 }

@@ -76,7 +76,10 @@
 //! Simplifications, each to be lifted by a later pass:
 //! - Surface caustics on points hidden from the straight view (above); a splat into the
 //!   view through the water would need each caustics-map hit's pixel found through the
-//!   waves, where the view's mapping folds.
+//!   waves, where the view's mapping folds. [`FrameImages::caustics_gathered`] marks the
+//!   pixels this leaves out: besides the floor behind a pool wall seen from above, from below
+//!   the mirror image of the walls and floor (total internal reflection) that the pillars and
+//!   the box hide from the straight view, which then show the occluder's caustics.
 //! - One meeting with the water per camera path and per sky probe (the reference follows up
 //!   to six), and neither surface caustics nor sky light on surfaces seen in the water's
 //!   mirror image. A sky probe is taken to be in the water only when its first hit is the
@@ -274,6 +277,11 @@ pub struct FrameImages {
     /// The sky seen directly, through the water surface or in its mirror image, and (when
     /// the scene's sky lights it) the sky light on the surface seen.
     pub environment: ImageRgb,
+    /// Whether the straight half-resolution view, where the surface caustics are splatted,
+    /// sees the pixel's surface point: its reprojected gather blended a tap of like depth and
+    /// normal. Where false the pixel's surface caustics are 0 (outside that view) or the
+    /// nearest-depth tap's, an occluder's (see the header's simplifications).
+    pub caustics_gathered: Vec<bool>,
     /// RGB throughput from the camera to the surface seen: Fresnel transmittance and
     /// exp(-sigma_t l) through the water.
     pub view_transmittance: ImageRgb,
@@ -989,6 +997,7 @@ impl GpuRenderer {
         Ok(FrameImages {
             beauty: rgb(&combined),
             surface_irradiance: rgb(&irr),
+            caustics_gathered: irr.iter().take(n).map(|p| p.w > 0.5).collect(),
             surface_caustics: to_rgb(&|i| {
                 transmittance[i].truncate() * (albedo[i].truncate() * irr[i].truncate() / PI)
             }),

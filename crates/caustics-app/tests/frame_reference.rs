@@ -29,21 +29,13 @@ mod common;
 
 use caustics_app::gpu_frame::{Breakage, GpuFrameError};
 use caustics_core::image::ImageRgb;
-use caustics_core::scene::Camera;
-use caustics_reference::PinholeCamera;
 use common::*;
-use glam::Vec2;
-
-/// Whether the GPU frame's surface-caustics layer includes the medium's extinction between
-/// the surface and the camera. When the combine gets its view transmittance, set this to
-/// true: the comparisons then fail until it is, because [`view_transmittance`] would apply
-/// it twice.
-const GPU_FRAME_APPLIES_VIEW_TRANSMITTANCE: bool = true;
 
 /// Which pixels a case compares.
 #[derive(Clone, Copy, Debug)]
 enum View {
-    /// Where both renderers see the same surface along a straight camera ray.
+    /// Where both renderers see the same surface along the camera path
+    /// (`common::same_surface_mask`).
     SameSurface,
     /// Every pixel.
     Everything,
@@ -152,7 +144,7 @@ const DEFAULT_BELOW: Case = Case {
 const DEFAULT_ABOVE: Case = Case {
     scene: "default",
     camera: "above",
-    view: View::Everything,
+    view: View::SameSurface,
     tolerance: DEFAULT_BELOW.tolerance,
 };
 
@@ -165,53 +157,81 @@ struct Errors {
     surface_chroma: [f32; 2],
 }
 
-/// Multiplies an underwater camera's GPU surface-caustics radiance by the extinction along
-/// the straight camera ray, `exp(-sigma_t d)` with d the G-buffer distance, which the GPU
-/// frame leaves out (see [`GPU_FRAME_APPLIES_VIEW_TRANSMITTANCE`]). Cameras above the water
-/// are left alone.
-fn view_transmittance(
-    layer: &mut ImageRgb,
-    depth: &[f32],
-    camera: &Camera,
-    scene: &caustics_core::scene::Scene,
-) {
-    if GPU_FRAME_APPLIES_VIEW_TRANSMITTANCE || camera.position.y >= scene.water.height {
-        return;
-    }
-    let cam = PinholeCamera::new(camera, WIDTH, HEIGHT).expect("a valid camera");
-    let forward = (camera.look_at - camera.position).normalize();
-    let sigma_t = scene.medium.extinction();
-    for y in 0..HEIGHT {
-        for x in 0..WIDTH {
-            let i = (x + WIDTH * y) as usize;
-            let dir = cam.ray_direction(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
-            let distance = depth[i] / dir.dot(forward);
-            if distance.is_finite() {
-                layer.pixels[i] *= (-sigma_t * distance).exp();
-            }
-        }
-    }
-}
-
 /// Renders `case` on the GPU (with a caustics map of `map`^2 and `breakage`) and with the
 /// reference renderer, and measures both layers.
 fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, GpuFrameError> {
     let mut scene = load_scene(case.scene);
     scene.render.denoise = false;
     let camera = camera(&scene, case.camera);
-    let mut gpu = render_gpu(&scene, &camera, map, breakage, &[])?.images;
+    let gpu = render_gpu(&scene, &camera, map, breakage, &[])?.images;
     let reference = reference(case.scene, case.camera, PHOTONS);
-    view_transmittance(&mut gpu.surface_caustics, &gpu.depth, &camera, &scene);
     let mask = match case.view {
-        View::SameSurface => same_surface_mask(&camera, &gpu, &reference),
+        View::SameSurface => same_surface_mask(&gpu, &reference),
         View::Everything => all_pixels(),
     };
+    // The surface layer leaves out the pixels whose surface point the straight view, where
+    // the GPU splats the caustics, does not see (`FrameImages::caustics_gathered`).
+    let surface_mask: Vec<bool> = mask
+        .iter()
+        .zip(&gpu.caustics_gathered)
+        .map(|(&m, &g)| m && g)
+        .collect();
+    let count = |m: &[bool]| m.iter().filter(|&&m| m).count();
+    eprintln!(
+        "{}:{}: {} pixels compared, {} of them in the surface layer",
+        case.scene,
+        case.camera,
+        count(&mask),
+        count(&surface_mask)
+    );
+    let name = format!(
+        "{}-{}-{map}{}",
+        case.scene,
+        case.camera,
+        breakage.map_or(String::new(), |b| format!("-{b:?}"))
+    );
+    dump(
+        &format!("{name}-surface"),
+        &gpu.surface_caustics,
+        &reference.surface_caustics,
+        &surface_mask,
+    );
+    dump(
+        &format!("{name}-volumetric"),
+        &gpu.volumetric,
+        &reference.volumetric,
+        &mask,
+    );
+    dump(
+        &format!("{name}-beauty"),
+        &gpu.beauty,
+        &reference.beauty,
+        &mask,
+    );
+    let depth = |d: &[f32]| ImageRgb {
+        width: WIDTH,
+        height: HEIGHT,
+        pixels: d
+            .iter()
+            .map(|&d| glam::Vec3::splat(if d.is_finite() { d } else { 0.0 }))
+            .collect(),
+    };
+    dump(
+        &format!("{name}-depth"),
+        &depth(&gpu.depth),
+        &depth(&reference.depth.pixels),
+        &mask,
+    );
     let errors = Errors {
-        surface: block_error(&gpu.surface_caustics, &reference.surface_caustics, &mask),
+        surface: block_error(
+            &gpu.surface_caustics,
+            &reference.surface_caustics,
+            &surface_mask,
+        ),
         volumetric: block_error(&gpu.volumetric, &reference.volumetric, &mask),
         surface_chroma: [
-            chroma(&gpu.surface_caustics, &mask),
-            chroma(&reference.surface_caustics, &mask),
+            chroma(&gpu.surface_caustics, &surface_mask),
+            chroma(&reference.surface_caustics, &surface_mask),
         ],
     };
     eprintln!(

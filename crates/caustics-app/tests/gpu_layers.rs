@@ -290,7 +290,10 @@ intensity = [36000.0, 34000.0, 32000.0]
 fn spot_scene_text(ior: &str) -> String {
     let text = scene_text(ior, false);
     let start = text.find("[light]").expect("the default scene has a light");
-    let end = start + text[start..].find("\n[water]").expect("the light precedes the water");
+    let end = start
+        + text[start..]
+            .find("\n[water]")
+            .expect("the light precedes the water");
     let spot = format!("{}{SPOT_LIGHT}{}", &text[..start], &text[end..]);
     assert!(spot.contains("type = \"spot\"") && !spot.contains("directional"));
     spot

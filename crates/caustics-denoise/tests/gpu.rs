@@ -450,6 +450,94 @@ fn reprojected_upsampling_of_a_straight_view_is_the_plain_upsampling() {
     assert_clean(ctx);
 }
 
+/// The reprojected output's w tells the pixels whose point the low view sees (1: taps
+/// blended) from those it does not (0): a point pushed behind the ground along its pixel's
+/// ray is hidden by the ground there and takes the nearest-depth fallback, and a point
+/// behind the camera gets nothing, while the straight pixels blend taps except where the low
+/// texels' depths jump by more than `depth_edge` (10 %) from pixel to pixel: the sphere's
+/// outline and the ground near the horizon (measured: 0.89 of the straight geometry pixels
+/// blend taps).
+#[test]
+fn reprojected_upsampling_marks_the_points_the_low_view_sees() {
+    let ctx = validated_context();
+    let mut timer = ctx.create_timer("reproject flag test timer", 4).unwrap();
+    let (w, h) = (64, 48);
+    let mut high = scene_guide(w, h, 1.0);
+    let low_guide = scene_guide(w, h, 2.0);
+    let (lw, lh) = (low_guide.width(), low_guide.height());
+    let geometry: Vec<usize> = (0..(w * h) as usize)
+        .filter(|&i| high.is_geometry(i))
+        .collect();
+    let behind = geometry[0];
+    high.position.pixels[behind] = Vec3::new(0.0, 0.0, 1.0);
+    // A ground pixel (normal +y) of the bottom rows, moved to twice its distance along its
+    // own ray (the camera is at the origin): below the ground, so the ground hides it.
+    let hidden = *geometry
+        .iter()
+        .rev()
+        .find(|&&i| high.normal.pixels[i] == Vec3::Y)
+        .expect("the guide sees the ground");
+    high.position.pixels[hidden] *= 2.0;
+    high.depth.pixels[hidden] *= 2.0;
+    let low = noisy(lw, lh, 78);
+    let gl = GuideBuffers::upload(&ctx, &low_guide, "reproject flag test low guide").unwrap();
+    let gh = GuideBuffers::upload(&ctx, &high, "reproject flag test high guide").unwrap();
+    let low_buffer = upload(&ctx, &low, "reproject flag test low image");
+    let mut pass = UpsamplePass::new(&ctx, gpu::UPSAMPLE_SURFACE_CAUSTICS, w, h).unwrap();
+    let params = UpsampleParams::default();
+    let inputs = UpsampleInputs {
+        low: &low_buffer,
+        low_guide: gl.view(),
+        high_guide: gh.view(),
+        params: &params,
+    };
+    let camera = LowCamera {
+        origin: Vec3::ZERO,
+        right: Vec3::X,
+        up: Vec3::Y,
+        tan_half_y: (FOV_Y_DEG.to_radians() / 2.0).tan(),
+        aspect: lw as f32 / lh as f32,
+    };
+    ctx.submit_and_wait("reproject flag test", |cmd| {
+        timer.reset(cmd);
+        pass.record_reprojected(cmd, &inputs, &camera, &mut timer)
+            .map(|_| ())
+    })
+    .expect("submit")
+    .expect("record");
+    let texels: Vec<glam::Vec4> = ctx.read_back(pass.outputs().image).expect("read back");
+    assert_eq!(
+        texels[behind].w, 0.0,
+        "a point behind the low camera is not seen"
+    );
+    assert_eq!(
+        texels[hidden].w, 0.0,
+        "a point under the ground is not seen"
+    );
+    assert_ne!(
+        texels[hidden].truncate(),
+        Vec3::ZERO,
+        "the hidden point takes the nearest-depth fallback"
+    );
+    for (i, t) in texels.iter().enumerate() {
+        if !high.is_geometry(i) {
+            assert_eq!(t.w, 0.0, "pixel {i}: background is not a seen point");
+        }
+    }
+    let seen = geometry
+        .iter()
+        .filter(|&&i| i != behind && i != hidden && texels[i].w == 1.0)
+        .count();
+    let fraction = seen as f32 / (geometry.len() - 2) as f32;
+    eprintln!("straight geometry pixels marked seen: {fraction}");
+    assert!(
+        fraction > 0.8,
+        "only {fraction} of the straight geometry pixels blended taps"
+    );
+    drop((pass, gl, gh, low_buffer, timer));
+    assert_clean(ctx);
+}
+
 /// The five combine inputs of one size, seeded.
 fn combine_images(w: u32, h: u32, seed: u64) -> [ImageRgb; 5] {
     [

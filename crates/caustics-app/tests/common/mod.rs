@@ -14,9 +14,9 @@ use caustics_app::gpu_frame::{
 use caustics_core::image::ImageRgb;
 use caustics_core::scene::{self, Camera, Scene};
 use caustics_gpu::testing::{assert_clean, validated_context};
-use caustics_reference::{Layers, PinholeCamera, RenderOptions};
+use caustics_reference::{Layers, RenderOptions};
 use caustics_trace::TraceChoice;
-use glam::{Vec2, Vec3};
+use glam::Vec3;
 
 /// Image size of every comparison: 16 x 9 blocks of 8 x 8 pixels.
 pub const WIDTH: u32 = 128;
@@ -64,7 +64,7 @@ pub struct GpuFrame {
 }
 
 /// Renders `scene` from `camera` on a validated context at [`WIDTH`] x [`HEIGHT`], frame time
-/// 0, denoise as the scene asks, and reads back `capture`; fails the test on any validation
+/// 0, denoise as the scene asks, the one-bounce map off, and reads back `capture`; fails the test on any validation
 /// error or leak.
 pub fn render_gpu(
     scene: &Scene,
@@ -74,6 +74,9 @@ pub fn render_gpu(
     capture: &[Intermediate],
 ) -> Result<GpuFrame, GpuFrameError> {
     let ctx = Arc::new(validated_context());
+    let mut scene = scene.clone();
+    scene.render.bounce = false;
+    let scene = &scene;
     let settings = GpuRenderSettings {
         width: WIDTH,
         height: HEIGHT,
@@ -100,9 +103,11 @@ pub fn render_gpu(
 }
 
 /// The reference render of `scene_name` from `camera_name` with `photons` photons, made once
-/// per test process (several tests compare with the same one). Reflected caustics and the
-/// diffuse bounce are off, as in the GPU frame; 4 camera samples per pixel (the camera-path
-/// part of the compared layers is small for the views used).
+/// per test process (several tests compare with the same one). Reflected caustics as the
+/// scene's `[render] reflected` says (the GPU frame traces the reflected map then); the
+/// diffuse bounce off, as [`render_gpu`] turns the GPU's mirror-direction one-bounce map off
+/// (a different light path, gpu_frame.rs's header); 4 camera samples per pixel (the
+/// camera-path part of the compared layers is small for the views used).
 pub fn reference(scene_name: &str, camera_name: &str, photons: u64) -> Arc<Layers> {
     type Cache = Mutex<HashMap<(String, String, u64), Arc<OnceLock<Arc<Layers>>>>>;
     static CACHE: OnceLock<Cache> = OnceLock::new();
@@ -122,7 +127,6 @@ pub fn reference(scene_name: &str, camera_name: &str, photons: u64) -> Arc<Layer
         options.photons = photons;
         options.samples_per_pixel = 4;
         options.seed = SEED;
-        options.reflected = false;
         options.bounce = false;
         Arc::new(
             caustics_reference::render(&scene, &camera, &options, &|_| {})
@@ -132,20 +136,19 @@ pub fn reference(scene_name: &str, camera_name: &str, photons: u64) -> Arc<Layer
     .clone()
 }
 
-/// Pixels where both renderers see the same diffuse surface along the straight camera ray:
-/// both hit something, at distances within 5 % (the reference's depth is its first sample's
-/// path length, jittered within the pixel filter, the GPU's the linear view depth at the
-/// pixel centre) and with normals within 25 degrees. Pixels whose reference path bent at the
-/// water (a refracted or reflected view) fail the distance or normal test.
-pub fn same_surface_mask(camera: &Camera, gpu: &FrameImages, reference: &Layers) -> Vec<bool> {
-    let cam = PinholeCamera::new(camera, WIDTH, HEIGHT).expect("a valid camera");
-    let forward = (camera.look_at - camera.position).normalize();
+/// Pixels where both renderers see the same diffuse surface along the camera path (both
+/// follow it through the water, refracted or mirrored): both hit something, at path lengths
+/// within 5 % (the reference's depth is its first sample's path length, jittered within the
+/// pixel filter, the GPU's that of the ray through the pixel centre) and with normals within
+/// 25 degrees. Pixels where the renderers took different branches at the water (one
+/// refracts, the other is totally reflected at a wave's slope) fail the distance or normal
+/// test.
+pub fn same_surface_mask(gpu: &FrameImages, reference: &Layers) -> Vec<bool> {
     (0..HEIGHT)
         .flat_map(|y| (0..WIDTH).map(move |x| (x, y)))
         .map(|(x, y)| {
             let i = (x + WIDTH * y) as usize;
-            let dir = cam.ray_direction(Vec2::new(x as f32 + 0.5, y as f32 + 0.5));
-            let gpu_distance = gpu.depth[i] / dir.dot(forward);
+            let gpu_distance = gpu.depth[i];
             let ref_distance = reference.depth.pixels[i];
             gpu_distance.is_finite()
                 && ref_distance.is_finite()
@@ -256,4 +259,140 @@ pub fn chroma(image: &ImageRgb, mask: &[bool]) -> f32 {
     } else {
         0.0
     }
+}
+
+/// Per-block relative errors of `gpu` against `reference` as [`block_error`] measures them,
+/// row by row, `None` for blocks that do not count: for the diagnostics of [`dump`].
+pub fn block_error_grid(
+    gpu: &ImageRgb,
+    reference: &ImageRgb,
+    mask: &[bool],
+) -> Vec<Vec<Option<f32>>> {
+    let (bw, bh) = (gpu.width / BLOCK, gpu.height / BLOCK);
+    let l1 = |v: Vec3| v.x.abs() + v.y.abs() + v.z.abs();
+    let mut means = vec![vec![None; bw as usize]; bh as usize];
+    for by in 0..bh {
+        for bx in 0..bw {
+            let (mut g, mut r, mut n) = (Vec3::ZERO, Vec3::ZERO, 0u32);
+            for y in by * BLOCK..(by + 1) * BLOCK {
+                for x in bx * BLOCK..(bx + 1) * BLOCK {
+                    let i = (x + gpu.width * y) as usize;
+                    if mask[i] {
+                        g += gpu.pixels[i];
+                        r += reference.pixels[i];
+                        n += 1;
+                    }
+                }
+            }
+            if n as f32 >= MIN_BLOCK_COVERAGE * (BLOCK * BLOCK) as f32 {
+                means[by as usize][bx as usize] = Some((g / n as f32, r / n as f32));
+            }
+        }
+    }
+    let counted: Vec<_> = means.iter().flatten().flatten().collect();
+    let scale = counted.iter().map(|&&(_, r)| l1(r)).sum::<f32>() / counted.len().max(1) as f32;
+    let floor = (DARK_FLOOR * scale).max(f32::MIN_POSITIVE);
+    means
+        .iter()
+        .map(|row| {
+            row.iter()
+                .map(|m| m.map(|(g, r)| l1(g - r) / l1(r).max(floor)))
+                .collect()
+        })
+        .collect()
+}
+
+/// When the environment variable `FRAME_REFERENCE_DUMP` names a folder: writes
+/// `<name>.png` there (the GPU layer left, the reference right, the mask and the absolute
+/// difference below them, all scaled by the same exposure) and prints the per-block errors, to see which pixels
+/// make a comparison's error. Does nothing otherwise.
+pub fn dump(name: &str, gpu: &ImageRgb, reference: &ImageRgb, mask: &[bool]) {
+    let Some(dir) = std::env::var_os("FRAME_REFERENCE_DUMP") else {
+        return;
+    };
+    let dir = PathBuf::from(dir);
+    std::fs::create_dir_all(&dir).expect("the dump folder can be made");
+    eprintln!("{name}: block errors (. = not compared)");
+    for row in block_error_grid(gpu, reference, mask) {
+        let line: Vec<String> = row
+            .iter()
+            .map(|e| e.map_or("    .".to_string(), |e| format!("{e:5.2}")))
+            .collect();
+        eprintln!("  {}", line.join(" "));
+    }
+    let mut worst: Vec<(f32, u32, u32)> = block_error_grid(gpu, reference, mask)
+        .iter()
+        .enumerate()
+        .flat_map(|(by, row)| {
+            row.iter()
+                .enumerate()
+                .filter_map(move |(bx, e)| e.map(|e| (e, bx as u32, by as u32)))
+        })
+        .collect();
+    worst.sort_by(|a, b| b.0.total_cmp(&a.0));
+    for &(e, bx, by) in worst.iter().take(6) {
+        let (mut g, mut r, mut n) = (Vec3::ZERO, Vec3::ZERO, 0);
+        for y in by * BLOCK..(by + 1) * BLOCK {
+            for x in bx * BLOCK..(bx + 1) * BLOCK {
+                let i = (x + gpu.width * y) as usize;
+                if mask[i] {
+                    g += gpu.pixels[i];
+                    r += reference.pixels[i];
+                    n += 1;
+                }
+            }
+        }
+        eprintln!(
+            "  block ({bx}, {by}) pixels x {}.., y {}..: error {e:.2}, {n} pixels, GPU mean {:.3?}, reference {:.3?}",
+            bx * BLOCK,
+            by * BLOCK,
+            (g / n as f32).to_array(),
+            (r / n as f32).to_array()
+        );
+    }
+    let (w, h) = (gpu.width, gpu.height);
+    let lum = |v: Vec3| v.x + v.y + v.z;
+    let mean =
+        reference.pixels.iter().map(|&p| lum(p)).sum::<f32>() / reference.pixels.len() as f32;
+    let exposure = 1.0 / (3.0 * mean).max(1e-12);
+    let tone = |v: Vec3| -> [u8; 3] {
+        (v * exposure)
+            .to_array()
+            .map(|c| ((c / (1.0 + c)).clamp(0.0, 1.0).powf(1.0 / 2.2) * 255.0) as u8)
+    };
+    const ZOOM: u32 = 4;
+    let (ow, oh) = (2 * ZOOM * w, 2 * ZOOM * h);
+    let mut rgb = vec![0u8; (3 * ow * oh) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            let i = (x + w * y) as usize;
+            let mut put = |px: u32, py: u32, c: [u8; 3]| {
+                for sy in 0..ZOOM {
+                    for sx in 0..ZOOM {
+                        let o = 3 * (ZOOM * px + sx + ow * (ZOOM * py + sy)) as usize;
+                        rgb[o..o + 3].copy_from_slice(&c);
+                    }
+                }
+            };
+            put(x, y, tone(gpu.pixels[i]));
+            put(w + x, y, tone(reference.pixels[i]));
+            let m = if mask[i] { 255 } else { 0 };
+            put(x, h + y, [m; 3]);
+            put(
+                w + x,
+                h + y,
+                tone((gpu.pixels[i] - reference.pixels[i]).abs()),
+            );
+        }
+    }
+    let path = dir.join(format!("{name}.png"));
+    let file = std::fs::File::create(&path)
+        .unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), ow, oh);
+    encoder.set_color(png::ColorType::Rgb);
+    encoder.set_depth(png::BitDepth::Eight);
+    encoder
+        .write_header()
+        .and_then(|mut w| w.write_image_data(&rgb))
+        .unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
 }

@@ -16,8 +16,10 @@
 //! G-buffer seen through the water surface, gathering the surface caustics splatted and
 //! denoised in the straight half-resolution view. Points behind that camera or outside its
 //! image get 0; points another surface hides in the low view blend no tap and take the
-//! nearest-depth fallback, the occluder's value. For the same camera seen straight at an even size it is plain upsampling
-//! up to the projection's rounding (`tests/gpu.rs`).
+//! nearest-depth fallback, the occluder's value; the output's w says which pixels blended
+//! taps (1) and which did not (0: outside, behind, or the fallback), so that a caller can tell
+//! the points the low view sees from the rest. For the same camera seen straight at an even
+//! size it is plain upsampling up to the projection's rounding (`tests/gpu.rs`).
 
 use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuTimer, Recorder, vk};
 
@@ -187,7 +189,8 @@ impl UpsamplePass {
 
     /// As [`UpsamplePass::record_timed`], but each high pixel's low coordinates and depth
     /// come from projecting its guide position into `camera`, the low image's camera (see
-    /// the module header).
+    /// the module header). The output's w is 1 where the pixel blended low texels that see a
+    /// surface like its own, 0 elsewhere.
     pub fn record_reprojected(
         &mut self,
         cmd: vk::CommandBuffer,

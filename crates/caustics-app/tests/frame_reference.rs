@@ -2,44 +2,46 @@
 //! renderer, scene file by scene file, layer by layer: the surface-caustics radiance and the
 //! volumetric radiance are compared separately with the 8x8-block mean relative error of
 //! `common::block_error` (its doc comment states the metric), over the pixels where both
-//! renderers see the same surface along a straight camera ray (`common::same_surface_mask`).
+//! renderers see the same surface along the camera path, refracted or mirrored at the water
+//! (`common::same_surface_mask`). The volumetric layer's contrast is compared too
+//! ([`CONTRAST_TOLERANCE`]): light that the beams focus or spread within a block leaves the
+//! block means alone.
 //!
 //! Settings of every comparison: 128x72 pixels, frame time 0, reference seed 1 with 10^6
-//! photons and 4 camera samples per pixel (reflected caustics and the diffuse bounce off,
-//! as in the GPU frame), GPU caustics map 256^2 and the scene's tessellation, denoise off:
-//! the blur has its own tests against its CPU twin (caustics-denoise `tests/gpu.rs`), and
-//! with it on the comparison would measure how far the blur spreads sharp shadows rather
-//! than whether the estimators agree.
+//! photons and 4 camera samples per pixel, reflected caustics as the scene says and the
+//! diffuse bounce off in both (`common::reference`), GPU caustics map 256^2 and the scene's
+//! tessellation, denoise off: the blur has its own tests against its CPU twin
+//! (caustics-denoise `tests/gpu.rs`), and with it on the comparison would measure how far
+//! the blur spreads sharp shadows rather than whether the estimators agree. Every number
+//! quoted below was measured on lavapipe with these settings.
 //!
-//! What the GPU frame leaves out today, and how each case deals with it:
-//! - Camera rays are straight (no refraction at the water): the comparable views are
-//!   cameras under the water looking at the floor; the above-water view of the default
-//!   scene is checked to differ ([`default_scene_from_above_differs_until_camera_rays_refract`]).
-//! - No extinction between the surface and the camera in the surface-caustics layer (the
-//!   combine runs without view transmittance): [`view_transmittance`] applies it here for
-//!   underwater cameras, so that the rest of the layer is tested.
-//! - Spot lights are refused ([`spot_light_is_refused_until_the_gpu_path_has_spots`]).
+//! What the GPU frame leaves out today (gpu_frame.rs's header), and how the cases deal with
+//! it:
+//! - Surface caustics on points the straight half-resolution view does not see (it is where
+//!   the splat lands them; the full-resolution view through the water gathers them by
+//!   reprojection): such pixels get the occluder's caustics or none. The surface layer is
+//!   compared only where `FrameImages::caustics_gathered` says the straight view sees the
+//!   point, and [`compare`] fails if that drops more than [`MAX_UNGATHERED`] of the pixels.
+//!   From below, the default scene's pillars and box hide parts of the walls that the water
+//!   mirrors (total internal reflection): those pixels had the box's caustics, block errors
+//!   up to 2.9.
+//! - The beams' eye rays are straight: the volumetric layer of a camera above the water
+//!   differs ([`default_scene_from_above_matches_at_the_surface_and_lacks_refracted_beams`]).
 //! - The beams ignore shadows that geometry above the water casts on it (step 1 traces
-//!   every water vertex), so the default scene's volumetric layer below its walls differs.
+//!   every water vertex), so the default scene's volumetric layer below its walls differs
+//!   ([`default_scene_from_below_matches_at_the_surface_and_lacks_shadowed_beams`]).
 //!
 //! Negative controls: each `Breakage` of one pass must fail the comparison of its layer on
 //! the `waves_below` scene, which shows that the tolerances below can catch a broken pass.
+//!
+//! `FRAME_REFERENCE_DUMP=<folder>` writes each comparison's layers as PNGs there and prints
+//! their block errors (`common::dump`), to see which pixels make an error.
 
 mod common;
 
 use caustics_app::gpu_frame::{Breakage, GpuFrameError};
 use caustics_core::image::ImageRgb;
 use common::*;
-
-/// Which pixels a case compares.
-#[derive(Clone, Copy, Debug)]
-enum View {
-    /// Where both renderers see the same surface along the camera path
-    /// (`common::same_surface_mask`).
-    SameSurface,
-    /// Every pixel.
-    Everything,
-}
 
 /// Largest mean block error of each layer that a case accepts.
 #[derive(Clone, Copy, Debug)]
@@ -48,40 +50,32 @@ struct Tolerance {
     volumetric: f32,
 }
 
-/// One comparison: a scene file, a camera preset, the pixels compared and the tolerances.
+/// One comparison: a scene file, a camera preset and the tolerances.
 #[derive(Clone, Copy, Debug)]
 struct Case {
     scene: &'static str,
     camera: &'static str,
-    view: View,
     tolerance: Tolerance,
 }
 
 /// Two crossing waves over an open floor, from under the water: every step of the method
 /// shows and nothing the GPU frame leaves out matters, so this is the case of the negative
-/// controls and of the convergence test.
+/// controls.
 ///
-/// Measured (lavapipe, this file's settings): surface 0.030 (0.037 at a 128^2 map, 0.029 at
-/// 512^2, 0.0285 at 1024^2: the map's part of the error is under 0.01 at 256^2; the rest is
-/// the half-resolution splat against the reference's tent filter at the floor's caustic
-/// lines); reference seed 1 against seed 2: 0.0004. Volumetric 0.145, the GPU about 13 %
-/// brighter everywhere (it does not change with the map, which the beams do not use); seed
-/// 1 against seed 2: 0.024 (only one photon in four splats its beams). That 13 % is a
-/// systematic difference of the beams that grows with the waves' focusing: the same scene
-/// with flat water agrees to 0.011 (seed to seed 0.016), with a quarter of the amplitude
-/// the GPU is 4 % brighter, with twice the amplitude 18 % darker (mean block error 0.20),
-/// while the surface layer agrees within 4 % at every amplitude. A likely cause: beams that
-/// fold through a focus are not convex, which the hull's plane clipping assumes (`beams.rs`
-/// header). That is left to the beams' owners, and the tolerance holds today's error with room for the
-/// reference's noise. The breakages measure: compression ratio ignored 0.35, constant
-/// phase 5.2, beams twice 1.2, splat without footprint 0.99.
+/// Measured: surface 0.030 (0.037 at a 128^2 map, 0.029 at 512^2, 0.0285 at 1024^2: the
+/// map's part is under 0.01 at 256^2, the rest is the half-resolution splat against the
+/// reference's tent filter at the floor's caustic lines); reference seed 1 against seed 2:
+/// 0.0004. Volumetric 0.079 (the GPU 9 % darker in all, up to 30 % in the blocks low on the
+/// left; the beams do not use the map); seed to seed 0.024 (only one photon in four splats
+/// its beams). The breakages measure: compression ratio ignored 0.216 (and the contrast of
+/// [`CONTRAST_TOLERANCE`]), constant phase 4.0, beams twice 0.80, splat without footprint
+/// 0.99 (surface).
 const WAVES_BELOW: Case = Case {
     scene: "waves_below",
     camera: "default",
-    view: View::SameSurface,
     tolerance: Tolerance {
         surface: 0.06,
-        volumetric: 0.22,
+        volumetric: 0.15,
     },
 };
 
@@ -91,7 +85,6 @@ const WAVES_BELOW: Case = Case {
 const THIN_OCCLUDER_BELOW: Case = Case {
     scene: "thin_occluder",
     camera: "below",
-    view: View::SameSurface,
     tolerance: Tolerance {
         surface: 0.06,
         volumetric: 0.05,
@@ -106,7 +99,6 @@ const THIN_OCCLUDER_BELOW: Case = Case {
 const DISPERSION_BELOW: Case = Case {
     scene: "dispersion",
     camera: "below",
-    view: View::SameSurface,
     tolerance: Tolerance {
         surface: 0.10,
         volumetric: 0.05,
@@ -114,39 +106,64 @@ const DISPERSION_BELOW: Case = Case {
 };
 
 /// `tests/scenes/spot.toml`'s `below` preset: a spot 3 m above waves, from under the water at
-/// the pool's edge. Tolerances as [`WAVES_BELOW`]'s, whose error sources (half-resolution
-/// splat at caustic lines, beams through foci) it shares.
+/// the pool's edge. Measured: surface 0.011 (0.024 at a 128^2 map, 0.0070 at 512^2, 0.0063
+/// at 1024^2), volumetric 0.036; seed to seed 0.0003 and 0.0041. Tolerances as
+/// [`WAVES_BELOW`]'s, whose error sources (half-resolution splat at caustic lines, beams
+/// through foci) it shares.
 const SPOT_BELOW: Case = Case {
     scene: "spot",
     camera: "below",
-    view: View::SameSurface,
     tolerance: WAVES_BELOW.tolerance,
 };
 
-/// The default scene's `below` preset. Surface measured 0.157 (0.182 at a 128^2 map, 0.158
-/// at 512^2, 0.157 at 1024^2): the pillars' and the box's narrow shadows and the walls'
-/// corners at half resolution; seed to seed 0.0025. Its volumetric layer differs (beams
-/// under the walls' shadow on the water, measured 2.5): see
+/// The default scene's `below` preset, which looks up at the water's mirror image of the
+/// pool as well as across the floor. Surface measured 0.163 over 140 blocks (worst 2.9): the
+/// pillars' narrow faces and shadows at half resolution, where the splat's depth tolerance
+/// lands the light of a lit face on the unlit one beside it; seed to seed 0.023 (the mirror
+/// image through the waves is noisy with 4 camera samples). Its volumetric layer differs
+/// (beams under the walls' shadow on the water, measured 0.99, worst block 22): see
 /// [`default_scene_from_below_matches_at_the_surface_and_lacks_shadowed_beams`].
 const DEFAULT_BELOW: Case = Case {
     scene: "default",
     camera: "below",
-    view: View::SameSurface,
     tolerance: Tolerance {
         surface: 0.25,
         volumetric: 0.30,
     },
 };
 
-/// The default scene's `above` preset, every pixel: the reference refracts the camera rays
-/// at the water, the GPU frame does not yet. The tolerances are those the below view
-/// accepts.
+/// The default scene's `above` preset: the floor and walls through the waves and the walls
+/// above the water. Surface measured 0.108 over 90 blocks (worst 1.3, at the far corner's
+/// rim, where the reflected caustics' half-resolution splat meets the wall's top edge); seed
+/// to seed 0.037 (the floor through the waves, 4 camera samples). Before the reference
+/// traced reflected caustics as the GPU does for this scene, 0.213. Volumetric measured
+/// 0.66: see [`default_scene_from_above_matches_at_the_surface_and_lacks_refracted_beams`].
 const DEFAULT_ABOVE: Case = Case {
     scene: "default",
     camera: "above",
-    view: View::SameSurface,
-    tolerance: DEFAULT_BELOW.tolerance,
+    tolerance: Tolerance {
+        surface: 0.20,
+        volumetric: 0.30,
+    },
 };
+
+/// Largest fraction of the compared pixels that the surface layer may leave out because the
+/// straight view does not see their point (`FrameImages::caustics_gathered`). Measured: 0 in
+/// the scenes without occluders over the floor, 3.5 % for the default scene from below,
+/// 1.1 % from above. More would mean the reprojection lost the points it should find.
+const MAX_UNGATHERED: f32 = 0.10;
+
+/// Largest relative difference between the GPU's and the reference's volumetric contrast
+/// (`common::contrast` over 2x2 cells: finer than the blocks, coarse enough that the
+/// reference's photon noise adds little). The compression ratio moves light between the
+/// pixels of a block (beams narrowed at foci, widened after them), which the block means
+/// hardly see. Measured, GPU against reference: waves 0.271 against 0.311 (-13 %; the
+/// reference's seed 2 measures 0.307), spot 0.535 against 0.529 (+1 %), thin occluder 0.305
+/// against 0.317 (-4 %); with the compression ratio ignored the waves measure 0.217 (-30 %).
+const CONTRAST_TOLERANCE: f32 = 0.2;
+
+/// Side of the cells of the volumetric contrast.
+const CONTRAST_CELL: u32 = 2;
 
 /// The block errors of both layers.
 #[derive(Clone, Copy, Debug)]
@@ -155,6 +172,21 @@ struct Errors {
     volumetric: BlockError,
     /// `common::chroma` of the surface-caustics layer: GPU, reference.
     surface_chroma: [f32; 2],
+    /// `common::contrast` of the volumetric layer: GPU, reference.
+    volumetric_contrast: [f32; 2],
+}
+
+impl Errors {
+    /// The GPU's volumetric contrast relative to the reference's, minus 1 (0 where the
+    /// reference has no volumetric light).
+    fn contrast_difference(&self) -> f32 {
+        let [gpu, reference] = self.volumetric_contrast;
+        if reference > 0.0 {
+            gpu / reference - 1.0
+        } else {
+            0.0
+        }
+    }
 }
 
 /// Renders `case` on the GPU (with a caustics map of `map`^2 and `breakage`) and with the
@@ -165,24 +197,22 @@ fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, 
     let camera = camera(&scene, case.camera);
     let gpu = render_gpu(&scene, &camera, map, breakage, &[])?.images;
     let reference = reference(case.scene, case.camera, PHOTONS);
-    let mask = match case.view {
-        View::SameSurface => same_surface_mask(&gpu, &reference),
-        View::Everything => all_pixels(),
-    };
+    let mask = same_surface_mask(&gpu, &reference);
     // The surface layer leaves out the pixels whose surface point the straight view, where
-    // the GPU splats the caustics, does not see (`FrameImages::caustics_gathered`).
+    // the GPU splats the caustics, does not see (the header's first limitation).
     let surface_mask: Vec<bool> = mask
         .iter()
         .zip(&gpu.caustics_gathered)
         .map(|(&m, &g)| m && g)
         .collect();
-    let count = |m: &[bool]| m.iter().filter(|&&m| m).count();
-    eprintln!(
-        "{}:{}: {} pixels compared, {} of them in the surface layer",
+    let count = |m: &[bool]| m.iter().filter(|&&m| m).count() as f32;
+    let ungathered = 1.0 - count(&surface_mask) / count(&mask);
+    assert!(
+        ungathered <= MAX_UNGATHERED,
+        "{}:{}: the straight view sees the points of only {:.1} % of the compared pixels",
         case.scene,
         case.camera,
-        count(&mask),
-        count(&surface_mask)
+        100.0 * (1.0 - ungathered)
     );
     let name = format!(
         "{}-{}-{map}{}",
@@ -190,18 +220,10 @@ fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, 
         case.camera,
         breakage.map_or(String::new(), |b| format!("-{b:?}"))
     );
-    dump(
-        &format!("{name}-surface"),
-        &gpu.surface_caustics,
-        &reference.surface_caustics,
-        &surface_mask,
-    );
-    dump(
-        &format!("{name}-volumetric"),
-        &gpu.volumetric,
-        &reference.volumetric,
-        &mask,
-    );
+    let (gs, rs) = (&gpu.surface_caustics, &reference.surface_caustics);
+    dump(&format!("{name}-surface"), gs, rs, &surface_mask);
+    let (gv, rv) = (&gpu.volumetric, &reference.volumetric);
+    dump(&format!("{name}-volumetric"), gv, rv, &mask);
     dump(
         &format!("{name}-beauty"),
         &gpu.beauty,
@@ -216,39 +238,37 @@ fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, 
             .map(|&d| glam::Vec3::splat(if d.is_finite() { d } else { 0.0 }))
             .collect(),
     };
-    dump(
-        &format!("{name}-depth"),
-        &depth(&gpu.depth),
-        &depth(&reference.depth.pixels),
-        &mask,
-    );
+    let (gd, rd) = (depth(&gpu.depth), depth(&reference.depth.pixels));
+    dump(&format!("{name}-depth"), &gd, &rd, &mask);
     let errors = Errors {
-        surface: block_error(
-            &gpu.surface_caustics,
-            &reference.surface_caustics,
-            &surface_mask,
-        ),
-        volumetric: block_error(&gpu.volumetric, &reference.volumetric, &mask),
-        surface_chroma: [
-            chroma(&gpu.surface_caustics, &surface_mask),
-            chroma(&reference.surface_caustics, &surface_mask),
+        surface: block_error(gs, rs, &surface_mask),
+        volumetric: block_error(gv, rv, &mask),
+        surface_chroma: [chroma(gs, &surface_mask), chroma(rs, &surface_mask)],
+        volumetric_contrast: [
+            contrast(gv, &mask, CONTRAST_CELL),
+            contrast(rv, &mask, CONTRAST_CELL),
         ],
     };
+    let [gc, rc] = errors.volumetric_contrast;
     eprintln!(
-        "{}:{} map {map}^2{}: surface {} (tolerance {}); volumetric {} (tolerance {})",
+        "{}:{} map {map}^2{}: surface {} (tolerance {}); volumetric {} (tolerance {}), \
+         contrast {gc:.4} against {rc:.4} ({:+.3}, tolerance {CONTRAST_TOLERANCE}); {:.1} % of \
+         the pixels left out of the surface layer",
         case.scene,
         case.camera,
         breakage.map_or(String::new(), |b| format!(", broken: {b:?}")),
         errors.surface,
         case.tolerance.surface,
         errors.volumetric,
-        case.tolerance.volumetric
+        case.tolerance.volumetric,
+        errors.contrast_difference(),
+        100.0 * ungathered
     );
     Ok(errors)
 }
 
-/// Renders `case` with both renderers, asserts both layers are within its tolerances and
-/// returns the errors.
+/// Renders `case` with both renderers, asserts both layers and the volumetric contrast are
+/// within its tolerances and returns the errors.
 fn check_scene(case: &Case) -> Errors {
     let e = compare(case, MAP, None)
         .unwrap_or_else(|e| panic!("{}:{}: the GPU frame failed: {e}", case.scene, case.camera));
@@ -263,6 +283,15 @@ fn check_scene(case: &Case) -> Errors {
         t.surface,
         e.volumetric,
         t.volumetric
+    );
+    assert!(
+        e.contrast_difference().abs() <= CONTRAST_TOLERANCE,
+        "{}:{}: the volumetric contrast differs: GPU {}, reference {} (tolerance {})",
+        case.scene,
+        case.camera,
+        e.volumetric_contrast[0],
+        e.volumetric_contrast[1],
+        CONTRAST_TOLERANCE
     );
     e
 }
@@ -295,10 +324,11 @@ fn dispersion_from_below_matches_the_reference() {
     );
 }
 
-/// The surface caustics of the default scene from below match; its volumetric layer does
-/// not yet, because the beams light the water that the pool walls shadow (step 1 has no
-/// shadow test, unlike the caustics-map trace). When the beams cull shadowed water this
-/// test fails: then make it `check_scene(&DEFAULT_BELOW)`.
+/// The surface caustics of the default scene from below match, the water's mirror image of
+/// the pool included; its volumetric layer does not yet, because the beams light the water
+/// that the pool walls shadow (step 1 has no shadow test, unlike the caustics-map trace).
+/// When the beams cull shadowed water this test fails: then make it
+/// `check_scene(&DEFAULT_BELOW)`.
 #[test]
 fn default_scene_from_below_matches_at_the_surface_and_lacks_shadowed_beams() {
     let e = compare(&DEFAULT_BELOW, MAP, None).expect("the default scene renders");
@@ -317,20 +347,24 @@ fn default_scene_from_below_matches_at_the_surface_and_lacks_shadowed_beams() {
     );
 }
 
-/// From above the water the GPU frame's straight camera rays see the pool floor where the
-/// reference's refracted rays see another part of it (and the GPU has no view
-/// transmittance), so the image-wide comparison fails today. When camera rays refract at
-/// the water this test fails: then make it `check_scene(&DEFAULT_ABOVE)`.
+/// From above the water the camera rays refract and reflect at the waves in both renderers,
+/// and the surface caustics match; the beams' eye rays are still straight (neither refracted
+/// nor dimmed by the Fresnel transmittance), so the volumetric layer does not. When the
+/// beams' eye rays refract this test fails: then make it `check_scene(&DEFAULT_ABOVE)`.
 #[test]
-fn default_scene_from_above_differs_until_camera_rays_refract() {
+fn default_scene_from_above_matches_at_the_surface_and_lacks_refracted_beams() {
     let e = compare(&DEFAULT_ABOVE, MAP, None).expect("the default scene renders");
     let t = DEFAULT_ABOVE.tolerance;
     assert!(
-        e.surface.mean > t.surface || e.volumetric.mean > t.volumetric,
-        "the default scene from above now matches the reference (surface {}, volumetric \
-         {}): camera rays seem to refract at the water; replace this test by \
-         check_scene(&DEFAULT_ABOVE)",
+        e.surface.mean <= t.surface,
+        "surface caustics differ: {} (tolerance {})",
         e.surface,
+        t.surface
+    );
+    assert!(
+        e.volumetric.mean > t.volumetric,
+        "the default scene's volumetric layer from above now matches ({}): the beams' eye \
+         rays seem to refract at the water; replace this test by check_scene(&DEFAULT_ABOVE)",
         e.volumetric
     );
 }
@@ -342,7 +376,7 @@ fn spot_light_from_below_matches_the_reference() {
     check_scene(&SPOT_BELOW);
 }
 
-/// A breakage must push its layer's error past the tolerance.
+/// A breakage must push its layer's block error past the tolerance.
 fn assert_breakage_fails(breakage: Breakage, surface: bool) {
     let e = compare(&WAVES_BELOW, MAP, Some(breakage)).expect("the broken frame renders");
     let (got, tolerance, layer) = if surface {
@@ -356,8 +390,22 @@ fn assert_breakage_fails(breakage: Breakage, surface: bool) {
     );
 }
 
+/// Ignoring the compression ratio keeps each beam's irradiance where it should narrow or
+/// widen: the light is spread more evenly (contrast 0.217 against the reference's 0.311,
+/// the unbroken GPU's 0.271) and 17 % more of it in all (GPU over reference 1.075, unbroken
+/// 0.914), so both the contrast and the block error (0.216 against the unbroken 0.079) see
+/// it.
 #[test]
 fn ignoring_the_compression_ratio_fails_the_comparison() {
+    let e = compare(&WAVES_BELOW, MAP, Some(Breakage::IgnoreCompression))
+        .expect("the broken frame renders");
+    assert!(
+        e.contrast_difference().abs() > CONTRAST_TOLERANCE,
+        "IgnoreCompression went unnoticed by the volumetric contrast: GPU {}, reference {} \
+         (tolerance {CONTRAST_TOLERANCE})",
+        e.volumetric_contrast[0],
+        e.volumetric_contrast[1]
+    );
     assert_breakage_fails(Breakage::IgnoreCompression, false);
 }
 
@@ -376,16 +424,34 @@ fn a_splat_not_divided_by_its_footprint_fails_the_comparison() {
     assert_breakage_fails(Breakage::NoFootprint, true);
 }
 
+/// Largest ratio of the spot case's surface error at a 512^2 map to that at 128^2.
+/// Measured 0.0070 / 0.0243 = 0.29 (0.0112 at 256^2, 0.0063 at 1024^2, where the
+/// half-resolution splat's share is left; the reference's seed to seed 0.0003): in this
+/// case the map's resolution dominates the error.
+const SPOT_CONVERGENCE: f32 = 0.5;
+
 /// The GPU's surface caustics approach the reference as the caustics map grows: the error
-/// at 512^2 is below that at 128^2 (measured 0.029 and 0.037; the beams do not use the map,
-/// so only the surface layer is checked).
+/// at 512^2 is below that at 128^2 (the issue's requirement; the beams do not use the map,
+/// so only the surface layer is checked). The spot case, whose error the map dominates,
+/// must at least halve it; the waves case, where the half-resolution splat's error at the
+/// floor's caustic lines is most of it, must lower it (measured 0.0372 and 0.0291; seed to
+/// seed 0.0004).
 #[test]
 fn surface_error_falls_as_the_caustics_map_grows() {
+    let coarse = compare(&SPOT_BELOW, 128, None).expect("renders at 128^2");
+    let fine = compare(&SPOT_BELOW, 512, None).expect("renders at 512^2");
+    assert!(
+        fine.surface.mean < SPOT_CONVERGENCE * coarse.surface.mean,
+        "spot: surface error at 512^2 ({}) is not below {SPOT_CONVERGENCE} x that at 128^2 \
+         ({})",
+        fine.surface,
+        coarse.surface
+    );
     let coarse = compare(&WAVES_BELOW, 128, None).expect("renders at 128^2");
     let fine = compare(&WAVES_BELOW, 512, None).expect("renders at 512^2");
     assert!(
         fine.surface.mean < coarse.surface.mean,
-        "surface error at 512^2 ({}) is not below that at 128^2 ({})",
+        "waves: surface error at 512^2 ({}) is not below that at 128^2 ({})",
         fine.surface,
         coarse.surface
     );

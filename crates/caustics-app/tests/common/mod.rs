@@ -158,11 +158,6 @@ pub fn same_surface_mask(gpu: &FrameImages, reference: &Layers) -> Vec<bool> {
         .collect()
 }
 
-/// Every pixel.
-pub fn all_pixels() -> Vec<bool> {
-    vec![true; (WIDTH * HEIGHT) as usize]
-}
-
 /// The comparison of one layer.
 #[derive(Clone, Copy, Debug)]
 pub struct BlockError {
@@ -395,4 +390,36 @@ pub fn dump(name: &str, gpu: &ImageRgb, reference: &ImageRgb, mask: &[bool]) {
         .write_header()
         .and_then(|mut w| w.write_image_data(&rgb))
         .unwrap_or_else(|e| panic!("cannot write {}: {e}", path.display()));
+}
+
+/// Contrast of `image` over the `mask`ed pixels: the standard deviation over the mean of
+/// the `cell` x `cell` cell means of the channel sum, counting cells whose pixels are all in
+/// the mask. Focused light (beams through the waves' foci, caustic lines) raises it; the
+/// same light spread evenly lowers it while the 8x8 block means may stay.
+pub fn contrast(image: &ImageRgb, mask: &[bool], cell: u32) -> f32 {
+    let mut values = Vec::new();
+    for cy in 0..image.height / cell {
+        for cx in 0..image.width / cell {
+            let (mut sum, mut all) = (0.0f64, true);
+            for y in cy * cell..(cy + 1) * cell {
+                for x in cx * cell..(cx + 1) * cell {
+                    let i = (x + image.width * y) as usize;
+                    all &= mask[i];
+                    let p = image.pixels[i];
+                    sum += f64::from(p.x + p.y + p.z);
+                }
+            }
+            if all {
+                values.push(sum / f64::from(cell * cell));
+            }
+        }
+    }
+    let n = values.len() as f64;
+    let mean = values.iter().sum::<f64>() / n;
+    let variance = values.iter().map(|v| (v - mean).powi(2)).sum::<f64>() / n;
+    if mean > 0.0 {
+        (variance.sqrt() / mean) as f32
+    } else {
+        0.0
+    }
 }

@@ -32,9 +32,10 @@
 //! 3. read-back ([`GpuRenderer::read_back`], or both steps as
 //!    [`GpuRenderer::render_frame`]): [`FrameImages`] with beauty, direct, surface caustics
 //!    (radiance, and the irradiance), volumetric and environment layers, the view
-//!    transmittance, the G-buffer's depth (path length), normal and albedo, and the per-pass
-//!    GPU milliseconds; [`GpuRenderer::intermediate`] reads back any pass's output of that
-//!    frame on request ([`Intermediate`], for golden-image tests).
+//!    transmittance, whether the straight view sees each pixel's point (the caustics'
+//!    reprojection found it), the G-buffer's depth (path length), normal and albedo, and the
+//!    per-pass GPU milliseconds; [`GpuRenderer::intermediate`] reads back any pass's output
+//!    of that frame on request ([`Intermediate`], for golden-image tests).
 //!
 //! [`GpuRenderSettings::breakage`] (hidden) breaks one pass on purpose, for the negative
 //! controls of `tests/frame_reference.rs`.

@@ -31,7 +31,8 @@
 //! texels; the rest is neither read nor written.
 //!
 //! - **RGB image** (`vec4 rgb[width * height]`): linear RGB in `xyz`; `w` is ignored on
-//!   reading and written as 0 by every pass. Caustics irradiance in W/m^2, radiance in
+//!   reading and written as 0 by every pass but [`UpsamplePass::record_reprojected`], which
+//!   writes 1 where it blended taps that see the pixel's point (its module header). Caustics irradiance in W/m^2, radiance in
 //!   W m^-2 sr^-1, albedo and transmittance unitless. A splat pass may `atomicAdd` into the
 //!   `x`, `y`, `z` floats of each texel.
 //! - **Guide** ([`GuideView`], two buffers of the same size): `position_depth` holds the world

@@ -394,7 +394,10 @@ fn assert_breakage_fails(breakage: Breakage, surface: bool) {
 /// widen: the light is spread more evenly (contrast 0.217 against the reference's 0.311,
 /// the unbroken GPU's 0.271) and 17 % more of it in all (GPU over reference 1.075, unbroken
 /// 0.914), so both the contrast and the block error (0.216 against the unbroken 0.079) see
-/// it.
+/// it. A mask that compared the GPU's path lengths as view depths kept only the 19 blocks
+/// near the view axis, where the breakage's extra light (GPU over reference 0.921 unbroken,
+/// 1.017 broken) happened to cancel the unbroken beams' deficit: block error 0.043 against
+/// 0.074 there. That deficit (flat water agrees to 0.011) is left to the beams' owners.
 #[test]
 fn ignoring_the_compression_ratio_fails_the_comparison() {
     let e = compare(&WAVES_BELOW, MAP, Some(Breakage::IgnoreCompression))

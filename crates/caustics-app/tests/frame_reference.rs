@@ -67,7 +67,10 @@ struct Case {
 /// reference's tent filter at the floor's caustic lines); reference seed 1 against seed 2:
 /// 0.0004. Volumetric 0.079 (the GPU 9 % darker in all, up to 30 % in the blocks low on the
 /// left; the beams do not use the map); seed to seed 0.024 (only one photon in four splats
-/// its beams). The breakages measure: compression ratio ignored 0.216 (and the contrast of
+/// its beams). That deficit grows with the waves' focusing, so it is the beams' at foci: with
+/// the amplitudes scaled by 0 the volumetric error is 0.011 (GPU over reference 0.998), by
+/// 0.25 0.011 (0.999), by 2 0.30 (0.667), while the surface layer stays within 0.04. It is
+/// left to the beams' owners. The breakages measure: compression ratio ignored 0.216 (and the contrast of
 /// [`CONTRAST_TOLERANCE`]), constant phase 4.0, beams twice 0.80, splat without footprint
 /// 0.99 (surface).
 const WAVES_BELOW: Case = Case {
@@ -397,7 +400,7 @@ fn assert_breakage_fails(breakage: Breakage, surface: bool) {
 /// it. A mask that compared the GPU's path lengths as view depths kept only the 19 blocks
 /// near the view axis, where the breakage's extra light (GPU over reference 0.921 unbroken,
 /// 1.017 broken) happened to cancel the unbroken beams' deficit: block error 0.043 against
-/// 0.074 there. That deficit (flat water agrees to 0.011) is left to the beams' owners.
+/// 0.074 there.
 #[test]
 fn ignoring_the_compression_ratio_fails_the_comparison() {
     let e = compare(&WAVES_BELOW, MAP, Some(Breakage::IgnoreCompression))

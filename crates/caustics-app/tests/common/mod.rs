@@ -198,41 +198,18 @@ const DARK_FLOOR: f32 = 0.05;
 /// Returns the mean and the worst block error; no compared block is an error of
 /// `f32::INFINITY` (a view where nothing compares must not pass).
 pub fn block_error(gpu: &ImageRgb, reference: &ImageRgb, mask: &[bool]) -> BlockError {
-    assert_eq!((gpu.width, gpu.height), (reference.width, reference.height));
-    let (bw, bh) = (gpu.width / BLOCK, gpu.height / BLOCK);
-    let mut blocks = Vec::new();
-    for by in 0..bh {
-        for bx in 0..bw {
-            let (mut g, mut r, mut n) = (Vec3::ZERO, Vec3::ZERO, 0u32);
-            for y in by * BLOCK..(by + 1) * BLOCK {
-                for x in bx * BLOCK..(bx + 1) * BLOCK {
-                    let i = (x + gpu.width * y) as usize;
-                    if mask[i] {
-                        g += gpu.pixels[i];
-                        r += reference.pixels[i];
-                        n += 1;
-                    }
-                }
-            }
-            if n as f32 >= MIN_BLOCK_COVERAGE * (BLOCK * BLOCK) as f32 {
-                blocks.push((g / n as f32, r / n as f32));
-            }
-        }
-    }
-    if blocks.is_empty() {
+    let errors: Vec<f32> = block_error_grid(gpu, reference, mask)
+        .into_iter()
+        .flatten()
+        .flatten()
+        .collect();
+    if errors.is_empty() {
         return BlockError {
             mean: f32::INFINITY,
             worst: f32::INFINITY,
             blocks: 0,
         };
     }
-    let l1 = |v: Vec3| v.x.abs() + v.y.abs() + v.z.abs();
-    let scale = blocks.iter().map(|&(_, r)| l1(r)).sum::<f32>() / blocks.len() as f32;
-    let floor = (DARK_FLOOR * scale).max(f32::MIN_POSITIVE);
-    let errors: Vec<f32> = blocks
-        .iter()
-        .map(|&(g, r)| l1(g - r) / l1(r).max(floor))
-        .collect();
     BlockError {
         mean: errors.iter().sum::<f32>() / errors.len() as f32,
         worst: errors.iter().copied().fold(0.0, f32::max),
@@ -256,13 +233,14 @@ pub fn chroma(image: &ImageRgb, mask: &[bool]) -> f32 {
     }
 }
 
-/// Per-block relative errors of `gpu` against `reference` as [`block_error`] measures them,
-/// row by row, `None` for blocks that do not count: for the diagnostics of [`dump`].
+/// Per-block relative errors of `gpu` against `reference` as [`block_error`] defines them,
+/// row by row, `None` for blocks that do not count.
 pub fn block_error_grid(
     gpu: &ImageRgb,
     reference: &ImageRgb,
     mask: &[bool],
 ) -> Vec<Vec<Option<f32>>> {
+    assert_eq!((gpu.width, gpu.height), (reference.width, reference.height));
     let (bw, bh) = (gpu.width / BLOCK, gpu.height / BLOCK);
     let l1 = |v: Vec3| v.x.abs() + v.y.abs() + v.z.abs();
     let mut means = vec![vec![None; bw as usize]; bh as usize];

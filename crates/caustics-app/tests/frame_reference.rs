@@ -70,9 +70,9 @@ struct Case {
 /// its beams). That deficit grows with the waves' focusing, so it is the beams' at foci: with
 /// the amplitudes scaled by 0 the volumetric error is 0.011 (GPU over reference 0.998), by
 /// 0.25 0.011 (0.999), by 2 0.30 (0.667), while the surface layer stays within 0.04. It is
-/// left to the beams' owners. The breakages measure: compression ratio ignored 0.216 (and the contrast of
-/// [`CONTRAST_TOLERANCE`]), constant phase 4.0, beams twice 0.80, splat without footprint
-/// 0.99 (surface).
+/// left to the beams' owners. The breakages measure: compression ratio ignored 0.216 (and
+/// the contrast of [`CONTRAST_TOLERANCE`]), constant phase 4.0, beams twice 0.80, splat
+/// without footprint 0.99 (surface).
 const WAVES_BELOW: Case = Case {
     scene: "waves_below",
     camera: "default",

@@ -64,8 +64,8 @@ pub struct GpuFrame {
 }
 
 /// Renders `scene` from `camera` on a validated context at [`WIDTH`] x [`HEIGHT`], frame time
-/// 0, denoise as the scene asks, the one-bounce map off, and reads back `capture`; fails the test on any validation
-/// error or leak.
+/// 0, denoise as the scene asks, the one-bounce map off, and reads back `capture`; fails the
+/// test on any validation error or leak.
 pub fn render_gpu(
     scene: &Scene,
     camera: &Camera,
@@ -277,8 +277,9 @@ pub fn block_error_grid(
 
 /// When the environment variable `FRAME_REFERENCE_DUMP` names a folder: writes
 /// `<name>.png` there (the GPU layer left, the reference right, the mask and the absolute
-/// difference below them, all scaled by the same exposure) and prints the per-block errors, to see which pixels
-/// make a comparison's error. Does nothing otherwise.
+/// difference below them, all scaled by the same exposure, 4x enlarged), prints the
+/// per-block errors and the six worst blocks' means, to see which pixels make a
+/// comparison's error. Does nothing otherwise.
 pub fn dump(name: &str, gpu: &ImageRgb, reference: &ImageRgb, mask: &[bool]) {
     let Some(dir) = std::env::var_os("FRAME_REFERENCE_DUMP") else {
         return;
@@ -316,7 +317,8 @@ pub fn dump(name: &str, gpu: &ImageRgb, reference: &ImageRgb, mask: &[bool]) {
             }
         }
         eprintln!(
-            "  block ({bx}, {by}) pixels x {}.., y {}..: error {e:.2}, {n} pixels, GPU mean {:.3?}, reference {:.3?}",
+            "  block ({bx}, {by}) from pixel ({}, {}): error {e:.2} over {n} pixels, GPU \
+             mean {:.3?}, reference {:.3?}",
             bx * BLOCK,
             by * BLOCK,
             (g / n as f32).to_array(),

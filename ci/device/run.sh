@@ -33,6 +33,15 @@ fi
 gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/null | head -1)
 .device/caustics info --validate > "$out/info.txt" 2>&1
 sed -n '/^vulkan:/,$p' "$out/info.txt"
+# QUICK=1, for a call with little device time left: the GPU frame (30 frames) and the trace
+# backends at three ray counts (3 runs each), their own tables only, then stop.
+if [ "${QUICK:-0}" = 1 ]; then
+    echo "== GPU: $gpu"
+    timeout 100 .device/caustics bench --frames 30 --warmup 5 --json "$out/bench_frame.json" 2>&1
+    timeout 100 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 256,1024,2048 \
+        --repeat 3 --json "$out/bench_trace.json" 2>&1
+    exit 0
+fi
 # Trace-backend throughput; the tables go to the terminal, the rows to the final table.
 bench_start=$SECONDS
 bench_gpu=$(timeout 150 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --json "$out/bench_trace.json" 2>&1)

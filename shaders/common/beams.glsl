@@ -47,6 +47,9 @@ layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer Re
     RefractedVertex v[];
 };
 
+// The graphics pipeline's push constants; the compute gather (beam_gather.glsl) defines
+// BEAMS_OWN_PUSH and declares its own.
+#ifndef BEAMS_OWN_PUSH
 layout(push_constant) uniform BeamPush {
     UintArray indices;          // water index buffer, 3 per triangle
     WaterVertexArray water;     // water vertices
@@ -62,6 +65,7 @@ layout(push_constant) uniform BeamPush {
     float threshold;
     uint flags;
 } pc;
+#endif
 
 // Triangle `face` (0..7) of the hull of caps a (top) and b (bottom), in the order and
 // orientation of caustics_core::beam::beam_hull once the caps are oriented (the geometry

@@ -25,8 +25,11 @@ layout(push_constant) uniform Push {
     uint count;
     float ior;
     uint mask;
-    uint pad;
+    uint flags;
+    Vec4Array points;
 } pc;
+
+#define FLAG_SHADOW_CULLING 1u
 
 void main() {
     uint i = workload_index();
@@ -58,4 +61,7 @@ void main() {
     ray.pad0 = status;
     ray.pad1 = floatBitsToUint(transmittance);
     pc.rays.rays[i] = ray;
+    if ((pc.flags & FLAG_SHADOW_CULLING) != 0u) {
+        pc.points.v[i] = vec4(p, status == STATUS_HIT ? 1.0 : 0.0);
+    }
 }

@@ -5,6 +5,10 @@
 // and the tracer's hits. Outputs, for every vertex i < count: positions[i] = (hit point, 1)
 // for a hit, (water vertex, 0) otherwise; vertices[i] = RefractedVertex (direction, distance,
 // ids, final status: a traced ray that hit nothing becomes STATUS_MISS, transmittance).
+// With shadow culling (flags bit 0), a hit whose water vertex the light does not see
+// (visible[i] == 0, the visibility query from rays.comp's points) becomes STATUS_SHADOWED
+// with transmittance 0: its position stays valid (w = 1), so the compression ratios and
+// the beams' geometry are kept, and the beams interpolate no light from it.
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_GOOGLE_include_directive : require
@@ -22,10 +26,11 @@ layout(push_constant) uniform Push {
     Vec4Array positions;
     RefractedVertexArray vertices;
     uint count;
-    uint pad0;
-    uint pad1;
-    uint pad2;
+    uint flags;
+    UintArray visible;
 } pc;
+
+#define FLAG_SHADOW_CULLING 1u
 
 void main() {
     uint i = workload_index();
@@ -45,6 +50,10 @@ void main() {
             out_v.instance = hit.instance;
             out_v.primitive = hit.primitive;
             position = vec4(ray.origin + hit.t * ray.direction, 1.0);
+            if ((pc.flags & FLAG_SHADOW_CULLING) != 0u && pc.visible.u[i] == 0u) {
+                out_v.status = STATUS_SHADOWED;
+                out_v.transmittance = 0.0;
+            }
         }
     }
     pc.positions.v[i] = position;

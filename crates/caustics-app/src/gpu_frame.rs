@@ -20,8 +20,10 @@
 //!    "caustics map" (`CausticsMapPass`), "trace caustics maps" (`CausticsMapTrace`: the
 //!    refracted map, plus the one-bounce and reflected maps when toggled on), the camera
 //!    G-buffers (inside the "surface splat" scope since they serve it), "surface splat"
-//!    (`SplatPass`, half resolution, every traced map with its light path's weights), "beams" (`BeamPass`,
-//!    full resolution, then copied into a buffer for the combine), "denoise surface
+//!    (`SplatPass`, half resolution, every traced map with its light path's weights), "beams"
+//!    (for a camera in the water `BeamPass`, full resolution, copied into a buffer for the
+//!    combine; for a camera above the water `BeamGather` along each pixel's refracted ray,
+//!    see below), "denoise surface
 //!    caustics" (`BlurPass`, skipped when denoise is off), "upsample" (`UpsamplePass`, half
 //!    to full by reprojection), when the sky lights the scene "sky light" (sky probes,
 //!    `GBufferPass::record_sky_probes`), "denoise sky light" and "upsample sky light",
@@ -67,6 +69,15 @@
 //!   The combine takes the main surface's direct light and the view transmittance, and adds
 //!   the volumetric, environment and mirror-image direct radiance after it: beauty = direct
 //!   + surface caustics + volumetric + environment.
+//! - Volumetrics (`BeamGather`, `caustics_raster::beam_gather`): for a camera above the
+//!   water, the in-scattered light is gathered per pixel along the camera ray refracted at
+//!   the G-buffer's water point, intersected with every beam it can cross, over its part in
+//!   the water only (extinction from the water point), times the Fresnel transmittance
+//!   `(1 - R) (n_air / n_water)^2`, as the reference's camera paths gather their fluence
+//!   grid after a refraction; for a camera in the water the rasterised hulls along straight
+//!   eye rays (`BeamPass`). Step 1 traces with shadow culling (`RefractedMeshParams::
+//!   shadow_culling`), so water that geometry above it shadows (the default pool's walls)
+//!   sends no beams, as the caustics-map trace sends no rays.
 //! - Sky light on diffuse surfaces (`environment.lights_scene`, the reference's sky probes):
 //!   four cosine-distributed probes per half-resolution pixel from the straight view's
 //!   surfaces, followed through the water like camera rays (Snell's window from below),
@@ -82,8 +93,6 @@
 //!   mirror image. A sky probe is taken to be in the water only when its first hit is the
 //!   surface seen from below: one that leaves the water body sideways under the surface's
 //!   edge (no pool walls) sees the sky unattenuated.
-//! - The beams' eye rays are straight: the volumetric layer of a camera above the water is
-//!   neither refracted nor dimmed by the Fresnel transmittance.
 //! - The one-bounce map (`[render] bounce`) sends the albedo times the light a surface
 //!   receives along the mirror direction (the seed's one-bounce map), where the reference
 //!   renderer scatters it diffusely: the same flux, spread differently. Its rays are traced
@@ -93,9 +102,10 @@
 //! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
 //!   caustics-map trace (step 3) takes all three.
 //! - Beams are drawn at full resolution and not blurred ("denoise volumetrics" is not run).
-//! - Beams start from every water vertex: step 1 has no shadow test, so water that geometry
-//!   above it shadows (the default pool's walls) still sends beams, while the caustics-map
-//!   trace culls it (`shadow_culling`).
+//! - The gathered beams of a camera above the water (water surfaces generated on a grid; a
+//!   mesh surface falls back to the straight hulls) follow the G-buffer's main branch only:
+//!   no medium is seen in the water's mirror image, and under dispersion the green channel's
+//!   refraction serves all three.
 
 use std::f32::consts::PI;
 use std::sync::Arc;
@@ -117,10 +127,10 @@ use caustics_gpu::{
     Recorder, vk,
 };
 use caustics_raster::{
-    Accept, BeamCamera, BeamInputs, BeamPass, BeamSettings, CameraBasis, CausticsMapInputs,
-    CausticsMapPass, DirectInputs, DirectPass, GBufferInputs, GBufferOutputs, GBufferPass,
-    GBufferWater, LightView, PinholeCamera, SkyProbes, SplatInputs, SplatMap, SplatPass, SplatPath,
-    TexelFlux, WaterMeshBuffers, grid_bounds,
+    Accept, BeamCamera, BeamGather, BeamGatherInputs, BeamInputs, BeamPass, BeamSettings,
+    CameraBasis, CausticsMapInputs, CausticsMapPass, DirectInputs, DirectPass, GBufferInputs,
+    GBufferOutputs, GBufferPass, GBufferWater, LightView, PinholeCamera, SkyProbes, SplatInputs,
+    SplatMap, SplatPass, SplatPath, TexelFlux, WaterGridLayout, WaterMeshBuffers, grid_bounds,
 };
 use caustics_trace::workloads::{
     CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh, RefractedMeshInputs,
@@ -213,6 +223,10 @@ pub enum Breakage {
     /// Splat: the splatted flux (W) is passed on as irradiance, not divided by the pixel's
     /// world-space footprint.
     NoFootprint,
+    /// Beams: a camera above the water gets the rasterised hulls along straight eye rays
+    /// (attenuated over their whole length, no refraction, no Fresnel weight) instead of
+    /// the gather along its refracted rays.
+    StraightBeamsAbove,
 }
 
 /// An intermediate buffer of the last frame, for debug read-back
@@ -304,6 +318,8 @@ pub struct GpuRenderer {
     gbuffer_half: GBufferPass,
     splat: SplatPass,
     beams: BeamPass,
+    /// The beams of a camera above the water, gathered along its refracted rays.
+    beam_gather: BeamGather,
     blur: BlurPass,
     upsample: UpsamplePass,
     combine: CombinePass,
@@ -424,6 +440,8 @@ impl GpuRenderer {
                 .map_err(|e| pass_err("G-buffer")(&e))?,
             splat: SplatPass::new(&ctx, hw, hh).map_err(|e| pass_err("splat")(&e))?,
             beams: BeamPass::new(&ctx, &beam_settings).map_err(|e| pass_err("beams")(&e))?,
+            beam_gather: BeamGather::new(&ctx, &beam_settings)
+                .map_err(|e| pass_err("beams")(&e))?,
             blur: BlurPass::new(&ctx, "denoise surface caustics", hw, hh)
                 .map_err(|e| pass_err("blur")(&e))?,
             upsample: UpsamplePass::new(&ctx, "upsample", w, h)
@@ -543,10 +561,12 @@ impl GpuRenderer {
             },
             _ => medium,
         };
-        let no_footprint = self.settings.breakage == Some(Breakage::NoFootprint);
+        let breakage = self.settings.breakage;
+        let no_footprint = breakage == Some(Breakage::NoFootprint);
         let ior = scene.water.ior;
         let triangle_count = self.water.index_count / 3;
         let camera_in_water = point_in_water(&grid, &scene.water, basis.origin);
+        let grid_layout = WaterGridLayout::of(&scene.water, &grid);
         // caustics-reference's camera paths: channel 0's IOR, or under dispersion the green
         // channel's, the branch its G-buffer follows.
         let dispersive = ior.x != ior.y || ior.y != ior.z;
@@ -611,6 +631,7 @@ impl GpuRenderer {
                             light,
                             ior: ior.y,
                             mask: MASK_OBJECTS,
+                            shadow_culling: true,
                         },
                     },
                 )
@@ -673,8 +694,7 @@ impl GpuRenderer {
                 colour_count: this.instance_count,
                 mask: MASK_OBJECTS,
             };
-            let g = this
-                .gbuffer
+            this.gbuffer
                 .record_through_water(cmd, tracer, &g_inputs(basis), &water_view)
                 .map_err(|e| pass_err("G-buffer")(&e))?;
             let gh = this
@@ -724,64 +744,100 @@ impl GpuRenderer {
             };
             timer.end(cmd);
             full(&this.rec);
-            // Steps 4-6.
+            // Steps 4-6: rasterised hulls for a camera in the water, where eye rays are
+            // straight; from above, the compute gather along each pixel's refracted ray.
             timer.begin(cmd, "beams");
-            let beams = this
-                .beams
-                .record(
-                    cmd,
-                    &BeamInputs {
-                        water: &mesh.vertices,
-                        indices: &mesh.indices,
-                        vertex_count: mesh.vertex_count,
-                        triangle_count,
-                        refracted_positions: refr.positions,
-                        refracted_vertices: refr.vertices,
-                        ratios: refr.ratios,
-                        light: scene.light,
-                        medium: &beam_medium,
-                        camera: beam_camera,
-                    },
-                )
-                .map_err(|e| pass_err("beams")(&e))?;
-            let radiance = beams.radiance;
-            this.rec
-                .barrier(
-                    cmd,
-                    &[ImageBarrier::new(
-                        radiance,
-                        Access::ShaderRead,
-                        Access::TransferRead,
-                    )],
-                    &[BufferBarrier::new(
-                        &this.volumetric,
-                        Access::ShaderRead,
-                        Access::TransferWrite,
-                    )],
-                )
-                .map_err(|e| pass_err("beams")(&e))?;
-            this.rec
-                .copy_image_to_buffer(cmd, radiance, &this.volumetric, 0)
-                .map_err(|e| pass_err("beams")(&e))?;
-            this.rec
-                .barrier(
-                    cmd,
-                    &[ImageBarrier::new(
-                        radiance,
-                        Access::TransferRead,
-                        Access::ShaderRead,
-                    )],
-                    &[BufferBarrier::new(
-                        &this.volumetric,
-                        Access::TransferWrite,
-                        Access::ShaderRead,
-                    )],
-                )
-                .map_err(|e| pass_err("beams")(&e))?;
-            timer.end(cmd);
+            let beam_inputs = BeamInputs {
+                water: &mesh.vertices,
+                indices: &mesh.indices,
+                vertex_count: mesh.vertex_count,
+                triangle_count,
+                refracted_positions: refr.positions,
+                refracted_vertices: refr.vertices,
+                ratios: refr.ratios,
+                light: scene.light,
+                medium: &beam_medium,
+                camera: beam_camera,
+            };
+            let gather = !camera_in_water && breakage != Some(Breakage::StraightBeamsAbove);
+            if let (true, Some(layout)) = (gather, grid_layout) {
+                let water_hit = this
+                    .gbuffer
+                    .water_outputs()
+                    .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?
+                    .water_hit;
+                let gathered = this
+                    .beam_gather
+                    .record(
+                        cmd,
+                        &BeamGatherInputs {
+                            beams: beam_inputs,
+                            grid: layout,
+                            water_hit,
+                            position_depth: this.gbuffer.outputs().position_depth,
+                            camera_ior,
+                            light_ior: ior.y,
+                        },
+                    )
+                    .map_err(|e| pass_err("beams")(&e))?;
+                let region = vk::BufferCopy::default().size(this.volumetric.size());
+                full(&this.rec);
+                // SAFETY: both buffers live in `self` and hold `width * height` vec4s; the
+                // barriers around order the copy after the gather and before the readers.
+                unsafe {
+                    ctx.device().cmd_copy_buffer(
+                        cmd,
+                        gathered.radiance.raw(),
+                        this.volumetric.raw(),
+                        &[region],
+                    )
+                };
+                full(&this.rec);
+                timer.end(cmd);
+            } else {
+                let beams = this
+                    .beams
+                    .record(cmd, &beam_inputs)
+                    .map_err(|e| pass_err("beams")(&e))?;
+                let radiance = beams.radiance;
+                this.rec
+                    .barrier(
+                        cmd,
+                        &[ImageBarrier::new(
+                            radiance,
+                            Access::ShaderRead,
+                            Access::TransferRead,
+                        )],
+                        &[BufferBarrier::new(
+                            &this.volumetric,
+                            Access::ShaderRead,
+                            Access::TransferWrite,
+                        )],
+                    )
+                    .map_err(|e| pass_err("beams")(&e))?;
+                this.rec
+                    .copy_image_to_buffer(cmd, radiance, &this.volumetric, 0)
+                    .map_err(|e| pass_err("beams")(&e))?;
+                this.rec
+                    .barrier(
+                        cmd,
+                        &[ImageBarrier::new(
+                            radiance,
+                            Access::TransferRead,
+                            Access::ShaderRead,
+                        )],
+                        &[BufferBarrier::new(
+                            &this.volumetric,
+                            Access::TransferWrite,
+                            Access::ShaderRead,
+                        )],
+                    )
+                    .map_err(|e| pass_err("beams")(&e))?;
+                timer.end(cmd);
+            }
             // Step 7.
             let half_guide = guide(&gh);
-            let full_guide = guide(&g);
+            let full_guide = guide(&this.gbuffer.outputs());
             let blur_params = BlurParams::default();
             let low = if denoise {
                 this.blur

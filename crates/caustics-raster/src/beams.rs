@@ -80,8 +80,8 @@ pub const PASS_NAME: &str = "volumetric beams";
 /// Format of the radiance target.
 pub const RADIANCE_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
-const IGNORE_COMPRESSION: u32 = 1;
-const BLEND_BACK_FACES: u32 = 2;
+pub(crate) const IGNORE_COMPRESSION: u32 = 1;
+pub(crate) const BLEND_BACK_FACES: u32 = 2;
 
 /// Why the pass could not be built or recorded.
 #[derive(Debug, thiserror::Error)]
@@ -169,14 +169,14 @@ pub struct BeamOutputs<'a> {
 /// `BeamParams` of `shaders/common/beams.glsl`.
 #[repr(C)]
 #[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Params {
-    view_proj: [f32; 16],
-    camera: [f32; 4],
-    light_dir: [f32; 4],
-    irradiance: [f32; 4],
-    sigma_s: [f32; 4],
-    sigma_t: [f32; 4],
-    light_position: [f32; 4],
+pub(crate) struct Params {
+    pub(crate) view_proj: [f32; 16],
+    pub(crate) camera: [f32; 4],
+    pub(crate) light_dir: [f32; 4],
+    pub(crate) irradiance: [f32; 4],
+    pub(crate) sigma_s: [f32; 4],
+    pub(crate) sigma_t: [f32; 4],
+    pub(crate) light_position: [f32; 4],
 }
 
 /// `BeamPush` of `shaders/common/beams.glsl`.
@@ -215,7 +215,7 @@ pub struct BeamPass {
 
 /// The light's part of [`Params`]: the sun's direction and irradiance (w 0), or the spot's
 /// axis with w = cos(half-angle), intensity, and position with w = 1.
-fn light_params(light: &Light) -> Params {
+pub(crate) fn light_params(light: &Light) -> Params {
     let (light_dir, irradiance, light_position) = match *light {
         Light::Directional {
             direction,
@@ -349,66 +349,7 @@ impl BeamPass {
     }
 
     fn check(&self, i: &BeamInputs<'_>) -> Result<()> {
-        let need = |b: &Buffer, bytes: u64, what: &str| -> Result<()> {
-            if b.size() < bytes {
-                return Err(BeamError::BadInput(format!(
-                    "{what} `{}` holds {} bytes, {bytes} needed",
-                    b.name(),
-                    b.size()
-                )));
-            }
-            Ok(())
-        };
-        let (v, t) = (u64::from(i.vertex_count), u64::from(i.triangle_count));
-        if t == 0 {
-            return Err(BeamError::BadInput("no water triangles".into()));
-        }
-        need(
-            i.water,
-            v * size_of::<WaterVertex>() as u64,
-            "water vertices",
-        )?;
-        need(i.indices, t * 12, "water indices")?;
-        need(i.refracted_positions, v * 16, "refracted positions")?;
-        need(
-            i.refracted_vertices,
-            v * size_of::<RefractedVertex>() as u64,
-            "refracted vertices",
-        )?;
-        need(i.ratios, t * 4, "compression ratios")?;
-        let (l, power, position, cone) = match i.light {
-            Light::Directional {
-                direction,
-                irradiance,
-            } => (direction, irradiance, Vec3::ZERO, None),
-            Light::Spot {
-                position,
-                direction,
-                cone_angle_deg,
-                intensity,
-            } => (direction, intensity, position, Some(cone_angle_deg)),
-        };
-        if !l.is_finite() || (l.length() - 1.0).abs() > 1e-3 {
-            return Err(BeamError::BadInput(format!(
-                "light direction {l} is not a unit vector"
-            )));
-        }
-        if !power.is_finite() || !position.is_finite() || !i.camera.position.is_finite() {
-            return Err(BeamError::BadInput(
-                "the light's power or position or the camera position is not finite".into(),
-            ));
-        }
-        if let Some(cone) = cone
-            && !(cone > 0.0 && cone <= 90.0)
-        {
-            return Err(BeamError::BadInput(format!(
-                "the spot's cone angle {cone} degrees is not in (0, 90]"
-            )));
-        }
-        if !i.camera.view_proj.is_finite() {
-            return Err(BeamError::BadInput("camera matrix is not finite".into()));
-        }
-        Ok(())
+        check_inputs(i)
     }
 
     fn record_checked(&mut self, cmd: vk::CommandBuffer, i: &BeamInputs<'_>) -> Result<()> {
@@ -523,4 +464,68 @@ impl BeamPass {
         )?;
         Ok(())
     }
+}
+
+/// The checks [`BeamPass::record`] and the compute gather make of their inputs.
+pub(crate) fn check_inputs(i: &BeamInputs<'_>) -> Result<()> {
+    let need = |b: &Buffer, bytes: u64, what: &str| -> Result<()> {
+        if b.size() < bytes {
+            return Err(BeamError::BadInput(format!(
+                "{what} `{}` holds {} bytes, {bytes} needed",
+                b.name(),
+                b.size()
+            )));
+        }
+        Ok(())
+    };
+    let (v, t) = (u64::from(i.vertex_count), u64::from(i.triangle_count));
+    if t == 0 {
+        return Err(BeamError::BadInput("no water triangles".into()));
+    }
+    need(
+        i.water,
+        v * size_of::<WaterVertex>() as u64,
+        "water vertices",
+    )?;
+    need(i.indices, t * 12, "water indices")?;
+    need(i.refracted_positions, v * 16, "refracted positions")?;
+    need(
+        i.refracted_vertices,
+        v * size_of::<RefractedVertex>() as u64,
+        "refracted vertices",
+    )?;
+    need(i.ratios, t * 4, "compression ratios")?;
+    let (l, power, position, cone) = match i.light {
+        Light::Directional {
+            direction,
+            irradiance,
+        } => (direction, irradiance, Vec3::ZERO, None),
+        Light::Spot {
+            position,
+            direction,
+            cone_angle_deg,
+            intensity,
+        } => (direction, intensity, position, Some(cone_angle_deg)),
+    };
+    if !l.is_finite() || (l.length() - 1.0).abs() > 1e-3 {
+        return Err(BeamError::BadInput(format!(
+            "light direction {l} is not a unit vector"
+        )));
+    }
+    if !power.is_finite() || !position.is_finite() || !i.camera.position.is_finite() {
+        return Err(BeamError::BadInput(
+            "the light's power or position or the camera position is not finite".into(),
+        ));
+    }
+    if let Some(cone) = cone
+        && !(cone > 0.0 && cone <= 90.0)
+    {
+        return Err(BeamError::BadInput(format!(
+            "the spot's cone angle {cone} degrees is not in (0, 90]"
+        )));
+    }
+    if !i.camera.view_proj.is_finite() {
+        return Err(BeamError::BadInput("camera matrix is not finite".into()));
+    }
+    Ok(())
 }

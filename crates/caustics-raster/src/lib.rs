@@ -17,10 +17,13 @@
 //! - [`beams`]: steps 4 to 6 on the GPU, adaptive tessellation of the water triangles,
 //!   beam hulls in a geometry shader and additive in-scattering into a radiance target, under
 //!   the sun or a spot.
+//! - [`beam_gather`]: steps 5 and 6 for a camera above the water, in compute: each pixel's
+//!   camera ray refracted at the water intersected with the beams it can cross.
 //!
 //! Passes follow one shape: created once with `new(ctx, ..)`, recorded every frame into the
 //! caller's command buffer with `record(&mut self, cmd, &Inputs) -> Outputs`.
 
+pub mod beam_gather;
 pub mod beams;
 pub mod caustics_map;
 pub mod direct;
@@ -29,6 +32,7 @@ pub mod light_view;
 pub mod splat;
 pub mod water_mesh;
 
+pub use beam_gather::{BeamGather, BeamGatherInputs, BeamGatherOutputs, WaterGridLayout};
 pub use beams::{BeamCamera, BeamError, BeamInputs, BeamOutputs, BeamPass, BeamSettings};
 pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
 pub use direct::{DirectError, DirectInputs, DirectOutputs, DirectPass};

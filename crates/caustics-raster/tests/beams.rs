@@ -119,6 +119,7 @@ fn lit_mesh(surface: SurfaceKind, light: Light, resolution: u32) -> Mesh {
         light: LightDesc::from_light(&light),
         ior: IOR,
         mask: 2,
+        shadow_culling: false,
     };
     let refracted = refracted_mesh_cpu(&scene, &vertices, &indices, &params);
     Mesh {

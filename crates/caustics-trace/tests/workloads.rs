@@ -194,6 +194,12 @@ fn sliver(t: &[DVec3; 3]) -> f64 {
 }
 
 /// The bar for the refracted water mesh.
+/// A vertex whose refracted ray was traced and hit: a hit, or a hit the light does not see
+/// under shadow culling (which keeps its geometry).
+fn traced(r: &RefractedVertex) -> bool {
+    r.is_hit() || r.status() == Some(Status::Shadowed)
+}
+
 fn assert_meshes_agree(
     name: &str,
     vertices: &[WaterVertex],
@@ -217,7 +223,7 @@ fn assert_meshes_agree(
         );
         let (gp, wp) = (Vec4::from(got.positions[i]), Vec4::from(want.positions[i]));
         assert_eq!(gp.w, wp.w, "{}: validity", describe());
-        if !w.is_hit() {
+        if !traced(w) {
             assert_eq!(g, w, "{}", describe());
             assert_eq!(
                 gp,
@@ -267,7 +273,7 @@ fn assert_meshes_agree(
     let mut skipped = 0;
     for (t, (g, w)) in got.ratios.iter().zip(&want.ratios).enumerate() {
         let corners: [u32; 3] = indices[3 * t..3 * t + 3].try_into().unwrap();
-        let valid = corners.iter().all(|&v| got.vertices[v as usize].is_hit());
+        let valid = corners.iter().all(|&v| traced(&got.vertices[v as usize]));
         let formula = if valid {
             let water = corners.map(|v| vertices[v as usize].position());
             let rec = corners.map(|v| got.vertices[v as usize]);
@@ -525,6 +531,7 @@ fn flat_water_over_a_floor(ctx: &Arc<Context>, name: &str, offset: Vec3) {
         light: LightDesc::directional(sun_dir),
         ior: 1.33,
         mask: MASK_OBJECTS,
+        shadow_culling: false,
     };
     let mesh = check_refracted_mesh(ctx, name, &instances, &vertices, &indices, &params);
     let (t_dir, transmittance) = analytic_refraction(sun_dir, 1.33);
@@ -638,6 +645,7 @@ fn wavy_water_over_the_default_scene_refracts_like_the_twin() {
         light: LightDesc::from_light(&scene.light),
         ior: 1.33,
         mask: MASK_OBJECTS,
+        shadow_culling: false,
     };
     let mesh = check_refracted_mesh(&ctx, "wavy sun", &instances, &vertices, &indices, &sun);
     // Waves focus and spread the light: ratios on both sides of the flat value |sun.y|.
@@ -652,6 +660,7 @@ fn wavy_water_over_the_default_scene_refracts_like_the_twin() {
         light: LightDesc::spot(Vec3::new(0.5, 3.0, -0.4), Vec3::NEG_Y),
         ior: 1.33,
         mask: MASK_OBJECTS,
+        shadow_culling: false,
     };
     check_refracted_mesh(&ctx, "wavy spot", &instances, &vertices, &indices, &spot);
     assert_clean(Arc::into_inner(ctx).unwrap());
@@ -724,6 +733,77 @@ fn wavy_water_over_the_default_scene_traces_caustics_maps_like_the_twin() {
     assert_clean(Arc::into_inner(ctx).unwrap());
 }
 
+/// Step 1's shadow culling on the default pool: the water next to the walls the sun comes
+/// over (+x and -z, 0.6 m above the water) is shadowed; those vertices keep their hits and
+/// ratios but carry no light, every other vertex is as without culling, and every backend
+/// agrees with the twin vertex by vertex.
+#[test]
+fn shadow_culling_marks_the_water_the_walls_shade() {
+    let ctx = Arc::new(validated_context());
+    let (instances, grid, scene) = wavy_default_scene();
+    let (vertices, indices) = grid_mesh(&grid);
+    let params = RefractedMeshParams {
+        light: LightDesc::from_light(&scene.light),
+        ior: 1.33,
+        mask: MASK_OBJECTS,
+        shadow_culling: true,
+    };
+    let culled = check_refracted_mesh(
+        &ctx,
+        "shadow culling",
+        &instances,
+        &vertices,
+        &indices,
+        &params,
+    );
+    let plain = refracted_mesh_cpu(
+        &CpuScene::new(instances.clone()),
+        &vertices,
+        &indices,
+        &RefractedMeshParams {
+            shadow_culling: false,
+            ..params
+        },
+    );
+    assert_eq!(
+        culled.positions, plain.positions,
+        "culling keeps the refracted mesh"
+    );
+    assert_eq!(
+        culled.ratios, plain.ratios,
+        "culling keeps the compression ratios"
+    );
+    let mut shadowed = 0;
+    for (i, (c, p)) in culled.vertices.iter().zip(&plain.vertices).enumerate() {
+        if c.status() == Some(Status::Shadowed) {
+            shadowed += 1;
+            assert!(p.is_hit(), "vertex {i}: only hits are culled");
+            assert_eq!(
+                c.transmittance, 0.0,
+                "vertex {i}: a shadowed vertex carries no light"
+            );
+            let at = vertices[i].position();
+            // The walls' shadow on the water: 0.6 m x (0.30 / 0.77) = 0.23 m from the +x wall
+            // and 0.6 m x (0.57 / 0.77) = 0.44 m from the -z wall, waves aside.
+            assert!(
+                at.x > 3.6 || at.z < -3.4,
+                "vertex {i} at {at} is shadowed away from the walls"
+            );
+        } else {
+            assert_eq!(c, p, "vertex {i}: a lit vertex is as without culling");
+        }
+    }
+    let near_walls = vertices
+        .iter()
+        .filter(|v| v.position().x > 3.85 || v.position().z < -3.7)
+        .count();
+    assert!(
+        shadowed >= near_walls,
+        "{shadowed} shadowed vertices, fewer than the {near_walls} right next to the walls"
+    );
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
 fn mesh_all_tir_but(mesh: &RefractedMeshResult, except: usize) {
     for (i, (v, p)) in mesh.vertices.iter().zip(&mesh.positions).enumerate() {
         if i != except {
@@ -746,6 +826,7 @@ fn total_internal_reflection_everywhere() {
         light: LightDesc::directional(sun_dir),
         ior: 0.75,
         mask: MASK_OBJECTS,
+        shadow_culling: false,
     };
     // One vertex without a usable normal counts as no water.
     let mut vertices = vertices;
@@ -804,6 +885,7 @@ fn light_from_below_the_surface_enters_nowhere() {
             light,
             ior: 1.33,
             mask: MASK_OBJECTS,
+            shadow_culling: false,
         };
         let mesh = check_refracted_mesh(&ctx, name, &instances, &vertices, &indices, &params);
         assert!(
@@ -842,6 +924,7 @@ fn rays_that_miss_everything() {
         light: LightDesc::from_light(&scene.light),
         ior: 1.33,
         mask: 0x4,
+        shadow_culling: false,
     };
     let mesh = check_refracted_mesh(&ctx, "masked out", &instances, &vertices, &indices, &params);
     assert!(
@@ -953,6 +1036,7 @@ fn moved_instances_move_hits_and_normals() {
         light,
         ior: 1.33,
         mask: MASK_OBJECTS,
+        shadow_culling: false,
     };
     let map_params = CausticsMapParams {
         width: 24,
@@ -1095,6 +1179,7 @@ fn outputs_grow_and_recording_into_a_caller_command_buffer_reads_device_buffers(
         light: LightDesc::directional(sun(40.0, 70.0)),
         ior: 1.33,
         mask: MASK_OBJECTS,
+        shadow_culling: false,
     };
     // Small, then larger, then small again: the buffers grow and the prefix stays right.
     for resolution in [3, 12, 5] {
@@ -1184,6 +1269,7 @@ fn bad_inputs_are_clear_errors() {
         light: LightDesc::directional(sun(40.0, 0.0)),
         ior: 1.33,
         mask: MASK_OBJECTS,
+        shadow_culling: false,
     };
     let message = |e: WorkloadError| e.to_string();
     let e = message(

@@ -15,12 +15,17 @@
 //!   no hit (total internal reflection, light from below, the ray missed, no finite data).
 //! - `vertices`: a [`RefractedVertex`] per vertex: unit refracted direction (for the beam
 //!   sides of later passes; kept for misses), distance, instance and primitive, status and
-//!   Fresnel transmittance.
+//!   Fresnel transmittance. With [`RefractedMeshParams::shadow_culling`], a vertex that
+//!   geometry above it hides from the light (an any-hit ray toward the light, the
+//!   [`Visibility`] query, as step 3's shadow culling) keeps its hit (positions w = 1, so
+//!   the ratios and the beams' shapes stay) but gets [`Status::Shadowed`] and
+//!   transmittance 0, so the beams carry no light from it.
 //! - `ratios`: f32 per triangle, the compression ratio `a_perp(Tw) / a(Tr)`
 //!   (`caustics_core::beam::compression_ratio_of_rays`), the water triangle's area measured
 //!   perpendicular to the light; 0 when any corner has no hit.
 //!
-//! Shaders: `shaders/refracted_mesh/rays.comp` (ray per vertex), the tracer, then
+//! Shaders: `shaders/refracted_mesh/rays.comp` (ray per vertex, and the shadow rays' start
+//! points), the visibility query when culling, the tracer, then
 //! `resolve.comp` (per vertex) and `ratio.comp` (per triangle), under the debug label
 //! "trace refracted water mesh". CPU twin: [`refracted_mesh_cpu`].
 
@@ -32,9 +37,10 @@ use caustics_core::beam::compression_ratio_of_rays;
 use caustics_core::optics::{Refraction, fresnel_dielectric, refract};
 use caustics_core::shader_types::{LightDesc, NO_HIT, RefractedVertex, Status, WaterVertex};
 use caustics_gpu::{Buffer, ComputePipeline, Context};
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
+use super::visibility::{Toward, Visibility, VisibilityInputs, visibility_cpu};
 use super::{
     Grown, Result, Scratch, WorkloadError, check_ior, check_light, check_recordable, check_size,
     dispatch, labelled, pipeline, read_prefix, shader_barrier, trace_stages, upload_padded,
@@ -55,8 +61,11 @@ pub struct RefractedMeshParams {
     pub light: LightDesc,
     /// n_water / n_air.
     pub ior: f32,
-    /// Cull mask of the refracted rays.
+    /// Cull mask of the refracted rays (and of the shadow rays).
     pub mask: u32,
+    /// Mark vertices the light does not see (an any-hit ray toward it, [`Visibility`]) as
+    /// [`Status::Shadowed`] with transmittance 0, so their beams carry no light.
+    pub shadow_culling: bool,
 }
 
 /// The water mesh of this frame, on the device.
@@ -101,7 +110,9 @@ struct RaysPush {
     count: u32,
     ior: f32,
     mask: u32,
-    pad: u32,
+    flags: u32,
+    points: u64,
+    pad: [u32; 2],
 }
 
 #[repr(C)]
@@ -112,8 +123,12 @@ struct ResolvePush {
     positions: u64,
     vertices: u64,
     count: u32,
-    pad: [u32; 3],
+    flags: u32,
+    visible: u64,
 }
+
+/// `flags` bit of both pushes: shadow culling on.
+const FLAG_SHADOW_CULLING: u32 = 1;
 
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
@@ -129,9 +144,11 @@ struct RatioPush {
 }
 
 const _: () = {
-    assert!(size_of::<RaysPush>() == 64);
+    assert!(size_of::<RaysPush>() == 80);
     assert!(std::mem::offset_of!(RaysPush, light) == 16);
+    assert!(std::mem::offset_of!(RaysPush, points) == 64);
     assert!(size_of::<ResolvePush>() == 48);
+    assert!(std::mem::offset_of!(ResolvePush, visible) == 40);
     assert!(size_of::<RatioPush>() == 80);
     assert!(std::mem::offset_of!(RatioPush, light) == 32);
 };
@@ -146,6 +163,9 @@ pub struct RefractedMesh {
     positions: Grown,
     vertices: Grown,
     ratios: Grown,
+    /// The shadow rays' start points (`vec4` per vertex) and their query.
+    points: Grown,
+    visibility: Visibility,
 }
 
 impl RefractedMesh {
@@ -173,6 +193,8 @@ impl RefractedMesh {
             positions: Grown::new("refracted water mesh positions"),
             vertices: Grown::new("refracted water mesh vertices"),
             ratios: Grown::new("refracted water mesh compression ratios"),
+            points: Grown::new("refracted water mesh shadow points"),
+            visibility: Visibility::new(ctx)?,
             ctx: ctx.clone(),
         })
     }
@@ -202,7 +224,17 @@ impl RefractedMesh {
         let positions = self.positions.get(ctx, u64::from(v) * 16)?;
         let vertices = self.vertices.get(ctx, u64::from(v) * 32)?;
         let ratios = self.ratios.get(ctx, u64::from(t) * 4)?;
+        let culling = inputs.params.shadow_culling;
+        let points = if culling {
+            Some(self.points.get(ctx, u64::from(v) * 16)?)
+        } else {
+            None
+        };
+        let flags = if culling { FLAG_SHADOW_CULLING } else { 0 };
         let stages = trace_stages(tracer.backend());
+        let visibility = &mut self.visibility;
+        let (rays_pipeline, resolve_pipeline, ratio_pipeline) =
+            (&self.rays, &self.resolve, &self.ratio);
         labelled(ctx, cmd, NAME, || {
             shader_barrier(ctx, cmd, stages);
             let push = RaysPush {
@@ -212,9 +244,29 @@ impl RefractedMesh {
                 count: v,
                 ior: inputs.params.ior,
                 mask: inputs.params.mask,
-                pad: 0,
+                flags,
+                points: points.map_or(0, |b| b.device_address()),
+                pad: [0; 2],
             };
-            dispatch(&self.rays, cmd, &push, v)?;
+            dispatch(rays_pipeline, cmd, &push, v)?;
+            shader_barrier(ctx, cmd, stages);
+            let visible = match points {
+                Some(points) => visibility
+                    .record(
+                        cmd,
+                        tracer,
+                        &VisibilityInputs {
+                            points,
+                            targets: None,
+                            count: v,
+                            toward: Toward::light(&inputs.params.light),
+                            offset: 0.0,
+                            mask: inputs.params.mask,
+                        },
+                    )?
+                    .device_address(),
+                None => 0,
+            };
             shader_barrier(ctx, cmd, stages);
             tracer.record(cmd, rays, hits, v)?;
             shader_barrier(ctx, cmd, stages);
@@ -224,9 +276,10 @@ impl RefractedMesh {
                 positions: positions.device_address(),
                 vertices: vertices.device_address(),
                 count: v,
-                pad: [0; 3],
+                flags,
+                visible,
             };
-            dispatch(&self.resolve, cmd, &push, v)?;
+            dispatch(resolve_pipeline, cmd, &push, v)?;
             let push = RatioPush {
                 indices: inputs.indices.device_address(),
                 rays: rays.device_address(),
@@ -237,7 +290,7 @@ impl RefractedMesh {
                 vertex_count: v,
                 pad: [0; 2],
             };
-            dispatch(&self.ratio, cmd, &push, t)
+            dispatch(ratio_pipeline, cmd, &push, t)
         })?;
         Ok(RefractedMeshOutputs {
             positions,
@@ -297,10 +350,38 @@ pub fn refracted_mesh_cpu(
     indices: &[u32],
     params: &RefractedMeshParams,
 ) -> RefractedMeshResult {
+    // The shadow rays start at every finite vertex; only traced ones use the answer.
+    let visible = if params.shadow_culling {
+        let points: Vec<Vec4> = vertices
+            .iter()
+            .map(|v| {
+                let p = v.position();
+                p.extend(if p.is_finite() { 1.0 } else { 0.0 })
+            })
+            .collect();
+        visibility_cpu(
+            scene,
+            &points,
+            &[],
+            Toward::light(&params.light),
+            0.0,
+            params.mask,
+        )
+    } else {
+        Vec::new()
+    };
     let (positions, records): (Vec<[f32; 4]>, Vec<RefractedVertex>) = vertices
         .par_iter()
+        .enumerate()
         .with_min_len(256)
-        .map(|v| refract_vertex(scene, v, params))
+        .map(|(i, v)| {
+            let (position, mut record) = refract_vertex(scene, v, params);
+            if params.shadow_culling && record.is_hit() && visible.get(i) != Some(&1) {
+                record.status = Status::Shadowed as u32;
+                record.transmittance = 0.0;
+            }
+            (position, record)
+        })
         .unzip();
     let ratios = indices
         .par_chunks_exact(3)
@@ -308,7 +389,10 @@ pub fn refracted_mesh_cpu(
         .map(|tri| {
             let mut corners = [(Vec3::ZERO, Vec3::ZERO, 0.0f32); 3];
             for (k, &i) in tri.iter().enumerate() {
-                let Some(rec) = records.get(i as usize).filter(|r| r.is_hit()) else {
+                let Some(rec) = records
+                    .get(i as usize)
+                    .filter(|r| r.is_hit() || r.status == Status::Shadowed as u32)
+                else {
                     return 0.0;
                 };
                 corners[k] = (

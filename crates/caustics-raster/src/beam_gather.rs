@@ -1,0 +1,387 @@
+//! Steps 5 and 6 for a camera above the water (the seed's compute-friendly variant): the
+//! in-scattered light of the beams, gathered per pixel along the camera ray refracted at the
+//! water surface, in compute shaders instead of rasterised hulls.
+//!
+//! Why: a camera above the water sees the medium through the surface, along rays that bend
+//! there, and only their part under the water is in the medium. Rasterised hulls assume
+//! straight eye rays from a pinhole, so [`crate::BeamPass`] serves cameras in the water and
+//! this pass the others. The method: per pixel, the G-buffer's water point W and the ray
+//! refracted there (the reference renderer's camera path, `GBufferPass::record_through_water`)
+//! are intersected with every beam it can cross, each beam built from step 1's outputs as the
+//! geometry shader builds it and clipped as `beam.frag` clips its eye ray (five planes: two
+//! caps, one per side quad), so each beam adds its chord exactly once. The candidate beams
+//! come from the water grid's layout (`caustics_core::water`, "Grid layout"): a point in the
+//! water maps to where its light crossed flat water (along the sun's flat-water refracted
+//! direction, or from a virtual spot position `ior` times as high above the water); the
+//! ray's part in the water maps to a segment of the grid, and the cells within a margin of
+//! it are tested. The margin is measured on the GPU each frame (`gather_bounds.comp`): the
+//! largest distance between that map of a vertex's water point or refracted hit and the
+//! vertex's rest position; every point of a beam is a convex combination of its corners'
+//! points and the map keeps convex combinations, so no beam the ray crosses lies outside.
+//!
+//! A beam whose rays cross (a focus: its cross-section's signed area, quadratic in the
+//! fraction along the rays, changes sign) is cut there into pieces that do not fold, each
+//! clipped by its own side planes, so the light past a focus is kept (clipping the folded
+//! hull loses it: the default scene from above measured 13 % too dark that way). The
+//! chord's integral is `beam.frag`'s midpoint rule on up to [`MAX_CHORD_STEPS`] equal steps
+//! (one per eighth of the beam's length: a ray along a focusing beam samples its compression
+//! more than once), with `E_beam` and `l_light` as there, the compression ratio capped at
+//! [`MAX_COMPRESSION`], and only the distance from W attenuating on the eye side; the pixel's sum is weighted by the camera ray's
+//! Fresnel transmittance `(1 - R) (n_air / n_water)^2`, as the reference weights a refracted
+//! branch. The beams are the coarse water triangles, not tessellated: tessellation
+//! interpolates the corners linearly, so its sub-beams have the same compression ratio and
+//! cross-sections as their coarse beam and change only how twisted side quads are cut.
+//! Pixels whose camera ray does not meet the water first get zero, as do the mirror
+//! branches (the reference's reflected view of the water from above sees no medium). The
+//! surface the pixel sees ends the ray, so beams behind objects do not count.
+//!
+//! Inputs ([`BeamGatherInputs`]): [`BeamInputs`] (water mesh, step 1's outputs, light,
+//! medium, camera position; the projection is unused), the water grid's layout
+//! ([`WaterGridLayout`]; mesh water surfaces have none and cannot be gathered), the
+//! G-buffer's `water_hit` and `position_depth` of the same pixels
+//! ([`crate::GBufferWaterOutputs`]) and the IOR the camera rays refract with. Output
+//! ([`BeamGatherOutputs`]): `vec4 rgb[width * height]` in the denoise layout, rgb the
+//! in-scattered radiance, w the chords added; and the bounds (`uint[2]`: margin and
+//! deepest hit below the water, f32 bits).
+//!
+//! Cost: per pixel, the cells along the ray's grid segment times `2 margin + 1` across; on
+//! the default pool (128^2 grid, 2.5 m deep, sun 50 degrees up) a few hundred triangles.
+//!
+//! Shaders: `shaders/beams/gather_bounds.comp`, `shaders/beams/gather.comp` (parameters in
+//! `shaders/common/beam_gather.glsl`), under the debug label [`PASS_NAME`].
+
+use std::sync::Arc;
+
+use caustics_core::optics::{Refraction, refract};
+use caustics_core::scene::Light;
+use caustics_gpu::{Buffer, ComputePipeline, Context, MemoryLocation, vk};
+use glam::{Vec2, Vec3, Vec4};
+
+use crate::beams::{
+    BLEND_BACK_FACES, BeamError, BeamInputs, BeamSettings, IGNORE_COMPRESSION, Params, Result,
+    check_inputs, light_params,
+};
+use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier};
+
+const BOUNDS_SPV: &[u8] = include_bytes!("../../../shaders/spirv/beams/gather_bounds.comp.spv");
+const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/beams/gather.comp.spv");
+
+/// The name of the pass in debug labels.
+pub const PASS_NAME: &str = "gather volumetric beams";
+
+/// Most midpoint steps per chord.
+pub const MAX_CHORD_STEPS: u32 = 8;
+
+/// Largest compression ratio a beam's cross-section is given. Where a beam's rays cross (a
+/// focus) its linearly interpolated cross-section vanishes and `1 / section` is not
+/// integrable along a ray, so the estimate would be dominated by the samples nearest the
+/// focus; the seed demo caps its beams' intensity likewise (at 5). Measured on the default
+/// scene from above against the reference: without the cap the interior blocks are about
+/// 15 % too bright, with 8 about 5 %, with 4 within about 3 % (the reference's fluence grid
+/// spreads its foci over its cells).
+pub const MAX_COMPRESSION: f32 = 4.0;
+
+/// Where the water grid's vertices rest (`caustics_core::water`, "Grid layout"): vertex
+/// (i, j) at index `i + resolution * j`, rest position `origin + cell * (i, j)` in xz, mean
+/// height `height`.
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct WaterGridLayout {
+    pub resolution: u32,
+    pub origin: Vec2,
+    pub cell: Vec2,
+    pub height: f32,
+}
+
+impl WaterGridLayout {
+    /// The layout of a generated surface of `water` (`None` for a mesh surface).
+    pub fn of(
+        water: &caustics_core::scene::Water,
+        grid: &caustics_core::water::WaterGrid,
+    ) -> Option<Self> {
+        let n = grid.resolution;
+        if n < 2 || grid.positions.len() != (n as usize) * (n as usize) {
+            return None;
+        }
+        Some(Self {
+            resolution: n,
+            origin: water.center - water.size * 0.5,
+            cell: water.size / (n - 1) as f32,
+            height: water.height,
+        })
+    }
+}
+
+/// What the gather reads.
+#[derive(Clone, Copy)]
+pub struct BeamGatherInputs<'a> {
+    pub beams: BeamInputs<'a>,
+    pub grid: WaterGridLayout,
+    /// `vec4[2 * width * height]`, `GBufferWaterOutputs::water_hit`.
+    pub water_hit: &'a Buffer,
+    /// `vec4[width * height]`, the through-water G-buffer's `position_depth`.
+    pub position_depth: &'a Buffer,
+    /// n_water / n_air of the camera rays (the G-buffer's).
+    pub camera_ior: f32,
+    /// The IOR step 1 refracted the light with, for the flat-water map of the lookup.
+    pub light_ior: f32,
+}
+
+/// The pass's results, valid once the recording ran.
+#[derive(Clone, Copy)]
+pub struct BeamGatherOutputs<'a> {
+    /// `vec4[width * height]`: rgb in-scattered radiance, w chords added.
+    pub radiance: &'a Buffer,
+    /// `uint[2]`: the lookup margin and the deepest hit below the water (f32 bits).
+    pub bounds: &'a Buffer,
+}
+
+/// `GatherParams` of `shaders/common/beam_gather.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GatherParams {
+    beam: Params,
+    grid: [f32; 4],
+    water: [f32; 4],
+    virtual_light: [f32; 4],
+    sizes: [u32; 4],
+}
+
+/// `GatherPush` of `shaders/common/beam_gather.glsl`.
+#[repr(C)]
+#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
+struct GatherPush {
+    indices: u64,
+    water: u64,
+    refracted: u64,
+    records: u64,
+    ratios: u64,
+    params: u64,
+    bounds: u64,
+    water_hit: u64,
+    position_depth: u64,
+    radiance: u64,
+    count: u32,
+    vertex_count: u32,
+    triangle_count: u32,
+    flags: u32,
+    threshold: f32,
+    pad: u32,
+}
+
+const _: () = {
+    assert!(size_of::<GatherParams>() == 224);
+    assert!(size_of::<GatherPush>() == 104);
+};
+
+/// The compute gather: its pipelines, parameters, bounds and output.
+pub struct BeamGather {
+    ctx: Arc<Context>,
+    bounds_pipeline: ComputePipeline,
+    gather: ComputePipeline,
+    params: Buffer,
+    bounds: Buffer,
+    radiance: Buffer,
+    settings: BeamSettings,
+}
+
+/// Where the lookup maps points from: the sun's ray refracted by flat water (w 0), or for a
+/// spot a point above it `ior` times as high above the water (w 1), where refraction near
+/// the vertical makes its light seem to come from.
+fn virtual_light(light: &Light, ior: f32, height: f32) -> Vec4 {
+    match *light {
+        Light::Directional { direction, .. } => {
+            match refract(direction.normalize_or_zero(), Vec3::Y, 1.0, ior) {
+                Refraction::Refracted(t) if t.y < -1e-3 => t.extend(0.0),
+                // Grazing or upward light: the vertical, and the margin covers the rest.
+                _ => Vec4::new(0.0, -1.0, 0.0, 0.0),
+            }
+        }
+        Light::Spot { position, .. } => {
+            let above = (position.y - height).max(1e-3);
+            Vec3::new(position.x, height + ior.max(1.0) * above, position.z).extend(1.0)
+        }
+    }
+}
+
+/// True for a positive number (false for NaN).
+fn positive(x: f32) -> bool {
+    x > 0.0
+}
+
+impl BeamGather {
+    pub fn new(ctx: &Arc<Context>, settings: &BeamSettings) -> Result<Self> {
+        if !ctx.features().shader_int64 {
+            return Err(BeamError::MissingFeature("shaderInt64"));
+        }
+        let (w, h) = (settings.width, settings.height);
+        if w == 0 || h == 0 || w > 16384 || h > 16384 {
+            return Err(BeamError::BadSize(w, h));
+        }
+        let usage = vk::BufferUsageFlags::STORAGE_BUFFER
+            | vk::BufferUsageFlags::TRANSFER_DST
+            | vk::BufferUsageFlags::TRANSFER_SRC
+            | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
+        let buffer =
+            |bytes: u64, name: &str| ctx.create_buffer(bytes, usage, MemoryLocation::GpuOnly, name);
+        Ok(Self {
+            bounds_pipeline: pipeline(
+                ctx,
+                "gather volumetric beams bounds",
+                BOUNDS_SPV,
+                size_of::<GatherPush>(),
+            )?,
+            gather: pipeline(ctx, PASS_NAME, GATHER_SPV, size_of::<GatherPush>())?,
+            params: buffer(size_of::<GatherParams>() as u64, "beam gather parameters")?,
+            bounds: buffer(16, "beam gather bounds")?,
+            radiance: buffer(u64::from(w) * u64::from(h) * 16, "beam gather radiance")?,
+            settings: *settings,
+            ctx: ctx.clone(),
+        })
+    }
+
+    /// The outputs as the last record left them.
+    pub fn outputs(&self) -> BeamGatherOutputs<'_> {
+        BeamGatherOutputs {
+            radiance: &self.radiance,
+            bounds: &self.bounds,
+        }
+    }
+
+    /// Records the bounds and the gather into `cmd`; the inputs' writes must be visible to
+    /// compute reads, and the caller's reads of the outputs wait for compute writes.
+    pub fn record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BeamGatherInputs<'_>,
+    ) -> Result<BeamGatherOutputs<'_>> {
+        let b = &inputs.beams;
+        check_inputs(b)?;
+        let s = &self.settings;
+        let count = s.width * s.height;
+        let g = &inputs.grid;
+        let n = u64::from(g.resolution);
+        if g.resolution < 2 || u64::from(b.vertex_count) != n * n {
+            return Err(BeamError::BadInput(format!(
+                "the gather needs a generated water grid: {} vertices is not {}^2",
+                b.vertex_count, g.resolution
+            )));
+        }
+        if !positive(g.cell.min_element()) || !g.origin.is_finite() || !g.height.is_finite() {
+            return Err(BeamError::BadInput(format!("bad water grid layout {g:?}")));
+        }
+        if !positive(inputs.camera_ior) || !positive(inputs.light_ior) {
+            return Err(BeamError::BadInput(format!(
+                "indices of refraction {} and {} must be positive",
+                inputs.camera_ior, inputs.light_ior
+            )));
+        }
+        let pixels = u64::from(count);
+        for (what, buffer, bytes) in [
+            ("water hits", inputs.water_hit, 32 * pixels),
+            ("positions", inputs.position_depth, 16 * pixels),
+        ] {
+            if buffer.size() < bytes {
+                return Err(BeamError::BadInput(format!(
+                    "G-buffer {what} `{}` holds {} bytes, fewer than the {bytes} of {}x{} pixels",
+                    buffer.name(),
+                    buffer.size(),
+                    s.width,
+                    s.height
+                )));
+            }
+        }
+        let m = b.medium;
+        let params = GatherParams {
+            beam: Params {
+                camera: b.camera.position.extend(1.0).to_array(),
+                sigma_s: m.scattering.extend(m.phase.mean_cosine()).to_array(),
+                sigma_t: m.extinction().extend(0.0).to_array(),
+                ..light_params(&b.light)
+            },
+            grid: [g.origin.x, g.origin.y, g.cell.x, g.cell.y],
+            water: [g.height, 1.0 / inputs.camera_ior, MAX_COMPRESSION, 0.0],
+            virtual_light: virtual_light(&b.light, inputs.light_ior, g.height).to_array(),
+            sizes: [g.resolution, MAX_CHORD_STEPS, 0, 0],
+        };
+        let flags = if s.ignore_compression {
+            IGNORE_COMPRESSION
+        } else {
+            0
+        } | if s.blend_back_faces {
+            BLEND_BACK_FACES
+        } else {
+            0
+        };
+        let push = GatherPush {
+            indices: b.indices.device_address(),
+            water: b.water.device_address(),
+            refracted: b.refracted_positions.device_address(),
+            records: b.refracted_vertices.device_address(),
+            ratios: b.ratios.device_address(),
+            params: self.params.device_address(),
+            bounds: self.bounds.device_address(),
+            water_hit: inputs.water_hit.device_address(),
+            position_depth: inputs.position_depth.device_address(),
+            radiance: self.radiance.device_address(),
+            count,
+            vertex_count: b.vertex_count,
+            triangle_count: b.triangle_count,
+            flags,
+            threshold: s.threshold,
+            pad: 0,
+        };
+        let ctx = &*self.ctx;
+        let d = ctx.device();
+        ctx.begin_label(cmd, PASS_NAME);
+        let transfer = |src: vk::AccessFlags,
+                        dst: vk::AccessFlags,
+                        src_stage: vk::PipelineStageFlags,
+                        dst_stage: vk::PipelineStageFlags| {
+            let barrier = vk::MemoryBarrier::default()
+                .src_access_mask(src)
+                .dst_access_mask(dst);
+            // SAFETY: `cmd` is recording on this device, outside a rendering.
+            unsafe {
+                d.cmd_pipeline_barrier(
+                    cmd,
+                    src_stage,
+                    dst_stage,
+                    vk::DependencyFlags::empty(),
+                    &[barrier],
+                    &[],
+                    &[],
+                );
+            }
+        };
+        // The previous frame's shaders may still read the parameters and bounds.
+        transfer(
+            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
+            vk::AccessFlags::TRANSFER_WRITE,
+            vk::PipelineStageFlags::COMPUTE_SHADER,
+            vk::PipelineStageFlags::TRANSFER,
+        );
+        // SAFETY: both buffers have TRANSFER_DST usage and the sizes written fit them.
+        unsafe {
+            d.cmd_update_buffer(cmd, self.params.raw(), 0, bytemuck::bytes_of(&params));
+            d.cmd_fill_buffer(cmd, self.bounds.raw(), 0, 16, 0);
+        }
+        transfer(
+            vk::AccessFlags::TRANSFER_WRITE,
+            vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
+            vk::PipelineStageFlags::TRANSFER,
+            vk::PipelineStageFlags::COMPUTE_SHADER,
+        );
+        shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+        let result = self
+            .bounds_pipeline
+            .dispatch(cmd, &push, dispatch_grid(b.vertex_count))
+            .and_then(|()| {
+                shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+                self.gather.dispatch(cmd, &push, dispatch_grid(count))
+            });
+        shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+        ctx.end_label(cmd);
+        result?;
+        Ok(self.outputs())
+    }
+}

@@ -1,0 +1,70 @@
+// The compute gather of the beams (crates/caustics-raster/src/beam_gather.rs): the push
+// constants and parameters of shaders/beams/gather_bounds.comp and gather.comp, and the
+// map from a point in the water to the water grid it is looked up in. Needs
+// GL_EXT_buffer_reference, shader_types.glsl and beams.glsl (included with BEAMS_OWN_PUSH).
+#ifndef BEAM_GATHER_GLSL
+#define BEAM_GATHER_GLSL
+
+#define GATHER_GROUP_SIZE 64
+
+// The per-frame parameters the host writes (`GatherParams` in beam_gather.rs), 240 bytes.
+struct GatherParams {
+    BeamParams beam;        // light, medium; camera.xyz the eye
+    vec4 grid;              // xz rest position of vertex (0, 0), then the cell's x and z size
+    vec4 water;             // x: mean water height h, y: 1 / IOR of the camera rays (n_air / n_water),
+                            // z: largest compression ratio
+    vec4 virtual_light;     // w 0: xyz the sun's ray refracted by flat water; w 1: xyz a point
+    uvec4 sizes;            // x: vertices per grid side N, y: chord steps at most
+};
+
+layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer GatherParamsRef {
+    GatherParams p;
+};
+
+layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer Vec4Out {
+    vec4 v[];
+};
+
+layout(push_constant) uniform GatherPush {
+    UintArray indices;          // water index buffer, 3 per triangle
+    WaterVertexArray water;     // water vertices
+    Vec4Array refracted;        // step 1 positions: xyz hit, w = valid
+    RefractedVertexIn records;  // step 1 records (transmittance)
+    FloatArray ratios;          // step 1 per-triangle compression ratio
+    GatherParamsRef params;
+    UintArray bounds;           // [0] margin (float bits), [1] deepest hit below h (float bits)
+    Vec4Array water_hit;        // G-buffer: [i] water point, w Fresnel R; [count + i] mirror dir, w met
+    Vec4Array position_depth;   // G-buffer: the surface each pixel sees
+    Vec4Out radiance;           // rgb in-scattered radiance, w chords added
+    uint count;                 // pixels
+    uint vertex_count;
+    uint triangle_count;
+    uint flags;                 // BEAM_IGNORE_COMPRESSION, BEAM_BLEND_BACK_FACES
+    float threshold;
+    uint pad;
+} pc;
+
+uint gather_index() {
+    return gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * GATHER_GROUP_SIZE;
+}
+
+// Where the light that reaches x crossed the plane y = h, were the water flat: along the
+// sun's flat-water refracted direction (an affine map), or on the line from a virtual point
+// above the water (a projective map, the spot's virtual source). Both map segments to
+// segments and convex combinations to convex combinations, which the margin relies on.
+vec2 water_preimage(GatherParams g, vec3 x) {
+    vec3 l = g.virtual_light.xyz;
+    float h = g.water.x;
+    if (g.virtual_light.w < 0.5) {
+        return x.xz - l.xz * ((x.y - h) / l.y);
+    }
+    return l.xz + (x.xz - l.xz) * ((l.y - h) / max(l.y - x.y, 1e-6));
+}
+
+// Rest xz position of grid vertex v (vertex (i, j) at v = i + N j).
+vec2 grid_rest(GatherParams g, uint v) {
+    uint n = g.sizes.x;
+    return g.grid.xy + g.grid.zw * vec2(float(v % n), float(v / n));
+}
+
+#endif

@@ -21,9 +21,11 @@
 //!    refracted map, plus the one-bounce and reflected maps when toggled on), the camera
 //!    G-buffers (inside the "surface splat" scope since they serve it), "surface splat"
 //!    (`SplatPass`, half resolution, every traced map with its light path's weights), "beams"
-//!    (for a camera in the water `BeamPass`, full resolution, copied into a buffer for the
-//!    combine; for a camera above the water `BeamGather` along each pixel's refracted ray,
-//!    see below), "denoise surface
+//!    (for a camera in the water `BeamPass` at half resolution, copied into a buffer, then
+//!    "denoise volumetrics" (`BlurPass` in the straight half view, skipped when denoise is
+//!    off) and "upsample volumetrics" (`UpsamplePass`, half to full); for a camera above
+//!    the water `BeamGather` at full resolution along each pixel's refracted ray, see
+//!    below), "denoise surface
 //!    caustics" (`BlurPass`, skipped when denoise is off), "upsample" (`UpsamplePass`, half
 //!    to full by reprojection), when the sky lights the scene "sky light" (sky probes,
 //!    `GBufferPass::record_sky_probes`), "denoise sky light" and "upsample sky light",
@@ -101,7 +103,13 @@
 //!   extinction over its whole length.
 //! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
 //!   caustics-map trace (step 3) takes all three.
-//! - Beams are drawn at full resolution and not blurred ("denoise volumetrics" is not run).
+//! - The gather of a camera above the water runs at full resolution, undenoised: it needs
+//!   the water point of each pixel's camera ray, which only the full G-buffer through the
+//!   water has, and it is exact per pixel (no noise to blur, only the beams' edges).
+//! - The half-resolution hulls are upsampled with the full G-buffer through the water as
+//!   the high guide and the straight half view as the low one: where the camera in the
+//!   water looks up through the surface the two see different surfaces and the upsample
+//!   falls back to its nearest-depth tap.
 //! - The gathered beams of a camera above the water (water surfaces generated on a grid; a
 //!   mesh surface falls back to the straight hulls) follow the G-buffer's main branch only:
 //!   no medium is seen in the water's mirror image, and under dispersion the green channel's
@@ -160,6 +168,9 @@ const SPLAT_ACCEPT: Accept = Accept::Depth {
 };
 /// Cross-bilateral iterations of the surface-caustics denoise.
 const BLUR_ITERATIONS: u32 = 3;
+/// Cross-bilateral iterations of the volumetrics' denoise (the seed's is one 11-tap
+/// depth-aware blur; in-scattering is smooth along the view, so fewer than the surface's).
+const VOLUMETRIC_BLUR_ITERATIONS: u32 = 2;
 /// Sky-light probes per half-resolution pixel (a square: they are stratified), about one
 /// per full-resolution pixel before the blur.
 const SKY_PROBES: u32 = 4;
@@ -240,7 +251,8 @@ pub enum Intermediate {
     RefractedCausticsMap,
     /// Step 3's splat at half resolution: surface-caustics irradiance (W/m^2) before denoise.
     SurfaceSplat,
-    /// Steps 4-6 at full resolution: in-scattered radiance (W m^-2 sr^-1).
+    /// Steps 4-6 at full resolution: in-scattered radiance (W m^-2 sr^-1), the half-resolution
+    /// hulls upsampled (and denoised when denoise is on) or the gather from above.
     Beams,
     /// Step 7's blur at half resolution: denoised irradiance (the splat when denoise is off).
     Denoised,
@@ -320,6 +332,11 @@ pub struct GpuRenderer {
     beams: BeamPass,
     /// The beams of a camera above the water, gathered along its refracted rays.
     beam_gather: BeamGather,
+    /// The half-resolution beams of a camera in the water, copied out of their target, and
+    /// their denoise and upsampling to full size.
+    volumetric_half: Buffer,
+    volumetric_blur: BlurPass,
+    volumetric_upsample: UpsamplePass,
     blur: BlurPass,
     upsample: UpsamplePass,
     combine: CombinePass,
@@ -411,12 +428,21 @@ impl GpuRenderer {
                 "gpu frame volumetric",
             )
             .map_err(|e| pass_err("volumetric buffer")(&e))?;
-        let mut beam_settings = BeamSettings::new(w, h);
+        let volumetric_half = ctx
+            .create_buffer(
+                u64::from(hw) * u64::from(hh) * 16,
+                usage,
+                MemoryLocation::GpuOnly,
+                "gpu frame half-resolution volumetric",
+            )
+            .map_err(|e| pass_err("volumetric buffer")(&e))?;
+        // The hulls are drawn at half resolution (the seed's), the gather at full.
+        let mut beam_settings = BeamSettings::new(hw, hh);
         beam_settings.policy.max_factor = settings.max_tessellation.max(1);
         beam_settings.ignore_compression = settings.breakage == Some(Breakage::IgnoreCompression);
         beam_settings.blend_back_faces = settings.breakage == Some(Breakage::BeamsTwice);
         let timer = ctx
-            .create_timer("gpu frame timer", 16)
+            .create_timer("gpu frame timer", 24)
             .map_err(|e| pass_err("timer")(&e))?;
         let rec = ctx.recorder();
         let grid = water::generate(&scene.water, 0.0);
@@ -440,8 +466,20 @@ impl GpuRenderer {
                 .map_err(|e| pass_err("G-buffer")(&e))?,
             splat: SplatPass::new(&ctx, hw, hh).map_err(|e| pass_err("splat")(&e))?,
             beams: BeamPass::new(&ctx, &beam_settings).map_err(|e| pass_err("beams")(&e))?,
-            beam_gather: BeamGather::new(&ctx, &beam_settings)
-                .map_err(|e| pass_err("beams")(&e))?,
+            beam_gather: BeamGather::new(
+                &ctx,
+                &BeamSettings {
+                    width: w,
+                    height: h,
+                    ..beam_settings
+                },
+            )
+            .map_err(|e| pass_err("beams")(&e))?,
+            volumetric_half,
+            volumetric_blur: BlurPass::new(&ctx, "denoise volumetrics", hw, hh)
+                .map_err(|e| pass_err("blur")(&e))?,
+            volumetric_upsample: UpsamplePass::new(&ctx, "upsample volumetrics", w, h)
+                .map_err(|e| pass_err("upsample")(&e))?,
             blur: BlurPass::new(&ctx, "denoise surface caustics", hw, hh)
                 .map_err(|e| pass_err("blur")(&e))?,
             upsample: UpsamplePass::new(&ctx, "upsample", w, h)
@@ -580,7 +618,7 @@ impl GpuRenderer {
             aspect: basis_half.aspect,
         };
         let denoise = self.settings.denoise;
-        let beam_camera = beam_camera(&basis);
+        let beam_camera = beam_camera(&basis_half);
         let this = &mut *self;
         let tracer = &*this.tracer;
         let mesh = &this.water;
@@ -800,6 +838,7 @@ impl GpuRenderer {
                     .record(cmd, &beam_inputs)
                     .map_err(|e| pass_err("beams")(&e))?;
                 let radiance = beams.radiance;
+                let half = &this.volumetric_half;
                 this.rec
                     .barrier(
                         cmd,
@@ -809,14 +848,14 @@ impl GpuRenderer {
                             Access::TransferRead,
                         )],
                         &[BufferBarrier::new(
-                            &this.volumetric,
+                            half,
                             Access::ShaderRead,
                             Access::TransferWrite,
                         )],
                     )
                     .map_err(|e| pass_err("beams")(&e))?;
                 this.rec
-                    .copy_image_to_buffer(cmd, radiance, &this.volumetric, 0)
+                    .copy_image_to_buffer(cmd, radiance, half, 0)
                     .map_err(|e| pass_err("beams")(&e))?;
                 this.rec
                     .barrier(
@@ -827,13 +866,62 @@ impl GpuRenderer {
                             Access::ShaderRead,
                         )],
                         &[BufferBarrier::new(
-                            &this.volumetric,
+                            half,
                             Access::TransferWrite,
                             Access::ShaderRead,
                         )],
                     )
                     .map_err(|e| pass_err("beams")(&e))?;
                 timer.end(cmd);
+                // Step 7's part for the volumetrics: the half-resolution beams blurred in the
+                // straight half view (whose eye rays they follow) and upsampled to full size.
+                let blur_params = BlurParams::default();
+                let low = if denoise {
+                    this.volumetric_blur
+                        .record_timed(
+                            cmd,
+                            &BlurInputs {
+                                image: half,
+                                guide: guide(&gh),
+                                params: &blur_params,
+                                iterations: VOLUMETRIC_BLUR_ITERATIONS,
+                            },
+                            timer,
+                        )
+                        .map_err(|e| pass_err("denoise volumetrics")(&e))?
+                        .image
+                } else {
+                    half
+                };
+                full(&this.rec);
+                let up_params = UpsampleParams::default();
+                let up = this
+                    .volumetric_upsample
+                    .record_timed(
+                        cmd,
+                        &UpsampleInputs {
+                            low,
+                            low_guide: guide(&gh),
+                            high_guide: guide(&this.gbuffer.outputs()),
+                            params: &up_params,
+                        },
+                        timer,
+                    )
+                    .map_err(|e| pass_err("upsample volumetrics")(&e))?;
+                full(&this.rec);
+                let region = vk::BufferCopy::default().size(this.volumetric.size());
+                // SAFETY: both buffers live in `self` and hold `width * height` vec4s; the
+                // full barriers around order the copy after the upsample and before the
+                // readers.
+                unsafe {
+                    ctx.device().cmd_copy_buffer(
+                        cmd,
+                        up.image.raw(),
+                        this.volumetric.raw(),
+                        &[region],
+                    )
+                };
+                full(&this.rec);
             }
             // Step 7.
             let half_guide = guide(&gh);

@@ -82,6 +82,12 @@ const FLAT_SUM_TOLERANCE: f32 = 0.02;
 const WAVES_TOLERANCE: f32 = 0.08;
 const WAVES_SUM_TOLERANCE: f32 = 0.08;
 
+/// The `waves_below` view at half resolution and upsampled: measured 0.0729 with denoise
+/// off (0.0736 at full resolution) and 0.0769 with it on. The bound is a third of
+/// frame_reference.rs's 0.22 for this case, which also covers the beams' own
+/// bias under stronger waves.
+const BELOW_TOLERANCE: f32 = 0.10;
+
 #[test]
 fn flat_water_from_above_matches_the_reference() {
     let (scene, camera) = above(true);
@@ -108,6 +114,42 @@ fn waves_from_above_match_the_reference_and_breakages_fail() {
         assert!(
             error.mean > WAVES_TOLERANCE,
             "{breakage:?} went unnoticed from above: volumetric {error} is within {WAVES_TOLERANCE}"
+        );
+    }
+}
+
+/// The hulls of a camera in the water are drawn at half resolution, blurred when the scene
+/// asks for denoise (the "denoise volumetrics" scope) and upsampled ("upsample
+/// volumetrics"); both ways the layer matches the reference as `tests/frame_reference.rs`'s
+/// `waves_below` case measures it at full resolution (0.145 before step 1 culled shadowed
+/// water, 0.074 since).
+#[test]
+fn half_resolution_volumetrics_are_denoised_and_upsampled_from_below() {
+    let scene_name = "waves_below";
+    let reference = reference(scene_name, "default", PHOTONS);
+    for denoise in [false, true] {
+        let mut scene = load_scene(scene_name);
+        scene.render.denoise = denoise;
+        let camera = camera(&scene, "default");
+        let gpu = render_gpu(&scene, &camera, MAP, None, &[])
+            .expect("the GPU frame renders")
+            .images;
+        let mask = same_surface_mask(&camera, &gpu, &reference);
+        let error = block_error(&gpu.volumetric, &reference.volumetric, &mask);
+        let scopes: Vec<&str> = gpu.times.iter().map(|t| t.name.as_str()).collect();
+        eprintln!("denoise {denoise}: volumetric {error}; scopes {scopes:?}");
+        assert_eq!(
+            scopes.contains(&"denoise volumetrics"),
+            denoise,
+            "denoise {denoise}: scopes {scopes:?}"
+        );
+        assert!(
+            scopes.contains(&"upsample volumetrics"),
+            "scopes {scopes:?}"
+        );
+        assert!(
+            error.mean <= BELOW_TOLERANCE,
+            "denoise {denoise}: volumetric {error} (tolerance {BELOW_TOLERANCE})"
         );
     }
 }

@@ -67,11 +67,51 @@ bool clip_plane(vec3 n, vec3 o, vec3 eye, vec3 v, inout float t0, inout float t1
 // vanishes and 1 / section is not integrable along a ray (linear interpolation focuses a
 // beam onto a line, where real foci spread), so the compression ratio is capped at
 // water.z, as the seed demo caps its beams' intensity.
-vec4 beam_chord(GatherParams g, uint tri, vec3 eye, vec3 v, float t_end) {
+vec4 beam_chord(GatherParams g, uint tri, vec3 eye, vec3 v, float t_end, vec2 q0, vec2 q1) {
     BeamParams p = g.beam;
     float r = pc.ratios.f[tri];
     if (!(r > max(pc.threshold, 0.0))) {
         return vec4(0.0);
+    }
+    // Quick rejection: the beam's preimage lies in the box of its corners' preimages (the
+    // preimage keeps convex combinations), widened for the side planes' slivers; a ray
+    // whose preimage segment q0 -> q1 misses the box misses the beam.
+    vec2 lo = vec2(1e30);
+    vec2 hi = vec2(-1e30);
+    for (int k = 0; k < 3; ++k) {
+        uint i = pc.indices.u[3u * tri + uint(k)];
+        if (i >= pc.vertex_count) {
+            return vec4(0.0);
+        }
+        vec4 pre = pc.preimages.v[i];
+        if (any(isnan(pre))) {
+            return vec4(0.0);
+        }
+        lo = min(lo, min(pre.xy, pre.zw));
+        hi = max(hi, max(pre.xy, pre.zw));
+    }
+    vec2 slack = vec2(0.05 * max(g.grid.z, g.grid.w));
+    lo -= slack;
+    hi += slack;
+    {
+        vec2 dq = q1 - q0;
+        float s0 = 0.0;
+        float s1 = 1.0;
+        for (int k = 0; k < 2; ++k) {
+            if (abs(dq[k]) < 1e-12) {
+                if (q0[k] < lo[k] || q0[k] > hi[k]) {
+                    return vec4(0.0);
+                }
+            } else {
+                float sa = (lo[k] - q0[k]) / dq[k];
+                float sb = (hi[k] - q0[k]) / dq[k];
+                s0 = max(s0, min(sa, sb));
+                s1 = min(s1, max(sa, sb));
+            }
+        }
+        if (s1 < s0) {
+            return vec4(0.0);
+        }
     }
     vec3 w[3];
     vec3 a[3];
@@ -300,7 +340,7 @@ void main() {
                     for (uint t = 0u; t < 2u; ++t) {
                         uint tri = 2u * cell_index + t;
                         if (tri < pc.triangle_count) {
-                            sum += beam_chord(g, tri, wp, v, t_end);
+                            sum += beam_chord(g, tri, wp, v, t_end, q0, q1);
                         }
                     }
                 }

@@ -5,7 +5,9 @@
 // its corners' water points and hits, and the preimage keeps convex combinations, so the
 // preimage of any point in the beam of a triangle lies within that margin of the triangle's
 // rest position: the gather looks up no further. The host zeroes bounds first; the values
-// are non-negative floats, whose bits order as unsigned integers.
+// are non-negative floats, whose bits order as unsigned integers. It also writes each
+// vertex's two preimages (xy of the water point, zw of the hit; NaN without a hit), from
+// which the gather bounds each beam's preimage before building it.
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
@@ -26,12 +28,16 @@ void main() {
     GatherParams g = pc.params.p;
     vec4 hit = pc.refracted.v[v];
     if (!(hit.w > 0.5)) {
+        pc.preimages.v[v] = vec4(uintBitsToFloat(0x7FC00000u));
         return;
     }
     vec3 w = pc.water.v[v].position.xyz;
     vec2 rest = grid_rest(g, v);
-    vec2 dw = abs(water_preimage(g, w) - rest);
-    vec2 dh = abs(water_preimage(g, hit.xyz) - rest);
+    vec2 pw = water_preimage(g, w);
+    vec2 ph = water_preimage(g, hit.xyz);
+    pc.preimages.v[v] = vec4(pw, ph);
+    vec2 dw = abs(pw - rest);
+    vec2 dh = abs(ph - rest);
     float margin = max(max(dw.x, dw.y), max(dh.x, dh.y));
     float depth = max(g.water.x - hit.y, 0.0);
     // A non-finite value would widen the lookup to the whole grid: such a vertex's beams are

@@ -25,6 +25,10 @@ layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer V
     vec4 v[];
 };
 
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer Vec4Rw {
+    vec4 v[];
+};
+
 layout(push_constant) uniform GatherPush {
     UintArray indices;          // water index buffer, 3 per triangle
     WaterVertexArray water;     // water vertices
@@ -42,6 +46,7 @@ layout(push_constant) uniform GatherPush {
     uint flags;                 // BEAM_IGNORE_COMPRESSION, BEAM_BLEND_BACK_FACES
     float threshold;
     uint pad;
+    Vec4Rw preimages;           // per vertex: xy water_preimage of the water point, zw of the hit
 } pc;
 
 uint gather_index() {

@@ -72,13 +72,13 @@ fn compare(
 const FLAT_TOLERANCE: f32 = 0.05;
 const FLAT_SUM_TOLERANCE: f32 = 0.02;
 
-/// The default FFT ocean: measured 0.0323 (worst block 0.27, at the pool's corners where
+/// The default FFT ocean: measured 0.0288 (worst block 0.25, at the pool's corners where
 /// the reference's fluence grid blurs the walls' shadow edges); the interior blocks agree
 /// within about 3 % except a few foci at +10-25 % (beam foci are capped at
 /// `MAX_COMPRESSION`, the reference spreads them over its grid cells). Before the gather
-/// (straight rays, no Fresnel weight, air attenuating) it measured 0.45. Image sums 1.0445
-/// of the reference's (the foci). The negative controls measure: straight beams 0.395 (sum
-/// 0.28), beams twice 0.598 (sum 2.09).
+/// (straight rays, no Fresnel weight, air attenuating) it measured 0.45. Image sums 1.036
+/// of the reference's (the foci). The negative controls measure: straight beams 0.387 (sum
+/// 0.28), beams twice 0.591 (sum 2.07).
 const WAVES_TOLERANCE: f32 = 0.08;
 const WAVES_SUM_TOLERANCE: f32 = 0.08;
 

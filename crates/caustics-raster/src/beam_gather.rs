@@ -18,6 +18,12 @@
 //! largest distance between that map of a vertex's water point or refracted hit and the
 //! vertex's rest position; every point of a beam is a convex combination of its corners'
 //! points and the map keeps convex combinations, so no beam the ray crosses lies outside.
+//! Before a beam is built, the box of its corners' preimages (written per vertex by the
+//! bounds pass, widened by 5 % of a cell for the side planes' slivers) must meet the ray's
+//! grid segment: a cheap test that skips most candidates (halving the pass on lavapipe),
+//! and that also drops light strongly twisted side planes near a focus let leak outside
+//! the beam's hull (the default scene from above: image sum 1.045 of the reference's
+//! without it, 1.036 with it).
 //!
 //! A beam whose rays cross (a focus: its cross-section's signed area, quadratic in the
 //! fraction along the rays, changes sign) is cut there into pieces that do not fold, each
@@ -26,9 +32,9 @@
 //! chord's integral is `beam.frag`'s midpoint rule on up to [`MAX_CHORD_STEPS`] equal steps
 //! (one per eighth of the beam's length: a ray along a focusing beam samples its compression
 //! more than once), with `E_beam` and `l_light` as there, the compression ratio capped at
-//! [`MAX_COMPRESSION`], and only the distance from W attenuating on the eye side; the pixel's sum is weighted by the camera ray's
-//! Fresnel transmittance `(1 - R) (n_air / n_water)^2`, as the reference weights a refracted
-//! branch. The beams are the coarse water triangles, not tessellated: tessellation
+//! [`MAX_COMPRESSION`], and only the distance from W attenuating on the eye side; the
+//! pixel's sum is weighted by the camera ray's Fresnel transmittance
+//! `(1 - R) (n_air / n_water)^2`, as the reference weights a refracted branch. The beams are the coarse water triangles, not tessellated: tessellation
 //! interpolates the corners linearly, so its sub-beams have the same compression ratio and
 //! cross-sections as their coarse beam and change only how twisted side quads are cut.
 //! Pixels whose camera ray does not meet the water first get zero, as do the mirror
@@ -44,8 +50,12 @@
 //! in-scattered radiance, w the chords added; and the bounds (`uint[2]`: margin and
 //! deepest hit below the water, f32 bits).
 //!
-//! Cost: per pixel, the cells along the ray's grid segment times `2 margin + 1` across; on
-//! the default pool (128^2 grid, 2.5 m deep, sun 50 degrees up) a few hundred triangles.
+//! Cost: per pixel, a box test per triangle of the grid cells along the ray's grid segment,
+//! widened by the margin on both sides (the waves' horizontal displacement plus how far
+//! their slopes move the refracted light over the water's depth), and a full clip of those
+//! that pass. Measured on lavapipe (2 cores), default scene at 480x270 with a 256^2 map
+//! (`caustics bench --width 480 --height 270 --caustics-map 256 --frames 3 --warmup 1`):
+//! 1.5 s of a 1.9 s frame; not yet measured on a GPU.
 //!
 //! Shaders: `shaders/beams/gather_bounds.comp`, `shaders/beams/gather.comp` (parameters in
 //! `shaders/common/beam_gather.glsl`), under the debug label [`PASS_NAME`].
@@ -166,11 +176,12 @@ struct GatherPush {
     flags: u32,
     threshold: f32,
     pad: u32,
+    preimages: u64,
 }
 
 const _: () = {
     assert!(size_of::<GatherParams>() == 224);
-    assert!(size_of::<GatherPush>() == 104);
+    assert!(size_of::<GatherPush>() == 112);
 };
 
 /// The compute gather: its pipelines, parameters, bounds and output.
@@ -181,6 +192,9 @@ pub struct BeamGather {
     params: Buffer,
     bounds: Buffer,
     radiance: Buffer,
+    /// Per water vertex, the preimages of its water point and hit (`vec4`), grown to the
+    /// largest grid recorded.
+    preimages: Option<Buffer>,
     settings: BeamSettings,
 }
 
@@ -234,6 +248,7 @@ impl BeamGather {
             params: buffer(size_of::<GatherParams>() as u64, "beam gather parameters")?,
             bounds: buffer(16, "beam gather bounds")?,
             radiance: buffer(u64::from(w) * u64::from(h) * 16, "beam gather radiance")?,
+            preimages: None,
             settings: *settings,
             ctx: ctx.clone(),
         })
@@ -290,6 +305,21 @@ impl BeamGather {
                 )));
             }
         }
+        let preimage_bytes = u64::from(b.vertex_count) * 16;
+        if self
+            .preimages
+            .as_ref()
+            .is_none_or(|p| p.size() < preimage_bytes)
+        {
+            // Made once for a frame's grid; a renderer's grid keeps its size.
+            self.preimages = Some(self.ctx.create_buffer(
+                preimage_bytes,
+                vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
+                MemoryLocation::GpuOnly,
+                "beam gather preimages",
+            )?);
+        }
+        let preimages = self.preimages.as_ref().expect("made above");
         let m = b.medium;
         let params = GatherParams {
             beam: Params {
@@ -329,6 +359,7 @@ impl BeamGather {
             flags,
             threshold: s.threshold,
             pad: 0,
+            preimages: preimages.device_address(),
         };
         let ctx = &*self.ctx;
         let d = ctx.device();

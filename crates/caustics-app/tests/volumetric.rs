@@ -1,0 +1,155 @@
+//! The volumetric layer of a camera above the water against the reference renderer: the
+//! GPU frame gathers the beams along each pixel's camera ray refracted at the water
+//! (`caustics_raster::beam_gather`), with the Fresnel transmittance of that ray and
+//! extinction over its part in the water only, as the reference's camera paths gather
+//! in-scattering from their fluence grid.
+//!
+//! Metric: `common::block_error` (8x8-block mean relative error, every pixel), settings as
+//! `tests/frame_reference.rs` (128x72, frame time 0, reference seed 1 with 10^6 photons and
+//! 4 camera samples, GPU caustics map 256^2, denoise off). The reference's own noise on the
+//! volumetric layer is 0.014-0.024 seed to seed (frame_reference.rs's measurements).
+//!
+//! Negative controls: the rasterised hulls along straight eye rays (the frame's beams for a
+//! camera in the water, used from above before the gather existed) and beams counted twice
+//! must fail the same bound.
+
+mod common;
+
+use caustics_app::gpu_frame::Breakage;
+use caustics_core::scene::{Camera, Scene, SurfaceKind};
+use caustics_reference::{Layers, RenderOptions};
+use common::*;
+
+/// The reference render of `scene` (already modified) from `camera`, with the settings of
+/// `common::reference`.
+fn reference_of(scene: &Scene, camera: &Camera) -> Layers {
+    let mut options = RenderOptions::from_scene(scene, 0.0);
+    options.width = WIDTH;
+    options.height = HEIGHT;
+    options.photons = PHOTONS;
+    options.samples_per_pixel = 4;
+    options.seed = SEED;
+    options.reflected = false;
+    options.bounce = false;
+    caustics_reference::render(scene, camera, &options, &|_| {}).expect("the reference renders")
+}
+
+/// The default scene from its `above` preset, with flat water when `flat`.
+fn above(flat: bool) -> (Scene, Camera) {
+    let mut scene = load_scene("default");
+    scene.render.denoise = false;
+    if flat {
+        scene.water.surface = SurfaceKind::Flat;
+    }
+    let camera = camera(&scene, "above");
+    (scene, camera)
+}
+
+/// The GPU's volumetric layer of `scene` from `camera` (with `breakage`) against the
+/// reference's: the block error and the ratio of the image sums.
+fn compare(
+    scene: &Scene,
+    camera: &Camera,
+    reference: &Layers,
+    breakage: Option<Breakage>,
+) -> (BlockError, f32) {
+    let gpu = render_gpu(scene, camera, MAP, breakage, &[])
+        .expect("the GPU frame renders")
+        .images;
+    let error = block_error(&gpu.volumetric, &reference.volumetric, &all_pixels());
+    let sum = |image: &caustics_core::image::ImageRgb| -> f32 {
+        image.pixels.iter().map(|p| p.x + p.y + p.z).sum()
+    };
+    let ratio = sum(&gpu.volumetric) / sum(&reference.volumetric);
+    eprintln!("{breakage:?}: volumetric {error}, GPU / reference sum {ratio:.4}");
+    (error, ratio)
+}
+
+/// Flat water, where every beam is a prism and the gather's estimator is exact up to the
+/// midpoint rule: measured block error 0.0194 (worst 0.36, a corner block where both are
+/// near zero), image sums 0.9998 of the reference's. The tolerances leave room for the
+/// reference's noise (0.014-0.024) and no more.
+const FLAT_TOLERANCE: f32 = 0.05;
+const FLAT_SUM_TOLERANCE: f32 = 0.02;
+
+/// The default FFT ocean: measured 0.0288 (worst block 0.25, at the pool's corners where
+/// the reference's fluence grid blurs the walls' shadow edges); the interior blocks agree
+/// within about 3 % except a few foci at +10-25 % (beam foci are capped at
+/// `MAX_COMPRESSION`, the reference spreads them over its grid cells). Before the gather
+/// (straight rays, no Fresnel weight, air attenuating) it measured 0.45. Image sums 1.036
+/// of the reference's (the foci). The negative controls measure: straight beams 0.387 (sum
+/// 0.28), beams twice 0.591 (sum 2.07).
+const WAVES_TOLERANCE: f32 = 0.08;
+const WAVES_SUM_TOLERANCE: f32 = 0.08;
+
+/// The `waves_below` view at half resolution and upsampled: measured 0.0729 with denoise
+/// off (0.0736 at full resolution) and 0.0769 with it on. The bound is a third of
+/// frame_reference.rs's 0.22 for this case, which also covers the beams' own
+/// bias under stronger waves.
+const BELOW_TOLERANCE: f32 = 0.10;
+
+#[test]
+fn flat_water_from_above_matches_the_reference() {
+    let (scene, camera) = above(true);
+    let reference = reference_of(&scene, &camera);
+    let (error, ratio) = compare(&scene, &camera, &reference, None);
+    assert!(
+        error.mean <= FLAT_TOLERANCE && (ratio - 1.0).abs() <= FLAT_SUM_TOLERANCE,
+        "flat water from above: volumetric {error} (tolerance {FLAT_TOLERANCE}), sum ratio {ratio}"
+    );
+}
+
+#[test]
+fn waves_from_above_match_the_reference_and_breakages_fail() {
+    let (scene, camera) = above(false);
+    let reference = reference_of(&scene, &camera);
+    let (error, ratio) = compare(&scene, &camera, &reference, None);
+    assert!(
+        error.mean <= WAVES_TOLERANCE && (ratio - 1.0).abs() <= WAVES_SUM_TOLERANCE,
+        "the default scene from above: volumetric {error} (tolerance {WAVES_TOLERANCE}), sum \
+         ratio {ratio}"
+    );
+    for breakage in [Breakage::StraightBeamsAbove, Breakage::BeamsTwice] {
+        let (error, _) = compare(&scene, &camera, &reference, Some(breakage));
+        assert!(
+            error.mean > WAVES_TOLERANCE,
+            "{breakage:?} went unnoticed from above: volumetric {error} is within {WAVES_TOLERANCE}"
+        );
+    }
+}
+
+/// The hulls of a camera in the water are drawn at half resolution, blurred when the scene
+/// asks for denoise (the "denoise volumetrics" scope) and upsampled ("upsample
+/// volumetrics"); both ways the layer matches the reference as `tests/frame_reference.rs`'s
+/// `waves_below` case measures it at full resolution (0.145 before step 1 culled shadowed
+/// water, 0.074 since).
+#[test]
+fn half_resolution_volumetrics_are_denoised_and_upsampled_from_below() {
+    let scene_name = "waves_below";
+    let reference = reference(scene_name, "default", PHOTONS);
+    for denoise in [false, true] {
+        let mut scene = load_scene(scene_name);
+        scene.render.denoise = denoise;
+        let camera = camera(&scene, "default");
+        let gpu = render_gpu(&scene, &camera, MAP, None, &[])
+            .expect("the GPU frame renders")
+            .images;
+        let mask = same_surface_mask(&camera, &gpu, &reference);
+        let error = block_error(&gpu.volumetric, &reference.volumetric, &mask);
+        let scopes: Vec<&str> = gpu.times.iter().map(|t| t.name.as_str()).collect();
+        eprintln!("denoise {denoise}: volumetric {error}; scopes {scopes:?}");
+        assert_eq!(
+            scopes.contains(&"denoise volumetrics"),
+            denoise,
+            "denoise {denoise}: scopes {scopes:?}"
+        );
+        assert!(
+            scopes.contains(&"upsample volumetrics"),
+            "scopes {scopes:?}"
+        );
+        assert!(
+            error.mean <= BELOW_TOLERANCE,
+            "denoise {denoise}: volumetric {error} (tolerance {BELOW_TOLERANCE})"
+        );
+    }
+}

@@ -123,9 +123,12 @@ const SPOT_BELOW: Case = Case {
 /// pool as well as across the floor. Surface measured 0.163 over 140 blocks (worst 2.9): the
 /// pillars' narrow faces and shadows at half resolution, where the splat's depth tolerance
 /// lands the light of a lit face on the unlit one beside it; seed to seed 0.023 (the mirror
-/// image through the waves is noisy with 4 camera samples). Its volumetric layer differs
-/// (beams under the walls' shadow on the water, measured 0.99, worst block 22): see
-/// [`default_scene_from_below_matches_at_the_surface_and_lacks_shadowed_beams`].
+/// image through the waves is noisy with 4 camera samples). Volumetric measured 0.23 (worst
+/// block 0.50; 0.99 before step 1 culled the water under the walls' shadow): the rasterised
+/// hulls of a camera in the water do not yet split beams at the waves' foci as the gather
+/// from above does, and lose light there (on `waves_below` 8.6 % at full wave height, the
+/// default ocean focuses harder); seed to seed about 0.02. The tolerance keeps that with a
+/// margin; the negative controls run on [`WAVES_BELOW`], whose tolerance is tighter.
 const DEFAULT_BELOW: Case = Case {
     scene: "default",
     camera: "below",
@@ -140,13 +143,15 @@ const DEFAULT_BELOW: Case = Case {
 /// rim, where the reflected caustics' half-resolution splat meets the wall's top edge); seed
 /// to seed 0.037 (the floor through the waves, 4 camera samples). Before the reference
 /// traced reflected caustics as the GPU does for this scene, 0.213. Volumetric measured
-/// 0.66: see [`default_scene_from_above_matches_at_the_surface_and_lacks_refracted_beams`].
+/// 0.044 (worst block 0.25; contrast within 0.5 %) since the beams are gathered along the
+/// refracted camera rays (0.66 while their eye rays were straight: the bound fails that by
+/// far); the tolerance is [`WAVES_BELOW`]'s.
 const DEFAULT_ABOVE: Case = Case {
     scene: "default",
     camera: "above",
     tolerance: Tolerance {
         surface: 0.20,
-        volumetric: 0.30,
+        volumetric: 0.15,
     },
 };
 
@@ -327,49 +332,20 @@ fn dispersion_from_below_matches_the_reference() {
     );
 }
 
-/// The surface caustics of the default scene from below match, the water's mirror image of
-/// the pool included; its volumetric layer does not yet, because the beams light the water
-/// that the pool walls shadow (step 1 has no shadow test, unlike the caustics-map trace).
-/// When the beams cull shadowed water this test fails: then make it
-/// `check_scene(&DEFAULT_BELOW)`.
+/// The default scene from below: the surface caustics (the water's mirror image of the pool
+/// included) and the volumetric layer, now that step 1 culls the water the walls shadow.
 #[test]
-fn default_scene_from_below_matches_at_the_surface_and_lacks_shadowed_beams() {
-    let e = compare(&DEFAULT_BELOW, MAP, None).expect("the default scene renders");
-    let t = DEFAULT_BELOW.tolerance;
-    assert!(
-        e.surface.mean <= t.surface,
-        "surface caustics differ: {} (tolerance {})",
-        e.surface,
-        t.surface
-    );
-    assert!(
-        e.volumetric.mean > t.volumetric,
-        "the default scene's volumetric layer now matches ({}): the beams seem to honour \
-         the walls' shadow on the water; replace this test by check_scene(&DEFAULT_BELOW)",
-        e.volumetric
-    );
+fn default_scene_from_below_matches_the_reference() {
+    check_scene(&DEFAULT_BELOW);
 }
 
-/// From above the water the camera rays refract and reflect at the waves in both renderers,
-/// and the surface caustics match; the beams' eye rays are still straight (neither refracted
-/// nor dimmed by the Fresnel transmittance), so the volumetric layer does not. When the
-/// beams' eye rays refract this test fails: then make it `check_scene(&DEFAULT_ABOVE)`.
+/// From above the water: camera rays refract and reflect at the waves in both renderers, the
+/// surface caustics are gathered along the refracted rays, and the volumetric light is the
+/// beams gathered along them (`BeamGather`, only the part under the water attenuated, times
+/// the Fresnel transmittance).
 #[test]
-fn default_scene_from_above_matches_at_the_surface_and_lacks_refracted_beams() {
-    let e = compare(&DEFAULT_ABOVE, MAP, None).expect("the default scene renders");
-    let t = DEFAULT_ABOVE.tolerance;
-    assert!(
-        e.surface.mean <= t.surface,
-        "surface caustics differ: {} (tolerance {})",
-        e.surface,
-        t.surface
-    );
-    assert!(
-        e.volumetric.mean > t.volumetric,
-        "the default scene's volumetric layer from above now matches ({}): the beams' eye \
-         rays seem to refract at the water; replace this test by check_scene(&DEFAULT_ABOVE)",
-        e.volumetric
-    );
+fn default_scene_from_above_matches_the_reference() {
+    check_scene(&DEFAULT_ABOVE);
 }
 
 /// The spot light's pool from under the water: the cone's footprint on the floor (inverse

@@ -56,7 +56,11 @@ fn compare(
     let gpu = render_gpu(scene, camera, MAP, breakage, &[])
         .expect("the GPU frame renders")
         .images;
-    let error = block_error(&gpu.volumetric, &reference.volumetric, &all_pixels());
+    let error = block_error(
+        &gpu.volumetric,
+        &reference.volumetric,
+        &vec![true; (WIDTH * HEIGHT) as usize],
+    );
     let sum = |image: &caustics_core::image::ImageRgb| -> f32 {
         image.pixels.iter().map(|p| p.x + p.y + p.z).sum()
     };
@@ -134,7 +138,7 @@ fn half_resolution_volumetrics_are_denoised_and_upsampled_from_below() {
         let gpu = render_gpu(&scene, &camera, MAP, None, &[])
             .expect("the GPU frame renders")
             .images;
-        let mask = same_surface_mask(&camera, &gpu, &reference);
+        let mask = same_surface_mask(&gpu, &reference);
         let error = block_error(&gpu.volumetric, &reference.volumetric, &mask);
         let scopes: Vec<&str> = gpu.times.iter().map(|t| t.name.as_str()).collect();
         eprintln!("denoise {denoise}: volumetric {error}; scopes {scopes:?}");

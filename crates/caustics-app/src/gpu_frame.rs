@@ -884,24 +884,15 @@ impl GpuRenderer {
                 timer.end(cmd);
                 // Step 7's part for the volumetrics: the half-resolution beams blurred in the
                 // straight half view (whose eye rays they follow) and upsampled to full size.
-                let blur_params = BlurParams::default();
-                let low = if denoise {
-                    this.volumetric_blur
-                        .record_timed(
-                            cmd,
-                            &BlurInputs {
-                                image: half,
-                                guide: guide(&gh),
-                                params: &blur_params,
-                                iterations: VOLUMETRIC_BLUR_ITERATIONS,
-                            },
-                            timer,
-                        )
-                        .map_err(|e| pass_err("denoise volumetrics")(&e))?
-                        .image
-                } else {
-                    half
-                };
+                let low = blur_if(
+                    denoise.then_some(&mut this.volumetric_blur),
+                    cmd,
+                    half,
+                    guide(&gh),
+                    VOLUMETRIC_BLUR_ITERATIONS,
+                    timer,
+                )
+                .map_err(|e| pass_err("denoise volumetrics")(&e))?;
                 full(&this.rec);
                 let up_params = UpsampleParams::default();
                 let up = this
@@ -935,24 +926,15 @@ impl GpuRenderer {
             // Step 7.
             let half_guide = guide(&gh);
             let full_guide = guide(&this.gbuffer.outputs());
-            let blur_params = BlurParams::default();
-            let low = if denoise {
-                this.blur
-                    .record_timed(
-                        cmd,
-                        &BlurInputs {
-                            image: surface,
-                            guide: half_guide,
-                            params: &blur_params,
-                            iterations: BLUR_ITERATIONS,
-                        },
-                        timer,
-                    )
-                    .map_err(|e| pass_err("denoise")(&e))?
-                    .image
-            } else {
-                surface
-            };
+            let low = blur_if(
+                denoise.then_some(&mut this.blur),
+                cmd,
+                surface,
+                half_guide,
+                BLUR_ITERATIONS,
+                timer,
+            )
+            .map_err(|e| pass_err("denoise")(&e))?;
             full(&this.rec);
             let up_params = UpsampleParams::default();
             let up = this
@@ -991,23 +973,15 @@ impl GpuRenderer {
                         .map_err(|e| pass_err("sky light")(&e))?;
                     timer.end(cmd);
                     full(&this.rec);
-                    let low = if denoise {
-                        sky.blur
-                            .record_timed(
-                                cmd,
-                                &BlurInputs {
-                                    image: irradiance,
-                                    guide: half_guide,
-                                    params: &blur_params,
-                                    iterations: BLUR_ITERATIONS,
-                                },
-                                timer,
-                            )
-                            .map_err(|e| pass_err("sky light")(&e))?
-                            .image
-                    } else {
-                        irradiance
-                    };
+                    let low = blur_if(
+                        denoise.then_some(&mut sky.blur),
+                        cmd,
+                        irradiance,
+                        half_guide,
+                        BLUR_ITERATIONS,
+                        timer,
+                    )
+                    .map_err(|e| pass_err("sky light")(&e))?;
                     full(&this.rec);
                     let up = sky
                         .upsample
@@ -1307,6 +1281,29 @@ fn point_in_water(grid: &water::WaterGrid, desc: &caustics_core::scene::Water, p
         }
     }
     above.is_finite()
+}
+
+/// `image` after `iterations` cross-bilateral passes of `blur` (timed under the pass's
+/// name) on `guide`, or `image` itself when there is no blur (denoise off).
+fn blur_if<'a>(
+    blur: Option<&'a mut BlurPass>,
+    cmd: vk::CommandBuffer,
+    image: &'a Buffer,
+    guide: GuideView<'a>,
+    iterations: u32,
+    timer: &mut GpuTimer,
+) -> std::result::Result<&'a Buffer, caustics_denoise::gpu::GpuDenoiseError> {
+    let Some(blur) = blur else {
+        return Ok(image);
+    };
+    let params = BlurParams::default();
+    let inputs = BlurInputs {
+        image,
+        guide,
+        params: &params,
+        iterations,
+    };
+    Ok(blur.record_timed(cmd, &inputs, timer)?.image)
 }
 
 /// The denoise passes' view of a G-buffer.

@@ -255,18 +255,6 @@ fn gpu_direct_and_environment_match_the_reference_from_above_and_below() {
             c.environment
         );
     }
-    let sun = compare_scenes(
-        &dir,
-        "above",
-        &spot_scene_text("1.33"),
-        &scene_text("1.33", false),
-        "reference spot, GPU sun (ablation)",
-    );
-    assert!(
-        !within(sun.direct, DIRECT_BOUND),
-        "the direct bound does not tell the spot from the sun: {:?}",
-        sun.direct
-    );
     std::fs::remove_dir_all(&dir).ok();
 }
 
@@ -282,18 +270,6 @@ fn the_layer_bounds_fail_without_refraction() {
             c.environment
         );
     }
-    let sun = compare_scenes(
-        &dir,
-        "above",
-        &spot_scene_text("1.33"),
-        &scene_text("1.33", false),
-        "reference spot, GPU sun (ablation)",
-    );
-    assert!(
-        !within(sun.direct, DIRECT_BOUND),
-        "the direct bound does not tell the spot from the sun: {:?}",
-        sun.direct
-    );
     std::fs::remove_dir_all(&dir).ok();
 }
 

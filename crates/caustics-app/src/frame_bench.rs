@@ -3,8 +3,8 @@
 //! Inputs: a [`Config`] (scene and camera, image size, caustics-map side, timed frames,
 //! warm-up frames, trace backend, validation on or off). Outputs: a [`Report`] with the
 //! device, the settings, every pass's GPU milliseconds per timed frame with their median,
-//! p95, minimum and maximum, the same for the per-frame total (the sum of the frame's pass
-//! scopes, which do not nest) and for the host's wall clock of a frame, and what the
+//! p95, minimum and maximum, the same for the per-frame total (the frame's GPU span, its first
+//! command to its last: passes that overlap make their scopes add up to more) and for the host's wall clock of a frame, and what the
 //! allocator held after the warm-up and after the last frame. `output::frame_bench_table`
 //! and `output::write_frame_bench_json` print it. Shaders: those of the GPU frame
 //! (`gpu_frame.rs`).
@@ -97,7 +97,7 @@ pub struct Report {
     pub validation: bool,
     /// Every pass scope in recording order.
     pub passes: Vec<Series>,
-    /// The sum of each frame's pass scopes.
+    /// Each frame's GPU span (`GpuRenderer::frame_milliseconds`).
     pub total: Series,
     /// The host's wall clock of each `run_frame`.
     pub host: Series,
@@ -173,7 +173,10 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
             samples.resize(i as usize + 1, 0.0);
             samples[i as usize] += p.milliseconds;
         }
-        totals.push(times.iter().map(|p| p.milliseconds).sum::<f64>());
+        let span = renderer
+            .frame_milliseconds()
+            .with_context(|| format!("frame {k} has no GPU span"))?;
+        totals.push(span);
     }
     let memory_after_last = ctx.memory_usage();
     drop(renderer);

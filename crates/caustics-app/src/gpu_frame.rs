@@ -14,25 +14,35 @@
 //!    the tracer (`Tracer::update_mesh_positions`, a refit), moved objects' transforms go to
 //!    the tracer and the scene attributes (all wait on the host, before recording), and
 //!    whether the camera is in the water is decided on the host from the grid;
-//! 2. one command buffer records, with a full memory barrier between passes (simple and
-//!    correct; finer barriers are a later optimisation): "upload water" (the staging buffer
-//!    copied into the vertex buffer), "trace refracted water mesh" (`RefractedMesh`),
-//!    "caustics map" (`CausticsMapPass`), "trace caustics maps" (`CausticsMapTrace`: the
-//!    refracted map, plus the one-bounce and reflected maps when toggled on), the camera
-//!    G-buffers (inside the "surface splat" scope since they serve it), "surface splat"
-//!    (`SplatPass`, half resolution, every traced map with its light path's weights), "beams"
-//!    (for a camera in the water `BeamPass` at half resolution, copied into a buffer, then
-//!    "denoise volumetrics" (`BlurPass` in the straight half view, skipped when denoise is
-//!    off) and "upsample volumetrics" (`UpsamplePass`, half to full); for a camera above
-//!    the water `BeamGather` at full resolution along each pixel's refracted ray, see
-//!    below), "denoise surface
-//!    caustics" (`BlurPass`, skipped when denoise is off), "upsample" (`UpsamplePass`, half
-//!    to full by reprojection), when the sky lights the scene "sky light" (sky probes,
-//!    `GBufferPass::record_sky_probes`), "denoise sky light" and "upsample sky light",
-//!    then "light visibility" (`Visibility` toward the sun or the spot), "direct light"
-//!    (`DirectPass`) and "combine" (`CombinePass`), whose output is the beauty. It is
-//!    submitted and waited for, and returns the per-pass GPU milliseconds, so a benchmark
-//!    can time frames without reading them back;
+//! 2. one command buffer records ([`GpuRenderer::record_frame`], into the caller's command
+//!    buffer; [`GpuRenderer::run_frame`] submits one of its own and waits), each pass in a
+//!    `GpuTimer` scope inside one around the whole frame, with a barrier wherever a pass
+//!    needs an earlier one's output, from the producers' stages to the consumer's (compute,
+//!    plus ray tracing for the `rt-pipeline` backend; all graphics stages; transfer):
+//!    "upload water" (the staging buffer copied into the vertex buffer), "trace refracted
+//!    water mesh" (`RefractedMesh`), "caustics map" (`CausticsMapPass`, drawn while the next
+//!    compute pass runs), "camera g-buffers" (the straight half-resolution view and the full
+//!    one through the water), for a camera in the water "beams" (`BeamPass` at half
+//!    resolution, copied into a buffer; drawn while the compute passes after it run), "trace
+//!    caustics maps" (`CausticsMapTrace`: the refracted map, plus the one-bounce and
+//!    reflected maps when toggled on), "surface splat" (`SplatPass`, half resolution, every
+//!    traced map with its light path's weights), for a camera above the water "beams"
+//!    (`BeamGather` at full resolution along each pixel's refracted ray, see below), when the
+//!    sky lights the scene "sky light" (sky probes, `GBufferPass::record_sky_probes`), "light
+//!    visibility" (`Visibility` toward the sun or the spot), then the blurs ("denoise
+//!    volumetrics" for the hulls, "denoise surface caustics", "denoise sky light"; skipped
+//!    when denoise is off), the upsamples to full resolution ("upsample volumetrics",
+//!    "upsample" and "upsample sky light", the latter two by reprojection), "direct light"
+//!    (`DirectPass`) and "combine" (`CombinePass`), whose output is the beauty. The passes'
+//!    own barriers that name [`Access::ShaderRead`] wait for every earlier stage, which
+//!    limits the overlap; the H100's timings will say whether per-stage accesses are worth
+//!    it. [`GpuRenderer::finish_frame`] (inside `run_frame`) returns the per-pass GPU
+//!    milliseconds, so a benchmark can time frames without reading them back; the scopes
+//!    of passes that overlap add up to more than the frame's span
+//!    ([`GpuRenderer::frame_milliseconds`]). The tests run with synchronisation validation,
+//!    which sees vertex, index, copy and descriptor accesses (a missing barrier after the
+//!    water upload fails them) but not the buffer-device-address loads and stores most
+//!    passes use;
 //! 3. read-back ([`GpuRenderer::read_back`], or both steps as
 //!    [`GpuRenderer::render_frame`]): [`FrameImages`] with beauty, direct, surface caustics
 //!    (radiance, and the irradiance), volumetric and environment layers, the view
@@ -319,6 +329,8 @@ pub struct FrameImages {
     pub albedo: ImageRgb,
     /// GPU time of each pass scope, in recording order.
     pub times: Vec<PassTime>,
+    /// The frame's GPU span, first command to last ([`GpuRenderer::frame_milliseconds`]).
+    pub frame_milliseconds: f64,
 }
 
 /// The GPU renderer: every pass, the tracer and the per-frame buffers of one scene.
@@ -372,7 +384,28 @@ pub struct GpuRenderer {
     frame_ran: bool,
     /// Records per texel of the last frame's refracted caustics map (for read-back).
     map_channels: u32,
+    /// What `prepare_frame` set up for `record_frame`.
+    plan: Option<FramePlan>,
+    /// Whether `record_frame` recorded a whole frame that `finish_frame` has not ended.
+    recorded: bool,
+    /// The last finished frame's GPU span and pass scopes.
+    frame_ms: Option<f64>,
+    last_times: Vec<PassTime>,
 }
+
+/// The per-frame state `prepare_frame` hands to `record_frame`.
+struct FramePlan {
+    view: LightView,
+    basis: CameraBasis,
+    basis_half: CameraBasis,
+    camera_in_water: bool,
+    grid_layout: Option<WaterGridLayout>,
+    /// The water grid's upper bounds corner, for the visibility rays' offset.
+    water_top: Vec3,
+}
+
+/// The timer scope around the whole frame.
+const FRAME_SCOPE: &str = "frame";
 
 impl GpuRenderer {
     /// Makes every pass for `scene` seen through `camera` at `settings`' size.
@@ -530,6 +563,10 @@ impl GpuRenderer {
             water_indices: grid.indices,
             frame_ran: false,
             map_channels: 1,
+            plan: None,
+            recorded: false,
+            frame_ms: None,
+            last_times: Vec::new(),
             ctx,
         })
     }
@@ -547,10 +584,28 @@ impl GpuRenderer {
 
     /// Records, submits and waits for the frame at time `t` seconds (water and animation),
     /// and returns each pass scope's GPU time; the images stay on the GPU until
-    /// [`GpuRenderer::read_back`].
+    /// [`GpuRenderer::read_back`]. It is [`GpuRenderer::prepare_frame`], then
+    /// [`GpuRenderer::record_frame`] into a command buffer of the context, submitted and
+    /// waited for, then [`GpuRenderer::finish_frame`].
     pub fn run_frame(&mut self, t: f32) -> Result<Vec<PassTime>> {
+        self.prepare_frame(t)?;
+        let ctx = self.ctx.clone();
+        ctx.submit_and_wait("gpu frame", |cmd| self.record_frame(cmd))
+            .map_err(|e| pass_err("submitting the frame")(&e))??;
+        self.finish_frame()
+    }
+
+    /// The host's part of the frame at time `t` seconds: the water grid of time t is written
+    /// into the staging buffer, the traced scene's water refitted and moved objects'
+    /// transforms updated (the tracers do that on submissions of their own and wait for
+    /// them), and the frame's light view and cameras are set. Call it only when no earlier
+    /// frame of this renderer is still running on the GPU (one frame in flight: the passes'
+    /// buffers are reused), then [`GpuRenderer::record_frame`].
+    pub fn prepare_frame(&mut self, t: f32) -> Result<()> {
         // A frame that fails part-way leaves nothing whole to read back.
         self.frame_ran = false;
+        self.plan = None;
+        self.recorded = false;
         let ctx = self.ctx.clone();
         let scene = self.scene.clone();
         let scene = &scene;
@@ -596,6 +651,52 @@ impl GpuRenderer {
             .camera
             .basis(hw, hh)
             .map_err(|e| pass_err("camera")(&e))?;
+        self.plan = Some(FramePlan {
+            view,
+            basis,
+            basis_half,
+            camera_in_water: point_in_water(&grid, &scene.water, basis.origin),
+            grid_layout: WaterGridLayout::of(&scene.water, &grid),
+            water_top: max,
+        });
+        Ok(())
+    }
+
+    /// Records the frame [`GpuRenderer::prepare_frame`] prepared into `cmd`: a command
+    /// buffer of this renderer's context in the recording state, outside any rendering, for
+    /// the context's queue (graphics and compute). Every pass is recorded in its timer scope
+    /// with the barriers between passes that their inputs need; nothing is submitted. The
+    /// frame's buffers and images belong to the renderer, so the caller's earlier commands
+    /// need no barrier toward it; a later command of the caller that reads the beauty
+    /// ([`GpuRenderer::beauty`]) waits for compute-shader writes. After the caller's
+    /// submission has completed, [`GpuRenderer::finish_frame`]. On an error the command
+    /// buffer holds part of a frame and must not be submitted.
+    ///
+    /// The order lets the graphics passes overlap compute work that does not need them: the
+    /// caustics map (step 2) is drawn while the camera G-buffers are traced, and a camera in
+    /// the water's beam hulls while the caustics maps are traced, splatted and the sky and
+    /// light visibility are traced; each consumer waits at one barrier from the producers'
+    /// stages to its own (compute, and ray tracing for the `rt-pipeline` backend; all
+    /// graphics stages; transfer).
+    pub fn record_frame(&mut self, cmd: vk::CommandBuffer) -> Result<()> {
+        let plan = self.plan.take().ok_or_else(|| {
+            GpuFrameError::Pass(
+                "record_frame without a prepared frame: call prepare_frame(t) first".to_string(),
+            )
+        })?;
+        let FramePlan {
+            view,
+            basis,
+            basis_half,
+            camera_in_water,
+            grid_layout,
+            water_top,
+        } = plan;
+        let ctx = self.ctx.clone();
+        let scene = self.scene.clone();
+        let scene = &scene;
+        let (w, h) = (self.settings.width, self.settings.height);
+        let (hw, hh) = self.gbuffer_half.size();
         let light = LightDesc::from_light(&scene.light);
         let map_size = self.caustics_map.size();
         let texel_flux = TexelFlux::from_view(&view, map_size);
@@ -612,8 +713,6 @@ impl GpuRenderer {
         let no_footprint = breakage == Some(Breakage::NoFootprint);
         let ior = scene.water.ior;
         let triangle_count = self.water.index_count / 3;
-        let camera_in_water = point_in_water(&grid, &scene.water, basis.origin);
-        let grid_layout = WaterGridLayout::of(&scene.water, &grid);
         // caustics-reference's camera paths: channel 0's IOR, or under dispersion the green
         // channel's, the branch its G-buffer follows.
         let dispersive = ior.x != ior.y || ior.y != ior.z;
@@ -628,8 +727,15 @@ impl GpuRenderer {
         };
         let denoise = self.settings.denoise;
         let beam_camera = beam_camera(&basis_half);
+        let gather = !camera_in_water && breakage != Some(Breakage::StraightBeamsAbove);
+        let gather_layout = grid_layout.filter(|_| gather);
         let this = &mut *self;
         let tracer = &*this.tracer;
+        let stages = FrameStages::of(tracer.backend());
+        let (trace, graphics, transfer) =
+            (stages.trace, FrameStages::GRAPHICS, FrameStages::TRANSFER);
+        let rec = this.rec.clone();
+        let handoff = |src, dst| stage_barrier(&rec, cmd, src, dst);
         let mesh = &this.water;
         let water_view = GBufferWater {
             vertices: &mesh.vertices,
@@ -644,170 +750,219 @@ impl GpuRenderer {
             rect_max: scene.water.center + half_size,
             environment: scene.environment,
         };
-        ctx.submit_and_wait("gpu frame", |cmd| -> Result<()> {
-            let full = |rec: &Recorder| full_barrier(rec, cmd);
-            this.timer.reset(cmd);
-            let timer = &mut this.timer;
-            timer.begin(cmd, "upload water");
-            let region = vk::BufferCopy::default().size(this.water_staging.size());
-            // SAFETY: both buffers live in `self`; the previous frame that read the vertex
-            // buffer was waited for, and the host wrote the staging buffer before submission.
-            unsafe {
-                ctx.device().cmd_copy_buffer(
-                    cmd,
-                    this.water_staging.raw(),
-                    mesh.vertices.raw(),
-                    &[region],
-                )
-            };
-            full(&this.rec);
-            timer.end(cmd);
-            // Step 1.
-            timer.begin(cmd, "trace refracted water mesh");
-            let refr = this
-                .refracted
-                .record(
-                    cmd,
-                    tracer,
-                    &RefractedMeshInputs {
-                        vertices: &mesh.vertices,
-                        indices: &mesh.indices,
-                        vertex_count: mesh.vertex_count,
-                        triangle_count,
-                        params: RefractedMeshParams {
-                            light,
-                            ior: ior.y,
-                            mask: MASK_OBJECTS,
-                            shadow_culling: true,
-                        },
+        this.timer.reset(cmd);
+        let timer = &mut this.timer;
+        timer.begin(cmd, FRAME_SCOPE);
+        timer.begin(cmd, "upload water");
+        let region = vk::BufferCopy::default().size(this.water_staging.size());
+        // SAFETY: both buffers live in `self`; the previous frame that read the vertex buffer
+        // has completed (one frame in flight), and the host wrote the staging buffer in
+        // `prepare_frame`, before the submission.
+        unsafe {
+            ctx.device().cmd_copy_buffer(
+                cmd,
+                this.water_staging.raw(),
+                mesh.vertices.raw(),
+                &[region],
+            )
+        };
+        handoff(transfer, trace | graphics);
+        timer.end(cmd);
+        // Step 1.
+        timer.begin(cmd, "trace refracted water mesh");
+        let refr = this
+            .refracted
+            .record(
+                cmd,
+                tracer,
+                &RefractedMeshInputs {
+                    vertices: &mesh.vertices,
+                    indices: &mesh.indices,
+                    vertex_count: mesh.vertex_count,
+                    triangle_count,
+                    params: RefractedMeshParams {
+                        light,
+                        ior: ior.y,
+                        mask: MASK_OBJECTS,
+                        shadow_culling: true,
                     },
-                )
-                .map_err(|e| pass_err("step 1")(&e))?;
-            timer.end(cmd);
-            // Step 2.
-            let map = this
-                .caustics_map
-                .record_timed(
-                    cmd,
-                    &CausticsMapInputs {
-                        vertices: &mesh.vertices,
-                        indices: &mesh.indices,
-                        index_count: mesh.index_count,
-                        view: &view,
-                    },
-                    timer,
-                )
-                .map_err(|e| pass_err("step 2")(&e))?;
-            full(&this.rec);
-            // Step 3.
-            timer.begin(cmd, "trace caustics maps");
-            let maps = this
-                .map_trace
-                .record(
-                    cmd,
-                    tracer,
-                    &caustics_trace::workloads::CausticsMapInputs {
-                        positions: map.position_buffer,
-                        normals: map.normal_buffer,
-                        attributes: &this.attributes,
-                        params: CausticsMapParams {
-                            width: map.size,
-                            height: map.size,
-                            light,
-                            ior,
-                            mask: MASK_OBJECTS,
-                            // One ray per channel under dispersion, and no light from water
-                            // that geometry above it shadows (the pool walls), as the
-                            // reference renderer's photons see it.
-                            flags: CausticsMapFlags {
-                                dispersion: true,
-                                shadow_culling: true,
-                                one_bounce: scene.render.bounce,
-                                reflected: scene.render.reflected,
-                            },
-                        },
-                    },
-                )
-                .map_err(|e| pass_err("step 3")(&e))?;
-            timer.end(cmd);
-            // The camera G-buffers serve the splat, the denoise and the combine: the half one
-            // is the straight view of the objects the splat projects into, the full one sees
-            // through the water and gathers the caustics from it by reprojection.
-            timer.begin(cmd, "surface splat");
-            let g_inputs = |camera| GBufferInputs {
-                camera,
-                attributes: &this.attributes,
-                colours: &this.colours,
-                colour_count: this.instance_count,
-                mask: MASK_OBJECTS,
-            };
-            this.gbuffer
-                .record_through_water(cmd, tracer, &g_inputs(basis), &water_view)
-                .map_err(|e| pass_err("G-buffer")(&e))?;
-            let gh = this
-                .gbuffer_half
-                .record(cmd, tracer, &g_inputs(basis_half))
-                .map_err(|e| pass_err("G-buffer")(&e))?;
-            full(&this.rec);
-            this.map_channels = maps.channels;
-            let splat_map = |records, path| SplatMap {
-                records,
-                texels: maps.texels,
-                channels: maps.channels,
-                texel_flux,
-                path,
-            };
-            let mut splat_maps = vec![splat_map(maps.refracted, SplatPath::Refracted)];
-            if let Some(reflected) = maps.reflected {
-                splat_maps.push(splat_map(reflected, SplatPath::Reflected));
-            }
-            if let Some(bounce) = maps.one_bounce {
-                splat_maps.push(splat_map(
-                    bounce,
-                    SplatPath::Bounce {
-                        parents: maps.refracted,
-                        albedo: &this.colours,
-                        albedo_count: this.instance_count,
-                    },
-                ));
-            }
-            let splat = this
-                .splat
-                .record(
-                    cmd,
-                    &SplatInputs {
-                        gbuffer: gh,
-                        camera: basis_half,
-                        maps: &splat_maps,
-                        sigma_t,
-                        accept: SPLAT_ACCEPT,
-                    },
-                )
-                .map_err(|e| pass_err("splat")(&e))?;
-            let surface = if no_footprint {
-                splat.flux
-            } else {
-                splat.irradiance
-            };
-            timer.end(cmd);
-            full(&this.rec);
-            // Steps 4-6: rasterised hulls for a camera in the water, where eye rays are
-            // straight; from above, the compute gather along each pixel's refracted ray.
+                },
+            )
+            .map_err(|e| pass_err("step 1")(&e))?;
+        timer.end(cmd);
+        // Step 2, drawn while the G-buffers below are traced.
+        let map = this
+            .caustics_map
+            .record_timed(
+                cmd,
+                &CausticsMapInputs {
+                    vertices: &mesh.vertices,
+                    indices: &mesh.indices,
+                    index_count: mesh.index_count,
+                    view: &view,
+                },
+                timer,
+            )
+            .map_err(|e| pass_err("step 2")(&e))?;
+        // The camera G-buffers serve the splat, the beams, the denoise and the combine: the
+        // half one is the straight view of the objects the splat projects into, the full one
+        // sees through the water and gathers the caustics from it by reprojection.
+        timer.begin(cmd, "camera g-buffers");
+        let g_inputs = |camera| GBufferInputs {
+            camera,
+            attributes: &this.attributes,
+            colours: &this.colours,
+            colour_count: this.instance_count,
+            mask: MASK_OBJECTS,
+        };
+        this.gbuffer
+            .record_through_water(cmd, tracer, &g_inputs(basis), &water_view)
+            .map_err(|e| pass_err("G-buffer")(&e))?;
+        let gh = this
+            .gbuffer_half
+            .record(cmd, tracer, &g_inputs(basis_half))
+            .map_err(|e| pass_err("G-buffer")(&e))?;
+        timer.end(cmd);
+        // The caustics map, step 1's refracted mesh and the G-buffers, for everything after.
+        handoff(trace | graphics, trace | graphics);
+        // Steps 4-6 for a camera in the water: the hulls along straight eye rays, at half
+        // resolution, copied into a buffer for the denoise; the compute passes after them
+        // do not wait for them.
+        let beam_inputs = BeamInputs {
+            water: &mesh.vertices,
+            indices: &mesh.indices,
+            vertex_count: mesh.vertex_count,
+            triangle_count,
+            refracted_positions: refr.positions,
+            refracted_vertices: refr.vertices,
+            ratios: refr.ratios,
+            light: scene.light,
+            medium: &beam_medium,
+            camera: beam_camera,
+        };
+        if gather_layout.is_none() {
             timer.begin(cmd, "beams");
-            let beam_inputs = BeamInputs {
-                water: &mesh.vertices,
-                indices: &mesh.indices,
-                vertex_count: mesh.vertex_count,
-                triangle_count,
-                refracted_positions: refr.positions,
-                refracted_vertices: refr.vertices,
-                ratios: refr.ratios,
-                light: scene.light,
-                medium: &beam_medium,
-                camera: beam_camera,
-            };
-            let gather = !camera_in_water && breakage != Some(Breakage::StraightBeamsAbove);
-            if let (true, Some(layout)) = (gather, grid_layout) {
+            let beams = this
+                .beams
+                .record(cmd, &beam_inputs)
+                .map_err(|e| pass_err("beams")(&e))?;
+            let radiance = beams.radiance;
+            let half = &this.volumetric_half;
+            this.rec
+                .barrier(
+                    cmd,
+                    &[ImageBarrier::new(
+                        radiance,
+                        Access::ShaderRead,
+                        Access::TransferRead,
+                    )],
+                    &[BufferBarrier::new(
+                        half,
+                        Access::ShaderRead,
+                        Access::TransferWrite,
+                    )],
+                )
+                .map_err(|e| pass_err("beams")(&e))?;
+            this.rec
+                .copy_image_to_buffer(cmd, radiance, half, 0)
+                .map_err(|e| pass_err("beams")(&e))?;
+            this.rec
+                .barrier(
+                    cmd,
+                    &[ImageBarrier::new(
+                        radiance,
+                        Access::TransferRead,
+                        Access::ShaderRead,
+                    )],
+                    &[BufferBarrier::new(
+                        half,
+                        Access::TransferWrite,
+                        Access::ShaderRead,
+                    )],
+                )
+                .map_err(|e| pass_err("beams")(&e))?;
+            timer.end(cmd);
+        }
+        // Step 3.
+        timer.begin(cmd, "trace caustics maps");
+        let maps = this
+            .map_trace
+            .record(
+                cmd,
+                tracer,
+                &caustics_trace::workloads::CausticsMapInputs {
+                    positions: map.position_buffer,
+                    normals: map.normal_buffer,
+                    attributes: &this.attributes,
+                    params: CausticsMapParams {
+                        width: map.size,
+                        height: map.size,
+                        light,
+                        ior,
+                        mask: MASK_OBJECTS,
+                        // One ray per channel under dispersion, and no light from water that
+                        // geometry above it shadows (the pool walls), as the reference
+                        // renderer's photons see it.
+                        flags: CausticsMapFlags {
+                            dispersion: true,
+                            shadow_culling: true,
+                            one_bounce: scene.render.bounce,
+                            reflected: scene.render.reflected,
+                        },
+                    },
+                },
+            )
+            .map_err(|e| pass_err("step 3")(&e))?;
+        timer.end(cmd);
+        handoff(trace, trace);
+        timer.begin(cmd, "surface splat");
+        this.map_channels = maps.channels;
+        let splat_map = |records, path| SplatMap {
+            records,
+            texels: maps.texels,
+            channels: maps.channels,
+            texel_flux,
+            path,
+        };
+        let mut splat_maps = vec![splat_map(maps.refracted, SplatPath::Refracted)];
+        if let Some(reflected) = maps.reflected {
+            splat_maps.push(splat_map(reflected, SplatPath::Reflected));
+        }
+        if let Some(bounce) = maps.one_bounce {
+            splat_maps.push(splat_map(
+                bounce,
+                SplatPath::Bounce {
+                    parents: maps.refracted,
+                    albedo: &this.colours,
+                    albedo_count: this.instance_count,
+                },
+            ));
+        }
+        let splat = this
+            .splat
+            .record(
+                cmd,
+                &SplatInputs {
+                    gbuffer: gh,
+                    camera: basis_half,
+                    maps: &splat_maps,
+                    sigma_t,
+                    accept: SPLAT_ACCEPT,
+                },
+            )
+            .map_err(|e| pass_err("splat")(&e))?;
+        let surface = if no_footprint {
+            splat.flux
+        } else {
+            splat.irradiance
+        };
+        timer.end(cmd);
+        // Steps 4-6 for a camera above the water: the compute gather along each pixel's
+        // refracted ray (step 1 and the G-buffer are visible since the handoff above).
+        let gathered = match gather_layout {
+            None => None,
+            Some(layout) => {
+                timer.begin(cmd, "beams");
                 let water_hit = this
                     .gbuffer
                     .water_outputs()
@@ -827,239 +982,226 @@ impl GpuRenderer {
                         },
                     )
                     .map_err(|e| pass_err("beams")(&e))?;
-                let region = vk::BufferCopy::default().size(this.volumetric.size());
-                full(&this.rec);
-                // SAFETY: both buffers live in `self` and hold `width * height` vec4s; the
-                // barriers around order the copy after the gather and before the readers.
-                unsafe {
-                    ctx.device().cmd_copy_buffer(
-                        cmd,
-                        gathered.radiance.raw(),
-                        this.volumetric.raw(),
-                        &[region],
-                    )
+                timer.end(cmd);
+                Some(gathered.radiance)
+            }
+        };
+        // Sky light on diffuse surfaces (the reference's `lights_scene`): probes from the
+        // straight half view's surfaces, denoised there and gathered as the caustics are.
+        let seed = scene.render.seed as u32;
+        let (sky_probe_pass, sky_blur, sky_upsample) = match this.sky.as_mut() {
+            Some(s) => (
+                Some(&mut s.probes),
+                Some(&mut s.blur),
+                Some(&mut s.upsample),
+            ),
+            None => (None, None, None),
+        };
+        let sky_probes = match sky_probe_pass {
+            None => None,
+            Some(sky_probes) => {
+                timer.begin(cmd, "sky light");
+                let probes = SkyProbes {
+                    position_depth: gh.position_depth,
+                    normal: gh.normal,
+                    width: hw,
+                    height: hh,
+                    per_pixel: SKY_PROBES,
+                    seed,
                 };
-                full(&this.rec);
+                let irradiance = sky_probes
+                    .record_sky_probes(cmd, tracer, &g_inputs(basis_half), &water_view, &probes)
+                    .map_err(|e| pass_err("sky light")(&e))?;
                 timer.end(cmd);
-            } else {
-                let beams = this
-                    .beams
-                    .record(cmd, &beam_inputs)
-                    .map_err(|e| pass_err("beams")(&e))?;
-                let radiance = beams.radiance;
-                let half = &this.volumetric_half;
-                this.rec
-                    .barrier(
-                        cmd,
-                        &[ImageBarrier::new(
-                            radiance,
-                            Access::ShaderRead,
-                            Access::TransferRead,
-                        )],
-                        &[BufferBarrier::new(
-                            half,
-                            Access::ShaderRead,
-                            Access::TransferWrite,
-                        )],
-                    )
-                    .map_err(|e| pass_err("beams")(&e))?;
-                this.rec
-                    .copy_image_to_buffer(cmd, radiance, half, 0)
-                    .map_err(|e| pass_err("beams")(&e))?;
-                this.rec
-                    .barrier(
-                        cmd,
-                        &[ImageBarrier::new(
-                            radiance,
-                            Access::TransferRead,
-                            Access::ShaderRead,
-                        )],
-                        &[BufferBarrier::new(
-                            half,
-                            Access::TransferWrite,
-                            Access::ShaderRead,
-                        )],
-                    )
-                    .map_err(|e| pass_err("beams")(&e))?;
-                timer.end(cmd);
-                // Step 7's part for the volumetrics: the half-resolution beams blurred in the
-                // straight half view (whose eye rays they follow) and upsampled to full size.
-                let low = blur_if(
+                Some(irradiance)
+            }
+        };
+        let gw = this
+            .gbuffer
+            .water_outputs()
+            .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
+        timer.begin(cmd, "light visibility");
+        let visible = this
+            .visibility
+            .record(
+                cmd,
+                tracer,
+                &VisibilityInputs {
+                    points: gw.shade_points,
+                    targets: None,
+                    count: 2 * w * h,
+                    toward: Toward::light(&light),
+                    offset: secondary_ray_offset(scene.water.height * Vec3::Y + water_top),
+                    mask: MASK_ALL,
+                },
+            )
+            .map_err(|e| pass_err("visibility")(&e))?;
+        timer.end(cmd);
+        // Step 7: every half-resolution layer blurred, then upsampled to full size. The
+        // splat, gather, sky probes, visibility and the hulls' copy are done here.
+        handoff(trace | transfer, trace | transfer);
+        let half_guide = guide(&gh);
+        let full_guide = guide(&this.gbuffer.outputs());
+        let volumetric_low = match gathered {
+            Some(_) => None,
+            // The half-resolution beams blurred in the straight half view (whose eye rays
+            // they follow).
+            None => Some(
+                blur_if(
                     denoise.then_some(&mut this.volumetric_blur),
                     cmd,
-                    half,
-                    guide(&gh),
+                    &this.volumetric_half,
+                    half_guide,
                     VOLUMETRIC_BLUR_ITERATIONS,
                     timer,
                 )
-                .map_err(|e| pass_err("denoise volumetrics")(&e))?;
-                full(&this.rec);
-                let up_params = UpsampleParams::default();
-                let up = this
-                    .volumetric_upsample
-                    .record_timed(
-                        cmd,
-                        &UpsampleInputs {
-                            low,
-                            low_guide: guide(&gh),
-                            high_guide: guide(&this.gbuffer.outputs()),
-                            params: &up_params,
-                        },
-                        timer,
-                    )
-                    .map_err(|e| pass_err("upsample volumetrics")(&e))?;
-                full(&this.rec);
-                let region = vk::BufferCopy::default().size(this.volumetric.size());
-                // SAFETY: both buffers live in `self` and hold `width * height` vec4s; the
-                // full barriers around order the copy after the upsample and before the
-                // readers.
-                unsafe {
-                    ctx.device().cmd_copy_buffer(
-                        cmd,
-                        up.image.raw(),
-                        this.volumetric.raw(),
-                        &[region],
-                    )
-                };
-                full(&this.rec);
+                .map_err(|e| pass_err("denoise volumetrics")(&e))?,
+            ),
+        };
+        let surface_low = blur_if(
+            denoise.then_some(&mut this.blur),
+            cmd,
+            surface,
+            half_guide,
+            BLUR_ITERATIONS,
+            timer,
+        )
+        .map_err(|e| pass_err("denoise")(&e))?;
+        let (sky_low, sky_up) = match (sky_blur, sky_upsample, sky_probes) {
+            (Some(blur), Some(upsample), Some(irradiance)) => {
+                let low = blur_if(
+                    denoise.then_some(blur),
+                    cmd,
+                    irradiance,
+                    half_guide,
+                    BLUR_ITERATIONS,
+                    timer,
+                )
+                .map_err(|e| pass_err("sky light")(&e))?;
+                (Some(low), Some(upsample))
             }
-            // Step 7.
-            let half_guide = guide(&gh);
-            let full_guide = guide(&this.gbuffer.outputs());
-            let low = blur_if(
-                denoise.then_some(&mut this.blur),
+            _ => (None, None),
+        };
+        handoff(trace, trace);
+        let up_params = UpsampleParams::default();
+        let upsample_inputs = |low| UpsampleInputs {
+            low,
+            low_guide: half_guide,
+            high_guide: full_guide,
+            params: &up_params,
+        };
+        let volumetric_up = match volumetric_low {
+            None => None,
+            Some(low) => Some(
+                this.volumetric_upsample
+                    .record_timed(cmd, &upsample_inputs(low), timer)
+                    .map_err(|e| pass_err("upsample volumetrics")(&e))?
+                    .image,
+            ),
+        };
+        let up = this
+            .upsample
+            .record_reprojected(cmd, &upsample_inputs(surface_low), &low_camera, timer)
+            .map_err(|e| pass_err("upsample")(&e))?;
+        let sky_irradiance = match (sky_up, sky_low) {
+            (Some(upsample), Some(low)) => Some(
+                upsample
+                    .record_reprojected(cmd, &upsample_inputs(low), &low_camera, timer)
+                    .map_err(|e| pass_err("sky light")(&e))?
+                    .image,
+            ),
+            _ => None,
+        };
+        // The full-resolution volumetrics (gathered, or the hulls upsampled) into the buffer
+        // the direct-light pass and the read-back take.
+        handoff(trace, transfer);
+        let volumetric_full = gathered
+            .or(volumetric_up)
+            .ok_or_else(|| GpuFrameError::Pass("the frame made no volumetric layer".to_string()))?;
+        let region = vk::BufferCopy::default().size(this.volumetric.size());
+        // SAFETY: both buffers live in `self` and hold `width * height` vec4s; the handoffs
+        // around order the copy after their writer and before their readers.
+        unsafe {
+            ctx.device().cmd_copy_buffer(
                 cmd,
-                surface,
-                half_guide,
-                BLUR_ITERATIONS,
+                volumetric_full.raw(),
+                this.volumetric.raw(),
+                &[region],
+            )
+        };
+        handoff(trace | transfer, trace);
+        timer.begin(cmd, "direct light");
+        let g = this.gbuffer.outputs();
+        let lit = this
+            .direct
+            .record(
+                cmd,
+                &DirectInputs {
+                    gbuffer: g,
+                    water: gw,
+                    visible,
+                    volumetric: &this.volumetric,
+                    sky_irradiance,
+                    light: scene.light,
+                },
+            )
+            .map_err(|e| pass_err("direct light")(&e))?;
+        timer.end(cmd);
+        handoff(trace, trace);
+        this.combine
+            .record_timed(
+                cmd,
+                &CombinePassInputs {
+                    direct: lit.direct,
+                    albedo: g.albedo,
+                    caustics_irradiance: up.image,
+                    view_transmittance: Some(gw.transmittance),
+                    volumetric: lit.additive,
+                },
                 timer,
             )
-            .map_err(|e| pass_err("denoise")(&e))?;
-            full(&this.rec);
-            let up_params = UpsampleParams::default();
-            let up = this
-                .upsample
-                .record_reprojected(
-                    cmd,
-                    &UpsampleInputs {
-                        low,
-                        low_guide: half_guide,
-                        high_guide: full_guide,
-                        params: &up_params,
-                    },
-                    &low_camera,
-                    timer,
-                )
-                .map_err(|e| pass_err("upsample")(&e))?;
-            full(&this.rec);
-            // Sky light on diffuse surfaces (the reference's `lights_scene`): probes from the
-            // straight half view's surfaces, denoised there and gathered as the caustics are.
-            let seed = scene.render.seed as u32;
-            let sky_irradiance = match this.sky.as_mut() {
-                None => None,
-                Some(sky) => {
-                    timer.begin(cmd, "sky light");
-                    let probes = SkyProbes {
-                        position_depth: gh.position_depth,
-                        normal: gh.normal,
-                        width: hw,
-                        height: hh,
-                        per_pixel: SKY_PROBES,
-                        seed,
-                    };
-                    let irradiance = sky
-                        .probes
-                        .record_sky_probes(cmd, tracer, &g_inputs(basis_half), &water_view, &probes)
-                        .map_err(|e| pass_err("sky light")(&e))?;
-                    timer.end(cmd);
-                    full(&this.rec);
-                    let low = blur_if(
-                        denoise.then_some(&mut sky.blur),
-                        cmd,
-                        irradiance,
-                        half_guide,
-                        BLUR_ITERATIONS,
-                        timer,
-                    )
-                    .map_err(|e| pass_err("sky light")(&e))?;
-                    full(&this.rec);
-                    let up = sky
-                        .upsample
-                        .record_reprojected(
-                            cmd,
-                            &UpsampleInputs {
-                                low,
-                                low_guide: half_guide,
-                                high_guide: full_guide,
-                                params: &up_params,
-                            },
-                            &low_camera,
-                            timer,
-                        )
-                        .map_err(|e| pass_err("sky light")(&e))?;
-                    full(&this.rec);
-                    Some(up.image)
-                }
-            };
-            let gw = this
-                .gbuffer
-                .water_outputs()
-                .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
-            timer.begin(cmd, "light visibility");
-            let visible = this
-                .visibility
-                .record(
-                    cmd,
-                    tracer,
-                    &VisibilityInputs {
-                        points: gw.shade_points,
-                        targets: None,
-                        count: 2 * w * h,
-                        toward: Toward::light(&light),
-                        offset: secondary_ray_offset(scene.water.height * Vec3::Y + max),
-                        mask: MASK_ALL,
-                    },
-                )
-                .map_err(|e| pass_err("visibility")(&e))?;
-            timer.end(cmd);
-            full(&this.rec);
-            timer.begin(cmd, "direct light");
-            let g = this.gbuffer.outputs();
-            let lit = this
-                .direct
-                .record(
-                    cmd,
-                    &DirectInputs {
-                        gbuffer: g,
-                        water: gw,
-                        visible,
-                        volumetric: &this.volumetric,
-                        sky_irradiance,
-                        light: scene.light,
-                    },
-                )
-                .map_err(|e| pass_err("direct light")(&e))?;
-            timer.end(cmd);
-            full(&this.rec);
-            this.combine
-                .record_timed(
-                    cmd,
-                    &CombinePassInputs {
-                        direct: lit.direct,
-                        albedo: g.albedo,
-                        caustics_irradiance: up.image,
-                        view_transmittance: Some(gw.transmittance),
-                        volumetric: lit.additive,
-                    },
-                    timer,
-                )
-                .map_err(|e| pass_err("combine")(&e))?;
-            full(&this.rec);
-            Ok(())
-        })
-        .map_err(|e| pass_err("submitting the frame")(&e))??;
+            .map_err(|e| pass_err("combine")(&e))?;
+        timer.end(cmd);
+        this.recorded = true;
+        Ok(())
+    }
+
+    /// Ends the frame [`GpuRenderer::record_frame`] recorded, once its submission has
+    /// completed: the frame can be read back, and each pass scope's GPU time is returned
+    /// (the whole frame's is [`GpuRenderer::frame_milliseconds`]).
+    pub fn finish_frame(&mut self) -> Result<Vec<PassTime>> {
+        if !self.recorded {
+            return Err(GpuFrameError::Pass(
+                "finish_frame without a recorded frame: call prepare_frame and record_frame, \
+                 and submit, first"
+                    .to_string(),
+            ));
+        }
+        self.recorded = false;
+        let mut times = self.timer.results().map_err(|e| pass_err("timer")(&e))?;
+        if times.first().is_none_or(|f| f.name != FRAME_SCOPE) {
+            return Err(GpuFrameError::Pass(
+                "the frame's timer scopes do not start with the whole frame".to_string(),
+            ));
+        }
+        self.frame_ms = Some(times.remove(0).milliseconds);
+        self.last_times = times.clone();
         self.frame_ran = true;
-        self.timer.results().map_err(|e| pass_err("timer")(&e))
+        Ok(times)
+    }
+
+    /// GPU milliseconds of the last finished frame, from its first command to its last. The
+    /// passes may overlap (see [`GpuRenderer::record_frame`]), so their scopes can add up to
+    /// more.
+    pub fn frame_milliseconds(&self) -> Option<f64> {
+        self.frame_ms.filter(|_| self.frame_ran)
+    }
+
+    /// The beauty of the last recorded frame: `vec4 rgb[width * height]` (linear radiance,
+    /// row 0 at the top), written by a compute shader; an engine's commands after
+    /// [`GpuRenderer::record_frame`] read it after a barrier from compute-shader writes.
+    pub fn beauty(&self) -> &Buffer {
+        self.combine.outputs().image
     }
 
     /// Reads the last frame [`GpuRenderer::run_frame`] ran back into its layers, with its
@@ -1102,7 +1244,7 @@ impl GpuRenderer {
         let irr = read(self.upsample.outputs().image)?;
         let combined = read(self.combine.outputs().image)?;
         let volumetric = read(&self.volumetric)?;
-        let times = self.timer.results().map_err(|e| pass_err("timer")(&e))?;
+        let times = self.last_times.clone();
 
         let n = (w * h) as usize;
         let to_rgb = |f: &dyn Fn(usize) -> Vec3| -> ImageRgb {
@@ -1140,6 +1282,7 @@ impl GpuRenderer {
             normal: rgb(&normal),
             albedo: rgb(&albedo),
             times,
+            frame_milliseconds: self.frame_ms.unwrap_or(0.0),
         })
     }
 
@@ -1316,19 +1459,76 @@ fn guide<'a>(g: &GBufferOutputs<'a>) -> GuideView<'a> {
     }
 }
 
-/// A barrier from every earlier write to every later read or write: the passes hand each
-/// other buffers and images in many ways, and one frame is short enough that exact
-/// barriers can wait.
-fn full_barrier(rec: &Recorder, cmd: vk::CommandBuffer) {
+/// The pipeline stages the frame's passes run in, for the barriers between them.
+struct FrameStages {
+    /// The compute passes and trace workloads: compute shaders, and the ray-tracing stage
+    /// when the tracer is the `rt-pipeline` backend.
+    trace: vk::PipelineStageFlags,
+}
+
+impl FrameStages {
+    /// The rasterising passes (caustics map, beam hulls).
+    const GRAPHICS: vk::PipelineStageFlags = vk::PipelineStageFlags::ALL_GRAPHICS;
+    /// Buffer copies.
+    const TRANSFER: vk::PipelineStageFlags = vk::PipelineStageFlags::TRANSFER;
+
+    fn of(backend: caustics_gpu::TraceBackend) -> Self {
+        let mut trace = vk::PipelineStageFlags::COMPUTE_SHADER;
+        if backend == caustics_gpu::TraceBackend::RtPipeline {
+            trace |= vk::PipelineStageFlags::RAY_TRACING_SHADER_KHR;
+        }
+        Self { trace }
+    }
+}
+
+/// A global memory barrier from the writes of the `src` stages to the reads and writes of
+/// the `dst` stages: later passes of those stages see earlier passes' outputs, and later
+/// passes of other stages do not wait.
+fn stage_barrier(
+    rec: &Recorder,
+    cmd: vk::CommandBuffer,
+    src: vk::PipelineStageFlags,
+    dst: vk::PipelineStageFlags,
+) {
+    use vk::AccessFlags as A;
+    use vk::PipelineStageFlags as S;
+    let shaders = S::COMPUTE_SHADER | S::RAY_TRACING_SHADER_KHR | S::ALL_GRAPHICS;
+    let mut writes = A::empty();
+    let mut reads = A::empty();
+    if src.intersects(S::TRANSFER) {
+        writes |= A::TRANSFER_WRITE;
+    }
+    if src.intersects(shaders) {
+        writes |= A::SHADER_WRITE;
+    }
+    if src.intersects(S::ALL_GRAPHICS) {
+        writes |= A::COLOR_ATTACHMENT_WRITE | A::DEPTH_STENCIL_ATTACHMENT_WRITE;
+    }
+    if dst.intersects(S::TRANSFER) {
+        reads |= A::TRANSFER_READ | A::TRANSFER_WRITE;
+    }
+    if dst.intersects(shaders) {
+        reads |= A::SHADER_READ | A::SHADER_WRITE;
+    }
+    if dst.intersects(S::ALL_GRAPHICS) {
+        reads |= A::VERTEX_ATTRIBUTE_READ
+            | A::INDEX_READ
+            | A::UNIFORM_READ
+            | A::COLOR_ATTACHMENT_READ
+            | A::COLOR_ATTACHMENT_WRITE
+            | A::DEPTH_STENCIL_ATTACHMENT_READ
+            | A::DEPTH_STENCIL_ATTACHMENT_WRITE;
+    }
     let barrier = vk::MemoryBarrier::default()
-        .src_access_mask(vk::AccessFlags::MEMORY_WRITE)
-        .dst_access_mask(vk::AccessFlags::MEMORY_READ | vk::AccessFlags::MEMORY_WRITE);
-    // SAFETY: `cmd` is recording on this device, outside a rendering.
+        .src_access_mask(writes)
+        .dst_access_mask(reads);
+    // SAFETY: `cmd` is recording on this device, outside a rendering; the stages exist on
+    // it (ray tracing only with the rt-pipeline backend, whose device enabled it).
     unsafe {
         rec.device().cmd_pipeline_barrier(
             cmd,
-            vk::PipelineStageFlags::ALL_COMMANDS,
-            vk::PipelineStageFlags::ALL_COMMANDS,
+            src,
+            dst,
             vk::DependencyFlags::empty(),
             &[barrier],
             &[],

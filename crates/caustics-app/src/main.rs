@@ -281,6 +281,7 @@ fn finish_validation(ctx: Arc<caustics_gpu::Context>) -> Result<()> {
 fn gpu_context(validate: bool) -> Result<Arc<caustics_gpu::Context>> {
     let ctx = caustics_gpu::Context::new(&caustics_gpu::ContextOptions {
         validation: validate,
+        synchronization_validation: validate,
         ..Default::default()
     })
     .context(
@@ -338,6 +339,7 @@ fn render_gpu(
         indicatif::ProgressBar::hidden()
     };
     let mut frame_times = Vec::with_capacity(times.len());
+    let mut frame_spans = Vec::with_capacity(times.len());
     for (i, &t) in times.iter().enumerate() {
         let images = renderer
             .render_frame(t)
@@ -346,6 +348,7 @@ fn render_gpu(
         output::write_png(&png, &images.beauty, exposure)?;
         output::write_gpu_exr(&exr, &images)?;
         frame_times.push(images.times);
+        frame_spans.push(images.frame_milliseconds);
         bar.inc(1);
     }
     bar.finish_and_clear();
@@ -360,6 +363,9 @@ fn render_gpu(
         );
         for t in times {
             eprintln!("  {:<28} {:>9.3} ms", t.name, t.milliseconds);
+        }
+        if let Some(span) = frame_spans.first() {
+            eprintln!("  {:<28} {:>9.3} ms", "frame (GPU span)", span);
         }
     } else {
         eprintln!(
@@ -711,6 +717,7 @@ fn vulkan_info(
     }
     let options = caustics_gpu::ContextOptions {
         validation: validate,
+        synchronization_validation: validate,
         ..Default::default()
     };
     let ctx = match caustics_gpu::Context::new(&options) {

@@ -501,7 +501,7 @@ pub fn frame_bench_table(report: &FrameReport) -> String {
     let _ = writeln!(
         t,
         "GPU milliseconds per pass from timestamp queries, median and p95 over {} frames after \
-         {} warm-up frames (p95 from {} frames up); total: each frame's passes summed; host \
+         {} warm-up frames (p95 from {} frames up); total: each frame's GPU span, first command to last (overlapping passes count once); host \
          frame: wall clock of one frame's water, uploads, recording, submission and wait (no \
          read-back). Frame k is the scene at k/60 s.",
         report.frames,

@@ -667,12 +667,14 @@ fn gpu_render_of_flat_water_matches_the_analytic_floor_irradiance() {
     for pass in [
         "trace refracted water mesh",
         "caustics map",
+        "camera g-buffers",
         "trace caustics maps",
         "surface splat",
         "beams",
         "denoise surface caustics",
         "upsample",
         "combine",
+        "frame (GPU span)",
     ] {
         assert!(stderr.contains(pass), "no GPU time for `{pass}`: {stderr}");
     }
@@ -757,10 +759,11 @@ fn small_default_scene(dir: &Path) -> PathBuf {
 }
 
 /// Pass scopes every GPU frame records.
-const GPU_PASSES: [&str; 10] = [
+const GPU_PASSES: [&str; 11] = [
     "upload water",
     "trace refracted water mesh",
     "caustics map",
+    "camera g-buffers",
     "trace caustics maps",
     "surface splat",
     "beams",
@@ -953,16 +956,20 @@ fn bench_frame_prints_every_pass_and_writes_json() {
     }
     check(&report["total"]);
     check(&report["host_frame"]);
-    // The total is the sum of the passes, frame by frame.
-    let sum: f64 = passes
-        .iter()
-        .map(|p| p["samples_ms"][0].as_f64().unwrap())
-        .sum();
-    let total = report["total"]["samples_ms"][0].as_f64().unwrap();
-    assert!(
-        (sum - total).abs() <= 1e-9 * total.max(1.0),
-        "{sum} vs {total}"
-    );
+    // The total is the frame's GPU span, frame by frame: it holds every pass scope (so it is
+    // at least the longest) and lies inside the host's wall clock of that frame.
+    for k in 0..6 {
+        let longest = passes
+            .iter()
+            .map(|p| p["samples_ms"][k].as_f64().unwrap())
+            .fold(0.0, f64::max);
+        let total = report["total"]["samples_ms"][k].as_f64().unwrap();
+        let host = report["host_frame"]["samples_ms"][k].as_f64().unwrap();
+        assert!(
+            longest <= total && total <= host,
+            "frame {k}: longest pass {longest} ms, GPU span {total} ms, host {host} ms"
+        );
+    }
     let (warm, last) = (
         &report["memory_after_warmup"],
         &report["memory_after_last_frame"],

@@ -24,6 +24,18 @@ use crate::features::{self, DeviceInfo, Features, TARGET_API};
 /// The environment variable that picks a device by index.
 pub const DEVICE_VARIABLE: &str = "CAUSTICS_DEVICE";
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
+/// The environment variable that turns synchronisation validation off with `0`.
+pub const SYNC_VALIDATION_VARIABLE: &str = "CAUSTICS_SYNC_VALIDATION";
+
+/// Whether `layer` provides the instance extension `name`.
+fn layer_has_extension(entry: &ash::Entry, layer: &CStr, name: &CStr) -> Result<bool> {
+    // SAFETY: a global query with a valid layer name.
+    let exts = unsafe { entry.enumerate_instance_extension_properties(Some(layer)) }
+        .what("listing the validation layer's extensions")?;
+    Ok(exts
+        .iter()
+        .any(|e| e.extension_name_as_c_str().is_ok_and(|n| n == name)))
+}
 
 /// How to create a [`Context`].
 #[derive(Clone, Debug, Default)]
@@ -32,6 +44,11 @@ pub struct ContextOptions {
     pub device_index: Option<usize>,
     /// Enable VK_LAYER_KHRONOS_validation and collect its messages.
     pub validation: bool,
+    /// With `validation`, also the layer's synchronisation validation (read-after-write and
+    /// write-after-write hazards between commands that no barrier orders), through
+    /// VK_EXT_validation_features; ignored where the layer lacks that extension. The
+    /// environment variable `CAUSTICS_SYNC_VALIDATION=0` turns it off (it slows recording).
+    pub synchronization_validation: bool,
 }
 
 /// Validation messages collected by the debug messenger.
@@ -335,11 +352,21 @@ impl Context {
         } else {
             Vec::new()
         };
-        let ext_ptrs: Vec<*const i8> = if has_debug_utils {
+        let mut ext_ptrs: Vec<*const i8> = if has_debug_utils {
             vec![ext::debug_utils::NAME.as_ptr()]
         } else {
             Vec::new()
         };
+        let sync_validation = options.validation
+            && options.synchronization_validation
+            && std::env::var(SYNC_VALIDATION_VARIABLE).map_or(true, |v| v != "0")
+            && layer_has_extension(&entry, VALIDATION_LAYER, ext::validation_features::NAME)?;
+        if sync_validation {
+            ext_ptrs.push(ext::validation_features::NAME.as_ptr());
+        }
+        let enabled_features = [vk::ValidationFeatureEnableEXT::SYNCHRONIZATION_VALIDATION];
+        let mut validation_features =
+            vk::ValidationFeaturesEXT::default().enabled_validation_features(&enabled_features);
         let mut instance_info = vk::InstanceCreateInfo::default()
             .application_info(&app)
             .enabled_layer_names(&layer_ptrs)
@@ -347,6 +374,9 @@ impl Context {
         if has_debug_utils && options.validation {
             // Chained so that messages from instance creation and destruction are caught too.
             instance_info = instance_info.push_next(&mut messenger_info);
+        }
+        if sync_validation {
+            instance_info = instance_info.push_next(&mut validation_features);
         }
         // SAFETY: all pointers in the create info live until the call returns.
         let instance =

@@ -4,11 +4,14 @@
 
 use crate::{CPU_DRIVER_PACKAGE, Context, ContextOptions, VALIDATION_PACKAGE};
 
-/// A context with validation on. A machine without a Vulkan device or validation layers
+/// A context with validation on, synchronisation validation included (a missing barrier
+/// before a vertex, index, copy or descriptor access fails the test as any validation error
+/// does; accesses through buffer device addresses are invisible to it). A machine without a Vulkan device or validation layers
 /// fails here, naming the packages to install, so a GPU test never passes silently.
 pub fn validated_context() -> Context {
     match Context::new(&ContextOptions {
         validation: true,
+        synchronization_validation: true,
         ..Default::default()
     }) {
         Ok(ctx) => ctx,

@@ -1,0 +1,192 @@
+//! The GPU frame recorded into the caller's command buffer, as an engine embeds it
+//! (`GpuRenderer::prepare_frame`, `record_frame`, `finish_frame`), on the machine's Vulkan
+//! device (lavapipe in CI) with validation and synchronisation validation on.
+//!
+//! The caller records work of its own before the frame (a buffer filled) and after it (the
+//! frame's beauty copied into its own buffer behind a barrier from compute writes), submits
+//! once and waits. That copy must equal the beauty `run_frame` + `read_back` give for the same
+//! frame on a second renderer, and a missing barrier anywhere in between is a validation
+//! error. Misuse (recording an unprepared frame, finishing an unrecorded one, reading back
+//! before a frame finished) is an error naming the call that was missing.
+//!
+//! Scene: the built-in default (FFT ocean, moving box) with a 16^2 water grid, 24x16 pixels,
+//! a 64^2 caustics map; from above (the beams gathered by compute) and from below (the
+//! hulls drawn by the graphics stages while compute passes run), at frame time 0.25 s.
+
+use std::sync::Arc;
+
+use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer};
+use caustics_core::scene::{Camera, Scene};
+use caustics_gpu::testing::{assert_clean, validated_context};
+use caustics_gpu::{Access, BufferBarrier, MemoryLocation, vk};
+use caustics_trace::TraceChoice;
+use glam::Vec4;
+
+const T: f32 = 0.25;
+/// Largest relative difference allowed per pixel between the two renderers' beauty: the
+/// same commands on the same device, apart from the order of the splat's float atomic adds
+/// (f32 sums of a few hundred records per pixel at this size differ by ~1e-6 relative).
+const PIXEL_TOLERANCE: f32 = 1e-4;
+
+fn settings(scene: &Scene) -> GpuRenderSettings {
+    GpuRenderSettings {
+        width: 24,
+        height: 16,
+        caustics_map: 64,
+        max_tessellation: scene.render.max_tessellation,
+        denoise: scene.render.denoise,
+        trace: TraceChoice::Auto,
+        breakage: None,
+    }
+}
+
+fn scene_and_camera(preset: &str) -> (Scene, Camera) {
+    let mut scene = Scene::builtin_default();
+    scene.water.resolution = 16;
+    let camera = scene
+        .camera_named(preset)
+        .copied()
+        .unwrap_or_else(|| panic!("the default scene has no camera preset `{preset}`"));
+    (scene, camera)
+}
+
+fn check_caller_recording(preset: &str) {
+    let ctx = Arc::new(validated_context());
+    let (scene, camera) = scene_and_camera(preset);
+    let settings = settings(&scene);
+    let mut reference = GpuRenderer::new(ctx.clone(), &scene, &camera, &settings)
+        .unwrap_or_else(|e| panic!("{preset}: the GPU frame cannot be made: {e}"));
+    reference.run_frame(T).expect("run_frame");
+    let expected = reference.read_back().expect("read_back").beauty;
+    drop(reference);
+
+    let mut renderer = GpuRenderer::new(ctx.clone(), &scene, &camera, &settings)
+        .unwrap_or_else(|e| panic!("{preset}: the GPU frame cannot be made: {e}"));
+    let pixels = u64::from(settings.width * settings.height);
+    let size = pixels * 16;
+    let usage = vk::BufferUsageFlags::TRANSFER_DST | vk::BufferUsageFlags::TRANSFER_SRC;
+    let before = ctx
+        .create_buffer(size, usage, MemoryLocation::GpuOnly, "caller's own work")
+        .expect("caller buffer");
+    let copy = ctx
+        .create_buffer(size, usage, MemoryLocation::GpuOnly, "caller's beauty copy")
+        .expect("caller buffer");
+    renderer.prepare_frame(T).expect("prepare_frame");
+    let rec = ctx.recorder();
+    ctx.submit_and_wait("caller's frame", |cmd| -> Result<(), String> {
+        // SAFETY: `before` lives until the wait below; nothing else touches it.
+        unsafe {
+            ctx.device()
+                .cmd_fill_buffer(cmd, before.raw(), 0, vk::WHOLE_SIZE, 0x3f80_0000)
+        };
+        renderer.record_frame(cmd).map_err(|e| e.to_string())?;
+        let barrier = vk::MemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::SHADER_WRITE)
+            .dst_access_mask(vk::AccessFlags::TRANSFER_READ);
+        // SAFETY: recording outside a rendering; the stages exist on every device.
+        unsafe {
+            ctx.device().cmd_pipeline_barrier(
+                cmd,
+                vk::PipelineStageFlags::COMPUTE_SHADER,
+                vk::PipelineStageFlags::TRANSFER,
+                vk::DependencyFlags::empty(),
+                &[barrier],
+                &[],
+                &[],
+            )
+        };
+        let region = vk::BufferCopy::default().size(size);
+        // SAFETY: both buffers hold `size` bytes and live until the wait.
+        unsafe {
+            ctx.device()
+                .cmd_copy_buffer(cmd, renderer.beauty().raw(), copy.raw(), &[region])
+        };
+        rec.barrier(
+            cmd,
+            &[],
+            &[BufferBarrier::new(
+                &copy,
+                Access::TransferWrite,
+                Access::TransferRead,
+            )],
+        )
+        .map_err(|e| e.to_string())
+    })
+    .expect("submission")
+    .unwrap_or_else(|e| panic!("{preset}: recording the frame: {e}"));
+    let times = renderer.finish_frame().expect("finish_frame");
+    assert!(
+        times.iter().any(|p| p.name == "trace caustics maps"),
+        "{preset}: the pass scopes are missing: {times:?}"
+    );
+    let span = renderer.frame_milliseconds().expect("the frame's GPU span");
+    assert!(
+        span.is_finite() && span > 0.0,
+        "{preset}: frame span {span} ms"
+    );
+    let got: Vec<Vec4> = ctx.read_back(&copy).expect("read the caller's copy");
+    let filled: Vec<f32> = ctx.read_back(&before).expect("read the caller's buffer");
+    assert!(
+        filled.iter().all(|&v| v == 1.0),
+        "{preset}: the caller's own work was lost"
+    );
+    let lit = expected
+        .pixels
+        .iter()
+        .filter(|p| p.max_element() > 0.0)
+        .count();
+    assert!(
+        lit * 2 > expected.pixels.len(),
+        "{preset}: only {lit} lit pixels: the comparison would say little"
+    );
+    let mut worst = 0.0f32;
+    for (g, e) in got.iter().zip(&expected.pixels) {
+        let d = (g.truncate() - *e).abs().max_element() / e.max_element().max(1e-6);
+        worst = worst.max(d);
+    }
+    eprintln!(
+        "{preset}: caller-recorded frame vs run_frame, worst pixel {worst:.2e}, GPU span {span:.3} ms"
+    );
+    assert!(
+        worst <= PIXEL_TOLERANCE,
+        "{preset}: the frame recorded into the caller's command buffer differs from run_frame's \
+         by {worst} relative (tolerance {PIXEL_TOLERANCE})"
+    );
+    drop(renderer);
+    drop((before, copy));
+    assert_clean(Arc::into_inner(ctx).expect("the renderers are gone"));
+}
+
+#[test]
+fn the_frame_records_into_the_callers_command_buffer_from_above() {
+    check_caller_recording("above");
+}
+
+#[test]
+fn the_frame_records_into_the_callers_command_buffer_from_below() {
+    check_caller_recording("below");
+}
+
+#[test]
+fn misordered_frame_calls_are_errors_naming_the_missing_call() {
+    let ctx = Arc::new(validated_context());
+    let (scene, camera) = scene_and_camera("above");
+    let mut renderer =
+        GpuRenderer::new(ctx.clone(), &scene, &camera, &settings(&scene)).expect("renderer");
+    let e = renderer
+        .read_back()
+        .err()
+        .expect("read_back before a frame");
+    assert!(e.to_string().contains("run_frame"), "{e}");
+    let e = renderer
+        .finish_frame()
+        .expect_err("finish_frame before a frame");
+    assert!(e.to_string().contains("record_frame"), "{e}");
+    let e = ctx
+        .submit_and_wait("unprepared", |cmd| renderer.record_frame(cmd))
+        .expect("submission")
+        .expect_err("record_frame before prepare_frame");
+    assert!(e.to_string().contains("prepare_frame"), "{e}");
+    drop(renderer);
+    assert_clean(Arc::into_inner(ctx).expect("the renderer is gone"));
+}

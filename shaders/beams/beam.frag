@@ -102,5 +102,5 @@ void main() {
     vec3 sigma_s = p.sigma_s.rgb;
     float phase = hg_phase(p.sigma_s.w, dot(d, -v));
     vec3 l = sigma_s * phase * e_beam * exp(-p.sigma_t.rgb * (l_light + l_eye)) * (t1 - t0);
-    o_color = vec4(l, 1.0);
+    o_color = vec4(beam_channel(pc.flags, l), 1.0);
 }

@@ -15,6 +15,11 @@
 // with the same E_beam and l_light as beam.frag, but only the in-water part |M - W| of the
 // eye path attenuating. The sum is weighted by the Fresnel transmittance of the camera ray,
 // (1 - R) (n_air / n_water)^2, as the reference's camera paths weight a refracted branch.
+//
+// Under dispersion the host dispatches this once per channel (push constant `channel`), each
+// pass with that channel's refracted mesh, bounds, preimages and parameters (the camera ray
+// refracted with the channel's IOR, the lookup's flat-water map with the light's), and each
+// keeps only its channel, added to the earlier passes' (GATHER_ALL_CHANNELS otherwise).
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
@@ -349,6 +354,11 @@ void main() {
         float fresnel = (1.0 - water_hit.w) * eta * eta;
         float twice = (pc.flags & BEAM_BLEND_BACK_FACES) != 0u ? 2.0 : 1.0;
         result = vec4(sum.rgb * fresnel * twice, sum.w);
+    }
+    if (pc.channel < GATHER_ALL_CHANNELS) {
+        vec3 only = vec3(equal(uvec3(0u, 1u, 2u), uvec3(pc.channel)));
+        vec4 earlier = pc.channel == 0u ? vec4(0.0) : pc.radiance.v[i];
+        result = vec4(earlier.rgb + only * result.rgb, earlier.w + result.w);
     }
     pc.radiance.v[i] = result;
 }

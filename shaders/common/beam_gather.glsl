@@ -7,7 +7,13 @@
 
 #define GATHER_GROUP_SIZE 64
 
-// The per-frame parameters the host writes (`GatherParams` in beam_gather.rs), 240 bytes.
+// GatherPush.channel of a pass that writes every channel (no dispersion); 0, 1 or 2 is a
+// pass of one channel under dispersion, which keeps only that channel of its radiance and
+// adds it to what the passes of the channels before it wrote (channel 0 writes alone).
+#define GATHER_ALL_CHANNELS 3u
+
+// The per-frame parameters the host writes (`GatherParams` in beam_gather.rs), 224 bytes;
+// one per channel under dispersion (its camera and light IORs).
 struct GatherParams {
     BeamParams beam;        // light, medium; camera.xyz the eye
     vec4 grid;              // xz rest position of vertex (0, 0), then the cell's x and z size
@@ -19,10 +25,6 @@ struct GatherParams {
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer GatherParamsRef {
     GatherParams p;
-};
-
-layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer Vec4Out {
-    vec4 v[];
 };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer Vec4Rw {
@@ -39,13 +41,13 @@ layout(push_constant) uniform GatherPush {
     UintArray bounds;           // [0] margin (float bits), [1] deepest hit below h (float bits)
     Vec4Array water_hit;        // G-buffer: [i] water point, w Fresnel R; [count + i] mirror dir, w met
     Vec4Array position_depth;   // G-buffer: the surface each pixel sees
-    Vec4Out radiance;           // rgb in-scattered radiance, w chords added
+    Vec4Rw radiance;            // rgb in-scattered radiance, w chords added
     uint count;                 // pixels
     uint vertex_count;
     uint triangle_count;
     uint flags;                 // BEAM_IGNORE_COMPRESSION, BEAM_BLEND_BACK_FACES
     float threshold;
-    uint pad;
+    uint channel;               // GATHER_ALL_CHANNELS, or the one channel of this pass
     Vec4Rw preimages;           // per vertex: xy water_preimage of the water point, zw of the hit
 } pc;
 

@@ -11,6 +11,15 @@
 // Flags of BeamPush.flags.
 #define BEAM_IGNORE_COMPRESSION 1u
 #define BEAM_BLEND_BACK_FACES 2u
+// Bits 2-3 of BeamPush.flags: 0 every channel, 1 + c only channel c (dispersion: one draw
+// per channel, each from its own refracted mesh).
+#define BEAM_CHANNEL_SHIFT 2u
+
+// The radiance of the channels the flags select.
+vec3 beam_channel(uint flags, vec3 l) {
+    uint only = (flags >> BEAM_CHANNEL_SHIFT) & 3u;
+    return only == 0u ? l : l * vec3(equal(uvec3(0u, 1u, 2u), uvec3(only - 1u)));
+}
 
 // The per-frame parameters the host writes (`Params` in beams.rs), 160 bytes.
 struct BeamParams {

@@ -80,7 +80,10 @@
 //!   grid after a refraction; for a camera in the water the rasterised hulls along straight
 //!   eye rays (`BeamPass`). Step 1 traces with shadow culling (`RefractedMeshParams::
 //!   shadow_culling`), so water that geometry above it shadows (the default pool's walls)
-//!   sends no beams, as the caustics-map trace sends no rays.
+//!   sends no beams, as the caustics-map trace sends no rays. Under dispersion step 1
+//!   refracts one mesh per RGB channel, and each channel's beams (hulls or gather) are built
+//!   from its own and add to that channel only, as the reference's photons split per
+//!   channel at the water; without dispersion it is one mesh and one pass.
 //! - Sky light on diffuse surfaces (`environment.lights_scene`, the reference's sky probes):
 //!   four cosine-distributed probes per half-resolution pixel from the straight view's
 //!   surfaces, followed through the water like camera rays (Snell's window from below),
@@ -105,8 +108,6 @@
 //!   against the objects only (mask 2), so a bounce that leaves
 //!   the water is neither refracted nor Fresnel-weighted there and keeps the medium's
 //!   extinction over its whole length.
-//! - The refracted mesh (step 1, beams) uses the green channel's index of refraction; the
-//!   caustics-map trace (step 3) takes all three.
 //! - The gather of a camera above the water runs at full resolution, undenoised: it needs
 //!   the water point of each pixel's camera ray, which only the full G-buffer through the
 //!   water has, and it is exact per pixel (no noise to blur, only the beams' edges).
@@ -116,8 +117,9 @@
 //!   falls back to its nearest-depth tap.
 //! - The gathered beams of a camera above the water (water surfaces generated on a grid; a
 //!   mesh surface falls back to the straight hulls) follow the G-buffer's main branch only:
-//!   no medium is seen in the water's mirror image, and under dispersion the green channel's
-//!   refraction serves all three.
+//!   no medium is seen in the water's mirror image. Under dispersion each channel's camera
+//!   ray refracts with its own IOR in the gather, but the Fresnel reflectance and the
+//!   surface that ends the ray are the G-buffer's green branch's.
 
 use std::f32::consts::PI;
 use std::sync::Arc;
@@ -242,6 +244,10 @@ pub enum Breakage {
     /// (attenuated over their whole length, no refraction, no Fresnel weight) instead of
     /// the gather along its refracted rays.
     StraightBeamsAbove,
+    /// Beams under dispersion: step 1 refracts the green channel's mesh alone and every
+    /// channel's beams use it (the camera rays of the gather too), so the volumetric layer
+    /// shows no dispersion.
+    MonochromeBeams,
 }
 
 /// An intermediate buffer of the last frame, for debug read-back
@@ -618,6 +624,11 @@ impl GpuRenderer {
         // channel's, the branch its G-buffer follows.
         let dispersive = ior.x != ior.y || ior.y != ior.z;
         let camera_ior = if dispersive { ior.y } else { ior.x };
+        // Step 1 and the beams: one refracted mesh per channel under dispersion.
+        let beam_ior = match breakage {
+            Some(Breakage::MonochromeBeams) => Vec3::splat(camera_ior),
+            _ => ior,
+        };
         let half_size = scene.water.size * 0.5;
         let low_camera = LowCamera {
             origin: basis_half.origin,
@@ -676,7 +687,7 @@ impl GpuRenderer {
                         triangle_count,
                         params: RefractedMeshParams {
                             light,
-                            ior: ior.y,
+                            ior: beam_ior,
                             mask: MASK_OBJECTS,
                             shadow_culling: true,
                         },
@@ -802,6 +813,7 @@ impl GpuRenderer {
                 refracted_positions: refr.positions,
                 refracted_vertices: refr.vertices,
                 ratios: refr.ratios,
+                channels: refr.channels,
                 light: scene.light,
                 medium: &beam_medium,
                 camera: beam_camera,
@@ -822,8 +834,8 @@ impl GpuRenderer {
                             grid: layout,
                             water_hit,
                             position_depth: this.gbuffer.outputs().position_depth,
-                            camera_ior,
-                            light_ior: ior.y,
+                            camera_ior: beam_ior,
+                            light_ior: beam_ior,
                         },
                     )
                     .map_err(|e| pass_err("beams")(&e))?;

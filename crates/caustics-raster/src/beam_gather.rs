@@ -41,21 +41,34 @@
 //! branches (the reference's reflected view of the water from above sees no medium). The
 //! surface the pixel sees ends the ray, so beams behind objects do not count.
 //!
+//! Dispersion ([`BeamInputs::channels`] = 3, step 1 refracted per RGB channel): the bounds
+//! and the gather run once per channel, each from its channel's refracted mesh, with its
+//! own bounds, preimages and parameters (the lookup's flat-water map refracted with the
+//! channel's light IOR, and the camera ray refracted at W with the channel's camera IOR, as
+//! the reference's camera paths split per channel at a dispersive refraction; the Fresnel
+//! reflectance R stays the G-buffer's), and each gather pass adds only its channel into the
+//! radiance (`GATHER_ALL_CHANNELS` in `beam_gather.glsl`). Three dispatches rather than one
+//! looping over the channels: the push constants stay within 128 bytes (one pass's
+//! addresses), each pass's cell range is its channel's own, and one channel, the
+//! non-dispersive case, is one dispatch of each shader as before.
+//!
 //! Inputs ([`BeamGatherInputs`]): [`BeamInputs`] (water mesh, step 1's outputs, light,
 //! medium, camera position; the projection is unused), the water grid's layout
 //! ([`WaterGridLayout`]; mesh water surfaces have none and cannot be gathered), the
 //! G-buffer's `water_hit` and `position_depth` of the same pixels
-//! ([`crate::GBufferWaterOutputs`]) and the IOR the camera rays refract with. Output
-//! ([`BeamGatherOutputs`]): `vec4 rgb[width * height]` in the denoise layout, rgb the
-//! in-scattered radiance, w the chords added; and the bounds (`uint[2]`: margin and
-//! deepest hit below the water, f32 bits).
+//! ([`crate::GBufferWaterOutputs`]) and the IORs the camera rays and step 1 refract with.
+//! Output ([`BeamGatherOutputs`]): `vec4 rgb[width * height]` in the denoise layout, rgb
+//! the in-scattered radiance, w the chords added (summed over the channels' passes); and the
+//! bounds (`uint[2]` per channel: margin and deepest hit below the water, f32 bits).
 //!
 //! Cost: per pixel, a box test per triangle of the grid cells along the ray's grid segment,
 //! widened by the margin on both sides (the waves' horizontal displacement plus how far
 //! their slopes move the refracted light over the water's depth), and a full clip of those
 //! that pass. Measured on lavapipe (2 cores), default scene at 480x270 with a 256^2 map
 //! (`caustics bench --width 480 --height 270 --caustics-map 256 --frames 3 --warmup 1`):
-//! 1.5 s of a 1.9 s frame; not yet measured on a GPU.
+//! 1.5 s of a 1.9 s frame; not yet measured on a GPU. Under dispersion the three passes cost
+//! three times one: `tests/scenes/dispersion.toml` from its default camera at 320x180 with a
+//! 256^2 map, 0.57 s with the green channel's mesh for all, 1.7 s per channel.
 //!
 //! Shaders: `shaders/beams/gather_bounds.comp`, `shaders/beams/gather.comp` (parameters in
 //! `shaders/common/beam_gather.glsl`), under the debug label [`PASS_NAME`].
@@ -64,6 +77,7 @@ use std::sync::Arc;
 
 use caustics_core::optics::{Refraction, refract};
 use caustics_core::scene::Light;
+use caustics_core::shader_types::RefractedVertex;
 use caustics_gpu::{Buffer, ComputePipeline, Context, MemoryLocation, vk};
 use glam::{Vec2, Vec3, Vec4};
 
@@ -130,10 +144,12 @@ pub struct BeamGatherInputs<'a> {
     pub water_hit: &'a Buffer,
     /// `vec4[width * height]`, the through-water G-buffer's `position_depth`.
     pub position_depth: &'a Buffer,
-    /// n_water / n_air of the camera rays (the G-buffer's).
-    pub camera_ior: f32,
-    /// The IOR step 1 refracted the light with, for the flat-water map of the lookup.
-    pub light_ior: f32,
+    /// n_water / n_air of the camera rays per channel (x alone when `beams.channels` is 1:
+    /// the G-buffer's).
+    pub camera_ior: Vec3,
+    /// The IORs step 1 refracted the light with per channel (x alone for one channel), for
+    /// the flat-water map of the lookup.
+    pub light_ior: Vec3,
 }
 
 /// The pass's results, valid once the recording ran.
@@ -141,7 +157,8 @@ pub struct BeamGatherInputs<'a> {
 pub struct BeamGatherOutputs<'a> {
     /// `vec4[width * height]`: rgb in-scattered radiance, w chords added.
     pub radiance: &'a Buffer,
-    /// `uint[2]`: the lookup margin and the deepest hit below the water (f32 bits).
+    /// `uint[2]` per channel: the lookup margin and the deepest hit below the water (f32
+    /// bits).
     pub bounds: &'a Buffer,
 }
 
@@ -175,9 +192,14 @@ struct GatherPush {
     triangle_count: u32,
     flags: u32,
     threshold: f32,
-    pad: u32,
+    channel: u32,
     preimages: u64,
 }
+
+/// `GATHER_ALL_CHANNELS` of `beam_gather.glsl`.
+const ALL_CHANNELS: u32 = 3;
+/// Bytes of one channel's bounds (`uint[2]`).
+const BOUNDS_BYTES: u64 = 8;
 
 const _: () = {
     assert!(size_of::<GatherParams>() == 224);
@@ -192,8 +214,8 @@ pub struct BeamGather {
     params: Buffer,
     bounds: Buffer,
     radiance: Buffer,
-    /// Per water vertex, the preimages of its water point and hit (`vec4`), grown to the
-    /// largest grid recorded.
+    /// Per water vertex and channel, the preimages of its water point and hit (`vec4`),
+    /// grown to the largest grid and channel count recorded.
     preimages: Option<Buffer>,
     settings: BeamSettings,
 }
@@ -245,8 +267,11 @@ impl BeamGather {
                 size_of::<GatherPush>(),
             )?,
             gather: pipeline(ctx, PASS_NAME, GATHER_SPV, size_of::<GatherPush>())?,
-            params: buffer(size_of::<GatherParams>() as u64, "beam gather parameters")?,
-            bounds: buffer(16, "beam gather bounds")?,
+            params: buffer(
+                3 * size_of::<GatherParams>() as u64,
+                "beam gather parameters",
+            )?,
+            bounds: buffer(3 * BOUNDS_BYTES, "beam gather bounds")?,
             radiance: buffer(u64::from(w) * u64::from(h) * 16, "beam gather radiance")?,
             preimages: None,
             settings: *settings,
@@ -284,10 +309,12 @@ impl BeamGather {
         if !positive(g.cell.min_element()) || !g.origin.is_finite() || !g.height.is_finite() {
             return Err(BeamError::BadInput(format!("bad water grid layout {g:?}")));
         }
-        if !positive(inputs.camera_ior) || !positive(inputs.light_ior) {
+        let channels = b.channels as usize;
+        let (camera_ior, light_ior) = (inputs.camera_ior, inputs.light_ior);
+        if !(0..channels).all(|c| positive(camera_ior[c]) && positive(light_ior[c])) {
             return Err(BeamError::BadInput(format!(
-                "indices of refraction {} and {} must be positive",
-                inputs.camera_ior, inputs.light_ior
+                "indices of refraction {camera_ior} and {light_ior} must be positive in each \
+                 of the {channels} channels"
             )));
         }
         let pixels = u64::from(count);
@@ -305,7 +332,7 @@ impl BeamGather {
                 )));
             }
         }
-        let preimage_bytes = u64::from(b.vertex_count) * 16;
+        let preimage_bytes = u64::from(b.channels) * u64::from(b.vertex_count) * 16;
         if self
             .preimages
             .as_ref()
@@ -321,18 +348,20 @@ impl BeamGather {
         }
         let preimages = self.preimages.as_ref().expect("made above");
         let m = b.medium;
-        let params = GatherParams {
-            beam: Params {
-                camera: b.camera.position.extend(1.0).to_array(),
-                sigma_s: m.scattering.extend(m.phase.mean_cosine()).to_array(),
-                sigma_t: m.extinction().extend(0.0).to_array(),
-                ..light_params(&b.light)
-            },
-            grid: [g.origin.x, g.origin.y, g.cell.x, g.cell.y],
-            water: [g.height, 1.0 / inputs.camera_ior, MAX_COMPRESSION, 0.0],
-            virtual_light: virtual_light(&b.light, inputs.light_ior, g.height).to_array(),
-            sizes: [g.resolution, MAX_CHORD_STEPS, 0, 0],
-        };
+        let params: Vec<GatherParams> = (0..channels)
+            .map(|c| GatherParams {
+                beam: Params {
+                    camera: b.camera.position.extend(1.0).to_array(),
+                    sigma_s: m.scattering.extend(m.phase.mean_cosine()).to_array(),
+                    sigma_t: m.extinction().extend(0.0).to_array(),
+                    ..light_params(&b.light)
+                },
+                grid: [g.origin.x, g.origin.y, g.cell.x, g.cell.y],
+                water: [g.height, 1.0 / camera_ior[c], MAX_COMPRESSION, 0.0],
+                virtual_light: virtual_light(&b.light, light_ior[c], g.height).to_array(),
+                sizes: [g.resolution, MAX_CHORD_STEPS, 0, 0],
+            })
+            .collect();
         let flags = if s.ignore_compression {
             IGNORE_COMPRESSION
         } else {
@@ -342,7 +371,7 @@ impl BeamGather {
         } else {
             0
         };
-        let push = GatherPush {
+        let base = GatherPush {
             indices: b.indices.device_address(),
             water: b.water.device_address(),
             refracted: b.refracted_positions.device_address(),
@@ -358,8 +387,28 @@ impl BeamGather {
             triangle_count: b.triangle_count,
             flags,
             threshold: s.threshold,
-            pad: 0,
+            channel: ALL_CHANNELS,
             preimages: preimages.device_address(),
+        };
+        // Channel c's pass: its refracted mesh, parameters, bounds and preimages.
+        let channel_push = |c: usize| {
+            if channels == 1 {
+                return base;
+            }
+            let (v, t) = (
+                c as u64 * u64::from(b.vertex_count),
+                c as u64 * u64::from(b.triangle_count),
+            );
+            GatherPush {
+                refracted: base.refracted + 16 * v,
+                records: base.records + size_of::<RefractedVertex>() as u64 * v,
+                ratios: base.ratios + 4 * t,
+                params: base.params + (c * size_of::<GatherParams>()) as u64,
+                bounds: base.bounds + c as u64 * BOUNDS_BYTES,
+                preimages: base.preimages + 16 * v,
+                channel: c as u32,
+                ..base
+            }
         };
         let ctx = &*self.ctx;
         let d = ctx.device();
@@ -391,10 +440,11 @@ impl BeamGather {
             vk::PipelineStageFlags::COMPUTE_SHADER,
             vk::PipelineStageFlags::TRANSFER,
         );
-        // SAFETY: both buffers have TRANSFER_DST usage and the sizes written fit them.
+        // SAFETY: both buffers have TRANSFER_DST usage and the sizes written fit them (three
+        // channels' parameters and bounds).
         unsafe {
-            d.cmd_update_buffer(cmd, self.params.raw(), 0, bytemuck::bytes_of(&params));
-            d.cmd_fill_buffer(cmd, self.bounds.raw(), 0, 16, 0);
+            d.cmd_update_buffer(cmd, self.params.raw(), 0, bytemuck::cast_slice(&params));
+            d.cmd_fill_buffer(cmd, self.bounds.raw(), 0, 3 * BOUNDS_BYTES, 0);
         }
         transfer(
             vk::AccessFlags::TRANSFER_WRITE,
@@ -403,12 +453,19 @@ impl BeamGather {
             vk::PipelineStageFlags::COMPUTE_SHADER,
         );
         shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
-        let result = self
-            .bounds_pipeline
-            .dispatch(cmd, &push, dispatch_grid(b.vertex_count))
+        // The channels' bounds passes write disjoint buffers; each gather pass after the
+        // first adds to the radiance the one before wrote, so a barrier separates them.
+        let result = (0..channels)
+            .try_for_each(|c| {
+                self.bounds_pipeline
+                    .dispatch(cmd, &channel_push(c), dispatch_grid(b.vertex_count))
+            })
             .and_then(|()| {
-                shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
-                self.gather.dispatch(cmd, &push, dispatch_grid(count))
+                (0..channels).try_for_each(|c| {
+                    shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+                    self.gather
+                        .dispatch(cmd, &channel_push(c), dispatch_grid(count))
+                })
             });
         shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
         ctx.end_label(cmd);

@@ -11,10 +11,21 @@
 //! the medium and a pinhole [`BeamCamera`]. All buffers need device addresses; the
 //! caller makes their writes visible to shader reads ([`Access::ShaderRead`]).
 //!
+//! Dispersion ([`BeamInputs::channels`] = 3): step 1's buffers then hold one refracted mesh
+//! per RGB channel, one after the other (`RefractedMesh`'s layout), and the water is drawn
+//! once per channel, each draw reading its channel's mesh (push-constant addresses offset
+//! to it) and adding only its channel's radiance (a channel selector in the push constants'
+//! flags, `BEAM_CHANNEL_*` in `beams.glsl`, which masks the fragment's colour), so each
+//! channel's beams are shaped and focused by its own index of refraction, as the reference
+//! renderer's photons split per channel. One channel is one draw, as before dispersion; three
+//! cost three times one (`tests/scenes/dispersion.toml` from below on lavapipe at 320x180:
+//! 0.81 s with the green channel's mesh for all, 2.3 s per channel).
+//!
 //! Output ([`BeamOutputs`]): an `RGBA32F` image of the settings' size (the caller picks half
-//! the screen's resolution), rgb = in-scattered radiance, a = how many chords were added,
-//! left in [`Access::ShaderRead`]; and a buffer of two u32 counters: tessellated triangles
-//! that reached the geometry shader and hulls it emitted.
+//! the screen's resolution), rgb = in-scattered radiance, a = how many chords were added
+//! (under dispersion summed over the channels' draws), left in [`Access::ShaderRead`]; and a
+//! buffer of two u32 counters: tessellated triangles that reached the geometry shader and
+//! hulls it emitted (summed over the draws).
 //!
 //! Step 4 (`beam.tesc`): factor of `caustics_core::beam::TessellationPolicy` from the
 //! triangle's ratio; level 0 (culled) when a corner has no refracted hit or the ratio is not
@@ -82,6 +93,9 @@ pub const RADIANCE_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
 pub(crate) const IGNORE_COMPRESSION: u32 = 1;
 pub(crate) const BLEND_BACK_FACES: u32 = 2;
+/// `BEAM_CHANNEL_SHIFT` of `beams.glsl`: flags bits 2-3 hold 0 (every channel) or 1 + c
+/// (only channel c's radiance).
+const CHANNEL_SHIFT: u32 = 2;
 
 /// Why the pass could not be built or recorded.
 #[derive(Debug, thiserror::Error)]
@@ -144,12 +158,16 @@ pub struct BeamInputs<'a> {
     pub indices: &'a Buffer,
     pub vertex_count: u32,
     pub triangle_count: u32,
-    /// `vec4[vertex_count]`, step 1's refracted positions (w = valid).
+    /// `vec4[channels * vertex_count]`, step 1's refracted positions (w = valid).
     pub refracted_positions: &'a Buffer,
-    /// `RefractedVertex[vertex_count]`.
+    /// `RefractedVertex[channels * vertex_count]`.
     pub refracted_vertices: &'a Buffer,
-    /// `float[triangle_count]`, step 1's compression ratios.
+    /// `float[channels * triangle_count]`, step 1's compression ratios.
     pub ratios: &'a Buffer,
+    /// Refracted meshes in the three buffers above: 1, or 3 under dispersion (channel c's
+    /// after the c before it, `RefractedMeshOutputs::channels`), each lighting only its
+    /// channel.
+    pub channels: u32,
     /// The sun (unit travel direction, irradiance E on a plane perpendicular to it) or a spot
     /// (position, cone axis and half-angle, intensity I in W/sr).
     pub light: Light,
@@ -372,7 +390,7 @@ impl BeamPass {
             0
         };
         let reference = s.policy.reference_ratio;
-        let push = Push {
+        let base = Push {
             indices: i.indices.device_address(),
             water: i.water.device_address(),
             refracted: i.refracted_positions.device_address(),
@@ -431,7 +449,6 @@ impl BeamPass {
             ],
         )?;
         self.pipeline.bind(cmd);
-        self.pipeline.push(cmd, &push)?;
         rec.begin_rendering(
             cmd,
             &Rendering {
@@ -443,12 +460,17 @@ impl BeamPass {
                 depth: None,
             },
         )?;
-        // SAFETY: recording inside the rendering begun above; the pipeline has no vertex
-        // input and reads every buffer through checked device addresses.
-        unsafe {
-            d.cmd_draw(cmd, 3 * i.triangle_count, 1, 0, 0);
-        }
+        let draws = (0..i.channels).try_for_each(|c| {
+            self.pipeline.push(cmd, &channel_push(&base, i, c))?;
+            // SAFETY: recording inside the rendering begun above; the pipeline has no vertex
+            // input and reads every buffer through checked device addresses.
+            unsafe {
+                d.cmd_draw(cmd, 3 * i.triangle_count, 1, 0, 0);
+            }
+            Ok::<_, GpuError>(())
+        });
         rec.end_rendering(cmd);
+        draws?;
         rec.barrier(
             cmd,
             &[ImageBarrier::new(
@@ -466,6 +488,25 @@ impl BeamPass {
     }
 }
 
+/// The push constants of channel `c`'s draw: step 1's addresses offset to its mesh and,
+/// under dispersion, the channel selector; `base` itself for a single channel.
+fn channel_push(base: &Push, i: &BeamInputs<'_>, c: u32) -> Push {
+    if i.channels <= 1 {
+        return *base;
+    }
+    let (v, t) = (
+        u64::from(c) * u64::from(i.vertex_count),
+        u64::from(c) * u64::from(i.triangle_count),
+    );
+    Push {
+        refracted: base.refracted + 16 * v,
+        records: base.records + size_of::<RefractedVertex>() as u64 * v,
+        ratios: base.ratios + 4 * t,
+        flags: base.flags | ((1 + c) << CHANNEL_SHIFT),
+        ..*base
+    }
+}
+
 /// The checks [`BeamPass::record`] and the compute gather make of their inputs.
 pub(crate) fn check_inputs(i: &BeamInputs<'_>) -> Result<()> {
     let need = |b: &Buffer, bytes: u64, what: &str| -> Result<()> {
@@ -478,23 +519,30 @@ pub(crate) fn check_inputs(i: &BeamInputs<'_>) -> Result<()> {
         }
         Ok(())
     };
+    if i.channels != 1 && i.channels != 3 {
+        return Err(BeamError::BadInput(format!(
+            "{} refracted meshes: 1, or 3 under dispersion",
+            i.channels
+        )));
+    }
     let (v, t) = (u64::from(i.vertex_count), u64::from(i.triangle_count));
     if t == 0 {
         return Err(BeamError::BadInput("no water triangles".into()));
     }
+    let sets = u64::from(i.channels);
     need(
         i.water,
         v * size_of::<WaterVertex>() as u64,
         "water vertices",
     )?;
     need(i.indices, t * 12, "water indices")?;
-    need(i.refracted_positions, v * 16, "refracted positions")?;
+    need(i.refracted_positions, sets * v * 16, "refracted positions")?;
     need(
         i.refracted_vertices,
-        v * size_of::<RefractedVertex>() as u64,
+        sets * v * size_of::<RefractedVertex>() as u64,
         "refracted vertices",
     )?;
-    need(i.ratios, t * 4, "compression ratios")?;
+    need(i.ratios, sets * t * 4, "compression ratios")?;
     let (l, power, position, cone) = match i.light {
         Light::Directional {
             direction,

@@ -16,9 +16,10 @@
 //!   lacks them, into the half-resolution screen and divided by the pixel footprint.
 //! - [`beams`]: steps 4 to 6 on the GPU, adaptive tessellation of the water triangles,
 //!   beam hulls in a geometry shader and additive in-scattering into a radiance target, under
-//!   the sun or a spot.
+//!   the sun or a spot; per RGB channel from its own refracted mesh under dispersion.
 //! - [`beam_gather`]: steps 5 and 6 for a camera above the water, in compute: each pixel's
-//!   camera ray refracted at the water intersected with the beams it can cross.
+//!   camera ray refracted at the water intersected with the beams it can cross (per channel
+//!   under dispersion).
 //!
 //! Passes follow one shape: created once with `new(ctx, ..)`, recorded every frame into the
 //! caller's command buffer with `record(&mut self, cmd, &Inputs) -> Outputs`.

@@ -12,7 +12,9 @@
 //! policy; flux through the floor summed over beams equals E * T * a_perp(water); (d) under
 //! a spot 6 m above the water, pixel radiance vs the point source's single-scattering
 //! integral within SPOT_BOUND, the sun's model for the same beams failing it, the cone
-//! culling, and the per-triangle beam irradiance model vs the point source's.
+//! culling, and the per-triangle beam irradiance model vs the point source's; (e) under
+//! dispersion (three refracted meshes, one draw per channel), each channel of the image is
+//! exactly that channel of its own mesh drawn alone.
 
 use std::sync::Arc;
 
@@ -94,6 +96,11 @@ fn mesh(surface: SurfaceKind) -> Mesh {
 
 /// The water of `resolution^2` vertices and its refracted mesh under `light`.
 fn lit_mesh(surface: SurfaceKind, light: Light, resolution: u32) -> Mesh {
+    lit_mesh_with_ior(surface, light, resolution, Vec3::splat(IOR))
+}
+
+/// [`lit_mesh`] refracted with a per-channel `ior` (three meshes when they differ).
+fn lit_mesh_with_ior(surface: SurfaceKind, light: Light, resolution: u32, ior: Vec3) -> Mesh {
     let w = Water {
         height: 0.0,
         center: Vec2::ZERO,
@@ -117,7 +124,7 @@ fn lit_mesh(surface: SurfaceKind, light: Light, resolution: u32) -> Mesh {
     }]);
     let params = RefractedMeshParams {
         light: LightDesc::from_light(&light),
-        ior: IOR,
+        ior,
         mask: 2,
         shadow_culling: false,
     };
@@ -176,6 +183,7 @@ fn render(
         refracted_positions: &b.positions,
         refracted_vertices: &b.records,
         ratios: &b.ratios,
+        channels: m.refracted.channels,
         light: m.light,
         medium,
         camera: camera(),
@@ -601,4 +609,68 @@ fn spot_beam_irradiance_model_matches_the_point_source() {
     eprintln!("spot beam irradiance model: worst relative error {worst:.2e} over {count} beams");
     assert!(count > 10_000);
     assert!(worst < 1e-3, "the beam model is off by {worst}");
+}
+
+/// (e) Dispersion: step 1's three refracted meshes (IORs 1.30, 1.336 and 1.40 under the
+/// focusing wavy surface) drawn as one pass of three channel draws. Each channel of the
+/// image must equal, bit for bit, that channel of the pass drawn from its channel's mesh
+/// alone (the other draws add exact zeros to it), and the channels must differ (each
+/// channel's beams are shaped by its own IOR; the medium and light are grey).
+#[test]
+fn dispersion_draws_each_channel_from_its_own_mesh() {
+    let ctx = validated_context();
+    let light = Light::Directional {
+        direction: sun(),
+        irradiance: Vec3::ONE,
+    };
+    let grey = Medium {
+        scattering: Vec3::splat(0.08),
+        absorption: Vec3::splat(0.07),
+        phase: PhaseFunction::HenyeyGreenstein { g: 0.8 },
+    };
+    let settings = BeamSettings::new(SIZE, SIZE);
+    let dispersed = lit_mesh_with_ior(wavy(), light, 17, Vec3::new(1.30, 1.336, 1.40));
+    assert_eq!(dispersed.refracted.channels, 3);
+    let (image, counters) = render(
+        &ctx,
+        &dispersed,
+        &upload(&ctx, &dispersed),
+        &settings,
+        &grey,
+    );
+    let mut summed = [0u32; 2];
+    for c in 0..3 {
+        let alone = Mesh {
+            light,
+            vertices: dispersed.vertices.clone(),
+            indices: dispersed.indices.clone(),
+            refracted: dispersed.refracted.channel(c),
+        };
+        let (want, n) = render(&ctx, &alone, &upload(&ctx, &alone), &settings, &grey);
+        for (p, (got, want)) in image.iter().zip(&want).enumerate() {
+            assert_eq!(
+                got[c as usize].to_bits(),
+                want[c as usize].to_bits(),
+                "pixel {p} channel {c}: {} drawn with the other channels, {} alone",
+                got[c as usize],
+                want[c as usize]
+            );
+        }
+        summed = [summed[0] + n[0], summed[1] + n[1]];
+    }
+    assert_eq!(
+        counters, summed,
+        "the counters add up over the channels' draws"
+    );
+    let lit = image.iter().filter(|p| p[1] > 0.0).count();
+    let coloured = image
+        .iter()
+        .filter(|p| p[1] > 0.0 && (p[0] - p[2]).abs() > 1e-3 * p[1])
+        .count();
+    eprintln!("{lit} lit pixels, {coloured} with red and blue 0.1 % apart");
+    assert!(
+        lit > 0 && coloured * 4 > lit,
+        "the channels' beams hardly differ: {coloured} of {lit} lit pixels coloured"
+    );
+    assert_clean(ctx);
 }

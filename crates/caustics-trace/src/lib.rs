@@ -13,8 +13,8 @@
 //! their BVH.
 //!
 //! [`workloads`] is what the method traces, through the trait on any GPU backend, recorded
-//! into the caller's command buffer: step 1's refracted water mesh with compression ratios
-//! ([`workloads::RefractedMesh`]), step 3's refracted, one-bounce and reflected caustics maps
+//! into the caller's command buffer: step 1's refracted water mesh with compression ratios,
+//! per channel under dispersion ([`workloads::RefractedMesh`]), step 3's refracted, one-bounce and reflected caustics maps
 //! with dispersion and shadow culling ([`workloads::CausticsMapTrace`]), the any-hit
 //! visibility query ([`workloads::Visibility`]) and the shading attributes hit records need
 //! ([`workloads::SceneAttributes`]); each has a CPU twin over [`CpuScene`] that is its test

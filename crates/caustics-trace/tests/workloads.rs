@@ -361,7 +361,8 @@ fn assert_meshes_agree(
     );
 }
 
-/// Runs step 1 on every GPU backend and compares each with the twin; returns the twin's.
+/// Runs step 1 on every GPU backend and compares each with the twin, channel by channel
+/// under dispersion; returns the twin's.
 fn check_refracted_mesh(
     ctx: &Arc<Context>,
     name: &str,
@@ -381,14 +382,21 @@ fn check_refracted_mesh(
         let got = workload
             .run(tracer.as_ref(), vertices, indices, params)
             .unwrap_or_else(|e| panic!("{name} {}: {e}", tracer.backend()));
-        assert_meshes_agree(
-            &format!("{name} [{}]", tracer.backend()),
-            vertices,
-            indices,
-            &params.light,
-            &got,
-            &want,
-        );
+        assert_eq!(got.channels, want.channels, "{name}: channels");
+        for c in 0..want.channels {
+            assert_meshes_agree(
+                &format!(
+                    "{name} [{}] channel {c} of {}",
+                    tracer.backend(),
+                    want.channels
+                ),
+                vertices,
+                indices,
+                &params.light,
+                &got.channel(c),
+                &want.channel(c),
+            );
+        }
     }
     want
 }
@@ -529,7 +537,7 @@ fn flat_water_over_a_floor(ctx: &Arc<Context>, name: &str, offset: Vec3) {
     let sun_dir = sun(50.0, 30.0);
     let params = RefractedMeshParams {
         light: LightDesc::directional(sun_dir),
-        ior: 1.33,
+        ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
     };
@@ -643,7 +651,7 @@ fn wavy_water_over_the_default_scene_refracts_like_the_twin() {
     let (vertices, indices) = grid_mesh(&grid);
     let sun = RefractedMeshParams {
         light: LightDesc::from_light(&scene.light),
-        ior: 1.33,
+        ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
     };
@@ -658,7 +666,7 @@ fn wavy_water_over_the_default_scene_refracts_like_the_twin() {
     );
     let spot = RefractedMeshParams {
         light: LightDesc::spot(Vec3::new(0.5, 3.0, -0.4), Vec3::NEG_Y),
-        ior: 1.33,
+        ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
     };
@@ -744,7 +752,7 @@ fn shadow_culling_marks_the_water_the_walls_shade() {
     let (vertices, indices) = grid_mesh(&grid);
     let params = RefractedMeshParams {
         light: LightDesc::from_light(&scene.light),
-        ior: 1.33,
+        ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: true,
     };
@@ -804,6 +812,140 @@ fn shadow_culling_marks_the_water_the_walls_shade() {
     assert_clean(Arc::into_inner(ctx).unwrap());
 }
 
+/// Dispersion: step 1 refracts one mesh per RGB channel (GPU against the twin channel by
+/// channel), each exactly the mesh a run with that channel's IOR alone gives, and the
+/// channels land apart. Shadow culling is on (one shadow ray per vertex serves all three),
+/// and a second light makes the channels' statuses differ: under a low sun with a red IOR
+/// below 1, red meets total internal reflection where green and blue refract, so those
+/// vertices must still get their shadow ray.
+#[test]
+fn dispersion_refracts_one_mesh_per_channel() {
+    let ctx = Arc::new(validated_context());
+    let (instances, grid, scene) = wavy_default_scene();
+    let (vertices, indices) = grid_mesh(&grid);
+    let oracle = CpuScene::new(instances.clone());
+    let ior = Vec3::new(1.331, 1.336, 1.343);
+    let params = RefractedMeshParams {
+        light: LightDesc::from_light(&scene.light),
+        ior,
+        mask: MASK_OBJECTS,
+        shadow_culling: true,
+    };
+    assert_eq!(params.channels(), 3);
+    assert_eq!(
+        RefractedMeshParams {
+            ior: Vec3::splat(1.336),
+            ..params
+        }
+        .channels(),
+        1,
+        "equal IORs are one channel"
+    );
+    let mesh = check_refracted_mesh(
+        &ctx,
+        "dispersive sun",
+        &instances,
+        &vertices,
+        &indices,
+        &params,
+    );
+    assert_eq!(mesh.channels, 3);
+    let (v, t) = (vertices.len(), indices.len() / 3);
+    assert_eq!((mesh.vertices.len(), mesh.ratios.len()), (3 * v, 3 * t));
+    for c in 0..3 {
+        let single = refracted_mesh_cpu(
+            &oracle,
+            &vertices,
+            &indices,
+            &RefractedMeshParams {
+                ior: Vec3::splat(ior[c]),
+                ..params
+            },
+        );
+        assert_eq!(single.channels, 1);
+        assert!(
+            mesh.channel(c as u32) == single,
+            "channel {c} is not the mesh of its IOR alone"
+        );
+    }
+    // The channels land apart (about 3 mm at the pool's depth for this sun), and their
+    // compression ratios differ where the waves focus.
+    let (red, blue) = (mesh.channel(0), mesh.channel(2));
+    let spread = red
+        .positions
+        .iter()
+        .zip(&blue.positions)
+        .filter(|(r, b)| r[3] == 1.0 && b[3] == 1.0)
+        .map(|(r, b)| (Vec4::from(*r) - Vec4::from(*b)).truncate().length())
+        .fold(0.0f32, f32::max);
+    assert!(spread > 1e-3, "red and blue land at most {spread} m apart");
+    assert!(
+        red.ratios.iter().zip(&blue.ratios).any(|(r, b)| r != b),
+        "red and blue have the same compression ratios"
+    );
+    let shadowed = |m: &RefractedMeshResult| {
+        m.vertices
+            .iter()
+            .map(|r| r.status() == Some(Status::Shadowed))
+            .collect::<Vec<_>>()
+    };
+    assert!(
+        shadowed(&red).iter().any(|&s| s),
+        "the walls shade some water"
+    );
+    assert_eq!(
+        shadowed(&red),
+        shadowed(&blue),
+        "one shadow ray per vertex for every channel"
+    );
+
+    // A low sun (incidence about 60 degrees, the waves' slopes around it) with a red IOR
+    // below 1 (critical angle 60.4 degrees): some vertices reflect red totally and refract
+    // green and blue.
+    let split = RefractedMeshParams {
+        light: LightDesc::directional(sun(30.0, 40.0)),
+        ior: Vec3::new(0.87, 1.336, 1.343),
+        ..params
+    };
+    let mesh = check_refracted_mesh(
+        &ctx,
+        "red total internal reflection",
+        &instances,
+        &vertices,
+        &indices,
+        &split,
+    );
+    let tir = |c: u32| {
+        mesh.channel(c)
+            .vertices
+            .iter()
+            .filter(|r| r.status() == Some(Status::TotalInternalReflection))
+            .count()
+    };
+    // Vertices where red reflects totally and blue refracts into light: their shadow ray
+    // was traced for blue's sake.
+    let (red, blue) = (mesh.channel(0), mesh.channel(2));
+    let lit_blue_only = red
+        .vertices
+        .iter()
+        .zip(&blue.vertices)
+        .filter(|(r, b)| r.status() == Some(Status::TotalInternalReflection) && b.is_hit())
+        .count();
+    eprintln!(
+        "red TIR at {} vertices, blue at {}; lit in blue alone {lit_blue_only}",
+        tir(0),
+        tir(2)
+    );
+    assert!(
+        tir(0) > 0 && tir(0) < v,
+        "red reflects totally at {} vertices",
+        tir(0)
+    );
+    assert_eq!(tir(2), 0, "blue refracts everywhere");
+    assert!(lit_blue_only > 0, "no vertex is lit in blue alone");
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
 fn mesh_all_tir_but(mesh: &RefractedMeshResult, except: usize) {
     for (i, (v, p)) in mesh.vertices.iter().zip(&mesh.positions).enumerate() {
         if i != except {
@@ -824,7 +966,7 @@ fn total_internal_reflection_everywhere() {
     assert!(refract(sun_dir, Vec3::Y, 1.0, 0.75).direction().is_none());
     let params = RefractedMeshParams {
         light: LightDesc::directional(sun_dir),
-        ior: 0.75,
+        ior: Vec3::splat(0.75),
         mask: MASK_OBJECTS,
         shadow_culling: false,
     };
@@ -883,7 +1025,7 @@ fn light_from_below_the_surface_enters_nowhere() {
     ] {
         let params = RefractedMeshParams {
             light,
-            ior: 1.33,
+            ior: Vec3::splat(1.33),
             mask: MASK_OBJECTS,
             shadow_culling: false,
         };
@@ -922,7 +1064,7 @@ fn rays_that_miss_everything() {
     // A mask no instance has.
     let params = RefractedMeshParams {
         light: LightDesc::from_light(&scene.light),
-        ior: 1.33,
+        ior: Vec3::splat(1.33),
         mask: 0x4,
         shadow_culling: false,
     };
@@ -1034,7 +1176,7 @@ fn moved_instances_move_hits_and_normals() {
     let light = LightDesc::directional(sun(55.0, 200.0));
     let mesh_params = RefractedMeshParams {
         light,
-        ior: 1.33,
+        ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
     };
@@ -1177,7 +1319,7 @@ fn outputs_grow_and_recording_into_a_caller_command_buffer_reads_device_buffers(
     let mut workload = RefractedMesh::new(&ctx).unwrap();
     let params = RefractedMeshParams {
         light: LightDesc::directional(sun(40.0, 70.0)),
-        ior: 1.33,
+        ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
     };
@@ -1267,7 +1409,7 @@ fn bad_inputs_are_clear_errors() {
     let mut mesh = RefractedMesh::new(&ctx).unwrap();
     let good = RefractedMeshParams {
         light: LightDesc::directional(sun(40.0, 0.0)),
-        ior: 1.33,
+        ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
     };
@@ -1283,7 +1425,10 @@ fn bad_inputs_are_clear_errors() {
                 gpu.as_ref(),
                 &vertices,
                 &indices,
-                &RefractedMeshParams { ior, ..good },
+                &RefractedMeshParams {
+                    ior: Vec3::splat(ior),
+                    ..good
+                },
             )
             .unwrap_err(),
         );

@@ -1,9 +1,9 @@
 //! The trace workloads of the method: what steps 1 and 3 (seed section 14.3) and the later
 //! passes trace, built on the [`Tracer`] trait so that every GPU backend runs them.
 //!
-//! - [`RefractedMesh`] (`refracted_mesh.rs`, step 1): one refracted ray per water vertex;
-//!   the refracted water mesh (same index buffer), per-vertex refracted directions and
-//!   per-triangle compression ratios.
+//! - [`RefractedMesh`] (`refracted_mesh.rs`, step 1): one refracted ray per water vertex
+//!   (one per RGB channel under dispersion); the refracted water mesh (same index buffer),
+//!   per-vertex refracted directions and per-triangle compression ratios, per channel.
 //! - [`CausticsMapTrace`] (`caustics_map.rs`, step 3): the refracted caustics map of every
 //!   valid caustics-map texel (one per RGB channel under dispersion), the optional one-bounce
 //!   and reflected maps, with shadow culling.

@@ -1,15 +1,28 @@
-//! Step 1, the refracted water mesh: one refracted ray per water vertex, from the water
-//! positions and normals of the current frame.
+//! Step 1, the refracted water mesh: one refracted ray per water vertex (and per RGB channel
+//! under dispersion), from the water positions and normals of the current frame.
 //!
 //! Inputs ([`RefractedMeshInputs`]): the water vertices (a device buffer of
 //! [`WaterVertex`]: world-space `vec4 position, vec4 normal`, 32 bytes each, `w` ignored),
 //! the water index buffer (u32 triangles, as `caustics_core::water` lays it out), the light
 //! ([`LightDesc`]: a sun's travel direction, or a spot whose light travels from its position
-//! to each vertex), the relative IOR `n_water / n_air` (any positive value: one below 1
-//! provokes total internal reflection) and the ray mask (which should exclude the water
-//! surface itself if it is in the traced scene).
+//! to each vertex), the relative IOR `n_water / n_air` per RGB channel (any positive values:
+//! one below 1 provokes total internal reflection) and the ray mask (which should exclude
+//! the water surface itself if it is in the traced scene).
 //!
-//! Outputs ([`RefractedMeshOutputs`]), device-local buffers owned by the workload:
+//! Channels ([`RefractedMeshParams::channels`]): when the three IORs differ (dispersion) every
+//! output holds three sets, channel c's (refracted with `ior[c]`) after the c before it:
+//! vertex i of channel c at `i + c * vertex_count`, triangle t at `t + c * triangle_count`,
+//! so the beams of each channel can be built from its own mesh. Otherwise one set, refracted
+//! with the red IOR, and the workload costs what it did before dispersion existed. The three
+//! channels are made by one dispatch of each shader over the vertices (or triangles), each
+//! invocation looping over the channels, and one trace of `3 * vertex_count` rays rather
+//! than the workload run three times: the vertex's normal, incidence and shadow ray are
+//! shared (the light's visibility from the water point does not depend on the IOR, so shadow
+//! culling traces one ray per vertex whatever the channels), and one trace of three times
+//! the rays fills a GPU better than three small ones with barriers between.
+//!
+//! Outputs ([`RefractedMeshOutputs`]), device-local buffers owned by the workload, each
+//! `channels` sets in the layout above:
 //! - `positions`: `vec4` per vertex, the refracted mesh (draw it with the water's index
 //!   buffer): xyz = hit point and w = 1, or xyz = the water vertex and w = 0 where there is
 //!   no hit (total internal reflection, light from below, the ray missed, no finite data).
@@ -24,7 +37,7 @@
 //!   (`caustics_core::beam::compression_ratio_of_rays`), the water triangle's area measured
 //!   perpendicular to the light; 0 when any corner has no hit.
 //!
-//! Shaders: `shaders/refracted_mesh/rays.comp` (ray per vertex, and the shadow rays' start
+//! Shaders: `shaders/refracted_mesh/rays.comp` (rays per vertex, and the shadow rays' start
 //! points), the visibility query when culling, the tracer, then
 //! `resolve.comp` (per vertex) and `ratio.comp` (per triangle), under the debug label
 //! "trace refracted water mesh". CPU twin: [`refracted_mesh_cpu`].
@@ -59,13 +72,27 @@ const NAME: &str = "trace refracted water mesh";
 #[derive(Clone, Copy, Debug, PartialEq)]
 pub struct RefractedMeshParams {
     pub light: LightDesc,
-    /// n_water / n_air.
-    pub ior: f32,
+    /// n_water / n_air per RGB channel; three sets of outputs when they differ
+    /// ([`RefractedMeshParams::channels`]).
+    pub ior: Vec3,
     /// Cull mask of the refracted rays (and of the shadow rays).
     pub mask: u32,
     /// Mark vertices the light does not see (an any-hit ray toward it, [`Visibility`]) as
     /// [`Status::Shadowed`] with transmittance 0, so their beams carry no light.
     pub shadow_culling: bool,
+}
+
+impl RefractedMeshParams {
+    /// Output sets: 3 when the channels' IORs differ (dispersion), else 1 (refracted with
+    /// the red IOR, which all channels share).
+    pub fn channels(&self) -> u32 {
+        let ior = self.ior;
+        if ior.x != ior.y || ior.y != ior.z {
+            3
+        } else {
+            1
+        }
+    }
 }
 
 /// The water mesh of this frame, on the device.
@@ -83,22 +110,42 @@ pub struct RefractedMeshInputs<'a> {
 /// The workload's output buffers (see the module header), valid once the recording ran.
 #[derive(Clone, Copy)]
 pub struct RefractedMeshOutputs<'a> {
-    /// `vec4` per vertex.
+    /// `vec4` per vertex and channel.
     pub positions: &'a Buffer,
-    /// [`RefractedVertex`] per vertex.
+    /// [`RefractedVertex`] per vertex and channel.
     pub vertices: &'a Buffer,
-    /// f32 per triangle.
+    /// f32 per triangle and channel.
     pub ratios: &'a Buffer,
     pub vertex_count: u32,
     pub triangle_count: u32,
+    /// Sets in each buffer: 1, or 3 under dispersion (channel c's at `c * vertex_count`
+    /// records, `c * triangle_count` ratios).
+    pub channels: u32,
 }
 
-/// The outputs on the host, from [`RefractedMesh::run`] or the CPU twin.
+/// The outputs on the host, from [`RefractedMesh::run`] or the CPU twin: `channels` sets
+/// one after the other, as the device buffers hold them.
 #[derive(Clone, Debug, Default, PartialEq)]
 pub struct RefractedMeshResult {
     pub positions: Vec<[f32; 4]>,
     pub vertices: Vec<RefractedVertex>,
     pub ratios: Vec<f32>,
+    pub channels: u32,
+}
+
+impl RefractedMeshResult {
+    /// Channel `c`'s set alone (a one-channel result).
+    pub fn channel(&self, c: u32) -> RefractedMeshResult {
+        let n = self.channels.max(1) as usize;
+        let (v, t) = (self.vertices.len() / n, self.ratios.len() / n);
+        let c = c as usize;
+        RefractedMeshResult {
+            positions: self.positions[c * v..(c + 1) * v].to_vec(),
+            vertices: self.vertices[c * v..(c + 1) * v].to_vec(),
+            ratios: self.ratios[c * t..(c + 1) * t].to_vec(),
+            channels: 1,
+        }
+    }
 }
 
 #[repr(C)]
@@ -108,11 +155,12 @@ struct RaysPush {
     rays: u64,
     light: LightDesc,
     count: u32,
-    ior: f32,
     mask: u32,
     flags: u32,
+    channels: u32,
     points: u64,
     pad: [u32; 2],
+    ior: [f32; 4],
 }
 
 #[repr(C)]
@@ -125,6 +173,8 @@ struct ResolvePush {
     count: u32,
     flags: u32,
     visible: u64,
+    channels: u32,
+    pad: u32,
 }
 
 /// `flags` bit of both pushes: shadow culling on.
@@ -140,14 +190,16 @@ struct RatioPush {
     light: LightDesc,
     triangle_count: u32,
     vertex_count: u32,
-    pad: [u32; 2],
+    channels: u32,
+    pad: u32,
 }
 
 const _: () = {
-    assert!(size_of::<RaysPush>() == 80);
+    assert!(size_of::<RaysPush>() == 96);
     assert!(std::mem::offset_of!(RaysPush, light) == 16);
     assert!(std::mem::offset_of!(RaysPush, points) == 64);
-    assert!(size_of::<ResolvePush>() == 48);
+    assert!(std::mem::offset_of!(RaysPush, ior) == 80);
+    assert!(size_of::<ResolvePush>() == 56);
     assert!(std::mem::offset_of!(ResolvePush, visible) == 40);
     assert!(size_of::<RatioPush>() == 80);
     assert!(std::mem::offset_of!(RatioPush, light) == 32);
@@ -209,9 +261,21 @@ impl RefractedMesh {
         inputs: &RefractedMeshInputs<'_>,
     ) -> Result<RefractedMeshOutputs<'_>> {
         check_recordable(NAME, tracer)?;
-        check_ior(NAME, inputs.params.ior)?;
+        let channels = inputs.params.channels();
+        for c in 0..channels as usize {
+            check_ior(NAME, inputs.params.ior[c])?;
+        }
         check_light(NAME, &inputs.params.light)?;
         let (v, t) = (inputs.vertex_count, inputs.triangle_count);
+        let (Some(rays_count), Some(_)) = (v.checked_mul(channels), t.checked_mul(channels)) else {
+            return Err(WorkloadError::BadInput {
+                workload: NAME,
+                problem: format!(
+                    "{v} vertices and {t} triangles in {channels} channels are more records \
+                     than a shader can index"
+                ),
+            });
+        };
         check_size(
             NAME,
             "water vertices",
@@ -220,10 +284,11 @@ impl RefractedMesh {
         )?;
         check_size(NAME, "water indices", inputs.indices, u64::from(t) * 12)?;
         let ctx = &*self.ctx;
-        let (rays, hits) = self.scratch.get(ctx, v)?;
-        let positions = self.positions.get(ctx, u64::from(v) * 16)?;
-        let vertices = self.vertices.get(ctx, u64::from(v) * 32)?;
-        let ratios = self.ratios.get(ctx, u64::from(t) * 4)?;
+        let sets = u64::from(channels);
+        let (rays, hits) = self.scratch.get(ctx, rays_count)?;
+        let positions = self.positions.get(ctx, sets * u64::from(v) * 16)?;
+        let vertices = self.vertices.get(ctx, sets * u64::from(v) * 32)?;
+        let ratios = self.ratios.get(ctx, sets * u64::from(t) * 4)?;
         let culling = inputs.params.shadow_culling;
         let points = if culling {
             Some(self.points.get(ctx, u64::from(v) * 16)?)
@@ -242,11 +307,12 @@ impl RefractedMesh {
                 rays: rays.device_address(),
                 light: inputs.params.light,
                 count: v,
-                ior: inputs.params.ior,
                 mask: inputs.params.mask,
                 flags,
+                channels,
                 points: points.map_or(0, |b| b.device_address()),
                 pad: [0; 2],
+                ior: inputs.params.ior.extend(0.0).to_array(),
             };
             dispatch(rays_pipeline, cmd, &push, v)?;
             shader_barrier(ctx, cmd, stages);
@@ -268,7 +334,7 @@ impl RefractedMesh {
                 None => 0,
             };
             shader_barrier(ctx, cmd, stages);
-            tracer.record(cmd, rays, hits, v)?;
+            tracer.record(cmd, rays, hits, rays_count)?;
             shader_barrier(ctx, cmd, stages);
             let push = ResolvePush {
                 rays: rays.device_address(),
@@ -278,6 +344,8 @@ impl RefractedMesh {
                 count: v,
                 flags,
                 visible,
+                channels,
+                pad: 0,
             };
             dispatch(resolve_pipeline, cmd, &push, v)?;
             let push = RatioPush {
@@ -288,7 +356,8 @@ impl RefractedMesh {
                 light: inputs.params.light,
                 triangle_count: t,
                 vertex_count: v,
-                pad: [0; 2],
+                channels,
+                pad: 0,
             };
             dispatch(ratio_pipeline, cmd, &push, t)
         })?;
@@ -298,6 +367,7 @@ impl RefractedMesh {
             ratios,
             vertex_count: v,
             triangle_count: t,
+            channels,
         })
     }
 
@@ -330,7 +400,9 @@ impl RefractedMesh {
             params: *params,
         };
         ctx.submit_and_wait(NAME, |cmd| self.record(cmd, tracer, &inputs).map(|_| ()))??;
-        let (v, t) = (vertices.len(), indices.len() / 3);
+        let channels = params.channels();
+        let n = channels as usize;
+        let (v, t) = (n * vertices.len(), n * (indices.len() / 3));
         fn buffer(g: &Grown) -> &Buffer {
             g.buffer.as_ref().expect("record made it")
         }
@@ -338,6 +410,7 @@ impl RefractedMesh {
             positions: read_prefix(&ctx, buffer(&self.positions), v)?,
             vertices: read_prefix(&ctx, buffer(&self.vertices), v)?,
             ratios: read_prefix(&ctx, buffer(&self.ratios), t)?,
+            channels,
         })
     }
 }
@@ -370,54 +443,67 @@ pub fn refracted_mesh_cpu(
     } else {
         Vec::new()
     };
-    let (positions, records): (Vec<[f32; 4]>, Vec<RefractedVertex>) = vertices
-        .par_iter()
-        .enumerate()
-        .with_min_len(256)
-        .map(|(i, v)| {
-            let (position, mut record) = refract_vertex(scene, v, params);
-            if params.shadow_culling && record.is_hit() && visible.get(i) != Some(&1) {
-                record.status = Status::Shadowed as u32;
-                record.transmittance = 0.0;
-            }
-            (position, record)
-        })
-        .unzip();
-    let ratios = indices
-        .par_chunks_exact(3)
-        .with_min_len(256)
-        .map(|tri| {
-            let mut corners = [(Vec3::ZERO, Vec3::ZERO, 0.0f32); 3];
-            for (k, &i) in tri.iter().enumerate() {
-                let Some(rec) = records
-                    .get(i as usize)
-                    .filter(|r| r.is_hit() || r.status == Status::Shadowed as u32)
-                else {
-                    return 0.0;
-                };
-                corners[k] = (
-                    vertices[i as usize].position(),
-                    Vec3::from(rec.direction),
-                    rec.distance,
-                );
-            }
-            let water = corners.map(|c| c.0);
-            let light_dir = params.light.area_direction(water);
-            compression_ratio_of_rays(water, corners.map(|c| c.1), corners.map(|c| c.2), light_dir)
-        })
-        .collect();
-    RefractedMeshResult {
-        positions,
-        vertices: records,
-        ratios,
+    let channels = params.channels();
+    let mut result = RefractedMeshResult {
+        channels,
+        ..RefractedMeshResult::default()
+    };
+    for c in 0..channels as usize {
+        let ior = params.ior[c];
+        let (positions, records): (Vec<[f32; 4]>, Vec<RefractedVertex>) = vertices
+            .par_iter()
+            .enumerate()
+            .with_min_len(256)
+            .map(|(i, v)| {
+                let (position, mut record) = refract_vertex(scene, v, params, ior);
+                if params.shadow_culling && record.is_hit() && visible.get(i) != Some(&1) {
+                    record.status = Status::Shadowed as u32;
+                    record.transmittance = 0.0;
+                }
+                (position, record)
+            })
+            .unzip();
+        let ratios: Vec<f32> = indices
+            .par_chunks_exact(3)
+            .with_min_len(256)
+            .map(|tri| {
+                let mut corners = [(Vec3::ZERO, Vec3::ZERO, 0.0f32); 3];
+                for (k, &i) in tri.iter().enumerate() {
+                    let Some(rec) = records
+                        .get(i as usize)
+                        .filter(|r| r.is_hit() || r.status == Status::Shadowed as u32)
+                    else {
+                        return 0.0;
+                    };
+                    corners[k] = (
+                        vertices[i as usize].position(),
+                        Vec3::from(rec.direction),
+                        rec.distance,
+                    );
+                }
+                let water = corners.map(|c| c.0);
+                let light_dir = params.light.area_direction(water);
+                compression_ratio_of_rays(
+                    water,
+                    corners.map(|c| c.1),
+                    corners.map(|c| c.2),
+                    light_dir,
+                )
+            })
+            .collect();
+        result.positions.extend(positions);
+        result.vertices.extend(records);
+        result.ratios.extend(ratios);
     }
+    result
 }
 
-/// One vertex of the twin: the refracted mesh position and the record.
+/// One vertex of the twin, refracted with `ior`: the refracted mesh position and the record.
 fn refract_vertex(
     scene: &CpuScene,
     v: &WaterVertex,
     params: &RefractedMeshParams,
+    ior: f32,
 ) -> ([f32; 4], RefractedVertex) {
     let p = v.position();
     let raw_normal = v.normal();
@@ -443,12 +529,12 @@ fn refract_vertex(
         record.status = Status::FromBelow as u32;
         return (water_position, record);
     }
-    let Refraction::Refracted(t) = refract(d, n, 1.0, params.ior) else {
+    let Refraction::Refracted(t) = refract(d, n, 1.0, ior) else {
         record.status = Status::TotalInternalReflection as u32;
         return (water_position, record);
     };
     record.direction = t.to_array();
-    record.transmittance = 1.0 - fresnel_dielectric(-cos_i, 1.0, params.ior);
+    record.transmittance = 1.0 - fresnel_dielectric(-cos_i, 1.0, ior);
     let ray = Ray {
         origin: p,
         direction: t,

@@ -32,7 +32,9 @@
 //!   ([`default_scene_from_below_matches_at_the_surface_and_lacks_shadowed_beams`]).
 //!
 //! Negative controls: each `Breakage` of one pass must fail the comparison of its layer on
-//! the `waves_below` scene, which shows that the tolerances below can catch a broken pass.
+//! the `waves_below` scene, which shows that the tolerances below can catch a broken pass;
+//! beams of one IOR for all channels (`Breakage::MonochromeBeams`) must fail the dispersion
+//! case's per-channel check ([`SPLIT_CORRELATION`]).
 //!
 //! `FRAME_REFERENCE_DUMP=<folder>` writes each comparison's layers as PNGs there and prints
 //! their block errors (`common::dump`), to see which pixels make an error.
@@ -94,17 +96,47 @@ const THIN_OCCLUDER_BELOW: Case = Case {
     },
 };
 
-/// Per-channel IOR over a deep floor, from under the water (no medium: the volumetric layer
-/// is black in both). Measured: surface 0.048 (worst block 0.71 at the floor's far edge);
-/// seed to seed 0.0007. The blocks do not see the fringes (without dispersion the GPU
-/// measures 0.050), so [`dispersion_from_below_matches_the_reference`] checks their colour
-/// too.
+/// Per-channel IOR over a deep floor in a grey medium, from under the water. Measured:
+/// surface 0.046 (worst block 0.68 at the floor's far edge); seed to seed 0.0007. The blocks
+/// do not see the fringes (without dispersion the GPU measures 0.050), so
+/// [`dispersion_from_below_matches_the_reference`] checks their colour too. Volumetric 0.213
+/// (worst block 0.30; seed to seed 0.006): the GPU's hulls are 21 % darker in all, the same
+/// with one IOR for every channel (0.216, `Breakage::MonochromeBeams`), because the hulls of
+/// a camera in the water do not yet split beams at the waves' foci (see [`DEFAULT_BELOW`];
+/// the short wave focuses about 2.5 m down, above this floor), and blue, whose beams focus
+/// shallowest, loses most (GPU R : B sums 1.016, the reference's 1.0005). From here the
+/// per-channel beams cannot be held to the reference: its red-blue layout is photon noise at
+/// this resolution ([`ChannelSplit`] correlation of seeds 1 and 2: -0.17), so
+/// [`DISPERSION_ABOVE`] checks it, and caustics-raster's beams tests hold each channel's
+/// hull draw to that channel's mesh drawn alone. The volumetric tolerance is
+/// [`DEFAULT_BELOW`]'s, for the same reason.
 const DISPERSION_BELOW: Case = Case {
     scene: "dispersion",
     camera: "below",
     tolerance: Tolerance {
         surface: 0.10,
-        volumetric: 0.05,
+        volumetric: 0.30,
+    },
+};
+
+/// The dispersion scene's `above` preset, looking almost straight down through the waves
+/// (every camera ray crosses the surface, and the straight view sees the floor points the
+/// refracted rays reach; the default view also sees the floor through the water body's open
+/// side, where the reference splats no surface caustics): the beams gathered along the
+/// refracted camera rays (`BeamGather`), one pass per channel from that channel's refracted
+/// mesh. Measured: volumetric 0.026 (worst block 0.12; seed to seed 0.003; 0.028 with one
+/// IOR for every channel: the block means hardly see the per-channel shafts, which
+/// [`SPLIT_CORRELATION`] checks); surface 0.078 (worst block 1.09 at the floor's right edge;
+/// seed to seed 0.016; 1.6 % of the pixels left out): the caustics seen through the waves
+/// are gathered by reprojection from the straight half-resolution view, which shows as a
+/// sawtooth along the caustic lines. Tolerances: volumetric a little over twice the
+/// measured error, surface [`DEFAULT_ABOVE`]'s.
+const DISPERSION_ABOVE: Case = Case {
+    scene: "dispersion",
+    camera: "above",
+    tolerance: Tolerance {
+        surface: 0.20,
+        volumetric: 0.06,
     },
 };
 
@@ -174,7 +206,7 @@ const CONTRAST_TOLERANCE: f32 = 0.2;
 const CONTRAST_CELL: u32 = 2;
 
 /// The block errors of both layers.
-#[derive(Clone, Copy, Debug)]
+#[derive(Clone, Debug)]
 struct Errors {
     surface: BlockError,
     volumetric: BlockError,
@@ -182,6 +214,8 @@ struct Errors {
     surface_chroma: [f32; 2],
     /// `common::contrast` of the volumetric layer: GPU, reference.
     volumetric_contrast: [f32; 2],
+    /// `ChannelSplit` of the volumetric layer: GPU, reference.
+    volumetric_split: [ChannelSplit; 2],
 }
 
 impl Errors {
@@ -256,12 +290,18 @@ fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, 
             contrast(gv, &mask, CONTRAST_CELL),
             contrast(rv, &mask, CONTRAST_CELL),
         ],
+        volumetric_split: [
+            ChannelSplit::of(gv, &mask, CONTRAST_CELL),
+            ChannelSplit::of(rv, &mask, CONTRAST_CELL),
+        ],
     };
     let [gc, rc] = errors.volumetric_contrast;
+    let [gs, rs] = &errors.volumetric_split;
     eprintln!(
         "{}:{} map {map}^2{}: surface {} (tolerance {}); volumetric {} (tolerance {}), \
-         contrast {gc:.4} against {rc:.4} ({:+.3}, tolerance {CONTRAST_TOLERANCE}); {:.1} % of \
-         the pixels left out of the surface layer",
+         contrast {gc:.4} against {rc:.4} ({:+.3}, tolerance {CONTRAST_TOLERANCE}), red-blue \
+         split {:.5} against {:.5} (correlation {:.3}); {:.1} % of the pixels left out of the \
+         surface layer",
         case.scene,
         case.camera,
         breakage.map_or(String::new(), |b| format!(", broken: {b:?}")),
@@ -270,6 +310,9 @@ fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, 
         errors.volumetric,
         case.tolerance.volumetric,
         errors.contrast_difference(),
+        gs.chroma(),
+        rs.chroma(),
+        gs.correlation(rs),
         100.0 * ungathered
     );
     Ok(errors)
@@ -315,9 +358,10 @@ fn thin_occluder_from_below_matches_the_reference() {
 }
 
 /// Largest relative difference of the surface layer's `chroma` in the dispersion case.
-/// Measured: the GPU's 0.0236 against the reference's 0.0230 at a 256^2 map (0.0377 at
-/// 128^2, where texel aliasing adds colour noise, 0.0171 at 512^2); the reference's seeds 1
-/// and 2 agree to 1e-4; without dispersion the GPU measures 0.
+/// Measured: the GPU's 0.0239 against the reference's 0.0232 at a 256^2 map (before the
+/// scene had its medium 0.0236 against 0.0230, and 0.0377 at 128^2, where texel aliasing
+/// adds colour noise, 0.0171 at 512^2); the reference's seeds 1 and 2 agree to 1e-4;
+/// without dispersion the GPU measures 0.
 const CHROMA_TOLERANCE: f32 = 0.5;
 
 /// The dispersion case matches block by block, and its fringes are as coloured as the
@@ -329,6 +373,60 @@ fn dispersion_from_below_matches_the_reference() {
         (gpu / reference - 1.0).abs() < CHROMA_TOLERANCE,
         "dispersion fringes: the GPU's surface caustics have colour contrast {gpu}, the \
          reference's {reference}"
+    );
+}
+
+/// Smallest correlation of the GPU's volumetric red-blue layout with the reference's
+/// (`ChannelSplit` over 2x2 cells, each channel over its mean, so the per-channel Fresnel
+/// and `(n_air / n_water)^2` factors of the camera rays cancel and what is left is where
+/// each channel's beams put their light) in the dispersion case from above, and the largest
+/// relative difference of its chroma. Measured: correlation 0.71 (reference seeds 1 and 2
+/// against each other: 0.97, so the reference's layout is the dispersion's and not its
+/// noise), chroma 0.00475 against the reference's 0.00501 (-5 %; seed to seed 0.4 %); with
+/// one IOR for every channel (`Breakage::MonochromeBeams`, the beams before they were made
+/// per channel) 0 and 0, and red and blue swapped would correlate negatively. From below
+/// the reference's layout is noise ([`DISPERSION_BELOW`]).
+const SPLIT_CORRELATION: f32 = 0.4;
+/// See [`SPLIT_CORRELATION`].
+const SPLIT_CHROMA_TOLERANCE: f32 = 0.3;
+
+/// Whether the dispersion case's volumetric red-blue layout matches the reference's; the
+/// reason when not.
+fn split_matches(e: &Errors) -> Result<(), String> {
+    let [gpu, reference] = &e.volumetric_split;
+    let correlation = gpu.correlation(reference);
+    let chroma = gpu.chroma() / reference.chroma() - 1.0;
+    if correlation < SPLIT_CORRELATION || chroma.abs() > SPLIT_CHROMA_TOLERANCE {
+        return Err(format!(
+            "the volumetric layer's red-blue layout correlates {correlation:.3} with the \
+             reference's (at least {SPLIT_CORRELATION}), chroma {:.5} against {:.5} ({chroma:+.3}, \
+             tolerance {SPLIT_CHROMA_TOLERANCE})",
+            gpu.chroma(),
+            reference.chroma()
+        ));
+    }
+    Ok(())
+}
+
+/// The dispersion case from above: both layers block by block, and the light shafts'
+/// per-channel layout (each channel's beams from its own refracted mesh) as the reference's.
+#[test]
+fn dispersion_from_above_matches_the_reference() {
+    let e = check_scene(&DISPERSION_ABOVE);
+    split_matches(&e).unwrap_or_else(|why| panic!("dispersion from above: {why}"));
+}
+
+/// Beams of one IOR for all channels leave the volumetric layer without dispersion, which
+/// the per-channel check must see.
+#[test]
+fn beams_of_one_ior_fail_the_dispersion_check() {
+    let e = compare(&DISPERSION_ABOVE, MAP, Some(Breakage::MonochromeBeams))
+        .expect("the broken frame renders");
+    assert!(
+        split_matches(&e).is_err(),
+        "MonochromeBeams went unnoticed: red-blue correlation {}, chroma {}",
+        e.volumetric_split[0].correlation(&e.volumetric_split[1]),
+        e.volumetric_split[0].chroma()
     );
 }
 

@@ -233,6 +233,85 @@ pub fn chroma(image: &ImageRgb, mask: &[bool]) -> f32 {
     }
 }
 
+/// How differently the red and blue channels of an image are laid out over the compared
+/// pixels, whatever their overall ratio ([`ChannelSplit::of`]).
+#[derive(Clone, Debug)]
+pub struct ChannelSplit {
+    /// Per cell, `R / mean R - B / mean B`.
+    pub differences: Vec<f32>,
+    /// Per cell, `R / mean R + B / mean B`.
+    pub sums: Vec<f32>,
+}
+
+impl ChannelSplit {
+    /// The red and blue channels of `image`, each divided by its mean over the `cell` x
+    /// `cell` cells wholly in the `mask`, compared cell by cell. Dispersion moves each
+    /// channel's light by its own amount (fringes, light shafts shifted and focused per
+    /// channel), which the differences show; a factor that scales one channel everywhere
+    /// (the Fresnel weights and `(n_air / n_water)^2` of each channel's refraction) cancels.
+    /// With one IOR for every channel, white light and a grey medium, every difference is 0.
+    /// The cells are the same for two images under the same mask.
+    pub fn of(image: &ImageRgb, mask: &[bool], cell: u32) -> ChannelSplit {
+        let mut cells = Vec::new();
+        for cy in 0..image.height / cell {
+            for cx in 0..image.width / cell {
+                let (mut sum, mut all) = (Vec3::ZERO, true);
+                for y in cy * cell..(cy + 1) * cell {
+                    for x in cx * cell..(cx + 1) * cell {
+                        let i = (x + image.width * y) as usize;
+                        all &= mask[i];
+                        sum += image.pixels[i];
+                    }
+                }
+                if all {
+                    cells.push(sum / (cell * cell) as f32);
+                }
+            }
+        }
+        let n = cells.len().max(1) as f32;
+        let mean = cells.iter().sum::<Vec3>() / n;
+        let scale = |v: f32, m: f32| if m > 0.0 { v / m } else { 0.0 };
+        let (r, b): (Vec<f32>, Vec<f32>) = cells
+            .iter()
+            .map(|c| (scale(c.x, mean.x), scale(c.z, mean.z)))
+            .unzip();
+        ChannelSplit {
+            differences: r.iter().zip(&b).map(|(r, b)| r - b).collect(),
+            sums: r.iter().zip(&b).map(|(r, b)| r + b).collect(),
+        }
+    }
+
+    /// `sum |difference| / sum sum` over the cells: 0 when red and blue are laid out alike.
+    pub fn chroma(&self) -> f32 {
+        let sum: f64 = self.sums.iter().map(|&s| f64::from(s)).sum();
+        let differences: f64 = self.differences.iter().map(|&d| f64::from(d.abs())).sum();
+        if sum > 0.0 {
+            (differences / sum) as f32
+        } else {
+            0.0
+        }
+    }
+
+    /// The correlation (cosine) of the two splits' differences over the same cells: 1 when
+    /// the colour fringes lie where the other image's do, 0 when either has none or they are
+    /// unrelated (noise), negative when the channels are the other way round.
+    pub fn correlation(&self, other: &ChannelSplit) -> f32 {
+        assert_eq!(self.differences.len(), other.differences.len());
+        let (mut ab, mut aa, mut bb) = (0.0f64, 0.0f64, 0.0f64);
+        for (&a, &b) in self.differences.iter().zip(&other.differences) {
+            let (a, b) = (f64::from(a), f64::from(b));
+            ab += a * b;
+            aa += a * a;
+            bb += b * b;
+        }
+        if aa > 0.0 && bb > 0.0 {
+            (ab / (aa * bb).sqrt()) as f32
+        } else {
+            0.0
+        }
+    }
+}
+
 /// Per-block relative errors of `gpu` against `reference` as [`block_error`] defines them,
 /// row by row, `None` for blocks that do not count.
 pub fn block_error_grid(

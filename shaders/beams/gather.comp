@@ -16,6 +16,12 @@
 // eye path attenuating. The sum is weighted by the Fresnel transmittance of the camera ray,
 // (1 - R) (n_air / n_water)^2, as the reference's camera paths weight a refracted branch.
 //
+// With GATHER_MIRROR (a camera in the water) the ray is the camera ray reflected at W, the
+// water point seen from below: the main branch where total internal reflection holds,
+// else the Fresnel-reflected one; it ends at that branch's surface (the shade points), and
+// the sum is weighted by R (1 under total internal reflection) and exp(-sigma_t |W - eye|).
+// A nonzero `base` is added to every pixel's result (the hulls' straight part).
+//
 // Under dispersion the host dispatches this once per channel (push constant `channel`), each
 // pass with that channel's refracted mesh, bounds, preimages and parameters (the camera ray
 // refracted with the channel's IOR, the lookup's flat-water map with the light's), and each
@@ -290,15 +296,30 @@ void main() {
     vec3 n = normalize(mirror.xyz - dir);
     float eta = g.water.y;
     float cos_i = -dot(dir, n);
-    float k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
-    bool crossed = mirror.w == 1.0 && cos_i > 0.0 && k >= 0.0 && all(equal(isnan(n), bvec3(false)));
+    bool mirror_branch = (pc.flags & GATHER_MIRROR) != 0u;
+    // Refracted (a camera above): from air into the water at n_air / n_water. Mirror (a
+    // camera in the water): the reflected ray, which total internal reflection makes the
+    // main branch where the ray out of the water (n_water / n_air) does not exist.
+    float eta_out = mirror_branch ? 1.0 / eta : eta;
+    float k = 1.0 - eta_out * eta_out * (1.0 - cos_i * cos_i);
+    bool valid = mirror.w == 1.0 && cos_i > 0.0 && all(equal(isnan(n), bvec3(false)));
+    bool crossed = valid && (mirror_branch || k >= 0.0);
     if (crossed) {
-        vec3 v = normalize(eta * dir + (eta * cos_i - sqrt(k)) * n);
+        bool tir = k < 0.0;
+        vec3 v = mirror_branch ? normalize(mirror.xyz)
+                               : normalize(eta * dir + (eta * cos_i - sqrt(k)) * n);
         // To the surface the pixel sees, and no deeper than the deepest beam.
-        vec4 surface = pc.position_depth.v[i];
         float t_end = 1e4;
-        if (surface.w > 0.0 && surface.w < 1e30) {
-            t_end = max(dot(surface.xyz - wp, v), 0.0);
+        if (mirror_branch) {
+            vec4 surface = pc.position_depth.v[tir ? i : pc.count + i];
+            if (surface.w > 0.5) {
+                t_end = max(dot(surface.xyz - wp, v), 0.0);
+            }
+        } else {
+            vec4 surface = pc.position_depth.v[i];
+            if (surface.w > 0.0 && surface.w < 1e30) {
+                t_end = max(dot(surface.xyz - wp, v), 0.0);
+            }
         }
         float floor_y = g.water.x - uintBitsToFloat(pc.bounds.u[1]);
         if (v.y < 0.0) {
@@ -351,14 +372,22 @@ void main() {
                 }
             }
         }
-        float fresnel = (1.0 - water_hit.w) * eta * eta;
+        // Refracted: the Fresnel transmittance (1 - R) (n_air / n_water)^2. Mirror: R (1
+        // under total internal reflection) and the extinction from the eye to W, which the
+        // chords (attenuated from W on) leave out.
+        vec3 weight = mirror_branch
+            ? (tir ? 1.0 : water_hit.w) * exp(-g.beam.sigma_t.rgb * length(wp - eye))
+            : vec3((1.0 - water_hit.w) * eta * eta);
         float twice = (pc.flags & BEAM_BLEND_BACK_FACES) != 0u ? 2.0 : 1.0;
-        result = vec4(sum.rgb * fresnel * twice, sum.w);
+        result = vec4(sum.rgb * weight * twice, sum.w);
     }
+    vec4 base = uint64_t(pc.base) != 0ul ? pc.base.v[i] : vec4(0.0);
     if (pc.channel < GATHER_ALL_CHANNELS) {
         vec3 only = vec3(equal(uvec3(0u, 1u, 2u), uvec3(pc.channel)));
-        vec4 earlier = pc.channel == 0u ? vec4(0.0) : pc.radiance.v[i];
+        vec4 earlier = pc.channel == 0u ? base : pc.radiance.v[i];
         result = vec4(earlier.rgb + only * result.rgb, earlier.w + result.w);
+    } else {
+        result += base;
     }
     pc.radiance.v[i] = result;
 }

@@ -12,6 +12,12 @@
 // adds it to what the passes of the channels before it wrote (channel 0 writes alone).
 #define GATHER_ALL_CHANNELS 3u
 
+// GatherPush.flags bit of the mirror branch: a camera in the water gathers along its ray
+// reflected at the water point it sees from below (total internal reflection, or the
+// Fresnel-reflected branch inside Snell's window), position_depth holding the G-buffer's
+// shade points (main [i] and mirror [count + i] surface, w 1 where there is one).
+#define GATHER_MIRROR 16u
+
 // The per-frame parameters the host writes (`GatherParams` in beam_gather.rs), 224 bytes;
 // one per channel under dispersion (its camera and light IORs).
 struct GatherParams {
@@ -40,7 +46,7 @@ layout(push_constant) uniform GatherPush {
     GatherParamsRef params;
     UintArray bounds;           // [0] margin (float bits), [1] deepest hit below h (float bits)
     Vec4Array water_hit;        // G-buffer: [i] water point, w Fresnel R; [count + i] mirror dir, w met
-    Vec4Array position_depth;   // G-buffer: the surface each pixel sees
+    Vec4Array position_depth;   // G-buffer: the surface each pixel sees (GATHER_MIRROR: shade points)
     Vec4Rw radiance;            // rgb in-scattered radiance, w chords added
     uint count;                 // pixels
     uint vertex_count;
@@ -49,6 +55,7 @@ layout(push_constant) uniform GatherPush {
     float threshold;
     uint channel;               // GATHER_ALL_CHANNELS, or the one channel of this pass
     Vec4Rw preimages;           // per vertex: xy water_preimage of the water point, zw of the hit
+    Vec4Array base;             // 0, or radiance the result is added to (the hulls' straight part)
 } pc;
 
 uint gather_index() {

@@ -32,7 +32,9 @@
 //!    visibility" (`Visibility` toward the sun or the spot), then the blurs ("denoise
 //!    volumetrics" for the hulls, "denoise surface caustics", "denoise sky light"; skipped
 //!    when denoise is off), the upsamples to full resolution ("upsample volumetrics",
-//!    "upsample" and "upsample sky light", the latter two by reprojection), "direct light"
+//!    "upsample" and "upsample sky light", the latter two by reprojection), for a camera in
+//!    the water "mirror beams" (the gather along the reflected rays, added to the upsampled
+//!    hulls), "direct light"
 //!    (`DirectPass`) and "combine" (`CombinePass`), whose output is the beauty. The passes'
 //!    own barriers that name [`Access::ShaderRead`] wait for every earlier stage, which
 //!    limits the overlap; the H100's timings will say whether per-stage accesses are worth
@@ -88,7 +90,11 @@
 //!   the water only (extinction from the water point), times the Fresnel transmittance
 //!   `(1 - R) (n_air / n_water)^2`, as the reference's camera paths gather their fluence
 //!   grid after a refraction; for a camera in the water the rasterised hulls along straight
-//!   eye rays (`BeamPass`). Step 1 traces with shadow culling (`RefractedMeshParams::
+//!   eye rays (`BeamPass`), upsampled, plus "mirror beams" (`BeamGather` with
+//!   `GatherBranch::Mirror`, over a generated water grid): the medium seen in the water's
+//!   mirror image, gathered along the camera ray reflected at the water point (the main
+//!   branch under total internal reflection, else the Fresnel-reflected one) weighted by R
+//!   and the extinction from the eye, and added to the hulls. Step 1 traces with shadow culling (`RefractedMeshParams::
 //!   shadow_culling`), so water that geometry above it shadows (the default pool's walls)
 //!   sends no beams, as the caustics-map trace sends no rays. Under dispersion step 1
 //!   refracts one mesh per RGB channel, and each channel's beams (hulls or gather) are built
@@ -127,7 +133,8 @@
 //!   falls back to its nearest-depth tap.
 //! - The gathered beams of a camera above the water (water surfaces generated on a grid; a
 //!   mesh surface falls back to the straight hulls) follow the G-buffer's main branch only:
-//!   no medium is seen in the water's mirror image. Under dispersion each channel's camera
+//!   no medium is seen in the water's mirror image from above (it is air there). Under
+//!   dispersion each channel's camera
 //!   ray refracts with its own IOR in the gather, but the Fresnel reflectance and the
 //!   surface that ends the ray are the G-buffer's green branch's.
 
@@ -153,8 +160,9 @@ use caustics_gpu::{
 use caustics_raster::{
     Accept, BeamCamera, BeamGather, BeamGatherInputs, BeamInputs, BeamPass, BeamSettings,
     CameraBasis, CausticsMapInputs, CausticsMapPass, DirectInputs, DirectPass, GBufferInputs,
-    GBufferOutputs, GBufferPass, GBufferWater, LightView, PinholeCamera, SkyProbes, SplatInputs,
-    SplatMap, SplatPass, SplatPath, TexelFlux, WaterGridLayout, WaterMeshBuffers, grid_bounds,
+    GBufferOutputs, GBufferPass, GBufferWater, GatherBranch, LightView, PinholeCamera, SkyProbes,
+    SplatInputs, SplatMap, SplatPass, SplatPath, TexelFlux, WaterGridLayout, WaterMeshBuffers,
+    grid_bounds,
 };
 use caustics_trace::workloads::{
     CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh, RefractedMeshInputs,
@@ -258,6 +266,9 @@ pub enum Breakage {
     /// channel's beams use it (the camera rays of the gather too), so the volumetric layer
     /// shows no dispersion.
     MonochromeBeams,
+    /// Beams of a camera in the water: the hulls along the straight eye rays alone, without
+    /// the medium seen in the water's mirror image (`GatherBranch::Mirror`).
+    NoMirrorVolumetrics,
 }
 
 /// An intermediate buffer of the last frame, for debug read-back
@@ -972,7 +983,7 @@ impl GpuRenderer {
         // Steps 4-6 for a camera above the water: the compute gather along each pixel's
         // refracted ray (step 1 and the G-buffer are visible since the handoff above).
         let gathered = match gather_layout {
-            None => None,
+            None => false,
             Some(layout) => {
                 timer.begin(cmd, "beams");
                 let water_hit = this
@@ -980,22 +991,23 @@ impl GpuRenderer {
                     .water_outputs()
                     .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?
                     .water_hit;
-                let gathered = this
-                    .beam_gather
+                this.beam_gather
                     .record(
                         cmd,
                         &BeamGatherInputs {
                             beams: beam_inputs,
                             grid: layout,
+                            branch: GatherBranch::Refracted,
                             water_hit,
                             position_depth: this.gbuffer.outputs().position_depth,
+                            add_to: None,
                             camera_ior: beam_ior,
                             light_ior: beam_ior,
                         },
                     )
                     .map_err(|e| pass_err("beams")(&e))?;
                 timer.end(cmd);
-                Some(gathered.radiance)
+                true
             }
         };
         // Sky light on diffuse surfaces (the reference's `lights_scene`): probes from the
@@ -1055,10 +1067,10 @@ impl GpuRenderer {
         let half_guide = guide(&gh);
         let full_guide = guide(&this.gbuffer.outputs());
         let volumetric_low = match gathered {
-            Some(_) => None,
+            true => None,
             // The half-resolution beams blurred in the straight half view (whose eye rays
             // they follow).
-            None => Some(
+            false => Some(
                 blur_if(
                     denoise.then_some(&mut this.volumetric_blur),
                     cmd,
@@ -1124,12 +1136,44 @@ impl GpuRenderer {
             ),
             _ => None,
         };
+        // A camera in the water over a generated grid also sees the medium in the water's
+        // mirror image: gathered along the reflected rays and added to the upsampled hulls.
+        let mirror_layout = grid_layout
+            .filter(|_| camera_in_water && breakage != Some(Breakage::NoMirrorVolumetrics));
+        let mirror_gathered = match (volumetric_up, mirror_layout) {
+            (Some(up), Some(layout)) => {
+                handoff(trace, trace);
+                timer.begin(cmd, "mirror beams");
+                this.beam_gather
+                    .record(
+                        cmd,
+                        &BeamGatherInputs {
+                            beams: beam_inputs,
+                            grid: layout,
+                            branch: GatherBranch::Mirror,
+                            water_hit: gw.water_hit,
+                            position_depth: gw.shade_points,
+                            add_to: Some(up),
+                            camera_ior: beam_ior,
+                            light_ior: beam_ior,
+                        },
+                    )
+                    .map_err(|e| pass_err("mirror beams")(&e))?;
+                timer.end(cmd);
+                true
+            }
+            _ => false,
+        };
         // The full-resolution volumetrics (gathered, or the hulls upsampled) into the buffer
         // the direct-light pass and the read-back take.
         handoff(trace, transfer);
-        let volumetric_full = gathered
-            .or(volumetric_up)
-            .ok_or_else(|| GpuFrameError::Pass("the frame made no volumetric layer".to_string()))?;
+        let volumetric_full = if gathered || mirror_gathered {
+            this.beam_gather.outputs().radiance
+        } else {
+            volumetric_up.ok_or_else(|| {
+                GpuFrameError::Pass("the frame made no volumetric layer".to_string())
+            })?
+        };
         let region = vk::BufferCopy::default().size(this.volumetric.size());
         // SAFETY: both buffers live in `self` and hold `width * height` vec4s; the handoffs
         // around order the copy after their writer and before their readers.

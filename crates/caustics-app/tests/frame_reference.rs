@@ -155,12 +155,14 @@ const SPOT_BELOW: Case = Case {
 /// pool as well as across the floor. Surface measured 0.163 over 140 blocks (worst 2.9): the
 /// pillars' narrow faces and shadows at half resolution, where the splat's depth tolerance
 /// lands the light of a lit face on the unlit one beside it; seed to seed 0.023 (the mirror
-/// image through the waves is noisy with 4 camera samples). Volumetric measured 0.23 (worst
-/// block 0.50; 0.99 before step 1 culled the water under the walls' shadow): the rasterised
-/// hulls of a camera in the water do not yet split beams at the waves' foci as the gather
-/// from above does, and lose light there (on `waves_below` 8.6 % at full wave height, the
-/// default ocean focuses harder); seed to seed about 0.02. The tolerance keeps that with a
-/// margin; the negative controls run on [`WAVES_BELOW`], whose tolerance is tighter.
+/// image through the waves is noisy with 4 camera samples). Volumetric measured 0.185 (worst
+/// block 0.50; 0.23 before the medium in the mirror image was gathered along the reflected
+/// rays, 0.99 before step 1 culled the water under the walls' shadow): the rasterised hulls
+/// of a camera in the water do not yet split beams at the waves' foci as the gather does,
+/// and lose light there (on `waves_below` 8.6 % at full wave height, the default ocean
+/// focuses harder), and they are not cut at the pillars, whose silhouettes the reference
+/// shows darker; seed to seed about 0.02. The tolerance keeps that with a margin; the
+/// negative controls run on [`WAVES_BELOW`], whose tolerance is tighter.
 const DEFAULT_BELOW: Case = Case {
     scene: "default",
     camera: "below",

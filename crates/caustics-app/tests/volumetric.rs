@@ -157,3 +157,48 @@ fn half_resolution_volumetrics_are_denoised_and_upsampled_from_below() {
         );
     }
 }
+
+/// A camera in the water looking up past the critical angle, over flat water (every beam a
+/// prism, so the hulls are exact): the upper half of the view is the water's mirror image
+/// by total internal reflection, where the medium seen along the reflected rays is the
+/// mirror gather's (`GatherBranch::Mirror`), added to the hulls along the straight rays.
+fn mirror_view() -> (Scene, Camera) {
+    let mut scene = load_scene("waves_below");
+    scene.render.denoise = false;
+    scene.water.surface = SurfaceKind::Flat;
+    let camera = Camera {
+        position: glam::Vec3::new(-2.2, -1.2, -2.2),
+        look_at: glam::Vec3::new(1.5, 0.0, 1.5),
+        fov_y_deg: 40.0,
+    };
+    (scene, camera)
+}
+
+/// Measured 0.0219 (worst block 0.070, image sums 0.980 of the reference's) with the mirror
+/// gather; without it 0.0792 (worst 0.207, sums 0.908: the reflected rays' medium missing in
+/// the upper half). The bound is the flat-water one from above, which the reference's noise
+/// (0.014-0.024) needs.
+const MIRROR_TOLERANCE: f32 = FLAT_TOLERANCE;
+
+#[test]
+fn the_medium_in_the_waters_mirror_image_matches_the_reference_from_below() {
+    let (scene, camera) = mirror_view();
+    let reference = reference_of(&scene, &camera);
+    let (error, ratio) = compare(&scene, &camera, &reference, None);
+    let (without, without_ratio) = compare(
+        &scene,
+        &camera,
+        &reference,
+        Some(Breakage::NoMirrorVolumetrics),
+    );
+    assert!(
+        error.mean <= MIRROR_TOLERANCE,
+        "the mirror image from below: volumetric {error} (tolerance {MIRROR_TOLERANCE}), sum \
+         ratio {ratio}"
+    );
+    assert!(
+        without.mean > MIRROR_TOLERANCE,
+        "the hulls alone went unnoticed: volumetric {without} (sum ratio {without_ratio}) is \
+         within {MIRROR_TOLERANCE}"
+    );
+}

@@ -1,6 +1,9 @@
 //! Steps 5 and 6 for a camera above the water (the seed's compute-friendly variant): the
 //! in-scattered light of the beams, gathered per pixel along the camera ray refracted at the
-//! water surface, in compute shaders instead of rasterised hulls.
+//! water surface, in compute shaders instead of rasterised hulls; and for a camera in the
+//! water, along the ray reflected at the water point it sees from below
+//! ([`GatherBranch::Mirror`]: the medium in the water's mirror image, which the hulls along
+//! straight eye rays cannot see), added to a buffer the caller gives (the upsampled hulls).
 //!
 //! Why: a camera above the water sees the medium through the surface, along rays that bend
 //! there, and only their part under the water is in the medium. Rasterised hulls assume
@@ -135,15 +138,35 @@ impl WaterGridLayout {
     }
 }
 
+/// Which branch of each camera ray the gather follows from the water point W.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum GatherBranch {
+    /// A camera above the water: the ray refracted into the water at W, to the surface the
+    /// pixel sees, weighted by the Fresnel transmittance `(1 - R) (n_air / n_water)^2`.
+    Refracted,
+    /// A camera in the water: the ray reflected at W seen from below (the main branch
+    /// under total internal reflection, else the Fresnel-reflected one), to that branch's
+    /// surface, weighted by R (1 under total internal reflection) and the extinction from
+    /// the eye to W: the medium the camera sees in the water's mirror image, which the
+    /// straight hulls leave out.
+    Mirror,
+}
+
 /// What the gather reads.
 #[derive(Clone, Copy)]
 pub struct BeamGatherInputs<'a> {
     pub beams: BeamInputs<'a>,
     pub grid: WaterGridLayout,
+    pub branch: GatherBranch,
     /// `vec4[2 * width * height]`, `GBufferWaterOutputs::water_hit`.
     pub water_hit: &'a Buffer,
-    /// `vec4[width * height]`, the through-water G-buffer's `position_depth`.
+    /// [`GatherBranch::Refracted`]: `vec4[width * height]`, the through-water G-buffer's
+    /// `position_depth`; [`GatherBranch::Mirror`]: `vec4[2 * width * height]`, its
+    /// `GBufferWaterOutputs::shade_points` (main and mirror surfaces).
     pub position_depth: &'a Buffer,
+    /// Radiance (`vec4[width * height]`) the result is added to, e.g. the upsampled hulls
+    /// of the straight part of a camera in the water's rays; `None` for zero.
+    pub add_to: Option<&'a Buffer>,
     /// n_water / n_air of the camera rays per channel (x alone when `beams.channels` is 1:
     /// the G-buffer's).
     pub camera_ior: Vec3,
@@ -194,16 +217,19 @@ struct GatherPush {
     threshold: f32,
     channel: u32,
     preimages: u64,
+    base: u64,
 }
 
 /// `GATHER_ALL_CHANNELS` of `beam_gather.glsl`.
 const ALL_CHANNELS: u32 = 3;
+/// `GATHER_MIRROR` of `beam_gather.glsl` (a flags bit).
+const MIRROR: u32 = 16;
 /// Bytes of one channel's bounds (`uint[2]`).
 const BOUNDS_BYTES: u64 = 8;
 
 const _: () = {
     assert!(size_of::<GatherParams>() == 224);
-    assert!(size_of::<GatherPush>() == 112);
+    assert!(size_of::<GatherPush>() == 120);
 };
 
 /// The compute gather: its pipelines, parameters, bounds and output.
@@ -318,13 +344,24 @@ impl BeamGather {
             )));
         }
         let pixels = u64::from(count);
+        let surfaces = match inputs.branch {
+            GatherBranch::Refracted => 16 * pixels,
+            GatherBranch::Mirror => 32 * pixels,
+        };
+        let add_to = inputs
+            .add_to
+            .into_iter()
+            .map(|b| ("radiance to add to", b, 16 * pixels));
         for (what, buffer, bytes) in [
-            ("water hits", inputs.water_hit, 32 * pixels),
-            ("positions", inputs.position_depth, 16 * pixels),
-        ] {
+            ("G-buffer water hits", inputs.water_hit, 32 * pixels),
+            ("G-buffer surfaces", inputs.position_depth, surfaces),
+        ]
+        .into_iter()
+        .chain(add_to)
+        {
             if buffer.size() < bytes {
                 return Err(BeamError::BadInput(format!(
-                    "G-buffer {what} `{}` holds {} bytes, fewer than the {bytes} of {}x{} pixels",
+                    "{what} `{}` holds {} bytes, fewer than the {bytes} of {}x{} pixels",
                     buffer.name(),
                     buffer.size(),
                     s.width,
@@ -370,6 +407,10 @@ impl BeamGather {
             BLEND_BACK_FACES
         } else {
             0
+        } | if inputs.branch == GatherBranch::Mirror {
+            MIRROR
+        } else {
+            0
         };
         let base = GatherPush {
             indices: b.indices.device_address(),
@@ -389,6 +430,7 @@ impl BeamGather {
             threshold: s.threshold,
             channel: ALL_CHANNELS,
             preimages: preimages.device_address(),
+            base: inputs.add_to.map_or(0, |b| b.device_address()),
         };
         // Channel c's pass: its refracted mesh, parameters, bounds and preimages.
         let channel_push = |c: usize| {

@@ -33,7 +33,9 @@ pub mod light_view;
 pub mod splat;
 pub mod water_mesh;
 
-pub use beam_gather::{BeamGather, BeamGatherInputs, BeamGatherOutputs, WaterGridLayout};
+pub use beam_gather::{
+    BeamGather, BeamGatherInputs, BeamGatherOutputs, GatherBranch, WaterGridLayout,
+};
 pub use beams::{BeamCamera, BeamError, BeamInputs, BeamOutputs, BeamPass, BeamSettings};
 pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
 pub use direct::{DirectError, DirectInputs, DirectOutputs, DirectPass};

@@ -7,8 +7,10 @@
 //!
 //! Inputs: triangles as `[Vec3; 3]` in world space and the unit light propagation direction.
 //! Outputs: areas, the compression ratio `r` (irradiance gain of the beam), a tessellation
-//! factor and cull decision per water triangle (steps 1 and 4 of the pipeline), and the
-//! 8-triangle outward-facing hull of a beam (step 5, `beam.geom` and the compute beam path).
+//! factor and cull decision per water triangle (steps 1 and 4 of the pipeline), the
+//! 8-triangle outward-facing hull of a beam (step 5, `beam.geom` and the compute beam path),
+//! and its cross-sections along the rays with the fractions where they turn over, the
+//! beam's foci ([`BeamSections`]).
 
 use glam::Vec3;
 
@@ -258,6 +260,83 @@ fn hull_in_order(
     out
 }
 
+/// The cross-sections of the beam between `top` and `bottom` (vertex `i` of each on the same
+/// ray) along its rays: the triangle `top.lerp(bottom, u)` at fraction `u`, its area measured
+/// perpendicular to the rays' mean direction `d` and signed, `area(u) = 0.5 (k0 + k1 u +
+/// k2 u^2)`, quadratic because each corner moves linearly.
+///
+/// Where the signed area changes sign the beam's rays cross (a focus) and its sides fold: a
+/// hull through the folded sides intersects itself and is not convex, and clipping against
+/// its planes loses the light past the focus. [`BeamSections::folds`] gives those fractions.
+/// The beam shaders follow the cross-section past them (`beam_radiance` in
+/// `shaders/common/beams.glsl`, whose `BeamShape.k` are these coefficients) and draw such a
+/// beam as a box rather than its hull (`beam.geom`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct BeamSections {
+    /// The rays' mean direction, unit (zero when the rays cancel).
+    pub direction: Vec3,
+    /// `[k0, k1, k2]` of the signed area above.
+    pub coefficients: [f32; 3],
+}
+
+impl BeamSections {
+    pub fn of(top: [Vec3; 3], bottom: [Vec3; 3]) -> Self {
+        let d = ((bottom[0] - top[0]) + (bottom[1] - top[1]) + (bottom[2] - top[2]))
+            .normalize_or_zero();
+        let (pa, qa) = (top[1] - top[0], top[2] - top[0]);
+        let pe = (bottom[1] - top[1]) - (bottom[0] - top[0]);
+        let qe = (bottom[2] - top[2]) - (bottom[0] - top[0]);
+        Self {
+            direction: d,
+            coefficients: [
+                pa.cross(qa).dot(d),
+                (pa.cross(qe) + pe.cross(qa)).dot(d),
+                pe.cross(qe).dot(d),
+            ],
+        }
+    }
+
+    /// The signed area perpendicular to [`Self::direction`] of the cross-section at `u`.
+    pub fn area(&self, u: f32) -> f32 {
+        let [k0, k1, k2] = self.coefficients;
+        0.5 * (k0 + u * (k1 + u * k2))
+    }
+
+    /// The fractions in (0, 1) where the signed area changes sign, increasing; at most two.
+    /// Terms below 1e-6 of the coefficients' sum count as zero (a beam whose corners move in
+    /// parallel has an exactly linear or constant area, which f32 rounding would otherwise
+    /// give spurious far roots).
+    pub fn folds(&self) -> Vec<f32> {
+        let [k0, k1, k2] = self.coefficients;
+        let scale = k0.abs() + k1.abs() + k2.abs();
+        let inside = |u: f32| u > 0.0 && u < 1.0;
+        let mut roots = Vec::with_capacity(2);
+        if k2.abs() > 1e-6 * scale {
+            let disc = k1 * k1 - 4.0 * k2 * k0;
+            if disc > 0.0 {
+                // The root formula that avoids cancellation.
+                let sq = disc.sqrt();
+                let q = -0.5 * (k1 + if k1 >= 0.0 { sq } else { -sq });
+                let r0 = q / k2;
+                let r1 = if q != 0.0 { k0 / q } else { r0 };
+                let (lo, hi) = (r0.min(r1), r0.max(r1));
+                if inside(lo) {
+                    roots.push(lo);
+                }
+                if inside(hi) && hi > lo {
+                    roots.push(hi);
+                }
+            }
+        } else if k1.abs() > 1e-6 * scale {
+            let r = -k0 / k1;
+            if inside(r) {
+                roots.push(r);
+            }
+        }
+        roots
+    }
+}
+
 fn area_vector(t: [Vec3; 3]) -> Vec3 {
     (t[1] - t[0]).cross(t[2] - t[0])
 }
@@ -317,6 +396,51 @@ mod tests {
             let a = angle + i as f32 * std::f32::consts::TAU / 3.0;
             center + radius * Vec3::new(a.cos(), a.sin(), 0.0)
         })
+    }
+
+    #[test]
+    fn beam_sections_and_folds() {
+        // Parallel rays: a constant cross-section, no fold.
+        let top = equilateral(Vec3::ZERO, 1.0, 0.3);
+        let bottom = top.map(|v| v + Vec3::new(0.2, 0.0, -4.0));
+        let s = BeamSections::of(top, bottom);
+        assert!(s.folds().is_empty());
+        let d = s.direction;
+        for u in [0.0, 0.4, 1.0] {
+            let t = [0, 1, 2].map(|k| top[k].lerp(bottom[k], u));
+            let want = 0.5 * area_vector(t).dot(d);
+            assert!(
+                (s.area(u) - want).abs() < 1e-5,
+                "{u}: {} vs {want}",
+                s.area(u)
+            );
+        }
+        // Rays through the line x = 0, z = -1 (a cylindrical lens): one fold at a quarter of
+        // the way. (Rays through one point would turn the cross-section by half a turn,
+        // keeping its sign: a double root, which is no fold.)
+        let bottom = top.map(|v| v + Vec3::new(-4.0 * v.x, 0.0, -4.0));
+        let s = BeamSections::of(top, bottom);
+        let folds = s.folds();
+        assert_eq!(folds.len(), 1, "{folds:?}");
+        assert!((folds[0] - 0.25).abs() < 1e-5, "{folds:?}");
+        assert!(s.area(0.1) * s.area(0.9) < 0.0);
+        for u in [0.1, 0.6, 0.9] {
+            let t = [0, 1, 2].map(|k| top[k].lerp(bottom[k], u));
+            let want = 0.5 * area_vector(t).dot(s.direction);
+            assert!(
+                (s.area(u) - want).abs() < 1e-4,
+                "{u}: {} vs {want}",
+                s.area(u)
+            );
+        }
+        // An astigmatic beam focused in x at 0.3 and in y at 0.7: two folds.
+        let bottom = top.map(|v| v + Vec3::new(-v.x / 0.3, -v.y / 0.7, -4.0));
+        let folds = BeamSections::of(top, bottom).folds();
+        assert_eq!(folds.len(), 2, "{folds:?}");
+        assert!(
+            (folds[0] - 0.3).abs() < 1e-4 && (folds[1] - 0.7).abs() < 1e-4,
+            "{folds:?}"
+        );
     }
 
     #[test]

@@ -1,18 +1,16 @@
 // Step 6 of the method (beams.rs): the in-scattered radiance one beam adds to a pixel.
 //
-// The eye ray (camera -> this fragment) is clipped against the planes of the two caps and
-// one plane per side quad (through its centroid, normal to both diagonals), giving its chord
-// [t0, t1] through the beam; the rasterised hull (the convex split of beam_hull) only
-// decides which fragment counts. A front face adds the chord from its entry
-// (or the eye, when the eye is inside); a back face adds only when the eye is inside the
-// beam (then no front face of it is seen), so every beam adds its chord once. The chord is
-// integrated by the midpoint rule:
-//   L += sigma_s * p_HG(dot(d, -v)) * E_beam(M) * exp(-sigma_t (l_light(M) + |M - eye|)) * (t1 - t0)
-// with M the chord's midpoint, d the beam's mean ray direction, v the eye ray direction,
-// E_beam(M) = E * T * a_perp,light(water triangle) / a_perp,d(cross-section at M): the beam's
-// flux over its cross-section perpendicular to its rays, i.e. E * T * r with r the
-// compression ratio measured at M, and l_light(M) the mean distance along the rays from the
-// water to the cross-section through M.
+// The geometry shader draws a convex surface around the beam such that each pixel whose eye
+// ray can meet the beam gets one fragment of it; that fragment adds the beam's light along
+// the whole ray from the eye (beam_radiance in beams.glsl): the ray's chord through the
+// volume the beam's rays sweep between its caps, past a focus as well as before it,
+// integrated by the midpoint rule on up to chord_steps steps per interval of
+//   sigma_s * p_HG(dot(d, -v)) * E_beam(M) * exp(-sigma_t (l_light(M) + |M - eye|)) * h
+// with d the rays' mean direction, v the eye ray direction, E_beam(M) = E * T *
+// min(a_perp,light(water triangle) / a_perp,d(cross-section at M), max_compression): the
+// beam's flux over its cross-section perpendicular to its rays, i.e. E * T * r with r the
+// compression ratio measured at M, capped; and l_light(M) the mean distance along the rays
+// from the water to the cross-section through M.
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
@@ -23,84 +21,54 @@
 
 layout(location = 0) flat in vec3 g_top[3];
 layout(location = 3) flat in vec3 g_bottom[3];
-layout(location = 6) flat in vec3 g_et;
-layout(location = 7) flat in float g_water_area;
-layout(location = 8) flat in uint g_face;
-layout(location = 9) in vec3 g_world;
+layout(location = 6) flat in vec4 g_light;
+layout(location = 7) in vec3 g_world;
 
 layout(location = 0) out vec4 o_color;
 
+// The chord as this shader clipped it before it followed the rays past a focus
+// (BEAM_FOLDED_HULLS, a test's breakage): the eye ray clipped by the planes of the beam's
+// caps and side quads (through each quad's centroid, normal to both diagonals), which loses
+// the light past a focus, where the sides cross.
+bool folded_hull_chord(vec3 a[3], vec3 b[3], vec3 eye, vec3 v, out float t0, out float t1) {
+    if (beam_signed_volume(a, b, 7u) < 0.0) {
+        vec3 t = a[1]; a[1] = a[2]; a[2] = t;
+        t = b[1]; b[1] = b[2]; b[2] = t;
+    }
+    t0 = 0.0;
+    t1 = 1e30;
+    bool inside = beam_clip(beam_plane(cross(a[1] - a[0], a[2] - a[0]), a[0], eye), v, t0, t1)
+        && beam_clip(beam_plane(cross(b[2] - b[0], b[1] - b[0]), b[0], eye), v, t0, t1);
+    for (uint i = 0u; inside && i < 3u; ++i) {
+        uint j = (i + 1u) % 3u;
+        inside = beam_clip(beam_plane(cross(b[j] - a[i], a[j] - b[i]),
+                                      0.25 * (a[i] + a[j] + b[i] + b[j]), eye), v, t0, t1);
+    }
+    return inside;
+}
+
 void main() {
     BeamParams p = pc.params.p;
-    vec3 a[3] = g_top;
-    vec3 b[3] = g_bottom;
-    uint diag = g_face >> 4u;
-    uint face = g_face & 15u;
     vec3 eye = p.camera.xyz;
     vec3 v = normalize(g_world - eye);
-
-    // Which way the rasterised hull triangle faces decides whether this fragment counts.
-    vec3 q0, q1, q2;
-    hull_triangle(face, a, b, diag, q0, q1, q2);
-    bool front = dot(cross(q1 - q0, q2 - q0), v) < 0.0;
-
-    // Clip the eye ray against the caps' planes and one plane per side quad: the chord is
-    // the interval where the ray is behind all five. A side quad twists where the beam's
-    // rays are not coplanar (under a spot, behind refraction); its plane is the one through
-    // the quad's centroid normal to both diagonals, which depends on the four corners alone,
-    // so the two beams sharing the quad clip against the same plane and neither counts the
-    // other's light (the convex split's two triangles, by contrast, bulge into both beams).
-    float t0 = 0.0;
-    float t1 = 1e30;
-    for (uint f = 0u; f < 5u; ++f) {
-        vec3 n;
-        vec3 o;
-        if (f == 0u) {
-            n = cross(a[1] - a[0], a[2] - a[0]);
-            o = a[0];
-        } else if (f == 1u) {
-            n = cross(b[2] - b[0], b[1] - b[0]);
-            o = b[0];
-        } else {
-            uint i = f - 2u;
-            uint j = (i + 1u) % 3u;
-            // Outward for the hull's orientation: (b_i - a_i) x (a_j - a_i) on a planar quad.
-            n = cross(b[j] - a[i], a[j] - b[i]);
-            o = 0.25 * (a[i] + a[j] + b[i] + b[j]);
-        }
-        if (!(dot(n, n) > 0.0)) {
-            continue;
-        }
-        float dn = dot(n, v);
-        float t = dot(n, o - eye) / dn;
-        if (dn < 0.0) {
-            t0 = max(t0, t);
-        } else if (dn > 0.0) {
-            t1 = min(t1, t);
-        }
+    vec3 a[3] = g_top;
+    vec3 b[3] = g_bottom;
+    BeamShape shape = beam_shape(a, b);
+    BeamIntegrand integrand = beam_integrand(shape, eye, g_light.rgb, g_light.w,
+                                             (pc.flags & BEAM_IGNORE_COMPRESSION) != 0u);
+    vec4 l;
+    if ((pc.flags & BEAM_FOLDED_HULLS) != 0u) {
+        float t0, t1;
+        bool inside = folded_hull_chord(a, b, eye, v, t0, t1);
+        l = inside ? vec4(beam_chord_radiance(integrand, p, v, t0, t1, pc.chord_steps,
+                                              pc.max_compression), 1.0)
+                   : vec4(0.0);
+    } else {
+        l = beam_radiance(a, b, shape, integrand, p, eye, v, 1e30, pc.chord_steps,
+                          pc.max_compression);
     }
-    bool eye_inside = t0 <= 0.0;
-    bool counts = front || eye_inside || (pc.flags & BEAM_BLEND_BACK_FACES) != 0u;
-    if (!counts || !(t1 > t0)) {
+    if (!(l.w > 0.0)) {
         discard;
     }
-
-    vec3 m = eye + v * (0.5 * (t0 + t1));
-    vec3 ca = (a[0] + a[1] + a[2]) / 3.0;
-    vec3 cb = (b[0] + b[1] + b[2]) / 3.0;
-    vec3 d = normalize((b[0] - a[0]) + (b[1] - a[1]) + (b[2] - a[2]));
-    float u = clamp(dot(m - ca, d) / dot(cb - ca, d), 0.0, 1.0);
-    vec3 s0 = mix(a[0], b[0], u);
-    vec3 s1 = mix(a[1], b[1], u);
-    vec3 s2 = mix(a[2], b[2], u);
-    float section = 0.5 * abs(dot(cross(s1 - s0, s2 - s0), d));
-    float ratio = (pc.flags & BEAM_IGNORE_COMPRESSION) != 0u ? 1.0 : g_water_area / section;
-    vec3 e_beam = g_et * ratio;
-    float k = BEAM_TOP / (BEAM_BOTTOM - BEAM_TOP) + u;
-    float l_light = k * (length(b[0] - a[0]) + length(b[1] - a[1]) + length(b[2] - a[2])) / 3.0;
-    float l_eye = length(m - eye);
-    vec3 sigma_s = p.sigma_s.rgb;
-    float phase = hg_phase(p.sigma_s.w, dot(d, -v));
-    vec3 l = sigma_s * phase * e_beam * exp(-p.sigma_t.rgb * (l_light + l_eye)) * (t1 - t0);
-    o_color = vec4(beam_channel(pc.flags, l), 1.0);
+    o_color = vec4(beam_channel(pc.flags, l.rgb), 1.0);
 }

@@ -7,10 +7,11 @@
 // deepest refracted hit. Its preimage on the water grid (water_preimage: a segment), widened
 // by the margin gather_bounds.comp measured, gives the grid cells whose beams it can cross,
 // row by row. Each such water triangle's beam is built as the geometry shader builds it
-// (caps at 0.1 % and 99.9 % of the water->hit segments, oriented, lit by the sun or from
-// the spot's position) and the ray is clipped against its five planes as beam.frag clips
-// the eye ray, giving the chord [t0, t1]; each beam is met once, so every chord counts once.
-// The chord adds, by the midpoint rule on up to sizes.y equal steps,
+// (caps at 0.1 % and 99.9 % of the water->hit segments, lit by the sun or from the spot's
+// position) and the ray's chord through it found as beam.frag finds the eye ray's
+// (beam_radiance: the volume its rays sweep, past a focus as well as before it); each beam
+// is met once, so every chord counts once. The chord adds, by the midpoint rule on up to
+// sizes.y equal steps per interval,
 //   sigma_s * p_HG(d . -v) * E_beam(M) * exp(-sigma_t (l_light(M) + |M - W|)) * h
 // with the same E_beam and l_light as beam.frag, but only the in-water part |M - W| of the
 // eye path attenuating. The sum is weighted by the Fresnel transmittance of the camera ray,
@@ -38,46 +39,14 @@
 
 layout(local_size_x = GATHER_GROUP_SIZE) in;
 
-float signed_volume(vec3 a[3], vec3 b[3], uint diag) {
-    vec3 o = (a[0] + a[1] + a[2] + b[0] + b[1] + b[2]) / 6.0;
-    float v = 0.0;
-    for (uint f = 0u; f < 8u; ++f) {
-        vec3 t0, t1, t2;
-        hull_triangle(f, a, b, diag, t0, t1, t2);
-        v += dot(t0 - o, cross(t1 - o, t2 - o));
-    }
-    return v / 6.0;
-}
-
-// Plane (normal n, through o) clipping eye + v t to its back side: narrows [t0, t1]; false
-// when nothing is left.
-bool clip_plane(vec3 n, vec3 o, vec3 eye, vec3 v, inout float t0, inout float t1) {
-    if (!(dot(n, n) > 0.0)) {
-        return true;
-    }
-    float dn = dot(n, v);
-    float t = dot(n, o - eye) / dn;
-    if (dn < 0.0) {
-        t0 = max(t0, t);
-    } else if (dn > 0.0) {
-        t1 = min(t1, t);
-    } else if (dot(n, eye - o) > 0.0) {
-        return false;
-    }
-    return t1 > t0;
-}
-
 // The radiance the beam of water triangle `tri` adds along eye + v t, t in [0, t_end]
 // (eye the water point W); w counts the chords.
 //
-// A beam whose rays cross (a focus: its cross-section's signed area, quadratic in the
-// fraction u along the rays, changes sign) is cut at those fractions into pieces whose
-// sides do not fold, each clipped by its own side planes and by the planes normal to the
-// beam's mean direction at the cuts; the caps keep the sides toward the beam whatever the
-// corners' order, so the light past a focus is not lost. At the cuts the cross-section
-// vanishes and 1 / section is not integrable along a ray (linear interpolation focuses a
-// beam onto a line, where real foci spread), so the compression ratio is capped at
-// water.z, as the seed demo caps its beams' intensity.
+// The chord is that of beam_radiance (beams.glsl), the volume the beam's rays sweep, past a
+// focus (where they cross) as well as before it, as beam.frag has it; at a focus the
+// cross-section vanishes and 1 / section is not integrable along a ray (linear
+// interpolation focuses a beam onto a line, where real foci spread), so the compression
+// ratio is capped at water.z, as the seed demo caps its beams' intensity.
 vec4 beam_chord(GatherParams g, uint tri, vec3 eye, vec3 v, float t_end, vec2 q0, vec2 q1) {
     BeamParams p = g.beam;
     float r = pc.ratios.f[tri];
@@ -85,7 +54,7 @@ vec4 beam_chord(GatherParams g, uint tri, vec3 eye, vec3 v, float t_end, vec2 q0
         return vec4(0.0);
     }
     // Quick rejection: the beam's preimage lies in the box of its corners' preimages (the
-    // preimage keeps convex combinations), widened for the side planes' slivers; a ray
+    // preimage keeps convex combinations), widened for the slivers near tilted caps; a ray
     // whose preimage segment q0 -> q1 misses the box misses the beam.
     vec2 lo = vec2(1e30);
     vec2 hi = vec2(-1e30);
@@ -146,138 +115,18 @@ vec4 beam_chord(GatherParams g, uint tri, vec3 eye, vec3 v, float t_end, vec2 q0
         }
         transmittance += pc.records.v[i].transmittance / 3.0;
     }
-    // The light as the geometry shader sets it.
-    vec3 wn = cross(w[1] - w[0], w[2] - w[0]);
-    vec3 light_dir = p.light_dir.xyz;
-    vec3 e = p.irradiance.rgb;
-    if (p.light_position.w > 0.5) {
-        vec3 to_centroid = (w[0] + w[1] + w[2]) / 3.0 - p.light_position.xyz;
-        float r2 = dot(to_centroid, to_centroid);
-        light_dir = to_centroid * inversesqrt(r2);
-        if (!(r2 > 0.0) || !(dot(light_dir, p.light_dir.xyz) >= p.light_dir.w)) {
-            return vec4(0.0);
-        }
-        e /= r2;
-    }
-    float water_area = 0.5 * abs(dot(wn, light_dir));
-    if (!(water_area > 0.0) || !(transmittance > 0.0)) {
+    vec3 et;
+    float water_area;
+    if (!beam_light(p, w, transmittance, et, water_area)) {
         return vec4(0.0);
     }
-    vec3 et = e * transmittance;
-
-    vec3 ca = (a[0] + a[1] + a[2]) / 3.0;
-    vec3 cb = (b[0] + b[1] + b[2]) / 3.0;
-    vec3 d = normalize((b[0] - a[0]) + (b[1] - a[1]) + (b[2] - a[2]));
-    float along = dot(cb - ca, d);
-    if (!(along > 0.0)) {
+    BeamShape shape = beam_shape(a, b);
+    if (!(shape.along > 0.0)) {
         return vec4(0.0);
     }
-    // The caps' planes, each keeping the side toward the other cap.
-    vec3 n_top = cross(a[1] - a[0], a[2] - a[0]);
-    n_top = dot(n_top, cb - ca) > 0.0 ? -n_top : n_top;
-    vec3 n_bottom = cross(b[1] - b[0], b[2] - b[0]);
-    n_bottom = dot(n_bottom, ca - cb) > 0.0 ? -n_bottom : n_bottom;
-    float c0 = 0.0;
-    float c1 = 1e30;
-    if (!clip_plane(n_top, a[0], eye, v, c0, c1) || !clip_plane(n_bottom, b[0], eye, v, c0, c1)) {
-        return vec4(0.0);
-    }
-
-    // Where the signed cross-section c2 u^2 + c1 u + c0 (along d) changes sign in (0, 1).
-    vec3 pa = a[1] - a[0];
-    vec3 qa = a[2] - a[0];
-    vec3 pe = (b[1] - a[1]) - (b[0] - a[0]);
-    vec3 qe = (b[2] - a[2]) - (b[0] - a[0]);
-    float k0 = dot(cross(pa, qa), d);
-    float k1 = dot(cross(pa, qe) + cross(pe, qa), d);
-    float k2 = dot(cross(pe, qe), d);
-    float cuts[4] = float[4](0.0, 1.0, 1.0, 1.0);
-    uint pieces = 1u;
-    float scale = abs(k0) + abs(k1) + abs(k2);
-    if (abs(k2) > 1e-6 * scale) {
-        float disc = k1 * k1 - 4.0 * k2 * k0;
-        if (disc > 0.0) {
-            float sq = sqrt(disc);
-            float q = -0.5 * (k1 + (k1 >= 0.0 ? sq : -sq));
-            float r0 = q / k2;
-            float r1 = q != 0.0 ? k0 / q : r0;
-            float lo = min(r0, r1);
-            float hi = max(r0, r1);
-            if (lo > 0.0 && lo < 1.0) {
-                cuts[pieces++] = lo;
-            }
-            if (hi > 0.0 && hi < 1.0 && hi > lo) {
-                cuts[pieces++] = hi;
-            }
-        }
-    } else if (abs(k1) > 1e-6 * scale) {
-        float r0 = -k0 / k1;
-        if (r0 > 0.0 && r0 < 1.0) {
-            cuts[pieces++] = r0;
-        }
-    }
-    cuts[pieces] = 1.0;
-
-    float mean_length = (length(b[0] - a[0]) + length(b[1] - a[1]) + length(b[2] - a[2])) / 3.0;
-    float phase = hg_phase(p.sigma_s.w, dot(d, -v));
-    float u_eye = dot(eye - ca, d);
-    float u_rate = dot(v, d);
-    vec4 total = vec4(0.0);
-    for (uint piece = 0u; piece < pieces; ++piece) {
-        float ua = cuts[piece];
-        float ub = cuts[piece + 1u];
-        vec3 sa[3];
-        vec3 sb[3];
-        for (int k = 0; k < 3; ++k) {
-            sa[k] = mix(a[k], b[k], ua);
-            sb[k] = mix(a[k], b[k], ub);
-        }
-        if (signed_volume(sa, sb, 7u) < 0.0) {
-            vec3 t = sa[1]; sa[1] = sa[2]; sa[2] = t;
-            t = sb[1]; sb[1] = sb[2]; sb[2] = t;
-        }
-        float t0 = c0;
-        float t1 = min(c1, t_end);
-        // Between the cuts: planes normal to d.
-        bool inside = t1 > t0;
-        if (inside && piece > 0u) {
-            inside = clip_plane(-d, ca + d * (ua * along), eye, v, t0, t1);
-        }
-        if (inside && piece + 1u < pieces) {
-            inside = clip_plane(d, ca + d * (ub * along), eye, v, t0, t1);
-        }
-        for (uint i = 0u; inside && i < 3u; ++i) {
-            uint j = (i + 1u) % 3u;
-            // Outward for the piece's orientation: (b_i - a_i) x (a_j - a_i) on a planar quad.
-            vec3 n = cross(sb[j] - sa[i], sa[j] - sb[i]);
-            vec3 o = 0.25 * (sa[i] + sa[j] + sb[i] + sb[j]);
-            inside = clip_plane(n, o, eye, v, t0, t1);
-        }
-        if (!inside) {
-            continue;
-        }
-        // Steps of at most an eighth of the beam's length, so that a ray running along a
-        // focusing beam samples its compression more than once.
-        float chord = t1 - t0;
-        uint steps = uint(clamp(ceil(8.0 * chord / max(mean_length, 1e-6)), 1.0,
-                                float(max(g.sizes.y, 1u))));
-        float h = chord / float(steps);
-        vec3 sum = vec3(0.0);
-        for (uint s = 0u; s < steps; ++s) {
-            float tm = t0 + (float(s) + 0.5) * h;
-            float u = clamp((u_eye + u_rate * tm) / along, 0.0, 1.0);
-            vec3 s0 = mix(a[0], b[0], u);
-            vec3 s1 = mix(a[1], b[1], u);
-            vec3 s2 = mix(a[2], b[2], u);
-            float section = 0.5 * abs(dot(cross(s1 - s0, s2 - s0), d));
-            float ratio = (pc.flags & BEAM_IGNORE_COMPRESSION) != 0u ? 1.0 : min(water_area / section, g.water.z);
-            float k = BEAM_TOP / (BEAM_BOTTOM - BEAM_TOP) + u;
-            float l_light = k * mean_length;
-            sum += et * ratio * exp(-p.sigma_t.rgb * (l_light + tm));
-        }
-        total += vec4(p.sigma_s.rgb * phase * sum * h, 1.0);
-    }
-    return total;
+    BeamIntegrand integrand = beam_integrand(shape, eye, et, water_area,
+                                             (pc.flags & BEAM_IGNORE_COMPRESSION) != 0u);
+    return beam_radiance(a, b, shape, integrand, p, eye, v, t_end, g.sizes.y, g.water.z);
 }
 
 void main() {

@@ -11,8 +11,9 @@
 //! this pass the others. The method: per pixel, the G-buffer's water point W and the ray
 //! refracted there (the reference renderer's camera path, `GBufferPass::record_through_water`)
 //! are intersected with every beam it can cross, each beam built from step 1's outputs as the
-//! geometry shader builds it and clipped as `beam.frag` clips its eye ray (five planes: two
-//! caps, one per side quad), so each beam adds its chord exactly once. The candidate beams
+//! geometry shader builds it, its chord found as `beam.frag` finds it (`beam_radiance` in
+//! `shaders/common/beams.glsl`: through the volume the beam's rays sweep between its caps,
+//! past a focus as well as before it), so each beam adds its chord exactly once. The candidate beams
 //! come from the water grid's layout (`caustics_core::water`, "Grid layout"): a point in the
 //! water maps to where its light crossed flat water (along the sun's flat-water refracted
 //! direction, or from a virtual spot position `ior` times as high above the water); the
@@ -22,20 +23,20 @@
 //! vertex's rest position; every point of a beam is a convex combination of its corners'
 //! points and the map keeps convex combinations, so no beam the ray crosses lies outside.
 //! Before a beam is built, the box of its corners' preimages (written per vertex by the
-//! bounds pass, widened by 5 % of a cell for the side planes' slivers) must meet the ray's
-//! grid segment: a cheap test that skips most candidates (halving the pass on lavapipe),
-//! and that also drops light strongly twisted side planes near a focus let leak outside
-//! the beam's hull (the default scene from above: image sum 1.045 of the reference's
-//! without it, 1.036 with it).
+//! bounds pass, widened by 5 % of a cell for the slivers where the chord's cross-sections
+//! reach past the corners near tilted caps) must meet the ray's grid segment: a cheap test
+//! that skips most candidates (halving the pass on lavapipe).
 //!
-//! A beam whose rays cross (a focus: its cross-section's signed area, quadratic in the
-//! fraction along the rays, changes sign) is cut there into pieces that do not fold, each
-//! clipped by its own side planes, so the light past a focus is kept (clipping the folded
-//! hull loses it: the default scene from above measured 13 % too dark that way). The
+//! Where a beam's rays cross (a focus: its cross-section's signed area, quadratic in the
+//! fraction along the rays, changes sign) its cross-section turns over, and the chord
+//! follows it (clipping the folded hull by its planes loses that light: the default scene
+//! from above measured 13 % too dark that way; cutting the beam at the focus into pieces
+//! clipped by their own planes, as this pass did, kept it but overlapped the neighbours'
+//! pieces, block error 0.029 there against 0.019 now, `tests/volumetric.rs`). The
 //! chord's integral is `beam.frag`'s midpoint rule on up to [`MAX_CHORD_STEPS`] equal steps
-//! (one per eighth of the beam's length: a ray along a focusing beam samples its compression
-//! more than once), with `E_beam` and `l_light` as there, the compression ratio capped at
-//! [`MAX_COMPRESSION`], and only the distance from W attenuating on the eye side; the
+//! per interval (one per eighth of the beam's length: a ray along a focusing beam samples
+//! its compression more than once), with `E_beam` and `l_light` as there, the compression
+//! ratio capped at [`MAX_COMPRESSION`], and only the distance from W attenuating on the eye side; the
 //! pixel's sum is weighted by the camera ray's Fresnel transmittance
 //! `(1 - R) (n_air / n_water)^2`, as the reference weights a refracted branch. The beams are the coarse water triangles, not tessellated: tessellation
 //! interpolates the corners linearly, so its sub-beams have the same compression ratio and
@@ -66,10 +67,12 @@
 //!
 //! Cost: per pixel, a box test per triangle of the grid cells along the ray's grid segment,
 //! widened by the margin on both sides (the waves' horizontal displacement plus how far
-//! their slopes move the refracted light over the water's depth), and a full clip of those
-//! that pass. Measured on lavapipe (2 cores), default scene at 480x270 with a 256^2 map
+//! their slopes move the refracted light over the water's depth), and a chord through each
+//! beam that passes. Measured on lavapipe (2 cores), default scene at 480x270 with a 256^2 map
 //! (`caustics bench --width 480 --height 270 --caustics-map 256 --frames 3 --warmup 1`):
-//! 1.5 s of a 1.9 s frame; not yet measured on a GPU. Under dispersion the three passes cost
+//! 1.5 s of a 1.9 s frame; not yet measured on a GPU. Finding each chord through the swept
+//! volume (`beam_radiance`) rather than clipping by planes costs about 5 % more there
+//! (1.11 s against 1.06 s of the pass, medians of three runs of three frames). Under dispersion the three passes cost
 //! three times one: `tests/scenes/dispersion.toml` from its default camera at 320x180 with a
 //! 256^2 map, 0.57 s with the green channel's mesh for all, 1.7 s per channel.
 //!
@@ -99,13 +102,21 @@ pub const PASS_NAME: &str = "gather volumetric beams";
 /// Most midpoint steps per chord.
 pub const MAX_CHORD_STEPS: u32 = 8;
 
-/// Largest compression ratio a beam's cross-section is given. Where a beam's rays cross (a
-/// focus) its linearly interpolated cross-section vanishes and `1 / section` is not
-/// integrable along a ray, so the estimate would be dominated by the samples nearest the
-/// focus; the seed demo caps its beams' intensity likewise (at 5). Measured on the default
-/// scene from above against the reference: without the cap the interior blocks are about
-/// 15 % too bright, with 8 about 5 %, with 4 within about 3 % (the reference's fluence grid
-/// spreads its foci over its cells).
+/// Largest compression ratio a beam's cross-section is given, by this pass and the hulls
+/// (`crate::beams`). Where a beam's rays cross (a focus) its linearly interpolated
+/// cross-section vanishes and `1 / section` is not integrable along a ray, so the estimate
+/// would be dominated by the samples nearest the focus; the seed demo caps its beams'
+/// intensity likewise (at 5). The value was chosen when this pass clipped pieces of the
+/// beams cut at their foci by planes, which overlapped: measured on the default scene from
+/// above, without the cap the interior blocks were about 15 % too bright, with 8 about 5 %,
+/// with 4 within about 3 % (the reference's fluence grid spreads its foci over its cells).
+/// With the chord through the swept volume, volumetric block error and GPU / reference sum
+/// with caps 4, 16 and 64: from above (`tests/volumetric.rs`) 0.019 (1.003), 0.020
+/// (1.016), 0.021 (1.020); `waves_below` from below (`frame_reference.rs`) 0.025 (0.981),
+/// 0.015 (0.994), 0.013 (0.997), with its waves twice as high 0.095 (0.884), 0.040
+/// (0.957), 0.026 (0.979); the default scene from below 0.059 (1.006) and 0.048 (1.026)
+/// with 4 and 16. Kept at 4 for now; a larger cap lowers the block errors from below, where
+/// the views cross the waves' sharper foci, for an image a little brighter from above.
 pub const MAX_COMPRESSION: f32 = 4.0;
 
 /// Where the water grid's vertices rest (`caustics_core::water`, "Grid layout"): vertex

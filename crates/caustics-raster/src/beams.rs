@@ -1,5 +1,5 @@
 //! Steps 4 to 6 of the method (seed sections 14.3.4 to 14.3.6): adaptive tessellation of the
-//! water triangles, one beam hull per tessellated triangle in a geometry shader, and additive
+//! water triangles, one beam per tessellated triangle drawn by a geometry shader, and additive
 //! blending of the in-scattered light of every beam into a (half-resolution) radiance target.
 //!
 //! Inputs ([`BeamInputs`]): the frame's water mesh ([`WaterVertex`] buffer and u32 triangle
@@ -24,36 +24,68 @@
 //! Output ([`BeamOutputs`]): an `RGBA32F` image of the settings' size (the caller picks half
 //! the screen's resolution), rgb = in-scattered radiance, a = how many chords were added
 //! (under dispersion summed over the channels' draws), left in [`Access::ShaderRead`]; and a
-//! buffer of two u32 counters: tessellated triangles that reached the geometry shader and
-//! hulls it emitted (summed over the draws).
+//! buffer of three u32 counters (summed over the draws): tessellated triangles that reached
+//! the geometry shader, beams it drew, and beams it drew as boxes (below).
 //!
 //! Step 4 (`beam.tesc`): factor of `caustics_core::beam::TessellationPolicy` from the
 //! triangle's ratio; level 0 (culled) when a corner has no refracted hit or the ratio is not
 //! above the threshold (`caustics_core::beam::carries_light`). Step 5 (`beam.tese`,
 //! `beam.geom`): the tessellated vertices interpolate the coarse corners' water points,
 //! refracted hits and transmittances at the tessellated barycentrics (the refracted mesh is
-//! interpolated, not re-traced); caps at 0.1 % and 99.9 % of each water->hit segment; the
-//! 8-triangle hull of `caustics_core::beam::beam_hull` (same orientation test, order and
-//! diagonal choice). Step 6 (`beam.frag`), the estimator: the eye ray is clipped against five
-//! planes, the two caps' and one per side quad, through the quad's centroid and normal to
-//! both its diagonals, giving the chord [t0, t1]. Where the beam's rays are not coplanar
-//! (under a spot, behind refraction) a side quad twists; its plane depends on its four
-//! corners alone, so the two beams sharing it clip against the same plane and the beams
-//! tile the volume up to second-order slivers at their edges, where the convex split's two
-//! triangles would make both neighbours bulge into each other and count the overlap twice
-//! (measured: 2-4 % too much light under a spot, whose quads twist by about 1.5 % of their
-//! width whatever the cell size). On planar quads (the sun through flat water) both are the
-//! hull's own planes. The rasterised hull only decides which fragment counts: front faces
-//! add, and back faces add only when the eye is inside the beam, so each beam counts once
-//! per pixel. The chord is
-//! integrated by the midpoint rule M:
-//! `sigma_s * p_HG(g, d . -v) * E_beam(M) * exp(-sigma_t (l_light(M) + |M - eye|)) * (t1 - t0)`,
-//! with `E_beam(M) = E * T * a_perp,light(water triangle) / a_perp,d(cross-section through M)`
-//! (E times T times the compression ratio at M, measured perpendicular to the beam's mean
-//! direction d) and `l_light(M)` the mean distance from the water to that cross-section
-//! along the rays. The error is that of the midpoint rule over one chord: relative
-//! `(sigma_t h)^2 / 24` for a chord h, below 1e-3 for chords under a tenth of a mean free
-//! path. For a spot, each tessellated water triangle is lit from the spot's position: `l` is
+//! interpolated, not re-traced); caps at 0.1 % and 99.9 % of each water->hit segment.
+//!
+//! The beam is the volume its three rays sweep between the caps: a point lies in it when it
+//! is between the caps' planes and inside the triangle where the rays cross the plane through
+//! it normal to their mean direction d, whichever way round that triangle is. Where the rays
+//! cross (a focus: the cross-section's signed area, quadratic in the fraction along the rays,
+//! changes sign; `caustics_core::beam::BeamSections`) the triangle turns over and the part
+//! past the focus belongs to the beam as much as the part before it. Two beams sharing two
+//! rays share the boundary between them (up to the difference of their directions), so the
+//! beams tile the volume whatever their rays' twist. Step 6 (`beam.frag`, the estimator, in
+//! `beam_radiance` of `shaders/common/beams.glsl`, shared with the compute gather): along the
+//! eye ray each of the three edge tests is quadratic, so the chord is the set of intervals
+//! between their roots where all three agree, clipped by the caps' planes.
+//!
+//! Which pixels a beam adds to is decided by what the geometry shader draws: a closed convex
+//! surface around the beam, the 8-triangle hull of `caustics_core::beam::beam_hull` (same
+//! orientation test, order and diagonal choice) where that is convex, else the box around the
+//! six corners along d and two axes perpendicular to it (the hull folds through itself past a
+//! focus and dents where its side quads twist strongly). A ray from an eye outside a convex
+//! surface crosses exactly one face turned toward the eye, so only those faces are drawn;
+//! with the eye inside the surface, one triangle covering the screen is. Each beam thus adds
+//! its chord once per pixel, from the eye.
+//!
+//! Before, the eye ray was clipped by the planes of the hull's caps and side quads (each
+//! through the quad's centroid, normal to both diagonals, so that neighbours sharing a
+//! twisted quad clip against the same plane), and the rasterised hull's front faces (or back
+//! faces with the eye inside) decided what counted; a folded hull then lost the light past
+//! its focus (tests/beams.rs's lens: 25 % of the light, up to 36 % per pixel;
+//! [`BeamSettings::folded_hulls`] keeps that path for the test). Cutting the beam at its
+//! folds into pieces clipped by their own planes, as the compute gather did, keeps that light
+//! but counts too much of it: a piece's side quad turns by up to a right angle between its
+//! ends, and neighbours' planes overlap (the lens's folding beams 15 % too bright).
+//!
+//! Cost: the geometry shader draws only the faces toward the eye, where the pass before drew
+//! all eight and the fragment shader discarded the far ones, which pays for the dearer chord
+//! (three quadratics, their roots sorted by a sorting network: an insertion sort with
+//! dynamic indexing made the pass about 20 % slower on lavapipe). Measured on lavapipe,
+//! default scene from below (`caustics bench --width 320 --height 180 --caustics-map 512
+//! --frames 5 --warmup 1 --camera below`), the "beams" scope is about as fast as before:
+//! medians of five alternated runs of each 1.76 s against 1.80 s (single runs vary from 1.3
+//! to 2.1 s on the shared machine).
+//!
+//! Each interval of the chord is integrated by the midpoint rule on equal steps of at most
+//! an eighth of the beam's length, at most [`MAX_CHORD_STEPS`] (so that a ray along a
+//! focusing beam samples its compression more than once), M each step's midpoint:
+//! `sigma_s * p_HG(g, d . -v) * E_beam(M) * exp(-sigma_t (l_light(M) + |M - eye|)) * h`,
+//! with `E_beam(M) = E * T * min(a_perp,light(water triangle) / a_perp,d(cross-section through
+//! M), MAX_COMPRESSION)` (E times T times the compression ratio at M, measured perpendicular
+//! to d, capped as the gather caps it: at a focus the linearly interpolated cross-section
+//! vanishes and 1 / section is not integrable along a ray) and `l_light(M)` the mean distance
+//! from the water to that cross-section along the rays. The error is that of the midpoint
+//! rule over each step: relative `(sigma_t h)^2 / 24` for a step h, below 1e-3 for steps
+//! under a tenth of a mean free path. For a spot, each tessellated water triangle is lit from
+//! the spot's position: `l` is
 //! the unit direction from the spot to the triangle's centroid at distance `r`, `E = I / r^2`
 //! and `a_perp,light` the area perpendicular to `l`, so the beam carries `I * Omega * T` with
 //! `Omega = a_perp / r^2` the triangle's solid angle (to first order in its size, as
@@ -66,7 +98,7 @@
 //! scene: the pass assumes nothing occludes the beams (the caller clips by depth later).
 //!
 //! Shaders: `shaders/beams/beam.vert`, `.tesc`, `.tese`, `.geom`, `.frag`; shared push
-//! constants and hull in `shaders/common/beams.glsl`.
+//! constants, hull, light, beam shape and chord in `shaders/common/beams.glsl`.
 
 use caustics_core::beam::TessellationPolicy;
 use caustics_core::medium::Medium;
@@ -78,6 +110,8 @@ use caustics_gpu::{
     Recorder, Rendering, Tessellation, vk,
 };
 use glam::{Mat4, Vec3};
+
+use crate::beam_gather::{MAX_CHORD_STEPS, MAX_COMPRESSION};
 
 const VERT: &[u8] = include_bytes!("../../../shaders/spirv/beams/beam.vert.spv");
 const TESC: &[u8] = include_bytes!("../../../shaders/spirv/beams/beam.tesc.spv");
@@ -96,6 +130,8 @@ pub(crate) const BLEND_BACK_FACES: u32 = 2;
 /// `BEAM_CHANNEL_SHIFT` of `beams.glsl`: flags bits 2-3 hold 0 (every channel) or 1 + c
 /// (only channel c's radiance).
 const CHANNEL_SHIFT: u32 = 2;
+/// `BEAM_FOLDED_HULLS` of `beams.glsl`.
+const FOLDED_HULLS: u32 = 32;
 
 /// Why the pass could not be built or recorded.
 #[derive(Debug, thiserror::Error)]
@@ -134,6 +170,11 @@ pub struct BeamSettings {
     pub ignore_compression: bool,
     /// Diagnostics for tests: add the chord on back faces too (counts beams twice).
     pub blend_back_faces: bool,
+    /// Diagnostics for tests: clip the eye ray by planes fitted to each beam's hull, as the
+    /// pass did before it followed the rays past a focus (where the hull folds and that
+    /// light is lost). Only the hulls read it.
+    #[doc(hidden)]
+    pub folded_hulls: bool,
 }
 
 impl BeamSettings {
@@ -145,6 +186,7 @@ impl BeamSettings {
             threshold: 0.0,
             ignore_compression: false,
             blend_back_faces: false,
+            folded_hulls: false,
         }
     }
 }
@@ -180,7 +222,8 @@ pub struct BeamInputs<'a> {
 pub struct BeamOutputs<'a> {
     /// `RGBA32F`, rgb in-scattered radiance, a = chords added; in [`Access::ShaderRead`].
     pub radiance: &'a Image,
-    /// `uint[2]`: tessellated triangles seen by the geometry shader, hulls emitted.
+    /// `uint[3]`: tessellated triangles seen by the geometry shader, beams drawn (those
+    /// carrying light), beams drawn as boxes (their hull not convex: folded or twisted).
     pub counters: &'a Buffer,
 }
 
@@ -214,11 +257,13 @@ struct Push {
     reference_ratio: f32,
     threshold: f32,
     flags: u32,
+    max_compression: f32,
+    chord_steps: u32,
 }
 
 const _: () = {
     assert!(size_of::<Params>() == 160);
-    assert!(size_of::<Push>() == 80);
+    assert!(size_of::<Push>() == 88);
 };
 
 /// The beam pass: pipeline, parameter and counter buffers and the radiance target.
@@ -388,7 +433,7 @@ impl BeamPass {
             BLEND_BACK_FACES
         } else {
             0
-        };
+        } | if s.folded_hulls { FOLDED_HULLS } else { 0 };
         let reference = s.policy.reference_ratio;
         let base = Push {
             indices: i.indices.device_address(),
@@ -411,6 +456,8 @@ impl BeamPass {
             },
             threshold: s.threshold,
             flags,
+            max_compression: MAX_COMPRESSION,
+            chord_steps: MAX_CHORD_STEPS,
         };
         let rec = &self.rec;
         let d = rec.device();

@@ -67,14 +67,15 @@ struct Case {
 /// Measured: surface 0.030 (0.037 at a 128^2 map, 0.029 at 512^2, 0.0285 at 1024^2: the
 /// map's part is under 0.01 at 256^2, the rest is the half-resolution splat against the
 /// reference's tent filter at the floor's caustic lines); reference seed 1 against seed 2:
-/// 0.0004. Volumetric 0.079 (the GPU 9 % darker in all, up to 30 % in the blocks low on the
-/// left; the beams do not use the map); seed to seed 0.024 (only one photon in four splats
-/// its beams). That deficit grows with the waves' focusing, so it is the beams' at foci: with
-/// the amplitudes scaled by 0 the volumetric error is 0.011 (GPU over reference 0.998), by
-/// 0.25 0.011 (0.999), by 2 0.30 (0.667), while the surface layer stays within 0.04. It is
-/// left to the beams' owners. The breakages measure: compression ratio ignored 0.216 (and
-/// the contrast of [`CONTRAST_TOLERANCE`]), constant phase 4.0, beams twice 0.80, splat
-/// without footprint 0.99 (surface).
+/// 0.0004. Volumetric 0.025 (GPU over reference 0.981 in all; the beams do not use the map);
+/// seed to seed 0.024 (only one photon in four splats its beams). Before the hulls followed
+/// the rays past the waves' foci it was 0.079 (0.914), a deficit that grew with the waves'
+/// focusing: with the amplitudes scaled by 0 the error was 0.011 (0.998), by 0.25 0.011
+/// (0.999), by 2 0.30 (0.667); by 2 it is now 0.095 (0.884), the rest of it the compression
+/// ratio's cap at the sharper foci (`MAX_COMPRESSION`: capped at 16, 0.040 (0.957)). The
+/// breakages measure: compression ratio ignored 0.217 (and the contrast of
+/// [`CONTRAST_TOLERANCE`]), constant phase 4.3, beams twice 0.90, splat without footprint
+/// 0.99 (surface).
 const WAVES_BELOW: Case = Case {
     scene: "waves_below",
     camera: "default",
@@ -99,23 +100,22 @@ const THIN_OCCLUDER_BELOW: Case = Case {
 /// Per-channel IOR over a deep floor in a grey medium, from under the water. Measured:
 /// surface 0.046 (worst block 0.68 at the floor's far edge); seed to seed 0.0007. The blocks
 /// do not see the fringes (without dispersion the GPU measures 0.050), so
-/// [`dispersion_from_below_matches_the_reference`] checks their colour too. Volumetric 0.213
-/// (worst block 0.30; seed to seed 0.006): the GPU's hulls are 21 % darker in all, the same
-/// with one IOR for every channel (0.216, `Breakage::MonochromeBeams`), because the hulls of
-/// a camera in the water do not yet split beams at the waves' foci (see [`DEFAULT_BELOW`];
-/// the short wave focuses about 2.5 m down, above this floor), and blue, whose beams focus
-/// shallowest, loses most (GPU R : B sums 1.016, the reference's 1.0005). From here the
-/// per-channel beams cannot be held to the reference: its red-blue layout is photon noise at
-/// this resolution ([`ChannelSplit`] correlation of seeds 1 and 2: -0.17), so
-/// [`DISPERSION_ABOVE`] checks it, and caustics-raster's beams tests hold each channel's
-/// hull draw to that channel's mesh drawn alone. The volumetric tolerance is
-/// [`DEFAULT_BELOW`]'s, for the same reason.
+/// [`dispersion_from_below_matches_the_reference`] checks their colour too. Volumetric 0.052
+/// (worst block 0.15; seed to seed 0.006; GPU over reference 0.943 in all, R : B sums 1.0035
+/// against the reference's 1.0005), the same with one IOR for every channel (0.052,
+/// `Breakage::MonochromeBeams`). Before the hulls followed the rays past the waves' foci (the
+/// short wave focuses about 2.5 m down, above this floor) it was 0.213, 21 % too dark, blue,
+/// whose beams focus shallowest, most (R : B 1.016). From here the per-channel beams cannot
+/// be held to the reference: its red-blue layout is photon noise at this resolution
+/// ([`ChannelSplit`] correlation of seeds 1 and 2: -0.17), so [`DISPERSION_ABOVE`] checks
+/// it, and caustics-raster's beams tests hold each channel's hull draw to that channel's mesh
+/// drawn alone. The volumetric tolerance is [`WAVES_BELOW`]'s.
 const DISPERSION_BELOW: Case = Case {
     scene: "dispersion",
     camera: "below",
     tolerance: Tolerance {
         surface: 0.10,
-        volumetric: 0.30,
+        volumetric: 0.15,
     },
 };
 
@@ -124,7 +124,7 @@ const DISPERSION_BELOW: Case = Case {
 /// refracted rays reach; the default view also sees the floor through the water body's open
 /// side, where the reference splats no surface caustics): the beams gathered along the
 /// refracted camera rays (`BeamGather`), one pass per channel from that channel's refracted
-/// mesh. Measured: volumetric 0.026 (worst block 0.12; seed to seed 0.003; 0.028 with one
+/// mesh. Measured: volumetric 0.025 (worst block 0.15; seed to seed 0.003; 0.028 with one
 /// IOR for every channel: the block means hardly see the per-channel shafts, which
 /// [`SPLIT_CORRELATION`] checks); surface 0.078 (worst block 1.09 at the floor's right edge;
 /// seed to seed 0.016; 1.6 % of the pixels left out): the caustics seen through the waves
@@ -142,7 +142,8 @@ const DISPERSION_ABOVE: Case = Case {
 
 /// `tests/scenes/spot.toml`'s `below` preset: a spot 3 m above waves, from under the water at
 /// the pool's edge. Measured: surface 0.011 (0.024 at a 128^2 map, 0.0070 at 512^2, 0.0063
-/// at 1024^2), volumetric 0.036; seed to seed 0.0003 and 0.0041. Tolerances as
+/// at 1024^2), volumetric 0.0092 (0.036 before the hulls followed the rays past the waves'
+/// foci); seed to seed 0.0003 and 0.0041. Tolerances as
 /// [`WAVES_BELOW`]'s, whose error sources (half-resolution splat at caustic lines, beams
 /// through foci) it shares.
 const SPOT_BELOW: Case = Case {
@@ -155,20 +156,23 @@ const SPOT_BELOW: Case = Case {
 /// pool as well as across the floor. Surface measured 0.163 over 140 blocks (worst 2.9): the
 /// pillars' narrow faces and shadows at half resolution, where the splat's depth tolerance
 /// lands the light of a lit face on the unlit one beside it; seed to seed 0.023 (the mirror
-/// image through the waves is noisy with 4 camera samples). Volumetric measured 0.185 (worst
-/// block 0.50; 0.23 before the medium in the mirror image was gathered along the reflected
-/// rays, 0.99 before step 1 culled the water under the walls' shadow): the rasterised hulls
-/// of a camera in the water do not yet split beams at the waves' foci as the gather does,
-/// and lose light there (on `waves_below` 8.6 % at full wave height, the default ocean
-/// focuses harder), and they are not cut at the pillars, whose silhouettes the reference
-/// shows darker; seed to seed about 0.02. The tolerance keeps that with a margin; the
-/// negative controls run on [`WAVES_BELOW`], whose tolerance is tighter.
+/// image through the waves is noisy with 4 camera samples). Volumetric measured 0.059 (worst
+/// block 0.66; GPU over reference 1.006 in all, contrast +1 %); seed to seed about 0.02. It
+/// was 0.99 before step 1 culled the water under the walls' shadow, 0.23 (worst block 0.50)
+/// before the medium in the mirror image was gathered along the reflected rays, and 0.185
+/// before the hulls followed the rays past the waves' foci, where clipping by the folded
+/// hulls lost the light (on `waves_below` 8.6 % at full wave height, the default ocean
+/// focuses harder).
+/// What is left: the hulls are not cut at the pillars, whose silhouettes the reference shows
+/// darker, and the compression ratio is capped at the ocean's sharp foci (`MAX_COMPRESSION`:
+/// capped at 16, 0.048). The tolerance leaves 0.041, twice the seed-to-seed noise, above the
+/// measurement; the negative controls run on [`WAVES_BELOW`].
 const DEFAULT_BELOW: Case = Case {
     scene: "default",
     camera: "below",
     tolerance: Tolerance {
         surface: 0.25,
-        volumetric: 0.30,
+        volumetric: 0.10,
     },
 };
 
@@ -177,9 +181,10 @@ const DEFAULT_BELOW: Case = Case {
 /// rim, where the reflected caustics' half-resolution splat meets the wall's top edge); seed
 /// to seed 0.037 (the floor through the waves, 4 camera samples). Before the reference
 /// traced reflected caustics as the GPU does for this scene, 0.213. Volumetric measured
-/// 0.044 (worst block 0.25; contrast within 0.5 %) since the beams are gathered along the
-/// refracted camera rays (0.66 while their eye rays were straight: the bound fails that by
-/// far); the tolerance is [`WAVES_BELOW`]'s.
+/// 0.028 (worst block 0.20; contrast within 1 %) since the gather follows each beam's rays
+/// past its foci as the hulls do (`beam_radiance`; 0.044 while it clipped the pieces cut at
+/// the foci by planes, which overlapped; 0.66 while the eye rays were straight: the bound
+/// fails that by far); the tolerance is [`WAVES_BELOW`]'s.
 const DEFAULT_ABOVE: Case = Case {
     scene: "default",
     camera: "above",
@@ -199,9 +204,10 @@ const MAX_UNGATHERED: f32 = 0.10;
 /// (`common::contrast` over 2x2 cells: finer than the blocks, coarse enough that the
 /// reference's photon noise adds little). The compression ratio moves light between the
 /// pixels of a block (beams narrowed at foci, widened after them), which the block means
-/// hardly see. Measured, GPU against reference: waves 0.271 against 0.311 (-13 %; the
-/// reference's seed 2 measures 0.307), spot 0.535 against 0.529 (+1 %), thin occluder 0.305
-/// against 0.317 (-4 %); with the compression ratio ignored the waves measure 0.217 (-30 %).
+/// hardly see. Measured, GPU against reference: waves 0.299 against 0.311 (-4 %; the
+/// reference's seed 2 measures 0.307; -13 % before the hulls followed the rays past foci),
+/// spot 0.529 against 0.529, thin occluder 0.304 against 0.317 (-4 %); with the compression
+/// ratio ignored the waves measure 0.218 (-30 %).
 const CONTRAST_TOLERANCE: f32 = 0.2;
 
 /// Side of the cells of the volumetric contrast.
@@ -470,13 +476,13 @@ fn assert_breakage_fails(breakage: Breakage, surface: bool) {
 }
 
 /// Ignoring the compression ratio keeps each beam's irradiance where it should narrow or
-/// widen: the light is spread more evenly (contrast 0.217 against the reference's 0.311,
-/// the unbroken GPU's 0.271) and 17 % more of it in all (GPU over reference 1.075, unbroken
-/// 0.914), so both the contrast and the block error (0.216 against the unbroken 0.079) see
+/// widen: the light is spread more evenly (contrast 0.218 against the reference's 0.311,
+/// the unbroken GPU's 0.299) and 14 % more of it in all (GPU over reference 1.116, unbroken
+/// 0.981), so both the contrast and the block error (0.217 against the unbroken 0.025) see
 /// it. A mask that compared the GPU's path lengths as view depths kept only the 19 blocks
 /// near the view axis, where the breakage's extra light (GPU over reference 0.921 unbroken,
-/// 1.017 broken) happened to cancel the unbroken beams' deficit: block error 0.043 against
-/// 0.074 there.
+/// 1.017 broken, while the hulls still lost the light past foci) happened to cancel the
+/// unbroken beams' deficit: block error 0.043 against 0.074 there.
 #[test]
 fn ignoring_the_compression_ratio_fails_the_comparison() {
     let e = compare(&WAVES_BELOW, MAP, Some(Breakage::IgnoreCompression))

@@ -70,26 +70,26 @@ fn compare(
 }
 
 /// Flat water, where every beam is a prism and the gather's estimator is exact up to the
-/// midpoint rule: measured block error 0.0194 (worst 0.36, a corner block where both are
+/// midpoint rule: measured block error 0.0193 (worst 0.36, a corner block where both are
 /// near zero), image sums 0.9998 of the reference's. The tolerances leave room for the
 /// reference's noise (0.014-0.024) and no more.
 const FLAT_TOLERANCE: f32 = 0.05;
 const FLAT_SUM_TOLERANCE: f32 = 0.02;
 
-/// The default FFT ocean: measured 0.0288 (worst block 0.25, at the pool's corners where
-/// the reference's fluence grid blurs the walls' shadow edges); the interior blocks agree
-/// within about 3 % except a few foci at +10-25 % (beam foci are capped at
-/// `MAX_COMPRESSION`, the reference spreads them over its grid cells). Before the gather
-/// (straight rays, no Fresnel weight, air attenuating) it measured 0.45. Image sums 1.036
-/// of the reference's (the foci). The negative controls measure: straight beams 0.387 (sum
-/// 0.28), beams twice 0.591 (sum 2.07).
+/// The default FFT ocean: measured 0.0185 (worst block 0.20, at the pool's corners where
+/// the reference's fluence grid blurs the walls' shadow edges), image sums 1.003 of the
+/// reference's; beam foci are capped at `MAX_COMPRESSION`, the reference spreads them over
+/// its grid cells. Before the gather (straight rays, no Fresnel weight, air attenuating) it
+/// measured 0.45; while the gather clipped the pieces of beams cut at their foci by planes
+/// (which overlapped), 0.0288 and sums 1.036. The negative controls measure: straight
+/// beams 0.355 (sum 0.35), beams twice 0.557 (sum 2.00).
 const WAVES_TOLERANCE: f32 = 0.08;
 const WAVES_SUM_TOLERANCE: f32 = 0.08;
 
-/// The `waves_below` view at half resolution and upsampled: measured 0.0729 with denoise
-/// off (0.0736 at full resolution) and 0.0769 with it on. The bound is a third of
-/// frame_reference.rs's 0.22 for this case, which also covers the beams' own
-/// bias under stronger waves.
+/// The `waves_below` view at half resolution and upsampled: measured 0.0247 with denoise
+/// off and 0.0318 with it on (0.0729 and 0.0769 while the hulls lost the light past the
+/// waves' foci). The bound is two thirds of frame_reference.rs's 0.15 for this case, which
+/// also covers the beams' own bias under stronger waves.
 const BELOW_TOLERANCE: f32 = 0.10;
 
 #[test]
@@ -126,7 +126,7 @@ fn waves_from_above_match_the_reference_and_breakages_fail() {
 /// asks for denoise (the "denoise volumetrics" scope) and upsampled ("upsample
 /// volumetrics"); both ways the layer matches the reference as `tests/frame_reference.rs`'s
 /// `waves_below` case measures it at full resolution (0.145 before step 1 culled shadowed
-/// water, 0.074 since).
+/// water, 0.074 since, 0.025 since the hulls follow the rays past the waves' foci).
 #[test]
 fn half_resolution_volumetrics_are_denoised_and_upsampled_from_below() {
     let scene_name = "waves_below";

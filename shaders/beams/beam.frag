@@ -56,15 +56,25 @@ void main() {
     BeamShape shape = beam_shape(a, b);
     BeamIntegrand integrand = beam_integrand(shape, eye, g_light.rgb, g_light.w,
                                              (pc.flags & BEAM_IGNORE_COMPRESSION) != 0u);
+    // The surface this pixel sees ends its eye ray: nothing behind it scatters toward the eye.
+    float t_end = 1e30;
+    if (uint64_t(pc.occluders) != 0ul) {
+        vec4 s = pc.occluders.v[uint(gl_FragCoord.x) + pc.width * uint(gl_FragCoord.y)];
+        if (s.w > 0.0 && s.w < 1e30) {
+            t_end = length(s.xyz - eye);
+        }
+    }
     vec4 l;
     if ((pc.flags & BEAM_FOLDED_HULLS) != 0u) {
         float t0, t1;
         bool inside = folded_hull_chord(a, b, eye, v, t0, t1);
+        t1 = min(t1, t_end);
+        inside = inside && t1 > t0;
         l = inside ? vec4(beam_chord_radiance(integrand, p, v, t0, t1, pc.chord_steps,
                                               pc.max_compression), 1.0)
                    : vec4(0.0);
     } else {
-        l = beam_radiance(a, b, shape, integrand, p, eye, v, 1e30, pc.chord_steps,
+        l = beam_radiance(a, b, shape, integrand, p, eye, v, t_end, pc.chord_steps,
                           pc.max_compression);
     }
     if (!(l.w > 0.0)) {

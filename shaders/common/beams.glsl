@@ -80,6 +80,8 @@ layout(push_constant) uniform BeamPush {
     uint flags;
     float max_compression;      // largest compression ratio (MAX_COMPRESSION in beam_gather.rs)
     uint chord_steps;           // most midpoint steps per chord (MAX_CHORD_STEPS)
+    Vec4Array occluders;        // 0, or the straight view's position_depth at the target's size
+    uint width;                 // the target's width, for the occluders' pixel index
 } pc;
 #endif
 

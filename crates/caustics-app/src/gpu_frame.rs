@@ -862,6 +862,8 @@ impl GpuRenderer {
             light: scene.light,
             medium: &beam_medium,
             camera: beam_camera,
+            // The hulls are drawn in the straight half view, whose surfaces end their rays.
+            occluders: Some(gh.position_depth),
         };
         if gather_layout.is_none() {
             timer.begin(cmd, "beams");

@@ -156,23 +156,22 @@ const SPOT_BELOW: Case = Case {
 /// pool as well as across the floor. Surface measured 0.163 over 140 blocks (worst 2.9): the
 /// pillars' narrow faces and shadows at half resolution, where the splat's depth tolerance
 /// lands the light of a lit face on the unlit one beside it; seed to seed 0.023 (the mirror
-/// image through the waves is noisy with 4 camera samples). Volumetric measured 0.059 (worst
-/// block 0.66; GPU over reference 1.006 in all, contrast +1 %); seed to seed about 0.02. It
-/// was 0.99 before step 1 culled the water under the walls' shadow, 0.23 (worst block 0.50)
-/// before the medium in the mirror image was gathered along the reflected rays, and 0.185
-/// before the hulls followed the rays past the waves' foci, where clipping by the folded
-/// hulls lost the light (on `waves_below` 8.6 % at full wave height, the default ocean
-/// focuses harder).
-/// What is left: the hulls are not cut at the pillars, whose silhouettes the reference shows
-/// darker, and the compression ratio is capped at the ocean's sharp foci (`MAX_COMPRESSION`:
-/// capped at 16, 0.048). The tolerance leaves 0.041, twice the seed-to-seed noise, above the
-/// measurement; the negative controls run on [`WAVES_BELOW`].
+/// image through the waves is noisy with 4 camera samples). Volumetric measured 0.040 (worst
+/// block 0.17); seed to seed about 0.02. It was 0.99 before step 1 culled the water under the
+/// walls' shadow, 0.23 (worst block 0.50) before the medium in the mirror image was gathered
+/// along the reflected rays, 0.185 before the hulls followed the rays past the waves' foci,
+/// where clipping by the folded hulls lost the light (on `waves_below` 8.6 % at full wave
+/// height, the default ocean focuses harder), and 0.059 (worst block 0.66) before the hulls'
+/// eye rays ended at the surface the straight view sees (the pillars' silhouettes). What is
+/// left: the compression ratio is capped at the ocean's sharp foci (`MAX_COMPRESSION`). The
+/// tolerance leaves 0.04, twice the seed-to-seed noise, above the measurement; the negative
+/// controls run on [`WAVES_BELOW`].
 const DEFAULT_BELOW: Case = Case {
     scene: "default",
     camera: "below",
     tolerance: Tolerance {
         surface: 0.25,
-        volumetric: 0.10,
+        volumetric: 0.08,
     },
 };
 

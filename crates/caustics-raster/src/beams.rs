@@ -94,8 +94,11 @@
 //! as `caustics_core::scene::Light::Spot` defines it). The beam directions are step 1's
 //! refracted rays, which already start from the spot's position. The phase
 //! function is Henyey-Greenstein with the medium's mean cosine as g (exact for HG, the
-//! matching-asymmetry approximation for other phase functions). No depth test against the
-//! scene: the pass assumes nothing occludes the beams (the caller clips by depth later).
+//! matching-asymmetry approximation for other phase functions). Occlusion: with
+//! `BeamInputs::occluders` (a G-buffer of the same camera at the target's size) each
+//! fragment's chord ends at the surface its pixel sees, so nothing behind an object adds
+//! light (`tests/beams.rs`: a surface 12 m along every eye ray, in-scattering over those
+//! 12 m within 2 %); without it nothing occludes the beams.
 //!
 //! Shaders: `shaders/beams/beam.vert`, `.tesc`, `.tese`, `.geom`, `.frag`; shared push
 //! constants, hull, light, beam shape and chord in `shaders/common/beams.glsl`.
@@ -215,6 +218,12 @@ pub struct BeamInputs<'a> {
     pub light: Light,
     pub medium: &'a Medium,
     pub camera: BeamCamera,
+    /// The hulls' occluders: `vec4 position_depth[width * height]` of a G-buffer of the same
+    /// camera at the target's size (xyz the surface a pixel sees, w its linear depth, +inf
+    /// or 0 where none), whose surfaces end each pixel's eye ray, so that nothing behind an
+    /// object scatters toward the eye; `None` when nothing occludes the beams. The gather
+    /// (`BeamGather`) takes its surfaces from its own inputs and ignores this.
+    pub occluders: Option<&'a Buffer>,
 }
 
 /// The pass's results, valid once the recording ran.
@@ -259,11 +268,14 @@ struct Push {
     flags: u32,
     max_compression: f32,
     chord_steps: u32,
+    occluders: u64,
+    width: u32,
+    pad: u32,
 }
 
 const _: () = {
     assert!(size_of::<Params>() == 160);
-    assert!(size_of::<Push>() == 88);
+    assert!(size_of::<Push>() == 104);
 };
 
 /// The beam pass: pipeline, parameter and counter buffers and the radiance target.
@@ -434,6 +446,18 @@ impl BeamPass {
         } else {
             0
         } | if s.folded_hulls { FOLDED_HULLS } else { 0 };
+        if let Some(o) = i.occluders {
+            let bytes = 16 * u64::from(s.width) * u64::from(s.height);
+            if o.size() < bytes {
+                return Err(BeamError::BadInput(format!(
+                    "occluders `{}` hold {} bytes, fewer than the {bytes} of the {}x{} target",
+                    o.name(),
+                    o.size(),
+                    s.width,
+                    s.height
+                )));
+            }
+        }
         let reference = s.policy.reference_ratio;
         let base = Push {
             indices: i.indices.device_address(),
@@ -458,6 +482,9 @@ impl BeamPass {
             flags,
             max_compression: MAX_COMPRESSION,
             chord_steps: MAX_CHORD_STEPS,
+            occluders: i.occluders.map_or(0, |b| b.device_address()),
+            width: s.width,
+            pad: 0,
         };
         let rec = &self.rec;
         let d = rec.device();

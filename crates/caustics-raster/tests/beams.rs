@@ -179,6 +179,18 @@ fn render(
     settings: &BeamSettings,
     medium: &Medium,
 ) -> (Vec<[f32; 4]>, [u32; 3]) {
+    render_occluded(ctx, m, b, settings, medium, None)
+}
+
+/// [`render`] with the eye rays ended by `occluders` (a position_depth buffer).
+fn render_occluded(
+    ctx: &Context,
+    m: &Mesh,
+    b: &Uploaded,
+    settings: &BeamSettings,
+    medium: &Medium,
+    occluders: Option<&caustics_gpu::Buffer>,
+) -> (Vec<[f32; 4]>, [u32; 3]) {
     let mut pass = BeamPass::new(ctx, settings).unwrap();
     let inputs = BeamInputs {
         water: &b.water,
@@ -192,6 +204,7 @@ fn render(
         light: m.light,
         medium,
         camera: camera(),
+        occluders,
     };
     ctx.submit_and_wait("beams test", |cmd| pass.record(cmd, &inputs).map(|_| ()))
         .unwrap()
@@ -218,6 +231,11 @@ fn pixel_ray(x: u32, y: u32) -> (DVec3, DVec3) {
 /// flat water: sigma_s p(theta) E T r exp(-sigma_t (l_light + s)) ds, r = cos(theta_i) /
 /// cos(theta_t) the beam's perpendicular compression, by the midpoint rule on 40 000 steps.
 fn reference(x: u32, y: u32, med: &Medium) -> DVec3 {
+    reference_until(x, y, med, f64::INFINITY)
+}
+
+/// [`reference`] over the eye ray's first `t_max` metres.
+fn reference_until(x: u32, y: u32, med: &Medium, t_max: f64) -> DVec3 {
     let (o, v) = pixel_ray(x, y);
     let l = sun().as_dvec3();
     let cos_i = -l.y;
@@ -235,7 +253,7 @@ fn reference(x: u32, y: u32, med: &Medium) -> DVec3 {
     for i in 0..steps {
         let s = (i as f64 + 0.5) * ds;
         let p = o + v * s;
-        if p.y > 0.0 || p.y < FLOOR_Y as f64 {
+        if s > t_max || p.y > 0.0 || p.y < FLOOR_Y as f64 {
             continue;
         }
         let back = p.y / d.y;
@@ -944,5 +962,68 @@ fn focusing_beams_keep_the_light_past_their_foci() {
         "the folded hulls went unnoticed ({worst_folded})"
     );
     drop(b);
+    assert_clean(ctx);
+}
+
+/// The hulls end each eye ray at the surface its pixel sees (`BeamInputs::occluders`): with
+/// a surface 12 m along every eye ray (the rays enter the lit volume about 7 m out, and the
+/// first 12 m hold about 55 % of their light), the pixels match the single-scattering
+/// integral over those 12 m within BOUND, and differ from the unoccluded ones by far more.
+#[test]
+fn occluders_end_the_eye_rays() {
+    const T_MAX: f64 = 12.0;
+    let ctx = validated_context();
+    let m = mesh(SurfaceKind::Flat);
+    let b = upload(&ctx, &m);
+    let settings = BeamSettings::new(SIZE, SIZE);
+    let hg = medium(0.8);
+    let cam = camera();
+    let forward = (cam.view_proj.row(3).truncate()).normalize();
+    let surfaces: Vec<Vec4> = (0..SIZE * SIZE)
+        .map(|k| {
+            let (o, v) = pixel_ray(k % SIZE, k / SIZE);
+            let p = (o + v * T_MAX).as_vec3();
+            p.extend((p - cam.position).dot(forward))
+        })
+        .collect();
+    let occluders = ctx
+        .create_buffer_with_data(
+            &surfaces,
+            vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
+            MemoryLocation::GpuOnly,
+            "test occluders",
+        )
+        .unwrap();
+    let (open, _) = render(&ctx, &m, &b, &settings, &hg);
+    let (occluded, _) = render_occluded(&ctx, &m, &b, &settings, &hg, Some(&occluders));
+    let mut worst = 0.0f64;
+    let mut least_cut = f64::INFINITY;
+    for (x, y) in PIXELS {
+        let k = (x + SIZE * y) as usize;
+        let want = reference_until(x, y, &hg, T_MAX);
+        let full = reference(x, y, &hg);
+        assert!(
+            want.min_element() > 0.0,
+            "pixel ({x}, {y}) sees no light before the occluder: the test would say nothing"
+        );
+        for c in 0..3 {
+            let rel = (occluded[k][c] as f64 - want[c]).abs() / want[c];
+            eprintln!(
+                "pixel ({x}, {y}) channel {c}: occluded {} reference {} (unoccluded {} / {})",
+                occluded[k][c], want[c], open[k][c], full[c]
+            );
+            worst = worst.max(rel);
+            least_cut = least_cut.min(open[k][c] as f64 / occluded[k][c] as f64 - 1.0);
+        }
+    }
+    assert!(
+        worst < BOUND,
+        "occluded in-scattering off by {worst} (bound {BOUND})"
+    );
+    assert!(
+        least_cut > 3.0 * BOUND,
+        "the occluders cut only {least_cut} of the light: the test would miss a pass ignoring them"
+    );
+    drop((b, occluders));
     assert_clean(ctx);
 }

@@ -25,11 +25,12 @@
 //!   From below, the default scene's pillars and box hide parts of the walls that the water
 //!   mirrors (total internal reflection): those pixels had the box's caustics, block errors
 //!   up to 2.9.
-//! - The beams' eye rays are straight: the volumetric layer of a camera above the water
-//!   differs ([`default_scene_from_above_matches_at_the_surface_and_lacks_refracted_beams`]).
-//! - The beams ignore shadows that geometry above the water casts on it (step 1 traces
-//!   every water vertex), so the default scene's volumetric layer below its walls differs
-//!   ([`default_scene_from_below_matches_at_the_surface_and_lacks_shadowed_beams`]).
+//! - The beams cap the compression ratio at `MAX_COMPRESSION` where the waves focus sharply,
+//!   and the reference spreads its foci over its fluence grid's cells: the volumetric
+//!   tolerances of the wavy cases leave room for that (each case's doc comment says how
+//!   much). Earlier gaps that the cases measured (straight eye rays from above, beams from
+//!   shadowed water, light lost past foci, no medium in the mirror image from below, hulls
+//!   not ended at the surfaces seen) are closed; their doc comments give the errors before.
 //!
 //! Negative controls: each `Breakage` of one pass must fail the comparison of its layer on
 //! the `waves_below` scene, which shows that the tolerances below can catch a broken pass;

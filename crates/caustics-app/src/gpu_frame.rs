@@ -719,14 +719,14 @@ impl GpuRenderer {
         let texel_flux = TexelFlux::from_view(&view, map_size);
         let medium = scene.medium;
         let sigma_t = medium.extinction();
-        let beam_medium = match self.settings.breakage {
+        let breakage = self.settings.breakage;
+        let beam_medium = match breakage {
             Some(Breakage::ConstantPhase) => Medium {
                 phase: PhaseFunction::Isotropic,
                 ..medium
             },
             _ => medium,
         };
-        let breakage = self.settings.breakage;
         let no_footprint = breakage == Some(Breakage::NoFootprint);
         let ior = scene.water.ior;
         let triangle_count = self.water.index_count / 3;
@@ -845,6 +845,12 @@ impl GpuRenderer {
             .record(cmd, tracer, &g_inputs(basis_half))
             .map_err(|e| pass_err("G-buffer")(&e))?;
         timer.end(cmd);
+        // The through-water G-buffer's extra outputs, for the gather, the visibility, the
+        // direct light and the combine.
+        let gw = this
+            .gbuffer
+            .water_outputs()
+            .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
         // The caustics map, step 1's refracted mesh and the G-buffers, for everything after.
         handoff(trace | graphics, trace | graphics);
         // Steps 4-6 for a camera in the water: the hulls along straight eye rays, at half
@@ -988,11 +994,6 @@ impl GpuRenderer {
             None => false,
             Some(layout) => {
                 timer.begin(cmd, "beams");
-                let water_hit = this
-                    .gbuffer
-                    .water_outputs()
-                    .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?
-                    .water_hit;
                 this.beam_gather
                     .record(
                         cmd,
@@ -1000,7 +1001,7 @@ impl GpuRenderer {
                             beams: beam_inputs,
                             grid: layout,
                             branch: GatherBranch::Refracted,
-                            water_hit,
+                            water_hit: gw.water_hit,
                             position_depth: this.gbuffer.outputs().position_depth,
                             add_to: None,
                             camera_ior: beam_ior,
@@ -1042,10 +1043,6 @@ impl GpuRenderer {
                 Some(irradiance)
             }
         };
-        let gw = this
-            .gbuffer
-            .water_outputs()
-            .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
         timer.begin(cmd, "light visibility");
         let visible = this
             .visibility

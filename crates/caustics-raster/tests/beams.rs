@@ -450,9 +450,29 @@ fn spot(cone_angle_deg: f32) -> Light {
 /// `drho/dtheta_i = h / cos^2(theta_i) + D cos(theta_i) / (n cos^3(theta_t))`; the light's path
 /// in the water is `D / cos(theta_t)`. The whole water square lies inside the cone, so its
 /// edges bound the lit volume.
+/// The flat-water path of the spot's light to a point at `depth` under the water and `rho`
+/// from the spot's axis: (theta_i, theta_t, drho/dtheta_i), theta_i by bisection on
+/// `rho = h tan(theta_i) + D tan(theta_t)`.
+fn spot_path(rho: f64, depth: f64) -> (f64, f64, f64) {
+    let n = IOR as f64;
+    let rho_of = |ti: f64| SPOT_Y * ti.tan() + depth * ((ti.sin() / n).asin()).tan();
+    let (mut lo, mut hi) = (0.0f64, 1.55f64);
+    for _ in 0..60 {
+        let mid = 0.5 * (lo + hi);
+        if rho_of(mid) < rho {
+            lo = mid;
+        } else {
+            hi = mid;
+        }
+    }
+    let ti = 0.5 * (lo + hi);
+    let tt = (ti.sin() / n).asin();
+    let drho = SPOT_Y / ti.cos().powi(2) + depth * ti.cos() / (n * tt.cos().powi(3));
+    (ti, tt, drho)
+}
+
 fn spot_reference(x: u32, y: u32, med: &Medium) -> DVec3 {
     let (o, v) = pixel_ray(x, y);
-    let n = IOR as f64;
     let (ss, st) = (med.scattering.as_dvec3(), med.extinction().as_dvec3());
     let (steps, len) = (40_000, 60.0);
     let ds = len / steps as f64;
@@ -465,18 +485,7 @@ fn spot_reference(x: u32, y: u32, med: &Medium) -> DVec3 {
         }
         let depth = -p.y;
         let rho = (p.x * p.x + p.z * p.z).sqrt();
-        let rho_of = |ti: f64| SPOT_Y * ti.tan() + depth * ((ti.sin() / n).asin()).tan();
-        let (mut lo, mut hi) = (0.0f64, 1.55f64);
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            if rho_of(mid) < rho {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        let ti = 0.5 * (lo + hi);
-        let tt = (ti.sin() / n).asin();
+        let (ti, tt, drho) = spot_path(rho, depth);
         let radial = if rho > 0.0 {
             DVec3::new(p.x / rho, 0.0, p.z / rho)
         } else {
@@ -486,7 +495,6 @@ fn spot_reference(x: u32, y: u32, med: &Medium) -> DVec3 {
         if w.x.abs() > 10.0 || w.z.abs() > 10.0 {
             continue;
         }
-        let drho = SPOT_Y / ti.cos().powi(2) + depth * ti.cos() / (n * tt.cos().powi(3));
         let geometry = if rho > 1e-9 {
             ti.sin() / (rho * drho)
         } else {
@@ -595,7 +603,6 @@ fn spot_in_scattering_matches_the_point_source_integral() {
 #[test]
 fn spot_beam_irradiance_model_matches_the_point_source() {
     let m = lit_mesh(SurfaceKind::Flat, spot(75.0), 128);
-    let n = IOR as f64;
     let (mut worst, mut count) = (0.0f64, 0);
     for tri in m.indices.chunks(3) {
         let w = [0, 1, 2].map(|k| m.vertices[tri[k] as usize].position());
@@ -613,20 +620,7 @@ fn spot_beam_irradiance_model_matches_the_point_source() {
         let model = (projected_area(w, l.normalize()) / l.length_squared() / section) as f64;
         let p = (s[0] + s[1] + s[2]) / 3.0;
         let rho = (p.x as f64).hypot(p.z as f64);
-        let depth = depth as f64;
-        let rho_of = |ti: f64| SPOT_Y * ti.tan() + depth * ((ti.sin() / n).asin()).tan();
-        let (mut lo, mut hi) = (0.0f64, 1.55f64);
-        for _ in 0..60 {
-            let mid = 0.5 * (lo + hi);
-            if rho_of(mid) < rho {
-                lo = mid;
-            } else {
-                hi = mid;
-            }
-        }
-        let ti = 0.5 * (lo + hi);
-        let tt = (ti.sin() / n).asin();
-        let drho = SPOT_Y / ti.cos().powi(2) + depth * ti.cos() / (n * tt.cos().powi(3));
+        let (ti, tt, drho) = spot_path(rho, depth as f64);
         let exact = ti.sin() / (rho * drho) / tt.cos();
         worst = worst.max((model / exact - 1.0).abs());
         count += 1;

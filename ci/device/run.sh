@@ -13,7 +13,7 @@
 #      made is reported with its reason and the rest still run),
 #   6. `caustics bench`: the GPU frame at its defaults (default scene, 1920x1080, 2048^2 map,
 #      10 warm-up and 100 timed frames at 1/60 s steps; per-pass median and p95 from GPU
-#      timestamps),
+#      timestamps), then traced by compute-bvh (20 frames) and from below (30 frames),
 # in the order 1, 5, 6, 2, 3, 4 (the benchmarks first, so a run cut short keeps them), each
 # step under a timeout, then prints a short table. Everything also lands in $OUT for the caller (8 files, the most
 # that come back).
@@ -38,6 +38,7 @@ sed -n '/^vulkan:/,$p' "$out/info.txt"
 if [ "${QUICK:-0}" = 1 ]; then
     echo "== GPU: $gpu"
     timeout 100 .device/caustics bench --frames 30 --warmup 5 --json "$out/bench_frame.json" 2>&1
+    timeout 60 .device/caustics bench --camera below --frames 20 --warmup 3 --json /tmp/bench_frame_below.json 2>&1
     timeout 100 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 256,1024,2048 \
         --repeat 3 --json "$out/bench_trace.json" 2>&1
     exit 0
@@ -56,6 +57,9 @@ echo "$bench_frame"
 # The same frame traced by compute-bvh (fewer frames: it is the fallback, not the default).
 bench_frame_cb=$(timeout 90 .device/caustics bench --tracer compute-bvh --frames 20 --warmup 3 2>&1)
 echo "$bench_frame_cb"
+# The camera in the water: the hulls, the mirror gather and Snell's window.
+bench_frame_below=$(timeout 90 .device/caustics bench --camera below --frames 30 --warmup 5 --json /tmp/bench_frame_below.json 2>&1)
+echo "$bench_frame_below"
 frame_s=$((SECONDS - frame_start))
 # The slower checks come after the benchmarks, so that a run cut short still has those.
 # The oracle suites and throughputs of both trace backends, and the graphics-pipeline and
@@ -127,4 +131,8 @@ echo "$bench_frame_cb" | awk -F' *[|] *' '
     /^[|] pass [|]/ || /^[|]---/ {next}
     /^[|] / {printf "| bench --tracer compute-bvh (GPU frame, 20 frames): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}
     /^error/ {printf "| bench --tracer compute-bvh (GPU frame) | %s |\n", $0}'
+echo "$bench_frame_below" | awk -F' *[|] *' '
+    /^[|] pass [|]/ || /^[|]---/ {next}
+    /^[|] / {printf "| bench --camera below (GPU frame, 30 frames): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}
+    /^error/ {printf "| bench --camera below (GPU frame) | %s |\n", $0}'
 echo "| bench (GPU frame) $(echo "$bench_frame" | grep -m1 '^Settings:') wall time | ${frame_s} s |"

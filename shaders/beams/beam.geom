@@ -18,6 +18,9 @@
 // Every output vertex carries, flat, the beam's caps, E * T and the light-perpendicular area
 // of its water triangle (beam_light: the sun, or a spot from its position), and its world
 // position (interpolated with perspective, so that the fragment shader has its eye ray).
+// A one-bounce beam (pc.tops set) runs from the refracted hits to the one-bounce hits, its
+// E * T times the mean of its corners' carry (albedo and extinction from the water to the
+// top): its flux over the water triangle's light-perpendicular area, as for any beam.
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
@@ -35,6 +38,8 @@ layout(triangle_strip, max_vertices = 24) out;
 layout(location = 0) in vec3 e_water[];
 layout(location = 1) in vec3 e_hit[];
 layout(location = 2) in float e_transmittance[];
+layout(location = 3) in vec3 e_top[];
+layout(location = 4) in vec3 e_carry[];
 
 layout(location = 0) flat out vec3 g_top[3];
 layout(location = 3) flat out vec3 g_bottom[3];
@@ -61,10 +66,10 @@ void main() {
     vec3 b[3];
     vec3 w[3];
     for (int k = 0; k < 3; ++k) {
-        vec3 seg = e_hit[k] - e_water[k];
+        vec3 seg = e_hit[k] - e_top[k];
         w[k] = e_water[k];
-        a[k] = e_water[k] + BEAM_TOP * seg;
-        b[k] = e_water[k] + BEAM_BOTTOM * seg;
+        a[k] = e_top[k] + BEAM_TOP * seg;
+        b[k] = e_top[k] + BEAM_BOTTOM * seg;
         if (any(isnan(a[k])) || any(isinf(a[k])) || any(isnan(b[k])) || any(isinf(b[k]))) {
             return;
         }
@@ -73,6 +78,11 @@ void main() {
     float water_area;
     float transmittance = (e_transmittance[0] + e_transmittance[1] + e_transmittance[2]) / 3.0;
     if (!beam_light(p, w, transmittance, et, water_area)) {
+        return;
+    }
+    // A one-bounce beam carries what reaches its top and the surface there sends back.
+    et *= (e_carry[0] + e_carry[1] + e_carry[2]) / 3.0;
+    if (!(max(et.r, max(et.g, et.b)) > 0.0)) {
         return;
     }
     BeamShape shape = beam_shape(a, b);

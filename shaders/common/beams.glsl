@@ -82,6 +82,14 @@ layout(push_constant) uniform BeamPush {
     uint chord_steps;           // most midpoint steps per chord (MAX_CHORD_STEPS)
     Vec4Array occluders;        // 0, or the straight view's position_depth at the target's size
     uint width;                 // the target's width, for the occluders' pixel index
+    uint albedo_count;          // entries in `albedo`
+    // One-bounce beams (tops != 0): the beams start at step 1's refracted hits (`tops`, with
+    // their records `top_records`) and end at the one-bounce hits (`refracted`, `records`,
+    // `ratios`); each carries albedo[instance of its top's hit] * exp(-sigma_t * distance
+    // water -> top) of its water triangle's light. 0: the beams start at the water.
+    Vec4Array tops;
+    RefractedVertexIn top_records;
+    Vec4Array albedo;           // rgb per instance
 } pc;
 #endif
 
@@ -243,8 +251,9 @@ float hg_phase(float g, float cos_theta) {
 // midpoint rule on equal steps of at most an eighth of the beam's length (so that a ray
 // running along a focusing beam samples its compression more than once), at most max_steps:
 //   sigma_s * p_HG(g, d . -v) * E_beam(u(M)) * exp(-sigma_t (l_light(M) + t_M)) * h
-// with u(M) the fraction of M along the beam and l_light(M) the mean distance from the water
-// to the cross-section through M along the rays. At a fold the cross-section vanishes and
+// with u(M) the fraction of M along the beam and l_light(M) the mean distance from the beam's
+// start (the water; a one-bounce beam's refracted hits, whose extinction from the water is
+// in b.et) to the cross-section through M along the rays. At a fold the cross-section vanishes and
 // 1 / section is not integrable along a ray (linear interpolation focuses a beam onto a
 // line, where real foci spread), hence max_compression, as the seed demo caps its beams'
 // intensity.

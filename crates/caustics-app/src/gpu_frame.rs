@@ -870,6 +870,7 @@ impl GpuRenderer {
             camera: beam_camera,
             // The hulls are drawn in the straight half view, whose surfaces end their rays.
             occluders: Some(gh.position_depth),
+            bounce: None,
         };
         if gather_layout.is_none() {
             timer.begin(cmd, "beams");

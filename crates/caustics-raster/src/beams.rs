@@ -21,6 +21,17 @@
 //! cost three times one (`tests/scenes/dispersion.toml` from below on lavapipe at 320x180:
 //! 0.81 s with the green channel's mesh for all, 2.3 s per channel).
 //!
+//! One-bounce beams ([`BeamInputs::bounce`], [`BounceBeams`]; the seed's "volumes created by
+//! the refracted caustics map and the one-bounce caustics map", section 14.3.5): a second
+//! draw (per channel) whose beams run from step 1's refracted hits to its one-bounce hits
+//! (the refracted ray mirrored about the hit's shading normal, traced on), each carrying the
+//! light of its water triangle that reaches its top times the albedo there, `E T albedo
+//! exp(-sigma_t l_water)`, over the same light-perpendicular area, so its compression is its
+//! own cross-section's. The draw is the same pipeline with other addresses in the push
+//! constants (`tops`, `top_records`, `albedo`); the tessellation, hull and chord are the
+//! refracted beams' (`tests/beams.rs`: a floor's mirrored flat-water beams within 2 % of
+//! their integral).
+//!
 //! Output ([`BeamOutputs`]): an `RGBA32F` image of the settings' size (the caller picks half
 //! the screen's resolution), rgb = in-scattered radiance, a = how many chords were added
 //! (under dispersion summed over the channels' draws), left in [`Access::ShaderRead`]; and a
@@ -224,6 +235,33 @@ pub struct BeamInputs<'a> {
     /// object scatters toward the eye; `None` when nothing occludes the beams. The gather
     /// (`BeamGather`) takes its surfaces from its own inputs and ignores this.
     pub occluders: Option<&'a Buffer>,
+    /// The one-bounce beams (seed 14.3.5, step 4's option), drawn after the refracted ones
+    /// into the same target; `None` draws none. The gather (`BeamGather`) ignores them.
+    pub bounce: Option<BounceBeams<'a>>,
+}
+
+/// The one-bounce beams: each water triangle's second beam, from its refracted hits (the
+/// tops, [`BeamInputs::refracted_positions`]) to where the light the surface there mirrors
+/// lands next (step 1's one-bounce rays, `caustics_trace::workloads::BounceOutputs`, same
+/// layout and channels as the refracted mesh), carrying the refracted beam's light that
+/// reaches its top times the albedo of the surface hit: `E T albedo exp(-sigma_t l_water)`
+/// over the water triangle's light-perpendicular area, as the seed's one-bounce map sends
+/// it (a mirror-like bounce of a diffuse surface's light: the same flux, spread along one
+/// direction rather than over the hemisphere).
+#[derive(Clone, Copy)]
+pub struct BounceBeams<'a> {
+    /// `vec4[channels * vertex_count]`: the one-bounce hits (w = valid).
+    pub positions: &'a Buffer,
+    /// `RefractedVertex[channels * vertex_count]`: the one-bounce rays' records
+    /// (transmittance: the refracted ray's, carried; 0 where shadow-culled).
+    pub vertices: &'a Buffer,
+    /// `float[channels * triangle_count]`: the one-bounce beams' compression ratios
+    /// (tessellation and culling, as the refracted beams').
+    pub ratios: &'a Buffer,
+    /// `vec4[albedo_count]`: rgb albedo per instance of the traced scene (the ids in the
+    /// refracted records); instances past it reflect nothing.
+    pub albedo: &'a Buffer,
+    pub albedo_count: u32,
 }
 
 /// The pass's results, valid once the recording ran.
@@ -270,12 +308,16 @@ struct Push {
     chord_steps: u32,
     occluders: u64,
     width: u32,
-    pad: u32,
+    albedo_count: u32,
+    tops: u64,
+    top_records: u64,
+    albedo: u64,
 }
 
 const _: () = {
     assert!(size_of::<Params>() == 160);
-    assert!(size_of::<Push>() == 104);
+    // The 128 bytes every Vulkan device offers.
+    assert!(size_of::<Push>() == 128);
 };
 
 /// The beam pass: pipeline, parameter and counter buffers and the radiance target.
@@ -484,8 +526,22 @@ impl BeamPass {
             chord_steps: MAX_CHORD_STEPS,
             occluders: i.occluders.map_or(0, |b| b.device_address()),
             width: s.width,
-            pad: 0,
+            albedo_count: 0,
+            tops: 0,
+            top_records: 0,
+            albedo: 0,
         };
+        // The one-bounce draws: the refracted hits are the tops, the bounce hits the bottoms.
+        let bounce = i.bounce.map(|b| Push {
+            refracted: b.positions.device_address(),
+            records: b.vertices.device_address(),
+            ratios: b.ratios.device_address(),
+            tops: base.refracted,
+            top_records: base.records,
+            albedo: b.albedo.device_address(),
+            albedo_count: b.albedo_count,
+            ..base
+        });
         let rec = &self.rec;
         let d = rec.device();
         // The previous frame's shaders may still read the parameters and counters.
@@ -534,15 +590,19 @@ impl BeamPass {
                 depth: None,
             },
         )?;
-        let draws = (0..i.channels).try_for_each(|c| {
-            self.pipeline.push(cmd, &channel_push(&base, i, c))?;
-            // SAFETY: recording inside the rendering begun above; the pipeline has no vertex
-            // input and reads every buffer through checked device addresses.
-            unsafe {
-                d.cmd_draw(cmd, 3 * i.triangle_count, 1, 0, 0);
-            }
-            Ok::<_, GpuError>(())
-        });
+        let draws = std::iter::once(&base)
+            .chain(bounce.as_ref())
+            .try_for_each(|push| {
+                (0..i.channels).try_for_each(|c| {
+                    self.pipeline.push(cmd, &channel_push(push, i, c))?;
+                    // SAFETY: recording inside the rendering begun above; the pipeline has no
+                    // vertex input and reads every buffer through checked device addresses.
+                    unsafe {
+                        d.cmd_draw(cmd, 3 * i.triangle_count, 1, 0, 0);
+                    }
+                    Ok::<_, GpuError>(())
+                })
+            });
         rec.end_rendering(cmd);
         draws?;
         rec.barrier(
@@ -572,10 +632,15 @@ fn channel_push(base: &Push, i: &BeamInputs<'_>, c: u32) -> Push {
         u64::from(c) * u64::from(i.vertex_count),
         u64::from(c) * u64::from(i.triangle_count),
     );
+    let record = size_of::<RefractedVertex>() as u64;
+    // Addresses of 0 (no one-bounce tops) stay 0.
+    let offset = |address: u64, bytes: u64| if address == 0 { 0 } else { address + bytes };
     Push {
         refracted: base.refracted + 16 * v,
-        records: base.records + size_of::<RefractedVertex>() as u64 * v,
+        records: base.records + record * v,
         ratios: base.ratios + 4 * t,
+        tops: offset(base.tops, 16 * v),
+        top_records: offset(base.top_records, record * v),
         flags: base.flags | ((1 + c) << CHANNEL_SHIFT),
         ..*base
     }
@@ -617,6 +682,16 @@ pub(crate) fn check_inputs(i: &BeamInputs<'_>) -> Result<()> {
         "refracted vertices",
     )?;
     need(i.ratios, sets * t * 4, "compression ratios")?;
+    if let Some(b) = i.bounce {
+        need(b.positions, sets * v * 16, "one-bounce positions")?;
+        need(
+            b.vertices,
+            sets * v * size_of::<RefractedVertex>() as u64,
+            "one-bounce vertices",
+        )?;
+        need(b.ratios, sets * t * 4, "one-bounce compression ratios")?;
+        need(b.albedo, u64::from(b.albedo_count) * 16, "instance albedos")?;
+    }
     let (l, power, position, cone) = match i.light {
         Light::Directional {
             direction,

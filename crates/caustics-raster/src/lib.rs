@@ -36,7 +36,9 @@ pub mod water_mesh;
 pub use beam_gather::{
     BeamGather, BeamGatherInputs, BeamGatherOutputs, GatherBranch, WaterGridLayout,
 };
-pub use beams::{BeamCamera, BeamError, BeamInputs, BeamOutputs, BeamPass, BeamSettings};
+pub use beams::{
+    BeamCamera, BeamError, BeamInputs, BeamOutputs, BeamPass, BeamSettings, BounceBeams,
+};
 pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
 pub use direct::{DirectError, DirectInputs, DirectOutputs, DirectPass};
 pub use gbuffer::{

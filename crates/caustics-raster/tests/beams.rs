@@ -16,7 +16,10 @@
 //! dispersion (three refracted meshes, one draw per channel), each channel of the image is
 //! exactly that channel of its own mesh drawn alone; (f) under a lens-shaped surface whose
 //! refracted rays cross above the floor, pixel radiance vs the quadrature of the beam model
-//! within FOLD_BOUND, coarse and tessellated, with the planes of the folded hulls failing it.
+//! within FOLD_BOUND, coarse and tessellated, with the planes of the folded hulls failing it;
+//! (g) one-bounce beams (the flat water's refracted beams mirrored by the floor up to the
+//! water) vs the mirrored light's single-scattering integral within BOUND, a white floor
+//! failing it.
 
 use std::sync::Arc;
 
@@ -26,11 +29,11 @@ use caustics_core::optics::fresnel_dielectric;
 use caustics_core::phase::PhaseFunction;
 use caustics_core::scene::primitives::plane;
 use caustics_core::scene::{Light, SurfaceKind, Water};
-use caustics_core::shader_types::{LightDesc, WaterVertex};
+use caustics_core::shader_types::{LightDesc, RefractedVertex, Status, WaterVertex};
 use caustics_core::water;
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{Access, Buffer, Context, MemoryLocation, vk};
-use caustics_raster::{BeamCamera, BeamInputs, BeamPass, BeamSettings};
+use caustics_raster::{BeamCamera, BeamInputs, BeamPass, BeamSettings, BounceBeams};
 use caustics_trace::workloads::{RefractedMeshParams, RefractedMeshResult, refracted_mesh_cpu};
 use caustics_trace::{CpuScene, InstanceDesc};
 use glam::{Affine3A, DVec3, Mat4, Vec2, Vec3, Vec4};
@@ -191,6 +194,19 @@ fn render_occluded(
     medium: &Medium,
     occluders: Option<&caustics_gpu::Buffer>,
 ) -> (Vec<[f32; 4]>, [u32; 3]) {
+    render_with(ctx, m, b, settings, medium, occluders, None)
+}
+
+/// [`render_occluded`] with the one-bounce beams of `bounce` drawn too.
+fn render_with(
+    ctx: &Context,
+    m: &Mesh,
+    b: &Uploaded,
+    settings: &BeamSettings,
+    medium: &Medium,
+    occluders: Option<&caustics_gpu::Buffer>,
+    bounce: Option<&UploadedBounce>,
+) -> (Vec<[f32; 4]>, [u32; 3]) {
     let mut pass = BeamPass::new(ctx, settings).unwrap();
     let inputs = BeamInputs {
         water: &b.water,
@@ -205,6 +221,13 @@ fn render_occluded(
         medium,
         camera: camera(),
         occluders,
+        bounce: bounce.map(|u| BounceBeams {
+            positions: &u.positions,
+            vertices: &u.records,
+            ratios: &u.ratios,
+            albedo: &u.albedo,
+            albedo_count: 1,
+        }),
     };
     ctx.submit_and_wait("beams test", |cmd| pass.record(cmd, &inputs).map(|_| ()))
         .unwrap()
@@ -1019,5 +1042,140 @@ fn occluders_end_the_eye_rays() {
         "the occluders cut only {least_cut} of the light: the test would miss a pass ignoring them"
     );
     drop((b, occluders));
+    assert_clean(ctx);
+}
+
+/// Albedo of the floor (instance 0) for the one-bounce beams.
+const FLOOR_ALBEDO: Vec3 = Vec3::new(0.5, 0.7, 0.9);
+
+/// The one-bounce rays of flat water's refracted mesh, written out here rather than traced:
+/// each refracted hit on the floor mirrors its ray about the floor's normal (+y) and the
+/// mirrored ray rises to the water at y = 0. The beams it makes are parallel, so every
+/// ratio is 1.
+struct UploadedBounce {
+    positions: Buffer,
+    records: Buffer,
+    ratios: Buffer,
+    albedo: Buffer,
+}
+
+fn flat_bounce(ctx: &Context, m: &Mesh, albedo: Vec3) -> UploadedBounce {
+    let mut positions = Vec::new();
+    let mut records = Vec::new();
+    for (p, r) in m.refracted.positions.iter().zip(&m.refracted.vertices) {
+        let d = Vec3::from(r.direction);
+        let mirrored = Vec3::new(d.x, -d.y, d.z);
+        let distance = -FLOOR_Y / mirrored.y;
+        let hit = Vec4::from(*p).truncate() + mirrored * distance;
+        assert!(r.is_hit());
+        positions.push(hit.extend(1.0).to_array());
+        records.push(RefractedVertex {
+            direction: mirrored.to_array(),
+            distance,
+            instance: 1,
+            primitive: 0,
+            status: Status::Hit as u32,
+            transmittance: r.transmittance,
+        });
+    }
+    let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
+    let up = |bytes: &[u8], name: &str| {
+        ctx.create_buffer_with_data(bytes, usage, MemoryLocation::GpuOnly, name)
+            .unwrap()
+    };
+    let ratios = vec![1.0f32; m.refracted.ratios.len()];
+    UploadedBounce {
+        positions: up(bytemuck::cast_slice(&positions), "test bounce positions"),
+        records: up(bytemuck::cast_slice(&records), "test bounce records"),
+        ratios: up(bytemuck::cast_slice(&ratios), "test bounce ratios"),
+        albedo: up(bytemuck::cast_slice(&[albedo.extend(0.0)]), "test albedo"),
+    }
+}
+
+/// The single-scattering integral of the light the floor mirrors back up, along pixel (x,
+/// y)'s eye ray: at a point P between the floor and the water the light rose along d' (the
+/// refracted direction d mirrored about +y) from the floor point F, which the water point W
+/// lit along d; it is sigma_s p(d' . -v) E T r albedo exp(-sigma_t (|W F| + |F P| + s)) ds
+/// (the mirror keeps the beam's cross-section, so its compression is the refracted beam's r).
+fn bounce_reference(x: u32, y: u32, med: &Medium, albedo: Vec3) -> DVec3 {
+    let (o, v) = pixel_ray(x, y);
+    let l = sun().as_dvec3();
+    let cos_i = -l.y;
+    let n = IOR as f64;
+    let sin_t = (1.0 - cos_i * cos_i).sqrt() / n;
+    let cos_t = (1.0 - sin_t * sin_t).sqrt();
+    let d = DVec3::new(sin_t, -cos_t, 0.0);
+    let up = DVec3::new(sin_t, cos_t, 0.0);
+    let t = 1.0 - fresnel_dielectric(cos_i as f32, 1.0, IOR) as f64;
+    let r = cos_i / cos_t;
+    let phase = med.phase.eval((up.dot(-v)) as f32) as f64;
+    let (ss, st) = (med.scattering.as_dvec3(), med.extinction().as_dvec3());
+    let floor = FLOOR_Y as f64;
+    let down = -floor / cos_t;
+    let (steps, len) = (40_000, 60.0);
+    let ds = len / steps as f64;
+    let mut sum = DVec3::ZERO;
+    for i in 0..steps {
+        let s = (i as f64 + 0.5) * ds;
+        let p = o + v * s;
+        if p.y > 0.0 || p.y < floor {
+            continue;
+        }
+        let rise = (p.y - floor) / cos_t;
+        let w = p - up * rise - d * down;
+        if w.x.abs() > 10.0 || w.z.abs() > 10.0 {
+            continue;
+        }
+        let ext = (-st * (down + rise + s)).exp();
+        sum += ss * phase * E.as_dvec3() * t * r * albedo.as_dvec3() * ext * ds;
+    }
+    sum
+}
+
+/// One-bounce beams (seed 14.3.5, step 4): flat water's refracted beams mirrored by the floor
+/// back up to the water. The pixels' radiance with the bounce beams drawn, less without,
+/// matches the single-scattering integral of the mirrored light within BOUND (the integral
+/// includes the extinction on the way down, a factor of 0.45 to 0.6 per channel here, so a
+/// beam lit at the floor by E T fails it); the bounce beams drawn with a white floor instead
+/// of FLOOR_ALBEDO fail it.
+#[test]
+fn one_bounce_beams_match_the_mirrored_light_integral() {
+    let ctx = validated_context();
+    let m = mesh(SurfaceKind::Flat);
+    let b = upload(&ctx, &m);
+    let settings = BeamSettings::new(SIZE, SIZE);
+    let hg = medium(0.8);
+    let (refracted, _) = render(&ctx, &m, &b, &settings, &hg);
+    let bounce_error = |albedo: Vec3| {
+        let bounce = flat_bounce(&ctx, &m, albedo);
+        let (both, counters) = render_with(&ctx, &m, &b, &settings, &hg, None, Some(&bounce));
+        let mut worst = 0.0f64;
+        for (x, y) in PIXELS {
+            let i = (x + SIZE * y) as usize;
+            let want = bounce_reference(x, y, &hg, FLOOR_ALBEDO);
+            for c in 0..3 {
+                let got = (both[i][c] - refracted[i][c]) as f64;
+                let rel = (got - want[c]).abs() / want[c];
+                eprintln!(
+                    "albedo {albedo}: pixel ({x}, {y}) channel {c}: gpu {got} reference {} \
+                     rel {rel:.4}",
+                    want[c]
+                );
+                worst = worst.max(rel);
+            }
+        }
+        (worst, counters)
+    };
+    let (err, counters) = bounce_error(FLOOR_ALBEDO);
+    // Both draws count their beams: every coarse triangle twice, untessellated (ratio 1).
+    let triangles = (m.indices.len() / 3) as u32;
+    assert_eq!(counters[1], 2 * triangles, "beams drawn {counters:?}");
+    assert!(
+        err < BOUND,
+        "one-bounce in-scattering off by {err} (bound {BOUND})"
+    );
+    let (err, _) = bounce_error(Vec3::ONE);
+    assert!(err > 3.0 * BOUND, "a white floor went unnoticed ({err})");
+    drop(b);
     assert_clean(ctx);
 }

@@ -955,13 +955,7 @@ fn bench_frame(args: &BenchArgs) -> Result<()> {
         output::write_frame_bench_json(path, &report, &command_line())?;
         eprintln!("wrote {}", path.display());
     }
-    if !report.validation_errors.is_empty() {
-        bail!(
-            "validation reported {} error(s) during the benchmark:\n{}",
-            report.validation_errors.len(),
-            report.validation_errors.join("\n")
-        );
-    }
+    fail_on_validation_errors(&report.validation_errors)?;
     if let Some(leaks) = &report.leaks {
         bail!("leaked GPU objects after the benchmark: {leaks}");
     }
@@ -990,13 +984,7 @@ fn bench_trace(args: &BenchArgs) -> Result<()> {
         output::write_bench_json(path, &report, &command_line())?;
         eprintln!("wrote {}", path.display());
     }
-    if !report.validation_errors.is_empty() {
-        bail!(
-            "validation reported {} error(s) during the benchmark:\n{}",
-            report.validation_errors.len(),
-            report.validation_errors.join("\n")
-        );
-    }
+    fail_on_validation_errors(&report.validation_errors)?;
     Ok(())
 }
 
@@ -1013,4 +1001,16 @@ fn dedup<T: PartialEq + Copy>(v: &[T]) -> Vec<T> {
 
 fn rayon_threads() -> usize {
     std::thread::available_parallelism().map_or(1, |n| n.get())
+}
+
+/// A benchmark whose run the validation layers objected to fails, listing their messages.
+fn fail_on_validation_errors(errors: &[String]) -> anyhow::Result<()> {
+    if !errors.is_empty() {
+        bail!(
+            "validation reported {} error(s) during the benchmark:\n{}",
+            errors.len(),
+            errors.join("\n")
+        );
+    }
+    Ok(())
 }

@@ -68,14 +68,14 @@ struct Case {
 /// Measured: surface 0.030 (0.037 at a 128^2 map, 0.029 at 512^2, 0.0285 at 1024^2: the
 /// map's part is under 0.01 at 256^2, the rest is the half-resolution splat against the
 /// reference's tent filter at the floor's caustic lines); reference seed 1 against seed 2:
-/// 0.0004. Volumetric 0.025 (GPU over reference 0.981 in all; the beams do not use the map);
-/// seed to seed 0.024 (only one photon in four splats its beams). Before the hulls followed
-/// the rays past the waves' foci it was 0.079 (0.914), a deficit that grew with the waves'
-/// focusing: with the amplitudes scaled by 0 the error was 0.011 (0.998), by 0.25 0.011
-/// (0.999), by 2 0.30 (0.667); by 2 it is now 0.095 (0.884), the rest of it the compression
-/// ratio's cap at the sharper foci (`MAX_COMPRESSION`: capped at 16, 0.040 (0.957)). The
-/// breakages measure: compression ratio ignored 0.217 (and the contrast of
-/// [`CONTRAST_TOLERANCE`]), constant phase 4.3, beams twice 0.90, splat without footprint
+/// 0.0004. Volumetric 0.015 (GPU over reference 0.994 in all; the beams do not use the map;
+/// 0.025 and 0.981 while the compression ratio was capped at 4 rather than 16,
+/// `MAX_COMPRESSION`); seed to seed 0.024 (only one photon in four splats its beams). Before
+/// the hulls followed the rays past the waves' foci it was 0.079 (0.914), a deficit that grew
+/// with the waves' focusing: with the amplitudes scaled by 0 the error was 0.011 (0.998), by
+/// 0.25 0.011 (0.999), by 2 0.30 (0.667); by 2 it is now 0.040 (0.957; 0.095 and 0.884 with
+/// the cap at 4). The breakages measure: compression ratio ignored 0.217 (and the contrast
+/// of [`CONTRAST_TOLERANCE`]), constant phase 4.4, beams twice 0.93, splat without footprint
 /// 0.99 (surface).
 const WAVES_BELOW: Case = Case {
     scene: "waves_below",
@@ -87,7 +87,7 @@ const WAVES_BELOW: Case = Case {
 };
 
 /// Flat water, a plank between the water and the floor, from under the water between them.
-/// Measured: surface 0.029 (the shadow's edges at half resolution), volumetric 0.017;
+/// Measured: surface 0.029 (the shadow's edges at half resolution), volumetric 0.018;
 /// reference seed to seed 0.0009 and 0.014.
 const THIN_OCCLUDER_BELOW: Case = Case {
     scene: "thin_occluder",
@@ -104,7 +104,8 @@ const THIN_OCCLUDER_BELOW: Case = Case {
 /// [`dispersion_from_below_matches_the_reference`] checks their colour too. Volumetric 0.052
 /// (worst block 0.15; seed to seed 0.006; GPU over reference 0.943 in all, R : B sums 1.0035
 /// against the reference's 1.0005), the same with one IOR for every channel (0.052,
-/// `Breakage::MonochromeBeams`). Before the hulls followed the rays past the waves' foci (the
+/// `Breakage::MonochromeBeams`); 0.017 since the compression ratio's cap is 16
+/// (`MAX_COMPRESSION`; it was 4). Before the hulls followed the rays past the waves' foci (the
 /// short wave focuses about 2.5 m down, above this floor) it was 0.213, 21 % too dark, blue,
 /// whose beams focus shallowest, most (R : B 1.016). From here the per-channel beams cannot
 /// be held to the reference: its red-blue layout is photon noise at this resolution
@@ -125,25 +126,27 @@ const DISPERSION_BELOW: Case = Case {
 /// refracted rays reach; the default view also sees the floor through the water body's open
 /// side, where the reference splats no surface caustics): the beams gathered along the
 /// refracted camera rays (`BeamGather`), one pass per channel from that channel's refracted
-/// mesh. Measured: volumetric 0.025 (worst block 0.15; seed to seed 0.003; 0.028 with one
+/// mesh. Measured: volumetric 0.0069 (worst block 0.038; seed to seed 0.003; 0.012 with one
 /// IOR for every channel: the block means hardly see the per-channel shafts, which
-/// [`SPLIT_CORRELATION`] checks); surface 0.078 (worst block 1.09 at the floor's right edge;
+/// [`SPLIT_CORRELATION`] checks; 0.025 while the compression ratio was capped at 4 rather
+/// than 16, `MAX_COMPRESSION`: the short waves focus sharply); surface 0.078 (worst block 1.09 at the floor's right edge;
 /// seed to seed 0.016; 1.6 % of the pixels left out): the caustics seen through the waves
 /// are gathered by reprojection from the straight half-resolution view, which shows as a
-/// sawtooth along the caustic lines. Tolerances: volumetric a little over twice the
-/// measured error, surface [`DEFAULT_ABOVE`]'s.
+/// sawtooth along the caustic lines. Tolerances: volumetric about three times the measured
+/// error (five seed-to-seed noises above it), surface [`DEFAULT_ABOVE`]'s.
 const DISPERSION_ABOVE: Case = Case {
     scene: "dispersion",
     camera: "above",
     tolerance: Tolerance {
         surface: 0.20,
-        volumetric: 0.06,
+        volumetric: 0.02,
     },
 };
 
 /// `tests/scenes/spot.toml`'s `below` preset: a spot 3 m above waves, from under the water at
 /// the pool's edge. Measured: surface 0.011 (0.024 at a 128^2 map, 0.0070 at 512^2, 0.0063
-/// at 1024^2), volumetric 0.0092 (0.036 before the hulls followed the rays past the waves'
+/// at 1024^2), volumetric 0.0078 (0.0092 with the compression ratio capped at 4 rather than
+/// 16, `MAX_COMPRESSION`; 0.036 before the hulls followed the rays past the waves'
 /// foci); seed to seed 0.0003 and 0.0041. Tolerances as
 /// [`WAVES_BELOW`]'s, whose error sources (half-resolution splat at caustic lines, beams
 /// through foci) it shares.
@@ -157,14 +160,14 @@ const SPOT_BELOW: Case = Case {
 /// pool as well as across the floor. Surface measured 0.163 over 140 blocks (worst 2.9): the
 /// pillars' narrow faces and shadows at half resolution, where the splat's depth tolerance
 /// lands the light of a lit face on the unlit one beside it; seed to seed 0.023 (the mirror
-/// image through the waves is noisy with 4 camera samples). Volumetric measured 0.040 (worst
-/// block 0.17); seed to seed about 0.02. It was 0.99 before step 1 culled the water under the
+/// image through the waves is noisy with 4 camera samples). Volumetric measured 0.020 (worst
+/// block 0.092); seed to seed about 0.02. It was 0.040 (worst block 0.17) while the
+/// compression ratio was capped at 4 rather than 16 (`MAX_COMPRESSION`). It was 0.99 before step 1 culled the water under the
 /// walls' shadow, 0.23 (worst block 0.50) before the medium in the mirror image was gathered
 /// along the reflected rays, 0.185 before the hulls followed the rays past the waves' foci,
 /// where clipping by the folded hulls lost the light (on `waves_below` 8.6 % at full wave
 /// height, the default ocean focuses harder), and 0.059 (worst block 0.66) before the hulls'
-/// eye rays ended at the surface the straight view sees (the pillars' silhouettes). What is
-/// left: the compression ratio is capped at the ocean's sharp foci (`MAX_COMPRESSION`). The
+/// eye rays ended at the surface the straight view sees (the pillars' silhouettes). The
 /// tolerance leaves 0.04, twice the seed-to-seed noise, above the measurement; the negative
 /// controls run on [`WAVES_BELOW`].
 const DEFAULT_BELOW: Case = Case {
@@ -172,7 +175,7 @@ const DEFAULT_BELOW: Case = Case {
     camera: "below",
     tolerance: Tolerance {
         surface: 0.25,
-        volumetric: 0.08,
+        volumetric: 0.06,
     },
 };
 
@@ -181,7 +184,8 @@ const DEFAULT_BELOW: Case = Case {
 /// rim, where the reflected caustics' half-resolution splat meets the wall's top edge); seed
 /// to seed 0.037 (the floor through the waves, 4 camera samples). Before the reference
 /// traced reflected caustics as the GPU does for this scene, 0.213. Volumetric measured
-/// 0.028 (worst block 0.20; contrast within 1 %) since the gather follows each beam's rays
+/// 0.030 (worst block 0.20; contrast within 1 %; 0.028 with the compression ratio capped at
+/// 4 rather than 16, `MAX_COMPRESSION`) since the gather follows each beam's rays
 /// past its foci as the hulls do (`beam_radiance`; 0.044 while it clipped the pieces cut at
 /// the foci by planes, which overlapped; 0.66 while the eye rays were straight: the bound
 /// fails that by far); the tolerance is [`WAVES_BELOW`]'s.
@@ -388,9 +392,10 @@ fn dispersion_from_below_matches_the_reference() {
 /// (`ChannelSplit` over 2x2 cells, each channel over its mean, so the per-channel Fresnel
 /// and `(n_air / n_water)^2` factors of the camera rays cancel and what is left is where
 /// each channel's beams put their light) in the dispersion case from above, and the largest
-/// relative difference of its chroma. Measured: correlation 0.71 (reference seeds 1 and 2
+/// relative difference of its chroma. Measured: correlation 0.81 (reference seeds 1 and 2
 /// against each other: 0.97, so the reference's layout is the dispersion's and not its
-/// noise), chroma 0.00475 against the reference's 0.00501 (-5 %; seed to seed 0.4 %); with
+/// noise), chroma 0.00528 against the reference's 0.00501 (+5 %; seed to seed 0.4 %; 0.71
+/// and -5 % with the compression ratio capped at 4 rather than 16); with
 /// one IOR for every channel (`Breakage::MonochromeBeams`, the beams before they were made
 /// per channel) 0 and 0, and red and blue swapped would correlate negatively. From below
 /// the reference's layout is noise ([`DISPERSION_BELOW`]).

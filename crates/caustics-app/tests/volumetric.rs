@@ -76,19 +76,19 @@ fn compare(
 const FLAT_TOLERANCE: f32 = 0.05;
 const FLAT_SUM_TOLERANCE: f32 = 0.02;
 
-/// The default FFT ocean: measured 0.0185 (worst block 0.20, at the pool's corners where
-/// the reference's fluence grid blurs the walls' shadow edges), image sums 1.003 of the
-/// reference's; beam foci are capped at `MAX_COMPRESSION`, the reference spreads them over
-/// its grid cells. Before the gather (straight rays, no Fresnel weight, air attenuating) it
+/// The default FFT ocean: measured 0.0199 (worst block 0.20, at the pool's corners where
+/// the reference's fluence grid blurs the walls' shadow edges), image sums 1.016 of the
+/// reference's; beam foci are capped at `MAX_COMPRESSION` (16; with 4, 0.0185 and 1.003),
+/// the reference spreads them over its grid cells. Before the gather (straight rays, no Fresnel weight, air attenuating) it
 /// measured 0.45; while the gather clipped the pieces of beams cut at their foci by planes
 /// (which overlapped), 0.0288 and sums 1.036. The negative controls measure: straight
-/// beams 0.355 (sum 0.35), beams twice 0.557 (sum 2.00).
+/// beams 0.354 (sum 0.35), beams twice 0.568 (sum 2.03).
 const WAVES_TOLERANCE: f32 = 0.08;
 const WAVES_SUM_TOLERANCE: f32 = 0.08;
 
-/// The `waves_below` view at half resolution and upsampled: measured 0.0247 with denoise
-/// off and 0.0318 with it on (0.0729 and 0.0769 while the hulls lost the light past the
-/// waves' foci). The bound is two thirds of frame_reference.rs's 0.15 for this case, which
+/// The `waves_below` view at half resolution and upsampled: measured 0.0147 with denoise
+/// off and 0.0246 with it on (0.0247 and 0.0318 with the compression ratio capped at 4
+/// rather than 16; 0.0729 and 0.0769 while the hulls lost the light past the waves' foci). The bound is two thirds of frame_reference.rs's 0.15 for this case, which
 /// also covers the beams' own bias under stronger waves.
 const BELOW_TOLERANCE: f32 = 0.10;
 

@@ -115,9 +115,11 @@ pub const MAX_CHORD_STEPS: u32 = 8;
 /// (1.016), 0.021 (1.020); `waves_below` from below (`frame_reference.rs`) 0.025 (0.981),
 /// 0.015 (0.994), 0.013 (0.997), with its waves twice as high 0.095 (0.884), 0.040
 /// (0.957), 0.026 (0.979); the default scene from below 0.059 (1.006) and 0.048 (1.026)
-/// with 4 and 16. Kept at 4 for now; a larger cap lowers the block errors from below, where
-/// the views cross the waves' sharper foci, for an image a little brighter from above.
-pub const MAX_COMPRESSION: f32 = 4.0;
+/// with 4 and 16 (before the hulls' eye rays ended at the surfaces seen; since, 0.040 and
+/// 0.020). 16: it halves the block errors from below, where the views cross the waves'
+/// sharper foci (the dispersion scene from above too, 0.025 to 0.0069), for an image 1.6 %
+/// brighter from above; the cost is the same.
+pub const MAX_COMPRESSION: f32 = 16.0;
 
 /// Where the water grid's vertices rest (`caustics_core::water`, "Grid layout"): vertex
 /// (i, j) at index `i + resolution * j`, rest position `origin + cell * (i, j)` in xz, mean

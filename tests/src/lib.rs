@@ -144,6 +144,7 @@ pub fn options(width: u32, height: u32, photons: u64, seed: u64) -> RenderOption
         seed,
         time: 0.0,
         bounce: false,
+        bounce_lobe: caustics_reference::BounceLobe::Diffuse,
         reflected: true,
         sampler: Sampler::Stratified,
         beam_stride: 1,

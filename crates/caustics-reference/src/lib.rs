@@ -9,7 +9,11 @@
 //! It estimates the same integrals as the GPU method independently:
 //! - Photons are traced from the light through the water surface (Fresnel-split into
 //!   reflected and refracted photons, TIR handled, per channel under dispersion) to the first
-//!   diffuse surface, with an optional diffuse bounce. Their water segments are beams.
+//!   diffuse surface, with an optional bounce. Their water segments are beams. The bounce is
+//!   diffuse ([`BounceLobe::Diffuse`], the physical default for the scenes' Lambertian
+//!   surfaces) or a mirror about the hit's shading normal ([`BounceLobe::Mirror`]), the
+//!   seed paper's one-bounce caustics map, so that the GPU's one-bounce splat and beams can be
+//!   checked against the reference at the same settings.
 //! - Light tracing: where the camera sees a surface or a stretch of water along a straight
 //!   line (no specular vertex on the camera side), each photon hit is connected to the
 //!   camera, and each beam is splatted into the image with equiangular samples towards the
@@ -56,8 +60,10 @@ pub struct RenderOptions {
     pub seed: u64,
     /// Frame time in seconds (water simulation and object animation).
     pub time: f32,
-    /// One diffuse bounce of caustic light.
+    /// One bounce of caustic light, with the lobe `bounce_lobe`.
     pub bounce: bool,
+    /// How the bounced light leaves the surface it met.
+    pub bounce_lobe: BounceLobe,
     /// Caustics from light reflected by the water surface.
     pub reflected: bool,
     /// How photon origins are sampled on the light.
@@ -68,6 +74,19 @@ pub struct RenderOptions {
     /// surface hit costs one ray, so this balances the noise of the volumetric and surface
     /// layers for the time spent.
     pub beam_stride: u64,
+}
+
+/// The direction a bounced photon leaves in; either way it carries flux * albedo.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum BounceLobe {
+    /// Cosine-distributed about the geometric normal: a Lambertian surface, the physical
+    /// default.
+    #[default]
+    Diffuse,
+    /// The incoming direction mirrored about the hit's shading normal, as the GPU's
+    /// one-bounce caustics map (the seed paper's) traces it: not physical for a diffuse
+    /// surface, but the oracle for that map's splat and beams.
+    Mirror,
 }
 
 /// Photon emission sampling.
@@ -93,6 +112,7 @@ impl RenderOptions {
             seed: r.seed,
             time,
             bounce: r.bounce,
+            bounce_lobe: BounceLobe::Diffuse,
             reflected: r.reflected,
             sampler: Sampler::Stratified,
             beam_stride: 4,
@@ -107,7 +127,7 @@ pub struct Layers {
     /// Light that reached a surface from the light without meeting the water surface.
     pub direct: ImageRgb,
     /// Light refracted or reflected by the water surface onto a surface (with the optional
-    /// diffuse bounce of that light).
+    /// bounce of that light).
     pub surface_caustics: ImageRgb,
     /// Light single-scattered in the underwater medium.
     pub volumetric: ImageRgb,

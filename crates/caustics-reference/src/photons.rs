@@ -8,8 +8,16 @@
 //! A photon that meets anything but the water first carries direct light, which camera paths
 //! compute exactly with shadow rays, so it is dropped here: every photon kept has met the
 //! water surface, which is what defines the caustics layers.
+//!
+//! With `RenderOptions::bounce`, a kept photon's first diffuse hit sends on one bounced photon
+//! with flux * albedo, traced on like any other (beams under water, Fresnel split at the
+//! water surface) but never bounced again. `BounceLobe::Diffuse` (the physical default)
+//! leaves cosine-distributed; `BounceLobe::Mirror` leaves along the incoming direction
+//! mirrored about the hit's shading normal, the GPU's one-bounce caustics map, so that its
+//! splat and one-bounce beams can be checked here at the same settings.
 
 use caustics_core::image::ImageRgb;
+use caustics_core::optics::reflect;
 use caustics_core::rng::Pcg32;
 use caustics_core::scene::Light;
 use glam::{Vec2, Vec3};
@@ -17,7 +25,7 @@ use rayon::prelude::*;
 
 use crate::camera::PinholeCamera;
 use crate::frame::{EPSILON, FrameScene, MASK_ALL};
-use crate::{Progress, RenderOptions, Sampler, accumulate, black};
+use crate::{BounceLobe, Progress, RenderOptions, Sampler, accumulate, black};
 
 /// Photons per work item: each item has its own random stream and its own splat images.
 const CHUNK: u64 = 16_384;
@@ -420,10 +428,23 @@ impl Tracer<'_> {
         }
         if self.options.bounce && !s.bounced {
             let flux = flux_end * albedo;
-            if flux.max_element() > self.min_flux {
+            let dir = match self.options.bounce_lobe {
+                BounceLobe::Diffuse => Some(cosine_direction(normal, rng.next_vec2())),
+                BounceLobe::Mirror => mirror_direction(s.dir, hit.shading_normal, normal),
+            };
+            if let Some(dir) = dir
+                && flux.max_element() > self.min_flux
+            {
+                // Both lobes leave on the side of the facet the photon came from
+                // (`dir . normal > 0`, which `mirror_direction` guarantees), so the diffuse
+                // bounce's origin, EPSILON off the facet along that normal, starts the ray
+                // clear of the triangle it leaves at any exit angle. The GPU's one-bounce ray
+                // starts at the hit and skips `secondary_ray_offset` along itself instead,
+                // which at a grazing exit is only that times the exit cosine off the plane;
+                // the two starting points differ by about 1e-4 m.
                 stack.push(State {
                     origin: hit.position + normal * EPSILON,
-                    dir: cosine_direction(normal, rng.next_vec2()),
+                    dir,
                     flux,
                     bounced: true,
                     ..s
@@ -616,10 +637,346 @@ pub(crate) fn splat_tent(image: &mut ImageRgb, p: Vec2, value: Vec3) {
     }
 }
 
+/// The mirror bounce of a photon travelling along `incoming` that met a surface with the
+/// interpolated normal `shading` and the geometric normal `facing` (unit, on the side the
+/// photon came from): `incoming` reflected about the shading normal turned to that side, as
+/// the GPU's one-bounce map reflects it (`caustics_map_cpu`; the sign of the normal does not
+/// change a reflection). `None` where interpolation tilts the shading normal so far that the
+/// mirror direction points into the surface: an opaque surface sends no light there (the
+/// GPU's ray there starts into the surface, and its light is lost or leaks through).
+pub(crate) fn mirror_direction(incoming: Vec3, shading: Vec3, facing: Vec3) -> Option<Vec3> {
+    let n = if shading.dot(incoming) > 0.0 {
+        -shading
+    } else {
+        shading
+    };
+    let r = reflect(incoming, n).normalize();
+    (r.dot(facing) > 0.0).then_some(r)
+}
+
 /// A cosine-distributed unit direction about unit `n`.
 pub(crate) fn cosine_direction(n: Vec3, u: Vec2) -> Vec3 {
     let r = u.x.sqrt();
     let phi = std::f32::consts::TAU * u.y;
     let [a, b] = orthonormal_basis(n);
     (a * (r * phi.cos()) + b * (r * phi.sin()) + n * (1.0 - u.x).max(0.0).sqrt()).normalize()
+}
+
+#[cfg(test)]
+mod tests {
+    use std::sync::Arc;
+
+    use caustics_core::medium::Medium;
+    use caustics_core::mesh::Mesh;
+    use caustics_core::phase::PhaseFunction;
+    use caustics_core::scene::{
+        Camera, Environment, Light, Object, ObjectPart, RenderSettings, Scene, SurfaceKind,
+        Transform, Water,
+    };
+    use glam::Affine3A;
+
+    use super::*;
+
+    const E: Vec3 = Vec3::new(1000.0, 800.0, 600.0);
+    const ALBEDO: Vec3 = Vec3::new(0.8, 0.6, 0.4);
+    const ABSORPTION: Vec3 = Vec3::new(0.1, 0.2, 0.4);
+    const N_WATER: f64 = 1.33;
+    /// Sun elevation in degrees (incidence 40 degrees on the flat water), travelling +x.
+    const ELEVATION: f64 = 50.0;
+    /// Floor tile depth, ceiling height, tile half-size (metres).
+    const DEPTH: f64 = 0.5;
+    const HEIGHT: f64 = 0.5;
+    const HALF: f64 = 0.1;
+
+    /// Unpolarised Fresnel reflectance written out again, independently of caustics-core.
+    fn fresnel(cos_i: f64, n1: f64, n2: f64) -> f64 {
+        let sin_t = n1 / n2 * (1.0 - cos_i * cos_i).max(0.0).sqrt();
+        if sin_t >= 1.0 {
+            return 1.0;
+        }
+        let cos_t = (1.0 - sin_t * sin_t).sqrt();
+        let rs = (n1 * cos_i - n2 * cos_t) / (n1 * cos_i + n2 * cos_t);
+        let rp = (n2 * cos_i - n1 * cos_t) / (n2 * cos_i + n1 * cos_t);
+        0.5 * (rs * rs + rp * rp)
+    }
+
+    /// A horizontal square of half-size `half` at `centre`, facing up, with the vertex normal
+    /// `normal` everywhere (flat geometry, possibly tilted shading).
+    fn tile(centre: Vec3, half: f32, normal: Vec3, albedo: Vec3) -> Object {
+        let h = half;
+        let positions = vec![
+            Vec3::new(-h, 0.0, -h),
+            Vec3::new(h, 0.0, -h),
+            Vec3::new(h, 0.0, h),
+            Vec3::new(-h, 0.0, h),
+        ];
+        let mesh = Mesh::new(
+            "tile",
+            positions,
+            Some(vec![normal; 4]),
+            Some(vec![0, 3, 2, 0, 2, 1]),
+        )
+        .unwrap();
+        Object {
+            source: "tile".into(),
+            parts: vec![ObjectPart {
+                mesh: Arc::new(mesh),
+                local: Affine3A::IDENTITY,
+                albedo,
+            }],
+            transform: Transform {
+                translation: centre,
+                ..Transform::default()
+            },
+            animation: None,
+        }
+    }
+
+    /// Flat water 2 x 2 m at y = 0 in an absorbing medium, no floor but one small tile of
+    /// albedo ALBEDO at depth DEPTH under the middle, and (when `ceiling`) a wide ceiling at
+    /// HEIGHT on the +x side that the sun's light to the tile passes by.
+    fn tile_scene(tile_normal: Vec3, ceiling: bool) -> Scene {
+        let e = (ELEVATION as f32).to_radians();
+        let mut objects = vec![tile(
+            Vec3::new(0.0, -DEPTH as f32, 0.0),
+            HALF as f32,
+            tile_normal,
+            ALBEDO,
+        )];
+        if ceiling {
+            // x in [0.3, 3.3]: its shadow on the water starts at x = 0.72, past the light
+            // that reaches the tile (it enters at x in [-0.38, -0.18]).
+            objects.push(tile(
+                Vec3::new(1.8, HEIGHT as f32, 0.0),
+                1.5,
+                Vec3::Y,
+                Vec3::splat(0.5),
+            ));
+        }
+        Scene {
+            camera: Camera {
+                position: Vec3::new(0.0, 1.0, -0.5),
+                look_at: Vec3::ZERO,
+                fov_y_deg: 40.0,
+            },
+            camera_presets: Vec::new(),
+            light: Light::Directional {
+                direction: Vec3::new(e.cos(), -e.sin(), 0.0),
+                irradiance: E,
+            },
+            water: Water {
+                height: 0.0,
+                center: Vec2::ZERO,
+                size: Vec2::splat(2.0),
+                resolution: 8,
+                ior: Vec3::splat(N_WATER as f32),
+                surface: SurfaceKind::Flat,
+                time: 0.0,
+            },
+            medium: Medium {
+                scattering: Vec3::ZERO,
+                absorption: ABSORPTION,
+                phase: PhaseFunction::Isotropic,
+            },
+            objects,
+            render: RenderSettings::default(),
+            environment: Environment::default(),
+            source: None,
+        }
+    }
+
+    fn trace_scene(scene: &Scene, lobe: BounceLobe, photons: u64) -> Traced {
+        let options = RenderOptions {
+            width: 8,
+            height: 8,
+            photons,
+            kernel_radius: 0.0,
+            samples_per_pixel: 1,
+            seed: 7,
+            time: 0.0,
+            bounce: true,
+            bounce_lobe: lobe,
+            reflected: false,
+            sampler: Sampler::Stratified,
+            beam_stride: 1,
+        };
+        let frame = FrameScene::build(scene, 0.0);
+        let cam = PinholeCamera::new(&scene.camera, options.width, options.height).unwrap();
+        let callback = |_: f64| {};
+        let progress = Progress::new(photons, &callback);
+        trace(&frame, &cam, &options, &progress)
+    }
+
+    /// The flat-water geometry: (cos and sin of the refracted angle from the vertical,
+    /// Fresnel transmittance at that pair of angles, path length between water and tile).
+    fn flat_path() -> (f64, f64, f64, f64) {
+        let cos_i = (90.0 - ELEVATION).to_radians().cos();
+        let sin_t = (1.0 - cos_i * cos_i).sqrt() / N_WATER;
+        let cos_t = (1.0 - sin_t * sin_t).sqrt();
+        // Fresnel is the same both ways across the interface at conjugate angles.
+        let t = 1.0 - fresnel(cos_i, 1.0, N_WATER);
+        (cos_t, sin_t, t, DEPTH / cos_t)
+    }
+
+    fn extinction(length: f64) -> Vec3 {
+        (-ABSORPTION * length as f32).exp()
+    }
+
+    fn relative_error(got: Vec3, want: Vec3) -> f32 {
+        ((got - want) / want).abs().max_element()
+    }
+
+    /// Sun at 50 degrees through flat water onto a floor tile of albedo a at depth D, a
+    /// ceiling above the water on the far side. The mirror bounce is a parallel bundle that
+    /// keeps the tile's horizontal cross-section: it lands on the ceiling as the tile's
+    /// square shifted by D tan(theta_t) + H / tan(elevation) along +x, with irradiance
+    /// E cos(theta_i) T_in exp(-sigma_t L) a exp(-sigma_t L) T_out. A diffuse bounce spreads
+    /// the same flux over the whole ceiling, so only a small part lands in that square.
+    #[test]
+    fn mirror_bounce_lands_where_and_as_bright_as_the_mirror_predicts() {
+        let (cos_t, sin_t, t, length) = flat_path();
+        let cos_i = (90.0 - ELEVATION).to_radians().cos();
+        let area = (2.0 * HALF) * (2.0 * HALF);
+        let tile_irradiance = E * (cos_i * t) as f32 * extinction(length);
+        let ceiling_irradiance = tile_irradiance * ALBEDO * extinction(length) * t as f32;
+        let shift = DEPTH * sin_t / cos_t + HEIGHT / ELEVATION.to_radians().tan();
+        let centre = Vec3::new(shift as f32, HEIGHT as f32, 0.0);
+        let in_square = |p: Vec3| {
+            (p.x - centre.x).abs() <= HALF as f32 + 1e-3 && p.z.abs() <= HALF as f32 + 1e-3
+        };
+
+        let scene = tile_scene(Vec3::Y, true);
+        let photons = 400_000;
+        let mirror = trace_scene(&scene, BounceLobe::Mirror, photons);
+        let on_tile: Vec<&SurfaceHit> = mirror.hits.iter().filter(|h| h.under_water).collect();
+        let on_ceiling: Vec<&SurfaceHit> = mirror.hits.iter().filter(|h| !h.under_water).collect();
+        let tile_flux: Vec3 = on_tile.iter().map(|h| h.flux).sum();
+        let tile_error = relative_error(tile_flux / area as f32, tile_irradiance);
+        eprintln!(
+            "tile: {} hits, irradiance {} want {tile_irradiance} (error {tile_error:.4})",
+            on_tile.len(),
+            tile_flux / area as f32
+        );
+        assert!(tile_error < 0.01, "tile irradiance off by {tile_error}");
+
+        assert!(
+            !on_ceiling.is_empty(),
+            "the mirror bounce reaches the ceiling"
+        );
+        let outside = on_ceiling.iter().filter(|h| !in_square(h.position)).count();
+        assert_eq!(
+            outside, 0,
+            "mirror-bounced hits outside the predicted square"
+        );
+        let ceiling_flux: Vec3 = on_ceiling.iter().map(|h| h.flux).sum();
+        let mean = on_ceiling
+            .iter()
+            .map(|h| h.position * h.flux.x)
+            .sum::<Vec3>()
+            / ceiling_flux.x;
+        let offset = (mean - centre).length();
+        let got = ceiling_flux / area as f32;
+        let error = relative_error(got, ceiling_irradiance);
+        // The bounce's own factor a exp(-sigma_t L) T_out is deterministic per photon.
+        let ratio_error = relative_error(
+            ceiling_flux / tile_flux,
+            ALBEDO * extinction(length) * t as f32,
+        );
+        eprintln!(
+            "mirror ceiling: {} hits, centroid {mean} want {centre} (off {offset:.2e} m), \
+             irradiance {got} want {ceiling_irradiance} (error {error:.4}), \
+             ceiling / tile flux error {ratio_error:.2e}",
+            on_ceiling.len()
+        );
+        assert!(offset < 2e-3, "centroid off by {offset} m");
+        assert!(error < 0.02, "ceiling irradiance off by {error}");
+        assert!(ratio_error < 1e-3, "bounce factor off by {ratio_error}");
+
+        // The bounced beams all run up along the mirror direction, from the tile, carrying
+        // a times the tile's flux.
+        let mirror_dir = Vec3::new(sin_t as f32, cos_t as f32, 0.0);
+        let up: Vec<&Beam> = mirror.beams.iter().filter(|b| b.dir.y > 0.0).collect();
+        let worst = up
+            .iter()
+            .map(|b| (b.dir - mirror_dir).length())
+            .fold(0.0f32, f32::max);
+        let beam_flux: Vec3 = up.iter().map(|b| b.flux).sum();
+        let beam_error = relative_error(beam_flux, tile_flux * ALBEDO);
+        eprintln!(
+            "mirror beams: {} up, worst direction error {worst:.2e}, flux error {beam_error:.2e}",
+            up.len()
+        );
+        assert_eq!(up.len(), on_tile.len(), "one bounced beam per tile hit");
+        assert!(worst < 1e-5, "a bounced beam left off the mirror direction");
+        assert!(beam_error < 1e-4, "bounced beams carry a x tile flux");
+        assert!(
+            up.iter()
+                .all(|b| (b.origin.y + DEPTH as f32).abs() < 1e-3 && b.t0 == 0.0),
+            "bounced beams start at the tile"
+        );
+
+        // Negative control: the diffuse bounce sends most of the light elsewhere.
+        let diffuse = trace_scene(&scene, BounceLobe::Diffuse, photons);
+        let (inside, all) = diffuse.hits.iter().filter(|h| !h.under_water).fold(
+            (Vec3::ZERO, Vec3::ZERO),
+            |(i, a), h| {
+                let f = h.flux;
+                (if in_square(h.position) { i + f } else { i }, a + f)
+            },
+        );
+        let fraction = (inside / area as f32 / ceiling_irradiance).x;
+        eprintln!(
+            "diffuse ceiling: flux {all}, in the mirror square {:.4} of the mirror prediction",
+            fraction
+        );
+        assert!(all.x > 0.0, "the diffuse bounce reaches the ceiling too");
+        assert!(
+            fraction < 0.2,
+            "the diffuse bounce concentrated {fraction} of the mirror prediction in its square"
+        );
+    }
+
+    /// A flat tile with shading normals tilted away from its facet: the mirror follows the
+    /// shading normal (as the GPU's one-bounce map does), and is dropped where that sends
+    /// it into the surface.
+    #[test]
+    fn mirror_bounce_follows_the_shading_normal() {
+        let (cos_t, sin_t, _, _) = flat_path();
+        let incoming = Vec3::new(sin_t as f32, -cos_t as f32, 0.0);
+        let photons = 50_000;
+        let mut primary_hits = None;
+        for (tilt_deg, leaves) in [(10.0f32, true), (-10.0, true), (40.0, false)] {
+            let a = tilt_deg.to_radians();
+            let n = Vec3::new(a.sin(), a.cos(), 0.0);
+            let want = incoming - 2.0 * incoming.dot(n) * n;
+            assert_eq!(want.y > 0.0, leaves, "test setup: tilt {tilt_deg}");
+            let traced = trace_scene(&tile_scene(n, false), BounceLobe::Mirror, photons);
+            let tile_hits = traced.hits.iter().filter(|h| h.under_water).count();
+            let up: Vec<&Beam> = traced.beams.iter().filter(|b| b.dir.y > 0.0).collect();
+            let worst = up
+                .iter()
+                .map(|b| (b.dir - want).length())
+                .fold(0.0f32, f32::max);
+            eprintln!(
+                "tilt {tilt_deg}: {tile_hits} tile hits, {} bounced beams, worst direction \
+                 error {worst:.2e}",
+                up.len()
+            );
+            // The shading normal changes nothing before the bounce. At a tilt of 10 degrees
+            // no bounced light returns to the tile (what the water reflects back down lands
+            // 1.3 m away), so its count is the photons that reached the tile; at -10 degrees
+            // the bounce rises almost vertically and part of it is reflected back onto it.
+            let primary = *primary_hits.get_or_insert(tile_hits);
+            assert!(primary > 0);
+            if leaves {
+                assert_eq!(up.len(), primary, "tilt {tilt_deg}: one bounce per hit");
+                assert!(worst < 1e-5, "tilt {tilt_deg}: off the shading mirror");
+            } else {
+                assert!(up.is_empty(), "tilt {tilt_deg}: a bounce into the surface");
+                // A mirror into the surface, were it traced, would hit the tile again at
+                // once.
+                assert_eq!(tile_hits, primary, "tilt {tilt_deg}: the bounce is dropped");
+            }
+        }
+    }
 }

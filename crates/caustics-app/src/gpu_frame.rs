@@ -807,7 +807,9 @@ impl GpuRenderer {
                         ior: beam_ior,
                         mask: MASK_OBJECTS,
                         shadow_culling: true,
+                        bounce: None,
                     },
+                    attributes: None,
                 },
             )
             .map_err(|e| pass_err("step 1")(&e))?;

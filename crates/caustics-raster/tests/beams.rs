@@ -131,6 +131,7 @@ fn lit_mesh_with_ior(surface: SurfaceKind, light: Light, resolution: u32, ior: V
         ior,
         mask: 2,
         shadow_culling: false,
+        bounce: None,
     };
     let refracted = refracted_mesh_cpu(&scene, &vertices, &indices, &params);
     Mesh {

@@ -29,9 +29,9 @@ use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{Context, MemoryLocation, TraceBackend, vk};
 use caustics_raster::light_view::LightView;
 use caustics_trace::workloads::{
-    CausticsMapFlags, CausticsMapParams, CausticsMapResult, CausticsMapTrace, RefractedMesh,
-    RefractedMeshInputs, RefractedMeshParams, RefractedMeshResult, SceneAttributes, Toward,
-    Visibility, WorkloadError, caustics_map_cpu, refracted_mesh_cpu, visibility_cpu,
+    BounceParams, CausticsMapFlags, CausticsMapParams, CausticsMapResult, CausticsMapTrace,
+    RefractedMesh, RefractedMeshInputs, RefractedMeshParams, RefractedMeshResult, SceneAttributes,
+    Toward, Visibility, WorkloadError, caustics_map_cpu, refracted_mesh_cpu, visibility_cpu,
 };
 use caustics_trace::{
     CpuScene, InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, object_instances,
@@ -39,6 +39,9 @@ use caustics_trace::{
 use glam::{Affine3A, DVec3, Vec2, Vec3, Vec4};
 
 const MASK_OBJECTS: u32 = 2;
+/// The water surface's bit where a test puts it in the traced scene (for bounce rays that
+/// stop at it from below).
+const MASK_WATER: u32 = 1;
 
 /// A tracer for every GPU backend the device has, in preference order; a backend the
 /// device advertises but cannot make fails the test.
@@ -377,28 +380,287 @@ fn check_refracted_mesh(
         indices,
         params,
     );
+    assert_eq!(
+        want.bounce.is_some(),
+        params.bounce.is_some(),
+        "{name}: twin bounce"
+    );
+    let attributes = SceneAttributes::new(ctx, instances).unwrap();
     let mut workload = RefractedMesh::new(ctx).unwrap();
     for tracer in gpu_tracers(ctx, instances) {
         let got = workload
-            .run(tracer.as_ref(), vertices, indices, params)
-            .unwrap_or_else(|e| panic!("{name} {}: {e}", tracer.backend()));
-        assert_eq!(got.channels, want.channels, "{name}: channels");
-        for c in 0..want.channels {
-            assert_meshes_agree(
-                &format!(
-                    "{name} [{}] channel {c} of {}",
-                    tracer.backend(),
-                    want.channels
-                ),
+            .run(
+                tracer.as_ref(),
+                Some(&attributes),
                 vertices,
                 indices,
-                &params.light,
-                &got.channel(c),
-                &want.channel(c),
+                params,
+            )
+            .unwrap_or_else(|e| panic!("{name} {}: {e}", tracer.backend()));
+        assert_eq!(got.channels, want.channels, "{name}: channels");
+        assert_eq!(
+            got.bounce.is_some(),
+            want.bounce.is_some(),
+            "{name}: bounce"
+        );
+        for c in 0..want.channels {
+            let name = format!(
+                "{name} [{}] channel {c} of {}",
+                tracer.backend(),
+                want.channels
             );
+            let (got, want) = (got.channel(c), want.channel(c));
+            assert_meshes_agree(&name, vertices, indices, &params.light, &got, &want);
+            if want.bounce.is_some() {
+                assert_bounces_agree(&name, indices, &got, &want);
+            }
         }
     }
     want
+}
+
+/// A bounce record that was traced and hit: a hit, or a shadowed refracted vertex's bounce
+/// hit (which keeps its geometry).
+fn bounce_landed(r: &RefractedVertex) -> bool {
+    r.is_hit() || r.status() == Some(Status::Shadowed)
+}
+
+/// The bottom triangle of a bounce beam relative to its first corner, from the top corners
+/// (refracted hits) and the bounce rays, in f64.
+fn bounce_landed_triangle(top: &[DVec3; 3], rays: &[DVec3; 3]) -> [DVec3; 3] {
+    [
+        DVec3::ZERO,
+        (top[1] - top[0]) + (rays[1] - rays[0]),
+        (top[2] - top[0]) + (rays[2] - rays[0]),
+    ]
+}
+
+/// The bar for step 1's one-bounce mesh, one channel (GPU `got`, twin `want`), the same as
+/// the refracted mesh's where it applies:
+/// - the same status and transmittance (1e-5) on every vertex whose refracted ray hit the
+///   same primitive on both sides (one that hit another primitive bounces elsewhere; those
+///   are already held to 0.1 % by the refracted mesh's bar);
+/// - bounce directions within 1e-5; same ids on >= 99.9 % of the bounces; where they agree,
+///   the distance within 1e-4 of the whole path from the water (as the one-bounce caustics
+///   map: the bounce starts where each side's refracted ray landed) and the position within
+///   1e-4 of its magnitude; a bounce without a hit keeps its origin (w = 0);
+/// - ratios: the GPU's against caustics-core's compression_ratio_of_rays of its own corners
+///   within 1e-4 (plus the f32 rounding of slivers), and against the twin within 1e-4 plus
+///   the change the corners' measured disagreement can cause in the top and bottom areas.
+fn assert_bounces_agree(
+    name: &str,
+    indices: &[u32],
+    got: &RefractedMeshResult,
+    want: &RefractedMeshResult,
+) -> BounceTally {
+    let (gb, wb) = (got.bounce.as_ref().unwrap(), want.bounce.as_ref().unwrap());
+    assert_eq!(
+        gb.vertices.len(),
+        want.vertices.len(),
+        "{name}: bounce vertices"
+    );
+    assert_eq!(
+        gb.ratios.len(),
+        want.ratios.len(),
+        "{name}: bounce triangles"
+    );
+    let mut t = BounceTally::default();
+    // Vertices whose bounce the two sides may place differently: another refracted primitive,
+    // or another bounce primitive.
+    let mut differ = vec![false; want.vertices.len()];
+    for (i, (g, w)) in gb.vertices.iter().zip(&wb.vertices).enumerate() {
+        let describe = || {
+            format!(
+                "{name}: bounce of vertex {i}\n gpu {g:?} at {:?}\n cpu {w:?} at {:?}\n refracted \
+                 gpu {:?}\n refracted cpu {:?}",
+                gb.positions[i], wb.positions[i], got.vertices[i], want.vertices[i]
+            )
+        };
+        let (gr, wr) = (&got.vertices[i], &want.vertices[i]);
+        if traced(wr) && (gr.instance, gr.primitive) != (wr.instance, wr.primitive) {
+            differ[i] = true;
+            t.inherited += 1;
+            continue;
+        }
+        t.vertices += 1;
+        assert_eq!(g.status(), w.status(), "{}", describe());
+        assert!(
+            (g.transmittance - w.transmittance).abs() <= 1e-5,
+            "{}",
+            describe()
+        );
+        if w.status() != Some(Status::NoBounce) {
+            assert_eq!(g.transmittance, gr.transmittance, "{}: carried", describe());
+        }
+        t.max_direction_error = t.max_direction_error.max(
+            (Vec3::from(g.direction) - Vec3::from(w.direction))
+                .abs()
+                .max_element(),
+        );
+        assert!(vec_close(g.direction, w.direction, 1e-5), "{}", describe());
+        let (gp, wp) = (Vec4::from(gb.positions[i]), Vec4::from(wb.positions[i]));
+        assert_eq!(gp.w, wp.w, "{}: validity", describe());
+        let scale = wp.truncate().abs().max_element().max(1.0);
+        if !bounce_landed(w) {
+            // No bounce hit: the origin, which is the refracted hit (within its bar) or the
+            // water vertex (exactly).
+            if w.status() == Some(Status::NoBounce) {
+                assert_eq!(g, w, "{}", describe());
+                assert_eq!(gp, wp, "{}: keeps the water vertex", describe());
+            } else {
+                assert_eq!((g.distance, g.instance, g.primitive), (0.0, NO_HIT, NO_HIT));
+                assert!(
+                    (gp - wp).abs().max_element() <= 1e-4 * scale,
+                    "{}: keeps the refracted hit",
+                    describe()
+                );
+            }
+            continue;
+        }
+        t.hits += 1;
+        if (g.instance, g.primitive) != (w.instance, w.primitive) {
+            t.id_mismatches += 1;
+            differ[i] = true;
+            continue;
+        }
+        let path = w.distance + wr.distance;
+        assert!(
+            (g.distance - w.distance).abs() <= 1e-4 * path,
+            "{}: distance (path {path})",
+            describe()
+        );
+        t.max_distance_error = t
+            .max_distance_error
+            .max((g.distance - w.distance).abs() / path);
+        assert!(
+            (gp - wp).abs().max_element() <= 1e-4 * scale,
+            "{}: position {gp} vs {wp}",
+            describe()
+        );
+    }
+    fn corner(r: &RefractedMeshResult, v: u32) -> (Vec3, Vec3, &RefractedVertex) {
+        let b = r.bounce.as_ref().unwrap();
+        (
+            Vec4::from(r.positions[v as usize]).truncate(),
+            Vec3::from(r.vertices[v as usize].direction),
+            &b.vertices[v as usize],
+        )
+    }
+    for (tri, (g, w)) in gb.ratios.iter().zip(&wb.ratios).enumerate() {
+        let corners: [u32; 3] = indices[3 * tri..3 * tri + 3].try_into().unwrap();
+        let gc = corners.map(|v| corner(got, v));
+        let valid = gc.iter().all(|c| bounce_landed(c.2));
+        // (1) The formula on the GPU's own corners.
+        if valid {
+            let incoming = gc[0].1 + gc[1].1 + gc[2].1;
+            let formula = compression_ratio_of_rays(
+                gc.map(|c| c.0),
+                gc.map(|c| Vec3::from(c.2.direction)),
+                gc.map(|c| c.2.distance),
+                incoming.normalize_or_zero(),
+            );
+            let top = gc.map(|c| c.0.as_dvec3());
+            let rays = gc.map(|c| Vec3::from(c.2.direction).as_dvec3() * c.2.distance as f64);
+            let allowed = 1e-4
+                + 8.0
+                    * f64::from(f32::EPSILON)
+                    * (sliver(&bounce_landed_triangle(&top, &rays)) + sliver(&top));
+            let error = (*g as f64 - formula as f64).abs() / (formula as f64).max(1e-30);
+            assert!(
+                error <= allowed,
+                "{name}: bounce triangle {tri} ratio {g}, formula {formula}: {error:.2e} > \
+                 {allowed:.2e}"
+            );
+            t.max_formula_error = t.max_formula_error.max(error as f32);
+        } else {
+            assert_eq!(
+                *g, 0.0,
+                "{name}: bounce triangle {tri} with an invalid corner"
+            );
+        }
+        // (2) Against the twin, where every corner agrees.
+        if corners.iter().any(|&v| differ[v as usize]) {
+            t.skipped += 1;
+            continue;
+        }
+        assert_eq!(
+            *g == 0.0,
+            *w == 0.0,
+            "{name}: bounce triangle {tri} ratio {g} vs {w}"
+        );
+        if *w == 0.0 {
+            continue;
+        }
+        let wc = corners.map(|v| corner(want, v));
+        let top = wc.map(|c| c.0.as_dvec3());
+        let rays = wc.map(|c| Vec3::from(c.2.direction).as_dvec3() * c.2.distance as f64);
+        let bottom = bounce_landed_triangle(&top, &rays);
+        // Each area moves by up to perimeter * delta / 2 when its corners move by delta.
+        let conditioning = |tri: &[DVec3; 3], delta: f64| {
+            let area = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).length();
+            let perimeter = (tri[1] - tri[0]).length()
+                + (tri[2] - tri[1]).length()
+                + (tri[0] - tri[2]).length();
+            perimeter * delta / (2.0 * area) + 8.0 * f64::from(f32::EPSILON) * sliver(tri)
+        };
+        let max_delta = |f: &dyn Fn(&RefractedMeshResult, u32) -> DVec3| {
+            corners
+                .iter()
+                .map(|&v| (f(got, v) - f(want, v)).abs().max_element())
+                .fold(0.0, f64::max)
+        };
+        let top_delta =
+            max_delta(&|r, v| Vec4::from(r.positions[v as usize]).truncate().as_dvec3());
+        let bottom_delta = max_delta(&|r, v| {
+            let b = &r.bounce.as_ref().unwrap().vertices[v as usize];
+            Vec4::from(r.positions[v as usize]).truncate().as_dvec3()
+                + Vec3::from(b.direction).as_dvec3() * b.distance as f64
+        });
+        let scale = top
+            .iter()
+            .map(|p| p.abs().max_element())
+            .fold(1.0, f64::max);
+        let rounding = 4e-7 * scale;
+        let allowed = 1e-4
+            + conditioning(&top, top_delta + rounding)
+            + conditioning(&bottom, bottom_delta + rounding);
+        let error = (*g as f64 - *w as f64).abs() / (*w as f64);
+        assert!(
+            error <= allowed,
+            "{name}: bounce triangle {tri} ratio {g} vs {w}: {error:.2e} > {allowed:.2e} allowed"
+        );
+        if error > 1e-4 {
+            t.conditioned += 1;
+        }
+        t.max_ratio_error = t.max_ratio_error.max(error as f32);
+        t.ratios += 1;
+    }
+    eprintln!("{name} one-bounce: {t:?}");
+    assert!(
+        t.id_mismatches as f64 <= 0.001 * want.vertices.len() as f64,
+        "{name}: {} bounces hit other primitives",
+        t.id_mismatches
+    );
+    t
+}
+
+/// Counts of one bounce comparison, printed for the record.
+#[derive(Default, Debug)]
+struct BounceTally {
+    /// Vertices compared (their refracted rays agree).
+    vertices: usize,
+    /// Vertices skipped because their refracted rays hit other primitives.
+    inherited: usize,
+    hits: usize,
+    id_mismatches: usize,
+    max_direction_error: f32,
+    max_distance_error: f32,
+    /// Non-zero ratios compared with the twin, and those skipped for a differing corner.
+    ratios: usize,
+    skipped: usize,
+    conditioned: usize,
+    max_formula_error: f32,
+    max_ratio_error: f32,
 }
 
 /// Runs step 3 on every GPU backend and compares each with the twin; returns the twin's.
@@ -540,6 +802,7 @@ fn flat_water_over_a_floor(ctx: &Arc<Context>, name: &str, offset: Vec3) {
         ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
+        bounce: None,
     };
     let mesh = check_refracted_mesh(ctx, name, &instances, &vertices, &indices, &params);
     let (t_dir, transmittance) = analytic_refraction(sun_dir, 1.33);
@@ -654,6 +917,7 @@ fn wavy_water_over_the_default_scene_refracts_like_the_twin() {
         ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
+        bounce: None,
     };
     let mesh = check_refracted_mesh(&ctx, "wavy sun", &instances, &vertices, &indices, &sun);
     // Waves focus and spread the light: ratios on both sides of the flat value |sun.y|.
@@ -669,6 +933,7 @@ fn wavy_water_over_the_default_scene_refracts_like_the_twin() {
         ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
+        bounce: None,
     };
     check_refracted_mesh(&ctx, "wavy spot", &instances, &vertices, &indices, &spot);
     assert_clean(Arc::into_inner(ctx).unwrap());
@@ -755,6 +1020,7 @@ fn shadow_culling_marks_the_water_the_walls_shade() {
         ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: true,
+        bounce: None,
     };
     let culled = check_refracted_mesh(
         &ctx,
@@ -830,6 +1096,7 @@ fn dispersion_refracts_one_mesh_per_channel() {
         ior,
         mask: MASK_OBJECTS,
         shadow_culling: true,
+        bounce: None,
     };
     assert_eq!(params.channels(), 3);
     assert_eq!(
@@ -946,6 +1213,256 @@ fn dispersion_refracts_one_mesh_per_channel() {
     assert_clean(Arc::into_inner(ctx).unwrap());
 }
 
+/// The water grid as a traced instance (bit [`MASK_WATER`]).
+fn water_instance(grid: &WaterGrid) -> InstanceDesc {
+    InstanceDesc {
+        mesh: Arc::new(grid.to_mesh("water")),
+        transform: Affine3A::IDENTITY,
+        mask: MASK_WATER,
+    }
+}
+
+fn bounce_count(mesh: &RefractedMeshResult, status: Status) -> usize {
+    mesh.bounce
+        .as_ref()
+        .unwrap()
+        .vertices
+        .iter()
+        .filter(|r| r.status() == Some(status))
+        .count()
+}
+
+/// Step 1's one-bounce rays under flat water over a floor, the water in the traced scene:
+/// each bounce leaves the floor along the refracted direction mirrored (upward) and meets the
+/// water from below, at the mirror image of the refracted path, or leaves past the water's
+/// edge and misses; where a triangle's corners all meet the water, the bounce beam's bottom
+/// is a copy of its top, so its ratio is the top's share of area across the refracted light,
+/// |t.y|. Without the water's bit every bounce misses. GPU against the twin on every backend.
+#[test]
+fn one_bounce_rays_off_the_floor_stop_at_the_water() {
+    let ctx = Arc::new(validated_context());
+    let depth = 2.0;
+    let water = flat_water(Vec2::ZERO, 0.0, 4.0, 17);
+    let grid = water::generate(&water, 0.0);
+    let (vertices, indices) = grid_mesh(&grid);
+    let mut instances = floor(Vec3::ZERO, -depth);
+    instances.push(water_instance(&grid));
+    let sun_dir = sun(50.0, 30.0);
+    let params = RefractedMeshParams {
+        light: LightDesc::directional(sun_dir),
+        ior: Vec3::splat(1.33),
+        mask: MASK_OBJECTS,
+        shadow_culling: false,
+        bounce: Some(BounceParams {
+            mask: MASK_OBJECTS | MASK_WATER,
+        }),
+    };
+    let mesh = check_refracted_mesh(
+        &ctx,
+        "bounce to the water",
+        &instances,
+        &vertices,
+        &indices,
+        &params,
+    );
+    let (t_dir, transmittance) = analytic_refraction(sun_dir, 1.33);
+    let up = DVec3::new(t_dir.x, -t_dir.y, t_dir.z);
+    let bounce = mesh.bounce.as_ref().unwrap();
+    let mut hits = 0;
+    for (i, b) in bounce.vertices.iter().enumerate() {
+        let p = vertices[i].position().as_dvec3();
+        let floor_hit = p + t_dir * (depth as f64 / -t_dir.y);
+        let surfaced = floor_hit + up * (depth as f64 / up.y);
+        let inside = surfaced.x.abs() < 2.0 - 1e-3 && surfaced.z.abs() < 2.0 - 1e-3;
+        let outside = surfaced.x.abs() > 2.0 + 1e-3 || surfaced.z.abs() > 2.0 + 1e-3;
+        assert!(
+            (Vec3::from(b.direction).as_dvec3() - up)
+                .abs()
+                .max_element()
+                < 1e-5
+        );
+        assert!((b.transmittance as f64 - transmittance).abs() < 1e-5);
+        let at = Vec4::from(bounce.positions[i]);
+        if inside {
+            hits += 1;
+            assert_eq!(b.status(), Some(Status::Hit), "vertex {i}");
+            assert_eq!(b.instance, 1, "vertex {i} surfaces at the water");
+            assert!(
+                (at.truncate().as_dvec3() - surfaced).abs().max_element() < 1e-5,
+                "vertex {i}: bounce at {at}, expected {surfaced}"
+            );
+        } else if outside {
+            assert_eq!(b.status(), Some(Status::Miss), "vertex {i}");
+            assert_eq!(at, Vec4::from(mesh.positions[i]).truncate().extend(0.0));
+        }
+    }
+    assert!(hits > 0 && bounce_count(&mesh, Status::Miss) > 0);
+    let cos_t = -t_dir.y as f32;
+    let mut full = 0;
+    for (t, r) in bounce.ratios.iter().enumerate() {
+        let all_hit = indices[3 * t..3 * t + 3]
+            .iter()
+            .all(|&v| bounce.vertices[v as usize].is_hit());
+        if all_hit {
+            full += 1;
+            assert!(
+                (r - cos_t).abs() < 1e-4 * cos_t,
+                "bounce triangle {t} ratio {r}, expected {cos_t}"
+            );
+        } else {
+            assert_eq!(*r, 0.0, "bounce triangle {t} with a corner that missed");
+        }
+    }
+    assert!(full > 0);
+    // Without the water's bit the bounces rise into an empty sky.
+    let sky = RefractedMeshParams {
+        bounce: Some(BounceParams { mask: MASK_OBJECTS }),
+        ..params
+    };
+    let mesh = check_refracted_mesh(
+        &ctx,
+        "bounce to the sky",
+        &instances,
+        &vertices,
+        &indices,
+        &sky,
+    );
+    assert_eq!(bounce_count(&mesh, Status::Miss), vertices.len());
+    assert!(
+        mesh.bounce
+            .as_ref()
+            .unwrap()
+            .ratios
+            .iter()
+            .all(|&r| r == 0.0)
+    );
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+/// Step 1's one-bounce rays over the default scene's geometry: the default-like frame (sun,
+/// shadow culling, the wavy water in the scene so bounces stop at it from below) and an
+/// adversarial one: a low sun with a red IOR below 1 (dispersion, 3 channels; red reflects
+/// totally at some vertices: no bounce), one vertex without a normal, shadow culling (the
+/// walls shade the water: shadowed vertices bounce all the same) and bounce rays without the
+/// water's bit (those rising out of the pool miss). The bounces off the rocks and the
+/// terrain mirror about interpolated normals that differ from the facets', so a bounce about
+/// the geometric normal would fail the direction bar.
+#[test]
+fn one_bounce_rays_over_the_default_scene_match_the_twin() {
+    let ctx = Arc::new(validated_context());
+    let (objects, grid, scene) = wavy_default_scene();
+    let (mut vertices, indices) = grid_mesh(&grid);
+    let mut instances = objects.clone();
+    instances.push(water_instance(&grid));
+    let params = RefractedMeshParams {
+        light: LightDesc::from_light(&scene.light),
+        ior: Vec3::splat(1.33),
+        mask: MASK_OBJECTS,
+        shadow_culling: true,
+        bounce: Some(BounceParams {
+            mask: MASK_OBJECTS | MASK_WATER,
+        }),
+    };
+    let mesh = check_refracted_mesh(
+        &ctx,
+        "default bounce",
+        &instances,
+        &vertices,
+        &indices,
+        &params,
+    );
+    let surfaced = mesh
+        .bounce
+        .as_ref()
+        .unwrap()
+        .vertices
+        .iter()
+        .filter(|b| b.is_hit() && b.instance == objects.len() as u32)
+        .count();
+    eprintln!(
+        "default bounce: {} hits ({surfaced} at the water), {} shadowed, {} misses",
+        bounce_count(&mesh, Status::Hit),
+        bounce_count(&mesh, Status::Shadowed),
+        bounce_count(&mesh, Status::Miss)
+    );
+    assert!(surfaced > 0 && bounce_count(&mesh, Status::Shadowed) > 0);
+
+    vertices[100].normal = Vec4::ZERO;
+    let adversarial = RefractedMeshParams {
+        light: LightDesc::directional(sun(30.0, 40.0)),
+        ior: Vec3::new(0.87, 1.336, 1.343),
+        bounce: Some(BounceParams { mask: MASK_OBJECTS }),
+        ..params
+    };
+    let mesh = check_refracted_mesh(
+        &ctx,
+        "adversarial bounce",
+        &instances,
+        &vertices,
+        &indices,
+        &adversarial,
+    );
+    assert_eq!(mesh.channels, 3);
+    let counts = Status::ALL.map(|s| (s, bounce_count(&mesh, s)));
+    eprintln!("adversarial bounce statuses: {counts:?}");
+    for s in [
+        Status::Hit,
+        Status::Miss,
+        Status::NoBounce,
+        Status::Shadowed,
+    ] {
+        assert!(bounce_count(&mesh, s) > 0, "no bounce with status {s:?}");
+    }
+    let bounce = mesh.bounce.as_ref().unwrap();
+    let n = vertices.len();
+    assert_eq!(bounce.vertices[100].status(), Some(Status::NoBounce));
+    assert_eq!(bounce.positions[100], mesh.positions[100]);
+    for (j, (b, r)) in bounce.vertices.iter().zip(&mesh.vertices).enumerate() {
+        match r.status() {
+            Some(Status::Shadowed) => {
+                assert!(b.status() == Some(Status::Shadowed) || b.status() == Some(Status::Miss));
+                assert_eq!(b.transmittance, 0.0, "record {j}: shadowed");
+            }
+            Some(Status::Hit) => {
+                assert!(b.is_hit() || b.status() == Some(Status::Miss), "record {j}");
+                assert_eq!(b.transmittance, r.transmittance, "record {j}: carried");
+            }
+            _ => assert_eq!(b.status(), Some(Status::NoBounce), "record {j}: {r:?}"),
+        }
+        if j < n && b.status() == Some(Status::NoBounce) {
+            assert_eq!(b.direction, [0.0; 3]);
+        }
+    }
+    // The interpolated normals matter: bounces whose mirror about the facet's normal is
+    // another direction by far more than the bar.
+    let oracle = CpuScene::new(instances.clone());
+    let curved = (0..mesh.vertices.len())
+        .filter(|&j| {
+            let r = &mesh.vertices[j];
+            if !(r.is_hit() || r.status() == Some(Status::Shadowed)) {
+                return false;
+            }
+            let ray = caustics_trace::Ray {
+                origin: vertices[j % n].position(),
+                direction: Vec3::from(r.direction),
+                t_min: 0.0,
+                t_max: f32::INFINITY,
+                mask: MASK_OBJECTS,
+            };
+            let hit = oracle.closest_hit(&ray).unwrap();
+            let d = Vec3::from(r.direction);
+            let facet = caustics_core::optics::reflect(d, hit.geometric_normal);
+            (facet - Vec3::from(bounce.vertices[j].direction))
+                .abs()
+                .max_element()
+                > 1e-3
+        })
+        .count();
+    eprintln!("adversarial bounce: {curved} bounces off interpolated normals");
+    assert!(curved > 100);
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
 fn mesh_all_tir_but(mesh: &RefractedMeshResult, except: usize) {
     for (i, (v, p)) in mesh.vertices.iter().zip(&mesh.positions).enumerate() {
         if i != except {
@@ -969,6 +1486,7 @@ fn total_internal_reflection_everywhere() {
         ior: Vec3::splat(0.75),
         mask: MASK_OBJECTS,
         shadow_culling: false,
+        bounce: None,
     };
     // One vertex without a usable normal counts as no water.
     let mut vertices = vertices;
@@ -1028,6 +1546,7 @@ fn light_from_below_the_surface_enters_nowhere() {
             ior: Vec3::splat(1.33),
             mask: MASK_OBJECTS,
             shadow_culling: false,
+            bounce: None,
         };
         let mesh = check_refracted_mesh(&ctx, name, &instances, &vertices, &indices, &params);
         assert!(
@@ -1067,6 +1586,7 @@ fn rays_that_miss_everything() {
         ior: Vec3::splat(1.33),
         mask: 0x4,
         shadow_culling: false,
+        bounce: None,
     };
     let mesh = check_refracted_mesh(&ctx, "masked out", &instances, &vertices, &indices, &params);
     assert!(
@@ -1179,6 +1699,7 @@ fn moved_instances_move_hits_and_normals() {
         ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
+        bounce: None,
     };
     let map_params = CausticsMapParams {
         width: 24,
@@ -1205,7 +1726,7 @@ fn moved_instances_move_hits_and_normals() {
             oracle.update_transforms(&moved).unwrap();
             let name = format!("moved frame {frame} [{b}]");
             let got = mesh
-                .run(tracer.as_ref(), &vertices, &indices, &mesh_params)
+                .run(tracer.as_ref(), None, &vertices, &indices, &mesh_params)
                 .unwrap();
             let want = refracted_mesh_cpu(&oracle, &vertices, &indices, &mesh_params);
             assert_meshes_agree(&name, &vertices, &indices, &light, &got, &want);
@@ -1322,13 +1843,14 @@ fn outputs_grow_and_recording_into_a_caller_command_buffer_reads_device_buffers(
         ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
+        bounce: None,
     };
     // Small, then larger, then small again: the buffers grow and the prefix stays right.
     for resolution in [3, 12, 5] {
         let water = flat_water(Vec2::ZERO, 0.0, 3.0, resolution);
         let (vertices, indices) = grid_mesh(&water::generate(&water, 0.0));
         let got = workload
-            .run(tracer.as_ref(), &vertices, &indices, &params)
+            .run(tracer.as_ref(), None, &vertices, &indices, &params)
             .unwrap();
         let want = refracted_mesh_cpu(&oracle, &vertices, &indices, &params);
         assert_meshes_agree(
@@ -1366,6 +1888,7 @@ fn outputs_grow_and_recording_into_a_caller_command_buffer_reads_device_buffers(
         vertex_count: vertices.len() as u32,
         triangle_count: (indices.len() / 3) as u32,
         params,
+        attributes: None,
     };
     let ratios: Vec<f32> = {
         let w = &mut workload;
@@ -1412,10 +1935,11 @@ fn bad_inputs_are_clear_errors() {
         ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         shadow_culling: false,
+        bounce: None,
     };
     let message = |e: WorkloadError| e.to_string();
     let e = message(
-        mesh.run(cpu.as_ref(), &vertices, &indices, &good)
+        mesh.run(cpu.as_ref(), None, &vertices, &indices, &good)
             .unwrap_err(),
     );
     assert!(e.contains("cpu") && e.contains("twin"), "{e}");
@@ -1423,6 +1947,7 @@ fn bad_inputs_are_clear_errors() {
         let e = message(
             mesh.run(
                 gpu.as_ref(),
+                None,
                 &vertices,
                 &indices,
                 &RefractedMeshParams {
@@ -1439,12 +1964,12 @@ fn bad_inputs_are_clear_errors() {
         ..good
     };
     let e = message(
-        mesh.run(gpu.as_ref(), &vertices, &indices, &dark)
+        mesh.run(gpu.as_ref(), None, &vertices, &indices, &dark)
             .unwrap_err(),
     );
     assert!(e.contains("light"), "{e}");
     let e = message(
-        mesh.run(gpu.as_ref(), &vertices, &indices[..4], &good)
+        mesh.run(gpu.as_ref(), None, &vertices, &indices[..4], &good)
             .unwrap_err(),
     );
     assert!(e.contains("triangles"), "{e}");
@@ -1463,6 +1988,7 @@ fn bad_inputs_are_clear_errors() {
         vertex_count: 100,
         triangle_count: 1,
         params: good,
+        attributes: None,
     };
     let e = ctx
         .submit_and_wait("bad", |cmd| {
@@ -1474,6 +2000,52 @@ fn bad_inputs_are_clear_errors() {
     assert!(e.contains("small") && e.contains("3200"), "{e}");
     // Caustics maps: empty size, wrong slice lengths.
     let attributes = SceneAttributes::new(&ctx, &instances).unwrap();
+    // One-bounce rays: a mask that culls everything, no attributes, the wrong attributes.
+    let bounce = |mask| RefractedMeshParams {
+        bounce: Some(BounceParams { mask }),
+        ..good
+    };
+    let e = message(
+        mesh.run(
+            gpu.as_ref(),
+            Some(&attributes),
+            &vertices,
+            &indices,
+            &bounce(0),
+        )
+        .unwrap_err(),
+    );
+    assert!(
+        e.contains("BounceParams::mask") && e.contains("is 0"),
+        "{e}"
+    );
+    let e = message(
+        mesh.run(
+            gpu.as_ref(),
+            None,
+            &vertices,
+            &indices,
+            &bounce(MASK_OBJECTS),
+        )
+        .unwrap_err(),
+    );
+    assert!(
+        e.contains("scene attributes") && e.contains("RefractedMeshInputs::attributes"),
+        "{e}"
+    );
+    let empty = SceneAttributes::new(&ctx, &[]).unwrap();
+    let e = message(
+        mesh.run(
+            gpu.as_ref(),
+            Some(&empty),
+            &vertices,
+            &indices,
+            &bounce(MASK_OBJECTS),
+        )
+        .unwrap_err(),
+    );
+    assert!(e.contains("same InstanceDesc list"), "{e}");
+    drop(empty);
     let mut maps = CausticsMapTrace::new(&ctx).unwrap();
     let params = CausticsMapParams {
         width: 0,

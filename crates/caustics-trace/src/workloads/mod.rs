@@ -63,8 +63,8 @@ pub use caustics_map::{
     CausticsMapTrace, caustics_map_cpu,
 };
 pub use refracted_mesh::{
-    RefractedMesh, RefractedMeshInputs, RefractedMeshOutputs, RefractedMeshParams,
-    RefractedMeshResult, refracted_mesh_cpu,
+    BounceOutputs, BounceParams, BounceResult, RefractedMesh, RefractedMeshInputs,
+    RefractedMeshOutputs, RefractedMeshParams, RefractedMeshResult, refracted_mesh_cpu,
 };
 pub use visibility::{Toward, Visibility, VisibilityInputs, visibility_cpu};
 

@@ -47,7 +47,7 @@ use std::sync::Arc;
 use ash::vk;
 use bytemuck::{Pod, Zeroable};
 use caustics_core::beam::compression_ratio_of_rays;
-use caustics_core::optics::{Refraction, fresnel_dielectric, refract};
+use caustics_core::optics::{Refraction, fresnel_dielectric, reflect, refract};
 use caustics_core::shader_types::{LightDesc, NO_HIT, RefractedVertex, Status, WaterVertex};
 use caustics_gpu::{Buffer, ComputePipeline, Context};
 use glam::{Vec3, Vec4};
@@ -55,18 +55,26 @@ use rayon::prelude::*;
 
 use super::visibility::{Toward, Visibility, VisibilityInputs, visibility_cpu};
 use super::{
-    Grown, Result, Scratch, WorkloadError, check_ior, check_light, check_recordable, check_size,
-    dispatch, labelled, pipeline, read_prefix, shader_barrier, trace_stages, upload_padded,
+    Grown, Result, SceneAttributes, Scratch, WorkloadError, check_ior, check_light,
+    check_recordable, check_size, dispatch, labelled, pipeline, read_prefix, secondary_ray_offset,
+    shader_barrier, trace_stages, upload_padded,
 };
-use crate::cpu::{CpuScene, Ray};
+use crate::cpu::{CpuScene, Hit, Ray};
 use crate::tracer::Tracer;
 
 const RAYS_SPV: &[u8] = include_bytes!("../../../../shaders/spirv/refracted_mesh/rays.comp.spv");
 const RESOLVE_SPV: &[u8] =
     include_bytes!("../../../../shaders/spirv/refracted_mesh/resolve.comp.spv");
 const RATIO_SPV: &[u8] = include_bytes!("../../../../shaders/spirv/refracted_mesh/ratio.comp.spv");
+const BOUNCE_RAYS_SPV: &[u8] =
+    include_bytes!("../../../../shaders/spirv/refracted_mesh/bounce_rays.comp.spv");
+const BOUNCE_RESOLVE_SPV: &[u8] =
+    include_bytes!("../../../../shaders/spirv/refracted_mesh/bounce_resolve.comp.spv");
+const BOUNCE_RATIO_SPV: &[u8] =
+    include_bytes!("../../../../shaders/spirv/refracted_mesh/bounce_ratio.comp.spv");
 
 const NAME: &str = "trace refracted water mesh";
+const BOUNCE_NAME: &str = "trace one-bounce water mesh";
 
 /// What the refraction depends on besides the mesh.
 #[derive(Clone, Copy, Debug, PartialEq)]
@@ -80,6 +88,18 @@ pub struct RefractedMeshParams {
     /// Mark vertices the light does not see (an any-hit ray toward it, [`Visibility`]) as
     /// [`Status::Shadowed`] with transmittance 0, so their beams carry no light.
     pub shadow_culling: bool,
+    /// Also trace one bounce from every refracted hit (see the module header); needs
+    /// [`RefractedMeshInputs::attributes`].
+    pub bounce: Option<BounceParams>,
+}
+
+/// The one-bounce rays of step 1: from each refracted hit along the refracted direction
+/// mirrored about the hit's shading normal.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct BounceParams {
+    /// Cull mask of the bounce rays (non-zero). Include the water surface's bit if the water
+    /// is in the traced scene, so that a bounce rising through the water stops at it.
+    pub mask: u32,
 }
 
 impl RefractedMeshParams {
@@ -105,6 +125,9 @@ pub struct RefractedMeshInputs<'a> {
     pub vertex_count: u32,
     pub triangle_count: u32,
     pub params: RefractedMeshParams,
+    /// The traced scene's shading attributes (made from the tracer's `InstanceDesc` list):
+    /// needed for [`RefractedMeshParams::bounce`], unused otherwise.
+    pub attributes: Option<&'a SceneAttributes>,
 }
 
 /// The workload's output buffers (see the module header), valid once the recording ran.
@@ -121,6 +144,19 @@ pub struct RefractedMeshOutputs<'a> {
     /// Sets in each buffer: 1, or 3 under dispersion (channel c's at `c * vertex_count`
     /// records, `c * triangle_count` ratios).
     pub channels: u32,
+    /// The one-bounce mesh, with [`RefractedMeshParams::bounce`].
+    pub bounce: Option<BounceOutputs<'a>>,
+}
+
+/// The one-bounce outputs (see the module header), in the layout of the refracted ones.
+#[derive(Clone, Copy)]
+pub struct BounceOutputs<'a> {
+    /// `vec4` per vertex and channel.
+    pub positions: &'a Buffer,
+    /// [`RefractedVertex`] per vertex and channel.
+    pub vertices: &'a Buffer,
+    /// f32 per triangle and channel.
+    pub ratios: &'a Buffer,
 }
 
 /// The outputs on the host, from [`RefractedMesh::run`] or the CPU twin: `channels` sets
@@ -131,10 +167,32 @@ pub struct RefractedMeshResult {
     pub vertices: Vec<RefractedVertex>,
     pub ratios: Vec<f32>,
     pub channels: u32,
+    /// The one-bounce mesh, with [`RefractedMeshParams::bounce`], in the same layout.
+    pub bounce: Option<BounceResult>,
+}
+
+/// The one-bounce outputs on the host: `channels` sets, as [`BounceOutputs`] holds them.
+#[derive(Clone, Debug, Default, PartialEq)]
+pub struct BounceResult {
+    pub positions: Vec<[f32; 4]>,
+    pub vertices: Vec<RefractedVertex>,
+    pub ratios: Vec<f32>,
+}
+
+impl BounceResult {
+    /// Set `c` of `n` alone.
+    fn channel(&self, c: usize, n: usize) -> BounceResult {
+        let (v, t) = (self.vertices.len() / n, self.ratios.len() / n);
+        BounceResult {
+            positions: self.positions[c * v..(c + 1) * v].to_vec(),
+            vertices: self.vertices[c * v..(c + 1) * v].to_vec(),
+            ratios: self.ratios[c * t..(c + 1) * t].to_vec(),
+        }
+    }
 }
 
 impl RefractedMeshResult {
-    /// Channel `c`'s set alone (a one-channel result).
+    /// Channel `c`'s set alone (a one-channel result), its bounce's too.
     pub fn channel(&self, c: u32) -> RefractedMeshResult {
         let n = self.channels.max(1) as usize;
         let (v, t) = (self.vertices.len() / n, self.ratios.len() / n);
@@ -144,6 +202,7 @@ impl RefractedMeshResult {
             vertices: self.vertices[c * v..(c + 1) * v].to_vec(),
             ratios: self.ratios[c * t..(c + 1) * t].to_vec(),
             channels: 1,
+            bounce: self.bounce.as_ref().map(|b| b.channel(c, n)),
         }
     }
 }
@@ -194,7 +253,53 @@ struct RatioPush {
     pad: u32,
 }
 
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct BounceRaysPush {
+    rays: u64,
+    hits: u64,
+    bounce: u64,
+    visible: u64,
+    attributes: u64,
+    count: u32,
+    flags: u32,
+    channels: u32,
+    instance_count: u32,
+    mask: u32,
+    pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct BounceResolvePush {
+    rays: u64,
+    hits: u64,
+    positions: u64,
+    vertices: u64,
+    count: u32,
+    pad: [u32; 3],
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct BounceRatioPush {
+    indices: u64,
+    refracted: u64,
+    rays: u64,
+    hits: u64,
+    ratios: u64,
+    triangle_count: u32,
+    vertex_count: u32,
+    channels: u32,
+    pad: u32,
+}
+
 const _: () = {
+    assert!(size_of::<BounceRaysPush>() == 64);
+    assert!(std::mem::offset_of!(BounceRaysPush, count) == 40);
+    assert!(size_of::<BounceResolvePush>() == 48);
+    assert!(size_of::<BounceRatioPush>() == 56);
+    assert!(std::mem::offset_of!(BounceRatioPush, triangle_count) == 40);
     assert!(size_of::<RaysPush>() == 96);
     assert!(std::mem::offset_of!(RaysPush, light) == 16);
     assert!(std::mem::offset_of!(RaysPush, points) == 64);
@@ -218,6 +323,14 @@ pub struct RefractedMesh {
     /// The shadow rays' start points (`vec4` per vertex) and their query.
     points: Grown,
     visibility: Visibility,
+    /// The one-bounce rays' pipelines, scratch and outputs (allocated on first use).
+    bounce_rays: ComputePipeline,
+    bounce_resolve: ComputePipeline,
+    bounce_ratio: ComputePipeline,
+    bounce_scratch: Scratch,
+    bounce_positions: Grown,
+    bounce_vertices: Grown,
+    bounce_ratios: Grown,
 }
 
 impl RefractedMesh {
@@ -247,6 +360,28 @@ impl RefractedMesh {
             ratios: Grown::new("refracted water mesh compression ratios"),
             points: Grown::new("refracted water mesh shadow points"),
             visibility: Visibility::new(ctx)?,
+            bounce_rays: pipeline(
+                ctx,
+                "one-bounce water mesh rays",
+                BOUNCE_RAYS_SPV,
+                size_of::<BounceRaysPush>(),
+            )?,
+            bounce_resolve: pipeline(
+                ctx,
+                "one-bounce water mesh resolve",
+                BOUNCE_RESOLVE_SPV,
+                size_of::<BounceResolvePush>(),
+            )?,
+            bounce_ratio: pipeline(
+                ctx,
+                "one-bounce water mesh compression ratios",
+                BOUNCE_RATIO_SPV,
+                size_of::<BounceRatioPush>(),
+            )?,
+            bounce_scratch: Scratch::new("one-bounce water mesh"),
+            bounce_positions: Grown::new("one-bounce water mesh positions"),
+            bounce_vertices: Grown::new("one-bounce water mesh vertices"),
+            bounce_ratios: Grown::new("one-bounce water mesh compression ratios"),
             ctx: ctx.clone(),
         })
     }
@@ -266,6 +401,10 @@ impl RefractedMesh {
             check_ior(NAME, inputs.params.ior[c])?;
         }
         check_light(NAME, &inputs.params.light)?;
+        let bounce = match inputs.params.bounce {
+            Some(b) => Some((b, check_bounce(&b, inputs.attributes, tracer)?)),
+            None => None,
+        };
         let (v, t) = (inputs.vertex_count, inputs.triangle_count);
         let (Some(rays_count), Some(_)) = (v.checked_mul(channels), t.checked_mul(channels)) else {
             return Err(WorkloadError::BadInput {
@@ -296,10 +435,28 @@ impl RefractedMesh {
             None
         };
         let flags = if culling { FLAG_SHADOW_CULLING } else { 0 };
+        let bounce = match bounce {
+            Some((params, attributes)) => {
+                let (rays, hits) = self.bounce_scratch.get(ctx, rays_count)?;
+                Some(BounceRecording {
+                    params,
+                    attributes,
+                    rays,
+                    hits,
+                    outputs: BounceOutputs {
+                        positions: self.bounce_positions.get(ctx, sets * u64::from(v) * 16)?,
+                        vertices: self.bounce_vertices.get(ctx, sets * u64::from(v) * 32)?,
+                        ratios: self.bounce_ratios.get(ctx, sets * u64::from(t) * 4)?,
+                    },
+                })
+            }
+            None => None,
+        };
         let stages = trace_stages(tracer.backend());
         let visibility = &mut self.visibility;
         let (rays_pipeline, resolve_pipeline, ratio_pipeline) =
             (&self.rays, &self.resolve, &self.ratio);
+        let bounce_pipelines = (&self.bounce_rays, &self.bounce_resolve, &self.bounce_ratio);
         labelled(ctx, cmd, NAME, || {
             shader_barrier(ctx, cmd, stages);
             let push = RaysPush {
@@ -359,7 +516,53 @@ impl RefractedMesh {
                 channels,
                 pad: 0,
             };
-            dispatch(ratio_pipeline, cmd, &push, t)
+            dispatch(ratio_pipeline, cmd, &push, t)?;
+            let Some(b) = &bounce else {
+                return Ok(());
+            };
+            // The bounce rays read the refracted rays and hits, which the barrier after the
+            // trace made visible, so they need no barrier of their own before.
+            labelled(ctx, cmd, BOUNCE_NAME, || {
+                let (rays_pipeline, resolve_pipeline, ratio_pipeline) = bounce_pipelines;
+                let push = BounceRaysPush {
+                    rays: rays.device_address(),
+                    hits: hits.device_address(),
+                    bounce: b.rays.device_address(),
+                    visible,
+                    attributes: b.attributes.table().device_address(),
+                    count: v,
+                    flags,
+                    channels,
+                    instance_count: b.attributes.instance_count(),
+                    mask: b.params.mask,
+                    pad: 0,
+                };
+                dispatch(rays_pipeline, cmd, &push, v)?;
+                shader_barrier(ctx, cmd, stages);
+                tracer.record(cmd, b.rays, b.hits, rays_count)?;
+                shader_barrier(ctx, cmd, stages);
+                let push = BounceResolvePush {
+                    rays: b.rays.device_address(),
+                    hits: b.hits.device_address(),
+                    positions: b.outputs.positions.device_address(),
+                    vertices: b.outputs.vertices.device_address(),
+                    count: rays_count,
+                    pad: [0; 3],
+                };
+                dispatch(resolve_pipeline, cmd, &push, rays_count)?;
+                let push = BounceRatioPush {
+                    indices: inputs.indices.device_address(),
+                    refracted: rays.device_address(),
+                    rays: b.rays.device_address(),
+                    hits: b.hits.device_address(),
+                    ratios: b.outputs.ratios.device_address(),
+                    triangle_count: t,
+                    vertex_count: v,
+                    channels,
+                    pad: 0,
+                };
+                dispatch(ratio_pipeline, cmd, &push, t)
+            })
         })?;
         Ok(RefractedMeshOutputs {
             positions,
@@ -368,6 +571,7 @@ impl RefractedMesh {
             vertex_count: v,
             triangle_count: t,
             channels,
+            bounce: bounce.map(|b| b.outputs),
         })
     }
 
@@ -376,6 +580,7 @@ impl RefractedMesh {
     pub fn run(
         &mut self,
         tracer: &dyn Tracer,
+        attributes: Option<&SceneAttributes>,
         vertices: &[WaterVertex],
         indices: &[u32],
         params: &RefractedMeshParams,
@@ -398,6 +603,7 @@ impl RefractedMesh {
             vertex_count: vertices.len() as u32,
             triangle_count: (indices.len() / 3) as u32,
             params: *params,
+            attributes,
         };
         ctx.submit_and_wait(NAME, |cmd| self.record(cmd, tracer, &inputs).map(|_| ()))??;
         let channels = params.channels();
@@ -406,17 +612,71 @@ impl RefractedMesh {
         fn buffer(g: &Grown) -> &Buffer {
             g.buffer.as_ref().expect("record made it")
         }
+        let bounce = match params.bounce {
+            Some(_) => Some(BounceResult {
+                positions: read_prefix(&ctx, buffer(&self.bounce_positions), v)?,
+                vertices: read_prefix(&ctx, buffer(&self.bounce_vertices), v)?,
+                ratios: read_prefix(&ctx, buffer(&self.bounce_ratios), t)?,
+            }),
+            None => None,
+        };
         Ok(RefractedMeshResult {
             positions: read_prefix(&ctx, buffer(&self.positions), v)?,
             vertices: read_prefix(&ctx, buffer(&self.vertices), v)?,
             ratios: read_prefix(&ctx, buffer(&self.ratios), t)?,
             channels,
+            bounce,
         })
     }
 }
 
+/// What the recording of the bounce needs: its parameters, the scene's attributes, the
+/// bounce rays' scratch and the outputs.
+struct BounceRecording<'a, 's> {
+    params: BounceParams,
+    attributes: &'s SceneAttributes,
+    rays: &'a Buffer,
+    hits: &'a Buffer,
+    outputs: BounceOutputs<'a>,
+}
+
+/// Fails unless the bounce can be traced: a non-zero mask and the scene attributes of the
+/// tracer's instances. Returns the attributes.
+fn check_bounce<'a>(
+    bounce: &BounceParams,
+    attributes: Option<&'a SceneAttributes>,
+    tracer: &dyn Tracer,
+) -> Result<&'a SceneAttributes> {
+    if bounce.mask == 0 {
+        return Err(WorkloadError::BadInput {
+            workload: NAME,
+            problem: "the one-bounce rays' cull mask (BounceParams::mask) is 0, so they would                       hit nothing; pass the object bits (and the water's)"
+                .to_string(),
+        });
+    }
+    let Some(attributes) = attributes else {
+        return Err(WorkloadError::BadInput {
+            workload: NAME,
+            problem: "the one-bounce rays need the scene attributes for the shading normals of                       the refracted hits; pass RefractedMeshInputs::attributes (or                       RefractedMesh::run's) built from the tracer's InstanceDesc list"
+                .to_string(),
+        });
+    };
+    let traced = tracer.summary().instances;
+    if attributes.instance_count() as usize != traced {
+        return Err(WorkloadError::BadInput {
+            workload: NAME,
+            problem: format!(
+                "the scene attributes describe {} instances but the tracer traces {traced};                  build both from the same InstanceDesc list",
+                attributes.instance_count()
+            ),
+        });
+    }
+    Ok(attributes)
+}
+
 /// The CPU twin of [`RefractedMesh`]: the same records from the same formulas, traced by
-/// the oracle. Index values out of range give a ratio of 0, as on the GPU.
+/// the oracle (the bounce's shading normals from its hits). Index values out of range give a
+/// ratio of 0, as on the GPU.
 pub fn refracted_mesh_cpu(
     scene: &CpuScene,
     vertices: &[WaterVertex],
@@ -446,23 +706,37 @@ pub fn refracted_mesh_cpu(
     let channels = params.channels();
     let mut result = RefractedMeshResult {
         channels,
+        bounce: params.bounce.map(|_| BounceResult::default()),
         ..RefractedMeshResult::default()
     };
     for c in 0..channels as usize {
         let ior = params.ior[c];
-        let (positions, records): (Vec<[f32; 4]>, Vec<RefractedVertex>) = vertices
+        let traced: Vec<([f32; 4], RefractedVertex, Option<Hit>)> = vertices
             .par_iter()
             .enumerate()
             .with_min_len(256)
             .map(|(i, v)| {
-                let (position, mut record) = refract_vertex(scene, v, params, ior);
+                let (position, mut record, hit) = refract_vertex(scene, v, params, ior);
                 if params.shadow_culling && record.is_hit() && visible.get(i) != Some(&1) {
                     record.status = Status::Shadowed as u32;
                     record.transmittance = 0.0;
                 }
-                (position, record)
+                (position, record, hit)
             })
-            .unzip();
+            .collect();
+        if let (Some(bounce), Some(out)) = (&params.bounce, &mut result.bounce) {
+            let (positions, records): (Vec<[f32; 4]>, Vec<RefractedVertex>) = traced
+                .par_iter()
+                .with_min_len(256)
+                .map(|(position, record, hit)| bounce_vertex(scene, bounce, position, record, hit))
+                .unzip();
+            let ratios = bounce_ratios(indices, &traced, &records);
+            out.positions.extend(positions);
+            out.vertices.extend(records);
+            out.ratios.extend(ratios);
+        }
+        let (positions, records): (Vec<[f32; 4]>, Vec<RefractedVertex>) =
+            traced.into_iter().map(|(p, r, _)| (p, r)).unzip();
         let ratios: Vec<f32> = indices
             .par_chunks_exact(3)
             .with_min_len(256)
@@ -498,13 +772,98 @@ pub fn refracted_mesh_cpu(
     result
 }
 
-/// One vertex of the twin, refracted with `ior`: the refracted mesh position and the record.
+/// The bounce of one vertex in the twin from its refracted `position`, `record` (after shadow
+/// culling) and `hit`: the one-bounce position and record.
+fn bounce_vertex(
+    scene: &CpuScene,
+    bounce: &BounceParams,
+    position: &[f32; 4],
+    record: &RefractedVertex,
+    hit: &Option<Hit>,
+) -> ([f32; 4], RefractedVertex) {
+    let origin = Vec4::from(*position).truncate();
+    let mut out = RefractedVertex {
+        direction: [0.0; 3],
+        distance: 0.0,
+        instance: NO_HIT,
+        primitive: NO_HIT,
+        status: Status::NoBounce as u32,
+        transmittance: 0.0,
+    };
+    let Some(hit) = hit else {
+        return (origin.extend(0.0).to_array(), out);
+    };
+    // A shadowed refracted hit keeps its geometry: its bounce is traced and keeps the status.
+    out.status = record.status;
+    out.transmittance = record.transmittance;
+    let direction = reflect(Vec3::from(record.direction), hit.shading_normal);
+    out.direction = direction.to_array();
+    let ray = Ray {
+        origin,
+        direction,
+        t_min: secondary_ray_offset(origin),
+        t_max: f32::INFINITY,
+        mask: bounce.mask,
+    };
+    match scene.closest_hit(&ray) {
+        None => {
+            out.status = Status::Miss as u32;
+            (origin.extend(0.0).to_array(), out)
+        }
+        Some(h) => {
+            out.distance = h.t;
+            out.instance = h.instance;
+            out.primitive = h.primitive;
+            (h.position.extend(1.0).to_array(), out)
+        }
+    }
+}
+
+/// The bounce ratios of one channel in the twin: `compression_ratio_of_rays` with the
+/// refracted hits as the top triangle, the bounce rays as the rays and the mean refracted
+/// direction as the direction the top's area is measured across; 0 when a corner has no
+/// refracted or no bounce hit.
+fn bounce_ratios(
+    indices: &[u32],
+    refracted: &[([f32; 4], RefractedVertex, Option<Hit>)],
+    records: &[RefractedVertex],
+) -> Vec<f32> {
+    indices
+        .par_chunks_exact(3)
+        .with_min_len(256)
+        .map(|tri| {
+            let mut top = [Vec3::ZERO; 3];
+            let mut directions = [Vec3::ZERO; 3];
+            let mut distances = [0.0f32; 3];
+            let mut incoming = Vec3::ZERO;
+            for (k, &i) in tri.iter().enumerate() {
+                let (Some(parent), Some(rec)) =
+                    (refracted.get(i as usize), records.get(i as usize))
+                else {
+                    return 0.0;
+                };
+                // A bounce hit implies a refracted one.
+                if !(rec.is_hit() || rec.status == Status::Shadowed as u32) {
+                    return 0.0;
+                }
+                top[k] = Vec4::from(parent.0).truncate();
+                directions[k] = Vec3::from(rec.direction);
+                distances[k] = rec.distance;
+                incoming += Vec3::from(parent.1.direction);
+            }
+            compression_ratio_of_rays(top, directions, distances, incoming.normalize_or_zero())
+        })
+        .collect()
+}
+
+/// One vertex of the twin, refracted with `ior`: the refracted mesh position, the record and
+/// the hit (`None` when the ray was not traced or missed).
 fn refract_vertex(
     scene: &CpuScene,
     v: &WaterVertex,
     params: &RefractedMeshParams,
     ior: f32,
-) -> ([f32; 4], RefractedVertex) {
+) -> ([f32; 4], RefractedVertex, Option<Hit>) {
     let p = v.position();
     let raw_normal = v.normal();
     let n = raw_normal.normalize_or_zero();
@@ -519,7 +878,7 @@ fn refract_vertex(
     let water_position = p.extend(0.0).to_array();
     if !p.is_finite() || !raw_normal.is_finite() || n == Vec3::ZERO {
         record.status = Status::NoWater as u32;
-        return (water_position, record);
+        return (water_position, record, None);
     }
     let d = params.light.incident(p);
     let cos_i = d.dot(n);
@@ -527,11 +886,11 @@ fn refract_vertex(
     let from_above = cos_i < 0.0;
     if !from_above {
         record.status = Status::FromBelow as u32;
-        return (water_position, record);
+        return (water_position, record, None);
     }
     let Refraction::Refracted(t) = refract(d, n, 1.0, ior) else {
         record.status = Status::TotalInternalReflection as u32;
-        return (water_position, record);
+        return (water_position, record, None);
     };
     record.direction = t.to_array();
     record.transmittance = 1.0 - fresnel_dielectric(-cos_i, 1.0, ior);
@@ -545,13 +904,13 @@ fn refract_vertex(
     match scene.closest_hit(&ray) {
         None => {
             record.status = Status::Miss as u32;
-            (water_position, record)
+            (water_position, record, None)
         }
         Some(hit) => {
             record.distance = hit.t;
             record.instance = hit.instance;
             record.primitive = hit.primitive;
-            (hit.position.extend(1.0).to_array(), record)
+            (hit.position.extend(1.0).to_array(), record, Some(hit))
         }
     }
 }

@@ -440,7 +440,10 @@ fn bounce_landed_triangle(top: &[DVec3; 3], rays: &[DVec3; 3]) -> [DVec3; 3] {
 /// - the same status and transmittance (1e-5) on every vertex whose refracted ray hit the
 ///   same primitive on both sides (one that hit another primitive bounces elsewhere; those
 ///   are already held to 0.1 % by the refracted mesh's bar);
-/// - bounce directions within 1e-5; same ids on >= 99.9 % of the bounces; where they agree,
+/// - bounce directions within 2e-4: the mirror turns by twice the turn of the shading normal,
+///   which the one-bounce caustics map holds to 1e-4 (the two sides' refracted hits differ
+///   along the ray by their distance error, and a rock's interpolated normal changes fast
+///   across it: 3e-5 is seen); same ids on >= 99.9 % of the bounces; where they agree,
 ///   the distance within 1e-4 of the whole path from the water (as the one-bounce caustics
 ///   map: the bounce starts where each side's refracted ray landed) and the position within
 ///   1e-4 of its magnitude; a bounce without a hit keeps its origin (w = 0);
@@ -497,7 +500,7 @@ fn assert_bounces_agree(
                 .abs()
                 .max_element(),
         );
-        assert!(vec_close(g.direction, w.direction, 1e-5), "{}", describe());
+        assert!(vec_close(g.direction, w.direction, 2e-4), "{}", describe());
         let (gp, wp) = (Vec4::from(gb.positions[i]), Vec4::from(wb.positions[i]));
         assert_eq!(gp.w, wp.w, "{}: validity", describe());
         let scale = wp.truncate().abs().max_element().max(1.0);
@@ -595,14 +598,34 @@ fn assert_bounces_agree(
         let top = wc.map(|c| c.0.as_dvec3());
         let rays = wc.map(|c| Vec3::from(c.2.direction).as_dvec3() * c.2.distance as f64);
         let bottom = bounce_landed_triangle(&top, &rays);
-        // Each area moves by up to perimeter * delta / 2 when its corners move by delta.
-        let conditioning = |tri: &[DVec3; 3], delta: f64| {
-            let area = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]).length();
+        // Each area moves by up to perimeter * delta / 2 when its corners move by delta, and a
+        // projected area by up to area * |dl| more when the direction it is measured across
+        // turns by dl; relative to the (projected) area measured. A top that straddles a
+        // corner of the scene (one corner on the floor, two on a pillar) is nearly edge-on
+        // to the light it receives: its projected area is a tiny difference, r is
+        // ill-conditioned there, and this says by how much.
+        let conditioning = |tri: &[DVec3; 3], delta: f64, across: Option<(DVec3, f64)>| {
+            let normal = 0.5 * (tri[1] - tri[0]).cross(tri[2] - tri[0]);
+            let (area, turn) = (normal.length(), across.map_or(0.0, |(_, dl)| dl));
+            let measured = across.map_or(area, |(l, _)| normal.dot(l).abs());
             let perimeter = (tri[1] - tri[0]).length()
                 + (tri[2] - tri[1]).length()
                 + (tri[0] - tri[2]).length();
-            perimeter * delta / (2.0 * area) + 8.0 * f64::from(f32::EPSILON) * sliver(tri)
+            (perimeter * delta / 2.0 + area * turn) / measured
+                + 8.0 * f64::from(f32::EPSILON) * sliver(tri) * area / measured
         };
+        let incoming = |r: &RefractedMeshResult| {
+            corners
+                .iter()
+                .map(|&v| Vec3::from(r.vertices[v as usize].direction))
+                .sum::<Vec3>()
+                .normalize()
+                .as_dvec3()
+        };
+        let l = incoming(want);
+        // The two sides' mean directions differ by their refracted directions' disagreement
+        // and each is rounded (2 ulps).
+        let turn = (incoming(got) - l).length() + 2.0 * f64::from(f32::EPSILON);
         let max_delta = |f: &dyn Fn(&RefractedMeshResult, u32) -> DVec3| {
             corners
                 .iter()
@@ -622,8 +645,8 @@ fn assert_bounces_agree(
             .fold(1.0, f64::max);
         let rounding = 4e-7 * scale;
         let allowed = 1e-4
-            + conditioning(&top, top_delta + rounding)
-            + conditioning(&bottom, bottom_delta + rounding);
+            + conditioning(&top, top_delta + rounding, Some((l, turn)))
+            + conditioning(&bottom, bottom_delta + rounding, None);
         let error = (*g as f64 - *w as f64).abs() / (*w as f64);
         assert!(
             error <= allowed,

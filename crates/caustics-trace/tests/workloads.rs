@@ -12,8 +12,11 @@
 //! on flat water over a floor (also against the analytic hit points, ratios and Fresnel
 //! factors), wavy water over the default scene's geometry (sun and spot), and adversarial
 //! inputs: total internal reflection everywhere, light from below, rays that miss
-//! everything, one and zero valid texels, coordinates near 1e4. Every test ends with no
-//! validation error and nothing leaked.
+//! everything, one and zero valid texels, coordinates near 1e4. Step 1's one-bounce mesh is
+//! held to the bar of `assert_bounces_agree` (directions 2e-4, twice the shading-normal bar)
+//! under flat water with the water in the scene (against the analytic answer) and over the
+//! default scene (default-like, and with dispersion, total internal reflection, shadowed
+//! vertices and misses). Every test ends with no validation error and nothing leaked.
 
 use std::sync::Arc;
 

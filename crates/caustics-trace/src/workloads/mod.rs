@@ -3,7 +3,8 @@
 //!
 //! - [`RefractedMesh`] (`refracted_mesh.rs`, step 1): one refracted ray per water vertex
 //!   (one per RGB channel under dispersion); the refracted water mesh (same index buffer),
-//!   per-vertex refracted directions and per-triangle compression ratios, per channel.
+//!   per-vertex refracted directions and per-triangle compression ratios, per channel;
+//!   optionally the same for one bounce from each refracted hit (the one-bounce beams).
 //! - [`CausticsMapTrace`] (`caustics_map.rs`, step 3): the refracted caustics map of every
 //!   valid caustics-map texel (one per RGB channel under dispersion), the optional one-bounce
 //!   and reflected maps, with shadow culling.

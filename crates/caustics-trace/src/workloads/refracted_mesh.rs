@@ -37,10 +37,39 @@
 //!   (`caustics_core::beam::compression_ratio_of_rays`), the water triangle's area measured
 //!   perpendicular to the light; 0 when any corner has no hit.
 //!
+//! One bounce ([`RefractedMeshParams::bounce`], for the one-bounce beams of a camera in the
+//! water; needs [`RefractedMeshInputs::attributes`], the [`SceneAttributes`] of the traced
+//! instances): per vertex and channel a second ray from the refracted hit along the
+//! refracted direction mirrored about the hit's interpolated shading normal, leaving the
+//! surface [`secondary_ray_offset`] away, with its own cull mask ([`BounceParams::mask`]:
+//! include the water's bit if it is in the scene, so a bounce stops at it from below), as
+//! step 3's one-bounce caustics map traces it. [`RefractedMeshOutputs::bounce`]
+//! ([`BounceOutputs`]) holds three more buffers in the layout above:
+//! - `positions`: xyz = the bounce hit, w = 1; where there is none, xyz = the ray's origin
+//!   (the refracted hit, or the water vertex when the refracted ray had no hit) and w = 0;
+//! - `vertices`: a [`RefractedVertex`] per vertex: unit bounce direction (zero without a
+//!   bounce, kept for misses), distance from the refracted hit, ids, status
+//!   ([`Status::Hit`]; [`Status::Miss`] for a traced bounce that hit nothing;
+//!   [`Status::NoBounce`] when the refracted ray had no hit: total internal reflection, light
+//!   from below, no water, a miss; [`Status::Shadowed`] when the refracted vertex was
+//!   shadow-culled and its bounce hit: traced all the same, position w = 1, as the primary
+//!   keeps shadowed geometry) and the refracted vertex's transmittance (0 when shadowed or
+//!   without a bounce);
+//! - `ratios`: f32 per triangle, `compression_ratio_of_rays` with the triangle of refracted
+//!   hits as the top and the bounce rays as the rays, the top's area measured perpendicular
+//!   to the mean refracted direction of its corners (`normalize(d0 + d1 + d2)`): the
+//!   refracted beam's cross-section where it arrives over the area the bounce lands on, so
+//!   the bounce beam's irradiance is the refracted beam's (across its direction) times this
+//!   ratio; 0 when any corner has no refracted or no bounce hit (shadowed corners count).
+//!
 //! Shaders: `shaders/refracted_mesh/rays.comp` (rays per vertex, and the shadow rays' start
 //! points), the visibility query when culling, the tracer, then
 //! `resolve.comp` (per vertex) and `ratio.comp` (per triangle), under the debug label
-//! "trace refracted water mesh". CPU twin: [`refracted_mesh_cpu`].
+//! "trace refracted water mesh"; with the bounce, inside it under "trace one-bounce water
+//! mesh", `bounce_rays.comp` (per vertex, the shading normals from the attributes), a second
+//! trace of `channels * vertex_count` rays through their own scratch, `bounce_resolve.comp`
+//! and `bounce_ratio.comp`. Without the bounce nothing of it is recorded or allocated (its
+//! pipelines are made with the workload). CPU twin: [`refracted_mesh_cpu`].
 
 use std::sync::Arc;
 

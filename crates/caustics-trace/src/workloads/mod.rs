@@ -3,7 +3,8 @@
 //!
 //! - [`RefractedMesh`] (`refracted_mesh.rs`, step 1): one refracted ray per water vertex
 //!   (one per RGB channel under dispersion); the refracted water mesh (same index buffer),
-//!   per-vertex refracted directions and per-triangle compression ratios, per channel.
+//!   per-vertex refracted directions and per-triangle compression ratios, per channel;
+//!   optionally the same for one bounce from each refracted hit (the one-bounce beams).
 //! - [`CausticsMapTrace`] (`caustics_map.rs`, step 3): the refracted caustics map of every
 //!   valid caustics-map texel (one per RGB channel under dispersion), the optional one-bounce
 //!   and reflected maps, with shadow culling.
@@ -63,8 +64,8 @@ pub use caustics_map::{
     CausticsMapTrace, caustics_map_cpu,
 };
 pub use refracted_mesh::{
-    RefractedMesh, RefractedMeshInputs, RefractedMeshOutputs, RefractedMeshParams,
-    RefractedMeshResult, refracted_mesh_cpu,
+    BounceOutputs, BounceParams, BounceResult, RefractedMesh, RefractedMeshInputs,
+    RefractedMeshOutputs, RefractedMeshParams, RefractedMeshResult, refracted_mesh_cpu,
 };
 pub use visibility::{Toward, Visibility, VisibilityInputs, visibility_cpu};
 

@@ -23,7 +23,8 @@
 //!    water mesh" (`RefractedMesh`), "caustics map" (`CausticsMapPass`, drawn while the next
 //!    compute pass runs), "camera g-buffers" (the straight half-resolution view and the full
 //!    one through the water), for a camera in the water "beams" (`BeamPass` at half
-//!    resolution, copied into a buffer; drawn while the compute passes after it run), "trace
+//!    resolution, copied into a buffer; drawn while the compute passes after it run; with
+//!    `[render] bounce` the one-bounce beams too, from step 1's one-bounce rays), "trace
 //!    caustics maps" (`CausticsMapTrace`: the refracted map, plus the one-bounce and
 //!    reflected maps when toggled on), "surface splat" (`SplatPass`, half resolution, every
 //!    traced map with its light path's weights), for a camera above the water "beams"
@@ -123,7 +124,15 @@
 //!   renderer scatters it diffusely: the same flux, spread differently. Its rays are traced
 //!   against the objects only (mask 2), so a bounce that leaves
 //!   the water is neither refracted nor Fresnel-weighted there and keeps the medium's
-//!   extinction over its whole length.
+//!   extinction over its whole length. Its beams (step 1's one-bounce rays, `BounceParams`,
+//!   drawn by the hulls as `BounceBeams`: from each refracted hit to where the mirrored ray
+//!   meets an object or the water surface from below) light the medium for a camera in the
+//!   water only: the gather of a camera above the water and the mirror gather find their
+//!   candidate beams through the water grid, which a beam rising off the floor does not map
+//!   to. Against the reference's mirror bounce (`caustics_reference::BounceLobe::Mirror`,
+//!   `tests/volumetric.rs`) the default scene from below measures 0.033; against its
+//!   diffuse one the volumetric layer is 0.44 of the reference's, since light scattered
+//!   over the hemisphere travels much farther in the water than its mirror image.
 //! - The gather of a camera above the water runs at full resolution, undenoised: it needs
 //!   the water point of each pixel's camera ray, which only the full G-buffer through the
 //!   water has, and it is exact per pixel (no noise to blur, only the beams' edges).
@@ -159,15 +168,15 @@ use caustics_gpu::{
 };
 use caustics_raster::{
     Accept, BeamCamera, BeamGather, BeamGatherInputs, BeamInputs, BeamPass, BeamSettings,
-    CameraBasis, CausticsMapInputs, CausticsMapPass, DirectInputs, DirectPass, GBufferInputs,
-    GBufferOutputs, GBufferPass, GBufferWater, GatherBranch, LightView, PinholeCamera, SkyProbes,
-    SplatInputs, SplatMap, SplatPass, SplatPath, TexelFlux, WaterGridLayout, WaterMeshBuffers,
-    grid_bounds,
+    BounceBeams, CameraBasis, CausticsMapInputs, CausticsMapPass, DirectInputs, DirectPass,
+    GBufferInputs, GBufferOutputs, GBufferPass, GBufferWater, GatherBranch, LightView,
+    PinholeCamera, SkyProbes, SplatInputs, SplatMap, SplatPass, SplatPath, TexelFlux,
+    WaterGridLayout, WaterMeshBuffers, grid_bounds,
 };
 use caustics_trace::workloads::{
-    CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh, RefractedMeshInputs,
-    RefractedMeshParams, SceneAttributes, Toward, Visibility, VisibilityInputs,
-    secondary_ray_offset,
+    BounceParams, CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh,
+    RefractedMeshInputs, RefractedMeshParams, SceneAttributes, Toward, Visibility,
+    VisibilityInputs, secondary_ray_offset,
 };
 use caustics_trace::{
     InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, mesh_indices, object_instances,
@@ -269,6 +278,9 @@ pub enum Breakage {
     /// Beams of a camera in the water: the hulls along the straight eye rays alone, without
     /// the medium seen in the water's mirror image (`GatherBranch::Mirror`).
     NoMirrorVolumetrics,
+    /// Beams of a camera in the water with `[render] bounce`: no one-bounce beams (the
+    /// surfaces' mirrored light lights no medium).
+    NoBounceBeams,
 }
 
 /// An intermediate buffer of the last frame, for debug read-back
@@ -751,6 +763,12 @@ impl GpuRenderer {
         let beam_camera = beam_camera(&basis_half);
         let gather = !camera_in_water && breakage != Some(Breakage::StraightBeamsAbove);
         let gather_layout = grid_layout.filter(|_| gather);
+        // Step 5's one-bounce beams, with `[render] bounce`, for the hulls only (the gather's
+        // candidate beams come from the water grid, which a beam off the floor does not map
+        // to).
+        let bounce_beams = scene.render.bounce
+            && gather_layout.is_none()
+            && breakage != Some(Breakage::NoBounceBeams);
         let this = &mut *self;
         let tracer = &*this.tracer;
         let stages = FrameStages::of(tracer.backend());
@@ -807,9 +825,12 @@ impl GpuRenderer {
                         ior: beam_ior,
                         mask: MASK_OBJECTS,
                         shadow_culling: true,
-                        bounce: None,
+                        // The one-bounce beams' rays, which the hulls of a camera in the
+                        // water draw; they stop at the water surface (mask 1) seen from below
+                        // as at the objects.
+                        bounce: bounce_beams.then_some(BounceParams { mask: MASK_ALL }),
                     },
-                    attributes: None,
+                    attributes: Some(&this.attributes),
                 },
             )
             .map_err(|e| pass_err("step 1")(&e))?;
@@ -872,7 +893,13 @@ impl GpuRenderer {
             camera: beam_camera,
             // The hulls are drawn in the straight half view, whose surfaces end their rays.
             occluders: Some(gh.position_depth),
-            bounce: None,
+            bounce: refr.bounce.map(|b| BounceBeams {
+                positions: b.positions,
+                vertices: b.vertices,
+                ratios: b.ratios,
+                albedo: &this.colours,
+                albedo_count: this.instance_count,
+            }),
         };
         if gather_layout.is_none() {
             timer.begin(cmd, "beams");

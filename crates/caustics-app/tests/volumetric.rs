@@ -12,12 +12,16 @@
 //! Negative controls: the rasterised hulls along straight eye rays (the frame's beams for a
 //! camera in the water, used from above before the gather existed) and beams counted twice
 //! must fail the same bound.
+//!
+//! Also from below: the half-resolution hulls denoised and upsampled, the medium in the
+//! water's mirror image (the mirror gather) and the one-bounce beams of `[render] bounce`
+//! against the reference's mirror bounce (`BounceLobe::Mirror`), each with its own control.
 
 mod common;
 
 use caustics_app::gpu_frame::Breakage;
 use caustics_core::scene::{Camera, Scene, SurfaceKind};
-use caustics_reference::{Layers, RenderOptions};
+use caustics_reference::{BounceLobe, Layers, RenderOptions};
 use common::*;
 
 /// The reference render of `scene` (already modified) from `camera`, with the settings of
@@ -200,5 +204,82 @@ fn the_medium_in_the_waters_mirror_image_matches_the_reference_from_below() {
         without.mean > MIRROR_TOLERANCE,
         "the hulls alone went unnoticed: volumetric {without} (sum ratio {without_ratio}) is \
          within {MIRROR_TOLERANCE}"
+    );
+}
+
+/// The default scene from below with `[render] bounce`: the floor and walls send the light
+/// they receive on along its mirror direction (the seed's one-bounce map), and the beams of
+/// that light, from the refracted hits to the one-bounce hits (`BounceBeams`), join the
+/// hulls. Against the reference with the same mirror bounce (`BounceLobe::Mirror`).
+fn bounce_view() -> (Scene, Camera) {
+    let mut scene = load_scene("default");
+    scene.render.denoise = false;
+    scene.render.bounce = true;
+    let camera = camera(&scene, "below");
+    (scene, camera)
+}
+
+/// Measured: volumetric 0.033 (worst block 0.16), image sums 0.986 of the reference's; the
+/// reference's mirror bounce adds 17 % to its volumetric layer, and without the one-bounce
+/// beams (`Breakage::NoBounceBeams`) the GPU measures 0.20 (sums 0.856). The bound is
+/// `frame_reference.rs`'s default-below one (0.06: the measurement without the bounce,
+/// 0.020, plus twice the seed-to-seed noise), the sums' the flat water's from above.
+/// Surface layer 0.179 (0.242 without the one-bounce map's splat), within the default
+/// below case's 0.25. Against the reference's physical, diffuse bounce the same GPU frame
+/// measures volumetric 0.56 (sums 0.44: light scattered over the hemisphere travels much
+/// farther in the water than its mirror image) and surface 0.39: the mirror lobe is the
+/// seed's approximation, the gap gpu_frame.rs's header states.
+const BOUNCE_TOLERANCE: f32 = 0.06;
+const BOUNCE_SUM_TOLERANCE: f32 = 0.05;
+const BOUNCE_SURFACE_TOLERANCE: f32 = 0.25;
+
+#[test]
+fn one_bounce_beams_match_the_reference_from_below() {
+    let (scene, camera) = bounce_view();
+    let mut options = RenderOptions::from_scene(&scene, 0.0);
+    options.width = WIDTH;
+    options.height = HEIGHT;
+    options.photons = PHOTONS;
+    options.samples_per_pixel = 4;
+    options.seed = SEED;
+    options.reflected = false;
+    options.bounce = true;
+    options.bounce_lobe = BounceLobe::Mirror;
+    let reference = caustics_reference::render(&scene, &camera, &options, &|_| {})
+        .expect("the reference renders");
+    let sum = |image: &caustics_core::image::ImageRgb| -> f32 {
+        image.pixels.iter().map(|p| p.x + p.y + p.z).sum()
+    };
+    let all = vec![true; (WIDTH * HEIGHT) as usize];
+    let compare = |breakage| {
+        let gpu = render_gpu_as_given(&scene, &camera, MAP, breakage, &[])
+            .expect("the GPU frame renders")
+            .images;
+        let error = block_error(&gpu.volumetric, &reference.volumetric, &all);
+        let ratio = sum(&gpu.volumetric) / sum(&reference.volumetric);
+        let surface = block_error(
+            &gpu.surface_caustics,
+            &reference.surface_caustics,
+            &gpu.caustics_gathered,
+        );
+        eprintln!("{breakage:?}: volumetric {error}, sum ratio {ratio:.4}; surface {surface}");
+        (error, ratio, surface)
+    };
+    let (error, ratio, surface) = compare(None);
+    assert!(
+        error.mean <= BOUNCE_TOLERANCE && (ratio - 1.0).abs() <= BOUNCE_SUM_TOLERANCE,
+        "one-bounce beams from below: volumetric {error} (tolerance {BOUNCE_TOLERANCE}), sum \
+         ratio {ratio}"
+    );
+    assert!(
+        surface.mean <= BOUNCE_SURFACE_TOLERANCE,
+        "the one-bounce map's surface caustics from below: {surface} (tolerance \
+         {BOUNCE_SURFACE_TOLERANCE})"
+    );
+    let (without, without_ratio, _) = compare(Some(Breakage::NoBounceBeams));
+    assert!(
+        without.mean > BOUNCE_TOLERANCE,
+        "the one-bounce beams' absence went unnoticed: volumetric {without} (sum ratio \
+         {without_ratio}) is within {BOUNCE_TOLERANCE}"
     );
 }

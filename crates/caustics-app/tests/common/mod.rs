@@ -73,10 +73,20 @@ pub fn render_gpu(
     breakage: Option<Breakage>,
     capture: &[Intermediate],
 ) -> Result<GpuFrame, GpuFrameError> {
-    let ctx = Arc::new(validated_context());
     let mut scene = scene.clone();
     scene.render.bounce = false;
-    let scene = &scene;
+    render_gpu_as_given(&scene, camera, map, breakage, capture)
+}
+
+/// [`render_gpu`] with the scene's `[render] bounce` as it is.
+pub fn render_gpu_as_given(
+    scene: &Scene,
+    camera: &Camera,
+    map: u32,
+    breakage: Option<Breakage>,
+    capture: &[Intermediate],
+) -> Result<GpuFrame, GpuFrameError> {
+    let ctx = Arc::new(validated_context());
     let settings = GpuRenderSettings {
         width: WIDTH,
         height: HEIGHT,

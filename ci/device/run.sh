@@ -13,7 +13,8 @@
 #      made is reported with its reason and the rest still run),
 #   6. `caustics bench`: the GPU frame at its defaults (default scene, 1920x1080, 2048^2 map,
 #      10 warm-up and 100 timed frames at 1/60 s steps; per-pass median and p95 from GPU
-#      timestamps), then traced by compute-bvh (20 frames) and from below (30 frames),
+#      timestamps), then traced by compute-bvh (20 frames) and from below (30 frames, then
+#      30 more with `[render] bounce` on, as the seed's views from below),
 # in the order 1, 5, 6, 2, 3, 4 (the benchmarks first, so a run cut short keeps them), each
 # step under a timeout, then prints a short table. Everything also lands in $OUT for the caller (8 files, the most
 # that come back).
@@ -60,6 +61,11 @@ echo "$bench_frame_cb"
 # The camera in the water: the hulls, the mirror gather and Snell's window.
 bench_frame_below=$(timeout 90 .device/caustics bench --camera below --frames 30 --warmup 5 --json /tmp/bench_frame_below.json 2>&1)
 echo "$bench_frame_below"
+# The seed's views from below render a secondary volumetric bounce: the default scene with
+# `[render] bounce` on (the one-bounce map and the one-bounce beams).
+sed 's/^bounce = false/bounce = true/' crates/caustics-core/src/scene/default.toml > /tmp/bounce.toml
+bench_frame_bounce=$(timeout 90 .device/caustics bench --scene /tmp/bounce.toml --camera below --frames 30 --warmup 5 --json /tmp/bench_frame_bounce.json 2>&1)
+echo "$bench_frame_bounce"
 frame_s=$((SECONDS - frame_start))
 # The slower checks come after the benchmarks, so that a run cut short still has those.
 # The oracle suites and throughputs of both trace backends, and the graphics-pipeline and
@@ -135,4 +141,8 @@ echo "$bench_frame_below" | awk -F' *[|] *' '
     /^[|] pass [|]/ || /^[|]---/ {next}
     /^[|] / {printf "| bench --camera below (GPU frame, 30 frames): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}
     /^error/ {printf "| bench --camera below (GPU frame) | %s |\n", $0}'
+echo "$bench_frame_bounce" | awk -F' *[|] *' '
+    /^[|] pass [|]/ || /^[|]---/ {next}
+    /^[|] / {printf "| bench --camera below, bounce on (30 frames): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}
+    /^error/ {printf "| bench --camera below, bounce on | %s |\n", $0}'
 echo "| bench (GPU frame) $(echo "$bench_frame" | grep -m1 '^Settings:') wall time | ${frame_s} s |"

@@ -19,7 +19,8 @@
 //! within FOLD_BOUND, coarse and tessellated, with the planes of the folded hulls failing it;
 //! (g) one-bounce beams (the flat water's refracted beams mirrored by the floor up to the
 //! water) vs the mirrored light's single-scattering integral within BOUND, a white floor
-//! failing it.
+//! failing it, and under dispersion each channel's bounce beams drawn from its own
+//! one-bounce mesh (step 1's CPU twin) exactly as alone.
 
 use std::sync::Arc;
 
@@ -34,7 +35,9 @@ use caustics_core::water;
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{Access, Buffer, Context, MemoryLocation, vk};
 use caustics_raster::{BeamCamera, BeamInputs, BeamPass, BeamSettings, BounceBeams};
-use caustics_trace::workloads::{RefractedMeshParams, RefractedMeshResult, refracted_mesh_cpu};
+use caustics_trace::workloads::{
+    BounceParams, BounceResult, RefractedMeshParams, RefractedMeshResult, refracted_mesh_cpu,
+};
 use caustics_trace::{CpuScene, InstanceDesc};
 use glam::{Affine3A, DVec3, Mat4, Vec2, Vec3, Vec4};
 
@@ -108,6 +111,19 @@ fn lit_mesh(surface: SurfaceKind, light: Light, resolution: u32) -> Mesh {
 
 /// [`lit_mesh`] refracted with a per-channel `ior` (three meshes when they differ).
 fn lit_mesh_with_ior(surface: SurfaceKind, light: Light, resolution: u32, ior: Vec3) -> Mesh {
+    lit_mesh_traced(surface, light, resolution, ior, false)
+}
+
+/// [`lit_mesh_with_ior`], with step 1's one-bounce rays when `bounce` (the scene then has the
+/// water as a plane at y = 0 under mask 1, which the one-bounce rays see from below and the
+/// refracted rays do not).
+fn lit_mesh_traced(
+    surface: SurfaceKind,
+    light: Light,
+    resolution: u32,
+    ior: Vec3,
+    bounce: bool,
+) -> Mesh {
     let w = Water {
         height: 0.0,
         center: Vec2::ZERO,
@@ -120,21 +136,26 @@ fn lit_mesh_with_ior(surface: SurfaceKind, light: Light, resolution: u32, ior: V
     let grid = water::generate(&w, 0.0);
     let vertices = WaterVertex::from_grid(&grid);
     let indices = grid.indices.clone();
-    let scene = CpuScene::new(vec![InstanceDesc {
+    let plane_at = |y: f32, mask: u32| InstanceDesc {
         mesh: Arc::new(plane()),
         transform: Affine3A::from_scale_rotation_translation(
             Vec3::new(80.0, 1.0, 80.0),
             glam::Quat::IDENTITY,
-            Vec3::new(0.0, FLOOR_Y, 0.0),
+            Vec3::new(0.0, y, 0.0),
         ),
-        mask: 2,
-    }]);
+        mask,
+    };
+    let mut instances = vec![plane_at(FLOOR_Y, 2)];
+    if bounce {
+        instances.push(plane_at(0.0, 1));
+    }
+    let scene = CpuScene::new(instances);
     let params = RefractedMeshParams {
         light: LightDesc::from_light(&light),
         ior,
         mask: 2,
         shadow_culling: false,
-        bounce: None,
+        bounce: bounce.then_some(BounceParams { mask: 3 }),
     };
     let refracted = refracted_mesh_cpu(&scene, &vertices, &indices, &params);
     Mesh {
@@ -661,6 +682,18 @@ fn spot_beam_irradiance_model_matches_the_point_source() {
 /// channel's beams are shaped by its own IOR; the medium and light are grey).
 #[test]
 fn dispersion_draws_each_channel_from_its_own_mesh() {
+    dispersion_draws_each_channel_alone(false);
+}
+
+/// [`dispersion_draws_each_channel_from_its_own_mesh`] with the one-bounce beams drawn too,
+/// each channel's from its own one-bounce mesh (their addresses offset as the refracted
+/// ones').
+#[test]
+fn dispersion_draws_each_channels_bounce_beams_from_its_own_mesh() {
+    dispersion_draws_each_channel_alone(true);
+}
+
+fn dispersion_draws_each_channel_alone(bounce: bool) {
     let ctx = validated_context();
     let light = Light::Directional {
         direction: sun(),
@@ -672,15 +705,33 @@ fn dispersion_draws_each_channel_from_its_own_mesh() {
         phase: PhaseFunction::HenyeyGreenstein { g: 0.8 },
     };
     let settings = BeamSettings::new(SIZE, SIZE);
-    let dispersed = lit_mesh_with_ior(wavy(), light, 17, Vec3::new(1.30, 1.336, 1.40));
+    let dispersed = lit_mesh_traced(wavy(), light, 17, Vec3::new(1.30, 1.336, 1.40), bounce);
     assert_eq!(dispersed.refracted.channels, 3);
-    let (image, counters) = render(
-        &ctx,
-        &dispersed,
-        &upload(&ctx, &dispersed),
-        &settings,
-        &grey,
-    );
+    let draw = |m: &Mesh| {
+        let b = m
+            .refracted
+            .bounce
+            .as_ref()
+            .map(|r| upload_bounce(&ctx, r, FLOOR_ALBEDO));
+        render_with(
+            &ctx,
+            m,
+            &upload(&ctx, m),
+            &settings,
+            &grey,
+            None,
+            b.as_ref(),
+        )
+    };
+    let (image, counters) = draw(&dispersed);
+    if let Some(b) = &dispersed.refracted.bounce {
+        let hits = b.vertices.iter().filter(|v| v.is_hit()).count();
+        assert!(
+            hits * 2 > b.vertices.len(),
+            "only {hits} of {} one-bounce rays hit the water",
+            b.vertices.len()
+        );
+    }
     let mut summed = [0u32; 3];
     for c in 0..3 {
         let alone = Mesh {
@@ -689,7 +740,7 @@ fn dispersion_draws_each_channel_from_its_own_mesh() {
             indices: dispersed.indices.clone(),
             refracted: dispersed.refracted.channel(c),
         };
-        let (want, n) = render(&ctx, &alone, &upload(&ctx, &alone), &settings, &grey);
+        let (want, n) = draw(&alone);
         for (p, (got, want)) in image.iter().zip(&want).enumerate() {
             assert_eq!(
                 got[c as usize].to_bits(),
@@ -1079,16 +1130,30 @@ fn flat_bounce(ctx: &Context, m: &Mesh, albedo: Vec3) -> UploadedBounce {
             transmittance: r.transmittance,
         });
     }
+    let ratios = vec![1.0f32; m.refracted.ratios.len()];
+    upload_bounce(
+        ctx,
+        &BounceResult {
+            positions,
+            vertices: records,
+            ratios,
+        },
+        albedo,
+    )
+}
+
+/// Step 1's one-bounce outputs on the device, with a one-instance albedo table.
+fn upload_bounce(ctx: &Context, r: &BounceResult, albedo: Vec3) -> UploadedBounce {
     let usage = vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
     let up = |bytes: &[u8], name: &str| {
         ctx.create_buffer_with_data(bytes, usage, MemoryLocation::GpuOnly, name)
             .unwrap()
     };
-    let ratios = vec![1.0f32; m.refracted.ratios.len()];
+    let (positions, records, ratios) = (&r.positions, &r.vertices, &r.ratios);
     UploadedBounce {
-        positions: up(bytemuck::cast_slice(&positions), "test bounce positions"),
-        records: up(bytemuck::cast_slice(&records), "test bounce records"),
-        ratios: up(bytemuck::cast_slice(&ratios), "test bounce ratios"),
+        positions: up(bytemuck::cast_slice(positions), "test bounce positions"),
+        records: up(bytemuck::cast_slice(records), "test bounce records"),
+        ratios: up(bytemuck::cast_slice(ratios), "test bounce ratios"),
         albedo: up(bytemuck::cast_slice(&[albedo.extend(0.0)]), "test albedo"),
     }
 }

@@ -40,6 +40,8 @@ if [ "${QUICK:-0}" = 1 ]; then
     echo "== GPU: $gpu"
     timeout 100 .device/caustics bench --frames 30 --warmup 5 --json "$out/bench_frame.json" 2>&1
     timeout 60 .device/caustics bench --camera below --frames 20 --warmup 3 --json /tmp/bench_frame_below.json 2>&1
+    sed 's/^bounce = false/bounce = true/' crates/caustics-core/src/scene/default.toml > /tmp/bounce.toml
+    timeout 60 .device/caustics bench --scene /tmp/bounce.toml --camera below --frames 20 --warmup 3 2>&1
     timeout 100 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 256,1024,2048 \
         --repeat 3 --json "$out/bench_trace.json" 2>&1
     exit 0

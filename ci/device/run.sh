@@ -34,8 +34,9 @@ fi
 gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/null | head -1)
 .device/caustics info --validate > "$out/info.txt" 2>&1
 sed -n '/^vulkan:/,$p' "$out/info.txt"
-# QUICK=1, for a call with little device time left: the GPU frame (30 frames) and the trace
-# backends at three ray counts (3 runs each), their own tables only, then stop.
+# QUICK=1, for a call with little device time left: the GPU frame (30 frames; from below 20,
+# and 20 with bounce on) and the trace backends at three ray counts (3 runs each), their own
+# tables only, then stop.
 if [ "${QUICK:-0}" = 1 ]; then
     echo "== GPU: $gpu"
     timeout 100 .device/caustics bench --frames 30 --warmup 5 --json "$out/bench_frame.json" 2>&1

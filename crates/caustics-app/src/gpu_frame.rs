@@ -20,26 +20,30 @@
 //!    needs an earlier one's output, from the producers' stages to the consumer's (compute,
 //!    plus ray tracing for the `rt-pipeline` backend; all graphics stages; transfer):
 //!    "upload water" (the staging buffer copied into the vertex buffer), "trace refracted
-//!    water mesh" (`RefractedMesh`), "caustics map" (`CausticsMapPass`, drawn while the next
-//!    compute pass runs), "camera g-buffers" (the straight half-resolution view and the full
-//!    one through the water), for a camera in the water "beams" (`BeamPass` at half
-//!    resolution, copied into a buffer; drawn while the compute passes after it run; with
+//!    water mesh" (`RefractedMesh`), "caustics map" (`CausticsMapPass::record_draw`),
+//!    "camera g-buffers" (the straight half-resolution view and the full one through the
+//!    water), "caustics map copy" (`record_resolve`, the map's images into buffers), for a
+//!    camera in the water "beams" (`BeamPass::record_draw` at half resolution; with
 //!    `[render] bounce` the one-bounce beams too, from step 1's one-bounce rays), "trace
 //!    caustics maps" (`CausticsMapTrace`: the refracted map, plus the one-bounce and
 //!    reflected maps when toggled on), "surface splat" (`SplatPass`, half resolution, every
 //!    traced map with its light path's weights), for a camera above the water "beams"
 //!    (`BeamGather` at full resolution along each pixel's refracted ray, see below), when the
 //!    sky lights the scene "sky light" (sky probes, `GBufferPass::record_sky_probes`), "light
-//!    visibility" (`Visibility` toward the sun or the spot), then the blurs ("denoise
+//!    visibility" (`Visibility` toward the sun or the spot), for a camera in the water
+//!    "beams copy" (`BeamPass::finish` and the hulls' target into a buffer), then the blurs ("denoise
 //!    volumetrics" for the hulls, "denoise surface caustics", "denoise sky light"; skipped
 //!    when denoise is off), the upsamples to full resolution ("upsample volumetrics",
 //!    "upsample" and "upsample sky light", the latter two by reprojection), for a camera in
 //!    the water "mirror beams" (the gather along the reflected rays, added to the upsampled
 //!    hulls), "direct light"
-//!    (`DirectPass`) and "combine" (`CombinePass`), whose output is the beauty. The passes'
-//!    own barriers that name [`Access::ShaderRead`] wait for every earlier stage, which
-//!    limits the overlap; the H100's timings will say whether per-stage accesses are worth
-//!    it. [`GpuRenderer::finish_frame`] (inside `run_frame`) returns the per-pass GPU
+//!    (`DirectPass`) and "combine" (`CombinePass`), whose output is the beauty. The two
+//!    graphics passes are recorded in two parts so that compute work overlaps them: nothing
+//!    recorded between a draw and its copy waits for graphics work (the G-buffers' and the
+//!    compute passes' barriers name compute and ray-tracing stages only), while a pass's own
+//!    barrier from [`Access::ShaderRead`] waits for every earlier stage; so the caustics map
+//!    draws while the G-buffers trace, and the hulls while step 3, the splat, the sky probes
+//!    and the visibility run, each waited for only by its copy. [`GpuRenderer::finish_frame`] (inside `run_frame`) returns the per-pass GPU
 //!    milliseconds, so a benchmark can time frames without reading them back; the scopes
 //!    of passes that overlap add up to more than the frame's span
 //!    ([`GpuRenderer::frame_milliseconds`]). The tests run with synchronisation validation,
@@ -835,10 +839,11 @@ impl GpuRenderer {
             )
             .map_err(|e| pass_err("step 1")(&e))?;
         timer.end(cmd);
-        // Step 2, drawn while the G-buffers below are traced.
-        let map = this
-            .caustics_map
-            .record_timed(
+        // Step 2, drawn while the G-buffers below are traced: nothing waits for the draw
+        // until its copy into buffers after them.
+        timer.begin(cmd, "caustics map");
+        this.caustics_map
+            .record_draw(
                 cmd,
                 &CausticsMapInputs {
                     vertices: &mesh.vertices,
@@ -846,9 +851,9 @@ impl GpuRenderer {
                     index_count: mesh.index_count,
                     view: &view,
                 },
-                timer,
             )
             .map_err(|e| pass_err("step 2")(&e))?;
+        timer.end(cmd);
         // The camera G-buffers serve the splat, the beams, the denoise and the combine: the
         // half one is the straight view of the objects the splat projects into, the full one
         // sees through the water and gathers the caustics from it by reprojection.
@@ -874,6 +879,12 @@ impl GpuRenderer {
             .gbuffer
             .water_outputs()
             .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
+        timer.begin(cmd, "caustics map copy");
+        let map = this
+            .caustics_map
+            .record_resolve(cmd)
+            .map_err(|e| pass_err("step 2")(&e))?;
+        timer.end(cmd);
         // The caustics map, step 1's refracted mesh and the G-buffers, for everything after.
         handoff(trace | graphics, trace | graphics);
         // Steps 4-6 for a camera in the water: the hulls along straight eye rays, at half
@@ -901,46 +912,11 @@ impl GpuRenderer {
                 albedo_count: this.instance_count,
             }),
         };
-        if gather_layout.is_none() {
+        let hulls = gather_layout.is_none();
+        if hulls {
             timer.begin(cmd, "beams");
-            let beams = this
-                .beams
-                .record(cmd, &beam_inputs)
-                .map_err(|e| pass_err("beams")(&e))?;
-            let radiance = beams.radiance;
-            let half = &this.volumetric_half;
-            this.rec
-                .barrier(
-                    cmd,
-                    &[ImageBarrier::new(
-                        radiance,
-                        Access::ShaderRead,
-                        Access::TransferRead,
-                    )],
-                    &[BufferBarrier::new(
-                        half,
-                        Access::ShaderRead,
-                        Access::TransferWrite,
-                    )],
-                )
-                .map_err(|e| pass_err("beams")(&e))?;
-            this.rec
-                .copy_image_to_buffer(cmd, radiance, half, 0)
-                .map_err(|e| pass_err("beams")(&e))?;
-            this.rec
-                .barrier(
-                    cmd,
-                    &[ImageBarrier::new(
-                        radiance,
-                        Access::TransferRead,
-                        Access::ShaderRead,
-                    )],
-                    &[BufferBarrier::new(
-                        half,
-                        Access::TransferWrite,
-                        Access::ShaderRead,
-                    )],
-                )
+            this.beams
+                .record_draw(cmd, &beam_inputs)
                 .map_err(|e| pass_err("beams")(&e))?;
             timer.end(cmd);
         }
@@ -1090,6 +1066,14 @@ impl GpuRenderer {
             )
             .map_err(|e| pass_err("visibility")(&e))?;
         timer.end(cmd);
+        // The hulls, drawn while the compute passes above ran, into a buffer for the
+        // denoise: the first command since the draw that waits for it.
+        if hulls {
+            timer.begin(cmd, "beams copy");
+            copy_hulls(&this.rec, cmd, &mut this.beams, &this.volumetric_half)
+                .map_err(|e| pass_err("beams")(&e))?;
+            timer.end(cmd);
+        }
         // Step 7: every half-resolution layer blurred, then upsampled to full size. The
         // splat, gather, sky probes, visibility and the hulls' copy are done here.
         handoff(trace | transfer, trace | transfer);
@@ -1569,6 +1553,41 @@ impl FrameStages {
 /// A global memory barrier from the writes of the `src` stages to the reads and writes of
 /// the `dst` stages: later passes of those stages see earlier passes' outputs, and later
 /// passes of other stages do not wait.
+/// The hulls' target (drawn by [`BeamPass::record_draw`]) copied into `half`, both then
+/// readable by shaders (the target where the next draw expects it).
+fn copy_hulls(
+    rec: &Recorder,
+    cmd: vk::CommandBuffer,
+    beams: &mut BeamPass,
+    half: &Buffer,
+) -> std::result::Result<(), caustics_raster::BeamError> {
+    let radiance = beams.finish(cmd, Access::TransferRead)?.radiance;
+    rec.barrier(
+        cmd,
+        &[],
+        &[BufferBarrier::new(
+            half,
+            Access::ShaderRead,
+            Access::TransferWrite,
+        )],
+    )?;
+    rec.copy_image_to_buffer(cmd, radiance, half, 0)?;
+    rec.barrier(
+        cmd,
+        &[ImageBarrier::new(
+            radiance,
+            Access::TransferRead,
+            Access::ShaderRead,
+        )],
+        &[BufferBarrier::new(
+            half,
+            Access::TransferWrite,
+            Access::ShaderRead,
+        )],
+    )?;
+    Ok(())
+}
+
 fn stage_barrier(
     rec: &Recorder,
     cmd: vk::CommandBuffer,

@@ -32,6 +32,11 @@
 //! refracted beams' (`tests/beams.rs`: a floor's mirrored flat-water beams within 2 % of
 //! their integral).
 //!
+//! Recording: [`BeamPass::record`], or its two parts apart so that other work overlaps the
+//! draw: [`BeamPass::record_draw`] (clear and draw, the target left as a colour attachment
+//! that nothing after waits for) and, where the result is needed, [`BeamPass::finish`] (the
+//! target to [`Access::ShaderRead`], or to [`Access::TransferRead`] for a copy).
+//!
 //! Output ([`BeamOutputs`]): an `RGBA32F` image of the settings' size (the caller picks half
 //! the screen's resolution), rgb = in-scattered radiance, a = how many chords were added
 //! (under dispersion summed over the channels' draws), left in [`Access::ShaderRead`]; and a
@@ -328,6 +333,8 @@ pub struct BeamPass {
     params: Buffer,
     counters: Buffer,
     settings: BeamSettings,
+    /// A draw is recorded whose [`BeamPass::finish`] is not.
+    drawn: bool,
 }
 
 /// The light's part of [`Params`]: the sun's direction and irradiance (w 0), or the spot's
@@ -434,6 +441,7 @@ impl BeamPass {
             params,
             counters,
             settings: *settings,
+            drawn: false,
         })
     }
 
@@ -449,11 +457,60 @@ impl BeamPass {
         cmd: vk::CommandBuffer,
         inputs: &BeamInputs<'_>,
     ) -> Result<BeamOutputs<'_>> {
+        self.record_draw(cmd, inputs)?;
+        self.finish(cmd, Access::ShaderRead)
+    }
+
+    /// The first part of [`BeamPass::record`], so that other work overlaps the draw: clears
+    /// the target and draws the beams under the debug label [`PASS_NAME`], leaving the
+    /// target as a colour attachment and nothing after it waiting for the draw until
+    /// [`BeamPass::finish`] (work recorded in between should wait only for its own stages,
+    /// as compute passes that barrier compute to compute do). Bad inputs, or a draw not yet
+    /// finished, are refused before anything is recorded.
+    pub fn record_draw(&mut self, cmd: vk::CommandBuffer, inputs: &BeamInputs<'_>) -> Result<()> {
+        if self.drawn {
+            return Err(BeamError::BadInput(
+                "record_draw twice: the first draw's finish is missing".to_string(),
+            ));
+        }
         self.check(inputs)?;
         self.rec.begin_label(cmd, PASS_NAME);
         let result = self.record_checked(cmd, inputs);
         self.rec.end_label(cmd);
         result?;
+        self.drawn = true;
+        Ok(())
+    }
+
+    /// The second part of [`BeamPass::record`]: the target from the draw to `next`
+    /// ([`Access::ShaderRead`], or [`Access::TransferRead`] for a copy, after which the
+    /// caller returns it to [`Access::ShaderRead`], where the next draw expects it) and the
+    /// counters readable by shaders.
+    pub fn finish(&mut self, cmd: vk::CommandBuffer, next: Access) -> Result<BeamOutputs<'_>> {
+        if !self.drawn {
+            return Err(BeamError::BadInput(
+                "finish without a draw: call record_draw first".to_string(),
+            ));
+        }
+        if !matches!(next, Access::ShaderRead | Access::TransferRead) {
+            return Err(BeamError::BadInput(format!(
+                "the beams' target can go to ShaderRead or TransferRead, not {next:?}"
+            )));
+        }
+        self.drawn = false;
+        self.rec.barrier(
+            cmd,
+            &[ImageBarrier::new(
+                &self.radiance,
+                Access::ColorAttachment,
+                next,
+            )],
+            &[BufferBarrier::new(
+                &self.counters,
+                Access::ShaderReadWrite,
+                Access::ShaderRead,
+            )],
+        )?;
         Ok(self.outputs())
     }
 
@@ -605,19 +662,6 @@ impl BeamPass {
             });
         rec.end_rendering(cmd);
         draws?;
-        rec.barrier(
-            cmd,
-            &[ImageBarrier::new(
-                &self.radiance,
-                Access::ColorAttachment,
-                Access::ShaderRead,
-            )],
-            &[BufferBarrier::new(
-                &self.counters,
-                Access::ShaderReadWrite,
-                Access::ShaderRead,
-            )],
-        )?;
         Ok(())
     }
 }

@@ -36,6 +36,14 @@
 //! any later stage and pipeline. The depth test (less, D32) keeps the water nearest the
 //! light where waves hide each other. The pass is labelled and timed as [`PASS_NAME`].
 //!
+//! The same in two parts, so that other work overlaps the draw:
+//! [`CausticsMapPass::record_draw`] draws and leaves the images as colour attachments,
+//! nothing after it waiting for them; [`CausticsMapPass::record_resolve`], recorded where
+//! the maps are next needed, copies them into the buffers behind the barriers above. Any
+//! barrier between the two that waits for graphics work (or for all commands) waits for the
+//! draw, so the work recorded between them should only wait for its own stages (compute,
+//! ray tracing), as the trace workloads and the G-buffer do.
+//!
 //! Shaders: `shaders/caustics_map/caustics_map.vert` and `.frag`, push constants in
 //! `shaders/common/caustics_map.glsl`, vertex layout in `shaders/common/water_vertex.glsl`.
 
@@ -140,6 +148,8 @@ pub struct CausticsMapPass {
     position_buffer: Buffer,
     normal_buffer: Buffer,
     size: u32,
+    /// A draw is recorded whose resolve is not.
+    drawn: bool,
 }
 
 impl CausticsMapPass {
@@ -240,6 +250,7 @@ impl CausticsMapPass {
             position_buffer,
             normal_buffer,
             size,
+            drawn: false,
         })
     }
 
@@ -255,10 +266,45 @@ impl CausticsMapPass {
         cmd: vk::CommandBuffer,
         inputs: &CausticsMapInputs<'_>,
     ) -> Result<CausticsMapOutputs<'_>> {
+        self.record_draw(cmd, inputs)?;
+        self.record_resolve(cmd)
+    }
+
+    /// The first part of [`CausticsMapPass::record`] (see the module header): the draw,
+    /// under the debug label [`PASS_NAME`], leaving the images as colour attachments until
+    /// [`CausticsMapPass::record_resolve`]. Bad inputs, or a draw whose resolve was not
+    /// recorded, are refused before anything is recorded.
+    pub fn record_draw(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &CausticsMapInputs<'_>,
+    ) -> Result<()> {
+        if self.drawn {
+            return Err(CausticsMapError::BadInput(
+                "record_draw twice: the first draw's record_resolve is missing".to_string(),
+            ));
+        }
         self.check(inputs)?;
         self.rec.begin_label(cmd, PASS_NAME);
-        let result = self.record_checked(cmd, inputs);
+        let result = self.record_drawing(cmd, inputs);
         self.rec.end_label(cmd);
+        result?;
+        self.drawn = true;
+        Ok(())
+    }
+
+    /// The second part of [`CausticsMapPass::record`]: the images into the buffers, under
+    /// the debug label "caustics map copy", both then readable by any shader.
+    pub fn record_resolve(&mut self, cmd: vk::CommandBuffer) -> Result<CausticsMapOutputs<'_>> {
+        if !self.drawn {
+            return Err(CausticsMapError::BadInput(
+                "record_resolve without a draw: call record_draw first".to_string(),
+            ));
+        }
+        self.rec.begin_label(cmd, "caustics map copy");
+        let result = self.record_copies(cmd);
+        self.rec.end_label(cmd);
+        self.drawn = false;
         result?;
         Ok(self.outputs())
     }
@@ -273,7 +319,9 @@ impl CausticsMapPass {
     ) -> Result<CausticsMapOutputs<'_>> {
         self.check(inputs)?;
         timer.begin(cmd, PASS_NAME);
-        let result = self.record_checked(cmd, inputs);
+        let result = self
+            .record_draw(cmd, inputs)
+            .and_then(|()| self.record_resolve(cmd).map(|_| ()));
         timer.end(cmd);
         result?;
         Ok(self.outputs())
@@ -340,14 +388,13 @@ impl CausticsMapPass {
         Ok(())
     }
 
-    fn record_checked(
+    fn record_drawing(
         &mut self,
         cmd: vk::CommandBuffer,
         inputs: &CausticsMapInputs<'_>,
     ) -> Result<()> {
         let rec = &self.rec;
         let (pos, nrm, depth) = (&self.position, &self.normal, &self.depth);
-        let (pos_buf, nrm_buf) = (&self.position_buffer, &self.normal_buffer);
         let push = Push {
             view_proj: inputs.view.view_proj,
             map_size: self.size,
@@ -398,6 +445,13 @@ impl CausticsMapPass {
             d.cmd_draw_indexed(cmd, inputs.index_count, 1, 0, 0, 0);
         }
         rec.end_rendering(cmd);
+        Ok(())
+    }
+
+    fn record_copies(&self, cmd: vk::CommandBuffer) -> Result<()> {
+        let rec = &self.rec;
+        let (pos, nrm) = (&self.position, &self.normal);
+        let (pos_buf, nrm_buf) = (&self.position_buffer, &self.normal_buffer);
         rec.barrier(
             cmd,
             &[

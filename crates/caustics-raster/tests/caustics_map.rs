@@ -626,6 +626,62 @@ fn bad_sizes_and_inputs_are_errors() {
     assert_clean(ctx);
 }
 
+/// The draw and its copy recorded apart (`record_draw`, other work, `record_resolve`) give
+/// the maps `record` gives; misordered calls are errors that name the missing call.
+#[test]
+fn the_draw_and_its_copy_record_apart() {
+    let ctx = validated_context();
+    let (w, grid) = wavy(0.3, 16);
+    let view = view_of(&sun(Vec3::new(0.3, -1.0, 0.2).normalize()), &w, &grid);
+    let mesh = WaterMeshBuffers::upload(&ctx, &grid, "test water").expect("upload");
+    let inputs = CausticsMapInputs {
+        vertices: &mesh.vertices,
+        indices: &mesh.indices,
+        index_count: mesh.index_count,
+        view: &view,
+    };
+    let mut pass = CausticsMapPass::new(&ctx, 32).expect("pass");
+    ctx.submit_and_wait("caustics map in one", |cmd| {
+        pass.record(cmd, &inputs).map(|_| ())
+    })
+    .expect("submit")
+    .expect("record");
+    let whole: Vec<Vec4> = ctx.read_back(pass.outputs().position_buffer).expect("read");
+    let mut apart = CausticsMapPass::new(&ctx, 32).expect("pass");
+    let errors = ctx
+        .submit_and_wait("caustics map apart", |cmd| {
+            let early = apart.record_resolve(cmd).err().map(|e| e.to_string());
+            apart.record_draw(cmd, &inputs).expect("draw");
+            let twice = apart.record_draw(cmd, &inputs).err().map(|e| e.to_string());
+            apart.record_resolve(cmd).expect("resolve");
+            [early, twice]
+        })
+        .expect("submit");
+    let [early, twice] = errors;
+    assert!(
+        early
+            .as_deref()
+            .is_some_and(|e| e.contains("record_draw first")),
+        "{early:?}"
+    );
+    assert!(
+        twice
+            .as_deref()
+            .is_some_and(|e| e.contains("record_resolve is missing")),
+        "{twice:?}"
+    );
+    let split: Vec<Vec4> = ctx
+        .read_back(apart.outputs().position_buffer)
+        .expect("read");
+    assert!(whole.iter().any(|p| p.w > 0.5), "the map is empty");
+    assert!(
+        whole == split,
+        "the maps differ when drawn and copied apart"
+    );
+    drop((pass, apart, mesh));
+    assert_clean(ctx);
+}
+
 /// The ray-triangle helper the id check relies on: a ray through a triangle's centroid has
 /// barycentrics (1/3, 1/3).
 #[test]

@@ -27,6 +27,12 @@ use common::*;
 /// The reference render of `scene` (already modified) from `camera`, with the settings of
 /// `common::reference`.
 fn reference_of(scene: &Scene, camera: &Camera) -> Layers {
+    let options = reference_options(scene);
+    caustics_reference::render(scene, camera, &options, &|_| {}).expect("the reference renders")
+}
+
+/// `common::reference`'s settings for `scene`: reflected caustics and the bounce off.
+fn reference_options(scene: &Scene) -> RenderOptions {
     let mut options = RenderOptions::from_scene(scene, 0.0);
     options.width = WIDTH;
     options.height = HEIGHT;
@@ -35,7 +41,7 @@ fn reference_of(scene: &Scene, camera: &Camera) -> Layers {
     options.seed = SEED;
     options.reflected = false;
     options.bounce = false;
-    caustics_reference::render(scene, camera, &options, &|_| {}).expect("the reference renders")
+    options
 }
 
 /// The default scene from its `above` preset, with flat water when `flat`.
@@ -236,15 +242,11 @@ const BOUNCE_SURFACE_TOLERANCE: f32 = 0.25;
 #[test]
 fn one_bounce_beams_match_the_reference_from_below() {
     let (scene, camera) = bounce_view();
-    let mut options = RenderOptions::from_scene(&scene, 0.0);
-    options.width = WIDTH;
-    options.height = HEIGHT;
-    options.photons = PHOTONS;
-    options.samples_per_pixel = 4;
-    options.seed = SEED;
-    options.reflected = false;
-    options.bounce = true;
-    options.bounce_lobe = BounceLobe::Mirror;
+    let options = RenderOptions {
+        bounce: true,
+        bounce_lobe: BounceLobe::Mirror,
+        ..reference_options(&scene)
+    };
     let reference = caustics_reference::render(&scene, &camera, &options, &|_| {})
         .expect("the reference renders");
     let sum = |image: &caustics_core::image::ImageRgb| -> f32 {

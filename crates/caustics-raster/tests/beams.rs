@@ -282,14 +282,7 @@ fn reference(x: u32, y: u32, med: &Medium) -> DVec3 {
 /// [`reference`] over the eye ray's first `t_max` metres.
 fn reference_until(x: u32, y: u32, med: &Medium, t_max: f64) -> DVec3 {
     let (o, v) = pixel_ray(x, y);
-    let l = sun().as_dvec3();
-    let cos_i = -l.y;
-    let n = IOR as f64;
-    let sin_t = (1.0 - cos_i * cos_i).sqrt() / n;
-    let cos_t = (1.0 - sin_t * sin_t).sqrt();
-    let d = DVec3::new(sin_t, -cos_t, 0.0);
-    let t = 1.0 - fresnel_dielectric(cos_i as f32, 1.0, IOR) as f64;
-    let r = cos_i / cos_t;
+    let FlatPath { d, t, r, .. } = flat_path();
     let phase = med.phase.eval((d.dot(-v)) as f32) as f64;
     let (ss, st) = (med.scattering.as_dvec3(), med.extinction().as_dvec3());
     let (steps, len) = (40_000, 60.0);
@@ -313,6 +306,28 @@ fn reference_until(x: u32, y: u32, med: &Medium, t_max: f64) -> DVec3 {
 }
 
 const PIXELS: [(u32, u32); 5] = [(16, 16), (16, 10), (16, 22), (10, 16), (22, 16)];
+
+/// The sun's light in flat water: its refracted direction `d`, the cosine of the refraction
+/// angle, the Fresnel transmittance `t` and the beam's perpendicular compression `r =
+/// cos(theta_i) / cos(theta_t)`.
+struct FlatPath {
+    d: DVec3,
+    cos_t: f64,
+    t: f64,
+    r: f64,
+}
+
+fn flat_path() -> FlatPath {
+    let cos_i = -sun().as_dvec3().y;
+    let sin_t = (1.0 - cos_i * cos_i).sqrt() / IOR as f64;
+    let cos_t = (1.0 - sin_t * sin_t).sqrt();
+    FlatPath {
+        d: DVec3::new(sin_t, -cos_t, 0.0),
+        cos_t,
+        t: 1.0 - fresnel_dielectric(cos_i as f32, 1.0, IOR) as f64,
+        r: cos_i / cos_t,
+    }
+}
 
 /// The largest relative error over PIXELS and channels.
 fn worst(image: &[[f32; 4]], med: &Medium) -> f64 {
@@ -1165,15 +1180,8 @@ fn upload_bounce(ctx: &Context, r: &BounceResult, albedo: Vec3) -> UploadedBounc
 /// (the mirror keeps the beam's cross-section, so its compression is the refracted beam's r).
 fn bounce_reference(x: u32, y: u32, med: &Medium, albedo: Vec3) -> DVec3 {
     let (o, v) = pixel_ray(x, y);
-    let l = sun().as_dvec3();
-    let cos_i = -l.y;
-    let n = IOR as f64;
-    let sin_t = (1.0 - cos_i * cos_i).sqrt() / n;
-    let cos_t = (1.0 - sin_t * sin_t).sqrt();
-    let d = DVec3::new(sin_t, -cos_t, 0.0);
-    let up = DVec3::new(sin_t, cos_t, 0.0);
-    let t = 1.0 - fresnel_dielectric(cos_i as f32, 1.0, IOR) as f64;
-    let r = cos_i / cos_t;
+    let FlatPath { d, cos_t, t, r } = flat_path();
+    let up = DVec3::new(d.x, -d.y, d.z);
     let phase = med.phase.eval((up.dot(-v)) as f32) as f64;
     let (ss, st) = (med.scattering.as_dvec3(), med.extinction().as_dvec3());
     let floor = FLOOR_Y as f64;

@@ -759,11 +759,12 @@ fn small_default_scene(dir: &Path) -> PathBuf {
 }
 
 /// Pass scopes every GPU frame records.
-const GPU_PASSES: [&str; 11] = [
+const GPU_PASSES: [&str; 12] = [
     "upload water",
     "trace refracted water mesh",
     "caustics map",
     "camera g-buffers",
+    "caustics map copy",
     "trace caustics maps",
     "surface splat",
     "beams",
@@ -898,7 +899,11 @@ fn bench_frame_prints_every_pass_and_writes_json() {
         stdout.contains("| pass | median ms | p95 ms | min ms | max ms |"),
         "{stdout}"
     );
-    for pass in GPU_PASSES.iter().chain(&["**total**", "host frame"]) {
+    // From below the hulls are drawn, then copied after the compute passes.
+    for pass in GPU_PASSES
+        .iter()
+        .chain(&["beams copy", "**total**", "host frame"])
+    {
         assert!(
             stdout
                 .lines()

@@ -34,17 +34,17 @@ fi
 gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/null | head -1)
 .device/caustics info --validate > "$out/info.txt" 2>&1
 sed -n '/^vulkan:/,$p' "$out/info.txt"
-# QUICK=1, for a call with little device time left: the GPU frame (30 frames; from below 20,
-# and 20 with bounce on) and the trace backends at three ray counts (3 runs each), their own
-# tables only, then stop.
+# QUICK=1, for a call with little device time left: the trace backends at three ray counts
+# (3 runs each), then the GPU frame (30 frames; from below 20, and 20 with bounce on), their
+# own tables only, then stop.
 if [ "${QUICK:-0}" = 1 ]; then
     echo "== GPU: $gpu"
+    timeout 100 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 256,1024,2048 \
+        --repeat 3 --json "$out/bench_trace.json" 2>&1
     timeout 100 .device/caustics bench --frames 30 --warmup 5 --json "$out/bench_frame.json" 2>&1
     timeout 60 .device/caustics bench --camera below --frames 20 --warmup 3 --json /tmp/bench_frame_below.json 2>&1
     sed 's/^bounce = false/bounce = true/' crates/caustics-core/src/scene/default.toml > /tmp/bounce.toml
     timeout 60 .device/caustics bench --scene /tmp/bounce.toml --camera below --frames 20 --warmup 3 2>&1
-    timeout 100 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 256,1024,2048 \
-        --repeat 3 --json "$out/bench_trace.json" 2>&1
     exit 0
 fi
 # Trace-backend throughput; the tables go to the terminal, the rows to the final table.

@@ -7,7 +7,8 @@
 #    driver with ray query, ray-tracing pipelines, tessellation, geometry and mesh
 #    shaders). On Debian 12 that Mesa comes from bookworm-backports, which is added by
 #    deriving the mirror from the machine's own apt sources (no mirror host in this repo).
-# 2. Runs `cargo test --workspace` and `cargo xtask shaders --check`.
+# 2. Runs `cargo test --workspace`, `cargo xtask shaders --check` and `cargo doc` with
+#    warnings as errors.
 #
 # Usage: ci/test.sh            install missing dependencies, then test
 #        ci/test.sh --deps-only install missing dependencies and stop
@@ -169,3 +170,5 @@ command -v cargo >/dev/null 2>&1 || die "cargo is not on PATH; install the Rust 
 
 cargo test --workspace
 cargo xtask shaders --check
+# The API docs users read: no broken intra-doc links or stray HTML.
+RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet

@@ -24,7 +24,7 @@ use crate::error::{GpuError, Result, VkContext};
 #[derive(Clone, Copy, Debug)]
 pub struct ImageDesc<'a> {
     /// Debug name, a lowercase phrase ("caustics map positions"); the view is named
-    /// "<name> view".
+    /// `"<name> view"`.
     pub name: &'a str,
     pub format: vk::Format,
     /// Width and height in texels, each at least 1 and at most the device's

@@ -21,7 +21,7 @@ pub struct WaterMeshBuffers {
 }
 
 impl WaterMeshBuffers {
-    /// Uploads `grid` (waited for), naming the buffers "<name> vertices" and "<name> indices".
+    /// Uploads `grid` (waited for), naming the buffers `"<name> vertices"` and `"<name> indices"`.
     pub fn upload(ctx: &Context, grid: &WaterGrid, name: &str) -> Result<Self, GpuError> {
         if grid.positions.len() != grid.normals.len() || grid.indices.is_empty() {
             return Err(GpuError::Invalid(format!(

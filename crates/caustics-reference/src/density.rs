@@ -28,7 +28,7 @@ pub const MAX_MARCH_STEPS: u32 = 256;
 /// Cap on fluence-grid cells, to bound memory (each cell holds two `Vec3`).
 const MAX_GRID_CELLS: f32 = 8.0e6;
 
-/// A gather radius from the photon count. The disc holds [`PHOTONS_PER_KERNEL`] photons
+/// A gather radius from the photon count. The disc holds `PHOTONS_PER_KERNEL` photons
 /// at a million photons when they spread evenly over the water, and that count grows as the
 /// cube root of the photon count (the radius shrinks as N^(-1/3), as in progressive photon
 /// mapping with alpha = 2/3), so both the noise and the blur fall as photons are added.

@@ -35,7 +35,7 @@ pub struct CombinePassInputs<'a> {
     pub volumetric: &'a Buffer,
 }
 
-/// The lit image: `vec4 rgb[width * height]` in [`Access::ShaderRead`].
+/// The lit image: `vec4 rgb[width * height]` in [`Access::ShaderRead`](caustics_gpu::Access::ShaderRead).
 #[derive(Clone, Copy)]
 pub struct CombineOutputs<'a> {
     pub width: u32,

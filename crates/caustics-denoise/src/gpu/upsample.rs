@@ -70,7 +70,7 @@ pub struct UpsampleInputs<'a> {
     pub params: &'a UpsampleParams,
 }
 
-/// The upsampled image: `vec4 rgb[width * height]` in [`Access::ShaderRead`].
+/// The upsampled image: `vec4 rgb[width * height]` in [`Access::ShaderRead`](caustics_gpu::Access::ShaderRead).
 #[derive(Clone, Copy)]
 pub struct UpsampleOutputs<'a> {
     pub width: u32,

@@ -279,12 +279,7 @@ impl CausticsMapPass {
         cmd: vk::CommandBuffer,
         inputs: &CausticsMapInputs<'_>,
     ) -> Result<()> {
-        if self.drawn {
-            return Err(CausticsMapError::BadInput(
-                "record_draw twice: the first draw's record_resolve is missing".to_string(),
-            ));
-        }
-        self.check(inputs)?;
+        self.ready(inputs)?;
         self.rec.begin_label(cmd, PASS_NAME);
         let result = self.record_drawing(cmd, inputs);
         self.rec.end_label(cmd);
@@ -317,11 +312,11 @@ impl CausticsMapPass {
         inputs: &CausticsMapInputs<'_>,
         timer: &mut GpuTimer,
     ) -> Result<CausticsMapOutputs<'_>> {
-        self.check(inputs)?;
+        self.ready(inputs)?;
         timer.begin(cmd, PASS_NAME);
         let result = self
-            .record_draw(cmd, inputs)
-            .and_then(|()| self.record_resolve(cmd).map(|_| ()));
+            .record_drawing(cmd, inputs)
+            .and_then(|()| self.record_copies(cmd));
         timer.end(cmd);
         result?;
         Ok(self.outputs())
@@ -336,6 +331,16 @@ impl CausticsMapPass {
             position_buffer: &self.position_buffer,
             normal_buffer: &self.normal_buffer,
         }
+    }
+
+    /// Whether a draw may be recorded: no draw waiting for its resolve, and good inputs.
+    fn ready(&self, inputs: &CausticsMapInputs<'_>) -> Result<()> {
+        if self.drawn {
+            return Err(CausticsMapError::BadInput(
+                "record_draw twice: the first draw's record_resolve is missing".to_string(),
+            ));
+        }
+        self.check(inputs)
     }
 
     fn check(&self, inputs: &CausticsMapInputs<'_>) -> Result<()> {

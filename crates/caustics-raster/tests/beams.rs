@@ -230,7 +230,27 @@ fn render_with(
     bounce: Option<&UploadedBounce>,
 ) -> (Vec<[f32; 4]>, [u32; 3]) {
     let mut pass = BeamPass::new(ctx, settings).unwrap();
-    let inputs = BeamInputs {
+    let inputs = beam_inputs(m, b, medium, occluders, bounce);
+    ctx.submit_and_wait("beams test", |cmd| pass.record(cmd, &inputs).map(|_| ()))
+        .unwrap()
+        .unwrap();
+    let out = pass.outputs();
+    let image = ctx
+        .read_back_image::<[f32; 4]>(out.radiance, Access::ShaderRead)
+        .unwrap();
+    let counters: Vec<u32> = ctx.read_back(out.counters).unwrap();
+    (image, [counters[0], counters[1], counters[2]])
+}
+
+/// The pass's inputs for mesh `m` uploaded as `b`, seen from [`camera`].
+fn beam_inputs<'a>(
+    m: &Mesh,
+    b: &'a Uploaded,
+    medium: &'a Medium,
+    occluders: Option<&'a caustics_gpu::Buffer>,
+    bounce: Option<&'a UploadedBounce>,
+) -> BeamInputs<'a> {
+    BeamInputs {
         water: &b.water,
         indices: &b.indices,
         vertex_count: m.vertices.len() as u32,
@@ -250,16 +270,7 @@ fn render_with(
             albedo: &u.albedo,
             albedo_count: 1,
         }),
-    };
-    ctx.submit_and_wait("beams test", |cmd| pass.record(cmd, &inputs).map(|_| ()))
-        .unwrap()
-        .unwrap();
-    let out = pass.outputs();
-    let image = ctx
-        .read_back_image::<[f32; 4]>(out.radiance, Access::ShaderRead)
-        .unwrap();
-    let counters: Vec<u32> = ctx.read_back(out.counters).unwrap();
-    (image, [counters[0], counters[1], counters[2]])
+    }
 }
 
 /// The eye ray of pixel (x, y): origin and unit direction.
@@ -331,14 +342,24 @@ fn flat_path() -> FlatPath {
 
 /// The largest relative error over PIXELS and channels.
 fn worst(image: &[[f32; 4]], med: &Medium) -> f64 {
+    worst_against("", |i| image[i], |x, y| reference(x, y, med))
+}
+
+/// The largest relative error over PIXELS and channels of `got` (by pixel index) against
+/// `want` (by pixel), each logged after `label`.
+fn worst_against(
+    label: &str,
+    got: impl Fn(usize) -> [f32; 4],
+    want: impl Fn(u32, u32) -> DVec3,
+) -> f64 {
     let mut worst = 0.0f64;
     for (x, y) in PIXELS {
-        let got = image[(x + SIZE * y) as usize];
-        let want = reference(x, y, med);
+        let got = got((x + SIZE * y) as usize);
+        let want = want(x, y);
         for c in 0..3 {
             let rel = (got[c] as f64 - want[c]).abs() / want[c];
             eprintln!(
-                "pixel ({x}, {y}) channel {c}: gpu {} reference {} rel {rel:.4}",
+                "{label}pixel ({x}, {y}) channel {c}: gpu {} reference {} rel {rel:.4}",
                 got[c], want[c]
             );
             worst = worst.max(rel);
@@ -1223,21 +1244,11 @@ fn one_bounce_beams_match_the_mirrored_light_integral() {
     let bounce_error = |albedo: Vec3| {
         let bounce = flat_bounce(&ctx, &m, albedo);
         let (both, counters) = render_with(&ctx, &m, &b, &settings, &hg, None, Some(&bounce));
-        let mut worst = 0.0f64;
-        for (x, y) in PIXELS {
-            let i = (x + SIZE * y) as usize;
-            let want = bounce_reference(x, y, &hg, FLOOR_ALBEDO);
-            for c in 0..3 {
-                let got = (both[i][c] - refracted[i][c]) as f64;
-                let rel = (got - want[c]).abs() / want[c];
-                eprintln!(
-                    "albedo {albedo}: pixel ({x}, {y}) channel {c}: gpu {got} reference {} \
-                     rel {rel:.4}",
-                    want[c]
-                );
-                worst = worst.max(rel);
-            }
-        }
+        let worst = worst_against(
+            &format!("albedo {albedo}: "),
+            |i| std::array::from_fn(|c| both[i][c] - refracted[i][c]),
+            |x, y| bounce_reference(x, y, &hg, FLOOR_ALBEDO),
+        );
         (worst, counters)
     };
     let (err, counters) = bounce_error(FLOOR_ALBEDO);
@@ -1265,21 +1276,7 @@ fn the_draw_and_its_finish_record_apart() {
     let hg = medium(0.8);
     let (whole, _) = render(&ctx, &m, &b, &settings, &hg);
     let mut pass = BeamPass::new(&ctx, &settings).unwrap();
-    let inputs = BeamInputs {
-        water: &b.water,
-        indices: &b.indices,
-        vertex_count: m.vertices.len() as u32,
-        triangle_count: (m.indices.len() / 3) as u32,
-        refracted_positions: &b.positions,
-        refracted_vertices: &b.records,
-        ratios: &b.ratios,
-        channels: 1,
-        light: m.light,
-        medium: &hg,
-        camera: camera(),
-        occluders: None,
-        bounce: None,
-    };
+    let inputs = beam_inputs(&m, &b, &hg, None, None);
     let errors = ctx
         .submit_and_wait("beams apart", |cmd| {
             let early = pass

@@ -19,7 +19,7 @@
 
 mod common;
 
-use caustics_app::gpu_frame::Breakage;
+use caustics_app::gpu_frame::{Breakage, FrameImages};
 use caustics_core::scene::{Camera, Scene, SurfaceKind};
 use caustics_reference::{BounceLobe, Layers, RenderOptions};
 use common::*;
@@ -55,15 +55,16 @@ fn above(flat: bool) -> (Scene, Camera) {
     (scene, camera)
 }
 
-/// The GPU's volumetric layer of `scene` from `camera` (with `breakage`) against the
-/// reference's: the block error and the ratio of the image sums.
+/// The GPU's volumetric layer of `scene` from `camera` (with `breakage`; `[render] bounce`
+/// as the scene has it) against the reference's: the block error, the ratio of the image
+/// sums, and the GPU frame's images.
 fn compare(
     scene: &Scene,
     camera: &Camera,
     reference: &Layers,
     breakage: Option<Breakage>,
-) -> (BlockError, f32) {
-    let gpu = render_gpu(scene, camera, MAP, breakage, &[])
+) -> (BlockError, f32, FrameImages) {
+    let gpu = render_gpu_as_given(scene, camera, MAP, breakage, &[])
         .expect("the GPU frame renders")
         .images;
     let error = block_error(
@@ -76,7 +77,7 @@ fn compare(
     };
     let ratio = sum(&gpu.volumetric) / sum(&reference.volumetric);
     eprintln!("{breakage:?}: volumetric {error}, GPU / reference sum {ratio:.4}");
-    (error, ratio)
+    (error, ratio, gpu)
 }
 
 /// Flat water, where every beam is a prism and the gather's estimator is exact up to the
@@ -106,7 +107,7 @@ const BELOW_TOLERANCE: f32 = 0.10;
 fn flat_water_from_above_matches_the_reference() {
     let (scene, camera) = above(true);
     let reference = reference_of(&scene, &camera);
-    let (error, ratio) = compare(&scene, &camera, &reference, None);
+    let (error, ratio, _) = compare(&scene, &camera, &reference, None);
     assert!(
         error.mean <= FLAT_TOLERANCE && (ratio - 1.0).abs() <= FLAT_SUM_TOLERANCE,
         "flat water from above: volumetric {error} (tolerance {FLAT_TOLERANCE}), sum ratio {ratio}"
@@ -117,14 +118,14 @@ fn flat_water_from_above_matches_the_reference() {
 fn waves_from_above_match_the_reference_and_breakages_fail() {
     let (scene, camera) = above(false);
     let reference = reference_of(&scene, &camera);
-    let (error, ratio) = compare(&scene, &camera, &reference, None);
+    let (error, ratio, _) = compare(&scene, &camera, &reference, None);
     assert!(
         error.mean <= WAVES_TOLERANCE && (ratio - 1.0).abs() <= WAVES_SUM_TOLERANCE,
         "the default scene from above: volumetric {error} (tolerance {WAVES_TOLERANCE}), sum \
          ratio {ratio}"
     );
     for breakage in [Breakage::StraightBeamsAbove, Breakage::BeamsTwice] {
-        let (error, _) = compare(&scene, &camera, &reference, Some(breakage));
+        let (error, _, _) = compare(&scene, &camera, &reference, Some(breakage));
         assert!(
             error.mean > WAVES_TOLERANCE,
             "{breakage:?} went unnoticed from above: volumetric {error} is within {WAVES_TOLERANCE}"
@@ -194,8 +195,8 @@ const MIRROR_TOLERANCE: f32 = FLAT_TOLERANCE;
 fn the_medium_in_the_waters_mirror_image_matches_the_reference_from_below() {
     let (scene, camera) = mirror_view();
     let reference = reference_of(&scene, &camera);
-    let (error, ratio) = compare(&scene, &camera, &reference, None);
-    let (without, without_ratio) = compare(
+    let (error, ratio, _) = compare(&scene, &camera, &reference, None);
+    let (without, without_ratio, _) = compare(
         &scene,
         &camera,
         &reference,
@@ -249,25 +250,13 @@ fn one_bounce_beams_match_the_reference_from_below() {
     };
     let reference = caustics_reference::render(&scene, &camera, &options, &|_| {})
         .expect("the reference renders");
-    let sum = |image: &caustics_core::image::ImageRgb| -> f32 {
-        image.pixels.iter().map(|p| p.x + p.y + p.z).sum()
-    };
-    let all = vec![true; (WIDTH * HEIGHT) as usize];
-    let compare = |breakage| {
-        let gpu = render_gpu_as_given(&scene, &camera, MAP, breakage, &[])
-            .expect("the GPU frame renders")
-            .images;
-        let error = block_error(&gpu.volumetric, &reference.volumetric, &all);
-        let ratio = sum(&gpu.volumetric) / sum(&reference.volumetric);
-        let surface = block_error(
-            &gpu.surface_caustics,
-            &reference.surface_caustics,
-            &gpu.caustics_gathered,
-        );
-        eprintln!("{breakage:?}: volumetric {error}, sum ratio {ratio:.4}; surface {surface}");
-        (error, ratio, surface)
-    };
-    let (error, ratio, surface) = compare(None);
+    let (error, ratio, gpu) = compare(&scene, &camera, &reference, None);
+    let surface = block_error(
+        &gpu.surface_caustics,
+        &reference.surface_caustics,
+        &gpu.caustics_gathered,
+    );
+    eprintln!("surface {surface}");
     assert!(
         error.mean <= BOUNCE_TOLERANCE && (ratio - 1.0).abs() <= BOUNCE_SUM_TOLERANCE,
         "one-bounce beams from below: volumetric {error} (tolerance {BOUNCE_TOLERANCE}), sum \
@@ -278,7 +267,8 @@ fn one_bounce_beams_match_the_reference_from_below() {
         "the one-bounce map's surface caustics from below: {surface} (tolerance \
          {BOUNCE_SURFACE_TOLERANCE})"
     );
-    let (without, without_ratio, _) = compare(Some(Breakage::NoBounceBeams));
+    let (without, without_ratio, _) =
+        compare(&scene, &camera, &reference, Some(Breakage::NoBounceBeams));
     assert!(
         without.mean > BOUNCE_TOLERANCE,
         "the one-bounce beams' absence went unnoticed: volumetric {without} (sum ratio \

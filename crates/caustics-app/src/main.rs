@@ -125,9 +125,10 @@ struct RenderArgs {
     /// Output PNG (tone-mapped beauty).
     #[arg(long, default_value = "caustics.png")]
     out: PathBuf,
-    /// Output EXR (linear radiance layers, depth, normal, albedo).
-    #[arg(long, default_value = "caustics.exr")]
-    exr: PathBuf,
+    /// Output EXR (linear radiance layers, depth, normal, albedo); by default the PNG's path
+    /// with `.exr` for `.png` (`--out shots/a.png` writes `shots/a.exr`).
+    #[arg(long)]
+    exr: Option<PathBuf>,
     /// Exposure offset in stops for the PNG (overrides `render.exposure`).
     #[arg(long)]
     exposure: Option<f32>,
@@ -140,6 +141,15 @@ struct RenderArgs {
     /// allocation makes the render fail.
     #[arg(long)]
     validate: bool,
+}
+
+impl RenderArgs {
+    /// The EXR's path: `--exr`, or the PNG's with the extension `exr`.
+    fn exr_path(&self) -> PathBuf {
+        self.exr
+            .clone()
+            .unwrap_or_else(|| self.out.with_extension("exr"))
+    }
 }
 
 #[derive(clap::Args)]
@@ -224,12 +234,12 @@ fn main() -> ExitCode {
 /// numbered ones for a sequence.
 fn frame_files(args: &RenderArgs, index: u32) -> (PathBuf, PathBuf) {
     if args.frames == 1 {
-        return (args.out.clone(), args.exr.clone());
+        return (args.out.clone(), args.exr_path());
     }
     let digits = output::frame_digits(args.frames);
     (
         output::frame_path(&args.out, index, digits),
-        output::frame_path(&args.exr, index, digits),
+        output::frame_path(&args.exr_path(), index, digits),
     )
 }
 
@@ -247,7 +257,11 @@ fn progress_bar(len: u64, template: &str) -> indicatif::ProgressBar {
 /// "wrote A and B", or the first and last files of a sequence.
 fn wrote_message(args: &RenderArgs) -> String {
     if args.frames == 1 {
-        return format!("wrote {} and {}", args.out.display(), args.exr.display());
+        return format!(
+            "wrote {} and {}",
+            args.out.display(),
+            args.exr_path().display()
+        );
     }
     let (first_png, first_exr) = frame_files(args, 0);
     let (last_png, last_exr) = frame_files(args, args.frames - 1);
@@ -528,7 +542,10 @@ fn render(args: RenderArgs) -> Result<()> {
     if !exposure.is_finite() {
         bail!("--exposure must be a finite number of stops, got {exposure}");
     }
-    for (flag, path, ext) in [("--out", &args.out, "png"), ("--exr", &args.exr, "exr")] {
+    for (flag, path, ext) in [
+        ("--out", &args.out, "png"),
+        ("--exr", &args.exr_path(), "exr"),
+    ] {
         if path
             .extension()
             .and_then(|e| e.to_str())

@@ -509,6 +509,7 @@ fn bench_trace_reports_a_backend_that_cannot_be_made_and_goes_on() {
 fn render_writes_png_and_layered_exr() {
     let dir = temp_dir("render");
     let png = dir.join("t.png");
+    // No --exr: the EXR goes beside the PNG, under its name.
     let exr = dir.join("t.exr");
     let out = caustics(&[
         "render",
@@ -524,8 +525,6 @@ fn render_writes_png_and_layered_exr() {
         "20000",
         "--out",
         png.to_str().unwrap(),
-        "--exr",
-        exr.to_str().unwrap(),
     ]);
     assert!(
         out.status.success(),

@@ -172,15 +172,15 @@ use caustics_gpu::{
 };
 use caustics_raster::{
     Accept, BeamCamera, BeamGather, BeamGatherInputs, BeamInputs, BeamPass, BeamSettings,
-    BounceBeams, CameraBasis, CausticsMapInputs, CausticsMapPass, DirectInputs, DirectPass,
-    GBufferInputs, GBufferOutputs, GBufferPass, GBufferWater, GatherBranch, LightView,
-    PinholeCamera, SkyProbes, SplatInputs, SplatMap, SplatPass, SplatPath, TexelFlux,
-    WaterGridLayout, WaterMeshBuffers, grid_bounds,
+    BounceBeams, CameraBasis, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass, DirectInputs,
+    DirectPass, GBufferInputs, GBufferOutputs, GBufferPass, GBufferWater, GBufferWaterOutputs,
+    GatherBranch, LightView, PinholeCamera, SkyProbes, SplatInputs, SplatMap, SplatPass, SplatPath,
+    TexelFlux, WaterGridLayout, WaterMeshBuffers, grid_bounds,
 };
 use caustics_trace::workloads::{
     BounceParams, CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh,
-    RefractedMeshInputs, RefractedMeshParams, SceneAttributes, Toward, Visibility,
-    VisibilityInputs, secondary_ray_offset,
+    RefractedMeshInputs, RefractedMeshOutputs, RefractedMeshParams, SceneAttributes, Toward,
+    Visibility, VisibilityInputs, secondary_ray_offset,
 };
 use caustics_trace::{
     InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, mesh_indices, object_instances,
@@ -211,13 +211,6 @@ const VOLUMETRIC_BLUR_ITERATIONS: u32 = 2;
 /// Sky-light probes per half-resolution pixel (a square: they are stratified), about one
 /// per full-resolution pixel before the blur.
 const SKY_PROBES: u32 = 4;
-
-/// The sky-light passes, made when the sky lights the scene (`environment.lights_scene`).
-struct SkyLight {
-    probes: GBufferPass,
-    blur: BlurPass,
-    upsample: UpsamplePass,
-}
 
 /// Why the GPU frame could not be made or rendered.
 #[derive(Debug, thiserror::Error)]
@@ -366,7 +359,8 @@ pub struct FrameImages {
     pub frame_milliseconds: f64,
 }
 
-/// The GPU renderer: every pass, the tracer and the per-frame buffers of one scene.
+/// The GPU renderer: every pass, the tracer and the per-frame buffers of one scene, the
+/// passes grouped by the stage of the frame that records them.
 pub struct GpuRenderer {
     ctx: Arc<Context>,
     /// Shared so a frame can hold it while the passes are borrowed mutably.
@@ -374,42 +368,17 @@ pub struct GpuRenderer {
     settings: GpuRenderSettings,
     camera: PinholeCamera,
     tracer: Box<dyn Tracer>,
-    attributes: SceneAttributes,
-    colours: Buffer,
-    instance_count: u32,
-    refracted: RefractedMesh,
-    caustics_map: CausticsMapPass,
-    map_trace: CausticsMapTrace,
-    gbuffer: GBufferPass,
-    gbuffer_half: GBufferPass,
-    splat: SplatPass,
-    beams: BeamPass,
-    /// The beams of a camera above the water, gathered along its refracted rays.
+    data: SceneData,
+    geometry: GeometryStage,
+    lighting: LightingStage,
+    image: ImageStage,
+    /// The beams gathered along the rays of a camera above the water (lighting stage) or
+    /// along its mirror rays in the water (image stage).
     beam_gather: BeamGather,
-    /// The half-resolution beams of a camera in the water, copied out of their target, and
-    /// their denoise and upsampling to full size.
-    volumetric_half: Buffer,
-    volumetric_blur: BlurPass,
-    volumetric_upsample: UpsamplePass,
-    blur: BlurPass,
-    upsample: UpsamplePass,
-    combine: CombinePass,
-    visibility: Visibility,
-    direct: DirectPass,
-    sky: Option<SkyLight>,
-    /// The water surface's instance index in the traced scene (after the objects) and its
-    /// distinct-mesh index, deformable.
-    water_instance: u32,
+    /// The water surface's distinct-mesh index in the traced scene, deformable.
     water_mesh: usize,
-    /// The beam radiance image copied into the denoise passes' buffer layout.
-    volumetric: Buffer,
     timer: GpuTimer,
     rec: Recorder,
-    /// The water mesh, made once and re-filled every frame from `water_staging`.
-    water: WaterMeshBuffers,
-    /// Host-visible copy of the water vertices, written by the host each frame and copied
-    /// into `water.vertices` at the start of the frame's command buffer.
-    water_staging: Buffer,
     /// The water grid's triangle indices, to check that later frames keep the topology the
     /// index buffer holds.
     water_indices: Vec<u32>,
@@ -435,6 +404,37 @@ struct FramePlan {
     grid_layout: Option<WaterGridLayout>,
     /// The water grid's upper bounds corner, for the visibility rays' offset.
     water_top: Vec3,
+}
+
+impl FramePlan {
+    /// The plan of a frame whose water is `grid`, seen through `camera` at `size` and
+    /// `half_size`.
+    fn new(
+        scene: &Scene,
+        camera: &PinholeCamera,
+        size: (u32, u32),
+        half_size: (u32, u32),
+        grid: &water::WaterGrid,
+    ) -> Result<Self> {
+        let (min, max) = grid_bounds(grid)
+            .ok_or_else(|| GpuFrameError::Pass("the water grid is empty".to_string()))?;
+        let view = LightView::from_bounds(&scene.light, min, max, scene.water.height)
+            .map_err(|e| pass_err("light view")(&e))?;
+        let basis = camera
+            .basis(size.0, size.1)
+            .map_err(|e| pass_err("camera")(&e))?;
+        let basis_half = camera
+            .basis(half_size.0, half_size.1)
+            .map_err(|e| pass_err("camera")(&e))?;
+        Ok(Self {
+            view,
+            basis,
+            basis_half,
+            camera_in_water: point_in_water(grid, &scene.water, basis.origin),
+            grid_layout: WaterGridLayout::of(&scene.water, grid),
+            water_top: max,
+        })
+    }
 }
 
 /// The timer scope around the whole frame.
@@ -531,16 +531,54 @@ impl GpuRenderer {
                 "gpu frame water staging",
             )
             .map_err(|e| pass_err("water buffers")(&e))?;
-        Ok(Self {
+        let hw_pass = |name| GBufferPass::new(&ctx, name, hw, hh);
+        let geometry = GeometryStage {
+            water,
+            water_staging,
             refracted: RefractedMesh::new(&ctx).map_err(|e| pass_err("step 1")(&e))?,
             caustics_map: CausticsMapPass::new(&ctx, settings.caustics_map)
                 .map_err(|e| pass_err("step 2")(&e))?,
-            map_trace: CausticsMapTrace::new(&ctx).map_err(|e| pass_err("step 3")(&e))?,
             gbuffer: GBufferPass::new(&ctx, "full", w, h).map_err(|e| pass_err("G-buffer")(&e))?,
-            gbuffer_half: GBufferPass::new(&ctx, "half", hw, hh)
-                .map_err(|e| pass_err("G-buffer")(&e))?,
-            splat: SplatPass::new(&ctx, hw, hh).map_err(|e| pass_err("splat")(&e))?,
+            gbuffer_half: hw_pass("half").map_err(|e| pass_err("G-buffer")(&e))?,
+        };
+        let sky = scene.environment.lights_scene;
+        let lighting = LightingStage {
             beams: BeamPass::new(&ctx, &beam_settings).map_err(|e| pass_err("beams")(&e))?,
+            map_trace: CausticsMapTrace::new(&ctx).map_err(|e| pass_err("step 3")(&e))?,
+            splat: SplatPass::new(&ctx, hw, hh).map_err(|e| pass_err("splat")(&e))?,
+            sky_probes: match sky {
+                true => Some(
+                    GBufferPass::new(&ctx, "sky probes", SKY_PROBES * hw, hh)
+                        .map_err(|e| pass_err("sky light")(&e))?,
+                ),
+                false => None,
+            },
+            visibility: Visibility::new(&ctx).map_err(|e| pass_err("visibility")(&e))?,
+            volumetric_half,
+        };
+        let image = ImageStage {
+            volumetric_blur: BlurPass::new(&ctx, "denoise volumetrics", hw, hh)
+                .map_err(|e| pass_err("blur")(&e))?,
+            volumetric_upsample: UpsamplePass::new(&ctx, "upsample volumetrics", w, h)
+                .map_err(|e| pass_err("upsample")(&e))?,
+            blur: BlurPass::new(&ctx, "denoise surface caustics", hw, hh)
+                .map_err(|e| pass_err("blur")(&e))?,
+            upsample: UpsamplePass::new(&ctx, "upsample", w, h)
+                .map_err(|e| pass_err("upsample")(&e))?,
+            sky: match sky {
+                true => Some(SkyDenoise {
+                    blur: BlurPass::new(&ctx, "denoise sky light", hw, hh)
+                        .map_err(|e| pass_err("sky light")(&e))?,
+                    upsample: UpsamplePass::new(&ctx, "upsample sky light", w, h)
+                        .map_err(|e| pass_err("sky light")(&e))?,
+                }),
+                false => None,
+            },
+            volumetric,
+            direct: DirectPass::new(&ctx, w, h).map_err(|e| pass_err("direct light")(&e))?,
+            combine: CombinePass::new(&ctx, w, h).map_err(|e| pass_err("combine")(&e))?,
+        };
+        Ok(Self {
             beam_gather: BeamGather::new(
                 &ctx,
                 &BeamSettings {
@@ -550,31 +588,15 @@ impl GpuRenderer {
                 },
             )
             .map_err(|e| pass_err("beams")(&e))?,
-            volumetric_half,
-            volumetric_blur: BlurPass::new(&ctx, "denoise volumetrics", hw, hh)
-                .map_err(|e| pass_err("blur")(&e))?,
-            volumetric_upsample: UpsamplePass::new(&ctx, "upsample volumetrics", w, h)
-                .map_err(|e| pass_err("upsample")(&e))?,
-            blur: BlurPass::new(&ctx, "denoise surface caustics", hw, hh)
-                .map_err(|e| pass_err("blur")(&e))?,
-            upsample: UpsamplePass::new(&ctx, "upsample", w, h)
-                .map_err(|e| pass_err("upsample")(&e))?,
-            combine: CombinePass::new(&ctx, w, h).map_err(|e| pass_err("combine")(&e))?,
-            visibility: Visibility::new(&ctx).map_err(|e| pass_err("visibility")(&e))?,
-            direct: DirectPass::new(&ctx, w, h).map_err(|e| pass_err("direct light")(&e))?,
-            sky: if scene.environment.lights_scene {
-                Some(SkyLight {
-                    probes: GBufferPass::new(&ctx, "sky probes", SKY_PROBES * hw, hh)
-                        .map_err(|e| pass_err("sky light")(&e))?,
-                    blur: BlurPass::new(&ctx, "denoise sky light", hw, hh)
-                        .map_err(|e| pass_err("sky light")(&e))?,
-                    upsample: UpsamplePass::new(&ctx, "upsample sky light", w, h)
-                        .map_err(|e| pass_err("sky light")(&e))?,
-                })
-            } else {
-                None
+            geometry,
+            lighting,
+            image,
+            data: SceneData {
+                attributes,
+                instance_count: colours.len() as u32,
+                colours: colour_buffer,
+                water_instance,
             },
-            water_instance,
             water_mesh: water_mesh as usize,
             camera: PinholeCamera {
                 position: camera.position,
@@ -582,17 +604,11 @@ impl GpuRenderer {
                 up: Vec3::Y,
                 fov_y_deg: camera.fov_y_deg,
             },
-            instance_count: colours.len() as u32,
             scene: Arc::new(scene.clone()),
             settings: *settings,
             tracer,
-            attributes,
-            colours: colour_buffer,
-            volumetric,
             timer,
             rec,
-            water,
-            water_staging,
             water_indices: grid.indices,
             frame_ran: false,
             map_channels: 1,
@@ -653,12 +669,15 @@ impl GpuRenderer {
                 grid.indices.len()
             )));
         }
-        ctx.upload_slice(&mut self.water_staging, &grid.gpu_vertices())
+        ctx.upload_slice(&mut self.geometry.water_staging, &grid.gpu_vertices())
             .map_err(|e| pass_err("water upload")(&e))?;
-        let (min, max) = grid_bounds(&grid)
-            .ok_or_else(|| GpuFrameError::Pass("the water grid is empty".to_string()))?;
-        let view = LightView::from_bounds(&scene.light, min, max, scene.water.height)
-            .map_err(|e| pass_err("light view")(&e))?;
+        let plan = FramePlan::new(
+            scene,
+            &self.camera,
+            (w, h),
+            self.geometry.gbuffer_half.size(),
+            &grid,
+        )?;
         // The water is deformable in the traced scene: its positions of time t, refitted.
         self.tracer
             .update_mesh_positions(self.water_mesh, &grid.positions)
@@ -671,27 +690,12 @@ impl GpuRenderer {
             self.tracer
                 .update_transforms(&transforms)
                 .map_err(|e| pass_err("moving objects")(&e))?;
-            self.attributes
+            self.data
+                .attributes
                 .update_transforms(&ctx, &transforms)
                 .map_err(|e| pass_err("moving objects")(&e))?;
         }
-        let basis = self
-            .camera
-            .basis(w, h)
-            .map_err(|e| pass_err("camera")(&e))?;
-        let (hw, hh) = self.gbuffer_half.size();
-        let basis_half = self
-            .camera
-            .basis(hw, hh)
-            .map_err(|e| pass_err("camera")(&e))?;
-        self.plan = Some(FramePlan {
-            view,
-            basis,
-            basis_half,
-            camera_in_water: point_in_water(&grid, &scene.water, basis.origin),
-            grid_layout: WaterGridLayout::of(&scene.water, &grid),
-            water_top: max,
-        });
+        self.plan = Some(plan);
         Ok(())
     }
 
@@ -705,533 +709,61 @@ impl GpuRenderer {
     /// submission has completed, [`GpuRenderer::finish_frame`]. On an error the command
     /// buffer holds part of a frame and must not be submitted.
     ///
-    /// The order lets the graphics passes overlap compute work that does not need them: the
-    /// caustics map (step 2) is drawn while the camera G-buffers are traced, and a camera in
-    /// the water's beam hulls while the caustics maps are traced, splatted and the sky and
-    /// light visibility are traced; each consumer waits at one barrier from the producers'
-    /// stages to its own (compute, and ray tracing for the `rt-pipeline` backend; all
-    /// graphics stages; transfer).
+    /// Three stages record in turn, each owning its passes: the geometry (water upload, step
+    /// 1, step 2's draw, the camera G-buffers, step 2's copy), the lighting (a camera in the
+    /// water's hulls, step 3, the splat, the gather of a camera above the water, the sky
+    /// probes, the light visibility, the hulls' copy) and the image (step 7's denoise and
+    /// upsampling, the mirror gather, the direct light and the combine). The order lets the
+    /// graphics passes overlap compute work that does not need them: the caustics map is
+    /// drawn while the camera G-buffers are traced, and a camera in the water's beam hulls
+    /// while the caustics maps are traced, splatted and the sky and light visibility are
+    /// traced; each consumer waits at one barrier from the producers' stages to its own
+    /// (compute, and ray tracing for the `rt-pipeline` backend; all graphics stages;
+    /// transfer).
     pub fn record_frame(&mut self, cmd: vk::CommandBuffer) -> Result<()> {
         let plan = self.plan.take().ok_or_else(|| {
             GpuFrameError::Pass(
                 "record_frame without a prepared frame: call prepare_frame(t) first".to_string(),
             )
         })?;
-        let FramePlan {
-            view,
-            basis,
-            basis_half,
-            camera_in_water,
-            grid_layout,
-            water_top,
-        } = plan;
-        let ctx = self.ctx.clone();
         let scene = self.scene.clone();
-        let scene = &scene;
-        let (w, h) = (self.settings.width, self.settings.height);
-        let (hw, hh) = self.gbuffer_half.size();
-        let light = LightDesc::from_light(&scene.light);
-        let map_size = self.caustics_map.size();
-        let texel_flux = TexelFlux::from_view(&view, map_size);
-        let medium = scene.medium;
-        let sigma_t = medium.extinction();
-        let breakage = self.settings.breakage;
-        let beam_medium = match breakage {
-            Some(Breakage::ConstantPhase) => Medium {
-                phase: PhaseFunction::Isotropic,
-                ..medium
-            },
-            _ => medium,
-        };
-        let no_footprint = breakage == Some(Breakage::NoFootprint);
-        let ior = scene.water.ior;
-        let triangle_count = self.water.index_count / 3;
-        // caustics-reference's camera paths: channel 0's IOR, or under dispersion the green
-        // channel's, the branch its G-buffer follows.
-        let dispersive = ior.x != ior.y || ior.y != ior.z;
-        let camera_ior = if dispersive { ior.y } else { ior.x };
-        // Step 1 and the beams: one refracted mesh per channel under dispersion.
-        let beam_ior = match breakage {
-            Some(Breakage::MonochromeBeams) => Vec3::splat(camera_ior),
-            _ => ior,
-        };
-        let half_size = scene.water.size * 0.5;
-        let low_camera = LowCamera {
-            origin: basis_half.origin,
-            right: basis_half.right,
-            up: basis_half.up,
-            tan_half_y: basis_half.tan_half_y,
-            aspect: basis_half.aspect,
-        };
-        let denoise = self.settings.denoise;
-        let beam_camera = beam_camera(&basis_half);
-        let gather = !camera_in_water && breakage != Some(Breakage::StraightBeamsAbove);
-        let gather_layout = grid_layout.filter(|_| gather);
-        // Step 5's one-bounce beams, with `[render] bounce`, for the hulls only (the gather's
-        // candidate beams come from the water grid, which a beam off the floor does not map
-        // to).
-        let bounce_beams = scene.render.bounce
-            && gather_layout.is_none()
-            && breakage != Some(Breakage::NoBounceBeams);
-        let this = &mut *self;
-        let tracer = &*this.tracer;
-        let stages = FrameStages::of(tracer.backend());
-        let (trace, graphics, transfer) =
-            (stages.trace, FrameStages::GRAPHICS, FrameStages::TRANSFER);
-        let rec = this.rec.clone();
-        let handoff = |src, dst| stage_barrier(&rec, cmd, src, dst);
-        let mesh = &this.water;
-        let water_view = GBufferWater {
-            vertices: &mesh.vertices,
-            indices: &mesh.indices,
-            triangle_count,
-            instance: this.water_instance,
-            primary_mask: MASK_ALL,
-            ior: camera_ior,
-            camera_in_water,
-            sigma_t,
-            rect_min: scene.water.center - half_size,
-            rect_max: scene.water.center + half_size,
-            environment: scene.environment,
-        };
-        this.timer.reset(cmd);
-        let timer = &mut this.timer;
-        timer.begin(cmd, FRAME_SCOPE);
-        timer.begin(cmd, "upload water");
-        let region = vk::BufferCopy::default().size(this.water_staging.size());
-        // SAFETY: both buffers live in `self`; the previous frame that read the vertex buffer
-        // has completed (one frame in flight), and the host wrote the staging buffer in
-        // `prepare_frame`, before the submission.
-        unsafe {
-            ctx.device().cmd_copy_buffer(
-                cmd,
-                this.water_staging.raw(),
-                mesh.vertices.raw(),
-                &[region],
-            )
-        };
-        handoff(transfer, trace | graphics);
-        timer.end(cmd);
-        // Step 1.
-        timer.begin(cmd, "trace refracted water mesh");
-        let refr = this
-            .refracted
-            .record(
-                cmd,
-                tracer,
-                &RefractedMeshInputs {
-                    vertices: &mesh.vertices,
-                    indices: &mesh.indices,
-                    vertex_count: mesh.vertex_count,
-                    triangle_count,
-                    params: RefractedMeshParams {
-                        light,
-                        ior: beam_ior,
-                        mask: MASK_OBJECTS,
-                        shadow_culling: true,
-                        // The one-bounce beams' rays, which the hulls of a camera in the
-                        // water draw; they stop at the water surface (mask 1) seen from below
-                        // as at the objects.
-                        bounce: bounce_beams.then_some(BounceParams { mask: MASK_ALL }),
-                    },
-                    attributes: Some(&this.attributes),
-                },
-            )
-            .map_err(|e| pass_err("step 1")(&e))?;
-        timer.end(cmd);
-        // Step 2, drawn while the G-buffers below are traced: nothing waits for the draw
-        // until its copy into buffers after them.
-        timer.begin(cmd, "caustics map");
-        this.caustics_map
-            .record_draw(
-                cmd,
-                &CausticsMapInputs {
-                    vertices: &mesh.vertices,
-                    indices: &mesh.indices,
-                    index_count: mesh.index_count,
-                    view: &view,
-                },
-            )
-            .map_err(|e| pass_err("step 2")(&e))?;
-        timer.end(cmd);
-        // The camera G-buffers serve the splat, the beams, the denoise and the combine: the
-        // half one is the straight view of the objects the splat projects into, the full one
-        // sees through the water and gathers the caustics from it by reprojection.
-        timer.begin(cmd, "camera g-buffers");
-        let g_inputs = |camera| GBufferInputs {
-            camera,
-            attributes: &this.attributes,
-            colours: &this.colours,
-            colour_count: this.instance_count,
-            mask: MASK_OBJECTS,
-        };
-        this.gbuffer
-            .record_through_water(cmd, tracer, &g_inputs(basis), &water_view)
-            .map_err(|e| pass_err("G-buffer")(&e))?;
-        let gh = this
-            .gbuffer_half
-            .record(cmd, tracer, &g_inputs(basis_half))
-            .map_err(|e| pass_err("G-buffer")(&e))?;
-        timer.end(cmd);
-        // The through-water G-buffer's extra outputs, for the gather, the visibility, the
-        // direct light and the combine.
-        let gw = this
-            .gbuffer
-            .water_outputs()
-            .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
-        timer.begin(cmd, "caustics map copy");
-        let map = this
-            .caustics_map
-            .record_resolve(cmd)
-            .map_err(|e| pass_err("step 2")(&e))?;
-        timer.end(cmd);
-        // The caustics map, step 1's refracted mesh and the G-buffers, for everything after.
-        handoff(trace | graphics, trace | graphics);
-        // Steps 4-6 for a camera in the water: the hulls along straight eye rays, at half
-        // resolution, copied into a buffer for the denoise; the compute passes after them
-        // do not wait for them.
-        let beam_inputs = BeamInputs {
-            water: &mesh.vertices,
-            indices: &mesh.indices,
-            vertex_count: mesh.vertex_count,
-            triangle_count,
-            refracted_positions: refr.positions,
-            refracted_vertices: refr.vertices,
-            ratios: refr.ratios,
-            channels: refr.channels,
-            light: scene.light,
-            medium: &beam_medium,
-            camera: beam_camera,
-            // The hulls are drawn in the straight half view, whose surfaces end their rays.
-            occluders: Some(gh.position_depth),
-            bounce: refr.bounce.map(|b| BounceBeams {
-                positions: b.positions,
-                vertices: b.vertices,
-                ratios: b.ratios,
-                albedo: &this.colours,
-                albedo_count: this.instance_count,
-            }),
-        };
-        let hulls = gather_layout.is_none();
-        if hulls {
-            timer.begin(cmd, "beams");
-            this.beams
-                .record_draw(cmd, &beam_inputs)
-                .map_err(|e| pass_err("beams")(&e))?;
-            timer.end(cmd);
-        }
-        // Step 3.
-        timer.begin(cmd, "trace caustics maps");
-        let maps = this
-            .map_trace
-            .record(
-                cmd,
-                tracer,
-                &caustics_trace::workloads::CausticsMapInputs {
-                    positions: map.position_buffer,
-                    normals: map.normal_buffer,
-                    attributes: &this.attributes,
-                    params: CausticsMapParams {
-                        width: map.size,
-                        height: map.size,
-                        light,
-                        ior,
-                        mask: MASK_OBJECTS,
-                        // One ray per channel under dispersion, and no light from water that
-                        // geometry above it shadows (the pool walls), as the reference
-                        // renderer's photons see it.
-                        flags: CausticsMapFlags {
-                            dispersion: true,
-                            shadow_culling: true,
-                            one_bounce: scene.render.bounce,
-                            reflected: scene.render.reflected,
-                        },
-                    },
-                },
-            )
-            .map_err(|e| pass_err("step 3")(&e))?;
-        timer.end(cmd);
-        handoff(trace, trace);
-        timer.begin(cmd, "surface splat");
-        this.map_channels = maps.channels;
-        let splat_map = |records, path| SplatMap {
-            records,
-            texels: maps.texels,
-            channels: maps.channels,
-            texel_flux,
-            path,
-        };
-        let mut splat_maps = vec![splat_map(maps.refracted, SplatPath::Refracted)];
-        if let Some(reflected) = maps.reflected {
-            splat_maps.push(splat_map(reflected, SplatPath::Reflected));
-        }
-        if let Some(bounce) = maps.one_bounce {
-            splat_maps.push(splat_map(
-                bounce,
-                SplatPath::Bounce {
-                    parents: maps.refracted,
-                    albedo: &this.colours,
-                    albedo_count: this.instance_count,
-                },
-            ));
-        }
-        let splat = this
-            .splat
-            .record(
-                cmd,
-                &SplatInputs {
-                    gbuffer: gh,
-                    camera: basis_half,
-                    maps: &splat_maps,
-                    sigma_t,
-                    accept: SPLAT_ACCEPT,
-                },
-            )
-            .map_err(|e| pass_err("splat")(&e))?;
-        let surface = if no_footprint {
-            splat.flux
-        } else {
-            splat.irradiance
-        };
-        timer.end(cmd);
-        // Steps 4-6 for a camera above the water: the compute gather along each pixel's
-        // refracted ray (step 1 and the G-buffer are visible since the handoff above).
-        let gathered = match gather_layout {
-            None => false,
-            Some(layout) => {
-                timer.begin(cmd, "beams");
-                this.beam_gather
-                    .record(
-                        cmd,
-                        &BeamGatherInputs {
-                            beams: beam_inputs,
-                            grid: layout,
-                            branch: GatherBranch::Refracted,
-                            water_hit: gw.water_hit,
-                            position_depth: this.gbuffer.outputs().position_depth,
-                            add_to: None,
-                            camera_ior: beam_ior,
-                            light_ior: beam_ior,
-                        },
-                    )
-                    .map_err(|e| pass_err("beams")(&e))?;
-                timer.end(cmd);
-                true
-            }
-        };
-        // Sky light on diffuse surfaces (the reference's `lights_scene`): probes from the
-        // straight half view's surfaces, denoised there and gathered as the caustics are.
-        let seed = scene.render.seed as u32;
-        let (sky_probe_pass, sky_blur, sky_upsample) = match this.sky.as_mut() {
-            Some(s) => (
-                Some(&mut s.probes),
-                Some(&mut s.blur),
-                Some(&mut s.upsample),
-            ),
-            None => (None, None, None),
-        };
-        let sky_probes = match sky_probe_pass {
-            None => None,
-            Some(sky_probes) => {
-                timer.begin(cmd, "sky light");
-                let probes = SkyProbes {
-                    position_depth: gh.position_depth,
-                    normal: gh.normal,
-                    width: hw,
-                    height: hh,
-                    per_pixel: SKY_PROBES,
-                    seed,
-                };
-                let irradiance = sky_probes
-                    .record_sky_probes(cmd, tracer, &g_inputs(basis_half), &water_view, &probes)
-                    .map_err(|e| pass_err("sky light")(&e))?;
-                timer.end(cmd);
-                Some(irradiance)
-            }
-        };
-        timer.begin(cmd, "light visibility");
-        let visible = this
-            .visibility
-            .record(
-                cmd,
-                tracer,
-                &VisibilityInputs {
-                    points: gw.shade_points,
-                    targets: None,
-                    count: 2 * w * h,
-                    toward: Toward::light(&light),
-                    offset: secondary_ray_offset(scene.water.height * Vec3::Y + water_top),
-                    mask: MASK_ALL,
-                },
-            )
-            .map_err(|e| pass_err("visibility")(&e))?;
-        timer.end(cmd);
-        // The hulls, drawn while the compute passes above ran, into a buffer for the
-        // denoise: the first command since the draw that waits for it.
-        if hulls {
-            timer.begin(cmd, "beams copy");
-            copy_hulls(&this.rec, cmd, &mut this.beams, &this.volumetric_half)
-                .map_err(|e| pass_err("beams")(&e))?;
-            timer.end(cmd);
-        }
-        // Step 7: every half-resolution layer blurred, then upsampled to full size. The
-        // splat, gather, sky probes, visibility and the hulls' copy are done here.
-        handoff(trace | transfer, trace | transfer);
-        let half_guide = guide(&gh);
-        let full_guide = guide(&this.gbuffer.outputs());
-        let volumetric_low = match gathered {
-            true => None,
-            // The half-resolution beams blurred in the straight half view (whose eye rays
-            // they follow).
-            false => Some(
-                blur_if(
-                    denoise.then_some(&mut this.volumetric_blur),
-                    cmd,
-                    &this.volumetric_half,
-                    half_guide,
-                    VOLUMETRIC_BLUR_ITERATIONS,
-                    timer,
-                )
-                .map_err(|e| pass_err("denoise volumetrics")(&e))?,
-            ),
-        };
-        let surface_low = blur_if(
-            denoise.then_some(&mut this.blur),
-            cmd,
-            surface,
-            half_guide,
-            BLUR_ITERATIONS,
+        let p = FrameParams::new(
+            &scene,
+            &self.settings,
+            &plan,
+            self.geometry.caustics_map.size(),
+        );
+        let Self {
+            ctx,
+            tracer,
             timer,
-        )
-        .map_err(|e| pass_err("denoise")(&e))?;
-        let (sky_low, sky_up) = match (sky_blur, sky_upsample, sky_probes) {
-            (Some(blur), Some(upsample), Some(irradiance)) => {
-                let low = blur_if(
-                    denoise.then_some(blur),
-                    cmd,
-                    irradiance,
-                    half_guide,
-                    BLUR_ITERATIONS,
-                    timer,
-                )
-                .map_err(|e| pass_err("sky light")(&e))?;
-                (Some(low), Some(upsample))
-            }
-            _ => (None, None),
+            rec,
+            data,
+            geometry,
+            lighting,
+            image,
+            beam_gather,
+            map_channels,
+            recorded,
+            ..
+        } = self;
+        let mut f = FrameRecording {
+            cmd,
+            ctx,
+            rec,
+            tracer: &**tracer,
+            stages: FrameStages::of(tracer.backend()),
+            timer,
         };
-        handoff(trace, trace);
-        let up_params = UpsampleParams::default();
-        let upsample_inputs = |low| UpsampleInputs {
-            low,
-            low_guide: half_guide,
-            high_guide: full_guide,
-            params: &up_params,
-        };
-        let volumetric_up = match volumetric_low {
-            None => None,
-            Some(low) => Some(
-                this.volumetric_upsample
-                    .record_timed(cmd, &upsample_inputs(low), timer)
-                    .map_err(|e| pass_err("upsample volumetrics")(&e))?
-                    .image,
-            ),
-        };
-        let up = this
-            .upsample
-            .record_reprojected(cmd, &upsample_inputs(surface_low), &low_camera, timer)
-            .map_err(|e| pass_err("upsample")(&e))?;
-        let sky_irradiance = match (sky_up, sky_low) {
-            (Some(upsample), Some(low)) => Some(
-                upsample
-                    .record_reprojected(cmd, &upsample_inputs(low), &low_camera, timer)
-                    .map_err(|e| pass_err("sky light")(&e))?
-                    .image,
-            ),
-            _ => None,
-        };
-        // A camera in the water over a generated grid also sees the medium in the water's
-        // mirror image: gathered along the reflected rays and added to the upsampled hulls.
-        let mirror_layout = grid_layout
-            .filter(|_| camera_in_water && breakage != Some(Breakage::NoMirrorVolumetrics));
-        let mirror_gathered = match (volumetric_up, mirror_layout) {
-            (Some(up), Some(layout)) => {
-                handoff(trace, trace);
-                timer.begin(cmd, "mirror beams");
-                this.beam_gather
-                    .record(
-                        cmd,
-                        &BeamGatherInputs {
-                            beams: beam_inputs,
-                            grid: layout,
-                            branch: GatherBranch::Mirror,
-                            water_hit: gw.water_hit,
-                            position_depth: gw.shade_points,
-                            add_to: Some(up),
-                            camera_ior: beam_ior,
-                            light_ior: beam_ior,
-                        },
-                    )
-                    .map_err(|e| pass_err("mirror beams")(&e))?;
-                timer.end(cmd);
-                true
-            }
-            _ => false,
-        };
-        // The full-resolution volumetrics (gathered, or the hulls upsampled) into the buffer
-        // the direct-light pass and the read-back take.
-        handoff(trace, transfer);
-        let volumetric_full = if gathered || mirror_gathered {
-            this.beam_gather.outputs().radiance
-        } else {
-            volumetric_up.ok_or_else(|| {
-                GpuFrameError::Pass("the frame made no volumetric layer".to_string())
-            })?
-        };
-        let region = vk::BufferCopy::default().size(this.volumetric.size());
-        // SAFETY: both buffers live in `self` and hold `width * height` vec4s; the handoffs
-        // around order the copy after their writer and before their readers.
-        unsafe {
-            ctx.device().cmd_copy_buffer(
-                cmd,
-                volumetric_full.raw(),
-                this.volumetric.raw(),
-                &[region],
-            )
-        };
-        handoff(trace | transfer, trace);
-        timer.begin(cmd, "direct light");
-        let g = this.gbuffer.outputs();
-        let lit = this
-            .direct
-            .record(
-                cmd,
-                &DirectInputs {
-                    gbuffer: g,
-                    water: gw,
-                    visible,
-                    volumetric: &this.volumetric,
-                    sky_irradiance,
-                    light: scene.light,
-                },
-            )
-            .map_err(|e| pass_err("direct light")(&e))?;
-        timer.end(cmd);
-        handoff(trace, trace);
-        this.combine
-            .record_timed(
-                cmd,
-                &CombinePassInputs {
-                    direct: lit.direct,
-                    albedo: g.albedo,
-                    caustics_irradiance: up.image,
-                    view_transmittance: Some(gw.transmittance),
-                    volumetric: lit.additive,
-                },
-                timer,
-            )
-            .map_err(|e| pass_err("combine")(&e))?;
-        timer.end(cmd);
-        this.recorded = true;
+        f.timer.reset(cmd);
+        f.begin(FRAME_SCOPE);
+        let geo = geometry.record(&mut f, &scene, &p, &plan, data)?;
+        let beams = beam_inputs(&geo, &scene, &p, data);
+        let lit = lighting.record(&mut f, &scene, &p, &plan, data, &geo, beams, beam_gather)?;
+        *map_channels = lit.map_channels;
+        image.record(&mut f, &scene, &p, &geo, &lit, beams, beam_gather)?;
+        f.end();
+        *recorded = true;
         Ok(())
     }
 
@@ -1270,7 +802,7 @@ impl GpuRenderer {
     /// row 0 at the top), written by a compute shader; an engine's commands after
     /// [`GpuRenderer::record_frame`] read it after a barrier from compute-shader writes.
     pub fn beauty(&self) -> &Buffer {
-        self.combine.outputs().image
+        self.image.combine.outputs().image
     }
 
     /// Reads the last frame [`GpuRenderer::run_frame`] ran back into its layers, with its
@@ -1286,8 +818,9 @@ impl GpuRenderer {
         let read = |b: &Buffer| -> Result<Vec<Vec4>> {
             ctx.read_back(b).map_err(|e| pass_err("read-back")(&e))
         };
-        let g = self.gbuffer.outputs();
+        let g = self.geometry.gbuffer.outputs();
         let gw = self
+            .geometry
             .gbuffer
             .water_outputs()
             .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
@@ -1299,7 +832,7 @@ impl GpuRenderer {
         let mut environment = read(gw.environment)?;
         // The sky light of the main surface belongs to the environment layer, as in the
         // reference (the GPU adds it into the beauty in the direct-light pass).
-        if let Some(sky) = &self.sky {
+        if let Some(sky) = &self.image.sky {
             let e_sky = read(sky.upsample.outputs().image)?;
             let visible_surface = read(gw.shade_points)?;
             for (i, env) in environment.iter_mut().enumerate() {
@@ -1309,10 +842,10 @@ impl GpuRenderer {
                 }
             }
         }
-        let direct = read(self.direct.outputs().direct_layer)?;
-        let irr = read(self.upsample.outputs().image)?;
-        let combined = read(self.combine.outputs().image)?;
-        let volumetric = read(&self.volumetric)?;
+        let direct = read(self.image.direct.outputs().direct_layer)?;
+        let irr = read(self.image.upsample.outputs().image)?;
+        let combined = read(self.image.combine.outputs().image)?;
+        let volumetric = read(&self.image.volumetric)?;
         let times = self.last_times.clone();
 
         let n = (w * h) as usize;
@@ -1371,11 +904,11 @@ impl GpuRenderer {
             img
         };
         let (w, h) = (self.settings.width, self.settings.height);
-        let (hw, hh) = self.gbuffer_half.size();
+        let (hw, hh) = self.geometry.gbuffer_half.size();
         let rgb = |v: Vec<Vec4>| v.into_iter().map(Vec4::truncate).collect::<Vec<_>>();
         Ok(match which {
             Intermediate::CausticsMap => {
-                let map = self.caustics_map.outputs();
+                let map = self.geometry.caustics_map.outputs();
                 let n = map.size;
                 let valid = read(map.position_buffer)?;
                 let normal = read(map.normal_buffer)?;
@@ -1392,9 +925,9 @@ impl GpuRenderer {
                 image(n, n, data)
             }
             Intermediate::RefractedCausticsMap => {
-                let n = self.caustics_map.size();
+                let n = self.geometry.caustics_map.size();
                 let texels = (n * n) as usize;
-                let buffer = self.map_trace.refracted_output().ok_or_else(|| {
+                let buffer = self.lighting.map_trace.refracted_output().ok_or_else(|| {
                     GpuFrameError::Pass("no frame has been rendered yet".to_string())
                 })?;
                 let records: Vec<CausticsMapHit> = ctx
@@ -1417,28 +950,778 @@ impl GpuRenderer {
                 image(n, n, data)
             }
             Intermediate::SurfaceSplat => image(hw, hh, rgb(read(self.splat_result())?)),
-            Intermediate::Beams => image(w, h, rgb(read(&self.volumetric)?)),
+            Intermediate::Beams => image(w, h, rgb(read(&self.image.volumetric)?)),
             Intermediate::Denoised => {
                 let b = if self.settings.denoise {
-                    self.blur.outputs().image
+                    self.image.blur.outputs().image
                 } else {
                     self.splat_result()
                 };
                 image(hw, hh, rgb(read(b)?))
             }
-            Intermediate::Final => image(w, h, rgb(read(self.combine.outputs().image)?)),
+            Intermediate::Final => image(w, h, rgb(read(self.image.combine.outputs().image)?)),
         })
     }
 
     /// The splat's buffer the frame passes on: its irradiance, or its flux under
     /// [`Breakage::NoFootprint`].
     fn splat_result(&self) -> &Buffer {
-        let splat = self.splat.outputs();
+        let splat = self.lighting.splat.outputs();
         if self.settings.breakage == Some(Breakage::NoFootprint) {
             splat.flux
         } else {
             splat.irradiance
         }
+    }
+}
+
+/// The frame's settings that follow from the scene, the render settings and the frame's
+/// plan: which way each layer is made, the IORs and media the passes use.
+struct FrameParams {
+    light: LightDesc,
+    texel_flux: TexelFlux,
+    sigma_t: Vec3,
+    /// The medium the beams scatter in: the scene's (a constant phase when broken).
+    beam_medium: Medium,
+    /// The splat's flux, not divided by the pixel footprint (a breakage).
+    no_footprint: bool,
+    /// The water's IOR per channel, which step 3 refracts with.
+    ior: Vec3,
+    /// caustics-reference's camera paths: channel 0's IOR, or under dispersion the green
+    /// channel's, the branch its G-buffer follows.
+    camera_ior: f32,
+    /// Step 1 and the beams: one refracted mesh per channel under dispersion.
+    beam_ior: Vec3,
+    denoise: bool,
+    beam_camera: BeamCamera,
+    /// The straight half view, which the upsamples reproject into.
+    low_camera: LowCamera,
+    /// Steps 4-6 of a camera above the water over a generated grid: the compute gather
+    /// along each pixel's refracted ray; `None` draws the hulls along straight eye rays.
+    gather: Option<WaterGridLayout>,
+    /// A camera in the water over a generated grid also sees the medium in the water's
+    /// mirror image, gathered along the reflected rays.
+    mirror: Option<WaterGridLayout>,
+    /// Step 5's one-bounce beams, with `[render] bounce`, for the hulls only (the gather's
+    /// candidate beams come from the water grid, which a beam off the floor does not map
+    /// to).
+    bounce_beams: bool,
+}
+
+impl FrameParams {
+    fn new(scene: &Scene, settings: &GpuRenderSettings, plan: &FramePlan, map_size: u32) -> Self {
+        let breakage = settings.breakage;
+        let medium = scene.medium;
+        let ior = scene.water.ior;
+        let dispersive = ior.x != ior.y || ior.y != ior.z;
+        let camera_ior = if dispersive { ior.y } else { ior.x };
+        let half = &plan.basis_half;
+        let in_water = plan.camera_in_water;
+        let gather = plan
+            .grid_layout
+            .filter(|_| !in_water && breakage != Some(Breakage::StraightBeamsAbove));
+        Self {
+            light: LightDesc::from_light(&scene.light),
+            texel_flux: TexelFlux::from_view(&plan.view, map_size),
+            sigma_t: medium.extinction(),
+            beam_medium: match breakage {
+                Some(Breakage::ConstantPhase) => Medium {
+                    phase: PhaseFunction::Isotropic,
+                    ..medium
+                },
+                _ => medium,
+            },
+            no_footprint: breakage == Some(Breakage::NoFootprint),
+            ior,
+            camera_ior,
+            beam_ior: match breakage {
+                Some(Breakage::MonochromeBeams) => Vec3::splat(camera_ior),
+                _ => ior,
+            },
+            denoise: settings.denoise,
+            beam_camera: beam_camera(half),
+            low_camera: LowCamera {
+                origin: half.origin,
+                right: half.right,
+                up: half.up,
+                tan_half_y: half.tan_half_y,
+                aspect: half.aspect,
+            },
+            gather,
+            mirror: plan
+                .grid_layout
+                .filter(|_| in_water && breakage != Some(Breakage::NoMirrorVolumetrics)),
+            bounce_beams: scene.render.bounce
+                && gather.is_none()
+                && breakage != Some(Breakage::NoBounceBeams),
+        }
+    }
+}
+
+/// What every stage of a frame records with: the command buffer, the tracer, the timer and
+/// the barriers between passes.
+struct FrameRecording<'a> {
+    cmd: vk::CommandBuffer,
+    ctx: &'a Context,
+    rec: &'a Recorder,
+    tracer: &'a dyn Tracer,
+    stages: FrameStages,
+    timer: &'a mut GpuTimer,
+}
+
+impl FrameRecording<'_> {
+    /// A barrier from the writes of the `src` stages to the `dst` stages ([`stage_barrier`]).
+    fn handoff(&self, src: vk::PipelineStageFlags, dst: vk::PipelineStageFlags) {
+        stage_barrier(self.rec, self.cmd, src, dst);
+    }
+
+    fn begin(&mut self, scope: &str) {
+        self.timer.begin(self.cmd, scope);
+    }
+
+    fn end(&mut self) {
+        self.timer.end(self.cmd);
+    }
+}
+
+/// The traced scene's per-instance data, which every stage reads.
+struct SceneData {
+    attributes: SceneAttributes,
+    /// Albedo per object part (instance), for the G-buffers and the one-bounce light.
+    colours: Buffer,
+    instance_count: u32,
+    /// The water surface's instance index in the traced scene (after the objects).
+    water_instance: u32,
+}
+
+/// The frame's first stage: the water upload, step 1, step 2's draw, the camera G-buffers
+/// and step 2's copy, whose outputs the later stages read.
+struct GeometryStage {
+    /// The water mesh, made once and re-filled every frame from `water_staging`.
+    water: WaterMeshBuffers,
+    /// Host-visible copy of the water vertices, written by the host each frame and copied
+    /// into `water.vertices` at the start of the frame's command buffer.
+    water_staging: Buffer,
+    refracted: RefractedMesh,
+    caustics_map: CausticsMapPass,
+    /// The full-resolution view through the water.
+    gbuffer: GBufferPass,
+    /// The straight half-resolution view of the objects.
+    gbuffer_half: GBufferPass,
+}
+
+/// What the geometry stage recorded.
+struct Geometry<'a> {
+    mesh: &'a WaterMeshBuffers,
+    refracted: RefractedMeshOutputs<'a>,
+    map: CausticsMapOutputs<'a>,
+    half: GBufferOutputs<'a>,
+    full: GBufferOutputs<'a>,
+    water: GBufferWaterOutputs<'a>,
+}
+
+impl GeometryStage {
+    fn record<'a>(
+        &'a mut self,
+        f: &mut FrameRecording<'_>,
+        scene: &Scene,
+        p: &FrameParams,
+        plan: &FramePlan,
+        data: &SceneData,
+    ) -> Result<Geometry<'a>> {
+        let Self {
+            water,
+            water_staging,
+            refracted,
+            caustics_map,
+            gbuffer,
+            gbuffer_half,
+        } = self;
+        let mesh: &WaterMeshBuffers = water;
+        let (cmd, trace) = (f.cmd, f.stages.trace);
+        let (graphics, transfer) = (FrameStages::GRAPHICS, FrameStages::TRANSFER);
+        f.begin("upload water");
+        let region = vk::BufferCopy::default().size(water_staging.size());
+        // SAFETY: both buffers live in the renderer; the previous frame that read the vertex
+        // buffer has completed (one frame in flight), and the host wrote the staging buffer
+        // in `prepare_frame`, before the submission.
+        unsafe {
+            f.ctx
+                .device()
+                .cmd_copy_buffer(cmd, water_staging.raw(), mesh.vertices.raw(), &[region])
+        };
+        f.handoff(transfer, trace | graphics);
+        f.end();
+        // Step 1.
+        f.begin("trace refracted water mesh");
+        let refr = refracted
+            .record(
+                cmd,
+                f.tracer,
+                &RefractedMeshInputs {
+                    vertices: &mesh.vertices,
+                    indices: &mesh.indices,
+                    vertex_count: mesh.vertex_count,
+                    triangle_count: mesh.index_count / 3,
+                    params: RefractedMeshParams {
+                        light: p.light,
+                        ior: p.beam_ior,
+                        mask: MASK_OBJECTS,
+                        shadow_culling: true,
+                        // The one-bounce beams' rays, which the hulls of a camera in the
+                        // water draw; they stop at the water surface (mask 1) seen from below
+                        // as at the objects.
+                        bounce: p.bounce_beams.then_some(BounceParams { mask: MASK_ALL }),
+                    },
+                    attributes: Some(&data.attributes),
+                },
+            )
+            .map_err(|e| pass_err("step 1")(&e))?;
+        f.end();
+        // Step 2, drawn while the G-buffers below are traced: nothing waits for the draw
+        // until its copy into buffers after them.
+        f.begin("caustics map");
+        caustics_map
+            .record_draw(
+                cmd,
+                &CausticsMapInputs {
+                    vertices: &mesh.vertices,
+                    indices: &mesh.indices,
+                    index_count: mesh.index_count,
+                    view: &plan.view,
+                },
+            )
+            .map_err(|e| pass_err("step 2")(&e))?;
+        f.end();
+        // The camera G-buffers serve the splat, the beams, the denoise and the combine: the
+        // half one is the straight view of the objects the splat projects into, the full one
+        // sees through the water and gathers the caustics from it by reprojection.
+        f.begin("camera g-buffers");
+        let water_view = water_view(mesh, scene, p, plan, data);
+        gbuffer
+            .record_through_water(cmd, f.tracer, &g_inputs(data, plan.basis), &water_view)
+            .map_err(|e| pass_err("G-buffer")(&e))?;
+        let half = gbuffer_half
+            .record(cmd, f.tracer, &g_inputs(data, plan.basis_half))
+            .map_err(|e| pass_err("G-buffer")(&e))?;
+        f.end();
+        f.begin("caustics map copy");
+        let map = caustics_map
+            .record_resolve(cmd)
+            .map_err(|e| pass_err("step 2")(&e))?;
+        f.end();
+        // The caustics map, step 1's refracted mesh and the G-buffers, for everything after.
+        f.handoff(trace | graphics, trace | graphics);
+        let gbuffer: &GBufferPass = gbuffer;
+        // The through-water G-buffer's extra outputs, for the gather, the visibility, the
+        // direct light and the combine.
+        let water = gbuffer
+            .water_outputs()
+            .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
+        Ok(Geometry {
+            mesh,
+            refracted: refr,
+            map,
+            half,
+            full: gbuffer.outputs(),
+            water,
+        })
+    }
+}
+
+/// The second stage, the light's paths: a camera in the water's hulls (drawn first, copied
+/// last, so that the compute passes between overlap them), step 3, the surface splat, the
+/// gather of a camera above the water, the sky probes and the light visibility. The gather
+/// (`BeamGather`) is the frame's, since the image stage's mirror gather uses it too.
+struct LightingStage {
+    beams: BeamPass,
+    map_trace: CausticsMapTrace,
+    splat: SplatPass,
+    /// The sky-light probes, when the sky lights the scene (`environment.lights_scene`).
+    sky_probes: Option<GBufferPass>,
+    visibility: Visibility,
+    /// The half-resolution hulls of a camera in the water, copied out of their target.
+    volumetric_half: Buffer,
+}
+
+/// What the lighting stage recorded: the half-resolution layers step 7 denoises, and the
+/// light's visibility from the full view's points.
+struct Lighting<'a> {
+    /// The splatted surface caustics (irradiance, or flux when broken).
+    surface: &'a Buffer,
+    /// The sky probes' irradiance.
+    sky: Option<&'a Buffer>,
+    visible: &'a Buffer,
+    /// The hulls, when drawn.
+    hulls: Option<&'a Buffer>,
+    /// Records per texel of the refracted caustics map.
+    map_channels: u32,
+}
+
+impl LightingStage {
+    #[allow(clippy::too_many_arguments)]
+    fn record<'a>(
+        &'a mut self,
+        f: &mut FrameRecording<'_>,
+        scene: &Scene,
+        p: &FrameParams,
+        plan: &FramePlan,
+        data: &SceneData,
+        geo: &Geometry<'_>,
+        beams: BeamInputs<'_>,
+        gather: &mut BeamGather,
+    ) -> Result<Lighting<'a>> {
+        let Self {
+            beams: hull_pass,
+            map_trace,
+            splat,
+            sky_probes,
+            visibility,
+            volumetric_half,
+        } = self;
+        let volumetric_half: &Buffer = volumetric_half;
+        let (cmd, trace) = (f.cmd, f.stages.trace);
+        // Steps 4-6 for a camera in the water: the hulls along straight eye rays, at half
+        // resolution, copied into a buffer for the denoise; the compute passes after them
+        // do not wait for them.
+        let hulls = p.gather.is_none();
+        if hulls {
+            f.begin("beams");
+            hull_pass
+                .record_draw(cmd, &beams)
+                .map_err(|e| pass_err("beams")(&e))?;
+            f.end();
+        }
+        // Step 3.
+        f.begin("trace caustics maps");
+        let maps = map_trace
+            .record(
+                cmd,
+                f.tracer,
+                &caustics_trace::workloads::CausticsMapInputs {
+                    positions: geo.map.position_buffer,
+                    normals: geo.map.normal_buffer,
+                    attributes: &data.attributes,
+                    params: CausticsMapParams {
+                        width: geo.map.size,
+                        height: geo.map.size,
+                        light: p.light,
+                        ior: p.ior,
+                        mask: MASK_OBJECTS,
+                        // One ray per channel under dispersion, and no light from water that
+                        // geometry above it shadows (the pool walls), as the reference
+                        // renderer's photons see it.
+                        flags: CausticsMapFlags {
+                            dispersion: true,
+                            shadow_culling: true,
+                            one_bounce: scene.render.bounce,
+                            reflected: scene.render.reflected,
+                        },
+                    },
+                },
+            )
+            .map_err(|e| pass_err("step 3")(&e))?;
+        f.end();
+        f.handoff(trace, trace);
+        f.begin("surface splat");
+        let map_channels = maps.channels;
+        let splatted = splat
+            .record(
+                cmd,
+                &SplatInputs {
+                    gbuffer: geo.half,
+                    camera: plan.basis_half,
+                    maps: &splat_maps(&maps, p.texel_flux, data),
+                    sigma_t: p.sigma_t,
+                    accept: SPLAT_ACCEPT,
+                },
+            )
+            .map_err(|e| pass_err("splat")(&e))?;
+        let surface = if p.no_footprint {
+            splatted.flux
+        } else {
+            splatted.irradiance
+        };
+        f.end();
+        // Steps 4-6 for a camera above the water: the compute gather along each pixel's
+        // refracted ray (step 1 and the G-buffer are visible since the geometry's handoff).
+        if let Some(layout) = p.gather {
+            f.begin("beams");
+            gather
+                .record(
+                    cmd,
+                    &BeamGatherInputs {
+                        beams,
+                        grid: layout,
+                        branch: GatherBranch::Refracted,
+                        water_hit: geo.water.water_hit,
+                        position_depth: geo.full.position_depth,
+                        add_to: None,
+                        camera_ior: p.beam_ior,
+                        light_ior: p.beam_ior,
+                    },
+                )
+                .map_err(|e| pass_err("beams")(&e))?;
+            f.end();
+        }
+        // Sky light on diffuse surfaces (the reference's `lights_scene`): probes from the
+        // straight half view's surfaces, denoised there and gathered as the caustics are.
+        let sky = match sky_probes {
+            None => None,
+            Some(sky_probes) => {
+                f.begin("sky light");
+                let probes = SkyProbes {
+                    position_depth: geo.half.position_depth,
+                    normal: geo.half.normal,
+                    width: geo.half.width,
+                    height: geo.half.height,
+                    per_pixel: SKY_PROBES,
+                    seed: scene.render.seed as u32,
+                };
+                let water_view = water_view(geo.mesh, scene, p, plan, data);
+                let irradiance = sky_probes
+                    .record_sky_probes(
+                        cmd,
+                        f.tracer,
+                        &g_inputs(data, plan.basis_half),
+                        &water_view,
+                        &probes,
+                    )
+                    .map_err(|e| pass_err("sky light")(&e))?;
+                f.end();
+                Some(irradiance)
+            }
+        };
+        f.begin("light visibility");
+        let visible = visibility
+            .record(
+                cmd,
+                f.tracer,
+                &VisibilityInputs {
+                    points: geo.water.shade_points,
+                    targets: None,
+                    count: 2 * geo.full.width * geo.full.height,
+                    toward: Toward::light(&p.light),
+                    offset: secondary_ray_offset(scene.water.height * Vec3::Y + plan.water_top),
+                    mask: MASK_ALL,
+                },
+            )
+            .map_err(|e| pass_err("visibility")(&e))?;
+        f.end();
+        // The hulls, drawn while the compute passes above ran, into a buffer for the
+        // denoise: the first command since the draw that waits for it.
+        let hulls = match hulls {
+            false => None,
+            true => {
+                f.begin("beams copy");
+                copy_hulls(f.rec, cmd, hull_pass, volumetric_half)
+                    .map_err(|e| pass_err("beams")(&e))?;
+                f.end();
+                Some(volumetric_half)
+            }
+        };
+        Ok(Lighting {
+            surface,
+            sky,
+            visible,
+            hulls,
+            map_channels,
+        })
+    }
+}
+
+/// The third stage, step 7 and the image: every half-resolution layer blurred, then
+/// upsampled to full size; a camera in the water's mirror gather; the direct light and the
+/// combine.
+struct ImageStage {
+    volumetric_blur: BlurPass,
+    volumetric_upsample: UpsamplePass,
+    blur: BlurPass,
+    upsample: UpsamplePass,
+    /// The sky light's denoise and upsample, when the sky lights the scene.
+    sky: Option<SkyDenoise>,
+    /// The full-resolution volumetrics (gathered, or the hulls upsampled) in the denoise
+    /// passes' buffer layout.
+    volumetric: Buffer,
+    direct: DirectPass,
+    combine: CombinePass,
+}
+
+struct SkyDenoise {
+    blur: BlurPass,
+    upsample: UpsamplePass,
+}
+
+impl ImageStage {
+    #[allow(clippy::too_many_arguments)]
+    fn record(
+        &mut self,
+        f: &mut FrameRecording<'_>,
+        scene: &Scene,
+        p: &FrameParams,
+        geo: &Geometry<'_>,
+        lit: &Lighting<'_>,
+        beams: BeamInputs<'_>,
+        gather: &mut BeamGather,
+    ) -> Result<()> {
+        let Self {
+            volumetric_blur,
+            volumetric_upsample,
+            blur,
+            upsample,
+            sky,
+            volumetric,
+            direct,
+            combine,
+        } = self;
+        let (cmd, trace, transfer) = (f.cmd, f.stages.trace, FrameStages::TRANSFER);
+        // The splat, gather, sky probes, visibility and the hulls' copy are done here.
+        f.handoff(trace | transfer, trace | transfer);
+        let half_guide = guide(&geo.half);
+        let full_guide = guide(&geo.full);
+        let volumetric_low = match lit.hulls {
+            None => None,
+            // The half-resolution beams blurred in the straight half view (whose eye rays
+            // they follow).
+            Some(hulls) => Some(
+                blur_if(
+                    p.denoise.then_some(volumetric_blur),
+                    cmd,
+                    hulls,
+                    half_guide,
+                    VOLUMETRIC_BLUR_ITERATIONS,
+                    f.timer,
+                )
+                .map_err(|e| pass_err("denoise volumetrics")(&e))?,
+            ),
+        };
+        let surface_low = blur_if(
+            p.denoise.then_some(blur),
+            cmd,
+            lit.surface,
+            half_guide,
+            BLUR_ITERATIONS,
+            f.timer,
+        )
+        .map_err(|e| pass_err("denoise")(&e))?;
+        let (sky_low, sky_up) = match (sky, lit.sky) {
+            (Some(SkyDenoise { blur, upsample }), Some(irradiance)) => {
+                let low = blur_if(
+                    p.denoise.then_some(blur),
+                    cmd,
+                    irradiance,
+                    half_guide,
+                    BLUR_ITERATIONS,
+                    f.timer,
+                )
+                .map_err(|e| pass_err("sky light")(&e))?;
+                (Some(low), Some(upsample))
+            }
+            _ => (None, None),
+        };
+        f.handoff(trace, trace);
+        let up_params = UpsampleParams::default();
+        let upsample_inputs = |low| UpsampleInputs {
+            low,
+            low_guide: half_guide,
+            high_guide: full_guide,
+            params: &up_params,
+        };
+        let volumetric_up = match volumetric_low {
+            None => None,
+            Some(low) => Some(
+                volumetric_upsample
+                    .record_timed(cmd, &upsample_inputs(low), f.timer)
+                    .map_err(|e| pass_err("upsample volumetrics")(&e))?
+                    .image,
+            ),
+        };
+        let up = upsample
+            .record_reprojected(cmd, &upsample_inputs(surface_low), &p.low_camera, f.timer)
+            .map_err(|e| pass_err("upsample")(&e))?;
+        let sky_irradiance = match (sky_up, sky_low) {
+            (Some(upsample), Some(low)) => Some(
+                upsample
+                    .record_reprojected(cmd, &upsample_inputs(low), &p.low_camera, f.timer)
+                    .map_err(|e| pass_err("sky light")(&e))?
+                    .image,
+            ),
+            _ => None,
+        };
+        // A camera in the water over a generated grid also sees the medium in the water's
+        // mirror image: gathered along the reflected rays and added to the upsampled hulls.
+        let mirror_gathered = match (volumetric_up, p.mirror) {
+            (Some(up), Some(layout)) => {
+                f.handoff(trace, trace);
+                f.begin("mirror beams");
+                gather
+                    .record(
+                        cmd,
+                        &BeamGatherInputs {
+                            beams,
+                            grid: layout,
+                            branch: GatherBranch::Mirror,
+                            water_hit: geo.water.water_hit,
+                            position_depth: geo.water.shade_points,
+                            add_to: Some(up),
+                            camera_ior: p.beam_ior,
+                            light_ior: p.beam_ior,
+                        },
+                    )
+                    .map_err(|e| pass_err("mirror beams")(&e))?;
+                f.end();
+                true
+            }
+            _ => false,
+        };
+        // The full-resolution volumetrics (gathered, or the hulls upsampled) into the buffer
+        // the direct-light pass and the read-back take.
+        f.handoff(trace, transfer);
+        let volumetric_full = if p.gather.is_some() || mirror_gathered {
+            gather.outputs().radiance
+        } else {
+            volumetric_up.ok_or_else(|| {
+                GpuFrameError::Pass("the frame made no volumetric layer".to_string())
+            })?
+        };
+        let region = vk::BufferCopy::default().size(volumetric.size());
+        // SAFETY: both buffers live in the renderer and hold `width * height` vec4s; the
+        // handoffs around order the copy after their writer and before their readers.
+        unsafe {
+            f.ctx
+                .device()
+                .cmd_copy_buffer(cmd, volumetric_full.raw(), volumetric.raw(), &[region])
+        };
+        f.handoff(trace | transfer, trace);
+        f.begin("direct light");
+        let lit_layers = direct
+            .record(
+                cmd,
+                &DirectInputs {
+                    gbuffer: geo.full,
+                    water: geo.water,
+                    visible: lit.visible,
+                    volumetric,
+                    sky_irradiance,
+                    light: scene.light,
+                },
+            )
+            .map_err(|e| pass_err("direct light")(&e))?;
+        f.end();
+        f.handoff(trace, trace);
+        combine
+            .record_timed(
+                cmd,
+                &CombinePassInputs {
+                    direct: lit_layers.direct,
+                    albedo: geo.full.albedo,
+                    caustics_irradiance: up.image,
+                    view_transmittance: Some(geo.water.transmittance),
+                    volumetric: lit_layers.additive,
+                },
+                f.timer,
+            )
+            .map_err(|e| pass_err("combine")(&e))?;
+        Ok(())
+    }
+}
+
+/// Steps 4-6's inputs, for the hulls and both gathers: step 1's refracted (and one-bounce)
+/// mesh over the frame's water, and the straight half view, whose surfaces end the hulls'
+/// rays.
+fn beam_inputs<'a>(
+    geo: &Geometry<'a>,
+    scene: &Scene,
+    p: &'a FrameParams,
+    data: &'a SceneData,
+) -> BeamInputs<'a> {
+    let (mesh, refr) = (geo.mesh, &geo.refracted);
+    BeamInputs {
+        water: &mesh.vertices,
+        indices: &mesh.indices,
+        vertex_count: mesh.vertex_count,
+        triangle_count: mesh.index_count / 3,
+        refracted_positions: refr.positions,
+        refracted_vertices: refr.vertices,
+        ratios: refr.ratios,
+        channels: refr.channels,
+        light: scene.light,
+        medium: &p.beam_medium,
+        camera: p.beam_camera,
+        occluders: Some(geo.half.position_depth),
+        bounce: refr.bounce.map(|b| BounceBeams {
+            positions: b.positions,
+            vertices: b.vertices,
+            ratios: b.ratios,
+            albedo: &data.colours,
+            albedo_count: data.instance_count,
+        }),
+    }
+}
+
+/// Every traced caustics map with its light path's weights, for the splat.
+fn splat_maps<'a>(
+    maps: &caustics_trace::workloads::CausticsMapOutputs<'a>,
+    texel_flux: TexelFlux,
+    data: &'a SceneData,
+) -> Vec<SplatMap<'a>> {
+    let map = |records, path| SplatMap {
+        records,
+        texels: maps.texels,
+        channels: maps.channels,
+        texel_flux,
+        path,
+    };
+    let mut all = vec![map(maps.refracted, SplatPath::Refracted)];
+    if let Some(reflected) = maps.reflected {
+        all.push(map(reflected, SplatPath::Reflected));
+    }
+    if let Some(bounce) = maps.one_bounce {
+        all.push(map(
+            bounce,
+            SplatPath::Bounce {
+                parents: maps.refracted,
+                albedo: &data.colours,
+                albedo_count: data.instance_count,
+            },
+        ));
+    }
+    all
+}
+
+/// The water as the camera rays and sky probes meet it: the frame's mesh, the camera rays'
+/// IOR, and which side of it the camera is on.
+fn water_view<'a>(
+    mesh: &'a WaterMeshBuffers,
+    scene: &Scene,
+    p: &FrameParams,
+    plan: &FramePlan,
+    data: &SceneData,
+) -> GBufferWater<'a> {
+    let half_size = scene.water.size * 0.5;
+    GBufferWater {
+        vertices: &mesh.vertices,
+        indices: &mesh.indices,
+        triangle_count: mesh.index_count / 3,
+        instance: data.water_instance,
+        primary_mask: MASK_ALL,
+        ior: p.camera_ior,
+        camera_in_water: plan.camera_in_water,
+        sigma_t: p.sigma_t,
+        rect_min: scene.water.center - half_size,
+        rect_max: scene.water.center + half_size,
+        environment: scene.environment,
+    }
+}
+
+/// The G-buffers' view of the objects (mask 2) through `camera`.
+fn g_inputs(data: &SceneData, camera: CameraBasis) -> GBufferInputs<'_> {
+    GBufferInputs {
+        camera,
+        attributes: &data.attributes,
+        colours: &data.colours,
+        colour_count: data.instance_count,
+        mask: MASK_OBJECTS,
     }
 }
 
@@ -1550,9 +1833,6 @@ impl FrameStages {
     }
 }
 
-/// A global memory barrier from the writes of the `src` stages to the reads and writes of
-/// the `dst` stages: later passes of those stages see earlier passes' outputs, and later
-/// passes of other stages do not wait.
 /// The hulls' target (drawn by [`BeamPass::record_draw`]) copied into `half`, both then
 /// readable by shaders (the target where the next draw expects it).
 fn copy_hulls(
@@ -1588,6 +1868,9 @@ fn copy_hulls(
     Ok(())
 }
 
+/// A global memory barrier from the writes of the `src` stages to the reads and writes of
+/// the `dst` stages: later passes of those stages see earlier passes' outputs, and later
+/// passes of other stages do not wait.
 fn stage_barrier(
     rec: &Recorder,
     cmd: vk::CommandBuffer,
@@ -1658,5 +1941,79 @@ fn beam_camera(b: &CameraBasis) -> BeamCamera {
     BeamCamera {
         position: b.origin,
         view_proj: rows.transpose() * Mat4::from_translation(-b.origin),
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn params(scene: &Scene, camera: &str, breakage: Option<Breakage>) -> (bool, FrameParams) {
+        let c = scene
+            .camera_named(camera)
+            .expect("the default scene has the preset");
+        let camera = PinholeCamera {
+            position: c.position,
+            look_at: c.look_at,
+            up: Vec3::Y,
+            fov_y_deg: c.fov_y_deg,
+        };
+        let settings = GpuRenderSettings {
+            width: 32,
+            height: 18,
+            caustics_map: 64,
+            max_tessellation: 8,
+            denoise: true,
+            trace: TraceChoice::Auto,
+            breakage,
+        };
+        let grid = water::generate(&scene.water, 0.0);
+        let plan = FramePlan::new(scene, &camera, (32, 18), (16, 9), &grid).expect("a plan");
+        (
+            plan.camera_in_water,
+            FrameParams::new(scene, &settings, &plan, 64),
+        )
+    }
+
+    #[test]
+    fn each_view_makes_its_volumetrics_its_own_way() {
+        let mut scene = Scene::builtin_default();
+        scene.render.bounce = true;
+        // Above the water: the gather along the refracted rays, which cannot see one-bounce
+        // beams, and no mirror gather (air in the mirror image).
+        let (in_water, above) = params(&scene, "above", None);
+        assert!(!in_water);
+        assert!(above.gather.is_some() && above.mirror.is_none() && !above.bounce_beams);
+        // In the water: the hulls with their one-bounce beams, plus the mirror gather.
+        let (in_water, below) = params(&scene, "below", None);
+        assert!(in_water);
+        assert!(below.gather.is_none() && below.mirror.is_some() && below.bounce_beams);
+        // Each breakage takes away the part it names, and only that.
+        let (_, straight) = params(&scene, "above", Some(Breakage::StraightBeamsAbove));
+        assert!(straight.gather.is_none() && straight.mirror.is_none() && straight.bounce_beams);
+        let (_, no_mirror) = params(&scene, "below", Some(Breakage::NoMirrorVolumetrics));
+        assert!(no_mirror.mirror.is_none() && no_mirror.bounce_beams);
+        let (_, no_bounce) = params(&scene, "below", Some(Breakage::NoBounceBeams));
+        assert!(no_bounce.mirror.is_some() && !no_bounce.bounce_beams);
+        scene.render.bounce = false;
+        assert!(!params(&scene, "below", None).1.bounce_beams);
+    }
+
+    #[test]
+    fn dispersion_refracts_the_beams_per_channel_and_the_camera_in_green() {
+        let mut scene = Scene::builtin_default();
+        let (_, plain) = params(&scene, "above", None);
+        assert_eq!(plain.camera_ior, scene.water.ior.x);
+        scene.water.ior = Vec3::new(1.33, 1.34, 1.35);
+        let (_, split) = params(&scene, "above", None);
+        assert_eq!(split.camera_ior, 1.34);
+        assert_eq!(split.beam_ior, scene.water.ior);
+        assert_eq!(split.ior, scene.water.ior);
+        let (_, mono) = params(&scene, "above", Some(Breakage::MonochromeBeams));
+        assert_eq!(mono.beam_ior, Vec3::splat(1.34));
+        assert_eq!(
+            mono.ior, scene.water.ior,
+            "step 3 still splits the channels"
+        );
     }
 }

@@ -23,6 +23,12 @@
 // the sum is weighted by R (1 under total internal reflection) and exp(-sigma_t |W - eye|).
 // A nonzero `base` is added to every pixel's result (the hulls' straight part).
 //
+// With GATHER_STRAIGHT (a camera in the water, without the hulls) the eye ray itself is
+// gathered too: from the eye along the pixel's direction (the camera basis in the
+// parameters) to the water surface it meets from below or the surface it sees (the shade
+// points' main one), attenuated from the eye, unweighted; with GATHER_MIRROR as well, the
+// mirror branch adds to it, so that one pass makes a camera in the water's whole layer.
+//
 // Under dispersion the host dispatches this once per channel (push constant `channel`), each
 // pass with that channel's refracted mesh, bounds, preimages and parameters (the camera ray
 // refracted with the channel's IOR, the lookup's flat-water map with the light's), and each
@@ -129,6 +135,65 @@ vec4 beam_chord(GatherParams g, uint tri, vec3 eye, vec3 v, float t_end, vec2 q0
     return beam_radiance(a, b, shape, integrand, p, eye, v, t_end, g.sizes.y, g.water.z);
 }
 
+// The radiance of every beam the segment start + v t, t in [0, t_end], crosses (rgb; w the
+// chords added): the water grid's cells along the segment's preimage, widened by the
+// margin, row by row, each cell's two beams chorded. The segment stops at the deepest beam.
+vec4 gather_segment(GatherParams g, vec3 start, vec3 v, float t_end) {
+    float floor_y = g.water.x - uintBitsToFloat(pc.bounds.u[1]);
+    if (v.y < 0.0) {
+        t_end = min(t_end, max(start.y - floor_y, 0.0) / -v.y);
+    }
+    float margin = uintBitsToFloat(pc.bounds.u[0]) + 0.05 * max(g.grid.z, g.grid.w);
+    vec2 q0 = water_preimage(g, start);
+    vec2 q1 = water_preimage(g, start + v * t_end);
+    int cells = int(g.sizes.x) - 1;
+    vec2 origin = g.grid.xy;
+    vec2 cell = g.grid.zw;
+    vec4 sum = vec4(0.0);
+    if (!(t_end > 0.0) || cells <= 0 || any(isnan(vec4(q0, q1)))) {
+        return sum;
+    }
+    float zlo = min(q0.y, q1.y) - margin;
+    float zhi = max(q0.y, q1.y) + margin;
+    int j0 = max(int(floor((zlo - origin.y) / cell.y)), 0);
+    int j1 = min(int(floor((zhi - origin.y) / cell.y)), cells - 1);
+    for (int j = j0; j <= j1; ++j) {
+        // The segment's x range inside row j's slab, widened by the margin.
+        float za = origin.y + float(j) * cell.y - margin;
+        float zb = za + cell.y + 2.0 * margin;
+        float s0 = 0.0;
+        float s1 = 1.0;
+        float dz = q1.y - q0.y;
+        if (abs(dz) > 1e-12) {
+            float sa = (za - q0.y) / dz;
+            float sb = (zb - q0.y) / dz;
+            s0 = max(s0, min(sa, sb));
+            s1 = min(s1, max(sa, sb));
+        } else if (q0.y < za || q0.y > zb) {
+            continue;
+        }
+        if (s1 < s0) {
+            continue;
+        }
+        float xa = mix(q0.x, q1.x, s0);
+        float xb = mix(q0.x, q1.x, s1);
+        float xlo = min(xa, xb) - margin;
+        float xhi = max(xa, xb) + margin;
+        int i0 = max(int(floor((xlo - origin.x) / cell.x)), 0);
+        int i1 = min(int(floor((xhi - origin.x) / cell.x)), cells - 1);
+        for (int c = i0; c <= i1; ++c) {
+            uint cell_index = uint(c + cells * j);
+            for (uint t = 0u; t < 2u; ++t) {
+                uint tri = 2u * cell_index + t;
+                if (tri < pc.triangle_count) {
+                    sum += beam_chord(g, tri, start, v, t_end, q0, q1);
+                }
+            }
+        }
+    }
+    return sum;
+}
+
 void main() {
     uint i = gather_index();
     if (i >= pc.count) {
@@ -140,19 +205,41 @@ void main() {
     vec4 result = vec4(0.0);
     vec3 eye = g.beam.camera.xyz;
     vec3 wp = water_hit.xyz;
+    float twice = (pc.flags & BEAM_BLEND_BACK_FACES) != 0u ? 2.0 : 1.0;
+    bool met_water = mirror.w == 1.0;
+    if ((pc.flags & GATHER_STRAIGHT) != 0u) {
+        // The eye ray of a camera in the water itself, from the eye to the water surface it
+        // meets from below, or to the surface it sees, attenuated from the eye.
+        uint width = g.sizes.z;
+        vec2 ndc = vec2(2.0 * (float(i % width) + 0.5) / float(width) - 1.0,
+                        1.0 - 2.0 * (float(i / width) + 0.5) / float(g.sizes.w));
+        vec3 d = normalize(g.view_forward.xyz + ndc.x * g.view_right.xyz + ndc.y * g.view_up.xyz);
+        float t_end = 1e4;
+        if (met_water) {
+            t_end = max(dot(wp - eye, d), 0.0);
+        } else {
+            vec4 surface = pc.position_depth.v[i];
+            if (surface.w > 0.5) {
+                t_end = max(dot(surface.xyz - eye, d), 0.0);
+            }
+        }
+        vec4 sum = gather_segment(g, eye, d, t_end);
+        result += vec4(sum.rgb * twice, sum.w);
+    }
     vec3 dir = normalize(wp - eye);
     // The mirror direction is dir - 2 (dir . n) n, so n is along it minus dir.
     vec3 n = normalize(mirror.xyz - dir);
     float eta = g.water.y;
     float cos_i = -dot(dir, n);
     bool mirror_branch = (pc.flags & GATHER_MIRROR) != 0u;
+    bool refracted_branch = (pc.flags & (GATHER_MIRROR | GATHER_STRAIGHT)) == 0u;
     // Refracted (a camera above): from air into the water at n_air / n_water. Mirror (a
     // camera in the water): the reflected ray, which total internal reflection makes the
     // main branch where the ray out of the water (n_water / n_air) does not exist.
     float eta_out = mirror_branch ? 1.0 / eta : eta;
     float k = 1.0 - eta_out * eta_out * (1.0 - cos_i * cos_i);
-    bool valid = mirror.w == 1.0 && cos_i > 0.0 && all(equal(isnan(n), bvec3(false)));
-    bool crossed = valid && (mirror_branch || k >= 0.0);
+    bool valid = met_water && cos_i > 0.0 && all(equal(isnan(n), bvec3(false)));
+    bool crossed = valid && (mirror_branch || (refracted_branch && k >= 0.0));
     if (crossed) {
         bool tir = k < 0.0;
         vec3 v = mirror_branch ? normalize(mirror.xyz)
@@ -170,65 +257,14 @@ void main() {
                 t_end = max(dot(surface.xyz - wp, v), 0.0);
             }
         }
-        float floor_y = g.water.x - uintBitsToFloat(pc.bounds.u[1]);
-        if (v.y < 0.0) {
-            t_end = min(t_end, max(wp.y - floor_y, 0.0) / -v.y);
-        }
-        float margin = uintBitsToFloat(pc.bounds.u[0]) + 0.05 * max(g.grid.z, g.grid.w);
-        vec2 q0 = water_preimage(g, wp);
-        vec2 q1 = water_preimage(g, wp + v * t_end);
-        int cells = int(g.sizes.x) - 1;
-        vec2 origin = g.grid.xy;
-        vec2 cell = g.grid.zw;
-        vec4 sum = vec4(0.0);
-        if (t_end > 0.0 && cells > 0 && all(equal(isnan(vec4(q0, q1)), bvec4(false)))) {
-            float zlo = min(q0.y, q1.y) - margin;
-            float zhi = max(q0.y, q1.y) + margin;
-            int j0 = max(int(floor((zlo - origin.y) / cell.y)), 0);
-            int j1 = min(int(floor((zhi - origin.y) / cell.y)), cells - 1);
-            for (int j = j0; j <= j1; ++j) {
-                // The segment's x range inside row j's slab, widened by the margin.
-                float za = origin.y + float(j) * cell.y - margin;
-                float zb = za + cell.y + 2.0 * margin;
-                float s0 = 0.0;
-                float s1 = 1.0;
-                float dz = q1.y - q0.y;
-                if (abs(dz) > 1e-12) {
-                    float sa = (za - q0.y) / dz;
-                    float sb = (zb - q0.y) / dz;
-                    s0 = max(s0, min(sa, sb));
-                    s1 = min(s1, max(sa, sb));
-                } else if (q0.y < za || q0.y > zb) {
-                    continue;
-                }
-                if (s1 < s0) {
-                    continue;
-                }
-                float xa = mix(q0.x, q1.x, s0);
-                float xb = mix(q0.x, q1.x, s1);
-                float xlo = min(xa, xb) - margin;
-                float xhi = max(xa, xb) + margin;
-                int i0 = max(int(floor((xlo - origin.x) / cell.x)), 0);
-                int i1 = min(int(floor((xhi - origin.x) / cell.x)), cells - 1);
-                for (int c = i0; c <= i1; ++c) {
-                    uint cell_index = uint(c + cells * j);
-                    for (uint t = 0u; t < 2u; ++t) {
-                        uint tri = 2u * cell_index + t;
-                        if (tri < pc.triangle_count) {
-                            sum += beam_chord(g, tri, wp, v, t_end, q0, q1);
-                        }
-                    }
-                }
-            }
-        }
+        vec4 sum = gather_segment(g, wp, v, t_end);
         // Refracted: the Fresnel transmittance (1 - R) (n_air / n_water)^2. Mirror: R (1
         // under total internal reflection) and the extinction from the eye to W, which the
         // chords (attenuated from W on) leave out.
         vec3 weight = mirror_branch
             ? (tir ? 1.0 : water_hit.w) * exp(-g.beam.sigma_t.rgb * length(wp - eye))
             : vec3((1.0 - water_hit.w) * eta * eta);
-        float twice = (pc.flags & BEAM_BLEND_BACK_FACES) != 0u ? 2.0 : 1.0;
-        result = vec4(sum.rgb * weight * twice, sum.w);
+        result += vec4(sum.rgb * weight * twice, sum.w);
     }
     vec4 base = uint64_t(pc.base) != 0ul ? pc.base.v[i] : vec4(0.0);
     if (pc.channel < GATHER_ALL_CHANNELS) {

@@ -9,6 +9,7 @@
 
 layout(location = 0) in vec3 in_position;
 layout(location = 1) in vec3 in_normal;
+layout(location = 2) flat in uint in_triangle;
 
 layout(location = 0) out vec4 out_position_valid;
 layout(location = 1) out vec4 out_normal;
@@ -26,5 +27,5 @@ void main() {
     float len = length(in_normal);
     vec3 n = len > 0.0 ? in_normal / len : vec3(0.0, 1.0, 0.0);
     // Triangle indices stay exact in a float up to 2^24, which the pass checks.
-    out_normal = vec4(n, float(gl_PrimitiveID));
+    out_normal = vec4(n, float(in_triangle));
 }

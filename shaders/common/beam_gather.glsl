@@ -12,13 +12,19 @@
 // adds it to what the passes of the channels before it wrote (channel 0 writes alone).
 #define GATHER_ALL_CHANNELS 3u
 
-// GatherPush.flags bit of the mirror branch: a camera in the water gathers along its ray
-// reflected at the water point it sees from below (total internal reflection, or the
-// Fresnel-reflected branch inside Snell's window), position_depth holding the G-buffer's
-// shade points (main [i] and mirror [count + i] surface, w 1 where there is one).
+// GatherPush.flags bit of the mirror branch (beside beams.glsl's bits 1, 2, 4-8 and 32): a
+// camera in the water gathers along its ray reflected at the water point it sees from below
+// (total internal reflection, or the Fresnel-reflected branch inside Snell's window),
+// position_depth holding the G-buffer's shade points (main [i] and mirror [count + i]
+// surface, w 1 where there is one).
 #define GATHER_MIRROR 16u
 
-// The per-frame parameters the host writes (`GatherParams` in beam_gather.rs), 224 bytes;
+// GatherPush.flags bit of the straight branch: a camera in the water gathers along its eye
+// rays themselves, each pixel's direction from the camera basis (GatherParams.view_*), to
+// the water point or the main shade point (position_depth holds the shade points).
+#define GATHER_STRAIGHT 64u
+
+// The per-frame parameters the host writes (`GatherParams` in beam_gather.rs), 272 bytes;
 // one per channel under dispersion (its camera and light IORs).
 struct GatherParams {
     BeamParams beam;        // light, medium; camera.xyz the eye
@@ -26,7 +32,10 @@ struct GatherParams {
     vec4 water;             // x: mean water height h, y: 1 / IOR of the camera rays (n_air / n_water),
                             // z: largest compression ratio
     vec4 virtual_light;     // w 0: xyz the sun's ray refracted by flat water; w 1: xyz a point
-    uvec4 sizes;            // x: vertices per grid side N, y: chord steps at most
+    uvec4 sizes;            // x: vertices per grid side N, y: chord steps at most, zw: image size
+    vec4 view_right;        // GATHER_STRAIGHT: pixel (x, y) looks along view_forward + u view_right
+    vec4 view_up;           // + v view_up, u = 2 (x + 0.5) / w - 1, v = 1 - 2 (y + 0.5) / h
+    vec4 view_forward;      // (right and up scaled by the half-angles' tangents)
 };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer GatherParamsRef {
@@ -51,7 +60,7 @@ layout(push_constant) uniform GatherPush {
     uint count;                 // pixels
     uint vertex_count;
     uint triangle_count;
-    uint flags;                 // BEAM_IGNORE_COMPRESSION, BEAM_BLEND_BACK_FACES
+    uint flags;                 // BEAM_IGNORE_COMPRESSION, BEAM_BLEND_BACK_FACES, GATHER_*
     float threshold;
     uint channel;               // GATHER_ALL_CHANNELS, or the one channel of this pass
     Vec4Rw preimages;           // per vertex: xy water_preimage of the water point, zw of the hit

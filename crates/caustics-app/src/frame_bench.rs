@@ -25,7 +25,7 @@ use caustics_gpu::{ContextOptions, MemoryUsage, TraceBackend};
 use caustics_trace::TraceChoice;
 
 use crate::bench::{self, Device};
-use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer};
+use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer, UnderwaterBeams};
 
 /// Seconds of animation time between two benchmark frames (60 frames per second).
 pub const FRAME_STEP_S: f64 = 1.0 / 60.0;
@@ -50,6 +50,7 @@ pub struct Config<'a> {
     /// Untimed frames before them (pipelines warm, caches filled).
     pub warmup: u32,
     pub trace: TraceChoice,
+    pub underwater_beams: UnderwaterBeams,
     /// Vulkan validation on (slower; checks the frame's Vulkan use and its leaks).
     pub validate: bool,
 }
@@ -87,6 +88,8 @@ impl Series {
 pub struct Report {
     pub device: Device,
     pub trace_backend: TraceBackend,
+    /// How a camera in the water's volumetrics were made (`Hulls` or `Gather`).
+    pub underwater_beams: UnderwaterBeams,
     pub scene: String,
     pub camera: String,
     pub width: u32,
@@ -136,11 +139,13 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         max_tessellation: config.scene.render.max_tessellation,
         denoise: config.scene.render.denoise,
         trace: config.trace,
+        underwater_beams: config.underwater_beams,
         breakage: None,
     };
     let mut renderer = GpuRenderer::new(ctx.clone(), config.scene, &config.camera, &settings)
         .with_context(|| format!("the GPU frame cannot run on `{}`", device.name))?;
     let trace_backend = renderer.trace_backend();
+    let underwater_beams = renderer.underwater_beams();
     let time = |k: u32| (f64::from(k) * FRAME_STEP_S) as f32;
     for k in 0..config.warmup {
         renderer
@@ -198,6 +203,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
     Ok(Report {
         device,
         trace_backend,
+        underwater_beams,
         scene: config.scene_name.clone(),
         camera: config.camera_name.clone(),
         width: config.width,

@@ -243,9 +243,41 @@ pub struct GpuRenderSettings {
     /// Run the cross-bilateral blur on the surface caustics.
     pub denoise: bool,
     pub trace: TraceChoice,
+    /// How a camera in the water's volumetrics are made.
+    pub underwater_beams: UnderwaterBeams,
     /// A deliberate fault for the reference tests' negative controls; `None` for real use.
     #[doc(hidden)]
     pub breakage: Option<Breakage>,
+}
+
+/// How the volumetrics of a camera in the water are made (a camera above the water always
+/// gathers them along its refracted rays, `BeamGather`).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum UnderwaterBeams {
+    /// [`UnderwaterBeams::Hulls`] where the device has tessellation and geometry shaders
+    /// (`BeamPass::missing_feature`), else [`UnderwaterBeams::Gather`].
+    #[default]
+    Auto,
+    /// The seed's steps 4-6: the beam hulls rasterised at half resolution (tessellation,
+    /// geometry shader, additive blending), denoised and upsampled, plus the mirror gather;
+    /// with `[render] bounce` the one-bounce beams too.
+    Hulls,
+    /// Compute only: the beams gathered at full resolution along each pixel's eye ray and
+    /// its mirror branch (`GatherBranch::Underwater`), for devices without the hulls'
+    /// stages and where compute is the faster path; it does not see the one-bounce beams.
+    /// Mesh water surfaces (no grid to look beams up in) need the hulls.
+    Gather,
+}
+
+impl UnderwaterBeams {
+    /// The name `--underwater-beams` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Hulls => "hulls",
+            Self::Gather => "gather",
+        }
+    }
 }
 
 /// A deliberate fault in one pass, for the negative controls of `tests/frame_reference.rs`:
@@ -377,6 +409,9 @@ pub struct GpuRenderer {
     beam_gather: BeamGather,
     /// The water surface's distinct-mesh index in the traced scene, deformable.
     water_mesh: usize,
+    /// Whether a camera in the water gets the hulls (`UnderwaterBeams` resolved for the
+    /// device) rather than the compute gather.
+    hulls_below: bool,
     timer: GpuTimer,
     rec: Recorder,
     /// The water grid's triangle indices, to check that later frames keep the topology the
@@ -516,6 +551,26 @@ impl GpuRenderer {
         beam_settings.policy.max_factor = settings.max_tessellation.max(1);
         beam_settings.ignore_compression = settings.breakage == Some(Breakage::IgnoreCompression);
         beam_settings.blend_back_faces = settings.breakage == Some(Breakage::BeamsTwice);
+        // The hulls where asked for (or, by default, where the device has their stages), and
+        // always over a mesh water surface, which the gather cannot look beams up in.
+        let mesh_water =
+            WaterGridLayout::of(&scene.water, &water::generate(&scene.water, 0.0)).is_none();
+        let missing = BeamPass::missing_feature(&ctx);
+        let hulls_below = match settings.underwater_beams {
+            UnderwaterBeams::Auto => missing.is_none(),
+            UnderwaterBeams::Hulls => true,
+            UnderwaterBeams::Gather => false,
+        } || mesh_water;
+        if let (true, Some(missing)) = (hulls_below, missing) {
+            return Err(GpuFrameError::Pass(match mesh_water {
+                true => format!(
+                    "the beams over a mesh water surface are rasterised hulls, which need                      {missing}, and this device lacks it; a generated water surface (flat,                      waves or ocean) is gathered in compute shaders instead"
+                ),
+                false => format!(
+                    "the beam hulls need {missing}, which this device lacks;                      `UnderwaterBeams::Gather` (`--underwater-beams gather`, or `auto`) makes                      the volumetrics in compute shaders"
+                ),
+            }));
+        }
         let timer = ctx
             .create_timer("gpu frame timer", 24)
             .map_err(|e| pass_err("timer")(&e))?;
@@ -543,7 +598,12 @@ impl GpuRenderer {
         };
         let sky = scene.environment.lights_scene;
         let lighting = LightingStage {
-            beams: BeamPass::new(&ctx, &beam_settings).map_err(|e| pass_err("beams")(&e))?,
+            beams: match hulls_below {
+                true => {
+                    Some(BeamPass::new(&ctx, &beam_settings).map_err(|e| pass_err("beams")(&e))?)
+                }
+                false => None,
+            },
             map_trace: CausticsMapTrace::new(&ctx).map_err(|e| pass_err("step 3")(&e))?,
             splat: SplatPass::new(&ctx, hw, hh).map_err(|e| pass_err("splat")(&e))?,
             sky_probes: match sky {
@@ -598,6 +658,7 @@ impl GpuRenderer {
                 water_instance,
             },
             water_mesh: water_mesh as usize,
+            hulls_below,
             camera: PinholeCamera {
                 position: camera.position,
                 look_at: camera.look_at,
@@ -618,6 +679,15 @@ impl GpuRenderer {
             last_times: Vec::new(),
             ctx,
         })
+    }
+
+    /// How a camera in the water's volumetrics are made ([`UnderwaterBeams::Auto`]
+    /// resolved for the device: `Hulls` or `Gather`).
+    pub fn underwater_beams(&self) -> UnderwaterBeams {
+        match self.hulls_below {
+            true => UnderwaterBeams::Hulls,
+            false => UnderwaterBeams::Gather,
+        }
     }
 
     /// The trace backend the passes use (`--trace auto` resolved).
@@ -732,6 +802,7 @@ impl GpuRenderer {
             &self.settings,
             &plan,
             self.geometry.caustics_map.size(),
+            self.hulls_below,
         );
         let Self {
             ctx,
@@ -996,11 +1067,12 @@ struct FrameParams {
     beam_camera: BeamCamera,
     /// The straight half view, which the upsamples reproject into.
     low_camera: LowCamera,
-    /// Steps 4-6 of a camera above the water over a generated grid: the compute gather
-    /// along each pixel's refracted ray; `None` draws the hulls along straight eye rays.
-    gather: Option<WaterGridLayout>,
-    /// A camera in the water over a generated grid also sees the medium in the water's
-    /// mirror image, gathered along the reflected rays.
+    /// Steps 4-6 in compute over a generated grid, and the branch: a camera above the
+    /// water's refracted rays, or (`UnderwaterBeams::Gather`) a camera in the water's eye
+    /// rays and their mirror branch; `None` draws the hulls along straight eye rays.
+    gather: Option<(WaterGridLayout, GatherBranch)>,
+    /// With the hulls, a camera in the water over a generated grid also sees the medium in
+    /// the water's mirror image, gathered along the reflected rays.
     mirror: Option<WaterGridLayout>,
     /// Step 5's one-bounce beams, with `[render] bounce`, for the hulls only (the gather's
     /// candidate beams come from the water grid, which a beam off the floor does not map
@@ -1009,7 +1081,13 @@ struct FrameParams {
 }
 
 impl FrameParams {
-    fn new(scene: &Scene, settings: &GpuRenderSettings, plan: &FramePlan, map_size: u32) -> Self {
+    fn new(
+        scene: &Scene,
+        settings: &GpuRenderSettings,
+        plan: &FramePlan,
+        map_size: u32,
+        hulls_below: bool,
+    ) -> Self {
         let breakage = settings.breakage;
         let medium = scene.medium;
         let ior = scene.water.ior;
@@ -1017,9 +1095,20 @@ impl FrameParams {
         let camera_ior = if dispersive { ior.y } else { ior.x };
         let half = &plan.basis_half;
         let in_water = plan.camera_in_water;
-        let gather = plan
-            .grid_layout
-            .filter(|_| !in_water && breakage != Some(Breakage::StraightBeamsAbove));
+        let no_mirror = breakage == Some(Breakage::NoMirrorVolumetrics);
+        let gather = match (plan.grid_layout, in_water) {
+            (Some(layout), false) if breakage != Some(Breakage::StraightBeamsAbove) => {
+                Some((layout, GatherBranch::Refracted))
+            }
+            (Some(layout), true) if !hulls_below => Some((
+                layout,
+                GatherBranch::Underwater {
+                    camera: plan.basis,
+                    mirror: !no_mirror,
+                },
+            )),
+            _ => None,
+        };
         Self {
             light: LightDesc::from_light(&scene.light),
             texel_flux: TexelFlux::from_view(&plan.view, map_size),
@@ -1050,7 +1139,7 @@ impl FrameParams {
             gather,
             mirror: plan
                 .grid_layout
-                .filter(|_| in_water && breakage != Some(Breakage::NoMirrorVolumetrics)),
+                .filter(|_| in_water && gather.is_none() && !no_mirror),
             bounce_beams: scene.render.bounce
                 && gather.is_none()
                 && breakage != Some(Breakage::NoBounceBeams),
@@ -1234,7 +1323,8 @@ impl GeometryStage {
 /// gather of a camera above the water, the sky probes and the light visibility. The gather
 /// (`BeamGather`) is the frame's, since the image stage's mirror gather uses it too.
 struct LightingStage {
-    beams: BeamPass,
+    /// The hulls, on devices with their stages unless the gather is chosen.
+    beams: Option<BeamPass>,
     map_trace: CausticsMapTrace,
     splat: SplatPass,
     /// The sky-light probes, when the sky lights the scene (`environment.lights_scene`).
@@ -1284,8 +1374,16 @@ impl LightingStage {
         // Steps 4-6 for a camera in the water: the hulls along straight eye rays, at half
         // resolution, copied into a buffer for the denoise; the compute passes after them
         // do not wait for them.
-        let hulls = p.gather.is_none();
-        if hulls {
+        let mut hull_pass = match p.gather {
+            Some(_) => None,
+            None => Some(hull_pass.as_mut().ok_or_else(|| {
+                GpuFrameError::Pass(
+                    "the frame needs the beam hulls, which this renderer was made without"
+                        .to_string(),
+                )
+            })?),
+        };
+        if let Some(hull_pass) = hull_pass.as_deref_mut() {
             f.begin("beams");
             hull_pass
                 .record_draw(cmd, &beams)
@@ -1343,9 +1441,10 @@ impl LightingStage {
             splatted.irradiance
         };
         f.end();
-        // Steps 4-6 for a camera above the water: the compute gather along each pixel's
-        // refracted ray (step 1 and the G-buffer are visible since the geometry's handoff).
-        if let Some(layout) = p.gather {
+        // Steps 4-6 in compute: a camera above the water's refracted rays, or a camera in the
+        // water's eye rays and their mirror branch (step 1 and the G-buffer are visible since
+        // the geometry's handoff).
+        if let Some((layout, branch)) = p.gather {
             f.begin("beams");
             gather
                 .record(
@@ -1353,9 +1452,12 @@ impl LightingStage {
                     &BeamGatherInputs {
                         beams,
                         grid: layout,
-                        branch: GatherBranch::Refracted,
+                        branch,
                         water_hit: geo.water.water_hit,
-                        position_depth: geo.full.position_depth,
+                        position_depth: match branch {
+                            GatherBranch::Refracted => geo.full.position_depth,
+                            _ => geo.water.shade_points,
+                        },
                         add_to: None,
                         camera_ior: p.beam_ior,
                         light_ior: p.beam_ior,
@@ -1410,9 +1512,9 @@ impl LightingStage {
         f.end();
         // The hulls, drawn while the compute passes above ran, into a buffer for the
         // denoise: the first command since the draw that waits for it.
-        let hulls = match hulls {
-            false => None,
-            true => {
+        let hulls = match hull_pass {
+            None => None,
+            Some(hull_pass) => {
                 f.begin("beams copy");
                 copy_hulls(f.rec, cmd, hull_pass, volumetric_half)
                     .map_err(|e| pass_err("beams")(&e))?;
@@ -1949,6 +2051,15 @@ mod tests {
     use super::*;
 
     fn params(scene: &Scene, camera: &str, breakage: Option<Breakage>) -> (bool, FrameParams) {
+        params_with(scene, camera, breakage, true)
+    }
+
+    fn params_with(
+        scene: &Scene,
+        camera: &str,
+        breakage: Option<Breakage>,
+        hulls_below: bool,
+    ) -> (bool, FrameParams) {
         let c = scene
             .camera_named(camera)
             .expect("the default scene has the preset");
@@ -1965,13 +2076,14 @@ mod tests {
             max_tessellation: 8,
             denoise: true,
             trace: TraceChoice::Auto,
+            underwater_beams: UnderwaterBeams::Auto,
             breakage,
         };
         let grid = water::generate(&scene.water, 0.0);
         let plan = FramePlan::new(scene, &camera, (32, 18), (16, 9), &grid).expect("a plan");
         (
             plan.camera_in_water,
-            FrameParams::new(scene, &settings, &plan, 64),
+            FrameParams::new(scene, &settings, &plan, 64, hulls_below),
         )
     }
 
@@ -1995,6 +2107,29 @@ mod tests {
         assert!(no_mirror.mirror.is_none() && no_mirror.bounce_beams);
         let (_, no_bounce) = params(&scene, "below", Some(Breakage::NoBounceBeams));
         assert!(no_bounce.mirror.is_some() && !no_bounce.bounce_beams);
+        // In the water without the hulls: one gather of the eye rays and their mirror branch,
+        // no separate mirror pass, no one-bounce beams.
+        let (_, gathered) = params_with(&scene, "below", None, false);
+        let Some((_, GatherBranch::Underwater { camera, mirror })) = gathered.gather else {
+            panic!("a camera in the water without the hulls gathers its eye rays");
+        };
+        assert!(mirror && gathered.mirror.is_none() && !gathered.bounce_beams);
+        assert_eq!(camera.forward, {
+            let c = scene.camera_named("below").unwrap();
+            (c.look_at - c.position).normalize()
+        });
+        let (_, gathered) =
+            params_with(&scene, "below", Some(Breakage::NoMirrorVolumetrics), false);
+        assert!(matches!(
+            gathered.gather,
+            Some((_, GatherBranch::Underwater { mirror: false, .. }))
+        ));
+        // Above the water the choice changes nothing.
+        let (_, above_gathered) = params_with(&scene, "above", None, false);
+        assert!(matches!(
+            above_gathered.gather,
+            Some((_, GatherBranch::Refracted))
+        ));
         scene.render.bounce = false;
         assert!(!params(&scene, "below", None).1.bounce_beams);
     }

@@ -61,6 +61,27 @@ enum Command {
     Bench(BenchArgs),
 }
 
+/// `--underwater-beams`: how a camera in the water's volumetrics are made.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum UnderwaterArg {
+    /// The hulls where the device has tessellation and geometry shaders, else the gather.
+    Auto,
+    /// The seed's rasterised beam hulls (tessellation, geometry shader, blending).
+    Hulls,
+    /// Compute shaders only: the beams gathered along each pixel's eye ray.
+    Gather,
+}
+
+impl From<UnderwaterArg> for gpu_frame::UnderwaterBeams {
+    fn from(a: UnderwaterArg) -> Self {
+        match a {
+            UnderwaterArg::Auto => Self::Auto,
+            UnderwaterArg::Hulls => Self::Hulls,
+            UnderwaterArg::Gather => Self::Gather,
+        }
+    }
+}
+
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum Backend {
     /// The CPU reference renderer (light tracing and photon density).
@@ -137,6 +158,11 @@ struct RenderArgs {
     /// that passes a self-test against the CPU oracle.
     #[arg(long, value_name = "BACKEND", value_parser = trace::parse_choice, default_value = "auto")]
     trace: TraceChoice,
+    /// GPU backend: how a camera in the water's volumetrics are made: `hulls` (the seed's
+    /// rasterised beams; needs tessellation and geometry shaders), `gather` (compute shaders
+    /// only; no one-bounce beams) or `auto` (hulls where the device has them).
+    #[arg(long, value_enum, value_name = "HOW")]
+    underwater_beams: Option<UnderwaterArg>,
     /// GPU backend: enable the Vulkan validation layers; any validation error or leaked
     /// allocation makes the render fail.
     #[arg(long)]
@@ -200,6 +226,10 @@ struct BenchArgs {
     /// as `render --trace`; named differently because `--trace` picks the trace benchmark.
     #[arg(long, value_name = "BACKEND", value_parser = trace::parse_choice)]
     tracer: Option<TraceChoice>,
+    /// GPU frame: how a camera in the water's volumetrics are made (auto, hulls, gather), as
+    /// `render --underwater-beams`.
+    #[arg(long, value_enum, value_name = "HOW")]
+    underwater_beams: Option<UnderwaterArg>,
     /// Also write the device, the driver, the settings and every row or pass as JSON to this
     /// file.
     #[arg(long, value_name = "FILE")]
@@ -325,6 +355,9 @@ fn render_gpu(
         max_tessellation: scene.render.max_tessellation,
         denoise: scene.render.denoise,
         trace: args.trace,
+        underwater_beams: args
+            .underwater_beams
+            .map_or(gpu_frame::UnderwaterBeams::Auto, Into::into),
         breakage: None,
     };
     let start = std::time::Instant::now();
@@ -451,6 +484,12 @@ fn render(args: RenderArgs) -> Result<()> {
             "--trace {} applies to the GPU backend (`--backend gpu`): the reference renderer \
              always traces with its own CPU BVH, so leave --trace out",
             args.trace
+        );
+    }
+    if args.backend == Backend::Reference && args.underwater_beams.is_some() {
+        bail!(
+            "--underwater-beams applies to the GPU backend (`--backend gpu`): the reference \
+             renderer traces its beams as photons, so leave it out"
         );
     }
     if args.backend == Backend::Reference && args.caustics_map.is_some() {
@@ -964,6 +1003,9 @@ fn bench_frame(args: &BenchArgs) -> Result<()> {
         frames: args.frames.unwrap_or(frame_bench::DEFAULT_FRAMES),
         warmup: args.warmup.unwrap_or(frame_bench::DEFAULT_WARMUP),
         trace: args.tracer.unwrap_or(TraceChoice::Auto),
+        underwater_beams: args
+            .underwater_beams
+            .map_or(gpu_frame::UnderwaterBeams::Auto, Into::into),
         validate: args.validate,
     };
     let report = frame_bench::run(&config)?;

@@ -510,13 +510,15 @@ pub fn frame_bench_table(report: &FrameReport) -> String {
     );
     let _ = writeln!(
         t,
-        "Settings: {}x{}, caustics map {}^2, scene {}, camera {}, trace backend {}.",
+        "Settings: {}x{}, caustics map {}^2, scene {}, camera {}, trace backend {}, \
+         underwater beams {}.",
         report.width,
         report.height,
         report.caustics_map,
         report.scene,
         report.camera,
-        report.trace_backend
+        report.trace_backend,
+        report.underwater_beams.name()
     );
     let _ = writeln!(
         t,
@@ -584,6 +586,11 @@ pub fn frame_bench_json(report: &FrameReport, command: &str) -> String {
         j,
         "    \"trace_backend\": {},",
         json_str(report.trace_backend.name())
+    );
+    let _ = writeln!(
+        j,
+        "    \"underwater_beams\": {},",
+        json_str(report.underwater_beams.name())
     );
     let _ = writeln!(j, "    \"frames\": {},", report.frames);
     let _ = writeln!(j, "    \"warmup_frames\": {},", report.warmup);

@@ -12,13 +12,17 @@
 //! Scene: the built-in default (FFT ocean, moving box) with a 16^2 water grid, 24x16 pixels,
 //! a 64^2 caustics map; from above (the beams gathered by compute) and from below (the
 //! hulls drawn by the graphics stages while compute passes run), at frame time 0.25 s.
+//!
+//! Also: on a device without tessellation and geometry shaders (withheld on lavapipe with
+//! `ContextOptions::withhold_tessellation_and_geometry`, as MoltenVK lacks geometry shaders)
+//! the frame makes a camera in the water's volumetrics with the compute gather.
 
 use std::sync::Arc;
 
-use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer};
+use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer, UnderwaterBeams};
 use caustics_core::scene::{Camera, Scene};
-use caustics_gpu::testing::{assert_clean, validated_context};
-use caustics_gpu::{Access, BufferBarrier, MemoryLocation, vk};
+use caustics_gpu::testing::{assert_clean, validated_context, validated_context_with};
+use caustics_gpu::{Access, BufferBarrier, ContextOptions, MemoryLocation, vk};
 use caustics_trace::TraceChoice;
 use glam::Vec4;
 
@@ -36,6 +40,7 @@ fn settings(scene: &Scene) -> GpuRenderSettings {
         max_tessellation: scene.render.max_tessellation,
         denoise: scene.render.denoise,
         trace: TraceChoice::Auto,
+        underwater_beams: UnderwaterBeams::Auto,
         breakage: None,
     }
 }
@@ -189,4 +194,69 @@ fn misordered_frame_calls_are_errors_naming_the_missing_call() {
     assert!(e.to_string().contains("prepare_frame"), "{e}");
     drop(renderer);
     assert_clean(Arc::into_inner(ctx).expect("the renderer is gone"));
+}
+
+/// `UnderwaterBeams::Auto` on a device without the hulls' stages gathers a camera in the
+/// water's volumetrics in compute shaders, bit for bit as `UnderwaterBeams::Gather` does on
+/// the full device, and the view from above renders as ever; asking for the hulls there is
+/// an error naming the missing feature and the way out.
+#[test]
+fn without_tessellation_and_geometry_shaders_the_gather_makes_the_volumetrics() {
+    let (scene, camera) = scene_and_camera("below");
+    let gather = GpuRenderSettings {
+        underwater_beams: UnderwaterBeams::Gather,
+        ..settings(&scene)
+    };
+    let full = Arc::new(validated_context());
+    let expected = {
+        let mut renderer = GpuRenderer::new(full.clone(), &scene, &camera, &gather)
+            .expect("the gathered frame is made");
+        assert_eq!(renderer.underwater_beams(), UnderwaterBeams::Gather);
+        renderer
+            .render_frame(T)
+            .expect("the gathered frame renders")
+    };
+    assert_clean(Arc::into_inner(full).expect("the renderer is dropped"));
+    let sum: f32 = expected
+        .volumetric
+        .pixels
+        .iter()
+        .map(|p| p.x + p.y + p.z)
+        .sum();
+    assert!(sum > 0.0, "the gathered volumetric layer is black");
+
+    let lesser = Arc::new(validated_context_with(ContextOptions {
+        withhold_tessellation_and_geometry: true,
+        ..Default::default()
+    }));
+    let f = lesser.features();
+    assert!(!f.tessellation_shader && !f.geometry_shader);
+    {
+        let mut renderer = GpuRenderer::new(lesser.clone(), &scene, &camera, &settings(&scene))
+            .expect("without the hulls' stages the frame is made with the gather");
+        assert_eq!(renderer.underwater_beams(), UnderwaterBeams::Gather);
+        let images = renderer.render_frame(T).expect("the frame renders");
+        assert!(
+            images.volumetric.pixels == expected.volumetric.pixels,
+            "the volumetrics differ from the gather's on the full device"
+        );
+        assert!(images.beauty.pixels == expected.beauty.pixels);
+        let (scene, camera) = scene_and_camera("above");
+        GpuRenderer::new(lesser.clone(), &scene, &camera, &settings(&scene))
+            .and_then(|mut r| r.render_frame(T))
+            .expect("the view from above renders without the hulls' stages");
+    }
+    let hulls = GpuRenderSettings {
+        underwater_beams: UnderwaterBeams::Hulls,
+        ..settings(&scene)
+    };
+    let error = match GpuRenderer::new(lesser.clone(), &scene, &camera, &hulls) {
+        Ok(_) => panic!("the hulls were made on a device without their stages"),
+        Err(e) => e.to_string(),
+    };
+    assert!(
+        error.contains("tessellationShader") && error.contains("--underwater-beams gather"),
+        "{error}"
+    );
+    assert_clean(Arc::into_inner(lesser).expect("the renderers are dropped"));
 }

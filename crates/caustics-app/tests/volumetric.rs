@@ -19,7 +19,7 @@
 
 mod common;
 
-use caustics_app::gpu_frame::{Breakage, FrameImages};
+use caustics_app::gpu_frame::{Breakage, FrameImages, UnderwaterBeams};
 use caustics_core::scene::{Camera, Scene, SurfaceKind};
 use caustics_reference::{BounceLobe, Layers, RenderOptions};
 use common::*;
@@ -64,7 +64,18 @@ fn compare(
     reference: &Layers,
     breakage: Option<Breakage>,
 ) -> (BlockError, f32, FrameImages) {
-    let gpu = render_gpu_as_given(scene, camera, MAP, breakage, &[])
+    compare_underwater(scene, camera, reference, breakage, UnderwaterBeams::Auto)
+}
+
+/// [`compare`] with a camera in the water's volumetrics made as `underwater`.
+fn compare_underwater(
+    scene: &Scene,
+    camera: &Camera,
+    reference: &Layers,
+    breakage: Option<Breakage>,
+    underwater: UnderwaterBeams,
+) -> (BlockError, f32, FrameImages) {
+    let gpu = render_gpu_underwater(scene, camera, MAP, breakage, &[], underwater)
         .expect("the GPU frame renders")
         .images;
     let error = block_error(
@@ -76,7 +87,7 @@ fn compare(
         image.pixels.iter().map(|p| p.x + p.y + p.z).sum()
     };
     let ratio = sum(&gpu.volumetric) / sum(&reference.volumetric);
-    eprintln!("{breakage:?}: volumetric {error}, GPU / reference sum {ratio:.4}");
+    eprintln!("{breakage:?} {underwater:?}: volumetric {error}, GPU / reference sum {ratio:.4}");
     (error, ratio, gpu)
 }
 
@@ -273,5 +284,71 @@ fn one_bounce_beams_match_the_reference_from_below() {
         without.mean > BOUNCE_TOLERANCE,
         "the one-bounce beams' absence went unnoticed: volumetric {without} (sum ratio \
          {without_ratio}) is within {BOUNCE_TOLERANCE}"
+    );
+}
+
+/// The default scene from below and the mirror view with a camera in the water's
+/// volumetrics gathered in compute shaders (`UnderwaterBeams::Gather`: the eye rays and their
+/// mirror branch at full resolution, `GatherBranch::Underwater`), as on a device without
+/// tessellation or geometry shaders. Measured: default below GATHER_BELOW, mirror view
+/// GATHER_MIRROR; without the mirror branch (`Breakage::NoMirrorVolumetrics`) the mirror view
+/// measures GATHER_NO_MIRROR. The bounds are the hulls': the default-below case's of
+/// `frame_reference.rs` (0.06) and [`MIRROR_TOLERANCE`].
+const GATHER_BELOW_TOLERANCE: f32 = 0.06;
+const GATHER_SUM_TOLERANCE: f32 = 0.05;
+
+#[test]
+fn the_compute_gather_of_a_camera_in_the_water_matches_the_reference() {
+    let mut scene = load_scene("default");
+    scene.render.denoise = false;
+    let camera = camera(&scene, "below");
+    let reference = reference_of(&scene, &camera);
+    let (error, ratio, gpu) =
+        compare_underwater(&scene, &camera, &reference, None, UnderwaterBeams::Gather);
+    let scopes: Vec<&str> = gpu.times.iter().map(|t| t.name.as_str()).collect();
+    assert!(
+        !scopes.contains(&"beams copy") && !scopes.contains(&"mirror beams"),
+        "the gather draws no hulls and needs no mirror pass: scopes {scopes:?}"
+    );
+    assert!(
+        error.mean <= GATHER_BELOW_TOLERANCE && (ratio - 1.0).abs() <= GATHER_SUM_TOLERANCE,
+        "the default scene from below, gathered: volumetric {error} (tolerance \
+         {GATHER_BELOW_TOLERANCE}), sum ratio {ratio}"
+    );
+    // The straight part's own controls: the compression ratio and the chords' count.
+    for breakage in [Breakage::IgnoreCompression, Breakage::BeamsTwice] {
+        let (broken, _, _) = compare_underwater(
+            &scene,
+            &camera,
+            &reference,
+            Some(breakage),
+            UnderwaterBeams::Gather,
+        );
+        assert!(
+            broken.mean > GATHER_BELOW_TOLERANCE,
+            "{breakage:?} went unnoticed in the gather from below: volumetric {broken} is \
+             within {GATHER_BELOW_TOLERANCE}"
+        );
+    }
+    let (scene, camera) = mirror_view();
+    let reference = reference_of(&scene, &camera);
+    let (error, ratio, _) =
+        compare_underwater(&scene, &camera, &reference, None, UnderwaterBeams::Gather);
+    let (without, without_ratio, _) = compare_underwater(
+        &scene,
+        &camera,
+        &reference,
+        Some(Breakage::NoMirrorVolumetrics),
+        UnderwaterBeams::Gather,
+    );
+    assert!(
+        error.mean <= MIRROR_TOLERANCE,
+        "the mirror image from below, gathered: volumetric {error} (tolerance \
+         {MIRROR_TOLERANCE}), sum ratio {ratio}"
+    );
+    assert!(
+        without.mean > MIRROR_TOLERANCE,
+        "the gather without its mirror branch went unnoticed: volumetric {without} (sum ratio \
+         {without_ratio}) is within {MIRROR_TOLERANCE}"
     );
 }

@@ -49,6 +49,10 @@ pub struct ContextOptions {
     /// VK_EXT_validation_features; ignored where the layer lacks that extension. The
     /// environment variable `CAUSTICS_SYNC_VALIDATION=0` turns it off (it slows recording).
     pub synchronization_validation: bool,
+    /// Leave tessellation and geometry shaders off even where the device has them, as on a
+    /// device without them (MoltenVK, many mobile GPUs): for tests and measurements of the
+    /// paths that do without. [`Context::features`] then reports them absent.
+    pub withhold_tessellation_and_geometry: bool,
 }
 
 /// Validation messages collected by the debug messenger.
@@ -450,8 +454,14 @@ impl Context {
         let (queue_family, family_props) = features::pick_queue_family(&instance, pd)
             .expect("`describe` marked devices without a compute queue unsuitable");
 
-        let (device, features, khr_dynamic_rendering) =
-            create_device(&instance, pd, api_version, queue_family, &family_props)?;
+        let (device, features, khr_dynamic_rendering) = create_device(
+            &instance,
+            pd,
+            api_version,
+            queue_family,
+            &family_props,
+            options,
+        )?;
         let device_guard = DeviceGuard(Some(device.clone()));
 
         let allocator = Allocator::new(&AllocatorCreateDesc {
@@ -847,6 +857,7 @@ fn create_device(
     api_version: u32,
     queue_family: u32,
     family: &vk::QueueFamilyProperties,
+    options: &ContextOptions,
 ) -> Result<(ash::Device, Features, bool)> {
     let exts = features::device_extensions(instance, pd);
     let has = |name: &CStr| exts.contains(name);
@@ -905,8 +916,9 @@ fn create_device(
         acceleration_structure,
         ray_tracing_pipeline: acceleration_structure && has_rtp && on(p_rtp.ray_tracing_pipeline),
         ray_query: acceleration_structure && has_rq && on(p_rq.ray_query),
-        tessellation_shader: on(core.tessellation_shader),
-        geometry_shader: on(core.geometry_shader),
+        tessellation_shader: on(core.tessellation_shader)
+            && !options.withhold_tessellation_and_geometry,
+        geometry_shader: on(core.geometry_shader) && !options.withhold_tessellation_and_geometry,
         dynamic_rendering: (core13 && on(p13.dynamic_rendering))
             || (has_khr_dr && on(p_dr.dynamic_rendering)),
         mesh_shader: has_mesh && on(p_mesh.mesh_shader),

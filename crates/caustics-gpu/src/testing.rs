@@ -9,10 +9,16 @@ use crate::{CPU_DRIVER_PACKAGE, Context, ContextOptions, VALIDATION_PACKAGE};
 /// does; accesses through buffer device addresses are invisible to it). A machine without a Vulkan device or validation layers
 /// fails here, naming the packages to install, so a GPU test never passes silently.
 pub fn validated_context() -> Context {
+    validated_context_with(ContextOptions::default())
+}
+
+/// [`validated_context`] with `options` otherwise (validation and synchronisation
+/// validation are turned on whatever they say).
+pub fn validated_context_with(options: ContextOptions) -> Context {
     match Context::new(&ContextOptions {
         validation: true,
         synchronization_validation: true,
-        ..Default::default()
+        ..options
     }) {
         Ok(ctx) => ctx,
         Err(e) => panic!(

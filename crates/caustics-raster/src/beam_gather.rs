@@ -91,7 +91,7 @@ use crate::beams::{
     BLEND_BACK_FACES, BeamError, BeamInputs, BeamSettings, IGNORE_COMPRESSION, Params, Result,
     check_inputs, light_params,
 };
-use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier};
+use crate::gbuffer::{CameraBasis, dispatch_grid, pipeline, shader_barrier};
 
 const BOUNDS_SPV: &[u8] = include_bytes!("../../../shaders/spirv/beams/gather_bounds.comp.spv");
 const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/beams/gather.comp.spv");
@@ -152,7 +152,7 @@ impl WaterGridLayout {
 }
 
 /// Which branch of each camera ray the gather follows from the water point W.
-#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+#[derive(Clone, Copy, Debug, PartialEq)]
 pub enum GatherBranch {
     /// A camera above the water: the ray refracted into the water at W, to the surface the
     /// pixel sees, weighted by the Fresnel transmittance `(1 - R) (n_air / n_water)^2`.
@@ -163,6 +163,13 @@ pub enum GatherBranch {
     /// the eye to W: the medium the camera sees in the water's mirror image, which the
     /// straight hulls leave out.
     Mirror,
+    /// A camera in the water without the hulls (a device without tessellation or geometry
+    /// shaders, or the compute path chosen): each pixel's eye ray itself, from the eye along
+    /// `camera`'s pixel direction ([`crate::CameraBasis::pixel_direction`] of this pass's
+    /// size) to the water point it meets from below or the surface it sees, attenuated
+    /// from the eye; with `mirror`, the [`GatherBranch::Mirror`] part added, so that one pass
+    /// makes the whole layer. `position_depth` holds the shade points, as for `Mirror`.
+    Underwater { camera: CameraBasis, mirror: bool },
 }
 
 /// What the gather reads.
@@ -174,8 +181,9 @@ pub struct BeamGatherInputs<'a> {
     /// `vec4[2 * width * height]`, `GBufferWaterOutputs::water_hit`.
     pub water_hit: &'a Buffer,
     /// [`GatherBranch::Refracted`]: `vec4[width * height]`, the through-water G-buffer's
-    /// `position_depth`; [`GatherBranch::Mirror`]: `vec4[2 * width * height]`, its
-    /// `GBufferWaterOutputs::shade_points` (main and mirror surfaces).
+    /// `position_depth`; [`GatherBranch::Mirror`] and [`GatherBranch::Underwater`]:
+    /// `vec4[2 * width * height]`, its `GBufferWaterOutputs::shade_points` (main and mirror
+    /// surfaces).
     pub position_depth: &'a Buffer,
     /// Radiance (`vec4[width * height]`) the result is added to, e.g. the upsampled hulls
     /// of the straight part of a camera in the water's rays; `None` for zero.
@@ -207,6 +215,9 @@ struct GatherParams {
     water: [f32; 4],
     virtual_light: [f32; 4],
     sizes: [u32; 4],
+    view_right: [f32; 4],
+    view_up: [f32; 4],
+    view_forward: [f32; 4],
 }
 
 /// `GatherPush` of `shaders/common/beam_gather.glsl`.
@@ -237,11 +248,13 @@ struct GatherPush {
 const ALL_CHANNELS: u32 = 3;
 /// `GATHER_MIRROR` of `beam_gather.glsl` (a flags bit).
 const MIRROR: u32 = 16;
+/// `GATHER_STRAIGHT` of `beam_gather.glsl` (a flags bit).
+const STRAIGHT: u32 = 64;
 /// Bytes of one channel's bounds (`uint[2]`).
 const BOUNDS_BYTES: u64 = 8;
 
 const _: () = {
-    assert!(size_of::<GatherParams>() == 224);
+    assert!(size_of::<GatherParams>() == 272);
     assert!(size_of::<GatherPush>() == 120);
 };
 
@@ -359,7 +372,32 @@ impl BeamGather {
         let pixels = u64::from(count);
         let surfaces = match inputs.branch {
             GatherBranch::Refracted => 16 * pixels,
-            GatherBranch::Mirror => 32 * pixels,
+            GatherBranch::Mirror | GatherBranch::Underwater { .. } => 32 * pixels,
+        };
+        // The straight rays' directions, as the G-buffer's camera rays of this size.
+        let view = match inputs.branch {
+            GatherBranch::Underwater { camera, .. } => {
+                let ok = camera.origin.is_finite()
+                    && [camera.right, camera.up, camera.forward]
+                        .iter()
+                        .all(|v| v.is_finite() && v.length() > 0.0)
+                    && positive(camera.tan_half_y)
+                    && positive(camera.aspect)
+                    && camera.tan_half_y.is_finite()
+                    && camera.aspect.is_finite();
+                if !ok {
+                    return Err(BeamError::BadInput(format!(
+                        "the underwater gather's camera basis {camera:?} is not a camera"
+                    )));
+                }
+                let tan_x = camera.tan_half_y * camera.aspect;
+                [
+                    (camera.right * tan_x).extend(0.0).to_array(),
+                    (camera.up * camera.tan_half_y).extend(0.0).to_array(),
+                    camera.forward.extend(0.0).to_array(),
+                ]
+            }
+            _ => [[0.0; 4]; 3],
         };
         let add_to = inputs
             .add_to
@@ -409,7 +447,10 @@ impl BeamGather {
                 grid: [g.origin.x, g.origin.y, g.cell.x, g.cell.y],
                 water: [g.height, 1.0 / camera_ior[c], MAX_COMPRESSION, 0.0],
                 virtual_light: virtual_light(&b.light, light_ior[c], g.height).to_array(),
-                sizes: [g.resolution, MAX_CHORD_STEPS, 0, 0],
+                sizes: [g.resolution, MAX_CHORD_STEPS, s.width, s.height],
+                view_right: view[0],
+                view_up: view[1],
+                view_forward: view[2],
             })
             .collect();
         let flags = if s.ignore_compression {
@@ -420,10 +461,11 @@ impl BeamGather {
             BLEND_BACK_FACES
         } else {
             0
-        } | if inputs.branch == GatherBranch::Mirror {
-            MIRROR
-        } else {
-            0
+        } | match inputs.branch {
+            GatherBranch::Refracted => 0,
+            GatherBranch::Mirror => MIRROR,
+            GatherBranch::Underwater { mirror: true, .. } => STRAIGHT | MIRROR,
+            GatherBranch::Underwater { mirror: false, .. } => STRAIGHT,
         };
         let base = GatherPush {
             indices: b.indices.device_address(),

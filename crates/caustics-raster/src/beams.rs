@@ -370,21 +370,26 @@ pub(crate) fn light_params(light: &Light) -> Params {
 }
 
 impl BeamPass {
-    pub fn new(ctx: &Context, settings: &BeamSettings) -> Result<Self> {
+    /// The first device feature the pass needs that `ctx`'s device lacks, `None` when it
+    /// can run (without them, [`crate::BeamGather`] makes the volumetrics in compute).
+    pub fn missing_feature(ctx: &Context) -> Option<&'static str> {
         let f = ctx.features();
-        if !f.tessellation_shader {
-            return Err(BeamError::MissingFeature("tessellationShader"));
-        }
-        if !f.geometry_shader {
-            return Err(BeamError::MissingFeature("geometryShader"));
-        }
-        if !f.vertex_pipeline_stores_and_atomics {
-            return Err(BeamError::MissingFeature(
+        [
+            (f.tessellation_shader, "tessellationShader"),
+            (f.geometry_shader, "geometryShader"),
+            (
+                f.vertex_pipeline_stores_and_atomics,
                 "vertexPipelineStoresAndAtomics (the geometry shader counts its beams)",
-            ));
-        }
-        if !f.shader_int64 {
-            return Err(BeamError::MissingFeature("shaderInt64"));
+            ),
+            (f.shader_int64, "shaderInt64"),
+        ]
+        .into_iter()
+        .find_map(|(has, name)| (!has).then_some(name))
+    }
+
+    pub fn new(ctx: &Context, settings: &BeamSettings) -> Result<Self> {
+        if let Some(missing) = Self::missing_feature(ctx) {
+            return Err(BeamError::MissingFeature(missing));
         }
         let (w, h) = (settings.width, settings.height);
         if w == 0 || h == 0 || w > 16384 || h > 16384 {

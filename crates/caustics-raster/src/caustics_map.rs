@@ -3,11 +3,14 @@
 //!
 //! Inputs ([`CausticsMapInputs`]): the current frame's water mesh, a vertex buffer of
 //! [`WaterVertex`] records (world space; `vec4 position` with w = 1, `vec4 normal` with
-//! w = 0, 32 bytes, see `caustics_core::water::gpu`) with `VERTEX_BUFFER` usage and a u32
-//! triangle-list index buffer with `INDEX_BUFFER` usage (as [`crate::WaterMeshBuffers`]
-//! makes them), and the [`LightView`]: for the sun a parallel projection along its direction
-//! fitted to the water's bounds, for a spot a square perspective frustum of the cone's
-//! half-angle. The caller makes the buffers' writes visible to [`Access::VertexInput`].
+//! w = 0, 32 bytes, see `caustics_core::water::gpu`) and a u32 triangle-list index buffer,
+//! both with `STORAGE_BUFFER` usage (as [`crate::WaterMeshBuffers`] makes them; the vertex
+//! shader pulls the vertices through the indices by their device addresses, so that the
+//! triangle's index reaches the fragment shader as a flat varying: `gl_PrimitiveID` would
+//! need geometry shaders, which devices such as MoltenVK lack), and the [`LightView`]: for
+//! the sun a parallel projection along its direction fitted to the water's bounds, for a
+//! spot a square perspective frustum of the cone's half-angle. The caller makes the
+//! buffers' writes visible to vertex-shader reads ([`Access::ShaderRead`]).
 //!
 //! Outputs ([`CausticsMapOutputs`]), all `size x size` texels, `size` being
 //! `render.caustics_map` (1 to [`MAX_SIZE`]):
@@ -86,11 +89,6 @@ pub enum CausticsMapError {
          texels per side"
     )]
     BadSize(u32),
-    #[error(
-        "the caustics map needs geometry shaders (its fragment shader reads gl_PrimitiveID, \
-         which SPIR-V ties to the Geometry capability); use a device with geometryShader"
-    )]
-    NoGeometryShader,
     #[error("caustics map input: {0}")]
     BadInput(String),
     #[error(transparent)]
@@ -102,9 +100,9 @@ pub type Result<T, E = CausticsMapError> = std::result::Result<T, E>;
 /// What the pass draws in one frame.
 #[derive(Clone, Copy)]
 pub struct CausticsMapInputs<'a> {
-    /// `WaterVertex[]`, world space, with `VERTEX_BUFFER` usage.
+    /// `WaterVertex[]`, world space, with `STORAGE_BUFFER` usage.
     pub vertices: &'a Buffer,
-    /// `uint[index_count]`, a triangle list, with `INDEX_BUFFER` usage; every index must be
+    /// `uint[index_count]`, a triangle list, with `STORAGE_BUFFER` usage; every index must be
     /// below the vertex count (the GPU cannot check it).
     pub indices: &'a Buffer,
     pub index_count: u32,
@@ -134,9 +132,11 @@ struct Push {
     map_size: u32,
     cone_mask: u32,
     pad: [u32; 2],
+    indices: u64,
+    vertices: u64,
 }
 
-const _: () = assert!(size_of::<Push>() == 80);
+const _: () = assert!(size_of::<Push>() == 96);
 
 /// The caustics-map pass: its pipeline, render targets and output buffers.
 pub struct CausticsMapPass {
@@ -159,28 +159,6 @@ impl CausticsMapPass {
         if size == 0 || size > MAX_SIZE {
             return Err(CausticsMapError::BadSize(size));
         }
-        if !ctx.features().geometry_shader {
-            return Err(CausticsMapError::NoGeometryShader);
-        }
-        let bindings = [vk::VertexInputBindingDescription {
-            binding: 0,
-            stride: size_of::<WaterVertex>() as u32,
-            input_rate: vk::VertexInputRate::VERTEX,
-        }];
-        let attributes = [
-            vk::VertexInputAttributeDescription {
-                location: 0,
-                binding: 0,
-                format: vk::Format::R32G32B32_SFLOAT,
-                offset: std::mem::offset_of!(WaterVertex, position) as u32,
-            },
-            vk::VertexInputAttributeDescription {
-                location: 1,
-                binding: 0,
-                format: vk::Format::R32G32B32_SFLOAT,
-                offset: std::mem::offset_of!(WaterVertex, normal) as u32,
-            },
-        ];
         let colors = [
             ColorAttachment {
                 format: MAP_FORMAT,
@@ -195,8 +173,6 @@ impl CausticsMapPass {
             name: PASS_NAME,
             vertex: VERT,
             fragment: Some(FRAG),
-            vertex_bindings: &bindings,
-            vertex_attributes: &attributes,
             topology: vk::PrimitiveTopology::TRIANGLE_LIST,
             // The light view may mirror and the water is seen from either side, so nothing
             // is culled.
@@ -347,9 +323,10 @@ impl CausticsMapPass {
         let bad = |msg: String| Err(CausticsMapError::BadInput(msg));
         let (v, i) = (inputs.vertices, inputs.indices);
         let stride = size_of::<WaterVertex>() as u64;
-        if !v.usage().contains(vk::BufferUsageFlags::VERTEX_BUFFER) {
+        if !v.usage().contains(vk::BufferUsageFlags::STORAGE_BUFFER) {
             return bad(format!(
-                "vertex buffer `{}` lacks VERTEX_BUFFER usage",
+                "vertex buffer `{}` lacks STORAGE_BUFFER usage (the vertex shader reads it \
+                 through its address)",
                 v.name()
             ));
         }
@@ -361,9 +338,10 @@ impl CausticsMapPass {
                 v.size()
             ));
         }
-        if !i.usage().contains(vk::BufferUsageFlags::INDEX_BUFFER) {
+        if !i.usage().contains(vk::BufferUsageFlags::STORAGE_BUFFER) {
             return bad(format!(
-                "index buffer `{}` lacks INDEX_BUFFER usage",
+                "index buffer `{}` lacks STORAGE_BUFFER usage (the vertex shader reads it \
+                 through its address)",
                 i.name()
             ));
         }
@@ -405,6 +383,8 @@ impl CausticsMapPass {
             map_size: self.size,
             cone_mask: matches!(inputs.view.projection, Projection::Perspective { .. }) as u32,
             pad: [0; 2],
+            indices: inputs.indices.device_address(),
+            vertices: inputs.vertices.device_address(),
         };
         // Binding and pushing may come before the rendering begins; a failed push then
         // leaves nothing half-recorded.
@@ -442,13 +422,10 @@ impl CausticsMapPass {
             },
         )?;
         let d = rec.device();
-        // SAFETY: `cmd` is recording inside the rendering begun above; the buffers were
-        // checked for usage and size, and the pipeline's vertex input matches them.
-        unsafe {
-            d.cmd_bind_vertex_buffers(cmd, 0, &[inputs.vertices.raw()], &[0]);
-            d.cmd_bind_index_buffer(cmd, inputs.indices.raw(), 0, vk::IndexType::UINT32);
-            d.cmd_draw_indexed(cmd, inputs.index_count, 1, 0, 0, 0);
-        }
+        // SAFETY: `cmd` is recording inside the rendering begun above; the vertex shader reads
+        // `index_count` indices and the vertices they name through the buffers' addresses,
+        // whose sizes were checked.
+        unsafe { d.cmd_draw(cmd, inputs.index_count, 1, 0, 0) };
         rec.end_rendering(cmd);
         Ok(())
     }

@@ -566,12 +566,12 @@ fn bad_sizes_and_inputs_are_errors() {
     let mesh = WaterMeshBuffers::upload(&ctx, &grid, "test water").expect("upload");
     let view = view_of(&sun(-Vec3::Y), &w, &grid);
     let mut pass = CausticsMapPass::new(&ctx, 16).expect("pass");
-    let storage_only = ctx
+    let no_storage = ctx
         .create_buffer(
             64,
-            vk::BufferUsageFlags::STORAGE_BUFFER,
+            vk::BufferUsageFlags::VERTEX_BUFFER | vk::BufferUsageFlags::INDEX_BUFFER,
             caustics_gpu::MemoryLocation::GpuOnly,
-            "storage only",
+            "no storage",
         )
         .expect("buffer");
     let good = CausticsMapInputs {
@@ -597,17 +597,17 @@ fn bad_sizes_and_inputs_are_errors() {
         ),
         (
             CausticsMapInputs {
-                vertices: &storage_only,
+                vertices: &no_storage,
                 ..good
             },
-            "VERTEX_BUFFER",
+            "vertex buffer `no storage` lacks STORAGE_BUFFER",
         ),
         (
             CausticsMapInputs {
-                indices: &storage_only,
+                indices: &no_storage,
                 ..good
             },
-            "INDEX_BUFFER",
+            "index buffer `no storage` lacks STORAGE_BUFFER",
         ),
     ];
     let errors = ctx
@@ -622,7 +622,7 @@ fn bad_sizes_and_inputs_are_errors() {
         let e = e.as_ref().expect("bad input must fail");
         assert!(e.contains(message), "{e}");
     }
-    drop((pass, mesh, storage_only));
+    drop((pass, mesh, no_storage));
     assert_clean(ctx);
 }
 

@@ -10,6 +10,7 @@ use std::sync::{Arc, Mutex, OnceLock};
 
 use caustics_app::gpu_frame::{
     Breakage, FrameImages, GpuFrameError, GpuRenderSettings, GpuRenderer, Intermediate,
+    UnderwaterBeams,
 };
 use caustics_core::image::ImageRgb;
 use caustics_core::scene::{self, Camera, Scene};
@@ -86,6 +87,18 @@ pub fn render_gpu_as_given(
     breakage: Option<Breakage>,
     capture: &[Intermediate],
 ) -> Result<GpuFrame, GpuFrameError> {
+    render_gpu_underwater(scene, camera, map, breakage, capture, UnderwaterBeams::Auto)
+}
+
+/// [`render_gpu_as_given`] with a camera in the water's volumetrics made as `underwater`.
+pub fn render_gpu_underwater(
+    scene: &Scene,
+    camera: &Camera,
+    map: u32,
+    breakage: Option<Breakage>,
+    capture: &[Intermediate],
+    underwater: UnderwaterBeams,
+) -> Result<GpuFrame, GpuFrameError> {
     let ctx = Arc::new(validated_context());
     let settings = GpuRenderSettings {
         width: WIDTH,
@@ -94,6 +107,7 @@ pub fn render_gpu_as_given(
         max_tessellation: scene.render.max_tessellation,
         denoise: scene.render.denoise,
         trace: TraceChoice::Auto,
+        underwater_beams: underwater,
         breakage,
     };
     let result = (|| {

@@ -99,7 +99,12 @@
 //!   `GatherBranch::Mirror`, over a generated water grid): the medium seen in the water's
 //!   mirror image, gathered along the camera ray reflected at the water point (the main
 //!   branch under total internal reflection, else the Fresnel-reflected one) weighted by R
-//!   and the extinction from the eye, and added to the hulls. Step 1 traces with shadow culling (`RefractedMeshParams::
+//!   and the extinction from the eye, and added to the hulls. With
+//!   [`UnderwaterBeams::Gather`] (and by default on a device without tessellation or
+//!   geometry shaders) a camera in the water's layer is one compute pass instead
+//!   (`GatherBranch::Underwater`): each pixel's eye ray from the eye to the water point or
+//!   the surface it sees, plus the mirror branch, at full resolution and undenoised like the
+//!   gather from above, without the one-bounce beams. Step 1 traces with shadow culling (`RefractedMeshParams::
 //!   shadow_culling`), so water that geometry above it shadows (the default pool's walls)
 //!   sends no beams, as the caustics-map trace sends no rays. Under dispersion step 1
 //!   refracts one mesh per RGB channel, and each channel's beams (hulls or gather) are built
@@ -324,7 +329,8 @@ pub enum Intermediate {
     /// Step 3's splat at half resolution: surface-caustics irradiance (W/m^2) before denoise.
     SurfaceSplat,
     /// Steps 4-6 at full resolution: in-scattered radiance (W m^-2 sr^-1), the half-resolution
-    /// hulls upsampled (and denoised when denoise is on) or the gather from above.
+    /// hulls upsampled (and denoised when denoise is on), or gathered (from above, and from
+    /// below with `UnderwaterBeams::Gather`).
     Beams,
     /// Step 7's blur at half resolution: denoised irradiance (the splat when denoise is off).
     Denoised,

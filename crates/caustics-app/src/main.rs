@@ -810,6 +810,15 @@ fn vulkan_info(
             f.timestamp_period_ns, f.timestamp_valid_bits
         );
     }
+    match caustics_raster::BeamPass::missing_feature(&ctx) {
+        None => println!(
+            "  --underwater-beams auto: hulls (the device has tessellation and geometry shaders)"
+        ),
+        Some(missing) => println!(
+            "  --underwater-beams auto: gather (the beam hulls need {missing}, which this \
+             device lacks)"
+        ),
+    }
     let traced = match trace {
         None => {
             trace_backends_report(&ctx);

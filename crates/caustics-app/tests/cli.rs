@@ -104,6 +104,14 @@ fn bad_arguments_exit_2() {
         &[&reference[..], &["--caustics-map", "64"]].concat(),
         &["--caustics-map", "GPU backend"],
     );
+    expect_error(
+        &[&reference[..], &["--underwater-beams", "gather"]].concat(),
+        &["--underwater-beams", "GPU backend"],
+    );
+    expect_error(
+        &["render", "--underwater-beams", "rasterised"],
+        &["--underwater-beams", "hulls", "gather"],
+    );
     for bad in ["100", "8", "8192"] {
         expect_error(
             &["render", "--caustics-map", bad],

@@ -3,7 +3,10 @@
 //! water surface, in compute shaders instead of rasterised hulls; and for a camera in the
 //! water, along the ray reflected at the water point it sees from below
 //! ([`GatherBranch::Mirror`]: the medium in the water's mirror image, which the hulls along
-//! straight eye rays cannot see), added to a buffer the caller gives (the upsampled hulls).
+//! straight eye rays cannot see), added to a buffer the caller gives (the upsampled hulls);
+//! or, without the hulls ([`GatherBranch::Underwater`]: a device without tessellation or
+//! geometry shaders, or the compute path chosen), along each pixel's eye ray from the eye to
+//! the water or the surface it sees, and its mirror branch, in one pass.
 //!
 //! Why: a camera above the water sees the medium through the surface, along rays that bend
 //! there, and only their part under the water is in the medium. Rasterised hulls assume

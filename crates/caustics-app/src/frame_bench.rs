@@ -144,6 +144,9 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
     };
     let mut renderer = GpuRenderer::new(ctx.clone(), config.scene, &config.camera, &settings)
         .with_context(|| format!("the GPU frame cannot run on `{}`", device.name))?;
+    for w in renderer.warnings() {
+        eprintln!("warning: {w}");
+    }
     let trace_backend = renderer.trace_backend();
     let underwater_beams = renderer.underwater_beams();
     let time = |k: u32| (f64::from(k) * FRAME_STEP_S) as f32;

@@ -696,6 +696,22 @@ impl GpuRenderer {
         }
     }
 
+    /// What this renderer leaves out of the scene as given, one sentence each, for the
+    /// caller to show (empty when nothing).
+    pub fn warnings(&self) -> Vec<String> {
+        let mut warnings = Vec::new();
+        if self.scene.render.bounce && !self.hulls_below {
+            warnings.push(
+                "`[render] bounce`: the one-bounce beams are drawn by the beam hulls, and a \
+                 camera in the water's volumetrics are gathered in compute shaders here \
+                 (underwater beams: gather), so under water the bounced light lights \
+                 surfaces but not the medium"
+                    .to_string(),
+            );
+        }
+        warnings
+    }
+
     /// The trace backend the passes use (`--trace auto` resolved).
     pub fn trace_backend(&self) -> caustics_gpu::TraceBackend {
         self.tracer.backend()

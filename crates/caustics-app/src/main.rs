@@ -376,6 +376,9 @@ fn render_gpu(
             )));
         }
     };
+    for w in renderer.warnings() {
+        eprintln!("warning: {w}");
+    }
     let backend = renderer.trace_backend();
     let bar = if times.len() > 1 {
         progress_bar(

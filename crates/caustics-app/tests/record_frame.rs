@@ -241,11 +241,22 @@ fn without_tessellation_and_geometry_shaders_the_gather_makes_the_volumetrics() 
             "the volumetrics differ from the gather's on the full device"
         );
         assert!(images.beauty.pixels == expected.beauty.pixels);
+        assert!(renderer.warnings().is_empty(), "{:?}", renderer.warnings());
         let (scene, camera) = scene_and_camera("above");
         GpuRenderer::new(lesser.clone(), &scene, &camera, &settings(&scene))
             .and_then(|mut r| r.render_frame(T))
             .expect("the view from above renders without the hulls' stages");
     }
+    // The one-bounce beams need the hulls: with `bounce` the gathered frame says so.
+    let mut bounce = scene.clone();
+    bounce.render.bounce = true;
+    let warnings = GpuRenderer::new(lesser.clone(), &bounce, &camera, &settings(&bounce))
+        .expect("the frame is made")
+        .warnings();
+    assert!(
+        warnings.len() == 1 && warnings[0].contains("one-bounce beams"),
+        "{warnings:?}"
+    );
     let hulls = GpuRenderSettings {
         underwater_beams: UnderwaterBeams::Hulls,
         ..settings(&scene)

@@ -48,37 +48,24 @@ layout(local_size_x = GATHER_GROUP_SIZE) in;
 // The radiance the beam of water triangle `tri` adds along eye + v t, t in [0, t_end]
 // (eye the water point W); w counts the chords.
 //
-// The chord is that of beam_radiance (beams.glsl), the volume the beam's rays sweep, past a
+// Triangles whose compression ratio is at or below the threshold send no beam (their box is
+// empty). The chord is that of beam_radiance (beams.glsl), the volume the beam's rays sweep, past a
 // focus (where they cross) as well as before it, as beam.frag has it; at a focus the
 // cross-section vanishes and 1 / section is not integrable along a ray (linear
 // interpolation focuses a beam onto a line, where real foci spread), so the compression
 // ratio is capped at water.z, as the seed demo caps its beams' intensity.
 vec4 beam_chord(GatherParams g, uint tri, vec3 eye, vec3 v, float t_end, vec2 q0, vec2 q1) {
     BeamParams p = g.beam;
-    float r = pc.ratios.f[tri];
-    if (!(r > max(pc.threshold, 0.0))) {
+    // Quick rejection: the beam's preimage lies in the box of its corners' preimages (the
+    // preimage keeps convex combinations), widened for the slivers near tilted caps
+    // (gather_boxes.comp; empty for a triangle that sends no beam); a ray whose preimage
+    // segment q0 -> q1 misses the box misses the beam.
+    vec4 box = pc.boxes.v[tri];
+    vec2 lo = box.xy;
+    vec2 hi = box.zw;
+    if (any(greaterThan(lo, hi))) {
         return vec4(0.0);
     }
-    // Quick rejection: the beam's preimage lies in the box of its corners' preimages (the
-    // preimage keeps convex combinations), widened for the slivers near tilted caps; a ray
-    // whose preimage segment q0 -> q1 misses the box misses the beam.
-    vec2 lo = vec2(1e30);
-    vec2 hi = vec2(-1e30);
-    for (int k = 0; k < 3; ++k) {
-        uint i = pc.indices.u[3u * tri + uint(k)];
-        if (i >= pc.vertex_count) {
-            return vec4(0.0);
-        }
-        vec4 pre = pc.preimages.v[i];
-        if (any(isnan(pre))) {
-            return vec4(0.0);
-        }
-        lo = min(lo, min(pre.xy, pre.zw));
-        hi = max(hi, max(pre.xy, pre.zw));
-    }
-    vec2 slack = vec2(0.05 * max(g.grid.z, g.grid.w));
-    lo -= slack;
-    hi += slack;
     {
         vec2 dq = q1 - q0;
         float s0 = 0.0;

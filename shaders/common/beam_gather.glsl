@@ -65,6 +65,7 @@ layout(push_constant) uniform GatherPush {
     uint channel;               // GATHER_ALL_CHANNELS, or the one channel of this pass
     Vec4Rw preimages;           // per vertex: xy water_preimage of the water point, zw of the hit
     Vec4Array base;             // 0, or radiance the result is added to (the hulls' straight part)
+    Vec4Rw boxes;               // per triangle: xy lo, zw hi of its beam's preimage (gather_boxes.comp)
 } pc;
 
 uint gather_index() {

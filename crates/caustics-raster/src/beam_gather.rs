@@ -97,6 +97,7 @@ use crate::beams::{
 use crate::gbuffer::{CameraBasis, dispatch_grid, pipeline, shader_barrier};
 
 const BOUNDS_SPV: &[u8] = include_bytes!("../../../shaders/spirv/beams/gather_bounds.comp.spv");
+const BOXES_SPV: &[u8] = include_bytes!("../../../shaders/spirv/beams/gather_boxes.comp.spv");
 const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/beams/gather.comp.spv");
 
 /// The name of the pass in debug labels.
@@ -245,6 +246,7 @@ struct GatherPush {
     channel: u32,
     preimages: u64,
     base: u64,
+    boxes: u64,
 }
 
 /// `GATHER_ALL_CHANNELS` of `beam_gather.glsl`.
@@ -258,13 +260,15 @@ const BOUNDS_BYTES: u64 = 8;
 
 const _: () = {
     assert!(size_of::<GatherParams>() == 272);
-    assert!(size_of::<GatherPush>() == 120);
+    // The most push-constant bytes every Vulkan device offers.
+    assert!(size_of::<GatherPush>() == 128);
 };
 
 /// The compute gather: its pipelines, parameters, bounds and output.
 pub struct BeamGather {
     ctx: Arc<Context>,
     bounds_pipeline: ComputePipeline,
+    boxes_pipeline: ComputePipeline,
     gather: ComputePipeline,
     params: Buffer,
     bounds: Buffer,
@@ -272,6 +276,9 @@ pub struct BeamGather {
     /// Per water vertex and channel, the preimages of its water point and hit (`vec4`),
     /// grown to the largest grid and channel count recorded.
     preimages: Option<Buffer>,
+    /// Per water triangle and channel, the box of its beam's preimage (`vec4`: lo, hi), grown
+    /// likewise.
+    boxes: Option<Buffer>,
     settings: BeamSettings,
 }
 
@@ -321,6 +328,12 @@ impl BeamGather {
                 BOUNDS_SPV,
                 size_of::<GatherPush>(),
             )?,
+            boxes_pipeline: pipeline(
+                ctx,
+                "gather volumetric beams boxes",
+                BOXES_SPV,
+                size_of::<GatherPush>(),
+            )?,
             gather: pipeline(ctx, PASS_NAME, GATHER_SPV, size_of::<GatherPush>())?,
             params: buffer(
                 3 * size_of::<GatherParams>() as u64,
@@ -329,6 +342,7 @@ impl BeamGather {
             bounds: buffer(3 * BOUNDS_BYTES, "beam gather bounds")?,
             radiance: buffer(u64::from(w) * u64::from(h) * 16, "beam gather radiance")?,
             preimages: None,
+            boxes: None,
             settings: *settings,
             ctx: ctx.clone(),
         })
@@ -437,7 +451,17 @@ impl BeamGather {
                 "beam gather preimages",
             )?);
         }
+        let box_bytes = u64::from(b.channels) * u64::from(b.triangle_count) * 16;
+        if self.boxes.as_ref().is_none_or(|p| p.size() < box_bytes) {
+            self.boxes = Some(self.ctx.create_buffer(
+                box_bytes.max(16),
+                vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
+                MemoryLocation::GpuOnly,
+                "beam gather triangle boxes",
+            )?);
+        }
         let preimages = self.preimages.as_ref().expect("made above");
+        let boxes = self.boxes.as_ref().expect("made above");
         let m = b.medium;
         let params: Vec<GatherParams> = (0..channels)
             .map(|c| GatherParams {
@@ -489,6 +513,7 @@ impl BeamGather {
             channel: ALL_CHANNELS,
             preimages: preimages.device_address(),
             base: inputs.add_to.map_or(0, |b| b.device_address()),
+            boxes: boxes.device_address(),
         };
         // Channel c's pass: its refracted mesh, parameters, bounds and preimages.
         let channel_push = |c: usize| {
@@ -506,6 +531,7 @@ impl BeamGather {
                 params: base.params + (c * size_of::<GatherParams>()) as u64,
                 bounds: base.bounds + c as u64 * BOUNDS_BYTES,
                 preimages: base.preimages + 16 * v,
+                boxes: base.boxes + 16 * t,
                 channel: c as u32,
                 ..base
             }
@@ -553,12 +579,23 @@ impl BeamGather {
             vk::PipelineStageFlags::COMPUTE_SHADER,
         );
         shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
-        // The channels' bounds passes write disjoint buffers; each gather pass after the
-        // first adds to the radiance the one before wrote, so a barrier separates them.
+        // The channels' bounds and boxes passes write disjoint buffers (the boxes read the
+        // bounds passes' preimages); each gather pass after the first adds to the radiance
+        // the one before wrote, so a barrier separates them.
         let result = (0..channels)
             .try_for_each(|c| {
                 self.bounds_pipeline
                     .dispatch(cmd, &channel_push(c), dispatch_grid(b.vertex_count))
+            })
+            .and_then(|()| {
+                shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+                (0..channels).try_for_each(|c| {
+                    self.boxes_pipeline.dispatch(
+                        cmd,
+                        &channel_push(c),
+                        dispatch_grid(b.triangle_count),
+                    )
+                })
             })
             .and_then(|()| {
                 (0..channels).try_for_each(|c| {

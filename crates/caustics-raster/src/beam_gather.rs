@@ -26,9 +26,13 @@
 //! vertex's rest position; every point of a beam is a convex combination of its corners'
 //! points and the map keeps convex combinations, so no beam the ray crosses lies outside.
 //! Before a beam is built, the box of its corners' preimages (written per vertex by the
-//! bounds pass, widened by 5 % of a cell for the slivers where the chord's cross-sections
-//! reach past the corners near tilted caps) must meet the ray's grid segment: a cheap test
-//! that skips most candidates (halving the pass on lavapipe).
+//! bounds pass, boxed per triangle by `gather_boxes.comp` and widened by 5 % of a cell for
+//! the slivers where the chord's cross-sections reach past the corners near tilted caps;
+//! empty for a triangle that sends no beam) must meet the ray's grid segment: a cheap test
+//! that skips most candidates (halving the pass on lavapipe), one load per candidate (the
+//! six loads of the corners' preimages in the inner loop took the gather from above 443 ms
+//! against 267 ms, and a camera in the water's 4.40 s against 2.84 s: `caustics bench
+//! --width 320 --height 180 --caustics-map 512`, lavapipe, 2026-12-14).
 //!
 //! Where a beam's rays cross (a focus: its cross-section's signed area, quadratic in the
 //! fraction along the rays, changes sign) its cross-section turns over, and the chord
@@ -79,7 +83,8 @@
 //! three times one: `tests/scenes/dispersion.toml` from its default camera at 320x180 with a
 //! 256^2 map, 0.57 s with the green channel's mesh for all, 1.7 s per channel.
 //!
-//! Shaders: `shaders/beams/gather_bounds.comp`, `shaders/beams/gather.comp` (parameters in
+//! Shaders: `shaders/beams/gather_bounds.comp`, `shaders/beams/gather_boxes.comp`,
+//! `shaders/beams/gather.comp` (parameters in
 //! `shaders/common/beam_gather.glsl`), under the debug label [`PASS_NAME`].
 
 use std::sync::Arc;

@@ -38,6 +38,18 @@ sed -n '/^vulkan:/,$p' "$out/info.txt"
 # QUICK=1, for a call with little device time left: the trace backends at three ray counts
 # (3 runs each), then the GPU frame (30 frames; from below 20 with the hulls, 20 gathered,
 # and 20 with bounce on), their own tables only, then stop.
+# QUICK=2, for the least device time (about 150 s): the trace backends on 100k triangles at
+# 1024^2 and 2048^2 rays (3 runs each), then the GPU frame above, below with the hulls and
+# below gathered, 10 frames each.
+if [ "${QUICK:-0}" = 2 ]; then
+    echo "== GPU: $gpu"
+    timeout 60 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 1024,2048 \
+        --triangles 100k --repeat 3 --json "$out/bench_trace.json" 2>&1
+    timeout 50 .device/caustics bench --frames 10 --warmup 3 --json "$out/bench_frame.json" 2>&1
+    timeout 40 .device/caustics bench --camera below --frames 10 --warmup 2 2>&1
+    timeout 40 .device/caustics bench --camera below --underwater-beams gather --frames 10 --warmup 2 2>&1
+    exit 0
+fi
 if [ "${QUICK:-0}" = 1 ]; then
     echo "== GPU: $gpu"
     timeout 100 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 256,1024,2048 \

@@ -42,7 +42,7 @@
 
 mod common;
 
-use caustics_app::gpu_frame::{Breakage, GpuFrameError};
+use caustics_app::gpu_frame::{Breakage, GpuFrameError, UnderwaterBeams};
 use caustics_core::image::ImageRgb;
 use common::*;
 
@@ -246,10 +246,21 @@ impl Errors {
 /// Renders `case` on the GPU (with a caustics map of `map`^2 and `breakage`) and with the
 /// reference renderer, and measures both layers.
 fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, GpuFrameError> {
+    compare_with(case, map, breakage, UnderwaterBeams::Auto)
+}
+
+/// [`compare`] with a camera in the water's volumetrics made as `underwater`.
+fn compare_with(
+    case: &Case,
+    map: u32,
+    breakage: Option<Breakage>,
+    underwater: UnderwaterBeams,
+) -> Result<Errors, GpuFrameError> {
     let mut scene = load_scene(case.scene);
     scene.render.denoise = false;
+    scene.render.bounce = false;
     let camera = camera(&scene, case.camera);
-    let gpu = render_gpu(&scene, &camera, map, breakage, &[])?.images;
+    let gpu = render_gpu_underwater(&scene, &camera, map, breakage, &[], underwater)?.images;
     let reference = reference(case.scene, case.camera, PHOTONS);
     let mask = same_surface_mask(&gpu, &reference);
     // The surface layer leaves out the pixels whose surface point the straight view, where
@@ -269,10 +280,14 @@ fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, 
         100.0 * (1.0 - ungathered)
     );
     let name = format!(
-        "{}-{}-{map}{}",
+        "{}-{}-{map}{}{}",
         case.scene,
         case.camera,
-        breakage.map_or(String::new(), |b| format!("-{b:?}"))
+        breakage.map_or(String::new(), |b| format!("-{b:?}")),
+        match underwater {
+            UnderwaterBeams::Gather => "-gathered",
+            _ => "",
+        }
     );
     let (gs, rs) = (&gpu.surface_caustics, &reference.surface_caustics);
     dump(&format!("{name}-surface"), gs, rs, &surface_mask);
@@ -333,7 +348,12 @@ fn compare(case: &Case, map: u32, breakage: Option<Breakage>) -> Result<Errors, 
 /// Renders `case` with both renderers, asserts both layers and the volumetric contrast are
 /// within its tolerances and returns the errors.
 fn check_scene(case: &Case) -> Errors {
-    let e = compare(case, MAP, None)
+    check_scene_with(case, UnderwaterBeams::Auto)
+}
+
+/// [`check_scene`] with a camera in the water's volumetrics made as `underwater`.
+fn check_scene_with(case: &Case, underwater: UnderwaterBeams) -> Errors {
+    let e = compare_with(case, MAP, None, underwater)
         .unwrap_or_else(|e| panic!("{}:{}: the GPU frame failed: {e}", case.scene, case.camera));
     let t = case.tolerance;
     assert!(
@@ -362,6 +382,29 @@ fn check_scene(case: &Case) -> Errors {
 #[test]
 fn waves_from_below_match_the_reference() {
     check_scene(&WAVES_BELOW);
+}
+
+/// Every view from below with a camera in the water's volumetrics gathered in compute
+/// shaders (`UnderwaterBeams::Gather`, what a device without tessellation or geometry
+/// shaders gets), held to the hulls' tolerances. Measured volumetric block error, gathered
+/// (with the hulls): waves 0.0146 (0.015), thin occluder 0.0174 (0.018), dispersion 0.0145
+/// (0.017), spot 0.0101 (0.0078), default scene 0.0196 (0.020); the surface layer does not
+/// depend on the choice.
+#[test]
+fn every_view_from_below_matches_the_reference_gathered() {
+    for case in [
+        WAVES_BELOW,
+        THIN_OCCLUDER_BELOW,
+        DISPERSION_BELOW,
+        SPOT_BELOW,
+        DEFAULT_BELOW,
+    ] {
+        let e = check_scene_with(&case, UnderwaterBeams::Gather);
+        eprintln!(
+            "{}:{} gathered: volumetric {}, surface {}",
+            case.scene, case.camera, e.volumetric, e.surface
+        );
+    }
 }
 
 #[test]

@@ -840,6 +840,7 @@ impl GpuRenderer {
             recorded,
             ..
         } = self;
+        let data: &SceneData = data;
         let mut f = FrameRecording {
             cmd,
             ctx,
@@ -847,14 +848,18 @@ impl GpuRenderer {
             tracer: &**tracer,
             stages: FrameStages::of(tracer.backend()),
             timer,
+            scene: &scene,
+            p: &p,
+            plan: &plan,
+            data,
         };
         f.timer.reset(cmd);
         f.begin(FRAME_SCOPE);
-        let geo = geometry.record(&mut f, &scene, &p, &plan, data)?;
+        let geo = geometry.record(&mut f)?;
         let beams = beam_inputs(&geo, &scene, &p, data);
-        let lit = lighting.record(&mut f, &scene, &p, &plan, data, &geo, beams, beam_gather)?;
+        let lit = lighting.record(&mut f, &geo, beams, beam_gather)?;
         *map_channels = lit.map_channels;
-        image.record(&mut f, &scene, &p, &geo, &lit, beams, beam_gather)?;
+        image.record(&mut f, &geo, &lit, beams, beam_gather)?;
         f.end();
         *recorded = true;
         Ok(())
@@ -1170,7 +1175,7 @@ impl FrameParams {
 }
 
 /// What every stage of a frame records with: the command buffer, the tracer, the timer and
-/// the barriers between passes.
+/// the barriers between passes, and what the frame renders.
 struct FrameRecording<'a> {
     cmd: vk::CommandBuffer,
     ctx: &'a Context,
@@ -1178,6 +1183,11 @@ struct FrameRecording<'a> {
     tracer: &'a dyn Tracer,
     stages: FrameStages,
     timer: &'a mut GpuTimer,
+    /// What the frame renders: the scene, its choices and plan, the traced scene's data.
+    scene: &'a Scene,
+    p: &'a FrameParams,
+    plan: &'a FramePlan,
+    data: &'a SceneData,
 }
 
 impl FrameRecording<'_> {
@@ -1232,14 +1242,8 @@ struct Geometry<'a> {
 }
 
 impl GeometryStage {
-    fn record<'a>(
-        &'a mut self,
-        f: &mut FrameRecording<'_>,
-        scene: &Scene,
-        p: &FrameParams,
-        plan: &FramePlan,
-        data: &SceneData,
-    ) -> Result<Geometry<'a>> {
+    fn record<'a>(&'a mut self, f: &mut FrameRecording<'_>) -> Result<Geometry<'a>> {
+        let (scene, p, plan, data) = (f.scene, f.p, f.plan, f.data);
         let Self {
             water,
             water_staging,
@@ -1371,18 +1375,14 @@ struct Lighting<'a> {
 }
 
 impl LightingStage {
-    #[allow(clippy::too_many_arguments)]
     fn record<'a>(
         &'a mut self,
         f: &mut FrameRecording<'_>,
-        scene: &Scene,
-        p: &FrameParams,
-        plan: &FramePlan,
-        data: &SceneData,
         geo: &Geometry<'_>,
         beams: BeamInputs<'_>,
         gather: &mut BeamGather,
     ) -> Result<Lighting<'a>> {
+        let (scene, p, plan, data) = (f.scene, f.p, f.plan, f.data);
         let Self {
             beams: hull_pass,
             map_trace,
@@ -1577,17 +1577,15 @@ struct SkyDenoise {
 }
 
 impl ImageStage {
-    #[allow(clippy::too_many_arguments)]
     fn record(
         &mut self,
         f: &mut FrameRecording<'_>,
-        scene: &Scene,
-        p: &FrameParams,
         geo: &Geometry<'_>,
         lit: &Lighting<'_>,
         beams: BeamInputs<'_>,
         gather: &mut BeamGather,
     ) -> Result<()> {
+        let (scene, p) = (f.scene, f.p);
         let Self {
             volumetric_blur,
             volumetric_upsample,

@@ -700,6 +700,13 @@ impl GpuRenderer {
     /// caller to show (empty when nothing).
     pub fn warnings(&self) -> Vec<String> {
         let mut warnings = Vec::new();
+        if self.settings.underwater_beams == UnderwaterBeams::Gather && self.hulls_below {
+            warnings.push(
+                "underwater beams: gather was asked for, but the water surface is a mesh, \
+                 which has no grid to look beams up in, so its beams are the hulls"
+                    .to_string(),
+            );
+        }
         if self.scene.render.bounce && !self.hulls_below {
             warnings.push(
                 "`[render] bounce`: the one-bounce beams are drawn by the beam hulls, and a \

@@ -271,3 +271,46 @@ fn without_tessellation_and_geometry_shaders_the_gather_makes_the_volumetrics() 
     );
     assert_clean(Arc::into_inner(lesser).expect("the renderers are dropped"));
 }
+
+/// A mesh water surface has no grid for the gather to look beams up in: asked for the
+/// gather, the renderer draws the hulls and says so, and a frame from below renders.
+#[test]
+fn a_mesh_water_surface_keeps_the_hulls_and_says_so() {
+    let (mut scene, camera) = scene_and_camera("below");
+    let grid = caustics_core::water::generate(&scene.water, 0.0);
+    let mesh = caustics_core::mesh::Mesh::new(
+        "flat water mesh",
+        grid.positions.clone(),
+        Some(grid.normals.clone()),
+        Some(grid.indices.clone()),
+    )
+    .expect("the grid is a mesh");
+    scene.water.surface = caustics_core::scene::SurfaceKind::Mesh {
+        path: "water.gltf".into(),
+        mesh: Arc::new(mesh),
+    };
+    let ctx = Arc::new(validated_context());
+    {
+        let gather = GpuRenderSettings {
+            underwater_beams: UnderwaterBeams::Gather,
+            ..settings(&scene)
+        };
+        let mut renderer =
+            GpuRenderer::new(ctx.clone(), &scene, &camera, &gather).expect("the frame is made");
+        assert_eq!(renderer.underwater_beams(), UnderwaterBeams::Hulls);
+        let warnings = renderer.warnings();
+        assert!(
+            warnings.len() == 1 && warnings[0].contains("mesh"),
+            "{warnings:?}"
+        );
+        let images = renderer.render_frame(T).expect("the frame renders");
+        let sum: f32 = images
+            .volumetric
+            .pixels
+            .iter()
+            .map(|p| p.x + p.y + p.z)
+            .sum();
+        assert!(sum > 0.0, "the hulls over the mesh water are black");
+    }
+    assert_clean(Arc::into_inner(ctx).expect("the renderer is dropped"));
+}

@@ -494,7 +494,9 @@ impl GpuRenderer {
             return Err(GpuFrameError::BadSize(w, h));
         }
         let (hw, hh) = (w.div_ceil(2), h.div_ceil(2));
-        let instances = scene_instances(scene, 0.0, &water::generate(&scene.water, 0.0));
+        // The first frame's water, for the traced scene, the layout and the water buffers.
+        let grid = water::generate(&scene.water, 0.0);
+        let instances = scene_instances(scene, 0.0, &grid);
         let water_instance = (instances.len() - 1) as u32;
         let water_mesh = mesh_indices(&instances)[water_instance as usize];
         let tracer = create_tracer(
@@ -559,8 +561,7 @@ impl GpuRenderer {
         beam_settings.blend_back_faces = settings.breakage == Some(Breakage::BeamsTwice);
         // The hulls where asked for (or, by default, where the device has their stages), and
         // always over a mesh water surface, which the gather cannot look beams up in.
-        let mesh_water =
-            WaterGridLayout::of(&scene.water, &water::generate(&scene.water, 0.0)).is_none();
+        let mesh_water = WaterGridLayout::of(&scene.water, &grid).is_none();
         let missing = BeamPass::missing_feature(&ctx);
         let hulls_below = match settings.underwater_beams {
             UnderwaterBeams::Auto => missing.is_none(),
@@ -581,7 +582,6 @@ impl GpuRenderer {
             .create_timer("gpu frame timer", 24)
             .map_err(|e| pass_err("timer")(&e))?;
         let rec = ctx.recorder();
-        let grid = water::generate(&scene.water, 0.0);
         let water = WaterMeshBuffers::upload(&ctx, &grid, "gpu frame water")
             .map_err(|e| pass_err("water buffers")(&e))?;
         let water_staging = ctx

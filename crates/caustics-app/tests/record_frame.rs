@@ -217,13 +217,10 @@ fn without_tessellation_and_geometry_shaders_the_gather_makes_the_volumetrics() 
             .expect("the gathered frame renders")
     };
     assert_clean(Arc::into_inner(full).expect("the renderer is dropped"));
-    let sum: f32 = expected
-        .volumetric
-        .pixels
-        .iter()
-        .map(|p| p.x + p.y + p.z)
-        .sum();
-    assert!(sum > 0.0, "the gathered volumetric layer is black");
+    assert!(
+        expected.volumetric.mean().element_sum() > 0.0,
+        "the gathered volumetric layer is black"
+    );
 
     let lesser = Arc::new(validated_context_with(ContextOptions {
         withhold_tessellation_and_geometry: true,
@@ -304,13 +301,10 @@ fn a_mesh_water_surface_keeps_the_hulls_and_says_so() {
             "{warnings:?}"
         );
         let images = renderer.render_frame(T).expect("the frame renders");
-        let sum: f32 = images
-            .volumetric
-            .pixels
-            .iter()
-            .map(|p| p.x + p.y + p.z)
-            .sum();
-        assert!(sum > 0.0, "the hulls over the mesh water are black");
+        assert!(
+            images.volumetric.mean().element_sum() > 0.0,
+            "the hulls over the mesh water are black"
+        );
     }
     assert_clean(Arc::into_inner(ctx).expect("the renderer is dropped"));
 }

@@ -9,7 +9,15 @@
 // MODE_REFLECTED: from the water point along the light mirrored about the water normal.
 // MODE_BOUNCE:    from this channel's refracted hit (parents[texel]) along the refracted
 //                 direction (still in rays[texel] from MODE_REFRACTED) mirrored about the hit's
-//                 shading normal, starting secondary_ray_offset away from the surface.
+//                 shading normal, starting secondary_ray_offset away from the surface; the
+//                 mask should include the water surface's bits (the host adds them).
+// MODE_BOUNCE_EXIT: for each one-bounce record (parents[texel]) that hit the water surface
+//                 (instance water_instance) from below: the bounce direction (still in
+//                 rays[texel]) refracted out of the water (ior inside, 1 outside) or, under
+//                 total internal reflection, mirrored back in, about the record's normal,
+//                 from the record's point; pad1 = the record's Fresnel factor times 1 - R
+//                 (1 under total internal reflection). Other records get a null ray with
+//                 pad0 = STATUS_NO_BOUNCE, which resolve.comp leaves as they are.
 // Output: rays[texel]. Texels with nothing to trace get a null ray (no water, light from
 // below, shadowed, total internal reflection, a bounce without a refracted hit). pad0 holds
 // the record's status (STATUS_HIT means "traced"), pad1 the bits of cos(incidence) at the
@@ -26,6 +34,7 @@
 #define MODE_REFRACTED 0u
 #define MODE_REFLECTED 1u
 #define MODE_BOUNCE 2u
+#define MODE_BOUNCE_EXIT 3u
 #define FLAG_SHADOW_CULLING 1u
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
@@ -42,7 +51,7 @@ layout(push_constant) uniform Push {
     uint count;
     uint mask;
     float ior;
-    uint pad;
+    uint water_instance;    // MODE_BOUNCE_EXIT: the water surface's instance
 } pc;
 
 #define INFINITY uintBitsToFloat(0x7F800000u)
@@ -65,6 +74,29 @@ void main() {
             ray.pad0 = parent.status == STATUS_MISS ? STATUS_NO_BOUNCE : parent.status;
         }
         ray.pad1 = floatBitsToUint(parent.fresnel);
+        pc.rays.rays[i] = ray;
+        return;
+    }
+    if (pc.mode == MODE_BOUNCE_EXIT) {
+        CausticsMapHit first = pc.parents.h[i];
+        GpuRay ray = null_ray(first.position, pc.mask);
+        ray.pad0 = STATUS_NO_BOUNCE;
+        if (first.status == STATUS_HIT && first.instance == pc.water_instance) {
+            vec3 d = pc.rays.rays[i].direction;
+            vec3 n = first.normal;
+            vec3 out_dir;
+            float factor = 1.0;
+            if (optics_refract(d, n, pc.ior, 1.0, out_dir)) {
+                factor = 1.0 - fresnel_dielectric(dot(d, n), pc.ior, 1.0);
+            } else {
+                out_dir = optics_reflect(d, n);
+            }
+            ray.direction = out_dir;
+            ray.t_min = secondary_ray_offset(first.position);
+            ray.t_max = INFINITY;
+            ray.pad0 = STATUS_HIT;
+            ray.pad1 = floatBitsToUint(first.fresnel * factor);
+        }
         pc.rays.rays[i] = ray;
         return;
     }

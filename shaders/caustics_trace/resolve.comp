@@ -8,6 +8,11 @@
 // channels (reflected map: one ray serves every channel, each with its own reflectance).
 // Fresnel factor: 1 - R(cos, 1, ior) refracted, R reflected, the parent's for a bounce; 0
 // where no light arrives or under total internal reflection.
+// MODE_BOUNCE_EXIT replaces the one-bounce records whose ray met the water (rays.comp traced
+// them on, pad0 = STATUS_HIT) by the continuation's hit, with rays.comp's Fresnel factor and
+// as distance the path's length in the water: the record's up to the surface, plus the
+// continuation's when it heads down (back in, under total internal reflection); other
+// records stay.
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_GOOGLE_include_directive : require
@@ -21,6 +26,7 @@
 #define MODE_REFRACTED 0u
 #define MODE_REFLECTED 1u
 #define MODE_BOUNCE 2u
+#define MODE_BOUNCE_EXIT 3u
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
@@ -67,6 +73,16 @@ void main() {
         for (uint k = 0u; k < pc.channels; ++k) {
             float r = lit ? fresnel_dielectric(cos_i, 1.0, pc.ior[k]) : 0.0;
             pc.records.h[i + k * pc.count] = make_record(ray, hit, r);
+        }
+    } else if (pc.mode == MODE_BOUNCE_EXIT) {
+        if (lit) {
+            CausticsMapHit first = pc.records.h[i];
+            CausticsMapHit r = make_record(ray, hit, uintBitsToFloat(ray.pad1));
+            if (r.status == STATUS_HIT) {
+                float in_water_after = dot(ray.direction, first.normal) < 0.0 ? r.distance : 0.0;
+                r.distance = first.distance + in_water_after;
+            }
+            pc.records.h[i] = r;
         }
     } else if (pc.mode == MODE_BOUNCE) {
         pc.records.h[i] = make_record(ray, hit, uintBitsToFloat(ray.pad1));

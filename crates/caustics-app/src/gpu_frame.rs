@@ -130,10 +130,13 @@
 //!   edge (no pool walls) sees the sky unattenuated.
 //! - The one-bounce map (`[render] bounce`) sends the albedo times the light a surface
 //!   receives along the mirror direction (the seed's one-bounce map), where the reference
-//!   renderer scatters it diffusely: the same flux, spread differently. Its rays are traced
-//!   against the objects only (mask 2), so a bounce that leaves
-//!   the water is neither refracted nor Fresnel-weighted there and keeps the medium's
-//!   extinction over its whole length. Its beams (step 1's one-bounce rays, `BounceParams`,
+//!   renderer scatters it diffusely: the same flux, spread differently. Its rays see the
+//!   water surface (`CausticsMapParams::water`, the water's shading normals read from the
+//!   frame's water buffer): one that rises to it leaves the water refracted, times 1 - R, or
+//!   past the critical angle is mirrored back in, with extinction over its path in the water
+//!   only; the part that the surface reflects back down from a bounce that leaves is dropped
+//!   (the reference keeps it), and a second meeting with the surface is not followed. Its
+//!   beams (step 1's one-bounce rays, `BounceParams`,
 //!   drawn by the hulls as `BounceBeams`: from each refracted hit to where the mirrored ray
 //!   meets an object or the water surface from below) light the medium for a camera in the
 //!   water only: the gather of a camera above the water and the mirror gather find their
@@ -185,7 +188,7 @@ use caustics_raster::{
 use caustics_trace::workloads::{
     BounceParams, CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh,
     RefractedMeshInputs, RefractedMeshOutputs, RefractedMeshParams, SceneAttributes, Toward,
-    Visibility, VisibilityInputs, secondary_ray_offset,
+    Visibility, VisibilityInputs, WaterCrossing, secondary_ray_offset,
 };
 use caustics_trace::{
     InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, mesh_indices, object_instances,
@@ -510,10 +513,10 @@ impl GpuRenderer {
             return Err(GpuFrameError::CpuTracer);
         }
         // The attributes describe every traced instance, as the passes check; the water's
-        // entry keeps the first frame's vertices, which nothing reads: the camera rays and
-        // sky probes that meet the water take its normals from the frame's water buffers, and
-        // the sun visibility asks only whether anything is hit.
-        let attributes =
+        // entry reads the frame's water buffer (below), for the one-bounce rays of step 3
+        // that meet it. The camera rays and sky probes that meet the water read that buffer
+        // themselves, and the sun visibility asks only whether anything is hit.
+        let mut attributes =
             SceneAttributes::new(&ctx, &instances).map_err(|e| pass_err("scene attributes")(&e))?;
         // The water instance comes after the table, so the G-buffer gives it no albedo.
         let colours: Vec<Vec4> = scene
@@ -571,10 +574,14 @@ impl GpuRenderer {
         if let (true, Some(missing)) = (hulls_below, missing) {
             return Err(GpuFrameError::Pass(match mesh_water {
                 true => format!(
-                    "the beams over a mesh water surface are rasterised hulls, which need                      {missing}, and this device lacks it; a generated water surface (flat,                      waves or ocean) is gathered in compute shaders instead"
+                    "the beams over a mesh water surface are rasterised hulls, which need \
+                     {missing}, and this device lacks it; a generated water surface (flat, \
+                     waves or ocean) is gathered in compute shaders instead"
                 ),
                 false => format!(
-                    "the beam hulls need {missing}, which this device lacks;                      `UnderwaterBeams::Gather` (`--underwater-beams gather`, or `auto`) makes                      the volumetrics in compute shaders"
+                    "the beam hulls need {missing}, which this device lacks; \
+                     `UnderwaterBeams::Gather` (`--underwater-beams gather`, or `auto`) makes \
+                     the volumetrics in compute shaders"
                 ),
             }));
         }
@@ -584,6 +591,10 @@ impl GpuRenderer {
         let rec = ctx.recorder();
         let water = WaterMeshBuffers::upload(&ctx, &grid, "gpu frame water")
             .map_err(|e| pass_err("water buffers")(&e))?;
+        // The one-bounce rays that meet the water take its normal from the frame's water.
+        attributes
+            .use_vertices(&ctx, water_instance, &water.vertices)
+            .map_err(|e| pass_err("scene attributes")(&e))?;
         let water_staging = ctx
             .create_buffer(
                 water.vertices.size(),
@@ -1444,6 +1455,11 @@ impl LightingStage {
                             one_bounce: scene.render.bounce,
                             reflected: scene.render.reflected,
                         },
+                        // Bounces that rise to the surface leave the water there.
+                        water: Some(WaterCrossing {
+                            instance: data.water_instance,
+                            mask: MASK_WATER,
+                        }),
                     },
                 },
             )

@@ -166,6 +166,7 @@ fn run(ctx: &Arc<Context>, map_size: u32, occluder: bool, valid: bool, accept: A
         ior: Vec3::splat(N_WATER),
         mask: MASK_FLOOR,
         flags: CausticsMapFlags::default(),
+        water: None,
     };
     let texel_flux = view.texel_flux(0, 0, map_size);
     ctx.submit_and_wait("splat test", |cmd| -> Result<(), String> {

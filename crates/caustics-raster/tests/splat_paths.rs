@@ -12,7 +12,9 @@
 //! (b) fixed-point against float accumulation, pixel by pixel; (c) the reflected and
 //! one-bounce maps seen on the ceiling against a CPU twin of the splat's weights, the reflected
 //! irradiance against the mirror image's `I R(theta_i) cos / d^2`, and no ceiling light when
-//! only the refracted map is splatted (the maps toggled off).
+//! only the refracted map is splatted (the maps toggled off); (d) the one-bounce light alone
+//! on the ceiling, having left the water through its surface (which is in the traced scene,
+//! mask 1), against the point source through the water, off the floor's mirror and out.
 
 use std::sync::Arc;
 
@@ -29,11 +31,13 @@ use caustics_raster::{
 };
 use caustics_trace::workloads::{
     CausticsMapFlags, CausticsMapInputs, CausticsMapParams, CausticsMapTrace, SceneAttributes,
+    WaterCrossing,
 };
 use caustics_trace::{InstanceDesc, SceneOptions, TraceChoice, create_tracer};
 use glam::{Affine3A, Vec2, Vec3, Vec4};
 
 const MASK: u32 = 2;
+const MASK_WATER: u32 = 1;
 const I: Vec3 = Vec3::new(40.0, 30.0, 20.0);
 const SIGMA_T: Vec3 = Vec3::new(0.1, 0.2, 0.4);
 const N_WATER: f32 = 1.33;
@@ -114,6 +118,7 @@ fn upload(ctx: &Context, data: &[Vec4], name: &str) -> Buffer {
 enum Maps {
     Refracted,
     Reflected,
+    Bounce,
     ReflectedAndBounce,
 }
 
@@ -144,9 +149,14 @@ fn run(
         }
     }
     let normals = vec![Vec4::new(0.0, 1.0, 0.0, 0.0); positions.len()];
+    // The water is in the traced scene for the bounce rays, which leave the water there.
     let instances = vec![
         big_triangle("floor", 0.0, true),
         big_triangle("ceiling", CEILING_Y, false),
+        InstanceDesc {
+            mask: MASK_WATER,
+            ..big_triangle("water", WATER_Y, true)
+        },
     ];
     let tracer = create_tracer(
         Some(ctx),
@@ -187,6 +197,10 @@ fn run(
             reflected: true,
             ..CausticsMapFlags::default()
         },
+        water: Some(WaterCrossing {
+            instance: 2,
+            mask: MASK_WATER,
+        }),
     };
     let texel_flux = TexelFlux::from_view(&view, map_size);
     ctx.submit_and_wait("splat paths test", |cmd| -> Result<(), String> {
@@ -225,6 +239,14 @@ fn run(
         let splat_maps = match maps {
             Maps::Refracted => vec![map(out.refracted, SplatPath::Refracted)],
             Maps::Reflected => vec![map(out.reflected.unwrap(), SplatPath::Reflected)],
+            Maps::Bounce => vec![map(
+                out.one_bounce.unwrap(),
+                SplatPath::Bounce {
+                    parents: out.refracted,
+                    albedo: &colours,
+                    albedo_count: 2,
+                },
+            )],
             Maps::ReflectedAndBounce => vec![
                 map(out.reflected.unwrap(), SplatPath::Reflected),
                 map(
@@ -272,10 +294,19 @@ fn run(
 /// from the axis meets the water: its incidence angle, by bisection on
 /// `rho(theta_i) = h tan(theta_i) + d tan(theta_t)`, which grows with theta_i.
 fn incidence_for(rho: f64) -> f64 {
-    let (h, d, n) = ((SPOT_Y - WATER_Y) as f64, WATER_Y as f64, N_WATER as f64);
+    let (h, d) = ((SPOT_Y - WATER_Y) as f64, WATER_Y as f64);
+    incidence_along(rho, h, d)
+}
+
+/// The incidence angle at the water of the spot's ray that reaches horizontal distance `rho`
+/// from the axis after `air` metres of height in air and `water` in the water (both legs
+/// of a path summed), by bisection on `rho(theta_i) = air tan(theta_i) + water
+/// tan(theta_t)`.
+fn incidence_along(rho: f64, air: f64, water: f64) -> f64 {
+    let n = N_WATER as f64;
     let rho_of = |ti: f64| {
         let tt = (ti.sin() / n).asin();
-        h * ti.tan() + d * tt.tan()
+        air * ti.tan() + water * tt.tan()
     };
     let (mut lo, mut hi) = (0.0f64, 1.5f64);
     for _ in 0..100 {
@@ -308,6 +339,37 @@ fn analytic_floor(rho: f64) -> [f64; 3] {
         1.0 / (drho * drho)
     };
     [0, 1, 2].map(|c| I[c] as f64 * t * (-(SIGMA_T[c] as f64) * l).exp() * geometry)
+}
+
+/// Ceiling irradiance of the one-bounce light at horizontal distance `rho` from the axis:
+/// the spot's ray refracts into the water, meets the floor, leaves it mirrored (the seed's
+/// one-bounce map: a flat floor sends it up at theta_t), refracts out at theta_i and rises
+/// to the ceiling, so `rho = (h + c) tan(theta_i) + 2 d tan(theta_t)` with h the spot's
+/// height over the water, c the ceiling's and d the depth, and, as for the floor,
+/// `E = I T_in T_out a exp(-sigma_t 2 d / cos(theta_t)) sin(theta_i) / (rho drho/dtheta_i)`,
+/// `T_out = T_in` by reciprocity and a the floor's albedo.
+fn analytic_bounce_ceiling(rho: f64) -> [f64; 3] {
+    let air = (SPOT_Y - WATER_Y + CEILING_Y - WATER_Y) as f64;
+    let (d, n) = (WATER_Y as f64, N_WATER as f64);
+    let ti = incidence_along(rho, air, 2.0 * d);
+    let tt = (ti.sin() / n).asin();
+    let drho = air / ti.cos().powi(2) + 2.0 * d / tt.cos().powi(2) * ti.cos() / (n * tt.cos());
+    let t_in = 1.0 - fresnel_dielectric(ti.cos() as f32, 1.0, N_WATER) as f64;
+    let t_out = 1.0 - fresnel_dielectric(tt.cos() as f32, N_WATER, 1.0) as f64;
+    let l = 2.0 * d / tt.cos();
+    let geometry = if rho > 1e-9 {
+        ti.sin() / (rho * drho)
+    } else {
+        1.0 / (drho * drho)
+    };
+    [0, 1, 2].map(|c| {
+        I[c] as f64
+            * t_in
+            * t_out
+            * FLOOR_ALBEDO as f64
+            * (-(SIGMA_T[c] as f64) * l).exp()
+            * geometry
+    })
 }
 
 /// Where pixel (x, y)'s centre ray meets the plane y = `plane_y`.
@@ -529,5 +591,54 @@ fn reflected_and_bounce_maps_land_on_the_ceiling_with_their_flux() {
     );
     assert!(off.flux.iter().all(|v| v.truncate() == Vec3::ZERO));
     drop((r, refl, off));
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+/// The one-bounce map alone, seen on the ceiling: the bounce rays leave the water at its
+/// surface (`CausticsMapParams::water`), refracted and weighted by `1 - R`, with extinction
+/// over their path in the water only, so the ceiling's irradiance is the point source's
+/// through the water, off the floor's mirror and out again (`analytic_bounce_ceiling`).
+/// Measured on lavapipe: +0.0002 over the view, 0.0029 in the worst block. Traced straight
+/// through the surface (`water: None`: no refraction, no `T_out`, extinction over the 1.8 m
+/// above the water too) the view measures -0.083 and its worst block 0.038, so both bounds
+/// catch it; a dropped `T_out` alone (0.97 at these angles) fails the whole-view one.
+#[test]
+fn bounce_light_leaves_the_water_onto_the_ceiling_as_the_point_source_predicts() {
+    let ctx = Arc::new(validated_context());
+    let r = run(
+        &ctx,
+        1024,
+        ceiling_camera(),
+        Maps::Bounce,
+        Accumulation::Float,
+    );
+    let basis = ceiling_camera().basis(W, H).unwrap();
+    let mut blocks = [[0.0f64; 2]; 16];
+    let mut all = [0.0f64; 2];
+    for y in 0..H {
+        for x in 0..W {
+            let p = pixel_point(&basis, x, y, CEILING_Y);
+            let want = analytic_bounce_ceiling(Vec2::new(p.x, p.z).length() as f64);
+            let got = r.irradiance[(x + W * y) as usize];
+            let b = &mut blocks[((x / 8) + 4 * (y / 8)) as usize];
+            b[0] += got.x as f64;
+            b[1] += want[0];
+            all[0] += got.x as f64 + got.y as f64 + got.z as f64;
+            all[1] += want[0] + want[1] + want[2];
+        }
+    }
+    let whole = all[0] / all[1] - 1.0;
+    let worst_block = blocks
+        .iter()
+        .map(|b| (b[0] / b[1] - 1.0).abs())
+        .fold(0.0, f64::max);
+    eprintln!(
+        "one-bounce ceiling irradiance: whole view {whole:+.5}, worst 8x8 block \
+         {worst_block:.5} (1024^2 map)"
+    );
+    // The floor test's bounds and reasons: the texel grid's aliasing onto pixels.
+    assert!(whole.abs() < 0.01, "whole view off by {whole}");
+    assert!(worst_block < 0.03, "a block off by {worst_block}");
+    drop(r);
     assert_clean(Arc::into_inner(ctx).unwrap());
 }

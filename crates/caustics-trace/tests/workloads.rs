@@ -5,7 +5,7 @@
 //! - same instance and primitive on >= 99.9 % of records, the same status (hit, miss, total
 //!   internal reflection, light from below, no water, shadowed, no bounce) on every record;
 //! - where the ids agree: distance within 1e-4 relative, hit position within 1e-4 of its
-//!   magnitude, shading normals within 1e-4, Fresnel factors within 1e-5, refracted
+//!   magnitude (or of its chain of rays' length, for one-bounce records), shading normals within 1e-4, Fresnel factors within 1e-5, refracted
 //!   directions within 1e-5; compression ratios within 1e-4 relative on every triangle whose
 //!   corners agree;
 //!
@@ -34,7 +34,8 @@ use caustics_raster::light_view::LightView;
 use caustics_trace::workloads::{
     BounceParams, CausticsMapFlags, CausticsMapParams, CausticsMapResult, CausticsMapTrace,
     RefractedMesh, RefractedMeshInputs, RefractedMeshParams, RefractedMeshResult, SceneAttributes,
-    Toward, Visibility, WorkloadError, caustics_map_cpu, refracted_mesh_cpu, visibility_cpu,
+    Toward, Visibility, WaterCrossing, WorkloadError, caustics_map_cpu, refracted_mesh_cpu,
+    visibility_cpu,
 };
 use caustics_trace::{
     CpuScene, InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, object_instances,
@@ -90,6 +91,8 @@ struct Tally {
     max_distance_error: f32,
     max_normal_error: f32,
     max_fresnel_error: f32,
+    /// Over one-bounce records that left the water (see `assert_records_agree`).
+    max_exit_fresnel_error: f32,
 }
 
 /// The bar for two lists of caustics-map records (GPU `got`, twin `want`). For one-bounce
@@ -114,15 +117,33 @@ fn assert_records_agree(
             w.status(),
             "{name}: record {i} status\n gpu {g:?}\n cpu {w:?}"
         );
+        // A one-bounce record whose Fresnel factor is not its parent's left the water: its
+        // 1 - R is taken at an exit angle that the normal interpolated at the surface sets,
+        // and near the critical angle 1 - R falls to 0 with an infinite slope, so normals
+        // within the bar's 1e-5 move it by up to some 1e-4 there. 1e-3 still catches a
+        // dropped or inverted factor (percents at every angle).
+        let left_water = parents.is_some_and(|p| p[i].fresnel != w.fresnel);
+        let fresnel_bar = if left_water { 1e-3 } else { 1e-5 };
         assert!(
-            (g.fresnel - w.fresnel).abs() <= 1e-5,
+            (g.fresnel - w.fresnel).abs() <= fresnel_bar,
             "{name}: record {i} Fresnel {} vs {}",
             g.fresnel,
             w.fresnel
         );
-        t.max_fresnel_error = t.max_fresnel_error.max((g.fresnel - w.fresnel).abs());
+        let fresnel_error = (g.fresnel - w.fresnel).abs();
+        if left_water {
+            t.max_exit_fresnel_error = t.max_exit_fresnel_error.max(fresnel_error);
+        } else {
+            t.max_fresnel_error = t.max_fresnel_error.max(fresnel_error);
+        }
         if !w.is_hit() {
-            assert_eq!(*g, *w, "{name}: record {i} without a hit");
+            // The Fresnel factor was compared above (a bounce leaving the water computes
+            // its own).
+            let g = CausticsMapHit {
+                fresnel: w.fresnel,
+                ..*g
+            };
+            assert_eq!(g, *w, "{name}: record {i} without a hit");
             continue;
         }
         t.hits += 1;
@@ -130,8 +151,13 @@ fn assert_records_agree(
             t.id_mismatches += 1;
             continue;
         }
-        let scale = w.position().abs().max_element().max(1.0);
         let path = w.distance + parents.map_or(0.0, |p| p[i].distance);
+        // A one-bounce record that left the water ends a chain of three rays, each
+        // turned by a normal interpolated where the last one landed; its position's
+        // error grows with the chain's length (at most its distance, its parent's and
+        // the straight line between their ends).
+        let chain = path + parents.map_or(0.0, |p| (w.position() - p[i].position()).length());
+        let scale = w.position().abs().max_element().max(1.0).max(chain);
         assert!(
             (g.distance - w.distance).abs() <= 1e-4 * path,
             "{name}: record {i} distance {} vs {} (path {path})",
@@ -870,6 +896,7 @@ fn flat_water_over_a_floor(ctx: &Arc<Context>, name: &str, offset: Vec3) {
         ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         flags: all_flags(),
+        water: None,
     };
     let maps = check_caustics_map(ctx, name, &instances, &positions, &normals, &map_params);
     assert_eq!(maps.channels, 1, "equal IORs give one channel");
@@ -977,6 +1004,7 @@ fn wavy_water_over_the_default_scene_traces_caustics_maps_like_the_twin() {
         ior: Vec3::new(1.331, 1.336, 1.343),
         mask: MASK_OBJECTS,
         flags: all_flags(),
+        water: None,
     };
     let maps = check_caustics_map(&ctx, "wavy sun", &instances, &positions, &normals, &params);
     assert_eq!(maps.channels, 3);
@@ -1489,6 +1517,373 @@ fn one_bounce_rays_over_the_default_scene_match_the_twin() {
     assert_clean(Arc::into_inner(ctx).unwrap());
 }
 
+/// A wide plane at height `y` (normal +y), tilted `tilt_deg` about +z (toward -x), for the
+/// one-bounce tests of step 3.
+fn tilted_plane(y: f32, tilt_deg: f32) -> InstanceDesc {
+    InstanceDesc {
+        mesh: Arc::new(plane()),
+        transform: Affine3A::from_scale_rotation_translation(
+            Vec3::new(40.0, 1.0, 40.0),
+            glam::Quat::from_rotation_z(tilt_deg.to_radians()),
+            Vec3::new(0.0, y, 0.0),
+        ),
+        mask: MASK_OBJECTS,
+    }
+}
+
+/// Where the ray `o + s d` (s > 0) meets the plane through `q` with normal `n`.
+fn plane_hit(o: DVec3, d: DVec3, q: DVec3, n: DVec3) -> DVec3 {
+    o + d * ((q - o).dot(n) / d.dot(n))
+}
+
+/// A 12 x 12 caustics map of flat water at y = 0 over the 4 x 4 m square at the origin:
+/// every texel valid, normal up.
+fn flat_map() -> (Vec<Vec4>, Vec<Vec4>) {
+    let size = 12;
+    let mut positions = Vec::new();
+    for y in 0..size {
+        for x in 0..size {
+            let u = Vec2::new(x as f32 + 0.5, y as f32 + 0.5) / size as f32 - 0.5;
+            positions.push(Vec3::new(4.0 * u.x, 0.0, 4.0 * u.y).extend(1.0));
+        }
+    }
+    let normals = vec![Vec4::new(0.0, 1.0, 0.0, 0.0); positions.len()];
+    (positions, normals)
+}
+
+/// Step 3's one-bounce rays with the water surface in the traced scene
+/// (`CausticsMapParams::water`): flat water at y = 0, 20 m wide, over a floor at y = -2 and
+/// under a ceiling at y = 1.5. Each bounce leaves the floor along the refracted direction
+/// mirrored, meets the water from below at the mirror image of the refracted path, refracts
+/// out along the sun's direction mirrored and lands on the ceiling: position, distance (the
+/// bounce's path in the water alone, depth / cos theta_t; the refracted ray's is its
+/// parent's) and Fresnel factor (T_in T_out, which
+/// reciprocity makes T_in^2) against the analytic answer. Without `water` the bounce runs
+/// straight through to the ceiling with its whole length as distance. A floor tilted 30
+/// degrees under a high sun sends every bounce past the critical angle: mirrored back into
+/// the water, it lands on the floor again, its distance both legs, its Fresnel factor T_in.
+/// GPU against the twin on every backend.
+#[test]
+fn one_bounce_caustics_map_rays_leave_the_water() {
+    let ctx = Arc::new(validated_context());
+    let (depth, ceiling) = (2.0, 1.5);
+    let grid = water::generate(&flat_water(Vec2::ZERO, 0.0, 20.0, 9), 0.0);
+    let mut instances = floor(Vec3::ZERO, -depth);
+    instances.push(tilted_plane(ceiling, 0.0));
+    instances.push(water_instance(&grid));
+    let (positions, normals) = flat_map();
+    let sun_dir = sun(50.0, 30.0);
+    let flags = CausticsMapFlags {
+        one_bounce: true,
+        ..CausticsMapFlags::default()
+    };
+    let crossing = WaterCrossing {
+        instance: 2,
+        mask: MASK_WATER,
+    };
+    let params = CausticsMapParams {
+        width: 12,
+        height: 12,
+        light: LightDesc::directional(sun_dir),
+        ior: Vec3::splat(1.33),
+        mask: MASK_OBJECTS,
+        flags,
+        water: Some(crossing),
+    };
+    let maps = check_caustics_map(&ctx, "leaving", &instances, &positions, &normals, &params);
+    let (t, t_in) = analytic_refraction(sun_dir, 1.33);
+    let cos_t = -t.y;
+    let t_out = 1.0 - fresnel_dielectric(cos_t as f32, 1.33, 1.0) as f64;
+    assert!(
+        (t_out - t_in).abs() < 1e-6,
+        "reciprocity: {t_out} vs {t_in}"
+    );
+    let (d, depth64) = (sun_dir.as_dvec3().normalize(), depth as f64);
+    let mirror = |v: DVec3| DVec3::new(v.x, -v.y, v.z);
+    for (i, r) in maps.one_bounce.iter().enumerate() {
+        let p = positions[i].truncate().as_dvec3();
+        let f = p + t * (depth64 / cos_t);
+        let w = f + mirror(t) * (depth64 / cos_t);
+        let expect = w + mirror(d) * (ceiling as f64 / -d.y);
+        assert_eq!(r.status(), Some(Status::Hit), "texel {i}");
+        assert_eq!(r.instance, 1, "texel {i} lands on the ceiling");
+        let err = (r.position().as_dvec3() - expect).abs().max_element();
+        assert!(
+            err < 1e-4,
+            "texel {i} lands at {:?}, not {expect}",
+            r.position
+        );
+        let length = depth64 / cos_t;
+        assert!(
+            (r.distance as f64 - length).abs() < 1e-4 * length,
+            "texel {i}: distance {} vs the bounce's path in the water {length}",
+            r.distance
+        );
+        assert!(
+            (r.fresnel as f64 - t_in * t_out).abs() < 1e-5,
+            "texel {i}: Fresnel {} vs T_in T_out {}",
+            r.fresnel,
+            t_in * t_out
+        );
+    }
+    // Without the water crossing: straight on, the whole length, no second Fresnel factor.
+    let through = CausticsMapParams {
+        water: None,
+        ..params
+    };
+    let maps = check_caustics_map(&ctx, "through", &instances, &positions, &normals, &through);
+    for (i, r) in maps.one_bounce.iter().enumerate() {
+        let p = positions[i].truncate().as_dvec3();
+        let f = p + t * (depth64 / cos_t);
+        let length = (depth64 + ceiling as f64) / cos_t;
+        let expect = f + mirror(t) * length;
+        assert_eq!(r.instance, 1, "texel {i}");
+        assert!((r.position().as_dvec3() - expect).abs().max_element() < 1e-4);
+        assert!((r.distance as f64 - length).abs() < 1e-4 * length);
+        assert!((r.fresnel as f64 - t_in).abs() < 1e-5);
+    }
+    // Total internal reflection: a 5 m tile tilted 30 degrees toward -x under a sun at 80
+    // degrees mirrors the refracted rays to 52 degrees from the vertical, past the critical
+    // 48.8; the water mirrors them back down, past the tile, onto a floor at y = -4.
+    let tilt = 30.0f32;
+    let tile = InstanceDesc {
+        mesh: Arc::new(plane()),
+        transform: Affine3A::from_scale_rotation_translation(
+            Vec3::new(5.0, 1.0, 5.0),
+            glam::Quat::from_rotation_z(tilt.to_radians()),
+            Vec3::new(0.0, -depth, 0.0),
+        ),
+        mask: MASK_OBJECTS,
+    };
+    let instances = vec![
+        tile,
+        tilted_plane(ceiling, 0.0),
+        tilted_plane(-4.0, 0.0),
+        water_instance(&grid),
+    ];
+    let high_sun = sun(80.0, 0.0);
+    let tir = CausticsMapParams {
+        light: LightDesc::directional(high_sun),
+        water: Some(WaterCrossing {
+            instance: 3,
+            ..crossing
+        }),
+        ..params
+    };
+    let maps = check_caustics_map(
+        &ctx,
+        "mirrored back",
+        &instances,
+        &positions,
+        &normals,
+        &tir,
+    );
+    let (t, t_in) = analytic_refraction(high_sun, 1.33);
+    let floor_q = DVec3::new(0.0, -depth64, 0.0);
+    let floor_n = DVec3::new(
+        -(tilt as f64).to_radians().sin(),
+        (tilt as f64).to_radians().cos(),
+        0.0,
+    );
+    for (i, r) in maps.one_bounce.iter().enumerate() {
+        let p = positions[i].truncate().as_dvec3();
+        let f = plane_hit(p, t, floor_q, floor_n);
+        let up = t - floor_n * (2.0 * t.dot(floor_n));
+        assert!(
+            up.y < (1.0 - 1.0 / (1.33f64 * 1.33)).sqrt(),
+            "past the critical angle"
+        );
+        let w = plane_hit(f, up, DVec3::ZERO, DVec3::Y);
+        let down = mirror(up);
+        let g = plane_hit(w, down, DVec3::new(0.0, -4.0, 0.0), DVec3::Y);
+        assert_eq!(r.status(), Some(Status::Hit), "texel {i}");
+        assert_eq!(r.instance, 2, "texel {i} lands on the floor");
+        let scale = g.abs().max_element().max(1.0);
+        assert!(
+            (r.position().as_dvec3() - g).abs().max_element() < 1e-4 * scale,
+            "texel {i} lands at {:?}, not {g}",
+            r.position
+        );
+        let length = (w - f).length() + (g - w).length();
+        assert!(
+            (r.distance as f64 - length).abs() < 1e-4 * length,
+            "texel {i}: distance {} vs both legs {length}",
+            r.distance
+        );
+        assert!(
+            (r.fresnel as f64 - t_in).abs() < 1e-5,
+            "texel {i}: Fresnel {}",
+            r.fresnel
+        );
+    }
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+/// The one-bounce rays over the default scene's pool under wavy water, the water in the
+/// traced scene, with dispersion: each channel leaves the water with its own IOR, some
+/// bounces land on the walls above the water and some are mirrored back in, all as the twin.
+/// Then the water's shading normals come from a buffer of their own
+/// (`SceneAttributes::use_vertices`, as the GPU frame reads each frame's water): with the
+/// normals tilted 10 degrees there the records match the twin of a water mesh with those
+/// normals, and differ from it without the buffer.
+#[test]
+fn one_bounce_caustics_map_leaves_wavy_water_like_the_twin() {
+    let ctx = Arc::new(validated_context());
+    let (mut instances, grid, scene) = wavy_default_scene();
+    let water_index = instances.len() as u32;
+    instances.push(water_instance(&grid));
+    let (positions, normals) = caustics_map(&grid, &scene.light, 64);
+    let params = CausticsMapParams {
+        width: 64,
+        height: 64,
+        light: LightDesc::from_light(&scene.light),
+        ior: Vec3::new(1.331, 1.336, 1.343),
+        mask: MASK_OBJECTS,
+        flags: all_flags(),
+        water: Some(WaterCrossing {
+            instance: water_index,
+            mask: MASK_WATER,
+        }),
+    };
+    let maps = check_caustics_map(
+        &ctx,
+        "wavy leaving",
+        &instances,
+        &positions,
+        &normals,
+        &params,
+    );
+    assert_eq!(maps.channels, 3);
+    let height = scene.water.height;
+    let above = maps
+        .one_bounce
+        .iter()
+        .filter(|r| r.is_hit() && r.position[1] > height + 0.05)
+        .count();
+    let hits = count_status(&maps.one_bounce, Status::Hit);
+    eprintln!("{hits} one-bounce hits, {above} above the water");
+    assert!(
+        above > 0 && hits > above,
+        "{hits} hits, {above} above the water"
+    );
+
+    // The water's normals from a buffer of their own.
+    let tilt = glam::Quat::from_rotation_z(10f32.to_radians());
+    let mut tilted = grid.clone();
+    for n in &mut tilted.normals {
+        *n = tilt * *n;
+    }
+    let mut tilted_instances = instances.clone();
+    *tilted_instances.last_mut().unwrap() = water_instance(&tilted);
+    let plain = CausticsMapParams {
+        flags: CausticsMapFlags {
+            one_bounce: true,
+            ..CausticsMapFlags::default()
+        },
+        ior: Vec3::splat(1.33),
+        ..params
+    };
+    let want = caustics_map_cpu(
+        &CpuScene::new(tilted_instances),
+        &positions,
+        &normals,
+        &plain,
+    );
+    let untilted = caustics_map_cpu(
+        &CpuScene::new(instances.clone()),
+        &positions,
+        &normals,
+        &plain,
+    );
+    let moved = want
+        .one_bounce
+        .iter()
+        .zip(&untilted.one_bounce)
+        .filter(|(a, b)| a.status != b.status || a.position != b.position)
+        .count();
+    assert!(moved > 100, "the tilt moves {moved} bounce records");
+    let mut attributes = SceneAttributes::new(&ctx, &instances).unwrap();
+    let buffer = ctx
+        .create_buffer_with_data(
+            &WaterVertex::from_grid(&tilted),
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuOnly,
+            "tilted water vertices",
+        )
+        .unwrap();
+    attributes.use_vertices(&ctx, water_index, &buffer).unwrap();
+    let mut workload = CausticsMapTrace::new(&ctx).unwrap();
+    for tracer in gpu_tracers(&ctx, &instances) {
+        let got = workload
+            .run(tracer.as_ref(), &attributes, &positions, &normals, &plain)
+            .unwrap();
+        assert_maps_agree(&format!("tilted water [{}]", tracer.backend()), &got, &want);
+    }
+    // Bad requests name the problem.
+    let e = attributes
+        .use_vertices(&ctx, water_index + 1, &buffer)
+        .unwrap_err()
+        .to_string();
+    assert!(e.contains("instance"), "{e}");
+    let small = ctx
+        .create_buffer(
+            64,
+            vk::BufferUsageFlags::STORAGE_BUFFER,
+            MemoryLocation::GpuOnly,
+            "two water vertices",
+        )
+        .unwrap();
+    let e = attributes
+        .use_vertices(&ctx, water_index, &small)
+        .unwrap_err()
+        .to_string();
+    assert!(
+        e.contains("64 bytes") && e.contains("two water vertices"),
+        "{e}"
+    );
+    let tracer = gpu_tracers(&ctx, &instances).remove(0);
+    for (water, needle) in [
+        (
+            WaterCrossing {
+                instance: water_index,
+                mask: MASK_OBJECTS,
+            },
+            "share no bit",
+        ),
+        (
+            WaterCrossing {
+                instance: water_index,
+                mask: 0,
+            },
+            "non-zero",
+        ),
+        (
+            WaterCrossing {
+                instance: water_index + 1,
+                mask: MASK_WATER,
+            },
+            "CausticsMapParams::water",
+        ),
+    ] {
+        let e = workload
+            .run(
+                tracer.as_ref(),
+                &attributes,
+                &positions,
+                &normals,
+                &CausticsMapParams {
+                    water: Some(water),
+                    ..plain
+                },
+            )
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains(needle), "{e}");
+    }
+    drop((tracer, workload, attributes, buffer, small));
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
 fn mesh_all_tir_but(mesh: &RefractedMeshResult, except: usize) {
     for (i, (v, p)) in mesh.vertices.iter().zip(&mesh.positions).enumerate() {
         if i != except {
@@ -1530,6 +1925,7 @@ fn total_internal_reflection_everywhere() {
         ior: Vec3::new(0.74, 0.75, 0.76),
         mask: MASK_OBJECTS,
         flags: all_flags(),
+        water: None,
     };
     let maps = check_caustics_map(&ctx, "tir", &instances, &positions, &normals, &map);
     assert_eq!(
@@ -1588,6 +1984,7 @@ fn light_from_below_the_surface_enters_nowhere() {
             ior: Vec3::splat(1.33),
             mask: MASK_OBJECTS,
             flags: all_flags(),
+            water: None,
         };
         let maps = check_caustics_map(&ctx, name, &instances, &positions, &normals, &map);
         for records in [&maps.refracted, &maps.one_bounce, &maps.reflected] {
@@ -1635,6 +2032,7 @@ fn rays_that_miss_everything() {
         ior: Vec3::splat(1.33),
         mask: 0x4,
         flags: all_flags(),
+        water: None,
     };
     let maps = check_caustics_map(&ctx, "masked out", &instances, &positions, &normals, &map);
     let valid = positions.iter().filter(|p| p.w == 1.0).count();
@@ -1657,6 +2055,7 @@ fn one_valid_texel_and_none() {
         ior: Vec3::new(1.32, 1.33, 1.34),
         mask: MASK_OBJECTS,
         flags: all_flags(),
+        water: None,
     };
     let maps = check_caustics_map(
         &ctx,
@@ -1737,6 +2136,7 @@ fn moved_instances_move_hits_and_normals() {
             one_bounce: true,
             ..CausticsMapFlags::default()
         },
+        water: None,
     };
     let mut mesh = RefractedMesh::new(&ctx).unwrap();
     let mut maps = CausticsMapTrace::new(&ctx).unwrap();
@@ -2080,6 +2480,7 @@ fn bad_inputs_are_clear_errors() {
         ior: Vec3::splat(1.33),
         mask: MASK_OBJECTS,
         flags: CausticsMapFlags::default(),
+        water: None,
     };
     let e = message(
         maps.run(gpu.as_ref(), &attributes, &[], &[], &params)

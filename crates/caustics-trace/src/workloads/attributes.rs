@@ -58,6 +58,11 @@ pub struct SceneAttributes {
     table: Buffer,
     /// The mesh slot of each instance.
     instance_slots: Vec<MeshSlot>,
+    /// Each instance's transform, as last given.
+    transforms: Vec<Affine3A>,
+    /// Per instance, the device address of vertices that replace its mesh slot's
+    /// ([`SceneAttributes::use_vertices`]).
+    vertex_overrides: Vec<Option<u64>>,
 }
 
 impl SceneAttributes {
@@ -129,7 +134,9 @@ impl SceneAttributes {
             vertices,
             indices,
             table,
+            vertex_overrides: vec![None; instance_slots.len()],
             instance_slots,
+            transforms: Vec::new(),
         };
         let transforms: Vec<Affine3A> = instances.iter().map(|i| i.transform).collect();
         attributes.update_transforms(ctx, &transforms)?;
@@ -151,19 +158,60 @@ impl SceneAttributes {
                 ),
             });
         }
+        self.transforms = transforms.to_vec();
+        self.write_table(ctx)
+    }
+
+    /// Reads instance `instance`'s vertices from `vertices` from now on, instead of the copy
+    /// made from its mesh: for a deforming mesh whose vertices a pass rewrites every frame
+    /// (the water surface). `vertices` holds the mesh's vertices in order, 32 bytes each
+    /// (`vec4 position, vec4 normal` in the instance's object space, as
+    /// `caustics_core::water::WaterVertex`), with the mesh's triangles unchanged; it must
+    /// stay alive while shaders read the table. Waits for the upload, as
+    /// [`SceneAttributes::update_transforms`].
+    pub fn use_vertices(&mut self, ctx: &Context, instance: u32, vertices: &Buffer) -> Result<()> {
+        let Some(slot) = self.instance_slots.get(instance as usize) else {
+            return Err(WorkloadError::BadInput {
+                workload: "scene attributes",
+                problem: format!(
+                    "use_vertices names instance {instance} of {}",
+                    self.instance_slots.len()
+                ),
+            });
+        };
+        let needed = u64::from(slot.vertex_count) * 32;
+        if vertices.size() < needed {
+            return Err(WorkloadError::BadInput {
+                workload: "scene attributes",
+                problem: format!(
+                    "`{}` has {} bytes, but instance {instance}'s {} vertices need {needed}",
+                    vertices.name(),
+                    vertices.size(),
+                    slot.vertex_count
+                ),
+            });
+        }
+        self.vertex_overrides[instance as usize] = Some(vertices.device_address());
+        self.write_table(ctx)
+    }
+
+    /// Uploads the instance table from the transforms and vertex sources.
+    fn write_table(&mut self, ctx: &Context) -> Result<()> {
         let vertex_base = self.vertices.device_address();
         let index_base = self.indices.device_address();
-        let mut records: Vec<InstanceAttributes> = transforms
+        let mut records: Vec<InstanceAttributes> = self
+            .transforms
             .iter()
             .zip(&self.instance_slots)
-            .map(|(t, slot)| {
+            .zip(&self.vertex_overrides)
+            .map(|((t, slot), vertices)| {
                 // As the oracle's Placement: the inverse transpose of the linear part. A
                 // singular transform gives non-finite columns; such instances are never hit.
                 let m = t.matrix3.inverse().transpose();
                 InstanceAttributes {
                     normal_to_world: [m.x_axis, m.y_axis, m.z_axis]
                         .map(|c| glam::Vec3::from(c).extend(0.0).to_array()),
-                    vertices: vertex_base + slot.first_vertex * 32,
+                    vertices: vertices.unwrap_or(vertex_base + slot.first_vertex * 32),
                     indices: index_base + slot.first_index * 4,
                     vertex_count: slot.vertex_count,
                     triangle_count: slot.triangle_count,

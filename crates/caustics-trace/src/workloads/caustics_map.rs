@@ -19,7 +19,16 @@
 //! - `one_bounce` (flag): the hit of the ray from each refracted hit along the refracted
 //!   direction mirrored about the hit's shading normal, leaving the surface
 //!   [`secondary_ray_offset`](super::secondary_ray_offset) away; it carries its refracted
-//!   ray's transmittance, and a refracted ray that hit nothing gives [`Status::NoBounce`];
+//!   ray's transmittance, and a refracted ray that hit nothing gives [`Status::NoBounce`].
+//!   With [`CausticsMapParams::water`] the bounce rays also see the water surface, and one
+//!   that meets it from below leaves the water there: refracted out (times `1 - R`, the
+//!   channel's IOR inside and 1 outside, about the surface's shading normal at the hit) or,
+//!   under total internal reflection, mirrored back in, and traced on through `mask` (a
+//!   second meeting with the surface is not followed). The Fresnel-reflected part of a ray
+//!   that refracts out is dropped (a few percent but near the critical angle). `distance` is
+//!   then the path's length in the water (from the refracted hit to the surface, plus the
+//!   second leg when it heads down, back in), so that `exp(-sigma_t distance)` is its
+//!   extinction; without `water` it is the whole bounce ray's length;
 //! - `reflected` (flag): the hit of the light mirrored about the water normal (upward, into
 //!   the scene above the water), Fresnel reflectance per channel in `fresnel` (one ray per
 //!   texel serves every channel: the mirror direction does not depend on the IOR).
@@ -31,7 +40,9 @@
 //!
 //! Shaders: `shaders/caustics_trace/rays.comp` and `resolve.comp` (one mode per map) around
 //! each trace; debug labels "trace caustics maps" around "trace visibility" (culling), "trace
-//! refracted caustics map", "trace one-bounce caustics map", "trace reflected caustics map".
+//! refracted caustics map", "trace one-bounce caustics map" (with `water`, then "trace
+//! one-bounce rays leaving the water", every texel's ray again, null where the bounce did not
+//! meet the water), "trace reflected caustics map".
 //! Each map is traced through the same scratch of `w * h` rays, one channel at a time. CPU
 //! twin: [`caustics_map_cpu`].
 
@@ -64,6 +75,9 @@ const NAME: &str = "trace caustics maps";
 const MODE_REFRACTED: u32 = 0;
 const MODE_REFLECTED: u32 = 1;
 const MODE_BOUNCE: u32 = 2;
+const MODE_BOUNCE_EXIT: u32 = 3;
+/// rays.comp's `water_instance` when the traced scene has no water surface.
+const NO_WATER_INSTANCE: u32 = u32::MAX;
 /// rays.comp `FLAG_SHADOW_CULLING`.
 const FLAG_SHADOW_CULLING: u32 = 1;
 
@@ -91,6 +105,22 @@ pub struct CausticsMapParams {
     /// Cull mask of every ray (refracted, one-bounce, reflected, shadow).
     pub mask: u32,
     pub flags: CausticsMapFlags,
+    /// The water surface, where it is in the traced scene: one-bounce rays meet it from
+    /// below and leave the water there (see the module header). `None` traces them through
+    /// `mask` alone, as if the water were not there.
+    pub water: Option<WaterCrossing>,
+}
+
+/// The water surface as an instance of the traced scene, for the one-bounce rays that rise
+/// to it (see the module header).
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct WaterCrossing {
+    /// Its instance index in the tracer (and the scene attributes, whose shading normal at
+    /// the hit is the surface's normal there).
+    pub instance: u32,
+    /// Its ray mask bits: non-zero, and none of them in [`CausticsMapParams::mask`] (the
+    /// refracted and reflected rays start on the surface and must not meet it).
+    pub mask: u32,
 }
 
 impl CausticsMapParams {
@@ -156,7 +186,7 @@ struct RaysPush {
     count: u32,
     mask: u32,
     ior: f32,
-    pad: u32,
+    water_instance: u32,
 }
 
 #[repr(C)]
@@ -257,6 +287,19 @@ impl CausticsMapTrace {
                 ),
             });
         }
+        if let Some(water) = params.water
+            && water.instance >= inputs.attributes.instance_count()
+        {
+            return Err(WorkloadError::BadInput {
+                workload: NAME,
+                problem: format!(
+                    "the water surface is instance {} but the scene has {}; name the water's \
+                     instance in CausticsMapParams::water",
+                    water.instance,
+                    inputs.attributes.instance_count()
+                ),
+            });
+        }
         let ctx = &*self.ctx;
         let map_bytes = u64::from(channels) * u64::from(n) * RECORD_BYTES;
         self.refracted.get(ctx, map_bytes)?;
@@ -299,7 +342,8 @@ impl CausticsMapTrace {
             } else {
                 0
             };
-            let ray_push = |mode: u32, ior: f32, parents: u64| RaysPush {
+            let water_instance = params.water.map_or(NO_WATER_INSTANCE, |w| w.instance);
+            let ray_push = |mode: u32, ior: f32, parents: u64, mask: u32| RaysPush {
                 positions: inputs.positions.device_address(),
                 normals: inputs.normals.device_address(),
                 rays: rays.device_address(),
@@ -313,9 +357,9 @@ impl CausticsMapTrace {
                 },
                 light: params.light,
                 count: n,
-                mask: params.mask,
+                mask,
                 ior,
-                pad: 0,
+                water_instance,
             };
             let resolve_push = |mode: u32, records: u64, channel: u32| ResolvePush {
                 rays: rays.device_address(),
@@ -345,24 +389,37 @@ impl CausticsMapTrace {
             };
             for c in 0..channels {
                 let refracted_slice = slice(refracted, c);
+                let ior = params.ior[c as usize];
                 trace_map(
                     "trace refracted caustics map",
-                    ray_push(MODE_REFRACTED, params.ior[c as usize], 0),
+                    ray_push(MODE_REFRACTED, ior, 0, params.mask),
                     resolve_push(MODE_REFRACTED, refracted_slice, c),
                 )?;
                 if let Some(bounce) = one_bounce {
-                    // The bounce rays read this channel's refracted records and rays.
+                    // The bounce rays read this channel's refracted records and rays, and
+                    // stop at the water surface from below.
+                    let bounce_slice = slice(bounce, c);
+                    let water_mask = params.water.map_or(0, |w| w.mask);
                     trace_map(
                         "trace one-bounce caustics map",
-                        ray_push(MODE_BOUNCE, params.ior[c as usize], refracted_slice),
-                        resolve_push(MODE_BOUNCE, slice(bounce, c), c),
+                        ray_push(MODE_BOUNCE, ior, refracted_slice, params.mask | water_mask),
+                        resolve_push(MODE_BOUNCE, bounce_slice, c),
                     )?;
+                    if params.water.is_some() {
+                        // Those that met it go on, out of the water or reflected back in,
+                        // from their records and rays.
+                        trace_map(
+                            "trace one-bounce rays leaving the water",
+                            ray_push(MODE_BOUNCE_EXIT, ior, bounce_slice, params.mask),
+                            resolve_push(MODE_BOUNCE_EXIT, bounce_slice, c),
+                        )?;
+                    }
                 }
             }
             if let Some(reflected) = reflected {
                 trace_map(
                     "trace reflected caustics map",
-                    ray_push(MODE_REFLECTED, params.ior.x, 0),
+                    ray_push(MODE_REFLECTED, params.ior.x, 0, params.mask),
                     resolve_push(MODE_REFLECTED, reflected.device_address(), 0),
                 )?;
             }
@@ -446,6 +503,18 @@ fn check_params(params: &CausticsMapParams) -> Result<()> {
             ),
         });
     }
+    if let Some(water) = params.water
+        && (water.mask == 0 || water.mask & params.mask != 0)
+    {
+        return Err(WorkloadError::BadInput {
+            workload: NAME,
+            problem: format!(
+                "the water surface's mask {:#x} must be non-zero and share no bit with the \
+                 rays' mask {:#x}: the refracted and reflected rays start on the surface",
+                water.mask, params.mask
+            ),
+        });
+    }
     for c in 0..3 {
         check_ior(NAME, params.ior[c])?;
     }
@@ -505,6 +574,44 @@ fn traced(hit: Option<Hit>, fresnel: f32) -> CausticsMapHit {
     }
 }
 
+/// The one-bounce record of a bounce ray along `direction` that met the water surface from
+/// below at `water` (see the module header): refracted out of the water with `1 - R` (the
+/// channel's `ior` inside, 1 outside), or mirrored back in under total internal reflection,
+/// then traced through `mask`. Its distance is the path's length in the water: up to the
+/// surface, plus the second leg when that heads down (back into the water).
+fn leave_water(
+    scene: &CpuScene,
+    water: &Hit,
+    direction: Vec3,
+    ior: f32,
+    fresnel: f32,
+    mask: u32,
+) -> CausticsMapHit {
+    let n = water.shading_normal;
+    let (out, factor) = match refract(direction, n, ior, 1.0) {
+        Refraction::Refracted(t) => (t, 1.0 - fresnel_dielectric(direction.dot(n), ior, 1.0)),
+        Refraction::TotalInternalReflection => (reflect(direction, n), 1.0),
+    };
+    let origin = water.position;
+    let hit = scene.closest_hit(&Ray {
+        origin,
+        direction: out,
+        t_min: secondary_ray_offset(origin),
+        t_max: f32::INFINITY,
+        mask,
+    });
+    let mut record = traced(hit, fresnel * factor);
+    if record.is_hit() {
+        let in_water_after = if out.dot(n) < 0.0 {
+            record.distance
+        } else {
+            0.0
+        };
+        record.distance = water.t + in_water_after;
+    }
+    record
+}
+
 /// The CPU twin of [`CausticsMapTrace`]: the same records from the same formulas, traced by
 /// the oracle (shading normals from its hits). Texels missing from short slices count as
 /// invalid.
@@ -560,6 +667,7 @@ pub fn caustics_map_cpu(
         ..CausticsMapResult::default()
     };
     for c in 0..channels {
+        let ior = params.ior[c];
         let records = refract_channel(c);
         if params.flags.one_bounce {
             let bounce: Vec<CausticsMapHit> = records
@@ -576,9 +684,16 @@ pub fn caustics_map_cpu(
                     }
                     let origin = parent.position();
                     let direction = reflect(*incoming, parent.normal());
-                    let hit =
-                        scene.closest_hit(&ray(origin, direction, secondary_ray_offset(origin)));
-                    traced(hit, parent.fresnel)
+                    let bounce = Ray {
+                        mask: mask | params.water.map_or(0, |w| w.mask),
+                        ..ray(origin, direction, secondary_ray_offset(origin))
+                    };
+                    match (scene.closest_hit(&bounce), params.water) {
+                        (Some(h), Some(w)) if h.instance == w.instance => {
+                            leave_water(scene, &h, direction, ior, parent.fresnel, mask)
+                        }
+                        (hit, _) => traced(hit, parent.fresnel),
+                    }
                 })
                 .collect();
             result.one_bounce.extend(bounce);

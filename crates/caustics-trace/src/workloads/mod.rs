@@ -61,7 +61,7 @@ use crate::tracer::{Tracer, TracerError};
 pub use attributes::{InstanceAttributes, SceneAttributes};
 pub use caustics_map::{
     CausticsMapFlags, CausticsMapInputs, CausticsMapOutputs, CausticsMapParams, CausticsMapResult,
-    CausticsMapTrace, caustics_map_cpu,
+    CausticsMapTrace, WaterCrossing, caustics_map_cpu,
 };
 pub use refracted_mesh::{
     BounceOutputs, BounceParams, BounceResult, RefractedMesh, RefractedMeshInputs,

@@ -679,14 +679,17 @@ fn check_bounce<'a>(
     if bounce.mask == 0 {
         return Err(WorkloadError::BadInput {
             workload: NAME,
-            problem: "the one-bounce rays' cull mask (BounceParams::mask) is 0, so they would                       hit nothing; pass the object bits (and the water's)"
+            problem: "the one-bounce rays' cull mask (BounceParams::mask) is 0, so they would \
+                      hit nothing; pass the object bits (and the water's)"
                 .to_string(),
         });
     }
     let Some(attributes) = attributes else {
         return Err(WorkloadError::BadInput {
             workload: NAME,
-            problem: "the one-bounce rays need the scene attributes for the shading normals of                       the refracted hits; pass RefractedMeshInputs::attributes (or                       RefractedMesh::run's) built from the tracer's InstanceDesc list"
+            problem: "the one-bounce rays need the scene attributes for the shading normals of \
+                      the refracted hits; pass RefractedMeshInputs::attributes (or \
+                      RefractedMesh::run's) built from the tracer's InstanceDesc list"
                 .to_string(),
         });
     };
@@ -695,7 +698,8 @@ fn check_bounce<'a>(
         return Err(WorkloadError::BadInput {
             workload: NAME,
             problem: format!(
-                "the scene attributes describe {} instances but the tracer traces {traced};                  build both from the same InstanceDesc list",
+                "the scene attributes describe {} instances but the tracer traces {traced}; \
+                 build both from the same InstanceDesc list",
                 attributes.instance_count()
             ),
         });

@@ -13,7 +13,8 @@
 #      made is reported with its reason and the rest still run),
 #   6. `caustics bench`: the GPU frame at its defaults (default scene, 1920x1080, 2048^2 map,
 #      10 warm-up and 100 timed frames at 1/60 s steps; per-pass median and p95 from GPU
-#      timestamps), then traced by compute-bvh (20 frames) and from below (30 frames with
+#      timestamps), then traced by compute-bvh (20 frames), with every pixel gathered
+#      (`--gather-resolution full`, 20 frames) and from below (30 frames with
 #      the hulls, 30 with `--underwater-beams gather`, then 30 with the hulls and `[render]
 #      bounce` on, as the seed's views from below),
 # in the order 1, 5, 6, 2, 3, 4 (the benchmarks first, so a run cut short keeps them), each
@@ -36,7 +37,8 @@ gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/nu
 .device/caustics info --validate > "$out/info.txt" 2>&1
 sed -n '/^vulkan:/,$p' "$out/info.txt"
 # QUICK=1, for a call with little device time left: the trace backends at three ray counts
-# (3 runs each), then the GPU frame (30 frames; from below 20 with the hulls, 20 gathered,
+# (3 runs each), then the GPU frame (30 frames, and 10 with every pixel gathered; from below
+# 20 with the hulls, 20 gathered,
 # and 20 with bounce on), their own tables only, then stop.
 # QUICK=2, for the least device time (about 150 s): the trace backends on 100k triangles at
 # 1024^2 and 2048^2 rays (3 runs each), then the GPU frame above, below with the hulls and
@@ -55,6 +57,7 @@ if [ "${QUICK:-0}" = 1 ]; then
     timeout 100 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 256,1024,2048 \
         --repeat 3 --json "$out/bench_trace.json" 2>&1
     timeout 100 .device/caustics bench --frames 30 --warmup 5 --json "$out/bench_frame.json" 2>&1
+    timeout 60 .device/caustics bench --gather-resolution full --frames 10 --warmup 3 2>&1
     timeout 60 .device/caustics bench --camera below --frames 20 --warmup 3 --json /tmp/bench_frame_below.json 2>&1
     timeout 60 .device/caustics bench --camera below --underwater-beams gather --frames 20 --warmup 3 2>&1
     sed 's/^bounce = false/bounce = true/' crates/caustics-core/src/scene/default.toml > /tmp/bounce.toml
@@ -76,6 +79,8 @@ echo "$bench_frame"
 bench_frame_cb=$(timeout 90 .device/caustics bench --tracer compute-bvh --frames 20 --warmup 3 2>&1)
 echo "$bench_frame_cb"
 # The camera in the water: the hulls, the mirror gather and Snell's window.
+bench_frame_full=$(timeout 90 .device/caustics bench --gather-resolution full --frames 20 --warmup 3 2>&1)
+echo "$bench_frame_full"
 bench_frame_below=$(timeout 90 .device/caustics bench --camera below --frames 30 --warmup 5 --json /tmp/bench_frame_below.json 2>&1)
 echo "$bench_frame_below"
 # The same view with its volumetrics gathered in compute shaders instead of the hulls.
@@ -157,6 +162,10 @@ echo "$bench_frame_cb" | awk -F' *[|] *' '
     /^[|] pass [|]/ || /^[|]---/ {next}
     /^[|] / {printf "| bench --tracer compute-bvh (GPU frame, 20 frames): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}
     /^error/ {printf "| bench --tracer compute-bvh (GPU frame) | %s |\n", $0}'
+echo "$bench_frame_full" | awk -F' *[|] *' '
+    /^[|] pass [|]/ || /^[|]---/ {next}
+    /^[|] (beams|[*][*]total[*][*]) / {printf "| bench --gather-resolution full (GPU frame, 20 frames): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}
+    /^error/ {printf "| bench --gather-resolution full | %s |\n", $0}'
 echo "$bench_frame_below" | awk -F' *[|] *' '
     /^[|] pass [|]/ || /^[|]---/ {next}
     /^[|] / {printf "| bench --camera below (GPU frame, 30 frames): %s | median %s ms, p95 %s ms |\n", $2, $3, $4}

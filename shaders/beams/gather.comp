@@ -29,6 +29,13 @@
 // points' main one), attenuated from the eye, unweighted; with GATHER_MIRROR as well, the
 // mirror branch adds to it, so that one pass makes a camera in the water's whole layer.
 //
+// With GATHER_SPARSE (the refracted or the mirror branch alone, one channel) the pass runs
+// over one pixel per 2x2 block, pixel (2x, 2y), and writes its unweighted sum to the sample
+// buffer (GatherParams.sparse); the GATHER_FILL pass after it gives each pixel the mean of
+// the samples of the blocks around it (one, two or four, with the same weights on a pixel's
+// own and its neighbours') where each sample's branch runs like the pixel's (alike), else
+// gathers the pixel itself, and weights either by the pixel's own Fresnel factor.
+//
 // Under dispersion the host dispatches this once per channel (push constant `channel`), each
 // pass with that channel's refracted mesh, bounds, preimages and parameters (the camera ray
 // refracted with the channel's IOR, the lookup's flat-water map with the light's), and each
@@ -181,38 +188,25 @@ vec4 gather_segment(GatherParams g, vec3 start, vec3 v, float t_end) {
     return sum;
 }
 
-void main() {
-    uint i = gather_index();
-    if (i >= pc.count) {
-        return;
-    }
-    GatherParams g = pc.params.p;
+// The refracted or mirror branch of pixel i from its water point W (see the header):
+// whether the ray crossed there, the segment W + v t, t in [0, t_end], and the weight of its
+// sum; tir where total internal reflection made the mirror ray the main branch.
+struct Branch {
+    bool crossed;
+    bool tir;
+    vec3 start;
+    vec3 v;
+    float t_end;
+    vec3 weight;
+};
+
+Branch pixel_branch(GatherParams g, uint i) {
     vec4 water_hit = pc.water_hit.v[i];
     vec4 mirror = pc.water_hit.v[pc.count + i];
-    vec4 result = vec4(0.0);
     vec3 eye = g.beam.camera.xyz;
     vec3 wp = water_hit.xyz;
-    float twice = (pc.flags & BEAM_BLEND_BACK_FACES) != 0u ? 2.0 : 1.0;
     bool met_water = mirror.w == 1.0;
-    if ((pc.flags & GATHER_STRAIGHT) != 0u) {
-        // The eye ray of a camera in the water itself, from the eye to the water surface it
-        // meets from below, or to the surface it sees, attenuated from the eye.
-        uint width = g.sizes.z;
-        vec2 ndc = vec2(2.0 * (float(i % width) + 0.5) / float(width) - 1.0,
-                        1.0 - 2.0 * (float(i / width) + 0.5) / float(g.sizes.w));
-        vec3 d = normalize(g.view_forward.xyz + ndc.x * g.view_right.xyz + ndc.y * g.view_up.xyz);
-        float t_end = 1e4;
-        if (met_water) {
-            t_end = max(dot(wp - eye, d), 0.0);
-        } else {
-            vec4 surface = pc.position_depth.v[i];
-            if (surface.w > 0.5) {
-                t_end = max(dot(surface.xyz - eye, d), 0.0);
-            }
-        }
-        vec4 sum = gather_segment(g, eye, d, t_end);
-        result += vec4(sum.rgb * twice, sum.w);
-    }
+    Branch b = Branch(false, false, wp, vec3(0.0), 0.0, vec3(0.0));
     vec3 dir = normalize(wp - eye);
     // The mirror direction is dir - 2 (dir . n) n, so n is along it minus dir.
     vec3 n = normalize(mirror.xyz - dir);
@@ -226,32 +220,133 @@ void main() {
     float eta_out = mirror_branch ? 1.0 / eta : eta;
     float k = 1.0 - eta_out * eta_out * (1.0 - cos_i * cos_i);
     bool valid = met_water && cos_i > 0.0 && all(equal(isnan(n), bvec3(false)));
-    bool crossed = valid && (mirror_branch || (refracted_branch && k >= 0.0));
-    if (crossed) {
-        bool tir = k < 0.0;
-        vec3 v = mirror_branch ? normalize(mirror.xyz)
-                               : normalize(eta * dir + (eta * cos_i - sqrt(k)) * n);
-        // To the surface the pixel sees, and no deeper than the deepest beam.
+    b.crossed = valid && (mirror_branch || (refracted_branch && k >= 0.0));
+    if (!b.crossed) {
+        return b;
+    }
+    b.tir = k < 0.0;
+    b.v = mirror_branch ? normalize(mirror.xyz)
+                        : normalize(eta * dir + (eta * cos_i - sqrt(k)) * n);
+    // To the surface the pixel sees, and no deeper than the deepest beam.
+    b.t_end = 1e4;
+    if (mirror_branch) {
+        vec4 surface = pc.position_depth.v[b.tir ? i : pc.count + i];
+        if (surface.w > 0.5) {
+            b.t_end = max(dot(surface.xyz - wp, b.v), 0.0);
+        }
+    } else {
+        vec4 surface = pc.position_depth.v[i];
+        if (surface.w > 0.0 && surface.w < 1e30) {
+            b.t_end = max(dot(surface.xyz - wp, b.v), 0.0);
+        }
+    }
+    // Refracted: the Fresnel transmittance (1 - R) (n_air / n_water)^2. Mirror: R (1 under
+    // total internal reflection) and the extinction from the eye to W, which the chords
+    // (attenuated from W on) leave out.
+    b.weight = mirror_branch
+        ? (b.tir ? 1.0 : water_hit.w) * exp(-g.beam.sigma_t.rgb * length(wp - eye))
+        : vec3((1.0 - water_hit.w) * eta * eta);
+    return b;
+}
+
+// GATHER_FILL: the largest spread of the samples' sums (over the brightest) that a pixel is
+// interpolated across.
+#define SAMPLE_SPREAD 0.1
+
+// GATHER_FILL: whether the branch of a sample's pixel `o` runs like pixel i's `b` (both
+// crossed, the same side of total internal reflection, directions within 2.6 degrees, ends
+// and water points within 3 % of the path), so that its sum stands in for i's.
+bool alike(GatherParams g, Branch b, uint o) {
+    Branch c = pixel_branch(g, o);
+    float scale = 0.03 * (length(b.start - g.beam.camera.xyz) + b.t_end);
+    return c.crossed && c.tir == b.tir && dot(c.v, b.v) > 0.99
+        && abs(c.t_end - b.t_end) <= scale && distance(c.start, b.start) <= scale;
+}
+
+void main() {
+    uint i = gather_index();
+    GatherParams g = pc.params.p;
+    uint width = g.sizes.z;
+    uint height = g.sizes.w;
+    if ((pc.flags & GATHER_SPARSE) != 0u) {
+        // One sample per 2x2 block: pixel (2x, 2y)'s unweighted sum, for GATHER_FILL.
+        uint sw = g.sparse.z;
+        if (i >= sw * g.sparse.w) {
+            return;
+        }
+        uint o = min(2u * (i % sw), width - 1u) + width * min(2u * (i / sw), height - 1u);
+        Branch b = pixel_branch(g, o);
+        vec4 sum = b.crossed ? gather_segment(g, b.start, b.v, b.t_end) : vec4(0.0);
+        Vec4Rw(packUint2x32(g.sparse.xy)).v[i] = sum;
+        return;
+    }
+    if (i >= pc.count) {
+        return;
+    }
+    vec4 water_hit = pc.water_hit.v[i];
+    vec4 mirror = pc.water_hit.v[pc.count + i];
+    vec4 result = vec4(0.0);
+    vec3 eye = g.beam.camera.xyz;
+    vec3 wp = water_hit.xyz;
+    float twice = (pc.flags & BEAM_BLEND_BACK_FACES) != 0u ? 2.0 : 1.0;
+    bool met_water = mirror.w == 1.0;
+    if ((pc.flags & GATHER_STRAIGHT) != 0u) {
+        // The eye ray of a camera in the water itself, from the eye to the water surface it
+        // meets from below, or to the surface it sees, attenuated from the eye.
+        vec2 ndc = vec2(2.0 * (float(i % width) + 0.5) / float(width) - 1.0,
+                        1.0 - 2.0 * (float(i / width) + 0.5) / float(height));
+        vec3 d = normalize(g.view_forward.xyz + ndc.x * g.view_right.xyz + ndc.y * g.view_up.xyz);
         float t_end = 1e4;
-        if (mirror_branch) {
-            vec4 surface = pc.position_depth.v[tir ? i : pc.count + i];
-            if (surface.w > 0.5) {
-                t_end = max(dot(surface.xyz - wp, v), 0.0);
-            }
+        if (met_water) {
+            t_end = max(dot(wp - eye, d), 0.0);
         } else {
             vec4 surface = pc.position_depth.v[i];
-            if (surface.w > 0.0 && surface.w < 1e30) {
-                t_end = max(dot(surface.xyz - wp, v), 0.0);
+            if (surface.w > 0.5) {
+                t_end = max(dot(surface.xyz - eye, d), 0.0);
             }
         }
-        vec4 sum = gather_segment(g, wp, v, t_end);
-        // Refracted: the Fresnel transmittance (1 - R) (n_air / n_water)^2. Mirror: R (1
-        // under total internal reflection) and the extinction from the eye to W, which the
-        // chords (attenuated from W on) leave out.
-        vec3 weight = mirror_branch
-            ? (tir ? 1.0 : water_hit.w) * exp(-g.beam.sigma_t.rgb * length(wp - eye))
-            : vec3((1.0 - water_hit.w) * eta * eta);
-        result += vec4(sum.rgb * weight * twice, sum.w);
+        vec4 sum = gather_segment(g, eye, d, t_end);
+        result += vec4(sum.rgb * twice, sum.w);
+    }
+    Branch b = pixel_branch(g, i);
+    if (b.crossed) {
+        vec4 sum = vec4(0.0);
+        bool have = false;
+        if ((pc.flags & GATHER_FILL) != 0u) {
+            // The samples of the 2x2 blocks around the pixel (itself where it is one; two
+            // along an even row or column, else four), averaged where every one's branch
+            // runs like this pixel's; else (an edge) the pixel is gathered itself.
+            uint x = i % width;
+            uint y = i / width;
+            uint sw = g.sparse.z;
+            uint sh = g.sparse.w;
+            uint x0 = x / 2u;
+            uint y0 = y / 2u;
+            uint x1 = min(x0 + (x & 1u), sw - 1u);
+            uint y1 = min(y0 + (y & 1u), sh - 1u);
+            Vec4Rw samples = Vec4Rw(packUint2x32(g.sparse.xy));
+            have = true;
+            float lo = 1e38;
+            float hi = 0.0;
+            for (uint k = 0u; k < 4u && have; ++k) {
+                uint sx = (k & 1u) == 0u ? x0 : x1;
+                uint sy = (k & 2u) == 0u ? y0 : y1;
+                uint o = min(2u * sx, width - 1u) + width * min(2u * sy, height - 1u);
+                have = alike(g, b, o);
+                vec4 sample_sum = samples.v[sx + sw * sy];
+                float level = sample_sum.r + sample_sum.g + sample_sum.b;
+                lo = min(lo, level);
+                hi = max(hi, level);
+                sum += 0.25 * sample_sum;
+            }
+            // Samples that disagree by more than SAMPLE_SPREAD of the brightest: the pixel
+            // sits on a beam's edge or a shaft, and is gathered itself.
+            have = have && hi - lo <= SAMPLE_SPREAD * hi;
+        }
+        if (!have) {
+            sum = gather_segment(g, b.start, b.v, b.t_end);
+        }
+        result += vec4(sum.rgb * b.weight * twice, sum.w);
     }
     vec4 base = uint64_t(pc.base) != 0ul ? pc.base.v[i] : vec4(0.0);
     if (pc.channel < GATHER_ALL_CHANNELS) {

@@ -24,7 +24,13 @@
 // the water point or the main shade point (position_depth holds the shade points).
 #define GATHER_STRAIGHT 64u
 
-// The per-frame parameters the host writes (`GatherParams` in beam_gather.rs), 272 bytes;
+// GatherPush.flags bits of the half-resolution gather (gather.comp's header): the pass over
+// one sample pixel per 2x2 block into GatherParams.sparse's buffer, and the pass that fills
+// every pixel from those samples or gathers it where they disagree.
+#define GATHER_SPARSE 128u
+#define GATHER_FILL 256u
+
+// The per-frame parameters the host writes (`GatherParams` in beam_gather.rs), 288 bytes;
 // one per channel under dispersion (its camera and light IORs).
 struct GatherParams {
     BeamParams beam;        // light, medium; camera.xyz the eye
@@ -36,6 +42,8 @@ struct GatherParams {
     vec4 view_right;        // GATHER_STRAIGHT: pixel (x, y) looks along view_forward + u view_right
     vec4 view_up;           // + v view_up, u = 2 (x + 0.5) / w - 1, v = 1 - 2 (y + 0.5) / h
     vec4 view_forward;      // (right and up scaled by the half-angles' tangents)
+    uvec4 sparse;           // GATHER_SPARSE, GATHER_FILL: xy the sample buffer's address (low,
+                            // high word), zw the samples per row and column
 };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer GatherParamsRef {

@@ -25,7 +25,7 @@ use caustics_gpu::{ContextOptions, MemoryUsage, TraceBackend};
 use caustics_trace::TraceChoice;
 
 use crate::bench::{self, Device};
-use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use caustics_app::gpu_frame::{GatherResolution, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
 
 /// Seconds of animation time between two benchmark frames (60 frames per second).
 pub const FRAME_STEP_S: f64 = 1.0 / 60.0;
@@ -51,6 +51,7 @@ pub struct Config<'a> {
     pub warmup: u32,
     pub trace: TraceChoice,
     pub underwater_beams: UnderwaterBeams,
+    pub gather_resolution: GatherResolution,
     /// Vulkan validation on (slower; checks the frame's Vulkan use and its leaks).
     pub validate: bool,
 }
@@ -90,6 +91,7 @@ pub struct Report {
     pub trace_backend: TraceBackend,
     /// How a camera in the water's volumetrics were made (`Hulls` or `Gather`).
     pub underwater_beams: UnderwaterBeams,
+    pub gather_resolution: GatherResolution,
     pub scene: String,
     pub camera: String,
     pub width: u32,
@@ -140,6 +142,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         denoise: config.scene.render.denoise,
         trace: config.trace,
         underwater_beams: config.underwater_beams,
+        gather_resolution: config.gather_resolution,
         breakage: None,
     };
     let mut renderer = GpuRenderer::new(ctx.clone(), config.scene, &config.camera, &settings)
@@ -207,6 +210,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         device,
         trace_backend,
         underwater_beams,
+        gather_resolution: config.gather_resolution,
         scene: config.scene_name.clone(),
         camera: config.camera_name.clone(),
         width: config.width,

@@ -15,7 +15,7 @@ use caustics_core::scene::Scene;
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_trace::TraceChoice;
 
-use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use caustics_app::gpu_frame::{GatherResolution, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
 
 const FRAMES: u32 = 1000;
 /// The frame after which the allocator's state is the reference for the last one.
@@ -38,6 +38,7 @@ fn a_thousand_frames_leak_nothing_and_keep_the_allocator_steady() {
         denoise: scene.render.denoise,
         trace: TraceChoice::Auto,
         underwater_beams: UnderwaterBeams::Auto,
+        gather_resolution: GatherResolution::Half,
         breakage: None,
     };
     let mut renderer = GpuRenderer::new(ctx.clone(), &scene, &scene.camera, &settings)

@@ -145,9 +145,14 @@
 //!   `tests/volumetric.rs`) the default scene from below measures 0.033; against its
 //!   diffuse one the volumetric layer is 0.44 of the reference's, since light scattered
 //!   over the hemisphere travels much farther in the water than its mirror image.
-//! - The gather of a camera above the water runs at full resolution, undenoised: it needs
-//!   the water point of each pixel's camera ray, which only the full G-buffer through the
-//!   water has, and it is exact per pixel (no noise to blur, only the beams' edges).
+//! - The gather of a camera above the water, and the mirror gather of one in the water,
+//!   run at the full G-buffer's resolution, undenoised: they need the water point of each
+//!   pixel's camera ray, which only the full G-buffer through the water has, and they are
+//!   exact per pixel (no noise to blur, only the beams' edges). With
+//!   [`GatherResolution::Half`] (the default) they gather one pixel per 2x2 block and fill
+//!   the rest from those samples where their rays and sums agree, gathering the edges
+//!   themselves (`caustics_raster::beam_gather`, "Half resolution"); under dispersion, and
+//!   for the underwater gather of both branches, every pixel is gathered.
 //! - The half-resolution hulls are upsampled with the full G-buffer through the water as
 //!   the high guide and the straight half view as the low one: where the camera in the
 //!   water looks up through the surface the two see different surfaces and the upsample
@@ -253,6 +258,9 @@ pub struct GpuRenderSettings {
     pub trace: TraceChoice,
     /// How a camera in the water's volumetrics are made.
     pub underwater_beams: UnderwaterBeams,
+    /// At which resolution the single-branch gathers run: a camera above the water's
+    /// refracted rays, and a camera in the water's mirror branch beside the hulls.
+    pub gather_resolution: GatherResolution,
     /// A deliberate fault for the reference tests' negative controls; `None` for real use.
     #[doc(hidden)]
     pub breakage: Option<Breakage>,
@@ -284,6 +292,29 @@ impl UnderwaterBeams {
             Self::Auto => "auto",
             Self::Hulls => "hulls",
             Self::Gather => "gather",
+        }
+    }
+}
+
+/// At which resolution the gathers that follow one branch of the camera rays run
+/// (`BeamGather` with `GatherBranch::Refracted` or `GatherBranch::Mirror`, one channel).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum GatherResolution {
+    /// One pixel per 2x2 block gathered, every pixel filled from the samples around it
+    /// where their rays run like its own, and gathered itself where they do not (edges of
+    /// objects, of Snell's window, steep waves): `BeamGatherInputs::half_resolution`.
+    #[default]
+    Half,
+    /// Every pixel gathered.
+    Full,
+}
+
+impl GatherResolution {
+    /// The name `--gather-resolution` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Half => "half",
+            Self::Full => "full",
         }
     }
 }
@@ -1123,6 +1154,9 @@ struct FrameParams {
     /// candidate beams come from the water grid, which a beam off the floor does not map
     /// to).
     bounce_beams: bool,
+    /// The single-branch gathers at half resolution (`GatherResolution::Half`), where the
+    /// beams are one channel.
+    half_gather: bool,
 }
 
 impl FrameParams {
@@ -1188,6 +1222,7 @@ impl FrameParams {
             bounce_beams: scene.render.bounce
                 && gather.is_none()
                 && breakage != Some(Breakage::NoBounceBeams),
+            half_gather: settings.gather_resolution == GatherResolution::Half,
         }
     }
 }
@@ -1506,6 +1541,9 @@ impl LightingStage {
                         add_to: None,
                         camera_ior: p.beam_ior,
                         light_ior: p.beam_ior,
+                        half_resolution: p.half_gather
+                            && branch == GatherBranch::Refracted
+                            && beams.channels == 1,
                     },
                 )
                 .map_err(|e| pass_err("beams")(&e))?;
@@ -1711,6 +1749,7 @@ impl ImageStage {
                             add_to: Some(up),
                             camera_ior: p.beam_ior,
                             light_ior: p.beam_ior,
+                            half_resolution: p.half_gather && beams.channels == 1,
                         },
                     )
                     .map_err(|e| pass_err("mirror beams")(&e))?;
@@ -2120,6 +2159,7 @@ mod tests {
             denoise: true,
             trace: TraceChoice::Auto,
             underwater_beams: UnderwaterBeams::Auto,
+            gather_resolution: GatherResolution::Half,
             breakage,
         };
         let grid = water::generate(&scene.water, 0.0);

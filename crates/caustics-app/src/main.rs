@@ -72,6 +72,25 @@ enum UnderwaterArg {
     Gather,
 }
 
+/// `--gather-resolution`: at which resolution the gathers of one branch run.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum GatherResolutionArg {
+    /// One pixel per 2x2 block, the rest filled from those samples where their rays agree
+    /// and gathered themselves where they do not.
+    Half,
+    /// Every pixel gathered.
+    Full,
+}
+
+impl From<GatherResolutionArg> for gpu_frame::GatherResolution {
+    fn from(a: GatherResolutionArg) -> Self {
+        match a {
+            GatherResolutionArg::Half => Self::Half,
+            GatherResolutionArg::Full => Self::Full,
+        }
+    }
+}
+
 impl From<UnderwaterArg> for gpu_frame::UnderwaterBeams {
     fn from(a: UnderwaterArg) -> Self {
         match a {
@@ -163,6 +182,12 @@ struct RenderArgs {
     /// only; no one-bounce beams) or `auto` (hulls where the device has them).
     #[arg(long, value_enum, value_name = "HOW")]
     underwater_beams: Option<UnderwaterArg>,
+    /// GPU backend: the resolution of the volumetric gathers that follow one branch of the
+    /// camera rays (a camera above the water; the mirror image for one in the water beside
+    /// the hulls): `half` (default; one pixel per 2x2 block, the others filled from it
+    /// where their rays agree, gathered themselves at edges) or `full`.
+    #[arg(long, value_enum, value_name = "RES")]
+    gather_resolution: Option<GatherResolutionArg>,
     /// GPU backend: enable the Vulkan validation layers; any validation error or leaked
     /// allocation makes the render fail.
     #[arg(long)]
@@ -230,6 +255,10 @@ struct BenchArgs {
     /// `render --underwater-beams`.
     #[arg(long, value_enum, value_name = "HOW")]
     underwater_beams: Option<UnderwaterArg>,
+    /// GPU frame: the resolution of the gathers of one branch (half, full), as `render
+    /// --gather-resolution`.
+    #[arg(long, value_enum, value_name = "RES")]
+    gather_resolution: Option<GatherResolutionArg>,
     /// Also write the device, the driver, the settings and every row or pass as JSON to this
     /// file.
     #[arg(long, value_name = "FILE")]
@@ -358,6 +387,9 @@ fn render_gpu(
         underwater_beams: args
             .underwater_beams
             .map_or(gpu_frame::UnderwaterBeams::Auto, Into::into),
+        gather_resolution: args
+            .gather_resolution
+            .map_or(gpu_frame::GatherResolution::Half, Into::into),
         breakage: None,
     };
     let start = std::time::Instant::now();
@@ -493,6 +525,12 @@ fn render(args: RenderArgs) -> Result<()> {
         bail!(
             "--underwater-beams applies to the GPU backend (`--backend gpu`): the reference \
              renderer traces its beams as photons, so leave it out"
+        );
+    }
+    if args.backend == Backend::Reference && args.gather_resolution.is_some() {
+        bail!(
+            "--gather-resolution applies to the GPU backend (`--backend gpu`): the reference \
+             renderer has no gather pass, so leave it out"
         );
     }
     if args.backend == Backend::Reference && args.caustics_map.is_some() {
@@ -1018,6 +1056,9 @@ fn bench_frame(args: &BenchArgs) -> Result<()> {
         underwater_beams: args
             .underwater_beams
             .map_or(gpu_frame::UnderwaterBeams::Auto, Into::into),
+        gather_resolution: args
+            .gather_resolution
+            .map_or(gpu_frame::GatherResolution::Half, Into::into),
         validate: args.validate,
     };
     let report = frame_bench::run(&config)?;

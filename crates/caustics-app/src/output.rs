@@ -511,14 +511,15 @@ pub fn frame_bench_table(report: &FrameReport) -> String {
     let _ = writeln!(
         t,
         "Settings: {}x{}, caustics map {}^2, scene {}, camera {}, trace backend {}, \
-         underwater beams {}.",
+         underwater beams {}, gather resolution {}.",
         report.width,
         report.height,
         report.caustics_map,
         report.scene,
         report.camera,
         report.trace_backend,
-        report.underwater_beams.name()
+        report.underwater_beams.name(),
+        report.gather_resolution.name()
     );
     let _ = writeln!(
         t,
@@ -591,6 +592,11 @@ pub fn frame_bench_json(report: &FrameReport, command: &str) -> String {
         j,
         "    \"underwater_beams\": {},",
         json_str(report.underwater_beams.name())
+    );
+    let _ = writeln!(
+        j,
+        "    \"gather_resolution\": {},",
+        json_str(report.gather_resolution.name())
     );
     let _ = writeln!(j, "    \"frames\": {},", report.frames);
     let _ = writeln!(j, "    \"warmup_frames\": {},", report.warmup);

@@ -112,6 +112,14 @@ fn bad_arguments_exit_2() {
         &["render", "--underwater-beams", "rasterised"],
         &["--underwater-beams", "hulls", "gather"],
     );
+    expect_error(
+        &[&reference[..], &["--gather-resolution", "full"]].concat(),
+        &["--gather-resolution", "GPU backend"],
+    );
+    expect_error(
+        &["bench", "--gather-resolution", "quarter"],
+        &["--gather-resolution", "half", "full"],
+    );
     for bad in ["100", "8", "8192"] {
         expect_error(
             &["render", "--caustics-map", bad],

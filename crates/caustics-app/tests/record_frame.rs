@@ -19,7 +19,7 @@
 
 use std::sync::Arc;
 
-use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use caustics_app::gpu_frame::{GatherResolution, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
 use caustics_core::scene::{Camera, Scene};
 use caustics_gpu::testing::{assert_clean, validated_context, validated_context_with};
 use caustics_gpu::{Access, BufferBarrier, ContextOptions, MemoryLocation, vk};
@@ -41,6 +41,7 @@ fn settings(scene: &Scene) -> GpuRenderSettings {
         denoise: scene.render.denoise,
         trace: TraceChoice::Auto,
         underwater_beams: UnderwaterBeams::Auto,
+        gather_resolution: GatherResolution::Half,
         breakage: None,
     }
 }

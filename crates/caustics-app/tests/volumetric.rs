@@ -19,7 +19,7 @@
 
 mod common;
 
-use caustics_app::gpu_frame::{Breakage, FrameImages, UnderwaterBeams};
+use caustics_app::gpu_frame::{Breakage, FrameImages, GatherResolution, UnderwaterBeams};
 use caustics_core::scene::{Camera, Scene, SurfaceKind};
 use caustics_reference::{BounceLobe, Layers, RenderOptions};
 use common::*;
@@ -92,15 +92,16 @@ fn compare_underwater(
 }
 
 /// Flat water, where every beam is a prism and the gather's estimator is exact up to the
-/// midpoint rule: measured block error 0.0193 (worst 0.36, a corner block where both are
-/// near zero), image sums 0.9998 of the reference's. The tolerances leave room for the
+/// midpoint rule: measured block error 0.0192 (worst 0.36, a corner block where both are
+/// near zero), image sums 0.9994 of the reference's (0.0193 and 0.9998 with every pixel
+/// gathered, `GatherResolution::Full`). The tolerances leave room for the
 /// reference's noise (0.014-0.024) and no more.
 const FLAT_TOLERANCE: f32 = 0.05;
 const FLAT_SUM_TOLERANCE: f32 = 0.02;
 
-/// The default FFT ocean: measured 0.0199 (worst block 0.20, at the pool's corners where
-/// the reference's fluence grid blurs the walls' shadow edges), image sums 1.016 of the
-/// reference's; beam foci are capped at `MAX_COMPRESSION` (16; with 4, 0.0185 and 1.003),
+/// The default FFT ocean: measured 0.0197 (worst block 0.20, at the pool's corners where
+/// the reference's fluence grid blurs the walls' shadow edges), image sums 1.012 of the
+/// reference's (0.0199 and 1.016 with every pixel gathered); beam foci are capped at `MAX_COMPRESSION` (16; with 4, 0.0185 and 1.003),
 /// the reference spreads them over its grid cells. Before the gather (straight rays, no Fresnel weight, air attenuating) it
 /// measured 0.45; while the gather clipped the pieces of beams cut at their foci by planes
 /// (which overlapped), 0.0288 and sums 1.036. The negative controls measure: straight
@@ -351,4 +352,55 @@ fn the_compute_gather_of_a_camera_in_the_water_matches_the_reference() {
         "the gather without its mirror branch went unnoticed: volumetric {without} (sum ratio \
          {without_ratio}) is within {MIRROR_TOLERANCE}"
     );
+}
+
+/// The half-resolution gathers (`GatherResolution::Half`, the default: one pixel per 2x2
+/// block gathered, the others filled from those samples where their rays run alike and
+/// their sums agree, and gathered themselves where not) against every pixel gathered
+/// (`Full`), GPU against GPU: the default ocean from above (the refracted branch), the mirror
+/// view and the default scene from below (the mirror branch beside the hulls). Measured
+/// (8x8-block mean relative error of the volumetric layer): above 0.0030 (worst block
+/// 0.027), mirror view 0.00002 (0.0003), default below 0.0001 (0.001). Without the test of
+/// the samples' spread, from above 0.0082 (worst 0.11): the camera rays through the waves
+/// cross the light shafts within a pixel or two at this size. The bound is a third of the
+/// reference's own seed-to-seed noise (0.014-0.024), so that the half resolution adds
+/// little that the reference checks could see; that the two differ at all shows the
+/// samples were used.
+const HALF_TOLERANCE: f32 = 0.005;
+
+#[test]
+fn half_resolution_gathers_match_the_full_ones() {
+    let views = [
+        ("above", above(false)),
+        ("mirror view", mirror_view()),
+        ("default below", {
+            let mut scene = load_scene("default");
+            scene.render.denoise = false;
+            let camera = camera(&scene, "below");
+            (scene, camera)
+        }),
+    ];
+    for (name, (scene, camera)) in views {
+        let render = |resolution| {
+            render_gpu_with(&scene, &camera, MAP, None, &[], |s| {
+                s.gather_resolution = resolution;
+            })
+            .expect("the GPU frame renders")
+            .images
+            .volumetric
+        };
+        let full = render(GatherResolution::Full);
+        let half = render(GatherResolution::Half);
+        let error = block_error(&half, &full, &vec![true; (WIDTH * HEIGHT) as usize]);
+        eprintln!("{name}: half against full resolution {error}");
+        assert!(
+            half.pixels != full.pixels,
+            "{name}: the samples went unused"
+        );
+        assert!(
+            error.mean <= HALF_TOLERANCE,
+            "{name}: the half-resolution gather is {error} off the full one (tolerance \
+             {HALF_TOLERANCE})"
+        );
+    }
 }

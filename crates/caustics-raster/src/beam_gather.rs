@@ -52,6 +52,23 @@
 //! branches (the reference's reflected view of the water from above sees no medium). The
 //! surface the pixel sees ends the ray, so beams behind objects do not count.
 //!
+//! Half resolution ([`BeamGatherInputs::half_resolution`], for the refracted and the mirror
+//! branch of one channel): a first pass gathers one pixel per 2x2 block, pixel (2x, 2y),
+//! into a sample buffer, without its Fresnel weight; a second gives every pixel the mean of
+//! the samples of the blocks around it (itself where it is one; two along an even row or
+//! column; else four) where each sample's ray runs like the pixel's (both meet the water,
+//! the same side of total internal reflection, directions within 8 degrees, water points
+//! and ends within 3 % of the path) and the samples' sums lie within 10 % of the brightest,
+//! times the pixel's own weight; elsewhere (edges of objects and of Snell's window, the
+//! shafts that rays through the waves cross within a pixel or two) it gathers the pixel
+//! itself. So edges stay exact and smooth regions cost a quarter. Measured against every
+//! pixel gathered (`tests/volumetric.rs`, 128x72): the default ocean from above 0.0030
+//! block error, the views from below under 0.0002. On lavapipe the pass from above took
+//! 2391 ms at 960x540 and 1618 ms at half resolution (`caustics bench --width 960 --height
+//! 540 --caustics-map 512 --frames 2 --warmup 1 --gather-resolution full|half`); at 320x180,
+//! where most pixels sit on an edge, it saves little (355 against 307 ms), and the mirror
+//! gather from below there nothing (961 against 924 ms); the gain grows with the image.
+//!
 //! Dispersion ([`BeamInputs::channels`] = 3, step 1 refracted per RGB channel): the bounds
 //! and the gather run once per channel, each from its channel's refracted mesh, with its
 //! own bounds, preimages and parameters (the lookup's flat-water map refracted with the
@@ -203,6 +220,11 @@ pub struct BeamGatherInputs<'a> {
     /// The IORs step 1 refracted the light with per channel (x alone for one channel), for
     /// the flat-water map of the lookup.
     pub light_ior: Vec3,
+    /// Gather one pixel per 2x2 block, and fill each pixel from the samples around it where
+    /// their rays run like its own, gathering it itself elsewhere (the module header,
+    /// "Half resolution"). For [`GatherBranch::Refracted`] and [`GatherBranch::Mirror`]
+    /// with one channel; an error otherwise.
+    pub half_resolution: bool,
 }
 
 /// The pass's results, valid once the recording ran.
@@ -227,6 +249,8 @@ struct GatherParams {
     view_right: [f32; 4],
     view_up: [f32; 4],
     view_forward: [f32; 4],
+    /// The half-resolution passes' sample buffer (address as two words) and its size.
+    sparse: [u32; 4],
 }
 
 /// `GatherPush` of `shaders/common/beam_gather.glsl`.
@@ -260,11 +284,14 @@ const ALL_CHANNELS: u32 = 3;
 const MIRROR: u32 = 16;
 /// `GATHER_STRAIGHT` of `beam_gather.glsl` (a flags bit).
 const STRAIGHT: u32 = 64;
+/// `GATHER_SPARSE` and `GATHER_FILL` of `beam_gather.glsl` (flags bits).
+const SPARSE: u32 = 128;
+const FILL: u32 = 256;
 /// Bytes of one channel's bounds (`uint[2]`).
 const BOUNDS_BYTES: u64 = 8;
 
 const _: () = {
-    assert!(size_of::<GatherParams>() == 272);
+    assert!(size_of::<GatherParams>() == 288);
     // The most push-constant bytes every Vulkan device offers.
     assert!(size_of::<GatherPush>() == 128);
 };
@@ -284,6 +311,9 @@ pub struct BeamGather {
     /// Per water triangle and channel, the box of its beam's preimage (`vec4`: lo, hi), grown
     /// likewise.
     boxes: Option<Buffer>,
+    /// [`BeamGatherInputs::half_resolution`]'s samples (`vec4` per 2x2 block), made on first
+    /// use.
+    samples: Option<Buffer>,
     settings: BeamSettings,
 }
 
@@ -348,6 +378,7 @@ impl BeamGather {
             radiance: buffer(u64::from(w) * u64::from(h) * 16, "beam gather radiance")?,
             preimages: None,
             boxes: None,
+            samples: None,
             settings: *settings,
             ctx: ctx.clone(),
         })
@@ -442,6 +473,30 @@ impl BeamGather {
                 )));
             }
         }
+        let (sample_w, sample_h) = (s.width.div_ceil(2), s.height.div_ceil(2));
+        if inputs.half_resolution {
+            let single = matches!(
+                inputs.branch,
+                GatherBranch::Refracted | GatherBranch::Mirror
+            );
+            if !single || b.channels != 1 {
+                return Err(BeamError::BadInput(format!(
+                    "the half-resolution gather follows one branch of one channel; this is \
+                     {:?} with {} channels",
+                    inputs.branch, b.channels
+                )));
+            }
+            if self.samples.is_none() {
+                self.samples = Some(self.ctx.create_buffer(
+                    u64::from(sample_w) * u64::from(sample_h) * 16,
+                    vk::BufferUsageFlags::STORAGE_BUFFER
+                        | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
+                    MemoryLocation::GpuOnly,
+                    "beam gather half-resolution samples",
+                )?);
+            }
+        }
+        let sample_address = self.samples.as_ref().map_or(0, |b| b.device_address());
         let preimage_bytes = u64::from(b.channels) * u64::from(b.vertex_count) * 16;
         if self
             .preimages
@@ -483,6 +538,12 @@ impl BeamGather {
                 view_right: view[0],
                 view_up: view[1],
                 view_forward: view[2],
+                sparse: [
+                    sample_address as u32,
+                    (sample_address >> 32) as u32,
+                    sample_w,
+                    sample_h,
+                ],
             })
             .collect();
         let flags = if s.ignore_compression {
@@ -603,10 +664,27 @@ impl BeamGather {
                 })
             })
             .and_then(|()| {
+                if !inputs.half_resolution {
+                    return Ok(());
+                }
+                shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+                let push = GatherPush {
+                    flags: flags | SPARSE,
+                    ..base
+                };
+                self.gather
+                    .dispatch(cmd, &push, dispatch_grid(sample_w * sample_h))
+            })
+            .and_then(|()| {
+                let fill = if inputs.half_resolution { FILL } else { 0 };
                 (0..channels).try_for_each(|c| {
                     shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
-                    self.gather
-                        .dispatch(cmd, &channel_push(c), dispatch_grid(count))
+                    let push = channel_push(c);
+                    let push = GatherPush {
+                        flags: push.flags | fill,
+                        ..push
+                    };
+                    self.gather.dispatch(cmd, &push, dispatch_grid(count))
                 })
             });
         shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);

@@ -9,8 +9,8 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use caustics_app::gpu_frame::{
-    Breakage, FrameImages, GpuFrameError, GpuRenderSettings, GpuRenderer, Intermediate,
-    UnderwaterBeams,
+    Breakage, FrameImages, GatherResolution, GpuFrameError, GpuRenderSettings, GpuRenderer,
+    Intermediate, UnderwaterBeams,
 };
 use caustics_core::image::ImageRgb;
 use caustics_core::scene::{self, Camera, Scene};
@@ -99,17 +99,33 @@ pub fn render_gpu_underwater(
     capture: &[Intermediate],
     underwater: UnderwaterBeams,
 ) -> Result<GpuFrame, GpuFrameError> {
+    render_gpu_with(scene, camera, map, breakage, capture, |s| {
+        s.underwater_beams = underwater;
+    })
+}
+
+/// [`render_gpu_as_given`] with the renderer's settings changed by `adjust` first.
+pub fn render_gpu_with(
+    scene: &Scene,
+    camera: &Camera,
+    map: u32,
+    breakage: Option<Breakage>,
+    capture: &[Intermediate],
+    adjust: impl FnOnce(&mut GpuRenderSettings),
+) -> Result<GpuFrame, GpuFrameError> {
     let ctx = Arc::new(validated_context());
-    let settings = GpuRenderSettings {
+    let mut settings = GpuRenderSettings {
         width: WIDTH,
         height: HEIGHT,
         caustics_map: map,
         max_tessellation: scene.render.max_tessellation,
         denoise: scene.render.denoise,
         trace: TraceChoice::Auto,
-        underwater_beams: underwater,
+        underwater_beams: UnderwaterBeams::Auto,
+        gather_resolution: GatherResolution::Half,
         breakage,
     };
+    adjust(&mut settings);
     let result = (|| {
         let mut renderer = GpuRenderer::new(ctx.clone(), scene, camera, &settings)?;
         let images = renderer.render_frame(0.0)?;

@@ -290,18 +290,10 @@ fn run(
     }
 }
 
-/// Where the ray from the spot that refracts into the floor at horizontal distance `rho`
-/// from the axis meets the water: its incidence angle, by bisection on
-/// `rho(theta_i) = h tan(theta_i) + d tan(theta_t)`, which grows with theta_i.
-fn incidence_for(rho: f64) -> f64 {
-    let (h, d) = ((SPOT_Y - WATER_Y) as f64, WATER_Y as f64);
-    incidence_along(rho, h, d)
-}
-
 /// The incidence angle at the water of the spot's ray that reaches horizontal distance `rho`
-/// from the axis after `air` metres of height in air and `water` in the water (both legs
-/// of a path summed), by bisection on `rho(theta_i) = air tan(theta_i) + water
-/// tan(theta_t)`.
+/// from the axis after `air` metres of height in air and `water` in the water (each summed
+/// over the path's legs), by bisection on `rho(theta_i) = air tan(theta_i) + water
+/// tan(theta_t)`, which grows with theta_i.
 fn incidence_along(rho: f64, air: f64, water: f64) -> f64 {
     let n = N_WATER as f64;
     let rho_of = |ti: f64| {
@@ -320,56 +312,85 @@ fn incidence_along(rho: f64, air: f64, water: f64) -> f64 {
     0.5 * (lo + hi)
 }
 
-/// Floor irradiance at horizontal distance `rho` from the axis: the spot's flux
-/// `I T sin(theta_i) dtheta_i dphi` lands on `rho drho dphi`, so
-/// `E = I T(theta_i) exp(-sigma_t l) sin(theta_i) / (rho drho/dtheta_i)`, with
-/// `drho/dtheta_i = h / cos^2(theta_i) + d / cos^2(theta_t) * cos(theta_i) / (n cos(theta_t))`
-/// and `l = d / cos(theta_t)` the path in the water.
-fn analytic_floor(rho: f64) -> [f64; 3] {
-    let (h, d, n) = ((SPOT_Y - WATER_Y) as f64, WATER_Y as f64, N_WATER as f64);
-    let ti = incidence_for(rho);
+/// Irradiance on a horizontal plane at horizontal distance `rho` from the axis, of the
+/// spot's light that crossed `air` metres of height in air and `water` in the water (as
+/// [`incidence_along`]) with the factor `factor(theta_i, theta_t)` (Fresnel, albedo): the
+/// flux `I sin(theta_i) dtheta_i dphi` lands on `rho drho dphi`, so
+/// `E = I factor exp(-sigma_t l) sin(theta_i) / (rho drho/dtheta_i)`, with
+/// `drho/dtheta_i = air / cos^2(theta_i) + water / cos^2(theta_t) * cos(theta_i) /
+/// (n cos(theta_t))` and `l = water / cos(theta_t)` the path in the water.
+fn point_source(rho: f64, air: f64, water: f64, factor: impl Fn(f64, f64) -> f64) -> [f64; 3] {
+    let n = N_WATER as f64;
+    let ti = incidence_along(rho, air, water);
     let tt = (ti.sin() / n).asin();
-    let drho = h / ti.cos().powi(2) + d / tt.cos().powi(2) * ti.cos() / (n * tt.cos());
-    let t = 1.0 - fresnel_dielectric(ti.cos() as f32, 1.0, N_WATER) as f64;
-    let l = d / tt.cos();
+    let drho = air / ti.cos().powi(2) + water / tt.cos().powi(2) * ti.cos() / (n * tt.cos());
+    let l = water / tt.cos();
     let geometry = if rho > 1e-9 {
         ti.sin() / (rho * drho)
     } else {
         // On the axis sin(theta_i) / rho -> 1 / drho/dtheta_i at 0.
         1.0 / (drho * drho)
     };
-    [0, 1, 2].map(|c| I[c] as f64 * t * (-(SIGMA_T[c] as f64) * l).exp() * geometry)
+    let f = factor(ti, tt);
+    [0, 1, 2].map(|c| I[c] as f64 * f * (-(SIGMA_T[c] as f64) * l).exp() * geometry)
+}
+
+/// The Fresnel transmittance into the water at incidence `ti`.
+fn t_in(ti: f64) -> f64 {
+    1.0 - fresnel_dielectric(ti.cos() as f32, 1.0, N_WATER) as f64
+}
+
+/// Floor irradiance at horizontal distance `rho` from the axis: the spot's light refracted
+/// into the water, `T(theta_i)` of it, over the depth.
+fn analytic_floor(rho: f64) -> [f64; 3] {
+    let (h, d) = ((SPOT_Y - WATER_Y) as f64, WATER_Y as f64);
+    point_source(rho, h, d, |ti, _| t_in(ti))
 }
 
 /// Ceiling irradiance of the one-bounce light at horizontal distance `rho` from the axis:
 /// the spot's ray refracts into the water, meets the floor, leaves it mirrored (the seed's
 /// one-bounce map: a flat floor sends it up at theta_t), refracts out at theta_i and rises
-/// to the ceiling, so `rho = (h + c) tan(theta_i) + 2 d tan(theta_t)` with h the spot's
-/// height over the water, c the ceiling's and d the depth, and, as for the floor,
-/// `E = I T_in T_out a exp(-sigma_t 2 d / cos(theta_t)) sin(theta_i) / (rho drho/dtheta_i)`,
-/// `T_out = T_in` by reciprocity and a the floor's albedo.
+/// to the ceiling: through the spot's height h over the water and the ceiling's c in air,
+/// twice the depth d in the water, times `T_in T_out a` (`T_out = T_in` by reciprocity, a
+/// the floor's albedo).
 fn analytic_bounce_ceiling(rho: f64) -> [f64; 3] {
     let air = (SPOT_Y - WATER_Y + CEILING_Y - WATER_Y) as f64;
-    let (d, n) = (WATER_Y as f64, N_WATER as f64);
-    let ti = incidence_along(rho, air, 2.0 * d);
-    let tt = (ti.sin() / n).asin();
-    let drho = air / ti.cos().powi(2) + 2.0 * d / tt.cos().powi(2) * ti.cos() / (n * tt.cos());
-    let t_in = 1.0 - fresnel_dielectric(ti.cos() as f32, 1.0, N_WATER) as f64;
-    let t_out = 1.0 - fresnel_dielectric(tt.cos() as f32, N_WATER, 1.0) as f64;
-    let l = 2.0 * d / tt.cos();
-    let geometry = if rho > 1e-9 {
-        ti.sin() / (rho * drho)
-    } else {
-        1.0 / (drho * drho)
-    };
-    [0, 1, 2].map(|c| {
-        I[c] as f64
-            * t_in
-            * t_out
-            * FLOOR_ALBEDO as f64
-            * (-(SIGMA_T[c] as f64) * l).exp()
-            * geometry
+    point_source(rho, air, 2.0 * WATER_Y as f64, |ti, tt| {
+        let t_out = 1.0 - fresnel_dielectric(tt.cos() as f32, N_WATER, 1.0) as f64;
+        t_in(ti) * t_out * FLOOR_ALBEDO as f64
     })
+}
+
+/// The splatted irradiance over the view of `basis` on the plane y = `plane_y` against
+/// `analytic` (of the horizontal distance from the axis): the ratio minus one over the
+/// whole view (channels summed) and the worst of the 4x4 blocks of 8x8 pixels (red).
+fn against_analytic(
+    r: &Run,
+    basis: &CameraBasis,
+    plane_y: f32,
+    analytic: impl Fn(f64) -> [f64; 3],
+) -> (f64, f64) {
+    let mut blocks = [[0.0f64; 2]; 16];
+    let mut all = [0.0f64; 2];
+    for y in 0..H {
+        for x in 0..W {
+            let p = pixel_point(basis, x, y, plane_y);
+            let want = analytic(Vec2::new(p.x, p.z).length() as f64);
+            let got = r.irradiance[(x + W * y) as usize];
+            // Every channel carries its own extinction; the red one is compared per block, the
+            // three channels' means over the view.
+            let b = &mut blocks[((x / 8) + 4 * (y / 8)) as usize];
+            b[0] += got.x as f64;
+            b[1] += want[0];
+            all[0] += got.x as f64 + got.y as f64 + got.z as f64;
+            all[1] += want[0] + want[1] + want[2];
+        }
+    }
+    let worst_block = blocks
+        .iter()
+        .map(|b| (b[0] / b[1] - 1.0).abs())
+        .fold(0.0, f64::max);
+    (all[0] / all[1] - 1.0, worst_block)
 }
 
 /// Where pixel (x, y)'s centre ray meets the plane y = `plane_y`.
@@ -393,29 +414,7 @@ fn spot_floor_irradiance_matches_the_point_source_through_flat_water() {
         "every pixel sees the floor"
     );
     let basis = floor_camera().basis(W, H).unwrap();
-    // Ratios of splatted to analytic irradiance over the whole view and over 4x4 blocks of
-    // 8x8 pixels.
-    let mut blocks = [[0.0f64; 2]; 16];
-    let mut all = [0.0f64; 2];
-    for y in 0..H {
-        for x in 0..W {
-            let p = pixel_point(&basis, x, y, 0.0);
-            let want = analytic_floor(Vec2::new(p.x, p.z).length() as f64);
-            let got = r.irradiance[(x + W * y) as usize];
-            // Every channel carries its own extinction; the red one is compared per block, the
-            // three channels' means below.
-            let b = &mut blocks[((x / 8) + 4 * (y / 8)) as usize];
-            b[0] += got.x as f64;
-            b[1] += want[0];
-            all[0] += got.x as f64 + got.y as f64 + got.z as f64;
-            all[1] += want[0] + want[1] + want[2];
-        }
-    }
-    let whole = all[0] / all[1] - 1.0;
-    let worst_block = blocks
-        .iter()
-        .map(|b| (b[0] / b[1] - 1.0).abs())
-        .fold(0.0, f64::max);
+    let (whole, worst_block) = against_analytic(&r, &basis, 0.0, analytic_floor);
     eprintln!(
         "spot floor irradiance: whole view {whole:+.5}, worst 8x8 block {worst_block:.5} \
          (1024^2 map)"
@@ -613,25 +612,7 @@ fn bounce_light_leaves_the_water_onto_the_ceiling_as_the_point_source_predicts()
         Accumulation::Float,
     );
     let basis = ceiling_camera().basis(W, H).unwrap();
-    let mut blocks = [[0.0f64; 2]; 16];
-    let mut all = [0.0f64; 2];
-    for y in 0..H {
-        for x in 0..W {
-            let p = pixel_point(&basis, x, y, CEILING_Y);
-            let want = analytic_bounce_ceiling(Vec2::new(p.x, p.z).length() as f64);
-            let got = r.irradiance[(x + W * y) as usize];
-            let b = &mut blocks[((x / 8) + 4 * (y / 8)) as usize];
-            b[0] += got.x as f64;
-            b[1] += want[0];
-            all[0] += got.x as f64 + got.y as f64 + got.z as f64;
-            all[1] += want[0] + want[1] + want[2];
-        }
-    }
-    let whole = all[0] / all[1] - 1.0;
-    let worst_block = blocks
-        .iter()
-        .map(|b| (b[0] / b[1] - 1.0).abs())
-        .fold(0.0, f64::max);
+    let (whole, worst_block) = against_analytic(&r, &basis, CEILING_Y, analytic_bounce_ceiling);
     eprintln!(
         "one-bounce ceiling irradiance: whole view {whole:+.5}, worst 8x8 block \
          {worst_block:.5} (1024^2 map)"

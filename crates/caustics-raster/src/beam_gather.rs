@@ -63,11 +63,11 @@
 //! shafts that rays through the waves cross within a pixel or two) it gathers the pixel
 //! itself. So edges stay exact and smooth regions cost a quarter. Measured against every
 //! pixel gathered (`tests/volumetric.rs`, 128x72): the default ocean from above 0.0030
-//! block error, the views from below under 0.0002. On lavapipe the pass from above took
-//! 2391 ms at 960x540 and 1618 ms at half resolution (`caustics bench --width 960 --height
-//! 540 --caustics-map 512 --frames 2 --warmup 1 --gather-resolution full|half`); at 320x180,
-//! where most pixels sit on an edge, it saves little (355 against 307 ms), and the mirror
-//! gather from below there nothing (961 against 924 ms); the gain grows with the image.
+//! block error, the views from below under 0.0002. Cost on lavapipe (`caustics bench
+//! --caustics-map 512 --gather-resolution full|half`, `BENCHMARKS.md`): from above at
+//! 1920x1080 8.19 s against 4.16 s, at 960x540 2.15 against 1.58 s; the mirror gather from
+//! below at 960x540 7.99 against 3.96 s; at 320x180, where most pixels sit on an edge,
+//! the same either way. The gain grows with the image.
 //!
 //! Dispersion ([`BeamInputs::channels`] = 3, step 1 refracted per RGB channel): the bounds
 //! and the gather run once per channel, each from its channel's refracted mesh, with its

@@ -29,12 +29,14 @@
 // points' main one), attenuated from the eye, unweighted; with GATHER_MIRROR as well, the
 // mirror branch adds to it, so that one pass makes a camera in the water's whole layer.
 //
-// With GATHER_SPARSE (the refracted or the mirror branch alone, one channel) the pass runs
+// With GATHER_SPARSE (the refracted or the mirror branch alone) the pass runs
 // over one pixel per 2x2 block, pixel (2x, 2y), and writes its unweighted sum to the sample
 // buffer (GatherParams.sparse); the GATHER_FILL pass after it gives each pixel the mean of
 // the samples of the blocks around it (one, two or four, with the same weights on a pixel's
 // own and its neighbours') where each sample's branch runs like the pixel's (alike), else
-// gathers the pixel itself, and weights either by the pixel's own Fresnel factor.
+// gathers the pixel itself, and weights either by the pixel's own Fresnel factor. Under
+// dispersion each channel's pass has its own sparse pass before it, and the spread is that
+// channel's.
 //
 // Under dispersion the host dispatches this once per channel (push constant `channel`), each
 // pass with that channel's refracted mesh, bounds, preimages and parameters (the camera ray
@@ -334,7 +336,10 @@ void main() {
                 uint o = min(2u * sx, width - 1u) + width * min(2u * sy, height - 1u);
                 have = alike(g, b, o);
                 vec4 sample_sum = samples.v[sx + sw * sy];
-                float level = sample_sum.r + sample_sum.g + sample_sum.b;
+                // A pass of one channel keeps only that channel of its sums.
+                float level = pc.channel < GATHER_ALL_CHANNELS
+                    ? sample_sum[pc.channel]
+                    : sample_sum.r + sample_sum.g + sample_sum.b;
                 lo = min(lo, level);
                 hi = max(hi, level);
                 sum += 0.25 * sample_sum;

@@ -151,8 +151,8 @@
 //!   exact per pixel (no noise to blur, only the beams' edges). With
 //!   [`GatherResolution::Half`] (the default) they gather one pixel per 2x2 block and fill
 //!   the rest from those samples where their rays and sums agree, gathering the edges
-//!   themselves (`caustics_raster::beam_gather`, "Half resolution"); under dispersion, and
-//!   for the underwater gather of both branches, every pixel is gathered.
+//!   themselves (`caustics_raster::beam_gather`, "Half resolution"); the underwater gather
+//!   of both branches gathers every pixel.
 //! - The half-resolution hulls are upsampled with the full G-buffer through the water as
 //!   the high guide and the straight half view as the low one: where the camera in the
 //!   water looks up through the surface the two see different surfaces and the upsample
@@ -297,7 +297,7 @@ impl UnderwaterBeams {
 }
 
 /// At which resolution the gathers that follow one branch of the camera rays run
-/// (`BeamGather` with `GatherBranch::Refracted` or `GatherBranch::Mirror`, one channel).
+/// (`BeamGather` with `GatherBranch::Refracted` or `GatherBranch::Mirror`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum GatherResolution {
     /// One pixel per 2x2 block gathered, every pixel filled from the samples around it
@@ -1154,8 +1154,7 @@ struct FrameParams {
     /// candidate beams come from the water grid, which a beam off the floor does not map
     /// to).
     bounce_beams: bool,
-    /// The single-branch gathers at half resolution (`GatherResolution::Half`), where the
-    /// beams are one channel.
+    /// The single-branch gathers at half resolution (`GatherResolution::Half`).
     half_gather: bool,
 }
 
@@ -1541,9 +1540,7 @@ impl LightingStage {
                         add_to: None,
                         camera_ior: p.beam_ior,
                         light_ior: p.beam_ior,
-                        half_resolution: p.half_gather
-                            && branch == GatherBranch::Refracted
-                            && beams.channels == 1,
+                        half_resolution: p.half_gather && branch == GatherBranch::Refracted,
                     },
                 )
                 .map_err(|e| pass_err("beams")(&e))?;
@@ -1749,7 +1746,7 @@ impl ImageStage {
                             add_to: Some(up),
                             camera_ior: p.beam_ior,
                             light_ior: p.beam_ior,
-                            half_resolution: p.half_gather && beams.channels == 1,
+                            half_resolution: p.half_gather,
                         },
                     )
                     .map_err(|e| pass_err("mirror beams")(&e))?;

@@ -358,9 +358,11 @@ fn the_compute_gather_of_a_camera_in_the_water_matches_the_reference() {
 /// block gathered, the others filled from those samples where their rays run alike and
 /// their sums agree, and gathered themselves where not) against every pixel gathered
 /// (`Full`), GPU against GPU: the default ocean from above (the refracted branch), the mirror
-/// view and the default scene from below (the mirror branch beside the hulls). Measured
+/// view and the default scene from below (the mirror branch beside the hulls), and the
+/// dispersion scene from above (one pass per channel, each with its own samples). Measured
 /// (8x8-block mean relative error of the volumetric layer): above 0.0030 (worst block
-/// 0.027), mirror view 0.00002 (0.0003), default below 0.0001 (0.001). Without the test of
+/// 0.027), mirror view 0.00002 (0.0003), default below 0.0001 (0.001), dispersion above
+/// 0.0015 (0.021). Without the test of
 /// the samples' spread, from above 0.0082 (worst 0.11): the camera rays through the waves
 /// cross the light shafts within a pixel or two at this size. The bound is a third of the
 /// reference's own seed-to-seed noise (0.014-0.024), so that the half resolution adds
@@ -377,6 +379,12 @@ fn half_resolution_gathers_match_the_full_ones() {
             let mut scene = load_scene("default");
             scene.render.denoise = false;
             let camera = camera(&scene, "below");
+            (scene, camera)
+        }),
+        ("dispersion above", {
+            let mut scene = load_scene("dispersion");
+            scene.render.denoise = false;
+            let camera = camera(&scene, "above");
             (scene, camera)
         }),
     ];

@@ -53,7 +53,8 @@
 //! surface the pixel sees ends the ray, so beams behind objects do not count.
 //!
 //! Half resolution ([`BeamGatherInputs::half_resolution`], for the refracted and the mirror
-//! branch of one channel): a first pass gathers one pixel per 2x2 block, pixel (2x, 2y),
+//! branch; under dispersion per channel, each channel's samples before its pass): a first
+//! pass gathers one pixel per 2x2 block, pixel (2x, 2y),
 //! into a sample buffer, without its Fresnel weight; a second gives every pixel the mean of
 //! the samples of the blocks around it (itself where it is one; two along an even row or
 //! column; else four) where each sample's ray runs like the pixel's (both meet the water,
@@ -222,8 +223,8 @@ pub struct BeamGatherInputs<'a> {
     pub light_ior: Vec3,
     /// Gather one pixel per 2x2 block, and fill each pixel from the samples around it where
     /// their rays run like its own, gathering it itself elsewhere (the module header,
-    /// "Half resolution"). For [`GatherBranch::Refracted`] and [`GatherBranch::Mirror`]
-    /// with one channel; an error otherwise.
+    /// "Half resolution"). For [`GatherBranch::Refracted`] and [`GatherBranch::Mirror`];
+    /// an error for [`GatherBranch::Underwater`].
     pub half_resolution: bool,
 }
 
@@ -479,11 +480,11 @@ impl BeamGather {
                 inputs.branch,
                 GatherBranch::Refracted | GatherBranch::Mirror
             );
-            if !single || b.channels != 1 {
+            if !single {
                 return Err(BeamError::BadInput(format!(
-                    "the half-resolution gather follows one branch of one channel; this is \
-                     {:?} with {} channels",
-                    inputs.branch, b.channels
+                    "the half-resolution gather follows one branch (refracted or mirror); \
+                     this is {:?}",
+                    inputs.branch
                 )));
             }
             if self.samples.is_none() {
@@ -664,24 +665,23 @@ impl BeamGather {
                 })
             })
             .and_then(|()| {
-                if !inputs.half_resolution {
-                    return Ok(());
-                }
-                shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
-                let push = GatherPush {
-                    flags: flags | SPARSE,
-                    ..base
-                };
-                self.gather
-                    .dispatch(cmd, &push, dispatch_grid(sample_w * sample_h))
-            })
-            .and_then(|()| {
-                let fill = if inputs.half_resolution { FILL } else { 0 };
                 (0..channels).try_for_each(|c| {
-                    shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
                     let push = channel_push(c);
+                    if inputs.half_resolution {
+                        // This channel's samples, then its pass filling from them (the
+                        // next channel's samples overwrite them after it).
+                        shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+                        let sparse = GatherPush {
+                            flags: flags | SPARSE,
+                            ..push
+                        };
+                        self.gather
+                            .dispatch(cmd, &sparse, dispatch_grid(sample_w * sample_h))?;
+                    }
+                    shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+                    let fill = if inputs.half_resolution { FILL } else { 0 };
                     let push = GatherPush {
-                        flags: push.flags | fill,
+                        flags: flags | fill,
                         ..push
                     };
                     self.gather.dispatch(cmd, &push, dispatch_grid(count))

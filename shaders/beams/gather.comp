@@ -29,14 +29,14 @@
 // points' main one), attenuated from the eye, unweighted; with GATHER_MIRROR as well, the
 // mirror branch adds to it, so that one pass makes a camera in the water's whole layer.
 //
-// With GATHER_SPARSE (the refracted or the mirror branch alone) the pass runs
-// over one pixel per 2x2 block, pixel (2x, 2y), and writes its unweighted sum to the sample
-// buffer (GatherParams.sparse); the GATHER_FILL pass after it gives each pixel the mean of
-// the samples of the blocks around it (one, two or four, with the same weights on a pixel's
-// own and its neighbours') where each sample's branch runs like the pixel's (alike), else
-// gathers the pixel itself, and weights either by the pixel's own Fresnel factor. Under
-// dispersion each channel's pass has its own sparse pass before it, and the spread is that
-// channel's.
+// With GATHER_SPARSE the pass runs over one pixel per 2x2 block, pixel (2x, 2y), and writes
+// its branch's unweighted sum to the sample buffer (GatherParams.sparse), and with
+// GATHER_STRAIGHT its straight eye ray's after all those; the GATHER_FILL pass after it
+// gives each pixel, per part, the mean of the samples of the blocks around it (one, two or
+// four, with the same weights on a pixel's own and its neighbours') where each sample's
+// ray runs like the pixel's and their sums agree (fill_from_samples), else gathers that
+// part itself, and weights the branch by the pixel's own Fresnel factor. Under dispersion
+// each channel's pass has its own sparse pass before it, and the spread is that channel's.
 //
 // Under dispersion the host dispatches this once per channel (push constant `channel`), each
 // pass with that channel's refracted mesh, bounds, preimages and parameters (the camera ray
@@ -265,90 +265,130 @@ bool alike(GatherParams g, Branch b, uint o) {
         && abs(c.t_end - b.t_end) <= scale && distance(c.start, b.start) <= scale;
 }
 
+// GATHER_STRAIGHT: the eye ray of a camera in the water itself, from the eye along pixel
+// i's direction to the water surface it meets from below, or to the surface it sees.
+struct Straight {
+    bool met_water;
+    vec3 d;
+    float t_end;
+};
+
+Straight pixel_straight(GatherParams g, uint i) {
+    uint width = g.sizes.z;
+    vec3 eye = g.beam.camera.xyz;
+    vec2 ndc = vec2(2.0 * (float(i % width) + 0.5) / float(width) - 1.0,
+                    1.0 - 2.0 * (float(i / width) + 0.5) / float(g.sizes.w));
+    Straight s;
+    s.d = normalize(g.view_forward.xyz + ndc.x * g.view_right.xyz + ndc.y * g.view_up.xyz);
+    s.met_water = pc.water_hit.v[pc.count + i].w == 1.0;
+    s.t_end = 1e4;
+    if (s.met_water) {
+        s.t_end = max(dot(pc.water_hit.v[i].xyz - eye, s.d), 0.0);
+    } else {
+        vec4 surface = pc.position_depth.v[i];
+        if (surface.w > 0.5) {
+            s.t_end = max(dot(surface.xyz - eye, s.d), 0.0);
+        }
+    }
+    return s;
+}
+
+// GATHER_FILL: the samples of the 2x2 blocks around pixel i (itself where it is one; two
+// along an even row or column, else four) of one part (PART_BRANCH: the refracted or mirror
+// branch `b`; PART_STRAIGHT: the straight eye ray `s`, stored after the branch's samples),
+// averaged into `sum` where every sample's ray runs like the pixel's and their sums lie
+// within SAMPLE_SPREAD of the brightest; false (an edge, a shaft) where the pixel must be
+// gathered itself.
+#define PART_BRANCH 0u
+#define PART_STRAIGHT 1u
+
+bool fill_from_samples(GatherParams g, uint i, uint part, Branch b, Straight s, out vec4 sum) {
+    uint width = g.sizes.z;
+    uint height = g.sizes.w;
+    uint x = i % width;
+    uint y = i / width;
+    uint sw = g.sparse.z;
+    uint sh = g.sparse.w;
+    uint x0 = x / 2u;
+    uint y0 = y / 2u;
+    uint x1 = min(x0 + (x & 1u), sw - 1u);
+    uint y1 = min(y0 + (y & 1u), sh - 1u);
+    Vec4Rw samples = Vec4Rw(packUint2x32(g.sparse.xy));
+    uint offset = part == PART_STRAIGHT ? sw * sh : 0u;
+    sum = vec4(0.0);
+    float lo = 1e38;
+    float hi = 0.0;
+    for (uint k = 0u; k < 4u; ++k) {
+        uint sx = (k & 1u) == 0u ? x0 : x1;
+        uint sy = (k & 2u) == 0u ? y0 : y1;
+        uint o = min(2u * sx, width - 1u) + width * min(2u * sy, height - 1u);
+        if (part == PART_BRANCH) {
+            if (!alike(g, b, o)) {
+                return false;
+            }
+        } else {
+            Straight c = pixel_straight(g, o);
+            if (c.met_water != s.met_water || abs(c.t_end - s.t_end) > 0.03 * s.t_end) {
+                return false;
+            }
+        }
+        vec4 sample_sum = samples.v[offset + sx + sw * sy];
+        // A pass of one channel keeps only that channel of its sums.
+        float level = pc.channel < GATHER_ALL_CHANNELS
+            ? sample_sum[pc.channel]
+            : sample_sum.r + sample_sum.g + sample_sum.b;
+        lo = min(lo, level);
+        hi = max(hi, level);
+        sum += 0.25 * sample_sum;
+    }
+    return hi - lo <= SAMPLE_SPREAD * hi;
+}
+
 void main() {
     uint i = gather_index();
     GatherParams g = pc.params.p;
     uint width = g.sizes.z;
     uint height = g.sizes.w;
+    vec3 eye = g.beam.camera.xyz;
+    bool straight = (pc.flags & GATHER_STRAIGHT) != 0u;
     if ((pc.flags & GATHER_SPARSE) != 0u) {
-        // One sample per 2x2 block: pixel (2x, 2y)'s unweighted sum, for GATHER_FILL.
+        // One sample per 2x2 block, pixel (2x, 2y): its branch's unweighted sum, and after
+        // all those (GATHER_STRAIGHT) its straight eye ray's, for GATHER_FILL.
         uint sw = g.sparse.z;
-        if (i >= sw * g.sparse.w) {
+        uint n = sw * g.sparse.w;
+        if (i >= n) {
             return;
         }
         uint o = min(2u * (i % sw), width - 1u) + width * min(2u * (i / sw), height - 1u);
+        Vec4Rw samples = Vec4Rw(packUint2x32(g.sparse.xy));
         Branch b = pixel_branch(g, o);
-        vec4 sum = b.crossed ? gather_segment(g, b.start, b.v, b.t_end) : vec4(0.0);
-        Vec4Rw(packUint2x32(g.sparse.xy)).v[i] = sum;
+        samples.v[i] = b.crossed ? gather_segment(g, b.start, b.v, b.t_end) : vec4(0.0);
+        if (straight) {
+            Straight s = pixel_straight(g, o);
+            samples.v[n + i] = gather_segment(g, eye, s.d, s.t_end);
+        }
         return;
     }
     if (i >= pc.count) {
         return;
     }
-    vec4 water_hit = pc.water_hit.v[i];
-    vec4 mirror = pc.water_hit.v[pc.count + i];
+    bool fill = (pc.flags & GATHER_FILL) != 0u;
     vec4 result = vec4(0.0);
-    vec3 eye = g.beam.camera.xyz;
-    vec3 wp = water_hit.xyz;
     float twice = (pc.flags & BEAM_BLEND_BACK_FACES) != 0u ? 2.0 : 1.0;
-    bool met_water = mirror.w == 1.0;
-    if ((pc.flags & GATHER_STRAIGHT) != 0u) {
-        // The eye ray of a camera in the water itself, from the eye to the water surface it
-        // meets from below, or to the surface it sees, attenuated from the eye.
-        vec2 ndc = vec2(2.0 * (float(i % width) + 0.5) / float(width) - 1.0,
-                        1.0 - 2.0 * (float(i / width) + 0.5) / float(height));
-        vec3 d = normalize(g.view_forward.xyz + ndc.x * g.view_right.xyz + ndc.y * g.view_up.xyz);
-        float t_end = 1e4;
-        if (met_water) {
-            t_end = max(dot(wp - eye, d), 0.0);
-        } else {
-            vec4 surface = pc.position_depth.v[i];
-            if (surface.w > 0.5) {
-                t_end = max(dot(surface.xyz - eye, d), 0.0);
-            }
+    Branch b = pixel_branch(g, i);
+    if (straight) {
+        // The eye ray of a camera in the water itself, attenuated from the eye.
+        Straight s = pixel_straight(g, i);
+        vec4 sum;
+        if (!(fill && fill_from_samples(g, i, PART_STRAIGHT, b, s, sum))) {
+            sum = gather_segment(g, eye, s.d, s.t_end);
         }
-        vec4 sum = gather_segment(g, eye, d, t_end);
         result += vec4(sum.rgb * twice, sum.w);
     }
-    Branch b = pixel_branch(g, i);
     if (b.crossed) {
-        vec4 sum = vec4(0.0);
-        bool have = false;
-        if ((pc.flags & GATHER_FILL) != 0u) {
-            // The samples of the 2x2 blocks around the pixel (itself where it is one; two
-            // along an even row or column, else four), averaged where every one's branch
-            // runs like this pixel's; else (an edge) the pixel is gathered itself.
-            uint x = i % width;
-            uint y = i / width;
-            uint sw = g.sparse.z;
-            uint sh = g.sparse.w;
-            uint x0 = x / 2u;
-            uint y0 = y / 2u;
-            uint x1 = min(x0 + (x & 1u), sw - 1u);
-            uint y1 = min(y0 + (y & 1u), sh - 1u);
-            Vec4Rw samples = Vec4Rw(packUint2x32(g.sparse.xy));
-            have = true;
-            float lo = 1e38;
-            float hi = 0.0;
-            for (uint k = 0u; k < 4u && have; ++k) {
-                uint sx = (k & 1u) == 0u ? x0 : x1;
-                uint sy = (k & 2u) == 0u ? y0 : y1;
-                uint o = min(2u * sx, width - 1u) + width * min(2u * sy, height - 1u);
-                have = alike(g, b, o);
-                vec4 sample_sum = samples.v[sx + sw * sy];
-                // A pass of one channel keeps only that channel of its sums.
-                float level = pc.channel < GATHER_ALL_CHANNELS
-                    ? sample_sum[pc.channel]
-                    : sample_sum.r + sample_sum.g + sample_sum.b;
-                lo = min(lo, level);
-                hi = max(hi, level);
-                sum += 0.25 * sample_sum;
-            }
-            // Samples that disagree by more than SAMPLE_SPREAD of the brightest: the pixel
-            // sits on a beam's edge or a shaft, and is gathered itself.
-            have = have && hi - lo <= SAMPLE_SPREAD * hi;
-        }
-        if (!have) {
+        vec4 sum;
+        Straight none = Straight(false, vec3(0.0), 0.0);
+        if (!(fill && fill_from_samples(g, i, PART_BRANCH, b, none, sum))) {
             sum = gather_segment(g, b.start, b.v, b.t_end);
         }
         result += vec4(sum.rgb * b.weight * twice, sum.w);

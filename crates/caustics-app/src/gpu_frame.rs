@@ -145,14 +145,13 @@
 //!   `tests/volumetric.rs`) the default scene from below measures 0.033; against its
 //!   diffuse one the volumetric layer is 0.44 of the reference's, since light scattered
 //!   over the hemisphere travels much farther in the water than its mirror image.
-//! - The gather of a camera above the water, and the mirror gather of one in the water,
-//!   run at the full G-buffer's resolution, undenoised: they need the water point of each
+//! - The gathers (of a camera above the water, and the mirror and underwater gathers of
+//!   one in the water) run at the full G-buffer's resolution, undenoised: they need the water point of each
 //!   pixel's camera ray, which only the full G-buffer through the water has, and they are
 //!   exact per pixel (no noise to blur, only the beams' edges). With
 //!   [`GatherResolution::Half`] (the default) they gather one pixel per 2x2 block and fill
 //!   the rest from those samples where their rays and sums agree, gathering the edges
-//!   themselves (`caustics_raster::beam_gather`, "Half resolution"); the underwater gather
-//!   of both branches gathers every pixel.
+//!   themselves (`caustics_raster::beam_gather`, "Half resolution").
 //! - The half-resolution hulls are upsampled with the full G-buffer through the water as
 //!   the high guide and the straight half view as the low one: where the camera in the
 //!   water looks up through the surface the two see different surfaces and the upsample
@@ -258,8 +257,9 @@ pub struct GpuRenderSettings {
     pub trace: TraceChoice,
     /// How a camera in the water's volumetrics are made.
     pub underwater_beams: UnderwaterBeams,
-    /// At which resolution the single-branch gathers run: a camera above the water's
-    /// refracted rays, and a camera in the water's mirror branch beside the hulls.
+    /// At which resolution the gathers run (a camera above the water's refracted rays; a
+    /// camera in the water's mirror branch beside the hulls, or its eye rays and their
+    /// mirror branch without them).
     pub gather_resolution: GatherResolution,
     /// A deliberate fault for the reference tests' negative controls; `None` for real use.
     #[doc(hidden)]
@@ -296,8 +296,7 @@ impl UnderwaterBeams {
     }
 }
 
-/// At which resolution the gathers that follow one branch of the camera rays run
-/// (`BeamGather` with `GatherBranch::Refracted` or `GatherBranch::Mirror`).
+/// At which resolution the volumetric gathers (`BeamGather`) run.
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum GatherResolution {
     /// One pixel per 2x2 block gathered, every pixel filled from the samples around it
@@ -1154,7 +1153,7 @@ struct FrameParams {
     /// candidate beams come from the water grid, which a beam off the floor does not map
     /// to).
     bounce_beams: bool,
-    /// The single-branch gathers at half resolution (`GatherResolution::Half`).
+    /// The gathers at half resolution (`GatherResolution::Half`).
     half_gather: bool,
 }
 
@@ -1540,7 +1539,7 @@ impl LightingStage {
                         add_to: None,
                         camera_ior: p.beam_ior,
                         light_ior: p.beam_ior,
-                        half_resolution: p.half_gather && branch == GatherBranch::Refracted,
+                        half_resolution: p.half_gather,
                     },
                 )
                 .map_err(|e| pass_err("beams")(&e))?;

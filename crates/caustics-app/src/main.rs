@@ -72,7 +72,7 @@ enum UnderwaterArg {
     Gather,
 }
 
-/// `--gather-resolution`: at which resolution the gathers of one branch run.
+/// `--gather-resolution`: at which resolution the volumetric gathers run.
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum GatherResolutionArg {
     /// One pixel per 2x2 block, the rest filled from those samples where their rays agree
@@ -182,10 +182,10 @@ struct RenderArgs {
     /// only; no one-bounce beams) or `auto` (hulls where the device has them).
     #[arg(long, value_enum, value_name = "HOW")]
     underwater_beams: Option<UnderwaterArg>,
-    /// GPU backend: the resolution of the volumetric gathers that follow one branch of the
-    /// camera rays (a camera above the water; the mirror image for one in the water beside
-    /// the hulls): `half` (default; one pixel per 2x2 block, the others filled from it
-    /// where their rays agree, gathered themselves at edges) or `full`.
+    /// GPU backend: the resolution of the volumetric gathers (a camera above the water; the
+    /// mirror image for one in the water, and its eye rays with `--underwater-beams
+    /// gather`): `half` (default; one pixel per 2x2 block, the others filled from those
+    /// where their rays and sums agree, gathered themselves at edges) or `full`.
     #[arg(long, value_enum, value_name = "RES")]
     gather_resolution: Option<GatherResolutionArg>,
     /// GPU backend: enable the Vulkan validation layers; any validation error or leaked
@@ -255,7 +255,7 @@ struct BenchArgs {
     /// `render --underwater-beams`.
     #[arg(long, value_enum, value_name = "HOW")]
     underwater_beams: Option<UnderwaterArg>,
-    /// GPU frame: the resolution of the gathers of one branch (half, full), as `render
+    /// GPU frame: the resolution of the volumetric gathers (half, full), as `render
     /// --gather-resolution`.
     #[arg(long, value_enum, value_name = "RES")]
     gather_resolution: Option<GatherResolutionArg>,

@@ -387,9 +387,10 @@ fn waves_from_below_match_the_reference() {
 /// Every view from below with a camera in the water's volumetrics gathered in compute
 /// shaders (`UnderwaterBeams::Gather`, what a device without tessellation or geometry
 /// shaders gets), held to the hulls' tolerances. Measured volumetric block error, gathered
-/// (with the hulls): waves 0.0146 (0.015), thin occluder 0.0174 (0.018), dispersion 0.0145
-/// (0.017), spot 0.0101 (0.0078), default scene 0.0196 (0.020); the surface layer does not
-/// depend on the choice.
+/// at the default half resolution (with the hulls): waves 0.0148 (0.015), thin occluder
+/// 0.0175 (0.018), dispersion 0.0144 (0.017), spot 0.0103 (0.0078), default scene 0.0204
+/// (0.020); every pixel gathered measured 0.0146, 0.0174, 0.0145, 0.0101, 0.0196. The
+/// surface layer does not depend on the choice.
 #[test]
 fn every_view_from_below_matches_the_reference_gathered() {
     for case in [

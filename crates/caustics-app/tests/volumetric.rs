@@ -290,10 +290,11 @@ fn one_bounce_beams_match_the_reference_from_below() {
 
 /// The default scene from below and the mirror view with a camera in the water's
 /// volumetrics gathered in compute shaders (`UnderwaterBeams::Gather`: the eye rays and their
-/// mirror branch at full resolution, `GatherBranch::Underwater`), as on a device without
-/// tessellation or geometry shaders. Measured: default below GATHER_BELOW, mirror view
-/// GATHER_MIRROR; without the mirror branch (`Breakage::NoMirrorVolumetrics`) the mirror view
-/// measures GATHER_NO_MIRROR. The bounds are the hulls': the default-below case's of
+/// mirror branch, `GatherBranch::Underwater`, at the default half resolution), as on a
+/// device without tessellation or geometry shaders. Measured: default below 0.0204 (image
+/// sums 1.003 of the reference's), mirror view 0.0208 (0.0195 and 0.0210 with every pixel
+/// gathered); without the mirror branch (`Breakage::NoMirrorVolumetrics`) the mirror view
+/// measures 0.078, the compression ratio ignored 0.194, beams counted twice 0.94. The bounds are the hulls': the default-below case's of
 /// `frame_reference.rs` (0.06) and [`MIRROR_TOLERANCE`].
 const GATHER_BELOW_TOLERANCE: f32 = 0.06;
 const GATHER_SUM_TOLERANCE: f32 = 0.05;
@@ -381,6 +382,12 @@ fn half_resolution_gathers_match_the_full_ones() {
             let camera = camera(&scene, "below");
             (scene, camera)
         }),
+        ("default below, gathered", {
+            let mut scene = load_scene("default");
+            scene.render.denoise = false;
+            let camera = camera(&scene, "below");
+            (scene, camera)
+        }),
         ("dispersion above", {
             let mut scene = load_scene("dispersion");
             scene.render.denoise = false;
@@ -392,6 +399,9 @@ fn half_resolution_gathers_match_the_full_ones() {
         let render = |resolution| {
             render_gpu_with(&scene, &camera, MAP, None, &[], |s| {
                 s.gather_resolution = resolution;
+                if name.ends_with("gathered") {
+                    s.underwater_beams = UnderwaterBeams::Gather;
+                }
             })
             .expect("the GPU frame renders")
             .images

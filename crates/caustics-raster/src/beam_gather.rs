@@ -52,11 +52,12 @@
 //! branches (the reference's reflected view of the water from above sees no medium). The
 //! surface the pixel sees ends the ray, so beams behind objects do not count.
 //!
-//! Half resolution ([`BeamGatherInputs::half_resolution`], for the refracted and the mirror
-//! branch; under dispersion per channel, each channel's samples before its pass): a first
-//! pass gathers one pixel per 2x2 block, pixel (2x, 2y),
-//! into a sample buffer, without its Fresnel weight; a second gives every pixel the mean of
-//! the samples of the blocks around it (itself where it is one; two along an even row or
+//! Half resolution ([`BeamGatherInputs::half_resolution`]; under dispersion per channel,
+//! each channel's samples before its pass): a first pass gathers one pixel per 2x2 block,
+//! pixel (2x, 2y), into a sample buffer, its branch without its Fresnel weight (and for
+//! [`GatherBranch::Underwater`] its straight eye ray too, whose samples must meet the water
+//! or not as the pixel does and end within 3 % of its end); a second gives every pixel,
+//! per part, the mean of the samples of the blocks around it (itself where it is one; two along an even row or
 //! column; else four) where each sample's ray runs like the pixel's (both meet the water,
 //! the same side of total internal reflection, directions within 8 degrees, water points
 //! and ends within 3 % of the path) and the samples' sums lie within 10 % of the brightest,
@@ -223,8 +224,7 @@ pub struct BeamGatherInputs<'a> {
     pub light_ior: Vec3,
     /// Gather one pixel per 2x2 block, and fill each pixel from the samples around it where
     /// their rays run like its own, gathering it itself elsewhere (the module header,
-    /// "Half resolution"). For [`GatherBranch::Refracted`] and [`GatherBranch::Mirror`];
-    /// an error for [`GatherBranch::Underwater`].
+    /// "Half resolution").
     pub half_resolution: bool,
 }
 
@@ -476,20 +476,10 @@ impl BeamGather {
         }
         let (sample_w, sample_h) = (s.width.div_ceil(2), s.height.div_ceil(2));
         if inputs.half_resolution {
-            let single = matches!(
-                inputs.branch,
-                GatherBranch::Refracted | GatherBranch::Mirror
-            );
-            if !single {
-                return Err(BeamError::BadInput(format!(
-                    "the half-resolution gather follows one branch (refracted or mirror); \
-                     this is {:?}",
-                    inputs.branch
-                )));
-            }
+            // Two parts per sample (the branch, then the straight eye rays).
             if self.samples.is_none() {
                 self.samples = Some(self.ctx.create_buffer(
-                    u64::from(sample_w) * u64::from(sample_h) * 16,
+                    2 * u64::from(sample_w) * u64::from(sample_h) * 16,
                     vk::BufferUsageFlags::STORAGE_BUFFER
                         | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
                     MemoryLocation::GpuOnly,

@@ -146,9 +146,9 @@
 //!   diffuse one the volumetric layer is 0.44 of the reference's, since light scattered
 //!   over the hemisphere travels much farther in the water than its mirror image.
 //! - The gathers (of a camera above the water, and the mirror and underwater gathers of
-//!   one in the water) run at the full G-buffer's resolution, undenoised: they need the water point of each
-//!   pixel's camera ray, which only the full G-buffer through the water has, and they are
-//!   exact per pixel (no noise to blur, only the beams' edges). With
+//!   one in the water) run at the full G-buffer's resolution, undenoised: they need the
+//!   water point of each pixel's camera ray, which only the full G-buffer through the water
+//!   has, and they are exact per pixel (no noise to blur, only the beams' edges). With
 //!   [`GatherResolution::Half`] (the default) they gather one pixel per 2x2 block and fill
 //!   the rest from those samples where their rays and sums agree, gathering the edges
 //!   themselves (`caustics_raster::beam_gather`, "Half resolution").

@@ -52,24 +52,23 @@
 //! branches (the reference's reflected view of the water from above sees no medium). The
 //! surface the pixel sees ends the ray, so beams behind objects do not count.
 //!
-//! Half resolution ([`BeamGatherInputs::half_resolution`]; under dispersion per channel,
-//! each channel's samples before its pass): a first pass gathers one pixel per 2x2 block,
-//! pixel (2x, 2y), into a sample buffer, its branch without its Fresnel weight (and for
-//! [`GatherBranch::Underwater`] its straight eye ray too, whose samples must meet the water
-//! or not as the pixel does and end within 3 % of its end); a second gives every pixel,
-//! per part, the mean of the samples of the blocks around it (itself where it is one; two along an even row or
-//! column; else four) where each sample's ray runs like the pixel's (both meet the water,
-//! the same side of total internal reflection, directions within 8 degrees, water points
-//! and ends within 3 % of the path) and the samples' sums lie within 10 % of the brightest,
-//! times the pixel's own weight; elsewhere (edges of objects and of Snell's window, the
-//! shafts that rays through the waves cross within a pixel or two) it gathers the pixel
-//! itself. So edges stay exact and smooth regions cost a quarter. Measured against every
-//! pixel gathered (`tests/volumetric.rs`, 128x72): the default ocean from above 0.0030
-//! block error, the views from below under 0.0002. Cost on lavapipe (`caustics bench
-//! --caustics-map 512 --gather-resolution full|half`, `BENCHMARKS.md`): from above at
-//! 1920x1080 8.19 s against 4.16 s, at 960x540 2.15 against 1.58 s; the mirror gather from
-//! below at 960x540 7.99 against 3.96 s; at 320x180, where most pixels sit on an edge,
-//! the same either way. The gain grows with the image.
+//! Half resolution ([`BeamGatherInputs::half_resolution`]; under dispersion per channel, each
+//! channel's samples before its pass): a first pass gathers one pixel per 2x2 block, pixel (2x,
+//! 2y), into a sample buffer, its branch without its Fresnel weight (and for
+//! [`GatherBranch::Underwater`] its straight eye ray too, whose samples must meet the water or not
+//! as the pixel does and end within 3 % of its end); a second gives every pixel, per part, the mean
+//! of the samples of the blocks around it (itself where it is one; two along an even row or column;
+//! else four) where each sample's ray runs like the pixel's (both meet the water, the same side of
+//! total internal reflection, directions within 8 degrees, water points and ends within 3 % of the
+//! path) and the samples' sums lie within 10 % of the brightest, times the pixel's own weight;
+//! elsewhere (edges of objects and of Snell's window, the shafts that rays through the waves cross
+//! within a pixel or two) it gathers the pixel itself. So edges stay exact and smooth regions cost
+//! a quarter. Measured against every pixel gathered (`tests/volumetric.rs`, 128x72): the default
+//! ocean from above 0.0030 block error, the views from below under 0.0002. Cost on lavapipe
+//! (`caustics bench --caustics-map 512 --gather-resolution full|half`, `BENCHMARKS.md`): from above
+//! at 1920x1080 8.19 s against 4.16 s, at 960x540 2.15 against 1.58 s; the mirror gather from below
+//! at 960x540 7.99 against 3.96 s; at 320x180, where most pixels sit on an edge, the same either
+//! way. The gain grows with the image.
 //!
 //! Dispersion ([`BeamInputs::channels`] = 3, step 1 refracted per RGB channel): the bounds
 //! and the gather run once per channel, each from its channel's refracted mesh, with its

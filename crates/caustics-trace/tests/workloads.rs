@@ -5,8 +5,10 @@
 //! - same instance and primitive on >= 99.9 % of records, the same status (hit, miss, total
 //!   internal reflection, light from below, no water, shadowed, no bounce) on every record;
 //! - where the ids agree: distance within 1e-4 relative, hit position within 1e-4 of its
-//!   magnitude (or of its chain of rays' length, for one-bounce records), shading normals within 1e-4, Fresnel factors within 1e-5, refracted
-//!   directions within 1e-5; compression ratios within 1e-4 relative on every triangle whose
+//!   magnitude (or of its chain of rays' length, for one-bounce records), shading normals
+//!   within 1e-4, Fresnel factors within 1e-5 (1e-3 for one-bounce records that left the
+//!   water, whose exit factor is steep near the critical angle), refracted directions within
+//!   1e-5; compression ratios within 1e-4 relative on every triangle whose
 //!   corners agree;
 //!
 //! on flat water over a floor (also against the analytic hit points, ratios and Fresnel

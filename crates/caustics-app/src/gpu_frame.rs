@@ -135,8 +135,12 @@
 //!   frame's water buffer): one that rises to it leaves the water refracted, times 1 - R, or
 //!   past the critical angle is mirrored back in, with extinction over its path in the water
 //!   only; the part that the surface reflects back down from a bounce that leaves is dropped
-//!   (the reference keeps it), and a second meeting with the surface is not followed. Its
-//!   beams (step 1's one-bounce rays, `BounceParams`,
+//!   (the reference keeps it), and a second meeting with the surface is not followed. Where
+//!   a smooth mesh's interpolated normal tilts so far that the mirror direction points into
+//!   the surface, the reference drops the bounce (`mirror_direction`); the map's ray starts
+//!   into the surface and passes through it, so that light lands behind it (the test
+//!   scenes' flat floors and walls have no such hits). Its beams (step 1's one-bounce rays,
+//!   `BounceParams`,
 //!   drawn by the hulls as `BounceBeams`: from each refracted hit to where the mirrored ray
 //!   meets an object or the water surface from below) light the medium for a camera in the
 //!   water only: the gather of a camera above the water and the mirror gather find their

@@ -138,8 +138,9 @@
 //!   (the reference keeps it), and a second meeting with the surface is not followed. Where
 //!   a smooth mesh's interpolated normal tilts so far that the mirror direction points into
 //!   the surface, the reference drops the bounce (`mirror_direction`); the map's ray starts
-//!   into the surface and passes through it, so that light lands behind it (the test
-//!   scenes' flat floors and walls have no such hits). Its beams (step 1's one-bounce rays,
+//!   into the surface and passes through it, so that light lands behind it (flat floors
+//!   and walls have no such hits; the default scene's spheres and terrain may have a few,
+//!   uncounted, where their light grazes them). Its beams (step 1's one-bounce rays,
 //!   `BounceParams`,
 //!   drawn by the hulls as `BounceBeams`: from each refracted hit to where the mirrored ray
 //!   meets an object or the water surface from below) light the medium for a camera in the

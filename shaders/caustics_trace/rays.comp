@@ -10,7 +10,10 @@
 // MODE_BOUNCE:    from this channel's refracted hit (parents[texel]) along the refracted
 //                 direction (still in rays[texel] from MODE_REFRACTED) mirrored about the hit's
 //                 shading normal, starting secondary_ray_offset away from the surface; the
-//                 mask should include the water surface's bits (the host adds them).
+//                 mask should include the water surface's bits (the host adds them). Where
+//                 the interpolated normal sends that ray into the surface (past the hit
+//                 triangle's plane, the scene attributes' geometric normal), a null ray
+//                 with STATUS_NO_BOUNCE, as the reference drops such a bounce.
 // MODE_BOUNCE_EXIT: for each one-bounce record (parents[texel]) that hit the water surface
 //                 (instance water_instance) from below: the bounce direction (still in
 //                 rays[texel]) refracted out of the water (ior inside, 1 outside) or, under
@@ -30,6 +33,7 @@
 #include "shader_types.glsl"
 #include "optics.glsl"
 #include "workload_buffers.glsl"
+#include "scene_attributes.glsl"
 
 #define MODE_REFRACTED 0u
 #define MODE_REFLECTED 1u
@@ -52,6 +56,9 @@ layout(push_constant) uniform Push {
     uint mask;
     float ior;
     uint water_instance;    // MODE_BOUNCE_EXIT: the water surface's instance
+    InstanceAttributeArray attributes;  // MODE_BOUNCE: the parents' geometric normals
+    uint instance_count;
+    uint pad;
 } pc;
 
 #define INFINITY uintBitsToFloat(0x7F800000u)
@@ -65,8 +72,14 @@ void main() {
         CausticsMapHit parent = pc.parents.h[i];
         vec3 incoming = pc.rays.rays[i].direction;
         GpuRay ray = null_ray(parent.position, pc.mask);
-        if (parent.status == STATUS_HIT) {
-            ray.direction = optics_reflect(incoming, parent.normal);
+        vec3 r = optics_reflect(incoming, parent.normal);
+        vec3 geometric = scene_geometric_normal(pc.attributes, pc.instance_count,
+                                                parent.instance, parent.primitive);
+        if (parent.status == STATUS_HIT && !leaves_surface(incoming, r, geometric)) {
+            // The interpolated normal sends the mirror ray into the surface: no bounce.
+            ray.pad0 = STATUS_NO_BOUNCE;
+        } else if (parent.status == STATUS_HIT) {
+            ray.direction = r;
             ray.t_min = secondary_ray_offset(parent.position);
             ray.t_max = INFINITY;
             ray.pad0 = STATUS_HIT;

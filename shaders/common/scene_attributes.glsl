@@ -38,6 +38,34 @@ vec3 normal_matrix_apply(InstanceAttributes inst, vec3 n) {
         + inst.normal_to_world[2].xyz * n.z;
 }
 
+// The world-space geometric normal of `primitive` of `instance` (unit, on the side the
+// triangle winds counter-clockwise), as the CPU oracle's Hit::geometric_normal; zero for ids
+// outside the table.
+vec3 scene_geometric_normal(InstanceAttributeArray table, uint instance_count, uint instance,
+                            uint primitive) {
+    if (instance >= instance_count) {
+        return vec3(0.0);
+    }
+    InstanceAttributes inst = table.a[instance];
+    if (primitive >= inst.triangle_count) {
+        return vec3(0.0);
+    }
+    vec3 a = inst.vertices.v[inst.indices.i[3u * primitive]].position.xyz;
+    vec3 b = inst.vertices.v[inst.indices.i[3u * primitive + 1u]].position.xyz;
+    vec3 c = inst.vertices.v[inst.indices.i[3u * primitive + 2u]].position.xyz;
+    vec3 object_geometric = normalize_or(cross(b - a, c - a), vec3(0.0, 1.0, 0.0));
+    return normalize_or(normal_matrix_apply(inst, object_geometric), vec3(0.0, 1.0, 0.0));
+}
+
+// Whether the mirror direction `r` of a ray along `incoming` leaves the surface of geometric
+// normal `geometric` on the side the ray came from (caustics-reference's mirror_direction):
+// an interpolated normal tilted far enough sends it into the surface, where an opaque
+// surface sends no light.
+bool leaves_surface(vec3 incoming, vec3 r, vec3 geometric) {
+    vec3 facing = dot(geometric, incoming) < 0.0 ? geometric : -geometric;
+    return dot(r, facing) > 0.0;
+}
+
 // The world-space shading normal of `primitive` of `instance` at barycentrics (u, v) (weights
 // of corners 1 and 2), as the CPU oracle's Hit::shading_normal: the interpolated object-space
 // vertex normal (or the triangle's geometric normal where it vanishes) through the normal

@@ -11,7 +11,9 @@
 // (ray.origin + t * ray.direction, as resolve.comp places it), direction = the refracted
 // direction mirrored about the shading normal (the normal's sign does not matter for a
 // mirror), t in (secondary_ray_offset(origin), inf). A refracted ray without a hit gives a
-// null ray from its origin (the water vertex) with pad0 = STATUS_NO_BOUNCE. pad0 of a traced
+// null ray from its origin (the water vertex) with pad0 = STATUS_NO_BOUNCE; one whose mirror
+// direction the interpolated normal sends into the hit's surface (leaves_surface) a null ray
+// from the hit with pad0 = STATUS_NO_BOUNCE, as the reference drops such a bounce. pad0 of a traced
 // bounce is STATUS_HIT, or STATUS_SHADOWED where the shadow culling marked the refracted
 // hit (its bounce is traced all the same, so the beams keep their shape); pad1 holds the
 // bits of the refracted vertex's transmittance (0 when shadowed or without a bounce).
@@ -56,12 +58,24 @@ void main() {
         GpuRay ray = pc.rays.rays[j];
         GpuHit hit = pc.hits.hits[j];
         GpuRay bounce;
-        if (ray.pad0 == STATUS_HIT && hit.instance != TRACE_MISS) {
-            vec3 origin = ray.origin + hit.t * ray.direction;
+        vec3 origin = ray.origin + hit.t * ray.direction;
+        bool traced = ray.pad0 == STATUS_HIT && hit.instance != TRACE_MISS;
+        vec3 r = vec3(0.0);
+        if (traced) {
             vec3 n = scene_shading_normal(pc.attributes, pc.instance_count, hit.instance,
                                           hit.primitive, hit.barycentrics);
+            r = optics_reflect(ray.direction, n);
+        }
+        if (traced && !leaves_surface(ray.direction, r,
+                                      scene_geometric_normal(pc.attributes, pc.instance_count,
+                                                             hit.instance, hit.primitive))) {
+            // The interpolated normal sends the mirror ray into the surface: no bounce.
             bounce = null_ray(origin, pc.mask);
-            bounce.direction = optics_reflect(ray.direction, n);
+            bounce.pad0 = STATUS_NO_BOUNCE;
+            bounce.pad1 = floatBitsToUint(0.0);
+        } else if (traced) {
+            bounce = null_ray(origin, pc.mask);
+            bounce.direction = r;
             bounce.t_min = secondary_ray_offset(origin);
             bounce.t_max = INFINITY;
             bounce.pad0 = shadowed ? STATUS_SHADOWED : STATUS_HIT;

@@ -135,12 +135,10 @@
 //!   frame's water buffer): one that rises to it leaves the water refracted, times 1 - R, or
 //!   past the critical angle is mirrored back in, with extinction over its path in the water
 //!   only; the part that the surface reflects back down from a bounce that leaves is dropped
-//!   (the reference keeps it), and a second meeting with the surface is not followed. Where
-//!   a smooth mesh's interpolated normal tilts so far that the mirror direction points into
-//!   the surface, the reference drops the bounce (`mirror_direction`); the map's ray starts
-//!   into the surface and passes through it, so that light lands behind it (flat floors
-//!   and walls have no such hits; the default scene's spheres and terrain may have a few,
-//!   uncounted, where their light grazes them). Its beams (step 1's one-bounce rays,
+//!   (the reference keeps it), and a second meeting with the surface is not followed.
+//!   Where a smooth mesh's interpolated normal tilts so far that the mirror direction points
+//!   into the surface, no bounce leaves, as the reference drops it (`leaves_surface` of
+//!   `caustics_trace::workloads`; one vertex in 4096 of the default scene's step 1). Its beams (step 1's one-bounce rays,
 //!   `BounceParams`,
 //!   drawn by the hulls as `BounceBeams`: from each refracted hit to where the mirrored ray
 //!   meets an object or the water surface from below) light the medium for a camera in the

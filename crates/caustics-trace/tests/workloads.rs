@@ -23,6 +23,7 @@
 use std::sync::Arc;
 
 use caustics_core::beam::compression_ratio_of_rays;
+use caustics_core::mesh::Mesh;
 use caustics_core::optics::{fresnel_dielectric, refract};
 use caustics_core::scene::primitives::plane;
 use caustics_core::scene::{Light, Scene, SurfaceKind, Water, Wave};
@@ -536,11 +537,21 @@ fn assert_bounces_agree(
         assert_eq!(gp.w, wp.w, "{}: validity", describe());
         let scale = wp.truncate().abs().max_element().max(1.0);
         if !bounce_landed(w) {
-            // No bounce hit: the origin, which is the refracted hit (within its bar) or the
-            // water vertex (exactly).
+            // No bounce hit: the origin, which is the refracted hit (within its bar) or,
+            // without one, the water vertex (exactly). A refracted hit whose mirror ray the
+            // interpolated normal sends into its surface has no bounce either.
             if w.status() == Some(Status::NoBounce) {
                 assert_eq!(g, w, "{}", describe());
-                assert_eq!(gp, wp, "{}: keeps the water vertex", describe());
+                if wr.instance == NO_HIT {
+                    assert_eq!(gp, wp, "{}: keeps the water vertex", describe());
+                } else {
+                    t.into_surface += 1;
+                    assert!(
+                        (gp - wp).abs().max_element() <= 1e-4 * scale,
+                        "{}: keeps the refracted hit",
+                        describe()
+                    );
+                }
             } else {
                 assert_eq!((g.distance, g.instance, g.primitive), (0.0, NO_HIT, NO_HIT));
                 assert!(
@@ -707,6 +718,8 @@ struct BounceTally {
     inherited: usize,
     hits: usize,
     id_mismatches: usize,
+    /// Refracted hits whose mirror ray the interpolated normal sends into their surface.
+    into_surface: usize,
     max_direction_error: f32,
     max_distance_error: f32,
     /// Non-zero ratios compared with the twin, and those skipped for a differing corner.
@@ -2533,5 +2546,95 @@ fn bad_inputs_are_clear_errors() {
     );
     assert!(e.contains("targets"), "{e}");
     drop((small, attributes, maps, vis, mesh, gpu, cpu));
+    assert_clean(Arc::into_inner(ctx).unwrap());
+}
+
+/// A floor whose interpolated normals tilt `tilt_deg` about +z from its facets' (+y), as a
+/// smooth low-poly mesh's do, 2 m under flat water at y = 0.
+fn tilted_normal_floor(tilt_deg: f32) -> InstanceDesc {
+    let n = glam::Quat::from_rotation_z(-tilt_deg.to_radians()) * Vec3::Y;
+    let y = -2.0;
+    let positions = vec![
+        Vec3::new(-20.0, y, -20.0),
+        Vec3::new(20.0, y, -20.0),
+        Vec3::new(20.0, y, 20.0),
+        Vec3::new(-20.0, y, 20.0),
+    ];
+    let mesh = Mesh::new(
+        "tilted floor",
+        positions,
+        Some(vec![n; 4]),
+        Some(vec![0, 2, 1, 0, 3, 2]),
+    )
+    .unwrap();
+    InstanceDesc {
+        mesh: Arc::new(mesh),
+        transform: Affine3A::IDENTITY,
+        mask: MASK_OBJECTS,
+    }
+}
+
+/// Where a smooth mesh's interpolated normal tilts so far from its facet that the mirror of
+/// the arriving light points into the surface, no bounce leaves (caustics-reference's
+/// `mirror_direction` drops it; before, the ray started into the floor and passed through
+/// it). Under a sun at 80 degrees the refracted light arrives 7.5 degrees off the vertical:
+/// a normal tilted 50 degrees toward it mirrors that light 17 degrees below the floor, every
+/// texel and vertex `NoBounce` in step 3's map and step 1's bounce mesh; tilted 10 degrees
+/// it mirrors it 62 degrees above, and every bounce leaves (and misses: nothing is above).
+/// GPU against the twin on every backend.
+#[test]
+fn a_bounce_into_its_surface_is_dropped() {
+    let ctx = Arc::new(validated_context());
+    let (positions, normals) = flat_map();
+    let grid = water::generate(&flat_water(Vec2::ZERO, 0.0, 4.0, 9), 0.0);
+    let (vertices, indices) = grid_mesh(&grid);
+    let light = LightDesc::directional(sun(80.0, 0.0));
+    for (tilt, into) in [(50.0, true), (10.0, false)] {
+        let instances = vec![tilted_normal_floor(tilt)];
+        let name = format!("normals tilted {tilt}");
+        let map = CausticsMapParams {
+            width: 12,
+            height: 12,
+            light,
+            ior: Vec3::splat(1.33),
+            mask: MASK_OBJECTS,
+            flags: CausticsMapFlags {
+                one_bounce: true,
+                ..CausticsMapFlags::default()
+            },
+            water: None,
+        };
+        let maps = check_caustics_map(&ctx, &name, &instances, &positions, &normals, &map);
+        let mesh = check_refracted_mesh(
+            &ctx,
+            &name,
+            &instances,
+            &vertices,
+            &indices,
+            &RefractedMeshParams {
+                light,
+                ior: Vec3::splat(1.33),
+                mask: MASK_OBJECTS,
+                shadow_culling: false,
+                bounce: Some(BounceParams { mask: MASK_OBJECTS }),
+            },
+        );
+        assert_eq!(count_status(&maps.refracted, Status::Hit), 144, "{name}");
+        let want = if into { Status::NoBounce } else { Status::Miss };
+        assert_eq!(count_status(&maps.one_bounce, want), 144, "{name}: map");
+        let bounce = mesh.bounce.as_ref().unwrap();
+        let dropped = bounce
+            .vertices
+            .iter()
+            .filter(|r| r.status() == Some(want))
+            .count();
+        assert_eq!(dropped, vertices.len(), "{name}: step 1");
+        if into {
+            assert!(
+                bounce.ratios.iter().all(|&r| r == 0.0),
+                "{name}: no bounce beams"
+            );
+        }
+    }
     assert_clean(Arc::into_inner(ctx).unwrap());
 }

@@ -19,7 +19,9 @@
 //! - `one_bounce` (flag): the hit of the ray from each refracted hit along the refracted
 //!   direction mirrored about the hit's shading normal, leaving the surface
 //!   [`secondary_ray_offset`](super::secondary_ray_offset) away; it carries its refracted
-//!   ray's transmittance, and a refracted ray that hit nothing gives [`Status::NoBounce`].
+//!   ray's transmittance, and a refracted ray that hit nothing gives [`Status::NoBounce`], as
+//!   does one whose mirror direction the interpolated normal sends into the hit's surface
+//!   ([`leaves_surface`](super::leaves_surface), as the reference drops such a bounce).
 //!   With [`CausticsMapParams::water`] the bounce rays also see the water surface, and one
 //!   that meets it from below leaves the water there: refracted out (times `1 - R`, the
 //!   channel's IOR inside and 1 outside, about the surface's shading normal at the hit) or,
@@ -59,8 +61,8 @@ use rayon::prelude::*;
 use super::visibility::{Toward, Visibility, VisibilityInputs, visibility_cpu};
 use super::{
     Grown, Result, SceneAttributes, Scratch, WorkloadError, check_ior, check_light,
-    check_recordable, check_size, dispatch, labelled, pipeline, read_prefix, secondary_ray_offset,
-    shader_barrier, trace_stages, upload_padded,
+    check_recordable, check_size, dispatch, labelled, leaves_surface, pipeline, read_prefix,
+    secondary_ray_offset, shader_barrier, trace_stages, upload_padded,
 };
 use crate::cpu::{CpuScene, Hit, Ray};
 use crate::tracer::Tracer;
@@ -187,6 +189,9 @@ struct RaysPush {
     mask: u32,
     ior: f32,
     water_instance: u32,
+    attributes: u64,
+    instance_count: u32,
+    pad: u32,
 }
 
 #[repr(C)]
@@ -205,7 +210,7 @@ struct ResolvePush {
 }
 
 const _: () = {
-    assert!(size_of::<RaysPush>() == 96);
+    assert!(size_of::<RaysPush>() == 112);
     assert!(std::mem::offset_of!(RaysPush, light) == 48);
     assert!(size_of::<ResolvePush>() == 64);
     assert!(std::mem::offset_of!(ResolvePush, mode) == 44);
@@ -360,6 +365,9 @@ impl CausticsMapTrace {
                 mask,
                 ior,
                 water_instance,
+                attributes: inputs.attributes.table().device_address(),
+                instance_count: inputs.attributes.instance_count(),
+                pad: 0,
             };
             let resolve_push = |mode: u32, records: u64, channel: u32| ResolvePush {
                 rays: rays.device_address(),
@@ -642,21 +650,26 @@ pub fn caustics_map_cpu(
         mask,
     };
     // Per channel: the refracted record and, for the bounce, the refracted direction.
-    let refract_channel = |c: usize| -> Vec<(CausticsMapHit, Vec3)> {
+    // Per channel: the refracted record, the refracted direction and the hit's geometric
+    // normal (zero without a hit), for the bounce.
+    let refract_channel = |c: usize| -> Vec<(CausticsMapHit, Vec3, Vec3)> {
         let ior = params.ior[c];
         (0..n)
             .into_par_iter()
             .with_min_len(256)
             .map(|i| match texel(i) {
-                Texel::Dark(s) => (CausticsMapHit::empty(s, 0.0), Vec3::ZERO),
+                Texel::Dark(s) => (CausticsMapHit::empty(s, 0.0), Vec3::ZERO, Vec3::ZERO),
                 Texel::Lit { p, n, d, cos_i } => match refract(d, n, 1.0, ior) {
                     Refraction::TotalInternalReflection => (
                         CausticsMapHit::empty(Status::TotalInternalReflection, 0.0),
                         Vec3::ZERO,
+                        Vec3::ZERO,
                     ),
                     Refraction::Refracted(t) => {
                         let transmittance = 1.0 - fresnel_dielectric(cos_i, 1.0, ior);
-                        (traced(scene.closest_hit(&ray(p, t, 0.0)), transmittance), t)
+                        let hit = scene.closest_hit(&ray(p, t, 0.0));
+                        let geometric = hit.map_or(Vec3::ZERO, |h| h.geometric_normal);
+                        (traced(hit, transmittance), t, geometric)
                     }
                 },
             })
@@ -673,7 +686,7 @@ pub fn caustics_map_cpu(
             let bounce: Vec<CausticsMapHit> = records
                 .par_iter()
                 .with_min_len(256)
-                .map(|(parent, incoming)| {
+                .map(|(parent, incoming, geometric)| {
                     if !parent.is_hit() {
                         let status = match parent.status() {
                             Some(Status::Miss) => Status::NoBounce,
@@ -684,6 +697,9 @@ pub fn caustics_map_cpu(
                     }
                     let origin = parent.position();
                     let direction = reflect(*incoming, parent.normal());
+                    if !leaves_surface(*incoming, direction, *geometric) {
+                        return CausticsMapHit::empty(Status::NoBounce, parent.fresnel);
+                    }
                     let bounce = Ray {
                         mask: mask | params.water.map_or(0, |w| w.mask),
                         ..ray(origin, direction, secondary_ray_offset(origin))
@@ -698,7 +714,9 @@ pub fn caustics_map_cpu(
                 .collect();
             result.one_bounce.extend(bounce);
         }
-        result.refracted.extend(records.into_iter().map(|(r, _)| r));
+        result
+            .refracted
+            .extend(records.into_iter().map(|(r, _, _)| r));
     }
     if params.flags.reflected {
         let per_texel: Vec<Vec<CausticsMapHit>> = (0..n)

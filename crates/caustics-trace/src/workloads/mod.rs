@@ -111,6 +111,20 @@ pub fn secondary_ray_offset(p: Vec3) -> f32 {
     (1e-5 * p.abs().max_element()).max(1e-4)
 }
 
+/// Whether the mirror direction `r` of a ray along `incoming` leaves a surface of geometric
+/// normal `geometric` on the side the ray came from, as caustics-reference's
+/// `mirror_direction` decides: a smooth mesh's interpolated normal, tilted far enough from
+/// its facet, sends the mirror ray into the surface, where an opaque surface sends no light.
+/// The shaders' `leaves_surface` (`scene_attributes.glsl`) is the same test.
+pub fn leaves_surface(incoming: Vec3, r: Vec3, geometric: Vec3) -> bool {
+    let facing = if geometric.dot(incoming) < 0.0 {
+        geometric
+    } else {
+        -geometric
+    };
+    r.dot(facing) > 0.0
+}
+
 /// Workgroups for `count` items: a 2D grid, since one dimension holds at most 65535 groups
 /// (`workload_index()` in `workload_buffers.glsl` undoes it).
 fn dispatch_grid(count: u32) -> [u32; 3] {

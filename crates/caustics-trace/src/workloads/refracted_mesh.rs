@@ -43,7 +43,8 @@
 //! refracted direction mirrored about the hit's interpolated shading normal, leaving the
 //! surface [`secondary_ray_offset`] away, with its own cull mask ([`BounceParams::mask`]:
 //! include the water's bit if it is in the scene, so a bounce stops at it from below), as
-//! step 3's one-bounce caustics map traces it. [`RefractedMeshOutputs::bounce`]
+//! step 3's one-bounce caustics map traces it; none ([`Status::NoBounce`]) where that
+//! direction points into the hit's surface ([`leaves_surface`]). [`RefractedMeshOutputs::bounce`]
 //! ([`BounceOutputs`]) holds three more buffers in the layout above:
 //! - `positions`: xyz = the bounce hit, w = 1; where there is none, xyz = the ray's origin
 //!   (the refracted hit, or the water vertex when the refracted ray had no hit) and w = 0;
@@ -85,8 +86,8 @@ use rayon::prelude::*;
 use super::visibility::{Toward, Visibility, VisibilityInputs, visibility_cpu};
 use super::{
     Grown, Result, SceneAttributes, Scratch, WorkloadError, check_ior, check_light,
-    check_recordable, check_size, dispatch, labelled, pipeline, read_prefix, secondary_ray_offset,
-    shader_barrier, trace_stages, upload_padded,
+    check_recordable, check_size, dispatch, labelled, leaves_surface, pipeline, read_prefix,
+    secondary_ray_offset, shader_barrier, trace_stages, upload_padded,
 };
 use crate::cpu::{CpuScene, Hit, Ray};
 use crate::tracer::Tracer;
@@ -829,7 +830,14 @@ fn bounce_vertex(
     // A shadowed refracted hit keeps its geometry: its bounce is traced and keeps the status.
     out.status = record.status;
     out.transmittance = record.transmittance;
-    let direction = reflect(Vec3::from(record.direction), hit.shading_normal);
+    let incoming = Vec3::from(record.direction);
+    let direction = reflect(incoming, hit.shading_normal);
+    if !leaves_surface(incoming, direction, hit.geometric_normal) {
+        // The interpolated normal sends the mirror ray into the surface: no bounce.
+        out.status = Status::NoBounce as u32;
+        out.transmittance = 0.0;
+        return (origin.extend(0.0).to_array(), out);
+    }
     out.direction = direction.to_array();
     let ray = Ray {
         origin,

@@ -1486,8 +1486,16 @@ fn one_bounce_rays_over_the_default_scene_match_the_twin() {
     let n = vertices.len();
     assert_eq!(bounce.vertices[100].status(), Some(Status::NoBounce));
     assert_eq!(bounce.positions[100], mesh.positions[100]);
+    let mut into_surface = 0;
     for (j, (b, r)) in bounce.vertices.iter().zip(&mesh.vertices).enumerate() {
+        let traced = matches!(r.status(), Some(Status::Hit | Status::Shadowed));
         match r.status() {
+            // A refracted hit whose mirror ray the interpolated normal sends into its
+            // surface: no bounce, and no light carried.
+            _ if traced && b.status() == Some(Status::NoBounce) => {
+                into_surface += 1;
+                assert_eq!(b.transmittance, 0.0, "record {j}: into the surface");
+            }
             Some(Status::Shadowed) => {
                 assert!(b.status() == Some(Status::Shadowed) || b.status() == Some(Status::Miss));
                 assert_eq!(b.transmittance, 0.0, "record {j}: shadowed");
@@ -1502,6 +1510,12 @@ fn one_bounce_rays_over_the_default_scene_match_the_twin() {
             assert_eq!(b.direction, [0.0; 3]);
         }
     }
+    // A few, at the spheres' and the terrain's grazing facets.
+    eprintln!("adversarial bounce: {into_surface} into their surfaces");
+    assert!(
+        into_surface < mesh.vertices.len() / 100,
+        "{into_surface} into their surfaces"
+    );
     // The interpolated normals matter: bounces whose mirror about the facet's normal is
     // another direction by far more than the bar.
     let oracle = CpuScene::new(instances.clone());

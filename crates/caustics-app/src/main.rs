@@ -384,12 +384,8 @@ fn render_gpu(
         max_tessellation: scene.render.max_tessellation,
         denoise: scene.render.denoise,
         trace: args.trace,
-        underwater_beams: args
-            .underwater_beams
-            .map_or(gpu_frame::UnderwaterBeams::Auto, Into::into),
-        gather_resolution: args
-            .gather_resolution
-            .map_or(gpu_frame::GatherResolution::Half, Into::into),
+        underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
+        gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
         breakage: None,
     };
     let start = std::time::Instant::now();
@@ -1053,12 +1049,8 @@ fn bench_frame(args: &BenchArgs) -> Result<()> {
         frames: args.frames.unwrap_or(frame_bench::DEFAULT_FRAMES),
         warmup: args.warmup.unwrap_or(frame_bench::DEFAULT_WARMUP),
         trace: args.tracer.unwrap_or(TraceChoice::Auto),
-        underwater_beams: args
-            .underwater_beams
-            .map_or(gpu_frame::UnderwaterBeams::Auto, Into::into),
-        gather_resolution: args
-            .gather_resolution
-            .map_or(gpu_frame::GatherResolution::Half, Into::into),
+        underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
+        gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
         validate: args.validate,
     };
     let report = frame_bench::run(&config)?;

@@ -72,17 +72,19 @@ void main() {
         CausticsMapHit parent = pc.parents.h[i];
         vec3 incoming = pc.rays.rays[i].direction;
         GpuRay ray = null_ray(parent.position, pc.mask);
-        vec3 r = optics_reflect(incoming, parent.normal);
-        vec3 geometric = scene_geometric_normal(pc.attributes, pc.instance_count,
-                                                parent.instance, parent.primitive);
-        if (parent.status == STATUS_HIT && !leaves_surface(incoming, r, geometric)) {
-            // The interpolated normal sends the mirror ray into the surface: no bounce.
-            ray.pad0 = STATUS_NO_BOUNCE;
-        } else if (parent.status == STATUS_HIT) {
-            ray.direction = r;
-            ray.t_min = secondary_ray_offset(parent.position);
-            ray.t_max = INFINITY;
-            ray.pad0 = STATUS_HIT;
+        if (parent.status == STATUS_HIT) {
+            vec3 r = optics_reflect(incoming, parent.normal);
+            vec3 geometric = scene_geometric_normal(pc.attributes, pc.instance_count,
+                                                    parent.instance, parent.primitive);
+            if (leaves_surface(incoming, r, geometric)) {
+                ray.direction = r;
+                ray.t_min = secondary_ray_offset(parent.position);
+                ray.t_max = INFINITY;
+                ray.pad0 = STATUS_HIT;
+            } else {
+                // The interpolated normal sends the mirror ray into the surface: no bounce.
+                ray.pad0 = STATUS_NO_BOUNCE;
+            }
         } else {
             ray.pad0 = parent.status == STATUS_MISS ? STATUS_NO_BOUNCE : parent.status;
         }

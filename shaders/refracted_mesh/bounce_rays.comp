@@ -58,28 +58,25 @@ void main() {
         GpuRay ray = pc.rays.rays[j];
         GpuHit hit = pc.hits.hits[j];
         GpuRay bounce;
-        vec3 origin = ray.origin + hit.t * ray.direction;
-        bool traced = ray.pad0 == STATUS_HIT && hit.instance != TRACE_MISS;
-        vec3 r = vec3(0.0);
-        if (traced) {
-            vec3 n = scene_shading_normal(pc.attributes, pc.instance_count, hit.instance,
-                                          hit.primitive, hit.barycentrics);
-            r = optics_reflect(ray.direction, n);
-        }
-        if (traced && !leaves_surface(ray.direction, r,
-                                      scene_geometric_normal(pc.attributes, pc.instance_count,
-                                                             hit.instance, hit.primitive))) {
-            // The interpolated normal sends the mirror ray into the surface: no bounce.
+        if (ray.pad0 == STATUS_HIT && hit.instance != TRACE_MISS) {
+            vec3 origin = ray.origin + hit.t * ray.direction;
+            vec3 n;
+            vec3 geometric;
+            scene_normals(pc.attributes, pc.instance_count, hit.instance, hit.primitive,
+                          hit.barycentrics, n, geometric);
+            vec3 r = optics_reflect(ray.direction, n);
             bounce = null_ray(origin, pc.mask);
-            bounce.pad0 = STATUS_NO_BOUNCE;
-            bounce.pad1 = floatBitsToUint(0.0);
-        } else if (traced) {
-            bounce = null_ray(origin, pc.mask);
-            bounce.direction = r;
-            bounce.t_min = secondary_ray_offset(origin);
-            bounce.t_max = INFINITY;
-            bounce.pad0 = shadowed ? STATUS_SHADOWED : STATUS_HIT;
-            bounce.pad1 = shadowed ? floatBitsToUint(0.0) : ray.pad1;
+            if (leaves_surface(ray.direction, r, geometric)) {
+                bounce.direction = r;
+                bounce.t_min = secondary_ray_offset(origin);
+                bounce.t_max = INFINITY;
+                bounce.pad0 = shadowed ? STATUS_SHADOWED : STATUS_HIT;
+                bounce.pad1 = shadowed ? floatBitsToUint(0.0) : ray.pad1;
+            } else {
+                // The interpolated normal sends the mirror ray into the surface: no bounce.
+                bounce.pad0 = STATUS_NO_BOUNCE;
+                bounce.pad1 = floatBitsToUint(0.0);
+            }
         } else {
             bounce = null_ray(ray.origin, pc.mask);
             bounce.pad0 = STATUS_NO_BOUNCE;

@@ -746,14 +746,36 @@ fn check_caustics_map(
         params,
     );
     let attributes = SceneAttributes::new(ctx, instances).unwrap();
+    assert_backends_match(
+        ctx,
+        name,
+        instances,
+        &attributes,
+        (positions, normals),
+        params,
+        &want,
+    );
+    want
+}
+
+/// Step 3 of the caustics map `(positions, normals)` on every GPU backend made for
+/// `instances`, with `attributes`, against `want`.
+fn assert_backends_match(
+    ctx: &Arc<Context>,
+    name: &str,
+    instances: &[InstanceDesc],
+    attributes: &SceneAttributes,
+    (positions, normals): (&[Vec4], &[Vec4]),
+    params: &CausticsMapParams,
+    want: &CausticsMapResult,
+) {
     let mut workload = CausticsMapTrace::new(ctx).unwrap();
     for tracer in gpu_tracers(ctx, instances) {
         let got = workload
-            .run(tracer.as_ref(), &attributes, positions, normals, params)
+            .run(tracer.as_ref(), attributes, positions, normals, params)
             .unwrap_or_else(|e| panic!("{name} {}: {e}", tracer.backend()));
-        assert_maps_agree(&format!("{name} [{}]", tracer.backend()), &got, &want);
+        assert_maps_agree(&format!("{name} [{}]", tracer.backend()), &got, want);
     }
-    want
 }
 
 /// A water grid as vertices and indices.
@@ -1841,13 +1863,16 @@ fn one_bounce_caustics_map_leaves_wavy_water_like_the_twin() {
         )
         .unwrap();
     attributes.use_vertices(&ctx, water_index, &buffer).unwrap();
+    assert_backends_match(
+        &ctx,
+        "tilted water",
+        &instances,
+        &attributes,
+        (&positions, &normals),
+        &plain,
+        &want,
+    );
     let mut workload = CausticsMapTrace::new(&ctx).unwrap();
-    for tracer in gpu_tracers(&ctx, &instances) {
-        let got = workload
-            .run(tracer.as_ref(), &attributes, &positions, &normals, &plain)
-            .unwrap();
-        assert_maps_agree(&format!("tilted water [{}]", tracer.backend()), &got, &want);
-    }
     // Bad requests name the problem.
     let e = attributes
         .use_vertices(&ctx, water_index + 1, &buffer)

@@ -7,7 +7,8 @@
 //! (80 bytes) per instance with the columns of its normal matrix (inverse transpose of the
 //! linear part, as the CPU oracle uses) and the device addresses of its mesh's vertices and
 //! indices. Shaders reach the table by its device address ([`SceneAttributes::table`]) and
-//! read it with `scene_shading_normal` of `shaders/common/scene_attributes.glsl`, whose
+//! read it with `scene_normals` (shading and geometric normals; `scene_shading_normal` and
+//! `scene_geometric_normal` give one each) of `shaders/common/scene_attributes.glsl`, whose
 //! struct this file's asserts keep in step.
 
 use std::collections::HashMap;

@@ -461,6 +461,8 @@ pub struct GpuRenderer {
     water_indices: Vec<u32>,
     /// Whether a frame has run, so `read_back` has something to read.
     frame_ran: bool,
+    /// Whether the camera of the last prepared frame was in the water.
+    camera_in_water: bool,
     /// Records per texel of the last frame's refracted caustics map (for read-back).
     map_channels: u32,
     /// What `prepare_frame` set up for `record_frame`.
@@ -722,6 +724,7 @@ impl GpuRenderer {
             rec,
             water_indices: grid.indices,
             frame_ran: false,
+            camera_in_water: false,
             map_channels: 1,
             plan: None,
             recorded: false,
@@ -761,6 +764,45 @@ impl GpuRenderer {
             );
         }
         warnings
+    }
+
+    /// The camera the next [`GpuRenderer::prepare_frame`] renders through: a viewer moves
+    /// it between frames. Every pass keeps its buffers; whether the camera is in the water
+    /// is decided per frame, so a camera may cross the surface. A camera whose position
+    /// and look-at coincide, or that is not finite, or whose field of view is outside (0,
+    /// 180) degrees, is an error and leaves the camera as it was.
+    pub fn set_camera(&mut self, camera: &caustics_core::scene::Camera) -> Result<()> {
+        let pinhole = PinholeCamera {
+            position: camera.position,
+            look_at: camera.look_at,
+            up: Vec3::Y,
+            fov_y_deg: camera.fov_y_deg,
+        };
+        pinhole
+            .basis(self.settings.width, self.settings.height)
+            .map_err(|e| pass_err("camera")(&e))?;
+        if !camera.look_at.is_finite() {
+            return Err(GpuFrameError::Pass(format!(
+                "camera: look_at {} is not finite",
+                camera.look_at
+            )));
+        }
+        self.camera = pinhole;
+        Ok(())
+    }
+
+    /// The camera frames are rendered through.
+    pub fn camera(&self) -> caustics_core::scene::Camera {
+        caustics_core::scene::Camera {
+            position: self.camera.position,
+            look_at: self.camera.look_at,
+            fov_y_deg: self.camera.fov_y_deg,
+        }
+    }
+
+    /// The settings this renderer was made with.
+    pub fn settings(&self) -> &GpuRenderSettings {
+        &self.settings
     }
 
     /// The trace backend the passes use (`--trace auto` resolved).
@@ -838,8 +880,15 @@ impl GpuRenderer {
                 .update_transforms(&ctx, &transforms)
                 .map_err(|e| pass_err("moving objects")(&e))?;
         }
+        self.camera_in_water = plan.camera_in_water;
         self.plan = Some(plan);
         Ok(())
+    }
+
+    /// Whether the camera of the last prepared frame was in the water (decided on the host
+    /// from that frame's water grid).
+    pub fn camera_in_water(&self) -> bool {
+        self.camera_in_water
     }
 
     /// Records the frame [`GpuRenderer::prepare_frame`] prepared into `cmd`: a command

@@ -13,6 +13,7 @@ mod frame_bench;
 mod frame_loop_tests;
 mod output;
 mod trace;
+mod view;
 
 use std::path::{Path, PathBuf};
 use std::process::ExitCode;
@@ -59,6 +60,58 @@ enum Command {
     /// Benchmark: per-pass GPU times of the GPU frame; with `--trace`, the trace backends'
     /// throughput on caustic rays.
     Bench(BenchArgs),
+    /// Interactive viewer: the GPU frame in a window, with an orbit camera, the clock
+    /// running, the `[render]` toggles and per-pass GPU times (needs a display).
+    View(ViewArgs),
+}
+
+#[derive(clap::Args)]
+struct ViewArgs {
+    /// Scene file (TOML); the built-in default scene when absent.
+    #[arg(long)]
+    scene: Option<PathBuf>,
+    /// Camera preset from the scene (`[camera.presets.NAME]`), or `default`, to start from.
+    #[arg(long)]
+    camera: Option<String>,
+    /// Image width in pixels (overrides `render.width`).
+    #[arg(long)]
+    width: Option<u32>,
+    /// Image height in pixels (overrides `render.height`).
+    #[arg(long)]
+    height: Option<u32>,
+    /// Scene time of the first frame, in seconds.
+    #[arg(long, default_value_t = 0.0, allow_negative_numbers = true)]
+    time: f32,
+    /// Start with the clock stopped.
+    #[arg(long)]
+    paused: bool,
+    /// Caustics-map side in texels, a power of two from 16 to 4096 (overrides
+    /// `render.caustics_map`).
+    #[arg(long, value_name = "N")]
+    caustics_map: Option<u32>,
+    /// Exposure offset in stops (overrides `render.exposure`).
+    #[arg(long)]
+    exposure: Option<f32>,
+    /// Trace backend: auto, rt-pipeline, ray-query, compute-bvh.
+    #[arg(long, value_name = "BACKEND", value_parser = trace::parse_choice, default_value = "auto")]
+    trace: TraceChoice,
+    /// How a camera in the water's volumetrics are made: `hulls`, `gather` or `auto`.
+    #[arg(long, value_enum, value_name = "HOW")]
+    underwater_beams: Option<UnderwaterArg>,
+    /// The resolution of the volumetric gathers: `half` (default) or `full`.
+    #[arg(long, value_enum, value_name = "RES")]
+    gather_resolution: Option<GatherResolutionArg>,
+    /// Close after this many rendered frames have been shown (for scripts and tests).
+    #[arg(long, value_name = "N")]
+    frames: Option<u32>,
+    /// At exit, write the last rendered frame (the layer shown, tone-mapped as shown) to
+    /// this PNG.
+    #[arg(long, value_name = "FILE")]
+    save: Option<PathBuf>,
+    /// Enable the Vulkan validation layers on the renderer's device; any validation error
+    /// or leaked allocation makes the viewer fail at exit.
+    #[arg(long)]
+    validate: bool,
 }
 
 /// `--underwater-beams`: how a camera in the water's volumetrics are made.
@@ -279,6 +332,7 @@ fn main() -> ExitCode {
             trace,
         } => info(scene.as_deref(), validate, trace),
         Command::Bench(args) => bench(args),
+        Command::View(args) => view(args),
     };
     match result {
         Ok(()) => ExitCode::SUCCESS,
@@ -500,6 +554,84 @@ fn pick_camera(scene: &Scene, name: &str) -> Result<scene::Camera> {
             names.join(", ")
         )
     })
+}
+
+/// `caustics view`: checks the arguments, makes the renderer, then opens the window.
+fn view(args: ViewArgs) -> Result<()> {
+    let caustics_map = args
+        .caustics_map
+        .map(|n| check_caustics_map("--caustics-map", n))
+        .transpose()?;
+    if args.trace == TraceChoice::Backend(TraceBackend::Cpu) {
+        bail!("{}", gpu_frame::GpuFrameError::CpuTracer);
+    }
+    if args.frames == Some(0) {
+        bail!("--frames must be at least 1, got 0");
+    }
+    if !args.time.is_finite() {
+        bail!("--time must be a finite number of seconds, got {}", args.time);
+    }
+    if let Some(path) = &args.save
+        && path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase)
+            .as_deref()
+            != Some("png")
+    {
+        bail!("--save `{}` must end in .png", path.display());
+    }
+    let scene = load_scene(args.scene.as_deref())?;
+    let camera = match &args.camera {
+        None => scene.camera,
+        Some(name) => pick_camera(&scene, name)?,
+    };
+    let (width, height) = (
+        args.width.unwrap_or(scene.render.width),
+        args.height.unwrap_or(scene.render.height),
+    );
+    if !(2..=16384).contains(&width) || !(2..=16384).contains(&height) {
+        bail!("image size {width}x{height} is out of range: width and height must be 2 to 16384");
+    }
+    let exposure = args.exposure.unwrap_or(scene.render.exposure);
+    if !exposure.is_finite() {
+        bail!("--exposure must be a finite number of stops, got {exposure}");
+    }
+    let ctx = gpu_context(args.validate)?;
+    if let TraceChoice::Backend(b) = args.trace
+        && let Some(reason) = trace::lacks(&ctx, b)
+    {
+        return Err(trace::unavailable(b, &reason));
+    }
+    let settings = gpu_frame::GpuRenderSettings {
+        width,
+        height,
+        caustics_map: caustics_map.unwrap_or(scene.render.caustics_map),
+        max_tessellation: scene.render.max_tessellation,
+        denoise: scene.render.denoise,
+        trace: args.trace,
+        underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
+        gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
+        breakage: None,
+    };
+    let mut session =
+        view::session::ViewerSession::new(ctx.clone(), &scene, &camera, &settings, exposure)?;
+    session.time = args.time;
+    session.paused = args.paused;
+    for w in session.warnings() {
+        eprintln!("warning: {w}");
+    }
+    view::window::run(
+        session,
+        view::window::WindowOptions {
+            frames: args.frames,
+            save: args.save,
+        },
+    )?;
+    if args.validate {
+        finish_validation(ctx)?;
+    }
+    Ok(())
 }
 
 fn load_scene(path: Option<&Path>) -> Result<Scene> {

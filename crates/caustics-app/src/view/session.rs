@@ -1,0 +1,324 @@
+//! What the viewer shows, without a window: a [`GpuRenderer`] for the scene as the viewer's
+//! controls set it, the orbit camera, the clock, and each frame tone-mapped to 8-bit sRGB
+//! RGBA for the window's texture, with its per-pass GPU times.
+//!
+//! Changing the camera or the clock costs nothing (the renderer takes a new camera per
+//! frame, a camera crossing the water surface included). Changing a `[render]` toggle or
+//! the caustics-map size makes a new renderer, since those decide which passes exist and the
+//! size of their buffers; the old one is dropped first, so the GPU holds one at a time.
+//!
+//! The image is tone-mapped on the host exactly as `caustics render` writes its PNG
+//! (`output::exposure_scale` and `output::tonemap`), so a still frame of the viewer and the
+//! PNG of the same settings are the same bytes (`tests`). While the clock runs, the exposure
+//! follows the image's log-average luminance smoothly, so the waves do not make it flicker.
+
+use std::sync::Arc;
+
+use anyhow::{Context as _, Result};
+use caustics_core::image::ImageRgb;
+use caustics_core::scene::{Camera, Scene};
+use caustics_gpu::{Context, PassTime};
+use glam::{Vec3, Vec4};
+
+use super::orbit::OrbitCamera;
+use crate::gpu_frame::{GpuRenderSettings, GpuRenderer};
+use crate::output;
+
+/// The radiance layer the viewer shows.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub enum Layer {
+    Beauty,
+    Direct,
+    SurfaceCaustics,
+    Volumetric,
+    Environment,
+}
+
+impl Layer {
+    pub const ALL: [Layer; 5] = [
+        Layer::Beauty,
+        Layer::Direct,
+        Layer::SurfaceCaustics,
+        Layer::Volumetric,
+        Layer::Environment,
+    ];
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Layer::Beauty => "beauty",
+            Layer::Direct => "direct",
+            Layer::SurfaceCaustics => "surface caustics",
+            Layer::Volumetric => "volumetric",
+            Layer::Environment => "environment",
+        }
+    }
+}
+
+/// What needs a new renderer when it changes.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct Toggles {
+    /// `[render] bounce`: the one-bounce caustics map and beams.
+    pub bounce: bool,
+    /// `[render] reflected`: caustics of light the water reflects upwards.
+    pub reflected: bool,
+    /// `[render] denoise`.
+    pub denoise: bool,
+    /// Caustics-map side, a power of two from 16 to 4096.
+    pub caustics_map: u32,
+    /// `[render] max_tessellation`, 1 to 64.
+    pub max_tessellation: u32,
+}
+
+/// One frame as the window shows it.
+pub struct Shown {
+    pub width: u32,
+    pub height: u32,
+    /// `width * height` RGBA8 pixels, sRGB, row 0 at the top, alpha 255.
+    pub rgba: Vec<u8>,
+    /// Per-pass GPU milliseconds of the frame.
+    pub times: Vec<PassTime>,
+    /// The frame's GPU span (first command to last), ms.
+    pub frame_milliseconds: f64,
+    /// Scene time the frame shows, s.
+    pub time: f32,
+    /// Whether the camera was in the water.
+    pub camera_in_water: bool,
+}
+
+/// The viewer's state and its renderer.
+pub struct ViewerSession {
+    ctx: Arc<Context>,
+    /// The scene as loaded; `toggles` are applied to a copy for the renderer.
+    scene: Scene,
+    settings: GpuRenderSettings,
+    toggles: Toggles,
+    renderer: Option<GpuRenderer>,
+    /// The camera the viewer looks through.
+    pub orbit: OrbitCamera,
+    /// The camera last set, with its orbit: while the orbit is unmoved, frames render
+    /// through this camera itself (the orbit's round trip moves it by a rounding, which
+    /// moves silhouettes).
+    exact: (OrbitCamera, Camera),
+    /// Scene time of the next frame, s.
+    pub time: f32,
+    /// Speed of the clock while it runs (1 = real time).
+    pub speed: f32,
+    pub paused: bool,
+    pub layer: Layer,
+    /// Exposure offset in stops, on top of the automatic exposure.
+    pub exposure_ev: f32,
+    /// The smoothed automatic exposure scale of the frames shown so far.
+    auto_scale: Option<f32>,
+    warnings: Vec<String>,
+}
+
+impl ViewerSession {
+    /// Makes the renderer for `scene` through `camera` at `settings` (whose `denoise`, map
+    /// size and tessellation become the first [`Toggles`], with the scene's bounce and
+    /// reflected).
+    pub fn new(
+        ctx: Arc<Context>,
+        scene: &Scene,
+        camera: &Camera,
+        settings: &GpuRenderSettings,
+        exposure_ev: f32,
+    ) -> Result<Self> {
+        let toggles = Toggles {
+            bounce: scene.render.bounce,
+            reflected: scene.render.reflected,
+            denoise: settings.denoise,
+            caustics_map: settings.caustics_map,
+            max_tessellation: settings.max_tessellation,
+        };
+        let mut session = Self {
+            ctx,
+            scene: scene.clone(),
+            settings: *settings,
+            toggles,
+            renderer: None,
+            orbit: OrbitCamera::from_camera(camera),
+            exact: (OrbitCamera::from_camera(camera), *camera),
+            time: 0.0,
+            speed: 1.0,
+            paused: false,
+            layer: Layer::Beauty,
+            exposure_ev,
+            auto_scale: None,
+            warnings: Vec::new(),
+        };
+        session.rebuild()?;
+        Ok(session)
+    }
+
+    /// Looks through `camera` (a preset, say): the orbit becomes its orbit.
+    pub fn set_camera(&mut self, camera: &Camera) {
+        self.orbit = OrbitCamera::from_camera(camera);
+        self.exact = (self.orbit, *camera);
+    }
+
+    /// The camera of the next frame: the one last set while the orbit has not moved since,
+    /// else the orbit's.
+    pub fn camera(&self) -> Camera {
+        if self.orbit == self.exact.0 {
+            self.exact.1
+        } else {
+            self.orbit.camera()
+        }
+    }
+
+    /// The GPU context the frames render on.
+    pub fn context(&self) -> &Arc<Context> {
+        &self.ctx
+    }
+
+    /// The scene as loaded.
+    pub fn scene(&self) -> &Scene {
+        &self.scene
+    }
+
+    pub fn toggles(&self) -> Toggles {
+        self.toggles
+    }
+
+    /// The renderer's warnings (what it leaves out of the scene as set).
+    pub fn warnings(&self) -> &[String] {
+        &self.warnings
+    }
+
+    /// The trace backend the frames use.
+    pub fn trace_backend(&self) -> Option<caustics_gpu::TraceBackend> {
+        self.renderer.as_ref().map(GpuRenderer::trace_backend)
+    }
+
+    /// Image size of the frames.
+    pub fn size(&self) -> (u32, u32) {
+        (self.settings.width, self.settings.height)
+    }
+
+    /// Sets the toggles; a change makes a new renderer. On an error (a map size that is not
+    /// a power of two from 16 to 4096, a tessellation outside 1 to 64, or a renderer that
+    /// cannot be made) the toggles stay as they were and the old renderer is made again.
+    pub fn set_toggles(&mut self, toggles: Toggles) -> Result<()> {
+        if toggles == self.toggles && self.renderer.is_some() {
+            return Ok(());
+        }
+        if !(16..=4096).contains(&toggles.caustics_map) || !toggles.caustics_map.is_power_of_two()
+        {
+            anyhow::bail!(
+                "caustics map {}: must be a power of two from 16 to 4096",
+                toggles.caustics_map
+            );
+        }
+        if !(1..=64).contains(&toggles.max_tessellation) {
+            anyhow::bail!(
+                "max tessellation {}: must be from 1 to 64",
+                toggles.max_tessellation
+            );
+        }
+        let old = self.toggles;
+        self.toggles = toggles;
+        if let Err(e) = self.rebuild() {
+            self.toggles = old;
+            self.rebuild()
+                .context("the previous settings no longer render either")?;
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// Makes the renderer of the current toggles (dropping the old one first).
+    fn rebuild(&mut self) -> Result<()> {
+        self.renderer = None;
+        let mut scene = self.scene.clone();
+        scene.render.bounce = self.toggles.bounce;
+        scene.render.reflected = self.toggles.reflected;
+        scene.render.caustics_map = self.toggles.caustics_map;
+        scene.render.max_tessellation = self.toggles.max_tessellation;
+        scene.render.denoise = self.toggles.denoise;
+        let settings = GpuRenderSettings {
+            caustics_map: self.toggles.caustics_map,
+            max_tessellation: self.toggles.max_tessellation,
+            denoise: self.toggles.denoise,
+            ..self.settings
+        };
+        let renderer = GpuRenderer::new(self.ctx.clone(), &scene, &self.camera(), &settings)
+            .with_context(|| {
+                format!(
+                    "the GPU path cannot run on `{}` with these settings",
+                    self.ctx.device_info().name
+                )
+            })?;
+        self.warnings = renderer.warnings();
+        self.settings = settings;
+        self.renderer = Some(renderer);
+        Ok(())
+    }
+
+    /// Advances the clock by `seconds` of wall time (times the speed) unless paused.
+    pub fn advance(&mut self, seconds: f32) {
+        if !self.paused && seconds.is_finite() && seconds > 0.0 {
+            self.time += seconds * self.speed;
+        }
+    }
+
+    /// Renders the frame at the current time through the orbit camera and tone-maps the
+    /// shown layer.
+    pub fn render(&mut self) -> Result<Shown> {
+        let camera = self.camera();
+        let time = self.time;
+        let renderer = self
+            .renderer
+            .as_mut()
+            .context("the viewer has no renderer (an earlier error)")?;
+        renderer.set_camera(&camera)?;
+        let (w, h) = (self.settings.width, self.settings.height);
+        let (image, times, frame_milliseconds) = match self.layer {
+            // The beauty alone: one buffer read back, not every layer.
+            Layer::Beauty => {
+                let times = renderer.run_frame(time)?;
+                let pixels: Vec<Vec4> = self
+                    .ctx
+                    .read_back(renderer.beauty())
+                    .context("reading the frame back")?;
+                let mut image = ImageRgb::new(w, h, Vec3::ZERO);
+                for (p, v) in image.pixels.iter_mut().zip(&pixels) {
+                    *p = v.truncate();
+                }
+                (image, times, renderer.frame_milliseconds().unwrap_or(0.0))
+            }
+            layer => {
+                let images = renderer.render_frame(time)?;
+                let image = match layer {
+                    Layer::Direct => images.direct,
+                    Layer::SurfaceCaustics => images.surface_caustics,
+                    Layer::Volumetric => images.volumetric,
+                    Layer::Environment => images.environment,
+                    Layer::Beauty => images.beauty,
+                };
+                (image, images.times, images.frame_milliseconds)
+            }
+        };
+        let camera_in_water = renderer.camera_in_water();
+        // Automatic exposure as the PNG's, smoothed in stops while the clock runs.
+        let target = output::exposure_scale(&image, 0.0);
+        let scale = match self.auto_scale {
+            Some(previous) if !self.paused => (0.8 * previous.ln() + 0.2 * target.ln()).exp(),
+            _ => target,
+        };
+        self.auto_scale = Some(scale);
+        let rgb = output::tonemap(&image, scale * self.exposure_ev.exp2());
+        let mut rgba = Vec::with_capacity(rgb.len() / 3 * 4);
+        for px in rgb.chunks_exact(3) {
+            rgba.extend_from_slice(&[px[0], px[1], px[2], 255]);
+        }
+        Ok(Shown {
+            width: w,
+            height: h,
+            rgba,
+            times,
+            frame_milliseconds,
+            time,
+            camera_in_water,
+        })
+    }
+}

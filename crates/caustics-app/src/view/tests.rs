@@ -1,0 +1,238 @@
+//! The viewer's session on the machine's Vulkan device (lavapipe in CI), validation on: a
+//! still frame is the PNG `caustics render` writes, the camera moves between frames (across
+//! the water surface too) as a renderer made for the new camera renders, the toggles make a
+//! new renderer and refuse bad values, and the layers are the frame's layers.
+//!
+//! The scene is the built-in default with its water grid cut to 32^2 vertices, at 48x28
+//! pixels with a 64^2 caustics map, so each frame takes well under a second on lavapipe.
+
+use std::sync::Arc;
+
+use caustics_core::scene::{Camera, Scene};
+use caustics_gpu::testing::{assert_clean, validated_context};
+use caustics_trace::TraceChoice;
+
+use super::session::{Layer, Shown, Toggles, ViewerSession};
+use crate::gpu_frame::{GatherResolution, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use crate::output;
+
+fn scene() -> Scene {
+    let mut scene = Scene::builtin_default();
+    scene.water.resolution = 32;
+    scene
+}
+
+fn settings(scene: &Scene) -> GpuRenderSettings {
+    GpuRenderSettings {
+        width: 48,
+        height: 28,
+        caustics_map: 64,
+        max_tessellation: scene.render.max_tessellation,
+        denoise: scene.render.denoise,
+        trace: TraceChoice::Auto,
+        underwater_beams: UnderwaterBeams::Auto,
+        gather_resolution: GatherResolution::Half,
+        breakage: None,
+    }
+}
+
+/// The PNG bytes `caustics render` writes for `camera` at `t` (RGB, before the PNG encoder),
+/// as RGBA.
+fn render_png_bytes(
+    ctx: &Arc<caustics_gpu::Context>,
+    scene: &Scene,
+    camera: &Camera,
+    settings: &GpuRenderSettings,
+    t: f32,
+    layer: Layer,
+) -> Vec<u8> {
+    let mut renderer = GpuRenderer::new(ctx.clone(), scene, camera, settings)
+        .unwrap_or_else(|e| panic!("the GPU frame cannot be made: {e}"));
+    let images = renderer.render_frame(t).unwrap();
+    let image = match layer {
+        Layer::Beauty => images.beauty,
+        Layer::Direct => images.direct,
+        Layer::SurfaceCaustics => images.surface_caustics,
+        Layer::Volumetric => images.volumetric,
+        Layer::Environment => images.environment,
+    };
+    let scale = output::exposure_scale(&image, scene.render.exposure);
+    output::tonemap(&image, scale)
+        .chunks_exact(3)
+        .flat_map(|p| [p[0], p[1], p[2], 255])
+        .collect()
+}
+
+/// Largest byte difference and the fraction of bytes that differ.
+fn difference(a: &[u8], b: &[u8]) -> (u8, f32) {
+    assert_eq!(a.len(), b.len());
+    let worst = a.iter().zip(b).map(|(x, y)| x.abs_diff(*y)).max().unwrap_or(0);
+    let differ = a.iter().zip(b).filter(|(x, y)| x != y).count();
+    (worst, differ as f32 / a.len() as f32)
+}
+
+/// The same image up to the float atomics' order of addition in the splat, which can move
+/// a tone-mapped byte by one.
+fn assert_same_image(shown: &[u8], expected: &[u8], what: &str) {
+    let (worst, differ) = difference(shown, expected);
+    eprintln!("{what}: largest byte difference {worst}, {:.2} % of bytes differ", 100.0 * differ);
+    assert!(
+        worst <= 1 && differ <= 0.02,
+        "{what}: the viewer's frame is not the renderer's (largest byte difference {worst}, \
+         {:.1} % of bytes differ)",
+        100.0 * differ
+    );
+}
+
+fn paused_session(ctx: &Arc<caustics_gpu::Context>, scene: &Scene) -> ViewerSession {
+    let mut session =
+        ViewerSession::new(ctx.clone(), scene, &scene.camera, &settings(scene), scene.render.exposure)
+            .unwrap_or_else(|e| panic!("the viewer's renderer cannot be made: {e:#}"));
+    session.paused = true;
+    session
+}
+
+#[test]
+fn a_still_frame_is_the_png_that_render_writes() {
+    let ctx = Arc::new(validated_context());
+    let scene = scene();
+    let mut session = paused_session(&ctx, &scene);
+    session.time = 1.25;
+    let shown: Shown = session.render().unwrap();
+    assert_eq!((shown.width, shown.height), (48, 28));
+    assert_eq!(shown.rgba.len(), 48 * 28 * 4);
+    assert!(!shown.camera_in_water);
+    assert!(shown.times.iter().any(|t| t.name == "combine"), "{:?}", shown.times);
+    let expected = render_png_bytes(&ctx, &scene, &scene.camera, &settings(&scene), 1.25, Layer::Beauty);
+    assert_same_image(&shown.rgba, &expected, "beauty at t = 1.25 s");
+    // A paused clock does not move; a running one does, at its speed.
+    session.advance(0.5);
+    assert_eq!(session.time, 1.25);
+    session.paused = false;
+    session.speed = 2.0;
+    session.advance(0.5);
+    assert_eq!(session.time, 2.25);
+    drop(session);
+    assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
+}
+
+#[test]
+fn the_camera_moves_between_frames_and_crosses_the_water() {
+    let ctx = Arc::new(validated_context());
+    let scene = scene();
+    let below = *scene.camera_named("below").expect("the default scene has a `below` camera");
+    let mut session = paused_session(&ctx, &scene);
+    let above = session.render().unwrap();
+    assert!(!above.camera_in_water);
+    // The same renderer, moved under the water: the frame of a renderer made there.
+    session.set_camera(&below);
+    let moved = session.render().unwrap();
+    assert!(moved.camera_in_water, "the `below` camera should be in the water");
+    let expected = render_png_bytes(&ctx, &scene, &below, &settings(&scene), 0.0, Layer::Beauty);
+    assert_same_image(&moved.rgba, &expected, "moved below the water");
+    let (_, differ) = difference(&above.rgba, &moved.rgba);
+    assert!(differ > 0.5, "the view from below should differ from the one above");
+    // An orbit step, and back up.
+    session.set_camera(&scene.camera);
+    session.orbit.orbit(0.4, 0.1);
+    assert_ne!(session.camera(), scene.camera);
+    let turned = session.render().unwrap();
+    let expected = render_png_bytes(
+        &ctx,
+        &scene,
+        &session.camera(),
+        &settings(&scene),
+        0.0,
+        Layer::Beauty,
+    );
+    assert_same_image(&turned.rgba, &expected, "orbited");
+    drop(session);
+    assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
+}
+
+#[test]
+fn toggles_make_a_new_renderer_and_bad_ones_are_refused() {
+    let ctx = Arc::new(validated_context());
+    let scene = scene();
+    let mut session = paused_session(&ctx, &scene);
+    let first = session.render().unwrap();
+    let toggles = session.toggles();
+    assert_eq!(
+        toggles,
+        Toggles {
+            bounce: scene.render.bounce,
+            reflected: scene.render.reflected,
+            denoise: scene.render.denoise,
+            caustics_map: 64,
+            max_tessellation: scene.render.max_tessellation,
+        }
+    );
+    for bad in [
+        Toggles {
+            caustics_map: 100,
+            ..toggles
+        },
+        Toggles {
+            caustics_map: 8192,
+            ..toggles
+        },
+        Toggles {
+            max_tessellation: 0,
+            ..toggles
+        },
+    ] {
+        let e = session.set_toggles(bad).unwrap_err().to_string();
+        assert!(
+            e.contains("power of two") || e.contains("from 1 to 64"),
+            "{bad:?}: {e}"
+        );
+        assert_eq!(session.toggles(), toggles, "a refused change keeps the toggles");
+    }
+    let again = session.render().unwrap();
+    assert_same_image(&again.rgba, &first.rgba, "after refused toggles");
+    // Denoise off and one-bounce on: the frame of a renderer made with them.
+    let changed = Toggles {
+        denoise: false,
+        bounce: true,
+        caustics_map: 128,
+        ..toggles
+    };
+    session.set_toggles(changed).unwrap();
+    assert_eq!(session.toggles(), changed);
+    let shown = session.render().unwrap();
+    let mut changed_scene = scene.clone();
+    changed_scene.render.bounce = true;
+    let expected = render_png_bytes(
+        &ctx,
+        &changed_scene,
+        &scene.camera,
+        &GpuRenderSettings {
+            denoise: false,
+            caustics_map: 128,
+            ..settings(&scene)
+        },
+        0.0,
+        Layer::Beauty,
+    );
+    assert_same_image(&shown.rgba, &expected, "denoise off, bounce on, 128^2 map");
+    let (_, differ) = difference(&first.rgba, &shown.rgba);
+    assert!(differ > 0.05, "the toggles should change the image ({:.3})", differ);
+    drop(session);
+    assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
+}
+
+#[test]
+fn each_layer_is_the_frames_layer() {
+    let ctx = Arc::new(validated_context());
+    let scene = scene();
+    let mut session = paused_session(&ctx, &scene);
+    for layer in [Layer::SurfaceCaustics, Layer::Volumetric, Layer::Direct] {
+        session.layer = layer;
+        let shown = session.render().unwrap();
+        let expected =
+            render_png_bytes(&ctx, &scene, &scene.camera, &settings(&scene), 0.0, layer);
+        assert_same_image(&shown.rgba, &expected, layer.name());
+    }
+    drop(session);
+    assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
+}

@@ -3,10 +3,11 @@
 #
 # 1. Installs what the tests need, only when it is missing: glslangValidator (shader
 #    compilation), a C++ compiler (the golden tests' FLIP crate), the Vulkan loader, the
-#    validation layers, vulkan-tools, and lavapipe from Mesa >= 24.2 (the software Vulkan
-#    driver with ray query, ray-tracing pipelines, tessellation, geometry and mesh
-#    shaders). On Debian 12 that Mesa comes from bookworm-backports, which is added by
-#    deriving the mirror from the machine's own apt sources (no mirror host in this repo).
+#    validation layers, vulkan-tools, Xvfb and the X client libraries (the viewer's window
+#    test), and lavapipe from Mesa >= 24.2 (the software Vulkan driver with ray query,
+#    ray-tracing pipelines, tessellation, geometry and mesh shaders). On Debian 12 that
+#    Mesa comes from bookworm-backports, which is added by deriving the mirror from the
+#    machine's own apt sources (no mirror host in this repo).
 # 2. Runs `cargo test --workspace`, `cargo xtask shaders --check` and `cargo doc` with
 #    warnings as errors.
 #
@@ -23,7 +24,7 @@ deps_only=false
 for arg in "$@"; do
     case "$arg" in
         --deps-only) deps_only=true ;;
-        -h|--help) sed -n '2,14p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
+        -h|--help) sed -n '2,15p' "$0" | sed 's/^# \{0,1\}//'; exit 0 ;;
         *) echo "ci/test.sh: unknown argument '$arg' (try --help)" >&2; exit 2 ;;
     esac
 done
@@ -99,7 +100,10 @@ Mesa >= $MIN_MESA with lavapipe (its software Vulkan driver)."
     # The golden-image tests' FLIP crate (nv-flip) compiles C++.
     command -v c++ >/dev/null 2>&1 || missing+=(g++)
     local pkg
-    for pkg in libvulkan1 vulkan-validationlayers vulkan-tools; do
+    # The viewer's window test (crates/caustics-app/tests/view.rs) runs it on a virtual X
+    # display (xvfb-run, which needs xauth); winit loads the X client libraries at run time.
+    for pkg in libvulkan1 vulkan-validationlayers vulkan-tools xvfb xauth libx11-xcb1 \
+        libxcursor1 libxrandr2 libxi6 libxkbcommon-x11-0; do
         installed "$pkg" 2>/dev/null || missing+=("$pkg")
     done
     local need_mesa=false

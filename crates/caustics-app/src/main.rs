@@ -101,7 +101,8 @@ struct ViewArgs {
     /// The resolution of the volumetric gathers: `half` (default) or `full`.
     #[arg(long, value_enum, value_name = "RES")]
     gather_resolution: Option<GatherResolutionArg>,
-    /// Close after this many rendered frames have been shown (for scripts and tests).
+    /// Close after this many window frames have shown a rendered frame (for scripts and
+    /// tests); while the clock runs, each window frame renders a new one.
     #[arg(long, value_name = "N")]
     frames: Option<u32>,
     /// At exit, write the last rendered frame (the layer shown, tone-mapped as shown) to
@@ -569,7 +570,10 @@ fn view(args: ViewArgs) -> Result<()> {
         bail!("--frames must be at least 1, got 0");
     }
     if !args.time.is_finite() {
-        bail!("--time must be a finite number of seconds, got {}", args.time);
+        bail!(
+            "--time must be a finite number of seconds, got {}",
+            args.time
+        );
     }
     if let Some(path) = &args.save
         && path
@@ -597,6 +601,7 @@ fn view(args: ViewArgs) -> Result<()> {
     if !exposure.is_finite() {
         bail!("--exposure must be a finite number of stops, got {exposure}");
     }
+    let event_loop = view::window::connect()?;
     let ctx = gpu_context(args.validate)?;
     if let TraceChoice::Backend(b) = args.trace
         && let Some(reason) = trace::lacks(&ctx, b)
@@ -622,6 +627,7 @@ fn view(args: ViewArgs) -> Result<()> {
         eprintln!("warning: {w}");
     }
     view::window::run(
+        event_loop,
         session,
         view::window::WindowOptions {
             frames: args.frames,

@@ -93,9 +93,14 @@ pub fn tonemap(image: &ImageRgb, scale: f32) -> Vec<u8> {
 
 pub fn write_png(path: &Path, image: &ImageRgb, exposure_ev: f32) -> Result<()> {
     let scale = exposure_scale(image, exposure_ev);
+    write_srgb_png(path, image.width, image.height, &tonemap(image, scale))
+}
+
+/// Writes `width * height` 8-bit sRGB RGB pixels (row 0 at the top) as a PNG tagged sRGB.
+pub fn write_srgb_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
     let file = std::fs::File::create(path)
         .with_context(|| format!("cannot create `{}`", path.display()))?;
-    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), image.width, image.height);
+    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
     encoder.set_color(png::ColorType::Rgb);
     encoder.set_depth(png::BitDepth::Eight);
     encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
@@ -103,7 +108,7 @@ pub fn write_png(path: &Path, image: &ImageRgb, exposure_ev: f32) -> Result<()> 
         .write_header()
         .with_context(|| format!("cannot write `{}`", path.display()))?;
     writer
-        .write_image_data(&tonemap(image, scale))
+        .write_image_data(rgb)
         .with_context(|| format!("cannot write `{}`", path.display()))?;
     writer
         .finish()

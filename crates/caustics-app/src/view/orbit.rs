@@ -157,6 +157,10 @@ mod tests {
         assert_eq!(orbit.distance, MIN_DISTANCE);
         // Looking down -z: forward is -z, right is +x.
         orbit.fly(2.0, 1.0, 0.5);
-        assert!(close(orbit.target, Vec3::new(1.0, 0.5, -2.0), 1e-5), "{}", orbit.target);
+        assert!(
+            close(orbit.target, Vec3::new(1.0, 0.5, -2.0), 1e-5),
+            "{}",
+            orbit.target
+        );
     }
 }

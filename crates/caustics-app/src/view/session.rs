@@ -202,8 +202,7 @@ impl ViewerSession {
         if toggles == self.toggles && self.renderer.is_some() {
             return Ok(());
         }
-        if !(16..=4096).contains(&toggles.caustics_map) || !toggles.caustics_map.is_power_of_two()
-        {
+        if !(16..=4096).contains(&toggles.caustics_map) || !toggles.caustics_map.is_power_of_two() {
             anyhow::bail!(
                 "caustics map {}: must be a power of two from 16 to 4096",
                 toggles.caustics_map

@@ -66,7 +66,12 @@ fn render_png_bytes(
 /// Largest byte difference and the fraction of bytes that differ.
 fn difference(a: &[u8], b: &[u8]) -> (u8, f32) {
     assert_eq!(a.len(), b.len());
-    let worst = a.iter().zip(b).map(|(x, y)| x.abs_diff(*y)).max().unwrap_or(0);
+    let worst = a
+        .iter()
+        .zip(b)
+        .map(|(x, y)| x.abs_diff(*y))
+        .max()
+        .unwrap_or(0);
     let differ = a.iter().zip(b).filter(|(x, y)| x != y).count();
     (worst, differ as f32 / a.len() as f32)
 }
@@ -75,7 +80,10 @@ fn difference(a: &[u8], b: &[u8]) -> (u8, f32) {
 /// a tone-mapped byte by one.
 fn assert_same_image(shown: &[u8], expected: &[u8], what: &str) {
     let (worst, differ) = difference(shown, expected);
-    eprintln!("{what}: largest byte difference {worst}, {:.2} % of bytes differ", 100.0 * differ);
+    eprintln!(
+        "{what}: largest byte difference {worst}, {:.2} % of bytes differ",
+        100.0 * differ
+    );
     assert!(
         worst <= 1 && differ <= 0.02,
         "{what}: the viewer's frame is not the renderer's (largest byte difference {worst}, \
@@ -85,9 +93,14 @@ fn assert_same_image(shown: &[u8], expected: &[u8], what: &str) {
 }
 
 fn paused_session(ctx: &Arc<caustics_gpu::Context>, scene: &Scene) -> ViewerSession {
-    let mut session =
-        ViewerSession::new(ctx.clone(), scene, &scene.camera, &settings(scene), scene.render.exposure)
-            .unwrap_or_else(|e| panic!("the viewer's renderer cannot be made: {e:#}"));
+    let mut session = ViewerSession::new(
+        ctx.clone(),
+        scene,
+        &scene.camera,
+        &settings(scene),
+        scene.render.exposure,
+    )
+    .unwrap_or_else(|e| panic!("the viewer's renderer cannot be made: {e:#}"));
     session.paused = true;
     session
 }
@@ -102,8 +115,19 @@ fn a_still_frame_is_the_png_that_render_writes() {
     assert_eq!((shown.width, shown.height), (48, 28));
     assert_eq!(shown.rgba.len(), 48 * 28 * 4);
     assert!(!shown.camera_in_water);
-    assert!(shown.times.iter().any(|t| t.name == "combine"), "{:?}", shown.times);
-    let expected = render_png_bytes(&ctx, &scene, &scene.camera, &settings(&scene), 1.25, Layer::Beauty);
+    assert!(
+        shown.times.iter().any(|t| t.name == "combine"),
+        "{:?}",
+        shown.times
+    );
+    let expected = render_png_bytes(
+        &ctx,
+        &scene,
+        &scene.camera,
+        &settings(&scene),
+        1.25,
+        Layer::Beauty,
+    );
     assert_same_image(&shown.rgba, &expected, "beauty at t = 1.25 s");
     // A paused clock does not move; a running one does, at its speed.
     session.advance(0.5);
@@ -120,18 +144,26 @@ fn a_still_frame_is_the_png_that_render_writes() {
 fn the_camera_moves_between_frames_and_crosses_the_water() {
     let ctx = Arc::new(validated_context());
     let scene = scene();
-    let below = *scene.camera_named("below").expect("the default scene has a `below` camera");
+    let below = *scene
+        .camera_named("below")
+        .expect("the default scene has a `below` camera");
     let mut session = paused_session(&ctx, &scene);
     let above = session.render().unwrap();
     assert!(!above.camera_in_water);
     // The same renderer, moved under the water: the frame of a renderer made there.
     session.set_camera(&below);
     let moved = session.render().unwrap();
-    assert!(moved.camera_in_water, "the `below` camera should be in the water");
+    assert!(
+        moved.camera_in_water,
+        "the `below` camera should be in the water"
+    );
     let expected = render_png_bytes(&ctx, &scene, &below, &settings(&scene), 0.0, Layer::Beauty);
     assert_same_image(&moved.rgba, &expected, "moved below the water");
     let (_, differ) = difference(&above.rgba, &moved.rgba);
-    assert!(differ > 0.5, "the view from below should differ from the one above");
+    assert!(
+        differ > 0.5,
+        "the view from below should differ from the one above"
+    );
     // An orbit step, and back up.
     session.set_camera(&scene.camera);
     session.orbit.orbit(0.4, 0.1);
@@ -186,7 +218,11 @@ fn toggles_make_a_new_renderer_and_bad_ones_are_refused() {
             e.contains("power of two") || e.contains("from 1 to 64"),
             "{bad:?}: {e}"
         );
-        assert_eq!(session.toggles(), toggles, "a refused change keeps the toggles");
+        assert_eq!(
+            session.toggles(),
+            toggles,
+            "a refused change keeps the toggles"
+        );
     }
     let again = session.render().unwrap();
     assert_same_image(&again.rgba, &first.rgba, "after refused toggles");
@@ -216,7 +252,11 @@ fn toggles_make_a_new_renderer_and_bad_ones_are_refused() {
     );
     assert_same_image(&shown.rgba, &expected, "denoise off, bounce on, 128^2 map");
     let (_, differ) = difference(&first.rgba, &shown.rgba);
-    assert!(differ > 0.05, "the toggles should change the image ({:.3})", differ);
+    assert!(
+        differ > 0.05,
+        "the toggles should change the image ({:.3})",
+        differ
+    );
     drop(session);
     assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
 }
@@ -229,8 +269,7 @@ fn each_layer_is_the_frames_layer() {
     for layer in [Layer::SurfaceCaustics, Layer::Volumetric, Layer::Direct] {
         session.layer = layer;
         let shown = session.render().unwrap();
-        let expected =
-            render_png_bytes(&ctx, &scene, &scene.camera, &settings(&scene), 0.0, layer);
+        let expected = render_png_bytes(&ctx, &scene, &scene.camera, &settings(&scene), 0.0, layer);
         assert_same_image(&shown.rgba, &expected, layer.name());
     }
     drop(session);

@@ -15,7 +15,7 @@ use std::path::PathBuf;
 use std::sync::Arc;
 use std::time::Instant;
 
-use anyhow::{anyhow, Context as _, Result};
+use anyhow::{Result, anyhow};
 use caustics_core::scene::Camera;
 use egui::{ColorImage, TextureHandle, TextureOptions, ViewportId};
 use winit::application::ApplicationHandler;
@@ -32,22 +32,34 @@ const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 /// How the window run ends besides its close button.
 #[derive(Clone, Debug, Default)]
 pub struct WindowOptions {
-    /// Close after this many rendered frames have been shown (scripts and tests).
+    /// Close after this many window frames have shown a rendered frame (scripts and
+    /// tests); while the clock runs each window frame renders a new one.
     pub frames: Option<u32>,
     /// At exit, write the last rendered frame (the layer shown, tone-mapped as shown) here
     /// as a PNG.
     pub save: Option<PathBuf>,
 }
 
-/// Opens the window and runs until it is closed (or `options.frames` have been shown).
-pub fn run(session: ViewerSession, options: WindowOptions) -> Result<()> {
-    let event_loop = EventLoop::new().map_err(|e| {
+/// Connects to the display, before anything slow is made: the error says what to do
+/// without one.
+pub fn connect() -> Result<EventLoop<()>> {
+    EventLoop::new().map_err(|e| {
         anyhow!(
-            "the viewer cannot open a window: {e}. It needs a display (X11 with DISPLAY set, \
-             or Wayland with WAYLAND_DISPLAY); without one, run it under `xvfb-run`, or use \
-             `caustics render`, which needs none"
+            "the viewer cannot open a window ({}); it needs a display (X11 with DISPLAY set, \
+             or Wayland with WAYLAND_DISPLAY): without one, run it under `xvfb-run`, or use \
+             `caustics render`, which needs none",
+            e.to_string().trim_end_matches('.')
         )
-    })?;
+    })
+}
+
+/// Opens the window on `event_loop` ([`connect`]) and runs until it is closed (or
+/// `options.frames` have been shown).
+pub fn run(
+    event_loop: EventLoop<()>,
+    session: ViewerSession,
+    options: WindowOptions,
+) -> Result<()> {
     event_loop.set_control_flow(ControlFlow::Poll);
     let presets = std::iter::once(("default".to_string(), session.scene().camera))
         .chain(session.scene().camera_presets.iter().cloned())
@@ -80,26 +92,12 @@ pub fn run(session: ViewerSession, options: WindowOptions) -> Result<()> {
 
 /// Writes a shown frame's RGBA as an 8-bit sRGB RGB PNG (as `render` writes its PNG).
 pub fn write_rgba_png(path: &std::path::Path, shown: &Shown) -> Result<()> {
-    let file = std::fs::File::create(path)
-        .with_context(|| format!("cannot create `{}`", path.display()))?;
-    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), shown.width, shown.height);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
     let rgb: Vec<u8> = shown
         .rgba
         .chunks_exact(4)
         .flat_map(|p| [p[0], p[1], p[2]])
         .collect();
-    let mut writer = encoder
-        .write_header()
-        .with_context(|| format!("cannot write `{}`", path.display()))?;
-    writer
-        .write_image_data(&rgb)
-        .with_context(|| format!("cannot write `{}`", path.display()))?;
-    writer
-        .finish()
-        .with_context(|| format!("cannot write `{}`", path.display()))
+    crate::output::write_srgb_png(path, shown.width, shown.height, &rgb)
 }
 
 /// The window and what draws into it.
@@ -135,7 +133,11 @@ impl App {
         let (w, h) = self.session.size();
         let attributes = Window::default_attributes()
             .with_title("caustics view")
-            .with_inner_size(winit::dpi::LogicalSize::new(w.max(320) + 300, h.max(240) + 20));
+            // The panel (300 wide) and the image beside it, which is scaled to fit.
+            .with_inner_size(winit::dpi::LogicalSize::new(
+                (w + 300).clamp(900, 1600),
+                (h + 20).clamp(620, 900),
+            ));
         let window = Arc::new(
             event_loop
                 .create_window(attributes)
@@ -219,7 +221,15 @@ impl App {
             .unwrap_or_default();
         let presets = &self.presets;
         let full = ctx.run_ui(input, |ui| {
-            controls(ui, &mut ui_state, presets, &info, &warnings, message.as_deref(), &times);
+            controls(
+                ui,
+                &mut ui_state,
+                presets,
+                &info,
+                &warnings,
+                message.as_deref(),
+                &times,
+            );
             image_view(ui, &mut ui_state, texture.as_ref());
         });
         gfx.egui
@@ -285,13 +295,12 @@ impl App {
                 }
             }
             self.last = Some(shown);
+        }
+        // A window frame that showed a rendered frame (the texture painted above is the
+        // previous render's: the count starts with the first one on screen).
+        if texture.is_some() {
             self.frames_shown += 1;
-            // The texture is drawn by the next window frame; the count closes after it.
-            if self
-                .options
-                .frames
-                .is_some_and(|n| self.frames_shown > n.max(1))
-            {
+            if self.options.frames.is_some_and(|n| self.frames_shown >= n) {
                 event_loop.exit();
             }
         }
@@ -363,7 +372,11 @@ fn controls(
                     }
                     ui.add(egui::Slider::new(&mut s.speed, 0.0..=4.0).text("speed"));
                 });
-                ui.add(egui::Slider::new(&mut s.time, 0.0..=60.0).text("time (s)"));
+                ui.add(
+                    egui::Slider::new(&mut s.time, 0.0..=60.0)
+                        .clamping(egui::SliderClamping::Never)
+                        .text("time (s)"),
+                );
                 ui.horizontal_wrapped(|ui| {
                     ui.label("camera:");
                     for (i, (name, _)) in presets.iter().enumerate() {
@@ -382,7 +395,11 @@ fn controls(
                             ui.selectable_value(&mut s.layer, layer, layer.name());
                         }
                     });
-                ui.add(egui::Slider::new(&mut s.exposure_ev, -6.0..=6.0).text("exposure (EV)"));
+                ui.add(
+                    egui::Slider::new(&mut s.exposure_ev, -6.0..=6.0)
+                        .clamping(egui::SliderClamping::Never)
+                        .text("exposure (EV)"),
+                );
                 ui.separator();
                 ui.checkbox(&mut s.toggles.denoise, "denoise");
                 ui.checkbox(&mut s.toggles.reflected, "reflected caustics");
@@ -461,7 +478,8 @@ fn image_view(ui: &mut egui::Ui, s: &mut UiState, texture: Option<&TextureHandle
         });
         let speed = 0.5 * s.orbit.distance.max(1.0) * keys[3] * dt;
         if keys[..3].iter().any(|&k| k != 0.0) {
-            s.orbit.fly(keys[0] * speed, keys[1] * speed, keys[2] * speed);
+            s.orbit
+                .fly(keys[0] * speed, keys[1] * speed, keys[2] * speed);
         }
         if keys[4] != 0.0 {
             s.paused = !s.paused;
@@ -491,7 +509,8 @@ impl ApplicationHandler for App {
         match event {
             WindowEvent::CloseRequested => event_loop.exit(),
             WindowEvent::Resized(size) => {
-                if let (Some(w), Some(h)) = (NonZeroU32::new(size.width), NonZeroU32::new(size.height))
+                if let (Some(w), Some(h)) =
+                    (NonZeroU32::new(size.width), NonZeroU32::new(size.height))
                 {
                     gfx.painter.on_window_resized(ViewportId::ROOT, w, h);
                 }
@@ -504,15 +523,23 @@ impl ApplicationHandler for App {
             }
             _ => {}
         }
-        if response.repaint {
-            if let Some(gfx) = &self.gfx {
-                gfx.window.request_redraw();
-            }
+        if response.repaint
+            && let Some(gfx) = &self.gfx
+        {
+            gfx.window.request_redraw();
         }
     }
 
-    fn about_to_wait(&mut self, _event_loop: &ActiveEventLoop) {
-        if let Some(gfx) = &self.gfx {
+    /// While the clock runs (or a new frame or a frame count is due) the window redraws
+    /// continuously; a still view waits for input instead of spinning.
+    fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
+        let busy = !self.session.paused || self.dirty || self.options.frames.is_some();
+        event_loop.set_control_flow(if busy {
+            ControlFlow::Poll
+        } else {
+            ControlFlow::Wait
+        });
+        if busy && let Some(gfx) = &self.gfx {
             gfx.window.request_redraw();
         }
     }

@@ -172,13 +172,13 @@ $deps_only && exit 0
 
 command -v cargo >/dev/null 2>&1 || die "cargo is not on PATH; install the Rust toolchain (rustup) first"
 
-# A clean build of the tests writes about 2.3 GB under target/ (Cargo.toml keeps debug info
+# A clean build of the tests writes about 3 GB under target/ (Cargo.toml keeps debug info
 # small for that reason); say so up front rather than fail later with a compiler's
 # "No space left on device".
 mkdir -p target
 free_kb=$(df -Pk target | awk 'NR == 2 {print $4}')
 if [ -n "$free_kb" ] && [ "$free_kb" -lt $((4 * 1024 * 1024)) ]; then
-    say "warning: only $((free_kb / 1024)) MiB free under target/; a clean test build needs about 2.3 GiB"
+    say "warning: only $((free_kb / 1024)) MiB free under target/; a clean test build needs about 3 GiB"
 fi
 
 cargo test --workspace

@@ -101,8 +101,8 @@ struct ViewArgs {
     /// The resolution of the volumetric gathers: `half` (default) or `full`.
     #[arg(long, value_enum, value_name = "RES")]
     gather_resolution: Option<GatherResolutionArg>,
-    /// Close after this many window frames have shown a rendered frame (for scripts and
-    /// tests); while the clock runs, each window frame renders a new one.
+    /// Close after this many rendered frames have been shown (for scripts and tests); a
+    /// paused view, which renders no more, closes after its first.
     #[arg(long, value_name = "N")]
     frames: Option<u32>,
     /// At exit, write the last rendered frame (the layer shown, tone-mapped as shown) to

@@ -1,5 +1,5 @@
 //! What the viewer shows, without a window: a [`GpuRenderer`] for the scene as the viewer's
-//! controls set it, the orbit camera, the clock, and each frame tone-mapped to 8-bit sRGB
+//! controls set it, the orbit camera, the frame time, and each frame tone-mapped to 8-bit sRGB
 //! RGBA for the window's texture, with its per-pass GPU times.
 //!
 //! Changing the camera or the clock costs nothing (the renderer takes a new camera per
@@ -99,10 +99,10 @@ pub struct ViewerSession {
     /// through this camera itself (the orbit's round trip moves it by a rounding, which
     /// moves silhouettes).
     exact: (OrbitCamera, Camera),
-    /// Scene time of the next frame, s.
+    /// Scene time of the next frame, s (the window's clock sets it).
     pub time: f32,
-    /// Speed of the clock while it runs (1 = real time).
-    pub speed: f32,
+    /// Whether the clock is stopped: the automatic exposure then follows each frame at
+    /// once rather than smoothly.
     pub paused: bool,
     pub layer: Layer,
     /// Exposure offset in stops, on top of the automatic exposure.
@@ -139,7 +139,6 @@ impl ViewerSession {
             orbit: OrbitCamera::from_camera(camera),
             exact: (OrbitCamera::from_camera(camera), *camera),
             time: 0.0,
-            speed: 1.0,
             paused: false,
             layer: Layer::Beauty,
             exposure_ev,
@@ -253,13 +252,6 @@ impl ViewerSession {
         Ok(())
     }
 
-    /// Advances the clock by `seconds` of wall time (times the speed) unless paused.
-    pub fn advance(&mut self, seconds: f32) {
-        if !self.paused && seconds.is_finite() && seconds > 0.0 {
-            self.time += seconds * self.speed;
-        }
-    }
-
     /// Renders the frame at the current time through the orbit camera and tone-maps the
     /// shown layer.
     pub fn render(&mut self) -> Result<Shown> {
@@ -321,3 +313,8 @@ impl ViewerSession {
         })
     }
 }
+// The window renders on a thread of its own, which owns the session.
+const _: () = {
+    const fn assert_send<T: Send>() {}
+    assert_send::<ViewerSession>();
+};

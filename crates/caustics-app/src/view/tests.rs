@@ -129,13 +129,6 @@ fn a_still_frame_is_the_png_that_render_writes() {
         Layer::Beauty,
     );
     assert_same_image(&shown.rgba, &expected, "beauty at t = 1.25 s");
-    // A paused clock does not move; a running one does, at its speed.
-    session.advance(0.5);
-    assert_eq!(session.time, 1.25);
-    session.paused = false;
-    session.speed = 2.0;
-    session.advance(0.5);
-    assert_eq!(session.time, 2.25);
     drop(session);
     assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
 }

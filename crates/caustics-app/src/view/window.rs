@@ -1,7 +1,10 @@
 //! The viewer's window: winit, with egui drawn by wgpu on Vulkan (its own device, beside the
-//! renderer's). Each frame the [`ViewerSession`] renders on the renderer's device, its image
-//! comes back to the host tone-mapped and goes into an egui texture shown beside the
-//! controls. The copy through the host is the simple way to join two devices; sharing the
+//! renderer's). The [`ViewerSession`] lives on a render thread: the window sends it the
+//! view (camera, time, layer, exposure, toggles) whenever a new frame is needed and none is
+//! on its way, the thread renders on the renderer's device, and the image, back on the host
+//! and tone-mapped, goes into an egui texture shown beside the controls; the thread wakes
+//! the event loop when it is ready. So the window keeps answering input while a slow device
+//! renders, and the next frame takes the view as it is by then. The copy through the host is the simple way to join two devices; sharing the
 //! renderer's device with wgpu (DESIGN.md) would save it and is left for later.
 //!
 //! Controls: drag the image to orbit, the wheel to dolly, W/A/S/D/Q/E to fly (Shift for
@@ -12,7 +15,7 @@
 
 use std::num::NonZeroU32;
 use std::path::PathBuf;
-use std::sync::Arc;
+use std::sync::{Arc, mpsc};
 use std::time::Instant;
 
 use anyhow::{Result, anyhow};
@@ -23,7 +26,8 @@ use winit::event::WindowEvent;
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::window::{Window, WindowId};
 
-use super::session::{Layer, Shown, ViewerSession};
+use super::orbit::OrbitCamera;
+use super::session::{Layer, Shown, Toggles, ViewerSession};
 
 /// DejaVu Sans (assets/DejaVuSans-LICENSE.txt): egui 0.38's default fonts do not resolve
 /// from this workspace's registry.
@@ -32,18 +36,22 @@ const FONT: &[u8] = include_bytes!("../../assets/DejaVuSans.ttf");
 /// How the window run ends besides its close button.
 #[derive(Clone, Debug, Default)]
 pub struct WindowOptions {
-    /// Close after this many window frames have shown a rendered frame (scripts and
-    /// tests); while the clock runs each window frame renders a new one.
+    /// Close after this many rendered frames have been shown (scripts and tests); a
+    /// paused view, which renders no more, closes after its first.
     pub frames: Option<u32>,
     /// At exit, write the last rendered frame (the layer shown, tone-mapped as shown) here
     /// as a PNG.
     pub save: Option<PathBuf>,
 }
 
+/// Wakes the event loop: the render thread has a frame (or an error) ready.
+#[derive(Debug)]
+pub struct FrameReady;
+
 /// Connects to the display, before anything slow is made: the error says what to do
 /// without one.
-pub fn connect() -> Result<EventLoop<()>> {
-    EventLoop::new().map_err(|e| {
+pub fn connect() -> Result<EventLoop<FrameReady>> {
+    EventLoop::with_user_event().build().map_err(|e| {
         anyhow!(
             "the viewer cannot open a window ({}); it needs a display (X11 with DISPLAY set, \
              or Wayland with WAYLAND_DISPLAY): without one, run it under `xvfb-run`, or use \
@@ -53,35 +61,151 @@ pub fn connect() -> Result<EventLoop<()>> {
     })
 }
 
+/// What the window asks the render thread for: the whole view state, applied to the
+/// session before it renders.
+struct Request {
+    /// A preset picked since the last request: set first, so the frame renders through it
+    /// exactly (`ViewerSession::set_camera`).
+    preset: Option<Camera>,
+    orbit: OrbitCamera,
+    time: f32,
+    paused: bool,
+    layer: Layer,
+    exposure_ev: f32,
+    toggles: Toggles,
+}
+
+/// The render thread's answer.
+struct Reply {
+    /// The frame, or the error that ends the run.
+    frame: Result<Shown>,
+    /// Host seconds the frame took (render, read-back and tone map).
+    seconds: f32,
+    /// The toggles in force, and why a requested change was refused.
+    toggles: Toggles,
+    refused: Option<String>,
+    warnings: Vec<String>,
+    backend: Option<String>,
+}
+
+/// Serves one request on the render thread.
+fn serve(session: &mut ViewerSession, request: Request) -> Reply {
+    let start = Instant::now();
+    if let Some(camera) = &request.preset {
+        session.set_camera(camera);
+    }
+    session.orbit = request.orbit;
+    session.time = request.time;
+    session.paused = request.paused;
+    session.layer = request.layer;
+    session.exposure_ev = request.exposure_ev;
+    let refused = session
+        .set_toggles(request.toggles)
+        .err()
+        .map(|e| format!("{e:#}"));
+    let frame = session.render();
+    Reply {
+        frame,
+        seconds: start.elapsed().as_secs_f32(),
+        toggles: session.toggles(),
+        refused,
+        warnings: session.warnings().to_vec(),
+        backend: session.trace_backend().map(|b| b.to_string()),
+    }
+}
+
 /// Opens the window on `event_loop` ([`connect`]) and runs until it is closed (or
-/// `options.frames` have been shown).
+/// `options.frames` have been shown). The session renders on a thread of its own, so the
+/// window stays responsive while a frame is on the GPU; the window asks for one frame at a
+/// time, with the view as it is when the last one arrives.
 pub fn run(
-    event_loop: EventLoop<()>,
+    event_loop: EventLoop<FrameReady>,
     session: ViewerSession,
     options: WindowOptions,
 ) -> Result<()> {
-    event_loop.set_control_flow(ControlFlow::Poll);
+    event_loop.set_control_flow(ControlFlow::Wait);
     let presets = std::iter::once(("default".to_string(), session.scene().camera))
         .chain(session.scene().camera_presets.iter().cloned())
         .collect();
+    let size = session.size();
+    let view = ViewState {
+        orbit: session.orbit,
+        paused: session.paused,
+        speed: 1.0,
+        time: session.time,
+        layer: session.layer,
+        exposure_ev: session.exposure_ev,
+        toggles: session.toggles(),
+        preset: None,
+    };
+    let info = vec![
+        format!("device: {}", session.context().device_info().name),
+        format!("image: {}x{}", size.0, size.1),
+    ];
+    let warnings = session.warnings().to_vec();
+    let backend = session.trace_backend().map(|b| b.to_string());
+    let (requests, request_rx) = mpsc::channel::<Request>();
+    let (reply_tx, replies) = mpsc::channel::<Reply>();
+    let proxy = event_loop.create_proxy();
+    let worker = std::thread::Builder::new()
+        .name("caustics view render".into())
+        .spawn(move || {
+            let mut session = session;
+            while let Ok(request) = request_rx.recv() {
+                let reply = serve(&mut session, request);
+                if reply_tx.send(reply).is_err() || proxy.send_event(FrameReady).is_err() {
+                    break;
+                }
+            }
+            // The session (and its GPU objects) is dropped here, before the join returns.
+        })
+        .map_err(|e| anyhow!("cannot start the viewer's render thread: {e}"))?;
     let mut app = App {
-        session,
+        requests: Some(requests),
+        replies,
+        in_flight: false,
         options,
         presets,
+        size,
+        view,
+        info,
+        backend,
+        warnings,
         gfx: None,
         error: None,
         last_tick: Instant::now(),
         dirty: true,
         frames_shown: 0,
+        fresh: false,
+        rendered: Vec::new(),
         last: None,
         message: None,
         fps: 0.0,
     };
-    event_loop
+    let result = event_loop
         .run_app(&mut app)
-        .map_err(|e| anyhow!("the viewer's event loop failed: {e}"))?;
+        .map_err(|e| anyhow!("the viewer's event loop failed: {e}"));
+    // Closing the request channel ends the render thread after its frame in flight.
+    app.requests = None;
+    if worker.join().is_err() {
+        return Err(anyhow!("the viewer's render thread panicked"));
+    }
+    result?;
     if let Some(e) = app.error {
         return Err(e);
+    }
+    if !app.rendered.is_empty() {
+        let n = app.rendered.len();
+        let mut sorted = app.rendered.clone();
+        sorted.sort_by(f32::total_cmp);
+        eprintln!(
+            "rendered {n} frame(s) of {}x{}: median {:.3} s each (GPU frame, read-back and \
+             tone map), last GPU frame {:.2} ms",
+            size.0,
+            size.1,
+            sorted[n / 2],
+            app.last.as_ref().map_or(0.0, |l| l.frame_milliseconds)
+        );
     }
     if let (Some(path), Some(last)) = (&app.options.save, &app.last) {
         write_rgba_png(path, last)?;
@@ -109,17 +233,32 @@ struct Gfx {
 }
 
 struct App {
-    session: ViewerSession,
+    /// To the render thread; `None` once the window closes.
+    requests: Option<mpsc::Sender<Request>>,
+    replies: mpsc::Receiver<Reply>,
+    /// A request is being rendered.
+    in_flight: bool,
     options: WindowOptions,
     /// The scene's cameras, `default` first.
     presets: Vec<(String, Camera)>,
+    size: (u32, u32),
+    /// The view as the UI sets it; each request sends it whole.
+    view: ViewState,
+    /// Device and size lines of the panel.
+    info: Vec<String>,
+    backend: Option<String>,
+    warnings: Vec<String>,
     gfx: Option<Gfx>,
     /// The first error, which ends the run.
     error: Option<anyhow::Error>,
     last_tick: Instant,
-    /// A new GPU frame is needed (camera, setting or layer changed).
+    /// A new GPU frame is needed (camera, setting or layer changed, or the clock ran).
     dirty: bool,
+    /// Rendered frames painted so far, and whether the texture holds one not yet painted.
     frames_shown: u32,
+    fresh: bool,
+    /// Host seconds of each rendered frame (render, read-back and tone map).
+    rendered: Vec<f32>,
     /// The last rendered frame (its times are shown; `save` writes it).
     last: Option<Shown>,
     /// A setting that could not be applied, shown until the next change.
@@ -130,7 +269,7 @@ struct App {
 
 impl App {
     fn create_gfx(&mut self, event_loop: &ActiveEventLoop) -> Result<Gfx> {
-        let (w, h) = self.session.size();
+        let (w, h) = self.size;
         let attributes = Window::default_attributes()
             .with_title("caustics view")
             // The panel (300 wide) and the image beside it, which is scaled to fit.
@@ -185,13 +324,77 @@ impl App {
         })
     }
 
-    /// One window frame: maybe a new GPU frame, then the UI.
+    /// Takes the render thread's answers: the newest frame goes into the texture.
+    fn receive(&mut self) -> Result<()> {
+        while let Ok(reply) = self.replies.try_recv() {
+            self.in_flight = false;
+            let shown = reply.frame?;
+            self.rendered.push(reply.seconds);
+            let seconds = reply.seconds.max(1e-6);
+            self.fps = if self.fps == 0.0 {
+                1.0 / seconds
+            } else {
+                0.9 * self.fps + 0.1 / seconds
+            };
+            // A refused toggle goes back to what is in force.
+            self.view.toggles = reply.toggles;
+            if reply.refused.is_some() {
+                self.message = reply.refused;
+            }
+            self.warnings = reply.warnings;
+            self.backend = reply.backend;
+            if let Some(gfx) = self.gfx.as_mut() {
+                let image = ColorImage::from_rgba_unmultiplied(
+                    [shown.width as usize, shown.height as usize],
+                    &shown.rgba,
+                );
+                match &mut gfx.texture {
+                    Some(t) => t.set(image, TextureOptions::LINEAR),
+                    None => {
+                        let ctx = gfx.egui.egui_ctx();
+                        gfx.texture = Some(ctx.load_texture("frame", image, TextureOptions::LINEAR))
+                    }
+                }
+            }
+            self.last = Some(shown);
+            self.fresh = true;
+        }
+        Ok(())
+    }
+
+    /// Asks for a frame of the view as it is, when one is needed and none is on its way.
+    fn request(&mut self) -> Result<()> {
+        if !self.dirty || self.in_flight {
+            return Ok(());
+        }
+        let Some(requests) = &self.requests else {
+            return Ok(());
+        };
+        let preset = self.view.preset.take().map(|i| self.presets[i].1);
+        requests
+            .send(Request {
+                preset,
+                orbit: self.view.orbit,
+                time: self.view.time,
+                paused: self.view.paused,
+                layer: self.view.layer,
+                exposure_ev: self.view.exposure_ev,
+                toggles: self.view.toggles,
+            })
+            .map_err(|_| anyhow!("the viewer's render thread has stopped"))?;
+        self.in_flight = true;
+        self.dirty = false;
+        Ok(())
+    }
+
+    /// One window frame: the UI over the newest rendered frame.
     fn redraw(&mut self, event_loop: &ActiveEventLoop) -> Result<()> {
+        self.receive()?;
         let now = Instant::now();
         let dt = (now - self.last_tick).as_secs_f32();
         self.last_tick = now;
-        if !self.session.paused {
-            self.session.advance(dt);
+        if !self.view.paused && dt.is_finite() && dt > 0.0 {
+            self.view.time += dt * self.view.speed;
             self.dirty = true;
         }
         let info = self.info_lines();
@@ -200,68 +403,31 @@ impl App {
         };
         let input = gfx.egui.take_egui_input(&gfx.window);
         let ctx = gfx.egui.egui_ctx().clone();
-        // The UI edits a copy of the view state; changes are applied after the pass.
-        let mut ui_state = UiState {
-            orbit: self.session.orbit,
-            paused: self.session.paused,
-            speed: self.session.speed,
-            time: self.session.time,
-            layer: self.session.layer,
-            exposure_ev: self.session.exposure_ev,
-            toggles: self.session.toggles(),
-            preset: None,
-        };
+        let before = self.view.clone();
         let texture = gfx.texture.clone();
-        let warnings = self.session.warnings().to_vec();
-        let message = self.message.clone();
         let times = self
             .last
             .as_ref()
             .map(|l| (l.times.clone(), l.frame_milliseconds))
             .unwrap_or_default();
-        let presets = &self.presets;
+        let (view, presets, warnings, message) = (
+            &mut self.view,
+            &self.presets,
+            &self.warnings,
+            self.message.as_deref(),
+        );
         let full = ctx.run_ui(input, |ui| {
-            controls(
-                ui,
-                &mut ui_state,
-                presets,
-                &info,
-                &warnings,
-                message.as_deref(),
-                &times,
-            );
-            image_view(ui, &mut ui_state, texture.as_ref());
+            controls(ui, view, presets, &info, warnings, message, &times);
+            image_view(ui, view, texture.as_ref());
         });
         gfx.egui
             .handle_platform_output(&gfx.window, full.platform_output.clone());
-
-        // Apply what the UI changed.
-        let changed_view = ui_state.orbit != self.session.orbit
-            || ui_state.layer != self.session.layer
-            || ui_state.exposure_ev != self.session.exposure_ev
-            || ui_state.time != self.session.time;
-        self.session.orbit = ui_state.orbit;
-        if let Some(i) = ui_state.preset {
-            self.session.set_camera(&self.presets[i].1);
-        }
-        self.session.paused = ui_state.paused;
-        self.session.speed = ui_state.speed;
-        self.session.time = ui_state.time;
-        self.session.layer = ui_state.layer;
-        self.session.exposure_ev = ui_state.exposure_ev;
-        if ui_state.toggles != self.session.toggles() {
-            self.message = self
-                .session
-                .set_toggles(ui_state.toggles)
-                .err()
-                .map(|e| format!("{e:#}"));
+        if self.view != before {
             self.dirty = true;
+            if self.view.toggles != before.toggles {
+                self.message = None;
+            }
         }
-        if changed_view || ui_state.preset.is_some() {
-            self.dirty = true;
-        }
-
-        let gfx = self.gfx.as_mut().expect("the window exists");
         let primitives = ctx.tessellate(full.shapes, full.pixels_per_point);
         let mut textures_delta = full.textures_delta;
         gfx.painter.paint_and_update_textures(
@@ -273,54 +439,30 @@ impl App {
             Vec::new(),
             &gfx.window,
         );
-
-        if self.dirty {
-            self.dirty = false;
-            let start = Instant::now();
-            let shown = self.session.render()?;
-            let seconds = start.elapsed().as_secs_f32().max(1e-6);
-            self.fps = if self.fps == 0.0 {
-                1.0 / seconds
-            } else {
-                0.9 * self.fps + 0.1 / seconds
-            };
-            let image = ColorImage::from_rgba_unmultiplied(
-                [shown.width as usize, shown.height as usize],
-                &shown.rgba,
-            );
-            match &mut gfx.texture {
-                Some(t) => t.set(image, TextureOptions::LINEAR),
-                None => {
-                    gfx.texture = Some(ctx.load_texture("frame", image, TextureOptions::LINEAR))
-                }
-            }
-            self.last = Some(shown);
-        }
-        // A window frame that showed a rendered frame (the texture painted above is the
-        // previous render's: the count starts with the first one on screen).
-        if texture.is_some() {
+        self.request()?;
+        if std::mem::take(&mut self.fresh) {
             self.frames_shown += 1;
-            if self.options.frames.is_some_and(|n| self.frames_shown >= n) {
-                event_loop.exit();
-            }
+        }
+        // `--frames`: enough rendered frames shown, or a still view that has shown its one.
+        let still = self.view.paused && !self.dirty && !self.in_flight;
+        if let Some(n) = self.options.frames
+            && (self.frames_shown >= n || (still && self.frames_shown >= 1))
+        {
+            event_loop.exit();
         }
         Ok(())
     }
 
     fn info_lines(&self) -> Vec<String> {
-        let ctx = self.session.context();
-        let (w, h) = self.session.size();
-        let mut lines = vec![
-            format!("device: {}", ctx.device_info().name),
-            format!(
-                "trace: {}",
-                self.session
-                    .trace_backend()
-                    .map_or("-".to_string(), |b| b.to_string())
-            ),
-            format!("image: {w}x{h}"),
-            format!("frames per second: {:.2}", self.fps),
-        ];
+        let mut lines = self.info.clone();
+        lines.insert(
+            1,
+            format!("trace: {}", self.backend.as_deref().unwrap_or("-")),
+        );
+        lines.push(format!("frames per second: {:.2}", self.fps));
+        if self.in_flight {
+            lines.push("rendering...".to_string());
+        }
         if let Some(last) = &self.last {
             lines.push(format!(
                 "t = {:.2} s, camera {} the water",
@@ -332,23 +474,24 @@ impl App {
     }
 }
 
-/// What the UI may change in a pass.
-struct UiState {
-    orbit: super::orbit::OrbitCamera,
+/// The view the UI sets.
+#[derive(Clone, PartialEq)]
+struct ViewState {
+    orbit: OrbitCamera,
     paused: bool,
     speed: f32,
     time: f32,
     layer: Layer,
     exposure_ev: f32,
-    toggles: super::session::Toggles,
-    /// A camera preset picked this pass.
+    toggles: Toggles,
+    /// A camera preset picked and not yet sent to the render thread.
     preset: Option<usize>,
 }
 
 /// The side panel.
 fn controls(
     ui: &mut egui::Ui,
-    s: &mut UiState,
+    s: &mut ViewState,
     presets: &[(String, Camera)],
     info: &[String],
     warnings: &[String],
@@ -440,7 +583,7 @@ fn controls(
 }
 
 /// The frame, fitted to the central panel; drags orbit, the wheel dollies, keys fly.
-fn image_view(ui: &mut egui::Ui, s: &mut UiState, texture: Option<&TextureHandle>) {
+fn image_view(ui: &mut egui::Ui, s: &mut ViewState, texture: Option<&TextureHandle>) {
     egui::CentralPanel::default().show(ui, |ui| {
         let Some(texture) = texture else {
             ui.label("rendering the first frame...");
@@ -487,7 +630,7 @@ fn image_view(ui: &mut egui::Ui, s: &mut UiState, texture: Option<&TextureHandle
     });
 }
 
-impl ApplicationHandler for App {
+impl ApplicationHandler<FrameReady> for App {
     fn resumed(&mut self, event_loop: &ActiveEventLoop) {
         if self.gfx.is_some() {
             return;
@@ -530,16 +673,21 @@ impl ApplicationHandler for App {
         }
     }
 
-    /// While the clock runs (or a new frame or a frame count is due) the window redraws
-    /// continuously; a still view waits for input instead of spinning.
+    /// A frame arrived: draw it (and, while the clock runs, ask for the next).
+    fn user_event(&mut self, _event_loop: &ActiveEventLoop, _event: FrameReady) {
+        if let Some(gfx) = &self.gfx {
+            gfx.window.request_redraw();
+        }
+    }
+
+    /// The window waits for input or a frame; it redraws unasked only when a frame is
+    /// needed and none is on its way.
     fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
-        let busy = !self.session.paused || self.dirty || self.options.frames.is_some();
-        event_loop.set_control_flow(if busy {
-            ControlFlow::Poll
-        } else {
-            ControlFlow::Wait
-        });
-        if busy && let Some(gfx) = &self.gfx {
+        event_loop.set_control_flow(ControlFlow::Wait);
+        if self.dirty
+            && !self.in_flight
+            && let Some(gfx) = &self.gfx
+        {
             gfx.window.request_redraw();
         }
     }

@@ -177,6 +177,7 @@ pub fn run(
         dirty: true,
         frames_shown: 0,
         fresh: false,
+        redraws: 0,
         rendered: Vec::new(),
         last: None,
         message: None,
@@ -200,11 +201,12 @@ pub fn run(
         sorted.sort_by(f32::total_cmp);
         eprintln!(
             "rendered {n} frame(s) of {}x{}: median {:.3} s each (GPU frame, read-back and \
-             tone map), last GPU frame {:.2} ms",
+             tone map), last GPU frame {:.2} ms; {} window frames drawn",
             size.0,
             size.1,
             sorted[n / 2],
-            app.last.as_ref().map_or(0.0, |l| l.frame_milliseconds)
+            app.last.as_ref().map_or(0.0, |l| l.frame_milliseconds),
+            app.redraws
         );
     }
     if let (Some(path), Some(last)) = (&app.options.save, &app.last) {
@@ -257,6 +259,8 @@ struct App {
     /// Rendered frames painted so far, and whether the texture holds one not yet painted.
     frames_shown: u32,
     fresh: bool,
+    /// Window frames drawn.
+    redraws: u32,
     /// Host seconds of each rendered frame (render, read-back and tone map).
     rendered: Vec<f32>,
     /// The last rendered frame (its times are shown; `save` writes it).
@@ -326,7 +330,14 @@ impl App {
 
     /// Takes the render thread's answers: the newest frame goes into the texture.
     fn receive(&mut self) -> Result<()> {
-        while let Ok(reply) = self.replies.try_recv() {
+        loop {
+            let reply = match self.replies.try_recv() {
+                Ok(reply) => reply,
+                Err(mpsc::TryRecvError::Empty) => break,
+                Err(mpsc::TryRecvError::Disconnected) => {
+                    return Err(anyhow!("the viewer's render thread stopped"));
+                }
+            };
             self.in_flight = false;
             let shown = reply.frame?;
             self.rendered.push(reply.seconds);
@@ -422,6 +433,14 @@ impl App {
         });
         gfx.egui
             .handle_platform_output(&gfx.window, full.platform_output.clone());
+        self.redraws += 1;
+        if full
+            .viewport_output
+            .get(&ViewportId::ROOT)
+            .is_some_and(|v| v.repaint_delay.is_zero())
+        {
+            gfx.window.request_redraw();
+        }
         if self.view != before {
             self.dirty = true;
             if self.view.toggles != before.toggles {
@@ -649,6 +668,7 @@ impl ApplicationHandler<FrameReady> for App {
             return;
         };
         let response = gfx.egui.on_window_event(&gfx.window, &event);
+        let redraw = matches!(event, WindowEvent::RedrawRequested);
         match event {
             WindowEvent::CloseRequested => event_loop.exit(),
             WindowEvent::Resized(size) => {
@@ -666,7 +686,10 @@ impl ApplicationHandler<FrameReady> for App {
             }
             _ => {}
         }
+        // Input that egui wants drawn; a redraw's own response is not input (asking again
+        // would redraw without end and take the render thread's processor time).
         if response.repaint
+            && !redraw
             && let Some(gfx) = &self.gfx
         {
             gfx.window.request_redraw();

@@ -516,6 +516,16 @@ impl FramePlan {
     }
 }
 
+/// The G-buffers' camera of a scene camera (y up).
+fn pinhole(camera: &caustics_core::scene::Camera) -> PinholeCamera {
+    PinholeCamera {
+        position: camera.position,
+        look_at: camera.look_at,
+        up: Vec3::Y,
+        fov_y_deg: camera.fov_y_deg,
+    }
+}
+
 /// The timer scope around the whole frame.
 const FRAME_SCOPE: &str = "frame";
 
@@ -711,12 +721,7 @@ impl GpuRenderer {
             },
             water_mesh: water_mesh as usize,
             hulls_below,
-            camera: PinholeCamera {
-                position: camera.position,
-                look_at: camera.look_at,
-                up: Vec3::Y,
-                fov_y_deg: camera.fov_y_deg,
-            },
+            camera: pinhole(camera),
             scene: Arc::new(scene.clone()),
             settings: *settings,
             tracer,
@@ -772,37 +777,13 @@ impl GpuRenderer {
     /// and look-at coincide, or that is not finite, or whose field of view is outside (0,
     /// 180) degrees, is an error and leaves the camera as it was.
     pub fn set_camera(&mut self, camera: &caustics_core::scene::Camera) -> Result<()> {
-        let pinhole = PinholeCamera {
-            position: camera.position,
-            look_at: camera.look_at,
-            up: Vec3::Y,
-            fov_y_deg: camera.fov_y_deg,
-        };
+        let pinhole = pinhole(camera);
+        // The basis refuses a non-finite camera too (its forward vector is then zero).
         pinhole
             .basis(self.settings.width, self.settings.height)
             .map_err(|e| pass_err("camera")(&e))?;
-        if !camera.look_at.is_finite() {
-            return Err(GpuFrameError::Pass(format!(
-                "camera: look_at {} is not finite",
-                camera.look_at
-            )));
-        }
         self.camera = pinhole;
         Ok(())
-    }
-
-    /// The camera frames are rendered through.
-    pub fn camera(&self) -> caustics_core::scene::Camera {
-        caustics_core::scene::Camera {
-            position: self.camera.position,
-            look_at: self.camera.look_at,
-            fov_y_deg: self.camera.fov_y_deg,
-        }
-    }
-
-    /// The settings this renderer was made with.
-    pub fn settings(&self) -> &GpuRenderSettings {
-        &self.settings
     }
 
     /// The trace backend the passes use (`--trace auto` resolved).

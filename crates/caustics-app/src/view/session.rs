@@ -21,7 +21,7 @@ use caustics_gpu::{Context, PassTime};
 use glam::{Vec3, Vec4};
 
 use super::orbit::OrbitCamera;
-use crate::gpu_frame::{GpuRenderSettings, GpuRenderer};
+use crate::gpu_frame::{FrameImages, GpuRenderSettings, GpuRenderer};
 use crate::output;
 
 /// The radiance layer the viewer shows.
@@ -42,6 +42,17 @@ impl Layer {
         Layer::Volumetric,
         Layer::Environment,
     ];
+
+    /// This layer of a frame's images.
+    pub fn of(self, images: FrameImages) -> ImageRgb {
+        match self {
+            Layer::Beauty => images.beauty,
+            Layer::Direct => images.direct,
+            Layer::SurfaceCaustics => images.surface_caustics,
+            Layer::Volumetric => images.volumetric,
+            Layer::Environment => images.environment,
+        }
+    }
 
     pub fn name(self) -> &'static str {
         match self {
@@ -228,11 +239,9 @@ impl ViewerSession {
     fn rebuild(&mut self) -> Result<()> {
         self.renderer = None;
         let mut scene = self.scene.clone();
+        // The renderer takes these two from the scene, the others from its settings.
         scene.render.bounce = self.toggles.bounce;
         scene.render.reflected = self.toggles.reflected;
-        scene.render.caustics_map = self.toggles.caustics_map;
-        scene.render.max_tessellation = self.toggles.max_tessellation;
-        scene.render.denoise = self.toggles.denoise;
         let settings = GpuRenderSettings {
             caustics_map: self.toggles.caustics_map,
             max_tessellation: self.toggles.max_tessellation,
@@ -279,14 +288,8 @@ impl ViewerSession {
             }
             layer => {
                 let images = renderer.render_frame(time)?;
-                let image = match layer {
-                    Layer::Direct => images.direct,
-                    Layer::SurfaceCaustics => images.surface_caustics,
-                    Layer::Volumetric => images.volumetric,
-                    Layer::Environment => images.environment,
-                    Layer::Beauty => images.beauty,
-                };
-                (image, images.times, images.frame_milliseconds)
+                let (times, span) = (images.times.clone(), images.frame_milliseconds);
+                (layer.of(images), times, span)
             }
         };
         let camera_in_water = renderer.camera_in_water();

@@ -135,15 +135,11 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
     let ctx = Arc::new(ctx);
     let device = Device::of(&ctx);
     let settings = GpuRenderSettings {
-        width: config.width,
-        height: config.height,
         caustics_map: config.caustics_map,
-        max_tessellation: config.scene.render.max_tessellation,
-        denoise: config.scene.render.denoise,
         trace: config.trace,
         underwater_beams: config.underwater_beams,
         gather_resolution: config.gather_resolution,
-        breakage: None,
+        ..GpuRenderSettings::for_scene(config.scene, config.width, config.height)
     };
     let mut renderer = GpuRenderer::new(ctx.clone(), config.scene, &config.camera, &settings)
         .with_context(|| format!("the GPU frame cannot run on `{}`", device.name))?;

@@ -13,9 +13,8 @@ use std::time::Instant;
 
 use caustics_core::scene::Scene;
 use caustics_gpu::testing::{assert_clean, validated_context};
-use caustics_trace::TraceChoice;
 
-use caustics_app::gpu_frame::{GatherResolution, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer};
 
 const FRAMES: u32 = 1000;
 /// The frame after which the allocator's state is the reference for the last one.
@@ -31,15 +30,8 @@ fn a_thousand_frames_leak_nothing_and_keep_the_allocator_steady() {
         "the default scene should have a moving object"
     );
     let settings = GpuRenderSettings {
-        width: 16,
-        height: 16,
         caustics_map: 64,
-        max_tessellation: scene.render.max_tessellation,
-        denoise: scene.render.denoise,
-        trace: TraceChoice::Auto,
-        underwater_beams: UnderwaterBeams::Auto,
-        gather_resolution: GatherResolution::Half,
-        breakage: None,
+        ..GpuRenderSettings::for_scene(&scene, 16, 16)
     };
     let mut renderer = GpuRenderer::new(ctx.clone(), &scene, &scene.camera, &settings)
         .unwrap_or_else(|e| panic!("the GPU frame cannot be made: {e}"));

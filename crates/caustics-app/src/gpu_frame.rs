@@ -269,6 +269,26 @@ pub struct GpuRenderSettings {
     pub breakage: Option<Breakage>,
 }
 
+impl GpuRenderSettings {
+    /// A `width` x `height` frame of `scene` as its `[render]` table sets it (caustics-map
+    /// size, maximum tessellation, denoise), with the default choices for the rest: the
+    /// trace backend picked for the device, the underwater beams for the device, and the
+    /// gathers at half resolution. Change a field with struct update syntax.
+    pub fn for_scene(scene: &Scene, width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            caustics_map: scene.render.caustics_map,
+            max_tessellation: scene.render.max_tessellation,
+            denoise: scene.render.denoise,
+            trace: TraceChoice::Auto,
+            underwater_beams: UnderwaterBeams::Auto,
+            gather_resolution: GatherResolution::Half,
+            breakage: None,
+        }
+    }
+}
+
 /// How the volumetrics of a camera in the water are made (a camera above the water always
 /// gathers them along its refracted rays, `BeamGather`).
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]

@@ -433,15 +433,11 @@ fn render_gpu(
 ) -> Result<()> {
     let ctx = gpu_context(args.validate)?;
     let settings = gpu_frame::GpuRenderSettings {
-        width: options.width,
-        height: options.height,
         caustics_map,
-        max_tessellation: scene.render.max_tessellation,
-        denoise: scene.render.denoise,
         trace: args.trace,
         underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
         gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
-        breakage: None,
+        ..gpu_frame::GpuRenderSettings::for_scene(scene, options.width, options.height)
     };
     let start = std::time::Instant::now();
     let mut renderer = match gpu_frame::GpuRenderer::new(ctx.clone(), scene, camera, &settings) {
@@ -609,15 +605,11 @@ fn view(args: ViewArgs) -> Result<()> {
         return Err(trace::unavailable(b, &reason));
     }
     let settings = gpu_frame::GpuRenderSettings {
-        width,
-        height,
         caustics_map: caustics_map.unwrap_or(scene.render.caustics_map),
-        max_tessellation: scene.render.max_tessellation,
-        denoise: scene.render.denoise,
         trace: args.trace,
         underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
         gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
-        breakage: None,
+        ..gpu_frame::GpuRenderSettings::for_scene(&scene, width, height)
     };
     let mut session =
         view::session::ViewerSession::new(ctx.clone(), &scene, &camera, &settings, exposure)?;

@@ -19,11 +19,10 @@
 
 use std::sync::Arc;
 
-use caustics_app::gpu_frame::{GatherResolution, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer, UnderwaterBeams};
 use caustics_core::scene::{Camera, Scene};
 use caustics_gpu::testing::{assert_clean, validated_context, validated_context_with};
 use caustics_gpu::{Access, BufferBarrier, ContextOptions, MemoryLocation, vk};
-use caustics_trace::TraceChoice;
 use glam::Vec4;
 
 const T: f32 = 0.25;
@@ -34,15 +33,8 @@ const PIXEL_TOLERANCE: f32 = 1e-4;
 
 fn settings(scene: &Scene) -> GpuRenderSettings {
     GpuRenderSettings {
-        width: 24,
-        height: 16,
         caustics_map: 64,
-        max_tessellation: scene.render.max_tessellation,
-        denoise: scene.render.denoise,
-        trace: TraceChoice::Auto,
-        underwater_beams: UnderwaterBeams::Auto,
-        gather_resolution: GatherResolution::Half,
-        breakage: None,
+        ..GpuRenderSettings::for_scene(scene, 24, 16)
     }
 }
 

@@ -10,10 +10,9 @@ use std::sync::Arc;
 
 use caustics_core::scene::{Camera, Scene};
 use caustics_gpu::testing::{assert_clean, validated_context};
-use caustics_trace::TraceChoice;
 
 use super::session::{Layer, Shown, Toggles, ViewerSession};
-use crate::gpu_frame::{GatherResolution, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use crate::gpu_frame::{GpuRenderSettings, GpuRenderer};
 use crate::output;
 
 fn scene() -> Scene {
@@ -24,15 +23,8 @@ fn scene() -> Scene {
 
 fn settings(scene: &Scene) -> GpuRenderSettings {
     GpuRenderSettings {
-        width: 48,
-        height: 28,
         caustics_map: 64,
-        max_tessellation: scene.render.max_tessellation,
-        denoise: scene.render.denoise,
-        trace: TraceChoice::Auto,
-        underwater_beams: UnderwaterBeams::Auto,
-        gather_resolution: GatherResolution::Half,
-        breakage: None,
+        ..GpuRenderSettings::for_scene(scene, 48, 28)
     }
 }
 

@@ -9,14 +9,13 @@ use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
 
 use caustics_app::gpu_frame::{
-    Breakage, FrameImages, GatherResolution, GpuFrameError, GpuRenderSettings, GpuRenderer,
-    Intermediate, UnderwaterBeams,
+    Breakage, FrameImages, GpuFrameError, GpuRenderSettings, GpuRenderer, Intermediate,
+    UnderwaterBeams,
 };
 use caustics_core::image::ImageRgb;
 use caustics_core::scene::{self, Camera, Scene};
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_reference::{Layers, RenderOptions};
-use caustics_trace::TraceChoice;
 use glam::Vec3;
 
 /// Image size of every comparison: 16 x 9 blocks of 8 x 8 pixels.
@@ -115,15 +114,9 @@ pub fn render_gpu_with(
 ) -> Result<GpuFrame, GpuFrameError> {
     let ctx = Arc::new(validated_context());
     let mut settings = GpuRenderSettings {
-        width: WIDTH,
-        height: HEIGHT,
         caustics_map: map,
-        max_tessellation: scene.render.max_tessellation,
-        denoise: scene.render.denoise,
-        trace: TraceChoice::Auto,
-        underwater_beams: UnderwaterBeams::Auto,
-        gather_resolution: GatherResolution::Half,
         breakage,
+        ..GpuRenderSettings::for_scene(scene, WIDTH, HEIGHT)
     };
     adjust(&mut settings);
     let result = (|| {

@@ -540,6 +540,20 @@ fn check_caustics_map(flag: &str, n: u32) -> Result<u32> {
     Ok(n)
 }
 
+/// An output path given with `flag` must end in `.ext` (any case).
+fn check_extension(flag: &str, path: &Path, ext: &str) -> Result<()> {
+    if path
+        .extension()
+        .and_then(|e| e.to_str())
+        .map(str::to_ascii_lowercase)
+        .as_deref()
+        != Some(ext)
+    {
+        bail!("{flag} `{}` must end in .{ext}", path.display());
+    }
+    Ok(())
+}
+
 /// The scene's camera `name` (a preset or `default`), or an error listing them.
 fn pick_camera(scene: &Scene, name: &str) -> Result<scene::Camera> {
     scene.camera_named(name).copied().with_context(|| {
@@ -571,15 +585,8 @@ fn view(args: ViewArgs) -> Result<()> {
             args.time
         );
     }
-    if let Some(path) = &args.save
-        && path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(str::to_ascii_lowercase)
-            .as_deref()
-            != Some("png")
-    {
-        bail!("--save `{}` must end in .png", path.display());
+    if let Some(path) = &args.save {
+        check_extension("--save", path, "png")?;
     }
     let scene = load_scene(args.scene.as_deref())?;
     let camera = match &args.camera {
@@ -748,20 +755,8 @@ fn render(args: RenderArgs) -> Result<()> {
     if !exposure.is_finite() {
         bail!("--exposure must be a finite number of stops, got {exposure}");
     }
-    for (flag, path, ext) in [
-        ("--out", &args.out, "png"),
-        ("--exr", &args.exr_path(), "exr"),
-    ] {
-        if path
-            .extension()
-            .and_then(|e| e.to_str())
-            .map(str::to_ascii_lowercase)
-            .as_deref()
-            != Some(ext)
-        {
-            bail!("{flag} `{}` must end in .{ext}", path.display());
-        }
-    }
+    check_extension("--out", &args.out, "png")?;
+    check_extension("--exr", &args.exr_path(), "exr")?;
 
     // Frame i of a sequence is at t0 + i / fps; a sum in f64 keeps late frames on the grid.
     let times: Vec<f32> = (0..args.frames)

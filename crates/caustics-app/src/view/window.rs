@@ -197,7 +197,7 @@ pub fn run(
     }
     if !app.rendered.is_empty() {
         let n = app.rendered.len();
-        let mut sorted = app.rendered.clone();
+        let mut sorted = std::mem::take(&mut app.rendered);
         sorted.sort_by(f32::total_cmp);
         eprintln!(
             "rendered {n} frame(s) of {}x{}: median {:.3} s each (GPU frame, read-back and \

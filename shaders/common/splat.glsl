@@ -7,16 +7,8 @@
 // Every caustics-map hit record of one map adds its flux to the screen pixel it projects into,
 // if that pixel's G-buffer sees the same surface.
 //
-// Flux of a record: emission(texel) * fresnel * exp(-sigma_t * distance), all of it to
-// channel c = record / texels under dispersion (channels == 3), to every channel otherwise.
-// emission: a uniform texel flux (the sun's E * A_perp; params.emission.w == 0), or for a spot
-// (params.emission.w = tan(half-angle) > 0) intensity * Omega(texel) inside the cone and 0
-// outside it, Omega = A cos^3 (A = (2 tan / n)^2 the texel's area on the image plane at
-// distance 1, cos the centre ray's angle to the axis), the cone test being the caustics-map
-// pass's (the centre's NDC in the unit disk). sigma_t is the map's extinction (zero for the
-// reflected map, whose rays run in air). With FLAG_BOUNCE the record is a one-bounce hit: it
-// also carries its parent refracted record's extinction exp(-sigma_t * parent.distance) and
-// the albedo of the surface the parent hit (the bounce re-emits albedo times what arrived).
+// Flux of a record: record_flux of caustics_flux.glsl, all of it to channel c = record /
+// texels under dispersion (channels == 3), to every channel otherwise.
 //
 // Projection: the pinhole camera of the G-buffer (origin, unit right and up; forward =
 // cross(up, right); tan of half the vertical field of view in origin.w, aspect in right.w),
@@ -28,27 +20,8 @@
 
 #define MODE_IDS 0u
 #define MODE_DEPTH 1u
-#define FLAG_BOUNCE 1u
 
-// One map's parameters (`MapParams` in splat.rs), 80 bytes, std430.
-struct SplatMapParams {
-    vec4 emission;          // rgb uniform texel flux or spot intensity; w = tan(half-angle) or 0
-    vec4 sigma_t;           // rgb extinction along the record's ray
-    CausticsMapHitArray parents;  // FLAG_BOUNCE: the refracted records, same layout
-    Vec4Array albedo;       // FLAG_BOUNCE: rgb albedo per instance
-    uint texels;
-    uint channels;
-    uint map_size;          // spot: the map's side (texel = x + map_size * y)
-    uint albedo_count;
-    uint flags;
-    float fixed_scale;      // SPLAT_FIXED: units per watt
-    float fixed_cap;        // SPLAT_FIXED: the largest value one record may add
-    uint pad;
-};
-
-layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer SplatParamsArray {
-    SplatMapParams m[];
-};
+#include "caustics_flux.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
@@ -73,24 +46,6 @@ layout(push_constant) uniform Push {
     uint mode;
     uvec2 pad;
 } pc;
-
-// The flux texel `texel` of the map carries before Fresnel and extinction.
-vec3 texel_emission(SplatMapParams m, uint texel) {
-    float t = m.emission.w;
-    if (!(t > 0.0)) {
-        return m.emission.rgb;
-    }
-    uint n = m.map_size;
-    vec2 xy = vec2(float(texel % n), float(texel / n));
-    float inv = 2.0 / float(n);
-    vec2 ndc = (xy + 0.5) * inv - 1.0;
-    if (dot(ndc, ndc) > 1.0) {
-        return vec3(0.0);
-    }
-    float r2 = 1.0 + t * t * dot(ndc, ndc);
-    float side = inv * t;
-    return m.emission.rgb * (side * side / (r2 * sqrt(r2)));
-}
 
 #ifdef SPLAT_FIXED
 // Adds `watts` (>= 0) to the 64-bit word pair at `base`, saturating the record at
@@ -147,13 +102,7 @@ void main() {
     if (!accept) {
         return;
     }
-    uint texel = i % m.texels;
-    vec3 flux = texel_emission(m, texel) * h.fresnel * exp(-m.sigma_t.rgb * h.distance);
-    if ((m.flags & FLAG_BOUNCE) != 0u) {
-        CausticsMapHit parent = m.parents.h[i];
-        vec3 albedo = parent.instance < m.albedo_count ? m.albedo.v[parent.instance].rgb : vec3(0.0);
-        flux *= albedo * exp(-m.sigma_t.rgb * parent.distance);
-    }
+    vec3 flux = record_flux(m, i, h);
     uint first = 0u;
     uint last = 3u;
     if (channels == 3u) {

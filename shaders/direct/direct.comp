@@ -10,7 +10,10 @@
 // albedo[i] (main surface), transmittance[i] (main throughput), environment[i], reflection[i]
 // (mirror surface normal) and reflection[count + i] (mirror throughput x albedo), visible[i]
 // and [count + i] (1 when the light sees the point), volumetric[i], sky_irradiance[i] (the
-// sky's irradiance at the main surface, W/m^2, when has_sky is 1); the light (DirectLight:
+// sky's irradiance at the main surface, W/m^2, when flags has FLAG_SKY),
+// mirror_caustics[count + i] (the surface-caustics irradiance at the mirror point, W/m^2, when
+// flags has FLAG_MIRROR_CAUSTICS; its radiance reflection[count + i] * E / pi joins the
+// additive output); the light (DirectLight:
 // the sun's unit travel direction and irradiance, or the spot's position, axis, cone cosine
 // and intensity). Sky light on the main surface, transmittance[i] * albedo[i] *
 // sky_irradiance[i] / pi, is the reference's sky-probe part of the environment layer.
@@ -20,7 +23,8 @@
 // - direct_layer[i]: what the camera receives of direct light, transmittance[i] * direct[i]
 //   plus the mirror branch's;
 // - additive[i]: volumetric[i] + environment[i] + sky light + the mirror branch's direct
-//   light, the radiance the combine adds after the transmittance (its `volumetric` input).
+//   light and caustics, the radiance the combine adds after the transmittance (its
+//   `volumetric` input).
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_GOOGLE_include_directive : require
@@ -39,7 +43,10 @@ layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer Di
     vec4 radiant;
 };
 
-// Keep in step with `DirectPush` in crates/caustics-raster/src/direct.rs (112 bytes).
+#define FLAG_SKY 1u
+#define FLAG_MIRROR_CAUSTICS 2u
+
+// Keep in step with `DirectPush` in crates/caustics-raster/src/direct.rs (120 bytes).
 layout(push_constant) uniform Push {
     Vec4Array shade_points;
     Vec4Array normal;
@@ -53,9 +60,10 @@ layout(push_constant) uniform Push {
     Vec4Array direct_layer;
     Vec4Array additive;
     Vec4Array sky_irradiance;
+    Vec4Array mirror_caustics;
     DirectLight light;
     uint count;
-    uint has_sky;
+    uint flags;
 } pc;
 
 // std::f32::consts::FRAC_1_PI, to which this literal rounds.
@@ -98,14 +106,18 @@ void main() {
         mirror_direct = pc.reflection.v[n + i].rgb * FRAC_1_PI
             * irradiance_at(mirror_point.xyz, pc.reflection.v[i].xyz);
     }
+    vec3 mirror_caustic = vec3(0.0);
+    if ((pc.flags & FLAG_MIRROR_CAUSTICS) != 0u && mirror_point.w > 0.5) {
+        mirror_caustic = pc.reflection.v[n + i].rgb * FRAC_1_PI * pc.mirror_caustics.v[n + i].rgb;
+    }
     vec3 t = pc.transmittance.v[i].rgb;
     vec3 sky = vec3(0.0);
     // An if, not ?:, so that no load from the null address is ever issued.
-    if (pc.has_sky != 0u && pc.shade_points.v[i].w > 0.5) {
+    if ((pc.flags & FLAG_SKY) != 0u && pc.shade_points.v[i].w > 0.5) {
         sky = t * (pc.albedo.v[i].rgb * pc.sky_irradiance.v[i].rgb * FRAC_1_PI);
     }
     pc.direct.v[i] = vec4(main_direct, 0.0);
     pc.direct_layer.v[i] = vec4(t * main_direct + mirror_direct, 0.0);
     pc.additive.v[i] = vec4(pc.volumetric.v[i].rgb + pc.environment.v[i].rgb + sky
-                            + mirror_direct, 0.0);
+                            + mirror_direct + mirror_caustic, 0.0);
 }

@@ -185,10 +185,11 @@ use caustics_gpu::{
     Access, Buffer, BufferBarrier, Context, GpuTimer, ImageBarrier, MemoryLocation, PassTime,
     Recorder, vk,
 };
+use caustics_raster::caustics_gather;
 use caustics_raster::{
     Accept, BeamCamera, BeamGather, BeamGatherInputs, BeamInputs, BeamPass, BeamSettings,
     BounceBeams, CameraBasis, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass, DirectInputs,
-    DirectPass, GBufferInputs, GBufferOutputs, GBufferPass, GBufferWater, GBufferWaterOutputs,
+    CausticsGatherInputs, CausticsGatherPass, DirectPass, GBufferInputs, GBufferOutputs, GBufferPass, GBufferWater, GBufferWaterOutputs,
     GatherBranch, LightView, PinholeCamera, SkyProbes, SplatInputs, SplatMap, SplatPass, SplatPath,
     TexelFlux, WaterGridLayout, WaterMeshBuffers, grid_bounds,
 };
@@ -223,6 +224,9 @@ const BLUR_ITERATIONS: u32 = 3;
 /// Cross-bilateral iterations of the volumetrics' denoise (the seed's is one 11-tap
 /// depth-aware blur; in-scattering is smooth along the view, so fewer than the surface's).
 const VOLUMETRIC_BLUR_ITERATIONS: u32 = 2;
+/// The widest kernel of the surface-caustics gather, in metres: farther pixels whose
+/// footprint is wider gather within it (fewer photons, not a wrong mean).
+const MAX_CAUSTICS_CELL: f32 = 0.25;
 /// Sky-light probes per half-resolution pixel (a square: they are stratified), about one
 /// per full-resolution pixel before the blur.
 const SKY_PROBES: u32 = 4;
@@ -264,6 +268,8 @@ pub struct GpuRenderSettings {
     /// camera in the water's mirror branch beside the hulls, or its eye rays and their
     /// mirror branch without them).
     pub gather_resolution: GatherResolution,
+    /// How the surface caustics reach the image.
+    pub surface_caustics: SurfaceCaustics,
     /// A deliberate fault for the reference tests' negative controls; `None` for real use.
     #[doc(hidden)]
     pub breakage: Option<Breakage>,
@@ -284,7 +290,33 @@ impl GpuRenderSettings {
             trace: TraceChoice::Auto,
             underwater_beams: UnderwaterBeams::Auto,
             gather_resolution: GatherResolution::Half,
+            surface_caustics: SurfaceCaustics::Gather,
             breakage: None,
+        }
+    }
+}
+
+/// How step 3's traced hits become the surface-caustics layer.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum SurfaceCaustics {
+    /// A world-space gather (`caustics_raster::caustics_gather`): the hits as photons in a
+    /// spatial hash, gathered at every full-resolution surface point the camera sees, through
+    /// the waves and in the water's mirror image, with a kernel as wide as the pixel or the
+    /// photon's own footprint; nothing is blurred afterwards.
+    #[default]
+    Gather,
+    /// The seed's: the hits splatted into the straight half-resolution view, blurred there
+    /// (with `denoise`) and reprojected to the full view through the water; points the
+    /// straight view does not see get the nearest tap's caustics or none.
+    Splat,
+}
+
+impl SurfaceCaustics {
+    /// The name `--surface-caustics` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Gather => "gather",
+            Self::Splat => "splat",
         }
     }
 }
@@ -354,8 +386,8 @@ pub enum Breakage {
     /// Beams: the chord added on back faces too, so every beam counts twice
     /// (`BeamSettings::blend_back_faces`).
     BeamsTwice,
-    /// Splat: the splatted flux (W) is passed on as irradiance, not divided by the pixel's
-    /// world-space footprint.
+    /// Surface caustics: the splatted flux (W) is passed on as irradiance, not divided by
+    /// the pixel's world-space footprint; the gather's kernel is not divided by its area.
     NoFootprint,
     /// Beams: a camera above the water gets the rasterised hulls along straight eye rays
     /// (attenuated over their whole length, no refraction, no Fresnel weight) instead of
@@ -382,27 +414,43 @@ pub enum Intermediate {
     /// Step 3, `map x map`: the fraction of each texel's flux that reaches the scene,
     /// `fresnel * exp(-sigma_t * distance)` per channel, zero without a hit.
     RefractedCausticsMap,
-    /// Step 3's splat at half resolution: surface-caustics irradiance (W/m^2) before denoise.
+    /// Step 3's splat at half resolution: surface-caustics irradiance (W/m^2) before denoise
+    /// ([`SurfaceCaustics::Splat`] only).
     SurfaceSplat,
+    /// The world-space gather at full resolution: the main branch's surface-caustics
+    /// irradiance (W/m^2) ([`SurfaceCaustics::Gather`] only).
+    SurfaceGather,
     /// Steps 4-6 at full resolution: in-scattered radiance (W m^-2 sr^-1), the half-resolution
     /// hulls upsampled (and denoised when denoise is on), or gathered (from above, and from
     /// below with `UnderwaterBeams::Gather`).
     Beams,
-    /// Step 7's blur at half resolution: denoised irradiance (the splat when denoise is off).
+    /// Step 7's blur at half resolution: denoised irradiance (the splat when denoise is off;
+    /// [`SurfaceCaustics::Splat`] only).
     Denoised,
     /// Step 7's combine at full resolution: the beauty (every layer, as the camera sees it).
     Final,
 }
 
 impl Intermediate {
-    pub const ALL: [Intermediate; 6] = [
+    pub const ALL: [Intermediate; 7] = [
         Intermediate::CausticsMap,
         Intermediate::RefractedCausticsMap,
         Intermediate::SurfaceSplat,
+        Intermediate::SurfaceGather,
         Intermediate::Beams,
         Intermediate::Denoised,
         Intermediate::Final,
     ];
+
+    /// The surface caustics a renderer must make to have this intermediate; `None` for
+    /// both.
+    pub fn surface_caustics(self) -> Option<SurfaceCaustics> {
+        match self {
+            Intermediate::SurfaceSplat | Intermediate::Denoised => Some(SurfaceCaustics::Splat),
+            Intermediate::SurfaceGather => Some(SurfaceCaustics::Gather),
+            _ => None,
+        }
+    }
 
     /// A lowercase name for files and messages.
     pub fn name(self) -> &'static str {
@@ -410,6 +458,7 @@ impl Intermediate {
             Intermediate::CausticsMap => "caustics_map",
             Intermediate::RefractedCausticsMap => "refracted_caustics_map",
             Intermediate::SurfaceSplat => "surface_splat",
+            Intermediate::SurfaceGather => "surface_gather",
             Intermediate::Beams => "beams",
             Intermediate::Denoised => "denoised",
             Intermediate::Final => "final",
@@ -474,6 +523,8 @@ pub struct GpuRenderer {
     /// Whether a camera in the water gets the hulls (`UnderwaterBeams` resolved for the
     /// device) rather than the compute gather.
     hulls_below: bool,
+    /// The traced objects' world bounds at time 0, which bound the camera paths' lengths.
+    scene_bounds: (Vec3, Vec3),
     timer: GpuTimer,
     rec: Recorder,
     /// The water grid's triangle indices, to check that later frames keep the topology the
@@ -503,6 +554,10 @@ struct FramePlan {
     grid_layout: Option<WaterGridLayout>,
     /// The water grid's upper bounds corner, for the visibility rays' offset.
     water_top: Vec3,
+    /// The angle of one full-resolution pixel.
+    pixel_angle: f32,
+    /// The surface-caustics gather's hash cell: the widest pixel kernel the camera needs.
+    caustics_cell: f32,
 }
 
 impl FramePlan {
@@ -514,6 +569,7 @@ impl FramePlan {
         size: (u32, u32),
         half_size: (u32, u32),
         grid: &water::WaterGrid,
+        scene_bounds: (Vec3, Vec3),
     ) -> Result<Self> {
         let (min, max) = grid_bounds(grid)
             .ok_or_else(|| GpuFrameError::Pass("the water grid is empty".to_string()))?;
@@ -525,7 +581,24 @@ impl FramePlan {
         let basis_half = camera
             .basis(half_size.0, half_size.1)
             .map_err(|e| pass_err("camera")(&e))?;
+        let pixel_angle = 2.0 * basis.tan_half_y / size.1 as f32;
+        // The farthest corner of everything traced bounds the camera paths' lengths (the
+        // longest, through the water's mirror, can be longer: its kernels are capped at the
+        // cell).
+        let (lo, hi) = (scene_bounds.0.min(min), scene_bounds.1.max(max));
+        let farthest = (0..8)
+            .map(|k| {
+                let corner = Vec3::new(
+                    if k & 1 == 0 { lo.x } else { hi.x },
+                    if k & 2 == 0 { lo.y } else { hi.y },
+                    if k & 4 == 0 { lo.z } else { hi.z },
+                );
+                corner.distance(basis.origin)
+            })
+            .fold(0.0f32, f32::max);
         Ok(Self {
+            pixel_angle,
+            caustics_cell: caustics_gather::cell_size(pixel_angle, farthest, MAX_CAUSTICS_CELL),
             view,
             basis,
             basis_half,
@@ -567,6 +640,7 @@ impl GpuRenderer {
         let instances = scene_instances(scene, 0.0, &grid);
         let water_instance = (instances.len() - 1) as u32;
         let water_mesh = mesh_indices(&instances)[water_instance as usize];
+        let scene_bounds = instances_bounds(&instances);
         let tracer = create_tracer(
             Some(&ctx),
             settings.trace,
@@ -687,7 +761,24 @@ impl GpuRenderer {
                 false => None,
             },
             map_trace: CausticsMapTrace::new(&ctx).map_err(|e| pass_err("step 3")(&e))?,
-            splat: SplatPass::new(&ctx, hw, hh).map_err(|e| pass_err("splat")(&e))?,
+            surface: match settings.surface_caustics {
+                SurfaceCaustics::Gather => {
+                    // Every record of every map this scene traces: the refracted one, and
+                    // the reflected and one-bounce ones when toggled, a record per channel
+                    // under dispersion.
+                    let ior = scene.water.ior;
+                    let channels = if ior.x != ior.y || ior.y != ior.z { 3 } else { 1 };
+                    let maps = 1 + u64::from(scene.render.reflected) + u64::from(scene.render.bounce);
+                    let side = u64::from(settings.caustics_map);
+                    SurfacePass::Gather(
+                        CausticsGatherPass::new(&ctx, w, h, maps * channels * side * side)
+                            .map_err(|e| pass_err("surface caustics")(&e))?,
+                    )
+                }
+                SurfaceCaustics::Splat => SurfacePass::Splat(
+                    SplatPass::new(&ctx, hw, hh).map_err(|e| pass_err("splat")(&e))?,
+                ),
+            },
             sky_probes: match sky {
                 true => Some(
                     GBufferPass::new(&ctx, "sky probes", SKY_PROBES * hw, hh)
@@ -741,6 +832,7 @@ impl GpuRenderer {
             },
             water_mesh: water_mesh as usize,
             hulls_below,
+            scene_bounds,
             camera: pinhole(camera),
             scene: Arc::new(scene.clone()),
             settings: *settings,
@@ -863,6 +955,7 @@ impl GpuRenderer {
             (w, h),
             self.geometry.gbuffer_half.size(),
             &grid,
+            self.scene_bounds,
         )?;
         // The water is deformable in the traced scene: its positions of time t, refitted.
         self.tracer
@@ -1042,7 +1135,25 @@ impl GpuRenderer {
             }
         }
         let direct = read(self.image.direct.outputs().direct_layer)?;
-        let irr = read(self.image.upsample.outputs().image)?;
+        let irr = read(self.surface_irradiance())?;
+        // The surface caustics seen in the water's mirror image, when gathered there: the
+        // mirror throughput x albedo / pi times the mirror point's irradiance.
+        let mirror_caustics: Vec<Vec3> = match self.lighting.surface {
+            SurfacePass::Gather(_) => {
+                let (points, reflection) = (read(gw.shade_points)?, read(gw.reflection)?);
+                let n = (w * h) as usize;
+                (0..n)
+                    .map(|i| {
+                        if points[n + i].w > 0.5 {
+                            reflection[n + i].truncate() * irr[n + i].truncate() / PI
+                        } else {
+                            Vec3::ZERO
+                        }
+                    })
+                    .collect()
+            }
+            SurfacePass::Splat(_) => vec![Vec3::ZERO; (w * h) as usize],
+        };
         let combined = read(self.image.combine.outputs().image)?;
         let volumetric = read(&self.image.volumetric)?;
         let times = self.last_times.clone();
@@ -1062,6 +1173,7 @@ impl GpuRenderer {
             caustics_gathered: irr.iter().take(n).map(|p| p.w > 0.5).collect(),
             surface_caustics: to_rgb(&|i| {
                 transmittance[i].truncate() * (albedo[i].truncate() * irr[i].truncate() / PI)
+                    + mirror_caustics[i]
             }),
             volumetric: rgb(&volumetric),
             direct: rgb(&direct),
@@ -1148,13 +1260,22 @@ impl GpuRenderer {
                     .collect();
                 image(n, n, data)
             }
-            Intermediate::SurfaceSplat => image(hw, hh, rgb(read(self.splat_result())?)),
+            Intermediate::SurfaceSplat => image(hw, hh, rgb(read(self.splat_result()?)?)),
+            Intermediate::SurfaceGather => match &self.lighting.surface {
+                SurfacePass::Gather(pass) => {
+                    let mut main = rgb(read(pass.outputs().irradiance)?);
+                    main.truncate((w * h) as usize);
+                    image(w, h, main)
+                }
+                SurfacePass::Splat(_) => return Err(not_made(which, "gather")),
+            },
             Intermediate::Beams => image(w, h, rgb(read(&self.image.volumetric)?)),
             Intermediate::Denoised => {
                 let b = if self.settings.denoise {
+                    self.splat_result()?;
                     self.image.blur.outputs().image
                 } else {
-                    self.splat_result()
+                    self.splat_result()?
                 };
                 image(hw, hh, rgb(read(b)?))
             }
@@ -1164,12 +1285,24 @@ impl GpuRenderer {
 
     /// The splat's buffer the frame passes on: its irradiance, or its flux under
     /// [`Breakage::NoFootprint`].
-    fn splat_result(&self) -> &Buffer {
-        let splat = self.lighting.splat.outputs();
-        if self.settings.breakage == Some(Breakage::NoFootprint) {
+    fn splat_result(&self) -> Result<&Buffer> {
+        let SurfacePass::Splat(splat) = &self.lighting.surface else {
+            return Err(not_made(Intermediate::SurfaceSplat, "splat"));
+        };
+        let splat = splat.outputs();
+        Ok(if self.settings.breakage == Some(Breakage::NoFootprint) {
             splat.flux
         } else {
             splat.irradiance
+        })
+    }
+
+    /// The full-resolution surface-caustics irradiance the combine took: the gather's (the
+    /// main branch first, then the mirror branch) or the splat's reprojection.
+    fn surface_irradiance(&self) -> &Buffer {
+        match &self.lighting.surface {
+            SurfacePass::Gather(pass) => pass.outputs().irradiance,
+            SurfacePass::Splat(_) => self.image.upsample.outputs().image,
         }
     }
 }
@@ -1456,7 +1589,8 @@ struct LightingStage {
     /// The hulls, on devices with their stages unless the gather is chosen.
     beams: Option<BeamPass>,
     map_trace: CausticsMapTrace,
-    splat: SplatPass,
+    /// The surface caustics: the world-space gather, or the splat into the straight view.
+    surface: SurfacePass,
     /// The sky-light probes, when the sky lights the scene (`environment.lights_scene`).
     sky_probes: Option<GBufferPass>,
     visibility: Visibility,
@@ -1464,11 +1598,26 @@ struct LightingStage {
     volumetric_half: Buffer,
 }
 
+/// How the lighting stage makes the surface caustics ([`SurfaceCaustics`]).
+enum SurfacePass {
+    Gather(CausticsGatherPass),
+    Splat(SplatPass),
+}
+
+/// The surface caustics the lighting stage recorded.
+#[derive(Clone, Copy)]
+enum SurfaceLight<'a> {
+    /// Gathered at full resolution: `2 * width * height` `vec4` irradiance, the main branch's
+    /// then the mirror branch's.
+    Gathered(&'a Buffer),
+    /// Splatted into the straight half view (irradiance, or flux when broken), for step 7.
+    Splatted(&'a Buffer),
+}
+
 /// What the lighting stage recorded: the half-resolution layers step 7 denoises, and the
 /// light's visibility from the full view's points.
 struct Lighting<'a> {
-    /// The splatted surface caustics (irradiance, or flux when broken).
-    surface: &'a Buffer,
+    surface: SurfaceLight<'a>,
     /// The sky probes' irradiance.
     sky: Option<&'a Buffer>,
     visible: &'a Buffer,
@@ -1490,7 +1639,7 @@ impl LightingStage {
         let Self {
             beams: hull_pass,
             map_trace,
-            splat,
+            surface,
             sky_probes,
             visibility,
             volumetric_half,
@@ -1552,26 +1701,54 @@ impl LightingStage {
             .map_err(|e| pass_err("step 3")(&e))?;
         f.end();
         f.handoff(trace, trace);
-        f.begin("surface splat");
         let map_channels = maps.channels;
-        let splatted = splat
-            .record(
-                cmd,
-                &SplatInputs {
-                    gbuffer: geo.half,
-                    camera: plan.basis_half,
-                    maps: &splat_maps(&maps, p.texel_flux, data),
-                    sigma_t: p.sigma_t,
-                    accept: SPLAT_ACCEPT,
-                },
-            )
-            .map_err(|e| pass_err("splat")(&e))?;
-        let surface = if p.no_footprint {
-            splatted.flux
-        } else {
-            splatted.irradiance
+        let surface = match surface {
+            SurfacePass::Gather(pass) => {
+                f.begin("gather surface caustics");
+                let out = pass
+                    .record(
+                        cmd,
+                        &CausticsGatherInputs {
+                            maps: &splat_maps(&maps, p.texel_flux, data),
+                            origins: geo.map.position_buffer,
+                            sigma_t: p.sigma_t,
+                            points: geo.water.shade_points,
+                            main_normals: geo.full.normal,
+                            mirror_normals: geo.water.reflection,
+                            water_hit: geo.water.water_hit,
+                            camera: plan.basis.origin,
+                            pixel_angle: plan.pixel_angle,
+                            cell: plan.caustics_cell,
+                            mirror: true,
+                            unnormalised: p.no_footprint,
+                        },
+                    )
+                    .map_err(|e| pass_err("surface caustics")(&e))?;
+                f.end();
+                SurfaceLight::Gathered(out.irradiance)
+            }
+            SurfacePass::Splat(splat) => {
+                f.begin("surface splat");
+                let splatted = splat
+                    .record(
+                        cmd,
+                        &SplatInputs {
+                            gbuffer: geo.half,
+                            camera: plan.basis_half,
+                            maps: &splat_maps(&maps, p.texel_flux, data),
+                            sigma_t: p.sigma_t,
+                            accept: SPLAT_ACCEPT,
+                        },
+                    )
+                    .map_err(|e| pass_err("splat")(&e))?;
+                f.end();
+                SurfaceLight::Splatted(if p.no_footprint {
+                    splatted.flux
+                } else {
+                    splatted.irradiance
+                })
+            }
         };
-        f.end();
         // Steps 4-6 in compute: a camera above the water's refracted rays, or a camera in the
         // water's eye rays and their mirror branch (step 1 and the G-buffer are visible since
         // the geometry's handoff).
@@ -1727,15 +1904,20 @@ impl ImageStage {
                 .map_err(|e| pass_err("denoise volumetrics")(&e))?,
             ),
         };
-        let surface_low = blur_if(
-            p.denoise.then_some(blur),
-            cmd,
-            lit.surface,
-            half_guide,
-            BLUR_ITERATIONS,
-            f.timer,
-        )
-        .map_err(|e| pass_err("denoise")(&e))?;
+        let surface_low = match lit.surface {
+            SurfaceLight::Gathered(_) => None,
+            SurfaceLight::Splatted(splatted) => Some(
+                blur_if(
+                    p.denoise.then_some(blur),
+                    cmd,
+                    splatted,
+                    half_guide,
+                    BLUR_ITERATIONS,
+                    f.timer,
+                )
+                .map_err(|e| pass_err("denoise")(&e))?,
+            ),
+        };
         let (sky_low, sky_up) = match (sky, lit.sky) {
             (Some(SkyDenoise { blur, upsample }), Some(irradiance)) => {
                 let low = blur_if(
@@ -1768,9 +1950,22 @@ impl ImageStage {
                     .image,
             ),
         };
-        let up = upsample
-            .record_reprojected(cmd, &upsample_inputs(surface_low), &p.low_camera, f.timer)
-            .map_err(|e| pass_err("upsample")(&e))?;
+        // The full-resolution surface caustics: gathered there, or the splat reprojected.
+        let (surface_irradiance, mirror_caustics) = match (lit.surface, surface_low) {
+            (SurfaceLight::Gathered(irradiance), _) => (irradiance, Some(irradiance)),
+            (_, Some(low)) => (
+                upsample
+                    .record_reprojected(cmd, &upsample_inputs(low), &p.low_camera, f.timer)
+                    .map_err(|e| pass_err("upsample")(&e))?
+                    .image,
+                None,
+            ),
+            (_, None) => {
+                return Err(GpuFrameError::Pass(
+                    "the frame made no surface caustics".to_string(),
+                ));
+            }
+        };
         let sky_irradiance = match (sky_up, sky_low) {
             (Some(upsample), Some(low)) => Some(
                 upsample
@@ -1836,6 +2031,7 @@ impl ImageStage {
                     visible: lit.visible,
                     volumetric,
                     sky_irradiance,
+                    mirror_caustics,
                     light: scene.light,
                 },
             )
@@ -1848,7 +2044,7 @@ impl ImageStage {
                 &CombinePassInputs {
                     direct: lit_layers.direct,
                     albedo: geo.full.albedo,
-                    caustics_irradiance: up.image,
+                    caustics_irradiance: surface_irradiance,
                     view_transmittance: Some(geo.water.transmittance),
                     volumetric: lit_layers.additive,
                 },
@@ -1973,6 +2169,44 @@ fn scene_instances(scene: &Scene, t: f32, grid: &water::WaterGrid) -> Vec<Instan
         mask: MASK_WATER,
     });
     instances
+}
+
+/// The error of an intermediate that this renderer's [`SurfaceCaustics`] does not make.
+fn not_made(which: Intermediate, needs: &str) -> GpuFrameError {
+    GpuFrameError::Pass(format!(
+        "the {} intermediate exists only with the surface caustics made by the {needs} \
+         (`SurfaceCaustics::{}`)",
+        which.name(),
+        if needs == "gather" { "Gather" } else { "Splat" }
+    ))
+}
+
+/// The world bounds of `instances` (each mesh's box, transformed); a point at the origin
+/// when there are none.
+fn instances_bounds(instances: &[InstanceDesc]) -> (Vec3, Vec3) {
+    let mut lo = Vec3::splat(f32::INFINITY);
+    let mut hi = Vec3::splat(f32::NEG_INFINITY);
+    for inst in instances {
+        if inst.mesh.positions.is_empty() {
+            continue;
+        }
+        let (a, b) = inst.mesh.bounds();
+        for k in 0..8 {
+            let corner = Vec3::new(
+                if k & 1 == 0 { a.x } else { b.x },
+                if k & 2 == 0 { a.y } else { b.y },
+                if k & 4 == 0 { a.z } else { b.z },
+            );
+            let w = inst.transform.transform_point3(corner);
+            lo = lo.min(w);
+            hi = hi.max(w);
+        }
+    }
+    if lo.is_finite() && hi.is_finite() {
+        (lo, hi)
+    } else {
+        (Vec3::ZERO, Vec3::ZERO)
+    }
 }
 
 /// True when `p` is in the water body, as caustics-reference's `FrameScene::in_water`
@@ -2209,10 +2443,12 @@ mod tests {
             trace: TraceChoice::Auto,
             underwater_beams: UnderwaterBeams::Auto,
             gather_resolution: GatherResolution::Half,
+            surface_caustics: SurfaceCaustics::Gather,
             breakage,
         };
         let grid = water::generate(&scene.water, 0.0);
-        let plan = FramePlan::new(scene, &camera, (32, 18), (16, 9), &grid).expect("a plan");
+        let plan = FramePlan::new(scene, &camera, (32, 18), (16, 9), &grid, (Vec3::ZERO, Vec3::ONE))
+            .expect("a plan");
         (
             plan.camera_in_water,
             FrameParams::new(scene, &settings, &plan, 64, hulls_below),

@@ -1,11 +1,13 @@
 //! Golden images of the GPU frame's intermediate buffers (caustics map, refracted caustics
-//! map, surface splat, beams, denoised surface caustics, final combine), compared with FLIP
+//! map, surface splat, gathered surface caustics, beams, denoised surface caustics, final
+//! combine), compared with FLIP
 //! (LDR-FLIP, Andersson et al. 2020, through the `nv-flip` crate) by its mean and 95th
 //! percentile, as wgpu compares its goldens.
 //!
 //! One frame of `tests/scenes/waves_below.toml` (camera `default`, 128x72, caustics map
 //! 128^2, denoise on, frame time 0) is rendered on a validated context and every
-//! [`Intermediate`] read back; each becomes an 8-bit sRGB image by a fixed mapping
+//! [`Intermediate`] read back (the splat's two from a second frame with
+//! `SurfaceCaustics::Splat`, the rest from the default frame); each becomes an 8-bit sRGB image by a fixed mapping
 //! ([`to_ldr`]) and is compared with `tests/goldens/<name>.png`. A failure writes
 //! `<name>-actual.png` and `<name>-difference.png` (the FLIP error map in the magma colour
 //! map) next to the golden. `cargo xtask golden --bless` (this test with
@@ -16,7 +18,7 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use caustics_app::gpu_frame::{Breakage, Intermediate};
+use caustics_app::gpu_frame::{Breakage, Intermediate, SurfaceCaustics};
 use caustics_core::image::ImageRgb;
 use common::*;
 
@@ -44,7 +46,9 @@ fn goldens_dir() -> PathBuf {
 fn exposure(which: Intermediate) -> f32 {
     match which {
         Intermediate::CausticsMap | Intermediate::RefractedCausticsMap => 1.0,
-        Intermediate::SurfaceSplat | Intermediate::Denoised => 1.0 / 300.0,
+        Intermediate::SurfaceSplat | Intermediate::SurfaceGather | Intermediate::Denoised => {
+            1.0 / 300.0
+        }
         Intermediate::Beams => 1.0 / 6.0,
         Intermediate::Final => 1.0 / 100.0,
     }
@@ -127,16 +131,25 @@ fn flip(width: u32, height: u32, reference: &[u8], test: &[u8]) -> (f32, f32, Ve
     (pool.mean(), pool.get_percentile(0.95, false), colours)
 }
 
-/// Renders the golden frame, with `breakage`, and reads back every intermediate.
+/// Renders the golden frame, with `breakage`, and reads back every intermediate: the
+/// splat's from a frame that splats its surface caustics, the others from the default one.
 fn golden_frame(breakage: Option<Breakage>) -> Vec<(Intermediate, ImageRgb)> {
-    let scene = load_scene("waves_below");
+    let mut scene = load_scene("waves_below");
+    scene.render.bounce = false;
     let camera = camera(&scene, "default");
-    let frame = render_gpu(&scene, &camera, GOLDEN_MAP, breakage, &Intermediate::ALL)
+    let mut out = Vec::new();
+    for mode in [SurfaceCaustics::Gather, SurfaceCaustics::Splat] {
+        let which: Vec<Intermediate> = Intermediate::ALL
+            .into_iter()
+            .filter(|w| w.surface_caustics().unwrap_or(SurfaceCaustics::Gather) == mode)
+            .collect();
+        let frame = render_gpu_with(&scene, &camera, GOLDEN_MAP, breakage, &which, |s| {
+            s.surface_caustics = mode
+        })
         .expect("the golden frame renders");
-    Intermediate::ALL
-        .into_iter()
-        .zip(frame.intermediates)
-        .collect()
+        out.extend(which.into_iter().zip(frame.intermediates));
+    }
+    out
 }
 
 /// The outcome of comparing one intermediate with its golden.
@@ -227,7 +240,10 @@ fn the_golden_comparison_catches_a_broken_splat() {
         let outcome = check_golden(which, &image, false);
         let broken = matches!(
             which,
-            Intermediate::SurfaceSplat | Intermediate::Denoised | Intermediate::Final
+            Intermediate::SurfaceSplat
+                | Intermediate::SurfaceGather
+                | Intermediate::Denoised
+                | Intermediate::Final
         );
         match outcome {
             Outcome::Pass { mean, p95 } if broken => panic!(

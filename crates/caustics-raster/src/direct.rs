@@ -17,8 +17,8 @@
 //! main surface's radiance before the eye path: the combine's `direct`, which it multiplies
 //! by the view transmittance), `direct_layer` (transmittance x that plus the mirror branch's
 //! direct light: the direct layer the camera receives) and `additive` (volumetric +
-//! environment + sky light + the mirror branch's direct light: the combine's `volumetric`
-//! input, added after the transmittance), so the combine's output is the beauty. With a sky
+//! environment + sky light + the mirror branch's direct light and, given their irradiance,
+//! its surface caustics: the combine's `volumetric` input, added after the transmittance), so the combine's output is the beauty. With a sky
 //! irradiance input (sky probes, `GBufferPass::record_sky_probes`, denoised and gathered at
 //! full resolution) the sky light of the main surface, transmittance x albedo / pi x E_sky,
 //! joins the additive radiance: the reference's sky-lit part of the environment layer.
@@ -66,6 +66,11 @@ pub struct DirectInputs<'a> {
     /// `vec4 rgb[width * height]` sky irradiance (W/m^2) at the main surface, or `None`
     /// where the sky lights no surface.
     pub sky_irradiance: Option<&'a Buffer>,
+    /// `vec4 rgb[2 * width * height]` surface-caustics irradiance (W/m^2), the mirror
+    /// branch's point of pixel `i` at `width * height + i` (the world-space gather's layout),
+    /// or `None`: the mirror image's caustics, `reflection[count + i] * E / pi`, join the
+    /// additive radiance.
+    pub mirror_caustics: Option<&'a Buffer>,
     /// The scene's light: the sun (unit travel direction, irradiance in W/m^2) or a spot
     /// (position, cone axis and half-angle, intensity in W/sr).
     pub light: Light,
@@ -94,14 +99,19 @@ struct DirectPush {
     direct_layer: u64,
     additive: u64,
     sky_irradiance: u64,
+    mirror_caustics: u64,
     light: u64,
     count: u32,
-    has_sky: u32,
+    flags: u32,
 }
 
+/// `direct.comp`'s flags.
+const FLAG_SKY: u32 = 1;
+const FLAG_MIRROR_CAUSTICS: u32 = 2;
+
 const _: () = {
-    assert!(size_of::<DirectPush>() == 112);
-    assert!(std::mem::offset_of!(DirectPush, light) == 96);
+    assert!(size_of::<DirectPush>() == 120);
+    assert!(std::mem::offset_of!(DirectPush, light) == 104);
 };
 
 /// The light as `shaders/direct/direct.comp`'s `DirectLight` reads it: `position_kind` is the
@@ -226,6 +236,11 @@ impl DirectPass {
                 inputs.sky_irradiance.unwrap_or(inputs.volumetric),
                 16 * pixels,
             ),
+            (
+                "mirror caustics",
+                inputs.mirror_caustics.unwrap_or(inputs.water.shade_points),
+                32 * pixels,
+            ),
         ] {
             if b.size() < bytes {
                 return Err(DirectError::BadInput(format!(
@@ -252,9 +267,11 @@ impl DirectPass {
             direct_layer: self.direct_layer.device_address(),
             additive: self.additive.device_address(),
             sky_irradiance: inputs.sky_irradiance.map_or(0, |b| b.device_address()),
+            mirror_caustics: inputs.mirror_caustics.map_or(0, |b| b.device_address()),
             light: self.light.device_address(),
             count,
-            has_sky: u32::from(inputs.sky_irradiance.is_some()),
+            flags: if inputs.sky_irradiance.is_some() { FLAG_SKY } else { 0 }
+                | if inputs.mirror_caustics.is_some() { FLAG_MIRROR_CAUSTICS } else { 0 },
         };
         let ctx = &*self.ctx;
         ctx.begin_label(cmd, NAME);

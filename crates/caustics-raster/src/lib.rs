@@ -26,6 +26,7 @@
 
 pub mod beam_gather;
 pub mod beams;
+pub mod caustics_gather;
 pub mod caustics_map;
 pub mod direct;
 pub mod gbuffer;
@@ -38,6 +39,9 @@ pub use beam_gather::{
 };
 pub use beams::{
     BeamCamera, BeamError, BeamInputs, BeamOutputs, BeamPass, BeamSettings, BounceBeams,
+};
+pub use caustics_gather::{
+    CausticsGatherError, CausticsGatherInputs, CausticsGatherOutputs, CausticsGatherPass,
 };
 pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
 pub use direct::{DirectError, DirectInputs, DirectOutputs, DirectPass};

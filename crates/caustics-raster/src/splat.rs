@@ -268,10 +268,10 @@ pub struct SplatOutputs<'a> {
     pub height: u32,
 }
 
-/// `SplatMapParams` of `shaders/common/splat.glsl`.
+/// `SplatMapParams` of `shaders/common/caustics_flux.glsl`.
 #[repr(C)]
 #[derive(Clone, Copy, Pod, Zeroable)]
-struct MapParams {
+pub(crate) struct MapParams {
     emission: Vec4,
     sigma_t: Vec4,
     parents: u64,
@@ -699,7 +699,7 @@ fn fixed_scale(maps: &[SplatMap<'_>]) -> (f64, f64) {
     (scale, cap)
 }
 
-fn map_params(m: &SplatMap<'_>, sigma_t: Vec3, scale: f64, cap: f64) -> MapParams {
+pub(crate) fn map_params(m: &SplatMap<'_>, sigma_t: Vec3, scale: f64, cap: f64) -> MapParams {
     let (emission, map_size) = match m.texel_flux {
         TexelFlux::Uniform(phi) => (phi.extend(0.0), 0),
         TexelFlux::Spot {

@@ -1,0 +1,654 @@
+//! Surface caustics by a world-space gather: step 3's traced hits become photons in a
+//! spatial hash on the GPU, and every surface point the camera sees, on the main branch and
+//! in the water's mirror image, sums the photons around it. Unlike the screen-space splat
+//! ([`crate::splat`]) it needs no straight view of the point, and it is exact per pixel to
+//! the kernel's width, so nothing has to be blurred afterwards.
+//!
+//! Inputs ([`CausticsGatherInputs`]): the maps of hit records as the splat takes them
+//! ([`SplatMap`]; the flux of a record is the splat's), the caustics map's positions (the
+//! rays' origins), the medium's extinction, the full-resolution surface points of both camera
+//! branches with their normals and water hits (`GBufferWaterOutputs`), the camera.
+//!
+//! The estimator: a record of texel `(x, y)` that hit the scene is a photon at its hit `x_j`
+//! with flux `Phi_j`, normal `n_j` turned toward the light and footprint radius
+//! `r_j = c sqrt(|dx x dy|)` ([`FOOTPRINT_RADIUS`] `c`), `dx` and `dy` the offsets to where texels `(x + 1, y)` and
+//! `(x, y + 1)` hit (or the ones before; both on the same instance), the area of the
+//! surface that one texel's light covers there (ray differentials of the map); a photon
+//! without both neighbours gets the largest radius. A surface point `p` with normal `n`,
+//! seen over a camera path of length `L`, gathers
+//!
+//! ```text
+//! E(p) = sum_j Phi_j * 3 / (pi r^2) * (1 - s_j^2 / r^2)^2,   r = min(max(r_j, k L alpha), h)
+//! ```
+//!
+//! over the photons with `s_j < r` (their distance from `p` within the tangent plane),
+//! `|n . (x_j - p)| < r` and `n_j . n > cos_min`: the biweight kernel normalised over the
+//! plane, so each photon's flux spreads over its disc and a flat field of photons gives
+//! its irradiance exactly. `alpha` is the pixel's angle and `k` [`PIXEL_RADIUS`], so the
+//! kernel is never narrower than the pixel's own footprint (the pixel integrates the
+//! caustic, and a dense map gives each pixel hundreds of photons); `h` is the hash cell.
+//! Where photons are denser than pixels (sharp caustic lines) the kernel is the pixel; where
+//! they are sparse (the map's texels larger than the pixels) it is the photon's own
+//! footprint, which fills the gaps between texels without blurring farther.
+//!
+//! The table: photons in a hash of cubic cells of side `h` (chosen by the caller, at least
+//! the widest kernel), a list per bucket built with atomic exchanges; a point visits the 27
+//! cells around its own and skips photons of other cells sharing a bucket. The lists' order
+//! depends on the GPU's scheduling, so sums may differ from run to run in their last bits.
+//!
+//! Outputs ([`CausticsGatherOutputs`]), `vec4` per pixel, branch `b` (0 main, 1 mirror) of
+//! pixel `i` at `b * width * height + i`: `irradiance` (rgb W/m^2, w 1 where the branch has a
+//! surface point, else all 0) and `stats` (the photons counted, the sum of their luminance
+//! contributions and the sum of its squares: the estimate's second moment, whose ratio to
+//! the squared sum is its relative variance under Poisson statistics).
+//!
+//! Shaders: `shaders/caustics_gather/insert.comp` (one dispatch per map) and `gather.comp`,
+//! under the debug label "gather surface caustics". CPU twin: [`gather_reference`], which
+//! the GPU pass is tested against. Synchronisation: a compute barrier first (the trace's and
+//! G-buffer's writes, earlier frames' reads), the caller's reads wait for compute writes.
+
+use std::sync::Arc;
+
+use ash::vk;
+use bytemuck::{Pod, Zeroable};
+use caustics_core::shader_types::{CausticsMapHit, Status};
+use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
+use glam::{Vec3, Vec4};
+
+use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier};
+use crate::splat::{MAX_MAPS, MapParams, SplatMap, map_params};
+
+const INSERT_SPV: &[u8] =
+    include_bytes!("../../../shaders/spirv/caustics_gather/insert.comp.spv");
+const GATHER_SPV: &[u8] =
+    include_bytes!("../../../shaders/spirv/caustics_gather/gather.comp.spv");
+
+const NAME: &str = "gather surface caustics";
+
+/// The pixel's kernel radius in pixel spacings on the surface: the biweight kernel of this
+/// radius weighs about the pixel's own area.
+pub const PIXEL_RADIUS: f32 = 1.0;
+/// A photon's kernel radius in units of its footprint's side: on a regular lattice of
+/// photons the normalised biweight sums to its mean within 3 % from 1.5 spacings on (1.4 %
+/// from 2), where the Epanechnikov kernel of one spacing is off by 30 %.
+pub const FOOTPRINT_RADIUS: f32 = 1.5;
+/// The least cosine between a photon's normal and the gathering point's: photons on a
+/// surface turned more than 60 degrees away (the other face of an edge) are not its light.
+pub const MIN_COS: f32 = 0.5;
+/// `photons.glsl`'s empty list.
+const NONE: u32 = u32::MAX;
+
+/// Why the gather refused its inputs or failed.
+#[derive(Debug, thiserror::Error)]
+pub enum CausticsGatherError {
+    #[error(
+        "gather surface caustics: size {0}x{1} is not usable: both sides must be at least 1 \
+         and the pixel count at most 2^26"
+    )]
+    BadSize(u32, u32),
+    #[error("gather surface caustics: {0}")]
+    BadInput(String),
+    #[error(transparent)]
+    Gpu(#[from] GpuError),
+}
+
+pub type Result<T, E = CausticsGatherError> = std::result::Result<T, E>;
+
+/// What one gather depends on.
+#[derive(Clone, Copy)]
+pub struct CausticsGatherInputs<'a> {
+    /// At most [`MAX_MAPS`], each square (`texels` a square number).
+    pub maps: &'a [SplatMap<'a>],
+    /// The caustics map's `vec4` positions, texel `t` at `t` (the refracted and reflected
+    /// records' ray origins).
+    pub origins: &'a Buffer,
+    /// Extinction of the medium the refracted records' rays travel through, 1/m.
+    pub sigma_t: Vec3,
+    /// `2 * width * height` `vec4`: the main branch's surface point of pixel `i` at `i`, the
+    /// mirror branch's at `width * height + i`, w 1 where there is one.
+    pub points: &'a Buffer,
+    /// `width * height` `vec4`: the main points' unit normals.
+    pub main_normals: &'a Buffer,
+    /// `width * height` `vec4`: the mirror points' unit normals.
+    pub mirror_normals: &'a Buffer,
+    /// `2 * width * height` `vec4`: the water point of pixel `i` at `i`, and at
+    /// `width * height + i` w 1 where the camera ray met the water.
+    pub water_hit: &'a Buffer,
+    /// The camera's position.
+    pub camera: Vec3,
+    /// The angle one pixel spans, `2 tan(fov_y / 2) / height`.
+    pub pixel_angle: f32,
+    /// The hash cell's side in metres, and the widest kernel: at least the widest pixel
+    /// footprint wanted ([`cell_size`] gives one).
+    pub cell: f32,
+    /// Gather the mirror branch too.
+    pub mirror: bool,
+    /// A deliberate fault for negative controls: the kernel's `2 / (pi r^2)` left out, so
+    /// the output is flux-weighted, not irradiance. `false` for real use.
+    #[doc(hidden)]
+    pub unnormalised: bool,
+}
+
+/// The pass's outputs, valid once the recording ran.
+#[derive(Clone, Copy)]
+pub struct CausticsGatherOutputs<'a> {
+    pub irradiance: &'a Buffer,
+    pub stats: &'a Buffer,
+    pub width: u32,
+    pub height: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct InsertPush {
+    records: u64,
+    params: u64,
+    origins: u64,
+    photons: u64,
+    heads: u64,
+    next: u64,
+    map: u32,
+    side: u32,
+    base: u32,
+    table_mask: u32,
+    cell: f32,
+    r_max: f32,
+    footprint_radius: f32,
+    pad: u32,
+}
+
+#[repr(C)]
+#[derive(Clone, Copy, Pod, Zeroable)]
+struct GatherPush {
+    camera: Vec4,
+    photons: u64,
+    heads: u64,
+    next: u64,
+    points: u64,
+    main_normals: u64,
+    mirror_normals: u64,
+    water_hit: u64,
+    irradiance: u64,
+    stats: u64,
+    width: u32,
+    height: u32,
+    table_mask: u32,
+    cell: f32,
+    pixel_radius: f32,
+    min_cos: f32,
+    flags: u32,
+    pad: [u32; 3],
+}
+
+/// `gather.comp`'s flags.
+const FLAG_UNNORMALISED: u32 = 1;
+
+const _: () = {
+    assert!(size_of::<InsertPush>() == 80);
+    assert!(std::mem::offset_of!(InsertPush, footprint_radius) == 72);
+    assert!(std::mem::offset_of!(InsertPush, map) == 48);
+    assert!(size_of::<GatherPush>() == 128);
+    assert!(std::mem::offset_of!(GatherPush, width) == 88);
+};
+
+/// A hash cell side for a camera at `camera` whose farthest surface is `farthest` metres
+/// away, `pixel_angle` per pixel: the widest pixel kernel, kept between 1 mm and `max`.
+pub fn cell_size(pixel_angle: f32, farthest: f32, max: f32) -> f32 {
+    (PIXEL_RADIUS * pixel_angle * farthest).clamp(1e-3, max.max(1e-3))
+}
+
+/// The gather pass: pipelines, the photon table sized for `capacity` records and the
+/// outputs of `width x height` (both branches).
+pub struct CausticsGatherPass {
+    ctx: Arc<Context>,
+    width: u32,
+    height: u32,
+    capacity: u64,
+    table_mask: u32,
+    insert: ComputePipeline,
+    gather: ComputePipeline,
+    params: Buffer,
+    photons: Buffer,
+    heads: Buffer,
+    next: Buffer,
+    irradiance: Buffer,
+    stats: Buffer,
+}
+
+impl CausticsGatherPass {
+    /// A pass for `width x height` pixels and up to `capacity` records over all maps.
+    pub fn new(ctx: &Arc<Context>, width: u32, height: u32, capacity: u64) -> Result<Self> {
+        let pixels = u64::from(width) * u64::from(height);
+        if width == 0 || height == 0 || pixels > 1 << 26 {
+            return Err(CausticsGatherError::BadSize(width, height));
+        }
+        if capacity == 0 || capacity >= u64::from(NONE) {
+            return Err(CausticsGatherError::BadInput(format!(
+                "{capacity} records cannot be gathered: between 1 and 2^32 - 2 expected"
+            )));
+        }
+        // About one bucket per record, as a power of two, within 2^12..=2^24.
+        let buckets = capacity.next_power_of_two().clamp(1 << 12, 1 << 24);
+        let buffer = |bytes: u64, what: &str| {
+            ctx.create_buffer(
+                bytes,
+                vk::BufferUsageFlags::STORAGE_BUFFER
+                    | vk::BufferUsageFlags::TRANSFER_DST
+                    | vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::GpuOnly,
+                &format!("caustics gather {what}"),
+            )
+        };
+        Ok(Self {
+            insert: pipeline(
+                ctx,
+                "caustics gather insert",
+                INSERT_SPV,
+                size_of::<InsertPush>(),
+            )?,
+            gather: pipeline(ctx, "caustics gather", GATHER_SPV, size_of::<GatherPush>())?,
+            params: buffer(
+                (MAX_MAPS * size_of::<MapParams>()) as u64,
+                "map parameters",
+            )?,
+            photons: buffer(capacity * 32, "photons")?,
+            heads: buffer(buckets * 4, "buckets")?,
+            next: buffer(capacity * 4, "lists")?,
+            irradiance: buffer(2 * pixels * 16, "irradiance")?,
+            stats: buffer(2 * pixels * 16, "statistics")?,
+            table_mask: (buckets - 1) as u32,
+            capacity,
+            width,
+            height,
+            ctx: ctx.clone(),
+        })
+    }
+
+    pub fn outputs(&self) -> CausticsGatherOutputs<'_> {
+        CausticsGatherOutputs {
+            irradiance: &self.irradiance,
+            stats: &self.stats,
+            width: self.width,
+            height: self.height,
+        }
+    }
+
+    /// Records the photon table's construction from every map and the gather into `cmd`.
+    pub fn record(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &CausticsGatherInputs<'_>,
+    ) -> Result<CausticsGatherOutputs<'_>> {
+        let sides = self.check(inputs)?;
+        let ctx = &*self.ctx;
+        let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
+        let params: Vec<MapParams> = inputs
+            .maps
+            .iter()
+            .map(|m| map_params(m, inputs.sigma_t, 1.0, 0.0))
+            .collect();
+        ctx.begin_label(cmd, NAME);
+        let result = (|| -> Result<()> {
+            let to_fill = vk::MemoryBarrier::default()
+                .src_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE)
+                .dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
+            let after_fill = vk::MemoryBarrier::default()
+                .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+                .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
+            // SAFETY: `cmd` is recording on this device, outside a render pass; the buckets
+            // and the parameters have TRANSFER_DST usage, sizes multiples of 4, and the
+            // parameters (at most MAX_MAPS records, checked) fit theirs.
+            unsafe {
+                let d = ctx.device();
+                d.cmd_pipeline_barrier(
+                    cmd,
+                    compute,
+                    vk::PipelineStageFlags::TRANSFER,
+                    vk::DependencyFlags::empty(),
+                    &[to_fill],
+                    &[],
+                    &[],
+                );
+                d.cmd_fill_buffer(cmd, self.heads.raw(), 0, vk::WHOLE_SIZE, NONE);
+                if !params.is_empty() {
+                    d.cmd_update_buffer(cmd, self.params.raw(), 0, bytemuck::cast_slice(&params));
+                }
+                d.cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::TRANSFER,
+                    compute,
+                    vk::DependencyFlags::empty(),
+                    &[after_fill],
+                    &[],
+                    &[],
+                );
+            }
+            shader_barrier(ctx, cmd, compute);
+            let mut base = 0u32;
+            for (k, (map, side)) in inputs.maps.iter().zip(&sides).enumerate() {
+                let records = map.texels * map.channels;
+                if records == 0 {
+                    continue;
+                }
+                let push = InsertPush {
+                    records: map.records.device_address(),
+                    params: self.params.device_address(),
+                    origins: inputs.origins.device_address(),
+                    photons: self.photons.device_address(),
+                    heads: self.heads.device_address(),
+                    next: self.next.device_address(),
+                    map: k as u32,
+                    side: *side,
+                    base,
+                    table_mask: self.table_mask,
+                    cell: inputs.cell,
+                    r_max: inputs.cell,
+                    footprint_radius: FOOTPRINT_RADIUS,
+                    pad: 0,
+                };
+                self.insert.dispatch(cmd, &push, dispatch_grid(records))?;
+                base += records;
+            }
+            shader_barrier(ctx, cmd, compute);
+            let push = GatherPush {
+                camera: inputs.camera.extend(inputs.pixel_angle),
+                photons: self.photons.device_address(),
+                heads: self.heads.device_address(),
+                next: self.next.device_address(),
+                points: inputs.points.device_address(),
+                main_normals: inputs.main_normals.device_address(),
+                mirror_normals: inputs.mirror_normals.device_address(),
+                water_hit: inputs.water_hit.device_address(),
+                irradiance: self.irradiance.device_address(),
+                stats: self.stats.device_address(),
+                width: self.width,
+                height: self.height,
+                table_mask: self.table_mask,
+                cell: inputs.cell,
+                pixel_radius: PIXEL_RADIUS,
+                min_cos: MIN_COS,
+                flags: if inputs.unnormalised { FLAG_UNNORMALISED } else { 0 },
+                pad: [0; 3],
+            };
+            let branches = if inputs.mirror { 2 } else { 1 };
+            self.gather.dispatch(
+                cmd,
+                &push,
+                [self.width.div_ceil(8), self.height.div_ceil(8), branches],
+            )?;
+            if !inputs.mirror {
+                // The mirror half is not gathered: clear it, so that no earlier frame's
+                // values stand there.
+                let n = u64::from(self.width) * u64::from(self.height) * 16;
+                shader_barrier(ctx, cmd, compute);
+                let to_fill = vk::MemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE)
+                    .dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
+                let after_fill = vk::MemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+                    .dst_access_mask(
+                        vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
+                    );
+                // SAFETY: as above; the filled ranges lie inside the outputs (2n bytes each).
+                unsafe {
+                    let d = ctx.device();
+                    d.cmd_pipeline_barrier(
+                        cmd,
+                        compute,
+                        vk::PipelineStageFlags::TRANSFER,
+                        vk::DependencyFlags::empty(),
+                        &[to_fill],
+                        &[],
+                        &[],
+                    );
+                    d.cmd_fill_buffer(cmd, self.irradiance.raw(), n, n, 0);
+                    d.cmd_fill_buffer(cmd, self.stats.raw(), n, n, 0);
+                    d.cmd_pipeline_barrier(
+                        cmd,
+                        vk::PipelineStageFlags::TRANSFER,
+                        compute,
+                        vk::DependencyFlags::empty(),
+                        &[after_fill],
+                        &[],
+                        &[],
+                    );
+                }
+            }
+            Ok(())
+        })();
+        ctx.end_label(cmd);
+        result?;
+        Ok(self.outputs())
+    }
+
+    /// Checks the inputs; returns each map's side.
+    fn check(&self, inputs: &CausticsGatherInputs<'_>) -> Result<Vec<u32>> {
+        let bad = |m: String| Err(CausticsGatherError::BadInput(m));
+        if inputs.maps.len() > MAX_MAPS {
+            return bad(format!(
+                "{} maps given; one gather takes at most {MAX_MAPS}",
+                inputs.maps.len()
+            ));
+        }
+        if !(inputs.cell.is_finite() && inputs.cell > 0.0) {
+            return bad(format!(
+                "the cell size must be finite and > 0, got {}",
+                inputs.cell
+            ));
+        }
+        if !(inputs.pixel_angle.is_finite() && inputs.pixel_angle > 0.0)
+            || !inputs.camera.is_finite()
+        {
+            return bad(format!(
+                "the camera (at {}, pixel angle {}) must be finite with a positive angle",
+                inputs.camera, inputs.pixel_angle
+            ));
+        }
+        if !inputs.sigma_t.is_finite() || inputs.sigma_t.min_element() < 0.0 {
+            return bad(format!(
+                "sigma_t must be finite and >= 0, got {}",
+                inputs.sigma_t
+            ));
+        }
+        let pixels = u64::from(self.width) * u64::from(self.height);
+        for (what, b, n) in [
+            ("points", inputs.points, 2 * pixels),
+            ("main normals", inputs.main_normals, pixels),
+            ("mirror normals", inputs.mirror_normals, pixels),
+            ("water hits", inputs.water_hit, 2 * pixels),
+        ] {
+            if b.size() < n * 16 {
+                return bad(format!(
+                    "the {what} buffer `{}` holds {} bytes, {} needed for {}x{}",
+                    b.name(),
+                    b.size(),
+                    n * 16,
+                    self.width,
+                    self.height
+                ));
+            }
+        }
+        let mut total = 0u64;
+        let mut sides = Vec::with_capacity(inputs.maps.len());
+        for (k, map) in inputs.maps.iter().enumerate() {
+            let side = map.texels.isqrt();
+            if side * side != map.texels {
+                return bad(format!(
+                    "map {k} has {} texels, not a square number",
+                    map.texels
+                ));
+            }
+            if map.channels != 1 && map.channels != 3 {
+                return bad(format!(
+                    "map {k} has {} channels; 1 or 3 expected",
+                    map.channels
+                ));
+            }
+            let records = u64::from(map.texels) * u64::from(map.channels);
+            if map.records.size() < records * size_of::<CausticsMapHit>() as u64 {
+                return bad(format!(
+                    "map {k}: buffer `{}` holds {} bytes, too few for {records} records",
+                    map.records.name(),
+                    map.records.size()
+                ));
+            }
+            if inputs.origins.size() < u64::from(map.texels) * 16 {
+                return bad(format!(
+                    "the origins buffer `{}` holds {} bytes, too few for map {k}'s {} texels",
+                    inputs.origins.name(),
+                    inputs.origins.size(),
+                    map.texels
+                ));
+            }
+            total += records;
+            sides.push(side);
+        }
+        if total > self.capacity {
+            return bad(format!(
+                "the maps hold {total} records, but the pass was made for {}; make it with \
+                 the maps' total",
+                self.capacity
+            ));
+        }
+        Ok(sides)
+    }
+}
+
+/// One map of hit records on the host, for [`gather_reference`].
+pub struct HostMap<'a> {
+    /// `channels * texels` records, channel c of texel t at `t + c * texels`.
+    pub records: &'a [CausticsMapHit],
+    /// The ray origin of each texel (the caustics map's positions).
+    pub origins: &'a [Vec3],
+    pub texels: u32,
+    pub channels: u32,
+    pub texel_flux: crate::splat::TexelFlux,
+    pub path: HostPath<'a>,
+}
+
+/// [`SplatPath`](crate::SplatPath) on the host.
+pub enum HostPath<'a> {
+    Refracted,
+    Reflected,
+    Bounce {
+        parents: &'a [CausticsMapHit],
+        albedo: &'a [Vec3],
+    },
+}
+
+/// A photon of [`gather_reference`]: position, footprint radius, flux, unit normal toward
+/// the light.
+#[derive(Clone, Copy, Debug)]
+pub struct Photon {
+    pub position: Vec3,
+    pub radius: f32,
+    pub flux: Vec3,
+    pub normal: Vec3,
+}
+
+/// The photons of `map` as `insert.comp` makes them (module docs), `r_max` the largest
+/// radius.
+pub fn photons(map: &HostMap<'_>, sigma_t: Vec3, r_max: f32) -> Vec<Photon> {
+    let side = map.texels.isqrt();
+    let n = map.texels as usize;
+    let hit = |j: usize, instance: u32| {
+        let r = &map.records[j];
+        (r.status == Status::Hit as u32 && r.instance == instance)
+            .then(|| Vec3::from(r.position))
+    };
+    let mut out = Vec::new();
+    for (i, h) in map.records.iter().enumerate().take(n * map.channels as usize) {
+        if h.status != Status::Hit as u32 {
+            continue;
+        }
+        let t = i % n;
+        let p = Vec3::from(h.position);
+        let (sigma, bounce) = match &map.path {
+            HostPath::Refracted => (sigma_t, None),
+            HostPath::Reflected => (Vec3::ZERO, None),
+            HostPath::Bounce { parents, albedo } => (sigma_t, Some((&parents[i], *albedo))),
+        };
+        let mut flux = map.texel_flux.at(t as u32)
+            * h.fresnel
+            * (-sigma * h.distance).exp();
+        let origin = match bounce {
+            Some((parent, albedo)) => {
+                let a = albedo
+                    .get(parent.instance as usize)
+                    .copied()
+                    .unwrap_or(Vec3::ZERO);
+                flux *= a * (-sigma * parent.distance).exp();
+                Vec3::from(parent.position)
+            }
+            None => map.origins[t],
+        };
+        if map.channels == 3 {
+            let c = i / n;
+            flux = Vec3::from_array(std::array::from_fn(|k| if k == c { flux[k] } else { 0.0 }));
+        }
+        if !(flux.max_element() > 0.0) {
+            continue;
+        }
+        let (x, y) = (t as u32 % side, t as u32 / side);
+        let mut dx = (x + 1 < side).then(|| hit(i + 1, h.instance)).flatten();
+        if dx.is_none() && x > 0 {
+            dx = hit(i - 1, h.instance);
+        }
+        let s = side as usize;
+        let mut dy = (y + 1 < side).then(|| hit(i + s, h.instance)).flatten();
+        if dy.is_none() && y > 0 {
+            dy = hit(i - s, h.instance);
+        }
+        let radius = match (dx, dy) {
+            (Some(a), Some(b)) => {
+                (FOOTPRINT_RADIUS * (a - p).cross(b - p).length().sqrt()).min(r_max)
+            }
+            _ => r_max,
+        };
+        let mut normal = Vec3::from(h.normal).normalize();
+        if normal.dot(p - origin) > 0.0 {
+            normal = -normal;
+        }
+        out.push(Photon {
+            position: p,
+            radius,
+            flux,
+            normal,
+        });
+    }
+    out
+}
+
+/// The irradiance `gather.comp` gives a point `p` with unit normal `normal` seen over a camera
+/// path of `path` metres, from `photons` (a brute-force sum over all of them; the GPU's cell
+/// search finds the same ones, since no kernel is wider than the cell). Also returns the
+/// number of photons counted.
+pub fn gather_reference(
+    photons: &[Photon],
+    p: Vec3,
+    normal: Vec3,
+    path: f32,
+    pixel_angle: f32,
+    cell: f32,
+) -> (Vec3, u32) {
+    let r_pixel = (PIXEL_RADIUS * pixel_angle * path).min(cell);
+    let mut e = Vec3::ZERO;
+    let mut count = 0;
+    for ph in photons {
+        let d = ph.position - p;
+        let d2 = d.length_squared();
+        if d2 >= cell * cell {
+            continue;
+        }
+        let r = ph.radius.max(r_pixel);
+        let along = d.dot(normal);
+        let s2 = d2 - along * along;
+        let r2 = r * r;
+        if s2 < r2 && along.abs() < r && ph.normal.dot(normal) > MIN_COS {
+            let q = 1.0 - s2 / r2;
+            e += ph.flux * (3.0 / (std::f32::consts::PI * r2) * (q * q));
+            count += 1;
+        }
+    }
+    (e, count)
+}

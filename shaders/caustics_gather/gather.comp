@@ -1,0 +1,121 @@
+// World-space caustics gather, part 2 (crates/caustics-raster/src/caustics_gather.rs, whose
+// module header gives the estimator): every full-resolution surface point the camera sees,
+// on the main branch and on the water's mirror branch, sums the photons of the 27 cells
+// around it with a normalised 2D biweight kernel in its tangent plane, the kernel's
+// radius the larger of the photon's footprint and the pixel's, capped at the cell size.
+//
+// Inputs (push constants): the camera position and the pixel's angle, the photon table
+// (photons.glsl), the surface points (shade_points: main [i], mirror [n + i], w 1 where there
+// is one), their normals (main: the G-buffer's; mirror: reflection[i]), the water hits (for
+// the path length). Output: irradiance[b n + i] (rgb W/m^2, w 1 where there is a point) and
+// stats[b n + i] (photons counted, their luminance sum and its second moment) for branch b.
+#version 460
+#extension GL_EXT_buffer_reference : require
+#extension GL_GOOGLE_include_directive : require
+
+#include "trace_records.glsl"
+#include "shader_types.glsl"
+#include "workload_buffers.glsl"
+#include "photons.glsl"
+
+layout(local_size_x = 8, local_size_y = 8) in;
+
+// Keep in step with `GatherPush` in crates/caustics-raster/src/caustics_gather.rs (128 bytes).
+layout(push_constant) uniform Push {
+    vec4 camera;        // xyz position, w the pixel's angle (2 tan(fov_y / 2) / height)
+    PhotonArray photons;
+    UintArray heads;
+    UintArray next;
+    Vec4Array points;
+    Vec4Array main_normals;
+    Vec4Array mirror_normals;
+    Vec4Array water_hit;
+    Vec4Array irradiance;
+    Vec4Array stats;
+    uint width;
+    uint height;
+    uint table_mask;
+    float cell;
+    float pixel_radius;  // the pixel's kernel radius in pixel spacings
+    float min_cos;       // the least cosine between a photon's normal and the point's
+    uint flags;
+    uint pad0;
+    uint pad1;
+    uint pad2;
+} pc;
+
+// A negative control's fault: the kernel's 2 / (pi r^2) left out.
+#define FLAG_UNNORMALISED 1u
+
+const float PI = 3.14159265358979323846;
+
+void main() {
+    uvec3 g = gl_GlobalInvocationID;
+    if (g.x >= pc.width || g.y >= pc.height) {
+        return;
+    }
+    uint n = pc.width * pc.height;
+    uint i = g.x + pc.width * g.y;
+    uint branch = g.z;
+    uint o = branch * n + i;
+    vec4 point = pc.points.v[o];
+    if (!(point.w > 0.5)) {
+        pc.irradiance.v[o] = vec4(0.0);
+        pc.stats.v[o] = vec4(0.0);
+        return;
+    }
+    vec3 p = point.xyz;
+    vec3 nrm = normalize(branch == 0u ? pc.main_normals.v[i].xyz : pc.mirror_normals.v[i].xyz);
+    // The camera path's length to the point, through the water point where it met one.
+    float path = length(p - pc.camera.xyz);
+    if (pc.water_hit.v[n + i].w == 1.0) {
+        vec3 w = pc.water_hit.v[i].xyz;
+        path = length(w - pc.camera.xyz) + length(p - w);
+    }
+    float r_pixel = min(pc.pixel_radius * pc.camera.w * path, pc.cell);
+    float cell2 = pc.cell * pc.cell;
+    ivec3 c0 = photon_cell(p, pc.cell);
+    vec3 e = vec3(0.0);
+    float count = 0.0;
+    float lum = 0.0;
+    float lum2 = 0.0;
+    for (int dz = -1; dz <= 1; ++dz) {
+        for (int dy = -1; dy <= 1; ++dy) {
+            for (int dx = -1; dx <= 1; ++dx) {
+                ivec3 c = c0 + ivec3(dx, dy, dz);
+                uint slot = pc.heads.u[photon_bucket(c, pc.table_mask)];
+                while (slot != PHOTON_NONE) {
+                    vec4 pr = pc.photons.v[2u * slot];
+                    uint following = pc.next.u[slot];
+                    vec3 d = pr.xyz - p;
+                    float d2 = dot(d, d);
+                    if (d2 < cell2 && photon_cell(pr.xyz, pc.cell) == c) {
+                        float r = max(pr.w, r_pixel);
+                        float along = dot(d, nrm);
+                        float s2 = d2 - along * along;
+                        float r2 = r * r;
+                        if (s2 < r2 && abs(along) < r) {
+                            vec4 fl = pc.photons.v[2u * slot + 1u];
+                            vec3 pn = photon_oct_decode(unpackSnorm2x16(floatBitsToUint(fl.w)));
+                            if (dot(pn, nrm) > pc.min_cos) {
+                                float q = 1.0 - s2 / r2;
+                                float k = (pc.flags & FLAG_UNNORMALISED) != 0u
+                                    ? q * q
+                                    : 3.0 / (PI * r2) * (q * q);
+                                vec3 add = k * fl.rgb;
+                                e += add;
+                                float l = dot(add, vec3(0.2126, 0.7152, 0.0722));
+                                count += 1.0;
+                                lum += l;
+                                lum2 += l * l;
+                            }
+                        }
+                    }
+                    slot = following;
+                }
+            }
+        }
+    }
+    pc.irradiance.v[o] = vec4(e, 1.0);
+    pc.stats.v[o] = vec4(count, lum, lum2, 0.0);
+}

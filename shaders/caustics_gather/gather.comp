@@ -1,8 +1,9 @@
 // World-space caustics gather, part 2 (crates/caustics-raster/src/caustics_gather.rs, whose
 // module header gives the estimator): every full-resolution surface point the camera sees,
-// on the main branch and on the water's mirror branch, sums the photons of the 27 cells
-// around it with a normalised 2D biweight kernel in its tangent plane, the kernel's
-// radius the larger of the photon's footprint and the pixel's, capped at the cell size.
+// on the main branch and on the water's mirror branch, sums the photons of the cells within
+// reach of it with a normalised 2D biweight kernel in its tangent plane, the kernel's radius
+// the larger of the photon's footprint (at most a cell) and the pixel's (at most
+// max_kernel); the reach is the larger of the cell and the pixel's kernel.
 //
 // Inputs (push constants): the camera position and the pixel's angle, the photon table
 // (photons.glsl), the surface points (shade_points: main [i], mirror [n + i], w 1 where there
@@ -39,9 +40,9 @@ layout(push_constant) uniform Push {
     float pixel_radius;  // the pixel's kernel radius in pixel spacings
     float min_cos;       // the least cosine between a photon's normal and the point's
     uint flags;
+    float max_kernel;    // the widest pixel kernel, metres
     uint pad0;
     uint pad1;
-    uint pad2;
 } pc;
 
 // A negative control's fault: the kernel's 2 / (pi r^2) left out.
@@ -72,24 +73,27 @@ void main() {
         vec3 w = pc.water_hit.v[i].xyz;
         path = length(w - pc.camera.xyz) + length(p - w);
     }
-    float r_pixel = min(pc.pixel_radius * pc.camera.w * path, pc.cell);
-    float cell2 = pc.cell * pc.cell;
-    ivec3 c0 = photon_cell(p, pc.cell);
+    float r_pixel = min(pc.pixel_radius * pc.camera.w * path, pc.max_kernel);
+    // No kernel that reaches the point is wider than this.
+    float reach = max(r_pixel, pc.cell);
+    float reach2 = reach * reach;
+    ivec3 lo = photon_cell(p - reach, pc.cell);
+    ivec3 hi = photon_cell(p + reach, pc.cell);
     vec3 e = vec3(0.0);
     float count = 0.0;
     float lum = 0.0;
     float lum2 = 0.0;
-    for (int dz = -1; dz <= 1; ++dz) {
-        for (int dy = -1; dy <= 1; ++dy) {
-            for (int dx = -1; dx <= 1; ++dx) {
-                ivec3 c = c0 + ivec3(dx, dy, dz);
+    for (int cz = lo.z; cz <= hi.z; ++cz) {
+        for (int cy = lo.y; cy <= hi.y; ++cy) {
+            for (int cx = lo.x; cx <= hi.x; ++cx) {
+                ivec3 c = ivec3(cx, cy, cz);
                 uint slot = pc.heads.u[photon_bucket(c, pc.table_mask)];
                 while (slot != PHOTON_NONE) {
                     vec4 pr = pc.photons.v[2u * slot];
                     uint following = pc.next.u[slot];
                     vec3 d = pr.xyz - p;
                     float d2 = dot(d, d);
-                    if (d2 < cell2 && photon_cell(pr.xyz, pc.cell) == c) {
+                    if (d2 < reach2 && photon_cell(pr.xyz, pc.cell) == c) {
                         float r = max(pr.w, r_pixel);
                         float along = dot(d, nrm);
                         float s2 = d2 - along * along;

@@ -224,8 +224,9 @@ const BLUR_ITERATIONS: u32 = 3;
 /// Cross-bilateral iterations of the volumetrics' denoise (the seed's is one 11-tap
 /// depth-aware blur; in-scattering is smooth along the view, so fewer than the surface's).
 const VOLUMETRIC_BLUR_ITERATIONS: u32 = 2;
-/// The widest kernel of the surface-caustics gather, in metres: farther pixels whose
-/// footprint is wider gather within it (fewer photons, not a wrong mean).
+/// The widest cell of the surface-caustics gather, in metres (its pixel kernels reach four
+/// cells at most: farther pixels whose footprint is wider gather within that, fewer photons,
+/// the same mean).
 const MAX_CAUSTICS_CELL: f32 = 0.25;
 /// Sky-light probes per half-resolution pixel (a square: they are stratified), about one
 /// per full-resolution pixel before the blur.
@@ -523,7 +524,8 @@ pub struct GpuRenderer {
     /// Whether a camera in the water gets the hulls (`UnderwaterBeams` resolved for the
     /// device) rather than the compute gather.
     hulls_below: bool,
-    /// The traced objects' world bounds at time 0, which bound the camera paths' lengths.
+    /// The traced objects' world bounds at time 0, whose middle sets the typical camera
+    /// distance of the caustics gather's cells.
     scene_bounds: (Vec3, Vec3),
     timer: GpuTimer,
     rec: Recorder,
@@ -570,6 +572,7 @@ impl FramePlan {
         half_size: (u32, u32),
         grid: &water::WaterGrid,
         scene_bounds: (Vec3, Vec3),
+        map_size: u32,
     ) -> Result<Self> {
         let (min, max) = grid_bounds(grid)
             .ok_or_else(|| GpuFrameError::Pass("the water grid is empty".to_string()))?;
@@ -582,23 +585,19 @@ impl FramePlan {
             .basis(half_size.0, half_size.1)
             .map_err(|e| pass_err("camera")(&e))?;
         let pixel_angle = 2.0 * basis.tan_half_y / size.1 as f32;
-        // The farthest corner of everything traced bounds the camera paths' lengths (the
-        // longest, through the water's mirror, can be longer: its kernels are capped at the
-        // cell).
+        // The gather's cell: the pixel kernel at the distance of the middle of everything
+        // traced, or the caustics map's texel on the water, whichever is wider.
         let (lo, hi) = (scene_bounds.0.min(min), scene_bounds.1.max(max));
-        let farthest = (0..8)
-            .map(|k| {
-                let corner = Vec3::new(
-                    if k & 1 == 0 { lo.x } else { hi.x },
-                    if k & 2 == 0 { lo.y } else { hi.y },
-                    if k & 4 == 0 { lo.z } else { hi.z },
-                );
-                corner.distance(basis.origin)
-            })
-            .fold(0.0f32, f32::max);
+        let distance = (0.5 * (lo + hi)).distance(basis.origin);
+        let spacing = view.texel_side(map_size, scene.water.height);
         Ok(Self {
             pixel_angle,
-            caustics_cell: caustics_gather::cell_size(pixel_angle, farthest, MAX_CAUSTICS_CELL),
+            caustics_cell: caustics_gather::cell_size(
+                pixel_angle,
+                distance,
+                spacing,
+                MAX_CAUSTICS_CELL,
+            ),
             view,
             basis,
             basis_half,
@@ -956,6 +955,7 @@ impl GpuRenderer {
             self.geometry.gbuffer_half.size(),
             &grid,
             self.scene_bounds,
+            self.geometry.caustics_map.size(),
         )?;
         // The water is deformable in the traced scene: its positions of time t, refitted.
         self.tracer
@@ -2447,7 +2447,7 @@ mod tests {
             breakage,
         };
         let grid = water::generate(&scene.water, 0.0);
-        let plan = FramePlan::new(scene, &camera, (32, 18), (16, 9), &grid, (Vec3::ZERO, Vec3::ONE))
+        let plan = FramePlan::new(scene, &camera, (32, 18), (16, 9), &grid, (Vec3::ZERO, Vec3::ONE), 64)
             .expect("a plan");
         (
             plan.camera_in_water,

@@ -18,7 +18,7 @@
 //! seen over a camera path of length `L`, gathers
 //!
 //! ```text
-//! E(p) = sum_j Phi_j * 3 / (pi r^2) * (1 - s_j^2 / r^2)^2,   r = min(max(r_j, k L alpha), h)
+//! E(p) = sum_j Phi_j * 3 / (pi r^2) * (1 - s_j^2 / r^2)^2,   r = max(r_j, min(k L alpha, 4 h))
 //! ```
 //!
 //! over the photons with `s_j < r` (their distance from `p` within the tangent plane),
@@ -26,14 +26,15 @@
 //! plane, so each photon's flux spreads over its disc and a flat field of photons gives
 //! its irradiance exactly. `alpha` is the pixel's angle and `k` [`PIXEL_RADIUS`], so the
 //! kernel is never narrower than the pixel's own footprint (the pixel integrates the
-//! caustic, and a dense map gives each pixel hundreds of photons); `h` is the hash cell.
+//! caustic, and a dense map gives each pixel hundreds of photons); `r_j` is at most the hash
+//! cell `h` and the pixel's kernel at most [`MAX_KERNEL_CELLS`] cells.
 //! Where photons are denser than pixels (sharp caustic lines) the kernel is the pixel; where
 //! they are sparse (the map's texels larger than the pixels) it is the photon's own
 //! footprint, which fills the gaps between texels without blurring farther.
 //!
-//! The table: photons in a hash of cubic cells of side `h` (chosen by the caller, at least
-//! the widest kernel), a list per bucket built with atomic exchanges; a point visits the 27
-//! cells around its own and skips photons of other cells sharing a bucket. The lists' order
+//! The table: photons in a hash of cubic cells of side `h` (chosen by the caller), a list
+//! per bucket built with atomic exchanges; a point visits the cells within `max(h, pixel
+//! kernel)` of it (27 for most) and skips photons of other cells sharing a bucket. The lists' order
 //! depends on the GPU's scheduling, so sums may differ from run to run in their last bits.
 //!
 //! Outputs ([`CausticsGatherOutputs`]), `vec4` per pixel, branch `b` (0 main, 1 mirror) of
@@ -75,6 +76,9 @@ pub const FOOTPRINT_RADIUS: f32 = 1.5;
 /// The least cosine between a photon's normal and the gathering point's: photons on a
 /// surface turned more than 60 degrees away (the other face of an edge) are not its light.
 pub const MIN_COS: f32 = 0.5;
+/// The widest pixel kernel in cells: a point that far from the camera that its pixel covers
+/// more gathers as if it covered this much (fewer photons per pixel, the same mean).
+pub const MAX_KERNEL_CELLS: f32 = 4.0;
 /// `photons.glsl`'s empty list.
 const NONE: u32 = u32::MAX;
 
@@ -118,8 +122,8 @@ pub struct CausticsGatherInputs<'a> {
     pub camera: Vec3,
     /// The angle one pixel spans, `2 tan(fov_y / 2) / height`.
     pub pixel_angle: f32,
-    /// The hash cell's side in metres, and the widest kernel: at least the widest pixel
-    /// footprint wanted ([`cell_size`] gives one).
+    /// The hash cell's side in metres: the widest photon footprint kernel, and a quarter of
+    /// the widest pixel kernel ([`cell_size`] gives one).
     pub cell: f32,
     /// Gather the mirror branch too.
     pub mirror: bool,
@@ -177,7 +181,8 @@ struct GatherPush {
     pixel_radius: f32,
     min_cos: f32,
     flags: u32,
-    pad: [u32; 3],
+    max_kernel: f32,
+    pad: [u32; 2],
 }
 
 /// `gather.comp`'s flags.
@@ -191,10 +196,15 @@ const _: () = {
     assert!(std::mem::offset_of!(GatherPush, width) == 88);
 };
 
-/// A hash cell side for a camera at `camera` whose farthest surface is `farthest` metres
-/// away, `pixel_angle` per pixel: the widest pixel kernel, kept between 1 mm and `max`.
-pub fn cell_size(pixel_angle: f32, farthest: f32, max: f32) -> f32 {
-    (PIXEL_RADIUS * pixel_angle * farthest).clamp(1e-3, max.max(1e-3))
+/// A hash cell side for a camera whose typical surface point is `distance` metres away,
+/// `pixel_angle` per pixel, over photons whose footprints are about `photon_spacing` wide:
+/// the larger of that pixel's kernel and the photons' ([`FOOTPRINT_RADIUS`] spacings), so
+/// that most points search the 27 cells around their own and most photons' kernels fit in
+/// a cell; kept between 1 mm and `max`.
+pub fn cell_size(pixel_angle: f32, distance: f32, photon_spacing: f32, max: f32) -> f32 {
+    (PIXEL_RADIUS * pixel_angle * distance)
+        .max(FOOTPRINT_RADIUS * photon_spacing)
+        .clamp(1e-3, max.max(1e-3))
 }
 
 /// The gather pass: pipelines, the photon table sized for `capacity` records and the
@@ -368,7 +378,8 @@ impl CausticsGatherPass {
                 pixel_radius: PIXEL_RADIUS,
                 min_cos: MIN_COS,
                 flags: if inputs.unnormalised { FLAG_UNNORMALISED } else { 0 },
-                pad: [0; 3],
+                max_kernel: MAX_KERNEL_CELLS * inputs.cell,
+                pad: [0; 2],
             };
             let branches = if inputs.mirror { 2 } else { 1 };
             self.gather.dispatch(
@@ -621,8 +632,8 @@ pub fn photons(map: &HostMap<'_>, sigma_t: Vec3, r_max: f32) -> Vec<Photon> {
 
 /// The irradiance `gather.comp` gives a point `p` with unit normal `normal` seen over a camera
 /// path of `path` metres, from `photons` (a brute-force sum over all of them; the GPU's cell
-/// search finds the same ones, since no kernel is wider than the cell). Also returns the
-/// number of photons counted.
+/// search finds the same ones: it visits every cell within the widest kernel that can reach
+/// the point). Also returns the number of photons counted.
 pub fn gather_reference(
     photons: &[Photon],
     p: Vec3,
@@ -631,13 +642,14 @@ pub fn gather_reference(
     pixel_angle: f32,
     cell: f32,
 ) -> (Vec3, u32) {
-    let r_pixel = (PIXEL_RADIUS * pixel_angle * path).min(cell);
+    let r_pixel = (PIXEL_RADIUS * pixel_angle * path).min(MAX_KERNEL_CELLS * cell);
+    let reach = r_pixel.max(cell);
     let mut e = Vec3::ZERO;
     let mut count = 0;
     for ph in photons {
         let d = ph.position - p;
         let d2 = d.length_squared();
-        if d2 >= cell * cell {
+        if d2 >= reach * reach {
             continue;
         }
         let r = ph.radius.max(r_pixel);

@@ -191,6 +191,25 @@ impl LightView {
         }
     }
 
+    /// About how wide (m) one texel of a `map_size` map is on the horizontal plane at
+    /// height `plane_y`: for the sun the square root of its cell's area, for a spot the
+    /// texel's width at the plane's distance below or above the light. A scale for the
+    /// caustics' photon spacing, not an exact footprint (which the waves change).
+    pub fn texel_side(&self, map_size: u32, plane_y: f32) -> f32 {
+        let n = map_size.max(1) as f32;
+        match self.projection {
+            Projection::Parallel { min, max, .. } => {
+                let cell = (max - min) / n;
+                (cell.x * cell.y).abs().sqrt()
+            }
+            Projection::Perspective {
+                position,
+                half_angle,
+                ..
+            } => 2.0 * half_angle.tan() * (position.y - plane_y).abs() / n,
+        }
+    }
+
     /// The spot light only: the exact solid angle (sr) texel `(x, y)` subtends at the light,
     /// whether or not it lies inside the cone. `None` for the sun.
     pub fn texel_solid_angle(&self, x: u32, y: u32, map_size: u32) -> Option<f32> {

@@ -33,7 +33,9 @@ const H: u32 = 16;
 const CAMERA: Vec3 = Vec3::new(0.6, 2.0, 0.6);
 /// The pixel angle: kernels of 1 pixel spacing at ~2 m are ~2 cm.
 const PIXEL_ANGLE: f32 = 0.01;
-const CELL: f32 = 0.08;
+/// The hash cell: wider than the photons' footprint kernels (1.5 spacings), about the
+/// pixels' kernels.
+const CELL: f32 = 0.03;
 
 fn upload<T: bytemuck::Pod>(ctx: &Context, data: &[T], name: &str) -> Buffer {
     ctx.create_buffer_with_data(
@@ -134,7 +136,13 @@ fn floor_grid(x: u32, y: u32) -> Vec3 {
 }
 
 /// Runs the gather on the GPU: the main and mirror irradiance and the photon counts.
-fn gpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points, unnormalised: bool) -> Vec<Vec4> {
+fn gpu_at(
+    records: &[CausticsMapHit],
+    origins: &[Vec4],
+    pts: &Points,
+    unnormalised: bool,
+    cell: f32,
+) -> Vec<Vec4> {
     let ctx = Arc::new(validated_context());
     let out = {
         let records_buf = upload(&ctx, records, "gather test records");
@@ -161,7 +169,7 @@ fn gpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points, unnormalised:
             water_hit: &water_hit,
             camera: CAMERA,
             pixel_angle: PIXEL_ANGLE,
-            cell: CELL,
+            cell,
             mirror: true,
             unnormalised,
         };
@@ -174,8 +182,16 @@ fn gpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points, unnormalised:
     out
 }
 
-/// The CPU twin's irradiance at every point of `pts` (main then mirror).
+fn gpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points, unnormalised: bool) -> Vec<Vec4> {
+    gpu_at(records, origins, pts, unnormalised, CELL)
+}
+
 fn cpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points) -> Vec<Vec3> {
+    cpu_at(records, origins, pts, CELL)
+}
+
+/// The CPU twin's irradiance at every point of `pts` (main then mirror).
+fn cpu_at(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points, cell: f32) -> Vec<Vec3> {
     let origins: Vec<Vec3> = origins.iter().map(|o| o.truncate()).collect();
     let host = HostMap {
         records,
@@ -185,7 +201,7 @@ fn cpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points) -> Vec<Vec3> 
         texel_flux: TexelFlux::Uniform(PHI),
         path: HostPath::Refracted,
     };
-    let photons = caustics_gather::photons(&host, Vec3::new(0.1, 0.2, 0.3), CELL);
+    let photons = caustics_gather::photons(&host, Vec3::new(0.1, 0.2, 0.3), cell);
     let n = (W * H) as usize;
     (0..2 * n)
         .map(|o| {
@@ -200,17 +216,25 @@ fn cpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points) -> Vec<Vec3> 
             }
             .truncate();
             let path = p.truncate().distance(CAMERA);
-            caustics_gather::gather_reference(&photons, p.truncate(), normal, path, PIXEL_ANGLE, CELL).0
+            caustics_gather::gather_reference(&photons, p.truncate(), normal, path, PIXEL_ANGLE, cell).0
         })
         .collect()
 }
 
+/// At the test's cell, and at a cell narrower than the pixels' kernels, which then reach
+/// over several cells each way.
 #[test]
 fn the_gpu_gather_matches_its_cpu_twin_on_both_branches() {
+    for cell in [CELL, 0.007] {
+        matches_its_cpu_twin(cell);
+    }
+}
+
+fn matches_its_cpu_twin(cell: f32) {
     let (records, origins) = map(wavy);
     let pts = points(floor_grid);
-    let gpu = gpu(&records, &origins, &pts, false);
-    let cpu = cpu(&records, &origins, &pts);
+    let gpu = gpu_at(&records, &origins, &pts, false, cell);
+    let cpu = cpu_at(&records, &origins, &pts, cell);
     let peak = cpu.iter().map(|e| e.max_element()).fold(0.0f32, f32::max);
     assert!(peak > 0.0, "the CPU twin gathers no light at all");
     let n = (W * H) as usize;
@@ -224,7 +248,7 @@ fn the_gpu_gather_matches_its_cpu_twin_on_both_branches() {
             lit[o / n] += 1;
         }
     }
-    eprintln!("worst difference {worst:.2e} of the peak {peak}; lit points {lit:?}");
+    eprintln!("cell {cell}: worst difference {worst:.2e} of the peak {peak}; lit points {lit:?}");
     assert!(worst < 1e-3, "GPU and CPU gathers differ by {worst} of the peak");
     // Both branches see light: the floor through the lattice, the wall from its texels.
     assert!(lit[0] > n / 2 && lit[1] > n / 4, "lit points per branch: {lit:?}");

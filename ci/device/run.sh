@@ -36,10 +36,11 @@ fi
 gpu=$(nvidia-smi --query-gpu=name,driver_version --format=csv,noheader 2>/dev/null | head -1)
 .device/caustics info --validate > "$out/info.txt" 2>&1
 sed -n '/^vulkan:/,$p' "$out/info.txt"
-# QUICK=1, for a call with little device time left: the trace backends at three ray counts
-# (3 runs each), then the GPU frame (30 frames, and 10 with every pixel gathered; from below
-# 20 with the hulls, 20 gathered,
-# and 20 with bounce on), their own tables only, then stop.
+# QUICK=1, for a call with little device time left (about 300 s): the trace backends at
+# three ray counts (3 runs each), then the GPU frame (30 frames, 20 traced by compute-bvh,
+# and 10 with every pixel gathered; from below 20 with the hulls, 20 gathered, and 20 with
+# bounce on), their own tables only; with `.device/caustics_before` the same frame above and
+# below by that build; then the default frame at 1920x1080 as a PNG, and stop.
 # QUICK=2, for the least device time (about 150 s): the trace backends on 100k triangles at
 # 1024^2 and 2048^2 rays (3 runs each), then the GPU frame above, below with the hulls and
 # below gathered, 10 frames each.
@@ -57,11 +58,21 @@ if [ "${QUICK:-0}" = 1 ]; then
     timeout 100 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 256,1024,2048 \
         --repeat 3 --json "$out/bench_trace.json" 2>&1
     timeout 100 .device/caustics bench --frames 30 --warmup 5 --json "$out/bench_frame.json" 2>&1
+    timeout 60 .device/caustics bench --tracer compute-bvh --frames 20 --warmup 3 2>&1
     timeout 60 .device/caustics bench --gather-resolution full --frames 10 --warmup 3 2>&1
-    timeout 60 .device/caustics bench --camera below --frames 20 --warmup 3 --json /tmp/bench_frame_below.json 2>&1
+    timeout 60 .device/caustics bench --camera below --frames 20 --warmup 3 --json "$out/bench_frame_below.json" 2>&1
     timeout 60 .device/caustics bench --camera below --underwater-beams gather --frames 20 --warmup 3 2>&1
     sed 's/^bounce = false/bounce = true/' crates/caustics-core/src/scene/default.toml > /tmp/bounce.toml
     timeout 60 .device/caustics bench --scene /tmp/bounce.toml --camera below --frames 20 --warmup 3 2>&1
+    # An earlier build beside this one (`.device/caustics_before`, copied there by hand):
+    # the same default frame above and below, for a before/after table from one call.
+    if [ -x .device/caustics_before ]; then
+        echo "== before: .device/caustics_before"
+        timeout 60 .device/caustics_before bench --frames 30 --warmup 5 2>&1
+        timeout 60 .device/caustics_before bench --camera below --frames 20 --warmup 3 2>&1
+    fi
+    (cd /tmp && timeout 60 "$OLDPWD/.device/caustics" render --width 1920 --height 1080 --out "$out/gpu_frame.png" \
+        --exr /tmp/gpu_frame.exr > /tmp/render_gpu.txt 2>&1; tail -3 /tmp/render_gpu.txt)
     exit 0
 fi
 # Trace-backend throughput; the tables go to the terminal, the rows to the final table.

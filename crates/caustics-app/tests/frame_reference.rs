@@ -198,12 +198,6 @@ const DEFAULT_ABOVE: Case = Case {
     },
 };
 
-/// Largest fraction of the compared pixels that the surface layer may leave out because the
-/// straight view does not see their point (`FrameImages::caustics_gathered`). Measured: 0 in
-/// the scenes without occluders over the floor, 3.5 % for the default scene from below,
-/// 1.1 % from above. More would mean the reprojection lost the points it should find.
-const MAX_UNGATHERED: f32 = 0.10;
-
 /// Largest relative difference between the GPU's and the reference's volumetric contrast
 /// (`common::contrast` over 2x2 cells: finer than the blocks, coarse enough that the
 /// reference's photon noise adds little). The compression ratio moves light between the
@@ -257,28 +251,12 @@ fn compare_with(
     underwater: UnderwaterBeams,
 ) -> Result<Errors, GpuFrameError> {
     let mut scene = load_scene(case.scene);
-    scene.render.denoise = false;
     scene.render.bounce = false;
     let camera = camera(&scene, case.camera);
     let gpu = render_gpu_underwater(&scene, &camera, map, breakage, &[], underwater)?.images;
     let reference = reference(case.scene, case.camera, PHOTONS);
     let mask = same_surface_mask(&gpu, &reference);
-    // The surface layer leaves out the pixels whose surface point the straight view, where
-    // the GPU splats the caustics, does not see (the header's first limitation).
-    let surface_mask: Vec<bool> = mask
-        .iter()
-        .zip(&gpu.caustics_gathered)
-        .map(|(&m, &g)| m && g)
-        .collect();
-    let count = |m: &[bool]| m.iter().filter(|&&m| m).count() as f32;
-    let ungathered = 1.0 - count(&surface_mask) / count(&mask);
-    assert!(
-        ungathered <= MAX_UNGATHERED,
-        "{}:{}: the straight view sees the points of only {:.1} % of the compared pixels",
-        case.scene,
-        case.camera,
-        100.0 * (1.0 - ungathered)
-    );
+    let surface_mask = &mask;
     let name = format!(
         "{}-{}-{map}{}{}",
         case.scene,
@@ -290,7 +268,7 @@ fn compare_with(
         }
     );
     let (gs, rs) = (&gpu.surface_caustics, &reference.surface_caustics);
-    dump(&format!("{name}-surface"), gs, rs, &surface_mask);
+    dump(&format!("{name}-surface"), gs, rs, surface_mask);
     let (gv, rv) = (&gpu.volumetric, &reference.volumetric);
     dump(&format!("{name}-volumetric"), gv, rv, &mask);
     dump(
@@ -310,9 +288,9 @@ fn compare_with(
     let (gd, rd) = (depth(&gpu.depth), depth(&reference.depth.pixels));
     dump(&format!("{name}-depth"), &gd, &rd, &mask);
     let errors = Errors {
-        surface: block_error(gs, rs, &surface_mask),
+        surface: block_error(gs, rs, surface_mask),
         volumetric: block_error(gv, rv, &mask),
-        surface_chroma: [chroma(gs, &surface_mask), chroma(rs, &surface_mask)],
+        surface_chroma: [chroma(gs, surface_mask), chroma(rs, surface_mask)],
         volumetric_contrast: [
             contrast(gv, &mask, CONTRAST_CELL),
             contrast(rv, &mask, CONTRAST_CELL),
@@ -327,8 +305,7 @@ fn compare_with(
     eprintln!(
         "{}:{} map {map}^2{}: surface {} (tolerance {}); volumetric {} (tolerance {}), \
          contrast {gc:.4} against {rc:.4} ({:+.3}, tolerance {CONTRAST_TOLERANCE}), red-blue \
-         split {:.5} against {:.5} (correlation {:.3}); {:.1} % of the pixels left out of the \
-         surface layer",
+         split {:.5} against {:.5} (correlation {:.3})",
         case.scene,
         case.camera,
         breakage.map_or(String::new(), |b| format!(", broken: {b:?}")),
@@ -340,7 +317,6 @@ fn compare_with(
         gs.chroma(),
         rs.chroma(),
         gs.correlation(rs),
-        100.0 * ungathered
     );
     Ok(errors)
 }

@@ -219,11 +219,12 @@ const MASK_ALL: u32 = MASK_WATER | MASK_OBJECTS;
 const SPLAT_ACCEPT: Accept = Accept::Depth {
     relative_tolerance: 0.05,
 };
-/// Cross-bilateral iterations of the surface-caustics denoise.
+/// Cross-bilateral iterations of the splatted surface caustics' denoise
+/// (`SurfaceCaustics::Splat`, the seed's path).
 const BLUR_ITERATIONS: u32 = 3;
-/// Cross-bilateral iterations of the volumetrics' denoise (the seed's is one 11-tap
-/// depth-aware blur; in-scattering is smooth along the view, so fewer than the surface's).
-const VOLUMETRIC_BLUR_ITERATIONS: u32 = 2;
+/// Variance-guided iterations of the sky light's denoise (SVGF's five reach 62 pixels; the
+/// sky light at half resolution is smooth where it is not shadowed).
+const SKY_BLUR_ITERATIONS: u32 = 4;
 /// The widest cell of the surface-caustics gather, in metres (its pixel kernels reach four
 /// cells at most: farther pixels whose footprint is wider gather within that, fewer photons,
 /// the same mean).
@@ -789,8 +790,6 @@ impl GpuRenderer {
             volumetric_half,
         };
         let image = ImageStage {
-            volumetric_blur: BlurPass::new(&ctx, "denoise volumetrics", hw, hh)
-                .map_err(|e| pass_err("blur")(&e))?,
             volumetric_upsample: UpsamplePass::new(&ctx, "upsample volumetrics", w, h)
                 .map_err(|e| pass_err("upsample")(&e))?,
             blur: BlurPass::new(&ctx, "denoise surface caustics", hw, hh)
@@ -1845,7 +1844,6 @@ impl LightingStage {
 /// upsampled to full size; a camera in the water's mirror gather; the direct light and the
 /// combine.
 struct ImageStage {
-    volumetric_blur: BlurPass,
     volumetric_upsample: UpsamplePass,
     blur: BlurPass,
     upsample: UpsamplePass,
@@ -1874,7 +1872,6 @@ impl ImageStage {
     ) -> Result<()> {
         let (scene, p) = (f.scene, f.p);
         let Self {
-            volumetric_blur,
             volumetric_upsample,
             blur,
             upsample,
@@ -1888,22 +1885,9 @@ impl ImageStage {
         f.handoff(trace | transfer, trace | transfer);
         let half_guide = guide(&geo.half);
         let full_guide = guide(&geo.full);
-        let volumetric_low = match lit.hulls {
-            None => None,
-            // The half-resolution beams blurred in the straight half view (whose eye rays
-            // they follow).
-            Some(hulls) => Some(
-                blur_if(
-                    p.denoise.then_some(volumetric_blur),
-                    cmd,
-                    hulls,
-                    half_guide,
-                    VOLUMETRIC_BLUR_ITERATIONS,
-                    f.timer,
-                )
-                .map_err(|e| pass_err("denoise volumetrics")(&e))?,
-            ),
-        };
+        // The half-resolution hulls are exact per pixel (each beam's in-scattering is
+        // integrated in closed form along the eye ray): nothing to denoise.
+        let volumetric_low = lit.hulls;
         let surface_low = match lit.surface {
             SurfaceLight::Gathered(_) => None,
             SurfaceLight::Splatted(splatted) => Some(
@@ -1912,7 +1896,7 @@ impl ImageStage {
                     cmd,
                     splatted,
                     half_guide,
-                    BLUR_ITERATIONS,
+                    (Filter::FixedReach, BLUR_ITERATIONS),
                     f.timer,
                 )
                 .map_err(|e| pass_err("denoise")(&e))?,
@@ -1920,12 +1904,13 @@ impl ImageStage {
         };
         let (sky_low, sky_up) = match (sky, lit.sky) {
             (Some(SkyDenoise { blur, upsample }), Some(irradiance)) => {
+                // Four probes a pixel: noisy, and filtered by their own variance.
                 let low = blur_if(
                     p.denoise.then_some(blur),
                     cmd,
                     irradiance,
                     half_guide,
-                    BLUR_ITERATIONS,
+                    (Filter::VarianceGuided, SKY_BLUR_ITERATIONS),
                     f.timer,
                 )
                 .map_err(|e| pass_err("sky light")(&e))?;
@@ -2245,27 +2230,46 @@ fn point_in_water(grid: &water::WaterGrid, desc: &caustics_core::scene::Water, p
     above.is_finite()
 }
 
-/// `image` after `iterations` cross-bilateral passes of `blur` (timed under the pass's
-/// name) on `guide`, or `image` itself when there is no blur (denoise off).
+/// How a signal is denoised.
+#[derive(Clone, Copy, PartialEq, Eq)]
+enum Filter {
+    /// The seed's: a fixed world reach (`BlurParams::default`), whatever the signal's noise.
+    FixedReach,
+    /// As much as the signal's own variance (in each pixel's `w`) calls for
+    /// (`caustics_denoise::variance_guided_blur`), without a world reach.
+    VarianceGuided,
+}
+
+/// `image` after `iterations` à-trous passes of `blur` (timed under the pass's name) on
+/// `guide` as `filter` says, or `image` itself when there is no blur (denoise off).
 fn blur_if<'a>(
     blur: Option<&'a mut BlurPass>,
     cmd: vk::CommandBuffer,
     image: &'a Buffer,
     guide: GuideView<'a>,
-    iterations: u32,
+    (filter, iterations): (Filter, u32),
     timer: &mut GpuTimer,
 ) -> std::result::Result<&'a Buffer, caustics_denoise::gpu::GpuDenoiseError> {
     let Some(blur) = blur else {
         return Ok(image);
     };
-    let params = BlurParams::default();
+    let params = match filter {
+        Filter::FixedReach => BlurParams::default(),
+        Filter::VarianceGuided => BlurParams {
+            sigma_position: f32::INFINITY,
+            ..BlurParams::default()
+        },
+    };
     let inputs = BlurInputs {
         image,
         guide,
         params: &params,
         iterations,
     };
-    Ok(blur.record_timed(cmd, &inputs, timer)?.image)
+    Ok(match filter {
+        Filter::FixedReach => blur.record_timed(cmd, &inputs, timer)?.image,
+        Filter::VarianceGuided => blur.record_guided_timed(cmd, &inputs, timer)?.image,
+    })
 }
 
 /// The denoise passes' view of a G-buffer.

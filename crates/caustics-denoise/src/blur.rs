@@ -25,9 +25,25 @@
 //! image or on background pixels are skipped (the weights renormalise), and background
 //! pixels are passed through unchanged.
 //!
-//! There is deliberately no weight on the colour itself: in the caustics signal the noise
-//! *is* the colour variation, so a colour weight would keep the noise. Caustic detail is
-//! bounded instead by the world-space reach `sigma_position`.
+//! [`cross_bilateral_blur`] has no weight on the colour itself: in a noisy signal the noise
+//! *is* the colour variation, so a plain colour weight would keep the noise. Detail is bounded
+//! instead by the world-space reach `sigma_position`: a fixed reach, which erases a converged
+//! signal's detail (caustic lines) as readily as noise.
+//!
+//! [`variance_guided_blur`] filters a signal only as much as its own noise calls for, after
+//! SVGF (Schied et al. 2017, "Spatiotemporal Variance-Guided Filtering"): each pixel carries
+//! the variance `v` of its luminance estimate, and every tap is weighed also by
+//!
+//! ```text
+//!         * exp(-|l_q - l_p| / (sigma_luminance * sqrt(g(v)_p) + 1e-10))    luminance
+//! ```
+//!
+//! with `l` the Rec. 709 luminance and `g(v)_p` the 3x3 binomial mean of `v` around `p`
+//! (geometry pixels only), so taps that differ from the centre by more than a few of its
+//! standard deviations do not mix: noise is averaged, a converged pixel (variance 0) keeps
+//! its value whatever its neighbours. Each iteration also filters the variance with the
+//! squared weights, `v'_p = sum w^2 v_q / (sum w)^2`, the variance of the weighted mean, so
+//! the next, wider iteration sees how much noise is left.
 
 use caustics_core::image::ImageRgb;
 use glam::Vec3;
@@ -66,6 +82,18 @@ impl Default for BlurParams {
     }
 }
 
+/// How many standard deviations of the centre's luminance a tap may differ by and still mix
+/// in [`variance_guided_blur`] (SVGF's `sigma_l`).
+pub const SIGMA_LUMINANCE: f32 = 4.0;
+
+/// The 3x3 binomial taps of the variance's prefilter, per axis.
+const BINOMIAL: [f32; 3] = [0.25, 0.5, 0.25];
+
+/// Rec. 709 luminance, summed in this order by the shader too.
+pub(crate) fn luminance(c: Vec3) -> f32 {
+    0.2126 * c.x + 0.7152 * c.y + 0.0722 * c.z
+}
+
 impl BlurParams {
     pub(crate) fn validate(&self) -> Result<(), DenoiseError> {
         check_edge_params(self.sigma_depth, self.depth_edge, self.normal_power)?;
@@ -96,28 +124,118 @@ pub fn cross_bilateral_blur(
         guide.height(),
     )?;
     params.validate()?;
+    Ok(iterate(input, None, guide, params, iterations).0)
+}
+
+/// Runs `iterations` variance-guided à-trous iterations over `input`, whose pixel `i` has
+/// luminance variance `variance[i]` (module docs): the filtered image and its variance.
+/// Zero iterations return copies.
+pub fn variance_guided_blur(
+    input: &ImageRgb,
+    variance: &[f32],
+    guide: &Guide,
+    params: &BlurParams,
+    iterations: u32,
+) -> Result<(ImageRgb, Vec<f32>), DenoiseError> {
+    guide.validate()?;
+    check_size(
+        "blur input",
+        input,
+        "the guide",
+        guide.width(),
+        guide.height(),
+    )?;
+    params.validate()?;
+    if variance.len() != input.pixels.len() {
+        return Err(DenoiseError::BadPixelCount {
+            what: "the blur's variance",
+            width: input.width,
+            height: input.height,
+            len: variance.len(),
+        });
+    }
+    let (image, variance) = iterate(input, Some(variance), guide, params, iterations);
+    Ok((image, variance.unwrap_or_default()))
+}
+
+/// The iterations of both blurs: the variance-guided one when `variance` is given.
+fn iterate(
+    input: &ImageRgb,
+    variance: Option<&[f32]>,
+    guide: &Guide,
+    params: &BlurParams,
+    iterations: u32,
+) -> (ImageRgb, Option<Vec<f32>>) {
     let mut src = input.clone();
     let mut dst = input.clone();
+    let mut var_src = variance.map(<[f32]>::to_vec);
+    let mut var_dst = var_src.clone();
     for i in 0..iterations {
         // Beyond 2^30 every tap but the centre is outside any image, so clamp the shift.
         let step = 1i64 << i.min(30);
-        atrous_pass(&src, &mut dst, guide, params, step);
+        let var = var_src.as_deref().zip(var_dst.as_deref_mut());
+        atrous_pass(&src, &mut dst, var, guide, params, step);
         std::mem::swap(&mut src, &mut dst);
+        std::mem::swap(&mut var_src, &mut var_dst);
     }
-    Ok(src)
+    (src, var_src)
 }
 
-/// One iteration with taps `step` pixels apart, rows in parallel.
-fn atrous_pass(src: &ImageRgb, dst: &mut ImageRgb, guide: &Guide, params: &BlurParams, step: i64) {
+/// The luminance weight's scale at pixel `(x, y)`: `SIGMA_LUMINANCE` standard deviations of
+/// the 3x3 binomial mean of the variance over its geometry neighbours.
+fn luminance_scale(var: &[f32], guide: &Guide, x: i64, y: i64, w: i64, h: i64) -> f32 {
+    let (mut sum, mut weights) = (0.0f32, 0.0f32);
+    for (ky, by) in BINOMIAL.iter().enumerate() {
+        let qy = y + ky as i64 - 1;
+        if qy < 0 || qy >= h {
+            continue;
+        }
+        for (kx, bx) in BINOMIAL.iter().enumerate() {
+            let qx = x + kx as i64 - 1;
+            if qx < 0 || qx >= w {
+                continue;
+            }
+            let q = (qy * w + qx) as usize;
+            if !is_geometry_depth(guide.depth.pixels[q]) {
+                continue;
+            }
+            let k = bx * by;
+            sum += k * var[q];
+            weights += k;
+        }
+    }
+    // The centre is geometry, so weights > 0.
+    SIGMA_LUMINANCE * (sum / weights).max(0.0).sqrt() + 1e-10
+}
+
+/// One iteration with taps `step` pixels apart, rows in parallel; with `var` (the source's
+/// variance and the destination's) the luminance weight too, and the variance filtered.
+fn atrous_pass(
+    src: &ImageRgb,
+    dst: &mut ImageRgb,
+    var: Option<(&[f32], &mut [f32])>,
+    guide: &Guide,
+    params: &BlurParams,
+    step: i64,
+) {
     let (w, h) = (src.width as i64, src.height as i64);
     if w == 0 || h == 0 {
         return;
     }
     let inv_pos2 = 1.0 / (params.sigma_position * params.sigma_position);
+    let (var_src, mut var_dst) = match var {
+        Some((s, d)) => (Some(s), Some(d)),
+        None => (None, None),
+    };
+    let var_rows: Vec<Option<&mut [f32]>> = match var_dst.as_deref_mut() {
+        Some(d) => d.chunks_mut(w as usize).map(Some).collect(),
+        None => (0..h).map(|_| None).collect(),
+    };
     dst.pixels
         .par_chunks_mut(w as usize)
+        .zip(var_rows)
         .enumerate()
-        .for_each(|(y, row)| {
+        .for_each(|(y, (row, mut var_row))| {
             let y = y as i64;
             for (x, out) in row.iter_mut().enumerate() {
                 let x = x as i64;
@@ -125,12 +243,22 @@ fn atrous_pass(src: &ImageRgb, dst: &mut ImageRgb, guide: &Guide, params: &BlurP
                 let z_p = guide.depth.pixels[p];
                 if !is_geometry_depth(z_p) {
                     *out = src.pixels[p];
+                    if let (Some(r), Some(v)) = (var_row.as_deref_mut(), var_src) {
+                        r[x as usize] = v[p];
+                    }
                     continue;
                 }
+                let guided = var_src.map(|v| {
+                    (
+                        luminance(src.pixels[p]),
+                        luminance_scale(v, guide, x, y, w, h),
+                    )
+                });
                 let n_p = guide.normal.pixels[p];
                 let pos_p = guide.position.pixels[p];
                 let mut sum = Vec3::ZERO;
                 let mut weight_sum = 0.0f32;
+                let mut var_sum = 0.0f32;
                 for (ky, hy) in B3.iter().enumerate() {
                     let qy = y + (ky as i64 - 2) * step;
                     if qy < 0 || qy >= h {
@@ -159,13 +287,21 @@ fn atrous_pass(src: &ImageRgb, dst: &mut ImageRgb, guide: &Guide, params: &BlurP
                             continue;
                         }
                         let d2 = (guide.position.pixels[q] - pos_p).length_squared();
-                        let wq = hx * hy * g * (-d2 * inv_pos2).exp();
+                        let mut wq = hx * hy * g * (-d2 * inv_pos2).exp();
+                        if let (Some((l_p, scale)), Some(v)) = (guided, var_src) {
+                            wq *= (-(luminance(src.pixels[q]) - l_p).abs() / scale).exp();
+                            var_sum += wq * wq * v[q];
+                        }
                         sum += wq * src.pixels[q];
                         weight_sum += wq;
                     }
                 }
-                // The centre tap has weight h(0)^2 > 0, so weight_sum > 0 here.
+                // The centre tap has weight h(0)^2 > 0 (its luminance weight is 1), so
+                // weight_sum > 0 here.
                 *out = sum / weight_sum;
+                if let Some(r) = var_row.as_deref_mut() {
+                    r[x as usize] = var_sum / (weight_sum * weight_sum);
+                }
             }
         });
 }
@@ -351,6 +487,58 @@ pub(crate) mod tests {
         assert_eq!(cross_bilateral_blur(&img, &guide, &tight, 3).unwrap(), img);
         let wide = cross_bilateral_blur(&img, &guide, &BlurParams::default(), 3).unwrap();
         assert!(wide.get(16, 16).x < 0.2 && wide.get(20, 16).x > 0.0);
+    }
+
+    /// A converged image (variance 0) keeps every pixel, sharp lines included, where the
+    /// fixed-reach blur spreads them; a noisy flat region with its true variance is smoothed
+    /// about as much as by the plain blur.
+    #[test]
+    fn the_variance_guided_blur_filters_only_the_noise() {
+        let (w, h) = (64, 48);
+        let guide = planes_guide(w, h, PITCH, |_, _| 2.0);
+        // A caustic line one pixel wide on a dim floor, converged.
+        let mut lines = Image::new(w, h, Vec3::splat(1.0));
+        for y in 0..h {
+            *lines.get_mut(20, y) = Vec3::splat(30.0);
+        }
+        let params = BlurParams::default();
+        let zero = vec![0.0; (w * h) as usize];
+        let (kept, var) = variance_guided_blur(&lines, &zero, &guide, &params, 4).unwrap();
+        // Taps of equal value still mix (the line's own pixels above and below), which
+        // leaves only rounding.
+        let moved = kept
+            .pixels
+            .iter()
+            .zip(&lines.pixels)
+            .map(|(k, l)| ((*k - *l).abs() / *l).max_element())
+            .fold(0.0f32, f32::max);
+        assert!(moved < 1e-5, "a converged image moved by {moved} (relative)");
+        assert!(var.iter().all(|&v| v == 0.0));
+        let blurred = cross_bilateral_blur(&lines, &guide, &params, 4).unwrap();
+        assert!(
+            blurred.get(20, 10).x < 10.0,
+            "the fixed-reach blur keeps the line ({}), so this test shows nothing",
+            blurred.get(20, 10).x
+        );
+        // Uniform noise of amplitude 0.8 about 1: variance 0.8^2 / 12 per channel.
+        let img = noisy(w, h, 1.0, 0.8, 5);
+        let variance = vec![0.8 * 0.8 / 12.0; (w * h) as usize];
+        let no_reach = BlurParams {
+            sigma_position: f32::INFINITY,
+            ..params
+        };
+        let (out, var) = variance_guided_blur(&img, &variance, &guide, &no_reach, 4).unwrap();
+        let interior = |x: u32, y: u32| (8..56).contains(&x) && (8..40).contains(&y);
+        let (_, std_in) = stats(&img, interior);
+        let (_, std_out) = stats(&out, interior);
+        assert!(
+            std_in / std_out > 5.0,
+            "noise reduced by only {:.2} ({std_in:.4} -> {std_out:.4})",
+            std_in / std_out
+        );
+        // The filtered variance says so too.
+        let centre = var[(32 + w * 24) as usize];
+        assert!(centre < 0.1 * variance[0], "filtered variance {centre}");
     }
 
     #[test]

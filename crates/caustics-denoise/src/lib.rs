@@ -20,7 +20,7 @@ pub mod gpu;
 pub mod guide;
 pub mod upsample;
 
-pub use blur::{BlurParams, cross_bilateral_blur};
+pub use blur::{BlurParams, SIGMA_LUMINANCE, cross_bilateral_blur, variance_guided_blur};
 pub use combine::{CombineInputs, combine};
 pub use guide::Guide;
 pub use upsample::{UpsampleParams, bilateral_upsample, bilateral_upsample_with};

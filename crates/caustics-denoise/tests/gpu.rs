@@ -28,11 +28,11 @@ use caustics_denoise::gpu::{
 };
 use caustics_denoise::{
     BlurParams, CombineInputs, Guide, UpsampleParams, bilateral_upsample_with, combine,
-    cross_bilateral_blur,
+    cross_bilateral_blur, variance_guided_blur,
 };
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{Buffer, Context, MemoryLocation, vk};
-use glam::Vec3;
+use glam::{Vec3, Vec4};
 
 /// Relative bound per channel between GPU and CPU.
 const TOL: f32 = 1e-5;
@@ -270,6 +270,69 @@ fn blur_matches_cpu_reference() {
         }
     }
     eprintln!("blur: largest relative error {worst:e}");
+    assert_clean(ctx);
+}
+
+/// The variance-guided blur (`BlurPass::record_guided`, the variance in each texel's w)
+/// against `variance_guided_blur`: the image and the filtered variance, over every size,
+/// parameter set and iteration count, with variances from zero (converged: the pixel keeps
+/// its value) to far above the pixel's own spread.
+#[test]
+fn variance_guided_blur_matches_cpu_reference() {
+    let ctx = validated_context();
+    let mut worst = 0.0f32;
+    for (k, &(w, h)) in SIZES.iter().enumerate() {
+        let guide = with_odd_background(scene_guide(w, h, 1.0), k as u64);
+        let img = noisy(w, h, 20 + k as u64);
+        let mut rng = Pcg32::new(30 + k as u64, 3);
+        let variance: Vec<f32> = (0..w * h)
+            .map(|i| match i % 4 {
+                0 => 0.0,
+                _ => rng.next_f32() * 4.0,
+            })
+            .collect();
+        let texels: Vec<Vec4> = img
+            .pixels
+            .iter()
+            .zip(&variance)
+            .map(|(c, &v)| c.extend(v))
+            .collect();
+        let gpu_guide = GuideBuffers::upload(&ctx, &guide, "guided guide").expect("guide");
+        let input = ctx
+            .create_buffer_with_data(
+                &texels,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+                "guided input",
+            )
+            .expect("input");
+        let mut pass = BlurPass::new(&ctx, "guided blur", w, h).expect("blur pass");
+        for params in [BlurParams::default(), loose_blur()] {
+            for iterations in [0, 1, 3] {
+                let inputs = blur_inputs(&input, gpu_guide.view(), &params, iterations);
+                ctx.submit_and_wait("guided blur test", |cmd| {
+                    pass.record_guided(cmd, &inputs).map(|_| ())
+                })
+                .expect("submit")
+                .expect("record");
+                let out: Vec<Vec4> = ctx.read_back(pass.outputs().image).expect("read");
+                let got = ImageRgb {
+                    width: w,
+                    height: h,
+                    pixels: out.iter().take((w * h) as usize).map(|t| t.truncate()).collect(),
+                };
+                let (want, want_var) =
+                    variance_guided_blur(&img, &variance, &guide, &params, iterations).unwrap();
+                let what = format!("guided blur {w}x{h}, {iterations} iterations, {params:?}");
+                worst = worst.max(assert_close(&what, &got, &want));
+                for (i, (t, v)) in out.iter().zip(&want_var).enumerate() {
+                    let err = (t.w - v).abs() / v.abs().max(1e-6);
+                    assert!(err <= 1e-3, "{what}: variance of pixel {i}: GPU {}, CPU {v}", t.w);
+                }
+            }
+        }
+    }
+    eprintln!("guided blur: largest relative error {worst:e}");
     assert_clean(ctx);
 }
 

@@ -177,10 +177,11 @@ pub fn reference(scene_name: &str, camera_name: &str, photons: u64) -> Arc<Layer
 /// refracts, the other is totally reflected at a wave's slope) fail the distance or normal
 /// test.
 pub fn same_surface_mask(gpu: &FrameImages, reference: &Layers) -> Vec<bool> {
-    (0..HEIGHT)
-        .flat_map(|y| (0..WIDTH).map(move |x| (x, y)))
+    let (width, height) = (gpu.beauty.width, gpu.beauty.height);
+    (0..height)
+        .flat_map(|y| (0..width).map(move |x| (x, y)))
         .map(|(x, y)| {
-            let i = (x + WIDTH * y) as usize;
+            let i = (x + width * y) as usize;
             let gpu_distance = gpu.depth[i];
             let ref_distance = reference.depth.pixels[i];
             gpu_distance.is_finite()

@@ -12,6 +12,10 @@
 //! reading the input or the previous iteration's buffer and writing the other; zero iterations
 //! are one copying dispatch. A barrier between dispatches makes each iteration's writes
 //! visible to the next and keeps its writes from overtaking the previous iteration's reads.
+//!
+//! [`BlurPass::record_guided_timed`] is [`crate::variance_guided_blur`] instead: the input's
+//! `w` holds each pixel's luminance variance, every iteration weighs the taps by it and
+//! writes the filtered variance into its output's `w`.
 
 use caustics_gpu::{
     Access, Buffer, BufferBarrier, ComputePipeline, ComputePipelineDesc, Context, GpuTimer,
@@ -64,7 +68,8 @@ struct BlurPush {
     depth_edge: f32,
     normal_power: f32,
     inv_position2: f32,
-    pad: u32,
+    /// [`crate::SIGMA_LUMINANCE`] for the variance-guided blur, 0 for the plain one.
+    sigma_luminance: f32,
 }
 
 const _: () = assert!(size_of::<BlurPush>() == 64);
@@ -130,7 +135,34 @@ impl BlurPass {
         self.check(inputs)?;
         let rec = self.rec.clone();
         let name = self.name.clone();
-        Scope::Label(&rec).run(cmd, &name, || self.record_checked(cmd, inputs))?;
+        Scope::Label(&rec).run(cmd, &name, || self.record_checked(cmd, inputs, false))?;
+        Ok(self.outputs())
+    }
+
+    /// As [`BlurPass::record`], variance-guided: the input image's `w` is each pixel's
+    /// luminance variance (module docs).
+    pub fn record_guided(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BlurInputs<'_>,
+    ) -> Result<BlurOutputs<'_>> {
+        self.check(inputs)?;
+        let rec = self.rec.clone();
+        let name = self.name.clone();
+        Scope::Label(&rec).run(cmd, &name, || self.record_checked(cmd, inputs, true))?;
+        Ok(self.outputs())
+    }
+
+    /// As [`BlurPass::record_guided`], inside a scope of `timer` of the pass's name.
+    pub fn record_guided_timed(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BlurInputs<'_>,
+        timer: &mut GpuTimer,
+    ) -> Result<BlurOutputs<'_>> {
+        self.check(inputs)?;
+        let name = self.name.clone();
+        Scope::Timer(timer).run(cmd, &name, || self.record_checked(cmd, inputs, true))?;
         Ok(self.outputs())
     }
 
@@ -144,7 +176,7 @@ impl BlurPass {
     ) -> Result<BlurOutputs<'_>> {
         self.check(inputs)?;
         let name = self.name.clone();
-        Scope::Timer(timer).run(cmd, &name, || self.record_checked(cmd, inputs))?;
+        Scope::Timer(timer).run(cmd, &name, || self.record_checked(cmd, inputs, false))?;
         Ok(self.outputs())
     }
 
@@ -167,7 +199,12 @@ impl BlurPass {
         check_buffer("blur input", inputs.image, w, h)
     }
 
-    fn record_checked(&mut self, cmd: vk::CommandBuffer, inputs: &BlurInputs<'_>) -> Result<()> {
+    fn record_checked(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BlurInputs<'_>,
+        guided: bool,
+    ) -> Result<()> {
         let (w, h) = (self.width, self.height);
         let p = inputs.params;
         let mut push = BlurPush {
@@ -183,7 +220,7 @@ impl BlurPass {
             normal_power: p.normal_power,
             // The CPU's expression, so the position weight agrees bit for bit.
             inv_position2: 1.0 / (p.sigma_position * p.sigma_position),
-            pad: 0,
+            sigma_luminance: if guided { crate::SIGMA_LUMINANCE } else { 0.0 },
         };
         let [a, b] = &self.buffers;
         // Earlier readers of both buffers (the previous record's consumers) finish before

@@ -25,7 +25,9 @@ use caustics_gpu::{ContextOptions, MemoryUsage, TraceBackend};
 use caustics_trace::TraceChoice;
 
 use crate::bench::{self, Device};
-use caustics_app::gpu_frame::{GatherResolution, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use caustics_app::gpu_frame::{
+    GatherResolution, GpuRenderSettings, GpuRenderer, SurfaceCaustics, UnderwaterBeams,
+};
 
 /// Seconds of animation time between two benchmark frames (60 frames per second).
 pub const FRAME_STEP_S: f64 = 1.0 / 60.0;
@@ -52,6 +54,7 @@ pub struct Config<'a> {
     pub trace: TraceChoice,
     pub underwater_beams: UnderwaterBeams,
     pub gather_resolution: GatherResolution,
+    pub surface_caustics: SurfaceCaustics,
     /// Vulkan validation on (slower; checks the frame's Vulkan use and its leaks).
     pub validate: bool,
 }
@@ -92,6 +95,7 @@ pub struct Report {
     /// How a camera in the water's volumetrics were made (`Hulls` or `Gather`).
     pub underwater_beams: UnderwaterBeams,
     pub gather_resolution: GatherResolution,
+    pub surface_caustics: SurfaceCaustics,
     pub scene: String,
     pub camera: String,
     pub width: u32,
@@ -139,6 +143,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         trace: config.trace,
         underwater_beams: config.underwater_beams,
         gather_resolution: config.gather_resolution,
+        surface_caustics: config.surface_caustics,
         ..GpuRenderSettings::for_scene(config.scene, config.width, config.height)
     };
     let mut renderer = GpuRenderer::new(ctx.clone(), config.scene, &config.camera, &settings)
@@ -207,6 +212,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         trace_backend,
         underwater_beams,
         gather_resolution: config.gather_resolution,
+        surface_caustics: config.surface_caustics,
         scene: config.scene_name.clone(),
         camera: config.camera_name.clone(),
         width: config.width,

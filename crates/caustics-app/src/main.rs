@@ -126,6 +126,24 @@ enum UnderwaterArg {
     Gather,
 }
 
+/// `--surface-caustics`: how step 3's hits become the surface-caustics layer.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+enum SurfaceCausticsArg {
+    /// Gathered in world space at every surface point the camera sees (the default).
+    Gather,
+    /// The seed's: splatted into the straight half-resolution view, blurred, reprojected.
+    Splat,
+}
+
+impl From<SurfaceCausticsArg> for gpu_frame::SurfaceCaustics {
+    fn from(a: SurfaceCausticsArg) -> Self {
+        match a {
+            SurfaceCausticsArg::Gather => Self::Gather,
+            SurfaceCausticsArg::Splat => Self::Splat,
+        }
+    }
+}
+
 /// `--gather-resolution`: at which resolution the volumetric gathers run.
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 enum GatherResolutionArg {
@@ -242,6 +260,11 @@ struct RenderArgs {
     /// where their rays and sums agree, gathered themselves at edges) or `full`.
     #[arg(long, value_enum, value_name = "RES")]
     gather_resolution: Option<GatherResolutionArg>,
+    /// GPU backend: how the surface caustics are made: `gather` (default; the traced hits
+    /// gathered in world space at every surface point the camera sees) or `splat` (the
+    /// seed's: splatted into the straight half-resolution view, blurred, reprojected).
+    #[arg(long, value_enum, value_name = "HOW")]
+    surface_caustics: Option<SurfaceCausticsArg>,
     /// GPU backend: enable the Vulkan validation layers; any validation error or leaked
     /// allocation makes the render fail.
     #[arg(long)]
@@ -313,6 +336,10 @@ struct BenchArgs {
     /// --gather-resolution`.
     #[arg(long, value_enum, value_name = "RES")]
     gather_resolution: Option<GatherResolutionArg>,
+    /// GPU frame: how the surface caustics are made (gather, splat), as `render
+    /// --surface-caustics`.
+    #[arg(long, value_enum, value_name = "HOW")]
+    surface_caustics: Option<SurfaceCausticsArg>,
     /// Also write the device, the driver, the settings and every row or pass as JSON to this
     /// file.
     #[arg(long, value_name = "FILE")]
@@ -437,6 +464,7 @@ fn render_gpu(
         trace: args.trace,
         underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
         gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
+        surface_caustics: args.surface_caustics.map(Into::into).unwrap_or_default(),
         ..gpu_frame::GpuRenderSettings::for_scene(scene, options.width, options.height)
     };
     let start = std::time::Instant::now();
@@ -658,6 +686,12 @@ fn render(args: RenderArgs) -> Result<()> {
         bail!(
             "--underwater-beams applies to the GPU backend (`--backend gpu`): the reference \
              renderer traces its beams as photons, so leave it out"
+        );
+    }
+    if args.backend == Backend::Reference && args.surface_caustics.is_some() {
+        bail!(
+            "--surface-caustics applies to the GPU backend (`--backend gpu`): the reference \
+             renderer estimates its surface caustics from photons, so leave it out"
         );
     }
     if args.backend == Backend::Reference && args.gather_resolution.is_some() {
@@ -1176,6 +1210,7 @@ fn bench_frame(args: &BenchArgs) -> Result<()> {
         trace: args.tracer.unwrap_or(TraceChoice::Auto),
         underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
         gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
+        surface_caustics: args.surface_caustics.map(Into::into).unwrap_or_default(),
         validate: args.validate,
     };
     let report = frame_bench::run(&config)?;

@@ -516,7 +516,7 @@ pub fn frame_bench_table(report: &FrameReport) -> String {
     let _ = writeln!(
         t,
         "Settings: {}x{}, caustics map {}^2, scene {}, camera {}, trace backend {}, \
-         underwater beams {}, gather resolution {}.",
+         underwater beams {}, gather resolution {}, surface caustics {}.",
         report.width,
         report.height,
         report.caustics_map,
@@ -524,7 +524,8 @@ pub fn frame_bench_table(report: &FrameReport) -> String {
         report.camera,
         report.trace_backend,
         report.underwater_beams.name(),
-        report.gather_resolution.name()
+        report.gather_resolution.name(),
+        report.surface_caustics.name()
     );
     let _ = writeln!(
         t,
@@ -602,6 +603,11 @@ pub fn frame_bench_json(report: &FrameReport, command: &str) -> String {
         j,
         "    \"gather_resolution\": {},",
         json_str(report.gather_resolution.name())
+    );
+    let _ = writeln!(
+        j,
+        "    \"surface_caustics\": {},",
+        json_str(report.surface_caustics.name())
     );
     let _ = writeln!(j, "    \"frames\": {},", report.frames);
     let _ = writeln!(j, "    \"warmup_frames\": {},", report.warmup);

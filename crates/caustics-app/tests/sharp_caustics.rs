@@ -31,7 +31,9 @@ const SURFACE_TOLERANCE: f32 = 0.05;
 /// Largest 8x8-block mean relative error of the volumetric light.
 const VOLUMETRIC_TOLERANCE: f32 = 0.10;
 /// The range [`sharpness`] must lie in.
-const SHARPNESS: std::ops::RangeInclusive<f32> = 0.75..=1.25;
+const SHARPNESS: std::ops::RangeInclusive<f32> = 0.8..=1.25;
+/// The side of the blocks [`sharpness`] compares.
+const SHARPNESS_SCALE: u32 = 3;
 
 const SCENE: &str = "sharp_caustics";
 
@@ -125,12 +127,44 @@ fn high_pass(image: &ImageRgb, mask: &[bool]) -> f64 {
     if total > 0.0 { energy / total } else { 0.0 }
 }
 
-/// How sharp the GPU's surface caustics are beside the reference's: the ratio of their
-/// [`high_pass`] energies. 1 when the caustic lines are as fine; a blur drives it toward 0.
-/// The reference's photon noise adds high-pass energy of its own, so its photon counts are
-/// chosen to keep that small (each view's measurement is in [`check`]'s output).
+/// How sharp the GPU's surface caustics are beside the reference's: the ratio of the
+/// [`high_pass`] energies of their [`SHARPNESS_SCALE`]-pixel block means. 1 when the caustic
+/// lines are as fine; a blur drives it toward 0.
+///
+/// At the pixels themselves the renderers' pixel filters differ: the reference tent-filters
+/// its samples over two pixels and, seen through the waves, spreads its photons over a
+/// kernel a few pixels wide at 480x270, where the GPU's kernel is one pixel's footprint, so
+/// the GPU measures sharper (1.3 to 2.0 over these views) without being more right. Over
+/// 3x3-pixel blocks both filters drop out and the caustic network (cells of 5 to 15 pixels at
+/// these sizes) remains: measured 0.96 to 1.15 over the views (1.07 to 1.28 over 2x2
+/// blocks, 0.98 to 1.09 over 4x4). The reference's photon noise adds high-pass energy of its
+/// own, which the block means also reduce.
 fn sharpness(gpu: &ImageRgb, reference: &ImageRgb, mask: &[bool]) -> f32 {
-    (high_pass(gpu, mask) / high_pass(reference, mask)) as f32
+    let (g, m) = block_means(gpu, mask, SHARPNESS_SCALE);
+    let (r, _) = block_means(reference, mask, SHARPNESS_SCALE);
+    (high_pass(&g, &m) / high_pass(&r, &m)) as f32
+}
+
+/// `image` averaged over `scale x scale` blocks, and the blocks whose pixels are all masked.
+fn block_means(image: &ImageRgb, mask: &[bool], scale: u32) -> (ImageRgb, Vec<bool>) {
+    let (w, h) = (image.width / scale, image.height / scale);
+    let mut out = ImageRgb::new(w, h, glam::Vec3::ZERO);
+    let mut keep = vec![false; (w * h) as usize];
+    for y in 0..h {
+        for x in 0..w {
+            let mut sum = glam::Vec3::ZERO;
+            let mut all = true;
+            for k in 0..scale * scale {
+                let (px, py) = (x * scale + k % scale, y * scale + k / scale);
+                let i = (px + image.width * py) as usize;
+                sum += image.pixels[i];
+                all &= mask[i];
+            }
+            out.pixels[(x + w * y) as usize] = sum / (scale * scale) as f32;
+            keep[(x + w * y) as usize] = all;
+        }
+    }
+    (out, keep)
 }
 
 /// The measured errors of one view.

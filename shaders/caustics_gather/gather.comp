@@ -12,6 +12,7 @@
 // stats[b n + i] (photons counted, their luminance sum and its second moment) for branch b.
 #version 460
 #extension GL_EXT_buffer_reference : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_GOOGLE_include_directive : require
 
 #include "trace_records.glsl"
@@ -50,6 +51,13 @@ layout(push_constant) uniform Push {
 
 const float PI = 3.14159265358979323846;
 
+// The irradiance is summed in 64-bit fixed point, 2^32 units per W/m^2, so that the sum does
+// not depend on the order of the photons in their lists (which the GPU's scheduling sets):
+// the same frame gives the same bits. One photon adds at most 2^30 W/m^2 (2^62 units), and
+// a pixel's sum stays below 2^63 units (2^31 W/m^2) for any real light.
+const float FIXED_SCALE = 4294967296.0;
+const float FIXED_MAX = 1073741824.0;
+
 void main() {
     uvec3 g = gl_GlobalInvocationID;
     if (g.x >= pc.width || g.y >= pc.height) {
@@ -79,7 +87,7 @@ void main() {
     float reach2 = reach * reach;
     ivec3 lo = photon_cell(p - reach, pc.cell);
     ivec3 hi = photon_cell(p + reach, pc.cell);
-    vec3 e = vec3(0.0);
+    i64vec3 acc = i64vec3(0);
     float count = 0.0;
     float lum = 0.0;
     float lum2 = 0.0;
@@ -107,7 +115,7 @@ void main() {
                                     ? q * q
                                     : 3.0 / (PI * r2) * (q * q);
                                 vec3 add = k * fl.rgb;
-                                e += add;
+                                acc += i64vec3(min(add, vec3(FIXED_MAX)) * FIXED_SCALE + 0.5);
                                 float l = dot(add, vec3(0.2126, 0.7152, 0.0722));
                                 count += 1.0;
                                 lum += l;
@@ -120,6 +128,6 @@ void main() {
             }
         }
     }
-    pc.irradiance.v[o] = vec4(e, 1.0);
+    pc.irradiance.v[o] = vec4(vec3(acc) * (1.0 / FIXED_SCALE), 1.0);
     pc.stats.v[o] = vec4(count, lum, lum2, 0.0);
 }

@@ -26,15 +26,18 @@
 //!    camera in the water "beams" (`BeamPass::record_draw` at half resolution; with
 //!    `[render] bounce` the one-bounce beams too, from step 1's one-bounce rays), "trace
 //!    caustics maps" (`CausticsMapTrace`: the refracted map, plus the one-bounce and
-//!    reflected maps when toggled on), "surface splat" (`SplatPass`, half resolution, every
-//!    traced map with its light path's weights), for a camera above the water "beams"
+//!    reflected maps when toggled on), "gather surface caustics" (`CausticsGatherPass`:
+//!    every traced map's hits as photons, gathered at both camera branches' full-resolution
+//!    points; with [`SurfaceCaustics::Splat`] "surface splat", `SplatPass` at half
+//!    resolution), for a camera above the water "beams"
 //!    (`BeamGather` at full resolution along each pixel's refracted ray, see below), when the
 //!    sky lights the scene "sky light" (sky probes, `GBufferPass::record_sky_probes`), "light
 //!    visibility" (`Visibility` toward the sun or the spot), for a camera in the water
-//!    "beams copy" (`BeamPass::finish` and the hulls' target into a buffer), then the blurs ("denoise
-//!    volumetrics" for the hulls, "denoise surface caustics", "denoise sky light"; skipped
-//!    when denoise is off), the upsamples to full resolution ("upsample volumetrics",
-//!    "upsample" and "upsample sky light", the latter two by reprojection), for a camera in
+//!    "beams copy" (`BeamPass::finish` and the hulls' target into a buffer), then the
+//!    denoise of the signals that are noisy ("denoise sky light", variance-guided; with the
+//!    splat "denoise surface caustics"; skipped when denoise is off), the upsamples to full
+//!    resolution ("upsample volumetrics", and by reprojection "upsample sky light" and with
+//!    the splat "upsample"), for a camera in
 //!    the water "mirror beams" (the gather along the reflected rays, added to the upsampled
 //!    hulls), "direct light"
 //!    (`DirectPass`) and "combine" (`CombinePass`), whose output is the beauty. The two
@@ -72,15 +75,16 @@
 //!   outside Snell's window seen from below, total internal reflection makes the mirror ray
 //!   the main one. The main branch's first object is the pixel's surface, with the view
 //!   transmittance (Fresnel (1 - R) (n_i / n_t)^2 and exp(-sigma_t l) through the medium);
-//!   branches that escape see the sky (the environment layer). The full-resolution surface
-//!   caustics are the straight half-resolution ones gathered at each pixel's surface point
-//!   (`UpsamplePass::record_reprojected`: the point projected into the half view, joint-
-//!   bilateral weights), so that the caustics seen through the waves sit where the light
-//!   landed (screen-space refraction of the caustics, with ray-traced hit points). Points
-//!   the straight view does not see are the limit of this: outside its frustum they get no
-//!   caustics, and where an object hides them (the floor just behind a pool wall that a
-//!   camera outside the pool looks over: refraction bends the view down behind it) they get
-//!   the nearest-depth tap's value, the occluder's.
+//!   branches that escape see the sky (the environment layer). The surface caustics are
+//!   gathered in world space at each full-resolution pixel's main and mirror surface points
+//!   (`caustics_raster::caustics_gather`: step 3's hits as photons in a spatial hash, a
+//!   kernel as wide as the pixel's or the photon's footprint), so the caustics seen through
+//!   the waves, behind a pool wall and in the water's mirror image sit where the light
+//!   landed; the mirror image's join the direct pass's additive radiance. With
+//!   [`SurfaceCaustics::Splat`] (the seed's path) they are splatted into the straight half
+//!   view instead and gathered at each pixel by reprojection
+//!   (`UpsamplePass::record_reprojected`), which gives points the straight view does not see
+//!   the nearest tap's value or none ([`FrameImages::caustics_gathered`]).
 //! - Direct light (`DirectPass`): `albedo / pi * E * max(0, n . -d)` for the sun, or
 //!   `albedo / pi * I * max(0, n . -d) / r^2` inside a spot's cone, at the main and the
 //!   mirror surfaces where the light sees them past the objects and the water (the sun
@@ -113,19 +117,13 @@
 //! - Sky light on diffuse surfaces (`environment.lights_scene`, the reference's sky probes):
 //!   four cosine-distributed probes per half-resolution pixel from the straight view's
 //!   surfaces, followed through the water like camera rays (Snell's window from below),
-//!   averaged into irradiance, denoised and gathered by reprojection like the caustics; the
-//!   main surface's `T * albedo / pi * E_sky` joins the environment layer.
+//!   averaged into irradiance with their sample variance, denoised by it (the only noisy
+//!   signal of the frame) and gathered by reprojection; the main surface's `T * albedo / pi
+//!   * E_sky` joins the environment layer.
 //!
 //! Simplifications, each to be lifted by a later pass:
-//! - Surface caustics on points hidden from the straight view (above); a splat into the
-//!   view through the water would need each caustics-map hit's pixel found through the
-//!   waves, where the view's mapping folds. [`FrameImages::caustics_gathered`] marks the
-//!   pixels this leaves out: besides the floor behind a pool wall seen from above, from below
-//!   the mirror image of the walls and floor (total internal reflection) that the pillars and
-//!   the box hide from the straight view, which then show the occluder's caustics.
 //! - One meeting with the water per camera path and per sky probe (the reference follows up
-//!   to six), and neither surface caustics nor sky light on surfaces seen in the water's
-//!   mirror image. A sky probe is taken to be in the water only when its first hit is the
+//!   to six), and no sky light on surfaces seen in the water's mirror image. A sky probe is taken to be in the water only when its first hit is the
 //!   surface seen from below: one that leaves the water body sideways under the surface's
 //!   edge (no pool walls) sees the sky unattenuated.
 //! - The one-bounce map (`[render] bounce`) sends the albedo times the light a surface
@@ -261,7 +259,8 @@ pub struct GpuRenderSettings {
     pub caustics_map: u32,
     /// Largest tessellation factor of the beams.
     pub max_tessellation: u32,
-    /// Run the cross-bilateral blur on the surface caustics.
+    /// Denoise the signals that are noisy (the sky light, variance-guided; with
+    /// [`SurfaceCaustics::Splat`] the splatted surface caustics, the seed's blur).
     pub denoise: bool,
     pub trace: TraceChoice,
     /// How a camera in the water's volumetrics are made.
@@ -423,7 +422,7 @@ pub enum Intermediate {
     /// irradiance (W/m^2) ([`SurfaceCaustics::Gather`] only).
     SurfaceGather,
     /// Steps 4-6 at full resolution: in-scattered radiance (W m^-2 sr^-1), the half-resolution
-    /// hulls upsampled (and denoised when denoise is on), or gathered (from above, and from
+    /// hulls upsampled, or gathered (from above, and from
     /// below with `UnderwaterBeams::Gather`).
     Beams,
     /// Step 7's blur at half resolution: denoised irradiance (the splat when denoise is off;
@@ -485,10 +484,11 @@ pub struct FrameImages {
     /// The sky seen directly, through the water surface or in its mirror image, and (when
     /// the scene's sky lights it) the sky light on the surface seen.
     pub environment: ImageRgb,
-    /// Whether the straight half-resolution view, where the surface caustics are splatted,
-    /// sees the pixel's surface point: its reprojected gather blended a tap of like depth and
-    /// normal. Where false the pixel's surface caustics are 0 (outside that view) or the
-    /// nearest-depth tap's, an occluder's (see the header's simplifications).
+    /// Whether the pixel's surface caustics were gathered at its own surface point: every
+    /// surface pixel with the world-space gather; with [`SurfaceCaustics::Splat`] only where
+    /// the straight half-resolution view, where the splat lands them, sees the point (its
+    /// reprojected gather blended a tap of like depth and normal), elsewhere 0 (outside that
+    /// view) or the nearest-depth tap's, an occluder's.
     pub caustics_gathered: Vec<bool>,
     /// RGB throughput from the camera to the surface seen: Fresnel transmittance and
     /// exp(-sigma_t l) through the water.

@@ -684,10 +684,8 @@ fn gpu_render_of_flat_water_matches_the_analytic_floor_irradiance() {
         "caustics map",
         "camera g-buffers",
         "trace caustics maps",
-        "surface splat",
+        "gather surface caustics",
         "beams",
-        "denoise surface caustics",
-        "upsample",
         "combine",
         "frame (GPU span)",
     ] {
@@ -774,17 +772,15 @@ fn small_default_scene(dir: &Path) -> PathBuf {
 }
 
 /// Pass scopes every GPU frame records.
-const GPU_PASSES: [&str; 12] = [
+const GPU_PASSES: [&str; 10] = [
     "upload water",
     "trace refracted water mesh",
     "caustics map",
     "camera g-buffers",
     "caustics map copy",
     "trace caustics maps",
-    "surface splat",
+    "gather surface caustics",
     "beams",
-    "denoise surface caustics",
-    "upsample",
     "light visibility",
     "combine",
 ];

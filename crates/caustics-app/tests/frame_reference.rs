@@ -9,22 +9,15 @@
 //!
 //! Settings of every comparison: 128x72 pixels, frame time 0, reference seed 1 with 10^6
 //! photons and 4 camera samples per pixel, reflected caustics as the scene says and the
-//! diffuse bounce off in both (`common::reference`), GPU caustics map 256^2 and the scene's
-//! tessellation, denoise off: the blur has its own tests against its CPU twin
-//! (caustics-denoise `tests/gpu.rs`), and with it on the comparison would measure how far
-//! the blur spreads sharp shadows rather than whether the estimators agree. Every number
-//! quoted below was measured on lavapipe with these settings.
+//! diffuse bounce off in both (`common::reference`), GPU caustics map 256^2 and otherwise the
+//! scene's `[render]` settings, denoise on: the image users get, at every pixel where both
+//! renderers see the same surface (the surface caustics are gathered at every such point).
+//! Every number quoted below was measured on lavapipe with these settings; where a doc says
+//! "with the splat", the number is the seed's splat path's with denoise off and the pixels
+//! the straight view did not see left out, as these cases compared it before the gather.
 //!
 //! What the GPU frame leaves out today (gpu_frame.rs's header), and how the cases deal with
 //! it:
-//! - Surface caustics on points the straight half-resolution view does not see (it is where
-//!   the splat lands them; the full-resolution view through the water gathers them by
-//!   reprojection): such pixels get the occluder's caustics or none. The surface layer is
-//!   compared only where `FrameImages::caustics_gathered` says the straight view sees the
-//!   point, and [`compare`] fails if that drops more than [`MAX_UNGATHERED`] of the pixels.
-//!   From below, the default scene's pillars and box hide parts of the walls that the water
-//!   mirrors (total internal reflection): those pixels had the box's caustics, block errors
-//!   up to 2.9.
 //! - The beams cap the compression ratio at `MAX_COMPRESSION` where the waves focus sharply,
 //!   and the reference spreads its foci over its fluence grid's cells: the volumetric
 //!   tolerances of the wavy cases leave room for that (each case's doc comment says how

@@ -145,15 +145,18 @@ fn waves_from_above_match_the_reference_and_breakages_fail() {
     }
 }
 
-/// The hulls of a camera in the water are drawn at half resolution, blurred when the scene
-/// asks for denoise (the "denoise volumetrics" scope) and upsampled ("upsample
-/// volumetrics"); both ways the layer matches the reference as `tests/frame_reference.rs`'s
-/// `waves_below` case measures it at full resolution (0.145 before step 1 culled shadowed
-/// water, 0.074 since, 0.025 since the hulls follow the rays past the waves' foci).
+/// The hulls of a camera in the water are drawn at half resolution and upsampled ("upsample
+/// volumetrics"), never blurred: each beam's in-scattering is integrated in closed form, so
+/// the layer has no noise to filter, and it is the same bits with the scene's denoise on or
+/// off. It matches the reference as `tests/frame_reference.rs`'s `waves_below` case
+/// measures it at full resolution (0.145 before step 1 culled shadowed water, 0.074 since,
+/// 0.025 since the hulls follow the rays past the waves' foci; 0.0246 while the hulls were
+/// blurred with denoise on, 0.015 unblurred).
 #[test]
-fn half_resolution_volumetrics_are_denoised_and_upsampled_from_below() {
+fn half_resolution_volumetrics_are_upsampled_unblurred_from_below() {
     let scene_name = "waves_below";
     let reference = reference(scene_name, "default", PHOTONS);
+    let mut layers = Vec::new();
     for denoise in [false, true] {
         let mut scene = load_scene(scene_name);
         scene.render.denoise = denoise;
@@ -165,10 +168,9 @@ fn half_resolution_volumetrics_are_denoised_and_upsampled_from_below() {
         let error = block_error(&gpu.volumetric, &reference.volumetric, &mask);
         let scopes: Vec<&str> = gpu.times.iter().map(|t| t.name.as_str()).collect();
         eprintln!("denoise {denoise}: volumetric {error}; scopes {scopes:?}");
-        assert_eq!(
-            scopes.contains(&"denoise volumetrics"),
-            denoise,
-            "denoise {denoise}: scopes {scopes:?}"
+        assert!(
+            !scopes.contains(&"denoise volumetrics"),
+            "denoise {denoise}: the hulls are blurred: scopes {scopes:?}"
         );
         assert!(
             scopes.contains(&"upsample volumetrics"),
@@ -178,7 +180,12 @@ fn half_resolution_volumetrics_are_denoised_and_upsampled_from_below() {
             error.mean <= BELOW_TOLERANCE,
             "denoise {denoise}: volumetric {error} (tolerance {BELOW_TOLERANCE})"
         );
+        layers.push(gpu.volumetric);
     }
+    assert!(
+        layers[0].pixels == layers[1].pixels,
+        "the volumetric layer depends on the denoise toggle"
+    );
 }
 
 /// A camera in the water looking up past the critical angle, over flat water (every beam a

@@ -34,8 +34,10 @@
 //!
 //! The table: photons in a hash of cubic cells of side `h` (chosen by the caller), a list
 //! per bucket built with atomic exchanges; a point visits the cells within `max(h, pixel
-//! kernel)` of it (27 for most) and skips photons of other cells sharing a bucket. The lists' order
-//! depends on the GPU's scheduling, so sums may differ from run to run in their last bits.
+//! kernel)` of it (27 for most) and skips photons of other cells sharing a bucket. The lists'
+//! order depends on the GPU's scheduling, so the irradiance is summed in 64-bit fixed point
+//! (2^32 units per W/m^2), whose sum does not depend on it: a frame renders to the same bits
+//! every time (the statistics are summed in floats and may differ in their last bits).
 //!
 //! Outputs ([`CausticsGatherOutputs`]), `vec4` per pixel, branch `b` (0 main, 1 mirror) of
 //! pixel `i` at `b * width * height + i`: `irradiance` (rgb W/m^2, w 1 where the branch has a

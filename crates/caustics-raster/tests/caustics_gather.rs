@@ -186,10 +186,6 @@ fn gpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points, unnormalised:
     gpu_at(records, origins, pts, unnormalised, CELL)
 }
 
-fn cpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points) -> Vec<Vec3> {
-    cpu_at(records, origins, pts, CELL)
-}
-
 /// The CPU twin's irradiance at every point of `pts` (main then mirror).
 fn cpu_at(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points, cell: f32) -> Vec<Vec3> {
     let origins: Vec<Vec3> = origins.iter().map(|o| o.truncate()).collect();

@@ -549,8 +549,22 @@ fn sky_probes_under_flat_water_see_snells_window() {
                 .iter()
                 .copied()
                 .sum();
-            let want = sum * (std::f32::consts::PI / K as f32);
-            assert!((e[p] - want).abs().max_element() <= 1e-4 * want.abs().max_element());
+            let want = sum.truncate() * (std::f32::consts::PI / K as f32);
+            let got = e[p].truncate();
+            assert!((got - want).abs().max_element() <= 1e-4 * want.abs().max_element());
+            // w: the variance of the mean's luminance, from the probes' sample variance.
+            let lum: Vec<f32> = all[p * K as usize..(p + 1) * K as usize]
+                .iter()
+                .map(|l| std::f32::consts::PI * l.truncate().dot(Vec3::new(0.2126, 0.7152, 0.0722)))
+                .collect();
+            let k = K as f32;
+            let mean = lum.iter().sum::<f32>() / k;
+            let variance = lum.iter().map(|l| (l - mean).powi(2)).sum::<f32>() / (k - 1.0) / k;
+            assert!(
+                (e[p].w - variance).abs() <= 1e-3 * variance.max(mean * mean * 1e-3),
+                "pixel {p}: the probes' variance {} on the GPU, {variance} on the host",
+                e[p].w
+            );
         }
         e.truncate((SIDE * SIDE) as usize);
         e

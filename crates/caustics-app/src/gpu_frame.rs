@@ -186,10 +186,11 @@ use caustics_gpu::{
 use caustics_raster::caustics_gather;
 use caustics_raster::{
     Accept, BeamCamera, BeamGather, BeamGatherInputs, BeamInputs, BeamPass, BeamSettings,
-    BounceBeams, CameraBasis, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass, DirectInputs,
-    CausticsGatherInputs, CausticsGatherPass, DirectPass, GBufferInputs, GBufferOutputs, GBufferPass, GBufferWater, GBufferWaterOutputs,
-    GatherBranch, LightView, PinholeCamera, SkyProbes, SplatInputs, SplatMap, SplatPass, SplatPath,
-    TexelFlux, WaterGridLayout, WaterMeshBuffers, grid_bounds,
+    BounceBeams, CameraBasis, CausticsGatherInputs, CausticsGatherPass, CausticsMapInputs,
+    CausticsMapOutputs, CausticsMapPass, DirectInputs, DirectPass, GBufferInputs, GBufferOutputs,
+    GBufferPass, GBufferWater, GBufferWaterOutputs, GatherBranch, LightView, PinholeCamera,
+    SkyProbes, SplatInputs, SplatMap, SplatPass, SplatPath, TexelFlux, WaterGridLayout,
+    WaterMeshBuffers, grid_bounds,
 };
 use caustics_trace::workloads::{
     BounceParams, CausticsMapFlags, CausticsMapParams, CausticsMapTrace, RefractedMesh,
@@ -767,17 +768,22 @@ impl GpuRenderer {
                     // the reflected and one-bounce ones when toggled, a record per channel
                     // under dispersion.
                     let ior = scene.water.ior;
-                    let channels = if ior.x != ior.y || ior.y != ior.z { 3 } else { 1 };
-                    let maps = 1 + u64::from(scene.render.reflected) + u64::from(scene.render.bounce);
+                    let channels = if ior.x != ior.y || ior.y != ior.z {
+                        3
+                    } else {
+                        1
+                    };
+                    let maps =
+                        1 + u64::from(scene.render.reflected) + u64::from(scene.render.bounce);
                     let side = u64::from(settings.caustics_map);
-                    SurfacePass::Gather(
+                    SurfacePass::Gather(Box::new(
                         CausticsGatherPass::new(&ctx, w, h, maps * channels * side * side)
                             .map_err(|e| pass_err("surface caustics")(&e))?,
-                    )
+                    ))
                 }
-                SurfaceCaustics::Splat => SurfacePass::Splat(
+                SurfaceCaustics::Splat => SurfacePass::Splat(Box::new(
                     SplatPass::new(&ctx, hw, hh).map_err(|e| pass_err("splat")(&e))?,
-                ),
+                )),
             },
             sky_probes: match sky {
                 true => Some(
@@ -1599,8 +1605,8 @@ struct LightingStage {
 
 /// How the lighting stage makes the surface caustics ([`SurfaceCaustics`]).
 enum SurfacePass {
-    Gather(CausticsGatherPass),
-    Splat(SplatPass),
+    Gather(Box<CausticsGatherPass>),
+    Splat(Box<SplatPass>),
 }
 
 /// The surface caustics the lighting stage recorded.
@@ -2451,8 +2457,16 @@ mod tests {
             breakage,
         };
         let grid = water::generate(&scene.water, 0.0);
-        let plan = FramePlan::new(scene, &camera, (32, 18), (16, 9), &grid, (Vec3::ZERO, Vec3::ONE), 64)
-            .expect("a plan");
+        let plan = FramePlan::new(
+            scene,
+            &camera,
+            (32, 18),
+            (16, 9),
+            &grid,
+            (Vec3::ZERO, Vec3::ONE),
+            64,
+        )
+        .expect("a plan");
         (
             plan.camera_in_water,
             FrameParams::new(scene, &settings, &plan, 64, hulls_below),

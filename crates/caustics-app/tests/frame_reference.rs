@@ -70,11 +70,15 @@ struct Case {
 /// the cap at 4). The breakages measure: compression ratio ignored 0.217 (and the contrast
 /// of [`CONTRAST_TOLERANCE`]), constant phase 4.4, beams twice 0.93, splat without footprint
 /// 0.99 (surface).
+///
+/// Since the world-space gather (denoise on, every same-surface pixel) this case measures
+/// surface 0.0119 (worst block 0.11), volumetric 0.0147; the measurements above are the splat
+/// path's, as the case compared it before.
 const WAVES_BELOW: Case = Case {
     scene: "waves_below",
     camera: "default",
     tolerance: Tolerance {
-        surface: 0.06,
+        surface: 0.03,
         volumetric: 0.15,
     },
 };
@@ -82,11 +86,15 @@ const WAVES_BELOW: Case = Case {
 /// Flat water, a plank between the water and the floor, from under the water between them.
 /// Measured: surface 0.029 (the shadow's edges at half resolution), volumetric 0.018;
 /// reference seed to seed 0.0009 and 0.014.
+///
+/// Since the world-space gather (denoise on, every same-surface pixel) this case measures
+/// surface 0.0247, volumetric 0.0176; the measurements above are the splat path's, as the case
+/// compared it before.
 const THIN_OCCLUDER_BELOW: Case = Case {
     scene: "thin_occluder",
     camera: "below",
     tolerance: Tolerance {
-        surface: 0.06,
+        surface: 0.05,
         volumetric: 0.05,
     },
 };
@@ -105,11 +113,15 @@ const THIN_OCCLUDER_BELOW: Case = Case {
 /// ([`ChannelSplit`] correlation of seeds 1 and 2: -0.17), so [`DISPERSION_ABOVE`] checks
 /// it, and caustics-raster's beams tests hold each channel's hull draw to that channel's mesh
 /// drawn alone. The volumetric tolerance is [`WAVES_BELOW`]'s.
+///
+/// Since the world-space gather (denoise on, every same-surface pixel) this case measures
+/// surface 0.0232, volumetric 0.0173; the measurements above are the splat path's, as the case
+/// compared it before.
 const DISPERSION_BELOW: Case = Case {
     scene: "dispersion",
     camera: "below",
     tolerance: Tolerance {
-        surface: 0.10,
+        surface: 0.06,
         volumetric: 0.15,
     },
 };
@@ -127,11 +139,15 @@ const DISPERSION_BELOW: Case = Case {
 /// are gathered by reprojection from the straight half-resolution view, which shows as a
 /// sawtooth along the caustic lines. Tolerances: volumetric about three times the measured
 /// error (five seed-to-seed noises above it), surface [`DEFAULT_ABOVE`]'s.
+///
+/// Since the world-space gather (denoise on, every same-surface pixel) this case measures
+/// surface 0.0386 (worst block 1.13, the floor's right edge), volumetric 0.0069; the
+/// measurements above are the splat path's, as the case compared it before.
 const DISPERSION_ABOVE: Case = Case {
     scene: "dispersion",
     camera: "above",
     tolerance: Tolerance {
-        surface: 0.20,
+        surface: 0.08,
         volumetric: 0.02,
     },
 };
@@ -143,6 +159,10 @@ const DISPERSION_ABOVE: Case = Case {
 /// foci); seed to seed 0.0003 and 0.0041. Tolerances as
 /// [`WAVES_BELOW`]'s, whose error sources (half-resolution splat at caustic lines, beams
 /// through foci) it shares.
+///
+/// Since the world-space gather (denoise on, every same-surface pixel) this case measures
+/// surface 0.0073, volumetric 0.0078; the measurements above are the splat path's, as the case
+/// compared it before.
 const SPOT_BELOW: Case = Case {
     scene: "spot",
     camera: "below",
@@ -163,11 +183,15 @@ const SPOT_BELOW: Case = Case {
 /// eye rays ended at the surface the straight view sees (the pillars' silhouettes). The
 /// tolerance leaves 0.04, twice the seed-to-seed noise, above the measurement; the negative
 /// controls run on [`WAVES_BELOW`].
+///
+/// Since the world-space gather (denoise on, every same-surface pixel) this case measures
+/// surface 0.0643 (worst block 0.65), volumetric 0.0203; the measurements above are the splat
+/// path's, as the case compared it before.
 const DEFAULT_BELOW: Case = Case {
     scene: "default",
     camera: "below",
     tolerance: Tolerance {
-        surface: 0.25,
+        surface: 0.13,
         volumetric: 0.06,
     },
 };
@@ -182,11 +206,15 @@ const DEFAULT_BELOW: Case = Case {
 /// past its foci as the hulls do (`beam_radiance`; 0.044 while it clipped the pieces cut at
 /// the foci by planes, which overlapped; 0.66 while the eye rays were straight: the bound
 /// fails that by far); the tolerance is [`WAVES_BELOW`]'s.
+///
+/// Since the world-space gather (denoise on, every same-surface pixel) this case measures
+/// surface 0.0472 (worst block 0.51), volumetric 0.0292; the measurements above are the splat
+/// path's, as the case compared it before.
 const DEFAULT_ABOVE: Case = Case {
     scene: "default",
     camera: "above",
     tolerance: Tolerance {
-        surface: 0.20,
+        surface: 0.10,
         volumetric: 0.15,
     },
 };

@@ -176,7 +176,10 @@ struct Measured {
 
 fn measure(view: &View, gpu: &FrameImages, reference: &Layers, what: &str) -> Measured {
     let mask = same_surface_mask(gpu, reference);
-    let name = format!("sharp-{}-{}x{}-{what}", view.camera, view.width, view.height);
+    let name = format!(
+        "sharp-{}-{}x{}-{what}",
+        view.camera, view.width, view.height
+    );
     dump(
         &format!("{name}-surface"),
         &gpu.surface_caustics,
@@ -189,7 +192,12 @@ fn measure(view: &View, gpu: &FrameImages, reference: &Layers, what: &str) -> Me
         &reference.volumetric,
         &mask,
     );
-    dump(&format!("{name}-beauty"), &gpu.beauty, &reference.beauty, &mask);
+    dump(
+        &format!("{name}-beauty"),
+        &gpu.beauty,
+        &reference.beauty,
+        &mask,
+    );
     let surface = block_error(&gpu.surface_caustics, &reference.surface_caustics, &mask);
     let volumetric = block_error(&gpu.volumetric, &reference.volumetric, &mask);
     let sharpness = sharpness(&gpu.surface_caustics, &reference.surface_caustics, &mask);

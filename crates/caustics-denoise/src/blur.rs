@@ -223,11 +223,11 @@ fn atrous_pass(
         return;
     }
     let inv_pos2 = 1.0 / (params.sigma_position * params.sigma_position);
-    let (var_src, mut var_dst) = match var {
+    let (var_src, var_dst) = match var {
         Some((s, d)) => (Some(s), Some(d)),
         None => (None, None),
     };
-    let var_rows: Vec<Option<&mut [f32]>> = match var_dst.as_deref_mut() {
+    let var_rows: Vec<Option<&mut [f32]>> = match var_dst {
         Some(d) => d.chunks_mut(w as usize).map(Some).collect(),
         None => (0..h).map(|_| None).collect(),
     };
@@ -512,7 +512,10 @@ pub(crate) mod tests {
             .zip(&lines.pixels)
             .map(|(k, l)| ((*k - *l).abs() / *l).max_element())
             .fold(0.0f32, f32::max);
-        assert!(moved < 1e-5, "a converged image moved by {moved} (relative)");
+        assert!(
+            moved < 1e-5,
+            "a converged image moved by {moved} (relative)"
+        );
         assert!(var.iter().all(|&v| v == 0.0));
         let blurred = cross_bilateral_blur(&lines, &guide, &params, 4).unwrap();
         assert!(

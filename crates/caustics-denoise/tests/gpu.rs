@@ -319,7 +319,11 @@ fn variance_guided_blur_matches_cpu_reference() {
                 let got = ImageRgb {
                     width: w,
                     height: h,
-                    pixels: out.iter().take((w * h) as usize).map(|t| t.truncate()).collect(),
+                    pixels: out
+                        .iter()
+                        .take((w * h) as usize)
+                        .map(|t| t.truncate())
+                        .collect(),
                 };
                 let (want, want_var) =
                     variance_guided_blur(&img, &variance, &guide, &params, iterations).unwrap();
@@ -327,7 +331,11 @@ fn variance_guided_blur_matches_cpu_reference() {
                 worst = worst.max(assert_close(&what, &got, &want));
                 for (i, (t, v)) in out.iter().zip(&want_var).enumerate() {
                     let err = (t.w - v).abs() / v.abs().max(1e-6);
-                    assert!(err <= 1e-3, "{what}: variance of pixel {i}: GPU {}, CPU {v}", t.w);
+                    assert!(
+                        err <= 1e-3,
+                        "{what}: variance of pixel {i}: GPU {}, CPU {v}",
+                        t.w
+                    );
                 }
             }
         }

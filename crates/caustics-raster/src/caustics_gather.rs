@@ -61,10 +61,8 @@ use glam::{Vec3, Vec4};
 use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier};
 use crate::splat::{MAX_MAPS, MapParams, SplatMap, map_params};
 
-const INSERT_SPV: &[u8] =
-    include_bytes!("../../../shaders/spirv/caustics_gather/insert.comp.spv");
-const GATHER_SPV: &[u8] =
-    include_bytes!("../../../shaders/spirv/caustics_gather/gather.comp.spv");
+const INSERT_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/insert.comp.spv");
+const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/gather.comp.spv");
 
 const NAME: &str = "gather surface caustics";
 
@@ -259,10 +257,7 @@ impl CausticsGatherPass {
                 size_of::<InsertPush>(),
             )?,
             gather: pipeline(ctx, "caustics gather", GATHER_SPV, size_of::<GatherPush>())?,
-            params: buffer(
-                (MAX_MAPS * size_of::<MapParams>()) as u64,
-                "map parameters",
-            )?,
+            params: buffer((MAX_MAPS * size_of::<MapParams>()) as u64, "map parameters")?,
             photons: buffer(capacity * 32, "photons")?,
             heads: buffer(buckets * 4, "buckets")?,
             next: buffer(capacity * 4, "lists")?,
@@ -379,7 +374,11 @@ impl CausticsGatherPass {
                 cell: inputs.cell,
                 pixel_radius: PIXEL_RADIUS,
                 min_cos: MIN_COS,
-                flags: if inputs.unnormalised { FLAG_UNNORMALISED } else { 0 },
+                flags: if inputs.unnormalised {
+                    FLAG_UNNORMALISED
+                } else {
+                    0
+                },
                 max_kernel: MAX_KERNEL_CELLS * inputs.cell,
                 pad: [0; 2],
             };
@@ -399,9 +398,7 @@ impl CausticsGatherPass {
                     .dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
                 let after_fill = vk::MemoryBarrier::default()
                     .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
-                    .dst_access_mask(
-                        vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE,
-                    );
+                    .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
                 // SAFETY: as above; the filled ranges lie inside the outputs (2n bytes each).
                 unsafe {
                     let d = ctx.device();
@@ -449,8 +446,9 @@ impl CausticsGatherPass {
                 inputs.cell
             ));
         }
-        if !(inputs.pixel_angle.is_finite() && inputs.pixel_angle > 0.0)
-            || !inputs.camera.is_finite()
+        if !(inputs.pixel_angle.is_finite()
+            && inputs.pixel_angle > 0.0
+            && inputs.camera.is_finite())
         {
             return bad(format!(
                 "the camera (at {}, pixel angle {}) must be finite with a positive angle",
@@ -566,11 +564,15 @@ pub fn photons(map: &HostMap<'_>, sigma_t: Vec3, r_max: f32) -> Vec<Photon> {
     let n = map.texels as usize;
     let hit = |j: usize, instance: u32| {
         let r = &map.records[j];
-        (r.status == Status::Hit as u32 && r.instance == instance)
-            .then(|| Vec3::from(r.position))
+        (r.status == Status::Hit as u32 && r.instance == instance).then(|| Vec3::from(r.position))
     };
     let mut out = Vec::new();
-    for (i, h) in map.records.iter().enumerate().take(n * map.channels as usize) {
+    for (i, h) in map
+        .records
+        .iter()
+        .enumerate()
+        .take(n * map.channels as usize)
+    {
         if h.status != Status::Hit as u32 {
             continue;
         }
@@ -581,9 +583,7 @@ pub fn photons(map: &HostMap<'_>, sigma_t: Vec3, r_max: f32) -> Vec<Photon> {
             HostPath::Reflected => (Vec3::ZERO, None),
             HostPath::Bounce { parents, albedo } => (sigma_t, Some((&parents[i], *albedo))),
         };
-        let mut flux = map.texel_flux.at(t as u32)
-            * h.fresnel
-            * (-sigma * h.distance).exp();
+        let mut flux = map.texel_flux.at(t as u32) * h.fresnel * (-sigma * h.distance).exp();
         let origin = match bounce {
             Some((parent, albedo)) => {
                 let a = albedo
@@ -599,7 +599,8 @@ pub fn photons(map: &HostMap<'_>, sigma_t: Vec3, r_max: f32) -> Vec<Photon> {
             let c = i / n;
             flux = Vec3::from_array(std::array::from_fn(|k| if k == c { flux[k] } else { 0.0 }));
         }
-        if !(flux.max_element() > 0.0) {
+        let peak = flux.max_element();
+        if peak.is_nan() || peak <= 0.0 {
             continue;
         }
         let (x, y) = (t as u32 % side, t as u32 / side);

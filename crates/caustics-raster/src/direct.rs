@@ -270,8 +270,15 @@ impl DirectPass {
             mirror_caustics: inputs.mirror_caustics.map_or(0, |b| b.device_address()),
             light: self.light.device_address(),
             count,
-            flags: if inputs.sky_irradiance.is_some() { FLAG_SKY } else { 0 }
-                | if inputs.mirror_caustics.is_some() { FLAG_MIRROR_CAUSTICS } else { 0 },
+            flags: if inputs.sky_irradiance.is_some() {
+                FLAG_SKY
+            } else {
+                0
+            } | if inputs.mirror_caustics.is_some() {
+                FLAG_MIRROR_CAUSTICS
+            } else {
+                0
+            },
         };
         let ctx = &*self.ctx;
         ctx.begin_label(cmd, NAME);

@@ -16,9 +16,7 @@ use caustics_core::shader_types::{CausticsMapHit, NO_HIT, Status};
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{Buffer, Context, MemoryLocation, vk};
 use caustics_raster::caustics_gather::{self, HostMap, HostPath, Photon};
-use caustics_raster::{
-    CausticsGatherInputs, CausticsGatherPass, SplatMap, SplatPath, TexelFlux,
-};
+use caustics_raster::{CausticsGatherInputs, CausticsGatherPass, SplatMap, SplatPath, TexelFlux};
 use glam::{Vec3, Vec4};
 
 /// Texels per side of the synthetic map.
@@ -85,7 +83,7 @@ fn map(land: impl Fn(u32, u32) -> Option<(Vec3, Vec3, u32)>) -> (Vec<CausticsMap
 /// The floor lit through a wavy lattice (footprints vary, a fold of dense light at
 /// x ~ 0.5 m), the wall at x = 1.2 m taking the texels past it, a few misses.
 fn wavy(x: u32, y: u32) -> Option<(Vec3, Vec3, u32)> {
-    if (x * 7 + y * 3) % 97 == 0 {
+    if (x * 7 + y * 3).is_multiple_of(97) {
         return None;
     }
     let u = x as f32 * SPACING;
@@ -116,7 +114,11 @@ fn points(floor_at: impl Fn(u32, u32) -> Vec3) -> Points {
             points[i] = floor_at(x, y).extend(1.0);
             main_normals[i] = Vec4::new(0.0, 1.0, 0.0, 0.0);
             if (x + y) % 2 == 0 {
-                let p = Vec3::new(1.2, 0.01 + 0.08 * x as f32 / W as f32, 0.05 + y as f32 * 0.07);
+                let p = Vec3::new(
+                    1.2,
+                    0.01 + 0.08 * x as f32 / W as f32,
+                    0.05 + y as f32 * 0.07,
+                );
                 points[n + i] = p.extend(1.0);
                 mirror_normals[i] = Vec4::new(-1.0, 0.0, 0.0, 0.0);
             }
@@ -150,7 +152,11 @@ fn gpu_at(
         let points = upload(&ctx, &pts.points, "gather test points");
         let main_normals = upload(&ctx, &pts.main_normals, "gather test main normals");
         let mirror_normals = upload(&ctx, &pts.mirror_normals, "gather test mirror normals");
-        let water_hit = upload(&ctx, &vec![Vec4::ZERO; 2 * (W * H) as usize], "gather test water");
+        let water_hit = upload(
+            &ctx,
+            &vec![Vec4::ZERO; 2 * (W * H) as usize],
+            "gather test water",
+        );
         let mut pass = CausticsGatherPass::new(&ctx, W, H, u64::from(SIDE * SIDE)).unwrap();
         let maps = [SplatMap {
             records: &records_buf,
@@ -182,7 +188,12 @@ fn gpu_at(
     out
 }
 
-fn gpu(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points, unnormalised: bool) -> Vec<Vec4> {
+fn gpu(
+    records: &[CausticsMapHit],
+    origins: &[Vec4],
+    pts: &Points,
+    unnormalised: bool,
+) -> Vec<Vec4> {
     gpu_at(records, origins, pts, unnormalised, CELL)
 }
 
@@ -212,7 +223,15 @@ fn cpu_at(records: &[CausticsMapHit], origins: &[Vec4], pts: &Points, cell: f32)
             }
             .truncate();
             let path = p.truncate().distance(CAMERA);
-            caustics_gather::gather_reference(&photons, p.truncate(), normal, path, PIXEL_ANGLE, cell).0
+            caustics_gather::gather_reference(
+                &photons,
+                p.truncate(),
+                normal,
+                path,
+                PIXEL_ANGLE,
+                cell,
+            )
+            .0
         })
         .collect()
 }
@@ -238,16 +257,26 @@ fn matches_its_cpu_twin(cell: f32) {
     let mut lit = [0usize; 2];
     for (o, (g, c)) in gpu.iter().zip(&cpu).enumerate() {
         let has_point = pts.points[o].w > 0.5;
-        assert_eq!(g.w, if has_point { 1.0 } else { 0.0 }, "point {o}: the w flag");
+        assert_eq!(
+            g.w,
+            if has_point { 1.0 } else { 0.0 },
+            "point {o}: the w flag"
+        );
         worst = worst.max((g.truncate() - *c).abs().max_element() / peak);
         if c.max_element() > 0.0 {
             lit[o / n] += 1;
         }
     }
     eprintln!("cell {cell}: worst difference {worst:.2e} of the peak {peak}; lit points {lit:?}");
-    assert!(worst < 1e-3, "GPU and CPU gathers differ by {worst} of the peak");
+    assert!(
+        worst < 1e-3,
+        "GPU and CPU gathers differ by {worst} of the peak"
+    );
     // Both branches see light: the floor through the lattice, the wall from its texels.
-    assert!(lit[0] > n / 2 && lit[1] > n / 4, "lit points per branch: {lit:?}");
+    assert!(
+        lit[0] > n / 2 && lit[1] > n / 4,
+        "lit points per branch: {lit:?}"
+    );
 }
 
 /// A flat lattice of photons `SPACING` apart gives `Phi * 0.9 * exp(-sigma_t) / SPACING^2`.
@@ -276,13 +305,20 @@ fn a_uniform_lattice_gives_its_irradiance_and_a_broken_kernel_does_not() {
     let check = |irradiance: &[Vec4]| -> f32 {
         (0..(W * H) as usize)
             .filter(|&i| pts.points[i].w > 0.5)
-            .map(|i| ((irradiance[i].truncate() / expected) - Vec3::ONE).abs().max_element())
+            .map(|i| {
+                ((irradiance[i].truncate() / expected) - Vec3::ONE)
+                    .abs()
+                    .max_element()
+            })
             .fold(0.0f32, f32::max)
     };
     let good = check(&gpu(&records, &origins, &pts, false));
     eprintln!("uniform lattice: largest relative error {good:.4}");
     // The biweight kernel of 1.5 spacings sums to within 3 % of its mean over a lattice.
-    assert!(good < 0.04, "a uniform lattice's irradiance is off by {good}");
+    assert!(
+        good < 0.04,
+        "a uniform lattice's irradiance is off by {good}"
+    );
     let broken = check(&gpu(&records, &origins, &pts, true));
     assert!(
         broken > 0.5,
@@ -357,7 +393,14 @@ fn the_walls_light_stays_on_the_wall() {
             continue;
         }
         let path = p.truncate().distance(CAMERA);
-        let (own, _) = caustics_gather::gather_reference(&floor, p.truncate(), Vec3::Y, path, PIXEL_ANGLE, CELL);
+        let (own, _) = caustics_gather::gather_reference(
+            &floor,
+            p.truncate(),
+            Vec3::Y,
+            path,
+            PIXEL_ANGLE,
+            CELL,
+        );
         assert!(
             (g.truncate() - own).abs().max_element() <= 1e-3 * own.max_element().max(1e-3),
             "floor point {i}: GPU {g}, the floor's photons alone {own}"
@@ -368,5 +411,8 @@ fn the_walls_light_stays_on_the_wall() {
             .filter(|w| w.position.distance(p.truncate()) < w.radius.max(0.02))
             .count();
     }
-    assert!(near > 0, "no wall photon is near enough to the floor points to test anything");
+    assert!(
+        near > 0,
+        "no wall photon is near enough to the floor points to test anything"
+    );
 }

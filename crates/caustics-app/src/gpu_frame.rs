@@ -1724,7 +1724,6 @@ impl LightingStage {
                             camera: plan.basis.origin,
                             pixel_angle: plan.pixel_angle,
                             cell: plan.caustics_cell,
-                            mirror: true,
                             unnormalised: p.no_footprint,
                         },
                     )

@@ -115,6 +115,12 @@ pub fn cross_bilateral_blur(
     params: &BlurParams,
     iterations: u32,
 ) -> Result<ImageRgb, DenoiseError> {
+    check_inputs(input, guide, params)?;
+    Ok(iterate(input, None, guide, params, iterations).0)
+}
+
+/// The checks both blurs make of their image, guide and parameters.
+fn check_inputs(input: &ImageRgb, guide: &Guide, params: &BlurParams) -> Result<(), DenoiseError> {
     guide.validate()?;
     check_size(
         "blur input",
@@ -123,8 +129,7 @@ pub fn cross_bilateral_blur(
         guide.width(),
         guide.height(),
     )?;
-    params.validate()?;
-    Ok(iterate(input, None, guide, params, iterations).0)
+    params.validate()
 }
 
 /// Runs `iterations` variance-guided à-trous iterations over `input`, whose pixel `i` has
@@ -137,15 +142,7 @@ pub fn variance_guided_blur(
     params: &BlurParams,
     iterations: u32,
 ) -> Result<(ImageRgb, Vec<f32>), DenoiseError> {
-    guide.validate()?;
-    check_size(
-        "blur input",
-        input,
-        "the guide",
-        guide.width(),
-        guide.height(),
-    )?;
-    params.validate()?;
+    check_inputs(input, guide, params)?;
     if variance.len() != input.pixels.len() {
         return Err(DenoiseError::BadPixelCount {
             what: "the blur's variance",

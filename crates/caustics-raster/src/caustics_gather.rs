@@ -58,7 +58,7 @@ use caustics_core::shader_types::{CausticsMapHit, Status};
 use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
 use glam::{Vec3, Vec4};
 
-use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier};
+use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier, transfer_for_compute};
 use crate::splat::{MAX_MAPS, MapParams, SplatMap, map_params};
 
 const INSERT_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/insert.comp.spv");
@@ -125,8 +125,6 @@ pub struct CausticsGatherInputs<'a> {
     /// The hash cell's side in metres: the widest photon footprint kernel, and a quarter of
     /// the widest pixel kernel ([`cell_size`] gives one).
     pub cell: f32,
-    /// Gather the mirror branch too.
-    pub mirror: bool,
     /// A deliberate fault for negative controls: the kernel's `2 / (pi r^2)` left out, so
     /// the output is flux-weighted, not irradiance. `false` for real use.
     #[doc(hidden)]
@@ -296,40 +294,22 @@ impl CausticsGatherPass {
             .collect();
         ctx.begin_label(cmd, NAME);
         let result = (|| -> Result<()> {
-            let to_fill = vk::MemoryBarrier::default()
-                .src_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE)
-                .dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
-            let after_fill = vk::MemoryBarrier::default()
-                .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
-                .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
-            // SAFETY: `cmd` is recording on this device, outside a render pass; the buckets
-            // and the parameters have TRANSFER_DST usage, sizes multiples of 4, and the
-            // parameters (at most MAX_MAPS records, checked) fit theirs.
-            unsafe {
-                let d = ctx.device();
-                d.cmd_pipeline_barrier(
-                    cmd,
-                    compute,
-                    vk::PipelineStageFlags::TRANSFER,
-                    vk::DependencyFlags::empty(),
-                    &[to_fill],
-                    &[],
-                    &[],
-                );
-                d.cmd_fill_buffer(cmd, self.heads.raw(), 0, vk::WHOLE_SIZE, NONE);
-                if !params.is_empty() {
-                    d.cmd_update_buffer(cmd, self.params.raw(), 0, bytemuck::cast_slice(&params));
+            transfer_for_compute(ctx, cmd, |d| {
+                // SAFETY: `cmd` is recording on this device, outside a render pass; the
+                // buckets and the parameters have TRANSFER_DST usage, sizes multiples of 4,
+                // and the parameters (at most MAX_MAPS records, checked) fit theirs.
+                unsafe {
+                    d.cmd_fill_buffer(cmd, self.heads.raw(), 0, vk::WHOLE_SIZE, NONE);
+                    if !params.is_empty() {
+                        d.cmd_update_buffer(
+                            cmd,
+                            self.params.raw(),
+                            0,
+                            bytemuck::cast_slice(&params),
+                        );
+                    }
                 }
-                d.cmd_pipeline_barrier(
-                    cmd,
-                    vk::PipelineStageFlags::TRANSFER,
-                    compute,
-                    vk::DependencyFlags::empty(),
-                    &[after_fill],
-                    &[],
-                    &[],
-                );
-            }
+            });
             shader_barrier(ctx, cmd, compute);
             let mut base = 0u32;
             for (k, (map, side)) in inputs.maps.iter().zip(&sides).enumerate() {
@@ -382,48 +362,12 @@ impl CausticsGatherPass {
                 max_kernel: MAX_KERNEL_CELLS * inputs.cell,
                 pad: [0; 2],
             };
-            let branches = if inputs.mirror { 2 } else { 1 };
+            // Both branches; pixels without a mirror point write zeros there.
             self.gather.dispatch(
                 cmd,
                 &push,
-                [self.width.div_ceil(8), self.height.div_ceil(8), branches],
+                [self.width.div_ceil(8), self.height.div_ceil(8), 2],
             )?;
-            if !inputs.mirror {
-                // The mirror half is not gathered: clear it, so that no earlier frame's
-                // values stand there.
-                let n = u64::from(self.width) * u64::from(self.height) * 16;
-                shader_barrier(ctx, cmd, compute);
-                let to_fill = vk::MemoryBarrier::default()
-                    .src_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE)
-                    .dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
-                let after_fill = vk::MemoryBarrier::default()
-                    .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
-                    .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
-                // SAFETY: as above; the filled ranges lie inside the outputs (2n bytes each).
-                unsafe {
-                    let d = ctx.device();
-                    d.cmd_pipeline_barrier(
-                        cmd,
-                        compute,
-                        vk::PipelineStageFlags::TRANSFER,
-                        vk::DependencyFlags::empty(),
-                        &[to_fill],
-                        &[],
-                        &[],
-                    );
-                    d.cmd_fill_buffer(cmd, self.irradiance.raw(), n, n, 0);
-                    d.cmd_fill_buffer(cmd, self.stats.raw(), n, n, 0);
-                    d.cmd_pipeline_barrier(
-                        cmd,
-                        vk::PipelineStageFlags::TRANSFER,
-                        compute,
-                        vk::DependencyFlags::empty(),
-                        &[after_fill],
-                        &[],
-                        &[],
-                    );
-                }
-            }
             Ok(())
         })();
         ctx.end_label(cmd);

@@ -866,6 +866,51 @@ pub(crate) fn shader_barrier(
     };
 }
 
+/// Records `transfer` (fills and updates of buffers a compute pass reads and writes) between
+/// a barrier from earlier compute reads and writes to transfer writes and one from transfer
+/// writes to compute reads and writes.
+pub(crate) fn transfer_for_compute(
+    ctx: &Context,
+    cmd: vk::CommandBuffer,
+    transfer: impl FnOnce(&ash::Device),
+) {
+    let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
+    let shader = vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE;
+    let before = vk::MemoryBarrier::default()
+        .src_access_mask(shader)
+        .dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
+    let after = vk::MemoryBarrier::default()
+        .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+        .dst_access_mask(shader);
+    let d = ctx.device();
+    // SAFETY: `cmd` is recording on this device, outside a render pass; what `transfer`
+    // records is the caller's to justify.
+    unsafe {
+        d.cmd_pipeline_barrier(
+            cmd,
+            compute,
+            vk::PipelineStageFlags::TRANSFER,
+            vk::DependencyFlags::empty(),
+            &[before],
+            &[],
+            &[],
+        );
+    }
+    transfer(d);
+    // SAFETY: as above.
+    unsafe {
+        d.cmd_pipeline_barrier(
+            cmd,
+            vk::PipelineStageFlags::TRANSFER,
+            compute,
+            vk::DependencyFlags::empty(),
+            &[after],
+            &[],
+            &[],
+        );
+    }
+}
+
 pub(crate) fn pipeline(
     ctx: &Context,
     name: &str,

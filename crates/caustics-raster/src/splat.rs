@@ -70,7 +70,9 @@ use caustics_core::shader_types::CausticsMapHit;
 use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
 use glam::{Vec3, Vec4};
 
-use crate::gbuffer::{CameraBasis, GBufferOutputs, dispatch_grid, pipeline, shader_barrier};
+use crate::gbuffer::{
+    CameraBasis, GBufferOutputs, dispatch_grid, pipeline, shader_barrier, transfer_for_compute,
+};
 use crate::light_view::{LightView, Projection};
 
 const SPLAT_SPV: &[u8] = include_bytes!("../../../shaders/spirv/splat/splat.comp.spv");
@@ -482,40 +484,22 @@ impl SplatPass {
         let result = (|| -> Result<()> {
             // Earlier reads and writes of the accumulator and the parameters finish before
             // they are written again.
-            let to_fill = vk::MemoryBarrier::default()
-                .src_access_mask(vk::AccessFlags::SHADER_WRITE)
-                .dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
-            let after_fill = vk::MemoryBarrier::default()
-                .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
-                .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
-            // SAFETY: `cmd` is recording on this device, outside a render pass; both buffers
-            // have TRANSFER_DST usage, their sizes are multiples of 4, and the parameters
-            // (at most MAX_MAPS * 80 bytes, checked) fit theirs.
-            unsafe {
-                let d = ctx.device();
-                d.cmd_pipeline_barrier(
-                    cmd,
-                    compute,
-                    vk::PipelineStageFlags::TRANSFER,
-                    vk::DependencyFlags::empty(),
-                    &[to_fill],
-                    &[],
-                    &[],
-                );
-                d.cmd_fill_buffer(cmd, accumulator.raw(), 0, vk::WHOLE_SIZE, 0);
-                if !params.is_empty() {
-                    d.cmd_update_buffer(cmd, self.params.raw(), 0, bytemuck::cast_slice(&params));
+            transfer_for_compute(ctx, cmd, |d| {
+                // SAFETY: `cmd` is recording on this device, outside a render pass; both
+                // buffers have TRANSFER_DST usage, their sizes are multiples of 4, and the
+                // parameters (at most MAX_MAPS * 80 bytes, checked) fit theirs.
+                unsafe {
+                    d.cmd_fill_buffer(cmd, accumulator.raw(), 0, vk::WHOLE_SIZE, 0);
+                    if !params.is_empty() {
+                        d.cmd_update_buffer(
+                            cmd,
+                            self.params.raw(),
+                            0,
+                            bytemuck::cast_slice(&params),
+                        );
+                    }
                 }
-                d.cmd_pipeline_barrier(
-                    cmd,
-                    vk::PipelineStageFlags::TRANSFER,
-                    compute,
-                    vk::DependencyFlags::empty(),
-                    &[after_fill],
-                    &[],
-                    &[],
-                );
-            }
+            });
             shader_barrier(ctx, cmd, compute);
             for (k, map) in inputs.maps.iter().enumerate() {
                 let records = map.texels * map.channels;

@@ -176,7 +176,6 @@ fn gpu_at(
             camera: CAMERA,
             pixel_angle: PIXEL_ANGLE,
             cell,
-            mirror: true,
             unnormalised,
         };
         ctx.submit_and_wait("gather test", |cmd| pass.record(cmd, &inputs).map(|_| ()))

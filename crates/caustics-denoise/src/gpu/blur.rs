@@ -132,38 +132,7 @@ impl BlurPass {
         cmd: vk::CommandBuffer,
         inputs: &BlurInputs<'_>,
     ) -> Result<BlurOutputs<'_>> {
-        self.check(inputs)?;
-        let rec = self.rec.clone();
-        let name = self.name.clone();
-        Scope::Label(&rec).run(cmd, &name, || self.record_checked(cmd, inputs, false))?;
-        Ok(self.outputs())
-    }
-
-    /// As [`BlurPass::record`], variance-guided: the input image's `w` is each pixel's
-    /// luminance variance (module docs).
-    pub fn record_guided(
-        &mut self,
-        cmd: vk::CommandBuffer,
-        inputs: &BlurInputs<'_>,
-    ) -> Result<BlurOutputs<'_>> {
-        self.check(inputs)?;
-        let rec = self.rec.clone();
-        let name = self.name.clone();
-        Scope::Label(&rec).run(cmd, &name, || self.record_checked(cmd, inputs, true))?;
-        Ok(self.outputs())
-    }
-
-    /// As [`BlurPass::record_guided`], inside a scope of `timer` of the pass's name.
-    pub fn record_guided_timed(
-        &mut self,
-        cmd: vk::CommandBuffer,
-        inputs: &BlurInputs<'_>,
-        timer: &mut GpuTimer,
-    ) -> Result<BlurOutputs<'_>> {
-        self.check(inputs)?;
-        let name = self.name.clone();
-        Scope::Timer(timer).run(cmd, &name, || self.record_checked(cmd, inputs, true))?;
-        Ok(self.outputs())
+        self.record_scoped(cmd, inputs, None, false)
     }
 
     /// As [`BlurPass::record`], inside a scope of `timer` of the pass's name (which also
@@ -174,9 +143,45 @@ impl BlurPass {
         inputs: &BlurInputs<'_>,
         timer: &mut GpuTimer,
     ) -> Result<BlurOutputs<'_>> {
+        self.record_scoped(cmd, inputs, Some(timer), false)
+    }
+
+    /// As [`BlurPass::record`], variance-guided: the input image's `w` is each pixel's
+    /// luminance variance (module docs).
+    pub fn record_guided(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BlurInputs<'_>,
+    ) -> Result<BlurOutputs<'_>> {
+        self.record_scoped(cmd, inputs, None, true)
+    }
+
+    /// As [`BlurPass::record_guided`], inside a scope of `timer` of the pass's name.
+    pub fn record_guided_timed(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BlurInputs<'_>,
+        timer: &mut GpuTimer,
+    ) -> Result<BlurOutputs<'_>> {
+        self.record_scoped(cmd, inputs, Some(timer), true)
+    }
+
+    /// The four records: checked, then recorded in a scope of `timer` or under a label.
+    fn record_scoped(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BlurInputs<'_>,
+        timer: Option<&mut GpuTimer>,
+        guided: bool,
+    ) -> Result<BlurOutputs<'_>> {
         self.check(inputs)?;
+        let rec = self.rec.clone();
         let name = self.name.clone();
-        Scope::Timer(timer).run(cmd, &name, || self.record_checked(cmd, inputs, false))?;
+        let scope = match timer {
+            Some(timer) => Scope::Timer(timer),
+            None => Scope::Label(&rec),
+        };
+        scope.run(cmd, &name, || self.record_checked(cmd, inputs, guided))?;
         Ok(self.outputs())
     }
 

@@ -560,7 +560,8 @@ struct FramePlan {
     water_top: Vec3,
     /// The angle of one full-resolution pixel.
     pixel_angle: f32,
-    /// The surface-caustics gather's hash cell: the widest pixel kernel the camera needs.
+    /// The surface-caustics gather's hash cell: the pixel kernel at the scene's middle, or
+    /// the caustics map's texel on the water, whichever is wider.
     caustics_cell: f32,
 }
 

@@ -799,12 +799,17 @@ impl GpuRenderer {
         let image = ImageStage {
             volumetric_upsample: UpsamplePass::new(&ctx, "upsample volumetrics", w, h)
                 .map_err(|e| pass_err("upsample")(&e))?,
-            blur: BlurPass::new(&ctx, "denoise surface caustics", hw, hh)
-                .map_err(|e| pass_err("blur")(&e))?,
-            upsample: UpsamplePass::new(&ctx, "upsample", w, h)
-                .map_err(|e| pass_err("upsample")(&e))?,
+            surface: match settings.surface_caustics {
+                SurfaceCaustics::Splat => Some(HalfLayer {
+                    blur: BlurPass::new(&ctx, "denoise surface caustics", hw, hh)
+                        .map_err(|e| pass_err("blur")(&e))?,
+                    upsample: UpsamplePass::new(&ctx, "upsample", w, h)
+                        .map_err(|e| pass_err("upsample")(&e))?,
+                }),
+                SurfaceCaustics::Gather => None,
+            },
             sky: match sky {
-                true => Some(SkyDenoise {
+                true => Some(HalfLayer {
                     blur: BlurPass::new(&ctx, "denoise sky light", hw, hh)
                         .map_err(|e| pass_err("sky light")(&e))?,
                     upsample: UpsamplePass::new(&ctx, "upsample sky light", w, h)
@@ -1141,7 +1146,7 @@ impl GpuRenderer {
             }
         }
         let direct = read(self.image.direct.outputs().direct_layer)?;
-        let irr = read(self.surface_irradiance())?;
+        let irr = read(self.surface_irradiance()?)?;
         // The surface caustics seen in the water's mirror image, when gathered there: the
         // mirror throughput x albedo / pi times the mirror point's irradiance.
         let mirror_caustics: Vec<Vec3> = match self.lighting.surface {
@@ -1277,11 +1282,10 @@ impl GpuRenderer {
             },
             Intermediate::Beams => image(w, h, rgb(read(&self.image.volumetric)?)),
             Intermediate::Denoised => {
-                let b = if self.settings.denoise {
-                    self.splat_result()?;
-                    self.image.blur.outputs().image
-                } else {
-                    self.splat_result()?
+                let splat = self.splat_result()?;
+                let b = match (&self.image.surface, self.settings.denoise) {
+                    (Some(layer), true) => layer.blur.outputs().image,
+                    _ => splat,
                 };
                 image(hw, hh, rgb(read(b)?))
             }
@@ -1305,10 +1309,13 @@ impl GpuRenderer {
 
     /// The full-resolution surface-caustics irradiance the combine took: the gather's (the
     /// main branch first, then the mirror branch) or the splat's reprojection.
-    fn surface_irradiance(&self) -> &Buffer {
-        match &self.lighting.surface {
-            SurfacePass::Gather(pass) => pass.outputs().irradiance,
-            SurfacePass::Splat(_) => self.image.upsample.outputs().image,
+    fn surface_irradiance(&self) -> Result<&Buffer> {
+        match (&self.lighting.surface, &self.image.surface) {
+            (SurfacePass::Gather(pass), _) => Ok(pass.outputs().irradiance),
+            (SurfacePass::Splat(_), Some(layer)) => Ok(layer.upsample.outputs().image),
+            (SurfacePass::Splat(_), None) => Err(GpuFrameError::Pass(
+                "the splat's surface caustics have no upsample pass".to_string(),
+            )),
         }
     }
 }
@@ -1851,10 +1858,10 @@ impl LightingStage {
 /// combine.
 struct ImageStage {
     volumetric_upsample: UpsamplePass,
-    blur: BlurPass,
-    upsample: UpsamplePass,
+    /// The splatted surface caustics' denoise and upsample (`SurfaceCaustics::Splat` only).
+    surface: Option<HalfLayer>,
     /// The sky light's denoise and upsample, when the sky lights the scene.
-    sky: Option<SkyDenoise>,
+    sky: Option<HalfLayer>,
     /// The full-resolution volumetrics (gathered, or the hulls upsampled) in the denoise
     /// passes' buffer layout.
     volumetric: Buffer,
@@ -1862,7 +1869,8 @@ struct ImageStage {
     combine: CombinePass,
 }
 
-struct SkyDenoise {
+/// The denoise and upsample of a layer made at half resolution in the straight view.
+struct HalfLayer {
     blur: BlurPass,
     upsample: UpsamplePass,
 }
@@ -1879,8 +1887,7 @@ impl ImageStage {
         let (scene, p) = (f.scene, f.p);
         let Self {
             volumetric_upsample,
-            blur,
-            upsample,
+            surface,
             sky,
             volumetric,
             direct,
@@ -1894,10 +1901,9 @@ impl ImageStage {
         // The half-resolution hulls are exact per pixel (each beam's in-scattering is
         // integrated in closed form along the eye ray): nothing to denoise.
         let volumetric_low = lit.hulls;
-        let surface_low = match lit.surface {
-            SurfaceLight::Gathered(_) => None,
-            SurfaceLight::Splatted(splatted) => Some(
-                blur_if(
+        let surface_low = match (lit.surface, surface) {
+            (SurfaceLight::Splatted(splatted), Some(HalfLayer { blur, upsample })) => {
+                let low = blur_if(
                     p.denoise.then_some(blur),
                     cmd,
                     splatted,
@@ -1905,11 +1911,13 @@ impl ImageStage {
                     (Filter::FixedReach, BLUR_ITERATIONS),
                     f.timer,
                 )
-                .map_err(|e| pass_err("denoise")(&e))?,
-            ),
+                .map_err(|e| pass_err("denoise")(&e))?;
+                Some((low, upsample))
+            }
+            _ => None,
         };
         let (sky_low, sky_up) = match (sky, lit.sky) {
-            (Some(SkyDenoise { blur, upsample }), Some(irradiance)) => {
+            (Some(HalfLayer { blur, upsample }), Some(irradiance)) => {
                 // Four probes a pixel: noisy, and filtered by their own variance.
                 let low = blur_if(
                     p.denoise.then_some(blur),
@@ -1944,7 +1952,7 @@ impl ImageStage {
         // The full-resolution surface caustics: gathered there, or the splat reprojected.
         let (surface_irradiance, mirror_caustics) = match (lit.surface, surface_low) {
             (SurfaceLight::Gathered(irradiance), _) => (irradiance, Some(irradiance)),
-            (_, Some(low)) => (
+            (_, Some((low, upsample))) => (
                 upsample
                     .record_reprojected(cmd, &upsample_inputs(low), &p.low_camera, f.timer)
                     .map_err(|e| pass_err("upsample")(&e))?

@@ -59,7 +59,7 @@ use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
 use glam::{Vec3, Vec4};
 
 use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier, transfer_for_compute};
-use crate::splat::{MAX_MAPS, MapParams, SplatMap, map_params};
+use crate::splat::{MAX_MAPS, MapParams, SplatMap, check_maps, map_params};
 
 const INSERT_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/insert.comp.spv");
 const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/gather.comp.spv");
@@ -125,7 +125,7 @@ pub struct CausticsGatherInputs<'a> {
     /// The hash cell's side in metres: the widest photon footprint kernel, and a quarter of
     /// the widest pixel kernel ([`cell_size`] gives one).
     pub cell: f32,
-    /// A deliberate fault for negative controls: the kernel's `2 / (pi r^2)` left out, so
+    /// A deliberate fault for negative controls: the kernel's `3 / (pi r^2)` left out, so
     /// the output is flux-weighted, not irradiance. `false` for real use.
     #[doc(hidden)]
     pub unnormalised: bool,
@@ -378,12 +378,7 @@ impl CausticsGatherPass {
     /// Checks the inputs; returns each map's side.
     fn check(&self, inputs: &CausticsGatherInputs<'_>) -> Result<Vec<u32>> {
         let bad = |m: String| Err(CausticsGatherError::BadInput(m));
-        if inputs.maps.len() > MAX_MAPS {
-            return bad(format!(
-                "{} maps given; one gather takes at most {MAX_MAPS}",
-                inputs.maps.len()
-            ));
-        }
+        check_maps(inputs.maps, inputs.sigma_t).map_err(CausticsGatherError::BadInput)?;
         if !(inputs.cell.is_finite() && inputs.cell > 0.0) {
             return bad(format!(
                 "the cell size must be finite and > 0, got {}",
@@ -397,12 +392,6 @@ impl CausticsGatherPass {
             return bad(format!(
                 "the camera (at {}, pixel angle {}) must be finite with a positive angle",
                 inputs.camera, inputs.pixel_angle
-            ));
-        }
-        if !inputs.sigma_t.is_finite() || inputs.sigma_t.min_element() < 0.0 {
-            return bad(format!(
-                "sigma_t must be finite and >= 0, got {}",
-                inputs.sigma_t
             ));
         }
         let pixels = u64::from(self.width) * u64::from(self.height);
@@ -433,20 +422,7 @@ impl CausticsGatherPass {
                     map.texels
                 ));
             }
-            if map.channels != 1 && map.channels != 3 {
-                return bad(format!(
-                    "map {k} has {} channels; 1 or 3 expected",
-                    map.channels
-                ));
-            }
             let records = u64::from(map.texels) * u64::from(map.channels);
-            if map.records.size() < records * size_of::<CausticsMapHit>() as u64 {
-                return bad(format!(
-                    "map {k}: buffer `{}` holds {} bytes, too few for {records} records",
-                    map.records.name(),
-                    map.records.size()
-                ));
-            }
             if inputs.origins.size() < u64::from(map.texels) * 16 {
                 return bad(format!(
                     "the origins buffer `{}` holds {} bytes, too few for map {k}'s {} texels",

@@ -571,95 +571,95 @@ impl SplatPass {
                 "the depth tolerance must be finite and >= 0, got {relative_tolerance}"
             )));
         }
-        if !inputs.sigma_t.is_finite() || inputs.sigma_t.min_element() < 0.0 {
-            return Err(SplatError::BadInput(format!(
-                "sigma_t must be finite and >= 0, got {}",
-                inputs.sigma_t
-            )));
-        }
-        if inputs.maps.len() > MAX_MAPS {
-            return Err(SplatError::BadInput(format!(
-                "{} maps given; one splat takes at most {MAX_MAPS}",
-                inputs.maps.len()
-            )));
-        }
-        let record_bytes = size_of::<CausticsMapHit>() as u64;
-        for (k, map) in inputs.maps.iter().enumerate() {
-            if map.channels != 1 && map.channels != 3 {
-                return Err(SplatError::BadInput(format!(
-                    "map {k} has {} channels; 1 or 3 expected",
-                    map.channels
-                )));
-            }
-            let needed = u64::from(map.texels) * u64::from(map.channels) * record_bytes;
-            if map.texels.checked_mul(map.channels).is_none() || map.records.size() < needed {
-                return Err(SplatError::BadInput(format!(
-                    "map {k}: buffer `{}` holds {} bytes, but {} texels x {} channels of \
-                     48-byte records need {needed}",
-                    map.records.name(),
-                    map.records.size(),
-                    map.texels,
-                    map.channels
-                )));
-            }
-            match map.texel_flux {
-                TexelFlux::Uniform(phi) => {
-                    if !phi.is_finite() {
-                        return Err(SplatError::BadInput(format!(
-                            "map {k}: texel flux {phi} is not finite"
-                        )));
-                    }
-                }
-                TexelFlux::Spot {
-                    intensity,
-                    tan_half_angle,
-                    map_size,
-                } => {
-                    if !(intensity.is_finite()
-                        && tan_half_angle.is_finite()
-                        && tan_half_angle > 0.0)
-                    {
-                        return Err(SplatError::BadInput(format!(
-                            "map {k}: spot intensity {intensity} or tan(half-angle) \
-                             {tan_half_angle} is not finite and positive"
-                        )));
-                    }
-                    if u64::from(map_size) * u64::from(map_size) != u64::from(map.texels) {
-                        return Err(SplatError::BadInput(format!(
-                            "map {k}: a spot map of side {map_size} has {} texels, not {}",
-                            u64::from(map_size) * u64::from(map_size),
-                            map.texels
-                        )));
-                    }
-                }
-            }
-            if let SplatPath::Bounce {
-                parents,
-                albedo,
-                albedo_count,
-            } = map.path
-            {
-                if parents.size() < needed {
-                    return Err(SplatError::BadInput(format!(
-                        "map {k}: the bounce's parent records `{}` hold {} bytes, {needed} \
-                         needed",
-                        parents.name(),
-                        parents.size()
-                    )));
-                }
-                if albedo.size() < u64::from(albedo_count) * 16 {
-                    return Err(SplatError::BadInput(format!(
-                        "map {k}: the albedo table `{}` holds {} bytes, {albedo_count} vec4 \
-                         need {}",
-                        albedo.name(),
-                        albedo.size(),
-                        u64::from(albedo_count) * 16
-                    )));
-                }
-            }
-        }
-        Ok(())
+        check_maps(inputs.maps, inputs.sigma_t).map_err(SplatError::BadInput)
     }
+}
+
+/// The checks the splat and the world-space gather make of their maps and extinction: at
+/// most [`MAX_MAPS`] maps of 1 or 3 channels whose record buffers hold them, finite texel
+/// fluxes (a spot's over its square map), a bounce map's parents and albedo table, and a
+/// finite non-negative `sigma_t`. The reason when not.
+pub(crate) fn check_maps(maps: &[SplatMap<'_>], sigma_t: Vec3) -> std::result::Result<(), String> {
+    if !sigma_t.is_finite() || sigma_t.min_element() < 0.0 {
+        return Err(format!("sigma_t must be finite and >= 0, got {}", sigma_t));
+    }
+    if maps.len() > MAX_MAPS {
+        return Err(format!(
+            "{} maps given; at most {MAX_MAPS} are taken",
+            maps.len()
+        ));
+    }
+    let record_bytes = size_of::<CausticsMapHit>() as u64;
+    for (k, map) in maps.iter().enumerate() {
+        if map.channels != 1 && map.channels != 3 {
+            return Err(format!(
+                "map {k} has {} channels; 1 or 3 expected",
+                map.channels
+            ));
+        }
+        let needed = u64::from(map.texels) * u64::from(map.channels) * record_bytes;
+        if map.texels.checked_mul(map.channels).is_none() || map.records.size() < needed {
+            return Err(format!(
+                "map {k}: buffer `{}` holds {} bytes, but {} texels x {} channels of \
+                 48-byte records need {needed}",
+                map.records.name(),
+                map.records.size(),
+                map.texels,
+                map.channels
+            ));
+        }
+        match map.texel_flux {
+            TexelFlux::Uniform(phi) => {
+                if !phi.is_finite() {
+                    return Err(format!("map {k}: texel flux {phi} is not finite"));
+                }
+            }
+            TexelFlux::Spot {
+                intensity,
+                tan_half_angle,
+                map_size,
+            } => {
+                if !(intensity.is_finite() && tan_half_angle.is_finite() && tan_half_angle > 0.0) {
+                    return Err(format!(
+                        "map {k}: spot intensity {intensity} or tan(half-angle) \
+                         {tan_half_angle} is not finite and positive"
+                    ));
+                }
+                if u64::from(map_size) * u64::from(map_size) != u64::from(map.texels) {
+                    return Err(format!(
+                        "map {k}: a spot map of side {map_size} has {} texels, not {}",
+                        u64::from(map_size) * u64::from(map_size),
+                        map.texels
+                    ));
+                }
+            }
+        }
+        if let SplatPath::Bounce {
+            parents,
+            albedo,
+            albedo_count,
+        } = map.path
+        {
+            if parents.size() < needed {
+                return Err(format!(
+                    "map {k}: the bounce's parent records `{}` hold {} bytes, {needed} \
+                     needed",
+                    parents.name(),
+                    parents.size()
+                ));
+            }
+            if albedo.size() < u64::from(albedo_count) * 16 {
+                return Err(format!(
+                    "map {k}: the albedo table `{}` holds {} bytes, {albedo_count} vec4 \
+                     need {}",
+                    albedo.name(),
+                    albedo.size(),
+                    u64::from(albedo_count) * 16
+                ));
+            }
+        }
+    }
+    Ok(())
 }
 
 /// The fixed-point scale (units per watt) and per-record cap (units) for `maps` (module docs,

@@ -6,7 +6,7 @@
 //! - `cargo xtask shaders --check`: compiles into a temporary folder and fails, naming the
 //!   stale files, when the committed SPIR-V differs from what the sources give.
 //! - `cargo xtask golden`: runs the golden-image tests of the GPU frame's intermediates
-//!   (`crates/caustics-app/tests/goldens.rs`); `--bless` runs them with `CAUSTICS_BLESS=1`,
+//!   (`crates/caustics-frame/tests/goldens.rs`); `--bless` runs them with `CAUSTICS_BLESS=1`,
 //!   which rewrites `tests/goldens/*.png` from this machine's render instead of comparing.
 //!
 //! Following matklad's xtask pattern it has no dependencies beyond std; arguments are parsed
@@ -73,7 +73,7 @@ fn shaders_dir() -> PathBuf {
         .join("shaders")
 }
 
-/// Runs the golden-image tests (`cargo test -p caustics-app --test goldens`), in bless mode
+/// Runs the golden-image tests (`cargo test -p caustics-frame --test goldens`), in bless mode
 /// through the `CAUSTICS_BLESS` variable the test reads.
 fn golden(bless: bool) -> Result<bool, String> {
     let cargo = std::env::var_os("CARGO").unwrap_or_else(|| "cargo".into());
@@ -84,7 +84,7 @@ fn golden(bless: bool) -> Result<bool, String> {
     let mut command = std::process::Command::new(cargo);
     command
         .current_dir(&root)
-        .args(["test", "-p", "caustics-app", "--test", "goldens"]);
+        .args(["test", "-p", "caustics-frame", "--test", "goldens"]);
     if bless {
         command.env("CAUSTICS_BLESS", "1");
     }

@@ -14,7 +14,7 @@ use std::time::Instant;
 use caustics_core::scene::Scene;
 use caustics_gpu::testing::{assert_clean, validated_context};
 
-use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer};
+use caustics_frame::{GpuRenderSettings, GpuRenderer};
 
 const FRAMES: u32 = 1000;
 /// The frame after which the allocator's state is the reference for the last one.

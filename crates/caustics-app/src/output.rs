@@ -14,8 +14,8 @@ use caustics_gpu::TraceBackend;
 use caustics_reference::Layers;
 use glam::Vec3;
 
-use crate::bench::{self, Clock, Report, Row};
-use crate::frame_bench::{Report as FrameReport, Series};
+use crate::bench::frame::{Report as FrameReport, Series};
+use crate::bench::rays::{self as bench, Clock, Report, Row};
 
 /// Zero-padded digits of the frame numbers of a sequence of `frames`: at least four, more
 /// when the last frame number needs them.
@@ -182,7 +182,7 @@ pub fn write_exr(path: &Path, layers: &Layers) -> Result<()> {
 /// `depth`, the reference renderer's layers; plus `surface_irradiance` (W/m^2 on the surface
 /// seen, before the albedo / pi and the view transmittance) and `view_transmittance` (RGB
 /// throughput from the camera to that surface).
-pub fn write_gpu_exr(path: &Path, images: &crate::gpu_frame::FrameImages) -> Result<()> {
+pub fn write_gpu_exr(path: &Path, images: &caustics_frame::FrameImages) -> Result<()> {
     write_layers(
         path,
         (images.beauty.width, images.beauty.height),
@@ -614,7 +614,7 @@ pub fn frame_bench_json(report: &FrameReport, command: &str) -> String {
     let _ = writeln!(
         j,
         "    \"frame_step_s\": {}",
-        json_num(crate::frame_bench::FRAME_STEP_S)
+        json_num(crate::bench::frame::FRAME_STEP_S)
     );
     let _ = writeln!(j, "  }},");
     let _ = writeln!(j, "  \"passes\": [");

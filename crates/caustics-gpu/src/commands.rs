@@ -452,41 +452,7 @@ impl Recorder {
         buffer: &Buffer,
         offset: u64,
     ) -> Result<()> {
-        let name = image.name();
-        let Some(bytes) = image.tight_bytes() else {
-            return Err(GpuError::Invalid(format!(
-                "image `{name}` has format {:?}, whose texels cannot be copied by this helper",
-                image.format()
-            )));
-        };
-        if image.aspect().as_raw().count_ones() != 1 {
-            return Err(GpuError::Invalid(format!(
-                "image `{name}` has both depth and stencil; copy each aspect separately"
-            )));
-        }
-        // Vulkan wants the offset aligned to 4 and to the texel size (a power of two here).
-        let align = u64::from(image.texel_bytes().unwrap_or(4).max(4));
-        if !offset.is_multiple_of(align) || offset.saturating_add(bytes) > buffer.size() {
-            return Err(GpuError::Invalid(format!(
-                "copying image `{name}` ({bytes} bytes) into buffer `{}` of {} bytes at offset \
-                 {offset}: it does not fit or the offset is not a multiple of {align}",
-                buffer.name(),
-                buffer.size()
-            )));
-        }
-        let extent = image.extent();
-        let region = vk::BufferImageCopy::default()
-            .buffer_offset(offset)
-            .image_subresource(
-                vk::ImageSubresourceLayers::default()
-                    .aspect_mask(image.aspect())
-                    .layer_count(1),
-            )
-            .image_extent(vk::Extent3D {
-                width: extent.width,
-                height: extent.height,
-                depth: 1,
-            });
+        let region = tight_region(image, buffer, offset)?;
         // SAFETY: the region lies inside both (checked above); the layout is the caller's
         // contract.
         unsafe {
@@ -500,4 +466,68 @@ impl Recorder {
         };
         Ok(())
     }
+
+    /// Copies `buffer` from byte `offset`, laid out as [`Recorder::copy_image_to_buffer`]
+    /// writes it, into the whole of `image` (in [`Access::TransferWrite`]).
+    pub fn copy_buffer_to_image(
+        &self,
+        cmd: vk::CommandBuffer,
+        buffer: &Buffer,
+        offset: u64,
+        image: &Image,
+    ) -> Result<()> {
+        let region = tight_region(image, buffer, offset)?;
+        // SAFETY: the region lies inside both (checked above); the layout is the caller's
+        // contract.
+        unsafe {
+            self.shared.device.cmd_copy_buffer_to_image(
+                cmd,
+                buffer.raw(),
+                image.raw(),
+                vk::ImageLayout::TRANSFER_DST_OPTIMAL,
+                &[region],
+            )
+        };
+        Ok(())
+    }
+}
+
+/// The region of a copy between the whole of `image` and `buffer` at byte `offset`, tightly
+/// packed, after checking that it fits and that Vulkan's alignment holds.
+fn tight_region(image: &Image, buffer: &Buffer, offset: u64) -> Result<vk::BufferImageCopy> {
+    let name = image.name();
+    let Some(bytes) = image.tight_bytes() else {
+        return Err(GpuError::Invalid(format!(
+            "image `{name}` has format {:?}, whose texels cannot be copied by this helper",
+            image.format()
+        )));
+    };
+    if image.aspect().as_raw().count_ones() != 1 {
+        return Err(GpuError::Invalid(format!(
+            "image `{name}` has both depth and stencil; copy each aspect separately"
+        )));
+    }
+    // Vulkan wants the offset aligned to 4 and to the texel size (a power of two here).
+    let align = u64::from(image.texel_bytes().unwrap_or(4).max(4));
+    if !offset.is_multiple_of(align) || offset.saturating_add(bytes) > buffer.size() {
+        return Err(GpuError::Invalid(format!(
+            "copying image `{name}` ({bytes} bytes) and buffer `{}` of {} bytes at offset \
+             {offset}: it does not fit or the offset is not a multiple of {align}",
+            buffer.name(),
+            buffer.size()
+        )));
+    }
+    let extent = image.extent();
+    Ok(vk::BufferImageCopy::default()
+        .buffer_offset(offset)
+        .image_subresource(
+            vk::ImageSubresourceLayers::default()
+                .aspect_mask(image.aspect())
+                .layer_count(1),
+        )
+        .image_extent(vk::Extent3D {
+            width: extent.width,
+            height: extent.height,
+            depth: 1,
+        }))
 }

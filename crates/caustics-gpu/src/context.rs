@@ -20,6 +20,7 @@ use gpu_allocator::{AllocationSizes, AllocatorDebugSettings};
 
 use crate::error::{GpuError, Result, VkContext};
 use crate::features::{self, DeviceInfo, Features, TARGET_API};
+use crate::requirements::{DeviceRequirements, device_requirements};
 
 /// The environment variable that picks a device by index.
 pub const DEVICE_VARIABLE: &str = "CAUSTICS_DEVICE";
@@ -69,6 +70,9 @@ pub(crate) struct Shared {
     pub(crate) instance: ash::Instance,
     pub(crate) physical_device: vk::PhysicalDevice,
     pub(crate) device: ash::Device,
+    /// Whether the device and instance are this crate's to destroy (false on an engine's,
+    /// [`Context::from_external`]).
+    pub(crate) owns_device: bool,
     pub(crate) allocator: Mutex<Option<Allocator>>,
     debug_instance: Option<ext::debug_utils::Instance>,
     messenger: vk::DebugUtilsMessengerEXT,
@@ -134,13 +138,23 @@ impl Drop for Shared {
         // SAFETY: every object made from this device holds an Arc to `Shared`, so none is
         // alive now; the allocator frees its blocks before the device goes.
         unsafe {
-            let _ = self.device.device_wait_idle();
+            // An engine's device is the engine's to wait for (the context waited for its
+            // own queue when it was dropped).
+            if self.owns_device {
+                let _ = self.device.device_wait_idle();
+            }
             self.allocator().take();
-            self.device.destroy_device(None);
-            if let Some(d) = &self.debug_instance {
+            if self.owns_device {
+                self.device.destroy_device(None);
+            }
+            if let Some(d) = &self.debug_instance
+                && self.messenger != vk::DebugUtilsMessengerEXT::null()
+            {
                 d.destroy_debug_utils_messenger(self.messenger, None);
             }
-            self.instance.destroy_instance(None);
+            if self.owns_device {
+                self.instance.destroy_instance(None);
+            }
         }
     }
 }
@@ -295,6 +309,104 @@ unsafe extern "system" fn debug_callback(
     vk::FALSE
 }
 
+/// An engine's Vulkan objects, for [`Context::from_external`]: raw handles of the same
+/// loader (the process's libvulkan).
+#[derive(Clone, Copy, Debug)]
+pub struct ExternalDevice {
+    pub instance: vk::Instance,
+    /// `VkApplicationInfo::apiVersion` the instance was made with (at least Vulkan 1.2).
+    pub api_version: u32,
+    pub physical_device: vk::PhysicalDevice,
+    pub device: vk::Device,
+    /// A queue of [`DeviceRequirements::queue_family`] that the renderer submits to.
+    pub queue: vk::Queue,
+    /// Whether VK_EXT_debug_utils is enabled on the instance: then the context names its
+    /// objects and labels its passes.
+    pub debug_utils: bool,
+    /// Whether the validation layer is enabled on the instance: with `debug_utils`, the
+    /// context collects its messages ([`Context::validation_errors`]) through a messenger
+    /// of its own.
+    pub validation: bool,
+}
+
+/// The objects made on a device once it exists, the same for an owned and an engine's
+/// device: the allocator, the debug-utils device functions and the extension entry points.
+struct DeviceParts {
+    allocator: Allocator,
+    debug_device: Option<ext::debug_utils::Device>,
+    dynamic_rendering: Option<DynamicRendering>,
+    extensions: Extensions,
+}
+
+impl DeviceParts {
+    fn new(
+        instance: &ash::Instance,
+        pd: vk::PhysicalDevice,
+        device: &ash::Device,
+        requirements: &DeviceRequirements,
+        debug_utils: bool,
+    ) -> Result<Self> {
+        let features = &requirements.features;
+        let allocator = Allocator::new(&AllocatorCreateDesc {
+            instance: instance.clone(),
+            device: device.clone(),
+            physical_device: pd,
+            debug_settings: AllocatorDebugSettings {
+                log_leaks_on_shutdown: false,
+                ..Default::default()
+            },
+            buffer_device_address: true,
+            allocation_sizes: AllocationSizes::default(),
+        })
+        .map_err(|source| GpuError::Allocation {
+            what: "the allocator".to_string(),
+            source,
+        })?;
+        Ok(Self {
+            allocator,
+            debug_device: debug_utils.then(|| ext::debug_utils::Device::new(instance, device)),
+            dynamic_rendering: match (
+                features.dynamic_rendering,
+                requirements.khr_dynamic_rendering,
+            ) {
+                (false, _) => None,
+                (true, false) => Some(DynamicRendering::Core),
+                (true, true) => Some(DynamicRendering::Khr(khr::dynamic_rendering::Device::new(
+                    instance, device,
+                ))),
+            },
+            extensions: Extensions {
+                acceleration_structure: features
+                    .acceleration_structure
+                    .then(|| khr::acceleration_structure::Device::new(instance, device)),
+                ray_tracing_pipeline: features
+                    .ray_tracing_pipeline
+                    .then(|| khr::ray_tracing_pipeline::Device::new(instance, device)),
+                mesh_shader: features
+                    .mesh_shader
+                    .then(|| ext::mesh_shader::Device::new(instance, device)),
+            },
+        })
+    }
+}
+
+/// The debug messenger's create info: errors and warnings of every type, to `user` (a
+/// `Mutex<Messages>`).
+fn messenger_info(user: *mut c_void) -> vk::DebugUtilsMessengerCreateInfoEXT<'static> {
+    vk::DebugUtilsMessengerCreateInfoEXT::default()
+        .message_severity(
+            vk::DebugUtilsMessageSeverityFlagsEXT::ERROR
+                | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
+        )
+        .message_type(
+            vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
+                | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
+                | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
+        )
+        .pfn_user_callback(Some(debug_callback))
+        .user_data(user)
+}
+
 impl Context {
     /// Creates the instance and the device; see the module header for the device choice.
     pub fn new(options: &ContextOptions) -> Result<Context> {
@@ -333,18 +445,7 @@ impl Context {
 
         let messages: Box<Mutex<Messages>> = Box::default();
         let user = &*messages as *const Mutex<Messages> as *mut c_void;
-        let mut messenger_info = vk::DebugUtilsMessengerCreateInfoEXT::default()
-            .message_severity(
-                vk::DebugUtilsMessageSeverityFlagsEXT::ERROR
-                    | vk::DebugUtilsMessageSeverityFlagsEXT::WARNING,
-            )
-            .message_type(
-                vk::DebugUtilsMessageTypeFlagsEXT::GENERAL
-                    | vk::DebugUtilsMessageTypeFlagsEXT::VALIDATION
-                    | vk::DebugUtilsMessageTypeFlagsEXT::PERFORMANCE,
-            )
-            .pfn_user_callback(Some(debug_callback))
-            .user_data(user);
+        let mut messenger_info = messenger_info(user);
 
         let app_name = c"caustics";
         let app = vk::ApplicationInfo::default()
@@ -447,60 +548,18 @@ impl Context {
                 })?,
         };
         let pd = pds[chosen];
-        let api_version = instance_api.min(
-            // SAFETY: `pd` comes from this instance.
-            unsafe { instance.get_physical_device_properties(pd) }.api_version,
-        );
-        let (queue_family, family_props) = features::pick_queue_family(&instance, pd)
-            .expect("`describe` marked devices without a compute queue unsuitable");
-
-        let (device, features, khr_dynamic_rendering) = create_device(
+        let requirements = device_requirements(
             &instance,
             pd,
-            api_version,
-            queue_family,
-            &family_props,
-            options,
+            instance_api,
+            options.withhold_tessellation_and_geometry,
         )?;
+        let (api_version, queue_family) = (requirements.api_version, requirements.queue_family);
+        let features = requirements.features;
+        let device = create_device(&instance, pd, &requirements)?;
         let device_guard = DeviceGuard(Some(device.clone()));
 
-        let allocator = Allocator::new(&AllocatorCreateDesc {
-            instance: instance.clone(),
-            device: device.clone(),
-            physical_device: pd,
-            debug_settings: AllocatorDebugSettings {
-                log_leaks_on_shutdown: false,
-                ..Default::default()
-            },
-            buffer_device_address: true,
-            allocation_sizes: AllocationSizes::default(),
-        })
-        .map_err(|source| GpuError::Allocation {
-            what: "the allocator".to_string(),
-            source,
-        })?;
-
-        let debug_device =
-            has_debug_utils.then(|| ext::debug_utils::Device::new(&instance, &device));
-        let dynamic_rendering = match (features.dynamic_rendering, khr_dynamic_rendering) {
-            (false, _) => None,
-            (true, false) => Some(DynamicRendering::Core),
-            (true, true) => Some(DynamicRendering::Khr(khr::dynamic_rendering::Device::new(
-                &instance, &device,
-            ))),
-        };
-        let extensions = Extensions {
-            acceleration_structure: features
-                .acceleration_structure
-                .then(|| khr::acceleration_structure::Device::new(&instance, &device)),
-            ray_tracing_pipeline: features
-                .ray_tracing_pipeline
-                .then(|| khr::ray_tracing_pipeline::Device::new(&instance, &device)),
-            mesh_shader: features
-                .mesh_shader
-                .then(|| ext::mesh_shader::Device::new(&instance, &device)),
-        };
-
+        let parts = DeviceParts::new(&instance, pd, &device, &requirements, has_debug_utils)?;
         // Every guard is disarmed: `Shared` owns the instance, messenger and device now.
         std::mem::forget(device_guard);
         std::mem::forget(messenger_guard);
@@ -510,21 +569,135 @@ impl Context {
             instance,
             physical_device: pd,
             device,
-            allocator: Mutex::new(Some(allocator)),
+            owns_device: true,
+            allocator: Mutex::new(Some(parts.allocator)),
             debug_instance,
             messenger,
-            debug_device,
+            debug_device: parts.debug_device,
             messages,
             live_buffers: AtomicUsize::new(0),
             live_images: AtomicUsize::new(0),
             created: AtomicU64::new(0),
-            dynamic_rendering,
+            dynamic_rendering: parts.dynamic_rendering,
         });
-        let d = &shared.device;
         // SAFETY: the family and queue index exist (queue_count > 0 was checked).
-        let queue = unsafe { d.get_device_queue(queue_family, 0) };
+        let queue = unsafe { shared.device.get_device_queue(queue_family, 0) };
+        Context::on_shared(
+            shared,
+            queue,
+            queue_family,
+            (devices, chosen),
+            (features, api_version),
+            parts.extensions,
+            options.validation,
+        )
+    }
+
+    /// A context on an engine's device (see [`ExternalDevice`]), which the engine made with
+    /// `requirements` (from [`device_requirements`] on the same physical device): the
+    /// renderer's buffers, images and pipelines are made on it and its frames are recorded
+    /// into the engine's command buffers; the context's own one-shot submissions (uploads,
+    /// the tracer's builds, read-backs) go to the engine's queue and wait for their fence.
+    /// Dropping the context destroys only what it made: the device and instance stay the
+    /// engine's.
+    ///
+    /// # Safety
+    /// The handles are valid and belong together: `device` was made on `physical_device` of
+    /// `instance` with every extension of `requirements.extension_names()` and every feature
+    /// of `requirements.feature_chain()` enabled, and `queue` is queue 0 or another queue of
+    /// `requirements.queue_family`. They outlive the context and everything made through it.
+    /// While a call of this context or of a renderer on it runs, no other thread uses
+    /// `queue` (Vulkan's external synchronisation of `vkQueueSubmit`).
+    pub unsafe fn from_external(
+        external: &ExternalDevice,
+        requirements: &DeviceRequirements,
+    ) -> Result<Context> {
+        let entry = load_entry()?;
+        // SAFETY: the caller guarantees a valid instance and device of this loader.
+        let instance = unsafe { ash::Instance::load(entry.static_fn(), external.instance) };
+        let device = unsafe { ash::Device::load(instance.fp_v1_0(), external.device) };
+        let pd = external.physical_device;
+        let messages: Box<Mutex<Messages>> = Box::default();
+        let (debug_instance, messenger) = match (external.debug_utils, external.validation) {
+            (false, _) => (None, vk::DebugUtilsMessengerEXT::null()),
+            (true, false) => (
+                Some(ext::debug_utils::Instance::new(&entry, &instance)),
+                vk::DebugUtilsMessengerEXT::null(),
+            ),
+            (true, true) => {
+                // A messenger of the context's own on the engine's instance, for the
+                // validation messages of its calls (the engine's own messengers still see
+                // them too).
+                let d = ext::debug_utils::Instance::new(&entry, &instance);
+                let user = &*messages as *const Mutex<Messages> as *mut c_void;
+                let info = messenger_info(user);
+                // SAFETY: `user` points into `messages`, which outlives the messenger.
+                let m = unsafe { d.create_debug_utils_messenger(&info, None) }
+                    .what("creating the debug messenger")?;
+                (Some(d), m)
+            }
+        };
+        let messenger_guard = MessengerGuard(debug_instance.clone(), messenger);
+        let list =
+            unsafe { instance.enumerate_physical_devices() }.what("listing Vulkan devices")?;
+        let api = external.api_version.min(TARGET_API);
+        let devices: Vec<DeviceInfo> = list
+            .iter()
+            .enumerate()
+            .map(|(i, p)| features::describe(&instance, api, i, *p))
+            .collect();
+        let chosen = list
+            .iter()
+            .position(|p| *p == pd)
+            .ok_or_else(|| GpuError::Vulkan {
+                what: "finding the engine's physical device among its instance's".to_string(),
+                result: vk::Result::ERROR_INITIALIZATION_FAILED,
+            })?;
+        let parts = DeviceParts::new(&instance, pd, &device, requirements, external.debug_utils)?;
+        std::mem::forget(messenger_guard);
+        let shared = Arc::new(Shared {
+            _entry: entry,
+            instance,
+            physical_device: pd,
+            device,
+            owns_device: false,
+            allocator: Mutex::new(Some(parts.allocator)),
+            debug_instance,
+            messenger,
+            debug_device: parts.debug_device,
+            messages,
+            live_buffers: AtomicUsize::new(0),
+            live_images: AtomicUsize::new(0),
+            created: AtomicU64::new(0),
+            dynamic_rendering: parts.dynamic_rendering,
+        });
+        Context::on_shared(
+            shared,
+            external.queue,
+            requirements.queue_family,
+            (devices, chosen),
+            (requirements.features, requirements.api_version),
+            parts.extensions,
+            external.validation,
+        )
+    }
+
+    /// The rest of a context once its device is shared: the queue named, the one-shot
+    /// command pool and the pipeline cache.
+    fn on_shared(
+        shared: Arc<Shared>,
+        queue: vk::Queue,
+        queue_family: u32,
+        (devices, chosen): (Vec<DeviceInfo>, usize),
+        (features, api_version): (Features, u32),
+        extensions: Extensions,
+        validation: bool,
+    ) -> Result<Context> {
+        let d = &shared.device;
         shared.set_name(queue, "main queue");
-        shared.set_name(shared.device.handle(), "caustics device");
+        if shared.owns_device {
+            shared.set_name(shared.device.handle(), "caustics device");
+        }
         let pool_info = vk::CommandPoolCreateInfo::default()
             .queue_family_index(queue_family)
             .flags(vk::CommandPoolCreateFlags::TRANSIENT);
@@ -556,8 +729,14 @@ impl Context {
             features,
             api_version,
             extensions,
-            validation: options.validation,
+            validation,
         })
+    }
+
+    /// Whether this context made its device (and instance), rather than running on an
+    /// engine's ([`Context::from_external`]).
+    pub fn owns_device(&self) -> bool {
+        self.shared.owns_device
     }
 
     pub fn instance(&self) -> &ash::Instance {
@@ -789,9 +968,16 @@ impl Context {
 impl Drop for Context {
     fn drop(&mut self) {
         let d = &self.shared.device;
-        // SAFETY: waiting idle first, so the pool's buffers and the cache are unused.
+        // SAFETY: waiting idle first, so the pool's buffers and the cache are unused; on an
+        // engine's device only for the queue the context submits to, whose use the engine
+        // leaves to the context during its calls.
         unsafe {
-            let _ = d.device_wait_idle();
+            if self.shared.owns_device {
+                let _ = d.device_wait_idle();
+            } else {
+                let queue = self.queue.get_mut().unwrap_or_else(|e| e.into_inner());
+                let _ = d.queue_wait_idle(*queue);
+            }
             d.destroy_pipeline_cache(self.pipeline_cache, None);
             d.destroy_command_pool(
                 *self
@@ -848,183 +1034,25 @@ impl Drop for DeviceGuard {
     }
 }
 
-/// Probes the optional features of `pd` and creates the device with all of them enabled.
-/// `api_version` is the version the context runs at; the last value returned says whether
-/// dynamic rendering comes from VK_KHR_dynamic_rendering (true) rather than Vulkan 1.3.
+/// Creates the device on `pd` with everything [`device_requirements`] asks for (every
+/// optional feature the device has), one queue in its queue family.
 fn create_device(
     instance: &ash::Instance,
     pd: vk::PhysicalDevice,
-    api_version: u32,
-    queue_family: u32,
-    family: &vk::QueueFamilyProperties,
-    options: &ContextOptions,
-) -> Result<(ash::Device, Features, bool)> {
-    let exts = features::device_extensions(instance, pd);
-    let has = |name: &CStr| exts.contains(name);
-    let has_as = has(khr::acceleration_structure::NAME) && has(khr::deferred_host_operations::NAME);
-    let has_rtp = has_as && has(khr::ray_tracing_pipeline::NAME);
-    let has_rq = has_as && has(khr::ray_query::NAME);
-    let has_mesh = has(ext::mesh_shader::NAME);
-    let has_float = has(ext::shader_atomic_float::NAME);
-    // Dynamic rendering is core from Vulkan 1.3; a 1.2 device may have the KHR extension.
-    let core13 = api_version >= vk::API_VERSION_1_3;
-    let has_khr_dr = !core13 && has(khr::dynamic_rendering::NAME);
-
-    // Probe: chain only the structs whose extension the device has.
-    let mut p12 = vk::PhysicalDeviceVulkan12Features::default();
-    let mut p_as = vk::PhysicalDeviceAccelerationStructureFeaturesKHR::default();
-    let mut p_rtp = vk::PhysicalDeviceRayTracingPipelineFeaturesKHR::default();
-    let mut p_rq = vk::PhysicalDeviceRayQueryFeaturesKHR::default();
-    let mut p_mesh = vk::PhysicalDeviceMeshShaderFeaturesEXT::default();
-    let mut p_float = vk::PhysicalDeviceShaderAtomicFloatFeaturesEXT::default();
-    let mut p13 = vk::PhysicalDeviceVulkan13Features::default();
-    let mut p_dr = vk::PhysicalDeviceDynamicRenderingFeatures::default();
-    let core = {
-        let mut p2 = vk::PhysicalDeviceFeatures2::default().push_next(&mut p12);
-        if has_as {
-            p2 = p2.push_next(&mut p_as);
-        }
-        if has_rtp {
-            p2 = p2.push_next(&mut p_rtp);
-        }
-        if has_rq {
-            p2 = p2.push_next(&mut p_rq);
-        }
-        if has_mesh {
-            p2 = p2.push_next(&mut p_mesh);
-        }
-        if has_float {
-            p2 = p2.push_next(&mut p_float);
-        }
-        if core13 {
-            p2 = p2.push_next(&mut p13);
-        }
-        if has_khr_dr {
-            p2 = p2.push_next(&mut p_dr);
-        }
-        // SAFETY: every chained struct belongs to a supported extension or to the Vulkan
-        // version the context runs at.
-        unsafe { instance.get_physical_device_features2(pd, &mut p2) };
-        p2.features
-    };
-    let on = |b: vk::Bool32| b == vk::TRUE;
-    // SAFETY: `pd` comes from this instance.
-    let limits = unsafe { instance.get_physical_device_properties(pd) }.limits;
-
-    let acceleration_structure = has_as && on(p_as.acceleration_structure);
-    let features = Features {
-        acceleration_structure,
-        ray_tracing_pipeline: acceleration_structure && has_rtp && on(p_rtp.ray_tracing_pipeline),
-        ray_query: acceleration_structure && has_rq && on(p_rq.ray_query),
-        tessellation_shader: on(core.tessellation_shader)
-            && !options.withhold_tessellation_and_geometry,
-        geometry_shader: on(core.geometry_shader) && !options.withhold_tessellation_and_geometry,
-        dynamic_rendering: (core13 && on(p13.dynamic_rendering))
-            || (has_khr_dr && on(p_dr.dynamic_rendering)),
-        mesh_shader: has_mesh && on(p_mesh.mesh_shader),
-        task_shader: has_mesh && on(p_mesh.mesh_shader) && on(p_mesh.task_shader),
-        float_atomic_add: has_float && on(p_float.shader_buffer_float32_atomic_add),
-        timestamps: family.timestamp_valid_bits > 0,
-        timestamp_compute_and_graphics: on(limits.timestamp_compute_and_graphics),
-        timestamp_period_ns: limits.timestamp_period,
-        timestamp_valid_bits: family.timestamp_valid_bits,
-        shader_int64: on(core.shader_int64),
-        scalar_block_layout: on(p12.scalar_block_layout),
-        vertex_pipeline_stores_and_atomics: on(core.vertex_pipeline_stores_and_atomics),
-        fragment_stores_and_atomics: on(core.fragment_stores_and_atomics),
-    };
-
-    // Enable exactly what was found.
-    let b = |x: bool| if x { vk::TRUE } else { vk::FALSE };
-    let enabled_core = vk::PhysicalDeviceFeatures {
-        tessellation_shader: b(features.tessellation_shader),
-        geometry_shader: b(features.geometry_shader),
-        shader_int64: b(features.shader_int64),
-        vertex_pipeline_stores_and_atomics: b(features.vertex_pipeline_stores_and_atomics),
-        fragment_stores_and_atomics: b(features.fragment_stores_and_atomics),
-        ..Default::default()
-    };
-    let mut e12 = vk::PhysicalDeviceVulkan12Features::default()
-        .buffer_device_address(true)
-        .scalar_block_layout(features.scalar_block_layout)
-        .host_query_reset(on(p12.host_query_reset))
-        .timeline_semaphore(on(p12.timeline_semaphore))
-        .descriptor_indexing(on(p12.descriptor_indexing))
-        .runtime_descriptor_array(on(p12.runtime_descriptor_array))
-        .shader_storage_buffer_array_non_uniform_indexing(on(
-            p12.shader_storage_buffer_array_non_uniform_indexing
-        ));
-    let mut e_as =
-        vk::PhysicalDeviceAccelerationStructureFeaturesKHR::default().acceleration_structure(true);
-    let mut e_rtp =
-        vk::PhysicalDeviceRayTracingPipelineFeaturesKHR::default().ray_tracing_pipeline(true);
-    let mut e_rq = vk::PhysicalDeviceRayQueryFeaturesKHR::default().ray_query(true);
-    let mut e_mesh = vk::PhysicalDeviceMeshShaderFeaturesEXT::default()
-        .mesh_shader(true)
-        .task_shader(features.task_shader);
-    let mut e_float = vk::PhysicalDeviceShaderAtomicFloatFeaturesEXT::default()
-        .shader_buffer_float32_atomics(on(p_float.shader_buffer_float32_atomics))
-        .shader_buffer_float32_atomic_add(true);
-    let mut e13 = vk::PhysicalDeviceVulkan13Features::default().dynamic_rendering(true);
-    let mut e_dr = vk::PhysicalDeviceDynamicRenderingFeatures::default().dynamic_rendering(true);
-    let khr_dynamic_rendering = features.dynamic_rendering && !core13;
-
-    let mut ext_names: Vec<*const i8> = Vec::new();
-    if features.acceleration_structure {
-        ext_names.push(khr::acceleration_structure::NAME.as_ptr());
-        ext_names.push(khr::deferred_host_operations::NAME.as_ptr());
-    }
-    if features.ray_tracing_pipeline {
-        ext_names.push(khr::ray_tracing_pipeline::NAME.as_ptr());
-    }
-    if features.ray_query {
-        ext_names.push(khr::ray_query::NAME.as_ptr());
-    }
-    if features.mesh_shader {
-        ext_names.push(ext::mesh_shader::NAME.as_ptr());
-    }
-    if features.float_atomic_add {
-        ext_names.push(ext::shader_atomic_float::NAME.as_ptr());
-    }
-    if khr_dynamic_rendering {
-        ext_names.push(khr::dynamic_rendering::NAME.as_ptr());
-    }
-
+    requirements: &DeviceRequirements,
+) -> Result<ash::Device> {
     let priorities = [1.0f32];
     let queues = [vk::DeviceQueueCreateInfo::default()
-        .queue_family_index(queue_family)
+        .queue_family_index(requirements.queue_family)
         .queue_priorities(&priorities)];
-    let mut e2 = vk::PhysicalDeviceFeatures2::default()
-        .features(enabled_core)
-        .push_next(&mut e12);
-    if features.acceleration_structure {
-        e2 = e2.push_next(&mut e_as);
-    }
-    if features.ray_tracing_pipeline {
-        e2 = e2.push_next(&mut e_rtp);
-    }
-    if features.ray_query {
-        e2 = e2.push_next(&mut e_rq);
-    }
-    if features.mesh_shader {
-        e2 = e2.push_next(&mut e_mesh);
-    }
-    if features.float_atomic_add {
-        e2 = e2.push_next(&mut e_float);
-    }
-    if features.dynamic_rendering && core13 {
-        e2 = e2.push_next(&mut e13);
-    }
-    if khr_dynamic_rendering {
-        e2 = e2.push_next(&mut e_dr);
-    }
-    let info = vk::DeviceCreateInfo::default()
+    let ext_names = requirements.extension_names();
+    let mut chain = requirements.feature_chain();
+    let mut info = vk::DeviceCreateInfo::default()
         .queue_create_infos(&queues)
-        .enabled_extension_names(&ext_names)
-        .push_next(&mut e2);
-    // SAFETY: every enabled feature was reported by the probe above and every struct in the
-    // chain belongs to an enabled extension or to the Vulkan version the context runs at.
-    let device =
-        unsafe { instance.create_device(pd, &info, None) }.what("creating the Vulkan device")?;
-    Ok((device, features, khr_dynamic_rendering))
+        .enabled_extension_names(&ext_names);
+    info.p_next = chain.features2() as *mut vk::PhysicalDeviceFeatures2 as *const c_void;
+    // SAFETY: every enabled feature was reported by the probe and every struct in the chain
+    // belongs to an enabled extension or to the Vulkan version the context runs at; the
+    // chain and the names live until the call returns.
+    unsafe { instance.create_device(pd, &info, None) }.what("creating the Vulkan device")
 }

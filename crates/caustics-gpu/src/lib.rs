@@ -5,6 +5,8 @@
 //!   report and the memory-usage snapshot.
 //! - [`features`]: the device description and optional-feature probe, and the trace backends
 //!   a device can run.
+//! - [`requirements`]: what the renderer needs of a device an engine makes (extensions,
+//!   the feature chain, the queue family), and what [`Context::new`] enables itself.
 //! - [`buffer`]: buffers owning their allocation, staging upload and readback.
 //! - [`image`]: 2D images owning their allocation and a view, readback through staging.
 //! - [`commands`]: the [`Recorder`] handle: access kinds and barriers, dynamic rendering,
@@ -26,6 +28,7 @@ pub mod features;
 pub mod graphics;
 pub mod image;
 pub mod pipeline;
+pub mod requirements;
 pub mod testing;
 pub mod timer;
 
@@ -35,8 +38,8 @@ pub use commands::{
     Access, BufferBarrier, ColorTarget, DepthTarget, ImageBarrier, Recorder, Rendering,
 };
 pub use context::{
-    Context, ContextOptions, DEVICE_VARIABLE, LeakReport, MemoryUsage, SYNC_VALIDATION_VARIABLE,
-    enumerate_devices,
+    Context, ContextOptions, DEVICE_VARIABLE, ExternalDevice, LeakReport, MemoryUsage,
+    SYNC_VALIDATION_VARIABLE, enumerate_devices,
 };
 pub use error::{CPU_DRIVER_PACKAGE, GpuError, LOADER_PACKAGE, Result, VALIDATION_PACKAGE};
 pub use features::{ApiVersion, DeviceInfo, DeviceKind, Features, TraceBackend};
@@ -46,6 +49,7 @@ pub use graphics::{
 };
 pub use image::{Image, ImageDesc, format_aspect, texel_bytes};
 pub use pipeline::{ComputePipeline, ComputePipelineDesc};
+pub use requirements::{DeviceRequirements, FeatureChain, device_requirements};
 pub use timer::{GpuTimer, PassTime};
 
 /// The context and the objects made from it can be shared between threads.

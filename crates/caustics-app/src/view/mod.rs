@@ -1,12 +1,15 @@
 //! `caustics view`: the interactive viewer. The scene renders through the GPU frame
-//! (`gpu_frame.rs`) as `caustics render` renders it, through an orbit camera
+//! (`caustics-frame`) as `caustics render` renders it, through an orbit camera
 //! ([`orbit`]), with the clock running, and the `[render]` toggles at hand
 //! ([`session`], which needs no window and is what the tests drive); [`window`] shows it
 //! with egui in a winit window.
 
+mod command;
 pub mod orbit;
 pub mod session;
 pub mod window;
 
 #[cfg(test)]
 mod tests;
+
+pub(crate) use command::{ViewArgs, view};

@@ -21,8 +21,8 @@ use caustics_gpu::{Context, PassTime};
 use glam::{Vec3, Vec4};
 
 use super::orbit::OrbitCamera;
-use crate::gpu_frame::{FrameImages, GpuRenderSettings, GpuRenderer};
 use crate::output;
+use caustics_frame::{FrameImages, GpuRenderSettings, GpuRenderer};
 
 /// The radiance layer the viewer shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]

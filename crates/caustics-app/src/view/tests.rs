@@ -12,8 +12,8 @@ use caustics_core::scene::{Camera, Scene};
 use caustics_gpu::testing::{assert_clean, validated_context};
 
 use super::session::{Layer, Shown, Toggles, ViewerSession};
-use crate::gpu_frame::{GpuRenderSettings, GpuRenderer};
 use crate::output;
+use caustics_frame::{GpuRenderSettings, GpuRenderer};
 
 fn scene() -> Scene {
     let mut scene = Scene::builtin_default();

@@ -16,7 +16,7 @@
 //! "with the splat", the number is the seed's splat path's with denoise off and the pixels
 //! the straight view did not see left out, as these cases compared it before the gather.
 //!
-//! What the GPU frame leaves out today (gpu_frame.rs's header), and how the cases deal with
+//! What the GPU frame leaves out today (docs/limitations.md), and how the cases deal with
 //! it:
 //! - The beams cap the compression ratio at `MAX_COMPRESSION` where the waves focus sharply,
 //!   and the reference spreads its foci over its fluence grid's cells: the volumetric
@@ -35,8 +35,8 @@
 
 mod common;
 
-use caustics_app::gpu_frame::{Breakage, GpuFrameError, UnderwaterBeams};
 use caustics_core::image::ImageRgb;
+use caustics_frame::{Breakage, GpuFrameError, UnderwaterBeams};
 use common::*;
 
 /// Largest mean block error of each layer that a case accepts.

@@ -19,8 +19,8 @@
 
 use std::sync::Arc;
 
-use caustics_app::gpu_frame::{GpuRenderSettings, GpuRenderer, UnderwaterBeams};
 use caustics_core::scene::{Camera, Scene};
+use caustics_frame::{GpuRenderSettings, GpuRenderer, UnderwaterBeams};
 use caustics_gpu::testing::{assert_clean, validated_context, validated_context_with};
 use caustics_gpu::{Access, BufferBarrier, ContextOptions, MemoryLocation, vk};
 use glam::Vec4;

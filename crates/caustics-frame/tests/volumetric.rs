@@ -19,8 +19,8 @@
 
 mod common;
 
-use caustics_app::gpu_frame::{Breakage, FrameImages, GatherResolution, UnderwaterBeams};
 use caustics_core::scene::{Camera, Scene, SurfaceKind};
+use caustics_frame::{Breakage, FrameImages, GatherResolution, UnderwaterBeams};
 use caustics_reference::{BounceLobe, Layers, RenderOptions};
 use common::*;
 
@@ -254,7 +254,7 @@ fn bounce_view() -> (Scene, Camera) {
 /// below case's 0.25. Against the reference's physical, diffuse bounce the same GPU frame
 /// measures volumetric 0.56 (sums 0.44: light scattered over the hemisphere travels much
 /// farther in the water than its mirror image) and surface 0.39: the mirror lobe is the
-/// seed's approximation, the gap gpu_frame.rs's header states.
+/// seed's approximation, the gap docs/limitations.md states.
 const BOUNCE_TOLERANCE: f32 = 0.06;
 const BOUNCE_SUM_TOLERANCE: f32 = 0.05;
 const BOUNCE_SURFACE_TOLERANCE: f32 = 0.25;

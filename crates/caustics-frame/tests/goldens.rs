@@ -18,8 +18,8 @@ mod common;
 
 use std::path::{Path, PathBuf};
 
-use caustics_app::gpu_frame::{Breakage, Intermediate, SurfaceCaustics};
 use caustics_core::image::ImageRgb;
+use caustics_frame::{Breakage, Intermediate, SurfaceCaustics};
 use common::*;
 
 /// The environment variable that switches the test to rewriting the goldens.

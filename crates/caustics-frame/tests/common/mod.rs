@@ -8,12 +8,12 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::{Arc, Mutex, OnceLock};
 
-use caustics_app::gpu_frame::{
+use caustics_core::image::ImageRgb;
+use caustics_core::scene::{self, Camera, Scene};
+use caustics_frame::{
     Breakage, FrameImages, GpuFrameError, GpuRenderSettings, GpuRenderer, Intermediate,
     UnderwaterBeams,
 };
-use caustics_core::image::ImageRgb;
-use caustics_core::scene::{self, Camera, Scene};
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_reference::{Layers, RenderOptions};
 use glam::Vec3;
@@ -139,7 +139,7 @@ pub fn render_gpu_with(
 /// per test process (several tests compare with the same one). Reflected caustics as the
 /// scene's `[render] reflected` says (the GPU frame traces the reflected map then); the
 /// diffuse bounce off, as [`render_gpu`] turns the GPU's mirror-direction one-bounce map off
-/// (a different light path, gpu_frame.rs's header); 4 camera samples per pixel (the
+/// (a different light path, docs/limitations.md); 4 camera samples per pixel (the
 /// camera-path part of the compared layers is small for the views used).
 pub fn reference(scene_name: &str, camera_name: &str, photons: u64) -> Arc<Layers> {
     type Cache = Mutex<HashMap<(String, String, u64), Arc<OnceLock<Arc<Layers>>>>>;

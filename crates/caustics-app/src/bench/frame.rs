@@ -7,7 +7,7 @@
 //! command to its last: passes that overlap make their scopes add up to more) and for the host's wall clock of a frame, and what the
 //! allocator held after the warm-up and after the last frame. `output::frame_bench_table`
 //! and `output::write_frame_bench_json` print it. Shaders: those of the GPU frame
-//! (`gpu_frame.rs`).
+//! (`caustics-frame`).
 //!
 //! One [`GpuRenderer`] renders every frame; frame k (warm-up frames first) is the scene at
 //! time k / 60 s, so the water and the moving objects change from frame to frame as in an
@@ -24,8 +24,8 @@ use caustics_core::scene::{Camera, Scene};
 use caustics_gpu::{ContextOptions, MemoryUsage, TraceBackend};
 use caustics_trace::TraceChoice;
 
-use crate::bench::{self, Device};
-use caustics_app::gpu_frame::{
+use crate::bench::rays::{self as bench, Device};
+use caustics_frame::{
     GatherResolution, GpuRenderSettings, GpuRenderer, SurfaceCaustics, UnderwaterBeams,
 };
 

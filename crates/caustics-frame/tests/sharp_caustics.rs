@@ -20,8 +20,8 @@ mod common;
 
 use std::sync::Arc;
 
-use caustics_app::gpu_frame::{FrameImages, GpuRenderSettings, GpuRenderer, SurfaceCaustics};
 use caustics_core::image::ImageRgb;
+use caustics_frame::{FrameImages, GpuRenderSettings, GpuRenderer, SurfaceCaustics};
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_reference::{Layers, RenderOptions};
 use common::{SEED, block_error, camera, dump, load_scene, same_surface_mask};

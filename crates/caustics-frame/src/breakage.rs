@@ -32,4 +32,7 @@ pub enum Breakage {
     /// Beams of a camera in the water with `[render] bounce`: no one-bounce beams (the
     /// surfaces' mirrored light lights no medium).
     NoBounceBeams,
+    /// The frame graph: the direct-light pass does not declare its read of the light
+    /// visibility, which the audit of a validated frame must report.
+    UndeclaredRead,
 }

@@ -26,6 +26,7 @@
 
 mod breakage;
 mod error;
+mod graph;
 mod layers;
 mod plan;
 mod readback;

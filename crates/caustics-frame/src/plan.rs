@@ -108,6 +108,9 @@ pub(crate) struct FrameParams {
     pub(crate) beam_medium: Medium,
     /// The splat's flux, not divided by the pixel footprint (a breakage).
     pub(crate) no_footprint: bool,
+    /// The direct light's declaration leaves out the light visibility it reads (a
+    /// breakage, which the frame graph's audit must catch).
+    pub(crate) undeclared_read: bool,
     /// The water's IOR per channel, which step 3 refracts with.
     pub(crate) ior: Vec3,
     /// caustics-reference's camera paths: channel 0's IOR, or under dispersion the green
@@ -174,6 +177,7 @@ impl FrameParams {
                 false => medium,
             },
             no_footprint: settings.broken(Breakage::NoFootprint),
+            undeclared_read: settings.broken(Breakage::UndeclaredRead),
             ior,
             camera_ior,
             beam_ior: match settings.broken(Breakage::MonochromeBeams) {

@@ -3,9 +3,11 @@
 //! the producers' pipeline stages to the consumer's, so that passes of other stages run on).
 
 use caustics_core::scene::Scene;
-use caustics_gpu::{Context, GpuTimer, Recorder, vk};
+use caustics_gpu::{Buffer, Context, GpuTimer, Recorder, vk};
 use caustics_trace::Tracer;
 
+use crate::error::{GpuFrameError, Result};
+use crate::graph::{FrameGraph, Stage, Stages};
 use crate::plan::*;
 use crate::traced::*;
 
@@ -23,20 +25,75 @@ pub(crate) struct FrameRecording<'a> {
     pub(crate) p: &'a FrameParams,
     pub(crate) plan: &'a FramePlan,
     pub(crate) data: &'a SceneData,
+    /// The passes' declared reads and writes, which place the barriers.
+    pub(crate) graph: FrameGraph,
 }
 
 impl FrameRecording<'_> {
-    /// A barrier from the writes of the `src` stages to the `dst` stages ([`stage_barrier`]).
-    pub(crate) fn handoff(&self, src: vk::PipelineStageFlags, dst: vk::PipelineStageFlags) {
-        stage_barrier(self.rec, self.cmd, src, dst);
+    /// Declares the next pass and opens its timer scope `name`: the barrier its reads and
+    /// writes need is recorded first ([`FrameGraph::declare`]). Close it with
+    /// [`FrameRecording::end`].
+    pub(crate) fn pass(
+        &mut self,
+        name: &'static str,
+        stage: Stage,
+        reads: &[&Buffer],
+        writes: &[&Buffer],
+    ) -> Result<()> {
+        self.declare(name, stage, reads, writes)?;
+        self.timer.begin(self.cmd, name);
+        Ok(())
     }
 
-    pub(crate) fn begin(&mut self, scope: &str) {
-        self.timer.begin(self.cmd, scope);
+    /// Declares the next pass without a timer scope (a pass that times itself).
+    pub(crate) fn declare(
+        &mut self,
+        name: &'static str,
+        stage: Stage,
+        reads: &[&Buffer],
+        writes: &[&Buffer],
+    ) -> Result<()> {
+        let log = match self.graph.is_audited() {
+            true => self.ctx.take_push_log(),
+            false => Vec::new(),
+        };
+        let wait = self
+            .graph
+            .declare(name, stage, reads, writes, &log)
+            .map_err(|e| GpuFrameError::Pass(e.to_string()))?;
+        if !wait.is_empty() {
+            let trace = self.stages.trace;
+            stage_barrier(
+                self.rec,
+                self.cmd,
+                wait.flags(trace),
+                Stages::of(stage).flags(trace),
+            );
+        }
+        Ok(())
+    }
+
+    /// Registers writes of the current pass that are known only once it was recorded (its
+    /// outputs), as their first access in the frame.
+    pub(crate) fn produced(&mut self, stage: Stage, writes: &[&Buffer]) -> Result<()> {
+        self.graph
+            .produced(stage, writes)
+            .map_err(|e| GpuFrameError::Pass(e))
     }
 
     pub(crate) fn end(&mut self) {
         self.timer.end(self.cmd);
+    }
+
+    /// The audit of the frame's last pass.
+    pub(crate) fn finish(&mut self) -> Result<()> {
+        let log = match self.graph.is_audited() {
+            true => self.ctx.take_push_log(),
+            false => Vec::new(),
+        };
+        self.graph
+            .audit(&log)
+            .map_err(|e| GpuFrameError::Pass(e.to_string()))
     }
 }
 
@@ -48,11 +105,6 @@ pub(crate) struct FrameStages {
 }
 
 impl FrameStages {
-    /// The rasterising passes (caustics map, beam hulls).
-    pub(crate) const GRAPHICS: vk::PipelineStageFlags = vk::PipelineStageFlags::ALL_GRAPHICS;
-    /// Buffer copies.
-    pub(crate) const TRANSFER: vk::PipelineStageFlags = vk::PipelineStageFlags::TRANSFER;
-
     pub(crate) fn of(backend: caustics_gpu::TraceBackend) -> Self {
         let mut trace = vk::PipelineStageFlags::COMPUTE_SHADER;
         if backend == caustics_gpu::TraceBackend::RtPipeline {

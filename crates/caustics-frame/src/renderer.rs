@@ -19,7 +19,8 @@ use glam::{Affine3A, Vec3, Vec4};
 
 use crate::breakage::Breakage;
 use crate::error::{GpuFrameError, Result, pass_err};
-use crate::layers::{LayerImages, LayerInputs, LayersPass};
+use crate::graph::{FrameGraph, Stage};
+use crate::layers::{LAYER_IMAGES, LayerImages, LayerInputs, LayersPass};
 use crate::plan::*;
 use crate::readback::*;
 use crate::recording::*;
@@ -505,6 +506,9 @@ impl GpuRenderer {
             ..
         } = self;
         let data: &SceneData = data;
+        // A validating context also audits the passes' declarations (the frame graph).
+        let audit = ctx.validation_enabled();
+        ctx.set_push_audit(audit);
         let mut f = FrameRecording {
             cmd,
             ctx,
@@ -516,41 +520,65 @@ impl GpuRenderer {
             p: &p,
             plan: &plan,
             data,
+            graph: match audit {
+                true => FrameGraph::audited(),
+                false => FrameGraph::default(),
+            },
         };
         f.timer.reset(cmd);
-        f.begin(FRAME_SCOPE);
-        let geo = geometry.record(&mut f)?;
-        let beams = beam_inputs(&geo, &scene, &p, data);
-        let lit = lighting.record(&mut f, &geo, beams, beam_gather)?;
-        *map_channels = lit.map_channels;
-        image.record(&mut f, &geo, &lit, beams, beam_gather)?;
-        if let Some(layers) = layers {
-            let irradiance = match lit.surface {
-                SurfaceLight::Gathered(irradiance) => irradiance,
-                SurfaceLight::Splatted(_) => match &image.surface {
-                    Some(layer) => layer.upsample.outputs().image,
-                    None => {
-                        return Err(GpuFrameError::Pass(
-                            "the splat's surface caustics have no upsample pass".to_string(),
-                        ));
-                    }
-                },
-            };
-            let inputs = LayerInputs {
-                beauty: image.combine.outputs().image,
-                direct: image.direct.outputs().direct_layer,
-                transmittance: geo.water.transmittance,
-                albedo: geo.full.albedo,
-                irradiance,
-                mirror: matches!(lit.surface, SurfaceLight::Gathered(_)),
-                shade_points: geo.water.shade_points,
-                reflection: geo.water.reflection,
-                environment: geo.water.environment,
-                sky: image.sky.as_ref().map(|s| s.upsample.outputs().image),
-                volumetric: &image.volumetric,
-            };
-            layers.record(f.cmd, &inputs, f.timer)?;
-        }
+        f.timer.begin(cmd, FRAME_SCOPE);
+        // Every stage, then the audit of the last pass; the push audit goes off whatever
+        // the outcome.
+        let recorded_frame = (|| -> Result<()> {
+            let geo = geometry.record(&mut f)?;
+            let beams = beam_inputs(&geo, &scene, &p, data);
+            let lit = lighting.record(&mut f, &geo, beams, beam_gather)?;
+            *map_channels = lit.map_channels;
+            image.record(&mut f, &geo, &lit, beams, beam_gather)?;
+            if let Some(layers) = layers {
+                let irradiance = match lit.surface {
+                    SurfaceLight::Gathered(irradiance) => irradiance,
+                    SurfaceLight::Splatted(_) => match &image.surface {
+                        Some(layer) => layer.upsample.outputs().image,
+                        None => {
+                            return Err(GpuFrameError::Pass(
+                                "the splat's surface caustics have no upsample pass".to_string(),
+                            ));
+                        }
+                    },
+                };
+                let inputs = LayerInputs {
+                    beauty: image.combine.outputs().image,
+                    direct: image.direct.outputs().direct_layer,
+                    transmittance: geo.water.transmittance,
+                    albedo: geo.full.albedo,
+                    irradiance,
+                    mirror: matches!(lit.surface, SurfaceLight::Gathered(_)),
+                    shade_points: geo.water.shade_points,
+                    reflection: geo.water.reflection,
+                    environment: geo.water.environment,
+                    sky: image.sky.as_ref().map(|s| s.upsample.outputs().image),
+                    volumetric: &image.volumetric,
+                };
+                let mut reads = vec![
+                    inputs.beauty,
+                    inputs.direct,
+                    inputs.transmittance,
+                    inputs.albedo,
+                    inputs.irradiance,
+                    inputs.shade_points,
+                    inputs.reflection,
+                    inputs.environment,
+                    inputs.volumetric,
+                ];
+                reads.extend(inputs.sky);
+                f.declare(LAYER_IMAGES, Stage::Trace, &reads, &[])?;
+                layers.record(f.cmd, &inputs, f.timer)?;
+            }
+            f.finish()
+        })();
+        ctx.set_push_audit(false);
+        recorded_frame?;
         f.end();
         *recorded = true;
         Ok(())

@@ -20,7 +20,7 @@
 use std::sync::Arc;
 
 use caustics_core::scene::{Camera, Scene};
-use caustics_frame::{GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use caustics_frame::{Breakage, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
 use caustics_gpu::testing::{assert_clean, validated_context, validated_context_with};
 use caustics_gpu::{Access, BufferBarrier, ContextOptions, MemoryLocation, vk};
 use glam::Vec4;
@@ -300,4 +300,38 @@ fn a_mesh_water_surface_keeps_the_hulls_and_says_so() {
         );
     }
     assert_clean(Arc::into_inner(ctx).expect("the renderer is dropped"));
+}
+
+/// The frame graph places the barriers from the passes' declarations, and a validated frame
+/// audits those declarations against the buffer addresses each pass pushes to its shaders:
+/// a pass that reads a frame buffer it did not declare (`Breakage::UndeclaredRead`, the
+/// direct light without its read of the light visibility) is an error naming the pass and
+/// the buffer, and the renderer still works after it.
+#[test]
+fn a_pass_that_reads_a_buffer_it_did_not_declare_fails_the_validated_frame() {
+    let ctx = Arc::new(validated_context());
+    let (scene, camera) = scene_and_camera("above");
+    let broken = GpuRenderSettings {
+        breakage: Some(Breakage::UndeclaredRead),
+        ..settings(&scene)
+    };
+    let mut renderer = GpuRenderer::new(ctx.clone(), &scene, &camera, &broken).expect("renderer");
+    renderer.prepare_frame(T).expect("prepare_frame");
+    let e = ctx
+        .submit_and_wait("undeclared read", |cmd| renderer.record_frame(cmd))
+        .expect("submission")
+        .expect_err("the audit reports the undeclared read");
+    let msg = e.to_string();
+    eprintln!("{msg}");
+    assert!(
+        msg.contains("pass `direct light`") && msg.contains("visibility"),
+        "the error names the pass and the buffer: {msg}"
+    );
+    drop(renderer);
+    // The same frame declared in full passes the audit.
+    let mut renderer =
+        GpuRenderer::new(ctx.clone(), &scene, &camera, &settings(&scene)).expect("renderer");
+    renderer.run_frame(T).expect("the declared frame");
+    drop(renderer);
+    assert_clean(Arc::into_inner(ctx).expect("the renderers are gone"));
 }

@@ -86,6 +86,18 @@ pub(crate) struct Shared {
     pub(crate) created: AtomicU64,
     /// How `vkCmdBeginRendering` is reached; `None` without dynamic rendering.
     pub(crate) dynamic_rendering: Option<DynamicRendering>,
+    /// With [`Context::set_push_audit`], every push-constant block pushed through this
+    /// context's pipelines, in recording order.
+    pub(crate) push_log: Mutex<Option<Vec<PushRecord>>>,
+}
+
+/// One push-constant block as a pipeline of the context pushed it
+/// ([`Context::set_push_audit`]).
+#[derive(Clone, Debug)]
+pub struct PushRecord {
+    /// The pipeline's name.
+    pub pipeline: String,
+    pub bytes: Vec<u8>,
 }
 
 /// Where the dynamic-rendering commands come from: Vulkan 1.3 core, or the KHR extension on
@@ -114,6 +126,17 @@ impl Shared {
             .object_name(&name);
         // SAFETY: the handle belongs to this device; a failure to name is not worth an error.
         let _ = unsafe { debug.set_debug_utils_object_name(&info) };
+    }
+
+    /// Keeps `bytes` pushed by `pipeline` when the push audit is on.
+    pub(crate) fn log_push(&self, pipeline: &str, bytes: &[u8]) {
+        let mut log = self.push_log.lock().unwrap_or_else(|e| e.into_inner());
+        if let Some(log) = log.as_mut() {
+            log.push(PushRecord {
+                pipeline: pipeline.to_string(),
+                bytes: bytes.to_vec(),
+            });
+        }
     }
 
     pub(crate) fn begin_label(&self, cmd: vk::CommandBuffer, name: &str) {
@@ -579,6 +602,7 @@ impl Context {
             live_images: AtomicUsize::new(0),
             created: AtomicU64::new(0),
             dynamic_rendering: parts.dynamic_rendering,
+            push_log: Mutex::new(None),
         });
         // SAFETY: the family and queue index exist (queue_count > 0 was checked).
         let queue = unsafe { shared.device.get_device_queue(queue_family, 0) };
@@ -670,6 +694,7 @@ impl Context {
             live_images: AtomicUsize::new(0),
             created: AtomicU64::new(0),
             dynamic_rendering: parts.dynamic_rendering,
+            push_log: Mutex::new(None),
         });
         Context::on_shared(
             shared,
@@ -807,6 +832,34 @@ impl Context {
 
     pub fn validation_enabled(&self) -> bool {
         self.validation
+    }
+
+    /// Turns the push audit on or off: while on, every push-constant block that a pipeline
+    /// of this context records is kept (the buffer device addresses a pass hands its
+    /// shaders are in them), for checks of what a pass reads and writes against what it
+    /// declared ([`Context::take_push_log`]). Off (the default) it costs nothing.
+    pub fn set_push_audit(&self, on: bool) {
+        *self
+            .shared
+            .push_log
+            .lock()
+            .unwrap_or_else(|e| e.into_inner()) = on.then(Vec::new);
+    }
+
+    /// The push-constant blocks recorded since the last call (empty when the audit is off).
+    pub fn take_push_log(&self) -> Vec<PushRecord> {
+        let mut log = self
+            .shared
+            .push_log
+            .lock()
+            .unwrap_or_else(|e| e.into_inner());
+        log.as_mut().map(std::mem::take).unwrap_or_default()
+    }
+
+    /// Keeps a push-constant block that code outside this crate pushed (a ray-tracing
+    /// pipeline of its own) when the push audit is on.
+    pub fn log_push(&self, pipeline: &str, bytes: &[u8]) {
+        self.shared.log_push(pipeline, bytes);
     }
 
     /// Gives `handle` a debug name (shown by validation messages and capture tools); a no-op

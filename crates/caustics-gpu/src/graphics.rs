@@ -183,6 +183,7 @@ impl GraphicsPipeline {
                 bytes.len()
             )));
         }
+        self.shared.log_push(&self.name, bytes);
         if !bytes.is_empty() {
             // SAFETY: `cmd` is recording; the range matches the layout's.
             unsafe {

@@ -38,7 +38,7 @@ pub use commands::{
     Access, BufferBarrier, ColorTarget, DepthTarget, ImageBarrier, Recorder, Rendering,
 };
 pub use context::{
-    Context, ContextOptions, DEVICE_VARIABLE, ExternalDevice, LeakReport, MemoryUsage,
+    Context, ContextOptions, DEVICE_VARIABLE, ExternalDevice, LeakReport, MemoryUsage, PushRecord,
     SYNC_VALIDATION_VARIABLE, enumerate_devices,
 };
 pub use error::{CPU_DRIVER_PACKAGE, GpuError, LOADER_PACKAGE, Result, VALIDATION_PACKAGE};

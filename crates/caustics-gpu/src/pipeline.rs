@@ -64,6 +64,7 @@ impl ComputePipeline {
             )));
         }
         let d = &self.shared.device;
+        self.shared.log_push(&self.name, bytes);
         // SAFETY: `cmd` is recording on this device.
         unsafe {
             d.cmd_bind_pipeline(cmd, vk::PipelineBindPoint::COMPUTE, self.pipeline);

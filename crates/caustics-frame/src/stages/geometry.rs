@@ -13,6 +13,7 @@ use caustics_trace::workloads::{
 };
 
 use crate::error::{GpuFrameError, Result, pass_err};
+use crate::graph::Stage;
 use crate::plan::*;
 use crate::recording::*;
 use crate::traced::*;
@@ -55,9 +56,16 @@ impl GeometryStage {
             gbuffer_half,
         } = self;
         let mesh: &WaterMeshBuffers = water;
-        let (cmd, trace) = (f.cmd, f.stages.trace);
-        let (graphics, transfer) = (FrameStages::GRAPHICS, FrameStages::TRANSFER);
-        f.begin("upload water");
+        let cmd = f.cmd;
+        // Written once, or by the host before the submission.
+        f.graph
+            .statics(&[water_staging, &mesh.indices, &data.colours]);
+        f.pass(
+            "upload water",
+            Stage::Transfer,
+            &[water_staging],
+            &[&mesh.vertices],
+        )?;
         let region = vk::BufferCopy::default().size(water_staging.size());
         // SAFETY: both buffers live in the renderer; the previous frame that read the vertex
         // buffer has completed (one frame in flight), and the host wrote the staging buffer
@@ -67,10 +75,10 @@ impl GeometryStage {
                 .device()
                 .cmd_copy_buffer(cmd, water_staging.raw(), mesh.vertices.raw(), &[region])
         };
-        f.handoff(transfer, trace | graphics);
         f.end();
         // Step 1.
-        f.begin("trace refracted water mesh");
+        let water_in = [&mesh.vertices, &mesh.indices];
+        f.pass("trace refracted water mesh", Stage::Trace, &water_in, &[])?;
         let refr = refracted
             .record(
                 cmd,
@@ -94,10 +102,14 @@ impl GeometryStage {
                 },
             )
             .map_err(|e| pass_err("step 1")(&e))?;
+        f.produced(Stage::Trace, &[refr.positions, refr.vertices, refr.ratios])?;
+        if let Some(b) = &refr.bounce {
+            f.produced(Stage::Trace, &[b.positions, b.vertices, b.ratios])?;
+        }
         f.end();
         // Step 2, drawn while the G-buffers below are traced: nothing waits for the draw
         // until its copy into buffers after them.
-        f.begin("caustics map");
+        f.pass("caustics map", Stage::Graphics, &water_in, &[])?;
         caustics_map
             .record_draw(
                 cmd,
@@ -113,7 +125,7 @@ impl GeometryStage {
         // The camera G-buffers serve the splat, the beams, the denoise and the combine: the
         // half one is the straight view of the objects the splat projects into, the full one
         // sees through the water and gathers the caustics from it by reprojection.
-        f.begin("camera g-buffers");
+        f.pass("camera g-buffers", Stage::Trace, &water_in, &[])?;
         let water_view = water_view(mesh, scene, p, plan, data);
         gbuffer
             .record_through_water(cmd, f.tracer, &g_inputs(data, plan.basis), &water_view)
@@ -121,26 +133,39 @@ impl GeometryStage {
         let half = gbuffer_half
             .record(cmd, f.tracer, &g_inputs(data, plan.basis_half))
             .map_err(|e| pass_err("G-buffer")(&e))?;
-        f.end();
-        f.begin("caustics map copy");
-        let map = caustics_map
-            .record_resolve(cmd)
-            .map_err(|e| pass_err("step 2")(&e))?;
-        f.end();
-        // The caustics map, step 1's refracted mesh and the G-buffers, for everything after.
-        f.handoff(trace | graphics, trace | graphics);
         let gbuffer: &GBufferPass = gbuffer;
+        let full = gbuffer.outputs();
         // The through-water G-buffer's extra outputs, for the gather, the visibility, the
         // direct light and the combine.
         let water = gbuffer
             .water_outputs()
             .ok_or_else(|| GpuFrameError::Pass("the G-buffer has no water outputs".into()))?;
+        for g in [&half, &full] {
+            f.produced(Stage::Trace, &[g.position_depth, g.normal, g.albedo, g.ids])?;
+        }
+        f.produced(
+            Stage::Trace,
+            &[
+                water.transmittance,
+                water.environment,
+                water.shade_points,
+                water.reflection,
+                water.water_hit,
+            ],
+        )?;
+        f.end();
+        f.pass("caustics map copy", Stage::Transfer, &[], &[])?;
+        let map = caustics_map
+            .record_resolve(cmd)
+            .map_err(|e| pass_err("step 2")(&e))?;
+        f.produced(Stage::Transfer, &[map.position_buffer, map.normal_buffer])?;
+        f.end();
         Ok(Geometry {
             mesh,
             refracted: refr,
             map,
             half,
-            full: gbuffer.outputs(),
+            full,
             water,
         })
     }

@@ -13,6 +13,7 @@ use caustics_raster::{
 };
 
 use crate::error::{GpuFrameError, Result, pass_err};
+use crate::graph::Stage;
 use crate::recording::*;
 use crate::stages::geometry::*;
 use crate::stages::lighting::*;
@@ -63,9 +64,7 @@ impl ImageStage {
             direct,
             combine,
         } = self;
-        let (cmd, trace, transfer) = (f.cmd, f.stages.trace, FrameStages::TRANSFER);
-        // The splat, gather, sky probes, visibility and the hulls' copy are done here.
-        f.handoff(trace | transfer, trace | transfer);
+        let cmd = f.cmd;
         let half_guide = guide(&geo.half);
         let full_guide = guide(&geo.full);
         // The half-resolution hulls are exact per pixel (each beam's in-scattering is
@@ -73,6 +72,12 @@ impl ImageStage {
         let volumetric_low = lit.hulls;
         let surface_low = match (lit.surface, surface) {
             (SurfaceLight::Splatted(splatted), Some(HalfLayer { blur, upsample })) => {
+                f.declare(
+                    "denoise surface caustics",
+                    Stage::Trace,
+                    &[splatted, half_guide.position_depth, half_guide.normal],
+                    &[],
+                )?;
                 let low = blur_if(
                     p.denoise.then_some(blur),
                     cmd,
@@ -82,6 +87,9 @@ impl ImageStage {
                     f.timer,
                 )
                 .map_err(|e| pass_err("denoise")(&e))?;
+                if !std::ptr::eq(low, splatted) {
+                    f.produced(Stage::Trace, &[low])?;
+                }
                 Some((low, upsample))
             }
             _ => None,
@@ -89,6 +97,12 @@ impl ImageStage {
         let (sky_low, sky_up) = match (sky, lit.sky) {
             (Some(HalfLayer { blur, upsample }), Some(irradiance)) => {
                 // Four probes a pixel: noisy, and filtered by their own variance.
+                f.declare(
+                    "denoise sky light",
+                    Stage::Trace,
+                    &[irradiance, half_guide.position_depth, half_guide.normal],
+                    &[],
+                )?;
                 let low = blur_if(
                     p.denoise.then_some(blur),
                     cmd,
@@ -98,12 +112,21 @@ impl ImageStage {
                     f.timer,
                 )
                 .map_err(|e| pass_err("sky light")(&e))?;
+                if !std::ptr::eq(low, irradiance) {
+                    f.produced(Stage::Trace, &[low])?;
+                }
                 (Some(low), Some(upsample))
             }
             _ => (None, None),
         };
-        f.handoff(trace, trace);
         let up_params = UpsampleParams::default();
+        let guides = [
+            half_guide.position_depth,
+            half_guide.normal,
+            full_guide.position_depth,
+            full_guide.normal,
+        ];
+
         let upsample_inputs = |low| UpsampleInputs {
             low,
             low_guide: half_guide,
@@ -112,23 +135,33 @@ impl ImageStage {
         };
         let volumetric_up = match volumetric_low {
             None => None,
-            Some(low) => Some(
-                volumetric_upsample
+            Some(low) => {
+                f.declare(
+                    "upsample volumetrics",
+                    Stage::Trace,
+                    &with_guides(low, guides),
+                    &[],
+                )?;
+                let up = volumetric_upsample
                     .record_timed(cmd, &upsample_inputs(low), f.timer)
                     .map_err(|e| pass_err("upsample volumetrics")(&e))?
-                    .image,
-            ),
+                    .image;
+                f.produced(Stage::Trace, &[up])?;
+                Some(up)
+            }
         };
         // The full-resolution surface caustics: gathered there, or the splat reprojected.
         let (surface_irradiance, mirror_caustics) = match (lit.surface, surface_low) {
             (SurfaceLight::Gathered(irradiance), _) => (irradiance, Some(irradiance)),
-            (_, Some((low, upsample))) => (
-                upsample
+            (_, Some((low, upsample))) => {
+                f.declare("upsample", Stage::Trace, &with_guides(low, guides), &[])?;
+                let up = upsample
                     .record_reprojected(cmd, &upsample_inputs(low), &p.low_camera, f.timer)
                     .map_err(|e| pass_err("upsample")(&e))?
-                    .image,
-                None,
-            ),
+                    .image;
+                f.produced(Stage::Trace, &[up])?;
+                (up, None)
+            }
             (_, None) => {
                 return Err(GpuFrameError::Pass(
                     "the frame made no surface caustics".to_string(),
@@ -136,20 +169,31 @@ impl ImageStage {
             }
         };
         let sky_irradiance = match (sky_up, sky_low) {
-            (Some(upsample), Some(low)) => Some(
-                upsample
+            (Some(upsample), Some(low)) => {
+                f.declare(
+                    "upsample sky light",
+                    Stage::Trace,
+                    &with_guides(low, guides),
+                    &[],
+                )?;
+                let up = upsample
                     .record_reprojected(cmd, &upsample_inputs(low), &p.low_camera, f.timer)
                     .map_err(|e| pass_err("sky light")(&e))?
-                    .image,
-            ),
+                    .image;
+                f.produced(Stage::Trace, &[up])?;
+                Some(up)
+            }
             _ => None,
         };
         // A camera in the water over a generated grid also sees the medium in the water's
         // mirror image: gathered along the reflected rays and added to the upsampled hulls.
         let mirror_gathered = match (volumetric_up, p.mirror) {
             (Some(up), Some(layout)) => {
-                f.handoff(trace, trace);
-                f.begin("mirror beams");
+                let reads: Vec<&Buffer> = beam_reads(&beams)
+                    .into_iter()
+                    .chain([geo.water.water_hit, geo.water.shade_points, up])
+                    .collect();
+                f.pass("mirror beams", Stage::Trace, &reads, &[])?;
                 gather
                     .record(
                         cmd,
@@ -166,6 +210,7 @@ impl ImageStage {
                         },
                     )
                     .map_err(|e| pass_err("mirror beams")(&e))?;
+                f.produced(Stage::Trace, &[gather.outputs().radiance])?;
                 f.end();
                 true
             }
@@ -173,7 +218,6 @@ impl ImageStage {
         };
         // The full-resolution volumetrics (gathered, or the hulls upsampled) into the buffer
         // the direct-light pass and the read-back take.
-        f.handoff(trace, transfer);
         let volumetric_full = if p.gather.is_some() || mirror_gathered {
             gather.outputs().radiance
         } else {
@@ -181,16 +225,39 @@ impl ImageStage {
                 GpuFrameError::Pass("the frame made no volumetric layer".to_string())
             })?
         };
+        f.declare(
+            "copy volumetrics",
+            Stage::Transfer,
+            &[volumetric_full],
+            &[volumetric],
+        )?;
         let region = vk::BufferCopy::default().size(volumetric.size());
         // SAFETY: both buffers live in the renderer and hold `width * height` vec4s; the
-        // handoffs around order the copy after their writer and before their readers.
+        // declarations order the copy after its writer and before its readers.
         unsafe {
             f.ctx
                 .device()
                 .cmd_copy_buffer(cmd, volumetric_full.raw(), volumetric.raw(), &[region])
         };
-        f.handoff(trace | transfer, trace);
-        f.begin("direct light");
+        let volumetric: &Buffer = volumetric;
+        let mut reads = vec![
+            geo.full.position_depth,
+            geo.full.normal,
+            geo.full.albedo,
+            geo.water.transmittance,
+            geo.water.environment,
+            geo.water.shade_points,
+            geo.water.reflection,
+            geo.water.water_hit,
+            lit.visible,
+            volumetric,
+        ];
+        reads.extend(sky_irradiance);
+        reads.extend(mirror_caustics);
+        if p.undeclared_read {
+            reads.retain(|b| !std::ptr::eq(*b, lit.visible));
+        }
+        f.pass("direct light", Stage::Trace, &reads, &[])?;
         let lit_layers = direct
             .record(
                 cmd,
@@ -205,9 +272,28 @@ impl ImageStage {
                 },
             )
             .map_err(|e| pass_err("direct light")(&e))?;
+        f.produced(
+            Stage::Trace,
+            &[
+                lit_layers.direct,
+                lit_layers.direct_layer,
+                lit_layers.additive,
+            ],
+        )?;
         f.end();
-        f.handoff(trace, trace);
-        combine
+        f.declare(
+            "combine",
+            Stage::Trace,
+            &[
+                lit_layers.direct,
+                geo.full.albedo,
+                surface_irradiance,
+                geo.water.transmittance,
+                lit_layers.additive,
+            ],
+            &[],
+        )?;
+        let combined = combine
             .record_timed(
                 cmd,
                 &CombinePassInputs {
@@ -220,8 +306,14 @@ impl ImageStage {
                 f.timer,
             )
             .map_err(|e| pass_err("combine")(&e))?;
+        f.produced(Stage::Trace, &[combined.image])?;
         Ok(())
     }
+}
+
+/// An upsample's reads: the low-resolution layer and both guides.
+fn with_guides<'b>(low: &'b Buffer, guides: [&'b Buffer; 4]) -> Vec<&'b Buffer> {
+    std::iter::once(low).chain(guides).collect()
 }
 
 /// How a signal is denoised.

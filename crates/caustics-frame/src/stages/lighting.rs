@@ -17,6 +17,7 @@ use caustics_trace::workloads::{
 use glam::Vec3;
 
 use crate::error::{GpuFrameError, Result, pass_err};
+use crate::graph::Stage;
 use crate::plan::*;
 use crate::recording::*;
 use crate::stages::geometry::*;
@@ -98,7 +99,8 @@ impl LightingStage {
             volumetric_half,
         } = self;
         let volumetric_half: &Buffer = volumetric_half;
-        let (cmd, trace) = (f.cmd, f.stages.trace);
+        let cmd = f.cmd;
+        let beam_in = beam_reads(&beams);
         // Steps 4-6 for a camera in the water: the hulls along straight eye rays, at half
         // resolution, copied into a buffer for the denoise; the compute passes after them
         // do not wait for them.
@@ -112,14 +114,19 @@ impl LightingStage {
             })?),
         };
         if let Some(hull_pass) = hull_pass.as_deref_mut() {
-            f.begin("beams");
+            f.pass("beams", Stage::Graphics, &beam_in, &[])?;
             hull_pass
                 .record_draw(cmd, &beams)
                 .map_err(|e| pass_err("beams")(&e))?;
             f.end();
         }
         // Step 3.
-        f.begin("trace caustics maps");
+        f.pass(
+            "trace caustics maps",
+            Stage::Trace,
+            &[geo.map.position_buffer, geo.map.normal_buffer],
+            &[],
+        )?;
         let maps = map_trace
             .record(
                 cmd,
@@ -152,12 +159,27 @@ impl LightingStage {
                 },
             )
             .map_err(|e| pass_err("step 3")(&e))?;
+        let traced: Vec<&Buffer> = std::iter::once(maps.refracted)
+            .chain(maps.one_bounce)
+            .chain(maps.reflected)
+            .collect();
+        f.produced(Stage::Trace, &traced)?;
         f.end();
-        f.handoff(trace, trace);
         let map_channels = maps.channels;
         let surface = match surface {
             SurfacePass::Gather(pass) => {
-                f.begin("gather surface caustics");
+                let reads: Vec<&Buffer> = traced
+                    .iter()
+                    .copied()
+                    .chain([
+                        geo.map.position_buffer,
+                        geo.water.shade_points,
+                        geo.full.normal,
+                        geo.water.reflection,
+                        geo.water.water_hit,
+                    ])
+                    .collect();
+                f.pass("gather surface caustics", Stage::Trace, &reads, &[])?;
                 let out = pass
                     .record(
                         cmd,
@@ -176,11 +198,17 @@ impl LightingStage {
                         },
                     )
                     .map_err(|e| pass_err("surface caustics")(&e))?;
+                f.produced(Stage::Trace, &[out.irradiance, out.stats])?;
                 f.end();
                 SurfaceLight::Gathered(out.irradiance)
             }
             SurfacePass::Splat(splat) => {
-                f.begin("surface splat");
+                let reads: Vec<&Buffer> = traced
+                    .iter()
+                    .copied()
+                    .chain([geo.half.position_depth, geo.half.normal, geo.half.ids])
+                    .collect();
+                f.pass("surface splat", Stage::Trace, &reads, &[])?;
                 let splatted = splat
                     .record(
                         cmd,
@@ -193,6 +221,7 @@ impl LightingStage {
                         },
                     )
                     .map_err(|e| pass_err("splat")(&e))?;
+                f.produced(Stage::Trace, &[splatted.flux, splatted.irradiance])?;
                 f.end();
                 SurfaceLight::Splatted(if p.no_footprint {
                     splatted.flux
@@ -205,7 +234,16 @@ impl LightingStage {
         // water's eye rays and their mirror branch (step 1 and the G-buffer are visible since
         // the geometry's handoff).
         if let Some((layout, branch)) = p.gather {
-            f.begin("beams");
+            let position_depth = match branch {
+                GatherBranch::Refracted => geo.full.position_depth,
+                _ => geo.water.shade_points,
+            };
+            let reads: Vec<&Buffer> = beam_in
+                .iter()
+                .copied()
+                .chain([geo.water.water_hit, position_depth])
+                .collect();
+            f.pass("beams", Stage::Trace, &reads, &[])?;
             gather
                 .record(
                     cmd,
@@ -214,10 +252,7 @@ impl LightingStage {
                         grid: layout,
                         branch,
                         water_hit: geo.water.water_hit,
-                        position_depth: match branch {
-                            GatherBranch::Refracted => geo.full.position_depth,
-                            _ => geo.water.shade_points,
-                        },
+                        position_depth,
                         add_to: None,
                         camera_ior: p.beam_ior,
                         light_ior: p.beam_ior,
@@ -225,6 +260,7 @@ impl LightingStage {
                     },
                 )
                 .map_err(|e| pass_err("beams")(&e))?;
+            f.produced(Stage::Trace, &[gather.outputs().radiance])?;
             f.end();
         }
         // Sky light on diffuse surfaces (the reference's `lights_scene`): probes from the
@@ -232,7 +268,17 @@ impl LightingStage {
         let sky = match sky_probes {
             None => None,
             Some(sky_probes) => {
-                f.begin("sky light");
+                f.pass(
+                    "sky light",
+                    Stage::Trace,
+                    &[
+                        geo.half.position_depth,
+                        geo.half.normal,
+                        &geo.mesh.vertices,
+                        &geo.mesh.indices,
+                    ],
+                    &[],
+                )?;
                 let probes = SkyProbes {
                     position_depth: geo.half.position_depth,
                     normal: geo.half.normal,
@@ -251,11 +297,17 @@ impl LightingStage {
                         &probes,
                     )
                     .map_err(|e| pass_err("sky light")(&e))?;
+                f.produced(Stage::Trace, &[irradiance])?;
                 f.end();
                 Some(irradiance)
             }
         };
-        f.begin("light visibility");
+        f.pass(
+            "light visibility",
+            Stage::Trace,
+            &[geo.water.shade_points],
+            &[],
+        )?;
         let visible = visibility
             .record(
                 cmd,
@@ -270,13 +322,14 @@ impl LightingStage {
                 },
             )
             .map_err(|e| pass_err("visibility")(&e))?;
+        f.produced(Stage::Trace, &[visible])?;
         f.end();
         // The hulls, drawn while the compute passes above ran, into a buffer for the
         // denoise: the first command since the draw that waits for it.
         let hulls = match hull_pass {
             None => None,
             Some(hull_pass) => {
-                f.begin("beams copy");
+                f.pass("beams copy", Stage::Transfer, &[], &[volumetric_half])?;
                 copy_hulls(f.rec, cmd, hull_pass, volumetric_half)
                     .map_err(|e| pass_err("beams")(&e))?;
                 f.end();
@@ -324,6 +377,23 @@ pub(crate) fn beam_inputs<'a>(
             albedo_count: data.instance_count,
         }),
     }
+}
+
+/// The frame buffers steps 4-6 read (the hulls and both gathers): the water, step 1's
+/// refracted (and one-bounce) mesh and the straight half view's depths.
+pub(crate) fn beam_reads<'a>(beams: &BeamInputs<'a>) -> Vec<&'a Buffer> {
+    let mut reads = vec![
+        beams.water,
+        beams.indices,
+        beams.refracted_positions,
+        beams.refracted_vertices,
+        beams.ratios,
+    ];
+    reads.extend(beams.occluders);
+    if let Some(b) = &beams.bounce {
+        reads.extend([b.positions, b.vertices, b.ratios]);
+    }
+    reads
 }
 
 /// Every traced caustics map with its light path's weights, for the splat.

@@ -1,0 +1,151 @@
+//! `caustics render`: the PNG and layered EXR of one frame, and numbered files of a
+//! sequence on both backends.
+
+use crate::*;
+
+#[test]
+fn render_writes_png_and_layered_exr() {
+    let dir = temp_dir("render");
+    let png = dir.join("t.png");
+    // No --exr: the EXR goes beside the PNG, under its name.
+    let exr = dir.join("t.exr");
+    let out = caustics(&[
+        "render",
+        "--backend",
+        "reference",
+        "--camera",
+        "below",
+        "--width",
+        "40",
+        "--height",
+        "24",
+        "--photons",
+        "20000",
+        "--out",
+        png.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let bytes = std::fs::read(&png).unwrap();
+    assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+    let image = exr::prelude::read_all_data_from_file(&exr).expect("the EXR reads back");
+    let names: Vec<String> = image.layer_data[0]
+        .channel_data
+        .list
+        .iter()
+        .map(|c| c.name.to_string())
+        .collect();
+    for layer in [
+        "beauty",
+        "direct",
+        "surface_caustics",
+        "volumetric",
+        "environment",
+        "albedo",
+    ] {
+        for c in ["R", "G", "B"] {
+            let name = format!("{layer}.{c}");
+            assert!(names.contains(&name), "{name} missing from {names:?}");
+        }
+    }
+    for name in ["depth.Z", "normal.X", "normal.Y", "normal.Z"] {
+        assert!(
+            names.iter().any(|n| n == name),
+            "{name} missing from {names:?}"
+        );
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `render --frames 3 --fps 30` (the GPU backend, the default) writes three numbered PNGs and
+/// EXRs of the animated default scene, and the frames differ because the water moves.
+#[test]
+fn render_sequence_writes_numbered_png_and_exr() {
+    let dir = temp_dir("sequence");
+    let out = caustics(&[
+        "render",
+        "--frames",
+        "3",
+        "--fps",
+        "30",
+        "--width",
+        "16",
+        "--height",
+        "16",
+        "--caustics-map",
+        "64",
+        "--validate",
+        "--out",
+        dir.join("seq.png").to_str().unwrap(),
+        "--exr",
+        dir.join("seq.exr").to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("rendered 3 frames of 16x16 on the GPU")
+            && stderr.contains("caustics map 64^2")
+            && stderr.contains("t = 0 to 0.06666667 s"),
+        "{stderr}"
+    );
+    assert!(stderr.contains("seq_0000.png .. "), "{stderr}");
+    assert!(
+        stderr.contains("validation: no errors, no leaks"),
+        "{stderr}"
+    );
+    let mut beauties = Vec::new();
+    for i in 0..3 {
+        let png = dir.join(format!("seq_{i:04}.png"));
+        let bytes = std::fs::read(&png).unwrap_or_else(|e| panic!("{}: {e}", png.display()));
+        assert_eq!(&bytes[..8], b"\x89PNG\r\n\x1a\n");
+        let (beauty, w, h) = exr_layer(&dir.join(format!("seq_{i:04}.exr")), "beauty", RGB);
+        assert_eq!((w, h), (16, 16));
+        assert!(beauty.iter().flatten().all(|v| v.is_finite()));
+        beauties.push(beauty);
+    }
+    assert!(!dir.join("seq_0003.png").exists() && !dir.join("seq.png").exists());
+    assert_ne!(beauties[0], beauties[2], "the water did not move");
+    std::fs::remove_dir_all(&dir).ok();
+}
+
+/// `--backend reference` renders a sequence too, by looping the reference renderer.
+#[test]
+fn reference_sequence_writes_numbered_files() {
+    let dir = temp_dir("reference-sequence");
+    let out = caustics(&[
+        "render",
+        "--backend",
+        "reference",
+        "--frames",
+        "2",
+        "--fps",
+        "10",
+        "--time",
+        "1.5",
+        "--width",
+        "8",
+        "--height",
+        "6",
+        "--photons",
+        "2000",
+        "--spp",
+        "1",
+        "--out",
+        dir.join("r.png").to_str().unwrap(),
+        "--exr",
+        dir.join("r.exr").to_str().unwrap(),
+    ]);
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(out.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("rendered 2 frames of 8x6") && stderr.contains("t = 1.5 to 1.6 s"),
+        "{stderr}"
+    );
+    for name in ["r_0000.png", "r_0001.png", "r_0000.exr", "r_0001.exr"] {
+        assert!(dir.join(name).is_file(), "{name} missing: {stderr}");
+    }
+    std::fs::remove_dir_all(&dir).ok();
+}

@@ -8,8 +8,8 @@
 #    ray-tracing pipelines, tessellation, geometry and mesh shaders). On Debian 12 that
 #    Mesa comes from bookworm-backports, which is added by deriving the mirror from the
 #    machine's own apt sources (no mirror host in this repo).
-# 2. Runs `cargo test --workspace`, `cargo xtask shaders --check` and `cargo doc` with
-#    warnings as errors.
+# 2. Runs `cargo test --workspace`, `cargo xtask codegen --check` (the generated GLSL
+#    headers), `cargo xtask shaders --check` and `cargo doc` with warnings as errors.
 #
 # Usage: ci/test.sh            install missing dependencies, then test
 #        ci/test.sh --deps-only install missing dependencies and stop
@@ -182,6 +182,7 @@ if [ -n "$free_kb" ] && [ "$free_kb" -lt $((4 * 1024 * 1024)) ]; then
 fi
 
 cargo test --workspace
+cargo xtask codegen --check
 cargo xtask shaders --check
 # The API docs users read: no broken intra-doc links or stray HTML.
 RUSTDOCFLAGS="-D warnings" cargo doc --workspace --no-deps --quiet

@@ -16,7 +16,7 @@
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_GOOGLE_include_directive : require
 
-#include "shader_types.glsl"
+#include "generated/shader_types.glsl"
 #include "beams.glsl"
 
 layout(location = 0) flat in vec3 g_top[3];

@@ -26,7 +26,7 @@
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_GOOGLE_include_directive : require
 
-#include "shader_types.glsl"
+#include "generated/shader_types.glsl"
 #include "beams.glsl"
 
 // 24 vertices (the hull's 8 triangles, or the box's 6 faces as strips) of 8 locations and

@@ -8,7 +8,7 @@
 #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_GOOGLE_include_directive : require
 
-#include "shader_types.glsl"
+#include "generated/shader_types.glsl"
 #include "beams.glsl"
 
 layout(vertices = 3) out;

@@ -13,7 +13,7 @@
 #extension GL_GOOGLE_include_directive : require
 
 #define BEAMS_OWN_PUSH
-#include "shader_types.glsl"
+#include "generated/shader_types.glsl"
 #include "beams.glsl"
 #include "beam_gather.glsl"
 

@@ -18,7 +18,7 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "trace_records.glsl"
-#include "shader_types.glsl"
+#include "generated/shader_types.glsl"
 #include "optics.glsl"
 #include "workload_buffers.glsl"
 #include "scene_attributes.glsl"

@@ -1,7 +1,7 @@
 // The compute gather of the beams (crates/caustics-raster/src/beam_gather.rs): the push
 // constants and parameters of shaders/beams/gather_bounds.comp and gather.comp, and the
 // map from a point in the water to the water grid it is looked up in. Needs
-// GL_EXT_buffer_reference, shader_types.glsl and beams.glsl (included with BEAMS_OWN_PUSH).
+// GL_EXT_buffer_reference, generated/shader_types.glsl and beams.glsl (included with BEAMS_OWN_PUSH).
 #ifndef BEAM_GATHER_GLSL
 #define BEAM_GATHER_GLSL
 

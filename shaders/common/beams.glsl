@@ -2,7 +2,7 @@
 // buffers every stage of the beam pipeline reads, and what the geometry and fragment
 // shaders and the compute gather (gather.comp) share of a beam: its hull, light, shape and
 // the in-scattered light along a ray through it (beam_radiance). Needs
-// GL_EXT_buffer_reference and shader_types.glsl.
+// GL_EXT_buffer_reference and generated/shader_types.glsl.
 #ifndef BEAMS_GLSL
 #define BEAMS_GLSL
 

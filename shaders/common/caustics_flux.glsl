@@ -1,7 +1,7 @@
 // The flux of a caustics-map hit record (crates/caustics-raster/src/splat.rs, "Per hit
 // record"), shared by the surface-caustics splat (splat.glsl) and the world-space caustics
 // gather (shaders/caustics_gather/). Needs GL_EXT_buffer_reference, trace_records.glsl,
-// shader_types.glsl and workload_buffers.glsl.
+// generated/shader_types.glsl and workload_buffers.glsl.
 //
 // Flux of a record: emission(texel) * fresnel * exp(-sigma_t * distance). emission: a uniform
 // texel flux (the sun's E * A_perp; params.emission.w == 0), or for a spot

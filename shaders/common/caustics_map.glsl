@@ -8,7 +8,7 @@
 
 #extension GL_EXT_buffer_reference : require
 
-#include "water_vertex.glsl"
+#include "generated/shader_types.glsl"
 
 layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer CausticsMapIndices {
     uint u[];

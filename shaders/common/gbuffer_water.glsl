@@ -3,7 +3,7 @@
 // (shaders/gbuffer/interface.comp and water_resolve.comp; keep in step with the #[repr(C)]
 // `WaterParams` there, whose asserts guard the 272-byte layout), the medium's slab and the
 // sky, ported from caustics-reference's frame.rs and caustics_core::scene::Environment.
-// Needs GL_EXT_buffer_reference, trace_records.glsl, shader_types.glsl, workload_buffers.glsl
+// Needs GL_EXT_buffer_reference, trace_records.glsl, generated/shader_types.glsl, workload_buffers.glsl
 // and scene_attributes.glsl.
 #ifndef GBUFFER_WATER_GLSL
 #define GBUFFER_WATER_GLSL

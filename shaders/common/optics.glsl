@@ -3,7 +3,7 @@
 // sqrt and division may differ): optics::reflect, optics::refract, optics::fresnel_dielectric,
 // beam::compression_ratio and beam::compression_ratio_of_rays, LightDesc::incident and
 // LightDesc::area_direction, and the secondary-ray offset of the trace workloads.
-// Needs shader_types.glsl included first.
+// Needs generated/shader_types.glsl included first.
 #ifndef OPTICS_GLSL
 #define OPTICS_GLSL
 

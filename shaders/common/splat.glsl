@@ -1,7 +1,7 @@
 // Step 3, surface caustics splat (crates/caustics-raster/src/splat.rs): the body shared by
 // splat.comp (float atomics) and splat_fixed.comp (64-bit fixed point in pairs of u32 words
 // with integer atomics). The including shader defines SPLAT_FIXED or not before including
-// this file. Needs GL_EXT_buffer_reference, trace_records.glsl, shader_types.glsl and
+// this file. Needs GL_EXT_buffer_reference, trace_records.glsl, generated/shader_types.glsl and
 // workload_buffers.glsl.
 //
 // Every caustics-map hit record of one map adds its flux to the screen pixel it projects into,

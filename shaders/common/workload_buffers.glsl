@@ -1,7 +1,7 @@
 // Buffer-reference arrays and the dispatch index shared by the trace workloads' shaders
 // (crates/caustics-trace/src/workloads/). Every workload shader is a 1D job over `count`
 // items in a 2D grid of 64-wide groups (one grid dimension holds at most 65535 groups).
-// Needs GL_EXT_buffer_reference, trace_records.glsl and shader_types.glsl.
+// Needs GL_EXT_buffer_reference, trace_records.glsl and generated/shader_types.glsl.
 #ifndef WORKLOAD_BUFFERS_GLSL
 #define WORKLOAD_BUFFERS_GLSL
 

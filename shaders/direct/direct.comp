@@ -30,7 +30,7 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "trace_records.glsl"
-#include "shader_types.glsl"
+#include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;

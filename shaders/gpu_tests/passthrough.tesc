@@ -1,13 +1,13 @@
 // Test shader of caustics-gpu's graphics pipelines: passes the triangle patch on and
 // subdivides it uniformly by the push constant's level.
 #version 460
+#extension GL_GOOGLE_include_directive : require
+
+#include "generated/gpu_tests.glsl"
 
 layout(vertices = 3) out;
 
-layout(push_constant) uniform Push {
-    vec4 color;
-    float tess_level;
-} pc;
+layout(push_constant) uniform Push { TRIANGLE_PUSH } pc;
 
 void main() {
     gl_out[gl_InvocationID].gl_Position = gl_in[gl_InvocationID].gl_Position;

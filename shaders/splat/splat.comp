@@ -11,6 +11,6 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "trace_records.glsl"
-#include "shader_types.glsl"
+#include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
 #include "splat.glsl"

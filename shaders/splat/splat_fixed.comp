@@ -12,6 +12,6 @@
 #define SPLAT_FIXED 1
 
 #include "trace_records.glsl"
-#include "shader_types.glsl"
+#include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
 #include "splat.glsl"

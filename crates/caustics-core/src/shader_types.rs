@@ -2,32 +2,33 @@
 //! method) and the passes that read their outputs: the water vertex, the light, the refracted
 //! water-mesh vertex and the caustics-map hit, with the status codes they carry.
 //!
-//! Inputs and outputs are plain data; nothing here knows of Vulkan. Every struct is std430
-//! (16-byte aligned vectors, sizes a multiple of 16), guarded by the size and offset asserts
-//! below. The GLSL declarations are in `shaders/common/shader_types.glsl`; keep the two in
-//! step (a unit test checks that the GLSL declares every struct with these fields):
-//!
-//! ```glsl
-//! struct WaterVertex { vec4 position; vec4 normal; };                                  // 32 B
-//! struct LightDesc { vec3 direction; uint kind; vec3 position; float pad; };          // 32 B
-//! struct RefractedVertex { vec3 direction; float distance; uint instance; uint primitive;
-//!                          uint status; float transmittance; };                       // 32 B
-//! struct CausticsMapHit { vec3 position; float distance; vec3 normal; float fresnel;
-//!                         uint instance; uint primitive; uint status; uint pad; };    // 48 B
-//! ```
+//! Inputs and outputs are plain data; nothing here knows of Vulkan. Every struct is declared
+//! with [`gpu_struct!`](crate::gpu_struct), which checks it against std430 at compile time,
+//! and [`GLSL`] is their GLSL: `cargo xtask codegen` writes it to
+//! `shaders/common/generated/shader_types.glsl`, which the shaders include.
 
-use bytemuck::{Pod, Zeroable};
 use glam::Vec3;
 
+use crate::gpu_layout::{ConstGroup, GlslConst, GpuStruct, Header, Item};
 use crate::scene::Light;
 
-/// [`LightDesc::kind`] of the sun: parallel light along `direction`.
-pub const LIGHT_DIRECTIONAL: u32 = 0;
-/// [`LightDesc::kind`] of a spot: light from `position` outward.
-pub const LIGHT_SPOT: u32 = 1;
+crate::gpu_consts! {
+    /// `LightDesc::kind`.
+    pub const LIGHT_KINDS = [
+        /// [`LightDesc::kind`] of the sun: parallel light along `direction`.
+        pub const LIGHT_DIRECTIONAL: u32 = 0;
+        /// [`LightDesc::kind`] of a spot: light from `position` outward.
+        pub const LIGHT_SPOT: u32 = 1;
+    ];
+}
 
-/// `instance` and `primitive` of a record that hit nothing.
-pub const NO_HIT: u32 = u32::MAX;
+crate::gpu_consts! {
+    /// Ids of records without a hit.
+    pub const RECORD_IDS = [
+        /// `instance` and `primitive` of a record that hit nothing.
+        pub const NO_HIT: u32 = u32::MAX;
+    ];
+}
 
 /// Why a record holds what it holds: the `status` of [`RefractedVertex`] and
 /// [`CausticsMapHit`]. Only [`Status::Hit`] records carry a hit; every other status has
@@ -67,28 +68,63 @@ impl Status {
     pub fn from_raw(raw: u32) -> Option<Status> {
         Status::ALL.into_iter().find(|s| *s as u32 == raw)
     }
+
+    /// The statuses' GLSL names and values.
+    pub const GLSL: ConstGroup = ConstGroup {
+        source: file!(),
+        doc: &["Record status (caustics_core::shader_types::Status)."],
+        consts: &[
+            GlslConst::uint("STATUS_HIT", Status::Hit as u32),
+            GlslConst::uint("STATUS_MISS", Status::Miss as u32),
+            GlslConst::uint("STATUS_TIR", Status::TotalInternalReflection as u32),
+            GlslConst::uint("STATUS_FROM_BELOW", Status::FromBelow as u32),
+            GlslConst::uint("STATUS_NO_WATER", Status::NoWater as u32),
+            GlslConst::uint("STATUS_SHADOWED", Status::Shadowed as u32),
+            GlslConst::uint("STATUS_NO_BOUNCE", Status::NoBounce as u32),
+        ],
+    };
 }
 
 /// One vertex of the water mesh as the trace workloads read it. This is the one
 /// [`crate::water::WaterVertex`] (32 bytes, std430: `vec4 position` with w = 1, `vec4 normal`
 /// with w = 0) that the raster passes read too, re-exported here beside the other shared
-/// records; its GLSL is `shaders/common/water_vertex.glsl`, which `shader_types.glsl` includes.
+/// records and declared in [`GLSL`] with them.
 pub use crate::water::WaterVertex;
 
-/// The light as the shaders see it. 32 bytes, std430.
-///
-/// `kind` is [`LIGHT_DIRECTIONAL`] (the sun; `direction` is the unit direction its light
-/// travels, `position` unused) or [`LIGHT_SPOT`] (`position` is the spot, light travels from
-/// it to each point; `direction` is the unit cone axis, which bounds the caustics map's
-/// frustum and which the traces do not use: what lies outside the cone is simply absent
-/// from the map).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct LightDesc {
-    pub direction: [f32; 3],
-    pub kind: u32,
-    pub position: [f32; 3],
-    pub pad: f32,
+/// The GLSL of this module's records and constants,
+/// `shaders/common/generated/shader_types.glsl`.
+pub const GLSL: Header = Header {
+    name: "shader_types",
+    doc: "The records the trace workloads share with the passes that read their outputs (std430).",
+    items: &[
+        Item::Consts(&LIGHT_KINDS),
+        Item::Consts(&RECORD_IDS),
+        Item::Consts(&Status::GLSL),
+        Item::Struct(&WaterVertex::LAYOUT),
+        Item::Struct(&LightDesc::LAYOUT),
+        Item::Struct(&RefractedVertex::LAYOUT),
+        Item::Struct(&CausticsMapHit::LAYOUT),
+    ],
+};
+
+crate::gpu_struct! {
+    /// The light as the shaders see it. 32 bytes, std430.
+    ///
+    /// `kind` is [`LIGHT_DIRECTIONAL`] (the sun; `direction` is the unit direction its light
+    /// travels, `position` unused) or [`LIGHT_SPOT`] (`position` is the spot, light travels from
+    /// it to each point; `direction` is the unit cone axis, which bounds the caustics map's
+    /// frustum and which the traces do not use: what lies outside the cone is simply absent
+    /// from the map).
+    #[derive(Debug, Default, PartialEq)]
+    pub struct LightDesc {
+        /// The sun: the unit direction its light travels; a spot: the unit cone axis.
+        pub direction: [f32; 3],
+        /// `LIGHT_DIRECTIONAL` or `LIGHT_SPOT`.
+        pub kind: u32,
+        /// The spot's position (unused for the sun).
+        pub position: [f32; 3],
+        pub pad: f32,
+    }
 }
 
 impl LightDesc {
@@ -155,23 +191,24 @@ impl LightDesc {
     }
 }
 
-/// One vertex of the refracted water mesh (step 1): the refracted ray from water vertex `i`
-/// and where it landed. 32 bytes, std430.
-///
-/// `direction` is the unit refracted direction (zero when there is none: total internal
-/// reflection, light from below, no water); `distance` the distance from the water vertex to
-/// the hit (0 unless `status` is [`Status::Hit`]); `instance` and `primitive` the hit's ids
-/// ([`NO_HIT`] otherwise); `transmittance` the Fresnel transmittance `1 - R` of the light
-/// entering the water there (0 where no light enters).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct RefractedVertex {
-    pub direction: [f32; 3],
-    pub distance: f32,
-    pub instance: u32,
-    pub primitive: u32,
-    pub status: u32,
-    pub transmittance: f32,
+crate::gpu_struct! {
+    /// One vertex of the refracted water mesh (step 1): the refracted ray from water vertex `i`
+    /// and where it landed. 32 bytes, std430.
+    ///
+    /// `direction` is the unit refracted direction (zero when there is none: total internal
+    /// reflection, light from below, no water); `distance` the distance from the water vertex to
+    /// the hit (0 unless `status` is [`Status::Hit`]); `instance` and `primitive` the hit's ids
+    /// ([`NO_HIT`] otherwise); `transmittance` the Fresnel transmittance `1 - R` of the light
+    /// entering the water there (0 where no light enters).
+    #[derive(Debug, Default, PartialEq)]
+    pub struct RefractedVertex {
+        pub direction: [f32; 3],
+        pub distance: f32,
+        pub instance: u32,
+        pub primitive: u32,
+        pub status: u32,
+        pub transmittance: f32,
+    }
 }
 
 impl RefractedVertex {
@@ -184,29 +221,30 @@ impl RefractedVertex {
     }
 }
 
-/// One record of a caustics-map trace (step 3): refracted, one-bounce and reflected maps all
-/// use it. 48 bytes, std430.
-///
-/// For a [`Status::Hit`]: world-space hit `position`, `distance` along the ray, the shading
-/// `normal` (interpolated vertex normal in world space, unit, not flipped toward the ray),
-/// `instance` and `primitive`. Every other status has zero position, distance and normal and
-/// [`NO_HIT`] ids. `fresnel` is the fraction of the texel's light the record carries: the
-/// Fresnel transmittance `1 - R` for refracted and one-bounce records (the one-bounce record
-/// repeats its refracted ray's), the reflectance `R` for reflected records; it is set
-/// wherever the water point is lit from above, even when the ray then missed, and 0 where
-/// no light arrives (no water, light from below, shadowed) or under total internal
-/// reflection of a refracted ray.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct CausticsMapHit {
-    pub position: [f32; 3],
-    pub distance: f32,
-    pub normal: [f32; 3],
-    pub fresnel: f32,
-    pub instance: u32,
-    pub primitive: u32,
-    pub status: u32,
-    pub pad: u32,
+crate::gpu_struct! {
+    /// One record of a caustics-map trace (step 3): refracted, one-bounce and reflected maps all
+    /// use it. 48 bytes, std430.
+    ///
+    /// For a [`Status::Hit`]: world-space hit `position`, `distance` along the ray, the shading
+    /// `normal` (interpolated vertex normal in world space, unit, not flipped toward the ray),
+    /// `instance` and `primitive`. Every other status has zero position, distance and normal and
+    /// [`NO_HIT`] ids. `fresnel` is the fraction of the texel's light the record carries: the
+    /// Fresnel transmittance `1 - R` for refracted and one-bounce records (the one-bounce record
+    /// repeats its refracted ray's), the reflectance `R` for reflected records; it is set
+    /// wherever the water point is lit from above, even when the ray then missed, and 0 where
+    /// no light arrives (no water, light from below, shadowed) or under total internal
+    /// reflection of a refracted ray.
+    #[derive(Debug, Default, PartialEq)]
+    pub struct CausticsMapHit {
+        pub position: [f32; 3],
+        pub distance: f32,
+        pub normal: [f32; 3],
+        pub fresnel: f32,
+        pub instance: u32,
+        pub primitive: u32,
+        pub status: u32,
+        pub pad: u32,
+    }
 }
 
 impl CausticsMapHit {
@@ -241,81 +279,9 @@ impl CausticsMapHit {
     }
 }
 
-const _: () = {
-    use std::mem::{offset_of, size_of};
-    assert!(size_of::<WaterVertex>() == 32);
-    assert!(offset_of!(WaterVertex, normal) == 16);
-    assert!(size_of::<LightDesc>() == 32);
-    assert!(offset_of!(LightDesc, kind) == 12);
-    assert!(offset_of!(LightDesc, position) == 16);
-    assert!(size_of::<RefractedVertex>() == 32);
-    assert!(offset_of!(RefractedVertex, distance) == 12);
-    assert!(offset_of!(RefractedVertex, instance) == 16);
-    assert!(offset_of!(RefractedVertex, status) == 24);
-    assert!(offset_of!(RefractedVertex, transmittance) == 28);
-    assert!(size_of::<CausticsMapHit>() == 48);
-    assert!(offset_of!(CausticsMapHit, distance) == 12);
-    assert!(offset_of!(CausticsMapHit, normal) == 16);
-    assert!(offset_of!(CausticsMapHit, fresnel) == 28);
-    assert!(offset_of!(CausticsMapHit, instance) == 32);
-    assert!(offset_of!(CausticsMapHit, status) == 40);
-};
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    const GLSL: &str = concat!(
-        include_str!("../../../shaders/common/water_vertex.glsl"),
-        include_str!("../../../shaders/common/shader_types.glsl")
-    );
-
-    /// The GLSL file with comments dropped and white space collapsed, so declarations can be
-    /// matched as text.
-    fn glsl_code() -> String {
-        GLSL.lines()
-            .map(|l| l.split("//").next().unwrap_or(""))
-            .collect::<Vec<_>>()
-            .join(" ")
-            .split_whitespace()
-            .collect::<Vec<_>>()
-            .join(" ")
-    }
-
-    #[test]
-    fn glsl_declares_the_same_structs_and_constants() {
-        let code = glsl_code();
-        for decl in [
-            "struct WaterVertex { vec4 position; vec4 normal; };",
-            "#include \"water_vertex.glsl\"",
-            "struct LightDesc { vec3 direction; uint kind; vec3 position; float pad; };",
-            "struct RefractedVertex { vec3 direction; float distance; uint instance; uint \
-             primitive; uint status; float transmittance; };",
-            "struct CausticsMapHit { vec3 position; float distance; vec3 normal; float \
-             fresnel; uint instance; uint primitive; uint status; uint pad; };",
-        ] {
-            assert!(code.contains(decl), "shader_types.glsl lacks `{decl}`");
-        }
-        let mut defines = vec![
-            format!("#define LIGHT_DIRECTIONAL {LIGHT_DIRECTIONAL}u"),
-            format!("#define LIGHT_SPOT {LIGHT_SPOT}u"),
-            "#define NO_HIT 0xFFFFFFFFu".to_string(),
-        ];
-        for (s, name) in Status::ALL.into_iter().zip([
-            "STATUS_HIT",
-            "STATUS_MISS",
-            "STATUS_TIR",
-            "STATUS_FROM_BELOW",
-            "STATUS_NO_WATER",
-            "STATUS_SHADOWED",
-            "STATUS_NO_BOUNCE",
-        ]) {
-            defines.push(format!("#define {name} {}u", s as u32));
-        }
-        for d in defines {
-            assert!(code.contains(&d), "shader_types.glsl lacks `{d}`");
-        }
-    }
 
     #[test]
     fn light_directions() {

@@ -3,8 +3,13 @@
 //! and the validation and leak checks themselves. Every test creates its own context and
 //! ends with no validation error and no leaked allocation.
 
+// Each test uses some of the shared declarations.
+#[allow(dead_code)]
+mod support;
+
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{ComputePipelineDesc, Context, MemoryLocation, TraceBackend, vk};
+use support::layouts::FillPush;
 
 const FILL_SPV: &[u8] = include_bytes!("../../../shaders/spirv/gpu_tests/fill.comp.spv");
 
@@ -142,14 +147,6 @@ fn buffer_upload_copy_read_back() {
     assert_clean(ctx);
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct FillPush {
-    address: u64,
-    count: u32,
-    pad: u32,
-}
-
 #[test]
 fn compute_fill_with_timestamps() {
     let ctx = validated_context();
@@ -172,7 +169,7 @@ fn compute_fill_with_timestamps() {
         .expect("pipeline");
     let mut timer = ctx.create_timer("fill timer", 4).expect("timer");
     let push = FillPush {
-        address: out.device_address(),
+        values: out.device_address(),
         count,
         pad: 0,
     };

@@ -4,12 +4,17 @@
 //! tessellation and geometry stages with patch lists cover the same texels; bad requests are
 //! errors. Every test ends with no validation error and nothing leaked.
 
+// Each test uses some of the shared declarations.
+#[allow(dead_code)]
+mod support;
+
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{
     Access, Blend, ColorAttachment, ColorTarget, Context, DepthAttachment, DepthTarget,
     GraphicsPipeline, GraphicsPipelineDesc, Image, ImageBarrier, ImageDesc, MemoryLocation,
     Rendering, Tessellation, vk,
 };
+use support::layouts::TrianglePush;
 
 const VERT: &[u8] = include_bytes!("../../../shaders/spirv/gpu_tests/triangle.vert.spv");
 const FRAG: &[u8] = include_bytes!("../../../shaders/spirv/gpu_tests/triangle.frag.spv");
@@ -22,17 +27,8 @@ const HEIGHT: u32 = 28;
 const COLOR: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 const DEPTH: vk::Format = vk::Format::D32_SFLOAT;
 
-/// The push constants of the test shaders.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Push {
-    color: [f32; 4],
-    tess_level: f32,
-    pad: [f32; 3],
-}
-
-fn push(color: [f32; 4]) -> Push {
-    Push {
+fn push(color: [f32; 4]) -> TrianglePush {
+    TrianglePush {
         color,
         tess_level: 4.0,
         pad: [0.0; 3],
@@ -122,7 +118,7 @@ fn pipeline(
         },
         vertex_bindings: &BINDINGS,
         vertex_attributes: &ATTRIBUTES,
-        push_constant_bytes: size_of::<Push>() as u32,
+        push_constant_bytes: size_of::<TrianglePush>() as u32,
         color_attachments: &colors,
         depth,
         ..Default::default()
@@ -331,7 +327,7 @@ fn bad_requests_are_errors() {
         fragment: Some(FRAG),
         vertex_bindings: &BINDINGS,
         vertex_attributes: &ATTRIBUTES,
-        push_constant_bytes: size_of::<Push>() as u32,
+        push_constant_bytes: size_of::<TrianglePush>() as u32,
         color_attachments: &colors,
         ..Default::default()
     };

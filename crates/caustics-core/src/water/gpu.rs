@@ -2,7 +2,8 @@
 //!
 //! Input: a [`WaterGrid`]. Output: `Vec<WaterVertex>` for a vertex (and storage) buffer; the
 //! grid's `indices` are the index buffer unchanged (u32, three per triangle, triangle `t`
-//! at indices `3t..3t + 3`). The GLSL side is `shaders/common/water_vertex.glsl`.
+//! at indices `3t..3t + 3`). The GLSL side is `struct WaterVertex` in
+//! `shaders/common/generated/shader_types.glsl` ([`crate::shader_types::GLSL`]).
 //!
 //! Layout (std430 and vertex input alike, 32 bytes per vertex): `vec4 position` (world
 //! space, w = 1) at byte 0, `vec4 normal` (world space, unit, w = 0) at byte 16. Using vec4
@@ -10,26 +11,21 @@
 //! so the same buffer serves as vertex input (`R32G32B32_SFLOAT` attributes at offsets 0 and
 //! 16, stride 32) and as a storage buffer for compute passes.
 
-use bytemuck::{Pod, Zeroable};
 use glam::{Vec3, Vec4};
 
 use super::WaterGrid;
 
-/// One water vertex; see the module header for the layout.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct WaterVertex {
-    /// World-space position, w = 1.
-    pub position: Vec4,
-    /// World-space unit normal, w = 0.
-    pub normal: Vec4,
+crate::gpu_struct! {
+    /// One water vertex (32 bytes): world-space position (w = 1), then world-space unit
+    /// normal up into the air (w = 0).
+    #[derive(Debug, Default, PartialEq)]
+    pub struct WaterVertex {
+        /// World-space position, w = 1.
+        pub position: Vec4,
+        /// World-space unit normal, w = 0.
+        pub normal: Vec4,
+    }
 }
-
-const _: () = {
-    assert!(size_of::<WaterVertex>() == 32);
-    assert!(std::mem::offset_of!(WaterVertex, position) == 0);
-    assert!(std::mem::offset_of!(WaterVertex, normal) == 16);
-};
 
 impl WaterVertex {
     /// The vertex at `position` with unit `normal`.

@@ -1,0 +1,3 @@
+//! What the tests share with `cargo xtask codegen`.
+
+pub mod layouts;

@@ -39,15 +39,21 @@ pub struct WaveSet {
     waves: Vec<PreparedWave>,
 }
 
+/// One wave of a [`WaveSet`] as [`WaveSet::sample`] evaluates it (what a GPU twin uploads).
 #[derive(Clone, Copy, Debug)]
-struct PreparedWave {
-    amplitude: f64,
-    k: f64,
-    omega: f64,
-    dir: DVec2,
-    phase: f64,
+pub struct PreparedWave {
+    /// Vertical amplitude A in metres.
+    pub amplitude: f64,
+    /// Wavenumber k = 2 pi / wavelength in rad/m.
+    pub k: f64,
+    /// Angular frequency omega = sqrt(g k) in rad/s.
+    pub omega: f64,
+    /// Unit travel direction D in xz.
+    pub dir: DVec2,
+    /// Phase offset in radians.
+    pub phase: f64,
     /// Horizontal (Gerstner) amplitude H = Q A.
-    horizontal: f64,
+    pub horizontal: f64,
 }
 
 impl WaveSet {
@@ -84,6 +90,11 @@ impl WaveSet {
             })
             .collect();
         Self { waves }
+    }
+
+    /// The prepared waves, degenerate ones left out, in the scene's order.
+    pub fn waves(&self) -> &[PreparedWave] {
+        &self.waves
     }
 
     /// Displacement of the surface point with rest position `x0` (xz) at time `t` seconds, and

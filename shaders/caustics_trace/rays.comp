@@ -34,32 +34,11 @@
 #include "optics.glsl"
 #include "workload_buffers.glsl"
 #include "scene_attributes.glsl"
-
-#define MODE_REFRACTED 0u
-#define MODE_REFLECTED 1u
-#define MODE_BOUNCE 2u
-#define MODE_BOUNCE_EXIT 3u
-#define FLAG_SHADOW_CULLING 1u
+#include "generated/caustics_trace.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    Vec4Array positions;
-    Vec4Array normals;
-    RayArray rays;
-    UintArray visible;
-    CausticsMapHitArray parents;
-    uint mode;
-    uint flags;
-    LightDesc light;
-    uint count;
-    uint mask;
-    float ior;
-    uint water_instance;    // MODE_BOUNCE_EXIT: the water surface's instance
-    InstanceAttributeArray attributes;  // MODE_BOUNCE: the parents' geometric normals
-    uint instance_count;
-    uint pad;
-} pc;
+layout(push_constant) uniform Push { RAYS_PUSH } pc;
 
 #define INFINITY uintBitsToFloat(0x7F800000u)
 

@@ -22,26 +22,11 @@
 #include "optics.glsl"
 #include "workload_buffers.glsl"
 #include "scene_attributes.glsl"
-
-#define MODE_REFRACTED 0u
-#define MODE_REFLECTED 1u
-#define MODE_BOUNCE 2u
-#define MODE_BOUNCE_EXIT 3u
+#include "generated/caustics_trace.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    RayArray rays;
-    HitArray hits;
-    CausticsMapHitArray records;
-    InstanceAttributeArray attributes;
-    vec3 ior;
-    uint mode;
-    uint count;
-    uint channels;
-    uint instance_count;
-    uint channel;
-} pc;
+layout(push_constant) uniform Push { RESOLVE_PUSH } pc;
 
 CausticsMapHit make_record(GpuRay ray, GpuHit hit, float fresnel) {
     CausticsMapHit r = CausticsMapHit(vec3(0.0), 0.0, vec3(0.0), fresnel, NO_HIT, NO_HIT, ray.pad0, 0u);

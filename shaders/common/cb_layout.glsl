@@ -16,6 +16,8 @@
 #define CB_LAYOUT_GLSL
 
 #include "trace_records.glsl"
+// CB_STACK_SIZE, the traversal stack's entries (compute_bvh::STACK_SIZE).
+#include "generated/trace.glsl"
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer CbVec4s {
     vec4 v[];
@@ -33,8 +35,5 @@ layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer C
 const uint CB_MISS = TRACE_MISS;
 // A stack entry with this bit set is an instance to enter, not a node pair.
 const uint CB_INSTANCE_TAG = 0x80000000u;
-// Entries of the traversal stack; the host refuses scenes whose instance BVH depth plus
-// deepest mesh BVH depth exceeds it.
-const uint CB_STACK_SIZE = 64u;
 
 #endif

@@ -1,10 +1,12 @@
 // The scene's shading attributes for hit records: per instance, the normal matrix and device
 // addresses of its mesh's vertices (position, normal) and indices, as built by
-// crates/caustics-trace/src/workloads/attributes.rs (SceneAttributes; keep in step with the
-// #[repr(C)] InstanceAttributes there, whose asserts guard the 80-byte layout).
+// crates/caustics-trace/src/workloads/attributes.rs (SceneAttributes; the 80-byte
+// InstanceAttributes record's members are generated from the Rust struct there).
 // Needs GL_EXT_buffer_reference and optics.glsl.
 #ifndef SCENE_ATTRIBUTES_GLSL
 #define SCENE_ATTRIBUTES_GLSL
+
+#include "generated/scene_attributes.glsl"
 
 // One mesh vertex in object space: position.xyz, unit normal.xyz.
 struct AttributeVertex { vec4 position; vec4 normal; };
@@ -18,15 +20,7 @@ layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer Att
 };
 
 // normal_to_world: the columns of the inverse transpose of the instance's linear part.
-struct InstanceAttributes {
-    vec4 normal_to_world[3];
-    AttributeVertices vertices;
-    AttributeIndices indices;
-    uint vertex_count;
-    uint triangle_count;
-    uint pad0;
-    uint pad1;
-};
+struct InstanceAttributes { INSTANCE_ATTRIBUTES };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer InstanceAttributeArray {
     InstanceAttributes a[];

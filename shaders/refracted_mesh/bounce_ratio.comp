@@ -18,20 +18,11 @@
 #include "generated/shader_types.glsl"
 #include "optics.glsl"
 #include "workload_buffers.glsl"
+#include "generated/refracted_mesh.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    UintArray indices;
-    RayArray refracted;
-    RayArray rays;
-    HitArray hits;
-    FloatArray ratios;
-    uint triangle_count;
-    uint vertex_count;
-    uint channels;
-    uint pad0;
-} pc;
+layout(push_constant) uniform Push { BOUNCE_RATIO_PUSH } pc;
 
 void main() {
     uint t = workload_index();

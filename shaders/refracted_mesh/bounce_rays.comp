@@ -26,24 +26,12 @@
 #include "optics.glsl"
 #include "workload_buffers.glsl"
 #include "scene_attributes.glsl"
+#include "generated/refracted_mesh.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    RayArray rays;
-    HitArray hits;
-    RayArray bounce;
-    UintArray visible;
-    InstanceAttributeArray attributes;
-    uint count;
-    uint flags;
-    uint channels;
-    uint instance_count;
-    uint mask;
-    uint pad0;
-} pc;
+layout(push_constant) uniform Push { BOUNCE_RAYS_PUSH } pc;
 
-#define FLAG_SHADOW_CULLING 1u
 #define INFINITY uintBitsToFloat(0x7F800000u)
 
 void main() {

@@ -16,19 +16,11 @@
 #include "generated/shader_types.glsl"
 #include "optics.glsl"
 #include "workload_buffers.glsl"
+#include "generated/refracted_mesh.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    RayArray rays;
-    HitArray hits;
-    Vec4Array positions;
-    RefractedVertexArray vertices;
-    uint count;
-    uint pad0;
-    uint pad1;
-    uint pad2;
-} pc;
+layout(push_constant) uniform Push { BOUNCE_RESOLVE_PUSH } pc;
 
 void main() {
     uint j = workload_index();

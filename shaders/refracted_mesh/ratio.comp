@@ -15,20 +15,11 @@
 #include "generated/shader_types.glsl"
 #include "optics.glsl"
 #include "workload_buffers.glsl"
+#include "generated/refracted_mesh.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    UintArray indices;
-    RayArray rays;
-    HitArray hits;
-    FloatArray ratios;
-    LightDesc light;
-    uint triangle_count;
-    uint vertex_count;
-    uint channels;
-    uint pad0;
-} pc;
+layout(push_constant) uniform Push { RATIO_PUSH } pc;
 
 void main() {
     uint t = workload_index();

@@ -19,24 +19,11 @@
 #include "generated/shader_types.glsl"
 #include "optics.glsl"
 #include "workload_buffers.glsl"
+#include "generated/refracted_mesh.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    WaterVertexArray vertices;
-    RayArray rays;
-    LightDesc light;
-    uint count;
-    uint mask;
-    uint flags;
-    uint channels;
-    Vec4Array points;
-    uint pad0;
-    uint pad1;
-    vec4 ior;
-} pc;
-
-#define FLAG_SHADOW_CULLING 1u
+layout(push_constant) uniform Push { RAYS_PUSH } pc;
 
 void main() {
     uint i = workload_index();

@@ -20,22 +20,11 @@
 #include "generated/shader_types.glsl"
 #include "optics.glsl"
 #include "workload_buffers.glsl"
+#include "generated/refracted_mesh.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    RayArray rays;
-    HitArray hits;
-    Vec4Array positions;
-    RefractedVertexArray vertices;
-    uint count;
-    uint flags;
-    UintArray visible;
-    uint channels;
-    uint pad0;
-} pc;
-
-#define FLAG_SHADOW_CULLING 1u
+layout(push_constant) uniform Push { RESOLVE_PUSH } pc;
 
 void main() {
     uint i = workload_index();

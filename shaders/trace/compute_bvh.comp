@@ -18,18 +18,11 @@
 
 #include "cb_layout.glsl"
 #include "cb_watertight.glsl"
+#include "generated/trace.glsl"
 
 layout(local_size_x = 64) in;
 
-layout(push_constant) uniform Push {
-    CbVec4s nodes;
-    CbVec4s tris;
-    CbVec4s instances;
-    CbRays rays;
-    CbHits hits;
-    uint ray_count;
-    uint tlas_root;
-} pc;
+layout(push_constant) uniform Push { COMPUTE_BVH_PUSH } pc;
 
 void main() {
     // A 2D grid of workgroups lifts the 65535-group limit of one dimension.

@@ -1,7 +1,7 @@
 // The ray-query trace backend: one invocation per GpuRay record, closest hit (or any hit for
 // RAY_FLAG_ANY_HIT rays) against the scene TLAS, one GpuHit record out.
 //
-// Inputs: set 0 binding 0, the scene TLAS (instanceCustomIndex = instance index, 8-bit
+// Inputs: set 0 binding B_TLAS, the scene TLAS (instanceCustomIndex = instance index, 8-bit
 // masks, double-sided opaque triangles); push constants with the device addresses of the
 // ray and hit arrays and the ray count. Output: hits[i] for every i < count.
 //
@@ -13,10 +13,11 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "trace_interval.glsl"
+#include "generated/trace.glsl"
 
 layout(local_size_x = 64) in;
 
-layout(set = 0, binding = 0) uniform accelerationStructureEXT scene_tlas;
+layout(set = 0, binding = B_TLAS) uniform accelerationStructureEXT scene_tlas;
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer Rays {
     GpuRay rays[];
@@ -26,17 +27,7 @@ layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer H
     GpuHit hits[];
 };
 
-layout(push_constant) uniform Push {
-    Rays rays;
-    Hits hits;
-    // The world position of the TLAS's origin (GpuScene::origin): rays are traced from
-    // origin - scene_origin, which keeps precision in scenes far from the world origin.
-    vec3 scene_origin;
-    uint count;
-    // Invocations per row of the 2D dispatch (groups in x times 64), for counts above the
-    // 65535-group limit of one dimension.
-    uint row;
-} pc;
+layout(push_constant) uniform Push { RAY_QUERY_PUSH } pc;
 
 void main() {
     uint i = gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * pc.row;

@@ -15,26 +15,11 @@
 #include "generated/shader_types.glsl"
 #include "optics.glsl"
 #include "workload_buffers.glsl"
-
-#define MODE_DIRECTION 0u
-#define MODE_POINT 1u
-#define MODE_PER_POINT 2u
+#include "generated/visibility.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    Vec4Array points;
-    Vec4Array targets;
-    RayArray rays;
-    uint mode;
-    uint count;
-    vec3 toward;
-    float offset;
-    uint mask;
-    uint pad0;
-    uint pad1;
-    uint pad2;
-} pc;
+layout(push_constant) uniform Push { RAYS_PUSH } pc;
 
 void main() {
     uint i = workload_index();

@@ -9,16 +9,11 @@
 #include "trace_records.glsl"
 #include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
+#include "generated/visibility.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    RayArray rays;
-    HitArray hits;
-    UintArray visible;
-    uint count;
-    uint pad;
-} pc;
+layout(push_constant) uniform Push { RESOLVE_PUSH } pc;
 
 void main() {
     uint i = workload_index();

@@ -24,6 +24,7 @@ const FIX: &str = "run `cargo xtask codegen` and commit the result";
 /// Every crate's headers.
 pub fn headers() -> Vec<Header> {
     let mut all = caustics_core::glsl_headers();
+    all.extend(caustics_trace::glsl_headers());
     all.push(gpu_test_layouts::GLSL);
     all
 }

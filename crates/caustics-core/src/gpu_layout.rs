@@ -10,9 +10,9 @@
 //!
 //! Every field's GLSL type follows from its Rust type through [`Glsl`] (`u32` is `uint`,
 //! `[f32; 3]` is `vec3`, `[[f32; 4]; 4]` is `mat4`, a declared struct is itself, ...), or
-//! is named after `as`: a buffer device address (`u64`) as the `buffer_reference` type the
-//! shader reads it through (`src: u64 as DenoiseIn`), an array as `[element; length]`
-//! (`pad: [u32; 3] as [uint; 3]`). The macros check at compile time, with [`check`], that
+//! is named after `as`: a built-in (`view_proj: [f32; 16] as mat4`), a buffer device
+//! address (`u64`) as the `buffer_reference` type the shader reads it through
+//! (`src: u64 as DenoiseIn`), an array as `[element; length]` (`pad: [u32; 3] as [uint; 3]`). The macros check at compile time, with [`check`], that
 //! every field sits where GLSL's std430 rules put it (push constants are std430 too) and is
 //! as large as its GLSL type, so a struct whose shader would read other bytes does not
 //! compile. std430 aligns a `vec3` to 16 bytes but gives it 12, so a scalar may follow it
@@ -139,6 +139,19 @@ impl GlslType {
         }
     }
 
+    /// The type a field names after `as`: the built-in of that name (see [`glsl`]), else
+    /// the `buffer_reference` block of that name.
+    pub const fn named(name: &'static str) -> GlslType {
+        let mut i = 0;
+        while i < glsl::ALL.len() {
+            if str_eq(glsl::ALL[i].name, name) {
+                return glsl::ALL[i];
+            }
+            i += 1;
+        }
+        GlslType::reference(name)
+    }
+
     /// `len` elements of `element`, std430: the stride is the element's size rounded up to
     /// its alignment.
     pub const fn array(element: GlslType, len: usize) -> GlslType {
@@ -176,6 +189,12 @@ pub mod glsl {
     pub const ivec4: GlslType = GlslType::builtin("ivec4", 16, 16);
     /// Column-major, four `vec4` columns.
     pub const mat4: GlslType = GlslType::builtin("mat4", 64, 16);
+
+    /// Every built-in above.
+    pub const ALL: [GlslType; 14] = [
+        uint, int, float, uint64_t, vec2, vec3, vec4, uvec2, uvec3, uvec4, ivec2, ivec3, ivec4,
+        mat4,
+    ];
 }
 
 /// A Rust type's GLSL type when a field names none after `as`.
@@ -839,8 +858,8 @@ macro_rules! __gpu_glsl_type {
     ($fty:ty, [$element:ident; $len:literal]) => {
         $crate::gpu_layout::GlslType::array($crate::gpu_layout::glsl::$element, $len)
     };
-    ($fty:ty, $reference:ident) => {
-        $crate::gpu_layout::GlslType::reference(stringify!($reference))
+    ($fty:ty, $name:ident) => {
+        $crate::gpu_layout::GlslType::named(stringify!($name))
     };
 }
 
@@ -1072,6 +1091,11 @@ mod tests {
         );
         // A vec3 array's stride is 16.
         assert_eq!(GlslType::array(glsl::vec3, 3).size, 48);
+        assert_eq!(GlslType::named("mat4"), glsl::mat4);
+        assert_eq!(
+            GlslType::named("DenoiseIn"),
+            GlslType::reference("DenoiseIn")
+        );
     }
 
     #[test]

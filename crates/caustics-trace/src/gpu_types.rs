@@ -2,56 +2,76 @@
 //! storage buffers, and the CPU oracle's answer in the same form so backends can be compared
 //! record by record.
 //!
-//! GLSL declaration, in `shaders/common/trace_records.glsl` (keep in step with the
-//! `#[repr(C)]` structs; the size asserts below guard the layout):
-//! ```glsl
-//! struct GpuRay { vec3 origin; float t_min; vec3 direction; float t_max; uint mask; uint flags; uint pad0; uint pad1; };
-//! struct GpuHit { float t; uint instance; uint primitive; uint pad; vec2 barycentrics; vec2 pad2; };
-//! ```
+//! Declared with `caustics_core::gpu_layout`, whose checks keep them std430; [`GLSL`] is
+//! their GLSL, `shaders/common/generated/trace_records.glsl` (included by
+//! `shaders/common/trace_records.glsl`).
 
-use bytemuck::{Pod, Zeroable};
+use caustics_core::gpu_layout::{ConstGroup, GlslConst, GpuStruct, Header, Item};
 use rayon::prelude::*;
 
 use crate::cpu::{CpuScene, Ray};
 
-/// `GpuRay::flags`: stop at the first hit found (occlusion), reporting only hit or miss.
-pub const RAY_FLAG_ANY_HIT: u32 = 1;
+caustics_core::gpu_consts! {
+    /// `GpuRay::flags` bits.
+    pub const RAY_FLAGS = [
+        /// `GpuRay::flags`: stop at the first hit found (occlusion), reporting only hit or
+        /// miss.
+        pub const RAY_FLAG_ANY_HIT: u32 = 1;
+    ];
+}
 
 /// `GpuHit::instance` of a ray that hit nothing.
 pub const MISS: u32 = u32::MAX;
 
-/// One ray: 48 bytes, std430. Every backend ignores `pad`, so the caller may keep per-ray
-/// data there (the workloads keep a status and a Fresnel term).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuRay {
-    pub origin: [f32; 3],
-    pub t_min: f32,
-    pub direction: [f32; 3],
-    pub t_max: f32,
-    pub mask: u32,
-    pub flags: u32,
-    pub pad: [u32; 2],
+/// [`MISS`] as the shaders name it.
+const MISS_GLSL: ConstGroup = ConstGroup {
+    source: file!(),
+    doc: &["GpuHit::instance and ::primitive of a ray that hit nothing (gpu_types::MISS)."],
+    consts: &[GlslConst::uint("TRACE_MISS", MISS)],
+};
+
+caustics_core::gpu_struct! {
+    /// One ray: 48 bytes, std430. Every backend ignores `pad0` and `pad1`, so the caller may
+    /// keep per-ray data there (the workloads keep a status and a Fresnel term).
+    #[derive(Debug, Default, PartialEq)]
+    pub struct GpuRay {
+        pub origin: [f32; 3],
+        pub t_min: f32,
+        pub direction: [f32; 3],
+        pub t_max: f32,
+        pub mask: u32,
+        pub flags: u32,
+        pub pad0: u32,
+        pub pad1: u32,
+    }
 }
 
-/// One result: 32 bytes, std430. A miss has `instance == MISS`; an any-hit ray that hit
-/// reports `instance` and `t` of some hit, not necessarily the closest.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct GpuHit {
-    pub t: f32,
-    pub instance: u32,
-    pub primitive: u32,
-    pub pad: u32,
-    pub barycentrics: [f32; 2],
-    pub pad2: [f32; 2],
+caustics_core::gpu_struct! {
+    /// One result: 32 bytes, std430. A miss has `instance == MISS`; an any-hit ray that hit
+    /// reports `instance` and `t` of some hit, not necessarily the closest.
+    #[derive(Debug, Default, PartialEq)]
+    pub struct GpuHit {
+        pub t: f32,
+        pub instance: u32,
+        pub primitive: u32,
+        pub pad: u32,
+        pub barycentrics: [f32; 2],
+        pub pad2: [f32; 2],
+    }
 }
 
-const _: () = assert!(std::mem::size_of::<GpuRay>() == 48);
-const _: () = assert!(std::mem::size_of::<GpuHit>() == 32);
-const _: () = assert!(std::mem::offset_of!(GpuRay, direction) == 16);
-const _: () = assert!(std::mem::offset_of!(GpuRay, mask) == 32);
-const _: () = assert!(std::mem::offset_of!(GpuHit, barycentrics) == 16);
+/// The GLSL of the records and their constants,
+/// `shaders/common/generated/trace_records.glsl`.
+pub const GLSL: Header = Header {
+    name: "trace_records",
+    doc: "The ray and hit records every GPU trace backend reads and writes (std430).",
+    items: &[
+        Item::Consts(&RAY_FLAGS),
+        Item::Consts(&MISS_GLSL),
+        Item::Struct(&GpuRay::LAYOUT),
+        Item::Struct(&GpuHit::LAYOUT),
+    ],
+};
 
 impl GpuRay {
     pub fn closest(ray: &Ray) -> Self {
@@ -62,7 +82,8 @@ impl GpuRay {
             t_max: ray.t_max,
             mask: ray.mask,
             flags: 0,
-            pad: [0; 2],
+            pad0: 0,
+            pad1: 0,
         }
     }
 

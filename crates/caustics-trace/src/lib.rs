@@ -28,6 +28,8 @@ pub mod tracer;
 pub mod vulkan;
 pub mod workloads;
 
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
+
 pub use cpu::{
     CpuScene, Hit, InstanceDesc, Ray, SceneOptions, TraceError, mesh_indices, object_instances,
 };
@@ -35,3 +37,25 @@ pub use tracer::{
     CpuTracer, SceneSummary, TraceChoice, Tracer, TracerError, create_tracer, preferred_backends,
     self_test,
 };
+
+/// The GLSL of the trace backends' push constants and bindings,
+/// `shaders/common/generated/trace.glsl` (shaders/trace/).
+const TRACE_GLSL: Header = Header {
+    name: "trace",
+    doc: "The push constants and bindings of the GPU trace backends (shaders/trace/).",
+    items: &[
+        Item::Consts(&vulkan::accel::SCENE_SET_BINDINGS),
+        Item::Consts(&compute_bvh::STACK_GLSL),
+        Item::Members(&vulkan::ray_query::RayQueryPush::LAYOUT),
+        Item::Members(&vulkan::rt_pipeline::RtPipelinePush::LAYOUT),
+        Item::Members(&compute_bvh::ComputeBvhPush::LAYOUT),
+    ],
+};
+
+/// The GLSL headers of this crate's shared structs and constants, which `cargo xtask codegen`
+/// writes under `shaders/common/generated/`.
+pub fn glsl_headers() -> Vec<Header> {
+    let mut headers = vec![gpu_types::GLSL, TRACE_GLSL];
+    headers.extend(workloads::GLSL_HEADERS);
+    headers
+}

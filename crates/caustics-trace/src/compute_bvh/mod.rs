@@ -39,6 +39,7 @@ mod layout;
 use std::sync::Arc;
 
 use ash::vk;
+use caustics_core::gpu_layout::{ConstGroup, GlslConst};
 use caustics_core::mesh::Mesh;
 use caustics_gpu::{
     Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, MemoryLocation,
@@ -61,6 +62,16 @@ pub const LOCAL_SIZE: u32 = 64;
 
 /// Entries of the shader's traversal stack (`CB_STACK_SIZE`).
 pub const STACK_SIZE: u32 = 64;
+
+/// [`STACK_SIZE`] as the shader names it.
+pub(crate) const STACK_GLSL: ConstGroup = ConstGroup {
+    source: file!(),
+    doc: &[
+        "Entries of the compute-bvh traversal stack; the host refuses scenes whose instance BVH",
+        "depth plus deepest mesh BVH depth exceeds it (compute_bvh::STACK_SIZE).",
+    ],
+    consts: &[GlslConst::uint("CB_STACK_SIZE", STACK_SIZE)],
+};
 
 /// Why the backend refused or failed.
 #[derive(Debug, thiserror::Error)]
@@ -504,17 +515,17 @@ struct TopLevel {
     depth: u32,
 }
 
-/// Push constants of `compute_bvh.comp`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Push {
-    nodes: u64,
-    tris: u64,
-    instances: u64,
-    rays: u64,
-    hits: u64,
-    ray_count: u32,
-    tlas_root: u32,
+caustics_core::gpu_push! {
+    /// Push constants of `compute_bvh.comp`.
+    pub(crate) struct ComputeBvhPush {
+        nodes: u64 as CbVec4s,
+        tris: u64 as CbVec4s,
+        instances: u64 as CbVec4s,
+        rays: u64 as CbRays,
+        hits: u64 as CbHits,
+        ray_count: u32,
+        tlas_root: u32,
+    }
 }
 
 /// The compute pipeline that traces rays through a [`ComputeBvhScene`].
@@ -527,7 +538,7 @@ impl ComputeBvhTracer {
         let pipeline = ctx.create_compute_pipeline(&ComputePipelineDesc {
             name: "compute-bvh trace",
             spirv: SPIRV,
-            push_constant_bytes: size_of::<Push>() as u32,
+            push_constant_bytes: size_of::<ComputeBvhPush>() as u32,
             set_layouts: &[],
         })?;
         Ok(ComputeBvhTracer { pipeline })
@@ -590,7 +601,7 @@ impl ComputeBvhTracer {
         if count == 0 {
             return Ok(());
         }
-        let push = Push {
+        let push = ComputeBvhPush {
             nodes: scene.nodes.device_address(),
             tris: scene.tris.device_address(),
             instances: scene.instances.device_address(),

@@ -228,13 +228,21 @@ fn scene_pipeline_stages(ctx: &Context) -> vk::PipelineStageFlags {
     }
 }
 
-/// The descriptor set layout every scene set has: binding 0, one acceleration structure,
+caustics_core::gpu_consts! {
+    /// Bindings of the scene's descriptor set (set 0 of the hardware trace backends).
+    pub const SCENE_SET_BINDINGS = [
+        /// The scene TLAS.
+        pub const B_TLAS: u32 = 0;
+    ];
+}
+
+/// The descriptor set layout every scene set has: binding [`B_TLAS`], one acceleration structure,
 /// compute stage plus ray generation stage on devices with ray-tracing pipelines. Pipelines
 /// built with a layout made here are compatible with every [`GpuScene::descriptor_set`] of
 /// the same context (identically defined layouts are compatible).
 pub fn create_scene_set_layout(ctx: &Context, name: &str) -> Result<vk::DescriptorSetLayout> {
     let bindings = [vk::DescriptorSetLayoutBinding::default()
-        .binding(0)
+        .binding(B_TLAS)
         .descriptor_type(vk::DescriptorType::ACCELERATION_STRUCTURE_KHR)
         .descriptor_count(1)
         .stage_flags(scene_shader_stages(ctx))];
@@ -990,7 +998,7 @@ fn create_scene_set(
         .acceleration_structures(&structures);
     let write = vk::WriteDescriptorSet::default()
         .dst_set(set)
-        .dst_binding(0)
+        .dst_binding(B_TLAS)
         .descriptor_type(vk::DescriptorType::ACCELERATION_STRUCTURE_KHR)
         .descriptor_count(1)
         .push_next(&mut as_write);

@@ -16,7 +16,6 @@
 //! caller-owned buffers reached by device address (the renderer).
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
 use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, Result};
 
 use super::accel::{GpuScene, create_scene_set_layout};
@@ -32,18 +31,21 @@ const GROUP_SIZE: u32 = 64;
 /// is at least 65535); larger counts spill into the second dimension.
 const MAX_GROUPS_X: u32 = 65535;
 
-/// The shader's push constants.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-struct Push {
-    rays: u64,
-    hits: u64,
-    /// [`GpuScene::origin`], subtracted from ray origins.
-    scene_origin: [f32; 3],
-    count: u32,
-    /// Invocations per row of the 2D dispatch.
-    row: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    /// The push constants of `ray_query.comp`.
+    #[derive(Debug)]
+    pub(crate) struct RayQueryPush {
+        rays: u64 as Rays,
+        hits: u64 as Hits,
+        /// [`GpuScene::origin`], subtracted from ray origins: rays are traced from
+        /// `origin - scene_origin`, which keeps precision far from the world origin.
+        scene_origin: [f32; 3],
+        count: u32,
+        /// Invocations per row of the 2D dispatch (groups in x times 64), for counts above the
+        /// 65535-group limit of one dimension.
+        row: u32,
+        pad: u32,
+    }
 }
 
 /// The ray-query compute pipeline. Build once per context; `trace` and `record` take
@@ -99,7 +101,7 @@ impl RayQueryTracer {
         let pipeline = ctx.create_compute_pipeline(&ComputePipelineDesc {
             name: "trace ray query",
             spirv: RAY_QUERY_SPV,
-            push_constant_bytes: std::mem::size_of::<Push>() as u32,
+            push_constant_bytes: std::mem::size_of::<RayQueryPush>() as u32,
             set_layouts: &[set_layout],
         });
         match pipeline {
@@ -144,7 +146,7 @@ impl RayQueryTracer {
         let groups = count.div_ceil(GROUP_SIZE);
         let groups_x = groups.min(MAX_GROUPS_X);
         let groups_y = groups.div_ceil(groups_x);
-        let push = Push {
+        let push = RayQueryPush {
             rays: rays.device_address(),
             hits: hits.device_address(),
             scene_origin: scene.origin().to_array(),

@@ -34,7 +34,6 @@
 use std::ffi::CStr;
 
 use ash::{khr, vk};
-use bytemuck::{Pod, Zeroable};
 use caustics_gpu::{Buffer, Context, GpuError, MemoryLocation, Result};
 
 use super::accel::{GpuScene, create_scene_set_layout};
@@ -50,18 +49,20 @@ const RMISS_SPV: &[u8] = include_bytes!("../../../../shaders/spirv/trace/rt_pipe
 /// workgroup counts, so staying within the spec's minimum of 65535 groups is the safe side.
 pub const MAX_LAUNCH_WIDTH: u32 = 65535 * 64;
 
-/// The shader's push constants.
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Pod, Zeroable)]
-struct Push {
-    rays: u64,
-    hits: u64,
-    /// [`GpuScene::origin`], subtracted from ray origins.
-    scene_origin: [f32; 3],
-    count: u32,
-    /// The ray at launch index (0, 0).
-    first: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    /// The push constants of `rt_pipeline.rgen`.
+    #[derive(Debug)]
+    pub(crate) struct RtPipelinePush {
+        rays: u64 as Rays,
+        hits: u64 as Hits,
+        /// [`GpuScene::origin`], subtracted from ray origins: rays are traced from
+        /// `origin - scene_origin`, which keeps precision far from the world origin.
+        scene_origin: [f32; 3],
+        count: u32,
+        /// The ray at launch index (0, 0).
+        first: u32,
+        pad: u32,
+    }
 }
 
 /// One region of the shader binding table, in bytes from the table's (aligned) start.
@@ -274,7 +275,7 @@ impl RtPipelineTracer {
         handles.set_layout = create_scene_set_layout(ctx, "rt pipeline scene set layout")?;
         let ranges = [vk::PushConstantRange::default()
             .stage_flags(vk::ShaderStageFlags::RAYGEN_KHR)
-            .size(std::mem::size_of::<Push>() as u32)];
+            .size(std::mem::size_of::<RtPipelinePush>() as u32)];
         let set_layouts = [handles.set_layout];
         let layout_info = vk::PipelineLayoutCreateInfo::default()
             .set_layouts(&set_layouts)
@@ -490,7 +491,7 @@ impl RtPipelineTracer {
             );
         }
         for launch in self.launches(count) {
-            let push = Push {
+            let push = RtPipelinePush {
                 rays: rays.device_address(),
                 hits: hits.device_address(),
                 scene_origin: scene.origin().to_array(),

@@ -9,12 +9,12 @@
 //! indices. Shaders reach the table by its device address ([`SceneAttributes::table`]) and
 //! read it with `scene_normals` (shading and geometric normals; `scene_shading_normal` and
 //! `scene_geometric_normal` give one each) of `shaders/common/scene_attributes.glsl`, whose
-//! struct this file's asserts keep in step.
+//! struct's members are generated from [`InstanceAttributes`].
 
 use std::collections::HashMap;
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::mesh::Mesh;
 use caustics_gpu::{Buffer, Context, MemoryLocation};
 use glam::Affine3A;
@@ -22,25 +22,29 @@ use glam::Affine3A;
 use super::{Result, WorkloadError};
 use crate::cpu::InstanceDesc;
 
-/// One instance's record: 80 bytes, std430 (GLSL `InstanceAttributes`).
-#[repr(C)]
-#[derive(Clone, Copy, Debug, Default, PartialEq, Pod, Zeroable)]
-pub struct InstanceAttributes {
-    /// Columns of the inverse transpose of the instance's linear part (w unused).
-    pub normal_to_world: [[f32; 4]; 3],
-    /// Device address of the mesh's first vertex (`vec4 position, vec4 normal`).
-    pub vertices: u64,
-    /// Device address of the mesh's first index.
-    pub indices: u64,
-    pub vertex_count: u32,
-    pub triangle_count: u32,
-    pub pad: [u32; 2],
+caustics_core::gpu_struct! {
+    /// One instance's record: 80 bytes, std430 (GLSL `InstanceAttributes`).
+    #[derive(Debug, Default, PartialEq)]
+    pub struct InstanceAttributes {
+        /// Columns of the inverse transpose of the instance's linear part (w unused).
+        pub normal_to_world: [[f32; 4]; 3] as [vec4; 3],
+        /// Device address of the mesh's first vertex (`vec4 position, vec4 normal`).
+        pub vertices: u64 as AttributeVertices,
+        /// Device address of the mesh's first index.
+        pub indices: u64 as AttributeIndices,
+        pub vertex_count: u32,
+        pub triangle_count: u32,
+        pub pad0: u32,
+        pub pad1: u32,
+    }
 }
 
-const _: () = {
-    assert!(size_of::<InstanceAttributes>() == 80);
-    assert!(std::mem::offset_of!(InstanceAttributes, vertices) == 48);
-    assert!(std::mem::offset_of!(InstanceAttributes, vertex_count) == 64);
+/// The record's GLSL, `shaders/common/generated/scene_attributes.glsl`: a member list, as
+/// its members name the buffer-reference types `scene_attributes.glsl` declares first.
+pub(crate) const GLSL: Header = Header {
+    name: "scene_attributes",
+    doc: "The per-instance shading attributes of the trace workloads (std430).",
+    items: &[Item::Members(&InstanceAttributes::LAYOUT)],
 };
 
 /// Where one distinct mesh sits in the concatenated buffers.
@@ -216,7 +220,8 @@ impl SceneAttributes {
                     indices: index_base + slot.first_index * 4,
                     vertex_count: slot.vertex_count,
                     triangle_count: slot.triangle_count,
-                    pad: [0; 2],
+                    pad0: 0,
+                    pad1: 0,
                 }
             })
             .collect();

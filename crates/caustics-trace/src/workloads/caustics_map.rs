@@ -51,7 +51,7 @@
 use std::sync::Arc;
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::optics::{Refraction, fresnel_dielectric, reflect, refract};
 use caustics_core::shader_types::{CausticsMapHit, LightDesc, Status};
 use caustics_gpu::{Buffer, ComputePipeline, Context};
@@ -73,15 +73,26 @@ const RESOLVE_SPV: &[u8] =
 
 const NAME: &str = "trace caustics maps";
 
-/// The shaders' `MODE_*`.
-const MODE_REFRACTED: u32 = 0;
-const MODE_REFLECTED: u32 = 1;
-const MODE_BOUNCE: u32 = 2;
-const MODE_BOUNCE_EXIT: u32 = 3;
+caustics_core::gpu_consts! {
+    /// `mode` of both pushes: which map a dispatch traces.
+    const CAUSTICS_TRACE_MODES = [
+        const MODE_REFRACTED: u32 = 0;
+        const MODE_REFLECTED: u32 = 1;
+        const MODE_BOUNCE: u32 = 2;
+        const MODE_BOUNCE_EXIT: u32 = 3;
+    ];
+}
+
+caustics_core::gpu_consts! {
+    /// `flags` bits of the rays push.
+    const CAUSTICS_TRACE_FLAGS = [
+        /// Shadow culling on.
+        const FLAG_SHADOW_CULLING: u32 = 1;
+    ];
+}
+
 /// rays.comp's `water_instance` when the traced scene has no water surface.
 const NO_WATER_INSTANCE: u32 = u32::MAX;
-/// rays.comp `FLAG_SHADOW_CULLING`.
-const FLAG_SHADOW_CULLING: u32 = 1;
 
 const RECORD_BYTES: u64 = size_of::<CausticsMapHit>() as u64;
 
@@ -174,46 +185,53 @@ pub struct CausticsMapResult {
     pub channels: u32,
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct RaysPush {
-    positions: u64,
-    normals: u64,
-    rays: u64,
-    visible: u64,
-    parents: u64,
-    mode: u32,
-    flags: u32,
-    light: LightDesc,
-    count: u32,
-    mask: u32,
-    ior: f32,
-    water_instance: u32,
-    attributes: u64,
-    instance_count: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct RaysPush {
+        positions: u64 as Vec4Array,
+        normals: u64 as Vec4Array,
+        rays: u64 as RayArray,
+        visible: u64 as UintArray,
+        parents: u64 as CausticsMapHitArray,
+        mode: u32,
+        flags: u32,
+        light: LightDesc,
+        count: u32,
+        mask: u32,
+        ior: f32,
+        /// MODE_BOUNCE_EXIT: the water surface's instance
+        water_instance: u32,
+        /// MODE_BOUNCE: the parents' geometric normals
+        attributes: u64 as InstanceAttributeArray,
+        instance_count: u32,
+        pad: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct ResolvePush {
-    rays: u64,
-    hits: u64,
-    records: u64,
-    attributes: u64,
-    ior: [f32; 3],
-    mode: u32,
-    count: u32,
-    channels: u32,
-    instance_count: u32,
-    channel: u32,
+caustics_core::gpu_push! {
+    struct ResolvePush {
+        rays: u64 as RayArray,
+        hits: u64 as HitArray,
+        records: u64 as CausticsMapHitArray,
+        attributes: u64 as InstanceAttributeArray,
+        ior: [f32; 3],
+        mode: u32,
+        count: u32,
+        channels: u32,
+        instance_count: u32,
+        channel: u32,
+    }
 }
 
-const _: () = {
-    assert!(size_of::<RaysPush>() == 112);
-    assert!(std::mem::offset_of!(RaysPush, light) == 48);
-    assert!(size_of::<ResolvePush>() == 64);
-    assert!(std::mem::offset_of!(ResolvePush, mode) == 44);
+/// The GLSL of the workload's push constants, `shaders/common/generated/caustics_trace.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "caustics_trace",
+    doc: "The push constants of the caustics-map trace workload (shaders/caustics_trace/).",
+    items: &[
+        Item::Consts(&CAUSTICS_TRACE_MODES),
+        Item::Consts(&CAUSTICS_TRACE_FLAGS),
+        Item::Members(&RaysPush::LAYOUT),
+        Item::Members(&ResolvePush::LAYOUT),
+    ],
 };
 
 /// The step-3 workload: its pipelines, the visibility query for shadow culling, scratch and

@@ -18,8 +18,9 @@
 //! [`GpuHit`] records, and a compute shader that resolves the
 //! hits into the outputs (shaders under `shaders/refracted_mesh/`,
 //! `shaders/caustics_trace/`, `shaders/visibility/`; shared GLSL in `shaders/common/`:
-//! `shader_types.glsl`, `optics.glsl`, `workload_buffers.glsl`, `scene_attributes.glsl`). Rays
-//! carry the workload's per-ray data (status, a Fresnel term) in their `pad` words, which
+//! `optics.glsl`, `workload_buffers.glsl`, `scene_attributes.glsl`, and the generated headers
+//! of each workload's push constants, [`crate::glsl_headers`]). Rays carry the workload's per-ray
+//! data (status, a Fresnel term) in their `pad0` and `pad1` words, which
 //! every tracer ignores, so the resolve shaders need no second copy of the inputs. Slots
 //! with nothing to trace get a null ray (empty interval), which every backend misses without
 //! traversal; the ray count of a trace is therefore fixed by the input size, so no indirect
@@ -59,6 +60,14 @@ use crate::gpu_types::{GpuHit, GpuRay};
 use crate::tracer::{Tracer, TracerError};
 
 pub use attributes::{InstanceAttributes, SceneAttributes};
+
+/// The workloads' GLSL headers (see [`crate::glsl_headers`]).
+pub(crate) const GLSL_HEADERS: [caustics_core::gpu_layout::Header; 4] = [
+    attributes::GLSL,
+    refracted_mesh::GLSL,
+    visibility::GLSL,
+    caustics_map::GLSL,
+];
 pub use caustics_map::{
     CausticsMapFlags, CausticsMapInputs, CausticsMapOutputs, CausticsMapParams, CausticsMapResult,
     CausticsMapTrace, WaterCrossing, caustics_map_cpu,

@@ -75,8 +75,8 @@
 use std::sync::Arc;
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
 use caustics_core::beam::compression_ratio_of_rays;
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::optics::{Refraction, fresnel_dielectric, reflect, refract};
 use caustics_core::shader_types::{LightDesc, NO_HIT, RefractedVertex, Status, WaterVertex};
 use caustics_gpu::{Buffer, ComputePipeline, Context};
@@ -237,107 +237,115 @@ impl RefractedMeshResult {
     }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct RaysPush {
-    vertices: u64,
-    rays: u64,
-    light: LightDesc,
-    count: u32,
-    mask: u32,
-    flags: u32,
-    channels: u32,
-    points: u64,
-    pad: [u32; 2],
-    ior: [f32; 4],
+caustics_core::gpu_push! {
+    struct RaysPush {
+        vertices: u64 as WaterVertexArray,
+        rays: u64 as RayArray,
+        light: LightDesc,
+        count: u32,
+        mask: u32,
+        flags: u32,
+        channels: u32,
+        points: u64 as Vec4Array,
+        pad0: u32,
+        pad1: u32,
+        ior: [f32; 4],
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct ResolvePush {
-    rays: u64,
-    hits: u64,
-    positions: u64,
-    vertices: u64,
-    count: u32,
-    flags: u32,
-    visible: u64,
-    channels: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct ResolvePush {
+        rays: u64 as RayArray,
+        hits: u64 as HitArray,
+        positions: u64 as Vec4Array,
+        vertices: u64 as RefractedVertexArray,
+        count: u32,
+        flags: u32,
+        visible: u64 as UintArray,
+        channels: u32,
+        pad0: u32,
+    }
 }
 
-/// `flags` bit of both pushes: shadow culling on.
-const FLAG_SHADOW_CULLING: u32 = 1;
-
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct RatioPush {
-    indices: u64,
-    rays: u64,
-    hits: u64,
-    ratios: u64,
-    light: LightDesc,
-    triangle_count: u32,
-    vertex_count: u32,
-    channels: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct RatioPush {
+        indices: u64 as UintArray,
+        rays: u64 as RayArray,
+        hits: u64 as HitArray,
+        ratios: u64 as FloatArray,
+        light: LightDesc,
+        triangle_count: u32,
+        vertex_count: u32,
+        channels: u32,
+        pad0: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct BounceRaysPush {
-    rays: u64,
-    hits: u64,
-    bounce: u64,
-    visible: u64,
-    attributes: u64,
-    count: u32,
-    flags: u32,
-    channels: u32,
-    instance_count: u32,
-    mask: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct BounceRaysPush {
+        rays: u64 as RayArray,
+        hits: u64 as HitArray,
+        bounce: u64 as RayArray,
+        visible: u64 as UintArray,
+        attributes: u64 as InstanceAttributeArray,
+        count: u32,
+        flags: u32,
+        channels: u32,
+        instance_count: u32,
+        mask: u32,
+        pad0: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct BounceResolvePush {
-    rays: u64,
-    hits: u64,
-    positions: u64,
-    vertices: u64,
-    count: u32,
-    pad: [u32; 3],
+caustics_core::gpu_push! {
+    struct BounceResolvePush {
+        rays: u64 as RayArray,
+        hits: u64 as HitArray,
+        positions: u64 as Vec4Array,
+        vertices: u64 as RefractedVertexArray,
+        count: u32,
+        pad0: u32,
+        pad1: u32,
+        pad2: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct BounceRatioPush {
-    indices: u64,
-    refracted: u64,
-    rays: u64,
-    hits: u64,
-    ratios: u64,
-    triangle_count: u32,
-    vertex_count: u32,
-    channels: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct BounceRatioPush {
+        indices: u64 as UintArray,
+        refracted: u64 as RayArray,
+        rays: u64 as RayArray,
+        hits: u64 as HitArray,
+        ratios: u64 as FloatArray,
+        triangle_count: u32,
+        vertex_count: u32,
+        channels: u32,
+        pad0: u32,
+    }
 }
 
-const _: () = {
-    assert!(size_of::<BounceRaysPush>() == 64);
-    assert!(std::mem::offset_of!(BounceRaysPush, count) == 40);
-    assert!(size_of::<BounceResolvePush>() == 48);
-    assert!(size_of::<BounceRatioPush>() == 56);
-    assert!(std::mem::offset_of!(BounceRatioPush, triangle_count) == 40);
-    assert!(size_of::<RaysPush>() == 96);
-    assert!(std::mem::offset_of!(RaysPush, light) == 16);
-    assert!(std::mem::offset_of!(RaysPush, points) == 64);
-    assert!(std::mem::offset_of!(RaysPush, ior) == 80);
-    assert!(size_of::<ResolvePush>() == 56);
-    assert!(std::mem::offset_of!(ResolvePush, visible) == 40);
-    assert!(size_of::<RatioPush>() == 80);
-    assert!(std::mem::offset_of!(RatioPush, light) == 32);
+caustics_core::gpu_consts! {
+    /// `flags` bits of the rays, resolve and one-bounce rays pushes.
+    const REFRACTED_MESH_FLAGS = [
+        /// Shadow culling on.
+        const FLAG_SHADOW_CULLING: u32 = 1;
+    ];
+}
+
+/// The GLSL of the pass's push constants and flags,
+/// `shaders/common/generated/refracted_mesh.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "refracted_mesh",
+    doc: "The push constants of the refracted-mesh workload (shaders/refracted_mesh/).",
+    items: &[
+        Item::Consts(&REFRACTED_MESH_FLAGS),
+        Item::Members(&RaysPush::LAYOUT),
+        Item::Members(&ResolvePush::LAYOUT),
+        Item::Members(&RatioPush::LAYOUT),
+        Item::Members(&BounceRaysPush::LAYOUT),
+        Item::Members(&BounceResolvePush::LAYOUT),
+        Item::Members(&BounceRatioPush::LAYOUT),
+    ],
 };
 
 /// The step-1 workload: its pipelines, scratch and output buffers.
@@ -498,7 +506,8 @@ impl RefractedMesh {
                 flags,
                 channels,
                 points: points.map_or(0, |b| b.device_address()),
-                pad: [0; 2],
+                pad0: 0,
+                pad1: 0,
                 ior: inputs.params.ior.extend(0.0).to_array(),
             };
             dispatch(rays_pipeline, cmd, &push, v)?;
@@ -532,7 +541,7 @@ impl RefractedMesh {
                 flags,
                 visible,
                 channels,
-                pad: 0,
+                pad0: 0,
             };
             dispatch(resolve_pipeline, cmd, &push, v)?;
             let push = RatioPush {
@@ -544,7 +553,7 @@ impl RefractedMesh {
                 triangle_count: t,
                 vertex_count: v,
                 channels,
-                pad: 0,
+                pad0: 0,
             };
             dispatch(ratio_pipeline, cmd, &push, t)?;
             let Some(b) = &bounce else {
@@ -565,7 +574,7 @@ impl RefractedMesh {
                     channels,
                     instance_count: b.attributes.instance_count(),
                     mask: b.params.mask,
-                    pad: 0,
+                    pad0: 0,
                 };
                 dispatch(rays_pipeline, cmd, &push, v)?;
                 shader_barrier(ctx, cmd, stages);
@@ -577,7 +586,9 @@ impl RefractedMesh {
                     positions: b.outputs.positions.device_address(),
                     vertices: b.outputs.vertices.device_address(),
                     count: rays_count,
-                    pad: [0; 3],
+                    pad0: 0,
+                    pad1: 0,
+                    pad2: 0,
                 };
                 dispatch(resolve_pipeline, cmd, &push, rays_count)?;
                 let push = BounceRatioPush {
@@ -589,7 +600,7 @@ impl RefractedMesh {
                     triangle_count: t,
                     vertex_count: v,
                     channels,
-                    pad: 0,
+                    pad0: 0,
                 };
                 dispatch(ratio_pipeline, cmd, &push, t)
             })

@@ -18,7 +18,7 @@
 use std::sync::Arc;
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::shader_types::{LIGHT_SPOT, LightDesc};
 use caustics_gpu::{Buffer, ComputePipeline, Context};
 use glam::{Vec3, Vec4};
@@ -59,9 +59,9 @@ impl Toward {
 
     fn mode(self) -> (u32, Vec3) {
         match self {
-            Toward::Direction(d) => (0, d),
-            Toward::Point(p) => (1, p),
-            Toward::PerPoint => (2, Vec3::ZERO),
+            Toward::Direction(d) => (MODE_DIRECTION, d),
+            Toward::Point(p) => (MODE_POINT, p),
+            Toward::PerPoint => (MODE_PER_POINT, Vec3::ZERO),
         }
     }
 }
@@ -80,34 +80,50 @@ pub struct VisibilityInputs<'a> {
     pub mask: u32,
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct RaysPush {
-    points: u64,
-    targets: u64,
-    rays: u64,
-    mode: u32,
-    count: u32,
-    toward: [f32; 3],
-    offset: f32,
-    mask: u32,
-    pad: [u32; 3],
+caustics_core::gpu_push! {
+    struct RaysPush {
+        points: u64 as Vec4Array,
+        targets: u64 as Vec4Array,
+        rays: u64 as RayArray,
+        mode: u32,
+        count: u32,
+        toward: [f32; 3],
+        offset: f32,
+        mask: u32,
+        pad0: u32,
+        pad1: u32,
+        pad2: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct ResolvePush {
-    rays: u64,
-    hits: u64,
-    visible: u64,
-    count: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct ResolvePush {
+        rays: u64 as RayArray,
+        hits: u64 as HitArray,
+        visible: u64 as UintArray,
+        count: u32,
+        pad: u32,
+    }
 }
 
-const _: () = {
-    assert!(size_of::<RaysPush>() == 64);
-    assert!(std::mem::offset_of!(RaysPush, toward) == 32);
-    assert!(size_of::<ResolvePush>() == 32);
+caustics_core::gpu_consts! {
+    /// `mode` of the rays push: where each point's ray goes ([`Toward`]).
+    const VISIBILITY_MODES = [
+        const MODE_DIRECTION: u32 = 0;
+        const MODE_POINT: u32 = 1;
+        const MODE_PER_POINT: u32 = 2;
+    ];
+}
+
+/// The GLSL of the workload's push constants, `shaders/common/generated/visibility.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "visibility",
+    doc: "The push constants of the visibility workload (shaders/visibility/).",
+    items: &[
+        Item::Consts(&VISIBILITY_MODES),
+        Item::Members(&RaysPush::LAYOUT),
+        Item::Members(&ResolvePush::LAYOUT),
+    ],
 };
 
 /// The visibility workload: its pipelines, scratch and output buffer.
@@ -182,7 +198,9 @@ impl Visibility {
                 toward: toward.to_array(),
                 offset: inputs.offset,
                 mask: inputs.mask,
-                pad: [0; 3],
+                pad0: 0,
+                pad1: 0,
+                pad2: 0,
             };
             dispatch(&self.rays, cmd, &push, n)?;
             shader_barrier(ctx, cmd, stages);

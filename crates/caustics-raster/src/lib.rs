@@ -4,6 +4,8 @@
 //!   seed section 14.3) is rendered with, and the flux each caustics-map texel carries (CPU
 //!   math, shared with the shaders through `LightView::view_proj`).
 //! - [`water_mesh`]: the frame's water mesh in GPU buffers.
+//! - [`water_gen`]: the water surface (flat, sine/Gerstner waves, FFT ocean) generated in
+//!   compute into those buffers, the GPU twin of `caustics_core::water::generate`.
 //! - [`caustics_map`]: step 2 on the GPU, the water's positions and normals seen from the
 //!   light, as render targets and as the storage buffers step 3 traces from.
 //! - [`gbuffer`]: the camera G-buffer by ray tracing through the `Tracer` trait (denoise guide
@@ -32,6 +34,7 @@ pub mod direct;
 pub mod gbuffer;
 pub mod light_view;
 pub mod splat;
+pub mod water_gen;
 pub mod water_mesh;
 
 pub use beam_gather::{
@@ -54,4 +57,5 @@ pub use splat::{
     Accept, Accumulation, SplatError, SplatInputs, SplatMap, SplatOutputs, SplatPass, SplatPath,
     TexelFlux,
 };
+pub use water_gen::{WaterGenError, WaterGenPass};
 pub use water_mesh::{WaterMeshBuffers, grid_bounds};

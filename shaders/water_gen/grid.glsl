@@ -1,0 +1,46 @@
+// The water grid of the water-generation pass (crates/caustics-raster/src/water_gen.rs), the
+// GPU twin of caustics_core::water's grid layout: N vertices per side, vertex (i, j) at index
+// i + N j, rest position lo + size * (i, j) / (N - 1) in xz at the water's height. The
+// shaders are 1D jobs over the vertices (or FFT bins) in a 2D grid of 64-wide groups, as
+// `dispatch_grid` in water_gen.rs sizes them.
+#ifndef WATER_GEN_GRID_GLSL
+#define WATER_GEN_GRID_GLSL
+
+#include "generated/shader_types.glsl"
+
+#define WATER_GEN_GROUP_SIZE 64
+
+layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer WaterVertexOut {
+    WaterVertex v[];
+};
+
+// The eight real ocean fields of one FFT bin or sample, packed pairwise as complex numbers
+// (re, im): a = (h + i dh/dx, dh/dz + i Dx), b = (Dz + i dDx/dx, dDz/dz + i dDx/dz).
+struct OceanField {
+    vec4 a;
+    vec4 b;
+};
+
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer OceanFieldArray {
+    OceanField f[];
+};
+
+uint water_gen_index() {
+    return gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * WATER_GEN_GROUP_SIZE;
+}
+
+// Rest position (xz) of vertex index v of an n x n grid.
+vec2 rest_position(uint v, uint n, vec2 lo, vec2 size) {
+    uvec2 ij = uvec2(v % n, v / n);
+    return lo + size * (vec2(ij) / float(n - 1u));
+}
+
+// The unit normal dP/dz0 x dP/dx0 of tangents tx = dP/dx0 and tz = dP/dz0, +y where they
+// are degenerate (the CPU's `surface_normal` and `normalize_or(Vec3::Y)`).
+vec3 surface_normal(vec3 tx, vec3 tz) {
+    vec3 n = cross(tz, tx);
+    float len = length(n);
+    return len > 0.0 && !isinf(1.0 / len) ? n / len : vec3(0.0, 1.0, 0.0);
+}
+
+#endif

@@ -3,6 +3,7 @@
 //! linear EXRs.
 
 use std::path::PathBuf;
+use std::sync::Arc;
 
 use anyhow::{Context, Result, bail};
 use caustics_core::scene::{self, Scene};
@@ -16,9 +17,12 @@ use crate::{output, trace};
 
 #[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
 pub(crate) enum Backend {
+    /// The Vulkan pipeline where this machine has a Vulkan device, else the CPU reference
+    /// renderer, with one line saying so and how to get the GPU path.
+    Auto,
     /// The CPU reference renderer (light tracing and photon density).
     Reference,
-    /// The Vulkan pipeline of the seed's seven steps.
+    /// The Vulkan pipeline of the seed's seven steps; without a Vulkan device an error.
     Gpu,
 }
 
@@ -30,9 +34,10 @@ pub(crate) struct RenderArgs {
     /// Camera preset from the scene (`[camera.presets.NAME]`), or `default`.
     #[arg(long)]
     pub(crate) camera: Option<String>,
-    /// Renderer: `gpu` (the Vulkan pipeline; needs a Vulkan device, lavapipe works) or
-    /// `reference` (the CPU reference renderer).
-    #[arg(long, value_enum, default_value_t = Backend::Gpu)]
+    /// Renderer: `auto` (the Vulkan pipeline where there is a Vulkan device, else the CPU
+    /// reference renderer), `gpu` (the Vulkan pipeline; lavapipe works) or `reference` (the
+    /// CPU reference renderer).
+    #[arg(long, value_enum, default_value_t = Backend::Auto)]
     pub(crate) backend: Backend,
     /// Image width in pixels (overrides `render.width`).
     #[arg(long)]
@@ -177,8 +182,8 @@ pub(crate) fn render_gpu(
     exposure: f32,
     caustics_map: u32,
     times: &[f32],
+    ctx: Arc<caustics_gpu::Context>,
 ) -> Result<()> {
-    let ctx = gpu_context(args.validate)?;
     let settings = caustics_frame::GpuRenderSettings {
         caustics_map,
         trace: args.trace,
@@ -283,6 +288,60 @@ pub(crate) fn render_gpu(
     Ok(())
 }
 
+/// `--backend auto`: a context on this machine's Vulkan device, or `None` (the reference
+/// renderer) where there is none, said in one line with the way to the GPU path. Options
+/// that only the GPU path uses are an error then, as they would go unused.
+fn auto_context(args: &RenderArgs) -> Result<Option<Arc<caustics_gpu::Context>>> {
+    use caustics_gpu::GpuError;
+    let options = caustics_gpu::ContextOptions {
+        validation: args.validate,
+        synchronization_validation: args.validate,
+        ..Default::default()
+    };
+    let why = match caustics_gpu::Context::new(&options) {
+        Ok(ctx) => return Ok(Some(Arc::new(ctx))),
+        Err(GpuError::LoaderMissing { reason }) => format!("no Vulkan loader ({reason})"),
+        Err(GpuError::NoDevice) => "the Vulkan loader found no device".to_string(),
+        Err(GpuError::NoSuitableDevice { details }) => {
+            format!("no usable Vulkan device ({details})")
+        }
+        Err(GpuError::InstanceTooOld { found }) => {
+            format!("a Vulkan {found} loader, older than 1.2")
+        }
+        Err(e) => {
+            return Err(anyhow::Error::new(e).context(
+                "the GPU backend (the default where there is a Vulkan device) could not start \
+                 (use `--backend reference` to render on the CPU)",
+            ));
+        }
+    };
+    for (flag, given) in [
+        ("--validate", args.validate),
+        ("--underwater-beams", args.underwater_beams.is_some()),
+        ("--surface-caustics", args.surface_caustics.is_some()),
+        ("--gather-resolution", args.gather_resolution.is_some()),
+        ("--caustics-map", args.caustics_map.is_some()),
+    ] {
+        if given {
+            bail!(
+                "{flag} applies to the GPU backend, and this machine has no Vulkan device: \
+                 {why}; install `{}` (lavapipe, a CPU Vulkan driver, from bookworm-backports) \
+                 and `{}`, or leave {flag} out to render on the CPU",
+                caustics_gpu::CPU_DRIVER_PACKAGE,
+                caustics_gpu::LOADER_PACKAGE
+            );
+        }
+    }
+    eprintln!(
+        "no Vulkan device here ({why}): rendering with the CPU reference renderer instead \
+         (`--backend reference`); for the GPU path install `{}` (lavapipe, from \
+         bookworm-backports) and `{}`, or a GPU driver",
+        caustics_gpu::CPU_DRIVER_PACKAGE,
+        caustics_gpu::LOADER_PACKAGE
+    );
+    Ok(None)
+}
+
 pub(crate) fn render(args: RenderArgs) -> Result<()> {
     if args.backend == Backend::Reference && args.trace != TraceChoice::Auto {
         bail!(
@@ -315,7 +374,7 @@ pub(crate) fn render(args: RenderArgs) -> Result<()> {
              renderer has no caustics map, so leave it out"
         );
     }
-    if args.backend == Backend::Gpu {
+    if args.backend != Backend::Reference {
         for (flag, given) in [
             ("--photons", args.photons.is_some()),
             ("--spp", args.spp.is_some()),
@@ -342,7 +401,7 @@ pub(crate) fn render(args: RenderArgs) -> Result<()> {
         .caustics_map
         .map(|n| check_caustics_map("--caustics-map", n))
         .transpose()?;
-    if args.backend == Backend::Gpu
+    if args.backend != Backend::Reference
         && let TraceChoice::Backend(b) = args.trace
         && b != TraceBackend::Cpu
     {
@@ -409,9 +468,14 @@ pub(crate) fn render(args: RenderArgs) -> Result<()> {
         bail!("--time, --frames and --fps give a frame time of {t} s, which is not finite");
     }
 
-    if args.backend == Backend::Gpu {
+    let gpu = match args.backend {
+        Backend::Reference => None,
+        Backend::Gpu => Some(gpu_context(args.validate)?),
+        Backend::Auto => auto_context(&args)?,
+    };
+    if let Some(ctx) = gpu {
         let map = caustics_map.unwrap_or(scene.render.caustics_map);
-        return render_gpu(&args, &scene, &camera, &options, exposure, map, &times);
+        return render_gpu(&args, &scene, &camera, &options, exposure, map, &times, ctx);
     }
     let frames = u64::from(args.frames);
     let bar = progress_bar(

@@ -22,6 +22,10 @@ use crate::error::{GpuError, Result, VkContext};
 use crate::features::{self, DeviceInfo, Features, TARGET_API};
 use crate::requirements::{DeviceRequirements, device_requirements};
 
+/// The environment variable that names the Vulkan loader library to load instead of the
+/// system's (`libvulkan.so.1`): for a loader outside the library path, and for tests of a
+/// machine without one.
+pub const LOADER_VARIABLE: &str = "CAUSTICS_VULKAN_LOADER";
 /// The environment variable that picks a device by index.
 pub const DEVICE_VARIABLE: &str = "CAUSTICS_DEVICE";
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
@@ -277,10 +281,14 @@ pub fn enumerate_devices() -> Result<Vec<DeviceInfo>> {
 }
 
 fn load_entry() -> Result<ash::Entry> {
-    // SAFETY: loading the system's Vulkan loader runs its initialisers, which is the point.
-    unsafe { ash::Entry::load() }.map_err(|e| GpuError::LoaderMissing {
+    let err = |e: ash::LoadingError| GpuError::LoaderMissing {
         reason: e.to_string(),
-    })
+    };
+    // SAFETY: loading a Vulkan loader runs its initialisers, which is the point.
+    match std::env::var_os(LOADER_VARIABLE) {
+        Some(path) if !path.is_empty() => unsafe { ash::Entry::load_from(path) }.map_err(err),
+        _ => unsafe { ash::Entry::load() }.map_err(err),
+    }
 }
 
 /// The loader answers `ERROR_INCOMPATIBLE_DRIVER` when it found no driver at all.

@@ -38,8 +38,8 @@ pub use commands::{
     Access, BufferBarrier, ColorTarget, DepthTarget, ImageBarrier, Recorder, Rendering,
 };
 pub use context::{
-    Context, ContextOptions, DEVICE_VARIABLE, ExternalDevice, LeakReport, MemoryUsage, PushRecord,
-    SYNC_VALIDATION_VARIABLE, enumerate_devices,
+    Context, ContextOptions, DEVICE_VARIABLE, ExternalDevice, LOADER_VARIABLE, LeakReport,
+    MemoryUsage, PushRecord, SYNC_VALIDATION_VARIABLE, enumerate_devices,
 };
 pub use error::{CPU_DRIVER_PACKAGE, GpuError, LOADER_PACKAGE, Result, VALIDATION_PACKAGE};
 pub use features::{ApiVersion, DeviceInfo, DeviceKind, Features, TraceBackend};

@@ -103,38 +103,133 @@ fn bad_arguments_exit_2() {
     expect_error(&["render", "--frobnicate"], &["--frobnicate"]);
 }
 
-/// Without a Vulkan device the GPU backend (the default of `render`) and the GPU-frame
-/// benchmark say so and name the CPU way out; the loader is pointed at a driver list that
-/// does not exist.
+/// Without Vulkan, in both ways a fresh machine lacks it (a loader that finds no driver: the
+/// loader pointed at a driver list that does not exist; no loader at all:
+/// `CAUSTICS_VULKAN_LOADER` naming a library that does not exist), `render` renders the
+/// scene with the CPU reference renderer, says so in one line that names the package for the
+/// GPU path, and writes the same bytes `--backend reference` writes. `--backend gpu`, an
+/// option only the GPU path uses, and the GPU-frame benchmark stop with exit code 2 naming
+/// the missing device and the way out.
 #[test]
-fn no_vulkan_device_suggests_the_reference_renderer() {
-    let run = |args: &[&str]| {
-        Command::new(env!("CARGO_BIN_EXE_caustics"))
-            .args(args)
-            .env("VK_DRIVER_FILES", "/nonexistent/icd.json")
-            .env("VK_ICD_FILENAMES", "/nonexistent/icd.json")
-            .output()
-            .expect("the caustics binary runs")
+fn without_vulkan_render_falls_back_to_the_reference_renderer() {
+    let dir = temp_dir("no_vulkan");
+    // The built-in scene with fewer photons, so the test takes seconds.
+    let default =
+        std::fs::read_to_string(repo().join("crates/caustics-core/src/scene/default.toml"))
+            .expect("the default scene file");
+    assert!(default.contains("photons = 4000000"));
+    let scene = dir.join("small.toml");
+    std::fs::write(
+        &scene,
+        default.replace("photons = 4000000", "photons = 20000"),
+    )
+    .expect("write the scene");
+    let scene = scene.to_str().expect("utf-8 path");
+    let no_device = [
+        ("VK_DRIVER_FILES", "/nonexistent/icd.json"),
+        ("VK_ICD_FILENAMES", "/nonexistent/icd.json"),
+    ];
+    let no_loader = [("CAUSTICS_VULKAN_LOADER", "/nonexistent/libvulkan.so.1")];
+    let run = |env: &[(&str, &str)], args: &[&str]| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_caustics"));
+        cmd.args(args);
+        for (k, v) in env {
+            cmd.env(k, v);
+        }
+        cmd.output().expect("the caustics binary runs")
     };
-    for (args, needles) in [
-        (
-            &["render", "--width", "8", "--height", "8"][..],
-            &["GPU backend", "Vulkan device", "--backend reference"][..],
-        ),
-        (
-            &["bench", "--width", "8", "--height", "8"][..],
-            &["GPU frame", "Vulkan device", "--backends cpu"][..],
-        ),
-    ] {
-        let out = run(args);
+    let size = ["render", "--width", "32", "--height", "18", "--scene", scene];
+    let reference_png = dir.join("reference.png");
+    let out = run(
+        &[],
+        &[
+            &size[..],
+            &[
+                "--backend",
+                "reference",
+                "--out",
+                reference_png.to_str().unwrap(),
+            ],
+        ]
+        .concat(),
+    );
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    for (what, env) in [("no device", &no_device[..]), ("no loader", &no_loader[..])] {
+        let png = dir.join(format!("{}.png", what.replace(' ', "_")));
+        let out = run(
+            env,
+            &[&size[..], &["--out", png.to_str().unwrap()]].concat(),
+        );
         let stderr = String::from_utf8_lossy(&out.stderr);
-        assert_eq!(out.status.code(), Some(2), "{args:?}: {stderr}");
-        assert!(!stderr.contains("panicked"), "{args:?}: {stderr}");
-        for needle in needles {
+        assert!(out.status.success(), "{what}: {stderr}");
+        let notes: Vec<&str> = stderr
+            .lines()
+            .filter(|l| l.contains("no Vulkan device here"))
+            .collect();
+        assert_eq!(notes.len(), 1, "{what}: one line says so: {stderr}");
+        for needle in ["reference renderer", "mesa-vulkan-drivers", "libvulkan1"] {
             assert!(
-                stderr.contains(needle),
-                "{args:?}: `{needle}` missing: {stderr}"
+                notes[0].contains(needle),
+                "{what}: `{needle}` missing: {}",
+                notes[0]
             );
+        }
+        if what == "no loader" {
+            assert!(notes[0].contains("no Vulkan loader"), "{}", notes[0]);
+        }
+        for ext in ["png", "exr"] {
+            let got = std::fs::read(png.with_extension(ext)).expect("the fallback's file");
+            let want = std::fs::read(reference_png.with_extension(ext)).expect("reference file");
+            assert!(
+                got == want,
+                "{what}: the fallback's {ext} differs from --backend reference's"
+            );
+        }
+        // Asked for the GPU explicitly, or for what only the GPU path does: exit code 2.
+        for (args, needles) in [
+            (
+                &[
+                    "render",
+                    "--backend",
+                    "gpu",
+                    "--width",
+                    "8",
+                    "--height",
+                    "8",
+                ][..],
+                &["GPU backend", "Vulkan", "--backend reference"][..],
+            ),
+            (
+                &[
+                    "render",
+                    "--caustics-map",
+                    "64",
+                    "--width",
+                    "8",
+                    "--height",
+                    "8",
+                ][..],
+                &["--caustics-map", "no Vulkan device", "mesa-vulkan-drivers"][..],
+            ),
+            (
+                &["bench", "--width", "8", "--height", "8"][..],
+                &["GPU frame", "Vulkan", "--backends cpu"][..],
+            ),
+        ] {
+            let out = run(env, args);
+            let stderr = String::from_utf8_lossy(&out.stderr);
+            assert_eq!(out.status.code(), Some(2), "{what} {args:?}: {stderr}");
+            assert!(!stderr.contains("panicked"), "{what} {args:?}: {stderr}");
+            for needle in needles {
+                assert!(
+                    stderr.contains(needle),
+                    "{what} {args:?}: `{needle}` missing: {stderr}"
+                );
+            }
         }
     }
 }

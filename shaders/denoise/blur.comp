@@ -18,28 +18,11 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "denoise.glsl"
+#include "generated/denoise.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-// Keep in step with `BlurPush` in crates/caustics-denoise/src/gpu/blur.rs (64 bytes).
-layout(push_constant) uniform Push {
-    DenoiseIn src;
-    DenoiseOut dst;
-    DenoiseIn position_depth;
-    DenoiseIn normal;
-    uint width;
-    uint height;
-    // Pixels between taps; the host clamps it to max(width, height), past which only the
-    // centre tap is inside the image anyway, so that tap offsets never overflow.
-    int step;
-    float sigma_depth;
-    float depth_edge;
-    float normal_power;
-    // 1 / sigma_position^2 as the CPU computes it (0 when sigma_position is infinite).
-    float inv_position2;
-    // SIGMA_LUMINANCE for the variance-guided blur, 0 for the plain one.
-    float sigma_luminance;
-} pc;
+layout(push_constant) uniform Push { BLUR_PUSH } pc;
 
 // The B3-spline taps of one axis, for offsets -2..=2; exact in binary.
 const float B3[5] = float[5](1.0 / 16.0, 4.0 / 16.0, 6.0 / 16.0, 4.0 / 16.0, 1.0 / 16.0);

@@ -12,22 +12,11 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "denoise.glsl"
+#include "generated/denoise.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-// Keep in step with `CombinePush` in crates/caustics-denoise/src/gpu/combine.rs (64 bytes).
-layout(push_constant) uniform Push {
-    DenoiseIn direct;
-    DenoiseIn albedo;
-    DenoiseIn caustics_irradiance;
-    DenoiseIn view_transmittance;
-    DenoiseIn volumetric;
-    DenoiseOut dst;
-    uint width;
-    uint height;
-    uint has_transmittance;
-    uint pad;
-} pc;
+layout(push_constant) uniform Push { COMBINE_PUSH } pc;
 
 // std::f32::consts::PI, to which this literal rounds.
 const float PI = 3.14159265358979323846;

@@ -12,26 +12,11 @@
 
 #include "denoise.glsl"
 #include "upsample_taps.glsl"
+#include "generated/denoise.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-// Keep in step with `UpsamplePush` in crates/caustics-denoise/src/gpu/upsample.rs (80 bytes).
-layout(push_constant) uniform Push {
-    DenoiseIn low;
-    DenoiseIn low_position_depth;
-    DenoiseIn low_normal;
-    DenoiseIn high_position_depth;
-    DenoiseIn high_normal;
-    DenoiseOut dst;
-    uint low_width;
-    uint low_height;
-    uint high_width;
-    uint high_height;
-    float sigma_depth;
-    float depth_edge;
-    float normal_power;
-    uint pad;
-} pc;
+layout(push_constant) uniform Push { UPSAMPLE_PUSH } pc;
 
 void main() {
     uvec2 p = gl_GlobalInvocationID.xy;

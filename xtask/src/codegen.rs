@@ -25,6 +25,7 @@ const FIX: &str = "run `cargo xtask codegen` and commit the result";
 pub fn headers() -> Vec<Header> {
     let mut all = caustics_core::glsl_headers();
     all.extend(caustics_trace::glsl_headers());
+    all.extend(caustics_denoise::glsl_headers());
     all.push(gpu_test_layouts::GLSL);
     all
 }

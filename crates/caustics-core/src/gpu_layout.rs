@@ -12,7 +12,9 @@
 //! `[f32; 3]` is `vec3`, `[[f32; 4]; 4]` is `mat4`, a declared struct is itself, ...), or
 //! is named after `as`: a built-in (`view_proj: [f32; 16] as mat4`), a buffer device
 //! address (`u64`) as the `buffer_reference` type the shader reads it through
-//! (`src: u64 as DenoiseIn`), an array as `[element; length]` (`pad: [u32; 3] as [uint; 3]`). The macros check at compile time, with [`check`], that
+//! (`src: u64 as DenoiseIn`), an array as `[element; length]` (`pad: [u32; 3] as [uint; 3]`),
+//! or `..` for another declaration's members in place (`base: UpsamplePush as ..`, a push
+//! block that extends another). The macros check at compile time, with [`check`], that
 //! every field sits where GLSL's std430 rules put it (push constants are std430 too) and is
 //! as large as its GLSL type, so a struct whose shader would read other bytes does not
 //! compile. std430 aligns a `vec3` to 16 bytes but gives it 12, so a scalar may follow it
@@ -104,6 +106,9 @@ pub enum TypeKind {
     Reference,
     /// A struct declared with [`gpu_struct!`](crate::gpu_struct).
     Struct,
+    /// Another declaration's members in place (`as ..`): GLSL sees its fields as members of
+    /// this struct, so one push block can extend another.
+    Inline(&'static StructLayout),
 }
 
 impl GlslType {
@@ -150,6 +155,17 @@ impl GlslType {
             i += 1;
         }
         GlslType::reference(name)
+    }
+
+    /// `layout`'s members in place of one field (`as ..`).
+    pub const fn inline(layout: &'static StructLayout) -> GlslType {
+        GlslType {
+            name: layout.name,
+            len: 0,
+            size: layout.size,
+            align: layout.align(),
+            kind: TypeKind::Inline(layout),
+        }
     }
 
     /// `len` elements of `element`, std430: the stride is the element's size rounded up to
@@ -357,6 +373,38 @@ pub const fn check(layout: &StructLayout) -> Result<(), Mismatch> {
     let mut i = 0;
     while i < layout.fields.len() {
         let f = &layout.fields[i];
+        if let TypeKind::Inline(inner) = f.ty.kind {
+            // Each member of `inner` where std430 puts it after the one before, the first
+            // after this struct's previous member; `inner` ends where its last member does.
+            let start = f.offset;
+            let mut j = 0;
+            while j < inner.fields.len() {
+                let g = &inner.fields[j];
+                assert!(
+                    !matches!(g.ty.kind, TypeKind::Inline(_)),
+                    "gpu_layout: an inlined struct cannot inline another"
+                );
+                glsl = round_up(glsl, g.ty.align);
+                if start + g.offset != glsl {
+                    return Err(Mismatch::Offset {
+                        field: g.name,
+                        rust: start + g.offset,
+                        glsl,
+                    });
+                }
+                glsl += g.ty.size;
+                j += 1;
+            }
+            if start + inner.size != glsl {
+                return Err(Mismatch::Size {
+                    field: f.name,
+                    rust: inner.size,
+                    glsl: glsl - start,
+                });
+            }
+            i += 1;
+            continue;
+        }
         glsl = round_up(glsl, f.ty.align);
         if f.offset != glsl {
             return Err(Mismatch::Offset {
@@ -698,16 +746,28 @@ fn field_decl(f: &Field) -> String {
     }
 }
 
+/// The GLSL members of `fields`, inlined structs expanded, each with its doc lines.
+fn members(fields: &[Field]) -> Vec<(String, Vec<String>)> {
+    let mut out = Vec::new();
+    for f in fields {
+        match f.ty.kind {
+            TypeKind::Inline(inner) => out.extend(members(inner.fields)),
+            _ => out.push((field_decl(f), doc_lines(f.attrs))),
+        }
+    }
+    out
+}
+
 fn render_struct(out: &mut String, l: &StructLayout) {
     for line in first_paragraph(&doc_lines(l.attrs)) {
         push_comment(out, "", &line);
     }
     out.push_str(&format!("struct {} {{\n", l.name));
-    for f in l.fields {
-        for line in doc_lines(f.attrs) {
+    for (decl, doc) in members(l.fields) {
+        for line in doc {
             push_comment(out, "    ", &line);
         }
-        out.push_str(&format!("    {}\n", field_decl(f)));
+        out.push_str(&format!("    {decl}\n"));
     }
     out.push_str("};\n");
 }
@@ -718,17 +778,23 @@ fn render_members(out: &mut String, l: &StructLayout) {
         push_comment(out, "", &line);
     }
     push_comment(out, "", &format!("{name}: the members of {}.", l.name));
-    for f in l.fields {
-        let doc = doc_lines(f.attrs);
+    let members = members(l.fields);
+    for (decl, doc) in &members {
         if let Some((first, rest)) = doc.split_first() {
-            push_comment(out, "", &format!("  {}: {first}", f.name));
+            let name = decl
+                .trim_end_matches(';')
+                .rsplit(' ')
+                .next()
+                .unwrap_or(decl);
+            let name = name.split('[').next().unwrap_or(name);
+            push_comment(out, "", &format!("  {name}: {first}"));
             for line in rest {
                 push_comment(out, "", &format!("    {line}"));
             }
         }
     }
     out.push_str(&format!("#define {name} \\\n"));
-    let decls: Vec<String> = l.fields.iter().map(field_decl).collect();
+    let decls: Vec<&str> = members.iter().map(|(d, _)| d.as_str()).collect();
     out.push_str(&format!("    {}\n", decls.join(" \\\n    ")));
 }
 
@@ -858,6 +924,9 @@ macro_rules! __gpu_glsl_type {
     ($fty:ty, [$element:ident; $len:literal]) => {
         $crate::gpu_layout::GlslType::array($crate::gpu_layout::glsl::$element, $len)
     };
+    ($fty:ty, ..) => {
+        $crate::gpu_layout::GlslType::inline(&<$fty as $crate::gpu_layout::GpuStruct>::LAYOUT)
+    };
     ($fty:ty, $name:ident) => {
         $crate::gpu_layout::GlslType::named(stringify!($name))
     };
@@ -949,6 +1018,15 @@ mod tests {
             pad: [u32; 3] as [uint; 3],
             scene_origin: [f32; 3],
             first: u32,
+        }
+    }
+
+    crate::gpu_push! {
+        /// A push block that extends another.
+        struct ExtendedPush {
+            /// Not in the GLSL: its members are.
+            base: TestPush as ..,
+            extra: [f32; 4],
         }
     }
 
@@ -1150,6 +1228,43 @@ struct Packed {
         assert_eq!(HEADER.path(), "shaders/common/generated/test_pass.glsl");
         assert_eq!(FLAG_A | BIG as u32, 80001);
         assert_eq!((NEG, ALL), (-3, u32::MAX));
+    }
+
+    #[test]
+    fn inlined_members_continue_the_layout() {
+        assert_eq!(check(&ExtendedPush::LAYOUT), Ok(()));
+        assert_eq!(ExtendedPush::LAYOUT.size, 96);
+        let header = Header {
+            name: "inline",
+            doc: "",
+            items: &[Item::Members(&ExtendedPush::LAYOUT)],
+        };
+        let text = header.render().unwrap();
+        assert!(
+            text.contains("    uint first; \\\n    vec4 extra;\n"),
+            "{text}"
+        );
+        assert!(text.contains("#define EXTENDED_PUSH \\\n    DenoiseIn src; \\\n"));
+        // Inlined after a lone uint, TestPush's members would not be where its layout has
+        // them: std430 puts its `packed` at 32 in the outer block, 16 + 4 rounded up.
+        let base = TestPush::LAYOUT;
+        let shifted = layout(
+            StructKind::Push,
+            vec![
+                field("count", glsl::uint, 0, 4),
+                field("pad", glsl::uint, 4, 4),
+                field("base", GlslType::inline(Box::leak(Box::new(base))), 8, 80),
+            ],
+            88,
+        );
+        assert_eq!(
+            check(&shifted),
+            Err(Mismatch::Offset {
+                field: "packed",
+                rust: 24,
+                glsl: 32
+            })
+        );
     }
 
     #[test]

@@ -130,3 +130,25 @@ pub(crate) fn check_edge_params(
         "must be finite and >= 0",
     )
 }
+
+/// The GLSL of the GPU passes' push constants, `shaders/common/generated/denoise.glsl`
+/// (shaders/denoise/).
+const GLSL: caustics_core::gpu_layout::Header = {
+    use caustics_core::gpu_layout::{GpuStruct, Header, Item};
+    Header {
+        name: "denoise",
+        doc: "The push constants of the denoise passes (shaders/denoise/).",
+        items: &[
+            Item::Members(&gpu::blur::BlurPush::LAYOUT),
+            Item::Members(&gpu::upsample::UpsamplePush::LAYOUT),
+            Item::Members(&gpu::upsample::ReprojectPush::LAYOUT),
+            Item::Members(&gpu::combine::CombinePush::LAYOUT),
+        ],
+    }
+};
+
+/// The GLSL headers of this crate's shared structs, which `cargo xtask codegen` writes under
+/// `shaders/common/generated/`.
+pub fn glsl_headers() -> Vec<caustics_core::gpu_layout::Header> {
+    vec![GLSL]
+}

@@ -53,26 +53,27 @@ pub struct BlurOutputs<'a> {
     pub image: &'a Buffer,
 }
 
-/// Push constants of `blur.comp`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct BlurPush {
-    src: u64,
-    dst: u64,
-    position_depth: u64,
-    normal: u64,
-    width: u32,
-    height: u32,
-    step: i32,
-    sigma_depth: f32,
-    depth_edge: f32,
-    normal_power: f32,
-    inv_position2: f32,
-    /// [`crate::SIGMA_LUMINANCE`] for the variance-guided blur, 0 for the plain one.
-    sigma_luminance: f32,
+caustics_core::gpu_push! {
+    /// Push constants of `blur.comp`.
+    pub(crate) struct BlurPush {
+        src: u64 as DenoiseIn,
+        dst: u64 as DenoiseOut,
+        position_depth: u64 as DenoiseIn,
+        normal: u64 as DenoiseIn,
+        width: u32,
+        height: u32,
+        /// Pixels between taps; the host clamps it to max(width, height), past which only the
+        /// centre tap is inside the image anyway, so that tap offsets never overflow.
+        step: i32,
+        sigma_depth: f32,
+        depth_edge: f32,
+        normal_power: f32,
+        /// 1 / sigma_position^2 as the CPU computes it (0 when sigma_position is infinite).
+        inv_position2: f32,
+        /// [`crate::SIGMA_LUMINANCE`] for the variance-guided blur, 0 for the plain one.
+        sigma_luminance: f32,
+    }
 }
-
-const _: () = assert!(size_of::<BlurPush>() == 64);
 
 /// The blur pass: its pipeline and two ping-pong buffers of one size.
 pub struct BlurPass {

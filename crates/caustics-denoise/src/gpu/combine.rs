@@ -43,23 +43,21 @@ pub struct CombineOutputs<'a> {
     pub image: &'a Buffer,
 }
 
-/// Push constants of `combine.comp`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct CombinePush {
-    direct: u64,
-    albedo: u64,
-    caustics_irradiance: u64,
-    view_transmittance: u64,
-    volumetric: u64,
-    dst: u64,
-    width: u32,
-    height: u32,
-    has_transmittance: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    /// Push constants of `combine.comp`.
+    pub(crate) struct CombinePush {
+        direct: u64 as DenoiseIn,
+        albedo: u64 as DenoiseIn,
+        caustics_irradiance: u64 as DenoiseIn,
+        view_transmittance: u64 as DenoiseIn,
+        volumetric: u64 as DenoiseIn,
+        dst: u64 as DenoiseOut,
+        width: u32,
+        height: u32,
+        has_transmittance: u32,
+        pad: u32,
+    }
 }
-
-const _: () = assert!(size_of::<CombinePush>() == 64);
 
 /// The combine pass: its pipeline and its output buffer.
 pub struct CombinePass {

@@ -46,17 +46,18 @@ pub struct LowCamera {
     pub aspect: f32,
 }
 
-/// Push constants of `reproject.comp`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct ReprojectPush {
-    upsample: UpsamplePush,
-    origin: [f32; 4],
-    right: [f32; 4],
-    up: [f32; 4],
+caustics_core::gpu_push! {
+    /// Push constants of `reproject.comp`: the upsampling's, then the low camera's basis.
+    pub(crate) struct ReprojectPush {
+        upsample: UpsamplePush as ..,
+        /// xyz the eye, w tan(fov_y / 2).
+        origin: [f32; 4],
+        /// xyz the unit right vector, w the aspect ratio.
+        right: [f32; 4],
+        /// xyz the unit up vector.
+        up: [f32; 4],
+    }
 }
-
-const _: () = assert!(size_of::<ReprojectPush>() == 128);
 
 /// What one upsampling reads.
 #[derive(Clone, Copy)]
@@ -78,27 +79,25 @@ pub struct UpsampleOutputs<'a> {
     pub image: &'a Buffer,
 }
 
-/// Push constants of `upsample.comp`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct UpsamplePush {
-    low: u64,
-    low_position_depth: u64,
-    low_normal: u64,
-    high_position_depth: u64,
-    high_normal: u64,
-    dst: u64,
-    low_width: u32,
-    low_height: u32,
-    high_width: u32,
-    high_height: u32,
-    sigma_depth: f32,
-    depth_edge: f32,
-    normal_power: f32,
-    pad: u32,
+caustics_core::gpu_push! {
+    /// Push constants of `upsample.comp`.
+    pub(crate) struct UpsamplePush {
+        low: u64 as DenoiseIn,
+        low_position_depth: u64 as DenoiseIn,
+        low_normal: u64 as DenoiseIn,
+        high_position_depth: u64 as DenoiseIn,
+        high_normal: u64 as DenoiseIn,
+        dst: u64 as DenoiseOut,
+        low_width: u32,
+        low_height: u32,
+        high_width: u32,
+        high_height: u32,
+        sigma_depth: f32,
+        depth_edge: f32,
+        normal_power: f32,
+        pad: u32,
+    }
 }
-
-const _: () = assert!(size_of::<UpsamplePush>() == 80);
 
 /// The upsampling pass: its pipeline and its full-resolution output buffer.
 pub struct UpsamplePass {

@@ -96,24 +96,94 @@ pub fn write_png(path: &Path, image: &ImageRgb, exposure_ev: f32) -> Result<()> 
     write_srgb_png(path, image.width, image.height, &tonemap(image, scale))
 }
 
-/// Writes `width * height` 8-bit sRGB RGB pixels (row 0 at the top) as a PNG tagged sRGB.
+/// Writes `width * height` 8-bit sRGB RGB pixels (row 0 at the top) as a PNG tagged sRGB,
+/// atomically ([`write_atomically`]).
 pub fn write_srgb_png(path: &Path, width: u32, height: u32, rgb: &[u8]) -> Result<()> {
-    let file = std::fs::File::create(path)
-        .with_context(|| format!("cannot create `{}`", path.display()))?;
-    let mut encoder = png::Encoder::new(std::io::BufWriter::new(file), width, height);
-    encoder.set_color(png::ColorType::Rgb);
-    encoder.set_depth(png::BitDepth::Eight);
-    encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
-    let mut writer = encoder
-        .write_header()
-        .with_context(|| format!("cannot write `{}`", path.display()))?;
-    writer
-        .write_image_data(rgb)
-        .with_context(|| format!("cannot write `{}`", path.display()))?;
-    writer
-        .finish()
-        .with_context(|| format!("cannot write `{}`", path.display()))?;
-    Ok(())
+    write_atomically(path, |file| {
+        let mut encoder = png::Encoder::new(file, width, height);
+        encoder.set_color(png::ColorType::Rgb);
+        encoder.set_depth(png::BitDepth::Eight);
+        encoder.set_source_srgb(png::SrgbRenderingIntent::Perceptual);
+        let mut writer = encoder.write_header()?;
+        writer.write_image_data(rgb)?;
+        writer.finish()?;
+        Ok(())
+    })
+}
+
+/// The environment variable of the output fault hook: `CAUSTICS_FAULT_WRITE=N` makes every
+/// output file fail after its first N bytes, as a full disk would (for the tests that a
+/// failed write leaves no truncated file and keeps an earlier one).
+pub const FAULT_WRITE_VARIABLE: &str = "CAUSTICS_FAULT_WRITE";
+
+/// Writes `path` through `write` into a temporary file beside it, then renames it into
+/// place: a failure part-way leaves neither a truncated file nor a damaged earlier one at
+/// `path` (the temporary file is removed).
+pub fn write_atomically(
+    path: &Path,
+    write: impl FnOnce(
+        &mut dyn std::io::Write,
+    ) -> std::result::Result<(), Box<dyn std::error::Error + Send + Sync>>,
+) -> Result<()> {
+    let name = path
+        .file_name()
+        .with_context(|| format!("`{}` names no file", path.display()))?;
+    let mut tmp_name = std::ffi::OsString::from(".");
+    tmp_name.push(name);
+    tmp_name.push(format!(".tmp-{}", std::process::id()));
+    let tmp = path.with_file_name(tmp_name);
+    let result = (|| -> Result<()> {
+        let file = std::fs::File::create(&tmp)
+            .with_context(|| format!("cannot create `{}`", tmp.display()))?;
+        let limit = std::env::var(FAULT_WRITE_VARIABLE)
+            .ok()
+            .and_then(|v| v.trim().parse::<u64>().ok());
+        let mut out = FaultyWriter {
+            inner: std::io::BufWriter::new(file),
+            left: limit,
+        };
+        write(&mut out).map_err(|e| anyhow::anyhow!("{e}"))?;
+        let file = out
+            .inner
+            .into_inner()
+            .map_err(|e| anyhow::anyhow!("{}", e.error()))?;
+        file.sync_all()?;
+        std::fs::rename(&tmp, path)?;
+        Ok(())
+    })();
+    if result.is_err() {
+        let _ = std::fs::remove_file(&tmp);
+    }
+    result.with_context(|| format!("cannot write `{}`", path.display()))
+}
+
+/// A writer that fails once `left` bytes are written (no limit when `None`).
+struct FaultyWriter<W> {
+    inner: W,
+    left: Option<u64>,
+}
+
+impl<W: std::io::Write> std::io::Write for FaultyWriter<W> {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let n = match self.left {
+            Some(0) => {
+                return Err(std::io::Error::other(format!(
+                    "{FAULT_WRITE_VARIABLE}: the injected write fault"
+                )));
+            }
+            Some(left) => buf.len().min(left as usize),
+            None => buf.len(),
+        };
+        let written = self.inner.write(&buf[..n])?;
+        if let Some(left) = &mut self.left {
+            *left -= written as u64;
+        }
+        Ok(written)
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        self.inner.flush()
+    }
 }
 
 /// The channel names of colour layers and of the normal layer.
@@ -149,11 +219,16 @@ fn write_layers(
         Encoding::FAST_LOSSLESS,
         AnyChannels::sort(channels.into()),
     );
+    // Encoded in memory (the encoder seeks), then written atomically.
+    let mut bytes = std::io::Cursor::new(Vec::new());
     Image::from_layer(layer)
         .write()
-        .to_file(path)
-        .with_context(|| format!("cannot write `{}`", path.display()))?;
-    Ok(())
+        .to_buffered(&mut bytes)
+        .with_context(|| format!("cannot encode `{}`", path.display()))?;
+    write_atomically(path, |out| {
+        out.write_all(bytes.get_ref())?;
+        Ok(())
+    })
 }
 
 /// Writes every radiance layer and the auxiliary buffers as one multi-layer EXR.

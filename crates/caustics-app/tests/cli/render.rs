@@ -1,6 +1,8 @@
 //! `caustics render`: the PNG and layered EXR of one frame, and numbered files of a
 //! sequence on both backends.
 
+use std::process::Command;
+
 use crate::*;
 
 #[test]
@@ -148,4 +150,80 @@ fn reference_sequence_writes_numbered_files() {
         assert!(dir.join(name).is_file(), "{name} missing: {stderr}");
     }
     std::fs::remove_dir_all(&dir).ok();
+}
+
+/// A write that fails part-way (the fault hook `CAUSTICS_FAULT_WRITE=N`: every output file
+/// fails after its first N bytes, as a full disk would) exits with code 2 naming the file,
+/// leaves no truncated or temporary file, and keeps an earlier render's file as it was: the
+/// files are written beside their names and renamed into place.
+#[test]
+fn a_failed_write_keeps_the_earlier_file_and_leaves_no_partial_one() {
+    let dir = temp_dir("fault_write");
+    let png = dir.join("frame.png");
+    let exr = dir.join("frame.exr");
+    let render = |seed: &str, fault: Option<&str>| {
+        let mut cmd = Command::new(env!("CARGO_BIN_EXE_caustics"));
+        cmd.args([
+            "render",
+            "--backend",
+            "reference",
+            "--width",
+            "16",
+            "--height",
+            "9",
+        ])
+        .args(["--photons", "20000", "--seed", seed, "--out"])
+        .arg(&png);
+        if let Some(n) = fault {
+            cmd.env("CAUSTICS_FAULT_WRITE", n);
+        }
+        cmd.output().expect("the caustics binary runs")
+    };
+    let out = render("1", None);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let (png0, exr0) = (std::fs::read(&png).unwrap(), std::fs::read(&exr).unwrap());
+    assert!(
+        png0.len() < 1000 && exr0.len() > 1000,
+        "{} {}",
+        png0.len(),
+        exr0.len()
+    );
+    // The PNG fails (after 100 bytes), then, with a larger limit, the EXR after it.
+    for (limit, failing) in [("100", &png), ("1000", &exr)] {
+        let out = render("2", Some(limit));
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{stderr}");
+        let name = failing.file_name().unwrap().to_string_lossy();
+        assert!(
+            stderr.contains("cannot write") && stderr.contains(&*name),
+            "{stderr}"
+        );
+        assert!(!stderr.contains("panicked"), "{stderr}");
+        let mut names: Vec<String> = std::fs::read_dir(&dir)
+            .unwrap()
+            .map(|e| e.unwrap().file_name().to_string_lossy().into_owned())
+            .collect();
+        names.sort();
+        assert_eq!(
+            names,
+            ["frame.exr", "frame.png"],
+            "no temporary file is left"
+        );
+        assert_eq!(
+            std::fs::read(&exr).unwrap(),
+            exr0,
+            "the earlier EXR is kept"
+        );
+        if failing == &png {
+            assert_eq!(
+                std::fs::read(&png).unwrap(),
+                png0,
+                "the earlier PNG is kept"
+            );
+        }
+    }
 }

@@ -546,12 +546,70 @@ pub fn bench_json(report: &Report, command: &str) -> String {
 }
 
 pub fn write_bench_json(path: &Path, report: &Report, command: &str) -> Result<()> {
-    std::fs::write(path, bench_json(report, command))
-        .with_context(|| format!("cannot write `{}`", path.display()))
+    let json = bench_json(report, command);
+    write_atomically(path, |out| {
+        out.write_all(json.as_bytes())?;
+        Ok(())
+    })
 }
 
 /// The frame benchmark as a Markdown table (one row per pass, then the total and the host
 /// time), then notes: how it was measured, the settings and the device.
+/// The end of `bench --soak`: frames, what the allocator held after the warm-up and after
+/// the last frame, the buffers and images made in between, and the frame times' drift (the
+/// median of the last tenth of the frames against the first tenth's).
+pub fn soak_summary(report: &FrameReport) -> String {
+    let (a, b) = (&report.memory_after_warmup, &report.memory_after_last);
+    let mib = |x: u64| x as f64 / (1024.0 * 1024.0);
+    let drift = |s: &Series| {
+        let n = (s.samples_ms.len() / 10).max(1);
+        let median = |v: &[f64]| crate::bench::rays::statistics(v).0;
+        let first = median(&s.samples_ms[..n]);
+        let last = median(&s.samples_ms[s.samples_ms.len() - n..]);
+        format!(
+            "{first:.3} ms over the first {n} frames, {last:.3} ms over the last {n} ({:+.1} %)",
+            100.0 * (last - first) / first.max(1e-9)
+        )
+    };
+    let mut out = String::new();
+    let _ = writeln!(
+        out,
+        "\nSoak: {} frames after {} warm-up frames at {}x{}, the clock at {:.4} s a frame, \
+         validation {}",
+        report.frames,
+        report.warmup,
+        report.width,
+        report.height,
+        crate::bench::frame::FRAME_STEP_S,
+        if report.validation { "on" } else { "off" }
+    );
+    let _ = writeln!(
+        out,
+        "  allocations: {} after the warm-up, {} after the last frame",
+        a.allocations, b.allocations
+    );
+    let _ = writeln!(
+        out,
+        "  memory: {:.2} MiB allocated, {:.2} MiB reserved after the warm-up; {:.2} MiB, \
+         {:.2} MiB after the last frame",
+        mib(a.allocated_bytes),
+        mib(a.reserved_bytes),
+        mib(b.allocated_bytes),
+        mib(b.reserved_bytes)
+    );
+    let _ = writeln!(
+        out,
+        "  buffers and images made during the timed frames: {}; live after: {} buffers, {} \
+         images",
+        b.created - a.created.min(b.created),
+        b.live_buffers,
+        b.live_images
+    );
+    let _ = writeln!(out, "  GPU span per frame: {}", drift(&report.total));
+    let _ = writeln!(out, "  host time per frame: {}", drift(&report.host));
+    out
+}
+
 pub fn frame_bench_table(report: &FrameReport) -> String {
     let mut t = String::new();
     let _ = writeln!(t, "| pass | median ms | p95 ms | min ms | max ms |");
@@ -720,8 +778,11 @@ pub fn frame_bench_json(report: &FrameReport, command: &str) -> String {
 }
 
 pub fn write_frame_bench_json(path: &Path, report: &FrameReport, command: &str) -> Result<()> {
-    std::fs::write(path, frame_bench_json(report, command))
-        .with_context(|| format!("cannot write `{}`", path.display()))
+    let json = frame_bench_json(report, command);
+    write_atomically(path, |out| {
+        out.write_all(json.as_bytes())?;
+        Ok(())
+    })
 }
 
 #[cfg(test)]

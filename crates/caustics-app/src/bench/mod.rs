@@ -73,6 +73,12 @@ pub(crate) struct BenchArgs {
     /// --surface-caustics`.
     #[arg(long, value_enum, value_name = "HOW")]
     pub(crate) surface_caustics: Option<SurfaceCausticsArg>,
+    /// GPU frame: a soak test of N timed frames with the clock running and validation on
+    /// (`--validate` implied, `--frames` left out), then the allocations, memory and
+    /// frame-time drift; it fails when the frame loop leaks or makes buffers or images
+    /// after the warm-up, or on any validation error.
+    #[arg(long, value_name = "N", value_parser = clap::value_parser!(u32).range(1..=1_000_000))]
+    pub(crate) soak: Option<u32>,
     /// Also write the device, the driver, the settings and every row or pass as JSON to this
     /// file.
     #[arg(long, value_name = "FILE")]
@@ -101,7 +107,11 @@ pub(crate) fn bench(args: BenchArgs) -> Result<()> {
         ("--frames", args.frames.is_some()),
         ("--warmup", args.warmup.is_some()),
         ("--tracer", args.tracer.is_some()),
+        ("--soak", args.soak.is_some()),
     ];
+    if args.soak.is_some() && args.frames.is_some() {
+        bail!("--soak N runs N timed frames: leave --frames out");
+    }
     if args.trace {
         if let Some((flag, _)) = frame_only.iter().find(|(_, given)| *given) {
             bail!(
@@ -174,16 +184,19 @@ pub(crate) fn bench_frame(args: &BenchArgs) -> Result<()> {
         width,
         height,
         caustics_map,
-        frames: args.frames.unwrap_or(frame::DEFAULT_FRAMES),
+        frames: args.soak.or(args.frames).unwrap_or(frame::DEFAULT_FRAMES),
         warmup: args.warmup.unwrap_or(frame::DEFAULT_WARMUP),
         trace: args.tracer.unwrap_or(TraceChoice::Auto),
         underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
         gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
         surface_caustics: args.surface_caustics.map(Into::into).unwrap_or_default(),
-        validate: args.validate,
+        validate: args.validate || args.soak.is_some(),
     };
     let report = frame::run(&config)?;
     print!("{}", output::frame_bench_table(&report));
+    if args.soak.is_some() {
+        print!("{}", output::soak_summary(&report));
+    }
     if let Some(path) = &args.json {
         output::write_frame_bench_json(path, &report, &command_line())?;
         eprintln!("wrote {}", path.display());
@@ -192,7 +205,32 @@ pub(crate) fn bench_frame(args: &BenchArgs) -> Result<()> {
     if let Some(leaks) = &report.leaks {
         bail!("leaked GPU objects after the benchmark: {leaks}");
     }
-    if args.validate {
+    if args.soak.is_some() {
+        let (a, b) = (&report.memory_after_warmup, &report.memory_after_last);
+        if b.allocations > a.allocations
+            || b.allocated_bytes > a.allocated_bytes
+            || b.live_buffers > a.live_buffers
+            || b.live_images > a.live_images
+            || b.created > a.created
+        {
+            bail!(
+                "the frame loop allocates: after the warm-up {} allocations ({} bytes), {} \
+                 buffers and {} images live, {} made; after the last frame {} ({} bytes), {}, \
+                 {}, {} made",
+                a.allocations,
+                a.allocated_bytes,
+                a.live_buffers,
+                a.live_images,
+                a.created,
+                b.allocations,
+                b.allocated_bytes,
+                b.live_buffers,
+                b.live_images,
+                b.created
+            );
+        }
+    }
+    if config.validate {
         eprintln!("validation: no errors, no leaks");
     }
     Ok(())

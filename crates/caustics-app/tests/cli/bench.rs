@@ -295,3 +295,73 @@ fn bench_frame_prints_every_pass_and_writes_json() {
     assert_eq!(warm["allocated_bytes"], last["allocated_bytes"], "{report}");
     std::fs::remove_dir_all(&dir).ok();
 }
+
+/// `bench --soak N`: N validated frames of the animated default scene (its water grid cut to
+/// 16^2) at 16x16 with the clock running, then the summary: the allocations and memory the
+/// same after the last frame as after the warm-up, no buffer or image made in between, and
+/// the drift of both frame times; `--soak` with `--frames` is an error.
+#[test]
+fn bench_soak_reports_memory_and_drift_of_a_clean_frame_loop() {
+    let dir = temp_dir("bench_soak");
+    let scene = small_default_scene(&dir);
+    let out = caustics(&[
+        "bench",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--width",
+        "16",
+        "--height",
+        "16",
+        "--caustics-map",
+        "64",
+        "--warmup",
+        "5",
+        "--soak",
+        "60",
+    ]);
+    let (stdout, stderr) = (
+        String::from_utf8_lossy(&out.stdout),
+        String::from_utf8_lossy(&out.stderr),
+    );
+    assert!(out.status.success(), "{stdout}\n{stderr}");
+    assert!(
+        stdout.contains("Soak: 60 frames after 5 warm-up frames at 16x16"),
+        "{stdout}"
+    );
+    assert!(stdout.contains("validation on"), "{stdout}");
+    let line = |key: &str| {
+        stdout
+            .lines()
+            .find(|l| l.trim_start().starts_with(key))
+            .unwrap_or_else(|| panic!("no `{key}` line: {stdout}"))
+            .to_string()
+    };
+    let allocations: Vec<u64> = line("allocations:")
+        .split(|c: char| !c.is_ascii_digit())
+        .filter_map(|w| w.parse().ok())
+        .collect();
+    assert_eq!(allocations.len(), 2, "{stdout}");
+    assert_eq!(
+        allocations[0], allocations[1],
+        "the loop allocates: {stdout}"
+    );
+    assert!(
+        line("buffers and images made").contains("timed frames: 0;"),
+        "{stdout}"
+    );
+    for key in ["GPU span per frame:", "host time per frame:"] {
+        assert!(line(key).contains("over the last 6"), "{stdout}");
+    }
+    assert!(
+        stderr.contains("validation: no errors, no leaks"),
+        "{stderr}"
+    );
+    expect_error(
+        &["bench", "--soak", "5", "--frames", "5"],
+        &["--soak", "--frames"],
+    );
+    expect_error(
+        &["bench", "--trace", "--soak", "5"],
+        &["--soak", "GPU-frame benchmark"],
+    );
+}

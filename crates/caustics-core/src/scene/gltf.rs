@@ -1,20 +1,27 @@
-//! glTF 2.0 loading (`.gltf` with external or embedded buffers, and `.glb`).
+//! glTF 2.0 loading (`.gltf` with external or embedded buffers, and `.glb`), including files
+//! as tools write them: KHR_mesh_quantization and EXT_meshopt_compression are read
+//! (`accessor`, `data`); KHR_draco_mesh_compression and other unsupported required
+//! extensions are refused with a message that names them.
 //!
 //! Input: a file path. Output: one [`ObjectPart`] per triangle primitive reachable from the
 //! default scene (every scene when there is no default; every mesh at identity when the file
-//! has no scenes), each with its node transform composed down the hierarchy and its
-//! material's base colour factor as albedo. Images are never decoded: the renderer uses
-//! constant albedo only. Primitives of other modes (points, lines, strips) are skipped; a file
-//! left with no triangles is an error.
+//! has no scenes), each with its node transform composed down the hierarchy (where quantizing
+//! tools put the dequantization scale and offset) and its material's base colour factor as
+//! albedo. Images are never decoded. Primitives of other modes are skipped; a file left with
+//! no triangles is an error.
+
+mod accessor;
+mod data;
 
 use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
 use glam::{Affine3A, Mat4, Vec3};
-use gltf::accessor::{DataType, Dimensions};
+use gltf::json::Value;
 use gltf::mesh::Mode;
 
+use self::data::Data;
 use super::error::SceneError;
 use super::model::ObjectPart;
 use crate::mesh::Mesh;
@@ -22,6 +29,20 @@ use crate::mesh::Mesh;
 /// Deeper node hierarchies than this are treated as cyclic (glTF forbids cycles, but a
 /// malformed file must not overflow the stack).
 const MAX_NODE_DEPTH: usize = 256;
+
+/// Required extensions that the loader reads.
+const READ_EXTENSIONS: &[&str] = &["KHR_mesh_quantization", "EXT_meshopt_compression"];
+
+/// Required extensions that only change how images are stored or mapped: the loader never
+/// decodes images, so it loads such files unchanged.
+const IGNORED_EXTENSIONS: &[&str] = &[
+    "KHR_texture_basisu",
+    "EXT_texture_webp",
+    "EXT_texture_avif",
+    "KHR_texture_transform",
+];
+
+const DRACO: &str = "KHR_draco_mesh_compression";
 
 fn gltf_error(path: &Path, message: impl Into<String>) -> SceneError {
     SceneError::Gltf {
@@ -52,21 +73,35 @@ pub fn load_gltf(path: &Path) -> Result<Vec<ObjectPart>, SceneError> {
 }
 
 fn load_gltf_bytes(path: &Path, bytes: &[u8]) -> Result<Vec<ObjectPart>, SceneError> {
-    let gltf = gltf::Gltf::from_slice(bytes).map_err(|e| {
+    let parse_error = |e: &dyn std::fmt::Display| {
         gltf_error(
             path,
             format!("could not be parsed: {e}; check that it is valid glTF 2.0"),
         )
-    })?;
+    };
+    let (json, blob) = if bytes.starts_with(b"glTF") {
+        let glb = gltf::Glb::from_slice(bytes).map_err(|e| parse_error(&e))?;
+        (glb.json, glb.bin.map(|b| b.into_owned()))
+    } else {
+        (std::borrow::Cow::Borrowed(bytes), None)
+    };
+    // The typed document for the structure, and the raw JSON for the extension objects that
+    // the gltf crate drops (EXT_meshopt_compression's, KHR_draco_mesh_compression's).
+    let root: gltf::json::Root =
+        gltf::json::deserialize::from_slice(&json).map_err(|e| parse_error(&e))?;
+    let raw: Value = gltf::json::deserialize::from_slice(&json).map_err(|e| parse_error(&e))?;
+    check_required_extensions(path, &root)?;
+    validate(path, &root)?;
     let base = path.parent().unwrap_or(Path::new("."));
-    check_buffer_uris(path, &gltf.document)?;
-    let buffers = gltf::import_buffers(&gltf.document, Some(base), gltf.blob.clone())
-        .map_err(|e| gltf_error(path, format!("has a buffer that could not be loaded: {e}")))?;
-    let doc = &gltf.document;
+    let buffers = load_buffers(path, base, &root, &raw, blob)?;
+    let doc = gltf::Document::from_json_without_validation(root);
+    let data = Data::new(doc.as_json(), &raw, buffers);
 
     let mut loader = Loader {
         path,
-        buffers: &buffers,
+        data: &data,
+        json: doc.as_json(),
+        raw: &raw,
         cache: HashMap::new(),
         parts: Vec::new(),
     };
@@ -94,6 +129,139 @@ fn load_gltf_bytes(path: &Path, bytes: &[u8]) -> Result<Vec<ObjectPart>, SceneEr
         ));
     }
     Ok(loader.parts)
+}
+
+/// The refusal of a Draco-compressed file, with the command that writes a copy this loader
+/// reads (gltf-transform decodes Draco when it reads a file and writes what it holds).
+fn draco_error(path: &Path) -> SceneError {
+    let name = path.file_name().map_or_else(
+        || "model.glb".to_owned(),
+        |f| f.to_string_lossy().into_owned(),
+    );
+    let stem = path
+        .file_stem()
+        .map_or_else(|| "model".to_owned(), |f| f.to_string_lossy().into_owned());
+    gltf_error(
+        path,
+        format!(
+            "uses {DRACO}, which this loader does not decode; write an uncompressed copy with \
+             `npx @gltf-transform/cli copy {name} {stem}-uncompressed.glb` (or a \
+             meshopt-compressed one, which loads too, with \
+             `npx @gltf-transform/cli meshopt {name} {stem}-meshopt.glb`) and load that"
+        ),
+    )
+}
+
+/// Refuses a file that requires an extension the loader neither reads nor may ignore.
+fn check_required_extensions(path: &Path, root: &gltf::json::Root) -> Result<(), SceneError> {
+    for ext in &root.extensions_required {
+        if ext == DRACO {
+            return Err(draco_error(path));
+        }
+        if !READ_EXTENSIONS.contains(&ext.as_str()) && !IGNORED_EXTENSIONS.contains(&ext.as_str()) {
+            return Err(gltf_error(
+                path,
+                format!(
+                    "requires the glTF extension `{ext}`, which this loader does not support \
+                     (it reads {}, and ignores {}, as it decodes no images); re-export the model \
+                     without `{ext}`",
+                    READ_EXTENSIONS.join(" and "),
+                    IGNORED_EXTENSIONS.join(", ")
+                ),
+            ));
+        }
+    }
+    Ok(())
+}
+
+/// The gltf crate's structural checks (indices in range, enum values known, ...), less the
+/// ones this loader handles itself: required extensions (checked above), POSITION bounds
+/// (never used) and, in a file that uses Draco, accessors without data (refused when read).
+fn validate(path: &Path, root: &gltf::json::Root) -> Result<(), SceneError> {
+    use gltf::json::validation::{Error, Validate};
+    let draco_used = root.extensions_used.iter().any(|e| e == DRACO);
+    let mut errors = Vec::new();
+    // The crate's POSITION check indexes the accessors before their indices are checked (a
+    // panic); attribute indices are checked here first.
+    for (m, mesh) in root.meshes.iter().enumerate() {
+        for (p, prim) in mesh.primitives.iter().enumerate() {
+            for (semantic, a) in &prim.attributes {
+                if a.value() >= root.accessors.len() {
+                    errors.push(format!(
+                        "meshes[{m}].primitives[{p}].attributes[\"{}\"]: {}",
+                        match semantic {
+                            gltf::json::validation::Checked::Valid(s) => s.to_string(),
+                            gltf::json::validation::Checked::Invalid => "?".to_owned(),
+                        },
+                        Error::IndexOutOfBounds
+                    ));
+                }
+            }
+        }
+    }
+    if errors.is_empty() {
+        root.validate(root, gltf::json::Path::new, &mut |p, e| {
+            let p = p().to_string();
+            let handled = match e {
+                Error::Unsupported => true,
+                _ if p.ends_with(".min") || p.ends_with(".max") => true,
+                Error::Missing if draco_used => {
+                    p.starts_with("accessors[") && p.ends_with(".bufferView")
+                }
+                _ => false,
+            };
+            if !handled {
+                errors.push(format!("{p}: {e}"));
+            }
+        });
+    }
+    match errors.as_slice() {
+        [] => Ok(()),
+        [first, rest @ ..] => Err(gltf_error(
+            path,
+            format!(
+                "is not valid glTF 2.0 ({first}{}); fix or re-export the file",
+                match rest.len() {
+                    0 => String::new(),
+                    n => format!(", and {n} more"),
+                }
+            ),
+        )),
+    }
+}
+
+/// The bytes of every buffer, `None` for EXT_meshopt_compression fallback buffers, which
+/// are not loaded (their data, if any, only repeats what the compressed views hold).
+fn load_buffers(
+    path: &Path,
+    base: &Path,
+    root: &gltf::json::Root,
+    raw: &Value,
+    blob: Option<Vec<u8>>,
+) -> Result<Vec<Option<Vec<u8>>>, SceneError> {
+    let fallback: Vec<bool> = (0..root.buffers.len())
+        .map(|i| data::is_fallback_buffer(raw, i))
+        .collect();
+    // The gltf crate loads every buffer; fallback buffers become empty embedded ones.
+    let mut stripped = root.clone();
+    for (buffer, _) in stripped
+        .buffers
+        .iter_mut()
+        .zip(&fallback)
+        .filter(|(_, f)| **f)
+    {
+        buffer.uri = Some("data:application/octet-stream;base64,".to_owned());
+        buffer.byte_length = 0u64.into();
+    }
+    let doc = gltf::Document::from_json_without_validation(stripped);
+    check_buffer_uris(path, &doc)?;
+    let buffers = gltf::import_buffers(&doc, Some(base), blob)
+        .map_err(|e| gltf_error(path, format!("has a buffer that could not be loaded: {e}")))?;
+    Ok(buffers
+        .into_iter()
+        .zip(fallback)
+        .map(|(data, fallback)| (!fallback).then_some(data.0))
+        .collect())
 }
 
 /// The gltf crate percent-decodes relative buffer URIs and panics on invalid UTF-8; reject
@@ -140,7 +308,9 @@ fn percent_decode(s: &str) -> Option<String> {
 
 struct Loader<'a> {
     path: &'a Path,
-    buffers: &'a [gltf::buffer::Data],
+    data: &'a Data<'a>,
+    json: &'a gltf::json::Root,
+    raw: &'a Value,
     /// Meshes by (mesh index, primitive index), so instanced meshes are loaded once.
     cache: HashMap<(usize, usize), Arc<Mesh>>,
     parts: Vec<ObjectPart>,
@@ -232,47 +402,40 @@ impl Loader<'_> {
                 format!("{where_} has no POSITION attribute"),
             ));
         };
-        self.check_vec3(&pos, &where_, "POSITION")?;
-        if let Some(n) = prim.get(&gltf::Semantic::Normals) {
-            self.check_vec3(&n, &where_, "NORMAL")?;
+        let draco = self
+            .raw
+            .get("meshes")
+            .and_then(|m| m.get(mesh.index()))
+            .and_then(|m| m.get("primitives"))
+            .and_then(|p| p.get(prim.index()))
+            .and_then(|p| data::extension(p, DRACO))
+            .is_some();
+        if draco && pos.view().is_none() && pos.sparse().is_none() {
+            return Err(draco_error(self.path));
         }
-        let reader = prim.reader(|b| self.buffers.get(b.index()).map(|d| &d.0[..]));
-        let positions: Vec<Vec3> = reader
-            .read_positions()
-            .ok_or_else(|| {
-                gltf_error(
-                    self.path,
-                    format!("{where_}: POSITION data could not be read"),
-                )
-            })?
-            .map(Vec3::from)
-            .collect();
-        let normals = reader
-            .read_normals()
-            .map(|n| n.map(Vec3::from).collect::<Vec<_>>());
-        let indices = reader
-            .read_indices()
-            .map(|i| i.into_u32().collect::<Vec<_>>());
+        let error = |what: &str, e: String| gltf_error(self.path, format!("{where_}: {what}: {e}"));
+        let positions = accessor::read_vec3(self.data, self.json, pos.index())
+            .map_err(|e| error("POSITION", e))?;
+        let normals = match prim.get(&gltf::Semantic::Normals) {
+            Some(n) => Some(
+                accessor::read_vec3(self.data, self.json, n.index())
+                    .map_err(|e| error("NORMAL", e))?,
+            ),
+            None => None,
+        };
+        let indices = match prim.indices() {
+            Some(i) => Some(
+                accessor::read_indices(self.data, self.json, i.index())
+                    .map_err(|e| error("indices", e))?,
+            ),
+            None => None,
+        };
         Mesh::new(name, positions, normals, indices).map_err(|e| {
             gltf_error(
                 self.path,
                 format!("{where_} is not a valid triangle mesh: {e}"),
             )
         })
-    }
-
-    fn check_vec3(&self, a: &gltf::Accessor, where_: &str, what: &str) -> Result<(), SceneError> {
-        if a.dimensions() != Dimensions::Vec3 || a.data_type() != DataType::F32 {
-            return Err(gltf_error(
-                self.path,
-                format!(
-                    "{where_}: {what} must be float VEC3 as glTF 2.0 requires, found {:?} {:?}",
-                    a.data_type(),
-                    a.dimensions()
-                ),
-            ));
-        }
-        Ok(())
     }
 }
 

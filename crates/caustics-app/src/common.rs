@@ -121,7 +121,12 @@ pub(crate) fn check_extension(flag: &str, path: &Path, ext: &str) -> Result<()> 
 }
 
 /// The scene's camera `name` (a preset or `default`), or an error listing them.
-pub(crate) fn pick_camera(scene: &Scene, name: &str) -> Result<scene::Camera> {
+/// The scene's camera `name`, with the `[render]` settings its preset is shown with applied
+/// to `scene` (`Scene::apply_preset`).
+pub(crate) fn pick_camera(scene: &mut Scene, name: &str) -> Result<scene::Camera> {
+    if let Some(camera) = scene.apply_preset(name) {
+        return Ok(camera);
+    }
     scene.camera_named(name).copied().with_context(|| {
         let names: Vec<&str> = std::iter::once("default")
             .chain(scene.camera_presets.iter().map(|(n, _)| n.as_str()))

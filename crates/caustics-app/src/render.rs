@@ -26,12 +26,14 @@ pub(crate) enum Backend {
     Gpu,
 }
 
-#[derive(clap::Args)]
+#[derive(clap::Args, Clone)]
 pub(crate) struct RenderArgs {
     /// Scene file (TOML); the built-in default scene when absent.
     #[arg(long)]
     pub(crate) scene: Option<PathBuf>,
-    /// Camera preset from the scene (`[camera.presets.NAME]`), or `default`.
+    /// Camera preset from the scene (`[camera.presets.NAME]`, rendered with the `[render]`
+    /// settings it sets), `default`, or `all`: every preset, each to its own files
+    /// (`caustics_NAME.png`, ...).
     #[arg(long)]
     pub(crate) camera: Option<String>,
     /// Renderer: `auto` (the Vulkan pipeline where there is a Vulkan device, else the CPU
@@ -342,7 +344,36 @@ fn auto_context(args: &RenderArgs) -> Result<Option<Arc<caustics_gpu::Context>>>
     Ok(None)
 }
 
+/// `name`'s variant of `path`: `caustics.png` becomes `caustics_above.png`.
+fn suffixed(path: &std::path::Path, name: &str) -> PathBuf {
+    let stem = path.file_stem().map(|s| s.to_string_lossy()).unwrap_or_default();
+    let mut file = format!("{stem}_{name}");
+    if let Some(ext) = path.extension() {
+        file.push('.');
+        file.push_str(&ext.to_string_lossy());
+    }
+    path.with_file_name(file)
+}
+
 pub(crate) fn render(args: RenderArgs) -> Result<()> {
+    // `--camera all`: every preset of the scene (the `[camera]` table when it has none),
+    // each into its own files, with the `[render]` settings it is shown with.
+    if args.camera.as_deref() == Some("all") {
+        let scene = load_scene(args.scene.as_deref())?;
+        let names: Vec<String> = match scene.camera_presets.is_empty() {
+            true => vec!["default".to_string()],
+            false => scene.camera_presets.iter().map(|(n, _)| n.clone()).collect(),
+        };
+        for name in names {
+            eprintln!("camera `{name}`:");
+            let mut one = args.clone();
+            one.camera = Some(name.clone());
+            one.out = suffixed(&args.out, &name);
+            one.exr = Some(suffixed(&args.exr_path(), &name));
+            render(one)?;
+        }
+        return Ok(());
+    }
     if args.backend == Backend::Reference && args.trace != TraceChoice::Auto {
         bail!(
             "--trace {} applies to the GPU backend (`--backend gpu`): the reference renderer \
@@ -412,10 +443,10 @@ pub(crate) fn render(args: RenderArgs) -> Result<()> {
             return Err(trace::unavailable(b, &reason));
         }
     }
-    let scene = load_scene(args.scene.as_deref())?;
+    let mut scene = load_scene(args.scene.as_deref())?;
     let camera = match &args.camera {
         None => scene.camera,
-        Some(name) => pick_camera(&scene, name)?,
+        Some(name) => pick_camera(&mut scene, name)?,
     };
     if !args.time.is_finite() {
         bail!(

@@ -128,3 +128,42 @@ fn every_bad_scene_file_fails_as_announced() {
         );
     }
 }
+
+/// The built-in scene's presets: the chapter's view from above and its views from below,
+/// those with the secondary volumetric bounce and their own tessellation limits, which
+/// `Scene::apply_preset` sets; the plain presets and `default` change nothing, and a preset
+/// key outside its range is an error naming it.
+#[test]
+fn presets_carry_the_render_settings_they_are_shown_with() {
+    let base = Scene::builtin_default();
+    assert!(!base.render.bounce && base.render.max_tessellation == 16);
+    let names: Vec<&str> = base.camera_presets.iter().map(|(n, _)| n.as_str()).collect();
+    assert_eq!(
+        names,
+        ["above", "below", "below_bounce", "below_bounce_high", "below_box"]
+    );
+    for (name, bounce, tessellation) in [
+        ("default", false, 16),
+        ("above", false, 16),
+        ("below", false, 16),
+        ("below_bounce", true, 16),
+        ("below_bounce_high", true, 32),
+        ("below_box", true, 16),
+    ] {
+        let mut scene = base.clone();
+        let camera = scene.apply_preset(name).expect("the preset");
+        assert_eq!(camera, *base.camera_named(name).unwrap(), "{name}");
+        assert_eq!(scene.render.bounce, bounce, "{name}");
+        assert_eq!(scene.render.max_tessellation, tessellation, "{name}");
+        if name.starts_with("below") {
+            assert!(camera.position.y < base.water.height, "{name} is under water");
+        }
+    }
+    assert!(base.clone().apply_preset("nowhere").is_none());
+    let text = "[camera]\nposition = [0, 1, -3]\nlook_at = [0, 0, 0]\n\
+        [camera.presets.p]\nposition = [0, -1, -3]\nlook_at = [0, -1, 0]\nmax_tessellation = 100\n\
+        [light]\ntype = \"directional\"\ndirection = [0, -1, 0.1]\nirradiance = [1, 1, 1]\n\
+        [water]\nsize = [4, 4]\n";
+    let e = scene::parse(text, Path::new("."), "presets.toml").expect_err("out of range");
+    assert!(e.to_string().contains("camera.presets.p.max_tessellation"), "{e}");
+}

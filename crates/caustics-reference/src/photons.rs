@@ -760,6 +760,7 @@ mod tests {
                 fov_y_deg: 40.0,
             },
             camera_presets: Vec::new(),
+            preset_render: Vec::new(),
             light: Light::Directional {
                 direction: Vec3::new(e.cos(), -e.sin(), 0.0),
                 irradiance: E,

@@ -153,10 +153,10 @@ pub(crate) fn command_line() -> String {
 
 /// `bench` without `--trace`: the GPU frame's per-pass times, table and JSON.
 pub(crate) fn bench_frame(args: &BenchArgs) -> Result<()> {
-    let scene = load_scene(args.scene.as_deref())?;
+    let mut scene = load_scene(args.scene.as_deref())?;
     let (camera, camera_name) = match &args.camera {
         None => (scene.camera, "default".to_string()),
-        Some(name) => (pick_camera(&scene, name)?, name.clone()),
+        Some(name) => (pick_camera(&mut scene, name)?, name.clone()),
     };
     let width = args.width.unwrap_or(frame::DEFAULT_WIDTH);
     let height = args.height.unwrap_or(frame::DEFAULT_HEIGHT);

@@ -81,10 +81,10 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
     if let Some(path) = &args.save {
         check_extension("--save", path, "png")?;
     }
-    let scene = load_scene(args.scene.as_deref())?;
+    let mut scene = load_scene(args.scene.as_deref())?;
     let camera = match &args.camera {
         None => scene.camera,
-        Some(name) => pick_camera(&scene, name)?,
+        Some(name) => pick_camera(&mut scene, name)?,
     };
     let (width, height) = (
         args.width.unwrap_or(scene.render.width),

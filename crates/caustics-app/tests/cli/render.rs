@@ -227,3 +227,61 @@ fn a_failed_write_keeps_the_earlier_file_and_leaves_no_partial_one() {
         }
     }
 }
+
+/// `render --camera all` writes one PNG and EXR per preset of the scene, each named after its
+/// preset; the README's gallery (docs/gallery, made by ci/gallery.sh) holds one 480x270 image
+/// per preset of the built-in scene, so a preset added or renamed without its image fails.
+#[test]
+fn camera_all_renders_every_preset_and_the_gallery_has_each() {
+    let dir = temp_dir("camera_all");
+    let scene = small_default_scene(&dir);
+    let out = caustics(&[
+        "render",
+        "--scene",
+        scene.to_str().unwrap(),
+        "--camera",
+        "all",
+        "--width",
+        "16",
+        "--height",
+        "9",
+        "--caustics-map",
+        "64",
+        "--out",
+        dir.join("shot.png").to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let presets = [
+        "above",
+        "below",
+        "below_bounce",
+        "below_bounce_high",
+        "below_box",
+    ];
+    for name in presets {
+        for ext in ["png", "exr"] {
+            let file = dir.join(format!("shot_{name}.{ext}"));
+            assert!(file.is_file(), "{} missing", file.display());
+        }
+    }
+    for name in presets {
+        let file = repo().join(format!("docs/gallery/caustics_{name}.png"));
+        let decoder = png::Decoder::new(std::io::BufReader::new(
+            std::fs::File::open(&file).unwrap_or_else(|e| panic!("{}: {e}", file.display())),
+        ));
+        let info = decoder.read_info().expect("a PNG").info().clone();
+        assert_eq!((info.width, info.height), (480, 270), "{}", file.display());
+    }
+    let gallery = std::fs::read_dir(repo().join("docs/gallery"))
+        .unwrap()
+        .count();
+    assert_eq!(
+        gallery,
+        presets.len(),
+        "one gallery image per preset, no others"
+    );
+}

@@ -37,7 +37,9 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
 impl Scene {
     /// The built-in default scene: a pool with pillars, rocks and a bobbing box under an FFT
     /// ocean, lit by a sun 50 degrees above the horizon, with camera presets `above` and
-    /// `below`. It uses only built-in meshes, so it never touches the file system.
+    /// `below` and the chapter's three views from below with the volumetric bounce
+    /// (`below_bounce`, `below_bounce_high`, `below_box`). It uses only built-in meshes, so it
+    /// never touches the file system.
     pub fn builtin_default() -> Scene {
         parse(
             DEFAULT_SCENE_TOML,

@@ -16,6 +16,9 @@ pub struct Scene {
     pub camera: Camera,
     /// Named camera presets (`[camera.presets.NAME]`), e.g. `above` and `below`.
     pub camera_presets: Vec<(String, Camera)>,
+    /// The `[render]` settings a preset is shown with, where it changes any
+    /// ([`Scene::apply_preset`]), by preset name.
+    pub preset_render: Vec<(String, PresetRender)>,
     pub light: Light,
     pub water: Water,
     pub medium: Medium,
@@ -28,6 +31,22 @@ pub struct Scene {
 }
 
 impl Scene {
+    /// The camera named `name` with the `[render]` settings its preset is shown with applied
+    /// to this scene (`bounce`, `max_tessellation`); `None` when there is no such camera.
+    /// `"default"` is the `[camera]` table itself, which changes nothing.
+    pub fn apply_preset(&mut self, name: &str) -> Option<Camera> {
+        let camera = *self.camera_named(name)?;
+        if let Some((_, r)) = self.preset_render.iter().find(|(n, _)| n == name) {
+            if let Some(bounce) = r.bounce {
+                self.render.bounce = bounce;
+            }
+            if let Some(t) = r.max_tessellation {
+                self.render.max_tessellation = t;
+            }
+        }
+        Some(camera)
+    }
+
     /// The camera named `name`; `"default"` is the `[camera]` table itself.
     pub fn camera_named(&self, name: &str) -> Option<&Camera> {
         if name == "default" {
@@ -38,6 +57,14 @@ impl Scene {
             .find(|(n, _)| n == name)
             .map(|(_, c)| c)
     }
+}
+
+/// The `[render]` settings a camera preset changes when it is shown (the chapter's views
+/// from below render with the one-bounce beams and their own tessellation limit).
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub struct PresetRender {
+    pub bounce: Option<bool>,
+    pub max_tessellation: Option<u32>,
 }
 
 /// A pinhole camera, y up.

@@ -31,7 +31,7 @@ const TOP_KEYS: &[&str] = &[
     "environment",
 ];
 const CAMERA_KEYS: &[&str] = &["position", "look_at", "fov_y", "presets"];
-const PRESET_KEYS: &[&str] = &["position", "look_at", "fov_y"];
+const PRESET_KEYS: &[&str] = &["position", "look_at", "fov_y", "bounce", "max_tessellation"];
 const DIRECTIONAL_KEYS: &[&str] = &["type", "direction", "irradiance"];
 const SPOT_KEYS: &[&str] = &["type", "position", "direction", "cone_angle", "intensity"];
 const WATER_COMMON_KEYS: &[&str] = &[
@@ -157,7 +157,8 @@ impl<'a> Parser<'a> {
     fn scene(&mut self, root: &Table) -> Result<Scene, SceneError> {
         let r = self.reader("", root);
         r.check_keys(TOP_KEYS)?;
-        let (camera, camera_presets) = self.camera(self.required_table(&r, "camera")?)?;
+        let (camera, camera_presets, preset_render) =
+            self.camera(self.required_table(&r, "camera")?)?;
         let light = self.light(self.required_table(&r, "light")?)?;
         let water = self.water(self.required_table(&r, "water")?)?;
         let medium = match r.table_opt("medium")? {
@@ -181,6 +182,7 @@ impl<'a> Parser<'a> {
         Ok(Scene {
             camera,
             camera_presets,
+            preset_render,
             light,
             water,
             medium,
@@ -191,11 +193,16 @@ impl<'a> Parser<'a> {
         })
     }
 
-    fn camera(&self, t: &Table) -> Result<(Camera, Vec<(String, Camera)>), SceneError> {
+    #[allow(clippy::type_complexity)]
+    fn camera(
+        &self,
+        t: &Table,
+    ) -> Result<(Camera, Vec<(String, Camera)>, Vec<(String, PresetRender)>), SceneError> {
         let r = self.reader("camera", t);
         r.check_keys(CAMERA_KEYS)?;
         let camera = self.camera_fields(&r, 45.0)?;
         let mut presets = Vec::new();
+        let mut renders = Vec::new();
         if let Some(p) = r.table_opt("presets")? {
             for (name, value) in p {
                 let path = format!("camera.presets.{name}");
@@ -220,9 +227,23 @@ impl<'a> Parser<'a> {
                 pr.check_keys(PRESET_KEYS)?;
                 // A preset without fov_y keeps the main camera's field of view.
                 presets.push((name.clone(), self.camera_fields(&pr, camera.fov_y_deg)?));
+                // The `[render]` settings it is shown with, where it changes them.
+                let render = PresetRender {
+                    bounce: pt
+                        .contains_key("bounce")
+                        .then(|| pr.bool_or("bounce", false))
+                        .transpose()?,
+                    max_tessellation: pt
+                        .contains_key("max_tessellation")
+                        .then(|| pr.u32_in("max_tessellation", 1, 64, 1))
+                        .transpose()?,
+                };
+                if render != PresetRender::default() {
+                    renders.push((name.clone(), render));
+                }
             }
         }
-        Ok((camera, presets))
+        Ok((camera, presets, renders))
     }
 
     fn camera_fields(&self, r: &TableReader, default_fov: f32) -> Result<Camera, SceneError> {

@@ -19,35 +19,11 @@
 #include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
 #include "photons.glsl"
+#include "generated/caustics_gather.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-// Keep in step with `GatherPush` in crates/caustics-raster/src/caustics_gather.rs (128 bytes).
-layout(push_constant) uniform Push {
-    vec4 camera;        // xyz position, w the pixel's angle (2 tan(fov_y / 2) / height)
-    PhotonArray photons;
-    UintArray heads;
-    UintArray next;
-    Vec4Array points;
-    Vec4Array main_normals;
-    Vec4Array mirror_normals;
-    Vec4Array water_hit;
-    Vec4Array irradiance;
-    Vec4Array stats;
-    uint width;
-    uint height;
-    uint table_mask;
-    float cell;
-    float pixel_radius;  // the pixel's kernel radius in pixel spacings
-    float min_cos;       // the least cosine between a photon's normal and the point's
-    uint flags;
-    float max_kernel;    // the widest pixel kernel, metres
-    uint pad0;
-    uint pad1;
-} pc;
-
-// A negative control's fault: the kernel's 2 / (pi r^2) left out.
-#define FLAG_UNNORMALISED 1u
+layout(push_constant) uniform Push { GATHER_PUSH } pc;
 
 const float PI = 3.14159265358979323846;
 

@@ -16,26 +16,11 @@
 #include "workload_buffers.glsl"
 #include "caustics_flux.glsl"
 #include "photons.glsl"
+#include "generated/caustics_gather.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-// Keep in step with `InsertPush` in crates/caustics-raster/src/caustics_gather.rs (80 bytes).
-layout(push_constant) uniform Push {
-    CausticsMapHitArray records;
-    SplatParamsArray params;
-    Vec4Array origins;
-    PhotonArray photons;
-    UintArray heads;
-    UintArray next;
-    uint map;
-    uint side;
-    uint base;
-    uint table_mask;
-    float cell;
-    float r_max;
-    float footprint_radius;  // the radius in units of the footprint's side
-    uint pad;
-} pc;
+layout(push_constant) uniform Push { INSERT_PUSH } pc;
 
 // The position record j hit, when it hit instance `instance`.
 bool neighbour(uint j, uint instance, vec3 p, out vec3 d) {

@@ -10,7 +10,8 @@
 #ifndef PHOTONS_GLSL
 #define PHOTONS_GLSL
 
-#define PHOTON_NONE 0xFFFFFFFFu
+// PHOTON_NONE, the list end.
+#include "generated/caustics_gather.glsl"
 
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer PhotonArray {
     vec4 v[];

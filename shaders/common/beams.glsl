@@ -2,40 +2,22 @@
 // buffers every stage of the beam pipeline reads, and what the geometry and fragment
 // shaders and the compute gather (gather.comp) share of a beam: its hull, light, shape and
 // the in-scattered light along a ray through it (beam_radiance). Needs
-// GL_EXT_buffer_reference and generated/shader_types.glsl.
+// GL_EXT_buffer_reference, GL_GOOGLE_include_directive and generated/shader_types.glsl.
 #ifndef BEAMS_GLSL
 #define BEAMS_GLSL
+
+// BeamParams, BEAM_PUSH and the BEAM_* flags of BeamPush.flags.
+#include "generated/beams.glsl"
 
 // Fractions of the water->hit segment where the caps sit (the seed demo's 0.1 % and 99.9 %).
 #define BEAM_TOP 0.001
 #define BEAM_BOTTOM 0.999
-
-// Flags of BeamPush.flags.
-#define BEAM_IGNORE_COMPRESSION 1u
-#define BEAM_BLEND_BACK_FACES 2u
-// Bits 2-3 of BeamPush.flags: 0 every channel, 1 + c only channel c (dispersion: one draw
-// per channel, each from its own refracted mesh).
-#define BEAM_CHANNEL_SHIFT 2u
 
 // The radiance of the channels the flags select.
 vec3 beam_channel(uint flags, vec3 l) {
     uint only = (flags >> BEAM_CHANNEL_SHIFT) & 3u;
     return only == 0u ? l : l * vec3(equal(uvec3(0u, 1u, 2u), uvec3(only - 1u)));
 }
-// Diagnostics for tests: clip the eye ray by planes fitted to the beam's hull (the pass
-// before beam_radiance), which loses the light past a focus, where the hull folds.
-#define BEAM_FOLDED_HULLS 32u
-
-// The per-frame parameters the host writes (`Params` in beams.rs), 160 bytes.
-struct BeamParams {
-    mat4 view_proj;
-    vec4 camera;          // xyz eye position
-    vec4 light_dir;       // xyz sun: unit travel direction; spot: unit cone axis, w = cos(half-angle)
-    vec4 irradiance;      // rgb sun: irradiance E perpendicular to light_dir; spot: intensity I
-    vec4 sigma_s;         // rgb scattering coefficient, w = HG g
-    vec4 sigma_t;         // rgb extinction coefficient
-    vec4 light_position;  // xyz spot position, w = 1 for a spot, 0 for the sun
-};
 
 layout(buffer_reference, std430, buffer_reference_align = 4) buffer UintArray {
     uint u[];
@@ -64,33 +46,7 @@ layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer Re
 // The graphics pipeline's push constants; the compute gather (beam_gather.glsl) defines
 // BEAMS_OWN_PUSH and declares its own.
 #ifndef BEAMS_OWN_PUSH
-layout(push_constant) uniform BeamPush {
-    UintArray indices;          // water index buffer, 3 per triangle
-    WaterVertexArray water;     // water vertices
-    Vec4Array refracted;        // step 1 positions: xyz hit, w = valid
-    RefractedVertexIn records;  // step 1 records (transmittance)
-    FloatArray ratios;          // step 1 per-triangle compression ratio
-    UintArray counters;         // [0] tessellated triangles, [1] beams drawn, [2] as boxes
-    BeamParamsRef params;
-    uint triangle_count;
-    uint vertex_count;
-    uint max_factor;
-    float reference_ratio;
-    float threshold;
-    uint flags;
-    float max_compression;      // largest compression ratio (MAX_COMPRESSION in beam_gather.rs)
-    uint chord_steps;           // most midpoint steps per chord (MAX_CHORD_STEPS)
-    Vec4Array occluders;        // 0, or the straight view's position_depth at the target's size
-    uint width;                 // the target's width, for the occluders' pixel index
-    uint albedo_count;          // entries in `albedo`
-    // One-bounce beams (tops != 0): the beams start at step 1's refracted hits (`tops`, with
-    // their records `top_records`) and end at the one-bounce hits (`refracted`, `records`,
-    // `ratios`); each carries albedo[instance of its top's hit] * exp(-sigma_t * distance
-    // water -> top) of its water triangle's light. 0: the beams start at the water.
-    Vec4Array tops;
-    RefractedVertexIn top_records;
-    Vec4Array albedo;           // rgb per instance
-} pc;
+layout(push_constant) uniform BeamPush { BEAM_PUSH } pc;
 #endif
 
 // Triangle `face` (0..7) of the hull of caps a (top) and b (bottom), in the order and

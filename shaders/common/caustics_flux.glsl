@@ -15,23 +15,10 @@
 #ifndef CAUSTICS_FLUX_GLSL
 #define CAUSTICS_FLUX_GLSL
 
-#define FLAG_BOUNCE 1u
+// FLAG_BOUNCE, and one map's parameters (`SplatMapParams` in splat.rs), 80 bytes, std430.
+#include "generated/splat.glsl"
 
-// One map's parameters (`MapParams` in splat.rs), 80 bytes, std430.
-struct SplatMapParams {
-    vec4 emission;          // rgb uniform texel flux or spot intensity; w = tan(half-angle) or 0
-    vec4 sigma_t;           // rgb extinction along the record's ray
-    CausticsMapHitArray parents;  // FLAG_BOUNCE: the refracted records, same layout
-    Vec4Array albedo;       // FLAG_BOUNCE: rgb albedo per instance
-    uint texels;
-    uint channels;
-    uint map_size;          // spot: the map's side (texel = x + map_size * y)
-    uint albedo_count;
-    uint flags;
-    float fixed_scale;      // SPLAT_FIXED: units per watt
-    float fixed_cap;        // SPLAT_FIXED: the largest value one record may add
-    uint pad;
-};
+struct SplatMapParams { SPLAT_MAP_PARAMS };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer SplatParamsArray {
     SplatMapParams m[];

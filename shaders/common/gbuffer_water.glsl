@@ -1,12 +1,14 @@
 // The camera G-buffer through the water surface (crates/caustics-raster/src/gbuffer.rs,
 // GBufferPass::record_through_water): the parameter block both of its shaders read
-// (shaders/gbuffer/interface.comp and water_resolve.comp; keep in step with the #[repr(C)]
-// `WaterParams` there, whose asserts guard the 272-byte layout), the medium's slab and the
-// sky, ported from caustics-reference's frame.rs and caustics_core::scene::Environment.
-// Needs GL_EXT_buffer_reference, trace_records.glsl, generated/shader_types.glsl, workload_buffers.glsl
-// and scene_attributes.glsl.
+// (shaders/gbuffer/interface.comp and water_resolve.comp; its 272-byte layout is generated
+// from `WaterParams` there), the medium's slab and the sky, ported from caustics-reference's
+// frame.rs and caustics_core::scene::Environment. Needs GL_EXT_buffer_reference,
+// GL_GOOGLE_include_directive, trace_records.glsl, generated/shader_types.glsl,
+// workload_buffers.glsl and scene_attributes.glsl.
 #ifndef GBUFFER_WATER_GLSL
 #define GBUFFER_WATER_GLSL
+
+#include "generated/gbuffer.glsl"
 
 // Written into GpuRay::pad0 of a main secondary ray: the camera ray met the water first and
 // this ray carries on from there (else pad0 = 0 and the primary hit is the pixel's).
@@ -16,44 +18,8 @@ layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer Wat
     uint i[];
 };
 
-// camera: xyz origin, w 1 when the camera is in the water; forward: xyz unit view axis, w
-// the index of refraction the camera rays follow; sigma_t: rgb extinction (1/m); rect: the
-// water rectangle in xz (min x, min z, max x, max z); sky_*: rgb sky radiance.
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer WaterParams {
-    vec4 camera;
-    vec4 forward;
-    vec4 sigma_t;
-    vec4 rect;
-    vec4 sky_horizon;
-    vec4 sky_zenith;
-    RayArray rays;
-    HitArray hits;
-    RayArray secondary_rays;
-    HitArray secondary_hits;
-    Vec4Array branch;
-    WaterVertexArray water_vertices;
-    WaterIndexArray water_indices;
-    InstanceAttributeArray attributes;
-    Vec4Array colours;
-    Vec4Array position_depth;
-    Vec4Array normal;
-    Vec4Array albedo;
-    UintArray ids;
-    Vec4Array transmittance;
-    Vec4Array environment;
-    Vec4Array shade_points;
-    Vec4Array reflection;
-    Vec4Array water_hit;
-    uint count;
-    uint water_instance;
-    uint water_triangles;
-    uint instance_count;
-    uint colour_count;
-    uint mask;
-    // 1 for sky probes (probes.comp): rays leave surfaces, in the water exactly when their
-    // first hit is the water seen from below (camera.w is then 0).
-    uint probe_mode;
-    uint pad1;
+    WATER_PARAMS
 };
 
 // FrameScene::water_interval: the part [t0, t1] of origin + t dir, t in [0, t_end], inside

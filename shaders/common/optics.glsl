@@ -8,8 +8,7 @@
 #define OPTICS_GLSL
 
 // beam::MAX_COMPRESSION and the relative degeneracy threshold of beam.rs.
-#define MAX_COMPRESSION 8.0e4
-#define DEGENERATE_RELATIVE_AREA 1e-6
+#include "generated/beam.glsl"
 
 bool all_finite(vec3 v) {
     return !any(isnan(v)) && !any(isinf(v));

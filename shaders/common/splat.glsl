@@ -18,34 +18,18 @@
 #ifndef SPLAT_GLSL
 #define SPLAT_GLSL
 
-#define MODE_IDS 0u
-#define MODE_DEPTH 1u
+// The flux buffer's type: words of the fixed-point sums, or floats.
+#ifdef SPLAT_FIXED
+#define SplatFlux UintArray
+#else
+#define SplatFlux FloatArray
+#endif
 
 #include "caustics_flux.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    vec4 origin;
-    vec4 right;
-    vec4 up;
-    CausticsMapHitArray records;
-    Vec4Array position_depth;
-    UintArray ids;
-    // Float: vec4 flux per pixel (w untouched). Fixed: 8 words per pixel, channel c's low and
-    // high words at 8p + 2c and 8p + 2c + 1.
-#ifdef SPLAT_FIXED
-    UintArray flux_u;
-#else
-    FloatArray flux;
-#endif
-    SplatParamsArray params;
-    uint width;
-    uint height;
-    uint map;
-    uint mode;
-    uvec2 pad;
-} pc;
+layout(push_constant) uniform Push { SPLAT_PUSH } pc;
 
 #ifdef SPLAT_FIXED
 // Adds `watts` (>= 0) to the 64-bit word pair at `base`, saturating the record at
@@ -57,10 +41,10 @@ void splat_add(SplatMapParams m, uint base, float watts) {
     uint hi = uint(hi_f);
     // Exact: x and hi_f * 2^32 are multiples of x's ulp, and their difference is below 2^32.
     uint lo = uint(x - hi_f * 4294967296.0);
-    uint old = atomicAdd(pc.flux_u.u[base], lo);
+    uint old = atomicAdd(pc.flux.u[base], lo);
     uint carry = old + lo < old ? 1u : 0u;
     if (hi + carry != 0u) {
-        atomicAdd(pc.flux_u.u[base + 1u], hi + carry);
+        atomicAdd(pc.flux.u[base + 1u], hi + carry);
     }
 }
 #endif

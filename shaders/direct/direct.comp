@@ -32,39 +32,17 @@
 #include "trace_records.glsl"
 #include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
+#include "generated/direct.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-// Keep in step with `DirectLight` in crates/caustics-raster/src/direct.rs: position_kind.w is
-// 0 for the sun (xyz its travel direction) and 1 for a spot (xyz its position).
+// position_kind.w is 0 for the sun (xyz its travel direction) and 1 for a spot (xyz its
+// position).
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer DirectLight {
-    vec4 position_kind;
-    vec4 axis_cos;
-    vec4 radiant;
+    DIRECT_LIGHT
 };
 
-#define FLAG_SKY 1u
-#define FLAG_MIRROR_CAUSTICS 2u
-
-// Keep in step with `DirectPush` in crates/caustics-raster/src/direct.rs (120 bytes).
-layout(push_constant) uniform Push {
-    Vec4Array shade_points;
-    Vec4Array normal;
-    Vec4Array albedo;
-    Vec4Array transmittance;
-    Vec4Array environment;
-    Vec4Array reflection;
-    UintArray visible;
-    Vec4Array volumetric;
-    Vec4Array direct;
-    Vec4Array direct_layer;
-    Vec4Array additive;
-    Vec4Array sky_irradiance;
-    Vec4Array mirror_caustics;
-    DirectLight light;
-    uint count;
-    uint flags;
-} pc;
+layout(push_constant) uniform Push { DIRECT_PUSH } pc;
 
 // std::f32::consts::FRAC_1_PI, to which this literal rounds.
 const float FRAC_1_PI = 0.318309886183790671538;

@@ -29,9 +29,7 @@
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    WaterParams params;
-} pc;
+layout(push_constant) uniform Push { WATER_PARAMS_PUSH } pc;
 
 void main() {
     WaterParams p = pc.params;

@@ -12,15 +12,11 @@
 #include "trace_records.glsl"
 #include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
+#include "generated/gbuffer.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    Vec4Array environment;
-    Vec4Array irradiance;
-    uint pixels;
-    uint per_pixel;
-} pc;
+layout(push_constant) uniform Push { AVERAGE_PUSH } pc;
 
 void main() {
     uint p = workload_index();

@@ -17,20 +17,11 @@
 #include "generated/shader_types.glsl"
 #include "optics.glsl"
 #include "workload_buffers.glsl"
+#include "generated/gbuffer.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    Vec4Array position_depth;
-    Vec4Array normal;
-    RayArray rays;
-    uint width;
-    uint height;
-    uint per_pixel;
-    uint mask;
-    uint seed;
-    uint pad0;
-} pc;
+layout(push_constant) uniform Push { PROBES_PUSH } pc;
 
 // PCG hash (Jarzynski and Olano 2020), a uniform u32 from a u32.
 uint pcg_hash(uint v) {

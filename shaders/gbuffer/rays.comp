@@ -11,20 +11,11 @@
 #include "trace_records.glsl"
 #include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
+#include "generated/gbuffer.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    vec4 origin;
-    vec4 right;
-    vec4 up;
-    vec4 forward;
-    RayArray rays;
-    uint width;
-    uint height;
-    uint mask;
-    uint pad;
-} pc;
+layout(push_constant) uniform Push { RAYS_PUSH } pc;
 
 void main() {
     uint i = workload_index();

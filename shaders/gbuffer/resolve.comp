@@ -15,24 +15,11 @@
 #include "optics.glsl"
 #include "workload_buffers.glsl"
 #include "scene_attributes.glsl"
+#include "generated/gbuffer.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    vec4 forward;
-    RayArray rays;
-    HitArray hits;
-    InstanceAttributeArray attributes;
-    Vec4Array colours;
-    Vec4Array position_depth;
-    Vec4Array normal;
-    Vec4Array albedo;
-    UintArray ids;
-    uint count;
-    uint instance_count;
-    uint colour_count;
-    uint pad;
-} pc;
+layout(push_constant) uniform Push { RESOLVE_PUSH } pc;
 
 void main() {
     uint i = workload_index();

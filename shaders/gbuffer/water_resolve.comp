@@ -30,9 +30,7 @@
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    WaterParams params;
-} pc;
+layout(push_constant) uniform Push { WATER_PARAMS_PUSH } pc;
 
 // caustics-reference's path length for rays that escape (paths.rs, `t_end`).
 #define ESCAPE_LENGTH 1e4

@@ -10,17 +10,11 @@
 #include "trace_records.glsl"
 #include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
+#include "generated/splat.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    UintArray words;
-    Vec4Array flux;
-    uint count;
-    float inv_scale;
-    uint pad0;
-    uint pad1;
-} pc;
+layout(push_constant) uniform Push { FIXED_TO_FLOAT_PUSH } pc;
 
 void main() {
     uint p = workload_index();

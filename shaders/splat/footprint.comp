@@ -11,22 +11,11 @@
 #include "trace_records.glsl"
 #include "generated/shader_types.glsl"
 #include "workload_buffers.glsl"
+#include "generated/splat.glsl"
 
 layout(local_size_x = WORKLOAD_GROUP_SIZE) in;
 
-layout(push_constant) uniform Push {
-    vec4 origin;
-    vec4 right;
-    vec4 up;
-    Vec4Array flux;
-    Vec4Array position_depth;
-    Vec4Array normal;
-    Vec4Array irradiance;
-    uint width;
-    uint height;
-    uint pad0;
-    uint pad1;
-} pc;
+layout(push_constant) uniform Push { FOOTPRINT_PUSH } pc;
 
 void main() {
     uint i = workload_index();

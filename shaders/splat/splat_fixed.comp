@@ -3,7 +3,7 @@
 // record's flux scaled to integer units and added with 32-bit integer atomics into a low and
 // a high word per channel, the carry of the low word added to the high one.
 //
-// Output: flux_u[8p + 2c] (low) and flux_u[8p + 2c + 1] (high) for channel c < 3 of pixel p;
+// Output: flux[8p + 2c] (low) and flux[8p + 2c + 1] (high) for channel c < 3 of pixel p;
 // fixed_to_float.comp turns them back into watts.
 #version 460
 #extension GL_EXT_buffer_reference : require

@@ -14,8 +14,7 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "grid.glsl"
-
-#define MAX_FFT_SIZE 512
+#include "generated/water_gen.glsl"
 
 layout(local_size_x = WATER_GEN_GROUP_SIZE) in;
 
@@ -23,15 +22,7 @@ layout(buffer_reference, std430, buffer_reference_align = 8) readonly buffer Vec
     vec2 v[];
 };
 
-// Keep in step with `FftPush` in crates/caustics-raster/src/water_gen.rs (32 bytes).
-layout(push_constant) uniform Push {
-    OceanFieldArray data;
-    Vec2Array twiddles;
-    uint size;
-    uint log2_size;
-    uint line_stride;
-    uint element_stride;
-};
+layout(push_constant) uniform Push { FFT_PUSH };
 
 // Fields a and b of the line's elements (16 KiB at M = 512).
 shared vec4 line_a[MAX_FFT_SIZE];

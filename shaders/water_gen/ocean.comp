@@ -13,22 +13,11 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "grid.glsl"
+#include "generated/water_gen.glsl"
 
 layout(local_size_x = WATER_GEN_GROUP_SIZE) in;
 
-// Keep in step with `OceanPush` in crates/caustics-raster/src/water_gen.rs (56 bytes).
-layout(push_constant) uniform Push {
-    WaterVertexOut vertices;
-    OceanFieldArray fields;
-    vec2 lo;
-    vec2 size;
-    float height;
-    float choppiness;
-    float per_metre;
-    uint resolution;
-    uint fft_size;
-    uint pitch;
-};
+layout(push_constant) uniform Push { OCEAN_PUSH };
 
 OceanField at(uint a, uint b) {
     return fields.f[a + pitch * b];

@@ -13,32 +13,15 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "grid.glsl"
+#include "generated/water_gen.glsl"
 
 layout(local_size_x = WATER_GEN_GROUP_SIZE) in;
-
-// Keep in step with `OceanBin` in crates/caustics-raster/src/water_gen.rs (48 bytes).
-struct OceanBin {
-    // (h0(k), conj(h0(-k))) as (re, im, re, im)
-    vec4 h0;
-    // (kx, kz, kx / |k|, kz / |k|)
-    vec4 k;
-    // (kx^2 / |k|, kz^2 / |k|, kx kz / |k|, w)
-    vec4 kk;
-};
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer OceanBinArray {
     OceanBin b[];
 };
 
-// Keep in step with `SpectrumPush` in crates/caustics-raster/src/water_gen.rs (32 bytes).
-layout(push_constant) uniform Push {
-    OceanBinArray bins;
-    OceanFieldArray spectrum;
-    float time;
-    uint size;
-    uint pitch;
-    uint pad;
-};
+layout(push_constant) uniform Push { SPECTRUM_PUSH };
 
 vec2 cmul(vec2 a, vec2 b) {
     return vec2(a.x * b.x - a.y * b.y, a.x * b.y + a.y * b.x);

@@ -10,34 +10,15 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "grid.glsl"
+#include "generated/water_gen.glsl"
 
 layout(local_size_x = WATER_GEN_GROUP_SIZE) in;
-
-// Keep in step with `GpuWave` in crates/caustics-raster/src/water_gen.rs (48 bytes).
-struct GpuWave {
-    // (k D.x, k D.z, omega, phase)
-    vec4 phase;
-    // (A, H, A k, H k)
-    vec4 amplitude;
-    // (D.x, D.z, 0, 0)
-    vec4 direction;
-};
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer WaveArray {
     GpuWave w[];
 };
 
-// Keep in step with `WavesPush` in crates/caustics-raster/src/water_gen.rs (48 bytes).
-layout(push_constant) uniform Push {
-    WaterVertexOut vertices;
-    WaveArray waves;
-    vec2 lo;
-    vec2 size;
-    float height;
-    float time;
-    uint resolution;
-    uint wave_count;
-};
+layout(push_constant) uniform Push { WAVES_PUSH };
 
 void main() {
     uint v = water_gen_index();

@@ -26,6 +26,7 @@ pub fn headers() -> Vec<Header> {
     let mut all = caustics_core::glsl_headers();
     all.extend(caustics_trace::glsl_headers());
     all.extend(caustics_denoise::glsl_headers());
+    all.extend(caustics_raster::glsl_headers());
     all.push(gpu_test_layouts::GLSL);
     all
 }

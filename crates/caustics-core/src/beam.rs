@@ -14,21 +14,34 @@
 
 use glam::Vec3;
 
-/// The largest compression ratio reported, reached at a focus (a refracted triangle of zero
-/// area) where the ideal geometric ratio is infinite.
-///
-/// A real focus is finite because the sun is a disc, not a point: by conservation of etendue
-/// no passive optical system can raise irradiance above `n^2 / sin^2(theta_sun)` times the
-/// incident irradiance, where `theta_sun` = 0.2666 degrees is the sun's angular radius and
-/// `n` the IOR around the receiver. In water (`n` = 1.33) that bound is about 81 700; this cap
-/// is that bound rounded down. It also keeps additive blending of beam intensities far from
-/// f32 overflow. Display clamps (the seed's `min(v, 5)`) are an artistic choice made later.
-pub const MAX_COMPRESSION: f32 = 8.0e4;
+crate::gpu_consts! {
+    /// The compression-ratio limits the shaders share (`optics.glsl`).
+    pub const COMPRESSION_LIMITS = [
+        /// The largest compression ratio reported, reached at a focus (a refracted triangle
+        /// of zero area) where the ideal geometric ratio is infinite.
+        ///
+        /// A real focus is finite because the sun is a disc, not a point: by conservation of
+        /// etendue no passive optical system can raise irradiance above
+        /// `n^2 / sin^2(theta_sun)` times the incident irradiance, where `theta_sun` = 0.2666
+        /// degrees is the sun's angular radius and `n` the IOR around the receiver. In water
+        /// (`n` = 1.33) that bound is about 81 700; this cap is that bound rounded down. It
+        /// also keeps additive blending of beam intensities far from f32 overflow. Display
+        /// clamps (the seed's `min(v, 5)`) are an artistic choice made later.
+        pub const MAX_COMPRESSION: f32 = 8.0e4;
+        /// Relative threshold under which a triangle counts as degenerate: its area is
+        /// compared with its longest squared edge, so the test does not depend on the
+        /// scene's units. f32 rounding of the cross product is about 1.2e-7 of that scale,
+        /// so 1e-6 lies just above the noise.
+        const DEGENERATE_RELATIVE_AREA: f32 = 1e-6;
+    ];
+}
 
-/// Relative threshold under which a triangle counts as degenerate: its area is compared with
-/// its longest squared edge, so the test does not depend on the scene's units. f32 rounding
-/// of the cross product is about 1.2e-7 of that scale, so 1e-6 lies just above the noise.
-const DEGENERATE_RELATIVE_AREA: f32 = 1e-6;
+/// The GLSL of [`COMPRESSION_LIMITS`], `shaders/common/generated/beam.glsl`.
+pub const GLSL: crate::gpu_layout::Header = crate::gpu_layout::Header {
+    name: "beam",
+    doc: "The beam formulas' constants (caustics_core::beam).",
+    items: &[crate::gpu_layout::Item::Consts(&COMPRESSION_LIMITS)],
+};
 
 /// The area of a triangle, `|(b - a) x (c - a)| / 2`.
 pub fn triangle_area(t: [Vec3; 3]) -> f32 {

@@ -54,11 +54,17 @@
 //! const HEADER: Header = Header {
 //!     name: "example",
 //!     doc: "The example pass's records.",
-//!     items: &[Item::Consts(&LIGHT_KINDS), Item::Struct(&Light::LAYOUT), Item::Members(&BlurPush::LAYOUT)],
+//!     items: &[
+//!         Item::Consts(&LIGHT_KINDS),
+//!         Item::Struct(&Light::LAYOUT),
+//!         Item::Members(&BlurPush::LAYOUT),
+//!     ],
 //! };
 //! assert!(check(&BlurPush::LAYOUT).is_ok());
 //! let glsl = HEADER.render().unwrap();
-//! assert!(glsl.contains("struct Light {\n    vec3 direction;\n    uint kind;\n    vec4 colour;\n};"));
+//! assert!(glsl.contains(
+//!     "struct Light {\n    vec3 direction;\n    uint kind;\n    vec4 colour;\n};"
+//! ));
 //! assert!(glsl.contains("#define BLUR_PUSH \\\n    DenoiseIn src; \\\n    uint width; \\\n"));
 //! assert!(glsl.contains("    uint pad[3]; \\\n    int step;\n"));
 //! assert!(glsl.contains("#define LIGHT_SPOT 1u"));
@@ -881,7 +887,10 @@ macro_rules! __gpu_struct {
             $(is_pod::<$fty>();)*
             assert!(
                 ::core::mem::size_of::<$name>() == 0 $(+ ::core::mem::size_of::<$fty>())*,
-                concat!("gpu_layout: ", stringify!($name), " has padding between or after its fields; declare it as explicit fields")
+                concat!(
+                    "gpu_layout: ", stringify!($name),
+                    " has padding between or after its fields; declare it as explicit fields"
+                )
             );
             let layout = &<$name as $crate::gpu_layout::GpuStruct>::LAYOUT;
             $(

@@ -24,5 +24,5 @@ pub use glam;
 /// The GLSL headers of this crate's shared structs and constants, which `cargo xtask codegen`
 /// writes under `shaders/common/generated/`.
 pub fn glsl_headers() -> Vec<gpu_layout::Header> {
-    vec![shader_types::GLSL]
+    vec![shader_types::GLSL, beam::GLSL]
 }

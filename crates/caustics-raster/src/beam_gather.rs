@@ -107,6 +107,7 @@
 
 use std::sync::Arc;
 
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::optics::{Refraction, refract};
 use caustics_core::scene::Light;
 use caustics_core::shader_types::RefractedVertex;
@@ -114,8 +115,8 @@ use caustics_gpu::{Buffer, ComputePipeline, Context, MemoryLocation, vk};
 use glam::{Vec2, Vec3, Vec4};
 
 use crate::beams::{
-    BLEND_BACK_FACES, BeamError, BeamInputs, BeamSettings, IGNORE_COMPRESSION, Params, Result,
-    check_inputs, light_params,
+    BEAM_BLEND_BACK_FACES, BEAM_IGNORE_COMPRESSION, BeamError, BeamInputs, BeamParams,
+    BeamSettings, Result, check_inputs, light_params,
 };
 use crate::gbuffer::{CameraBasis, dispatch_grid, pipeline, shader_barrier};
 
@@ -237,63 +238,115 @@ pub struct BeamGatherOutputs<'a> {
     pub bounds: &'a Buffer,
 }
 
-/// `GatherParams` of `shaders/common/beam_gather.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GatherParams {
-    beam: Params,
-    grid: [f32; 4],
-    water: [f32; 4],
-    virtual_light: [f32; 4],
-    sizes: [u32; 4],
-    view_right: [f32; 4],
-    view_up: [f32; 4],
-    view_forward: [f32; 4],
-    /// The half-resolution passes' sample buffer (address as two words) and its size.
-    sparse: [u32; 4],
+caustics_core::gpu_struct! {
+    /// The per-frame parameters the host writes, 288 bytes; one per channel under
+    /// dispersion (its camera and light IORs).
+    struct GatherParams {
+        /// Light, medium; camera.xyz the eye.
+        beam: BeamParams,
+        /// xz rest position of vertex (0, 0), then the cell's x and z size.
+        grid: [f32; 4],
+        /// x: mean water height h, y: 1 / IOR of the camera rays (n_air / n_water), z: largest
+        /// compression ratio.
+        water: [f32; 4],
+        /// w 0: xyz the sun's ray refracted by flat water; w 1: xyz a point.
+        virtual_light: [f32; 4],
+        /// x: vertices per grid side N, y: chord steps at most, zw: image size.
+        sizes: [u32; 4],
+        /// `GATHER_STRAIGHT`: pixel (x, y) looks along view_forward + u view_right + v view_up,
+        /// u = 2 (x + 0.5) / w - 1, v = 1 - 2 (y + 0.5) / h (right and up scaled by the
+        /// half-angles' tangents).
+        view_right: [f32; 4],
+        view_up: [f32; 4],
+        view_forward: [f32; 4],
+        /// `GATHER_SPARSE`, `GATHER_FILL`: xy the sample buffer's address (low, high word), zw
+        /// the samples per row and column.
+        sparse: [u32; 4],
+    }
 }
 
-/// `GatherPush` of `shaders/common/beam_gather.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct GatherPush {
-    indices: u64,
-    water: u64,
-    refracted: u64,
-    records: u64,
-    ratios: u64,
-    params: u64,
-    bounds: u64,
-    water_hit: u64,
-    position_depth: u64,
-    radiance: u64,
-    count: u32,
-    vertex_count: u32,
-    triangle_count: u32,
-    flags: u32,
-    threshold: f32,
-    channel: u32,
-    preimages: u64,
-    base: u64,
-    boxes: u64,
+caustics_core::gpu_push! {
+    /// The push constants of the gather's three shaders; 128 bytes, all that every Vulkan
+    /// device offers.
+    struct GatherPush {
+        /// Water index buffer, 3 per triangle.
+        indices: u64 as UintArray,
+        /// Water vertices.
+        water: u64 as WaterVertexArray,
+        /// Step 1 positions: xyz hit, w = valid.
+        refracted: u64 as Vec4Array,
+        /// Step 1 records (transmittance)
+        records: u64 as RefractedVertexIn,
+        /// Step 1 per-triangle compression ratio.
+        ratios: u64 as FloatArray,
+        params: u64 as GatherParamsRef,
+        /// [0] margin (float bits), [1] deepest hit below h (float bits)
+        bounds: u64 as UintArray,
+        /// G-buffer: [i] water point, w Fresnel R; [count + i] mirror dir, w met.
+        water_hit: u64 as Vec4Array,
+        /// G-buffer: the surface each pixel sees (GATHER_MIRROR: shade points)
+        position_depth: u64 as Vec4Array,
+        /// Rgb in-scattered radiance, w chords added.
+        radiance: u64 as Vec4Rw,
+        /// Pixels.
+        count: u32,
+        vertex_count: u32,
+        triangle_count: u32,
+        /// BEAM_IGNORE_COMPRESSION, BEAM_BLEND_BACK_FACES, GATHER_*.
+        flags: u32,
+        threshold: f32,
+        /// GATHER_ALL_CHANNELS, or the one channel of this pass.
+        channel: u32,
+        /// Per vertex: xy water_preimage of the water point, zw of the hit.
+        preimages: u64 as Vec4Rw,
+        /// 0, or radiance the result is added to (the hulls' straight part)
+        base: u64 as Vec4Array,
+        /// Per triangle: xy lo, zw hi of its beam's preimage (gather_boxes.comp)
+        boxes: u64 as Vec4Rw,
+    }
 }
 
-/// `GATHER_ALL_CHANNELS` of `beam_gather.glsl`.
-const ALL_CHANNELS: u32 = 3;
-/// `GATHER_MIRROR` of `beam_gather.glsl` (a flags bit).
-const MIRROR: u32 = 16;
-/// `GATHER_STRAIGHT` of `beam_gather.glsl` (a flags bit).
-const STRAIGHT: u32 = 64;
-/// `GATHER_SPARSE` and `GATHER_FILL` of `beam_gather.glsl` (flags bits).
-const SPARSE: u32 = 128;
-const FILL: u32 = 256;
+caustics_core::gpu_consts! {
+    /// `GatherPush::channel` and the gather's bits of `GatherPush::flags` (beside the beams'
+    /// `BEAM_*` bits 1, 2, 4-8 and 32).
+    const GATHER_FLAGS = [
+        /// `GatherPush::channel` of a pass that writes every channel (no dispersion); 0, 1 or
+        /// 2 is a pass of one channel under dispersion, which keeps only that channel of its
+        /// radiance and adds it to what the passes of the channels before it wrote (channel
+        /// 0 writes alone).
+        const GATHER_ALL_CHANNELS: u32 = 3;
+        /// The mirror branch: a camera in the water gathers along its ray reflected at the
+        /// water point it sees from below (total internal reflection, or the
+        /// Fresnel-reflected branch inside Snell's window), position_depth holding the
+        /// G-buffer's shade points (main [i] and mirror [count + i] surface, w 1 where there
+        /// is one).
+        const GATHER_MIRROR: u32 = 16;
+        /// The straight branch: a camera in the water gathers along its eye rays themselves,
+        /// each pixel's direction from the camera basis (`GatherParams::view_*`), to the
+        /// water point or the main shade point (position_depth holds the shade points).
+        const GATHER_STRAIGHT: u32 = 64;
+        /// The half-resolution gather's pass over one sample pixel per 2x2 block into
+        /// `GatherParams::sparse`'s buffer (gather.comp's header).
+        const GATHER_SPARSE: u32 = 128;
+        /// The half-resolution gather's pass that fills every pixel from those samples, or
+        /// gathers it where they disagree.
+        const GATHER_FILL: u32 = 256;
+    ];
+}
+
 /// Bytes of one channel's bounds (`uint[2]`).
 const BOUNDS_BYTES: u64 = 8;
 
-const _: () = {
-    assert!(size_of::<GatherParams>() == 288);
-    // The most push-constant bytes every Vulkan device offers.
-    assert!(size_of::<GatherPush>() == 128);
+/// The GLSL of the gather's parameters, push constants and flags,
+/// `shaders/common/generated/beam_gather.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "beam_gather",
+    doc: "The parameters, push constants and flags of the compute beam gather (shaders/beams/).",
+    items: &[
+        Item::Consts(&GATHER_FLAGS),
+        Item::Struct(&GatherParams::LAYOUT),
+        Item::Members(&GatherPush::LAYOUT),
+    ],
 };
 
 /// The compute gather: its pipelines, parameters, bounds and output.
@@ -515,7 +568,7 @@ impl BeamGather {
         let m = b.medium;
         let params: Vec<GatherParams> = (0..channels)
             .map(|c| GatherParams {
-                beam: Params {
+                beam: BeamParams {
                     camera: b.camera.position.extend(1.0).to_array(),
                     sigma_s: m.scattering.extend(m.phase.mean_cosine()).to_array(),
                     sigma_t: m.extinction().extend(0.0).to_array(),
@@ -537,18 +590,18 @@ impl BeamGather {
             })
             .collect();
         let flags = if s.ignore_compression {
-            IGNORE_COMPRESSION
+            BEAM_IGNORE_COMPRESSION
         } else {
             0
         } | if s.blend_back_faces {
-            BLEND_BACK_FACES
+            BEAM_BLEND_BACK_FACES
         } else {
             0
         } | match inputs.branch {
             GatherBranch::Refracted => 0,
-            GatherBranch::Mirror => MIRROR,
-            GatherBranch::Underwater { mirror: true, .. } => STRAIGHT | MIRROR,
-            GatherBranch::Underwater { mirror: false, .. } => STRAIGHT,
+            GatherBranch::Mirror => GATHER_MIRROR,
+            GatherBranch::Underwater { mirror: true, .. } => GATHER_STRAIGHT | GATHER_MIRROR,
+            GatherBranch::Underwater { mirror: false, .. } => GATHER_STRAIGHT,
         };
         let base = GatherPush {
             indices: b.indices.device_address(),
@@ -566,7 +619,7 @@ impl BeamGather {
             triangle_count: b.triangle_count,
             flags,
             threshold: s.threshold,
-            channel: ALL_CHANNELS,
+            channel: GATHER_ALL_CHANNELS,
             preimages: preimages.device_address(),
             base: inputs.add_to.map_or(0, |b| b.device_address()),
             boxes: boxes.device_address(),
@@ -661,14 +714,18 @@ impl BeamGather {
                         // next channel's samples overwrite them after it).
                         shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
                         let sparse = GatherPush {
-                            flags: flags | SPARSE,
+                            flags: flags | GATHER_SPARSE,
                             ..push
                         };
                         self.gather
                             .dispatch(cmd, &sparse, dispatch_grid(sample_w * sample_h))?;
                     }
                     shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
-                    let fill = if inputs.half_resolution { FILL } else { 0 };
+                    let fill = if inputs.half_resolution {
+                        GATHER_FILL
+                    } else {
+                        0
+                    };
                     let push = GatherPush {
                         flags: flags | fill,
                         ..push

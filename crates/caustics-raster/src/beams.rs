@@ -120,6 +120,7 @@
 //! constants, hull, light, beam shape and chord in `shaders/common/beams.glsl`.
 
 use caustics_core::beam::TessellationPolicy;
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::medium::Medium;
 use caustics_core::scene::Light;
 use caustics_core::shader_types::{RefractedVertex, WaterVertex};
@@ -144,13 +145,22 @@ pub const PASS_NAME: &str = "volumetric beams";
 /// Format of the radiance target.
 pub const RADIANCE_FORMAT: vk::Format = vk::Format::R32G32B32A32_SFLOAT;
 
-pub(crate) const IGNORE_COMPRESSION: u32 = 1;
-pub(crate) const BLEND_BACK_FACES: u32 = 2;
-/// `BEAM_CHANNEL_SHIFT` of `beams.glsl`: flags bits 2-3 hold 0 (every channel) or 1 + c
-/// (only channel c's radiance).
-const CHANNEL_SHIFT: u32 = 2;
-/// `BEAM_FOLDED_HULLS` of `beams.glsl`.
-const FOLDED_HULLS: u32 = 32;
+caustics_core::gpu_consts! {
+    /// Bits of `BeamPush::flags` (the gather's `GatherPush::flags` shares the first two).
+    pub(crate) const BEAM_FLAGS = [
+        /// `BeamSettings::ignore_compression`: every beam as uncompressed (E_beam = E * T).
+        pub(crate) const BEAM_IGNORE_COMPRESSION: u32 = 1;
+        /// `BeamSettings::blend_back_faces`: the chord added on back faces too.
+        pub(crate) const BEAM_BLEND_BACK_FACES: u32 = 2;
+        /// Bits 2-3 hold 0 (every channel) or 1 + c (only channel c's radiance: dispersion,
+        /// one draw per channel, each from its own refracted mesh).
+        const BEAM_CHANNEL_SHIFT: u32 = 2;
+        /// Diagnostics for tests: clip the eye ray by planes fitted to the beam's hull (the
+        /// pass before beam_radiance), which loses the light past a focus, where the hull
+        /// folds.
+        const BEAM_FOLDED_HULLS: u32 = 32;
+    ];
+}
 
 /// Why the pass could not be built or recorded.
 #[derive(Debug, thiserror::Error)]
@@ -279,50 +289,80 @@ pub struct BeamOutputs<'a> {
     pub counters: &'a Buffer,
 }
 
-/// `BeamParams` of `shaders/common/beams.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-pub(crate) struct Params {
-    pub(crate) view_proj: [f32; 16],
-    pub(crate) camera: [f32; 4],
-    pub(crate) light_dir: [f32; 4],
-    pub(crate) irradiance: [f32; 4],
-    pub(crate) sigma_s: [f32; 4],
-    pub(crate) sigma_t: [f32; 4],
-    pub(crate) light_position: [f32; 4],
+caustics_core::gpu_struct! {
+    /// The per-frame parameters the host writes, 160 bytes.
+    pub(crate) struct BeamParams {
+        /// World to clip space of the camera, column-major.
+        pub(crate) view_proj: [f32; 16] as mat4,
+        /// xyz eye position.
+        pub(crate) camera: [f32; 4],
+        /// xyz sun: unit travel direction; spot: unit cone axis, w = cos(half-angle).
+        pub(crate) light_dir: [f32; 4],
+        /// rgb sun: irradiance E perpendicular to light_dir; spot: intensity I.
+        pub(crate) irradiance: [f32; 4],
+        /// rgb scattering coefficient, w = HG g.
+        pub(crate) sigma_s: [f32; 4],
+        /// rgb extinction coefficient.
+        pub(crate) sigma_t: [f32; 4],
+        /// xyz spot position, w = 1 for a spot, 0 for the sun.
+        pub(crate) light_position: [f32; 4],
+    }
 }
 
-/// `BeamPush` of `shaders/common/beams.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Push {
-    indices: u64,
-    water: u64,
-    refracted: u64,
-    records: u64,
-    ratios: u64,
-    counters: u64,
-    params: u64,
-    triangle_count: u32,
-    vertex_count: u32,
-    max_factor: u32,
-    reference_ratio: f32,
-    threshold: f32,
-    flags: u32,
-    max_compression: f32,
-    chord_steps: u32,
-    occluders: u64,
-    width: u32,
-    albedo_count: u32,
-    tops: u64,
-    top_records: u64,
-    albedo: u64,
+caustics_core::gpu_push! {
+    /// The push constants of the beam pipeline's stages (`shaders/common/beams.glsl`); 128
+    /// bytes, all that every Vulkan device offers.
+    struct BeamPush {
+        /// Water index buffer, 3 per triangle.
+        indices: u64 as UintArray,
+        /// Water vertices.
+        water: u64 as WaterVertexArray,
+        /// Step 1 positions: xyz hit, w = valid.
+        refracted: u64 as Vec4Array,
+        /// Step 1 records (transmittance)
+        records: u64 as RefractedVertexIn,
+        /// Step 1 per-triangle compression ratio.
+        ratios: u64 as FloatArray,
+        /// [0] tessellated triangles, [1] beams drawn, [2] as boxes.
+        counters: u64 as UintArray,
+        params: u64 as BeamParamsRef,
+        triangle_count: u32,
+        vertex_count: u32,
+        max_factor: u32,
+        reference_ratio: f32,
+        threshold: f32,
+        flags: u32,
+        /// Largest compression ratio (MAX_COMPRESSION in beam_gather.rs)
+        max_compression: f32,
+        /// Most midpoint steps per chord (MAX_CHORD_STEPS)
+        chord_steps: u32,
+        /// 0, or the straight view's position_depth at the target's size.
+        occluders: u64 as Vec4Array,
+        /// The target's width, for the occluders' pixel index.
+        width: u32,
+        /// Entries in `albedo`
+        albedo_count: u32,
+        /// One-bounce beams (tops != 0): the beams start at step 1's refracted hits (`tops`, with
+        /// their records `top_records`) and end at the one-bounce hits (`refracted`, `records`,
+        /// `ratios`); each carries albedo[instance of its top's hit] * exp(-sigma_t * distance
+        /// water -> top) of its water triangle's light. 0: the beams start at the water.
+        tops: u64 as Vec4Array,
+        top_records: u64 as RefractedVertexIn,
+        /// Rgb per instance.
+        albedo: u64 as Vec4Array,
+    }
 }
 
-const _: () = {
-    assert!(size_of::<Params>() == 160);
-    // The 128 bytes every Vulkan device offers.
-    assert!(size_of::<Push>() == 128);
+/// The GLSL of the pass's records, push constants and flags,
+/// `shaders/common/generated/beams.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "beams",
+    doc: "The records, push constants and flags of the beam pass (shaders/beams/).",
+    items: &[
+        Item::Consts(&BEAM_FLAGS),
+        Item::Struct(&BeamParams::LAYOUT),
+        Item::Members(&BeamPush::LAYOUT),
+    ],
 };
 
 /// The beam pass: pipeline, parameter and counter buffers and the radiance target.
@@ -337,9 +377,9 @@ pub struct BeamPass {
     drawn: bool,
 }
 
-/// The light's part of [`Params`]: the sun's direction and irradiance (w 0), or the spot's
+/// The light's part of [`BeamParams`]: the sun's direction and irradiance (w 0), or the spot's
 /// axis with w = cos(half-angle), intensity, and position with w = 1.
-pub(crate) fn light_params(light: &Light) -> Params {
+pub(crate) fn light_params(light: &Light) -> BeamParams {
     let (light_dir, irradiance, light_position) = match *light {
         Light::Directional {
             direction,
@@ -358,7 +398,7 @@ pub(crate) fn light_params(light: &Light) -> Params {
             position.extend(1.0).to_array(),
         ),
     };
-    Params {
+    BeamParams {
         view_proj: [0.0; 16],
         camera: [0.0; 4],
         light_dir: light_dir.to_array(),
@@ -413,7 +453,7 @@ impl BeamPass {
             // Faces are told apart in the fragment shader from the hull's outward normals, so
             // the result does not depend on the projection's handedness; nothing is culled.
             cull_mode: vk::CullModeFlags::NONE,
-            push_constant_bytes: size_of::<Push>() as u32,
+            push_constant_bytes: size_of::<BeamPush>() as u32,
             color_attachments: &colors,
             ..Default::default()
         })?;
@@ -433,7 +473,7 @@ impl BeamPass {
             | vk::BufferUsageFlags::TRANSFER_SRC
             | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS;
         let params = ctx.create_buffer(
-            size_of::<Params>() as u64,
+            size_of::<BeamParams>() as u64,
             usage,
             MemoryLocation::GpuOnly,
             "beam parameters",
@@ -534,7 +574,7 @@ impl BeamPass {
     fn record_checked(&mut self, cmd: vk::CommandBuffer, i: &BeamInputs<'_>) -> Result<()> {
         let s = &self.settings;
         let m = i.medium;
-        let params = Params {
+        let params = BeamParams {
             view_proj: i.camera.view_proj.to_cols_array(),
             camera: i.camera.position.extend(1.0).to_array(),
             sigma_s: m.scattering.extend(m.phase.mean_cosine()).to_array(),
@@ -542,14 +582,14 @@ impl BeamPass {
             ..light_params(&i.light)
         };
         let flags = if s.ignore_compression {
-            IGNORE_COMPRESSION
+            BEAM_IGNORE_COMPRESSION
         } else {
             0
         } | if s.blend_back_faces {
-            BLEND_BACK_FACES
+            BEAM_BLEND_BACK_FACES
         } else {
             0
-        } | if s.folded_hulls { FOLDED_HULLS } else { 0 };
+        } | if s.folded_hulls { BEAM_FOLDED_HULLS } else { 0 };
         if let Some(o) = i.occluders {
             let bytes = 16 * u64::from(s.width) * u64::from(s.height);
             if o.size() < bytes {
@@ -563,7 +603,7 @@ impl BeamPass {
             }
         }
         let reference = s.policy.reference_ratio;
-        let base = Push {
+        let base = BeamPush {
             indices: i.indices.device_address(),
             water: i.water.device_address(),
             refracted: i.refracted_positions.device_address(),
@@ -594,7 +634,7 @@ impl BeamPass {
             albedo: 0,
         };
         // The one-bounce draws: the refracted hits are the tops, the bounce hits the bottoms.
-        let bounce = i.bounce.map(|b| Push {
+        let bounce = i.bounce.map(|b| BeamPush {
             refracted: b.positions.device_address(),
             records: b.vertices.device_address(),
             ratios: b.ratios.device_address(),
@@ -673,7 +713,7 @@ impl BeamPass {
 
 /// The push constants of channel `c`'s draw: step 1's addresses offset to its mesh and,
 /// under dispersion, the channel selector; `base` itself for a single channel.
-fn channel_push(base: &Push, i: &BeamInputs<'_>, c: u32) -> Push {
+fn channel_push(base: &BeamPush, i: &BeamInputs<'_>, c: u32) -> BeamPush {
     if i.channels <= 1 {
         return *base;
     }
@@ -684,13 +724,13 @@ fn channel_push(base: &Push, i: &BeamInputs<'_>, c: u32) -> Push {
     let record = size_of::<RefractedVertex>() as u64;
     // Addresses of 0 (no one-bounce tops) stay 0.
     let offset = |address: u64, bytes: u64| if address == 0 { 0 } else { address + bytes };
-    Push {
+    BeamPush {
         refracted: base.refracted + 16 * v,
         records: base.records + record * v,
         ratios: base.ratios + 4 * t,
         tops: offset(base.tops, 16 * v),
         top_records: offset(base.top_records, record * v),
-        flags: base.flags | ((1 + c) << CHANNEL_SHIFT),
+        flags: base.flags | ((1 + c) << BEAM_CHANNEL_SHIFT),
         ..*base
     }
 }

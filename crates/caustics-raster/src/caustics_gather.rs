@@ -53,13 +53,13 @@
 use std::sync::Arc;
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::shader_types::{CausticsMapHit, Status};
 use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
 use glam::{Vec3, Vec4};
 
 use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier, transfer_for_compute};
-use crate::splat::{MAX_MAPS, MapParams, SplatMap, check_maps, map_params};
+use crate::splat::{MAX_MAPS, SplatMap, SplatMapParams, check_maps, map_params};
 
 const INSERT_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/insert.comp.spv");
 const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/gather.comp.spv");
@@ -79,8 +79,13 @@ pub const MIN_COS: f32 = 0.5;
 /// The widest pixel kernel in cells: a point that far from the camera that its pixel covers
 /// more gathers as if it covered this much (fewer photons per pixel, the same mean).
 pub const MAX_KERNEL_CELLS: f32 = 4.0;
-/// `photons.glsl`'s empty list.
-const NONE: u32 = u32::MAX;
+caustics_core::gpu_consts! {
+    /// The photon table's list end.
+    const PHOTON_LISTS = [
+        /// The empty list of a bucket (`heads`), the end of one (`next`).
+        const PHOTON_NONE: u32 = u32::MAX;
+    ];
+}
 
 /// Why the gather refused its inputs or failed.
 #[derive(Debug, thiserror::Error)]
@@ -140,58 +145,75 @@ pub struct CausticsGatherOutputs<'a> {
     pub height: u32,
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct InsertPush {
-    records: u64,
-    params: u64,
-    origins: u64,
-    photons: u64,
-    heads: u64,
-    next: u64,
-    map: u32,
-    side: u32,
-    base: u32,
-    table_mask: u32,
-    cell: f32,
-    r_max: f32,
-    footprint_radius: f32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct InsertPush {
+        records: u64 as CausticsMapHitArray,
+        params: u64 as SplatParamsArray,
+        origins: u64 as Vec4Array,
+        photons: u64 as PhotonArray,
+        heads: u64 as UintArray,
+        next: u64 as UintArray,
+        map: u32,
+        side: u32,
+        base: u32,
+        table_mask: u32,
+        cell: f32,
+        r_max: f32,
+        /// The radius in units of the footprint's side.
+        footprint_radius: f32,
+        pad: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct GatherPush {
-    camera: Vec4,
-    photons: u64,
-    heads: u64,
-    next: u64,
-    points: u64,
-    main_normals: u64,
-    mirror_normals: u64,
-    water_hit: u64,
-    irradiance: u64,
-    stats: u64,
-    width: u32,
-    height: u32,
-    table_mask: u32,
-    cell: f32,
-    pixel_radius: f32,
-    min_cos: f32,
-    flags: u32,
-    max_kernel: f32,
-    pad: [u32; 2],
+caustics_core::gpu_push! {
+    struct GatherPush {
+        /// Xyz position, w the pixel's angle (2 tan(fov_y / 2) / height)
+        camera: Vec4,
+        photons: u64 as PhotonArray,
+        heads: u64 as UintArray,
+        next: u64 as UintArray,
+        points: u64 as Vec4Array,
+        main_normals: u64 as Vec4Array,
+        mirror_normals: u64 as Vec4Array,
+        water_hit: u64 as Vec4Array,
+        irradiance: u64 as Vec4Array,
+        stats: u64 as Vec4Array,
+        width: u32,
+        height: u32,
+        table_mask: u32,
+        cell: f32,
+        /// The pixel's kernel radius in pixel spacings.
+        pixel_radius: f32,
+        /// The least cosine between a photon's normal and the point's.
+        min_cos: f32,
+        flags: u32,
+        /// The widest pixel kernel, metres.
+        max_kernel: f32,
+        pad0: u32,
+        pad1: u32,
+    }
 }
 
-/// `gather.comp`'s flags.
-const FLAG_UNNORMALISED: u32 = 1;
+caustics_core::gpu_consts! {
+    /// Bits of `GatherPush::flags`.
+    const GATHER_PUSH_FLAGS = [
+        /// `CausticsGatherInputs::unnormalised`, a negative control's fault: the kernel's
+        /// `3 / (pi r^2)` left out.
+        const FLAG_UNNORMALISED: u32 = 1;
+    ];
+}
 
-const _: () = {
-    assert!(size_of::<InsertPush>() == 80);
-    assert!(std::mem::offset_of!(InsertPush, footprint_radius) == 72);
-    assert!(std::mem::offset_of!(InsertPush, map) == 48);
-    assert!(size_of::<GatherPush>() == 128);
-    assert!(std::mem::offset_of!(GatherPush, width) == 88);
+/// The GLSL of the pass's push constants and constants,
+/// `shaders/common/generated/caustics_gather.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "caustics_gather",
+    doc: "The push constants of the world-space caustics gather (shaders/caustics_gather/).",
+    items: &[
+        Item::Consts(&PHOTON_LISTS),
+        Item::Consts(&GATHER_PUSH_FLAGS),
+        Item::Members(&InsertPush::LAYOUT),
+        Item::Members(&GatherPush::LAYOUT),
+    ],
 };
 
 /// A hash cell side for a camera whose typical surface point is `distance` metres away,
@@ -230,7 +252,7 @@ impl CausticsGatherPass {
         if width == 0 || height == 0 || pixels > 1 << 26 {
             return Err(CausticsGatherError::BadSize(width, height));
         }
-        if capacity == 0 || capacity >= u64::from(NONE) {
+        if capacity == 0 || capacity >= u64::from(PHOTON_NONE) {
             return Err(CausticsGatherError::BadInput(format!(
                 "{capacity} records cannot be gathered: between 1 and 2^32 - 2 expected"
             )));
@@ -255,7 +277,10 @@ impl CausticsGatherPass {
                 size_of::<InsertPush>(),
             )?,
             gather: pipeline(ctx, "caustics gather", GATHER_SPV, size_of::<GatherPush>())?,
-            params: buffer((MAX_MAPS * size_of::<MapParams>()) as u64, "map parameters")?,
+            params: buffer(
+                (MAX_MAPS * size_of::<SplatMapParams>()) as u64,
+                "map parameters",
+            )?,
             photons: buffer(capacity * 32, "photons")?,
             heads: buffer(buckets * 4, "buckets")?,
             next: buffer(capacity * 4, "lists")?,
@@ -287,7 +312,7 @@ impl CausticsGatherPass {
         let sides = self.check(inputs)?;
         let ctx = &*self.ctx;
         let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
-        let params: Vec<MapParams> = inputs
+        let params: Vec<SplatMapParams> = inputs
             .maps
             .iter()
             .map(|m| map_params(m, inputs.sigma_t, 1.0, 0.0))
@@ -299,7 +324,7 @@ impl CausticsGatherPass {
                 // buckets and the parameters have TRANSFER_DST usage, sizes multiples of 4,
                 // and the parameters (at most MAX_MAPS records, checked) fit theirs.
                 unsafe {
-                    d.cmd_fill_buffer(cmd, self.heads.raw(), 0, vk::WHOLE_SIZE, NONE);
+                    d.cmd_fill_buffer(cmd, self.heads.raw(), 0, vk::WHOLE_SIZE, PHOTON_NONE);
                     if !params.is_empty() {
                         d.cmd_update_buffer(
                             cmd,
@@ -360,7 +385,8 @@ impl CausticsGatherPass {
                     0
                 },
                 max_kernel: MAX_KERNEL_CELLS * inputs.cell,
-                pad: [0; 2],
+                pad0: 0,
+                pad1: 0,
             };
             // Both branches; pixels without a mirror point write zeros there.
             self.gather.dispatch(

@@ -48,8 +48,10 @@
 //! ray tracing), as the trace workloads and the G-buffer do.
 //!
 //! Shaders: `shaders/caustics_map/caustics_map.vert` and `.frag`, push constants in
-//! `shaders/common/caustics_map.glsl`, vertex layout in `shaders/common/water_vertex.glsl`.
+//! `shaders/common/caustics_map.glsl` (members generated from [`GLSL`]), the vertices
+//! `WaterVertex` of `shaders/common/generated/shader_types.glsl`.
 
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::water::WaterVertex;
 use caustics_gpu::{
     Access, Buffer, BufferBarrier, ColorAttachment, ColorTarget, Context, DepthAttachment,
@@ -124,19 +126,29 @@ pub struct CausticsMapOutputs<'a> {
     pub normal_buffer: &'a Buffer,
 }
 
-/// Push constants of both shaders (`shaders/common/caustics_map.glsl`).
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct Push {
-    view_proj: Mat4,
-    map_size: u32,
-    cone_mask: u32,
-    pad: [u32; 2],
-    indices: u64,
-    vertices: u64,
+caustics_core::gpu_push! {
+    /// Push constants of both shaders (`shaders/common/caustics_map.glsl`).
+    struct CausticsMapPush {
+        /// World to clip space of the light view (LightView::view_proj), column-major.
+        view_proj: Mat4,
+        /// Texels per side of the map.
+        map_size: u32,
+        /// 1 for a spot light: texels whose centre ray leaves the cone are discarded.
+        cone_mask: u32,
+        pad0: u32,
+        pad1: u32,
+        /// The water's triangle-list indices and vertices.
+        indices: u64 as CausticsMapIndices,
+        vertices: u64 as CausticsMapVertices,
+    }
 }
 
-const _: () = assert!(size_of::<Push>() == 96);
+/// The GLSL of the push constants, `shaders/common/generated/caustics_map.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "caustics_map",
+    doc: "The push constants of the caustics-map pass (shaders/caustics_map/).",
+    items: &[Item::Members(&CausticsMapPush::LAYOUT)],
+};
 
 /// The caustics-map pass: its pipeline, render targets and output buffers.
 pub struct CausticsMapPass {
@@ -177,7 +189,7 @@ impl CausticsMapPass {
             // The light view may mirror and the water is seen from either side, so nothing
             // is culled.
             cull_mode: vk::CullModeFlags::NONE,
-            push_constant_bytes: size_of::<Push>() as u32,
+            push_constant_bytes: size_of::<CausticsMapPush>() as u32,
             color_attachments: &colors,
             depth: Some(DepthAttachment {
                 format: DEPTH_FORMAT,
@@ -378,11 +390,12 @@ impl CausticsMapPass {
     ) -> Result<()> {
         let rec = &self.rec;
         let (pos, nrm, depth) = (&self.position, &self.normal, &self.depth);
-        let push = Push {
+        let push = CausticsMapPush {
             view_proj: inputs.view.view_proj,
             map_size: self.size,
             cone_mask: matches!(inputs.view.projection, Projection::Perspective { .. }) as u32,
-            pad: [0; 2],
+            pad0: 0,
+            pad1: 0,
             indices: inputs.indices.device_address(),
             vertices: inputs.vertices.device_address(),
         };

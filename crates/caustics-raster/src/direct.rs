@@ -31,7 +31,7 @@
 use std::sync::Arc;
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::scene::Light;
 use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
 
@@ -84,47 +84,60 @@ pub struct DirectOutputs<'a> {
     pub additive: &'a Buffer,
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct DirectPush {
-    shade_points: u64,
-    normal: u64,
-    albedo: u64,
-    transmittance: u64,
-    environment: u64,
-    reflection: u64,
-    visible: u64,
-    volumetric: u64,
-    direct: u64,
-    direct_layer: u64,
-    additive: u64,
-    sky_irradiance: u64,
-    mirror_caustics: u64,
-    light: u64,
-    count: u32,
-    flags: u32,
+caustics_core::gpu_push! {
+    struct DirectPush {
+        shade_points: u64 as Vec4Array,
+        normal: u64 as Vec4Array,
+        albedo: u64 as Vec4Array,
+        transmittance: u64 as Vec4Array,
+        environment: u64 as Vec4Array,
+        reflection: u64 as Vec4Array,
+        visible: u64 as UintArray,
+        volumetric: u64 as Vec4Array,
+        direct: u64 as Vec4Array,
+        direct_layer: u64 as Vec4Array,
+        additive: u64 as Vec4Array,
+        sky_irradiance: u64 as Vec4Array,
+        mirror_caustics: u64 as Vec4Array,
+        light: u64 as DirectLight,
+        count: u32,
+        flags: u32,
+    }
 }
 
-/// `direct.comp`'s flags.
-const FLAG_SKY: u32 = 1;
-const FLAG_MIRROR_CAUSTICS: u32 = 2;
+caustics_core::gpu_consts! {
+    /// Bits of `DirectPush::flags`.
+    const DIRECT_FLAGS = [
+        /// The sky lights the scene (`sky_irradiance` is set).
+        const FLAG_SKY: u32 = 1;
+        /// The mirror branch's caustics are added (`mirror_caustics` is set).
+        const FLAG_MIRROR_CAUSTICS: u32 = 2;
+    ];
+}
 
-const _: () = {
-    assert!(size_of::<DirectPush>() == 120);
-    assert!(std::mem::offset_of!(DirectPush, light) == 104);
+caustics_core::gpu_struct! {
+    /// The light as `shaders/direct/direct.comp` reads it (the buffer-reference block
+    /// `DirectLight`): `position_kind` is the sun's unit travel direction with w 0, or the
+    /// spot's position with w 1; `axis_cos` the spot's unit cone axis and the cosine of its
+    /// half-angle; `radiant` the sun's irradiance or the spot's intensity.
+    struct DirectLight {
+        position_kind: [f32; 4],
+        axis_cos: [f32; 4],
+        radiant: [f32; 4],
+    }
+}
+
+/// The GLSL of the pass's light record, push constants and flags,
+/// `shaders/common/generated/direct.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "direct",
+    doc: "The light record, push constants and flags of the direct-light pass (shaders/direct/).",
+    items: &[
+        Item::Consts(&DIRECT_FLAGS),
+        Item::Members(&DirectLight::LAYOUT),
+        Item::Members(&DirectPush::LAYOUT),
+    ],
 };
-
-/// The light as `shaders/direct/direct.comp`'s `DirectLight` reads it: `position_kind` is the
-/// sun's unit travel direction with w 0, or the spot's position with w 1; `axis_cos` the
-/// spot's unit cone axis and the cosine of its half-angle; `radiant` the sun's irradiance or
-/// the spot's intensity.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct DirectLight {
-    position_kind: [f32; 4],
-    axis_cos: [f32; 4],
-    radiant: [f32; 4],
-}
 
 impl DirectLight {
     fn new(light: &Light) -> Self {

@@ -55,7 +55,7 @@
 use std::sync::Arc;
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::scene::Environment;
 use caustics_gpu::{
     Buffer, ComputePipeline, ComputePipelineDesc, Context, GpuError, MemoryLocation, TraceBackend,
@@ -271,70 +271,96 @@ pub struct SkyProbes<'a> {
     pub seed: u32,
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct ProbesPush {
-    position_depth: u64,
-    normal: u64,
-    rays: u64,
-    width: u32,
-    height: u32,
-    per_pixel: u32,
-    mask: u32,
-    seed: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct ProbesPush {
+        position_depth: u64 as Vec4Array,
+        normal: u64 as Vec4Array,
+        rays: u64 as RayArray,
+        width: u32,
+        height: u32,
+        per_pixel: u32,
+        mask: u32,
+        seed: u32,
+        pad0: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct AveragePush {
-    environment: u64,
-    irradiance: u64,
-    pixels: u32,
-    per_pixel: u32,
+caustics_core::gpu_push! {
+    struct AveragePush {
+        environment: u64 as Vec4Array,
+        irradiance: u64 as Vec4Array,
+        pixels: u32,
+        per_pixel: u32,
+    }
 }
 
-/// `WaterParams` of `shaders/common/gbuffer_water.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct WaterParams {
-    camera: Vec4,
-    forward: Vec4,
-    sigma_t: Vec4,
-    rect: Vec4,
-    sky_horizon: Vec4,
-    sky_zenith: Vec4,
-    rays: u64,
-    hits: u64,
-    secondary_rays: u64,
-    secondary_hits: u64,
-    branch: u64,
-    water_vertices: u64,
-    water_indices: u64,
-    attributes: u64,
-    colours: u64,
-    position_depth: u64,
-    normal: u64,
-    albedo: u64,
-    ids: u64,
-    transmittance: u64,
-    environment: u64,
-    shade_points: u64,
-    reflection: u64,
-    water_hit: u64,
-    count: u32,
-    water_instance: u32,
-    water_triangles: u32,
-    instance_count: u32,
-    colour_count: u32,
-    mask: u32,
-    probe_mode: u32,
-    pad: u32,
+caustics_core::gpu_struct! {
+    /// The parameter block both shaders of the trace through the water read (the
+    /// buffer-reference block `WaterParams` of `shaders/common/gbuffer_water.glsl`), 272 bytes.
+    struct WaterParams {
+        /// xyz origin, w 1 when the camera is in the water.
+        camera: Vec4,
+        /// xyz unit view axis, w the index of refraction the camera rays follow.
+        forward: Vec4,
+        /// rgb extinction (1/m).
+        sigma_t: Vec4,
+        /// The water rectangle in xz (min x, min z, max x, max z).
+        rect: Vec4,
+        /// rgb sky radiance at the horizon.
+        sky_horizon: Vec4,
+        /// rgb sky radiance at the zenith.
+        sky_zenith: Vec4,
+        rays: u64 as RayArray,
+        hits: u64 as HitArray,
+        secondary_rays: u64 as RayArray,
+        secondary_hits: u64 as HitArray,
+        branch: u64 as Vec4Array,
+        water_vertices: u64 as WaterVertexArray,
+        water_indices: u64 as WaterIndexArray,
+        attributes: u64 as InstanceAttributeArray,
+        colours: u64 as Vec4Array,
+        position_depth: u64 as Vec4Array,
+        normal: u64 as Vec4Array,
+        albedo: u64 as Vec4Array,
+        ids: u64 as UintArray,
+        transmittance: u64 as Vec4Array,
+        environment: u64 as Vec4Array,
+        shade_points: u64 as Vec4Array,
+        reflection: u64 as Vec4Array,
+        water_hit: u64 as Vec4Array,
+        count: u32,
+        water_instance: u32,
+        water_triangles: u32,
+        instance_count: u32,
+        colour_count: u32,
+        mask: u32,
+        /// 1 for sky probes (probes.comp): rays leave surfaces, in the water exactly when their
+        /// first hit is the water seen from below (camera.w is then 0).
+        probe_mode: u32,
+        pad1: u32,
+    }
 }
 
-const _: () = {
-    assert!(size_of::<WaterParams>() == 272);
-    assert!(std::mem::offset_of!(WaterParams, count) == 240);
+caustics_core::gpu_push! {
+    /// The push constants of `interface.comp` and `water_resolve.comp`.
+    struct WaterParamsPush {
+        params: u64 as WaterParams,
+    }
+}
+
+/// The GLSL of the pass's push constants and parameter block,
+/// `shaders/common/generated/gbuffer.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "gbuffer",
+    doc: "The push constants and parameter block of the camera G-buffer (shaders/gbuffer/).",
+    items: &[
+        Item::Members(&WaterParams::LAYOUT),
+        Item::Members(&WaterParamsPush::LAYOUT),
+        Item::Members(&RaysPush::LAYOUT),
+        Item::Members(&ResolvePush::LAYOUT),
+        Item::Members(&ProbesPush::LAYOUT),
+        Item::Members(&AveragePush::LAYOUT),
+    ],
 };
 
 /// The buffers only a trace through the water uses.
@@ -352,40 +378,38 @@ struct WaterBuffers {
     probe_irradiance: Buffer,
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct RaysPush {
-    camera: [Vec4; 4],
-    rays: u64,
-    width: u32,
-    height: u32,
-    mask: u32,
-    pad: [u32; 3],
+caustics_core::gpu_push! {
+    /// The push constants of `rays.comp`: the camera as [`CameraBasis::push`] gives it.
+    struct RaysPush {
+        origin: Vec4,
+        right: Vec4,
+        up: Vec4,
+        forward: Vec4,
+        rays: u64 as RayArray,
+        width: u32,
+        height: u32,
+        mask: u32,
+        pad: [u32; 3] as [uint; 3],
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct ResolvePush {
-    forward: Vec4,
-    rays: u64,
-    hits: u64,
-    attributes: u64,
-    colours: u64,
-    position_depth: u64,
-    normal: u64,
-    albedo: u64,
-    ids: u64,
-    count: u32,
-    instance_count: u32,
-    colour_count: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct ResolvePush {
+        forward: Vec4,
+        rays: u64 as RayArray,
+        hits: u64 as HitArray,
+        attributes: u64 as InstanceAttributeArray,
+        colours: u64 as Vec4Array,
+        position_depth: u64 as Vec4Array,
+        normal: u64 as Vec4Array,
+        albedo: u64 as Vec4Array,
+        ids: u64 as UintArray,
+        count: u32,
+        instance_count: u32,
+        colour_count: u32,
+        pad: u32,
+    }
 }
-
-const _: () = {
-    assert!(size_of::<RaysPush>() == 96);
-    assert!(size_of::<ResolvePush>() == 96);
-    assert!(std::mem::offset_of!(ResolvePush, count) == 80);
-};
 
 /// The camera G-buffer pass: pipelines, ray and hit scratch and the outputs, all sized for
 /// `width x height` at creation.
@@ -439,8 +463,18 @@ impl GBufferPass {
             normal: buffer(pixels * 16, "normal")?,
             albedo: buffer(pixels * 16, "albedo")?,
             ids: buffer(pixels * 8, "ids")?,
-            interface_pipeline: pipeline(ctx, "g-buffer water interface", INTERFACE_SPV, 8)?,
-            water_resolve_pipeline: pipeline(ctx, "g-buffer water resolve", WATER_RESOLVE_SPV, 8)?,
+            interface_pipeline: pipeline(
+                ctx,
+                "g-buffer water interface",
+                INTERFACE_SPV,
+                size_of::<WaterParamsPush>(),
+            )?,
+            water_resolve_pipeline: pipeline(
+                ctx,
+                "g-buffer water resolve",
+                WATER_RESOLVE_SPV,
+                size_of::<WaterParamsPush>(),
+            )?,
             probes_pipeline: pipeline(
                 ctx,
                 "g-buffer sky probes",
@@ -658,11 +692,13 @@ impl GBufferPass {
             colour_count: inputs.colour_count,
             mask: inputs.mask,
             probe_mode: u32::from(probes.is_some()),
-            pad: 0,
+            pad1: 0,
         };
         let ctx = &*self.ctx;
         let stages = trace_stages(tracer.backend());
-        let params_address = w.params.device_address();
+        let params_push = WaterParamsPush {
+            params: w.params.device_address(),
+        };
         ctx.begin_label(cmd, NAME);
         let result = (|| -> Result<()> {
             // SAFETY: `cmd` is recording outside a render pass; the params buffer is a
@@ -689,8 +725,12 @@ impl GBufferPass {
             shader_barrier(ctx, cmd, stages);
             match probes {
                 None => {
+                    let [origin, right, up, forward] = camera.push(0.0);
                     let rays_push = RaysPush {
-                        camera: camera.push(0.0),
+                        origin,
+                        right,
+                        up,
+                        forward,
                         rays: self.rays.device_address(),
                         width: self.width,
                         height: self.height,
@@ -710,7 +750,7 @@ impl GBufferPass {
                         per_pixel: p.per_pixel,
                         mask: water.primary_mask,
                         seed: p.seed,
-                        pad: 0,
+                        pad0: 0,
                     };
                     self.probes_pipeline
                         .dispatch(cmd, &probes_push, dispatch_grid(count))?;
@@ -720,12 +760,12 @@ impl GBufferPass {
             tracer.record(cmd, &self.rays, &self.hits, count)?;
             shader_barrier(ctx, cmd, stages);
             self.interface_pipeline
-                .dispatch(cmd, &params_address, dispatch_grid(count))?;
+                .dispatch(cmd, &params_push, dispatch_grid(count))?;
             shader_barrier(ctx, cmd, stages);
             tracer.record(cmd, &w.secondary_rays, &w.secondary_hits, 2 * count)?;
             shader_barrier(ctx, cmd, stages);
             self.water_resolve_pipeline
-                .dispatch(cmd, &params_address, dispatch_grid(count))?;
+                .dispatch(cmd, &params_push, dispatch_grid(count))?;
             Ok(())
         })();
         ctx.end_label(cmd);
@@ -787,8 +827,12 @@ impl GBufferPass {
         ctx.begin_label(cmd, NAME);
         let result = (|| -> Result<()> {
             shader_barrier(ctx, cmd, stages);
+            let [origin, right, up, forward] = inputs.camera.push(0.0);
             let rays_push = RaysPush {
-                camera: inputs.camera.push(0.0),
+                origin,
+                right,
+                up,
+                forward,
                 rays: self.rays.device_address(),
                 width: self.width,
                 height: self.height,

@@ -59,3 +59,18 @@ pub use splat::{
 };
 pub use water_gen::{WaterGenError, WaterGenPass};
 pub use water_mesh::{WaterMeshBuffers, grid_bounds};
+
+/// The GLSL headers of this crate's shared structs and constants, which `cargo xtask codegen`
+/// writes under `shaders/common/generated/`.
+pub fn glsl_headers() -> Vec<caustics_core::gpu_layout::Header> {
+    vec![
+        beams::GLSL,
+        beam_gather::GLSL,
+        caustics_gather::GLSL,
+        caustics_map::GLSL,
+        direct::GLSL,
+        gbuffer::GLSL,
+        splat::GLSL,
+        water_gen::GLSL,
+    ]
+}

@@ -65,7 +65,7 @@
 use std::sync::Arc;
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
+use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::shader_types::CausticsMapHit;
 use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
 use glam::{Vec3, Vec4};
@@ -83,11 +83,24 @@ const FOOTPRINT_SPV: &[u8] = include_bytes!("../../../shaders/spirv/splat/footpr
 
 const NAME: &str = "splat surface caustics";
 
-/// splat.glsl's `MODE_*`.
-const MODE_IDS: u32 = 0;
-const MODE_DEPTH: u32 = 1;
-/// splat.glsl's `FLAG_BOUNCE`.
-const FLAG_BOUNCE: u32 = 1;
+caustics_core::gpu_consts! {
+    /// `SplatPush::mode`: how a record's pixel accepts it ([`Accept`]).
+    const SPLAT_MODES = [
+        /// The pixel's (instance, primitive) equal the record's.
+        const MODE_IDS: u32 = 0;
+        /// The record's view depth is within up.w * depth of the pixel's.
+        const MODE_DEPTH: u32 = 1;
+    ];
+}
+
+caustics_core::gpu_consts! {
+    /// Bits of `SplatMapParams::flags`.
+    pub(crate) const MAP_FLAGS = [
+        /// The records are one-bounce hits: each also carries its parent refracted record's
+        /// extinction and the albedo of the surface the parent hit.
+        pub(crate) const FLAG_BOUNCE: u32 = 1;
+    ];
+}
 
 /// The most maps one record can splat (the size of the per-map parameter buffer).
 pub const MAX_MAPS: usize = 8;
@@ -270,75 +283,95 @@ pub struct SplatOutputs<'a> {
     pub height: u32,
 }
 
-/// `SplatMapParams` of `shaders/common/caustics_flux.glsl`.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-pub(crate) struct MapParams {
-    emission: Vec4,
-    sigma_t: Vec4,
-    parents: u64,
-    albedo: u64,
-    texels: u32,
-    channels: u32,
-    map_size: u32,
-    albedo_count: u32,
-    flags: u32,
-    fixed_scale: f32,
-    fixed_cap: f32,
-    pad: u32,
+caustics_core::gpu_struct! {
+    /// One map's parameters as the splat and the caustics gather read them
+    /// (`shaders/common/caustics_flux.glsl`), 80 bytes.
+    pub(crate) struct SplatMapParams {
+        /// rgb uniform texel flux or spot intensity; w = tan(half-angle) or 0.
+        emission: Vec4,
+        /// rgb extinction along the record's ray.
+        sigma_t: Vec4,
+        /// `FLAG_BOUNCE`: the refracted records, same layout.
+        parents: u64 as CausticsMapHitArray,
+        /// `FLAG_BOUNCE`: rgb albedo per instance.
+        albedo: u64 as Vec4Array,
+        texels: u32,
+        channels: u32,
+        /// Spot: the map's side (texel = x + map_size * y).
+        map_size: u32,
+        albedo_count: u32,
+        flags: u32,
+        /// `SPLAT_FIXED`: units per watt.
+        fixed_scale: f32,
+        /// `SPLAT_FIXED`: the largest value one record may add.
+        fixed_cap: f32,
+        pad: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct SplatPush {
-    origin: Vec4,
-    right: Vec4,
-    up: Vec4,
-    records: u64,
-    position_depth: u64,
-    ids: u64,
-    flux: u64,
-    params: u64,
-    width: u32,
-    height: u32,
-    map: u32,
-    mode: u32,
-    pad: [u32; 2],
+caustics_core::gpu_push! {
+    /// The push constants of `splat.comp` and `splat_fixed.comp` (`shaders/common/splat.glsl`).
+    struct SplatPush {
+        origin: Vec4,
+        right: Vec4,
+        up: Vec4,
+        records: u64 as CausticsMapHitArray,
+        position_depth: u64 as Vec4Array,
+        ids: u64 as UintArray,
+        /// Float (`SplatFlux` is `FloatArray`): vec4 flux per pixel (w untouched). Fixed
+        /// (`UintArray`): 8 words per pixel, channel c's low and high words at 8p + 2c and
+        /// 8p + 2c + 1.
+        flux: u64 as SplatFlux,
+        params: u64 as SplatParamsArray,
+        width: u32,
+        height: u32,
+        map: u32,
+        mode: u32,
+        pad: [u32; 2],
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct FixedToFloatPush {
-    words: u64,
-    flux: u64,
-    count: u32,
-    inv_scale: f32,
-    pad: [u32; 2],
+caustics_core::gpu_push! {
+    struct FixedToFloatPush {
+        words: u64 as UintArray,
+        flux: u64 as Vec4Array,
+        count: u32,
+        inv_scale: f32,
+        pad0: u32,
+        pad1: u32,
+    }
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct FootprintPush {
-    origin: Vec4,
-    right: Vec4,
-    up: Vec4,
-    flux: u64,
-    position_depth: u64,
-    normal: u64,
-    irradiance: u64,
-    width: u32,
-    height: u32,
-    pad: [u32; 2],
+caustics_core::gpu_push! {
+    struct FootprintPush {
+        origin: Vec4,
+        right: Vec4,
+        up: Vec4,
+        flux: u64 as Vec4Array,
+        position_depth: u64 as Vec4Array,
+        normal: u64 as Vec4Array,
+        irradiance: u64 as Vec4Array,
+        width: u32,
+        height: u32,
+        pad0: u32,
+        pad1: u32,
+    }
 }
 
-const _: () = {
-    assert!(size_of::<MapParams>() == 80);
-    assert!(std::mem::offset_of!(MapParams, texels) == 48);
-    assert!(size_of::<SplatPush>() == 112);
-    assert!(std::mem::offset_of!(SplatPush, records) == 48);
-    assert!(size_of::<FixedToFloatPush>() == 32);
-    assert!(size_of::<FootprintPush>() == 96);
-    assert!(std::mem::offset_of!(FootprintPush, width) == 80);
+/// The GLSL of the pass's map parameters, push constants and flags,
+/// `shaders/common/generated/splat.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "splat",
+    doc: "The map parameters, push constants and flags of the surface-caustics splat \
+          (shaders/splat/).",
+    items: &[
+        Item::Consts(&SPLAT_MODES),
+        Item::Consts(&MAP_FLAGS),
+        Item::Members(&SplatMapParams::LAYOUT),
+        Item::Members(&SplatPush::LAYOUT),
+        Item::Members(&FixedToFloatPush::LAYOUT),
+        Item::Members(&FootprintPush::LAYOUT),
+    ],
 };
 
 /// The fixed-point accumulator and its conversion pipeline.
@@ -428,7 +461,7 @@ impl SplatPass {
                 size_of::<FootprintPush>(),
             )?,
             params: buffer(
-                (MAX_MAPS * size_of::<MapParams>()) as u64,
+                (MAX_MAPS * size_of::<SplatMapParams>()) as u64,
                 "splat map parameters",
             )?,
             flux: buffer(pixels * 16, "flux")?,
@@ -474,7 +507,7 @@ impl SplatPass {
         let [origin, right, up, _] = inputs.camera.push(tolerance);
         let g = &inputs.gbuffer;
         let (scale, cap) = fixed_scale(inputs.maps);
-        let params: Vec<MapParams> = inputs
+        let params: Vec<SplatMapParams> = inputs
             .maps
             .iter()
             .map(|m| map_params(m, inputs.sigma_t, scale, cap))
@@ -530,7 +563,8 @@ impl SplatPass {
                     flux: self.flux.device_address(),
                     count: pixels,
                     inv_scale: (1.0 / scale) as f32,
-                    pad: [0; 2],
+                    pad0: 0,
+                    pad1: 0,
                 };
                 fixed.to_float.dispatch(cmd, &push, dispatch_grid(pixels))?;
                 shader_barrier(ctx, cmd, compute);
@@ -545,7 +579,8 @@ impl SplatPass {
                 irradiance: self.irradiance.device_address(),
                 width: self.width,
                 height: self.height,
-                pad: [0; 2],
+                pad0: 0,
+                pad1: 0,
             };
             self.footprint.dispatch(cmd, &push, dispatch_grid(pixels))?;
             Ok(())
@@ -683,7 +718,7 @@ fn fixed_scale(maps: &[SplatMap<'_>]) -> (f64, f64) {
     (scale, cap)
 }
 
-pub(crate) fn map_params(m: &SplatMap<'_>, sigma_t: Vec3, scale: f64, cap: f64) -> MapParams {
+pub(crate) fn map_params(m: &SplatMap<'_>, sigma_t: Vec3, scale: f64, cap: f64) -> SplatMapParams {
     let (emission, map_size) = match m.texel_flux {
         TexelFlux::Uniform(phi) => (phi.extend(0.0), 0),
         TexelFlux::Spot {
@@ -707,7 +742,7 @@ pub(crate) fn map_params(m: &SplatMap<'_>, sigma_t: Vec3, scale: f64, cap: f64) 
             FLAG_BOUNCE,
         ),
     };
-    MapParams {
+    SplatMapParams {
         emission,
         sigma_t: sigma_t.extend(0.0),
         parents,

@@ -20,7 +20,8 @@ use std::f64::consts::TAU;
 use std::sync::Arc;
 
 use ash::vk;
-use bytemuck::{Pod, Zeroable};
+use bytemuck::Zeroable;
+use caustics_core::gpu_layout::{ConstGroup, GlslConst, GpuStruct, Header, Item};
 use caustics_core::scene::{SurfaceKind, Water};
 use caustics_core::water::{OceanTile, WaterVertex, WaveSet, fft_size_for};
 use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
@@ -43,6 +44,13 @@ const GROUP_SIZE: u32 = 64;
 /// `caustics_core::water::MAX_FFT_SIZE` is the same.
 const MAX_FFT: usize = 512;
 
+/// [`MAX_FFT`] as `fft.comp` names it.
+const MAX_FFT_GLSL: ConstGroup = ConstGroup {
+    source: file!(),
+    doc: &["The largest FFT size, the length of fft.comp's shared-memory lines (MAX_FFT)."],
+    consts: &[GlslConst::uint("MAX_FFT_SIZE", MAX_FFT as u32)],
+};
+
 /// Why the pass refused its water or its target, or failed.
 #[derive(Debug, thiserror::Error)]
 pub enum WaterGenError {
@@ -54,96 +62,97 @@ pub enum WaterGenError {
 
 pub type Result<T, E = WaterGenError> = std::result::Result<T, E>;
 
-/// One wave as `waves.comp` reads it: `phase` = (k D.x, k D.z, omega, phase), `amplitude` =
-/// (A, H, A k, H k), `direction` = (D.x, D.z, 0, 0).
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct GpuWave {
-    phase: [f32; 4],
-    amplitude: [f32; 4],
-    direction: [f32; 4],
+caustics_core::gpu_struct! {
+    /// One wave as `waves.comp` reads it, 48 bytes.
+    struct GpuWave {
+        /// (k D.x, k D.z, omega, phase).
+        phase: [f32; 4],
+        /// (A, H, A k, H k).
+        amplitude: [f32; 4],
+        /// (D.x, D.z, 0, 0).
+        direction: [f32; 4],
+    }
 }
 
-const _: () = assert!(size_of::<GpuWave>() == 48);
-
-/// One FFT bin as `spectrum.comp` reads it: `h0` = (h0(k), conj(h0(-k))), `k` = (kx, kz,
-/// kx/|k|, kz/|k|), `kk` = (kx^2/|k|, kz^2/|k|, kx kz/|k|, w); all zero for k = 0.
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct OceanBin {
-    h0: [f32; 4],
-    k: [f32; 4],
-    kk: [f32; 4],
+caustics_core::gpu_struct! {
+    /// One FFT bin as `spectrum.comp` reads it, 48 bytes; all zero for k = 0.
+    struct OceanBin {
+        /// (h0(k), conj(h0(-k))) as (re, im, re, im).
+        h0: [f32; 4],
+        /// (kx, kz, kx / |k|, kz / |k|).
+        k: [f32; 4],
+        /// (kx^2 / |k|, kz^2 / |k|, kx kz / |k|, w).
+        kk: [f32; 4],
+    }
 }
-
-const _: () = assert!(size_of::<OceanBin>() == 48);
 
 /// Bytes of one `OceanField` (two vec4: the eight fields of a bin or sample).
 const FIELD_BYTES: u64 = 32;
 
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct WavesPush {
-    vertices: u64,
-    waves: u64,
-    lo: [f32; 2],
-    size: [f32; 2],
-    height: f32,
-    time: f32,
-    resolution: u32,
-    wave_count: u32,
+caustics_core::gpu_push! {
+    struct WavesPush {
+        vertices: u64 as WaterVertexOut,
+        waves: u64 as WaveArray,
+        lo: [f32; 2],
+        size: [f32; 2],
+        height: f32,
+        time: f32,
+        resolution: u32,
+        wave_count: u32,
+    }
 }
 
-const _: () = {
-    assert!(size_of::<WavesPush>() == 48);
-    assert!(std::mem::offset_of!(WavesPush, height) == 32);
-};
-
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct SpectrumPush {
-    bins: u64,
-    spectrum: u64,
-    time: f32,
-    size: u32,
-    pitch: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    struct SpectrumPush {
+        bins: u64 as OceanBinArray,
+        spectrum: u64 as OceanFieldArray,
+        time: f32,
+        size: u32,
+        pitch: u32,
+        pad: u32,
+    }
 }
 
-const _: () = assert!(size_of::<SpectrumPush>() == 32);
-
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct FftPush {
-    data: u64,
-    twiddles: u64,
-    size: u32,
-    log2_size: u32,
-    line_stride: u32,
-    element_stride: u32,
+caustics_core::gpu_push! {
+    struct FftPush {
+        data: u64 as OceanFieldArray,
+        twiddles: u64 as Vec2Array,
+        size: u32,
+        log2_size: u32,
+        line_stride: u32,
+        element_stride: u32,
+    }
 }
 
-const _: () = assert!(size_of::<FftPush>() == 32);
-
-#[repr(C)]
-#[derive(Clone, Copy, Pod, Zeroable)]
-struct OceanPush {
-    vertices: u64,
-    fields: u64,
-    lo: [f32; 2],
-    size: [f32; 2],
-    height: f32,
-    choppiness: f32,
-    per_metre: f32,
-    resolution: u32,
-    fft_size: u32,
-    pitch: u32,
+caustics_core::gpu_push! {
+    struct OceanPush {
+        vertices: u64 as WaterVertexOut,
+        fields: u64 as OceanFieldArray,
+        lo: [f32; 2],
+        size: [f32; 2],
+        height: f32,
+        choppiness: f32,
+        per_metre: f32,
+        resolution: u32,
+        fft_size: u32,
+        pitch: u32,
+    }
 }
 
-const _: () = {
-    assert!(size_of::<OceanPush>() == 56);
-    assert!(std::mem::offset_of!(OceanPush, height) == 32);
-    assert!(std::mem::offset_of!(OceanPush, fft_size) == 48);
+/// The GLSL of the pass's records and push constants,
+/// `shaders/common/generated/water_gen.glsl`.
+pub(crate) const GLSL: Header = Header {
+    name: "water_gen",
+    doc: "The records and push constants of the water-generation pass (shaders/water_gen/).",
+    items: &[
+        Item::Consts(&MAX_FFT_GLSL),
+        Item::Struct(&GpuWave::LAYOUT),
+        Item::Struct(&OceanBin::LAYOUT),
+        Item::Members(&WavesPush::LAYOUT),
+        Item::Members(&SpectrumPush::LAYOUT),
+        Item::Members(&FftPush::LAYOUT),
+        Item::Members(&OceanPush::LAYOUT),
+    ],
 };
 
 /// The grid every surface kind is evaluated on.

@@ -128,6 +128,9 @@ pub struct ComputeBvhScene {
     mesh_shapes: Vec<(String, usize)>,
     /// Host copies of the deformable meshes' BVHs, `None` for static meshes.
     host_blases: Vec<Option<HostBlas>>,
+    /// The staging buffer of the uploads, kept and grown as needed, so that per-frame
+    /// updates make no buffer.
+    staging: std::sync::Mutex<Option<Buffer>>,
 }
 
 /// A deformable mesh's pairs and triangles as uploaded, with where they start in the
@@ -254,6 +257,7 @@ impl ComputeBvhScene {
                 .map(|m| (m.name.clone(), m.positions.len()))
                 .collect(),
             host_blases,
+            staging: std::sync::Mutex::new(None),
         };
         let top = scene.top_level(&transforms)?;
         let pair_bytes: &[u8] = bytemuck::cast_slice(&pairs);
@@ -485,12 +489,18 @@ impl ComputeBvhScene {
             ));
             bytes.extend_from_slice(u.bytes);
         }
-        let staging = ctx.create_buffer_with_data(
-            &bytes,
-            vk::BufferUsageFlags::TRANSFER_SRC,
-            MemoryLocation::CpuToGpu,
-            "compute-bvh upload staging",
-        )?;
+        // One staging buffer for every upload: each is waited for before the next.
+        let mut slot = self.staging.lock().unwrap_or_else(|e| e.into_inner());
+        if slot.as_ref().is_none_or(|b| b.size() < bytes.len() as u64) {
+            *slot = Some(ctx.create_buffer(
+                (bytes.len() as u64).next_power_of_two(),
+                vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::CpuToGpu,
+                "compute-bvh upload staging",
+            )?);
+        }
+        let staging = slot.as_mut().expect("made above");
+        ctx.upload_slice(staging, &bytes)?;
         ctx.submit_and_wait("compute-bvh upload", |cmd| {
             for (dst, region) in &copies {
                 // SAFETY: each region lies inside its buffer (see above), and nothing else

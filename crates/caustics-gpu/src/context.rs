@@ -26,6 +26,15 @@ use crate::requirements::{DeviceRequirements, device_requirements};
 /// system's (`libvulkan.so.1`): for a loader outside the library path, and for tests of a
 /// machine without one.
 pub const LOADER_VARIABLE: &str = "CAUSTICS_VULKAN_LOADER";
+/// The environment variable of the GPU fault hook: `lost` makes every submission fail as on
+/// a lost device (VK_ERROR_DEVICE_LOST), `timeout` leaves every submission unsent so its
+/// wait times out as on a hung GPU (for the tests that both end with a clear error).
+pub const GPU_FAULT_VARIABLE: &str = "CAUSTICS_FAULT_GPU";
+/// The environment variable that sets how many seconds a submission may take before it is
+/// reported as hung ([`DEFAULT_GPU_TIMEOUT_S`] when unset).
+pub const GPU_TIMEOUT_VARIABLE: &str = "CAUSTICS_GPU_TIMEOUT";
+/// Seconds a submission may take by default: far more than any frame on lavapipe.
+pub const DEFAULT_GPU_TIMEOUT_S: u64 = 600;
 /// The environment variable that picks a device by index.
 pub const DEVICE_VARIABLE: &str = "CAUSTICS_DEVICE";
 const VALIDATION_LAYER: &CStr = c"VK_LAYER_KHRONOS_validation";
@@ -93,6 +102,9 @@ pub(crate) struct Shared {
     /// With [`Context::set_push_audit`], every push-constant block pushed through this
     /// context's pipelines, in recording order.
     pub(crate) push_log: Mutex<Option<Vec<PushRecord>>>,
+    /// Set when a submission found the device lost or hung: nothing more is submitted or
+    /// waited for (a wait on a hung GPU would never end).
+    pub(crate) lost: std::sync::atomic::AtomicBool,
 }
 
 /// One push-constant block as a pipeline of the context pushed it
@@ -167,7 +179,7 @@ impl Drop for Shared {
         unsafe {
             // An engine's device is the engine's to wait for (the context waited for its
             // own queue when it was dropped).
-            if self.owns_device {
+            if self.owns_device && !self.lost.load(Ordering::Relaxed) {
                 let _ = self.device.device_wait_idle();
             }
             self.allocator().take();
@@ -611,6 +623,7 @@ impl Context {
             created: AtomicU64::new(0),
             dynamic_rendering: parts.dynamic_rendering,
             push_log: Mutex::new(None),
+            lost: std::sync::atomic::AtomicBool::new(false),
         });
         // SAFETY: the family and queue index exist (queue_count > 0 was checked).
         let queue = unsafe { shared.device.get_device_queue(queue_family, 0) };
@@ -703,6 +716,7 @@ impl Context {
             created: AtomicU64::new(0),
             dynamic_rendering: parts.dynamic_rendering,
             push_log: Mutex::new(None),
+            lost: std::sync::atomic::AtomicBool::new(false),
         });
         Context::on_shared(
             shared,
@@ -1002,27 +1016,76 @@ impl Context {
         }
         .what(format!("recording {name}"))
         .and_then(|()| self.submit_one(d, cmd, name));
-        free();
+        // A command buffer that a hung GPU may still run is left to the device's end.
+        if !self.is_lost() {
+            free();
+        }
         result.map(|()| out)
     }
 
     fn submit_one(&self, d: &ash::Device, cmd: vk::CommandBuffer, name: &str) -> Result<()> {
-        // SAFETY: the fence is waited on and destroyed before returning.
+        if self.shared.lost.load(Ordering::Relaxed) {
+            return Err(GpuError::DeviceLost {
+                what: format!("{name} (lost earlier)"),
+            });
+        }
+        let fault = std::env::var(GPU_FAULT_VARIABLE).unwrap_or_default();
+        let seconds = std::env::var(GPU_TIMEOUT_VARIABLE)
+            .ok()
+            .and_then(|v| v.trim().parse::<u64>().ok())
+            .filter(|&s| s > 0)
+            .unwrap_or(DEFAULT_GPU_TIMEOUT_S);
+        // SAFETY: the fence is waited on and destroyed before returning (unless the wait
+        // timed out or the device was lost: then it may still be pending and is left alone).
         let fence = unsafe { d.create_fence(&vk::FenceCreateInfo::default(), None) }
             .what("creating a fence")?;
         self.shared.set_name(fence, &format!("{name} fence"));
         let cmds = [cmd];
         let submit = vk::SubmitInfo::default().command_buffers(&cmds);
-        let result = {
-            let queue = self.queue.lock().unwrap_or_else(|e| e.into_inner());
-            unsafe { d.queue_submit(*queue, &[submit], fence) }.what(format!("submitting {name}"))
-        }
-        .and_then(|()| {
-            unsafe { d.wait_for_fences(&[fence], true, u64::MAX) }
-                .what(format!("waiting for {name}"))
+        let submitted = match fault.trim() {
+            // The fault hook: the submission "fails" as a lost device's does, or is never
+            // made, so the wait below times out as a hung GPU's would.
+            "lost" => Err(vk::Result::ERROR_DEVICE_LOST),
+            "timeout" => Ok(()),
+            _ => {
+                let queue = self.queue.lock().unwrap_or_else(|e| e.into_inner());
+                unsafe { d.queue_submit(*queue, &[submit], fence) }
+            }
+        };
+        let waited = submitted.and_then(|()| unsafe {
+            d.wait_for_fences(&[fence], true, seconds.saturating_mul(1_000_000_000))
         });
-        unsafe { d.destroy_fence(fence, None) };
-        result
+        match waited {
+            Ok(()) => {
+                unsafe { d.destroy_fence(fence, None) };
+                Ok(())
+            }
+            Err(vk::Result::ERROR_DEVICE_LOST) => {
+                self.shared.lost.store(true, Ordering::Relaxed);
+                Err(GpuError::DeviceLost {
+                    what: name.to_string(),
+                })
+            }
+            Err(vk::Result::TIMEOUT) => {
+                self.shared.lost.store(true, Ordering::Relaxed);
+                Err(GpuError::Timeout {
+                    what: name.to_string(),
+                    seconds,
+                })
+            }
+            Err(result) => {
+                unsafe { d.destroy_fence(fence, None) };
+                Err(GpuError::Vulkan {
+                    what: format!("submitting and waiting for {name}"),
+                    result,
+                })
+            }
+        }
+    }
+
+    /// Whether a submission found the device lost or hung; nothing more runs on it then.
+    pub fn is_lost(&self) -> bool {
+        self.shared.lost.load(Ordering::Relaxed)
     }
 }
 
@@ -1033,7 +1096,11 @@ impl Drop for Context {
         // engine's device only for the queue the context submits to, whose use the engine
         // leaves to the context during its calls.
         unsafe {
-            if self.shared.owns_device {
+            if self.shared.lost.load(Ordering::Relaxed) {
+                // A hung GPU never goes idle, and its pool may hold a pending command
+                // buffer: leave both to the device's end.
+                return;
+            } else if self.shared.owns_device {
                 let _ = d.device_wait_idle();
             } else {
                 let queue = self.queue.get_mut().unwrap_or_else(|e| e.into_inner());

@@ -54,6 +54,14 @@ pub enum GpuError {
         what: String,
         source: gpu_allocator::AllocationError,
     },
+    #[error(
+        "the Vulkan device was lost (VK_ERROR_DEVICE_LOST) during {what}: the driver reset the GPU or crashed, and nothing more can run on it; run again, and if it repeats update the driver or lower the caustics map or the resolution (the driver's watchdog resets a GPU whose work runs too long)"
+    )]
+    DeviceLost { what: String },
+    #[error(
+        "{what} did not finish within {seconds} s: the GPU is hung or the work is far too heavy for it; lower the caustics map or the resolution, or set CAUSTICS_GPU_TIMEOUT to more seconds"
+    )]
+    Timeout { what: String, seconds: u64 },
     #[error("{0}")]
     Invalid(String),
 }

@@ -38,7 +38,7 @@ pub use commands::{
     Access, BufferBarrier, ColorTarget, DepthTarget, ImageBarrier, Recorder, Rendering,
 };
 pub use context::{
-    Context, ContextOptions, DEVICE_VARIABLE, ExternalDevice, LOADER_VARIABLE, LeakReport,
+    Context, ContextOptions, DEVICE_VARIABLE, DEFAULT_GPU_TIMEOUT_S, ExternalDevice, GPU_FAULT_VARIABLE, GPU_TIMEOUT_VARIABLE, LOADER_VARIABLE, LeakReport,
     MemoryUsage, PushRecord, SYNC_VALIDATION_VARIABLE, enumerate_devices,
 };
 pub use error::{CPU_DRIVER_PACKAGE, GpuError, LOADER_PACKAGE, Result, VALIDATION_PACKAGE};

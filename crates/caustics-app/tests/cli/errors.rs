@@ -138,7 +138,9 @@ fn without_vulkan_render_falls_back_to_the_reference_renderer() {
         }
         cmd.output().expect("the caustics binary runs")
     };
-    let size = ["render", "--width", "32", "--height", "18", "--scene", scene];
+    let size = [
+        "render", "--width", "32", "--height", "18", "--scene", scene,
+    ];
     let reference_png = dir.join("reference.png");
     let out = run(
         &[],
@@ -290,4 +292,51 @@ fn bad_trace_arguments_exit_2() {
         &["bench", "--trace", "--json", "/nonexistent/dir/bench.json"],
         &["/nonexistent/dir"],
     );
+}
+
+/// A lost device and a hung GPU (the fault hook `CAUSTICS_FAULT_GPU`: `lost` fails every
+/// submission as VK_ERROR_DEVICE_LOST does, `timeout` leaves it unsent so its wait runs out,
+/// here after `CAUSTICS_GPU_TIMEOUT=1` second) end a render with exit code 2 and a message
+/// saying which and what to do, and write no file.
+#[test]
+fn a_lost_or_hung_device_ends_the_render_with_a_clear_error() {
+    for (fault, needles) in [
+        ("lost", ["device was lost", "VK_ERROR_DEVICE_LOST"]),
+        (
+            "timeout",
+            ["did not finish within 1 s", "CAUSTICS_GPU_TIMEOUT"],
+        ),
+    ] {
+        let dir = temp_dir(&format!("fault_gpu_{fault}"));
+        let png = dir.join("frame.png");
+        let out = Command::new(env!("CARGO_BIN_EXE_caustics"))
+            .args([
+                "render",
+                "--backend",
+                "gpu",
+                "--width",
+                "16",
+                "--height",
+                "9",
+            ])
+            .args(["--caustics-map", "64", "--out"])
+            .arg(&png)
+            .env("CAUSTICS_FAULT_GPU", fault)
+            .env("CAUSTICS_GPU_TIMEOUT", "1")
+            .output()
+            .expect("the caustics binary runs");
+        let stderr = String::from_utf8_lossy(&out.stderr);
+        assert_eq!(out.status.code(), Some(2), "{fault}: {stderr}");
+        assert!(!stderr.contains("panicked"), "{fault}: {stderr}");
+        for needle in needles {
+            assert!(
+                stderr.contains(needle),
+                "{fault}: `{needle}` missing: {stderr}"
+            );
+        }
+        assert!(
+            !png.exists() && !png.with_extension("exr").exists(),
+            "{fault}"
+        );
+    }
 }

@@ -3,15 +3,19 @@
 //! (`accessor`, `data`); KHR_draco_mesh_compression and other unsupported required
 //! extensions are refused with a message that names them.
 //!
-//! Input: a file path. Output: one [`ObjectPart`] per triangle primitive reachable from the
-//! default scene (every scene when there is no default; every mesh at identity when the file
-//! has no scenes), each with its node transform composed down the hierarchy (where quantizing
-//! tools put the dequantization scale and offset) and its material's base colour factor as
-//! albedo. Images are never decoded. Primitives of other modes are skipped; a file left with
-//! no triangles is an error.
+//! Input: a file path. Output ([`GltfContent`]): one [`ObjectPart`] per triangle primitive
+//! reachable from the default scene (every scene when there is no default; every mesh at
+//! identity when the file has no scenes), each with its node transform composed down the
+//! hierarchy (where quantizing tools put the dequantization scale and offset) and its
+//! material's base colour factor as albedo; and the directional and spot lights
+//! (KHR_lights_punctual) and perspective cameras of those nodes (`punctual`). Images are
+//! never decoded. Primitives of other modes are skipped.
 
 mod accessor;
 mod data;
+mod punctual;
+#[cfg(test)]
+mod tests;
 
 use std::collections::HashMap;
 use std::path::Path;
@@ -23,15 +27,20 @@ use gltf::mesh::Mode;
 
 use self::data::Data;
 use super::error::SceneError;
-use super::model::ObjectPart;
+use super::model::{Camera, Light, ObjectPart};
 use crate::mesh::Mesh;
 
 /// Deeper node hierarchies than this are treated as cyclic (glTF forbids cycles, but a
 /// malformed file must not overflow the stack).
 const MAX_NODE_DEPTH: usize = 256;
 
-/// Required extensions that the loader reads.
-const READ_EXTENSIONS: &[&str] = &["KHR_mesh_quantization", "EXT_meshopt_compression"];
+/// Required extensions that the loader reads (Blender's exporter marks KHR_lights_punctual
+/// required whenever it writes a light).
+const READ_EXTENSIONS: &[&str] = &[
+    "KHR_mesh_quantization",
+    "EXT_meshopt_compression",
+    "KHR_lights_punctual",
+];
 
 /// Required extensions that only change how images are stored or mapped: the loader never
 /// decodes images, so it loads such files unchanged.
@@ -51,8 +60,36 @@ fn gltf_error(path: &Path, message: impl Into<String>) -> SceneError {
     }
 }
 
-/// Loads every triangle primitive of the glTF file at `path`; see the module header.
+/// What a glTF file holds that a scene can use, in the file's world space.
+#[derive(Clone, Debug, Default)]
+pub struct GltfContent {
+    /// The triangle primitives (see the module header).
+    pub parts: Vec<ObjectPart>,
+    /// Directional and spot lights (KHR_lights_punctual), by node name.
+    pub lights: Vec<(String, Light)>,
+    /// Perspective cameras, by node name, with +Y up (a camera's roll is dropped).
+    pub cameras: Vec<(String, Camera)>,
+    /// The lights and cameras that cannot be used, each with the reason (a point light, an
+    /// orthographic camera, ...), for an error when a scene asks for one of them.
+    pub unusable: Vec<String>,
+}
+
+/// Loads every triangle primitive of the glTF file at `path`; see the module header. A file
+/// without triangles is an error.
 pub fn load_gltf(path: &Path) -> Result<Vec<ObjectPart>, SceneError> {
+    let content = load_gltf_content(path)?;
+    if content.parts.is_empty() {
+        return Err(gltf_error(
+            path,
+            "has no triangles (no mesh primitive of mode TRIANGLES in its scenes); export the geometry as triangles",
+        ));
+    }
+    Ok(content.parts)
+}
+
+/// Loads the triangles, lights and cameras of the glTF file at `path` (possibly none of
+/// them); see the module header and [`GltfContent`].
+pub fn load_gltf_content(path: &Path) -> Result<GltfContent, SceneError> {
     let bytes = std::fs::read(path).map_err(|e| {
         gltf_error(
             path,
@@ -72,7 +109,7 @@ pub fn load_gltf(path: &Path) -> Result<Vec<ObjectPart>, SceneError> {
     })
 }
 
-fn load_gltf_bytes(path: &Path, bytes: &[u8]) -> Result<Vec<ObjectPart>, SceneError> {
+fn load_gltf_bytes(path: &Path, bytes: &[u8]) -> Result<GltfContent, SceneError> {
     let parse_error = |e: &dyn std::fmt::Display| {
         gltf_error(
             path,
@@ -103,7 +140,7 @@ fn load_gltf_bytes(path: &Path, bytes: &[u8]) -> Result<Vec<ObjectPart>, SceneEr
         json: doc.as_json(),
         raw: &raw,
         cache: HashMap::new(),
-        parts: Vec::new(),
+        content: GltfContent::default(),
     };
     let roots: Vec<(gltf::Node, Affine3A)> = match doc.default_scene() {
         Some(scene) => scene.nodes().map(|n| (n, Affine3A::IDENTITY)).collect(),
@@ -122,13 +159,7 @@ fn load_gltf_bytes(path: &Path, bytes: &[u8]) -> Result<Vec<ObjectPart>, SceneEr
     for (node, parent) in roots {
         loader.add_node(&node, parent, 0)?;
     }
-    if loader.parts.is_empty() {
-        return Err(gltf_error(
-            path,
-            "has no triangles (no mesh primitive of mode TRIANGLES in its scenes); export the geometry as triangles",
-        ));
-    }
-    Ok(loader.parts)
+    Ok(loader.content)
 }
 
 /// The refusal of a Draco-compressed file, with the command that writes a copy this loader
@@ -313,7 +344,7 @@ struct Loader<'a> {
     raw: &'a Value,
     /// Meshes by (mesh index, primitive index), so instanced meshes are loaded once.
     cache: HashMap<(usize, usize), Arc<Mesh>>,
-    parts: Vec<ObjectPart>,
+    content: GltfContent,
 }
 
 impl Loader<'_> {
@@ -345,6 +376,17 @@ impl Loader<'_> {
         if let Some(mesh) = node.mesh() {
             self.add_mesh(&mesh, world)?;
         }
+        let c = &mut self.content;
+        match punctual::light(node, world, self.raw) {
+            Some(Ok(light)) => c.lights.push(light),
+            Some(Err(why)) => c.unusable.push(why),
+            None => {}
+        }
+        match punctual::camera(node, world) {
+            Some(Ok(camera)) => c.cameras.push(camera),
+            Some(Err(why)) => c.unusable.push(why),
+            None => {}
+        }
         for child in node.children() {
             self.add_node(&child, world, depth + 1)?;
         }
@@ -372,7 +414,7 @@ impl Loader<'_> {
             } else {
                 Vec3::ONE
             };
-            self.parts.push(ObjectPart {
+            self.content.parts.push(ObjectPart {
                 mesh: m,
                 local: world,
                 albedo,

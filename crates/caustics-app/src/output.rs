@@ -672,6 +672,16 @@ pub fn frame_bench_table(report: &FrameReport) -> String {
     );
     let _ = writeln!(
         t,
+        "Host: {:.2} submissions a frame, each waited for (the frame's and the tracer's \
+         updates); host CPU time {} a frame.",
+        report.submissions_per_frame,
+        match report.host_cpu_ms_per_frame {
+            Some(ms) => format!("{ms:.3} ms"),
+            None => "unknown".to_string(),
+        }
+    );
+    let _ = writeln!(
+        t,
         "Device: {} ({}), driver {}, Vulkan {}{}.",
         d.name,
         d.kind,
@@ -780,8 +790,25 @@ pub fn frame_bench_json(report: &FrameReport, command: &str) -> String {
     );
     let _ = writeln!(
         j,
-        "  \"objects_created_per_frame\": {}",
+        "  \"objects_created_per_frame\": {},",
         json_num(report.objects_created_per_frame())
+    );
+    let _ = writeln!(
+        j,
+        "  \"submissions_per_frame\": {},",
+        json_num(report.submissions_per_frame)
+    );
+    let _ = writeln!(
+        j,
+        "  \"host_waits_per_frame\": {},",
+        json_num(report.submissions_per_frame)
+    );
+    let _ = writeln!(
+        j,
+        "  \"host_cpu_ms_per_frame\": {}",
+        report
+            .host_cpu_ms_per_frame
+            .map_or("null".to_string(), json_num)
     );
     let _ = writeln!(j, "}}");
     j

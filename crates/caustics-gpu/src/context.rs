@@ -105,6 +105,8 @@ pub(crate) struct Shared {
     /// Set when a submission found the device lost or hung: nothing more is submitted or
     /// waited for (a wait on a hung GPU would never end).
     pub(crate) lost: std::sync::atomic::AtomicBool,
+    /// Submissions made through the context, each waited for on the host.
+    pub(crate) submissions: AtomicU64,
 }
 
 /// One push-constant block as a pipeline of the context pushed it
@@ -624,6 +626,7 @@ impl Context {
             dynamic_rendering: parts.dynamic_rendering,
             push_log: Mutex::new(None),
             lost: std::sync::atomic::AtomicBool::new(false),
+            submissions: AtomicU64::new(0),
         });
         // SAFETY: the family and queue index exist (queue_count > 0 was checked).
         let queue = unsafe { shared.device.get_device_queue(queue_family, 0) };
@@ -717,6 +720,7 @@ impl Context {
             dynamic_rendering: parts.dynamic_rendering,
             push_log: Mutex::new(None),
             lost: std::sync::atomic::AtomicBool::new(false),
+            submissions: AtomicU64::new(0),
         });
         Context::on_shared(
             shared,
@@ -1042,6 +1046,7 @@ impl Context {
         self.shared.set_name(fence, &format!("{name} fence"));
         let cmds = [cmd];
         let submit = vk::SubmitInfo::default().command_buffers(&cmds);
+        self.shared.submissions.fetch_add(1, Ordering::Relaxed);
         let submitted = match fault.trim() {
             // The fault hook: the submission "fails" as a lost device's does, or is never
             // made, so the wait below times out as a hung GPU's would.
@@ -1081,6 +1086,12 @@ impl Context {
                 })
             }
         }
+    }
+
+    /// How many submissions this context has made (its own: `submit_and_wait`, which each
+    /// wait on the host; not an engine's submissions of command buffers it recorded into).
+    pub fn submission_count(&self) -> u64 {
+        self.shared.submissions.load(Ordering::Relaxed)
     }
 
     /// Whether a submission found the device lost or hung; nothing more runs on it then.

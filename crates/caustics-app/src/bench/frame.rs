@@ -116,6 +116,12 @@ pub struct Report {
     /// Validation errors, and leaks found once the renderer was dropped (validation only).
     pub validation_errors: Vec<String>,
     pub leaks: Option<String>,
+    /// Submissions per timed frame, each waited for on the host (the frame's own and the
+    /// tracer's updates).
+    pub submissions_per_frame: f64,
+    /// The host process's CPU time (user and system, all threads) per timed frame, in ms;
+    /// `None` where `/proc/self/stat` cannot be read.
+    pub host_cpu_ms_per_frame: Option<f64>,
 }
 
 impl Report {
@@ -160,6 +166,8 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
             .with_context(|| format!("warm-up frame {k}"))?;
     }
     let memory_after_warmup = ctx.memory_usage();
+    let submissions_before = ctx.submission_count();
+    let cpu_before = process_cpu_ms();
     // Per pass in first-seen order: its milliseconds in each timed frame (a name recorded
     // more than once in a frame adds up).
     let mut passes: Vec<(String, Vec<f64>)> = Vec::new();
@@ -191,6 +199,12 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         totals.push(span);
     }
     let memory_after_last = ctx.memory_usage();
+    let frames_f = f64::from(config.frames);
+    let submissions_per_frame =
+        (ctx.submission_count() - submissions_before) as f64 / frames_f;
+    let host_cpu_ms_per_frame = cpu_before
+        .zip(process_cpu_ms())
+        .map(|(a, b)| (b - a) / frames_f);
     drop(renderer);
     let frames = config.frames as usize;
     let passes = passes
@@ -228,7 +242,20 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         memory_after_last,
         validation_errors,
         leaks,
+        submissions_per_frame,
+        host_cpu_ms_per_frame,
     })
+}
+
+/// The CPU time this process has used (user and system, every thread), in milliseconds, from
+/// `/proc/self/stat` (Linux; clock ticks of 10 ms); `None` elsewhere.
+fn process_cpu_ms() -> Option<f64> {
+    let stat = std::fs::read_to_string("/proc/self/stat").ok()?;
+    // The fields after the command name, which is in parentheses and may hold spaces.
+    let fields: Vec<&str> = stat.rsplit_once(')')?.1.split_whitespace().collect();
+    // utime and stime are fields 14 and 15 of the line, 12 and 13 after the name.
+    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
+    Some(ticks * 10.0)
 }
 
 #[cfg(test)]

@@ -14,32 +14,12 @@
 #extension GL_GOOGLE_include_directive : require
 
 #include "denoise.glsl"
+#include "generated/frame.glsl"
 
 layout(local_size_x = 8, local_size_y = 8) in;
 
-// Keep in step with `LayersPush` in crates/caustics-frame/src/layers.rs (104 bytes).
-layout(push_constant) uniform Push {
-    DenoiseIn beauty;
-    DenoiseIn direct;
-    DenoiseIn transmittance;
-    DenoiseIn albedo;
-    DenoiseIn irradiance;
-    DenoiseIn shade_points;
-    DenoiseIn reflection;
-    DenoiseIn environment;
-    DenoiseIn sky;
-    DenoiseIn volumetric;
-    DenoiseOut dst;
-    uint width;
-    uint height;
-    // Bit 0: the sky lights the scene (`sky` is set); bit 1: the surface caustics were
-    // gathered on the mirror branch too (`irradiance` holds 2n texels).
-    uint flags;
-    uint pad;
-} pc;
+layout(push_constant) uniform Push { LAYERS_PUSH } pc;
 
-const uint FLAG_SKY = 1u;
-const uint FLAG_MIRROR = 2u;
 // std::f32::consts::PI, to which this literal rounds.
 const float PI = 3.14159265358979323846;
 

@@ -27,6 +27,8 @@ pub fn headers() -> Vec<Header> {
     all.extend(caustics_trace::glsl_headers());
     all.extend(caustics_denoise::glsl_headers());
     all.extend(caustics_raster::glsl_headers());
+    // caustics-frame's one layout, reached through its public `LayerImages`.
+    all.push(caustics_frame::LayerImages::GLSL);
     all.push(gpu_test_layouts::GLSL);
     all
 }

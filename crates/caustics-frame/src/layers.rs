@@ -22,8 +22,16 @@ const SPIRV: &[u8] = include_bytes!("../../../shaders/spirv/frame/layers.comp.sp
 pub(crate) const LAYER_IMAGES: &str = "layer images";
 /// The shader's workgroup side.
 const LOCAL_SIZE: u32 = 8;
-const FLAG_SKY: u32 = 1;
-const FLAG_MIRROR: u32 = 2;
+caustics_core::gpu_consts! {
+    /// Bits of `LayersPush::flags`.
+    const LAYERS_FLAGS = [
+        /// The sky lights the scene (`sky` is set).
+        const FLAG_SKY: u32 = 1;
+        /// The surface caustics were gathered on the mirror branch too (`irradiance` holds
+        /// 2n texels).
+        const FLAG_MIRROR: u32 = 2;
+    ];
+}
 
 /// The images of the last recorded frame's layers, each `width x height`, RGBA32F (linear
 /// radiance, W m^-2 sr^-1, alpha 1), row 0 at the top, usage `SAMPLED` (and transfer), in
@@ -56,27 +64,44 @@ pub(crate) struct LayerInputs<'a> {
     pub(crate) volumetric: &'a Buffer,
 }
 
-#[repr(C)]
-#[derive(Clone, Copy, bytemuck::Pod, bytemuck::Zeroable)]
-struct LayersPush {
-    beauty: u64,
-    direct: u64,
-    transmittance: u64,
-    albedo: u64,
-    irradiance: u64,
-    shade_points: u64,
-    reflection: u64,
-    environment: u64,
-    sky: u64,
-    volumetric: u64,
-    dst: u64,
-    width: u32,
-    height: u32,
-    flags: u32,
-    pad: u32,
+caustics_core::gpu_push! {
+    /// The push constants of `layers.comp`.
+    struct LayersPush {
+        beauty: u64 as DenoiseIn,
+        direct: u64 as DenoiseIn,
+        transmittance: u64 as DenoiseIn,
+        albedo: u64 as DenoiseIn,
+        irradiance: u64 as DenoiseIn,
+        shade_points: u64 as DenoiseIn,
+        reflection: u64 as DenoiseIn,
+        environment: u64 as DenoiseIn,
+        sky: u64 as DenoiseIn,
+        volumetric: u64 as DenoiseIn,
+        dst: u64 as DenoiseOut,
+        width: u32,
+        height: u32,
+        /// `FLAG_SKY`, `FLAG_MIRROR`.
+        flags: u32,
+        pad: u32,
+    }
 }
 
-const _: () = assert!(size_of::<LayersPush>() == 104);
+impl LayerImages<'_> {
+    /// The GLSL of the pass's push constants and flags, which `cargo xtask codegen` writes to
+    /// `shaders/common/generated/frame.glsl` (here, as the crate's only public door to this
+    /// private module).
+    #[doc(hidden)]
+    pub const GLSL: caustics_core::gpu_layout::Header = caustics_core::gpu_layout::Header {
+        name: "frame",
+        doc: "The push constants and flags of the frame's layer-images pass (shaders/frame/).",
+        items: &[
+            caustics_core::gpu_layout::Item::Consts(&LAYERS_FLAGS),
+            caustics_core::gpu_layout::Item::Members(
+                &<LayersPush as caustics_core::gpu_layout::GpuStruct>::LAYOUT,
+            ),
+        ],
+    };
+}
 
 /// The pass: its pipeline, the composed layers' buffer and the five images.
 pub(crate) struct LayersPass {

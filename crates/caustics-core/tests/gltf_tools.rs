@@ -411,3 +411,92 @@ fn sparse_accessors_are_read() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Deterministic mutations of the compressed and quantized fixtures (numbers in the JSON set
+/// to edge values, meshopt modes and filters swapped, bytes of the binary chunk changed)
+/// load or fail with a message; none panics inside the loader (which would read "is
+/// malformed") or aborts in meshoptimizer. A run of 60,000 such files found one panic, an
+/// overflow while formatting an error, since fixed.
+#[test]
+fn mutated_files_are_errors_not_panics() {
+    struct XorShift(u64);
+    impl XorShift {
+        fn below(&mut self, n: usize) -> usize {
+            self.0 ^= self.0 << 13;
+            self.0 ^= self.0 >> 7;
+            self.0 ^= self.0 << 17;
+            (self.0 % n as u64) as usize
+        }
+    }
+    const NUMBERS: &[&str] = &[
+        "0",
+        "1",
+        "2",
+        "3",
+        "4",
+        "6",
+        "8",
+        "255",
+        "256",
+        "65535",
+        "65536",
+        "2147483647",
+        "4294967295",
+        "4294967296",
+        "18446744073709551615",
+    ];
+    const WORDS: &[&str] = &[
+        "\"ATTRIBUTES\"",
+        "\"TRIANGLES\"",
+        "\"INDICES\"",
+        "\"OCTAHEDRAL\"",
+        "\"QUATERNION\"",
+        "\"EXPONENTIAL\"",
+        "\"NONE\"",
+    ];
+    let dir = temp_dir("mutations");
+    let mut rng = XorShift(0x9e37_79b9_7f4a_7c15);
+    let mut loaded = 0;
+    for fixture in [
+        "gltfpack.glb",
+        "gltfpack_cc.glb",
+        "gltf_transform_meshopt.glb",
+        "gltf_transform_quantize.glb",
+    ] {
+        let (json, bin) = glb_chunks(&std::fs::read(tools().join(fixture)).unwrap());
+        let numbers: Vec<(usize, usize)> = json
+            .match_indices(|c: char| c.is_ascii_digit())
+            .map(|(i, _)| i)
+            .filter(|&i| i == 0 || !json.as_bytes()[i - 1].is_ascii_digit())
+            .map(|i| {
+                (
+                    i,
+                    i + json[i..].find(|c: char| !c.is_ascii_digit()).unwrap(),
+                )
+            })
+            .collect();
+        for i in 0..300 {
+            let (start, end) = numbers[rng.below(numbers.len())];
+            let mut json = json.clone();
+            json.replace_range(start..end, NUMBERS[rng.below(NUMBERS.len())]);
+            let from = WORDS[rng.below(WORDS.len())];
+            if let Some(at) = json.find(from).filter(|_| rng.below(2) == 0) {
+                json.replace_range(at..at + from.len(), WORDS[rng.below(WORDS.len())]);
+            }
+            let mut bin = bin.clone();
+            if rng.below(3) == 0 {
+                let at = rng.below(bin.len());
+                bin[at] = rng.below(256) as u8;
+            }
+            let path = dir.join(format!("{fixture}-{i}.glb"));
+            std::fs::write(&path, glb(&json, &bin)).unwrap();
+            match load_gltf(&path) {
+                Ok(_) => loaded += 1,
+                Err(e) => assert!(!e.to_string().contains("is malformed"), "{e}"),
+            }
+        }
+    }
+    // Many mutations are harmless (a changed min/max, target or colour): some files load.
+    assert!(loaded > 0);
+    let _ = std::fs::remove_dir_all(&dir);
+}

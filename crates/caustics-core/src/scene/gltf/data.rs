@@ -136,7 +136,7 @@ impl<'a> Data<'a> {
             return Err(fail(format!(
                 "data (bytes {offset}..{}) lies beyond the end of buffer {buffer} ({} bytes); \
                  the file is truncated or damaged",
-                offset as u64 + length as u64,
+                offset.saturating_add(length),
                 source.len()
             )));
         };

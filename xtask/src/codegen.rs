@@ -7,13 +7,18 @@
 //!
 //! `build` writes every header and deletes `.glsl` files in that folder that no header
 //! produces. `check` changes nothing and reports files that differ, are missing, or have no
-//! declaration behind them.
+//! declaration behind them; it also compiles, for every declared struct, a probe shader that
+//! declares its members and compares the offsets glslang gives them with the Rust offsets
+//! ([`glslang_mismatches`]), a check of the std430 rules the macros apply that does not rest
+//! on their implementation.
 
 use std::fmt;
 use std::fs;
 use std::path::{Path, PathBuf};
 
-use caustics_core::gpu_layout::{GENERATED_DIR, Header};
+use std::process::Command;
+
+use caustics_core::gpu_layout::{GENERATED_DIR, Header, Item, StructKind, StructLayout, TypeKind};
 
 #[path = "../../crates/caustics-gpu/tests/support/layouts.rs"]
 #[allow(dead_code)]
@@ -64,17 +69,31 @@ pub struct CheckReport {
     pub checked: usize,
     /// Paths relative to the workspace root, sorted.
     pub stale: Vec<(PathBuf, Stale)>,
+    /// The structs compared with glslang's offsets, `None` when glslang was not found.
+    pub probed: Option<usize>,
+    /// Where glslang lays a struct out otherwise than Rust does.
+    pub mismatches: Vec<String>,
 }
 
 impl CheckReport {
     pub fn is_clean(&self) -> bool {
-        self.stale.is_empty()
+        self.stale.is_empty() && self.mismatches.is_empty()
     }
 }
 
 impl fmt::Display for CheckReport {
     fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
-        if self.is_clean() {
+        match self.probed {
+            Some(n) => writeln!(f, "{n} struct layout(s) compared with glslang's offsets")?,
+            None => writeln!(
+                f,
+                "glslangValidator not found: struct layouts not compared with glslang's"
+            )?,
+        }
+        for m in &self.mismatches {
+            writeln!(f, "layout mismatch: {m}")?;
+        }
+        if self.stale.is_empty() {
             return write!(
                 f,
                 "{} generated header(s) in {GENERATED_DIR}/ are up to date",
@@ -171,10 +190,174 @@ pub fn check(root: &Path, headers: &[Header]) -> Result<CheckReport, String> {
         }
     }
     stale.sort_by(|a, b| a.0.cmp(&b.0));
+    let (probed, mismatches) = match crate::shaders::find_glslang() {
+        Ok(glslang) => {
+            let (n, m) = glslang_mismatches(&glslang, headers)?;
+            (Some(n), m)
+        }
+        Err(_) => (None, Vec::new()),
+    };
     Ok(CheckReport {
         checked: files.len(),
         stale,
+        probed,
+        mismatches,
     })
+}
+
+/// Every struct the headers declare, in order, with whether it is a header's `Struct`.
+fn layouts(headers: &[Header]) -> Vec<(&'static StructLayout, bool)> {
+    let mut out = Vec::new();
+    for h in headers {
+        for item in h.items {
+            match item {
+                Item::Struct(l) => out.push((*l, true)),
+                Item::Members(l) => out.push((*l, false)),
+                Item::Consts(_) => {}
+            }
+        }
+    }
+    out
+}
+
+/// The `buffer_reference` types the fields of `l` name, inlined structs' too.
+fn references(l: &StructLayout, out: &mut Vec<&'static str>) {
+    for f in l.fields {
+        match f.ty.kind {
+            TypeKind::Reference if !out.contains(&f.ty.name) => out.push(f.ty.name),
+            TypeKind::Inline(inner) => references(inner, out),
+            _ => {}
+        }
+    }
+}
+
+/// The probe shader of `l`: a stub for every buffer reference and every struct the headers
+/// declare, then `l`'s members as a block (a push-constant block for push constants, a
+/// storage block for records) and, for records, the struct in a block before a `uint`,
+/// whose offset is the struct's std430 size.
+fn probe_source(l: &StructLayout, all: &[(&'static StructLayout, bool)]) -> String {
+    let mut refs = Vec::new();
+    for (s, _) in all {
+        references(s, &mut refs);
+    }
+    let mut src = String::from(
+        "#version 460\n\
+         #extension GL_EXT_buffer_reference : require\n\
+         #extension GL_EXT_shader_explicit_arithmetic_types_int64 : require\n\
+         layout(local_size_x = 1) in;\n",
+    );
+    for r in refs {
+        src.push_str(&format!(
+            "layout(buffer_reference, std430) buffer {r} {{ uint x; }};\n"
+        ));
+    }
+    for (s, is_struct) in all {
+        if *is_struct {
+            src.push_str(&format!("struct {} {{ {} }};\n", s.name, s.glsl_members()));
+        }
+    }
+    let members = l.glsl_members();
+    match l.kind {
+        StructKind::Push => src.push_str(&format!(
+            "layout(push_constant) uniform Probe {{ {members} }} probe;\n"
+        )),
+        StructKind::Record => src.push_str(&format!(
+            "layout(std430, set = 0, binding = 0) buffer Probe {{ {members} }} probe;\n\
+             struct ProbeRecord {{ {members} }};\n\
+             layout(std430, set = 0, binding = 1) buffer ProbeSize {{ ProbeRecord first; \
+             uint after; }} probe_size;\n"
+        )),
+    }
+    src.push_str("void main() {}\n");
+    src
+}
+
+/// The offsets `glslangValidator -H` decorates the members of block `block` with, by member
+/// index.
+fn block_offsets(listing: &str, block: &str) -> Vec<(usize, usize)> {
+    let tag = format!("({block}) ");
+    let mut out = Vec::new();
+    for line in listing.lines() {
+        let line = line.trim();
+        let Some(rest) = line.strip_prefix("MemberDecorate ") else {
+            continue;
+        };
+        let Some((_, rest)) = rest.split_once(&tag) else {
+            continue;
+        };
+        let parts: Vec<&str> = rest.split_whitespace().collect();
+        if let [index, "Offset", offset] = parts.as_slice()
+            && let (Ok(i), Ok(o)) = (index.parse(), offset.parse())
+        {
+            out.push((i, o));
+        }
+    }
+    out.sort();
+    out
+}
+
+/// Compiles a probe shader ([`probe_source`]) per declared struct and reports, per struct,
+/// a member whose glslang offset differs from its Rust offset, or a record whose glslang
+/// size differs from its Rust size. Returns how many structs it compared.
+pub fn glslang_mismatches(
+    glslang: &Path,
+    headers: &[Header],
+) -> Result<(usize, Vec<String>), String> {
+    let all = layouts(headers);
+    let tmp = crate::shaders::TempDir::new("caustics-xtask-probe")?;
+    let mut mismatches = Vec::new();
+    for (i, (l, _)) in all.iter().enumerate() {
+        let src = tmp.path().join(format!("probe{i}.comp"));
+        fs::write(&src, probe_source(l, &all))
+            .map_err(|e| format!("cannot write {}: {e}", src.display()))?;
+        let out = Command::new(glslang)
+            .args(["-V", "--target-env", "vulkan1.2", "-H", "-o"])
+            .arg(tmp.path().join(format!("probe{i}.spv")))
+            .arg(&src)
+            .output()
+            .map_err(|e| format!("cannot run {}: {e}", glslang.display()))?;
+        let listing = String::from_utf8_lossy(&out.stdout);
+        if !out.status.success() {
+            mismatches.push(format!(
+                "{}: glslang refuses its probe shader:\n{}",
+                l.name,
+                listing.trim_end()
+            ));
+            continue;
+        }
+        let glsl = block_offsets(&listing, "Probe");
+        let members = l.members();
+        if glsl.len() != members.len() {
+            mismatches.push(format!(
+                "{}: glslang sees {} members, Rust declares {}",
+                l.name,
+                glsl.len(),
+                members.len()
+            ));
+            continue;
+        }
+        for (m, (_, offset)) in members.iter().zip(&glsl) {
+            if m.offset != *offset {
+                mismatches.push(format!(
+                    "{}.{} is at byte {} in Rust but glslang puts it at byte {offset}",
+                    l.name, m.name, m.offset
+                ));
+            }
+        }
+        if l.kind == StructKind::Record {
+            let size = block_offsets(&listing, "ProbeSize")
+                .into_iter()
+                .find(|(i, _)| *i == 1)
+                .map(|(_, o)| o);
+            if size != Some(l.size) {
+                mismatches.push(format!(
+                    "{} is {} bytes in Rust but glslang makes it {size:?}",
+                    l.name, l.size
+                ));
+            }
+        }
+    }
+    Ok((all.len(), mismatches))
 }
 
 #[cfg(test)]
@@ -254,12 +437,81 @@ mod tests {
         assert!(err.contains("one.glsl"), "{err}");
     }
 
-    /// The committed headers are what the declarations give (as `cargo xtask codegen
-    /// --check` checks in CI).
+    /// The committed headers are what the declarations give, and glslang lays every
+    /// declared struct out as Rust does (as `cargo xtask codegen --check` checks in CI).
     #[test]
     fn committed_headers_are_current() {
         let root = crate::root_dir();
         let report = check(&root, &headers()).unwrap();
         assert!(report.is_clean(), "{report}");
+        let in_ci = std::env::var("CI").is_ok_and(|v| v == "true");
+        assert!(report.probed.is_some() || !in_ci, "CI=true but {report}");
+    }
+
+    /// The glslang probe finds a layout whose Rust offsets are not std430's: two `vec3`s in a
+    /// row, as `[f32; 3]` fields would lay them out (the macros refuse such a struct at
+    /// compile time, so it is written out by hand), and a record whose size is short.
+    #[test]
+    fn glslang_probe_finds_mismatches() {
+        let glslang = match crate::shaders::find_glslang() {
+            Ok(g) => g,
+            Err(e) => {
+                let in_ci = std::env::var("CI").is_ok_and(|v| v == "true");
+                assert!(!in_ci, "CI=true but {e}");
+                eprintln!("skipping glslang_probe_finds_mismatches: {e}");
+                return;
+            }
+        };
+        use caustics_core::gpu_layout::{Field, GlslType, glsl};
+        const FIELDS: &[Field] = &[
+            Field {
+                name: "a",
+                ty: glsl::vec3,
+                offset: 0,
+                rust_size: 12,
+                attrs: &[],
+            },
+            Field {
+                name: "b",
+                ty: glsl::vec3,
+                offset: 12,
+                rust_size: 12,
+                attrs: &[],
+            },
+            Field {
+                name: "src",
+                ty: GlslType::reference("DenoiseIn"),
+                offset: 24,
+                rust_size: 8,
+                attrs: &[],
+            },
+        ];
+        const BAD: StructLayout = StructLayout {
+            name: "Bad",
+            kind: StructKind::Record,
+            source: file!(),
+            attrs: &[],
+            fields: FIELDS,
+            size: 32,
+        };
+        const HEADER: Header = Header {
+            name: "bad",
+            doc: "",
+            items: &[Item::Struct(&BAD)],
+        };
+        let (probed, mismatches) = glslang_mismatches(&glslang, &[HEADER]).unwrap();
+        assert_eq!(probed, 1);
+        assert_eq!(
+            mismatches,
+            [
+                "Bad.b is at byte 12 in Rust but glslang puts it at byte 16",
+                "Bad.src is at byte 24 in Rust but glslang puts it at byte 32",
+                "Bad is 32 bytes in Rust but glslang makes it Some(48)",
+            ]
+        );
+        // The declared structs themselves agree.
+        let (probed, mismatches) = glslang_mismatches(&glslang, &headers()).unwrap();
+        assert!(probed > 40, "{probed}");
+        assert!(mismatches.is_empty(), "{mismatches:?}");
     }
 }

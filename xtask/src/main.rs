@@ -9,7 +9,8 @@
 //!   crates share with their shaders (`caustics_core::gpu_layout`) to
 //!   `shaders/common/generated/` (see [`codegen`]).
 //! - `cargo xtask codegen --check`: fails, naming the stale files, when the committed
-//!   headers differ from what the Rust declarations give.
+//!   headers differ from what the Rust declarations give, or naming the member, when
+//!   glslang lays a declared struct out otherwise than Rust does.
 //! - `cargo xtask golden`: runs the golden-image tests of the GPU frame's intermediates
 //!   (`crates/caustics-frame/tests/goldens.rs`); `--bless` runs them with `CAUSTICS_BLESS=1`,
 //!   which rewrites `tests/goldens/*.png` from this machine's render instead of comparing.
@@ -28,7 +29,8 @@ usage: cargo xtask <command>
 
 commands:
   codegen          write shaders/common/generated/*.glsl from the Rust layout declarations
-  codegen --check  fail if the committed generated GLSL is stale (CI runs this)
+  codegen --check  fail if the committed generated GLSL is stale or glslang lays a
+                   declared struct out otherwise than Rust (CI runs this)
   shaders          compile shaders/**/*.{comp,vert,frag,...} to shaders/spirv/**/*.spv
   shaders --check  fail if the committed SPIR-V is stale (CI runs this)
   golden           compare the GPU frame's intermediates with tests/goldens/*.png (FLIP)

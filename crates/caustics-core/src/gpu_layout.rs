@@ -752,16 +752,44 @@ fn field_decl(f: &Field) -> String {
     }
 }
 
-/// The GLSL members of `fields`, inlined structs expanded, each with its doc lines.
-fn members(fields: &[Field]) -> Vec<(String, Vec<String>)> {
-    let mut out = Vec::new();
-    for f in fields {
-        match f.ty.kind {
-            TypeKind::Inline(inner) => out.extend(members(inner.fields)),
-            _ => out.push((field_decl(f), doc_lines(f.attrs))),
+/// One member of a struct's GLSL declaration, inlined structs expanded.
+#[derive(Clone, Debug, PartialEq, Eq)]
+pub struct Member {
+    pub name: &'static str,
+    /// Its declaration, `vec3 direction;` or `uint pad[3];`.
+    pub decl: String,
+    /// Byte offset in the Rust struct.
+    pub offset: usize,
+    /// Its doc comment's lines.
+    pub doc: Vec<String>,
+}
+
+impl StructLayout {
+    /// The GLSL members in order, inlined structs' members in their place.
+    pub fn members(&self) -> Vec<Member> {
+        fn push(fields: &[Field], base: usize, out: &mut Vec<Member>) {
+            for f in fields {
+                match f.ty.kind {
+                    TypeKind::Inline(inner) => push(inner.fields, base + f.offset, out),
+                    _ => out.push(Member {
+                        name: f.name,
+                        decl: field_decl(f),
+                        offset: base + f.offset,
+                        doc: doc_lines(f.attrs),
+                    }),
+                }
+            }
         }
+        let mut out = Vec::new();
+        push(self.fields, 0, &mut out);
+        out
     }
-    out
+
+    /// The members as one line, `vec3 direction; uint kind;`, for a struct or block body.
+    pub fn glsl_members(&self) -> String {
+        let decls: Vec<String> = self.members().into_iter().map(|m| m.decl).collect();
+        decls.join(" ")
+    }
 }
 
 fn render_struct(out: &mut String, l: &StructLayout) {
@@ -769,11 +797,11 @@ fn render_struct(out: &mut String, l: &StructLayout) {
         push_comment(out, "", &line);
     }
     out.push_str(&format!("struct {} {{\n", l.name));
-    for (decl, doc) in members(l.fields) {
-        for line in doc {
-            push_comment(out, "    ", &line);
+    for m in l.members() {
+        for line in &m.doc {
+            push_comment(out, "    ", line);
         }
-        out.push_str(&format!("    {decl}\n"));
+        out.push_str(&format!("    {}\n", m.decl));
     }
     out.push_str("};\n");
 }
@@ -784,23 +812,17 @@ fn render_members(out: &mut String, l: &StructLayout) {
         push_comment(out, "", &line);
     }
     push_comment(out, "", &format!("{name}: the members of {}.", l.name));
-    let members = members(l.fields);
-    for (decl, doc) in &members {
-        if let Some((first, rest)) = doc.split_first() {
-            let name = decl
-                .trim_end_matches(';')
-                .rsplit(' ')
-                .next()
-                .unwrap_or(decl);
-            let name = name.split('[').next().unwrap_or(name);
-            push_comment(out, "", &format!("  {name}: {first}"));
+    let members = l.members();
+    for m in &members {
+        if let Some((first, rest)) = m.doc.split_first() {
+            push_comment(out, "", &format!("  {}: {first}", m.name));
             for line in rest {
                 push_comment(out, "", &format!("    {line}"));
             }
         }
     }
     out.push_str(&format!("#define {name} \\\n"));
-    let decls: Vec<&str> = members.iter().map(|(d, _)| d.as_str()).collect();
+    let decls: Vec<&str> = members.iter().map(|m| m.decl.as_str()).collect();
     out.push_str(&format!("    {}\n", decls.join(" \\\n    ")));
 }
 

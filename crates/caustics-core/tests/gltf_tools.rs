@@ -175,6 +175,55 @@ fn tool_made_files_match_the_source_within_the_quantization_step() {
     }
 }
 
+/// The box of source.gltf under four nodes (instances.gltf), made into EXT_mesh_gpu_instancing
+/// by the tools: gltfpack stores instance rotations as normalized SHORT, or with `-cc` through
+/// meshopt's QUATERNION filter at 12 bits (its `-ar` default; translations and scales through
+/// EXPONENTIAL); gltf-transform keeps floats and does not mark the extension required, so a
+/// loader that ignored it would show one box instead of four. The tolerance is one 14-bit
+/// step of the extent (9.12 m / 16383 = 0.56 mm) plus, for a K-bit rotation, its angle error
+/// sqrt(3) / (2^(K-1) - 1) times the largest instance's bounding-box diagonal (5.03 m): 0.82 mm
+/// at 16 bits, 4.8 mm at 12, 0.56 mm for floats. Measured (largest vertex distance and
+/// bounding-box difference in mm, relative area difference, normal angle):
+/// - gltfpack -mi: 0.035, 0.013, 0, 0 deg
+/// - gltfpack -cc -mi: 1.01, 0.42, 2.5e-5, 0.028 deg (the 12-bit rotation: meshoptimizer's own
+///   JavaScript decoder, through gltf-transform, gives the same instance transforms)
+/// - gltf-transform instance: 0.0012, 0.0012, 0, 0 deg
+#[test]
+fn instanced_files_match_the_source_instances() {
+    let source_parts = load("instances.gltf");
+    let source = world(&source_parts);
+    assert_eq!(source.triangles, 48);
+    let extent = (source.max - source.min).max_element();
+    let step = extent / ((1 << 14) - 1) as f32;
+    let diagonal = source_parts
+        .iter()
+        .map(|p| {
+            let w = world(std::slice::from_ref(p));
+            w.max.distance(w.min)
+        })
+        .fold(0.0, f32::max);
+    let normal_tolerance = 3.0 * (1.0f32 / 127.0).atan().to_degrees();
+    for (name, rotation_bits) in [
+        ("gltfpack_instances.glb", 16),
+        ("gltfpack_cc_instances.glb", 12),
+        ("gltf_transform_instances.glb", 24),
+    ] {
+        let parts = load(name);
+        assert_eq!(parts.len(), 4, "{name}");
+        let file = world(&parts);
+        assert_eq!(file.triangles, source.triangles, "{name}");
+        let angle = 3f32.sqrt() / ((1 << (rotation_bits - 1)) - 1) as f32;
+        let tolerance = step + angle * diagonal;
+        let area_tolerance = 2.0 * tolerance / source.min_altitude;
+        let e = compare(&source, &file, tolerance);
+        eprintln!("{name}: tolerance {tolerance} m, area tolerance {area_tolerance}: {e:?}");
+        assert!(e.position <= tolerance, "{name}: {e:?}");
+        assert!(e.bounds <= tolerance, "{name}: {e:?}");
+        assert!(e.area <= area_tolerance, "{name}: {e:?}");
+        assert!(e.normal_deg <= normal_tolerance, "{name}: {e:?}");
+    }
+}
+
 /// The JSON chunk (as text) and the BIN chunk of a GLB file.
 fn glb_chunks(bytes: &[u8]) -> (String, Vec<u8>) {
     let len = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;
@@ -343,6 +392,19 @@ fn lying_or_truncated_sizes_are_errors_not_allocations() {
             r#""byteOffset":1032,"byteLength":7920"#,
             "beyond the end of buffer 0",
         ),
+        // Instance attributes of different counts, and an instance count beyond the data.
+        (
+            "gltfpack_instances.glb",
+            r#""bufferView":3,"byteOffset":0,"componentType":5126,"count":4,"#,
+            r#""bufferView":3,"byteOffset":0,"componentType":5126,"count":3,"#,
+            "(EXT_mesh_gpu_instancing): its attributes have different counts ([3, 4, 4])",
+        ),
+        (
+            "gltfpack_instances.glb",
+            r#""bufferView":3,"byteOffset":0,"componentType":5126,"count":4,"#,
+            r#""bufferView":3,"byteOffset":0,"componentType":5126,"count":4000000000,"#,
+            "TRANSLATION: accessor 3 claims 4000000000 elements",
+        ),
     ];
     for (i, (fixture, from, to, expected)) in cases.into_iter().enumerate() {
         let e = message(&edited(&dir, fixture, &format!("case{i}.glb"), from, to));
@@ -462,6 +524,7 @@ fn mutated_files_are_errors_not_panics() {
         "gltfpack_cc.glb",
         "gltf_transform_meshopt.glb",
         "gltf_transform_quantize.glb",
+        "gltfpack_cc_instances.glb",
     ] {
         let (json, bin) = glb_chunks(&std::fs::read(tools().join(fixture)).unwrap());
         let numbers: Vec<(usize, usize)> = json

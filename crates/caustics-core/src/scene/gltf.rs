@@ -1,7 +1,7 @@
 //! glTF 2.0 loading (`.gltf` with external or embedded buffers, and `.glb`), including files
 //! as tools write them: KHR_mesh_quantization and EXT_meshopt_compression are read
-//! (`accessor`, `data`); KHR_draco_mesh_compression and other unsupported required
-//! extensions are refused with a message that names them.
+//! (`accessor`, `data`), and EXT_mesh_gpu_instancing; KHR_draco_mesh_compression and other
+//! unsupported required extensions are refused with a message that names them.
 //!
 //! Input: a file path. Output ([`GltfContent`]): one [`ObjectPart`] per triangle primitive
 //! reachable from the default scene (every scene when there is no default; every mesh at
@@ -21,7 +21,7 @@ use std::collections::HashMap;
 use std::path::Path;
 use std::sync::Arc;
 
-use glam::{Affine3A, Mat4, Vec3};
+use glam::{Affine3A, Mat4, Quat, Vec3};
 use gltf::json::Value;
 use gltf::mesh::Mode;
 
@@ -40,6 +40,7 @@ const READ_EXTENSIONS: &[&str] = &[
     "KHR_mesh_quantization",
     "EXT_meshopt_compression",
     "KHR_lights_punctual",
+    INSTANCING,
 ];
 
 /// Required extensions that only change how images are stored or mapped: the loader never
@@ -52,6 +53,7 @@ const IGNORED_EXTENSIONS: &[&str] = &[
 ];
 
 const DRACO: &str = "KHR_draco_mesh_compression";
+const INSTANCING: &str = "EXT_mesh_gpu_instancing";
 
 fn gltf_error(path: &Path, message: impl Into<String>) -> SceneError {
     SceneError::Gltf {
@@ -374,7 +376,14 @@ impl Loader<'_> {
         }
         let world = parent * Affine3A::from_mat4(local);
         if let Some(mesh) = node.mesh() {
-            self.add_mesh(&mesh, world)?;
+            match self.instances(node)? {
+                Some(instances) => {
+                    for instance in instances {
+                        self.add_mesh(&mesh, world * instance)?;
+                    }
+                }
+                None => self.add_mesh(&mesh, world)?,
+            }
         }
         let c = &mut self.content;
         match punctual::light(node, world, self.raw) {
@@ -391,6 +400,82 @@ impl Loader<'_> {
             self.add_node(&child, world, depth + 1)?;
         }
         Ok(())
+    }
+
+    /// The instance transforms of `node`'s mesh (EXT_mesh_gpu_instancing), applied after the
+    /// node's own; `None` when the node has none.
+    fn instances(&self, node: &gltf::Node) -> Result<Option<Vec<Affine3A>>, SceneError> {
+        let Some(attributes) = self
+            .raw
+            .get("nodes")
+            .and_then(|n| n.get(node.index()))
+            .and_then(|n| data::extension(n, INSTANCING))
+            .and_then(|e| e.get("attributes"))
+        else {
+            return Ok(None);
+        };
+        let error = |e: String| {
+            gltf_error(
+                self.path,
+                format!("node {} ({INSTANCING}): {e}", node.index()),
+            )
+        };
+        let read = |name: &str| -> Result<Option<Vec<[f32; 4]>>, SceneError> {
+            let Some(index) = attributes.get(name) else {
+                return Ok(None);
+            };
+            let index = index
+                .as_u64()
+                .ok_or_else(|| error(format!("{name} is not an accessor index; fix the file")))?
+                as usize;
+            let values = if name == "ROTATION" {
+                accessor::read_vec::<4>(self.data, self.json, index)
+            } else {
+                accessor::read_vec::<3>(self.data, self.json, index)
+                    .map(|v| v.into_iter().map(|[x, y, z]| [x, y, z, 0.0]).collect())
+            };
+            values.map(Some).map_err(|e| error(format!("{name}: {e}")))
+        };
+        let translations = read("TRANSLATION")?;
+        let rotations = read("ROTATION")?;
+        let scales = read("SCALE")?;
+        let counts: Vec<usize> = [&translations, &rotations, &scales]
+            .into_iter()
+            .flatten()
+            .map(Vec::len)
+            .collect();
+        let Some(&count) = counts.first() else {
+            return Err(error(
+                "has no TRANSLATION, ROTATION or SCALE attribute; fix the file".to_owned(),
+            ));
+        };
+        if counts.iter().any(|&c| c != count) {
+            return Err(error(format!(
+                "its attributes have different counts ({counts:?}); fix the file"
+            )));
+        }
+        let at = |v: &Option<Vec<[f32; 4]>>, i: usize, default: [f32; 4]| {
+            v.as_ref().map_or(default, |v| v[i])
+        };
+        (0..count)
+            .map(|i| {
+                let [tx, ty, tz, _] = at(&translations, i, [0.0; 4]);
+                let [sx, sy, sz, _] = at(&scales, i, [1.0; 4]);
+                let q = Quat::from_array(at(&rotations, i, [0.0, 0.0, 0.0, 1.0]));
+                let (t, s) = (Vec3::new(tx, ty, tz), Vec3::new(sx, sy, sz));
+                if !(t.is_finite() && s.is_finite() && q.is_finite() && q.length() > 1e-6) {
+                    return Err(error(format!(
+                        "instance {i} has a non-finite or degenerate transform; fix the file"
+                    )));
+                }
+                Ok(Affine3A::from_scale_rotation_translation(
+                    s,
+                    q.normalize(),
+                    t,
+                ))
+            })
+            .collect::<Result<Vec<_>, _>>()
+            .map(Some)
     }
 
     fn add_mesh(&mut self, mesh: &gltf::Mesh, world: Affine3A) -> Result<(), SceneError> {

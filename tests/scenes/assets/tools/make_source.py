@@ -6,6 +6,7 @@ Two materials and a two-level hierarchy: a root node "rock" (translation [0.5, -
 with normals, UNSIGNED_SHORT indices), and its child "block" (translation [0, 1.5, 0],
 scale [0.5, 0.25, 0.5]) with a flat-shaded box whose local corners are [2, 2, 2] and
 [3, 3.5, 2.5], so that quantizers must encode an offset as well as a scale.
+instances.gltf holds the box alone under four nodes (see the end of this script).
 Run: python3 make_source.py
 """
 import base64, json, math, struct
@@ -105,3 +106,32 @@ doc = {
 }
 with open("source.gltf", "w") as f:
     json.dump(doc, f, indent=1)
+
+# instances.gltf: one box mesh (the block above, with its materials) under four nodes with
+# different transforms, for the tools to turn into EXT_mesh_gpu_instancing.
+def quat(axis, deg):
+    h = math.radians(deg) / 2
+    n = math.sqrt(sum(a * a for a in axis))
+    return [a / n * math.sin(h) for a in axis] + [math.cos(h)]
+
+box_data = b"".join(chunks[3:])
+box_views = [dict(v, byteOffset=v["byteOffset"] - views[3]["byteOffset"]) for v in views[3:]]
+instances = {
+    "asset": {"version": "2.0", "generator": "make_source.py (instances)"},
+    "scene": 0,
+    "meshes": [{"name": "box", "primitives": [{"attributes": {"POSITION": 0, "NORMAL": 1}, "indices": 2, "material": 0}]}],
+    "materials": [doc["materials"][1]],
+    "accessors": [dict(a, bufferView=a["bufferView"] - 3) for a in doc["accessors"][3:]],
+    "bufferViews": box_views,
+    "buffers": [{"byteLength": len(box_data),
+                 "uri": "data:application/octet-stream;base64," + base64.b64encode(box_data).decode()}],
+}
+instances["nodes"] = [
+    {"name": "a", "mesh": 0},
+    {"name": "b", "mesh": 0, "translation": [4, 0, 0], "rotation": quat([0, 1, 0], 90)},
+    {"name": "c", "mesh": 0, "translation": [0, 1, -3], "rotation": quat([1, 1, 0], 35), "scale": [2, 2, 2]},
+    {"name": "d", "mesh": 0, "translation": [-2, 0.5, 1], "scale": [0.5, 1.5, 1]},
+]
+instances["scenes"] = [{"nodes": [0, 1, 2, 3]}]
+with open("instances.gltf", "w") as f:
+    json.dump(instances, f, indent=1)

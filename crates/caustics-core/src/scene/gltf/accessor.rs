@@ -188,18 +188,28 @@ fn read<T: Clone>(
     Ok(out)
 }
 
+/// Reads accessor `index` as `N`-component floats (`VEC2` to `VEC4`), dequantized.
+pub(super) fn read_vec<const N: usize>(
+    data: &Data,
+    json: &gltf::json::Root,
+    index: usize,
+) -> Result<Vec<[f32; N]>, String> {
+    read(data, json, index, N, [0.0; N], |e, ty, normalized| {
+        let size = component_size(ty);
+        std::array::from_fn(|c| float(&e[c * size..], ty, normalized))
+    })
+}
+
 /// Reads accessor `index` as `VEC3` floats (POSITION, NORMAL), dequantized.
 pub(super) fn read_vec3(
     data: &Data,
     json: &gltf::json::Root,
     index: usize,
 ) -> Result<Vec<Vec3>, String> {
-    read(data, json, index, 3, Vec3::ZERO, |e, ty, normalized| {
-        let size = component_size(ty);
-        Vec3::from_array(std::array::from_fn(|c| {
-            float(&e[c * size..], ty, normalized)
-        }))
-    })
+    Ok(read_vec::<3>(data, json, index)?
+        .into_iter()
+        .map(Vec3::from_array)
+        .collect())
 }
 
 /// Reads accessor `index` as vertex indices (UNSIGNED_BYTE, UNSIGNED_SHORT or UNSIGNED_INT

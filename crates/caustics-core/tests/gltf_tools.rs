@@ -224,6 +224,44 @@ fn instanced_files_match_the_source_instances() {
     }
 }
 
+/// A scene file takes tool-made files as objects and as the water surface.
+#[test]
+fn scene_files_use_tool_made_files() {
+    let text = r#"
+[camera]
+position = [0, 1, -5]
+look_at = [0, 0, 0]
+
+[light]
+direction = [0, -2, 0]
+
+[water]
+size = [4, 4]
+surface = "mesh"
+path = "gltf_transform_meshopt.glb"
+
+[[object]]
+mesh = "gltfpack_cc.glb"
+
+[[object]]
+mesh = "gltfpack_cc_instances.glb"
+"#;
+    let scene = caustics_core::scene::parse(text, &tools(), "tools.toml").unwrap();
+    assert_eq!(scene.objects[0].parts.len(), 2);
+    assert_eq!(scene.objects[1].parts.len(), 4);
+    let caustics_core::scene::SurfaceKind::Mesh { mesh, .. } = &scene.water.surface else {
+        panic!("{:?}", scene.water.surface)
+    };
+    assert_eq!(mesh.triangle_count(), 132);
+    let e = caustics_core::scene::parse(
+        &text.replace("gltfpack_cc.glb", "gltf_transform_draco.glb"),
+        &tools(),
+        "tools.toml",
+    )
+    .unwrap_err();
+    assert!(e.to_string().contains("KHR_draco_mesh_compression"), "{e}");
+}
+
 /// The JSON chunk (as text) and the BIN chunk of a GLB file.
 fn glb_chunks(bytes: &[u8]) -> (String, Vec<u8>) {
     let len = |at: usize| u32::from_le_bytes(bytes[at..at + 4].try_into().unwrap()) as usize;

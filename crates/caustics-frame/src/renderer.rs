@@ -98,13 +98,16 @@ impl GpuRenderer {
         let water_instance = (instances.len() - 1) as u32;
         let water_mesh = mesh_indices(&instances)[water_instance as usize];
         let scene_bounds = instances_bounds(&instances);
-        let tracer = create_tracer(
+        let mut tracer = create_tracer(
             Some(&ctx),
             settings.trace,
             &instances,
             &SceneOptions::deformable([water_mesh]),
         )
         .map_err(|e| pass_err("making the tracer")(&e))?;
+        // The per-frame refit and transform updates are recorded into the frame's command
+        // buffer ("update traced scene"), not submitted and waited for by the tracer.
+        tracer.set_deferred_updates(true);
         if tracer.backend() == caustics_gpu::TraceBackend::Cpu {
             return Err(GpuFrameError::CpuTracer);
         }
@@ -393,8 +396,9 @@ impl GpuRenderer {
 
     /// The host's part of the frame at time `t` seconds: the water grid of time t is written
     /// into the staging buffer, the traced scene's water refitted and moved objects'
-    /// transforms updated (the tracers do that on submissions of their own and wait for
-    /// them), and the frame's light view and cameras are set. Call it only when no earlier
+    /// transforms updated on the host (their uploads, BLAS refit and TLAS rebuild are
+    /// recorded by `record_frame`: no submission and no wait here), and the frame's light
+    /// view and cameras are set. Call it only when no earlier
     /// frame of this renderer is still running on the GPU (one frame in flight: the passes'
     /// buffers are reused), then [`GpuRenderer::record_frame`].
     pub fn prepare_frame(&mut self, t: f32) -> Result<()> {
@@ -530,6 +534,11 @@ impl GpuRenderer {
         // Every stage, then the audit of the last pass; the push audit goes off whatever
         // the outcome.
         let recorded_frame = (|| -> Result<()> {
+            f.pass("update traced scene", Stage::Trace, &[], &[])?;
+            f.tracer
+                .record_updates(f.cmd)
+                .map_err(|e| pass_err("updating the traced scene")(&e))?;
+            f.end();
             let geo = geometry.record(&mut f)?;
             let beams = beam_inputs(&geo, &scene, &p, data);
             let lit = lighting.record(&mut f, &geo, beams, beam_gather)?;

@@ -111,6 +111,24 @@ pub trait Tracer: Send + Sync {
     /// before returning. Errors leave the scene unchanged.
     fn update_mesh_positions(&mut self, mesh_index: usize, positions: &[Vec3]) -> Result<()>;
 
+    /// With `true`, every later update ([`Tracer::update_transforms`],
+    /// [`Tracer::update_mesh_positions`]) does only its host part at the call (compute-bvh's
+    /// refit on the host, the writes into host-visible staging) and leaves its GPU part (the
+    /// uploads, the BLAS refit and the TLAS rebuild) to [`Tracer::record_updates`], which
+    /// records it into the caller's command buffer: no submission and no host wait of the
+    /// tracer's own. Update only once a command buffer holding the previous updates has
+    /// completed. The CPU backend has no GPU part and ignores it.
+    fn set_deferred_updates(&mut self, deferred: bool) {
+        let _ = deferred;
+    }
+
+    /// Records the updates deferred since the last call into `cmd`, ending with a barrier
+    /// that makes them visible to later traces; records nothing when none are pending.
+    fn record_updates(&self, cmd: vk::CommandBuffer) -> Result<()> {
+        let _ = cmd;
+        Ok(())
+    }
+
     /// Records the trace of the first `count` rays of `rays` (GpuRay records) into `hits`
     /// (GpuHit records) into `cmd`. The caller makes the rays' writes visible to
     /// shader reads before and waits for shader writes before reading the hits; the tracer
@@ -242,6 +260,8 @@ fn make(
                 tracer,
                 scene,
                 summary,
+                deferred: false,
+                pending: std::sync::Mutex::new((Vec::new(), false)),
             })
         }
         TraceBackend::ComputeBvh => {
@@ -401,6 +421,10 @@ struct HardwareBackend {
     tracer: HardwareTracer,
     scene: GpuScene,
     summary: SceneSummary,
+    /// Updates recorded by `record_updates` rather than submitted at once.
+    deferred: bool,
+    /// The deferred updates: meshes to refit, and whether the TLAS must be rebuilt.
+    pending: std::sync::Mutex<(Vec<usize>, bool)>,
 }
 
 impl Tracer for HardwareBackend {
@@ -416,13 +440,44 @@ impl Tracer for HardwareBackend {
     }
 
     fn update_transforms(&mut self, transforms: &[Affine3A]) -> Result<()> {
-        Ok(self.scene.update_transforms(&self.ctx, transforms)?)
+        if !self.deferred {
+            return Ok(self.scene.update_transforms(&self.ctx, transforms)?);
+        }
+        self.scene.write_transforms(&self.ctx, transforms)?;
+        self.pending.get_mut().unwrap_or_else(|e| e.into_inner()).1 = true;
+        Ok(())
     }
 
     fn update_mesh_positions(&mut self, mesh_index: usize, positions: &[Vec3]) -> Result<()> {
-        Ok(self
-            .scene
-            .update_mesh_positions(&self.ctx, mesh_index, positions)?)
+        if !self.deferred {
+            return Ok(self
+                .scene
+                .update_mesh_positions(&self.ctx, mesh_index, positions)?);
+        }
+        self.scene
+            .write_mesh_positions(&self.ctx, mesh_index, positions)?;
+        let pending = self.pending.get_mut().unwrap_or_else(|e| e.into_inner());
+        if !pending.0.contains(&mesh_index) {
+            pending.0.push(mesh_index);
+        }
+        pending.1 = true;
+        Ok(())
+    }
+
+    fn set_deferred_updates(&mut self, deferred: bool) {
+        self.deferred = deferred;
+    }
+
+    fn record_updates(&self, cmd: vk::CommandBuffer) -> Result<()> {
+        let mut pending = self.pending.lock().unwrap_or_else(|e| e.into_inner());
+        for &m in &pending.0 {
+            self.scene.record_mesh_refit(cmd, m)?;
+        }
+        if pending.1 {
+            self.scene.record_rebuild(cmd);
+        }
+        *pending = (Vec::new(), false);
+        Ok(())
     }
 
     fn record(
@@ -472,6 +527,14 @@ impl Tracer for ComputeBvhBackend {
         Ok(self
             .scene
             .update_mesh_positions(&self.ctx, mesh_index, positions)?)
+    }
+
+    fn set_deferred_updates(&mut self, deferred: bool) {
+        self.scene.set_deferred_uploads(deferred);
+    }
+
+    fn record_updates(&self, cmd: vk::CommandBuffer) -> Result<()> {
+        Ok(self.scene.record_uploads(&self.ctx, cmd)?)
     }
 
     fn record(

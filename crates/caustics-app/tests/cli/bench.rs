@@ -293,10 +293,10 @@ fn bench_frame_prints_every_pass_and_writes_json() {
     );
     assert_eq!(warm["allocations"], last["allocations"], "{report}");
     assert_eq!(warm["allocated_bytes"], last["allocated_bytes"], "{report}");
-    // Every frame makes the same submissions, each waited for: the frame's own and the
-    // tracer's updates of the water and the moving box.
+    // One submission a frame, the frame's own: the tracer's updates of the water and the
+    // moving box are recorded into it.
     let submissions = report["submissions_per_frame"].as_f64().unwrap();
-    assert!(submissions >= 1.0 && submissions.fract() == 0.0, "{submissions}");
+    assert_eq!(submissions, 1.0, "{report}");
     assert_eq!(report["host_waits_per_frame"], report["submissions_per_frame"]);
     let cpu = report["host_cpu_ms_per_frame"].as_f64().unwrap();
     assert!(cpu.is_finite() && cpu >= 0.0, "{cpu}");

@@ -103,7 +103,8 @@ pub(crate) fn small_default_scene(dir: &Path) -> PathBuf {
 }
 
 /// Pass scopes every GPU frame records.
-pub(crate) const GPU_PASSES: [&str; 10] = [
+pub(crate) const GPU_PASSES: [&str; 11] = [
+    "update traced scene",
     "upload water",
     "trace refracted water mesh",
     "caustics map",

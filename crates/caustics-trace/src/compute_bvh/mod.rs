@@ -131,6 +131,9 @@ pub struct ComputeBvhScene {
     /// The staging buffer of the uploads, kept and grown as needed, so that per-frame
     /// updates make no buffer.
     staging: std::sync::Mutex<Option<Buffer>>,
+    /// With deferred uploads, the bytes and copies of the uploads since the last
+    /// [`ComputeBvhScene::record_uploads`] (source offsets into the bytes).
+    deferred: Option<std::sync::Mutex<(Vec<u8>, Vec<(vk::Buffer, vk::BufferCopy)>)>>,
 }
 
 /// A deformable mesh's pairs and triangles as uploaded, with where they start in the
@@ -258,6 +261,7 @@ impl ComputeBvhScene {
                 .collect(),
             host_blases,
             staging: std::sync::Mutex::new(None),
+            deferred: None,
         };
         let top = scene.top_level(&transforms)?;
         let pair_bytes: &[u8] = bytemuck::cast_slice(&pairs);
@@ -471,9 +475,115 @@ impl ComputeBvhScene {
     /// Copies every non-empty upload into its buffer through one staging buffer, in one
     /// submission (waited for). The regions must lie inside their buffers: the node buffer
     /// is sized for the largest instance BVH and the others for every triangle and instance.
+    /// With `true`, later uploads (the refits and transform updates) are kept for
+    /// [`ComputeBvhScene::record_uploads`] instead of submitted at once.
+    pub fn set_deferred_uploads(&mut self, deferred: bool) {
+        self.deferred = deferred.then(|| std::sync::Mutex::new((Vec::new(), Vec::new())));
+    }
+
+    /// Records the uploads deferred since the last call into `cmd` (the bytes go into the
+    /// staging buffer now, so no earlier recording of them may still run), then a barrier
+    /// from the copies to shader reads; nothing when none are pending.
+    pub fn record_uploads(&self, ctx: &Context, cmd: vk::CommandBuffer) -> Result<()> {
+        let Some(deferred) = &self.deferred else {
+            return Ok(());
+        };
+        let mut pending = deferred.lock().unwrap_or_else(|e| e.into_inner());
+        if pending.1.is_empty() {
+            return Ok(());
+        }
+        let mut slot = self.staging.lock().unwrap_or_else(|e| e.into_inner());
+        let bytes = &pending.0;
+        if slot.as_ref().is_none_or(|b| b.size() < bytes.len() as u64) {
+            *slot = Some(ctx.create_buffer(
+                (bytes.len() as u64).next_power_of_two(),
+                vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::CpuToGpu,
+                "compute-bvh upload staging",
+            )?);
+        }
+        let staging = slot.as_mut().expect("made above");
+        ctx.upload_slice(staging, bytes)?;
+        // Earlier traces may still read the scene (write after read), and the copies' writes
+        // must reach the traces after them.
+        let before = vk::MemoryBarrier::default().dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
+        let after = vk::MemoryBarrier::default()
+            .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+            .dst_access_mask(vk::AccessFlags::SHADER_READ);
+        let shaders = vk::PipelineStageFlags::COMPUTE_SHADER;
+        // SAFETY: `cmd` is recording on this device; every region lies inside its buffer
+        // (checked when it was queued) and inside the staging buffer (sized above).
+        unsafe {
+            let d = ctx.device();
+            d.cmd_pipeline_barrier(
+                cmd,
+                shaders,
+                vk::PipelineStageFlags::TRANSFER,
+                vk::DependencyFlags::empty(),
+                &[before],
+                &[],
+                &[],
+            );
+            // A later update may rewrite a range an earlier one wrote this frame (the instance
+            // level after a refit and after the transforms): order such copies.
+            let mut written: Vec<(vk::Buffer, u64, u64)> = Vec::new();
+            for (dst, region) in &pending.1 {
+                let (start, end) = (region.dst_offset, region.dst_offset + region.size);
+                if written
+                    .iter()
+                    .any(|&(b, s, e)| b == *dst && s < end && start < e)
+                {
+                    let waw = vk::MemoryBarrier::default()
+                        .src_access_mask(vk::AccessFlags::TRANSFER_WRITE)
+                        .dst_access_mask(vk::AccessFlags::TRANSFER_WRITE);
+                    d.cmd_pipeline_barrier(
+                        cmd,
+                        vk::PipelineStageFlags::TRANSFER,
+                        vk::PipelineStageFlags::TRANSFER,
+                        vk::DependencyFlags::empty(),
+                        &[waw],
+                        &[],
+                        &[],
+                    );
+                    written.clear();
+                }
+                d.cmd_copy_buffer(cmd, staging.raw(), *dst, &[*region]);
+                written.push((*dst, start, end));
+            }
+            d.cmd_pipeline_barrier(
+                cmd,
+                vk::PipelineStageFlags::TRANSFER,
+                shaders,
+                vk::DependencyFlags::empty(),
+                &[after],
+                &[],
+                &[],
+            );
+        }
+        pending.0.clear();
+        pending.1.clear();
+        Ok(())
+    }
+
     fn upload(&self, ctx: &Context, uploads: &[Upload<'_>]) -> Result<()> {
         let staged: usize = uploads.iter().map(|u| u.bytes.len()).sum();
         if staged == 0 {
+            return Ok(());
+        }
+        if let Some(deferred) = &self.deferred {
+            let mut pending = deferred.lock().unwrap_or_else(|e| e.into_inner());
+            for u in uploads.iter().filter(|u| !u.bytes.is_empty()) {
+                debug_assert!(u.offset + u.bytes.len() as u64 <= u.dst.size());
+                let src_offset = pending.0.len() as u64;
+                pending.1.push((
+                    u.dst.raw(),
+                    vk::BufferCopy::default()
+                        .src_offset(src_offset)
+                        .dst_offset(u.offset)
+                        .size(u.bytes.len() as u64),
+                ));
+                pending.0.extend_from_slice(u.bytes);
+            }
             return Ok(());
         }
         let mut bytes = Vec::with_capacity(staged);

@@ -48,7 +48,7 @@
 //! ray tracing), as the trace workloads and the G-buffer do.
 //!
 //! Shaders: `shaders/caustics_map/caustics_map.vert` and `.frag`, push constants in
-//! `shaders/common/caustics_map.glsl` (members generated from [`GLSL`]), the vertices
+//! `shaders/common/caustics_map.glsl` (members generated from `CausticsMapPush`), the vertices
 //! `WaterVertex` of `shaders/common/generated/shader_types.glsl`.
 
 use caustics_core::gpu_layout::{GpuStruct, Header, Item};

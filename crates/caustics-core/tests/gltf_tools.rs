@@ -142,6 +142,10 @@ fn load(name: &str) -> Vec<ObjectPart> {
 /// - gltfpack, 14-bit UNSIGNED_SHORT positions, 8-bit normals: 0.248, 0.072, 6.1e-6, 0.25 deg
 /// - gltfpack -cc, the same through EXT_meshopt_compression with OCTAHEDRAL normals: 0.248,
 ///   0.072, 6.0e-6, 0.75 deg
+/// - gltfpack -cc -ce khr, the same through KHR_meshopt_compression (version 1 vertex
+///   codec): identical to -cc
+/// - gltfpack -cf, EXT_meshopt_compression only used, plain 8-bit normals: 0.248, 0.072,
+///   6.1e-6, 0.25 deg
 /// - gltf-transform meshopt, 14 bits in normalized SHORT, OCTAHEDRAL 8-bit normals: 0.145,
 ///   0.134, 9.7e-5, 0.75 deg
 /// - gltf-transform quantize, 14 bits in normalized SHORT, 10-bit normals: 0.145, 0.134,
@@ -159,6 +163,8 @@ fn tool_made_files_match_the_source_within_the_quantization_step() {
     for name in [
         "gltfpack.glb",
         "gltfpack_cc.glb",
+        "gltfpack_cc_khr.glb",
+        "gltfpack_cf.glb",
         "gltf_transform_meshopt.glb",
         "gltf_transform_quantize.glb",
         "gltf_transform_draco_copy.glb",
@@ -222,6 +228,17 @@ fn instanced_files_match_the_source_instances() {
         assert!(e.area <= area_tolerance, "{name}: {e:?}");
         assert!(e.normal_deg <= normal_tolerance, "{name}: {e:?}");
     }
+}
+
+/// A file compressed with a fallback (`gltfpack -cf`) loads without its fallback file, which
+/// only loaders without meshopt support read.
+#[test]
+fn fallback_buffers_are_not_read() {
+    let dir = temp_dir("fallback");
+    std::fs::copy(tools().join("gltfpack_cf.glb"), dir.join("alone.glb")).unwrap();
+    let parts = load_gltf(&dir.join("alone.glb")).unwrap();
+    assert_eq!(world(&parts).triangles, 132);
+    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A scene file takes tool-made files as objects and as the water surface.
@@ -429,6 +446,13 @@ fn lying_or_truncated_sizes_are_errors_not_allocations() {
             r#""byteOffset":1032,"byteLength":792"#,
             r#""byteOffset":1032,"byteLength":7920"#,
             "beyond the end of buffer 0",
+        ),
+        // A filter of a later meshoptimizer (KHR_meshopt_compression's COLOR).
+        (
+            "gltfpack_cc.glb",
+            r#""filter":"OCTAHEDRAL""#,
+            r#""filter":"COLOR""#,
+            "has filter `COLOR`, which this loader does not decode",
         ),
         // Instance attributes of different counts, and an instance count beyond the data.
         (

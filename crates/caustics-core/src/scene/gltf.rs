@@ -1,5 +1,5 @@
 //! glTF 2.0 loading (`.gltf` with external or embedded buffers, and `.glb`), including files
-//! as tools write them: KHR_mesh_quantization and EXT_meshopt_compression are read
+//! as tools write them: KHR_mesh_quantization and EXT_/KHR_meshopt_compression are read
 //! (`accessor`, `data`), and EXT_mesh_gpu_instancing; KHR_draco_mesh_compression and other
 //! unsupported required extensions are refused with a message that names them.
 //!
@@ -39,6 +39,7 @@ const MAX_NODE_DEPTH: usize = 256;
 const READ_EXTENSIONS: &[&str] = &[
     "KHR_mesh_quantization",
     "EXT_meshopt_compression",
+    "KHR_meshopt_compression",
     "KHR_lights_punctual",
     INSTANCING,
 ];
@@ -263,7 +264,7 @@ fn validate(path: &Path, root: &gltf::json::Root) -> Result<(), SceneError> {
     }
 }
 
-/// The bytes of every buffer, `None` for EXT_meshopt_compression fallback buffers, which
+/// The bytes of every buffer, `None` for meshopt compression fallback buffers, which
 /// are not loaded (their data, if any, only repeats what the compressed views hold).
 fn load_buffers(
     path: &Path,

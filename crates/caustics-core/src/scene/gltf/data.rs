@@ -1,9 +1,11 @@
-//! The bytes of a glTF file's buffers and buffer views, with EXT_meshopt_compression views
-//! decoded by meshoptimizer (the `meshopt` crate's FFI) when an accessor first reads them.
+//! The bytes of a glTF file's buffers and buffer views, with EXT_meshopt_compression (or
+//! KHR_meshopt_compression, its successor of the same layout that may use meshoptimizer's
+//! version 1 vertex codec) views decoded by meshoptimizer (the `meshopt` crate's FFI) when an
+//! accessor first reads them.
 //!
 //! Input: the parsed document, its raw JSON (for the extension objects, which the `gltf`
 //! crate does not keep) and the loaded buffers. Output: each view's bytes, or an error
-//! naming the view. Fallback buffers (EXT_meshopt_compression's `fallback: true`) have no
+//! naming the view. Fallback buffers (the extension's `fallback: true`) have no
 //! data: only compressed views may point into them.
 
 use std::cell::OnceCell;
@@ -26,12 +28,22 @@ pub(super) struct Data<'a> {
     decoded: Vec<OnceCell<(Vec<u32>, usize)>>,
 }
 
-/// Whether buffer `index` is an EXT_meshopt_compression fallback buffer (which has no data).
+/// The meshopt compression extensions, which share one layout.
+const MESHOPT: [&str; 2] = ["EXT_meshopt_compression", "KHR_meshopt_compression"];
+
+/// The meshopt compression extension object of a buffer or buffer view, with its name.
+fn meshopt_extension(object: &Value) -> Option<(&'static str, &Value)> {
+    MESHOPT
+        .into_iter()
+        .find_map(|name| extension(object, name).map(|e| (name, e)))
+}
+
+/// Whether buffer `index` is a meshopt compression fallback buffer (which has no data).
 pub(super) fn is_fallback_buffer(raw: &Value, index: usize) -> bool {
     raw.get("buffers")
         .and_then(|b| b.get(index))
-        .and_then(|b| extension(b, "EXT_meshopt_compression"))
-        .and_then(|e| e.get("fallback"))
+        .and_then(meshopt_extension)
+        .and_then(|(_, e)| e.get("fallback"))
         .and_then(Value::as_bool)
         == Some(true)
 }
@@ -71,10 +83,10 @@ impl<'a> Data<'a> {
         };
         let stride = view.byte_stride.map(|s| s.0).filter(|&s| s != 0);
         let raw_view = self.raw.get("bufferViews").and_then(|v| v.get(index));
-        if let Some(ext) = raw_view.and_then(|v| extension(v, "EXT_meshopt_compression")) {
+        if let Some((name, ext)) = raw_view.and_then(meshopt_extension) {
             let cell = &self.decoded[index];
             if cell.get().is_none() {
-                let decoded = self.decode_meshopt(index, ext)?;
+                let decoded = self.decode_meshopt(index, name, ext)?;
                 let _ = cell.set(decoded);
             }
             let (words, len) = cell.get().expect("set above");
@@ -85,7 +97,7 @@ impl<'a> Data<'a> {
         let Some(data) = self.buffers.get(buffer).and_then(Option::as_ref) else {
             return Err(format!(
                 "buffer view {index} is not compressed but lies in buffer {buffer}, an \
-                 EXT_meshopt_compression fallback buffer without data; re-export the file"
+                 meshopt compression fallback buffer without data; re-export the file"
             ));
         };
         let bytes = usize::try_from(offset)
@@ -103,14 +115,19 @@ impl<'a> Data<'a> {
         Ok((bytes, stride))
     }
 
-    /// Decodes the EXT_meshopt_compression view `index` described by `ext`.
-    fn decode_meshopt(&self, index: usize, ext: &Value) -> Result<(Vec<u32>, usize), String> {
-        let fail = |what: String| format!("buffer view {index}: EXT_meshopt_compression {what}");
-        let field = |name: &str| -> Result<usize, String> {
-            ext.get(name)
+    /// Decodes view `index`, compressed with extension `name` as `ext` describes.
+    fn decode_meshopt(
+        &self,
+        index: usize,
+        name: &str,
+        ext: &Value,
+    ) -> Result<(Vec<u32>, usize), String> {
+        let fail = |what: String| format!("buffer view {index}: {name} {what}");
+        let field = |key: &str| -> Result<usize, String> {
+            ext.get(key)
                 .and_then(Value::as_u64)
                 .and_then(|v| usize::try_from(v).ok())
-                .ok_or_else(|| fail(format!("has no valid `{name}`; fix the file")))
+                .ok_or_else(|| fail(format!("has no valid `{key}`; fix the file")))
         };
         let buffer = field("buffer")?;
         let offset = if ext.get("byteOffset").is_some() {
@@ -158,10 +175,16 @@ impl<'a> Data<'a> {
             ("ATTRIBUTES", "EXPONENTIAL") => stride % 4 == 0 && stride <= 256,
             ("TRIANGLES", "NONE") => (stride == 2 || stride == 4) && count % 3 == 0,
             ("INDICES", "NONE") => stride == 2 || stride == 4,
-            ("ATTRIBUTES" | "TRIANGLES" | "INDICES", _) => {
+            ("ATTRIBUTES", _) => {
                 return Err(fail(format!(
-                    "has filter `{filter}`, which mode {mode} does not allow (ATTRIBUTES allows \
-                     NONE, OCTAHEDRAL, QUATERNION and EXPONENTIAL; TRIANGLES and INDICES only NONE); fix the file"
+                    "has filter `{filter}`, which this loader does not decode (it decodes NONE, \
+                     OCTAHEDRAL, QUATERNION and EXPONENTIAL); re-export the file without it"
+                )));
+            }
+            ("TRIANGLES" | "INDICES", _) => {
+                return Err(fail(format!(
+                    "has filter `{filter}`, which mode {mode} does not allow (only NONE); fix the \
+                     file"
                 )));
             }
             _ => {

@@ -10,6 +10,10 @@ pub enum GpuFrameError {
     BadSize(u32, u32),
     #[error("the GPU frame needs a GPU trace backend; `--trace cpu` has no command buffers")]
     CpuTracer,
+    /// The frame would not fit in the device's free memory; says which setting to lower
+    /// and to what.
+    #[error("{0}")]
+    OutOfMemory(String),
     #[error("{0}")]
     Pass(String),
 }

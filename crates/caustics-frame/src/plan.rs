@@ -26,6 +26,71 @@ use crate::settings::*;
 /// the same mean).
 pub(crate) const MAX_CAUSTICS_CELL: f32 = 0.25;
 
+/// Device memory the frame's passes allocate per caustics-map texel, besides its records
+/// (the map's position and normal images and buffers, its depth): measured on lavapipe
+/// (`tests/record_frame.rs`, which holds [`frame_memory_bytes`] to the allocator).
+const BYTES_PER_TEXEL: u64 = 68;
+/// Per texel of each traced map (refracted, reflected, one-bounce): the trace's rays and hits.
+const BYTES_PER_MAP_TEXEL: u64 = 92;
+/// Per record of the traced maps (a texel per map and channel): the record and the gather's
+/// photon, list and bucket entries.
+const BYTES_PER_RECORD: u64 = 78;
+/// Per full-resolution pixel: the G-buffers through the water and their traces, the half
+/// ones, the gathers' and the image stage's buffers.
+const BYTES_PER_PIXEL: u64 = 1362;
+/// What does not grow with the sizes.
+const BYTES_FIXED: u64 = 1 << 20;
+
+/// About how many bytes of device memory the passes of a `width x height` frame with a
+/// `map_side`^2 caustics map, `maps` traced maps and `channels` records per map texel
+/// allocate, the traced scene not included.
+pub(crate) fn frame_memory_bytes(
+    map_side: u32,
+    (maps, channels): (u64, u64),
+    width: u32,
+    height: u32,
+) -> u64 {
+    let texels = u64::from(map_side) * u64::from(map_side);
+    let pixels = u64::from(width) * u64::from(height);
+    BYTES_PER_TEXEL * texels
+        + BYTES_PER_MAP_TEXEL * maps * texels
+        + BYTES_PER_RECORD * maps * channels * texels
+        + BYTES_PER_PIXEL * pixels
+        + BYTES_FIXED
+}
+
+/// The error for a frame that needs `need` bytes where `free` are left, naming the larger
+/// caustics map that fits at this size (or the image as what to lower).
+pub(crate) fn memory_error(
+    map_side: u32,
+    records_per_texel: (u64, u64),
+    (width, height): (u32, u32),
+    need: u64,
+    free: u64,
+) -> GpuFrameError {
+    let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
+    let fits = std::iter::successors(Some(map_side / 2), |s| (*s > 16).then_some(s / 2))
+        .filter(|&s| s >= 16)
+        .find(|&s| frame_memory_bytes(s, records_per_texel, width, height) <= free);
+    let way_out = match fits {
+        Some(s) => format!(
+            "a {s}^2 map fits (`caustics_map = {s}`, `--caustics-map {s}`, about {:.0} MiB), or use a smaller image",
+            mib(frame_memory_bytes(s, records_per_texel, width, height))
+        ),
+        None => format!(
+            "no caustics map fits at this size: use a smaller image (`--width`, `--height`) \
+             than {width}x{height}"
+        ),
+    };
+    GpuFrameError::OutOfMemory(format!(
+        "the caustics map of {map_side}^2 texels (`caustics_map`, `--caustics-map`) at \
+         {width}x{height} needs about {:.0} MiB of GPU memory, and the device has {:.0} MiB \
+         free: {way_out}",
+        mib(need),
+        mib(free)
+    ))
+}
+
 /// The per-frame state `prepare_frame` hands to `record_frame`.
 pub(crate) struct FramePlan {
     pub(crate) view: LightView,

@@ -76,6 +76,21 @@ pub struct GpuRenderer {
     pub(crate) layers: Option<LayersPass>,
 }
 
+/// The traced maps (the refracted one, the reflected and one-bounce ones when toggled on)
+/// and the records per map texel (one per channel under dispersion).
+fn records_per_texel(scene: &Scene) -> (u64, u64) {
+    let ior = scene.water.ior;
+    let channels = if ior.x != ior.y || ior.y != ior.z {
+        3
+    } else {
+        1
+    };
+    (
+        1 + u64::from(scene.render.reflected) + u64::from(scene.render.bounce),
+        channels,
+    )
+}
+
 /// The timer scope around the whole frame.
 pub(crate) const FRAME_SCOPE: &str = "frame";
 
@@ -110,6 +125,21 @@ impl GpuRenderer {
         tracer.set_deferred_updates(true);
         if tracer.backend() == caustics_gpu::TraceBackend::Cpu {
             return Err(GpuFrameError::CpuTracer);
+        }
+        // The passes' memory, checked against what the device has left once the traced
+        // scene is built: a frame that does not fit is an error naming the setting to
+        // lower, never a failed allocation half-way or a driver crash.
+        let records_per_texel = records_per_texel(scene);
+        let need = Self::memory_estimate(scene, settings);
+        let free = ctx.memory_budget().free;
+        if need > free {
+            return Err(memory_error(
+                settings.caustics_map,
+                records_per_texel,
+                (w, h),
+                need,
+                free,
+            ));
         }
         // The attributes describe every traced instance, as the passes check; the water's
         // entry reads the frame's water buffer (below), for the one-bounce rays of step 3
@@ -321,6 +351,20 @@ impl GpuRenderer {
             },
             ctx,
         })
+    }
+
+    /// About how many bytes of device memory the passes of a renderer for `scene` at
+    /// `settings` allocate (the traced scene not included): what [`GpuRenderer::new`]
+    /// checks against [`Context::memory_budget`] before it allocates, for an engine to check
+    /// first. Measured on lavapipe; `tests/record_frame.rs` holds it within 25 % of the
+    /// allocator's count.
+    pub fn memory_estimate(scene: &Scene, settings: &GpuRenderSettings) -> u64 {
+        frame_memory_bytes(
+            settings.caustics_map,
+            records_per_texel(scene),
+            settings.width,
+            settings.height,
+        )
     }
 
     /// How a camera in the water's volumetrics are made ([`UnderwaterBeams::Auto`]

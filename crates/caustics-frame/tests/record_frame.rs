@@ -335,3 +335,63 @@ fn a_pass_that_reads_a_buffer_it_did_not_declare_fails_the_validated_frame() {
     drop(renderer);
     assert_clean(Arc::into_inner(ctx).expect("the renderers are gone"));
 }
+
+/// `GpuRenderer::memory_estimate`, which `GpuRenderer::new` checks against the device's free
+/// memory, against what the allocator holds once a renderer exists and ran a frame: within
+/// 25 % over caustics maps of 128^2 to 1024^2, images of 32x18 to 256x144, and the bounce
+/// and dispersion that add records. A frame that does not fit (`CAUSTICS_MEMORY_BUDGET`
+/// capping the budget) is an error naming the caustics map and one that fits, and makes
+/// nothing.
+#[test]
+fn the_memory_estimate_holds_and_a_frame_that_does_not_fit_is_refused() {
+    let ctx = Arc::new(validated_context());
+    let (scene, camera) = scene_and_camera("above");
+    let mut bounce = scene.clone();
+    bounce.render.bounce = true;
+    bounce.water.ior = glam::Vec3::new(1.33, 1.335, 1.34);
+    for (scene, map, w, h) in [
+        (&scene, 128, 32, 18),
+        (&scene, 512, 32, 18),
+        (&scene, 128, 256, 144),
+        (&scene, 1024, 128, 72),
+        (&bounce, 256, 64, 36),
+    ] {
+        let settings = GpuRenderSettings {
+            caustics_map: map,
+            ..GpuRenderSettings::for_scene(scene, w, h)
+        };
+        let before = ctx.memory_usage().allocated_bytes;
+        let mut renderer = GpuRenderer::new(ctx.clone(), scene, &camera, &settings).unwrap();
+        renderer.run_frame(T).unwrap();
+        let held = (ctx.memory_usage().allocated_bytes - before) as f64;
+        let estimate = GpuRenderer::memory_estimate(scene, &settings) as f64;
+        eprintln!("map {map}^2 at {w}x{h}: estimate {estimate:.3e} bytes, held {held:.3e}");
+        assert!(
+            (0.75..=1.25).contains(&(estimate / held)),
+            "map {map}^2 at {w}x{h}: estimate {estimate} bytes for {held} held"
+        );
+        drop(renderer);
+    }
+    // SAFETY of the test: the variable is read by this process's context only.
+    unsafe { std::env::set_var("CAUSTICS_MEMORY_BUDGET", "50000000") };
+    let big = GpuRenderSettings {
+        caustics_map: 1024,
+        ..GpuRenderSettings::for_scene(&scene, 64, 36)
+    };
+    let live = ctx.memory_usage().live_buffers;
+    let e = GpuRenderer::new(ctx.clone(), &scene, &camera, &big)
+        .err()
+        .expect("a 1024^2 map does not fit in 50 MB");
+    unsafe { std::env::remove_var("CAUSTICS_MEMORY_BUDGET") };
+    let msg = e.to_string();
+    assert!(
+        msg.contains("1024^2") && msg.contains("--caustics-map 256") && msg.contains("MiB"),
+        "{msg}"
+    );
+    assert_eq!(
+        ctx.memory_usage().live_buffers,
+        live,
+        "nothing is left allocated"
+    );
+    assert_clean(Arc::into_inner(ctx).expect("the renderers are gone"));
+}

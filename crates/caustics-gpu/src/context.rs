@@ -26,6 +26,22 @@ use crate::requirements::{DeviceRequirements, device_requirements};
 /// system's (`libvulkan.so.1`): for a loader outside the library path, and for tests of a
 /// machine without one.
 pub const LOADER_VARIABLE: &str = "CAUSTICS_VULKAN_LOADER";
+/// The environment variable that caps [`Context::memory_budget`] (bytes).
+pub const MEMORY_BUDGET_VARIABLE: &str = "CAUSTICS_MEMORY_BUDGET";
+
+/// What [`Context::memory_budget`] found.
+#[derive(Clone, Copy, Debug, PartialEq, Eq)]
+pub struct MemoryBudget {
+    /// Bytes of device-local memory this context may still allocate.
+    pub free: u64,
+    /// The device-local heaps' total size.
+    pub device_local_size: u64,
+    /// Whether the budget comes from VK_EXT_memory_budget (else from the heap sizes).
+    pub from_extension: bool,
+    /// Whether `CAUSTICS_MEMORY_BUDGET` capped it.
+    pub capped: bool,
+}
+
 /// The environment variable of the GPU fault hook: `lost` makes every submission fail as on
 /// a lost device (VK_ERROR_DEVICE_LOST), `timeout` leaves every submission unsent so its
 /// wait times out as on a hung GPU (for the tests that both end with a clear error).
@@ -1085,6 +1101,50 @@ impl Context {
                     result,
                 })
             }
+        }
+    }
+
+    /// The device-local memory this context may still allocate: for every `DEVICE_LOCAL`
+    /// heap, its budget less its usage (VK_EXT_memory_budget, which counts every process's
+    /// allocations), or without the extension its size less what this context holds. The
+    /// environment variable `CAUSTICS_MEMORY_BUDGET` (bytes) caps it, for tests and for
+    /// leaving memory to other work.
+    pub fn memory_budget(&self) -> MemoryBudget {
+        let instance = &self.shared.instance;
+        let pd = self.shared.physical_device;
+        let mut budget = vk::PhysicalDeviceMemoryBudgetPropertiesEXT::default();
+        let mut props = vk::PhysicalDeviceMemoryProperties2::default();
+        if self.features.memory_budget {
+            props = props.push_next(&mut budget);
+        }
+        // SAFETY: `pd` belongs to this instance; the budget struct is chained only where the
+        // device has (and the context enabled) VK_EXT_memory_budget.
+        unsafe { instance.get_physical_device_memory_properties2(pd, &mut props) };
+        let memory = props.memory_properties;
+        let held = self.memory_usage().reserved_bytes;
+        let mut free = 0u64;
+        let mut size = 0u64;
+        for (i, heap) in memory.memory_heaps_as_slice().iter().enumerate() {
+            if !heap.flags.contains(vk::MemoryHeapFlags::DEVICE_LOCAL) {
+                continue;
+            }
+            size += heap.size;
+            free += match self.features.memory_budget {
+                true => budget.heap_budget[i].saturating_sub(budget.heap_usage[i]),
+                false => heap.size,
+            };
+        }
+        if !self.features.memory_budget {
+            free = free.saturating_sub(held);
+        }
+        let cap = std::env::var(MEMORY_BUDGET_VARIABLE)
+            .ok()
+            .and_then(|v| v.trim().parse::<u64>().ok());
+        MemoryBudget {
+            free: cap.map_or(free, |c| c.min(free)),
+            device_local_size: size,
+            from_extension: self.features.memory_budget,
+            capped: cap.is_some(),
         }
     }
 

@@ -172,6 +172,8 @@ pub struct Features {
     pub task_shader: bool,
     /// VK_EXT_shader_atomic_float: `shaderBufferFloat32AtomicAdd`.
     pub float_atomic_add: bool,
+    /// VK_EXT_memory_budget: the heaps' budgets and usage ([`crate::Context::memory_budget`]).
+    pub memory_budget: bool,
     /// Timestamp queries on the context's queue (`timestampComputeAndGraphics` or valid
     /// timestamp bits on the queue family).
     pub timestamps: bool,
@@ -229,6 +231,7 @@ impl Features {
                 "float atomic add (VK_EXT_shader_atomic_float)",
                 self.float_atomic_add,
             ),
+            ("memory budget (VK_EXT_memory_budget)", self.memory_budget),
             ("timestamp queries", self.timestamps),
             (
                 "timestamps on all compute and graphics queues",

@@ -83,6 +83,7 @@ pub fn device_requirements(
     let has_rq = has_as && has(khr::ray_query::NAME);
     let has_mesh = has(ext::mesh_shader::NAME);
     let has_float = has(ext::shader_atomic_float::NAME);
+    let has_budget = has(ext::memory_budget::NAME);
     // Dynamic rendering is core from Vulkan 1.3; a 1.2 device may have the KHR extension.
     let core13 = api_version >= vk::API_VERSION_1_3;
     let has_khr_dr = !core13 && has(khr::dynamic_rendering::NAME);
@@ -146,6 +147,7 @@ pub fn device_requirements(
         mesh_shader: has_mesh && on(p_mesh.mesh_shader),
         task_shader: has_mesh && on(p_mesh.mesh_shader) && on(p_mesh.task_shader),
         float_atomic_add: has_float && on(p_float.shader_buffer_float32_atomic_add),
+        memory_budget: has_budget,
         timestamps: family.timestamp_valid_bits > 0,
         timestamp_compute_and_graphics: on(limits.timestamp_compute_and_graphics),
         timestamp_period_ns: limits.timestamp_period,
@@ -175,6 +177,9 @@ pub fn device_requirements(
     }
     if khr_dynamic_rendering {
         extensions.push(khr::dynamic_rendering::NAME);
+    }
+    if features.memory_budget {
+        extensions.push(ext::memory_budget::NAME);
     }
     Ok(DeviceRequirements {
         api_version,

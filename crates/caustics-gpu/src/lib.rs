@@ -39,9 +39,8 @@ pub use commands::{
 };
 pub use context::{
     Context, ContextOptions, DEFAULT_GPU_TIMEOUT_S, DEVICE_VARIABLE, ExternalDevice,
-    GPU_FAULT_VARIABLE, GPU_TIMEOUT_VARIABLE, LOADER_VARIABLE, LeakReport,
-    MEMORY_BUDGET_VARIABLE, MemoryBudget, MemoryUsage, PushRecord, SYNC_VALIDATION_VARIABLE,
-    enumerate_devices,
+    GPU_FAULT_VARIABLE, GPU_TIMEOUT_VARIABLE, LOADER_VARIABLE, LeakReport, MEMORY_BUDGET_VARIABLE,
+    MemoryBudget, MemoryUsage, PushRecord, SYNC_VALIDATION_VARIABLE, enumerate_devices,
 };
 pub use error::{CPU_DRIVER_PACKAGE, GpuError, LOADER_PACKAGE, Result, VALIDATION_PACKAGE};
 pub use features::{ApiVersion, DeviceInfo, DeviceKind, Features, TraceBackend};

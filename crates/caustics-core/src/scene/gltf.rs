@@ -199,7 +199,7 @@ fn check_required_extensions(path: &Path, root: &gltf::json::Root) -> Result<(),
                     "requires the glTF extension `{ext}`, which this loader does not support \
                      (it reads {}, and ignores {}, as it decodes no images); re-export the model \
                      without `{ext}`",
-                    READ_EXTENSIONS.join(" and "),
+                    READ_EXTENSIONS.join(", "),
                     IGNORED_EXTENSIONS.join(", ")
                 ),
             ));

@@ -346,7 +346,10 @@ fn auto_context(args: &RenderArgs) -> Result<Option<Arc<caustics_gpu::Context>>>
 
 /// `name`'s variant of `path`: `caustics.png` becomes `caustics_above.png`.
 fn suffixed(path: &std::path::Path, name: &str) -> PathBuf {
-    let stem = path.file_stem().map(|s| s.to_string_lossy()).unwrap_or_default();
+    let stem = path
+        .file_stem()
+        .map(|s| s.to_string_lossy())
+        .unwrap_or_default();
     let mut file = format!("{stem}_{name}");
     if let Some(ext) = path.extension() {
         file.push('.');
@@ -362,7 +365,11 @@ pub(crate) fn render(args: RenderArgs) -> Result<()> {
         let scene = load_scene(args.scene.as_deref())?;
         let names: Vec<String> = match scene.camera_presets.is_empty() {
             true => vec!["default".to_string()],
-            false => scene.camera_presets.iter().map(|(n, _)| n.clone()).collect(),
+            false => scene
+                .camera_presets
+                .iter()
+                .map(|(n, _)| n.clone())
+                .collect(),
         };
         for name in names {
             eprintln!("camera `{name}`:");

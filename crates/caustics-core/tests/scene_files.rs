@@ -137,10 +137,20 @@ fn every_bad_scene_file_fails_as_announced() {
 fn presets_carry_the_render_settings_they_are_shown_with() {
     let base = Scene::builtin_default();
     assert!(!base.render.bounce && base.render.max_tessellation == 16);
-    let names: Vec<&str> = base.camera_presets.iter().map(|(n, _)| n.as_str()).collect();
+    let names: Vec<&str> = base
+        .camera_presets
+        .iter()
+        .map(|(n, _)| n.as_str())
+        .collect();
     assert_eq!(
         names,
-        ["above", "below", "below_bounce", "below_bounce_high", "below_box"]
+        [
+            "above",
+            "below",
+            "below_bounce",
+            "below_bounce_high",
+            "below_box"
+        ]
     );
     for (name, bounce, tessellation) in [
         ("default", false, 16),
@@ -156,7 +166,10 @@ fn presets_carry_the_render_settings_they_are_shown_with() {
         assert_eq!(scene.render.bounce, bounce, "{name}");
         assert_eq!(scene.render.max_tessellation, tessellation, "{name}");
         if name.starts_with("below") {
-            assert!(camera.position.y < base.water.height, "{name} is under water");
+            assert!(
+                camera.position.y < base.water.height,
+                "{name} is under water"
+            );
         }
     }
     assert!(base.clone().apply_preset("nowhere").is_none());
@@ -165,5 +178,8 @@ fn presets_carry_the_render_settings_they_are_shown_with() {
         [light]\ntype = \"directional\"\ndirection = [0, -1, 0.1]\nirradiance = [1, 1, 1]\n\
         [water]\nsize = [4, 4]\n";
     let e = scene::parse(text, Path::new("."), "presets.toml").expect_err("out of range");
-    assert!(e.to_string().contains("camera.presets.p.max_tessellation"), "{e}");
+    assert!(
+        e.to_string().contains("camera.presets.p.max_tessellation"),
+        "{e}"
+    );
 }

@@ -200,8 +200,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
     }
     let memory_after_last = ctx.memory_usage();
     let frames_f = f64::from(config.frames);
-    let submissions_per_frame =
-        (ctx.submission_count() - submissions_before) as f64 / frames_f;
+    let submissions_per_frame = (ctx.submission_count() - submissions_before) as f64 / frames_f;
     let host_cpu_ms_per_frame = cpu_before
         .zip(process_cpu_ms())
         .map(|(a, b)| (b - a) / frames_f);

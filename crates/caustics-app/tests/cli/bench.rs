@@ -297,7 +297,10 @@ fn bench_frame_prints_every_pass_and_writes_json() {
     // moving box are recorded into it.
     let submissions = report["submissions_per_frame"].as_f64().unwrap();
     assert_eq!(submissions, 1.0, "{report}");
-    assert_eq!(report["host_waits_per_frame"], report["submissions_per_frame"]);
+    assert_eq!(
+        report["host_waits_per_frame"],
+        report["submissions_per_frame"]
+    );
     let cpu = report["host_cpu_ms_per_frame"].as_f64().unwrap();
     assert!(cpu.is_finite() && cpu >= 0.0, "{cpu}");
     std::fs::remove_dir_all(&dir).ok();

@@ -8,9 +8,6 @@
 
 #include "generated/scene_attributes.glsl"
 
-// One mesh vertex in object space: position.xyz, unit normal.xyz.
-struct AttributeVertex { vec4 position; vec4 normal; };
-
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer AttributeVertices {
     AttributeVertex v[];
 };

@@ -7,18 +7,13 @@
 #define WATER_GEN_GRID_GLSL
 
 #include "generated/shader_types.glsl"
+// OceanField, GpuWave, OceanBin and the pass's push constants.
+#include "generated/water_gen.glsl"
 
 #define WATER_GEN_GROUP_SIZE 64
 
 layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer WaterVertexOut {
     WaterVertex v[];
-};
-
-// The eight real ocean fields of one FFT bin or sample, packed pairwise as complex numbers
-// (re, im): a = (h + i dh/dx, dh/dz + i Dx), b = (Dz + i dDx/dx, dDz/dz + i dDx/dz).
-struct OceanField {
-    vec4 a;
-    vec4 b;
 };
 
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer OceanFieldArray {

@@ -86,8 +86,19 @@ caustics_core::gpu_struct! {
     }
 }
 
-/// Bytes of one `OceanField` (two vec4: the eight fields of a bin or sample).
-const FIELD_BYTES: u64 = 32;
+caustics_core::gpu_struct! {
+    /// The eight real ocean fields of one FFT bin or sample, packed pairwise as complex
+    /// numbers (re, im); only the shaders read and write them.
+    struct OceanField {
+        /// (h + i dh/dx, dh/dz + i Dx).
+        a: [f32; 4],
+        /// (Dz + i dDx/dx, dDz/dz + i dDx/dz).
+        b: [f32; 4],
+    }
+}
+
+/// Bytes of one [`OceanField`].
+const FIELD_BYTES: u64 = size_of::<OceanField>() as u64;
 
 caustics_core::gpu_push! {
     struct WavesPush {
@@ -146,6 +157,7 @@ pub(crate) const GLSL: Header = Header {
     doc: "The records and push constants of the water-generation pass (shaders/water_gen/).",
     items: &[
         Item::Consts(&MAX_FFT_GLSL),
+        Item::Struct(&OceanField::LAYOUT),
         Item::Struct(&GpuWave::LAYOUT),
         Item::Struct(&OceanBin::LAYOUT),
         Item::Members(&WavesPush::LAYOUT),

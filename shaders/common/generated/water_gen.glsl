@@ -6,6 +6,15 @@
 // The largest FFT size, the length of fft.comp's shared-memory lines (MAX_FFT).
 #define MAX_FFT_SIZE 512u
 
+// The eight real ocean fields of one FFT bin or sample, packed pairwise as complex
+// numbers (re, im); only the shaders read and write them.
+struct OceanField {
+    // (h + i dh/dx, dh/dz + i Dx).
+    vec4 a;
+    // (Dz + i dDx/dx, dDz/dz + i dDx/dz).
+    vec4 b;
+};
+
 // One wave as `waves.comp` reads it, 48 bytes.
 struct GpuWave {
     // (k D.x, k D.z, omega, phase).

@@ -16,6 +16,7 @@ use std::collections::HashMap;
 use ash::vk;
 use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::mesh::Mesh;
+use caustics_core::water::WaterVertex;
 use caustics_gpu::{Buffer, Context, MemoryLocation};
 use glam::Affine3A;
 
@@ -39,12 +40,30 @@ caustics_core::gpu_struct! {
     }
 }
 
-/// The record's GLSL, `shaders/common/generated/scene_attributes.glsl`: a member list, as
-/// its members name the buffer-reference types `scene_attributes.glsl` declares first.
+caustics_core::gpu_struct! {
+    /// One mesh vertex in object space, 32 bytes (the layout of a [`WaterVertex`] too,
+    /// whose buffers [`SceneAttributes::use_vertices`] puts in a mesh's place).
+    #[derive(Debug, Default, PartialEq)]
+    struct AttributeVertex {
+        /// xyz position, w 1.
+        position: [f32; 4],
+        /// xyz unit normal, w 0.
+        normal: [f32; 4],
+    }
+}
+
+const _: () = assert!(size_of::<AttributeVertex>() == size_of::<WaterVertex>());
+
+/// The records' GLSL, `shaders/common/generated/scene_attributes.glsl`: the vertex as a
+/// struct, the instance record as a member list, as its members name the buffer-reference
+/// types `scene_attributes.glsl` declares first.
 pub(crate) const GLSL: Header = Header {
     name: "scene_attributes",
-    doc: "The per-instance shading attributes of the trace workloads (std430).",
-    items: &[Item::Members(&InstanceAttributes::LAYOUT)],
+    doc: "The mesh vertices and per-instance shading attributes of the trace workloads (std430).",
+    items: &[
+        Item::Struct(&AttributeVertex::LAYOUT),
+        Item::Members(&InstanceAttributes::LAYOUT),
+    ],
 };
 
 /// Where one distinct mesh sits in the concatenated buffers.
@@ -75,7 +94,7 @@ impl SceneAttributes {
     /// instance table.
     pub fn new(ctx: &Context, instances: &[InstanceDesc]) -> Result<SceneAttributes> {
         let mut unique: HashMap<*const Mesh, MeshSlot> = HashMap::new();
-        let mut vertex_data: Vec<[f32; 4]> = Vec::new();
+        let mut vertex_data: Vec<AttributeVertex> = Vec::new();
         let mut index_data: Vec<u32> = Vec::new();
         let mut instance_slots = Vec::with_capacity(instances.len());
         for inst in instances {
@@ -84,34 +103,36 @@ impl SceneAttributes {
                 .entry(std::sync::Arc::as_ptr(mesh))
                 .or_insert_with(|| {
                     let slot = MeshSlot {
-                        first_vertex: (vertex_data.len() / 2) as u64,
+                        first_vertex: vertex_data.len() as u64,
                         first_index: index_data.len() as u64,
                         vertex_count: mesh.positions.len() as u32,
                         triangle_count: mesh.triangle_count() as u32,
                     };
                     for (p, n) in mesh.positions.iter().zip(&mesh.normals) {
-                        vertex_data.push(p.extend(1.0).to_array());
-                        vertex_data.push(n.extend(0.0).to_array());
+                        vertex_data.push(AttributeVertex {
+                            position: p.extend(1.0).to_array(),
+                            normal: n.extend(0.0).to_array(),
+                        });
                     }
                     index_data.extend_from_slice(&mesh.indices);
                     slot
                 });
             instance_slots.push(slot);
         }
-        if vertex_data.len() / 2 > u32::MAX as usize || index_data.len() > u32::MAX as usize {
+        if vertex_data.len() > u32::MAX as usize || index_data.len() > u32::MAX as usize {
             return Err(WorkloadError::BadInput {
                 workload: "scene attributes",
                 problem: format!(
                     "{} vertices and {} indices exceed the 2^32 a shader can index; split the \
                      scene",
-                    vertex_data.len() / 2,
+                    vertex_data.len(),
                     index_data.len()
                 ),
             });
         }
         // Zero-length buffers do not exist; an empty scene gets one unused element.
         if vertex_data.is_empty() {
-            vertex_data.resize(2, [0.0; 4]);
+            vertex_data.push(AttributeVertex::default());
         }
         if index_data.is_empty() {
             index_data.push(0);
@@ -184,7 +205,7 @@ impl SceneAttributes {
                 ),
             });
         };
-        let needed = u64::from(slot.vertex_count) * 32;
+        let needed = u64::from(slot.vertex_count) * size_of::<AttributeVertex>() as u64;
         if vertices.size() < needed {
             return Err(WorkloadError::BadInput {
                 workload: "scene attributes",
@@ -216,7 +237,9 @@ impl SceneAttributes {
                 InstanceAttributes {
                     normal_to_world: [m.x_axis, m.y_axis, m.z_axis]
                         .map(|c| glam::Vec3::from(c).extend(0.0).to_array()),
-                    vertices: vertices.unwrap_or(vertex_base + slot.first_vertex * 32),
+                    vertices: vertices.unwrap_or(
+                        vertex_base + slot.first_vertex * size_of::<AttributeVertex>() as u64,
+                    ),
                     indices: index_base + slot.first_index * 4,
                     vertex_count: slot.vertex_count,
                     triangle_count: slot.triangle_count,

@@ -127,6 +127,7 @@ pub fn run(
     let presets = std::iter::once(("default".to_string(), session.scene().camera))
         .chain(session.scene().camera_presets.iter().cloned())
         .collect();
+    let preset_render = session.scene().preset_render.clone();
     let size = session.size();
     let view = ViewState {
         orbit: session.orbit,
@@ -166,6 +167,7 @@ pub fn run(
         in_flight: false,
         options,
         presets,
+        preset_render,
         size,
         view,
         info,
@@ -243,6 +245,8 @@ struct App {
     options: WindowOptions,
     /// The scene's cameras, `default` first.
     presets: Vec<(String, Camera)>,
+    /// The `[render]` settings each preset is shown with, where it sets any.
+    preset_render: Vec<(String, caustics_core::scene::PresetRender)>,
     size: (u32, u32),
     /// The view as the UI sets it; each request sends it whole.
     view: ViewState,
@@ -423,7 +427,7 @@ impl App {
             .unwrap_or_default();
         let (view, presets, warnings, message) = (
             &mut self.view,
-            &self.presets,
+            (&self.presets[..], &self.preset_render[..]),
             &self.warnings,
             self.message.as_deref(),
         );
@@ -511,7 +515,10 @@ struct ViewState {
 fn controls(
     ui: &mut egui::Ui,
     s: &mut ViewState,
-    presets: &[(String, Camera)],
+    (presets, preset_render): (
+        &[(String, Camera)],
+        &[(String, caustics_core::scene::PresetRender)],
+    ),
     info: &[String],
     warnings: &[String],
     message: Option<&str>,
@@ -544,6 +551,16 @@ fn controls(
                     for (i, (name, _)) in presets.iter().enumerate() {
                         if ui.button(name).clicked() {
                             s.preset = Some(i);
+                            // The `[render]` settings the preset is shown with (the
+                            // chapter's views from below turn the bounce on).
+                            if let Some((_, r)) = preset_render.iter().find(|(n, _)| n == name) {
+                                if let Some(bounce) = r.bounce {
+                                    s.toggles.bounce = bounce;
+                                }
+                                if let Some(t) = r.max_tessellation {
+                                    s.toggles.max_tessellation = t;
+                                }
+                            }
                         }
                     }
                 });

@@ -108,7 +108,9 @@ pub(crate) fn info(path: Option<&Path>, validate: bool, trace: Option<TraceChoic
         "  reference (CPU light tracing + photon density): available, {} threads",
         rayon_threads()
     );
-    println!("  gpu (Vulkan): the default of `render` (`--backend gpu`), sun and spot lights");
+    println!(
+        "  gpu (Vulkan): the default of `render` where there is a Vulkan device (`--backend gpu` to require it), sun and spot lights"
+    );
     vulkan_info(validate, trace, &trace::scene_instances(&scene))
 }
 

@@ -183,3 +183,48 @@ fn presets_carry_the_render_settings_they_are_shown_with() {
         "{e}"
     );
 }
+
+/// A scene's light and cameras taken from a glTF file as Blender exports it
+/// (`tests/scenes/assets/tools/blender_scene.glb`: a sun, a spot, a point light and the
+/// camera `view`): `[light] from` picks the light by `name` (the file has two usable ones,
+/// so without a name it is an error listing them), `[camera] from` makes the file's camera
+/// the scene's and a preset under its node name; a point light is refused naming why.
+#[test]
+fn light_and_cameras_come_from_a_gltf_file() {
+    let scene_text = |light: &str| {
+        format!(
+            "[camera]\nfrom = \"assets/tools/blender_scene.glb\"\n[light]\n{light}\n\
+             [water]\nsize = [8, 8]\n[[object]]\nmesh = \"assets/tools/blender_scene.glb\"\n"
+        )
+    };
+    let parse = |text: &str| scene::parse(text, &scenes_dir(), "blender.toml");
+    let s = parse(&scene_text(
+        "from = \"assets/tools/blender_scene.glb\"\nname = \"sun\"",
+    ))
+    .expect("the sun and the camera from the file");
+    assert!(
+        matches!(s.light, Light::Directional { .. }),
+        "{:?}",
+        s.light
+    );
+    assert!(s.camera_named("view").is_some(), "{:?}", s.camera_presets);
+    assert_eq!(*s.camera_named("view").unwrap(), s.camera);
+    let spot = parse(&scene_text(
+        "from = \"assets/tools/blender_scene.glb\"\nname = \"spot\"",
+    ))
+    .expect("the spot");
+    assert!(matches!(spot.light, Light::Spot { .. }), "{:?}", spot.light);
+    let e = parse(&scene_text("from = \"assets/tools/blender_scene.glb\""))
+        .expect_err("two usable lights and no name");
+    assert!(e.to_string().contains("light.name"), "{e}");
+    let e = parse(&scene_text(
+        "from = \"assets/tools/blender_scene.glb\"\nname = \"lamp\"",
+    ))
+    .expect_err("a point light");
+    assert!(e.to_string().contains("lamp"), "{e}");
+    let e = parse(&scene_text(
+        "from = \"assets/tools/blender_scene.glb\"\nirradiance = 3",
+    ))
+    .expect_err("from with the light's own keys");
+    assert!(e.to_string().contains("irradiance"), "{e}");
+}

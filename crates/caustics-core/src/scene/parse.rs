@@ -199,6 +199,45 @@ impl<'a> Parser<'a> {
         t: &Table,
     ) -> Result<(Camera, Vec<(String, Camera)>, Vec<(String, PresetRender)>), SceneError> {
         let r = self.reader("camera", t);
+        if let Some(file) = r.str_opt("from")? {
+            // The cameras of a glTF file: the first (or the one named `name`) is [camera],
+            // every one is a preset under its node's name.
+            r.check_keys(&["from", "name"])?;
+            let content = super::gltf::load_gltf_content(&self.base_dir.join(file))?;
+            let Some(first) = content.cameras.first() else {
+                return Err(r.invalid(
+                    "from",
+                    format!(
+                        "camera.from = \"{file}\": the file has no usable camera (a perspective camera, not looking straight up or down){}",
+                        if content.unusable.is_empty() { String::new() } else { format!("; {}", content.unusable.join("; ")) }
+                    ),
+                ));
+            };
+            let main = match r.str_opt("name")? {
+                None => first.1,
+                Some(want) => content
+                    .cameras
+                    .iter()
+                    .find(|(n, _)| n == want)
+                    .map(|(_, c)| *c)
+                    .ok_or_else(|| {
+                        r.invalid(
+                            "name",
+                            format!(
+                                "camera.name = \"{want}\": the file's cameras are {}",
+                                content.cameras.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", ")
+                            ),
+                        )
+                    })?,
+            };
+            let presets = content
+                .cameras
+                .iter()
+                .filter(|(n, _)| n != "default" && n != "all")
+                .cloned()
+                .collect();
+            return Ok((main, presets, Vec::new()));
+        }
         r.check_keys(CAMERA_KEYS)?;
         let camera = self.camera_fields(&r, 45.0)?;
         let mut presets = Vec::new();
@@ -279,6 +318,40 @@ impl<'a> Parser<'a> {
 
     fn light(&self, t: &Table) -> Result<Light, SceneError> {
         let r = self.reader("light", t);
+        if let Some(file) = r.str_opt("from")? {
+            // The light of a glTF file (KHR_lights_punctual): the one named `name`, or the
+            // file's only usable one.
+            r.check_keys(&["from", "name"])?;
+            let content = super::gltf::load_gltf_content(&self.base_dir.join(file))?;
+            let name = r.str_opt("name")?;
+            let found: Vec<&(String, Light)> = content
+                .lights
+                .iter()
+                .filter(|(n, _)| name.is_none_or(|want| want == n))
+                .collect();
+            return match found.as_slice() {
+                [(_, light)] => Ok(*light),
+                [] => Err(r.invalid(
+                    "from",
+                    format!(
+                        "light.from = \"{file}\": the file has no usable light{} (a KHR_lights_punctual directional or spot light){}{}",
+                        name.map(|n| format!(" `{n}`")).unwrap_or_default(),
+                        if content.unusable.is_empty() { String::new() } else { format!("; {}", content.unusable.join("; ")) },
+                        if content.lights.is_empty() { String::new() } else {
+                            format!("; its usable lights: {}", content.lights.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", "))
+                        }
+                    ),
+                )),
+                many => Err(r.invalid(
+                    "from",
+                    format!(
+                        "light.from = \"{file}\" has {} lights ({}): pick one with light.name",
+                        many.len(),
+                        many.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", ")
+                    ),
+                )),
+            };
+        }
         let kind = r.str_opt("type")?.unwrap_or("directional");
         match kind {
             "directional" => {

@@ -60,6 +60,7 @@ pub fn flat_water(size: f32, depth: f32, sun_dir: Vec3, e: Vec3, medium: Medium)
             fov_y_deg: 40.0,
         },
         camera_presets: Vec::new(),
+        preset_render: Vec::new(),
         light: Light::Directional {
             direction: sun_dir.normalize(),
             irradiance: e,

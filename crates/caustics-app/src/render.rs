@@ -176,6 +176,7 @@ pub(crate) fn wrote_message(args: &RenderArgs) -> String {
 /// `render --backend gpu` (the default): the frames of the GPU pipeline (`caustics-frame`), one
 /// renderer for the whole sequence, written as the reference backend writes its layers (PNG
 /// of the beauty, multi-layer EXR).
+#[allow(clippy::too_many_arguments)] // the render's resolved pieces, each checked by `render`
 pub(crate) fn render_gpu(
     args: &RenderArgs,
     scene: &Scene,

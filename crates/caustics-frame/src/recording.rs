@@ -78,7 +78,7 @@ impl FrameRecording<'_> {
     pub(crate) fn produced(&mut self, stage: Stage, writes: &[&Buffer]) -> Result<()> {
         self.graph
             .produced(stage, writes)
-            .map_err(|e| GpuFrameError::Pass(e))
+            .map_err(GpuFrameError::Pass)
     }
 
     pub(crate) fn end(&mut self) {

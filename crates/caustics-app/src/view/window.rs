@@ -512,13 +512,16 @@ struct ViewState {
 }
 
 /// The side panel.
+/// The camera presets the panel offers, and the `[render]` settings each is shown with.
+type Presets<'a> = (
+    &'a [(String, Camera)],
+    &'a [(String, caustics_core::scene::PresetRender)],
+);
+
 fn controls(
     ui: &mut egui::Ui,
     s: &mut ViewState,
-    (presets, preset_render): (
-        &[(String, Camera)],
-        &[(String, caustics_core::scene::PresetRender)],
-    ),
+    (presets, preset_render): Presets<'_>,
     info: &[String],
     warnings: &[String],
     message: Option<&str>,

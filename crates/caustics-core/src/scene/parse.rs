@@ -225,7 +225,12 @@ impl<'a> Parser<'a> {
                             "name",
                             format!(
                                 "camera.name = \"{want}\": the file's cameras are {}",
-                                content.cameras.iter().map(|(n, _)| n.as_str()).collect::<Vec<_>>().join(", ")
+                                content
+                                    .cameras
+                                    .iter()
+                                    .map(|(n, _)| n.as_str())
+                                    .collect::<Vec<_>>()
+                                    .join(", ")
                             ),
                         )
                     })?,

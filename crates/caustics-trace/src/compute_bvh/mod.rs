@@ -133,8 +133,12 @@ pub struct ComputeBvhScene {
     staging: std::sync::Mutex<Option<Buffer>>,
     /// With deferred uploads, the bytes and copies of the uploads since the last
     /// [`ComputeBvhScene::record_uploads`] (source offsets into the bytes).
-    deferred: Option<std::sync::Mutex<(Vec<u8>, Vec<(vk::Buffer, vk::BufferCopy)>)>>,
+    deferred: Option<std::sync::Mutex<PendingUploads>>,
 }
+
+/// Uploads kept for [`ComputeBvhScene::record_uploads`]: their bytes, and each copy into its
+/// buffer (source offsets into the bytes).
+type PendingUploads = (Vec<u8>, Vec<(vk::Buffer, vk::BufferCopy)>);
 
 /// A deformable mesh's pairs and triangles as uploaded, with where they start in the
 /// shared buffers; refitted on the host and uploaded over the same ranges.

@@ -141,7 +141,44 @@ pub(crate) enum DynamicRendering {
     Khr(khr::dynamic_rendering::Device),
 }
 
+/// What a context's device and instance are, owned or an engine's, for [`Shared::new`].
+struct Handles {
+    entry: ash::Entry,
+    instance: ash::Instance,
+    physical_device: vk::PhysicalDevice,
+    device: ash::Device,
+    owns_device: bool,
+    debug_instance: Option<ext::debug_utils::Instance>,
+    messenger: vk::DebugUtilsMessengerEXT,
+    messages: Box<Mutex<Messages>>,
+}
+
 impl Shared {
+    /// The shared state of a context on `h`'s device with the objects made on it, and the
+    /// extension entry points, which the context keeps.
+    fn new(h: Handles, parts: DeviceParts) -> (Arc<Shared>, Extensions) {
+        let shared = Arc::new(Shared {
+            _entry: h.entry,
+            instance: h.instance,
+            physical_device: h.physical_device,
+            device: h.device,
+            owns_device: h.owns_device,
+            allocator: Mutex::new(Some(parts.allocator)),
+            debug_instance: h.debug_instance,
+            messenger: h.messenger,
+            debug_device: parts.debug_device,
+            messages: h.messages,
+            live_buffers: AtomicUsize::new(0),
+            live_images: AtomicUsize::new(0),
+            created: AtomicU64::new(0),
+            dynamic_rendering: parts.dynamic_rendering,
+            push_log: Mutex::new(None),
+            lost: std::sync::atomic::AtomicBool::new(false),
+            submissions: AtomicU64::new(0),
+        });
+        (shared, parts.extensions)
+    }
+
     pub(crate) fn allocator(&self) -> MutexGuard<'_, Option<Allocator>> {
         // A panic while the lock was held leaves the allocator consistent (every call into it
         // is a single operation), so a poisoned lock is still usable.
@@ -625,25 +662,19 @@ impl Context {
         std::mem::forget(device_guard);
         std::mem::forget(messenger_guard);
         std::mem::forget(guard);
-        let shared = Arc::new(Shared {
-            _entry: entry,
-            instance,
-            physical_device: pd,
-            device,
-            owns_device: true,
-            allocator: Mutex::new(Some(parts.allocator)),
-            debug_instance,
-            messenger,
-            debug_device: parts.debug_device,
-            messages,
-            live_buffers: AtomicUsize::new(0),
-            live_images: AtomicUsize::new(0),
-            created: AtomicU64::new(0),
-            dynamic_rendering: parts.dynamic_rendering,
-            push_log: Mutex::new(None),
-            lost: std::sync::atomic::AtomicBool::new(false),
-            submissions: AtomicU64::new(0),
-        });
+        let (shared, extensions) = Shared::new(
+            Handles {
+                entry,
+                instance,
+                physical_device: pd,
+                device,
+                owns_device: true,
+                debug_instance,
+                messenger,
+                messages,
+            },
+            parts,
+        );
         // SAFETY: the family and queue index exist (queue_count > 0 was checked).
         let queue = unsafe { shared.device.get_device_queue(queue_family, 0) };
         Context::on_shared(
@@ -652,7 +683,7 @@ impl Context {
             queue_family,
             (devices, chosen),
             (features, api_version),
-            parts.extensions,
+            extensions,
             options.validation,
         )
     }
@@ -719,32 +750,26 @@ impl Context {
             })?;
         let parts = DeviceParts::new(&instance, pd, &device, requirements, external.debug_utils)?;
         std::mem::forget(messenger_guard);
-        let shared = Arc::new(Shared {
-            _entry: entry,
-            instance,
-            physical_device: pd,
-            device,
-            owns_device: false,
-            allocator: Mutex::new(Some(parts.allocator)),
-            debug_instance,
-            messenger,
-            debug_device: parts.debug_device,
-            messages,
-            live_buffers: AtomicUsize::new(0),
-            live_images: AtomicUsize::new(0),
-            created: AtomicU64::new(0),
-            dynamic_rendering: parts.dynamic_rendering,
-            push_log: Mutex::new(None),
-            lost: std::sync::atomic::AtomicBool::new(false),
-            submissions: AtomicU64::new(0),
-        });
+        let (shared, extensions) = Shared::new(
+            Handles {
+                entry,
+                instance,
+                physical_device: pd,
+                device,
+                owns_device: false,
+                debug_instance,
+                messenger,
+                messages,
+            },
+            parts,
+        );
         Context::on_shared(
             shared,
             external.queue,
             requirements.queue_family,
             (devices, chosen),
             (requirements.features, requirements.api_version),
-            parts.extensions,
+            extensions,
             external.validation,
         )
     }

@@ -24,6 +24,20 @@ pub struct Buffer {
     usage: vk::BufferUsageFlags,
     address: vk::DeviceAddress,
     name: String,
+    /// Whether [`Context::upload_slice`] writes through the mapping (host-visible memory
+    /// that is not device-local memory staged under [`STAGE_DEVICE_LOCAL_VARIABLE`]).
+    host_written: bool,
+}
+
+/// With this environment variable set to `1`, uploads into [`MemoryLocation::GpuOnly`]
+/// buffers go through a staging buffer and a submission even where that memory is
+/// host-visible (lavapipe, integrated GPUs), as they do on a discrete GPU: tests count a
+/// discrete GPU's submissions with it.
+pub const STAGE_DEVICE_LOCAL_VARIABLE: &str = "CAUSTICS_STAGE_DEVICE_LOCAL";
+
+fn stage_device_local() -> bool {
+    static ON: std::sync::OnceLock<bool> = std::sync::OnceLock::new();
+    *ON.get_or_init(|| std::env::var(STAGE_DEVICE_LOCAL_VARIABLE).is_ok_and(|v| v == "1"))
 }
 
 impl Buffer {
@@ -145,6 +159,7 @@ impl Context {
             usage,
             address: 0,
             name: name.to_string(),
+            host_written: !(location == MemoryLocation::GpuOnly && stage_device_local()),
         };
         let a = buffer.allocation.as_ref().expect("just set");
         unsafe { d.bind_buffer_memory(raw, a.memory(), a.offset()) }
@@ -183,7 +198,8 @@ impl Context {
         if bytes.is_empty() {
             return Ok(());
         }
-        if let Some(mapped) = buffer.mapped_mut() {
+        let host_written = buffer.host_written;
+        if let Some(mapped) = buffer.mapped_mut().filter(|_| host_written) {
             // gpu-allocator's host-visible memory is host-coherent, so no flush is needed.
             mapped[..bytes.len()].copy_from_slice(bytes);
             return Ok(());

@@ -178,32 +178,37 @@ fn bench_trace_reports_a_backend_that_cannot_be_made_and_goes_on() {
 
 /// `caustics bench` (the GPU frame) at a tiny size: the table has every pass, the total and
 /// the device, and the JSON has the settings and every pass with finite median <= p95 and
-/// one sample per frame.
+/// one sample per frame. Uploads into device-local buffers are staged as on a discrete GPU
+/// (`CAUSTICS_STAGE_DEVICE_LOCAL`; lavapipe's memory is all host-visible), so that the count
+/// of one submission a frame holds there too.
 #[test]
 fn bench_frame_prints_every_pass_and_writes_json() {
     let dir = temp_dir("bench-frame");
     let json = dir.join("frame.json");
     let scene = small_default_scene(&dir);
-    let out = caustics(&[
-        "bench",
-        "--scene",
-        scene.to_str().unwrap(),
-        "--camera",
-        "below",
-        "--width",
-        "16",
-        "--height",
-        "12",
-        "--caustics-map",
-        "64",
-        "--frames",
-        "6",
-        "--warmup",
-        "2",
-        "--validate",
-        "--json",
-        json.to_str().unwrap(),
-    ]);
+    let out = caustics_with_env(
+        &[
+            "bench",
+            "--scene",
+            scene.to_str().unwrap(),
+            "--camera",
+            "below",
+            "--width",
+            "16",
+            "--height",
+            "12",
+            "--caustics-map",
+            "64",
+            "--frames",
+            "6",
+            "--warmup",
+            "2",
+            "--validate",
+            "--json",
+            json.to_str().unwrap(),
+        ],
+        &[("CAUSTICS_STAGE_DEVICE_LOCAL", "1")],
+    );
     let stdout = String::from_utf8_lossy(&out.stdout);
     let stderr = String::from_utf8_lossy(&out.stderr);
     assert!(out.status.success(), "{stdout}{stderr}");

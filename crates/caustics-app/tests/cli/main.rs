@@ -15,8 +15,14 @@ use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
 pub(crate) fn caustics(args: &[&str]) -> Output {
+    caustics_with_env(args, &[])
+}
+
+/// [`caustics`] with extra environment variables.
+pub(crate) fn caustics_with_env(args: &[&str], env: &[(&str, &str)]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_caustics"))
         .args(args)
+        .envs(env.iter().copied())
         .output()
         .expect("the caustics binary runs")
 }

@@ -150,10 +150,14 @@ impl SceneAttributes {
             MemoryLocation::GpuOnly,
             "scene attributes indices",
         )?;
+        // Host-visible, so that moving the instances rewrites it in place: on a discrete GPU
+        // a device-local table took a staging submission and a host wait every frame of a
+        // scene with animated objects (measured on an H200, BENCHMARKS.md "GPU"). It is a few
+        // hundred bytes, read through the caches.
         let table = ctx.create_buffer(
             (instances.len().max(1) * size_of::<InstanceAttributes>()) as u64,
             usage,
-            MemoryLocation::GpuOnly,
+            MemoryLocation::CpuToGpu,
             "scene attributes instances",
         )?;
         let mut attributes = SceneAttributes {
@@ -170,8 +174,9 @@ impl SceneAttributes {
     }
 
     /// Rewrites the normal matrices after instances moved: one transform per instance, in
-    /// the order they were given (as [`crate::Tracer::update_transforms`]). Waits for the
-    /// upload, so the caller must not have pending work reading the table.
+    /// the order they were given (as [`crate::Tracer::update_transforms`]). The table is
+    /// host-visible and rewritten in place, with no submission, so the caller must not have
+    /// pending work reading it.
     pub fn update_transforms(&mut self, ctx: &Context, transforms: &[Affine3A]) -> Result<()> {
         if transforms.len() != self.instance_slots.len() {
             return Err(WorkloadError::BadInput {
@@ -193,7 +198,7 @@ impl SceneAttributes {
     /// (the water surface). `vertices` holds the mesh's vertices in order, 32 bytes each
     /// (`vec4 position, vec4 normal` in the instance's object space, as
     /// `caustics_core::water::WaterVertex`), with the mesh's triangles unchanged; it must
-    /// stay alive while shaders read the table. Waits for the upload, as
+    /// stay alive while shaders read the table. Rewrites the table in place, as
     /// [`SceneAttributes::update_transforms`].
     pub fn use_vertices(&mut self, ctx: &Context, instance: u32, vertices: &Buffer) -> Result<()> {
         let Some(slot) = self.instance_slots.get(instance as usize) else {

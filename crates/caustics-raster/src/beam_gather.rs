@@ -1,85 +1,12 @@
-//! Steps 5 and 6 for a camera above the water (the seed's compute-friendly variant): the
-//! in-scattered light of the beams, gathered per pixel along the camera ray refracted at the
-//! water surface, in compute shaders instead of rasterised hulls; and for a camera in the
-//! water, along the ray reflected at the water point it sees from below
-//! ([`GatherBranch::Mirror`]: the medium in the water's mirror image, which the hulls along
-//! straight eye rays cannot see), added to a buffer the caller gives (the upsampled hulls);
-//! or, without the hulls ([`GatherBranch::Underwater`]: a device without tessellation or
-//! geometry shaders, or the compute path chosen), along each pixel's eye ray from the eye to
-//! the water or the surface it sees, and its mirror branch, in one pass.
-//!
-//! Why: a camera above the water sees the medium through the surface, along rays that bend
-//! there, and only their part under the water is in the medium. Rasterised hulls assume
-//! straight eye rays from a pinhole, so [`crate::BeamPass`] serves cameras in the water and
-//! this pass the others. The method: per pixel, the G-buffer's water point W and the ray
-//! refracted there (the reference renderer's camera path, `GBufferPass::record_through_water`)
-//! are intersected with every beam it can cross, each beam built from step 1's outputs as the
-//! geometry shader builds it, its chord found as `beam.frag` finds it (`beam_radiance` in
-//! `shaders/common/beams.glsl`: through the volume the beam's rays sweep between its caps,
-//! past a focus as well as before it), so each beam adds its chord exactly once. The candidate beams
-//! come from the water grid's layout (`caustics_core::water`, "Grid layout"): a point in the
-//! water maps to where its light crossed flat water (along the sun's flat-water refracted
-//! direction, or from a virtual spot position `ior` times as high above the water); the
-//! ray's part in the water maps to a segment of the grid, and the cells within a margin of
-//! it are tested. The margin is measured on the GPU each frame (`gather_bounds.comp`): the
-//! largest distance between that map of a vertex's water point or refracted hit and the
-//! vertex's rest position; every point of a beam is a convex combination of its corners'
-//! points and the map keeps convex combinations, so no beam the ray crosses lies outside.
-//! Before a beam is built, the box of its corners' preimages (written per vertex by the
-//! bounds pass, boxed per triangle by `gather_boxes.comp` and widened by 5 % of a cell for
-//! the slivers where the chord's cross-sections reach past the corners near tilted caps;
-//! empty for a triangle that sends no beam) must meet the ray's grid segment: a cheap test
-//! that skips most candidates (halving the pass on lavapipe), one load per candidate (the
-//! six loads of the corners' preimages in the inner loop took the gather from above 443 ms
-//! against 267 ms, and a camera in the water's 4.40 s against 2.84 s: `caustics bench
-//! --width 320 --height 180 --caustics-map 512`, lavapipe, 2026-12-14).
-//!
-//! Where a beam's rays cross (a focus: its cross-section's signed area, quadratic in the
-//! fraction along the rays, changes sign) its cross-section turns over, and the chord
-//! follows it (clipping the folded hull by its planes loses that light: the default scene
-//! from above measured 13 % too dark that way; cutting the beam at the focus into pieces
-//! clipped by their own planes, as this pass did, kept it but overlapped the neighbours'
-//! pieces, block error 0.029 there against 0.019 now, `tests/volumetric.rs`). The
-//! chord's integral is `beam.frag`'s midpoint rule on up to [`MAX_CHORD_STEPS`] equal steps
-//! per interval (one per eighth of the beam's length: a ray along a focusing beam samples
-//! its compression more than once), with `E_beam` and `l_light` as there, the compression
-//! ratio capped at [`MAX_COMPRESSION`], and only the distance from W attenuating on the eye side; the
-//! pixel's sum is weighted by the camera ray's Fresnel transmittance
-//! `(1 - R) (n_air / n_water)^2`, as the reference weights a refracted branch. The beams are the coarse water triangles, not tessellated: tessellation
-//! interpolates the corners linearly, so its sub-beams have the same compression ratio and
-//! cross-sections as their coarse beam and change only how twisted side quads are cut.
-//! Pixels whose camera ray does not meet the water first get zero, as do the mirror
-//! branches (the reference's reflected view of the water from above sees no medium). The
-//! surface the pixel sees ends the ray, so beams behind objects do not count.
-//!
-//! Half resolution ([`BeamGatherInputs::half_resolution`]; under dispersion per channel, each
-//! channel's samples before its pass): a first pass gathers one pixel per 2x2 block, pixel (2x,
-//! 2y), into a sample buffer, its branch without its Fresnel weight (and for
-//! [`GatherBranch::Underwater`] its straight eye ray too, whose samples must meet the water or not
-//! as the pixel does and end within 3 % of its end); a second gives every pixel, per part, the mean
-//! of the samples of the blocks around it (itself where it is one; two along an even row or column;
-//! else four) where each sample's ray runs like the pixel's (both meet the water, the same side of
-//! total internal reflection, directions within 8 degrees, water points and ends within 3 % of the
-//! path) and the samples' sums lie within 10 % of the brightest, times the pixel's own weight;
-//! elsewhere (edges of objects and of Snell's window, the shafts that rays through the waves cross
-//! within a pixel or two) it gathers the pixel itself. So edges stay exact and smooth regions cost
-//! a quarter. Measured against every pixel gathered (`tests/volumetric.rs`, 128x72): the default
-//! ocean from above 0.0030 block error, the views from below under 0.0002. Cost on lavapipe
-//! (`caustics bench --caustics-map 512 --gather-resolution full|half`, `BENCHMARKS.md`): from above
-//! at 1920x1080 8.19 s against 4.16 s, at 960x540 2.15 against 1.58 s; the mirror gather from below
-//! at 960x540 7.99 against 3.96 s; at 320x180, where most pixels sit on an edge, the same either
-//! way. The gain grows with the image.
-//!
-//! Dispersion ([`BeamInputs::channels`] = 3, step 1 refracted per RGB channel): the bounds
-//! and the gather run once per channel, each from its channel's refracted mesh, with its
-//! own bounds, preimages and parameters (the lookup's flat-water map refracted with the
-//! channel's light IOR, and the camera ray refracted at W with the channel's camera IOR, as
-//! the reference's camera paths split per channel at a dispersive refraction; the Fresnel
-//! reflectance R stays the G-buffer's), and each gather pass adds only its channel into the
-//! radiance (`GATHER_ALL_CHANNELS` in `beam_gather.glsl`). Three dispatches rather than one
-//! looping over the channels: the push constants stay within 128 bytes (one pass's
-//! addresses), each pass's cell range is its channel's own, and one channel, the
-//! non-dispersive case, is one dispatch of each shader as before.
+//! Steps 5 and 6 in compute shaders (the seed's compute-friendly variant): the beams'
+//! in-scattered light gathered per pixel along rays that the rasterised hulls of
+//! [`crate::BeamPass`] (straight eye rays from a pinhole) cannot follow. For a camera above
+//! the water, along the camera ray refracted at the G-buffer's water point W (only its part
+//! under the water is in the medium); for a camera in the water ([`GatherBranch::Mirror`]),
+//! along the ray reflected at the water point it sees from below, added to a buffer the
+//! caller gives (the upsampled hulls); and without the hulls ([`GatherBranch::Underwater`]: a
+//! device without tessellation or geometry shaders, or the compute path chosen), along each
+//! pixel's eye ray to the water or the surface it sees, and its mirror branch, in one pass.
 //!
 //! Inputs ([`BeamGatherInputs`]): [`BeamInputs`] (water mesh, step 1's outputs, light,
 //! medium, camera position; the projection is unused), the water grid's layout
@@ -90,20 +17,33 @@
 //! the in-scattered radiance, w the chords added (summed over the channels' passes); and the
 //! bounds (`uint[2]` per channel: margin and deepest hit below the water, f32 bits).
 //!
-//! Cost: per pixel, a box test per triangle of the grid cells along the ray's grid segment,
-//! widened by the margin on both sides (the waves' horizontal displacement plus how far
-//! their slopes move the refracted light over the water's depth), and a chord through each
-//! beam that passes. Measured on lavapipe (2 cores), default scene at 480x270 with a 256^2 map
-//! (`caustics bench --width 480 --height 270 --caustics-map 256 --frames 3 --warmup 1`):
-//! 1.5 s of a 1.9 s frame; not yet measured on a GPU. Finding each chord through the swept
-//! volume (`beam_radiance`) rather than clipping by planes costs about 5 % more there
-//! (1.11 s against 1.06 s of the pass, medians of three runs of three frames). Under dispersion the three passes cost
-//! three times one: `tests/scenes/dispersion.toml` from its default camera at 320x180 with a
-//! 256^2 map, 0.57 s with the green channel's mesh for all, 1.7 s per channel.
+//! Invariants:
+//! - The beams are step 1's coarse water triangles (tessellation interpolates the corners
+//!   linearly: its sub-beams have their coarse beam's compression and cross-sections), each
+//!   built as the geometry shader builds it, its chord and integral `beam_radiance` of
+//!   `shaders/common/beams.glsl`, so each beam adds its chord once, past a focus as well.
+//! - Candidates come from the water grid ("Grid layout" of `caustics_core::water`): the ray's
+//!   part in the water maps to the grid segment where its light crossed flat water, and the
+//!   cells within a margin of it are tested. `gather_bounds.comp` measures the margin each
+//!   frame; the map keeps the convex combinations a beam's points are of its corners', so no
+//!   beam the ray crosses lies outside. A box per triangle of its corners' preimages
+//!   (`gather_boxes.comp`, widened by 5 % of a cell, empty where no beam) is tested first.
+//! - Extinction runs from W on the eye side, and the refracted branch is weighted by the
+//!   camera ray's Fresnel transmittance `(1 - R) (n_air / n_water)^2`. The surface the pixel
+//!   sees ends the ray; a pixel whose ray does not meet the water first gets zero.
+//! - Half resolution ([`BeamGatherInputs::half_resolution`]): one pixel per 2x2 block is
+//!   gathered; every pixel takes the mean of the samples around it whose rays run like its
+//!   own (both meet the water, on the same side of total internal reflection, within 8
+//!   degrees, water points and ends within 3 % of the path) and whose sums lie within 10 % of the
+//!   brightest, and gathers itself elsewhere, so edges stay exact.
+//! - Under dispersion ([`BeamInputs::channels`] = 3) the bounds and the gather run once per
+//!   channel from its refracted mesh with its IORs, each adding only its channel: three
+//!   dispatches keep the push constants within 128 bytes. One channel is one of each.
 //!
-//! Shaders: `shaders/beams/gather_bounds.comp`, `shaders/beams/gather_boxes.comp`,
-//! `shaders/beams/gather.comp` (parameters in
-//! `shaders/common/beam_gather.glsl`), under the debug label [`PASS_NAME`].
+//! Shaders: `shaders/beams/gather_bounds.comp`, `gather_boxes.comp` and `gather.comp`
+//! (parameters in `shaders/common/beam_gather.glsl`), under the debug label [`PASS_NAME`].
+//! Measurements are in BENCHMARKS.md ("The beam gather"), approximations in
+//! docs/limitations.md.
 
 use std::sync::Arc;
 

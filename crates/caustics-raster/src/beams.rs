@@ -1,123 +1,49 @@
-//! Steps 4 to 6 of the method (seed sections 14.3.4 to 14.3.6): adaptive tessellation of the
-//! water triangles, one beam per tessellated triangle drawn by a geometry shader, and additive
-//! blending of the in-scattered light of every beam into a (half-resolution) radiance target.
+//! Steps 4 to 6 of the method (seed sections 14.3.4 to 14.3.6), rasterised, for a camera in
+//! the water: each water triangle tessellated by its compression ratio, one beam per
+//! tessellated triangle built by a geometry shader, and every beam's in-scattered light added
+//! along the eye rays into a radiance target (the renderer makes it half the screen's size).
+//! A camera above the water, or a device without tessellation or geometry shaders
+//! ([`BeamPass::missing_feature`]), takes the compute gather ([`crate::BeamGather`]).
 //!
-//! Inputs ([`BeamInputs`]): the frame's water mesh ([`WaterVertex`] buffer and u32 triangle
-//! indices) and the outputs of step 1 in the layout `caustics_trace::workloads::RefractedMesh`
-//! writes them: `vec4` refracted positions per vertex (xyz hit, w = 1 valid / 0 not),
-//! [`RefractedVertex`] records per vertex (only `transmittance` is read) and one f32
-//! compression ratio per triangle; the scene's [`Light`] (the sun: unit travel direction,
-//! irradiance E perpendicular to it; a spot: position, cone axis and half-angle, intensity I),
-//! the medium and a pinhole [`BeamCamera`]. All buffers need device addresses; the
-//! caller makes their writes visible to shader reads ([`Access::ShaderRead`]).
+//! Inputs ([`BeamInputs`]): the frame's water mesh ([`WaterVertex`] buffer, u32 indices);
+//! step 1's outputs in `caustics_trace::workloads::RefractedMesh`'s layout (`vec4` refracted
+//! positions, w = 1 valid; [`RefractedVertex`] records, only `transmittance` read; an f32
+//! compression ratio per triangle), one mesh per RGB channel when [`BeamInputs::channels`]
+//! is 3; the scene's [`Light`] (sun or spot), the medium and a pinhole [`BeamCamera`];
+//! optionally `occluders`, a G-buffer of the same camera at the target's size whose surfaces
+//! end the eye rays (without it nothing occludes the beams), and [`BeamInputs::bounce`]
+//! ([`BounceBeams`], the one-bounce beams of seed section 14.3.5). Every buffer needs a
+//! device address; the caller makes its writes visible to [`Access::ShaderRead`].
 //!
-//! Dispersion ([`BeamInputs::channels`] = 3): step 1's buffers then hold one refracted mesh
-//! per RGB channel, one after the other (`RefractedMesh`'s layout), and the water is drawn
-//! once per channel, each draw reading its channel's mesh (push-constant addresses offset
-//! to it) and adding only its channel's radiance (a channel selector in the push constants'
-//! flags, `BEAM_CHANNEL_*` in `beams.glsl`, which masks the fragment's colour), so each
-//! channel's beams are shaped and focused by its own index of refraction, as the reference
-//! renderer's photons split per channel. One channel is one draw, as before dispersion; three
-//! cost three times one (`tests/scenes/dispersion.toml` from below on lavapipe at 320x180:
-//! 0.81 s with the green channel's mesh for all, 2.3 s per channel).
+//! Output ([`BeamOutputs`]): an `RGBA32F` image of the settings' size, rgb the in-scattered
+//! radiance, a the chords added; and three u32 counters: triangles that reached the geometry
+//! shader, beams drawn, beams drawn as boxes. Both sum the pass's draws: one per channel, and
+//! as many again with [`BeamInputs::bounce`], all with the same pipeline.
 //!
-//! One-bounce beams ([`BeamInputs::bounce`], [`BounceBeams`]; the seed's "volumes created by
-//! the refracted caustics map and the one-bounce caustics map", section 14.3.5): a second
-//! draw (per channel) whose beams run from step 1's refracted hits to its one-bounce hits
-//! (the refracted ray mirrored about the hit's shading normal, traced on), each carrying the
-//! light of its water triangle that reaches its top times the albedo there, `E T albedo
-//! exp(-sigma_t l_water)`, over the same light-perpendicular area, so its compression is its
-//! own cross-section's. The draw is the same pipeline with other addresses in the push
-//! constants (`tops`, `top_records`, `albedo`); the tessellation, hull and chord are the
-//! refracted beams' (`tests/beams.rs`: a floor's mirrored flat-water beams within 2 % of
-//! their integral).
+//! Recording and state left: [`BeamPass::record`], or [`BeamPass::record_draw`] (clear and
+//! draw; the target stays a colour attachment that nothing after waits for) and later
+//! [`BeamPass::finish`], so that other work overlaps the draw. `finish` leaves the target in
+//! [`Access::ShaderRead`] or [`Access::TransferRead`] (the caller returns it to `ShaderRead`
+//! after its copy, where the next draw expects it) and the counters readable by shaders.
 //!
-//! Recording: [`BeamPass::record`], or its two parts apart so that other work overlaps the
-//! draw: [`BeamPass::record_draw`] (clear and draw, the target left as a colour attachment
-//! that nothing after waits for) and, where the result is needed, [`BeamPass::finish`] (the
-//! target to [`Access::ShaderRead`], or to [`Access::TransferRead`] for a copy).
-//!
-//! Output ([`BeamOutputs`]): an `RGBA32F` image of the settings' size (the caller picks half
-//! the screen's resolution), rgb = in-scattered radiance, a = how many chords were added
-//! (under dispersion summed over the channels' draws), left in [`Access::ShaderRead`]; and a
-//! buffer of three u32 counters (summed over the draws): tessellated triangles that reached
-//! the geometry shader, beams it drew, and beams it drew as boxes (below).
-//!
-//! Step 4 (`beam.tesc`): factor of `caustics_core::beam::TessellationPolicy` from the
-//! triangle's ratio; level 0 (culled) when a corner has no refracted hit or the ratio is not
-//! above the threshold (`caustics_core::beam::carries_light`). Step 5 (`beam.tese`,
-//! `beam.geom`): the tessellated vertices interpolate the coarse corners' water points,
-//! refracted hits and transmittances at the tessellated barycentrics (the refracted mesh is
-//! interpolated, not re-traced); caps at 0.1 % and 99.9 % of each water->hit segment.
-//!
-//! The beam is the volume its three rays sweep between the caps: a point lies in it when it
-//! is between the caps' planes and inside the triangle where the rays cross the plane through
-//! it normal to their mean direction d, whichever way round that triangle is. Where the rays
-//! cross (a focus: the cross-section's signed area, quadratic in the fraction along the rays,
-//! changes sign; `caustics_core::beam::BeamSections`) the triangle turns over and the part
-//! past the focus belongs to the beam as much as the part before it. Two beams sharing two
-//! rays share the boundary between them (up to the difference of their directions), so the
-//! beams tile the volume whatever their rays' twist. Step 6 (`beam.frag`, the estimator, in
-//! `beam_radiance` of `shaders/common/beams.glsl`, shared with the compute gather): along the
-//! eye ray each of the three edge tests is quadratic, so the chord is the set of intervals
-//! between their roots where all three agree, clipped by the caps' planes.
-//!
-//! Which pixels a beam adds to is decided by what the geometry shader draws: a closed convex
-//! surface around the beam, the 8-triangle hull of `caustics_core::beam::beam_hull` (same
-//! orientation test, order and diagonal choice) where that is convex, else the box around the
-//! six corners along d and two axes perpendicular to it (the hull folds through itself past a
-//! focus and dents where its side quads twist strongly). A ray from an eye outside a convex
-//! surface crosses exactly one face turned toward the eye, so only those faces are drawn;
-//! with the eye inside the surface, one triangle covering the screen is. Each beam thus adds
-//! its chord once per pixel, from the eye.
-//!
-//! Before, the eye ray was clipped by the planes of the hull's caps and side quads (each
-//! through the quad's centroid, normal to both diagonals, so that neighbours sharing a
-//! twisted quad clip against the same plane), and the rasterised hull's front faces (or back
-//! faces with the eye inside) decided what counted; a folded hull then lost the light past
-//! its focus (tests/beams.rs's lens: 25 % of the light, up to 36 % per pixel;
-//! [`BeamSettings::folded_hulls`] keeps that path for the test). Cutting the beam at its
-//! folds into pieces clipped by their own planes, as the compute gather did, keeps that light
-//! but counts too much of it: a piece's side quad turns by up to a right angle between its
-//! ends, and neighbours' planes overlap (the lens's folding beams 15 % too bright).
-//!
-//! Cost: the geometry shader draws only the faces toward the eye, where the pass before drew
-//! all eight and the fragment shader discarded the far ones, which pays for the dearer chord
-//! (three quadratics, their roots sorted by a sorting network: an insertion sort with
-//! dynamic indexing made the pass about 20 % slower on lavapipe). Measured on lavapipe,
-//! default scene from below (`caustics bench --width 320 --height 180 --caustics-map 512
-//! --frames 5 --warmup 1 --camera below`), the "beams" scope is about as fast as before:
-//! medians of five alternated runs of each 1.76 s against 1.80 s (single runs vary from 1.3
-//! to 2.1 s on the shared machine).
-//!
-//! Each interval of the chord is integrated by the midpoint rule on equal steps of at most
-//! an eighth of the beam's length, at most [`MAX_CHORD_STEPS`] (so that a ray along a
-//! focusing beam samples its compression more than once), M each step's midpoint:
-//! `sigma_s * p_HG(g, d . -v) * E_beam(M) * exp(-sigma_t (l_light(M) + |M - eye|)) * h`,
-//! with `E_beam(M) = E * T * min(a_perp,light(water triangle) / a_perp,d(cross-section through
-//! M), MAX_COMPRESSION)` (E times T times the compression ratio at M, measured perpendicular
-//! to d, capped as the gather caps it: at a focus the linearly interpolated cross-section
-//! vanishes and 1 / section is not integrable along a ray) and `l_light(M)` the mean distance
-//! from the water to that cross-section along the rays. The error is that of the midpoint
-//! rule over each step: relative `(sigma_t h)^2 / 24` for a step h, below 1e-3 for steps
-//! under a tenth of a mean free path. For a spot, each tessellated water triangle is lit from
-//! the spot's position: `l` is
-//! the unit direction from the spot to the triangle's centroid at distance `r`, `E = I / r^2`
-//! and `a_perp,light` the area perpendicular to `l`, so the beam carries `I * Omega * T` with
-//! `Omega = a_perp / r^2` the triangle's solid angle (to first order in its size, as
-//! `caustics_core::beam::compression_ratio` says for a spot); a triangle whose centroid lies
-//! outside the cone is culled (the spot emits uniformly inside its cone and nothing outside,
-//! as `caustics_core::scene::Light::Spot` defines it). The beam directions are step 1's
-//! refracted rays, which already start from the spot's position. The phase
-//! function is Henyey-Greenstein with the medium's mean cosine as g (exact for HG, the
-//! matching-asymmetry approximation for other phase functions). Occlusion: with
-//! `BeamInputs::occluders` (a G-buffer of the same camera at the target's size) each
-//! fragment's chord ends at the surface its pixel sees, so nothing behind an object adds
-//! light (`tests/beams.rs`: a surface 12 m along every eye ray, in-scattering over those
-//! 12 m within 2 %); without it nothing occludes the beams.
+//! Invariants:
+//! - Step 4 (`beam.tesc`): `caustics_core::beam::TessellationPolicy`'s factor from the ratio;
+//!   culled where a corner has no refracted hit or the ratio does not carry light. Step 5
+//!   interpolates the coarse corners' water points, hits and transmittances (no re-trace).
+//! - A beam is the volume its three rays sweep between caps at 0.1 % and 99.9 % of each
+//!   water->hit segment, past a focus as well as before it, so neighbouring beams tile the
+//!   medium. Each adds its chord once per pixel: the geometry shader draws the faces toward
+//!   the eye of a convex surface around it (`caustics_core::beam::beam_hull` where that is
+//!   convex, else a box along the rays; one screen triangle with the eye inside).
+//! - The chord and its integral are `beam_radiance` of `shaders/common/beams.glsl`, shared
+//!   with the gather: the midpoint rule on at most [`MAX_CHORD_STEPS`] equal steps of at most
+//!   an eighth of the beam (relative error `(sigma_t h)^2 / 24` for a step h), the compression
+//!   ratio capped at [`MAX_COMPRESSION`]. A spot lights each tessellated triangle from its
+//!   position (`E = I / r^2`); a triangle whose centroid is outside the cone is culled.
 //!
 //! Shaders: `shaders/beams/beam.vert`, `.tesc`, `.tese`, `.geom`, `.frag`; shared push
-//! constants, hull, light, beam shape and chord in `shaders/common/beams.glsl`.
+//! constants, hull, light, beam shape and chord in `shaders/common/beams.glsl`. Measurements
+//! are in BENCHMARKS.md ("The hulls"), approximations in docs/limitations.md.
 
 use caustics_core::beam::TessellationPolicy;
 use caustics_core::gpu_layout::{GpuStruct, Header, Item};

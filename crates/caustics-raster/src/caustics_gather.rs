@@ -9,13 +9,17 @@
 //! rays' origins), the medium's extinction, the full-resolution surface points of both camera
 //! branches with their normals and water hits (`GBufferWaterOutputs`), the camera.
 //!
+//! Outputs ([`CausticsGatherOutputs`]), `vec4` per pixel, branch `b` (0 main, 1 mirror) of
+//! pixel `i` at `b * width * height + i`: `irradiance` (rgb W/m^2, w 1 where the branch has a
+//! surface point, else all 0) and `stats` (the photons counted, the sum of their luminance
+//! contributions and of its squares: the second moment, whose ratio to the squared sum is
+//! the estimate's relative variance under Poisson statistics).
+//!
 //! The estimator: a record of texel `(x, y)` that hit the scene is a photon at its hit `x_j`
 //! with flux `Phi_j`, normal `n_j` turned toward the light and footprint radius
-//! `r_j = c sqrt(|dx x dy|)` ([`FOOTPRINT_RADIUS`] `c`), `dx` and `dy` the offsets to where texels `(x + 1, y)` and
-//! `(x, y + 1)` hit (or the ones before; both on the same instance), the area of the
-//! surface that one texel's light covers there (ray differentials of the map); a photon
-//! without both neighbours gets the largest radius. A surface point `p` with normal `n`,
-//! seen over a camera path of length `L`, gathers
+//! `r_j = c sqrt(|dx x dy|)` ([`FOOTPRINT_RADIUS`] `c`; `dx`, `dy` the offsets to where its
+//! map neighbours hit on the same instance, the largest radius without both). A surface
+//! point `p` with normal `n`, seen over a camera path of length `L`, gathers
 //!
 //! ```text
 //! E(p) = sum_j Phi_j * 3 / (pi r^2) * (1 - s_j^2 / r^2)^2,   r = max(r_j, min(k L alpha, 4 h))
@@ -23,32 +27,23 @@
 //!
 //! over the photons with `s_j < r` (their distance from `p` within the tangent plane),
 //! `|n . (x_j - p)| < r` and `n_j . n > cos_min`: the biweight kernel normalised over the
-//! plane, so each photon's flux spreads over its disc and a flat field of photons gives
-//! its irradiance exactly. `alpha` is the pixel's angle and `k` [`PIXEL_RADIUS`], so the
-//! kernel is never narrower than the pixel's own footprint (the pixel integrates the
-//! caustic, and a dense map gives each pixel hundreds of photons); `r_j` is at most the hash
-//! cell `h` and the pixel's kernel at most [`MAX_KERNEL_CELLS`] cells.
-//! Where photons are denser than pixels (sharp caustic lines) the kernel is the pixel; where
-//! they are sparse (the map's texels larger than the pixels) it is the photon's own
-//! footprint, which fills the gaps between texels without blurring farther.
+//! plane, so a flat field of photons gives its irradiance exactly. `alpha` is the pixel's
+//! angle and `k` [`PIXEL_RADIUS`], so the kernel is the pixel where photons are denser than
+//! pixels and the photon's footprint where they are sparser; `r_j` is at most the hash cell
+//! `h`, the pixel's kernel at most [`MAX_KERNEL_CELLS`] cells.
 //!
-//! The table: photons in a hash of cubic cells of side `h` (chosen by the caller), a list
-//! per bucket built with atomic exchanges; a point visits the cells within `max(h, pixel
-//! kernel)` of it (27 for most) and skips photons of other cells sharing a bucket. The lists'
+//! Invariants: photons go into a hash of cubic cells of side `h` (the caller's), a list per
+//! bucket built with atomic exchanges; a point visits the cells within `max(h, pixel
+//! kernel)` (27 for most) and skips photons of other cells sharing a bucket. The lists'
 //! order depends on the GPU's scheduling, so the irradiance is summed in 64-bit fixed point
-//! (2^32 units per W/m^2), whose sum does not depend on it: a frame renders to the same bits
-//! every time (the statistics are summed in floats and may differ in their last bits).
-//!
-//! Outputs ([`CausticsGatherOutputs`]), `vec4` per pixel, branch `b` (0 main, 1 mirror) of
-//! pixel `i` at `b * width * height + i`: `irradiance` (rgb W/m^2, w 1 where the branch has a
-//! surface point, else all 0) and `stats` (the photons counted, the sum of their luminance
-//! contributions and the sum of its squares: the estimate's second moment, whose ratio to
-//! the squared sum is its relative variance under Poisson statistics).
+//! (2^32 units per W/m^2): a frame renders to the same bits every time (the statistics are
+//! summed in floats and may differ in their last bits).
 //!
 //! Shaders: `shaders/caustics_gather/insert.comp` (one dispatch per map) and `gather.comp`,
 //! under the debug label "gather surface caustics". CPU twin: [`gather_reference`], which
 //! the GPU pass is tested against. Synchronisation: a compute barrier first (the trace's and
-//! G-buffer's writes, earlier frames' reads), the caller's reads wait for compute writes.
+//! G-buffer's writes, earlier frames' reads); the caller's reads wait for compute writes.
+//! Measurements are in BENCHMARKS.md ("Surface caustics gathered in world space").
 
 use std::sync::Arc;
 

@@ -7,6 +7,7 @@ use std::sync::Arc;
 
 use anyhow::Result;
 use caustics_core::scene::{Light, SurfaceKind};
+use caustics_frame::UnderwaterBeams;
 use caustics_gpu::TraceBackend;
 use caustics_trace::{InstanceDesc, TraceChoice, preferred_backends, self_test};
 
@@ -181,14 +182,39 @@ pub(crate) fn vulkan_info(
             f.timestamp_period_ns, f.timestamp_valid_bits
         );
     }
-    match caustics_raster::BeamPass::missing_feature(&ctx) {
-        None => println!(
-            "  --underwater-beams auto: hulls (the device has tessellation and geometry shaders)"
-        ),
-        Some(missing) => println!(
+    // What `auto` resolves to, measured on this device (or read from the cache).
+    let tune = caustics_frame::autotune::for_device(&ctx);
+    println!("  auto (caustics_frame::autotune):");
+    for line in tune.describe() {
+        println!("    {line}");
+    }
+    match (
+        caustics_raster::BeamPass::missing_feature(&ctx),
+        tune.underwater_beams,
+    ) {
+        (Some(missing), _) => println!(
             "  --underwater-beams auto: gather (the beam hulls need {missing}, which this \
              device lacks)"
         ),
+        (None, Some(UnderwaterBeams::Gather)) => println!(
+            "  --underwater-beams auto: gather (measured at least {}x faster than the hulls; \
+             the hulls with `[render] bounce`)",
+            caustics_frame::autotune::MARGIN
+        ),
+        (None, Some(_)) => println!(
+            "  --underwater-beams auto: hulls (measured; the gather was not {}x faster)",
+            caustics_frame::autotune::MARGIN
+        ),
+        (None, None) => println!(
+            "  --underwater-beams auto: hulls (the device has tessellation and geometry shaders)"
+        ),
+    }
+    if let Some(b) = tune.trace {
+        println!(
+            "  --trace auto (the frame): {b} (measured; another backend replaces the fixed \
+             order's first only when {}x faster)",
+            caustics_frame::autotune::MARGIN
+        );
     }
     let traced = match trace {
         None => {

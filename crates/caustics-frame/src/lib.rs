@@ -24,6 +24,7 @@
 //! With the `negative-controls` feature, `GpuRenderSettings::breakage` breaks one pass on
 //! purpose, for the negative controls of the reference tests; it is not part of the API.
 
+pub mod autotune;
 mod breakage;
 mod error;
 mod graph;
@@ -36,6 +37,7 @@ mod settings;
 mod stages;
 mod traced;
 
+pub use autotune::AutoTune;
 #[cfg(feature = "negative-controls")]
 pub use breakage::Breakage;
 pub use error::GpuFrameError;

@@ -14,9 +14,12 @@ use caustics_raster::{
     GBufferPass, PinholeCamera, SplatPass, WaterGridLayout, WaterMeshBuffers,
 };
 use caustics_trace::workloads::{CausticsMapTrace, RefractedMesh, SceneAttributes, Visibility};
-use caustics_trace::{InstanceDesc, SceneOptions, Tracer, create_tracer, mesh_indices};
+use caustics_trace::{
+    InstanceDesc, SceneOptions, TraceChoice, Tracer, create_tracer, mesh_indices,
+};
 use glam::{Affine3A, Vec3, Vec4};
 
+use crate::autotune::{self, AutoTune};
 use crate::breakage::Breakage;
 use crate::error::{GpuFrameError, Result, pass_err};
 use crate::graph::{FrameGraph, Stage};
@@ -51,6 +54,8 @@ pub struct GpuRenderer {
     /// Whether a camera in the water gets the hulls (`UnderwaterBeams` resolved for the
     /// device) rather than the compute gather.
     pub(crate) hulls_below: bool,
+    /// What `auto` resolved to on this device, when a setting was `auto`.
+    pub(crate) auto: Option<AutoTune>,
     /// The traced objects' world bounds at time 0, whose middle sets the typical camera
     /// distance of the caustics gather's cells.
     pub(crate) scene_bounds: (Vec3, Vec3),
@@ -113,13 +118,23 @@ impl GpuRenderer {
         let water_instance = (instances.len() - 1) as u32;
         let water_mesh = mesh_indices(&instances)[water_instance as usize];
         let scene_bounds = instances_bounds(&instances);
-        let mut tracer = create_tracer(
-            Some(&ctx),
-            settings.trace,
-            &instances,
-            &SceneOptions::deformable([water_mesh]),
-        )
-        .map_err(|e| pass_err("making the tracer")(&e))?;
+        // `auto` by measurement, per device (autotune.rs): the trace backend and the
+        // underwater beams that measured fastest, or the fixed order.
+        let auto = (settings.trace == TraceChoice::Auto
+            || settings.underwater_beams == UnderwaterBeams::Auto)
+            .then(|| autotune::for_device(&ctx));
+        let options = SceneOptions::deformable([water_mesh]);
+        let measured = match (settings.trace, auto.as_ref().and_then(|a| a.trace)) {
+            (TraceChoice::Auto, Some(b)) => {
+                create_tracer(Some(&ctx), TraceChoice::Backend(b), &instances, &options).ok()
+            }
+            _ => None,
+        };
+        let mut tracer = match measured {
+            Some(t) => t,
+            None => create_tracer(Some(&ctx), settings.trace, &instances, &options)
+                .map_err(|e| pass_err("making the tracer")(&e))?,
+        };
         // The per-frame refit and transform updates are recorded into the frame's command
         // buffer ("update traced scene"), not submitted and waited for by the tracer.
         tracer.set_deferred_updates(true);
@@ -195,8 +210,15 @@ impl GpuRenderer {
         // always over a mesh water surface, which the gather cannot look beams up in.
         let mesh_water = WaterGridLayout::of(&scene.water, &grid).is_none();
         let missing = BeamPass::missing_feature(&ctx);
+        // `auto` takes the hulls where the device has their stages unless the gather measured
+        // clearly faster, and always with `[render] bounce`, whose one-bounce beams only the
+        // hulls draw.
+        let gather_measured_faster =
+            auto.as_ref().and_then(|a| a.underwater_beams) == Some(UnderwaterBeams::Gather);
         let hulls_below = match settings.underwater_beams {
-            UnderwaterBeams::Auto => missing.is_none(),
+            UnderwaterBeams::Auto => {
+                missing.is_none() && (scene.render.bounce || !gather_measured_faster)
+            }
             UnderwaterBeams::Hulls => true,
             UnderwaterBeams::Gather => false,
         } || mesh_water;
@@ -330,6 +352,7 @@ impl GpuRenderer {
             },
             water_mesh: water_mesh as usize,
             hulls_below,
+            auto,
             scene_bounds,
             camera: pinhole(camera),
             scene: Arc::new(scene.clone()),
@@ -374,6 +397,13 @@ impl GpuRenderer {
             true => UnderwaterBeams::Hulls,
             false => UnderwaterBeams::Gather,
         }
+    }
+
+    /// What `auto` resolved to on this device and the measurement behind it (autotune.rs),
+    /// when [`GpuRenderSettings::trace`] or [`GpuRenderSettings::underwater_beams`] was
+    /// `auto`.
+    pub fn auto_tune(&self) -> Option<&AutoTune> {
+        self.auto.as_ref()
     }
 
     /// What this renderer leaves out of the scene as given, one sentence each, for the

@@ -40,7 +40,8 @@ pub struct GpuRenderSettings {
 impl GpuRenderSettings {
     /// A `width` x `height` frame of `scene` as its `[render]` table sets it (caustics-map
     /// size, maximum tessellation, denoise), with the default choices for the rest: the
-    /// trace backend picked for the device, the underwater beams for the device, and the
+    /// trace backend and the underwater beams picked for the device by measurement
+    /// ([`crate::autotune`]), and the
     /// gathers at half resolution. Change a field with struct update syntax.
     pub fn for_scene(scene: &Scene, width: u32, height: u32) -> Self {
         Self {
@@ -102,7 +103,9 @@ impl SurfaceCaustics {
 #[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
 pub enum UnderwaterBeams {
     /// [`UnderwaterBeams::Hulls`] where the device has tessellation and geometry shaders
-    /// (`BeamPass::missing_feature`), else [`UnderwaterBeams::Gather`].
+    /// (`BeamPass::missing_feature`) unless the gather measured clearly faster on the device
+    /// ([`crate::autotune`]), and always with `[render] bounce`; else
+    /// [`UnderwaterBeams::Gather`].
     #[default]
     Auto,
     /// The seed's steps 4-6: the beam hulls rasterised at half resolution (tessellation,

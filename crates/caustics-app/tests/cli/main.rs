@@ -5,6 +5,7 @@
 //! tables and write JSON on the machine's Vulkan device (lavapipe in CI). One binary, a
 //! module per subject; the helpers every module uses are here.
 
+mod auto;
 mod bench;
 mod errors;
 mod gpu_render;

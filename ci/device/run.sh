@@ -44,6 +44,70 @@ sed -n '/^vulkan:/,$p' "$out/info.txt"
 # QUICK=2, for the least device time (about 150 s): the trace backends on 100k triangles at
 # 1024^2 and 2048^2 rays (3 runs each), then the GPU frame above, below with the hulls and
 # below gathered, 10 frames each.
+# QUICK=3, a before/after and scaling call (about 300 s): `caustics info` measuring `auto`
+# afresh (CAUSTICS_AUTO_TUNE=refresh); the default frame above and below by
+# `.device/caustics_before` (an earlier build, copied there by hand) and by this build, at
+# their defaults (auto) and below with each beam path and trace backend; bounce on, with
+# each beam path; then the scaling of the frame above (auto) against the caustics-map side
+# (256 to 4096), the image size (720p to 4K) and the scene's triangles (the sand ridge's
+# grid, 12k to 1M in all), 10 frames each, with each series' fitted exponent (the slope of
+# log total against log size) in the table at the end.
+total_of() { awk -F' *[|] *' '/^[|] [*][*]total[*][*] [|]/ {print $3; exit}'; }
+fit() { # "x y" lines -> least-squares slope of log y on log x
+    awk '$2 > 0 {lx = log($1); ly = log($2); n++; sx += lx; sy += ly; sxx += lx*lx; sxy += lx*ly}
+        END {if (n > 1) printf "%.2f", (n*sxy - sx*sy) / (n*sxx - sx*sx); else print "-"}'
+}
+if [ "${QUICK:-0}" = 3 ]; then
+    echo "== GPU: $gpu"
+    CAUSTICS_AUTO_TUNE=refresh timeout 120 .device/caustics info > "$out/info_auto.txt" 2>&1
+    sed -n '/auto (caustics_frame/,/--trace auto (the frame)/p' "$out/info_auto.txt"
+    rows=()
+    row() { # label, then the bench command's arguments
+        local label=$1; shift
+        local res
+        res=$(timeout 90 "$@" 2>&1)
+        echo "== $label"; echo "$res"
+        echo "$res" >> "$out/bench_all.txt"
+        rows+=("| $label | $(echo "$res" | total_of) | $(echo "$res" | grep -m1 '^Host:' | sed 's/^Host: //') |")
+    }
+    sed 's/^bounce = false/bounce = true/' crates/caustics-core/src/scene/default.toml > /tmp/bounce.toml
+    if [ -x .device/caustics_before ]; then
+        row "before: above, auto" .device/caustics_before bench --frames 20 --warmup 3
+        row "before: below, auto" .device/caustics_before bench --camera below --frames 10 --warmup 2
+    fi
+    row "after: above, auto" .device/caustics bench --frames 20 --warmup 3 --json "$out/bench_frame.json"
+    row "after: below, auto" .device/caustics bench --camera below --frames 20 --warmup 3 --json "$out/bench_frame_below.json"
+    row "after: below, gather, compute-bvh" .device/caustics bench --camera below --underwater-beams gather --tracer compute-bvh --frames 10 --warmup 2
+    row "after: below, gather, rt-pipeline" .device/caustics bench --camera below --underwater-beams gather --tracer rt-pipeline --frames 10 --warmup 2
+    row "after: below, hulls, compute-bvh" .device/caustics bench --camera below --underwater-beams hulls --tracer compute-bvh --frames 5 --warmup 1
+    row "after: below, bounce on, auto (hulls)" .device/caustics bench --scene /tmp/bounce.toml --camera below --frames 5 --warmup 1
+    row "after: below, bounce on, gather" .device/caustics bench --scene /tmp/bounce.toml --camera below --underwater-beams gather --frames 10 --warmup 2
+    : > /tmp/fit_map; : > /tmp/fit_size; : > /tmp/fit_tris
+    for m in 256 512 1024 2048 4096; do
+        row "scaling: map $m^2" .device/caustics bench --caustics-map "$m" --frames 10 --warmup 2
+        echo "$m $(echo "${rows[-1]}" | awk -F' *[|] *' '{print $3}')" >> /tmp/fit_map
+    done
+    for wh in 1280x720 1920x1080 2560x1440 3840x2160; do
+        row "scaling: image $wh" .device/caustics bench --width "${wh%x*}" --height "${wh#*x}" --frames 10 --warmup 2
+        echo "$(( ${wh%x*} * ${wh#*x} )) $(echo "${rows[-1]}" | awk -F' *[|] *' '{print $3}')" >> /tmp/fit_size
+    done
+    for r in 72 123 225 400 708; do
+        sed "s/^resolution = 24$/resolution = $r/" crates/caustics-core/src/scene/default.toml > /tmp/tris.toml
+        tris=$(( 2752 - 1058 + 2 * (r - 1) * (r - 1) ))
+        row "scaling: $tris triangles (ridge $r^2)" .device/caustics bench --scene /tmp/tris.toml --frames 10 --warmup 2
+        echo "$tris $(echo "${rows[-1]}" | awk -F' *[|] *' '{print $3}')" >> /tmp/fit_tris
+    done
+    (cd /tmp && timeout 60 "$OLDPWD/.device/caustics" render --camera below --width 1920 --height 1080 \
+        --out "$out/gpu_below.png" > /tmp/render_below.txt 2>&1; tail -2 /tmp/render_below.txt)
+    echo
+    echo "| run (1920x1080, map 2048^2 unless named) | GPU total median ms | host |"
+    echo "|---|---|---|"
+    printf '%s\n' "${rows[@]}"
+    echo "| fitted exponent: total vs map side | $(fit < /tmp/fit_map) | |"
+    echo "| fitted exponent: total vs image pixels | $(fit < /tmp/fit_size) | |"
+    echo "| fitted exponent: total vs scene triangles | $(fit < /tmp/fit_tris) | |"
+    exit 0
+fi
 if [ "${QUICK:-0}" = 2 ]; then
     echo "== GPU: $gpu"
     timeout 60 .device/caustics bench --trace --backends rt-pipeline,compute-bvh --rays 1024,2048 \

@@ -1,5 +1,5 @@
 //! What the subcommands share: the value enums of the frame's choices (`--underwater-beams`,
-//! `--surface-caustics`, `--gather-resolution`), the scene and camera lookups, the flag
+//! `--surface-caustics`, `--gather-resolution`, `--caustics-map-method`), the scene and camera lookups, the flag
 //! checks, and the Vulkan context with its validation report.
 
 use std::path::Path;
@@ -26,6 +26,27 @@ impl From<UnderwaterArg> for caustics_frame::UnderwaterBeams {
             UnderwaterArg::Auto => Self::Auto,
             UnderwaterArg::Hulls => Self::Hulls,
             UnderwaterArg::Gather => Self::Gather,
+        }
+    }
+}
+
+/// `--caustics-map-method`: how step 2 finds the water nearest the light.
+#[derive(Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub(crate) enum MapMethodArg {
+    /// Rasterised unless tracing measured clearly faster on the device (`caustics info`).
+    Auto,
+    /// The seed's: the water rasterised from the light, then copied into buffers.
+    Raster,
+    /// Each texel's ray traced against the water: no graphics stages, no copy.
+    Traced,
+}
+
+impl From<MapMethodArg> for caustics_frame::CausticsMapMethod {
+    fn from(a: MapMethodArg) -> Self {
+        match a {
+            MapMethodArg::Auto => Self::Auto,
+            MapMethodArg::Raster => Self::Raster,
+            MapMethodArg::Traced => Self::Traced,
         }
     }
 }

@@ -209,6 +209,17 @@ pub(crate) fn vulkan_info(
             "  --underwater-beams auto: hulls (the device has tessellation and geometry shaders)"
         ),
     }
+    let margin = caustics_frame::autotune::MARGIN;
+    match tune.caustics_map {
+        Some(caustics_raster::MapMethod::Traced) => println!(
+            "  --caustics-map-method auto: traced (its passes measured at least {margin}x \
+             faster than the rasterised map's)"
+        ),
+        Some(caustics_raster::MapMethod::Raster) => println!(
+            "  --caustics-map-method auto: raster (measured; tracing was not {margin}x faster)"
+        ),
+        None => println!("  --caustics-map-method auto: raster (the seed's; not measured)"),
+    }
     if let Some(b) = tune.trace {
         println!(
             "  --trace auto (the frame): {b} (measured; another backend replaces the fixed \

@@ -659,7 +659,7 @@ pub fn frame_bench_table(report: &FrameReport) -> String {
     let _ = writeln!(
         t,
         "Settings: {}x{}, caustics map {}^2, scene {}, camera {}, trace backend {}, \
-         underwater beams {}, gather resolution {}, surface caustics {}.",
+         underwater beams {}, gather resolution {}, surface caustics {}, caustics map {}.",
         report.width,
         report.height,
         report.caustics_map,
@@ -668,7 +668,8 @@ pub fn frame_bench_table(report: &FrameReport) -> String {
         report.trace_backend,
         report.underwater_beams.name(),
         report.gather_resolution.name(),
-        report.surface_caustics.name()
+        report.surface_caustics.name(),
+        report.caustics_map_method.name()
     );
     let _ = writeln!(
         t,
@@ -761,6 +762,11 @@ pub fn frame_bench_json(report: &FrameReport, command: &str) -> String {
         j,
         "    \"surface_caustics\": {},",
         json_str(report.surface_caustics.name())
+    );
+    let _ = writeln!(
+        j,
+        "    \"caustics_map_method\": {},",
+        json_str(report.caustics_map_method.name())
     );
     let _ = writeln!(j, "    \"frames\": {},", report.frames);
     let _ = writeln!(j, "    \"warmup_frames\": {},", report.warmup);

@@ -113,6 +113,11 @@ pub(crate) struct RenderArgs {
     /// seed's: splatted into the straight half-resolution view, blurred, reprojected).
     #[arg(long, value_enum, value_name = "HOW")]
     pub(crate) surface_caustics: Option<SurfaceCausticsArg>,
+    /// GPU backend: how step 2 finds the water nearest the light: `raster` (the seed's,
+    /// rasterised from the light), `traced` (each texel's ray traced against the water) or
+    /// `auto` (rasterised unless tracing measured clearly faster on the device).
+    #[arg(long, value_enum, value_name = "HOW")]
+    pub(crate) caustics_map_method: Option<MapMethodArg>,
     /// GPU backend: enable the Vulkan validation layers; any validation error or leaked
     /// allocation makes the render fail.
     #[arg(long)]
@@ -193,6 +198,7 @@ pub(crate) fn render_gpu(
         underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
         gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
         surface_caustics: args.surface_caustics.map(Into::into).unwrap_or_default(),
+        caustics_map_method: args.caustics_map_method.map(Into::into).unwrap_or_default(),
         ..caustics_frame::GpuRenderSettings::for_scene(scene, options.width, options.height)
     };
     let start = std::time::Instant::now();
@@ -323,6 +329,7 @@ fn auto_context(args: &RenderArgs) -> Result<Option<Arc<caustics_gpu::Context>>>
         ("--underwater-beams", args.underwater_beams.is_some()),
         ("--surface-caustics", args.surface_caustics.is_some()),
         ("--gather-resolution", args.gather_resolution.is_some()),
+        ("--caustics-map-method", args.caustics_map_method.is_some()),
         ("--caustics-map", args.caustics_map.is_some()),
     ] {
         if given {
@@ -393,6 +400,12 @@ pub(crate) fn render(args: RenderArgs) -> Result<()> {
         bail!(
             "--underwater-beams applies to the GPU backend (`--backend gpu`): the reference \
              renderer traces its beams as photons, so leave it out"
+        );
+    }
+    if args.backend == Backend::Reference && args.caustics_map_method.is_some() {
+        bail!(
+            "--caustics-map-method applies to the GPU backend (`--backend gpu`): the \
+             reference renderer traces its photons from the light itself, so leave it out"
         );
     }
     if args.backend == Backend::Reference && args.surface_caustics.is_some() {

@@ -6,15 +6,18 @@
 //!   (96x54, 128^2 on a CPU device such as lavapipe), one warm-up and three timed frames per
 //!   candidate, each candidate's median frame span from GPU timestamps (the host's wall clock
 //!   where the device has none). Each usable GPU trace backend renders the default view
-//!   (above the water); then, with the chosen backend, the hulls and the gather render the
-//!   view from below.
+//!   (above the water), the caustics map rasterised; with the chosen backend the same view
+//!   with the map traced; then the hulls and the gather render the view from below. The
+//!   beams are compared by the frame's time, the map by its own passes' ("caustics map" and
+//!   "caustics map copy"), whose difference is a small part of the frame.
 //! - **Choice**: the fixed order's first usable candidate ([`caustics_trace::preferred_backends`];
 //!   hulls where the device has their stages) unless another measured at least [`MARGIN`]
 //!   times faster, so that run-to-run spread on a shared device never flips it.
 //! - **Cache**: one line per device in `auto_tune.txt` under `CAUSTICS_CACHE_DIR`, else
 //!   `$XDG_CACHE_HOME/caustics`, else `$HOME/.cache/caustics`, keyed by the device, its
 //!   driver and this crate's version; written to a temporary file and renamed. A process
-//!   measures at most once per device. `CAUSTICS_AUTO_TUNE=off` keeps the fixed order
+//!   measures at most once per device, and one with validation layers on (which slow the
+//!   frame) measures but does not write the cache. `CAUSTICS_AUTO_TUNE=off` keeps the fixed order
 //!   without measuring, `=refresh` measures again and rewrites the cache.
 //! - **CPU devices** (lavapipe) keep the fixed order unless `CAUSTICS_AUTO_TUNE=measure` (or
 //!   `refresh`): at the workload's size lavapipe's gather measured 1.6x faster than its
@@ -29,11 +32,11 @@ use std::time::Instant;
 
 use caustics_core::scene::Scene;
 use caustics_gpu::{Context, DeviceKind, TraceBackend};
-use caustics_raster::BeamPass;
+use caustics_raster::{BeamPass, MapMethod};
 use caustics_trace::{TraceChoice, preferred_backends};
 
 use crate::renderer::GpuRenderer;
-use crate::settings::{GpuRenderSettings, UnderwaterBeams};
+use crate::settings::{CausticsMapMethod, GpuRenderSettings, UnderwaterBeams};
 
 /// The environment variable that turns the measurement off (`off`) or forces it (`refresh`).
 pub const AUTO_TUNE_VARIABLE: &str = "CAUSTICS_AUTO_TUNE";
@@ -48,7 +51,7 @@ pub const MARGIN: f64 = 1.3;
 const CACHE_FILE: &str = "auto_tune.txt";
 
 /// Bumped when the workload changes, so that older entries are measured again.
-const WORKLOAD_VERSION: u32 = 1;
+const WORKLOAD_VERSION: u32 = 2;
 
 /// Where an [`AutoTune`] came from.
 #[derive(Clone, Debug, PartialEq)]
@@ -76,10 +79,14 @@ pub struct AutoTune {
     /// The underwater beams of [`UnderwaterBeams::Auto`] (`Hulls` or `Gather`); `None`
     /// leaves them to the fixed rule (hulls where the device has their stages).
     pub underwater_beams: Option<UnderwaterBeams>,
+    /// How [`CausticsMapMethod::Auto`] makes the caustics map; `None` rasterises it.
+    pub caustics_map: Option<MapMethod>,
     /// Each usable GPU trace backend's frame above the water, in the fixed order.
     pub trace_timings: Vec<Timing<TraceBackend>>,
     /// The hulls' and the gather's frame from below, with the chosen backend.
     pub beam_timings: Vec<Timing<UnderwaterBeams>>,
+    /// The caustics map's own passes, rasterised then traced, with the chosen backend.
+    pub map_timings: Vec<Timing<MapMethod>>,
     pub source: TuneSource,
 }
 
@@ -88,8 +95,10 @@ impl AutoTune {
         AutoTune {
             trace: None,
             underwater_beams: None,
+            caustics_map: None,
             trace_timings: Vec::new(),
             beam_timings: Vec::new(),
+            map_timings: Vec::new(),
             source: TuneSource::Fixed(reason.into()),
         }
     }
@@ -112,11 +121,19 @@ impl AutoTune {
             .iter()
             .map(|t| (t.candidate.name().to_string(), t.median_ms))
             .collect();
+        let maps: Vec<(String, f64)> = self
+            .map_timings
+            .iter()
+            .map(|t| (t.candidate.name().to_string(), t.median_ms))
+            .collect();
         let mut lines = vec![match &self.source {
             TuneSource::Measured(Some(p)) => {
                 format!("measured now (cached in {})", p.display())
             }
-            TuneSource::Measured(None) => "measured now (no cache could be written)".into(),
+            TuneSource::Measured(None) => {
+                "measured now, not cached (validation on, or no cache directory could be written)"
+                    .into()
+            }
             TuneSource::Cached(p) => format!("from the cache {}", p.display()),
             TuneSource::Fixed(why) => format!("not measured: {why}"),
         }];
@@ -126,10 +143,16 @@ impl AutoTune {
         if !beams.is_empty() {
             lines.push(format!("frame below, per beam path: {}", list(&beams)));
         }
+        if !maps.is_empty() {
+            lines.push(format!(
+                "caustics map passes above, per method: {}",
+                list(&maps)
+            ));
+        }
         lines
     }
 
-    /// One cache line: `key<TAB>trace<TAB>beams<TAB>timings`.
+    /// One cache line: `key<TAB>trace<TAB>beams<TAB>map<TAB>timings`.
     fn to_line(&self, key: &str) -> String {
         let timings: Vec<String> = self
             .trace_timings
@@ -140,11 +163,17 @@ impl AutoTune {
                     .iter()
                     .map(|t| format!("beams:{}={}", t.candidate.name(), t.median_ms)),
             )
+            .chain(
+                self.map_timings
+                    .iter()
+                    .map(|t| format!("map:{}={}", t.candidate.name(), t.median_ms)),
+            )
             .collect();
         format!(
-            "{key}\t{}\t{}\t{}",
+            "{key}\t{}\t{}\t{}\t{}",
             self.trace.map_or("-", |b| b.name()),
             self.underwater_beams.map_or("-", |b| b.name()),
+            self.caustics_map.map_or("-", |m| m.name()),
             timings.join(" ")
         )
     }
@@ -153,7 +182,7 @@ impl AutoTune {
     fn from_cache(text: &str, key: &str, path: PathBuf) -> Option<AutoTune> {
         let line = text.lines().find(|l| l.split('\t').next() == Some(key))?;
         let fields: Vec<&str> = line.split('\t').collect();
-        let [_, trace, beams, timings] = fields[..] else {
+        let [_, trace, beams, map, timings] = fields[..] else {
             return None;
         };
         let trace = match trace {
@@ -164,11 +193,17 @@ impl AutoTune {
             "-" => None,
             b => Some(beams_named(b)?),
         };
+        let caustics_map = match map {
+            "-" => None,
+            m => Some(map_named(m)?),
+        };
         let mut tune = AutoTune {
             trace,
             underwater_beams,
+            caustics_map,
             trace_timings: Vec::new(),
             beam_timings: Vec::new(),
+            map_timings: Vec::new(),
             source: TuneSource::Cached(path),
         };
         for item in timings.split_whitespace() {
@@ -183,6 +218,10 @@ impl AutoTune {
                     candidate: beams_named(b)?,
                     median_ms,
                 }),
+                ("map", m) => tune.map_timings.push(Timing {
+                    candidate: map_named(m)?,
+                    median_ms,
+                }),
                 _ => return None,
             }
         }
@@ -192,6 +231,12 @@ impl AutoTune {
 
 fn backend_named(name: &str) -> Option<TraceBackend> {
     TraceBackend::ALL.into_iter().find(|b| b.name() == name)
+}
+
+fn map_named(name: &str) -> Option<MapMethod> {
+    [MapMethod::Raster, MapMethod::Traced]
+        .into_iter()
+        .find(|m| m.name() == name)
 }
 
 fn beams_named(name: &str) -> Option<UnderwaterBeams> {
@@ -288,9 +333,12 @@ pub fn for_device(ctx: &Arc<Context>) -> AutoTune {
     };
     let tune = cached.unwrap_or_else(|| {
         let mut tune = measure(ctx);
+        // Validation layers slow the frame several times over (37.8 against 10.3 ms on the
+        // H100), so a validated process's measurement is not kept for others.
         if matches!(tune.source, TuneSource::Measured(_)) {
             let written = path
                 .as_ref()
+                .filter(|_| !ctx.validation_enabled())
                 .filter(|p| write_cache(p, &key, &tune.to_line(&key)).is_ok());
             tune.source = TuneSource::Measured(written.cloned());
         }
@@ -308,29 +356,40 @@ fn workload_size(kind: DeviceKind) -> (u32, u32, u32) {
     }
 }
 
-/// The median frame time of `settings` on the default scene seen through `camera`, or why
-/// it could not run.
+/// The median frame time of `settings` on the default scene seen through `camera`, and the
+/// median of its caustics-map passes' time, or why it could not run.
 fn time_frames(
     ctx: &Arc<Context>,
     scene: &Scene,
     camera: &caustics_core::scene::Camera,
     settings: &GpuRenderSettings,
-) -> Result<f64, String> {
+) -> Result<(f64, f64), String> {
     let mut renderer =
         GpuRenderer::new(ctx.clone(), scene, camera, settings).map_err(|e| e.to_string())?;
-    let mut samples = Vec::new();
+    let mut frames = Vec::new();
+    let mut maps = Vec::new();
     for k in 0..4u32 {
         let start = Instant::now();
-        renderer
+        let passes = renderer
             .run_frame(k as f32 / 60.0)
             .map_err(|e| e.to_string())?;
         let host = start.elapsed().as_secs_f64() * 1e3;
         if k > 0 {
-            samples.push(renderer.frame_milliseconds().unwrap_or(host));
+            frames.push(renderer.frame_milliseconds().unwrap_or(host));
+            maps.push(
+                passes
+                    .iter()
+                    .filter(|p| p.name == "caustics map" || p.name == "caustics map copy")
+                    .map(|p| p.milliseconds)
+                    .sum::<f64>(),
+            );
         }
     }
-    samples.sort_by(f64::total_cmp);
-    Ok(samples[samples.len() / 2])
+    let median = |mut v: Vec<f64>| {
+        v.sort_by(f64::total_cmp);
+        v[v.len() / 2]
+    };
+    Ok((median(frames), median(maps)))
 }
 
 /// Runs the self-benchmark of the module header.
@@ -345,8 +404,10 @@ fn measure(ctx: &Arc<Context>) -> AutoTune {
         return AutoTune::fixed("the default scene has no `below` view");
     };
     let hulls = BeamPass::missing_feature(ctx).is_none();
+    // Every choice named: a setting left `auto` would resolve through this measurement.
     let base = GpuRenderSettings {
         caustics_map: map,
+        caustics_map_method: CausticsMapMethod::Raster,
         underwater_beams: match hulls {
             true => UnderwaterBeams::Hulls,
             false => UnderwaterBeams::Gather,
@@ -354,6 +415,7 @@ fn measure(ctx: &Arc<Context>) -> AutoTune {
         ..GpuRenderSettings::for_scene(&scene, w, h)
     };
     let mut trace_timings = Vec::new();
+    let mut raster_maps = Vec::new();
     let mut failures = Vec::new();
     for backend in preferred_backends(kind) {
         if backend == TraceBackend::Cpu {
@@ -364,10 +426,13 @@ fn measure(ctx: &Arc<Context>) -> AutoTune {
             ..base
         };
         match time_frames(ctx, &scene, &above, &settings) {
-            Ok(median_ms) => trace_timings.push(Timing {
-                candidate: backend,
-                median_ms,
-            }),
+            Ok((median_ms, map_ms)) => {
+                trace_timings.push(Timing {
+                    candidate: backend,
+                    median_ms,
+                });
+                raster_maps.push((backend, map_ms));
+            }
             Err(e) => failures.push(format!("{backend}: {e}")),
         }
     }
@@ -377,6 +442,25 @@ fn measure(ctx: &Arc<Context>) -> AutoTune {
             failures.join("; ")
         ));
     };
+    let mut map_timings: Vec<Timing<MapMethod>> = raster_maps
+        .iter()
+        .filter(|(b, _)| *b == trace)
+        .map(|&(_, median_ms)| Timing {
+            candidate: MapMethod::Raster,
+            median_ms,
+        })
+        .collect();
+    let traced = GpuRenderSettings {
+        trace: TraceChoice::Backend(trace),
+        caustics_map_method: CausticsMapMethod::Traced,
+        ..base
+    };
+    if let Ok((_, median_ms)) = time_frames(ctx, &scene, &above, &traced) {
+        map_timings.push(Timing {
+            candidate: MapMethod::Traced,
+            median_ms,
+        });
+    }
     let mut beam_timings = Vec::new();
     let candidates: &[UnderwaterBeams] = match hulls {
         true => &[UnderwaterBeams::Hulls, UnderwaterBeams::Gather],
@@ -388,7 +472,7 @@ fn measure(ctx: &Arc<Context>) -> AutoTune {
             underwater_beams: beams,
             ..base
         };
-        if let Ok(median_ms) = time_frames(ctx, &below_scene, &below, &settings) {
+        if let Ok((median_ms, _)) = time_frames(ctx, &below_scene, &below, &settings) {
             beam_timings.push(Timing {
                 candidate: beams,
                 median_ms,
@@ -398,8 +482,10 @@ fn measure(ctx: &Arc<Context>) -> AutoTune {
     AutoTune {
         trace: Some(trace),
         underwater_beams: choose(&beam_timings),
+        caustics_map: choose(&map_timings),
         trace_timings,
         beam_timings,
+        map_timings,
         source: TuneSource::Measured(None),
     }
 }
@@ -441,10 +527,12 @@ mod tests {
                 t(UnderwaterBeams::Hulls, 682.5),
                 t(UnderwaterBeams::Gather, 79.0),
             ],
+            caustics_map: Some(MapMethod::Traced),
+            map_timings: vec![t(MapMethod::Raster, 7.2), t(MapMethod::Traced, 1.5)],
             source: TuneSource::Measured(None),
         };
         let key = "NVIDIA H200 [10de:2335] NVIDIA 580.159.4.0 | caustics 0.1.0 workload 1";
-        let text = format!("other device\t-\t-\t\n{}\n", tune.to_line(key));
+        let text = format!("other device\t-\t-\t-\t\n{}\n", tune.to_line(key));
         let path = PathBuf::from("/tmp/auto_tune.txt");
         let back = AutoTune::from_cache(&text, key, path.clone()).expect("reads back");
         assert_eq!(
@@ -459,8 +547,10 @@ mod tests {
             AutoTune::from_cache(&text, "other device", path.clone()).map(|t| t.trace),
             Some(None)
         );
-        assert!(AutoTune::from_cache("k\tnot-a-backend\t-\t", "k", path.clone()).is_none());
-        assert!(AutoTune::from_cache("k\t-\t-\ttrace:cpu=NaN", "k", path.clone()).is_none());
+        assert!(AutoTune::from_cache("k\tnot-a-backend\t-\t-\t", "k", path.clone()).is_none());
+        assert!(AutoTune::from_cache("k\t-\t-\t-\ttrace:cpu=NaN", "k", path.clone()).is_none());
+        // A line of the first workload's four fields is measured again.
+        assert!(AutoTune::from_cache("k\t-\t-\t", "k", path.clone()).is_none());
         assert!(AutoTune::from_cache(&text, "absent", path).is_none());
     }
 }

@@ -44,4 +44,6 @@ pub use error::GpuFrameError;
 pub use layers::LayerImages;
 pub use readback::{FrameImages, Intermediate};
 pub use renderer::GpuRenderer;
-pub use settings::{GatherResolution, GpuRenderSettings, SurfaceCaustics, UnderwaterBeams};
+pub use settings::{
+    CausticsMapMethod, GatherResolution, GpuRenderSettings, SurfaceCaustics, UnderwaterBeams,
+};

@@ -364,6 +364,7 @@ mod tests {
             underwater_beams: UnderwaterBeams::Auto,
             gather_resolution: GatherResolution::Half,
             surface_caustics: SurfaceCaustics::Gather,
+            caustics_map_method: CausticsMapMethod::Auto,
             layer_images: false,
             breakage,
         };

@@ -11,7 +11,7 @@ use caustics_denoise::gpu::{BlurPass, CombinePass, UpsamplePass};
 use caustics_gpu::{Buffer, Context, GpuTimer, MemoryLocation, PassTime, Recorder, vk};
 use caustics_raster::{
     BeamGather, BeamPass, BeamSettings, CausticsGatherPass, CausticsMapPass, DirectPass,
-    GBufferPass, PinholeCamera, SplatPass, WaterGridLayout, WaterMeshBuffers,
+    GBufferPass, MapMethod, PinholeCamera, SplatPass, WaterGridLayout, WaterMeshBuffers,
 };
 use caustics_trace::workloads::{CausticsMapTrace, RefractedMesh, SceneAttributes, Visibility};
 use caustics_trace::{
@@ -121,7 +121,8 @@ impl GpuRenderer {
         // `auto` by measurement, per device (autotune.rs): the trace backend and the
         // underwater beams that measured fastest, or the fixed order.
         let auto = (settings.trace == TraceChoice::Auto
-            || settings.underwater_beams == UnderwaterBeams::Auto)
+            || settings.underwater_beams == UnderwaterBeams::Auto
+            || settings.caustics_map_method == CausticsMapMethod::Auto)
             .then(|| autotune::for_device(&ctx));
         let options = SceneOptions::deformable([water_mesh]);
         let measured = match (settings.trace, auto.as_ref().and_then(|a| a.trace)) {
@@ -210,6 +211,15 @@ impl GpuRenderer {
         // always over a mesh water surface, which the gather cannot look beams up in.
         let mesh_water = WaterGridLayout::of(&scene.water, &grid).is_none();
         let missing = BeamPass::missing_feature(&ctx);
+        // `auto` rasterises the caustics map unless tracing it measured clearly faster.
+        let map_method = match settings.caustics_map_method {
+            CausticsMapMethod::Raster => MapMethod::Raster,
+            CausticsMapMethod::Traced => MapMethod::Traced,
+            CausticsMapMethod::Auto => auto
+                .as_ref()
+                .and_then(|a| a.caustics_map)
+                .unwrap_or(MapMethod::Raster),
+        };
         // `auto` takes the hulls where the device has their stages unless the gather measured
         // clearly faster, and always with `[render] bounce`, whose one-bounce beams only the
         // hulls draw.
@@ -259,7 +269,7 @@ impl GpuRenderer {
             water,
             water_staging,
             refracted: RefractedMesh::new(&ctx).map_err(|e| pass_err("step 1")(&e))?,
-            caustics_map: CausticsMapPass::new(&ctx, settings.caustics_map)
+            caustics_map: CausticsMapPass::with_method(&ctx, settings.caustics_map, map_method)
                 .map_err(|e| pass_err("step 2")(&e))?,
             gbuffer: GBufferPass::new(&ctx, "full", w, h).map_err(|e| pass_err("G-buffer")(&e))?,
             gbuffer_half: hw_pass("half").map_err(|e| pass_err("G-buffer")(&e))?,
@@ -397,6 +407,11 @@ impl GpuRenderer {
             true => UnderwaterBeams::Hulls,
             false => UnderwaterBeams::Gather,
         }
+    }
+
+    /// How step 2 finds the water ([`CausticsMapMethod::Auto`] resolved for the device).
+    pub fn caustics_map_method(&self) -> MapMethod {
+        self.geometry.caustics_map.method()
     }
 
     /// What `auto` resolved to on this device and the measurement behind it (autotune.rs),

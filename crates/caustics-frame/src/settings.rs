@@ -28,6 +28,8 @@ pub struct GpuRenderSettings {
     pub gather_resolution: GatherResolution,
     /// How the surface caustics reach the image.
     pub surface_caustics: SurfaceCaustics,
+    /// How step 2 finds the water nearest the light.
+    pub caustics_map_method: CausticsMapMethod,
     /// Also leave the beauty and every layer in images an engine samples
     /// ([`GpuRenderer::layer_images`](crate::GpuRenderer::layer_images)): one more pass at
     /// the end of each frame, "layer images".
@@ -54,6 +56,7 @@ impl GpuRenderSettings {
             underwater_beams: UnderwaterBeams::Auto,
             gather_resolution: GatherResolution::Half,
             surface_caustics: SurfaceCaustics::Gather,
+            caustics_map_method: CausticsMapMethod::Auto,
             layer_images: false,
             #[cfg(feature = "negative-controls")]
             breakage: None,
@@ -94,6 +97,32 @@ impl SurfaceCaustics {
         match self {
             Self::Gather => "gather",
             Self::Splat => "splat",
+        }
+    }
+}
+
+/// How step 2, the caustics map, finds the water nearest the light at each texel.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum CausticsMapMethod {
+    /// [`CausticsMapMethod::Raster`] unless tracing measured clearly faster on the device
+    /// ([`crate::autotune`]).
+    #[default]
+    Auto,
+    /// The seed's: the water rasterised from the light, then copied into buffers
+    /// (`caustics_raster::MapMethod::Raster`).
+    Raster,
+    /// Each texel's centre ray traced against the water by the frame's tracer
+    /// (`caustics_raster::MapMethod::Traced`): no graphics stages, no copy.
+    Traced,
+}
+
+impl CausticsMapMethod {
+    /// The name `--caustics-map-method` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Auto => "auto",
+            Self::Raster => "raster",
+            Self::Traced => "traced",
         }
     }
 }

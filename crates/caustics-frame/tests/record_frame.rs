@@ -20,9 +20,12 @@
 use std::sync::Arc;
 
 use caustics_core::scene::{Camera, Scene};
-use caustics_frame::{Breakage, GpuRenderSettings, GpuRenderer, UnderwaterBeams};
+use caustics_frame::{
+    Breakage, CausticsMapMethod, GpuRenderSettings, GpuRenderer, UnderwaterBeams,
+};
 use caustics_gpu::testing::{assert_clean, validated_context, validated_context_with};
 use caustics_gpu::{Access, BufferBarrier, ContextOptions, MemoryLocation, vk};
+use caustics_raster::MapMethod;
 use glam::Vec4;
 
 const T: f32 = 0.25;
@@ -395,3 +398,76 @@ fn the_memory_estimate_holds_and_a_frame_that_does_not_fit_is_refused() {
     );
     assert_clean(Arc::into_inner(ctx).expect("the renderers are gone"));
 }
+
+/// Step 2 traced instead of rasterised (`CausticsMapMethod::Traced`): the same frame, from
+/// above and from below (with the one-bounce map, whose rays start on the map's hits), to
+/// within what the two maps' texels differ by (a few 1e-5 of a texel against the oracle's
+/// ray cast, `caustics-raster/tests/caustics_map.rs`), and no copy pass.
+#[test]
+fn a_traced_caustics_map_gives_the_rasterised_frame() {
+    let ctx = Arc::new(validated_context());
+    for preset in ["above", "below"] {
+        let (mut scene, camera) = scene_and_camera(preset);
+        scene.render.bounce = preset == "below";
+        let frame = |method: CausticsMapMethod| {
+            let s = GpuRenderSettings {
+                caustics_map: 128,
+                caustics_map_method: method,
+                ..GpuRenderSettings::for_scene(&scene, 48, 32)
+            };
+            let mut renderer =
+                GpuRenderer::new(ctx.clone(), &scene, &camera, &s).expect("the frame is made");
+            let want = match method {
+                CausticsMapMethod::Traced => MapMethod::Traced,
+                _ => MapMethod::Raster,
+            };
+            assert_eq!(renderer.caustics_map_method(), want);
+            let passes = renderer.run_frame(T).expect("the frame runs");
+            let images = renderer.read_back().expect("the frame reads back");
+            let copied = passes.iter().any(|p| p.name == "caustics map copy");
+            assert_eq!(copied, want == MapMethod::Raster, "{passes:?}");
+            images
+        };
+        let raster = frame(CausticsMapMethod::Raster);
+        let traced = frame(CausticsMapMethod::Traced);
+        for (layer, a, b) in [
+            ("beauty", &raster.beauty, &traced.beauty),
+            (
+                "surface caustics",
+                &raster.surface_caustics,
+                &traced.surface_caustics,
+            ),
+            ("volumetric", &raster.volumetric, &traced.volumetric),
+            ("direct", &raster.direct, &traced.direct),
+        ] {
+            let total: f32 = a.pixels.iter().map(|p| p.element_sum()).sum();
+            let diff: f32 = a
+                .pixels
+                .iter()
+                .zip(&b.pixels)
+                .map(|(p, q)| (*p - *q).abs().element_sum())
+                .sum();
+            let worst = a
+                .pixels
+                .iter()
+                .zip(&b.pixels)
+                .map(|(p, q)| (*p - *q).abs().max_element() / p.max_element().max(1e-3))
+                .fold(0.0f32, f32::max);
+            eprintln!(
+                "{preset} {layer}: relative L1 {:.2e}, worst pixel {worst:.2e}",
+                diff / total
+            );
+            assert!(total > 0.0, "{preset}: the {layer} layer is black");
+            assert!(
+                diff <= TRACED_MAP_L1 * total,
+                "{preset} {layer}: the traced map's frame differs by {:.2e} of the layer",
+                diff / total
+            );
+        }
+    }
+    assert_clean(Arc::into_inner(ctx).expect("the renderers are dropped"));
+}
+
+/// How much a layer of the traced map's frame may differ from the rasterised map's, as a
+/// fraction of the layer's sum.
+const TRACED_MAP_L1: f32 = 1e-4;

@@ -47,23 +47,39 @@
 //! draw, so the work recorded between them should only wait for its own stages (compute,
 //! ray tracing), as the trace workloads and the G-buffer do.
 //!
-//! Shaders: `shaders/caustics_map/caustics_map.vert` and `.frag`, push constants in
+//! Two methods ([`MapMethod`]): the seed's, above, rasterises the water from the light;
+//! [`MapMethod::Traced`] ([`CausticsMapPass::record_traced`]) traces each texel's centre ray
+//! ([`LightView::texel_to_ray`]) against the water through the frame's [`Tracer`], in chunks
+//! of [`TRACED_CHUNK_TEXELS`], and interpolates the closest hit's vertices into the same two
+//! buffers (no images, no graphics stages, no copy). Both are checked against the same ray
+//! cast on the CPU (tests/caustics_map.rs); the traced one is exact to a few 1e-5 of a texel
+//! and breaks no ties at the outline. On the H100, whose graphics stages run on a small part
+//! of the chip, the raster and its copy cost 7.2 ms at 2048^2 (BENCHMARKS.md "GPU").
+//!
+//! Shaders: `shaders/caustics_map/caustics_map.vert` and `.frag` (raster),
+//! `traced_rays.comp` and `traced_resolve.comp` (traced), push constants in
 //! `shaders/common/caustics_map.glsl` (members generated from `CausticsMapPush`), the vertices
 //! `WaterVertex` of `shaders/common/generated/shader_types.glsl`.
 
 use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::water::WaterVertex;
 use caustics_gpu::{
-    Access, Buffer, BufferBarrier, ColorAttachment, ColorTarget, Context, DepthAttachment,
-    DepthTarget, GpuError, GpuTimer, GraphicsPipeline, GraphicsPipelineDesc, Image, ImageBarrier,
-    ImageDesc, MemoryLocation, Recorder, Rendering, vk,
+    Access, Buffer, BufferBarrier, ColorAttachment, ColorTarget, ComputePipeline, Context,
+    DepthAttachment, DepthTarget, GpuError, GpuTimer, GraphicsPipeline, GraphicsPipelineDesc,
+    Image, ImageBarrier, ImageDesc, MemoryLocation, Recorder, Rendering, TraceBackend, vk,
 };
-use glam::Mat4;
+use caustics_trace::Tracer;
+use caustics_trace::gpu_types::{GpuHit, GpuRay};
+use glam::{Mat4, Vec4};
 
 use crate::light_view::{LightView, Projection};
 
 const VERT: &[u8] = include_bytes!("../../../shaders/spirv/caustics_map/caustics_map.vert.spv");
 const FRAG: &[u8] = include_bytes!("../../../shaders/spirv/caustics_map/caustics_map.frag.spv");
+const TRACED_RAYS: &[u8] =
+    include_bytes!("../../../shaders/spirv/caustics_map/traced_rays.comp.spv");
+const TRACED_RESOLVE: &[u8] =
+    include_bytes!("../../../shaders/spirv/caustics_map/traced_resolve.comp.spv");
 
 /// The name of the pass in debug labels and timings.
 pub const PASS_NAME: &str = "caustics map";
@@ -116,10 +132,10 @@ pub struct CausticsMapInputs<'a> {
 pub struct CausticsMapOutputs<'a> {
     /// Texels per side.
     pub size: u32,
-    /// World position, w = 1 valid / 0 invalid.
-    pub position: &'a Image,
-    /// World unit normal, w = triangle index (valid texels only).
-    pub normal: &'a Image,
+    /// World position, w = 1 valid / 0 invalid (a rasterised map only).
+    pub position: Option<&'a Image>,
+    /// World unit normal, w = triangle index (valid texels only; a rasterised map only).
+    pub normal: Option<&'a Image>,
     /// `vec4 position_valid[size * size]`, texel `(x, y)` at `x + size * y`.
     pub position_buffer: &'a Buffer,
     /// `vec4 normal[size * size]`, same indexing.
@@ -143,20 +159,105 @@ caustics_core::gpu_push! {
     }
 }
 
+caustics_core::gpu_push! {
+    /// Push constants of `shaders/caustics_map/traced_rays.comp`: one chunk of texels' rays.
+    struct TracedRaysPush {
+        /// Clip to world space of the light view (LightView::inv_view_proj).
+        inv_view_proj: Mat4,
+        /// A spot's position with w = 1; w = 0 for the sun.
+        spot: Vec4,
+        /// The light's direction (the sun's, or the spot's axis), w = 0.
+        direction: Vec4,
+        rays: u64 as RayArray,
+        /// Texels `first .. first + count` of the map, texel `x + size * y`.
+        first: u32,
+        count: u32,
+        map_size: u32,
+        /// The rays' mask: the water only.
+        mask: u32,
+        pad0: u32,
+        pad1: u32,
+    }
+}
+
+caustics_core::gpu_push! {
+    /// Push constants of `shaders/caustics_map/traced_resolve.comp`: one chunk's hits into
+    /// the map's buffers.
+    struct TracedResolvePush {
+        hits: u64 as HitArray,
+        indices: u64 as UintArray,
+        vertices: u64 as WaterVertexArray,
+        positions: u64 as Vec4Array,
+        normals: u64 as Vec4Array,
+        first: u32,
+        count: u32,
+        triangle_count: u32,
+        pad: u32,
+    }
+}
+
 /// The GLSL of the push constants, `shaders/common/generated/caustics_map.glsl`.
 pub(crate) const GLSL: Header = Header {
     name: "caustics_map",
     doc: "The push constants of the caustics-map pass (shaders/caustics_map/).",
-    items: &[Item::Members(&CausticsMapPush::LAYOUT)],
+    items: &[
+        Item::Members(&CausticsMapPush::LAYOUT),
+        Item::Members(&TracedRaysPush::LAYOUT),
+        Item::Members(&TracedResolvePush::LAYOUT),
+    ],
 };
 
-/// The caustics-map pass: its pipeline, render targets and output buffers.
-pub struct CausticsMapPass {
-    rec: Recorder,
+/// How the pass finds the water nearest the light at each texel.
+#[derive(Clone, Copy, Debug, Default, PartialEq, Eq)]
+pub enum MapMethod {
+    /// The seed's: the water mesh rasterised from the light into two render targets (depth
+    /// test), then copied into the buffers ([`CausticsMapPass::record_draw`] and
+    /// [`CausticsMapPass::record_resolve`]).
+    #[default]
+    Raster,
+    /// Each texel's centre ray traced against the water by the frame's tracer, its closest
+    /// hit interpolated straight into the buffers ([`CausticsMapPass::record_traced`]): no
+    /// graphics stages and no image copy, for GPUs whose graphics stages are the slower path.
+    Traced,
+}
+
+impl MapMethod {
+    /// The name `--caustics-map-method` takes.
+    pub fn name(self) -> &'static str {
+        match self {
+            Self::Raster => "raster",
+            Self::Traced => "traced",
+        }
+    }
+}
+
+/// The rasterised map's pipeline and targets.
+struct RasterTargets {
     pipeline: GraphicsPipeline,
     position: Image,
     normal: Image,
     depth: Image,
+}
+
+/// The traced map's pipelines and the scratch of one chunk of texels.
+struct TracedMap {
+    rays_pipeline: ComputePipeline,
+    resolve_pipeline: ComputePipeline,
+    rays: Buffer,
+    hits: Buffer,
+    /// Texels per chunk (the scratch's records).
+    chunk: u32,
+}
+
+/// The most texels traced in one chunk, which sizes the traced map's scratch (80 MiB).
+pub const TRACED_CHUNK_TEXELS: u32 = 1 << 20;
+
+/// The caustics-map pass: its pipelines, render targets (rasterised) or ray scratch
+/// (traced), and output buffers.
+pub struct CausticsMapPass {
+    rec: Recorder,
+    raster: Option<RasterTargets>,
+    traced: Option<TracedMap>,
     position_buffer: Buffer,
     normal_buffer: Buffer,
     size: u32,
@@ -165,12 +266,96 @@ pub struct CausticsMapPass {
 }
 
 impl CausticsMapPass {
-    /// Builds the pipeline and allocates a `size x size` map (render targets, depth, output
-    /// buffers: 68 bytes per texel, 1.06 GiB at 4096).
+    /// Builds the pipeline and allocates a `size x size` rasterised map (render targets,
+    /// depth, output buffers: 68 bytes per texel, 1.06 GiB at 4096).
     pub fn new(ctx: &Context, size: u32) -> Result<Self> {
+        Self::with_method(ctx, size, MapMethod::Raster)
+    }
+
+    /// As [`CausticsMapPass::new`], found by `method`. A traced map holds the output buffers
+    /// (32 bytes per texel) and the scratch of [`TRACED_CHUNK_TEXELS`] rays and hits.
+    pub fn with_method(ctx: &Context, size: u32, method: MapMethod) -> Result<Self> {
         if size == 0 || size > MAX_SIZE {
             return Err(CausticsMapError::BadSize(size));
         }
+        let bytes = size as u64 * size as u64 * TEXEL_BYTES;
+        let buffer = |name: &str| {
+            ctx.create_buffer(
+                bytes,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+                name,
+            )
+        };
+        let position_buffer = buffer("caustics map position buffer")?;
+        let normal_buffer = buffer("caustics map normal buffer")?;
+        let chunk = (size * size).min(TRACED_CHUNK_TEXELS);
+        let (raster, traced) = match method {
+            MapMethod::Raster => (Some(Self::raster_targets(ctx, size)?), None),
+            MapMethod::Traced => (None, Some(Self::traced_map(ctx, chunk)?)),
+        };
+        Ok(Self {
+            rec: ctx.recorder(),
+            raster,
+            traced,
+            position_buffer,
+            normal_buffer,
+            size,
+            drawn: false,
+        })
+    }
+
+    /// A traced map that traces `chunk` texels at a time (1 to [`TRACED_CHUNK_TEXELS`]),
+    /// for tests of the chunking at small sizes.
+    #[doc(hidden)]
+    pub fn traced_in_chunks(ctx: &Context, size: u32, chunk: u32) -> Result<Self> {
+        if chunk == 0 || chunk > TRACED_CHUNK_TEXELS {
+            return Err(CausticsMapError::BadInput(format!(
+                "a chunk of {chunk} texels: give 1 to {TRACED_CHUNK_TEXELS}"
+            )));
+        }
+        let mut pass = Self::with_method(ctx, size, MapMethod::Traced)?;
+        pass.traced = Some(Self::traced_map(ctx, chunk.min(size * size))?);
+        Ok(pass)
+    }
+
+    /// The traced map's pipelines and the scratch of `chunk` texels.
+    fn traced_map(ctx: &Context, chunk: u32) -> Result<TracedMap> {
+        let scratch = |bytes: u64, name: &str| {
+            ctx.create_buffer(
+                bytes,
+                vk::BufferUsageFlags::STORAGE_BUFFER,
+                MemoryLocation::GpuOnly,
+                name,
+            )
+        };
+        Ok(TracedMap {
+            rays_pipeline: crate::gbuffer::pipeline(
+                ctx,
+                "caustics map rays",
+                TRACED_RAYS,
+                size_of::<TracedRaysPush>(),
+            )?,
+            resolve_pipeline: crate::gbuffer::pipeline(
+                ctx,
+                "caustics map hits",
+                TRACED_RESOLVE,
+                size_of::<TracedResolvePush>(),
+            )?,
+            rays: scratch(
+                u64::from(chunk) * size_of::<GpuRay>() as u64,
+                "caustics map rays",
+            )?,
+            hits: scratch(
+                u64::from(chunk) * size_of::<GpuHit>() as u64,
+                "caustics map hits",
+            )?,
+            chunk,
+        })
+    }
+
+    /// The rasterised map's pipeline and targets.
+    fn raster_targets(ctx: &Context, size: u32) -> Result<RasterTargets> {
         let colors = [
             ColorAttachment {
                 format: MAP_FORMAT,
@@ -218,28 +403,20 @@ impl CausticsMapPass {
             DEPTH_FORMAT,
             vk::ImageUsageFlags::DEPTH_STENCIL_ATTACHMENT,
         )?;
-        let bytes = size as u64 * size as u64 * TEXEL_BYTES;
-        let buffer = |name: &str| {
-            ctx.create_buffer(
-                bytes,
-                vk::BufferUsageFlags::STORAGE_BUFFER,
-                MemoryLocation::GpuOnly,
-                name,
-            )
-        };
-        let position_buffer = buffer("caustics map position buffer")?;
-        let normal_buffer = buffer("caustics map normal buffer")?;
-        Ok(Self {
-            rec: ctx.recorder(),
+        Ok(RasterTargets {
             pipeline,
             position,
             normal,
             depth,
-            position_buffer,
-            normal_buffer,
-            size,
-            drawn: false,
         })
+    }
+
+    /// How this pass finds the water.
+    pub fn method(&self) -> MapMethod {
+        match self.traced {
+            Some(_) => MapMethod::Traced,
+            None => MapMethod::Raster,
+        }
     }
 
     /// Texels per side.
@@ -314,15 +491,149 @@ impl CausticsMapPass {
     pub fn outputs(&self) -> CausticsMapOutputs<'_> {
         CausticsMapOutputs {
             size: self.size,
-            position: &self.position,
-            normal: &self.normal,
+            position: self.raster.as_ref().map(|r| &r.position),
+            normal: self.raster.as_ref().map(|r| &r.normal),
             position_buffer: &self.position_buffer,
             normal_buffer: &self.normal_buffer,
         }
     }
 
-    /// Whether a draw may be recorded: no draw waiting for its resolve, and good inputs.
+    /// The whole pass by tracing (a map made with [`MapMethod::Traced`]), under the debug
+    /// label [`PASS_NAME`]: each texel's centre ray ([`LightView::texel_to_ray`], masked by
+    /// `mask`, which should select only the water) traced by `tracer`, chunk by chunk, and its
+    /// closest hit interpolated into the buffers as the rasteriser writes them; the hit's
+    /// primitive is taken as the index buffer's triangle, so the tracer's water mesh must be
+    /// the same triangles in the same order, and its instance must be placed in world space
+    /// as the vertices are. The buffers are then readable by any shader, as after
+    /// [`CausticsMapPass::record`]; no image is written.
+    pub fn record_traced(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        tracer: &dyn Tracer,
+        inputs: &CausticsMapInputs<'_>,
+        mask: u32,
+    ) -> Result<CausticsMapOutputs<'_>> {
+        let Some(traced) = &self.traced else {
+            return Err(CausticsMapError::BadInput(
+                "this caustics map is rasterised: record it with record or record_draw".to_string(),
+            ));
+        };
+        self.check(inputs)?;
+        if tracer.backend() == TraceBackend::Cpu {
+            return Err(CausticsMapError::BadInput(
+                "a traced caustics map needs a GPU trace backend, not the CPU one".to_string(),
+            ));
+        }
+        let view = inputs.view;
+        if !view.inv_view_proj.is_finite() {
+            return Err(CausticsMapError::BadInput(
+                "the light view's inverse matrix is not finite".to_string(),
+            ));
+        }
+        let (spot, direction) = match view.projection {
+            Projection::Parallel { direction, .. } => (Vec4::ZERO, direction.extend(0.0)),
+            Projection::Perspective {
+                position,
+                direction,
+                ..
+            } => (position.extend(1.0), direction.extend(0.0)),
+        };
+        let rec = &self.rec;
+        let ctx_device = rec.device();
+        let stages = crate::gbuffer::trace_stages(tracer.backend());
+        let texels = self.size * self.size;
+        rec.begin_label(cmd, PASS_NAME);
+        let result = (|| -> Result<()> {
+            // Earlier readers of the buffers (the previous frame's) and of the scratch.
+            rec.barrier(
+                cmd,
+                &[],
+                &[
+                    BufferBarrier::new(
+                        &self.position_buffer,
+                        Access::ShaderRead,
+                        Access::ShaderReadWrite,
+                    ),
+                    BufferBarrier::new(
+                        &self.normal_buffer,
+                        Access::ShaderRead,
+                        Access::ShaderReadWrite,
+                    ),
+                ],
+            )?;
+            let mut first = 0;
+            while first < texels {
+                let count = traced.chunk.min(texels - first);
+                crate::gbuffer::shader_barrier_on(ctx_device, cmd, stages);
+                traced.rays_pipeline.dispatch(
+                    cmd,
+                    &TracedRaysPush {
+                        inv_view_proj: view.inv_view_proj,
+                        spot,
+                        direction,
+                        rays: traced.rays.device_address(),
+                        first,
+                        count,
+                        map_size: self.size,
+                        mask,
+                        pad0: 0,
+                        pad1: 0,
+                    },
+                    crate::gbuffer::dispatch_grid(count),
+                )?;
+                crate::gbuffer::shader_barrier_on(ctx_device, cmd, stages);
+                tracer
+                    .record(cmd, &traced.rays, &traced.hits, count)
+                    .map_err(|e| CausticsMapError::BadInput(format!("tracing the map: {e}")))?;
+                crate::gbuffer::shader_barrier_on(ctx_device, cmd, stages);
+                traced.resolve_pipeline.dispatch(
+                    cmd,
+                    &TracedResolvePush {
+                        hits: traced.hits.device_address(),
+                        indices: inputs.indices.device_address(),
+                        vertices: inputs.vertices.device_address(),
+                        positions: self.position_buffer.device_address(),
+                        normals: self.normal_buffer.device_address(),
+                        first,
+                        count,
+                        triangle_count: inputs.index_count / 3,
+                        pad: 0,
+                    },
+                    crate::gbuffer::dispatch_grid(count),
+                )?;
+                first += count;
+            }
+            rec.barrier(
+                cmd,
+                &[],
+                &[
+                    BufferBarrier::new(
+                        &self.position_buffer,
+                        Access::ShaderReadWrite,
+                        Access::ShaderRead,
+                    ),
+                    BufferBarrier::new(
+                        &self.normal_buffer,
+                        Access::ShaderReadWrite,
+                        Access::ShaderRead,
+                    ),
+                ],
+            )?;
+            Ok(())
+        })();
+        rec.end_label(cmd);
+        result?;
+        Ok(self.outputs())
+    }
+
+    /// Whether a draw may be recorded: a rasterised map, no draw waiting for its resolve,
+    /// and good inputs.
     fn ready(&self, inputs: &CausticsMapInputs<'_>) -> Result<()> {
+        if self.raster.is_none() {
+            return Err(CausticsMapError::BadInput(
+                "this caustics map is traced: record it with record_traced".to_string(),
+            ));
+        }
         if self.drawn {
             return Err(CausticsMapError::BadInput(
                 "record_draw twice: the first draw's record_resolve is missing".to_string(),
@@ -389,7 +700,8 @@ impl CausticsMapPass {
         inputs: &CausticsMapInputs<'_>,
     ) -> Result<()> {
         let rec = &self.rec;
-        let (pos, nrm, depth) = (&self.position, &self.normal, &self.depth);
+        let raster = self.raster.as_ref().expect("ready() checked it");
+        let (pos, nrm, depth) = (&raster.position, &raster.normal, &raster.depth);
         let push = CausticsMapPush {
             view_proj: inputs.view.view_proj,
             map_size: self.size,
@@ -401,8 +713,8 @@ impl CausticsMapPass {
         };
         // Binding and pushing may come before the rendering begins; a failed push then
         // leaves nothing half-recorded.
-        self.pipeline.bind(cmd);
-        self.pipeline.push(cmd, &push)?;
+        raster.pipeline.bind(cmd);
+        raster.pipeline.push(cmd, &push)?;
         // The targets are cleared, so their contents are discarded; the barrier still waits
         // for the previous frame's readers (any shader) and depth writes.
         rec.barrier(
@@ -445,7 +757,8 @@ impl CausticsMapPass {
 
     fn record_copies(&self, cmd: vk::CommandBuffer) -> Result<()> {
         let rec = &self.rec;
-        let (pos, nrm) = (&self.position, &self.normal);
+        let raster = self.raster.as_ref().expect("a draw was recorded");
+        let (pos, nrm) = (&raster.position, &raster.normal);
         let (pos_buf, nrm_buf) = (&self.position_buffer, &self.normal_buffer);
         rec.barrier(
             cmd,

@@ -893,12 +893,21 @@ pub(crate) fn shader_barrier(
     cmd: vk::CommandBuffer,
     stages: vk::PipelineStageFlags,
 ) {
+    shader_barrier_on(ctx.device(), cmd, stages)
+}
+
+/// [`shader_barrier`] on a device.
+pub(crate) fn shader_barrier_on(
+    device: &ash::Device,
+    cmd: vk::CommandBuffer,
+    stages: vk::PipelineStageFlags,
+) {
     let barrier = vk::MemoryBarrier::default()
         .src_access_mask(vk::AccessFlags::SHADER_WRITE)
         .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
     // SAFETY: `cmd` is recording on this device, outside a render pass.
     unsafe {
-        ctx.device().cmd_pipeline_barrier(
+        device.cmd_pipeline_barrier(
             cmd,
             stages,
             stages,

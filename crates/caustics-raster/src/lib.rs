@@ -46,7 +46,9 @@ pub use beams::{
 pub use caustics_gather::{
     CausticsGatherError, CausticsGatherInputs, CausticsGatherOutputs, CausticsGatherPass,
 };
-pub use caustics_map::{CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass};
+pub use caustics_map::{
+    CausticsMapError, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass, MapMethod,
+};
 pub use direct::{DirectError, DirectInputs, DirectOutputs, DirectPass};
 pub use gbuffer::{
     CameraBasis, GBufferError, GBufferInputs, GBufferOutputs, GBufferPass, GBufferWater,

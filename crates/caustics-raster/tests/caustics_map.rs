@@ -21,14 +21,16 @@ use std::sync::Arc;
 
 use caustics_core::scene::{Light, SurfaceKind, Water, Wave};
 use caustics_core::water::{self, WaterGrid};
+use caustics_gpu::TraceBackend;
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_gpu::{Access, Context, vk};
+use caustics_raster::MapMethod;
 use caustics_raster::caustics_map::{MAX_SIZE, PASS_NAME};
 use caustics_raster::{
     CausticsMapError, CausticsMapInputs, CausticsMapPass, LightView, Projection, WaterMeshBuffers,
     grid_bounds,
 };
-use caustics_trace::{CpuScene, Hit, InstanceDesc, Ray};
+use caustics_trace::{CpuScene, Hit, InstanceDesc, Ray, SceneOptions, TraceChoice, create_tracer};
 use glam::{Affine3A, DVec3, Vec2, Vec3, Vec4, Vec4Swizzles};
 
 /// Texel centres this close (in texels) to the outline may disagree on validity.
@@ -108,6 +110,61 @@ impl Map {
     }
 }
 
+/// How a test makes its map: rasterised, or traced by a backend (`None`: the device's first).
+#[derive(Clone, Copy, Debug)]
+enum How {
+    Raster,
+    Traced(Option<TraceBackend>),
+}
+
+/// Both ways, each oracle test runs for.
+const BOTH: [How; 2] = [How::Raster, How::Traced(None)];
+
+/// Renders the map of `grid` as `how` says.
+fn render_as(ctx: &Arc<Context>, grid: &WaterGrid, view: &LightView, size: u32, how: How) -> Map {
+    let How::Traced(backend) = how else {
+        return render(ctx, grid, view, size);
+    };
+    let mesh = WaterMeshBuffers::upload(ctx, grid, "test water").expect("upload");
+    let choice = backend.map_or(TraceChoice::Auto, TraceChoice::Backend);
+    let instances = scene_instances(grid);
+    let tracer = create_tracer(Some(ctx), choice, &instances, &SceneOptions::default())
+        .expect("a GPU tracer");
+    assert_ne!(tracer.backend(), TraceBackend::Cpu);
+    let mut pass = CausticsMapPass::with_method(ctx, size, MapMethod::Traced).expect("pass");
+    assert_eq!(pass.method(), MapMethod::Traced);
+    let inputs = CausticsMapInputs {
+        vertices: &mesh.vertices,
+        indices: &mesh.indices,
+        index_count: mesh.index_count,
+        view,
+    };
+    // The rasterised map's calls are refused, as is the CPU tracer.
+    assert!(matches!(
+        ctx.submit_and_wait("refused", |cmd| pass.record(cmd, &inputs).map(|_| ())),
+        Ok(Err(CausticsMapError::BadInput(_)))
+    ));
+    // Twice in one command buffer: the second overwrites the first with the same texels.
+    ctx.submit_and_wait("traced caustics map test", |cmd| {
+        pass.record_traced(cmd, &*tracer, &inputs, u32::MAX)?;
+        pass.record_traced(cmd, &*tracer, &inputs, u32::MAX)
+            .map(|_| ())
+    })
+    .expect("submit")
+    .expect("record");
+    let out = pass.outputs();
+    assert!(out.position.is_none() && out.normal.is_none());
+    let n = (size * size) as usize;
+    let position: Vec<Vec4> = ctx.read_back(out.position_buffer).expect("positions");
+    let normal: Vec<Vec4> = ctx.read_back(out.normal_buffer).expect("normals");
+    assert_eq!((position.len(), normal.len()), (n, n));
+    Map {
+        size,
+        position,
+        normal,
+    }
+}
+
 /// Renders the map of `grid` twice in one command buffer (the second reuses the targets
 /// and must give the same result), timed, and reads it back from both the buffers and the
 /// images.
@@ -143,10 +200,10 @@ fn render(ctx: &Context, grid: &WaterGrid, view: &LightView, size: u32) -> Map {
     assert_eq!((position.len(), normal.len()), (n, n));
     // The buffers are the images, texel for texel, in the same order.
     let position_image: Vec<Vec4> = ctx
-        .read_back_image(out.position, Access::ShaderRead)
+        .read_back_image(out.position.expect("a rasterised map"), Access::ShaderRead)
         .expect("position image");
     let normal_image: Vec<Vec4> = ctx
-        .read_back_image(out.normal, Access::ShaderRead)
+        .read_back_image(out.normal.expect("a rasterised map"), Access::ShaderRead)
         .expect("normal image");
     assert!(position_image == position && normal_image == normal);
     Map {
@@ -177,12 +234,17 @@ fn reference(scene: &CpuScene, view: &LightView, size: u32) -> Vec<Option<Hit>> 
         .collect()
 }
 
-fn scene_of(grid: &WaterGrid) -> CpuScene {
-    CpuScene::new(vec![InstanceDesc {
+fn scene_instances(grid: &WaterGrid) -> Vec<InstanceDesc> {
+    vec![InstanceDesc {
         mesh: Arc::new(grid.to_mesh("water")),
         transform: Affine3A::IDENTITY,
-        mask: u32::MAX,
-    }])
+        // Vulkan's instance masks have 8 bits.
+        mask: 0xff,
+    }]
+}
+
+fn scene_of(grid: &WaterGrid) -> CpuScene {
+    CpuScene::new(scene_instances(grid))
 }
 
 /// The world size of one texel at world point `p`.
@@ -417,60 +479,75 @@ fn check_count(report: &Report, edges: &[(Vec2, Vec2)], slack: f64) {
     );
 }
 
-fn run(ctx: &Context, w: &Water, grid: &WaterGrid, light: &Light, size: u32) -> Report {
+fn run(
+    ctx: &Arc<Context>,
+    w: &Water,
+    grid: &WaterGrid,
+    light: &Light,
+    size: u32,
+    how: How,
+) -> Report {
     let view = view_of(light, w, grid);
-    let map = render(ctx, grid, &view, size);
+    let map = render_as(ctx, grid, &view, size, how);
     let cpu = reference(&scene_of(grid), &view, size);
     let report = compare(&map, &cpu, grid, &view);
-    eprintln!("{size}^2: {report:?}");
+    eprintln!("{how:?} {size}^2: {report:?}");
     report
 }
 
 #[test]
 fn flat_water_under_an_oblique_sun_fills_the_map() {
-    let ctx = validated_context();
+    let ctx = Arc::new(validated_context());
     let w = water(SurfaceKind::Flat, 16);
     let grid = water::generate(&w, 0.0);
     let light = sun(Vec3::new(0.3, -1.0, 0.2));
     let size = 64;
     let view = view_of(&light, &w, &grid);
-    let map = render(&ctx, &grid, &view, size);
-    let report = compare(
-        &map,
-        &reference(&scene_of(&grid), &view, size),
-        &grid,
-        &view,
-    );
-    // The sun's map is fitted to the water rectangle, so every texel sees water.
-    assert_eq!(report.gpu_valid, (size * size) as usize, "{report:?}");
-    assert_eq!(report.mask_mismatches, 0);
-    check_count(&report, &projected_outline(&grid, &view, size), 0.0);
-    // Orientation: columns follow world x and rows world z, from the water's corner at
-    // (min x, min z); every position lies on the water plane with normal +y.
-    let cell = Vec2::new(8.0, 6.0) / size as f32;
-    for (x, y) in [(0, 0), (size - 1, 0), (0, size - 1), (17, 40)] {
-        let (p, n) = map.at(x, y);
-        let want = Vec2::new(-2.0, -6.0) + (Vec2::new(x as f32, y as f32) + 0.5) * cell;
-        assert!(
-            (p.xz() - want).length() < 1e-4 && (p.y - 1.5).abs() < 1e-5,
-            "texel ({x}, {y}) at {p}, want {want}"
+    for how in BOTH {
+        let map = render_as(&ctx, &grid, &view, size, how);
+        let report = compare(
+            &map,
+            &reference(&scene_of(&grid), &view, size),
+            &grid,
+            &view,
         );
-        assert!((n.xyz() - Vec3::Y).length() < 1e-6, "{n}");
+        // The sun's map is fitted to the water rectangle, so every texel sees water.
+        assert_eq!(report.gpu_valid, (size * size) as usize, "{report:?}");
+        assert_eq!(report.mask_mismatches, 0);
+        check_count(&report, &projected_outline(&grid, &view, size), 0.0);
+        // Orientation: columns follow world x and rows world z, from the water's corner at
+        // (min x, min z); every position lies on the water plane with normal +y.
+        let cell = Vec2::new(8.0, 6.0) / size as f32;
+        for (x, y) in [(0, 0), (size - 1, 0), (0, size - 1), (17, 40)] {
+            let (p, n) = map.at(x, y);
+            let want = Vec2::new(-2.0, -6.0) + (Vec2::new(x as f32, y as f32) + 0.5) * cell;
+            assert!(
+                (p.xz() - want).length() < 1e-4 && (p.y - 1.5).abs() < 1e-5,
+                "texel ({x}, {y}) at {p}, want {want}"
+            );
+            assert!((n.xyz() - Vec3::Y).length() < 1e-6, "{n}");
+        }
     }
-    drop(map);
-    assert_clean(ctx);
+    assert_clean(Arc::into_inner(ctx).expect("one owner"));
 }
 
 #[test]
 fn wavy_water_under_the_sun_matches_the_ray_cast() {
-    let ctx = validated_context();
+    let ctx = Arc::new(validated_context());
     let (w, grid) = wavy(0.12, 40);
     let light = sun(Vec3::new(0.3, -1.0, 0.2));
     let size = 128;
-    let report = run(&ctx, &w, &grid, &light, size);
     let view = view_of(&light, &w, &grid);
-    check_count(&report, &projected_outline(&grid, &view, size), 0.05);
-    assert_clean(ctx);
+    // Rasterised, and traced by every GPU backend the device has.
+    let traced = TraceBackend::ALL
+        .into_iter()
+        .filter(|&b| b != TraceBackend::Cpu && caustics_trace::self_test(&ctx, b).is_ok())
+        .map(|b| How::Traced(Some(b)));
+    for how in std::iter::once(How::Raster).chain(traced) {
+        let report = run(&ctx, &w, &grid, &light, size, how);
+        check_count(&report, &projected_outline(&grid, &view, size), 0.05);
+    }
+    assert_clean(Arc::into_inner(ctx).expect("one owner"));
 }
 
 #[test]
@@ -478,7 +555,7 @@ fn low_sun_keeps_the_water_nearest_the_light() {
     // Under a low sun crests hide the troughs behind them: those texels' rays cross the
     // surface more than once, and the map must hold the first crossing (the depth test's
     // job), as the oracle's closest hit does.
-    let ctx = validated_context();
+    let ctx = Arc::new(validated_context());
     let (w, grid) = wavy(0.12, 40);
     let light = sun(Vec3::new(1.0, -0.3, 0.35));
     let size = 64;
@@ -504,52 +581,103 @@ fn low_sun_keeps_the_water_nearest_the_light() {
     // No texel-count check here: where the projection folds (slopes facing away from the
     // light steeper than its elevation) the outline's shoelace area counts folded triangles
     // negatively and so undercounts the covered area.
-    let report = run(&ctx, &w, &grid, &light, size);
-    assert!(
-        report.gpu_valid > size as usize * size as usize / 2,
-        "{report:?}"
-    );
-    assert_clean(ctx);
+    for how in BOTH {
+        let report = run(&ctx, &w, &grid, &light, size, how);
+        assert!(
+            report.gpu_valid > size as usize * size as usize / 2,
+            "{report:?}"
+        );
+    }
+    assert_clean(Arc::into_inner(ctx).expect("one owner"));
 }
 
 #[test]
 fn spot_light_over_wavy_water() {
-    let ctx = validated_context();
+    let ctx = Arc::new(validated_context());
     let (w, grid) = wavy(0.12, 40);
     // The cone's footprint lies inside the water: the valid texels are those in the cone's
     // disk, whose count is the disk's area in texels to within the circle's perimeter.
     let light = spot(Vec3::new(2.3, 4.5, -2.8), Vec3::new(0.05, -1.0, 0.08), 30.0);
     let size = 128;
-    let report = run(&ctx, &w, &grid, &light, size);
-    let centres_in_disk = (0..size * size)
-        .filter(|i| {
-            let c = Vec2::new((i % size) as f32 + 0.5, (i / size) as f32 + 0.5);
-            (c * (2.0 / size as f32) - 1.0).length_squared() <= 1.0
+    for how in BOTH {
+        let report = run(&ctx, &w, &grid, &light, size, how);
+        let centres_in_disk = (0..size * size)
+            .filter(|i| {
+                let c = Vec2::new((i % size) as f32 + 0.5, (i / size) as f32 + 0.5);
+                (c * (2.0 / size as f32) - 1.0).length_squared() <= 1.0
+            })
+            .count();
+        assert_eq!(report.gpu_valid, centres_in_disk, "{report:?}");
+        let radius = size as f64 / 2.0;
+        let disk = std::f64::consts::PI * radius * radius;
+        let perimeter = std::f64::consts::TAU * radius;
+        let diff = (report.gpu_valid as f64 - disk).abs();
+        assert!(
+            diff <= 0.1 * perimeter,
+            "{} valid texels, disk {disk:.1}",
+            report.gpu_valid
+        );
+        // A tilted spot whose cone crosses the water's corner: outline and circle both count.
+        let light = spot(Vec3::new(7.5, 3.5, 1.2), Vec3::new(-1.0, -2.2, -1.0), 35.0);
+        let report = run(&ctx, &w, &grid, &light, 64, how);
+        assert!(
+            report.gpu_valid > 200 && report.gpu_valid < 64 * 64 / 2,
+            "the corner should fill part of the map: {report:?}"
+        );
+    }
+    assert_clean(Arc::into_inner(ctx).expect("one owner"));
+}
+
+/// The traced map in chunks that do not divide it (1000 texels of 4096) is the map traced
+/// whole, texel for texel.
+#[test]
+fn a_traced_map_in_chunks_is_the_whole_map() {
+    let ctx = Arc::new(validated_context());
+    let (w, grid) = wavy(0.12, 24);
+    let view = view_of(&sun(Vec3::new(0.3, -1.0, 0.2)), &w, &grid);
+    let mesh = WaterMeshBuffers::upload(&ctx, &grid, "test water").expect("upload");
+    let tracer = create_tracer(
+        Some(&ctx),
+        TraceChoice::Auto,
+        &scene_instances(&grid),
+        &SceneOptions::default(),
+    )
+    .expect("a GPU tracer");
+    let inputs = CausticsMapInputs {
+        vertices: &mesh.vertices,
+        indices: &mesh.indices,
+        index_count: mesh.index_count,
+        view: &view,
+    };
+    let mut maps = Vec::new();
+    for chunk in [1000, 4096] {
+        let mut pass = CausticsMapPass::traced_in_chunks(&ctx, 64, chunk).expect("pass");
+        ctx.submit_and_wait("chunked map", |cmd| {
+            pass.record_traced(cmd, &*tracer, &inputs, u32::MAX)
+                .map(|_| ())
         })
-        .count();
-    assert_eq!(report.gpu_valid, centres_in_disk, "{report:?}");
-    let radius = size as f64 / 2.0;
-    let disk = std::f64::consts::PI * radius * radius;
-    let perimeter = std::f64::consts::TAU * radius;
-    let diff = (report.gpu_valid as f64 - disk).abs();
+        .expect("submit")
+        .expect("record");
+        let out = pass.outputs();
+        let p: Vec<Vec4> = ctx.read_back(out.position_buffer).expect("positions");
+        let n: Vec<Vec4> = ctx.read_back(out.normal_buffer).expect("normals");
+        assert!(p.iter().filter(|t| t.w == 1.0).count() > 2000);
+        maps.push((p, n));
+    }
     assert!(
-        diff <= 0.1 * perimeter,
-        "{} valid texels, disk {disk:.1}",
-        report.gpu_valid
+        maps[0] == maps[1],
+        "the chunked map differs from the whole one"
     );
-    // A tilted spot whose cone crosses the water's corner: outline and circle both count.
-    let light = spot(Vec3::new(7.5, 3.5, 1.2), Vec3::new(-1.0, -2.2, -1.0), 35.0);
-    let report = run(&ctx, &w, &grid, &light, 64);
-    assert!(
-        report.gpu_valid > 200 && report.gpu_valid < 64 * 64 / 2,
-        "the corner should fill part of the map: {report:?}"
-    );
-    assert_clean(ctx);
+    for chunk in [0, caustics_raster::caustics_map::TRACED_CHUNK_TEXELS + 1] {
+        assert!(CausticsMapPass::traced_in_chunks(&ctx, 64, chunk).is_err());
+    }
+    drop((tracer, mesh));
+    assert_clean(Arc::into_inner(ctx).expect("one owner"));
 }
 
 #[test]
 fn bad_sizes_and_inputs_are_errors() {
-    let ctx = validated_context();
+    let ctx = Arc::new(validated_context());
     for size in [0, MAX_SIZE + 1, 10_000] {
         let e = CausticsMapPass::new(&ctx, size)
             .err()
@@ -623,14 +751,14 @@ fn bad_sizes_and_inputs_are_errors() {
         assert!(e.contains(message), "{e}");
     }
     drop((pass, mesh, no_storage));
-    assert_clean(ctx);
+    assert_clean(Arc::into_inner(ctx).expect("one owner"));
 }
 
 /// The draw and its copy recorded apart (`record_draw`, other work, `record_resolve`) give
 /// the maps `record` gives; misordered calls are errors that name the missing call.
 #[test]
 fn the_draw_and_its_copy_record_apart() {
-    let ctx = validated_context();
+    let ctx = Arc::new(validated_context());
     let (w, grid) = wavy(0.3, 16);
     let view = view_of(&sun(Vec3::new(0.3, -1.0, 0.2).normalize()), &w, &grid);
     let mesh = WaterMeshBuffers::upload(&ctx, &grid, "test water").expect("upload");
@@ -679,7 +807,7 @@ fn the_draw_and_its_copy_record_apart() {
         "the maps differ when drawn and copied apart"
     );
     drop((pass, apart, mesh));
-    assert_clean(ctx);
+    assert_clean(Arc::into_inner(ctx).expect("one owner"));
 }
 
 /// The ray-triangle helper the id check relies on: a ray through a triangle's centroid has

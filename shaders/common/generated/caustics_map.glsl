@@ -18,4 +18,37 @@
     CausticsMapIndices indices; \
     CausticsMapVertices vertices;
 
+// Push constants of `shaders/caustics_map/traced_rays.comp`: one chunk of texels' rays.
+// TRACED_RAYS_PUSH: the members of TracedRaysPush.
+//   inv_view_proj: Clip to world space of the light view (LightView::inv_view_proj).
+//   spot: A spot's position with w = 1; w = 0 for the sun.
+//   direction: The light's direction (the sun's, or the spot's axis), w = 0.
+//   first: Texels `first .. first + count` of the map, texel `x + size * y`.
+//   mask: The rays' mask: the water only.
+#define TRACED_RAYS_PUSH \
+    mat4 inv_view_proj; \
+    vec4 spot; \
+    vec4 direction; \
+    RayArray rays; \
+    uint first; \
+    uint count; \
+    uint map_size; \
+    uint mask; \
+    uint pad0; \
+    uint pad1;
+
+// Push constants of `shaders/caustics_map/traced_resolve.comp`: one chunk's hits into
+// the map's buffers.
+// TRACED_RESOLVE_PUSH: the members of TracedResolvePush.
+#define TRACED_RESOLVE_PUSH \
+    HitArray hits; \
+    UintArray indices; \
+    WaterVertexArray vertices; \
+    Vec4Array positions; \
+    Vec4Array normals; \
+    uint first; \
+    uint count; \
+    uint triangle_count; \
+    uint pad;
+
 #endif

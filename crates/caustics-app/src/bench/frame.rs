@@ -26,8 +26,10 @@ use caustics_trace::TraceChoice;
 
 use crate::bench::rays::{self as bench, Device};
 use caustics_frame::{
-    GatherResolution, GpuRenderSettings, GpuRenderer, SurfaceCaustics, UnderwaterBeams,
+    CausticsMapMethod, GatherResolution, GpuRenderSettings, GpuRenderer, SurfaceCaustics,
+    UnderwaterBeams,
 };
+use caustics_raster::MapMethod;
 
 /// Seconds of animation time between two benchmark frames (60 frames per second).
 pub const FRAME_STEP_S: f64 = 1.0 / 60.0;
@@ -55,6 +57,7 @@ pub struct Config<'a> {
     pub underwater_beams: UnderwaterBeams,
     pub gather_resolution: GatherResolution,
     pub surface_caustics: SurfaceCaustics,
+    pub caustics_map_method: CausticsMapMethod,
     /// Vulkan validation on (slower; checks the frame's Vulkan use and its leaks).
     pub validate: bool,
 }
@@ -96,6 +99,8 @@ pub struct Report {
     pub underwater_beams: UnderwaterBeams,
     pub gather_resolution: GatherResolution,
     pub surface_caustics: SurfaceCaustics,
+    /// How step 2 found the water (`Raster` or `Traced`).
+    pub caustics_map_method: MapMethod,
     pub scene: String,
     pub camera: String,
     pub width: u32,
@@ -150,6 +155,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         underwater_beams: config.underwater_beams,
         gather_resolution: config.gather_resolution,
         surface_caustics: config.surface_caustics,
+        caustics_map_method: config.caustics_map_method,
         ..GpuRenderSettings::for_scene(config.scene, config.width, config.height)
     };
     let mut renderer = GpuRenderer::new(ctx.clone(), config.scene, &config.camera, &settings)
@@ -159,6 +165,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
     }
     let trace_backend = renderer.trace_backend();
     let underwater_beams = renderer.underwater_beams();
+    let caustics_map_method = renderer.caustics_map_method();
     let time = |k: u32| (f64::from(k) * FRAME_STEP_S) as f32;
     for k in 0..config.warmup {
         renderer
@@ -226,6 +233,7 @@ pub fn run(config: &Config<'_>) -> Result<Report> {
         underwater_beams,
         gather_resolution: config.gather_resolution,
         surface_caustics: config.surface_caustics,
+        caustics_map_method,
         scene: config.scene_name.clone(),
         camera: config.camera_name.clone(),
         width: config.width,

@@ -73,6 +73,10 @@ pub(crate) struct BenchArgs {
     /// --surface-caustics`.
     #[arg(long, value_enum, value_name = "HOW")]
     pub(crate) surface_caustics: Option<SurfaceCausticsArg>,
+    /// GPU frame: how step 2 finds the water (auto, raster, traced), as `render
+    /// --caustics-map-method`.
+    #[arg(long, value_enum, value_name = "HOW")]
+    pub(crate) caustics_map_method: Option<MapMethodArg>,
     /// GPU frame: a soak test of N timed frames with the clock running and validation on
     /// (`--validate` implied, `--frames` left out), then the allocations, memory and
     /// frame-time drift; it fails when the frame loop leaks or makes buffers or images
@@ -190,6 +194,7 @@ pub(crate) fn bench_frame(args: &BenchArgs) -> Result<()> {
         underwater_beams: args.underwater_beams.map(Into::into).unwrap_or_default(),
         gather_resolution: args.gather_resolution.map(Into::into).unwrap_or_default(),
         surface_caustics: args.surface_caustics.map(Into::into).unwrap_or_default(),
+        caustics_map_method: args.caustics_map_method.map(Into::into).unwrap_or_default(),
         validate: args.validate || args.soak.is_some(),
     };
     let report = frame::run(&config)?;

@@ -5,8 +5,9 @@
 
 use crate::*;
 
-/// The bench JSON's resolved underwater beams with the cache at `cache`.
-fn bench_beams(dir: &Path, cache: &Path, mode: &str) -> String {
+/// The bench JSON's resolved underwater beams and caustics-map method with the cache at
+/// `cache`.
+fn bench_beams(dir: &Path, cache: &Path, mode: &str) -> (String, String) {
     let scene = small_default_scene(dir);
     let json = dir.join(format!("bench-{mode}.json"));
     let out = caustics_with_env(
@@ -41,10 +42,8 @@ fn bench_beams(dir: &Path, cache: &Path, mode: &str) -> String {
     );
     let report: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(&json).unwrap()).unwrap();
-    report["settings"]["underwater_beams"]
-        .as_str()
-        .unwrap()
-        .to_string()
+    let setting = |name: &str| report["settings"][name].as_str().unwrap().to_string();
+    (setting("underwater_beams"), setting("caustics_map_method"))
 }
 
 #[test]
@@ -80,6 +79,14 @@ fn info_measures_once_caches_and_the_frame_follows_the_cache() {
         below.contains("hulls ") && below.contains("gather "),
         "{below}"
     );
+    let maps = stdout
+        .lines()
+        .find(|l| l.contains("caustics map passes above, per method: "))
+        .unwrap_or_else(|| panic!("{stdout}"));
+    assert!(
+        maps.contains("raster ") && maps.contains("traced "),
+        "{maps}"
+    );
     assert!(stdout.contains("--trace auto (the frame): "), "{stdout}");
     let text = std::fs::read_to_string(&file).unwrap();
     assert_eq!(text.lines().count(), 1, "{text}");
@@ -94,18 +101,31 @@ fn info_measures_once_caches_and_the_frame_follows_the_cache() {
     // The frame takes what the cache says: gather, then hulls, for the same device.
     let line = text.lines().next().unwrap();
     let fields: Vec<&str> = line.split('\t').collect();
-    assert_eq!(fields.len(), 4, "{line}");
-    for beams in ["gather", "hulls"] {
-        let edited = format!("{}\t{}\t{beams}\t{}\n", fields[0], fields[1], fields[3]);
+    assert_eq!(fields.len(), 5, "{line}");
+    for (beams, map) in [("gather", "traced"), ("hulls", "raster")] {
+        let edited = format!(
+            "{}\t{}\t{beams}\t{map}\t{}\n",
+            fields[0], fields[1], fields[4]
+        );
         std::fs::write(&file, edited).unwrap();
-        assert_eq!(bench_beams(&dir, &cache, "measure"), beams);
+        assert_eq!(
+            bench_beams(&dir, &cache, "measure"),
+            (beams.to_string(), map.to_string())
+        );
     }
-    // Off: the fixed rule (hulls on a device with their stages), whatever the cache says.
-    let edited = format!("{}\t{}\tgather\t{}\n", fields[0], fields[1], fields[3]);
+    // Off: the fixed rule (hulls on a device with their stages, the map rasterised),
+    // whatever the cache says.
+    let edited = format!(
+        "{}\t{}\tgather\ttraced\t{}\n",
+        fields[0], fields[1], fields[4]
+    );
     std::fs::write(&file, edited).unwrap();
-    assert_eq!(bench_beams(&dir, &cache, "off"), "hulls");
+    assert_eq!(
+        bench_beams(&dir, &cache, "off"),
+        ("hulls".to_string(), "raster".to_string())
+    );
     // A damaged cache is measured again and rewritten.
-    std::fs::write(&file, format!("{}\tnot-a-backend\t-\t\n", fields[0])).unwrap();
+    std::fs::write(&file, format!("{}\tnot-a-backend\t-\t-\t\n", fields[0])).unwrap();
     let third = caustics_with_env(&["info"], &env);
     let stdout = String::from_utf8_lossy(&third.stdout);
     assert!(stdout.contains("measured now (cached in "), "{stdout}");

@@ -6,7 +6,7 @@ use caustics_core::scene::Scene;
 use caustics_gpu::{Buffer, vk};
 use caustics_raster::{
     CameraBasis, CausticsMapInputs, CausticsMapOutputs, CausticsMapPass, GBufferInputs,
-    GBufferOutputs, GBufferPass, GBufferWater, GBufferWaterOutputs, WaterMeshBuffers,
+    GBufferOutputs, GBufferPass, GBufferWater, GBufferWaterOutputs, MapMethod, WaterMeshBuffers,
 };
 use caustics_trace::workloads::{
     BounceParams, RefractedMesh, RefractedMeshInputs, RefractedMeshOutputs, RefractedMeshParams,
@@ -107,20 +107,28 @@ impl GeometryStage {
             f.produced(Stage::Trace, &[b.positions, b.vertices, b.ratios])?;
         }
         f.end();
-        // Step 2, drawn while the G-buffers below are traced: nothing waits for the draw
-        // until its copy into buffers after them.
-        f.pass("caustics map", Stage::Graphics, &water_in, &[])?;
-        caustics_map
-            .record_draw(
-                cmd,
-                &CausticsMapInputs {
-                    vertices: &mesh.vertices,
-                    indices: &mesh.indices,
-                    index_count: mesh.index_count,
-                    view: &plan.view,
-                },
-            )
-            .map_err(|e| pass_err("step 2")(&e))?;
+        // Step 2, rasterised: drawn while the G-buffers below are traced, nothing waiting
+        // for the draw until its copy into buffers after them. Traced: the texels' rays
+        // against the water alone, straight into the buffers.
+        let map_in = CausticsMapInputs {
+            vertices: &mesh.vertices,
+            indices: &mesh.indices,
+            index_count: mesh.index_count,
+            view: &plan.view,
+        };
+        let traced_map = caustics_map.method() == MapMethod::Traced;
+        if traced_map {
+            f.pass("caustics map", Stage::Trace, &water_in, &[])?;
+            let map = caustics_map
+                .record_traced(cmd, f.tracer, &map_in, MASK_WATER)
+                .map_err(|e| pass_err("step 2")(&e))?;
+            f.produced(Stage::Trace, &[map.position_buffer, map.normal_buffer])?;
+        } else {
+            f.pass("caustics map", Stage::Graphics, &water_in, &[])?;
+            caustics_map
+                .record_draw(cmd, &map_in)
+                .map_err(|e| pass_err("step 2")(&e))?;
+        }
         f.end();
         // The camera G-buffers serve the splat, the beams, the denoise and the combine: the
         // half one is the straight view of the objects the splat projects into, the full one
@@ -154,12 +162,17 @@ impl GeometryStage {
             ],
         )?;
         f.end();
-        f.pass("caustics map copy", Stage::Transfer, &[], &[])?;
-        let map = caustics_map
-            .record_resolve(cmd)
-            .map_err(|e| pass_err("step 2")(&e))?;
-        f.produced(Stage::Transfer, &[map.position_buffer, map.normal_buffer])?;
-        f.end();
+        let map = if traced_map {
+            caustics_map.outputs()
+        } else {
+            f.pass("caustics map copy", Stage::Transfer, &[], &[])?;
+            let map = caustics_map
+                .record_resolve(cmd)
+                .map_err(|e| pass_err("step 2")(&e))?;
+            f.produced(Stage::Transfer, &[map.position_buffer, map.normal_buffer])?;
+            f.end();
+            map
+        };
         Ok(Geometry {
             mesh,
             refracted: refr,

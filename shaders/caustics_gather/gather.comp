@@ -1,9 +1,10 @@
 // World-space caustics gather, part 2 (crates/caustics-raster/src/caustics_gather.rs, whose
 // module header gives the estimator): every full-resolution surface point the camera sees,
 // on the main branch and on the water's mirror branch, sums the photons of the cells within
-// reach of it with a normalised 2D biweight kernel in its tangent plane, the kernel's radius
-// the larger of the photon's footprint (at most a cell) and the pixel's (at most
-// max_kernel); the reach is the larger of the cell and the pixel's kernel.
+// reach of it with each photon's normalised 2D biweight kernel in the photon's tangent plane:
+// its footprint's ellipse widened by the pixel's kernel (at most max_kernel), photons.glsl's
+// photon_weight, over both levels of the hash; a level's reach is its cell and the pixel's
+// kernel summed in quadrature.
 //
 // Inputs (push constants): the camera position and the pixel's angle, the photon table
 // (photons.glsl), the surface points (shade_points: main [i], mirror [n + i], w 1 where there
@@ -34,6 +35,59 @@ const float PI = 3.14159265358979323846;
 const float FIXED_SCALE = 4294967296.0;
 const float FIXED_MAX = 1073741824.0;
 
+struct Sums {
+    i64vec3 acc;
+    float count;
+    float lum;
+    float lum2;
+};
+
+// Adds the photons of one level (0: radius at most the fine cell, in fine cells; 1: wider,
+// in coarse cells of side `cell`) that reach p to `sums`.
+void gather_level(vec3 p, vec3 nrm, float r_pixel, uint level, float cell, inout Sums sums) {
+    // No kernel of this level that reaches the point is wider than this.
+    float reach = sqrt(r_pixel * r_pixel + cell * cell);
+    float reach2 = reach * reach;
+    ivec3 lo = photon_cell(p - reach, cell);
+    ivec3 hi = photon_cell(p + reach, cell);
+    for (int cz = lo.z; cz <= hi.z; ++cz) {
+        for (int cy = lo.y; cy <= hi.y; ++cy) {
+            for (int cx = lo.x; cx <= hi.x; ++cx) {
+                ivec3 c = ivec3(cx, cy, cz);
+                uint slot = pc.heads.u[photon_bucket(c, level, pc.table_mask)];
+                while (slot != PHOTON_NONE) {
+                    vec4 pr = pc.photons.v[3u * slot];
+                    uint following = pc.next.u[slot];
+                    vec3 d = p - pr.xyz;
+                    float d2 = dot(d, d);
+                    bool own_level = (pr.w > pc.cell) == (level == 1u);
+                    // The kernel reaches at most sqrt(R^2 + r_pixel^2) from the photon.
+                    if (d2 < reach2 && d2 < pr.w * pr.w + r_pixel * r_pixel && own_level
+                        && photon_cell(pr.xyz, cell) == c) {
+                        vec4 fl = pc.photons.v[3u * slot + 1u];
+                        vec3 pn = photon_oct_decode(unpackSnorm2x16(floatBitsToUint(fl.w)));
+                        if (dot(pn, nrm) > pc.min_cos) {
+                            float area;
+                            float w = photon_weight(d, pn, pr.w, pc.photons.v[3u * slot + 2u],
+                                                    pc.footprint_radius, r_pixel, area);
+                            if (w > 0.0) {
+                                float k = (pc.flags & FLAG_UNNORMALISED) != 0u ? w : w / area;
+                                vec3 add = k * fl.rgb;
+                                sums.acc += i64vec3(min(add, vec3(FIXED_MAX)) * FIXED_SCALE + 0.5);
+                                float l = dot(add, vec3(0.2126, 0.7152, 0.0722));
+                                sums.count += 1.0;
+                                sums.lum += l;
+                                sums.lum2 += l * l;
+                            }
+                        }
+                    }
+                    slot = following;
+                }
+            }
+        }
+    }
+}
+
 void main() {
     uvec3 g = gl_GlobalInvocationID;
     if (g.x >= pc.width || g.y >= pc.height) {
@@ -58,52 +112,13 @@ void main() {
         path = length(w - pc.camera.xyz) + length(p - w);
     }
     float r_pixel = min(pc.pixel_radius * pc.camera.w * path, pc.max_kernel);
-    // No kernel that reaches the point is wider than this.
-    float reach = max(r_pixel, pc.cell);
-    float reach2 = reach * reach;
-    ivec3 lo = photon_cell(p - reach, pc.cell);
-    ivec3 hi = photon_cell(p + reach, pc.cell);
-    i64vec3 acc = i64vec3(0);
-    float count = 0.0;
-    float lum = 0.0;
-    float lum2 = 0.0;
-    for (int cz = lo.z; cz <= hi.z; ++cz) {
-        for (int cy = lo.y; cy <= hi.y; ++cy) {
-            for (int cx = lo.x; cx <= hi.x; ++cx) {
-                ivec3 c = ivec3(cx, cy, cz);
-                uint slot = pc.heads.u[photon_bucket(c, pc.table_mask)];
-                while (slot != PHOTON_NONE) {
-                    vec4 pr = pc.photons.v[2u * slot];
-                    uint following = pc.next.u[slot];
-                    vec3 d = pr.xyz - p;
-                    float d2 = dot(d, d);
-                    if (d2 < reach2 && photon_cell(pr.xyz, pc.cell) == c) {
-                        float r = max(pr.w, r_pixel);
-                        float along = dot(d, nrm);
-                        float s2 = d2 - along * along;
-                        float r2 = r * r;
-                        if (s2 < r2 && abs(along) < r) {
-                            vec4 fl = pc.photons.v[2u * slot + 1u];
-                            vec3 pn = photon_oct_decode(unpackSnorm2x16(floatBitsToUint(fl.w)));
-                            if (dot(pn, nrm) > pc.min_cos) {
-                                float q = 1.0 - s2 / r2;
-                                float k = (pc.flags & FLAG_UNNORMALISED) != 0u
-                                    ? q * q
-                                    : 3.0 / (PI * r2) * (q * q);
-                                vec3 add = k * fl.rgb;
-                                acc += i64vec3(min(add, vec3(FIXED_MAX)) * FIXED_SCALE + 0.5);
-                                float l = dot(add, vec3(0.2126, 0.7152, 0.0722));
-                                count += 1.0;
-                                lum += l;
-                                lum2 += l * l;
-                            }
-                        }
-                    }
-                    slot = following;
-                }
-            }
-        }
-    }
-    pc.irradiance.v[o] = vec4(vec3(acc) * (1.0 / FIXED_SCALE), 1.0);
-    pc.stats.v[o] = vec4(count, lum, lum2, 0.0);
+    Sums sums;
+    sums.acc = i64vec3(0);
+    sums.count = 0.0;
+    sums.lum = 0.0;
+    sums.lum2 = 0.0;
+    gather_level(p, nrm, r_pixel, 0u, pc.cell, sums);
+    gather_level(p, nrm, r_pixel, 1u, pc.coarse_cell, sums);
+    pc.irradiance.v[o] = vec4(vec3(sums.acc) * (1.0 / FIXED_SCALE), 1.0);
+    pc.stats.v[o] = vec4(sums.count, sums.lum, sums.lum2, 0.0);
 }

@@ -61,22 +61,38 @@ void main() {
     if (!has_y && y > 0u) {
         has_y = neighbour(i - pc.side, h.instance, h.position, dy);
     }
-    // The photon's share of the surface: the parallelogram its neighbours span; a photon
-    // without both neighbours on its surface (an edge of the lit region) spreads widest.
-    float r = pc.r_max;
-    if (has_x && has_y) {
-        r = min(pc.footprint_radius * sqrt(length(cross(dx, dy))), pc.r_max);
-    }
     vec3 origin = (m.flags & FLAG_BOUNCE) != 0u ? m.parents.h[i].position
                                                 : pc.origins.v[t].xyz;
     vec3 n = normalize(h.normal);
     if (dot(n, h.position - origin) > 0.0) {
         n = -n;
     }
+    // The photon's footprint: the parallelogram its neighbours' hits span, in its tangent
+    // frame, its kernel the ellipse of footprint_radius times it (an isotropic kernel as wide
+    // as the shorter side leaves the rows of a stretched lattice apart, stripes; one as wide
+    // as the longer blurs a caustic line across), R the ellipse's widest reach, at most a
+    // coarse cell (the footprint scaled down to fit). A photon without both neighbours on its
+    // surface (an edge of the lit region) spreads over the disk of a fine cell.
+    float r = pc.cell;
+    vec4 uv = vec4(0.0);
+    if (has_x && has_y) {
+        vec3 t1;
+        vec3 t2;
+        photon_basis(n, t1, t2);
+        uv = vec4(dot(dx, t1), dot(dx, t2), dot(dy, t1), dot(dy, t2));
+        r = pc.footprint_radius * sqrt(dot(uv, uv));
+        if (r > pc.coarse_cell) {
+            uv *= pc.coarse_cell / r;
+            r = pc.coarse_cell;
+        }
+    }
     uint slot = pc.base + i;
-    pc.photons.v[2u * slot] = vec4(h.position, r);
-    pc.photons.v[2u * slot + 1u] = vec4(flux, uintBitsToFloat(packSnorm2x16(photon_oct_encode(n))));
-    uint b = photon_bucket(photon_cell(h.position, pc.cell), pc.table_mask);
+    pc.photons.v[3u * slot] = vec4(h.position, r);
+    pc.photons.v[3u * slot + 1u] = vec4(flux, uintBitsToFloat(packSnorm2x16(photon_oct_encode(n))));
+    pc.photons.v[3u * slot + 2u] = uv;
+    uint level = r > pc.cell ? 1u : 0u;
+    float cell = level == 1u ? pc.coarse_cell : pc.cell;
+    uint b = photon_bucket(photon_cell(h.position, cell), level, pc.table_mask);
     uint old = atomicExchange(pc.heads.u[b], slot);
     pc.next.u[slot] = old;
 }

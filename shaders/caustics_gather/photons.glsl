@@ -2,11 +2,16 @@
 // caustics_gather.rs, whose module header gives the estimator), shared by its two shaders:
 // insert.comp writes it from the caustics maps' hit records, gather.comp reads it.
 //
-// * photons: two vec4 per record slot: (world position, footprint radius r) and (flux rgb in
-//   W, the unit normal facing the incoming light, octahedral-packed into snorm16x2);
-// * heads: one uint per bucket of a spatial hash of cells `cell` metres wide, the last slot
-//   inserted there (PHOTON_NONE for none); next: per slot, the slot inserted before it in the
-//   same bucket. Buckets may hold several cells: a reader checks each photon's own cell.
+// * photons: three vec4 per record slot: (world position, footprint radius R), (flux rgb in
+//   W, the unit normal facing the incoming light, octahedral-packed into snorm16x2) and the
+//   footprint (u, v): the offsets to the neighbouring texels' hits in the photon's tangent
+//   frame (photon_basis), all 0 for a photon without both neighbours, whose footprint is the
+//   disk of radius R;
+// * heads: one uint per bucket of a spatial hash of two levels of cells, fine ones `cell`
+//   metres wide for photons whose radius is at most `cell` and coarse ones `coarse_cell`
+//   wide for the wider ones, the last slot inserted there (PHOTON_NONE for none); next: per
+//   slot, the slot inserted before it in the same bucket. Buckets may hold several cells of
+//   either level: a reader checks each photon's own cell and level (its radius).
 #ifndef PHOTONS_GLSL
 #define PHOTONS_GLSL
 
@@ -21,9 +26,62 @@ ivec3 photon_cell(vec3 p, float cell) {
     return ivec3(floor(p / cell));
 }
 
-uint photon_bucket(ivec3 c, uint table_mask) {
+// The bucket of cell c of the fine (level 0) or coarse (level 1) cells.
+uint photon_bucket(ivec3 c, uint level, uint table_mask) {
     uvec3 u = uvec3(c);
-    return ((u.x * 73856093u) ^ (u.y * 19349663u) ^ (u.z * 83492791u)) & table_mask;
+    return ((u.x * 73856093u) ^ (u.y * 19349663u) ^ (u.z * 83492791u) ^ (level * 2654435761u))
+        & table_mask;
+}
+
+// An orthonormal tangent frame of unit normal n (Duff et al. 2017), the same on the CPU
+// (caustics_gather::photon_basis).
+void photon_basis(vec3 n, out vec3 t1, out vec3 t2) {
+    float s = n.z >= 0.0 ? 1.0 : -1.0;
+    float a = -1.0 / (s + n.z);
+    float b = n.x * n.y * a;
+    t1 = vec3(1.0 + s * n.x * n.x * a, s * b, -s * n.x);
+    t2 = vec3(b, s + n.y * n.y * a, -n.y);
+}
+
+// The photon's unnormalised biweight weight (1 - q)^2 at offset d from it (d = point -
+// photon), or 0 outside its kernel, and in `area` the kernel's normalising area pi sqrt(det)
+// / 3: the footprint's ellipse, c times the parallelogram (u, v) spans (or the disk of radius
+// R for a photon without one), widened by the pixel's kernel r_pixel as the sum of their
+// second moments (EWA), in the photon's tangent plane; the point must lie within the kernel's
+// radius of that plane too.
+float photon_weight(vec3 d, vec3 pn, float radius, vec4 uv, float c, float r_pixel,
+                    out float area) {
+    vec3 t1;
+    vec3 t2;
+    photon_basis(pn, t1, t2);
+    vec2 s = vec2(dot(d, t1), dot(d, t2));
+    float along = dot(d, pn);
+    float rp2 = r_pixel * r_pixel;
+    float a;
+    float b;
+    float e;
+    if (uv == vec4(0.0)) {
+        a = radius * radius + rp2;
+        b = 0.0;
+        e = a;
+    } else {
+        float c2 = c * c;
+        a = c2 * (uv.x * uv.x + uv.z * uv.z) + rp2;
+        b = c2 * (uv.x * uv.y + uv.z * uv.w);
+        e = c2 * (uv.y * uv.y + uv.w * uv.w) + rp2;
+    }
+    float det = a * e - b * b;
+    area = 0.0;
+    if (!(det > 0.0) || along * along >= radius * radius + rp2) {
+        return 0.0;
+    }
+    float q = (e * s.x * s.x - 2.0 * b * s.x * s.y + a * s.y * s.y) / det;
+    if (q >= 1.0) {
+        return 0.0;
+    }
+    area = (3.14159265358979323846 / 3.0) * sqrt(det);
+    float w = 1.0 - q;
+    return w * w;
 }
 
 // Octahedral encoding of a unit vector (Cigolle et al. 2014) into [-1, 1]^2.

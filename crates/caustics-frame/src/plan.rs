@@ -34,7 +34,7 @@ const BYTES_PER_TEXEL: u64 = 68;
 const BYTES_PER_MAP_TEXEL: u64 = 92;
 /// Per record of the traced maps (a texel per map and channel): the record and the gather's
 /// photon, list and bucket entries.
-const BYTES_PER_RECORD: u64 = 78;
+const BYTES_PER_RECORD: u64 = 94;
 /// Per full-resolution pixel: the G-buffers through the water and their traces, the half
 /// ones, the gathers' and the image stage's buffers.
 const BYTES_PER_PIXEL: u64 = 1362;

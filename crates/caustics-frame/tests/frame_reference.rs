@@ -559,15 +559,16 @@ fn a_splat_not_divided_by_its_footprint_fails_the_comparison() {
 }
 
 /// Largest ratio of the spot case's surface error at a 512^2 map to that at 128^2.
-/// Measured 0.0070 / 0.0243 = 0.29 (0.0112 at 256^2, 0.0063 at 1024^2, where the
-/// half-resolution splat's share is left; the reference's seed to seed 0.0003): in this
-/// case the map's resolution dominates the error.
-const SPOT_CONVERGENCE: f32 = 0.5;
+/// Measured 0.0066 / 0.0102 = 0.65 with each photon's kernel its footprint's ellipse (with
+/// disks as wide as the footprint's area it was 0.0070 / 0.0243 = 0.29: the coarse map's
+/// stretched footprints left gaps between rows of photons that the ellipses close); the
+/// reference's seed to seed 0.0003. A map whose resolution stopped mattering gives about 1.
+const SPOT_CONVERGENCE: f32 = 0.8;
 
 /// The GPU's surface caustics approach the reference as the caustics map grows: the error
 /// at 512^2 is below that at 128^2 (the requirement; the beams do not use the map,
 /// so only the surface layer is checked). The spot case, whose error the map dominates,
-/// must at least halve it. The waves case lowers it too little to test (0.0372 at 128^2,
+/// must lower it by a fifth at least. The waves case lowers it too little to test (0.0372 at 128^2,
 /// 0.0291 at 512^2): the half-resolution splat's error at the floor's caustic lines is most
 /// of it.
 #[test]

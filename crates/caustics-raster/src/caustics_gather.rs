@@ -16,25 +16,32 @@
 //! the estimate's relative variance under Poisson statistics).
 //!
 //! The estimator: a record of texel `(x, y)` that hit the scene is a photon at its hit `x_j`
-//! with flux `Phi_j`, normal `n_j` turned toward the light and footprint radius
-//! `r_j = c sqrt(|dx x dy|)` ([`FOOTPRINT_RADIUS`] `c`; `dx`, `dy` the offsets to where its
-//! map neighbours hit on the same instance, the largest radius without both). A surface
-//! point `p` with normal `n`, seen over a camera path of length `L`, gathers
+//! with flux `Phi_j`, normal `n_j` turned toward the light and footprint `(u_j, v_j)`: the
+//! offsets to where its map neighbours hit on the same instance, in `n_j`'s tangent frame
+//! ([`photon_basis`]). A surface point `p` with normal `n`, seen over a camera path of length
+//! `L`, gathers
 //!
 //! ```text
-//! E(p) = sum_j Phi_j * 3 / (pi r^2) * (1 - s_j^2 / r^2)^2,   r = max(r_j, min(k L alpha, 4 h))
+//! E(p) = sum_j Phi_j * 3 / (pi sqrt(det S_j)) * (1 - q_j)^2,   q_j = s_j^T S_j^-1 s_j < 1,
+//! S_j = c^2 (u_j u_j^T + v_j v_j^T) + r_pixel^2 I,              r_pixel = min(k L alpha, 4 h)
 //! ```
 //!
-//! over the photons with `s_j < r` (their distance from `p` within the tangent plane),
-//! `|n . (x_j - p)| < r` and `n_j . n > cos_min`: the biweight kernel normalised over the
-//! plane, so a flat field of photons gives its irradiance exactly. `alpha` is the pixel's
-//! angle and `k` [`PIXEL_RADIUS`], so the kernel is the pixel where photons are denser than
-//! pixels and the photon's footprint where they are sparser; `r_j` is at most the hash cell
-//! `h`, the pixel's kernel at most [`MAX_KERNEL_CELLS`] cells.
+//! over the photons with `n_j . n > cos_min`, `s_j` the offset `p - x_j` in the photon's
+//! tangent plane (and `p` within the kernel's reach of that plane): each photon's biweight
+//! kernel is the ellipse of `c` ([`FOOTPRINT_RADIUS`]) times the parallelogram its neighbours
+//! span, widened by the pixel's kernel as the sum of their second moments (EWA), normalised
+//! over the plane, so a lattice of photons gives its irradiance, stretched (light that
+//! spread, a grazing surface) without stripes between its rows, and a caustic line stays as
+//! narrow as the pixel across it. A photon without both neighbours has the disk of radius
+//! `h`. `alpha` is the pixel's angle and `k` [`PIXEL_RADIUS`].
 //!
-//! Invariants: photons go into a hash of cubic cells of side `h` (the caller's), a list per
-//! bucket built with atomic exchanges; a point visits the cells within `max(h, pixel
-//! kernel)` (27 for most) and skips photons of other cells sharing a bucket. The lists'
+//! Invariants: photons go into a hash of two levels of cubic cells, a list per bucket built
+//! with atomic exchanges: fine cells of side `h` (the caller's) for photons whose kernel
+//! reaches at most `h` before the pixel's (`R_j = c sqrt(|u_j|^2 + |v_j|^2)`), coarse ones
+//! of [`COARSE_CELLS`] `h` for the wider ones (a footprint wider still is scaled down to
+//! fit); a point visits the cells of each level within its cell and the pixel kernel summed
+//! in quadrature (27 of each for most) and skips photons of other cells or levels sharing a
+//! bucket. The lists'
 //! order depends on the GPU's scheduling, so the irradiance is summed in 64-bit fixed point
 //! (2^32 units per W/m^2): a frame renders to the same bits every time (the statistics are
 //! summed in floats and may differ in their last bits).
@@ -68,6 +75,12 @@ pub const PIXEL_RADIUS: f32 = 1.0;
 /// photons the normalised biweight sums to its mean within 3 % from 1.5 spacings on (1.4 %
 /// from 2), where the Epanechnikov kernel of one spacing is off by 30 %.
 pub const FOOTPRINT_RADIUS: f32 = 1.5;
+
+/// The coarse cells' side in fine cells: photons whose footprint is wider than a fine cell
+/// (where the light spreads, or meets a surface at a grazing angle) go into lists of coarse
+/// cells, and every point also searches the 27 coarse cells around it, so that a footprint
+/// may reach this many cells and the sparse rows of photons still overlap.
+pub const COARSE_CELLS: f32 = 4.0;
 /// The least cosine between a photon's normal and the gathering point's: photons on a
 /// surface turned more than 60 degrees away (the other face of an edge) are not its light.
 pub const MIN_COS: f32 = 0.5;
@@ -152,9 +165,12 @@ caustics_core::gpu_push! {
         side: u32,
         base: u32,
         table_mask: u32,
+        /// The fine cells' side: the widest footprint of a photon in the fine lists, and
+        /// that of a photon without both neighbours.
         cell: f32,
-        r_max: f32,
-        /// The radius in units of the footprint's side.
+        /// The coarse cells' side ([`COARSE_CELLS`] fine ones): the widest footprint.
+        coarse_cell: f32,
+        /// The radius in units of the footprint's longer side.
         footprint_radius: f32,
         pad: u32,
     }
@@ -177,6 +193,8 @@ caustics_core::gpu_push! {
         height: u32,
         table_mask: u32,
         cell: f32,
+        /// The coarse cells' side ([`COARSE_CELLS`] fine ones).
+        coarse_cell: f32,
         /// The pixel's kernel radius in pixel spacings.
         pixel_radius: f32,
         /// The least cosine between a photon's normal and the point's.
@@ -184,8 +202,8 @@ caustics_core::gpu_push! {
         flags: u32,
         /// The widest pixel kernel, metres.
         max_kernel: f32,
-        pad0: u32,
-        pad1: u32,
+        /// [`FOOTPRINT_RADIUS`]: the kernel's ellipse in footprints.
+        footprint_radius: f32,
     }
 }
 
@@ -276,7 +294,7 @@ impl CausticsGatherPass {
                 (MAX_MAPS * size_of::<SplatMapParams>()) as u64,
                 "map parameters",
             )?,
-            photons: buffer(capacity * 32, "photons")?,
+            photons: buffer(capacity * PHOTON_BYTES, "photons")?,
             heads: buffer(buckets * 4, "buckets")?,
             next: buffer(capacity * 4, "lists")?,
             irradiance: buffer(2 * pixels * 16, "irradiance")?,
@@ -349,7 +367,7 @@ impl CausticsGatherPass {
                     base,
                     table_mask: self.table_mask,
                     cell: inputs.cell,
-                    r_max: inputs.cell,
+                    coarse_cell: COARSE_CELLS * inputs.cell,
                     footprint_radius: FOOTPRINT_RADIUS,
                     pad: 0,
                 };
@@ -372,6 +390,7 @@ impl CausticsGatherPass {
                 height: self.height,
                 table_mask: self.table_mask,
                 cell: inputs.cell,
+                coarse_cell: COARSE_CELLS * inputs.cell,
                 pixel_radius: PIXEL_RADIUS,
                 min_cos: MIN_COS,
                 flags: if inputs.unnormalised {
@@ -380,8 +399,7 @@ impl CausticsGatherPass {
                     0
                 },
                 max_kernel: MAX_KERNEL_CELLS * inputs.cell,
-                pad0: 0,
-                pad1: 0,
+                footprint_radius: FOOTPRINT_RADIUS,
             };
             // Both branches; pixels without a mirror point write zeros there.
             self.gather.dispatch(
@@ -488,19 +506,26 @@ pub enum HostPath<'a> {
     },
 }
 
-/// A photon of [`gather_reference`]: position, footprint radius, flux, unit normal toward
-/// the light.
+/// Bytes of one photon in the table (three `vec4`, `photons.glsl`).
+pub const PHOTON_BYTES: u64 = 48;
+
+/// A photon of [`gather_reference`]: position, footprint radius (the kernel's widest reach
+/// before the pixel's), flux, unit normal toward the light, and the footprint `(u, v)` in
+/// [`photon_basis`]`(normal)` (zero for a photon without both neighbours, whose kernel is the
+/// disk of `radius`).
 #[derive(Clone, Copy, Debug)]
 pub struct Photon {
     pub position: Vec3,
     pub radius: f32,
+    pub footprint: Vec4,
     pub flux: Vec3,
     pub normal: Vec3,
 }
 
-/// The photons of `map` as `insert.comp` makes them (module docs), `r_max` the largest
-/// radius.
-pub fn photons(map: &HostMap<'_>, sigma_t: Vec3, r_max: f32) -> Vec<Photon> {
+/// The photons of `map` as `insert.comp` makes them (module docs) for the gather's hash
+/// cell `cell`.
+pub fn photons(map: &HostMap<'_>, sigma_t: Vec3, cell: f32) -> Vec<Photon> {
+    let r_max = COARSE_CELLS * cell;
     let side = map.texels.isqrt();
     let n = map.texels as usize;
     let hit = |j: usize, instance: u32| {
@@ -554,19 +579,28 @@ pub fn photons(map: &HostMap<'_>, sigma_t: Vec3, r_max: f32) -> Vec<Photon> {
         if dy.is_none() && y > 0 {
             dy = hit(i - s, h.instance);
         }
-        let radius = match (dx, dy) {
-            (Some(a), Some(b)) => {
-                (FOOTPRINT_RADIUS * (a - p).cross(b - p).length().sqrt()).min(r_max)
-            }
-            _ => r_max,
-        };
         let mut normal = Vec3::from(h.normal).normalize();
         if normal.dot(p - origin) > 0.0 {
             normal = -normal;
         }
+        let (radius, footprint) = match (dx, dy) {
+            (Some(a), Some(b)) => {
+                let (t1, t2) = photon_basis(normal);
+                let (a, b) = (a - p, b - p);
+                let mut uv = Vec4::new(a.dot(t1), a.dot(t2), b.dot(t1), b.dot(t2));
+                let mut r = FOOTPRINT_RADIUS * uv.dot(uv).sqrt();
+                if r > r_max {
+                    uv *= r_max / r;
+                    r = r_max;
+                }
+                (r, uv)
+            }
+            _ => (cell, Vec4::ZERO),
+        };
         out.push(Photon {
             position: p,
             radius,
+            footprint,
             flux,
             normal,
         });
@@ -587,24 +621,73 @@ pub fn gather_reference(
     cell: f32,
 ) -> (Vec3, u32) {
     let r_pixel = (PIXEL_RADIUS * pixel_angle * path).min(MAX_KERNEL_CELLS * cell);
-    let reach = r_pixel.max(cell);
     let mut e = Vec3::ZERO;
     let mut count = 0;
     for ph in photons {
-        let d = ph.position - p;
+        // The reach of the photon's level (its fine or coarse cell) and of its own kernel.
+        let level_cell = match ph.radius > cell {
+            true => COARSE_CELLS * cell,
+            false => cell,
+        };
+        let d = p - ph.position;
         let d2 = d.length_squared();
-        if d2 >= reach * reach {
+        let reach2 = r_pixel * r_pixel + level_cell * level_cell;
+        let own2 = ph.radius * ph.radius + r_pixel * r_pixel;
+        if d2 >= reach2 || d2 >= own2 || ph.normal.dot(normal) <= MIN_COS {
             continue;
         }
-        let r = ph.radius.max(r_pixel);
-        let along = d.dot(normal);
-        let s2 = d2 - along * along;
-        let r2 = r * r;
-        if s2 < r2 && along.abs() < r && ph.normal.dot(normal) > MIN_COS {
-            let q = 1.0 - s2 / r2;
-            e += ph.flux * (3.0 / (std::f32::consts::PI * r2) * (q * q));
+        if let Some((w, area)) = photon_weight(d, ph, r_pixel) {
+            e += ph.flux * (w / area);
             count += 1;
         }
     }
     (e, count)
+}
+
+/// The orthonormal tangent frame of unit normal `n` that `photons.glsl` builds (Duff et al.
+/// 2017, "Building an orthonormal basis, revisited").
+pub fn photon_basis(n: Vec3) -> (Vec3, Vec3) {
+    let s = if n.z >= 0.0 { 1.0 } else { -1.0 };
+    let a = -1.0 / (s + n.z);
+    let b = n.x * n.y * a;
+    (
+        Vec3::new(1.0 + s * n.x * n.x * a, s * b, -s * n.x),
+        Vec3::new(b, s + n.y * n.y * a, -n.y),
+    )
+}
+
+/// `photon_weight` of `photons.glsl`: the unnormalised biweight `(1 - q)^2` of the photon's
+/// kernel at offset `d` (point - photon) and the kernel's normalising area `pi sqrt(det) /
+/// 3`: the footprint's ellipse ([`FOOTPRINT_RADIUS`] times the parallelogram `(u, v)` spans,
+/// or the disk of `radius`) plus the pixel's kernel as the sum of second moments, in the
+/// photon's tangent plane. `None` outside it.
+fn photon_weight(d: Vec3, ph: &Photon, r_pixel: f32) -> Option<(f32, f32)> {
+    let (t1, t2) = photon_basis(ph.normal);
+    let (sx, sy) = (d.dot(t1), d.dot(t2));
+    let along = d.dot(ph.normal);
+    let rp2 = r_pixel * r_pixel;
+    let uv = ph.footprint;
+    let (a, b, e) = if uv == Vec4::ZERO {
+        let a = ph.radius * ph.radius + rp2;
+        (a, 0.0, a)
+    } else {
+        let c2 = FOOTPRINT_RADIUS * FOOTPRINT_RADIUS;
+        (
+            c2 * (uv.x * uv.x + uv.z * uv.z) + rp2,
+            c2 * (uv.x * uv.y + uv.z * uv.w),
+            c2 * (uv.y * uv.y + uv.w * uv.w) + rp2,
+        )
+    };
+    let det = a * e - b * b;
+    if det.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
+        || along * along >= ph.radius * ph.radius + rp2
+    {
+        return None;
+    }
+    let q = (e * sx * sx - 2.0 * b * sx * sy + a * sy * sy) / det;
+    if q >= 1.0 {
+        return None;
+    }
+    let w = 1.0 - q;
+    Some((w * w, std::f32::consts::PI / 3.0 * det.sqrt()))
 }

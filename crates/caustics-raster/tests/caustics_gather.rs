@@ -325,6 +325,50 @@ fn a_uniform_lattice_gives_its_irradiance_and_a_broken_kernel_does_not() {
     );
 }
 
+/// A lattice stretched threefold along one axis, and the same turned by 30 degrees about
+/// the vertical (rows neither along x nor z): light that spread, or met the surface at a
+/// grazing angle. Each photon's kernel is its footprint's ellipse, so the rows 6 cm apart
+/// still overlap and the irradiance is `Phi / (s 3 s)` within the kernel's lattice error; a
+/// disk as wide as the footprint's area left stripes between the rows (visible at 1080p on
+/// the default scene's pillars).
+#[test]
+fn a_stretched_lattice_gives_its_irradiance_without_stripes() {
+    let expected = PHI * 0.9 * (-Vec3::new(0.1, 0.2, 0.3)).exp() / (SPACING * 3.0 * SPACING);
+    for turn_deg in [0.0f32, 30.0] {
+        let (sin, cos) = turn_deg.to_radians().sin_cos();
+        let (records, origins) = map(|x, y| {
+            let (u, v) = (x as f32 * SPACING - 0.6, y as f32 * 3.0 * SPACING - 1.5);
+            Some((
+                Vec3::new(0.6 + cos * u - sin * v, 0.0, 1.5 + sin * u + cos * v),
+                Vec3::Y,
+                0,
+            ))
+        });
+        // Points well inside the lattice, whose nearest edge is 0.6 m away at 30 degrees.
+        let pts = points(|x, y| {
+            Vec3::new(
+                0.45 + x as f32 * 0.013 + 0.0011 * y as f32,
+                0.0,
+                1.2 + y as f32 * 0.037 + 0.0007 * x as f32,
+            )
+        });
+        let e = gpu(&records, &origins, &pts, false);
+        let worst = (0..(W * H) as usize)
+            .filter(|&i| pts.points[i].w > 0.5)
+            .map(|i| {
+                ((e[i].truncate() / expected) - Vec3::ONE)
+                    .abs()
+                    .max_element()
+            })
+            .fold(0.0f32, f32::max);
+        eprintln!("stretched lattice turned {turn_deg} deg: largest relative error {worst:.4}");
+        assert!(
+            worst < 0.04,
+            "a lattice stretched threefold (turned {turn_deg} deg) is off by {worst}"
+        );
+    }
+}
+
 /// A caustic fold: the texels of columns 10..30 all land within 2 mm of the line x = 0.4 m
 /// (compressed a hundredfold), the rest of the map is dark.
 fn line(x: u32, y: u32) -> Option<(Vec3, Vec3, u32)> {

@@ -13,7 +13,10 @@
 #define FLAG_UNNORMALISED 1u
 
 // INSERT_PUSH: the members of InsertPush.
-//   footprint_radius: The radius in units of the footprint's side.
+//   cell: The fine cells' side: the widest footprint of a photon in the fine lists, and
+//     that of a photon without both neighbours.
+//   coarse_cell: The coarse cells' side ([`COARSE_CELLS`] fine ones): the widest footprint.
+//   footprint_radius: The radius in units of the footprint's longer side.
 #define INSERT_PUSH \
     CausticsMapHitArray records; \
     SplatParamsArray params; \
@@ -26,15 +29,17 @@
     uint base; \
     uint table_mask; \
     float cell; \
-    float r_max; \
+    float coarse_cell; \
     float footprint_radius; \
     uint pad;
 
 // GATHER_PUSH: the members of GatherPush.
 //   camera: Xyz position, w the pixel's angle (2 tan(fov_y / 2) / height)
+//   coarse_cell: The coarse cells' side ([`COARSE_CELLS`] fine ones).
 //   pixel_radius: The pixel's kernel radius in pixel spacings.
 //   min_cos: The least cosine between a photon's normal and the point's.
 //   max_kernel: The widest pixel kernel, metres.
+//   footprint_radius: [`FOOTPRINT_RADIUS`]: the kernel's ellipse in footprints.
 #define GATHER_PUSH \
     vec4 camera; \
     PhotonArray photons; \
@@ -50,11 +55,11 @@
     uint height; \
     uint table_mask; \
     float cell; \
+    float coarse_cell; \
     float pixel_radius; \
     float min_cos; \
     uint flags; \
     float max_kernel; \
-    uint pad0; \
-    uint pad1;
+    float footprint_radius;
 
 #endif

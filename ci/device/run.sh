@@ -77,6 +77,9 @@ if [ "${QUICK:-0}" = 3 ]; then
     fi
     row "after: above, auto" .device/caustics bench --frames 20 --warmup 3 --json "$out/bench_frame.json"
     row "after: below, auto" .device/caustics bench --camera below --frames 20 --warmup 3 --json "$out/bench_frame_below.json"
+    row "after: above, map raster" .device/caustics bench --caustics-map-method raster --frames 20 --warmup 3
+    row "after: above, map traced" .device/caustics bench --caustics-map-method traced --frames 20 --warmup 3
+    row "after: above, map traced, compute-bvh" .device/caustics bench --caustics-map-method traced --tracer compute-bvh --frames 20 --warmup 3
     row "after: below, gather, compute-bvh" .device/caustics bench --camera below --underwater-beams gather --tracer compute-bvh --frames 10 --warmup 2
     row "after: below, gather, rt-pipeline" .device/caustics bench --camera below --underwater-beams gather --tracer rt-pipeline --frames 10 --warmup 2
     row "after: below, hulls, compute-bvh" .device/caustics bench --camera below --underwater-beams hulls --tracer compute-bvh --frames 5 --warmup 1

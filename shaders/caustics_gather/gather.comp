@@ -2,9 +2,9 @@
 // module header gives the estimator): every full-resolution surface point the camera sees,
 // on the main branch and on the water's mirror branch, sums the photons of the cells within
 // reach of it with each photon's normalised 2D biweight kernel in the photon's tangent plane:
-// its footprint's ellipse widened by the pixel's kernel (at most max_kernel), photons.glsl's
-// photon_weight, over both levels of the hash; a level's reach is its cell and the pixel's
-// kernel summed in quadrature.
+// its footprint's ellipse, each axis at least the pixel's kernel (at most max_kernel) wide,
+// photons.glsl's photon_weight, over every level of the hash; a level's reach is the larger
+// of its cell and the pixel's kernel.
 //
 // Inputs (push constants): the camera position and the pixel's angle, the photon table
 // (photons.glsl), the surface points (shade_points: main [i], mirror [n + i], w 1 where there
@@ -42,11 +42,11 @@ struct Sums {
     float lum2;
 };
 
-// Adds the photons of one level (0: radius at most the fine cell, in fine cells; 1: wider,
-// in coarse cells of side `cell`) that reach p to `sums`.
+// Adds the photons of one level (photons.glsl, in cells of side `cell`) that reach p to
+// `sums`.
 void gather_level(vec3 p, vec3 nrm, float r_pixel, uint level, float cell, inout Sums sums) {
     // No kernel of this level that reaches the point is wider than this.
-    float reach = sqrt(r_pixel * r_pixel + cell * cell);
+    float reach = max(r_pixel, cell);
     float reach2 = reach * reach;
     ivec3 lo = photon_cell(p - reach, cell);
     ivec3 hi = photon_cell(p + reach, cell);
@@ -60,9 +60,9 @@ void gather_level(vec3 p, vec3 nrm, float r_pixel, uint level, float cell, inout
                     uint following = pc.next.u[slot];
                     vec3 d = p - pr.xyz;
                     float d2 = dot(d, d);
-                    bool own_level = (pr.w > pc.cell) == (level == 1u);
-                    // The kernel reaches at most sqrt(R^2 + r_pixel^2) from the photon.
-                    if (d2 < reach2 && d2 < pr.w * pr.w + r_pixel * r_pixel && own_level
+                    bool own_level = photon_level(pr.w, pc.cell) == level;
+                    // The kernel reaches at most max(R, r_pixel) from the photon.
+                    if (d2 < reach2 && d2 < max(pr.w * pr.w, r_pixel * r_pixel) && own_level
                         && photon_cell(pr.xyz, cell) == c) {
                         vec4 fl = pc.photons.v[3u * slot + 1u];
                         vec3 pn = photon_oct_decode(unpackSnorm2x16(floatBitsToUint(fl.w)));
@@ -117,8 +117,9 @@ void main() {
     sums.count = 0.0;
     sums.lum = 0.0;
     sums.lum2 = 0.0;
-    gather_level(p, nrm, r_pixel, 0u, pc.cell, sums);
-    gather_level(p, nrm, r_pixel, 1u, pc.coarse_cell, sums);
+    for (uint level = 0u; level < PHOTON_LEVELS; ++level) {
+        gather_level(p, nrm, r_pixel, level, pc.cell * float(1u << level), sums);
+    }
     pc.irradiance.v[o] = vec4(vec3(sums.acc) * (1.0 / FIXED_SCALE), 1.0);
     pc.stats.v[o] = vec4(sums.count, sums.lum, sums.lum2, 0.0);
 }

@@ -80,7 +80,13 @@ void main() {
         vec3 t2;
         photon_basis(n, t1, t2);
         uv = vec4(dot(dx, t1), dot(dx, t2), dot(dy, t1), dot(dy, t2));
-        r = pc.footprint_radius * sqrt(dot(uv, uv));
+        // The ellipse's longer semi-axis: c times the larger singular value of (u v).
+        float uu = dot(uv.xy, uv.xy);
+        float vv = dot(uv.zw, uv.zw);
+        float uw = dot(uv.xy, uv.zw);
+        float tr = uu + vv;
+        float det = uu * vv - uw * uw;
+        r = pc.footprint_radius * sqrt(0.5 * (tr + sqrt(max(tr * tr - 4.0 * det, 0.0))));
         if (r > pc.coarse_cell) {
             uv *= pc.coarse_cell / r;
             r = pc.coarse_cell;
@@ -90,8 +96,8 @@ void main() {
     pc.photons.v[3u * slot] = vec4(h.position, r);
     pc.photons.v[3u * slot + 1u] = vec4(flux, uintBitsToFloat(packSnorm2x16(photon_oct_encode(n))));
     pc.photons.v[3u * slot + 2u] = uv;
-    uint level = r > pc.cell ? 1u : 0u;
-    float cell = level == 1u ? pc.coarse_cell : pc.cell;
+    uint level = photon_level(r, pc.cell);
+    float cell = pc.cell * float(1u << level);
     uint b = photon_bucket(photon_cell(h.position, cell), level, pc.table_mask);
     uint old = atomicExchange(pc.heads.u[b], slot);
     pc.next.u[slot] = old;

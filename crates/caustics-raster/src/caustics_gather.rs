@@ -23,25 +23,25 @@
 //!
 //! ```text
 //! E(p) = sum_j Phi_j * 3 / (pi sqrt(det S_j)) * (1 - q_j)^2,   q_j = s_j^T S_j^-1 s_j < 1,
-//! S_j = c^2 (u_j u_j^T + v_j v_j^T) + r_pixel^2 I,              r_pixel = min(k L alpha, 4 h)
+//! S_j = c^2 (u_j u_j^T + v_j v_j^T), each eigenvalue raised to r_pixel^2,
+//! r_pixel = min(k L alpha, 4 h)
 //! ```
 //!
 //! over the photons with `n_j . n > cos_min`, `s_j` the offset `p - x_j` in the photon's
 //! tangent plane (and `p` within the kernel's reach of that plane): each photon's biweight
 //! kernel is the ellipse of `c` ([`FOOTPRINT_RADIUS`]) times the parallelogram its neighbours
-//! span, widened by the pixel's kernel as the sum of their second moments (EWA), normalised
-//! over the plane, so a lattice of photons gives its irradiance, stretched (light that
+//! span, each principal axis at least the pixel's kernel wide, normalised over the plane, so a lattice of photons gives its irradiance, stretched (light that
 //! spread, a grazing surface) without stripes between its rows, and a caustic line stays as
 //! narrow as the pixel across it. A photon without both neighbours has the disk of radius
 //! `h`. `alpha` is the pixel's angle and `k` [`PIXEL_RADIUS`].
 //!
-//! Invariants: photons go into a hash of two levels of cubic cells, a list per bucket built
-//! with atomic exchanges: fine cells of side `h` (the caller's) for photons whose kernel
-//! reaches at most `h` before the pixel's (`R_j = c sqrt(|u_j|^2 + |v_j|^2)`), coarse ones
-//! of [`COARSE_CELLS`] `h` for the wider ones (a footprint wider still is scaled down to
-//! fit); a point visits the cells of each level within its cell and the pixel kernel summed
-//! in quadrature (27 of each for most) and skips photons of other cells or levels sharing a
-//! bucket. The lists'
+//! Invariants: photons go into a hash of three levels of cubic cells, a list per bucket
+//! built with atomic exchanges: cells of side `h` (the caller's), `2 h` and `4 h`, each photon
+//! in the narrowest level that holds its kernel's reach before the pixel's (`R_j`, `c` times
+//! the footprint's larger singular value; a footprint wider than [`COARSE_CELLS`] `h` is
+//! scaled down to fit); a point visits the cells of each level within the larger of that
+//! level's cell and the pixel kernel (27 of each for most) and skips photons of other cells
+//! or levels sharing a bucket. The lists'
 //! order depends on the GPU's scheduling, so the irradiance is summed in 64-bit fixed point
 //! (2^32 units per W/m^2): a frame renders to the same bits every time (the statistics are
 //! summed in floats and may differ in their last bits).
@@ -58,7 +58,7 @@ use ash::vk;
 use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::shader_types::{CausticsMapHit, Status};
 use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
-use glam::{Vec3, Vec4};
+use glam::{Vec3, Vec4, Vec4Swizzles};
 
 use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier, transfer_for_compute};
 use crate::splat::{MAX_MAPS, SplatMap, SplatMapParams, check_maps, map_params};
@@ -76,10 +76,11 @@ pub const PIXEL_RADIUS: f32 = 1.0;
 /// from 2), where the Epanechnikov kernel of one spacing is off by 30 %.
 pub const FOOTPRINT_RADIUS: f32 = 1.5;
 
-/// The coarse cells' side in fine cells: photons whose footprint is wider than a fine cell
-/// (where the light spreads, or meets a surface at a grazing angle) go into lists of coarse
-/// cells, and every point also searches the 27 coarse cells around it, so that a footprint
-/// may reach this many cells and the sparse rows of photons still overlap.
+/// The widest photon kernel in cells: photons whose footprint is wider than a cell (where the
+/// light spreads, or meets a surface at a grazing angle) go into the lists of cells two or
+/// four times as wide ([`PHOTON_LEVELS`]), and every point searches the cells of each level
+/// around it, so that a footprint may reach this many cells and the sparse rows of photons
+/// still overlap; a wider footprint is scaled down to fit.
 pub const COARSE_CELLS: f32 = 4.0;
 /// The least cosine between a photon's normal and the gathering point's: photons on a
 /// surface turned more than 60 degrees away (the other face of an edge) are not its light.
@@ -92,6 +93,8 @@ caustics_core::gpu_consts! {
     const PHOTON_LISTS = [
         /// The empty list of a bucket (`heads`), the end of one (`next`).
         const PHOTON_NONE: u32 = u32::MAX;
+        /// The levels of cells of the photon hash (`cell`, 2 `cell`, 4 `cell`).
+        const PHOTON_LEVELS: u32 = 3;
     ];
 }
 
@@ -588,7 +591,12 @@ pub fn photons(map: &HostMap<'_>, sigma_t: Vec3, cell: f32) -> Vec<Photon> {
                 let (t1, t2) = photon_basis(normal);
                 let (a, b) = (a - p, b - p);
                 let mut uv = Vec4::new(a.dot(t1), a.dot(t2), b.dot(t1), b.dot(t2));
-                let mut r = FOOTPRINT_RADIUS * uv.dot(uv).sqrt();
+                // The ellipse's longer semi-axis, as insert.comp computes it.
+                let (u, v) = (uv.xy(), uv.zw());
+                let (uu, vv, uw) = (u.dot(u), v.dot(v), u.dot(v));
+                let (tr, det) = (uu + vv, uu * vv - uw * uw);
+                let mut r =
+                    FOOTPRINT_RADIUS * (0.5 * (tr + (tr * tr - 4.0 * det).max(0.0).sqrt())).sqrt();
                 if r > r_max {
                     uv *= r_max / r;
                     r = r_max;
@@ -624,15 +632,12 @@ pub fn gather_reference(
     let mut e = Vec3::ZERO;
     let mut count = 0;
     for ph in photons {
-        // The reach of the photon's level (its fine or coarse cell) and of its own kernel.
-        let level_cell = match ph.radius > cell {
-            true => COARSE_CELLS * cell,
-            false => cell,
-        };
+        // The reach of the photon's level (its cell) and of its own kernel.
+        let level_cell = cell * f32::from(1u8 << photon_level(ph.radius, cell));
         let d = p - ph.position;
         let d2 = d.length_squared();
-        let reach2 = r_pixel * r_pixel + level_cell * level_cell;
-        let own2 = ph.radius * ph.radius + r_pixel * r_pixel;
+        let reach2 = r_pixel.max(level_cell).powi(2);
+        let own2 = (ph.radius * ph.radius).max(r_pixel * r_pixel);
         if d2 >= reach2 || d2 >= own2 || ph.normal.dot(normal) <= MIN_COS {
             continue;
         }
@@ -642,6 +647,18 @@ pub fn gather_reference(
         }
     }
     (e, count)
+}
+
+/// The level of a photon whose kernel reaches `radius` before the pixel's: the first of the
+/// cells `cell`, 2 `cell` and 4 `cell` wide that holds it (`photons.glsl`).
+pub fn photon_level(radius: f32, cell: f32) -> u32 {
+    if radius <= cell {
+        0
+    } else if radius <= 2.0 * cell {
+        1
+    } else {
+        2
+    }
 }
 
 /// The orthonormal tangent frame of unit normal `n` that `photons.glsl` builds (Duff et al.
@@ -659,29 +676,51 @@ pub fn photon_basis(n: Vec3) -> (Vec3, Vec3) {
 /// `photon_weight` of `photons.glsl`: the unnormalised biweight `(1 - q)^2` of the photon's
 /// kernel at offset `d` (point - photon) and the kernel's normalising area `pi sqrt(det) /
 /// 3`: the footprint's ellipse ([`FOOTPRINT_RADIUS`] times the parallelogram `(u, v)` spans,
-/// or the disk of `radius`) plus the pixel's kernel as the sum of second moments, in the
-/// photon's tangent plane. `None` outside it.
+/// or the disk of `radius`), each principal axis at least `r_pixel` wide, in the photon's
+/// tangent plane. `None` outside it.
 fn photon_weight(d: Vec3, ph: &Photon, r_pixel: f32) -> Option<(f32, f32)> {
+    let reach2 = (ph.radius * ph.radius).max(r_pixel * r_pixel);
+    let along = d.dot(ph.normal);
+    if along * along >= reach2 {
+        return None;
+    }
     let (t1, t2) = photon_basis(ph.normal);
     let (sx, sy) = (d.dot(t1), d.dot(t2));
-    let along = d.dot(ph.normal);
-    let rp2 = r_pixel * r_pixel;
     let uv = ph.footprint;
-    let (a, b, e) = if uv == Vec4::ZERO {
-        let a = ph.radius * ph.radius + rp2;
+    let (mut a, mut b, mut e) = if uv == Vec4::ZERO {
+        let a = ph.radius * ph.radius;
         (a, 0.0, a)
     } else {
         let c2 = FOOTPRINT_RADIUS * FOOTPRINT_RADIUS;
         (
-            c2 * (uv.x * uv.x + uv.z * uv.z) + rp2,
+            c2 * (uv.x * uv.x + uv.z * uv.z),
             c2 * (uv.x * uv.y + uv.z * uv.w),
-            c2 * (uv.y * uv.y + uv.w * uv.w) + rp2,
+            c2 * (uv.y * uv.y + uv.w * uv.w),
         )
     };
+    let rp2 = r_pixel * r_pixel;
+    let mean = 0.5 * (a + e);
+    let half_gap = (0.25 * (a - e) * (a - e) + b * b).sqrt();
+    let (major, minor) = (mean + half_gap, mean - half_gap);
+    if rp2 >= major {
+        (a, b, e) = (rp2, 0.0, rp2);
+    } else if rp2 > minor {
+        let m1 = glam::Vec2::new(b, minor - a);
+        let m2 = glam::Vec2::new(minor - e, b);
+        let m = if m1.dot(m1) >= m2.dot(m2) { m1 } else { m2 };
+        let len2 = m.dot(m);
+        let m = if len2 > 0.0 {
+            m * (1.0 / len2.sqrt())
+        } else {
+            glam::Vec2::X
+        };
+        let k = rp2 - minor;
+        a += k * m.x * m.x;
+        b += k * m.x * m.y;
+        e += k * m.y * m.y;
+    }
     let det = a * e - b * b;
-    if det.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater)
-        || along * along >= ph.radius * ph.radius + rp2
-    {
+    if det.partial_cmp(&0.0) != Some(std::cmp::Ordering::Greater) {
         return None;
     }
     let q = (e * sx * sx - 2.0 * b * sx * sy + a * sy * sy) / det;

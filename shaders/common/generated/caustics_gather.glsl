@@ -6,6 +6,8 @@
 // The photon table's list end.
 // The empty list of a bucket (`heads`), the end of one (`next`).
 #define PHOTON_NONE 0xFFFFFFFFu
+// The levels of cells of the photon hash (`cell`, 2 `cell`, 4 `cell`).
+#define PHOTON_LEVELS 3u
 
 // Bits of `GatherPush::flags`.
 // `CausticsGatherInputs::unnormalised`, a negative control's fault: the kernel's

@@ -11,6 +11,7 @@
 // Output: data, transformed along the lines.
 #version 460
 #extension GL_EXT_buffer_reference : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_GOOGLE_include_directive : require
 
 #include "grid.glsl"

@@ -6,6 +6,8 @@
 #ifndef WATER_GEN_GRID_GLSL
 #define WATER_GEN_GRID_GLSL
 
+// The including shader enables GL_EXT_shader_explicit_arithmetic_types_int64 (phase_turns).
+
 #include "generated/shader_types.glsl"
 // OceanField, GpuWave, OceanBin and the pass's push constants.
 #include "generated/water_gen.glsl"
@@ -19,6 +21,13 @@ layout(buffer_reference, std430, buffer_reference_align = 16) writeonly buffer W
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer OceanFieldArray {
     OceanField f[];
 };
+
+// 2 pi times the fraction of a turn the phase rate `rate` (turn_rate in water_gen.rs) has
+// advanced by `time` units: the top 24 bits of their wrapping 64-bit product.
+float phase_turns(uvec2 rate, uint time_lo, uint time_hi) {
+    uint64_t turns = packUint2x32(rate) * packUint2x32(uvec2(time_lo, time_hi));
+    return float(uint(turns >> 40)) * (6.28318530717958647692 / 16777216.0);
+}
 
 uint water_gen_index() {
     return gl_GlobalInvocationID.x + gl_GlobalInvocationID.y * gl_NumWorkGroups.x * WATER_GEN_GROUP_SIZE;

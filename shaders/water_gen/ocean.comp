@@ -10,6 +10,7 @@
 // Output: vertices[v] for every grid vertex v.
 #version 460
 #extension GL_EXT_buffer_reference : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_GOOGLE_include_directive : require
 
 #include "grid.glsl"

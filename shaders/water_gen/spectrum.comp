@@ -10,6 +10,7 @@
 // `pitch` elements so that the FFT's column pass does not stride by a power of two.
 #version 460
 #extension GL_EXT_buffer_reference : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_GOOGLE_include_directive : require
 
 #include "grid.glsl"
@@ -38,7 +39,7 @@ void main() {
         return;
     }
     OceanBin bin = bins.b[idx];
-    float wt = bin.kk.w * time;
+    float wt = phase_turns(bin.rate, time_lo, time_hi);
     vec2 e = vec2(cos(wt), sin(wt));
     vec2 h = cmul(bin.h0.xy, e) + cmul(bin.h0.zw, vec2(e.x, -e.y));
     vec2 ih = vec2(-h.y, h.x);

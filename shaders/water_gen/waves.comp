@@ -4,9 +4,10 @@
 // cross product is the normal. With no waves it is the flat surface (normals +y).
 //
 // Inputs (push constants): the prepared waves, the grid (lo, size, height, resolution) and the
-// time t. Output: vertices[v] for every grid vertex v.
+// time t in fixed point. Output: vertices[v] for every grid vertex v.
 #version 460
 #extension GL_EXT_buffer_reference : require
+#extension GL_EXT_shader_explicit_arithmetic_types_int64 : require
 #extension GL_GOOGLE_include_directive : require
 
 #include "grid.glsl"
@@ -31,7 +32,8 @@ void main() {
     vec3 tz = vec3(0.0, 0.0, 1.0);
     for (uint i = 0u; i < wave_count; i++) {
         GpuWave w = waves.w[i];
-        float theta = dot(w.phase.xy, x0) - w.phase.z * time + w.phase.w;
+        // omega t exactly, as a fraction of a turn (the rest in f32 stays small).
+        float theta = dot(w.phase.xy, x0) - phase_turns(w.rate, time_lo, time_hi) + w.phase.w;
         float s = sin(theta);
         float c = cos(theta);
         vec2 d = w.direction.xy;

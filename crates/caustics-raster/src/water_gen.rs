@@ -6,7 +6,9 @@
 //! the host in f64 and uploaded as f32), then a frame time per recording. Output: the
 //! [`WaterVertex`] array of the surface at `water.time + frame_time` in the caller's vertex
 //! buffer, in the CPU grid's vertex order (vertex (i, j) at i + N j), so the grid's index
-//! buffer applies unchanged. The GPU works in f32 throughout, where the CPU evaluates in f64.
+//! buffer applies unchanged. The GPU works in f32 where the CPU evaluates in f64, except the
+//! phases `omega t`, exact fractions of a turn in 64-bit fixed point ([`turn_rate`]), so the
+//! surface is as accurate at any time as at the first second.
 //! Mesh surfaces are uploaded, not generated, and refused.
 //!
 //! Shaders (`shaders/water_gen/`): `waves.comp` (flat water is the empty wave list),
@@ -69,8 +71,10 @@ caustics_core::gpu_struct! {
         phase: [f32; 4],
         /// (A, H, A k, H k).
         amplitude: [f32; 4],
-        /// (D.x, D.z, 0, 0).
-        direction: [f32; 4],
+        /// (D.x, D.z).
+        direction: [f32; 2],
+        /// omega in [`TIME_UNITS_PER_S`] fixed point ([`turn_rate`]), low word first.
+        rate: [u32; 2],
     }
 }
 
@@ -83,6 +87,9 @@ caustics_core::gpu_struct! {
         k: [f32; 4],
         /// (kx^2 / |k|, kz^2 / |k|, kx kz / |k|, w).
         kk: [f32; 4],
+        /// w in [`TIME_UNITS_PER_S`] fixed point ([`turn_rate`]), low word first.
+        rate: [u32; 2],
+        pad: [u32; 2],
     }
 }
 
@@ -107,9 +114,12 @@ caustics_core::gpu_push! {
         lo: [f32; 2],
         size: [f32; 2],
         height: f32,
-        time: f32,
+        /// The time in [`TIME_UNITS_PER_S`] units, two's complement, low word first.
+        time_lo: u32,
+        time_hi: u32,
         resolution: u32,
         wave_count: u32,
+        pad: u32,
     }
 }
 
@@ -117,10 +127,11 @@ caustics_core::gpu_push! {
     struct SpectrumPush {
         bins: u64 as OceanBinArray,
         spectrum: u64 as OceanFieldArray,
-        time: f32,
+        /// The time in [`TIME_UNITS_PER_S`] units, two's complement, low word first.
+        time_lo: u32,
+        time_hi: u32,
         size: u32,
         pitch: u32,
-        pad: u32,
     }
 }
 
@@ -166,6 +177,27 @@ pub(crate) const GLSL: Header = Header {
         Item::Members(&OceanPush::LAYOUT),
     ],
 };
+
+/// The phases' time unit: 2^24 per second. The shaders take the phase `omega t` as an
+/// exact fraction of a turn: the wrapping 64-bit product of the time in these units and
+/// [`turn_rate`], whose top bits are the turns' fraction, so the phase is as precise at an
+/// hour or a day as at the first second (in f32 `omega t` lost a milliradian per 10 rad/s by
+/// the first minute). The time is kept to 60 ns, the rate to 2^-64 turns per unit.
+pub const TIME_UNITS_PER_S: f64 = 16_777_216.0;
+
+/// `omega` (rad/s) as the fraction of a turn it advances per [`TIME_UNITS_PER_S`] unit, in
+/// 0.64 fixed point (wrapping), as the pair of words the shaders read.
+pub fn turn_rate(omega: f64) -> [u32; 2] {
+    let turns = omega / TAU / TIME_UNITS_PER_S;
+    let fixed = (turns.rem_euclid(1.0) * 18_446_744_073_709_551_616.0) as u64;
+    [fixed as u32, (fixed >> 32) as u32]
+}
+
+/// `t` seconds in [`TIME_UNITS_PER_S`] units, two's complement, as (low, high) words.
+pub fn time_units(t: f64) -> (u32, u32) {
+    let units = (t * TIME_UNITS_PER_S).round() as i64 as u64;
+    (units as u32, (units >> 32) as u32)
+}
 
 /// The grid every surface kind is evaluated on.
 #[derive(Clone, Copy)]
@@ -268,7 +300,8 @@ impl WaterGenPass {
                         f(w.amplitude * w.k),
                         f(w.horizontal * w.k),
                     ],
-                    direction: [f(w.dir.x), f(w.dir.y), 0.0, 0.0],
+                    direction: [f(w.dir.x), f(w.dir.y)],
+                    rate: turn_rate(w.omega),
                 }
             })
             .collect();
@@ -330,6 +363,8 @@ impl WaterGenPass {
                         f(kx * kz / kk),
                         omega[idx],
                     ],
+                    rate: turn_rate(f64::from(omega[idx])),
+                    pad: [0; 2],
                 }
             })
             .collect();
@@ -426,7 +461,7 @@ impl WaterGenPass {
                 vertices.size()
             )));
         }
-        let time = (self.base_time + f64::from(frame_time)) as f32;
+        let time = time_units(self.base_time + f64::from(frame_time));
         let ctx = &*self.ctx;
         let g = self.grid;
         ctx.begin_label(cmd, PASS_NAME);
@@ -456,9 +491,11 @@ impl WaterGenPass {
                     lo: g.lo,
                     size: g.size,
                     height: g.height,
-                    time,
+                    time_lo: time.0,
+                    time_hi: time.1,
                     resolution: g.resolution,
                     wave_count: *wave_count,
+                    pad: 0,
                 },
                 dispatch_grid(count),
             ),
@@ -484,7 +521,7 @@ impl Ocean {
         &self,
         ctx: &Context,
         cmd: vk::CommandBuffer,
-        time: f32,
+        time: (u32, u32),
         g: Grid,
         vertices: &Buffer,
     ) -> Result<(), GpuError> {
@@ -495,10 +532,10 @@ impl Ocean {
             &SpectrumPush {
                 bins: self.bins.device_address(),
                 spectrum: self.fields.device_address(),
-                time,
+                time_lo: time.0,
+                time_hi: time.1,
                 size: m,
                 pitch: self.pitch,
-                pad: 0,
             },
             dispatch_grid(m * m),
         )?;

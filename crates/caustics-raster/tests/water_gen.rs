@@ -1,6 +1,6 @@
 //! Tests of the water-generation pass on the machine's device (lavapipe in CI), validation on:
 //! every surface kind it generates against its CPU twin, `water::generate(..).gpu_vertices()`,
-//! at frame times 0, 0.37 and 5 s, vertex for vertex in the grid's order.
+//! at frame times from 0 to a day (`TIMES`), vertex for vertex in the grid's order.
 //!
 //! Bounds: the worst position error over the grid, relative to the CPU grid's height range
 //! (for flat water, to the water's side), within `POSITION_TOLERANCE`, and the worst angle
@@ -33,7 +33,9 @@ const POSITION_TOLERANCE: f64 = 1e-5;
 /// Worst normal angle allowed, in degrees.
 const NORMAL_TOLERANCE_DEG: f64 = 0.005;
 
-const TIMES: [f32; 3] = [0.0, 0.37, 5.0];
+/// The frame times, up to a day: the phases are exact fractions of a turn at any time
+/// (`water_gen::turn_rate`), where in f32 they drifted past the bounds after about a minute.
+const TIMES: [f32; 5] = [0.0, 0.37, 5.0, 3600.25, 86400.5];
 
 fn scene_file(name: &str) -> Scene {
     let path = Path::new(env!("CARGO_MANIFEST_DIR"))

@@ -21,8 +21,10 @@ struct GpuWave {
     vec4 phase;
     // (A, H, A k, H k).
     vec4 amplitude;
-    // (D.x, D.z, 0, 0).
-    vec4 direction;
+    // (D.x, D.z).
+    vec2 direction;
+    // omega in [`TIME_UNITS_PER_S`] fixed point ([`turn_rate`]), low word first.
+    uvec2 rate;
 };
 
 // One FFT bin as `spectrum.comp` reads it, 48 bytes; all zero for k = 0.
@@ -33,27 +35,34 @@ struct OceanBin {
     vec4 k;
     // (kx^2 / |k|, kz^2 / |k|, kx kz / |k|, w).
     vec4 kk;
+    // w in [`TIME_UNITS_PER_S`] fixed point ([`turn_rate`]), low word first.
+    uvec2 rate;
+    uvec2 pad;
 };
 
 // WAVES_PUSH: the members of WavesPush.
+//   time_lo: The time in [`TIME_UNITS_PER_S`] units, two's complement, low word first.
 #define WAVES_PUSH \
     WaterVertexOut vertices; \
     WaveArray waves; \
     vec2 lo; \
     vec2 size; \
     float height; \
-    float time; \
+    uint time_lo; \
+    uint time_hi; \
     uint resolution; \
-    uint wave_count;
+    uint wave_count; \
+    uint pad;
 
 // SPECTRUM_PUSH: the members of SpectrumPush.
+//   time_lo: The time in [`TIME_UNITS_PER_S`] units, two's complement, low word first.
 #define SPECTRUM_PUSH \
     OceanBinArray bins; \
     OceanFieldArray spectrum; \
-    float time; \
+    uint time_lo; \
+    uint time_hi; \
     uint size; \
-    uint pitch; \
-    uint pad;
+    uint pitch;
 
 // FFT_PUSH: the members of FftPush.
 #define FFT_PUSH \

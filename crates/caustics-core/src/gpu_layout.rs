@@ -1,24 +1,20 @@
 //! One declaration for every struct and constant the GPU passes share with their shaders.
 //!
-//! [`gpu_struct!`](crate::gpu_struct) (records in buffers) and [`gpu_push!`](crate::gpu_push)
-//! (push-constant blocks) declare a `#[repr(C)]` struct that is [`bytemuck::Pod`] and carries
-//! its GLSL declaration as a [`StructLayout`]; [`gpu_consts!`](crate::gpu_consts) declares
-//! constants (flags, modes, status codes, binding numbers) with the names the shaders use.
-//! Each crate lists its [`Header`]s in a `glsl_headers()` function, and `cargo xtask codegen`
-//! writes them to `shaders/common/generated/<name>.glsl` ([`Header::render`]); shaders
-//! include those files and declare nothing of their own.
+//! [`gpu_struct!`](crate::gpu_struct) (buffer records) and [`gpu_push!`](crate::gpu_push)
+//! (push-constant blocks) declare a `#[repr(C)]` [`bytemuck::Pod`] struct that carries its
+//! GLSL declaration as a [`StructLayout`]; [`gpu_consts!`](crate::gpu_consts) declares
+//! constants (flags, modes, status codes, binding numbers) under the shaders' names. Each
+//! crate lists its [`Header`]s in a `glsl_headers()` function, `cargo xtask codegen` writes
+//! them to `shaders/common/generated/<name>.glsl` ([`Header::render`]), and shaders include
+//! those files and declare nothing of their own.
 //!
-//! Every field's GLSL type follows from its Rust type through [`Glsl`] (`u32` is `uint`,
-//! `[f32; 3]` is `vec3`, `[[f32; 4]; 4]` is `mat4`, a declared struct is itself, ...), or
-//! is named after `as`: a built-in (`view_proj: [f32; 16] as mat4`), a buffer device
-//! address (`u64`) as the `buffer_reference` type the shader reads it through
-//! (`src: u64 as DenoiseIn`), an array as `[element; length]` (`pad: [u32; 3] as [uint; 3]`),
-//! or `..` for another declaration's members in place (`base: UpsamplePush as ..`, a push
-//! block that extends another). The macros check at compile time, with [`check`], that
-//! every field sits where GLSL's std430 rules put it (push constants are std430 too) and is
-//! as large as its GLSL type, so a struct whose shader would read other bytes does not
-//! compile. std430 aligns a `vec3` to 16 bytes but gives it 12, so a scalar may follow it
-//! in the same 16 (`vec3 direction; uint kind;`) while two `vec3`s in a row need a pad.
+//! A field's GLSL type follows from its Rust type through [`Glsl`] (`u32` is `uint`, a
+//! declared struct is itself, ...) or is named after `as`: a built-in (`[f32; 16] as mat4`),
+//! a device address's `buffer_reference` type, an array, or `..` for another declaration's
+//! members in place (`base: UpsamplePush as ..`). Invariant, checked at compile time by
+//! [`check`]: every field sits where std430 puts it (push constants too) and is as large as
+//! its GLSL type. A `vec3` is 16-aligned but 12 bytes long, so a scalar may follow it in the
+//! same 16 while two `vec3`s in a row need a pad.
 //!
 //! ```
 //! use caustics_core::gpu_layout::{GpuStruct, Header, Item, check};

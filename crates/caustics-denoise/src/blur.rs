@@ -1,16 +1,16 @@
 //! Iterated cross-bilateral blur: the edge-avoiding à-trous wavelet filter of Dammertz et
 //! al. 2010 ("Edge-Avoiding À-Trous Wavelet Transform for fast Global Illumination
-//! Filtering"), guided by the G-buffer only. Used on the half-resolution surface caustics
-//! and on the volumetric in-scattering before they are upsampled and combined.
+//! Filtering"), guided by the G-buffer only, for the half-resolution surface caustics and the
+//! volumetric in-scattering before they are upsampled and combined.
 //!
 //! Inputs: a noisy linear RGB image, a [`Guide`] of the same size, [`BlurParams`], an
-//! iteration count. Output: the filtered image (a new one; the input is untouched). GPU
-//! counterpart: [`crate::gpu::BlurPass`] (`shaders/denoise/blur.comp`), one dispatch per
-//! iteration, tested against this function.
+//! iteration count. Output: a new filtered image (the input is untouched). GPU counterpart,
+//! tested against it: [`crate::gpu::BlurPass`] (`shaders/denoise/blur.comp`, one dispatch per
+//! iteration).
 //!
 //! Iteration `i` (from 0) convolves with the 5x5 B3-spline kernel `h = [1, 4, 6, 4, 1] / 16`
-//! per axis, its taps `2^i` pixels apart ("step doubling"), so `n` iterations reach
-//! `2 * (2^n - 1)` pixels at the cost of 25 taps each. Every tap `q` of centre `p` is weighed
+//! per axis, its taps `2^i` pixels apart, so `n` iterations reach `2 * (2^n - 1)` pixels at
+//! 25 taps each. Every tap `q` of centre `p` is weighed
 //!
 //! ```text
 //! w(p, q) = h(dx) h(dy)                                         spatial
@@ -19,16 +19,14 @@
 //!         * exp(-|P_q - P_p|^2 / sigma_position^2)               world position
 //! ```
 //!
-//! and `w = 0` outright when `|z_q - z_p| / z_p > depth_edge`, so no iteration ever mixes
-//! the two sides of a depth edge, however far its taps reach. The result is
-//! `sum w(p,q) c_q / sum w(p,q)`; the centre tap always has weight > 0. Taps outside the
-//! image or on background pixels are skipped (the weights renormalise), and background
-//! pixels are passed through unchanged.
+//! and `w = 0` outright when `|z_q - z_p| / z_p > depth_edge`, so no iteration mixes the two
+//! sides of a depth edge. The result is `sum w(p,q) c_q / sum w(p,q)`; the centre tap's
+//! weight is > 0, taps outside the image or on background are skipped (the weights
+//! renormalise), and background pixels pass through unchanged.
 //!
-//! [`cross_bilateral_blur`] has no weight on the colour itself: in a noisy signal the noise
-//! *is* the colour variation, so a plain colour weight would keep the noise. Detail is bounded
-//! instead by the world-space reach `sigma_position`: a fixed reach, which erases a converged
-//! signal's detail (caustic lines) as readily as noise.
+//! [`cross_bilateral_blur`] has no colour weight (in a noisy signal the noise *is* the colour
+//! variation): the fixed world-space reach `sigma_position` bounds detail instead, and erases
+//! a converged signal's detail (caustic lines) as readily as noise.
 //!
 //! [`variance_guided_blur`] filters a signal only as much as its own noise calls for, after
 //! SVGF (Schied et al. 2017, "Spatiotemporal Variance-Guided Filtering"): each pixel carries
@@ -39,11 +37,9 @@
 //! ```
 //!
 //! with `l` the Rec. 709 luminance and `g(v)_p` the 3x3 binomial mean of `v` around `p`
-//! (geometry pixels only), so taps that differ from the centre by more than a few of its
-//! standard deviations do not mix: noise is averaged, a converged pixel (variance 0) keeps
-//! its value whatever its neighbours. Each iteration also filters the variance with the
-//! squared weights, `v'_p = sum w^2 v_q / (sum w)^2`, the variance of the weighted mean, so
-//! the next, wider iteration sees how much noise is left.
+//! (geometry pixels only): noise is averaged, a converged pixel (variance 0) keeps its value.
+//! Each iteration also filters the variance, `v'_p = sum w^2 v_q / (sum w)^2`, so the next,
+//! wider one sees how much noise is left.
 
 use caustics_core::image::ImageRgb;
 use glam::Vec3;

@@ -5,56 +5,38 @@
 //! slope, choppy displacement and displacement-derivative fields sampled on the M x M tile,
 //! and from them a [`WaterGrid`].
 //!
-//! # Conventions
+//! Layout: bin (n, m), n and m in [-M/2, M/2), has wave vector k = 2 pi (n, m) / L and array
+//! index `a + M b`, a = n mod M (x), b = m mod M (z); spatial sample (a, b) sits at world
+//! (a L / M, b L / M) plus any multiple of L (the tile is anchored at the world origin and
+//! repeats). Fields are `f(x) = sum_k f~(k) exp(i k . x)`, rustfft's unnormalised inverse
+//! (no 1/M^2). The bin k = 0 (the mean height) and the Nyquist row and column (n or m = -M/2,
+//! whose -k aliases onto itself, so i k h~ would not be real there) are zero.
 //!
-//! Bin (n, m), n and m in [-M/2, M/2), has wave vector k = 2 pi (n, m) / L and lives at array
-//! index `a + M b` with a = n mod M (x) and b = m mod M (z); the same layout holds for the
-//! spatial samples, sample (a, b) sitting at world (a L / M, b L / M) + any multiple of L (the
-//! tile is anchored at the world origin and repeats). Fields are
-//! `f(x) = sum_k f~(k) exp(i k . x)` with no 1/M^2 factor, which is rustfft's unnormalised
-//! inverse transform. The bin k = 0 (the mean height) and the Nyquist row and column
-//! (n or m = -M/2, whose -k aliases onto itself, so i k h~ would not be real there) are zero.
-//!
-//! # Amplitudes
-//!
-//! With Psi the directional spectrum of [`super::spectrum`] (integral of Psi over the k plane
-//! = height variance) and dk = 2 pi / L,
+//! Amplitudes, with Psi the directional spectrum of [`super::spectrum`] (its integral over
+//! the k plane is the height variance) and dk = 2 pi / L:
 //!
 //! ```text
 //! h0(k) = amplitude_scale * sqrt(Psi(-k) dk^2 / 2) * (xi_r + i xi_i) / sqrt(2),
 //! h~(k, t) = h0(k) e^{i w t} + conj(h0(-k)) e^{-i w t},   w = sqrt(g |k|),
 //! ```
 //!
-//! xi_r, xi_i independent standard normals (Box-Muller on [`Pcg32`]). In Tessendorf's
-//! notation Ph(k) = Psi dk^2 / 2. Two details matter:
-//! - With this e^{+i w t} convention the term h0(k) e^{i(k.x + w t)} travels along -k, so h0(k)
-//!   takes its energy from Psi(-k), the spectrum in the direction it actually travels; the
-//!   conjugate term of bin -k carries the same wave, so waves travel downwind for the
-//!   one-sided JONSWAP spreading (Phillips' cos^2 is even and does not care).
-//! - E|h~(k,t)|^2 = E|h0(k)|^2 + E|h0(-k)|^2 = (Psi(k) + Psi(-k)) dk^2 / 2, so by Parseval the
-//!   expected spatial variance (1/M^2) sum_x h(x)^2 is sum_k Psi(k) dk^2 over the kept bins,
-//!   the Riemann sum of the spectrum's integral. The factor 1/2 in h0 is what makes that hold.
+//! xi_r, xi_i independent standard normals (Box-Muller on [`Pcg32`], bin (n, m) on stream
+//! `(n + 32768) * 65536 + (m + 32768)`, so h0 depends only on the seed and (n, m) and changing
+//! M keeps the common waves); Tessendorf's Ph(k) is Psi dk^2 / 2. With e^{+i w t} the wave of
+//! h0(k) travels along -k, so it takes Psi(-k), and waves go downwind under JONSWAP's
+//! one-sided spreading. The 1/2 makes E|h~(k,t)|^2 = (Psi(k) + Psi(-k)) dk^2 / 2, so by
+//! Parseval the expected spatial variance is sum_k Psi(k) dk^2, the spectrum's Riemann sum.
 //!
-//! Every bin draws its normals from its own PCG stream, `(n + 32768) * 65536 + (m + 32768)`,
-//! so a bin's h0 depends only on the seed and (n, m): changing M keeps the common waves.
-//!
-//! # Fields and normals
-//!
-//! From h~: height h, slope (dh/dx, dh/dz) = i k h~, Tessendorf's displacement
-//! D = -i k/|k| h~ and its derivatives dDx/dx = kx^2/|k| h~, dDz/dz = kz^2/|k| h~ and
-//! dDx/dz = dDz/dx = kx kz/|k| h~, eight real fields packed pairwise as re + i im into four
-//! complex inverse FFTs. The surface point of rest position x0 is
-//! `P = (x0 - lambda Dx, h, z0 - lambda Dz)`: Tessendorf writes x + lambda D and notes lambda
-//! must make crests sharp; with his D that takes the minus sign (for h = A cos(k x), D = A
-//! sin(k x), and x - lambda D is his own Gerstner wave), which moves points toward crests.
-//! Normals are the Jacobian-correct cross product of the analytic tangents
-//! `dP/dz0 x dP/dx0`, `dP/dx0 = (1 - lambda dDx/dx, dh/dx, -lambda dDz/dx)` and
-//! `dP/dz0 = (-lambda dDx/dz, dh/dz, 1 - lambda dDz/dz)`, whose y component is the Jacobian
-//! determinant of the horizontal map: where strong choppiness folds the surface (J < 0) the
-//! normal points down, consistently with the folded triangles there.
-//!
-//! Grid vertices that fall between FFT samples take all eight fields by bilinear
-//! interpolation with wrap-around, and the normal from the interpolated derivatives.
+//! Fields: height h, slope i k h~, displacement D = -i k/|k| h~ and its derivatives
+//! dDx/dx = kx^2/|k| h~, dDz/dz = kz^2/|k| h~, dDx/dz = dDz/dx = kx kz/|k| h~: eight real
+//! fields packed pairwise into four complex inverse FFTs. Rest position x0 moves to
+//! `P = (x0 - lambda Dx, h, z0 - lambda Dz)`: Tessendorf writes x + lambda D, but with his D
+//! the minus sign is the one that sharpens crests (for h = A cos(k x), x - lambda D is his
+//! Gerstner wave). Normals are the Jacobian-correct cross product `dP/dz0 x dP/dx0` of the
+//! analytic tangents, whose y is the horizontal map's Jacobian determinant: where choppiness
+//! folds the surface (J < 0) the normal points down, as the folded triangles do. Grid
+//! vertices between samples interpolate all eight fields bilinearly with wrap-around and
+//! take the normal from the interpolated derivatives.
 
 use std::f64::consts::{FRAC_1_SQRT_2, TAU};
 

@@ -1,69 +1,47 @@
-//! The GPU passes of step 7 (seed section 14.3), compute shaders that implement the CPU
-//! references of this crate formula for formula and are tested against them
-//! (`tests/gpu.rs`):
+//! The GPU passes of step 7 (seed section 14.3): compute shaders that implement this crate's
+//! CPU references formula for formula, tested against them (`tests/gpu.rs`):
 //!
-//! - [`blur`]: [`BlurPass`], the iterated cross-bilateral (à-trous) blur of
-//!   [`crate::cross_bilateral_blur`], one dispatch per iteration between two ping-pong
-//!   buffers (`shaders/denoise/blur.comp`), labelled [`DENOISE_SURFACE_CAUSTICS`] or
-//!   [`DENOISE_VOLUMETRICS`];
+//! - [`blur`]: [`BlurPass`], [`crate::cross_bilateral_blur`], one dispatch per iteration
+//!   between two ping-pong buffers (`shaders/denoise/blur.comp`), labelled
+//!   [`DENOISE_SURFACE_CAUSTICS`] or [`DENOISE_VOLUMETRICS`];
 //! - [`upsample`]: [`UpsamplePass`], the 2x joint-bilateral upsampling of
 //!   [`crate::bilateral_upsample_with`] (`shaders/denoise/upsample.comp`), labelled
 //!   [`UPSAMPLE_SURFACE_CAUSTICS`] or [`UPSAMPLE_VOLUMETRICS`];
 //! - [`combine`]: [`CombinePass`], [`crate::combine()`] (`shaders/denoise/combine.comp`),
 //!   labelled [`COMBINE`].
 //!
-//! Shared GLSL (buffer types, background test, geometric weight):
-//! `shaders/common/denoise.glsl`.
+//! Shared GLSL (buffer types, background test, geometric weight): `shaders/common/denoise.glsl`.
+//! Each pass is built once for one size (`new(ctx, name, width, height)`), owns its pipeline
+//! and output buffers, checks its inputs (sizes, capacities, parameters) before recording
+//! anything, and records into the caller's command buffer with `record(&mut self, cmd,
+//! &Inputs) -> Outputs` (or `record_timed`, in a [`GpuTimer`] scope of the pass's name).
 //!
-//! Every pass is built once for one size (`new(ctx, name, width, height)`), owns its pipeline
-//! and output buffers, and records into the caller's command buffer with
-//! `record(&mut self, cmd, &Inputs) -> Outputs` (or `record_timed` inside a [`GpuTimer`]
-//! scope of the pass's name). Inputs are checked (sizes, buffer capacities, parameters)
-//! before anything is recorded.
-//!
-//! # Buffer layouts
-//!
-//! The passes read and write storage buffers through buffer device addresses, so no
-//! descriptor sets are involved and any pass that writes such a buffer (surface splat, beams,
-//! G-buffer copies) can feed them. Every buffer is an array of `vec4` (16 bytes a pixel,
-//! [`TEXEL_BYTES`]), row-major with pixel `(x, y)` at index `x + width * y`, row 0 at the top:
-//! the order of [`caustics_core::image::Image`]. Buffers may be larger than `width * height`
-//! texels; the rest is neither read nor written.
-//!
-//! - **RGB image** (`vec4 rgb[width * height]`): linear RGB in `xyz`; `w` is ignored on
-//!   reading and written as 0 by every pass but [`UpsamplePass::record_reprojected`], which
-//!   writes 1 where it blended taps that see the pixel's point (its module header). Caustics irradiance in W/m^2, radiance in
-//!   W m^-2 sr^-1, albedo and transmittance unitless. A splat pass may `atomicAdd` into the
-//!   `x`, `y`, `z` floats of each texel.
-//! - **Guide** ([`GuideView`], two buffers of the same size): `position_depth` holds the world
-//!   position in metres in `xyz` and the linear view depth (distance along the camera's
-//!   forward axis, metres, not a depth-buffer value) in `w`; a depth that is NaN, infinite or
-//!   not > 0 marks a background pixel (use `+inf`, as [`crate::Guide`] does). `normal` holds
-//!   the unit world normal in `xyz`, `w` ignored. The G-buffer pass can render these as two
-//!   `R32G32B32A32_SFLOAT` targets and copy them out, as the caustics map does.
+//! Buffers: storage buffers reached by device address (no descriptor sets, so any pass can
+//! feed them), each an array of `vec4` ([`TEXEL_BYTES`] a pixel), pixel `(x, y)` at
+//! `x + width * y`, row 0 at the top, as in [`caustics_core::image::Image`]; texels past
+//! `width * height` are neither read nor written.
+//! - **RGB image**: linear RGB in `xyz` (irradiance W/m^2, radiance W m^-2 sr^-1, albedo and
+//!   transmittance unitless); `w` ignored on reading, written 0 by every pass but
+//!   [`UpsamplePass::record_reprojected`] (1 where its taps saw the pixel's point). A splat
+//!   may `atomicAdd` into `x`, `y` and `z`.
+//! - **Guide** ([`GuideView`], two buffers): `position_depth`, world position (metres) and
+//!   linear view depth along the camera's forward axis (not a depth-buffer value), where a
+//!   depth that is NaN, infinite or not > 0 marks background (use `+inf`, as [`crate::Guide`]
+//!   does); `normal`, the unit world normal, `w` ignored.
 //!
 //! [`pack_rgb`], [`pack_guide`], [`upload_rgb`], [`GuideBuffers::upload`] and
 //! [`read_back_rgb`] convert between these buffers and the CPU images.
 //!
-//! # Synchronisation
+//! Synchronisation: the caller makes its input writes visible to [`Access::ShaderRead`];
+//! after `record` the output is visible to shader reads of any later stage, and a pass waits
+//! for earlier readers of its own buffers before overwriting them, so it may be recorded
+//! again (next frame, or twice in one command buffer) without further barriers. An output
+//! cannot feed its own pass: it borrows the pass, which `record` takes mutably.
 //!
-//! The caller makes its writes to the input buffers visible to [`Access::ShaderRead`] before
-//! the pass runs. After `record` the output buffer's writes are visible to shader reads of
-//! any later stage and pipeline ([`Access::ShaderRead`]); the pass itself waits for earlier
-//! readers of its own buffers before overwriting them, so a pass may be recorded again (next
-//! frame, or twice in one command buffer) without further barriers. A pass's output can never
-//! be fed back to the same pass: the output borrows the pass, which `record` takes mutably.
-//!
-//! # Agreement with the CPU
-//!
-//! The shaders evaluate the CPU's expressions in the CPU's order, and the values the CPU
-//! computes without fused multiply-adds are `precise` in GLSL, so only `exp`, `pow` and
-//! division differ, by the device's few ulp (Vulkan allows more for `pow`, whose error grows
-//! with the exponent `normal_power`). The tests bound the difference at 1e-5 relative per
-//! channel; on lavapipe the largest seen is 5e-6, in the blur with `normal_power` 64 next to
-//! a firefly (a 40x brighter neighbour magnifies its weight's rounding). One consequence to
-//! know: a tap whose relative depth difference lies within an ulp of `depth_edge` can fall on
-//! the other side of the cutoff on a device whose division is not correctly rounded.
+//! The shaders evaluate the CPU's expressions in its order, `precise` where the CPU has no
+//! fused multiply-add, so only `exp`, `pow` and division differ, by a few ulp: the tests bound
+//! the difference at 1e-5 relative per channel (on lavapipe at most 5e-6, in the blur with
+//! `normal_power` 64 beside a firefly). Where that can still tell: docs/limitations.md.
 //!
 //! [`Access::ShaderRead`]: caustics_gpu::Access::ShaderRead
 

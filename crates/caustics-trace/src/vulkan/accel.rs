@@ -3,49 +3,40 @@
 //!
 //! Inputs: a [`Context`] with VK_KHR_acceleration_structure and the same `&[InstanceDesc]`
 //! a [`crate::CpuScene`] is built from. Output: a [`GpuScene`] whose TLAS any
-//! hardware-traced backend (ray queries in compute shaders, ray-tracing pipelines) can
-//! trace, bound through the scene's descriptor set (set layout: binding 0, one
-//! `ACCELERATION_STRUCTURE_KHR`, compute stage and, on devices with ray-tracing pipelines,
-//! ray generation stage) or reached by its device address.
+//! hardware-traced backend (ray queries, ray-tracing pipelines) traces, bound through the
+//! scene's descriptor set (binding 0, one `ACCELERATION_STRUCTURE_KHR`, compute stage and,
+//! on devices with ray-tracing pipelines, ray generation stage) or by its device address.
 //!
-//! Conventions, chosen to match the CPU oracle (`cpu.rs`):
+//! Conventions, matching the CPU oracle (`cpu.rs`):
 //! * Instances that share an `Arc<Mesh>` share one BLAS and one pair of buffers.
-//! * Instance `i` gets `instanceCustomIndex = i`, so hits report the index into the slice
-//!   given to [`GpuScene::new`], and its transform is the affine as a row-major 3x4
-//!   `VkTransformMatrixKHR`.
+//! * Instance `i` gets `instanceCustomIndex = i` (hits report the index into the slice given
+//!   to [`GpuScene::new`]) and its affine as a row-major 3x4 `VkTransformMatrixKHR`.
 //! * Triangles are double-sided (`TRIANGLE_FACING_CULL_DISABLE`) and opaque.
-//! * Vulkan instance masks have 8 bits, so every `InstanceDesc::mask` must fit in 8 bits
-//!   (`mask <= 0xff`); [`GpuScene::new`] refuses others. A ray's cull mask is then
-//!   `ray.mask & 0xff`, which sees exactly the instances the CPU test `ray.mask & mask != 0`
-//!   lets through.
-//! * An instance whose transform is not finite and invertible gets mask 0 (and an identity
-//!   transform so the TLAS build never sees NaNs): it is never hit, as on the CPU.
-//! * An empty scene builds a TLAS of zero instances, which every ray misses.
+//! * Every `InstanceDesc::mask` fits Vulkan's 8 bits ([`GpuScene::new`] refuses others), so
+//!   the cull mask `ray.mask & 0xff` passes exactly what the CPU's `ray.mask & mask != 0` does.
+//! * An instance whose transform is not finite and invertible gets mask 0 and an identity
+//!   transform (no NaN reaches the build): it is never hit, as on the CPU. An empty scene
+//!   builds a TLAS of zero instances, which every ray misses.
 //! * The TLAS lives in world space shifted by [`GpuScene::origin`] (the centre of the
-//!   instances' translations when the scene was built): instance translations are stored
-//!   as `translation - origin`, and shaders must trace `ray.origin - origin`. Drivers carry
-//!   rays into object space with a full inverse affine, which at coordinates of 1e4 cancels
-//!   away three decimal digits; with the shift, a scene far from the world origin keeps the
-//!   precision of one near it (the CPU oracle gets the same effect by subtracting the
-//!   translation first). `t` is unchanged by the shift.
+//!   instances' translations at build): translations are stored as `translation - origin`,
+//!   shaders trace `ray.origin - origin`, and `t` is unchanged. Drivers carry rays into
+//!   object space by a full inverse affine, which at 1e4 cancels three decimal digits;
+//!   shifted, a scene far from the origin keeps the precision of one near it (the oracle
+//!   subtracts the translation first).
 //!
-//! Moving objects: [`GpuScene::update_transforms`] rewrites the instance records and
-//! rebuilds the TLAS in place (same handle, same descriptor set); the BLASes are reused.
+//! Moving objects: [`GpuScene::update_transforms`] rewrites the instance records and rebuilds
+//! the TLAS in place (same handle, same descriptor set), reusing the BLASes.
 //!
-//! Deforming meshes (water, cloth: same topology, vertices moving): a mesh listed in
-//! [`SceneOptions::deformable_meshes`] gets its BLAS built with `ALLOW_UPDATE`, a host-visible
-//! staging buffer for its positions and a share of one update scratch buffer (sized by the
-//! largest `updateScratchSize`). [`GpuScene::write_mesh_positions`] fills the staging buffer;
-//! [`GpuScene::record_mesh_refit`] records the copy into the vertex buffer and an in-place
-//! BLAS update (`mode = UPDATE`, source = destination); [`GpuScene::record_rebuild`] then
-//! rebuilds the TLAS, which must follow because instance bounds change with the BLAS.
-//! [`GpuScene::update_mesh_positions`] does all three in one submission. Positions are in
-//! the mesh's object space, as at build time: the scene origin shifts only the instance
-//! transforms. Only listed meshes are updatable because `ALLOW_UPDATE` is not free: drivers
-//! may build a larger, less tightly optimised BLAS that traces more slowly (vendors advise
-//! it only for structures that will be updated), and each such mesh keeps a staging buffer.
-//! An update keeps the BLAS's topology, so a mesh whose shape changes completely traces
-//! best after a fresh build (a new scene).
+//! Deforming meshes (same topology, moving vertices): a mesh in
+//! [`SceneOptions::deformable_meshes`] gets an `ALLOW_UPDATE` BLAS, a host-visible staging
+//! buffer for its positions (in object space, as at build) and a share of one update scratch
+//! (the largest `updateScratchSize`). [`GpuScene::write_mesh_positions`] fills the staging,
+//! [`GpuScene::record_mesh_refit`] records the copy and an in-place BLAS update (`mode =
+//! UPDATE`), and [`GpuScene::record_rebuild`] the TLAS rebuild that must follow;
+//! [`GpuScene::update_mesh_positions`] does all three in one submission. Only listed meshes
+//! pay for `ALLOW_UPDATE` (drivers may build a larger BLAS that traces more slowly) and for
+//! the staging; an update keeps the BLAS's topology, so a mesh whose shape changes
+//! completely traces best after a fresh build (a new scene).
 
 use std::collections::HashMap;
 use std::sync::Arc;

@@ -1,52 +1,44 @@
 //! Step 3, the caustics-map traces: for every valid caustics-map texel, a ray along the
-//! refracted light direction into the refracted caustics map; optionally one-bounce rays at
-//! its hit (mirrored about the shading normal) into a one-bounce map, and rays mirrored by
-//! the water surface into a reflected caustics map; one refracted ray per RGB channel under
-//! dispersion; shadow culling of texels whose water point is shadowed from the light.
+//! refracted light direction into the refracted caustics map; optionally one-bounce rays from
+//! its hit into a one-bounce map, and rays mirrored by the water surface into a reflected
+//! map; one refracted ray per RGB channel under dispersion; shadow culling of texels whose
+//! water point is shadowed from the light.
 //!
-//! Inputs ([`CausticsMapInputs`]):
-//! - the caustics map of step 2 as two device buffers of `w * h` `vec4`, texel `x + w * y`:
-//!   `positions` (xyz world position of the water, w = 1 valid / 0 invalid) and `normals`
-//!   (xyz water normal, pointing up; renormalised here);
-//! - the [`SceneAttributes`] of the traced scene (shading normals of hits);
-//! - [`CausticsMapParams`]: size, light, RGB relative IOR `n_water / n_air`, ray mask (which
-//!   should exclude the water surface if it is in the traced scene) and flags.
+//! Inputs ([`CausticsMapInputs`]): step 2's map as two device buffers of `w * h` `vec4`,
+//! texel `x + w * y`, `positions` (water position, w = 1 valid / 0 invalid) and `normals`
+//! (water normal, pointing up; renormalised here); the traced scene's [`SceneAttributes`]
+//! (shading normals of hits); [`CausticsMapParams`] (size, light, RGB relative IOR
+//! `n_water / n_air`, a ray mask that should exclude the water surface, flags).
 //!
-//! Outputs ([`CausticsMapOutputs`]), device-local buffers of [`CausticsMapHit`] owned by the
-//! workload, each `channels * w * h` records, channel `c` of texel `i` at `i + c * w * h`
+//! Outputs ([`CausticsMapOutputs`]): device-local [`CausticsMapHit`] buffers owned by the
+//! workload, `channels * w * h` records each, channel `c` of texel `i` at `i + c * w * h`
 //! (`channels` is 3 under dispersion with differing IORs, else 1 with the red IOR):
 //! - `refracted`: the refracted caustics map, Fresnel transmittance in `fresnel`;
-//! - `one_bounce` (flag): the hit of the ray from each refracted hit along the refracted
-//!   direction mirrored about the hit's shading normal, leaving the surface
-//!   [`secondary_ray_offset`](super::secondary_ray_offset) away; it carries its refracted
-//!   ray's transmittance, and a refracted ray that hit nothing gives [`Status::NoBounce`], as
-//!   does one whose mirror direction the interpolated normal sends into the hit's surface
-//!   ([`leaves_surface`](super::leaves_surface), as the reference drops such a bounce).
-//!   With [`CausticsMapParams::water`] the bounce rays also see the water surface, and one
-//!   that meets it from below leaves the water there: refracted out (times `1 - R`, the
-//!   channel's IOR inside and 1 outside, about the surface's shading normal at the hit) or,
-//!   under total internal reflection, mirrored back in, and traced on through `mask` (a
-//!   second meeting with the surface is not followed). The Fresnel-reflected part of a ray
-//!   that refracts out is dropped (a few percent but near the critical angle). `distance` is
-//!   then the path's length in the water (from the refracted hit to the surface, plus the
-//!   second leg when it heads down, back in), so that `exp(-sigma_t distance)` is its
-//!   extinction; without `water` it is the whole bounce ray's length;
-//! - `reflected` (flag): the hit of the light mirrored about the water normal (upward, into
-//!   the scene above the water), Fresnel reflectance per channel in `fresnel` (one ray per
-//!   texel serves every channel: the mirror direction does not depend on the IOR).
+//! - `one_bounce` (flag): the hit of the refracted direction mirrored about the hit's shading
+//!   normal, from [`secondary_ray_offset`](super::secondary_ray_offset) off the surface,
+//!   carrying its refracted ray's transmittance; [`Status::NoBounce`] where the refracted ray
+//!   hit nothing or the mirror direction enters the surface
+//!   ([`leaves_surface`](super::leaves_surface)). With [`CausticsMapParams::water`] a bounce
+//!   that meets the surface from below leaves the water there, refracted out (times `1 - R`,
+//!   the channel's IOR inside and 1 outside, about the surface's shading normal) or, under
+//!   total internal reflection, mirrored back in, and is traced on through `mask`; `distance`
+//!   is then its path in the water (to the surface, plus the leg back in), so that
+//!   `exp(-sigma_t distance)` is its extinction, and without `water` the bounce ray's length.
+//!   What this leaves out is in docs/limitations.md;
+//! - `reflected` (flag): the hit of the light mirrored about the water normal, into the scene
+//!   above the water, Fresnel reflectance per channel in `fresnel` (one ray serves them all).
 //!
-//! Texels without water give [`Status::NoWater`], lit from below [`Status::FromBelow`],
-//! shadowed (shadow culling: an any-hit ray from the water point toward the light, through
-//! [`Visibility`], hits the scene) [`Status::Shadowed`] in every map; a refracted ray under
-//! total internal reflection [`Status::TotalInternalReflection`].
+//! In every map a texel without water gives [`Status::NoWater`], one lit from below
+//! [`Status::FromBelow`], a shadowed one (an any-hit ray toward the light through
+//! [`Visibility`] hits the scene) [`Status::Shadowed`]; a refracted ray under total internal
+//! reflection gives [`Status::TotalInternalReflection`].
 //!
-//! Shaders: `shaders/caustics_trace/rays.comp` and `resolve.comp` (one mode per map) around
-//! each trace; debug labels "trace caustics maps" around "trace visibility" (culling), "trace
-//! refracted caustics map", "trace one-bounce caustics map" (with `water`, then "trace
-//! one-bounce rays leaving the water", every texel's ray again, null where the bounce did not
-//! meet the water), "trace reflected caustics map".
-//! Each map is traced through the same scratch of `w * h` rays, one channel at a time. CPU
-//! twin: [`caustics_map_cpu`].
+//! Shaders: `shaders/caustics_trace/rays.comp` and `resolve.comp` (a mode per map) around each
+//! trace, one map and channel at a time through one scratch of `w * h` rays; debug labels
+//! "trace caustics maps" around "trace visibility" (culling), "trace refracted caustics map",
+//! "trace one-bounce caustics map" (with `water`, then "trace one-bounce rays leaving the
+//! water", every texel's ray again, null where the bounce did not meet the water) and "trace
+//! reflected caustics map". CPU twin: [`caustics_map_cpu`].
 
 use std::sync::Arc;
 

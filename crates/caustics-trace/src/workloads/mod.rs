@@ -2,48 +2,42 @@
 //! passes trace, built on the [`Tracer`] trait so that every GPU backend runs them.
 //!
 //! - [`RefractedMesh`] (`refracted_mesh.rs`, step 1): one refracted ray per water vertex
-//!   (one per RGB channel under dispersion); the refracted water mesh (same index buffer),
+//!   (one per RGB channel under dispersion): the refracted water mesh (same index buffer),
 //!   per-vertex refracted directions and per-triangle compression ratios, per channel;
 //!   optionally the same for one bounce from each refracted hit (the one-bounce beams).
 //! - [`CausticsMapTrace`] (`caustics_map.rs`, step 3): the refracted caustics map of every
-//!   valid caustics-map texel (one per RGB channel under dispersion), the optional one-bounce
-//!   and reflected maps, with shadow culling.
+//!   valid caustics-map texel (per channel under dispersion), the optional one-bounce and
+//!   reflected maps, with shadow culling.
 //! - [`Visibility`] (`visibility.rs`): any-hit visibility of points toward a direction, a
 //!   point or per-point targets (shadow culling here, shadows in later passes).
 //! - [`SceneAttributes`] (`attributes.rs`): per-instance normal matrices and mesh vertex and
 //!   index data on the GPU, for the shading normals of hit records.
 //!
-//! Each workload is a compute shader that writes [`GpuRay`]
-//! records from its inputs, a [`Tracer::record`] of those rays into
-//! [`GpuHit`] records, and a compute shader that resolves the
-//! hits into the outputs (shaders under `shaders/refracted_mesh/`,
-//! `shaders/caustics_trace/`, `shaders/visibility/`; shared GLSL in `shaders/common/`:
-//! `optics.glsl`, `workload_buffers.glsl`, `scene_attributes.glsl`, and the generated headers
-//! of each workload's push constants, [`crate::glsl_headers`]). Rays carry the workload's per-ray
-//! data (status, a Fresnel term) in their `pad0` and `pad1` words, which
-//! every tracer ignores, so the resolve shaders need no second copy of the inputs. Slots
-//! with nothing to trace get a null ray (empty interval), which every backend misses without
-//! traversal; the ray count of a trace is therefore fixed by the input size, so no indirect
-//! dispatch or read-back is needed.
+//! Each workload is a compute shader writing [`GpuRay`] records from its inputs, a
+//! [`Tracer::record`] of them into [`GpuHit`] records, and a compute shader resolving the
+//! hits into its outputs (`shaders/refracted_mesh/`, `shaders/caustics_trace/`,
+//! `shaders/visibility/`; shared GLSL in `shaders/common/`: `optics.glsl`,
+//! `workload_buffers.glsl`, `scene_attributes.glsl` and the generated headers of the
+//! workloads' push constants, [`crate::glsl_headers`]). Per-ray data (status, a Fresnel term)
+//! rides in the rays' `pad0` and `pad1` words, which every tracer ignores. Slots with nothing
+//! to trace get a null ray (empty interval), missed without traversal, so a trace's ray count
+//! is fixed by the input size and needs no indirect dispatch or read-back.
 //!
-//! Synchronisation: each workload records into the caller's command buffer, between its own
-//! dispatches a global memory barrier from shader writes to shader reads and writes of the
-//! compute stage (and the ray-tracing stage when the tracer is the `rt-pipeline` backend), and
-//! one such barrier first, which orders its scratch and output writes after earlier work of
-//! the same stages (an earlier frame's record). The caller makes its inputs visible to
-//! compute-shader reads before (for a caustics map rendered by fragment shaders: a barrier
-//! from colour-attachment or fragment-shader writes), and its reads of the outputs wait for
-//! compute-shader writes.
+//! Synchronisation: a workload records into the caller's command buffer a global barrier
+//! from shader writes to shader reads and writes of the compute stage (and the ray-tracing
+//! stage for `rt-pipeline`) first, after earlier work such as a previous frame's record, and
+//! between its dispatches. The caller makes its inputs visible to compute-shader reads (for a
+//! caustics map drawn by fragment shaders, from colour-attachment or fragment-shader writes)
+//! and waits for compute-shader writes before reading the outputs.
 //!
-//! Memory: a workload owns its pipelines, its ray and hit scratch buffers and its output
-//! buffers, all device-local and grown (never shrunk) to the largest input seen. Growing
-//! drops the old buffers while recording, so a caller with several frames in flight must
-//! have waited for earlier uses, or size the workload once for its largest input first.
+//! Memory: a workload owns its pipelines, ray and hit scratch and outputs, device-local and
+//! grown (never shrunk) to the largest input seen; growing drops the old buffers while
+//! recording, so a caller with several frames in flight must have waited for earlier uses,
+//! or size the workload for its largest input first.
 //!
-//! CPU twins: each workload has a plain-Rust twin over [`CpuScene`] and caustics-core
-//! ([`refracted_mesh_cpu`], [`caustics_map_cpu`], [`visibility_cpu`]) that computes the same
-//! records with the same formulas; it is the oracle of the GPU tests and the path for the
-//! `cpu` backend, which has no command buffers.
+//! CPU twins ([`refracted_mesh_cpu`], [`caustics_map_cpu`], [`visibility_cpu`]) compute the
+//! same records over [`CpuScene`] and caustics-core with the same formulas: the oracle of
+//! the GPU tests and the path of the `cpu` backend, which has no command buffers.
 
 mod attributes;
 mod caustics_map;

@@ -1,76 +1,50 @@
 //! Step 1, the refracted water mesh: one refracted ray per water vertex (and per RGB channel
-//! under dispersion), from the water positions and normals of the current frame.
+//! under dispersion), from the current frame's water positions and normals.
 //!
-//! Inputs ([`RefractedMeshInputs`]): the water vertices (a device buffer of
-//! [`WaterVertex`]: world-space `vec4 position, vec4 normal`, 32 bytes each, `w` ignored),
-//! the water index buffer (u32 triangles, as `caustics_core::water` lays it out), the light
-//! ([`LightDesc`]: a sun's travel direction, or a spot whose light travels from its position
-//! to each vertex), the relative IOR `n_water / n_air` per RGB channel (any positive values:
-//! one below 1 provokes total internal reflection) and the ray mask (which should exclude
-//! the water surface itself if it is in the traced scene).
+//! Inputs ([`RefractedMeshInputs`]): the water vertices ([`WaterVertex`], world space, `w`
+//! ignored) and u32 triangles (as `caustics_core::water` lays them out), the light
+//! ([`LightDesc`]: a sun's travel direction, or a spot shining from its position), the
+//! relative IOR `n_water / n_air` per channel (below 1 provokes total internal reflection)
+//! and the ray mask (exclude the water surface if it is in the traced scene).
 //!
-//! Channels ([`RefractedMeshParams::channels`]): when the three IORs differ (dispersion) every
-//! output holds three sets, channel c's (refracted with `ior[c]`) after the c before it:
-//! vertex i of channel c at `i + c * vertex_count`, triangle t at `t + c * triangle_count`,
-//! so the beams of each channel can be built from its own mesh. Otherwise one set, refracted
-//! with the red IOR, and the workload costs what it did before dispersion existed. The three
-//! channels are made by one dispatch of each shader over the vertices (or triangles), each
-//! invocation looping over the channels, and one trace of `3 * vertex_count` rays rather
-//! than the workload run three times: the vertex's normal, incidence and shadow ray are
-//! shared (the light's visibility from the water point does not depend on the IOR, so shadow
-//! culling traces one ray per vertex whatever the channels), and one trace of three times
-//! the rays fills a GPU better than three small ones with barriers between.
-//!
-//! Outputs ([`RefractedMeshOutputs`]), device-local buffers owned by the workload, each
-//! `channels` sets in the layout above:
-//! - `positions`: `vec4` per vertex, the refracted mesh (draw it with the water's index
-//!   buffer): xyz = hit point and w = 1, or xyz = the water vertex and w = 0 where there is
-//!   no hit (total internal reflection, light from below, the ray missed, no finite data).
-//! - `vertices`: a [`RefractedVertex`] per vertex: unit refracted direction (for the beam
-//!   sides of later passes; kept for misses), distance, instance and primitive, status and
-//!   Fresnel transmittance. With [`RefractedMeshParams::shadow_culling`], a vertex that
-//!   geometry above it hides from the light (an any-hit ray toward the light, the
-//!   [`Visibility`] query, as step 3's shadow culling) keeps its hit (positions w = 1, so
-//!   the ratios and the beams' shapes stay) but gets [`Status::Shadowed`] and
-//!   transmittance 0, so the beams carry no light from it.
+//! Outputs ([`RefractedMeshOutputs`]): device-local buffers owned by the workload, each of
+//! [`RefractedMeshParams::channels`] sets: three when the IORs differ (channel c's vertex i
+//! at `i + c * vertex_count`, triangle t at `t + c * triangle_count`), else one refracted
+//! with the red IOR; one trace of `channels * vertex_count` rays makes them all, the shadow
+//! ray shared (visibility from the water point does not depend on the IOR).
+//! - `positions`: `vec4` per vertex, the refracted mesh (draw it with the water's indices):
+//!   the hit and w = 1, or the water vertex and w = 0 where there is none (total internal
+//!   reflection, light from below, a miss, no finite data).
+//! - `vertices`: a [`RefractedVertex`] per vertex: unit direction (kept for misses), distance,
+//!   instance and primitive, status, Fresnel transmittance. With
+//!   [`RefractedMeshParams::shadow_culling`] a vertex hidden from the light ([`Visibility`])
+//!   keeps its hit (w = 1: ratios and beam shapes stay) but gets [`Status::Shadowed`] and
+//!   transmittance 0, so its beams carry no light.
 //! - `ratios`: f32 per triangle, the compression ratio `a_perp(Tw) / a(Tr)`
-//!   (`caustics_core::beam::compression_ratio_of_rays`), the water triangle's area measured
-//!   perpendicular to the light; 0 when any corner has no hit.
+//!   (`caustics_core::beam::compression_ratio_of_rays`); 0 when any corner has no hit.
 //!
-//! One bounce ([`RefractedMeshParams::bounce`], for the one-bounce beams of a camera in the
-//! water; needs [`RefractedMeshInputs::attributes`], the [`SceneAttributes`] of the traced
-//! instances): per vertex and channel a second ray from the refracted hit along the
-//! refracted direction mirrored about the hit's interpolated shading normal, leaving the
-//! surface [`secondary_ray_offset`] away, with its own cull mask ([`BounceParams::mask`]:
-//! include the water's bit if it is in the scene, so a bounce stops at it from below), as
-//! step 3's one-bounce caustics map traces it; none ([`Status::NoBounce`]) where that
-//! direction points into the hit's surface ([`leaves_surface`]). [`RefractedMeshOutputs::bounce`]
-//! ([`BounceOutputs`]) holds three more buffers in the layout above:
-//! - `positions`: xyz = the bounce hit, w = 1; where there is none, xyz = the ray's origin
-//!   (the refracted hit, or the water vertex when the refracted ray had no hit) and w = 0;
-//! - `vertices`: a [`RefractedVertex`] per vertex: unit bounce direction (zero without a
-//!   bounce, kept for misses), distance from the refracted hit, ids, status
-//!   ([`Status::Hit`]; [`Status::Miss`] for a traced bounce that hit nothing;
-//!   [`Status::NoBounce`] when the refracted ray had no hit: total internal reflection, light
-//!   from below, no water, a miss; [`Status::Shadowed`] when the refracted vertex was
-//!   shadow-culled and its bounce hit: traced all the same, position w = 1, as the primary
-//!   keeps shadowed geometry) and the refracted vertex's transmittance (0 when shadowed or
-//!   without a bounce);
-//! - `ratios`: f32 per triangle, `compression_ratio_of_rays` with the triangle of refracted
-//!   hits as the top and the bounce rays as the rays, the top's area measured perpendicular
-//!   to the mean refracted direction of its corners (`normalize(d0 + d1 + d2)`): the
-//!   refracted beam's cross-section where it arrives over the area the bounce lands on, so
-//!   the bounce beam's irradiance is the refracted beam's (across its direction) times this
-//!   ratio; 0 when any corner has no refracted or no bounce hit (shadowed corners count).
+//! One bounce ([`RefractedMeshParams::bounce`], for the one-bounce beams; needs
+//! [`RefractedMeshInputs::attributes`]): a ray from each refracted hit along the refracted
+//! direction mirrored about its shading normal, [`secondary_ray_offset`] off the surface,
+//! masked by [`BounceParams::mask`], as step 3's one-bounce map traces it, into
+//! [`RefractedMeshOutputs::bounce`] ([`BounceOutputs`], the same layout):
+//! - `positions`: the bounce hit and w = 1, else the ray's origin (the refracted hit, or the
+//!   water vertex) and w = 0;
+//! - `vertices`: bounce direction (zero without a bounce), distance from the refracted hit,
+//!   ids, the refracted vertex's transmittance (0 when shadowed or without a bounce), status
+//!   [`Status::Hit`], [`Status::Miss`], [`Status::NoBounce`] (no refracted hit, or a mirror
+//!   direction into the surface: [`leaves_surface`]) or [`Status::Shadowed`] (a culled
+//!   vertex's bounce that hit, traced all the same);
+//! - `ratios`: `compression_ratio_of_rays` with the refracted hits as the top, measured across
+//!   their mean direction `normalize(d0 + d1 + d2)`, and the bounce rays as the rays, so the
+//!   bounce beam's irradiance is the refracted beam's times it; 0 when any corner lacks
+//!   either hit (shadowed corners count as hits).
 //!
-//! Shaders: `shaders/refracted_mesh/rays.comp` (rays per vertex, and the shadow rays' start
-//! points), the visibility query when culling, the tracer, then
-//! `resolve.comp` (per vertex) and `ratio.comp` (per triangle), under the debug label
-//! "trace refracted water mesh"; with the bounce, inside it under "trace one-bounce water
-//! mesh", `bounce_rays.comp` (per vertex, the shading normals from the attributes), a second
-//! trace of `channels * vertex_count` rays through their own scratch, `bounce_resolve.comp`
-//! and `bounce_ratio.comp`. Without the bounce nothing of it is recorded or allocated (its
-//! pipelines are made with the workload). CPU twin: [`refracted_mesh_cpu`].
+//! Shaders (`shaders/refracted_mesh/`, label "trace refracted water mesh"): `rays.comp`, the
+//! visibility query when culling, the trace, `resolve.comp`, `ratio.comp`; with the bounce,
+//! inside "trace one-bounce water mesh", `bounce_rays.comp`, a trace through its own scratch,
+//! `bounce_resolve.comp`, `bounce_ratio.comp` (none of it recorded or allocated without the
+//! bounce). CPU twin: [`refracted_mesh_cpu`].
 
 use std::sync::Arc;
 

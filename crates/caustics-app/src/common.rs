@@ -106,16 +106,21 @@ pub(crate) fn finish_validation(ctx: Arc<caustics_gpu::Context>) -> Result<()> {
 
 /// The GPU context of `render`, saying what to do when there is none.
 pub(crate) fn gpu_context(validate: bool) -> Result<Arc<caustics_gpu::Context>> {
-    let ctx = caustics_gpu::Context::new(&caustics_gpu::ContextOptions {
-        validation: validate,
-        synchronization_validation: validate,
-        ..Default::default()
-    })
-    .context(
+    let ctx = caustics_gpu::Context::new(&context_options(validate)).context(
         "the GPU backend (the default) needs a Vulkan device (use `--backend reference` to \
          render on the CPU without one)",
     )?;
     Ok(Arc::new(ctx))
+}
+
+/// The Vulkan context every subcommand makes: validation (core and synchronisation) when
+/// asked for.
+pub(crate) fn context_options(validate: bool) -> caustics_gpu::ContextOptions {
+    caustics_gpu::ContextOptions {
+        validation: validate,
+        synchronization_validation: validate,
+        ..Default::default()
+    }
 }
 
 /// A caustics-map side from the command line: what the scene files allow

@@ -143,12 +143,7 @@ pub(crate) fn vulkan_info(
         }
         Err(e) => return no_vulkan(&e),
     }
-    let options = caustics_gpu::ContextOptions {
-        validation: validate,
-        synchronization_validation: validate,
-        ..Default::default()
-    };
-    let ctx = match caustics_gpu::Context::new(&options) {
+    let ctx = match caustics_gpu::Context::new(&context_options(validate)) {
         Ok(ctx) => Arc::new(ctx),
         Err(e) => return no_vulkan(&e),
     };

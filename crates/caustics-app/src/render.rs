@@ -302,12 +302,7 @@ pub(crate) fn render_gpu(
 /// that only the GPU path uses are an error then, as they would go unused.
 fn auto_context(args: &RenderArgs) -> Result<Option<Arc<caustics_gpu::Context>>> {
     use caustics_gpu::GpuError;
-    let options = caustics_gpu::ContextOptions {
-        validation: args.validate,
-        synchronization_validation: args.validate,
-        ..Default::default()
-    };
-    let why = match caustics_gpu::Context::new(&options) {
+    let why = match caustics_gpu::Context::new(&context_options(args.validate)) {
         Ok(ctx) => return Ok(Some(Arc::new(ctx))),
         Err(GpuError::LoaderMissing { reason }) => format!("no Vulkan loader ({reason})"),
         Err(GpuError::NoDevice) => "the Vulkan loader found no device".to_string(),

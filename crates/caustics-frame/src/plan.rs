@@ -10,6 +10,7 @@ use caustics_core::scene::Scene;
 use caustics_core::shader_types::LightDesc;
 use caustics_core::water;
 use caustics_denoise::gpu::LowCamera;
+use caustics_raster::MapMethod;
 use caustics_raster::caustics_gather;
 use caustics_raster::{
     BeamCamera, CameraBasis, GatherBranch, LightView, PinholeCamera, TexelFlux, WaterGridLayout,
@@ -30,6 +31,11 @@ pub(crate) const MAX_CAUSTICS_CELL: f32 = 0.25;
 /// (the map's position and normal images and buffers, its depth): measured on lavapipe
 /// (`tests/record_frame.rs`, which holds [`frame_memory_bytes`] to the allocator).
 const BYTES_PER_TEXEL: u64 = 68;
+/// The same for a traced map ([`MapMethod::Traced`]): its two buffers, no images.
+const TRACED_BYTES_PER_TEXEL: u64 = 32;
+/// A traced map's scratch per texel of its chunk (a ray and a hit), at most
+/// `caustics_raster::caustics_map::TRACED_CHUNK_TEXELS` texels.
+const TRACED_SCRATCH_BYTES_PER_TEXEL: u64 = 80;
 /// Per texel of each traced map (refracted, reflected, one-bounce): the trace's rays and hits.
 const BYTES_PER_MAP_TEXEL: u64 = 92;
 /// Per record of the traced maps (a texel per map and channel): the record and the gather's
@@ -49,11 +55,21 @@ pub(crate) fn frame_memory_bytes(
     (maps, channels): (u64, u64),
     width: u32,
     height: u32,
+    method: MapMethod,
 ) -> u64 {
     let texels = u64::from(map_side) * u64::from(map_side);
     let pixels = u64::from(width) * u64::from(height);
-    BYTES_PER_TEXEL * texels
-        + BYTES_PER_MAP_TEXEL * maps * texels
+    let map = match method {
+        MapMethod::Raster => BYTES_PER_TEXEL * texels,
+        MapMethod::Traced => {
+            TRACED_BYTES_PER_TEXEL * texels
+                + TRACED_SCRATCH_BYTES_PER_TEXEL
+                    * texels.min(u64::from(
+                        caustics_raster::caustics_map::TRACED_CHUNK_TEXELS,
+                    ))
+        }
+    };
+    map + BYTES_PER_MAP_TEXEL * maps * texels
         + BYTES_PER_RECORD * maps * channels * texels
         + BYTES_PER_PIXEL * pixels
         + BYTES_FIXED
@@ -65,17 +81,24 @@ pub(crate) fn memory_error(
     map_side: u32,
     records_per_texel: (u64, u64),
     (width, height): (u32, u32),
+    method: MapMethod,
     need: u64,
     free: u64,
 ) -> GpuFrameError {
     let mib = |b: u64| b as f64 / (1024.0 * 1024.0);
     let fits = std::iter::successors(Some(map_side / 2), |s| (*s > 16).then_some(s / 2))
         .filter(|&s| s >= 16)
-        .find(|&s| frame_memory_bytes(s, records_per_texel, width, height) <= free);
+        .find(|&s| frame_memory_bytes(s, records_per_texel, width, height, method) <= free);
     let way_out = match fits {
         Some(s) => format!(
             "a {s}^2 map fits (`caustics_map = {s}`, `--caustics-map {s}`, about {:.0} MiB), or use a smaller image",
-            mib(frame_memory_bytes(s, records_per_texel, width, height))
+            mib(frame_memory_bytes(
+                s,
+                records_per_texel,
+                width,
+                height,
+                method
+            ))
         ),
         None => format!(
             "no caustics map fits at this size: use a smaller image (`--width`, `--height`) \

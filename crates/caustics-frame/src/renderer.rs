@@ -142,17 +142,27 @@ impl GpuRenderer {
         if tracer.backend() == caustics_gpu::TraceBackend::Cpu {
             return Err(GpuFrameError::CpuTracer);
         }
+        // `auto` rasterises the caustics map unless tracing it measured clearly faster.
+        let map_method = match settings.caustics_map_method {
+            CausticsMapMethod::Raster => MapMethod::Raster,
+            CausticsMapMethod::Traced => MapMethod::Traced,
+            CausticsMapMethod::Auto => auto
+                .as_ref()
+                .and_then(|a| a.caustics_map)
+                .unwrap_or(MapMethod::Raster),
+        };
         // The passes' memory, checked against what the device has left once the traced
         // scene is built: a frame that does not fit is an error naming the setting to
         // lower, never a failed allocation half-way or a driver crash.
         let records_per_texel = records_per_texel(scene);
-        let need = Self::memory_estimate(scene, settings);
+        let need = frame_memory_bytes(settings.caustics_map, records_per_texel, w, h, map_method);
         let free = ctx.memory_budget().free;
         if need > free {
             return Err(memory_error(
                 settings.caustics_map,
                 records_per_texel,
                 (w, h),
+                map_method,
                 need,
                 free,
             ));
@@ -211,15 +221,6 @@ impl GpuRenderer {
         // always over a mesh water surface, which the gather cannot look beams up in.
         let mesh_water = WaterGridLayout::of(&scene.water, &grid).is_none();
         let missing = BeamPass::missing_feature(&ctx);
-        // `auto` rasterises the caustics map unless tracing it measured clearly faster.
-        let map_method = match settings.caustics_map_method {
-            CausticsMapMethod::Raster => MapMethod::Raster,
-            CausticsMapMethod::Traced => MapMethod::Traced,
-            CausticsMapMethod::Auto => auto
-                .as_ref()
-                .and_then(|a| a.caustics_map)
-                .unwrap_or(MapMethod::Raster),
-        };
         // `auto` takes the hulls where the device has their stages unless the gather measured
         // clearly faster, and always with `[render] bounce`, whose one-bounce beams only the
         // hulls draw.
@@ -285,17 +286,8 @@ impl GpuRenderer {
             map_trace: CausticsMapTrace::new(&ctx).map_err(|e| pass_err("step 3")(&e))?,
             surface: match settings.surface_caustics {
                 SurfaceCaustics::Gather => {
-                    // Every record of every map this scene traces: the refracted one, and
-                    // the reflected and one-bounce ones when toggled, a record per channel
-                    // under dispersion.
-                    let ior = scene.water.ior;
-                    let channels = if ior.x != ior.y || ior.y != ior.z {
-                        3
-                    } else {
-                        1
-                    };
-                    let maps =
-                        1 + u64::from(scene.render.reflected) + u64::from(scene.render.bounce);
+                    // Every record of every map this scene traces.
+                    let (maps, channels) = records_per_texel;
                     let side = u64::from(settings.caustics_map);
                     SurfacePass::Gather(Box::new(
                         CausticsGatherPass::new(&ctx, w, h, maps * channels * side * side)
@@ -389,15 +381,23 @@ impl GpuRenderer {
     /// About how many bytes of device memory the passes of a renderer for `scene` at
     /// `settings` allocate (the traced scene not included): what [`GpuRenderer::new`]
     /// checks against [`Context::memory_budget`] before it allocates, for an engine to check
-    /// first. Measured on lavapipe; `tests/record_frame.rs` holds it within 25 % of the
-    /// allocator's count.
+    /// first (with [`CausticsMapMethod::Auto`], the larger of the two methods'). Measured on
+    /// lavapipe; `tests/record_frame.rs` holds it within 25 % of the allocator's count.
     pub fn memory_estimate(scene: &Scene, settings: &GpuRenderSettings) -> u64 {
-        frame_memory_bytes(
-            settings.caustics_map,
-            records_per_texel(scene),
-            settings.width,
-            settings.height,
-        )
+        let of = |method| {
+            frame_memory_bytes(
+                settings.caustics_map,
+                records_per_texel(scene),
+                settings.width,
+                settings.height,
+                method,
+            )
+        };
+        match settings.caustics_map_method {
+            CausticsMapMethod::Raster => of(MapMethod::Raster),
+            CausticsMapMethod::Traced => of(MapMethod::Traced),
+            CausticsMapMethod::Auto => of(MapMethod::Raster).max(of(MapMethod::Traced)),
+        }
     }
 
     /// How a camera in the water's volumetrics are made ([`UnderwaterBeams::Auto`]

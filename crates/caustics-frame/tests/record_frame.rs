@@ -352,15 +352,19 @@ fn the_memory_estimate_holds_and_a_frame_that_does_not_fit_is_refused() {
     let mut bounce = scene.clone();
     bounce.render.bounce = true;
     bounce.water.ior = glam::Vec3::new(1.33, 1.335, 1.34);
-    for (scene, map, w, h) in [
-        (&scene, 128, 32, 18),
-        (&scene, 512, 32, 18),
-        (&scene, 128, 256, 144),
-        (&scene, 1024, 128, 72),
-        (&bounce, 256, 64, 36),
+    let (raster, traced) = (CausticsMapMethod::Raster, CausticsMapMethod::Traced);
+    for (scene, map, w, h, method) in [
+        (&scene, 128, 32, 18, raster),
+        (&scene, 512, 32, 18, raster),
+        (&scene, 128, 256, 144, raster),
+        (&scene, 1024, 128, 72, raster),
+        (&bounce, 256, 64, 36, raster),
+        (&scene, 128, 32, 18, traced),
+        (&scene, 1024, 128, 72, traced),
     ] {
         let settings = GpuRenderSettings {
             caustics_map: map,
+            caustics_map_method: method,
             ..GpuRenderSettings::for_scene(scene, w, h)
         };
         let before = ctx.memory_usage().allocated_bytes;
@@ -368,7 +372,10 @@ fn the_memory_estimate_holds_and_a_frame_that_does_not_fit_is_refused() {
         renderer.run_frame(T).unwrap();
         let held = (ctx.memory_usage().allocated_bytes - before) as f64;
         let estimate = GpuRenderer::memory_estimate(scene, &settings) as f64;
-        eprintln!("map {map}^2 at {w}x{h}: estimate {estimate:.3e} bytes, held {held:.3e}");
+        eprintln!(
+            "map {map}^2 ({}) at {w}x{h}: estimate {estimate:.3e} bytes, held {held:.3e}",
+            method.name()
+        );
         assert!(
             (0.75..=1.25).contains(&(estimate / held)),
             "map {map}^2 at {w}x{h}: estimate {estimate} bytes for {held} held"

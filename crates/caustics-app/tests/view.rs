@@ -35,7 +35,13 @@ fn read_png(path: &Path) -> (u32, u32, Vec<u8>) {
 fn the_window_shows_the_frame_that_render_writes() {
     let dir = tempdir();
     let (shown, written) = (dir.join("view.png"), dir.join("render.png"));
+    // The built-in scene as a file, watched (`--watch`) while the viewer runs.
+    let scene = dir.join("pool.toml");
+    std::fs::write(&scene, caustics_core::scene::DEFAULT_SCENE_TOML).unwrap();
+    let scene = scene.to_str().unwrap().to_string();
     let size = [
+        "--scene",
+        &scene,
         "--width",
         "64",
         "--height",
@@ -51,7 +57,14 @@ fn the_window_shows_the_frame_that_render_writes() {
         .arg(env!("CARGO_BIN_EXE_caustics"))
         .arg("view")
         .args(size)
-        .args(["--paused", "--frames", "3", "--validate", "--save"])
+        .args([
+            "--paused",
+            "--frames",
+            "3",
+            "--validate",
+            "--watch",
+            "--save",
+        ])
         .arg(&shown);
     let out = run(&mut xvfb);
     let err = stderr(&out);
@@ -149,6 +162,7 @@ fn bad_arguments_are_refused_before_the_window() {
         (&["--width", "1"][..], "out of range"),
         (&["--time", "NaN"][..], "finite"),
         (&["--scene", "no/such/scene.toml"][..], "no/such/scene.toml"),
+        (&["--watch"][..], "--watch needs a scene file"),
     ] {
         // No display either: an argument error must come first.
         let out = run(caustics()

@@ -78,7 +78,7 @@ pub const FOOTPRINT_RADIUS: f32 = 1.5;
 
 /// The widest photon kernel in cells: photons whose footprint is wider than a cell (where the
 /// light spreads, or meets a surface at a grazing angle) go into the lists of cells two or
-/// four times as wide ([`PHOTON_LEVELS`]), and every point searches the cells of each level
+/// four times as wide (`PHOTON_LEVELS` levels in all), and every point searches the cells of each level
 /// around it, so that a footprint may reach this many cells and the sparse rows of photons
 /// still overlap; a wider footprint is scaled down to fit.
 pub const COARSE_CELLS: f32 = 4.0;

@@ -58,6 +58,10 @@ pub(crate) struct ViewArgs {
     /// or leaked allocation makes the viewer fail at exit.
     #[arg(long)]
     pub(crate) validate: bool,
+    /// Reload the scene file (`--scene`) whenever it changes on disk, keeping the camera,
+    /// clock and layer; a file that does not parse keeps the scene shown and says why.
+    #[arg(long)]
+    pub(crate) watch: bool,
 }
 
 /// `caustics view`: checks the arguments, makes the renderer, then opens the window.
@@ -80,6 +84,9 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
     }
     if let Some(path) = &args.save {
         check_extension("--save", path, "png")?;
+    }
+    if args.watch && args.scene.is_none() {
+        bail!("--watch needs a scene file (`--scene FILE`): the built-in scene has none to watch");
     }
     let mut scene = load_scene(args.scene.as_deref())?;
     let camera = match &args.camera {
@@ -115,6 +122,9 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
         super::session::ViewerSession::new(ctx.clone(), &scene, &camera, &settings, exposure)?;
     session.time = args.time;
     session.paused = args.paused;
+    if args.watch {
+        session.watch()?;
+    }
     for w in session.warnings() {
         eprintln!("warning: {w}");
     }
@@ -124,6 +134,7 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
         super::window::WindowOptions {
             frames: args.frames,
             save: args.save,
+            watch: args.watch,
         },
     )?;
     if args.validate {

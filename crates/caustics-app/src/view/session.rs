@@ -12,11 +12,13 @@
 //! PNG of the same settings are the same bytes (`tests`). While the clock runs, the exposure
 //! follows the image's log-average luminance smoothly, so the waves do not make it flicker.
 
+use std::path::{Path, PathBuf};
 use std::sync::Arc;
+use std::time::SystemTime;
 
-use anyhow::{Context as _, Result};
+use anyhow::{Context as _, Result, anyhow};
 use caustics_core::image::ImageRgb;
-use caustics_core::scene::{Camera, Scene};
+use caustics_core::scene::{self, Camera, LiveControls, Scene, write_live_values};
 use caustics_gpu::{Context, PassTime};
 use glam::{Vec3, Vec4};
 
@@ -103,6 +105,13 @@ pub struct ViewerSession {
     scene: Scene,
     settings: GpuRenderSettings,
     toggles: Toggles,
+    /// The scene values the panel changes live, applied to a copy of `scene`.
+    controls: LiveControls,
+    /// The scene file's text (the built-in scene's for it), which a save writes the live
+    /// values into.
+    text: String,
+    /// The scene file and its modification time when last read, with `--watch`.
+    watched: Option<(PathBuf, Option<SystemTime>)>,
     renderer: Option<GpuRenderer>,
     /// The camera the viewer looks through.
     pub orbit: OrbitCamera,
@@ -141,11 +150,19 @@ impl ViewerSession {
             caustics_map: settings.caustics_map,
             max_tessellation: settings.max_tessellation,
         };
+        let text = match &scene.source {
+            Some(path) => std::fs::read_to_string(path)
+                .with_context(|| format!("reading the scene file `{}`", path.display()))?,
+            None => scene::DEFAULT_SCENE_TOML.to_string(),
+        };
         let mut session = Self {
             ctx,
             scene: scene.clone(),
             settings: *settings,
             toggles,
+            controls: LiveControls::of(scene),
+            text,
+            watched: None,
             renderer: None,
             orbit: OrbitCamera::from_camera(camera),
             exact: (OrbitCamera::from_camera(camera), *camera),
@@ -235,13 +252,116 @@ impl ViewerSession {
         Ok(())
     }
 
-    /// Makes the renderer of the current toggles (dropping the old one first).
-    fn rebuild(&mut self) -> Result<()> {
-        self.renderer = None;
-        let mut scene = self.scene.clone();
-        // The renderer takes these two from the scene, the others from its settings.
+    /// The live scene values in force.
+    pub fn controls(&self) -> LiveControls {
+        self.controls
+    }
+
+    /// Sets the live scene values (the light, the medium, the water, the wind, the objects'
+    /// motion); a change makes a new renderer. On an error (a value out of range, or a
+    /// renderer that cannot be made) the values stay as they were.
+    pub fn set_controls(&mut self, controls: LiveControls) -> Result<()> {
+        if controls == self.controls && self.renderer.is_some() {
+            return Ok(());
+        }
+        controls.apply(&self.scene).map_err(|e| anyhow!(e))?;
+        let old = self.controls;
+        self.controls = controls;
+        if let Err(e) = self.rebuild() {
+            self.controls = old;
+            self.rebuild()
+                .context("the previous settings no longer render either")?;
+            return Err(e);
+        }
+        Ok(())
+    }
+
+    /// The scene as the controls and toggles set it, as a renderer and a saved file take it.
+    fn live_scene(&self) -> Result<Scene> {
+        let mut scene = self.controls.apply(&self.scene).map_err(|e| anyhow!(e))?;
         scene.render.bounce = self.toggles.bounce;
         scene.render.reflected = self.toggles.reflected;
+        scene.render.denoise = self.toggles.denoise;
+        scene.render.caustics_map = self.toggles.caustics_map;
+        scene.render.max_tessellation = self.toggles.max_tessellation;
+        Ok(scene)
+    }
+
+    /// Writes the scene as shown (its file with the live values and toggles written in,
+    /// comments kept) to `path`, atomically. Relative paths in the scene (glTF objects) are
+    /// resolved from the saved file's folder, so save beside the scene file; the built-in
+    /// scene references no file.
+    pub fn save_scene(&self, path: &Path) -> Result<()> {
+        let scene = self.live_scene()?;
+        let text = write_live_values(&self.text, &self.scene, &scene, Some(&self.controls))
+            .map_err(|e| anyhow!(e))
+            .context("writing the live values into the scene file")?;
+        output::write_atomically(path, |w| Ok(w.write_all(text.as_bytes())?))
+            .with_context(|| format!("saving the scene to `{}`", path.display()))
+    }
+
+    /// Watches the scene file: [`ViewerSession::reload_if_changed`] then reloads it when it
+    /// changes on disk. Errors for the built-in scene, which has no file.
+    pub fn watch(&mut self) -> Result<()> {
+        let path =
+            self.scene.source.clone().context(
+                "--watch needs a scene file (`--scene FILE`): the built-in scene has none",
+            )?;
+        let modified = std::fs::metadata(&path).and_then(|m| m.modified()).ok();
+        self.watched = Some((path, modified));
+        Ok(())
+    }
+
+    /// With [`ViewerSession::watch`], reloads the scene file if it changed since it was last
+    /// read: its values replace the live ones and the toggles, the camera, clock and layer
+    /// stay. Returns what happened, for the window to show (`None`: nothing changed). A file
+    /// that does not parse (being saved, say) keeps the scene shown and says why.
+    pub fn reload_if_changed(&mut self) -> Option<String> {
+        let (path, seen) = self.watched.clone()?;
+        let modified = std::fs::metadata(&path).and_then(|m| m.modified()).ok();
+        if modified == seen {
+            return None;
+        }
+        self.watched = Some((path.clone(), modified));
+        let loaded = std::fs::read_to_string(&path)
+            .map_err(anyhow::Error::from)
+            .and_then(|text| Ok((scene::load(&path)?, text)));
+        let (scene, text) = match loaded {
+            Ok(loaded) => loaded,
+            Err(e) => return Some(format!("`{}` not reloaded: {e:#}", path.display())),
+        };
+        let old = (
+            self.scene.clone(),
+            self.text.clone(),
+            self.controls,
+            self.toggles,
+        );
+        self.controls = LiveControls::of(&scene);
+        self.toggles = Toggles {
+            bounce: scene.render.bounce,
+            reflected: scene.render.reflected,
+            denoise: scene.render.denoise,
+            caustics_map: scene.render.caustics_map,
+            max_tessellation: scene.render.max_tessellation,
+        };
+        self.scene = scene;
+        self.text = text;
+        match self.rebuild() {
+            Ok(()) => Some(format!("reloaded `{}`", path.display())),
+            Err(e) => {
+                (self.scene, self.text, self.controls, self.toggles) = old;
+                let _ = self.rebuild();
+                Some(format!("`{}` not reloaded: {e:#}", path.display()))
+            }
+        }
+    }
+
+    /// Makes the renderer of the current controls and toggles (dropping the old one first).
+    fn rebuild(&mut self) -> Result<()> {
+        self.renderer = None;
+        // The renderer takes bounce and reflected from the scene, the others from its
+        // settings.
+        let scene = self.live_scene()?;
         let settings = GpuRenderSettings {
             caustics_map: self.toggles.caustics_map,
             max_tessellation: self.toggles.max_tessellation,

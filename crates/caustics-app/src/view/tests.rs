@@ -8,7 +8,7 @@
 
 use std::sync::Arc;
 
-use caustics_core::scene::{Camera, Scene};
+use caustics_core::scene::{Camera, LiveControls, Scene};
 use caustics_gpu::testing::{assert_clean, validated_context};
 
 use super::session::{Layer, Shown, Toggles, ViewerSession};
@@ -259,4 +259,84 @@ fn each_layer_is_the_frames_layer() {
     }
     drop(session);
     assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
+}
+
+/// The live scene controls change the frame as the same change made in the scene file does:
+/// a session whose controls moved the sun, thickened the medium, raised the IOR with
+/// dispersion, changed the wind and stopped the box renders the same bytes as a session of
+/// the scene file it saves; with `--watch` an edit of the file on disk is reloaded and the
+/// camera kept, and a file that does not parse keeps the scene shown.
+#[test]
+fn live_controls_render_as_the_scene_they_save_and_watch_reloads_the_file() {
+    let ctx = Arc::new(validated_context());
+    let dir = std::env::temp_dir().join(format!("caustics-view-live-{}", std::process::id()));
+    std::fs::create_dir_all(&dir).unwrap();
+    let path = dir.join("pool.toml");
+    let text =
+        caustics_core::scene::DEFAULT_SCENE_TOML.replacen("resolution = 128", "resolution = 32", 1);
+    std::fs::write(&path, &text).unwrap();
+    let scene = caustics_core::scene::load(&path).expect("the scene file loads");
+    let camera = *scene.camera_named("below").expect("a below preset");
+    let start = |scene: &Scene| {
+        let mut s = ViewerSession::new(ctx.clone(), scene, &camera, &settings(scene), 0.0)
+            .expect("the session starts");
+        s.time = 0.5;
+        s.paused = true;
+        s
+    };
+    let mut live = start(&scene);
+    let before = live.render().expect("renders").rgba;
+    let mut c = live.controls();
+    c.light_azimuth_deg += 30.0;
+    c.light_elevation_deg = 38.0;
+    c.scattering *= 2.0;
+    c.phase_g = Some(0.5);
+    c.ior = 1.34;
+    c.dispersion = true;
+    if let Some(w) = &mut c.wind {
+        w.speed = 6.0;
+        w.choppiness = 0.4;
+    }
+    c.animation = false;
+    live.set_controls(c).expect("the controls apply");
+    assert_eq!(live.controls(), c);
+    let shown = live.render().expect("renders").rgba;
+    let (_, differ) = difference(&shown, &before);
+    assert!(
+        differ > 0.2,
+        "the controls changed only {differ} of the bytes"
+    );
+    // A value out of range is refused and changes nothing.
+    assert!(live.set_controls(LiveControls { ior: 0.5, ..c }).is_err());
+    assert_eq!(live.controls(), c);
+    let saved = dir.join("pool.saved.toml");
+    live.save_scene(&saved).expect("the scene saves");
+    let reread = caustics_core::scene::load(&saved).expect("the saved scene loads");
+    let from_file = start(&reread).render().expect("renders").rgba;
+    assert!(
+        from_file == shown,
+        "the saved scene renders other bytes than the live one"
+    );
+    // --watch: the file edited on disk (here: replaced by the saved one) is reloaded with
+    // its values, the camera as it was.
+    let mut watched = start(&scene);
+    watched.watch().expect("a scene file is watched");
+    assert!(watched.reload_if_changed().is_none(), "nothing changed yet");
+    let camera_before = watched.camera();
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    std::fs::copy(&saved, &path).unwrap();
+    let said = watched.reload_if_changed().expect("the edit is seen");
+    assert!(said.starts_with("reloaded"), "{said}");
+    assert_eq!(watched.camera(), camera_before);
+    assert_eq!(watched.controls(), LiveControls::of(&reread));
+    assert!(watched.render().expect("renders").rgba == shown);
+    // A file that does not parse keeps the scene shown.
+    std::thread::sleep(std::time::Duration::from_millis(20));
+    std::fs::write(&path, "[water\n").unwrap();
+    let said = watched.reload_if_changed().expect("the edit is seen");
+    assert!(said.contains("not reloaded"), "{said}");
+    assert_eq!(watched.controls(), LiveControls::of(&reread));
+    drop((live, watched));
+    std::fs::remove_dir_all(&dir).ok();
+    assert_clean(Arc::into_inner(ctx).expect("the sessions are gone"));
 }

@@ -28,6 +28,7 @@ use winit::window::{Window, WindowId};
 
 use super::orbit::OrbitCamera;
 use super::session::{Layer, Shown, Toggles, ViewerSession};
+use caustics_core::scene::LiveControls;
 
 /// DejaVu Sans (assets/DejaVuSans-LICENSE.txt): egui 0.38's default fonts do not resolve
 /// from this workspace's registry.
@@ -42,6 +43,8 @@ pub struct WindowOptions {
     /// At exit, write the last rendered frame (the layer shown, tone-mapped as shown) here
     /// as a PNG.
     pub save: Option<PathBuf>,
+    /// Reload the scene file when it changes on disk (`--watch`; the session watches it).
+    pub watch: bool,
 }
 
 /// Wakes the event loop: the render thread has a frame (or an error) ready.
@@ -73,6 +76,11 @@ struct Request {
     layer: Layer,
     exposure_ev: f32,
     toggles: Toggles,
+    controls: LiveControls,
+    /// "save scene" was pressed: write the scene as shown here.
+    save_scene: Option<PathBuf>,
+    /// The watched scene file changed on disk.
+    reload: bool,
 }
 
 /// The render thread's answer.
@@ -84,6 +92,9 @@ struct Reply {
     /// The toggles in force, and why a requested change was refused.
     toggles: Toggles,
     refused: Option<String>,
+    /// The live scene values in force, and what a save or a reload did.
+    controls: LiveControls,
+    note: Option<String>,
     warnings: Vec<String>,
     backend: Option<String>,
 }
@@ -99,16 +110,33 @@ fn serve(session: &mut ViewerSession, request: Request) -> Reply {
     session.paused = request.paused;
     session.layer = request.layer;
     session.exposure_ev = request.exposure_ev;
-    let refused = session
-        .set_toggles(request.toggles)
-        .err()
-        .map(|e| format!("{e:#}"));
+    let mut note = request
+        .reload
+        .then(|| session.reload_if_changed())
+        .flatten();
+    let refused = match note {
+        // A reload sets the toggles and values from the file; the request's are stale.
+        Some(_) => None,
+        None => session
+            .set_toggles(request.toggles)
+            .and_then(|()| session.set_controls(request.controls))
+            .err()
+            .map(|e| format!("{e:#}")),
+    };
+    if let Some(path) = &request.save_scene {
+        note = Some(match session.save_scene(path) {
+            Ok(()) => format!("saved the scene to {}", path.display()),
+            Err(e) => format!("{e:#}"),
+        });
+    }
     let frame = session.render();
     Reply {
         frame,
         seconds: start.elapsed().as_secs_f32(),
         toggles: session.toggles(),
         refused,
+        controls: session.controls(),
+        note,
         warnings: session.warnings().to_vec(),
         backend: session.trace_backend().map(|b| b.to_string()),
     }
@@ -137,8 +165,23 @@ pub fn run(
         layer: session.layer,
         exposure_ev: session.exposure_ev,
         toggles: session.toggles(),
+        controls: session.controls(),
+        save_scene: false,
         preset: None,
     };
+    // "save scene" writes beside the scene file (its relative paths then still resolve).
+    let save_path = match &session.scene().source {
+        Some(p) => p.with_extension("saved.toml"),
+        None => PathBuf::from("caustics_scene.saved.toml"),
+    };
+    let watched = options
+        .watch
+        .then(|| session.scene().source.clone())
+        .flatten()
+        .map(|p| {
+            let t = std::fs::metadata(&p).and_then(|m| m.modified()).ok();
+            (p, t)
+        });
     let info = vec![
         format!("device: {}", session.context().device_info().name),
         format!("image: {}x{}", size.0, size.1),
@@ -184,6 +227,10 @@ pub fn run(
         last: None,
         message: None,
         fps: 0.0,
+        save_path,
+        watched,
+        reload: false,
+        next_watch: Instant::now(),
     };
     let result = event_loop
         .run_app(&mut app)
@@ -273,6 +320,13 @@ struct App {
     message: Option<String>,
     /// Rendered frames per second, smoothed.
     fps: f32,
+    /// Where "save scene" writes.
+    save_path: PathBuf,
+    /// With `--watch`, the scene file and its modification time when last seen; `reload`
+    /// asks the render thread to reload it, checked every half second (`next_watch`).
+    watched: Option<(PathBuf, Option<std::time::SystemTime>)>,
+    reload: bool,
+    next_watch: Instant,
 }
 
 impl App {
@@ -351,8 +405,15 @@ impl App {
             } else {
                 0.9 * self.fps + 0.1 / seconds
             };
-            // A refused toggle goes back to what is in force.
-            self.view.toggles = reply.toggles;
+            // A refused toggle or value goes back to what is in force, and a reload brings
+            // the file's; otherwise the panel keeps what it has set since the request.
+            if reply.refused.is_some() || reply.note.is_some() {
+                self.view.toggles = reply.toggles;
+                self.view.controls = reply.controls;
+            }
+            if reply.note.is_some() {
+                self.message = reply.note;
+            }
             if reply.refused.is_some() {
                 self.message = reply.refused;
             }
@@ -386,8 +447,13 @@ impl App {
             return Ok(());
         };
         let preset = self.view.preset.take().map(|i| self.presets[i].1);
+        let save_scene = std::mem::take(&mut self.view.save_scene).then(|| self.save_path.clone());
+        let reload = std::mem::take(&mut self.reload);
         requests
             .send(Request {
+                controls: self.view.controls,
+                save_scene,
+                reload,
                 preset,
                 orbit: self.view.orbit,
                 time: self.view.time,
@@ -507,6 +573,10 @@ struct ViewState {
     layer: Layer,
     exposure_ev: f32,
     toggles: Toggles,
+    /// The live scene values (the "scene" section of the panel).
+    controls: LiveControls,
+    /// "save scene" pressed and not yet sent.
+    save_scene: bool,
     /// A camera preset picked and not yet sent to the render thread.
     preset: Option<usize>,
 }
@@ -597,6 +667,7 @@ fn controls(
                     egui::Slider::new(&mut s.toggles.max_tessellation, 1..=64)
                         .text("max tessellation"),
                 );
+                scene_controls(ui, s);
                 if let Some(m) = message {
                     ui.colored_label(egui::Color32::LIGHT_RED, m);
                 }
@@ -618,6 +689,49 @@ fn controls(
                      Space: pause",
                 );
             });
+        });
+}
+
+/// The panel's "scene" section: the live values of the light, the medium, the water and the
+/// wind, whether the objects move, and "save scene".
+fn scene_controls(ui: &mut egui::Ui, s: &mut ViewState) {
+    let c = &mut s.controls;
+    let rgb = |ui: &mut egui::Ui, label: &str, v: &mut glam::Vec3, speed: f64| {
+        ui.horizontal(|ui| {
+            ui.label(label);
+            for x in [&mut v.x, &mut v.y, &mut v.z] {
+                ui.add(egui::DragValue::new(x).speed(speed).range(0.0..=f32::MAX));
+            }
+        });
+    };
+    egui::CollapsingHeader::new("scene")
+        .default_open(true)
+        .show(ui, |ui| {
+            ui.add(
+                egui::Slider::new(&mut c.light_azimuth_deg, -180.0..=180.0).text("light azimuth"),
+            );
+            ui.add(
+                egui::Slider::new(&mut c.light_elevation_deg, -90.0..=90.0).text("light elevation"),
+            );
+            rgb(ui, "light power", &mut c.light_power, 5.0);
+            rgb(ui, "scattering", &mut c.scattering, 0.005);
+            rgb(ui, "absorption", &mut c.absorption, 0.005);
+            if let Some(g) = &mut c.phase_g {
+                ui.add(egui::Slider::new(g, -0.95..=0.95).text("phase g"));
+            }
+            ui.add(egui::Slider::new(&mut c.ior, 1.0..=2.0).text("water IOR"));
+            ui.checkbox(&mut c.dispersion, "dispersion");
+            if let Some(w) = &mut c.wind {
+                ui.add(egui::Slider::new(&mut w.speed, 0.5..=20.0).text("wind (m/s)"));
+                ui.add(
+                    egui::Slider::new(&mut w.direction_deg, -180.0..=180.0).text("wind direction"),
+                );
+                ui.add(egui::Slider::new(&mut w.choppiness, 0.0..=2.0).text("choppiness"));
+            }
+            ui.checkbox(&mut c.animation, "objects move");
+            if ui.button("save scene").clicked() {
+                s.save_scene = true;
+            }
         });
 }
 
@@ -727,6 +841,20 @@ impl ApplicationHandler<FrameReady> for App {
     /// needed and none is on its way.
     fn about_to_wait(&mut self, event_loop: &ActiveEventLoop) {
         event_loop.set_control_flow(ControlFlow::Wait);
+        // `--watch`: a look at the file's modification time every half second.
+        if let Some((path, seen)) = &mut self.watched {
+            let now = Instant::now();
+            if now >= self.next_watch {
+                self.next_watch = now + std::time::Duration::from_millis(500);
+                let modified = std::fs::metadata(&*path).and_then(|m| m.modified()).ok();
+                if modified != *seen {
+                    *seen = modified;
+                    self.reload = true;
+                    self.dirty = true;
+                }
+            }
+            event_loop.set_control_flow(ControlFlow::WaitUntil(self.next_watch));
+        }
         if self.dirty
             && !self.in_flight
             && let Some(gfx) = &self.gfx

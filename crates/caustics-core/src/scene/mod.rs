@@ -4,6 +4,7 @@
 //! Inputs: a scene file (docs/scene-format.md) or its text. Output: a validated [`Scene`]
 //! or a [`SceneError`] that names the file, the key and what to change.
 
+pub mod controls;
 mod error;
 mod gltf;
 mod model;
@@ -13,6 +14,7 @@ mod reader;
 
 use std::path::Path;
 
+pub use controls::{LiveControls, Wind, write_live_values};
 pub use error::SceneError;
 pub use gltf::{load_gltf, merge_parts};
 pub use model::*;

@@ -243,8 +243,14 @@ impl ViewerSession {
         }
         let old = self.toggles;
         self.toggles = toggles;
+        self.rebuild_or_undo(|s| s.toggles = old)
+    }
+
+    /// Makes the renderer of the values just set; on an error `undo` puts the old ones back
+    /// and their renderer is made again.
+    fn rebuild_or_undo(&mut self, undo: impl FnOnce(&mut Self)) -> Result<()> {
         if let Err(e) = self.rebuild() {
-            self.toggles = old;
+            undo(self);
             self.rebuild()
                 .context("the previous settings no longer render either")?;
             return Err(e);
@@ -267,13 +273,7 @@ impl ViewerSession {
         controls.apply(&self.scene).map_err(|e| anyhow!(e))?;
         let old = self.controls;
         self.controls = controls;
-        if let Err(e) = self.rebuild() {
-            self.controls = old;
-            self.rebuild()
-                .context("the previous settings no longer render either")?;
-            return Err(e);
-        }
-        Ok(())
+        self.rebuild_or_undo(|s| s.controls = old)
     }
 
     /// The scene as the controls and toggles set it, as a renderer and a saved file take it.

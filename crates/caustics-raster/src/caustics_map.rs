@@ -275,6 +275,12 @@ impl CausticsMapPass {
     /// As [`CausticsMapPass::new`], found by `method`. A traced map holds the output buffers
     /// (32 bytes per texel) and the scratch of [`TRACED_CHUNK_TEXELS`] rays and hits.
     pub fn with_method(ctx: &Context, size: u32, method: MapMethod) -> Result<Self> {
+        Self::build(ctx, size, method, TRACED_CHUNK_TEXELS)
+    }
+
+    /// [`CausticsMapPass::with_method`], a traced map tracing at most `chunk` texels at a
+    /// time.
+    fn build(ctx: &Context, size: u32, method: MapMethod, chunk: u32) -> Result<Self> {
         if size == 0 || size > MAX_SIZE {
             return Err(CausticsMapError::BadSize(size));
         }
@@ -289,7 +295,7 @@ impl CausticsMapPass {
         };
         let position_buffer = buffer("caustics map position buffer")?;
         let normal_buffer = buffer("caustics map normal buffer")?;
-        let chunk = (size * size).min(TRACED_CHUNK_TEXELS);
+        let chunk = (size * size).min(chunk);
         let (raster, traced) = match method {
             MapMethod::Raster => (Some(Self::raster_targets(ctx, size)?), None),
             MapMethod::Traced => (None, Some(Self::traced_map(ctx, chunk)?)),
@@ -314,9 +320,7 @@ impl CausticsMapPass {
                 "a chunk of {chunk} texels: give 1 to {TRACED_CHUNK_TEXELS}"
             )));
         }
-        let mut pass = Self::with_method(ctx, size, MapMethod::Traced)?;
-        pass.traced = Some(Self::traced_map(ctx, chunk.min(size * size))?);
-        Ok(pass)
+        Self::build(ctx, size, MapMethod::Traced, chunk)
     }
 
     /// The traced map's pipelines and the scratch of `chunk` texels.

@@ -323,12 +323,9 @@ impl ViewerSession {
             return None;
         }
         self.watched = Some((path.clone(), modified));
-        let loaded = std::fs::read_to_string(&path)
-            .map_err(anyhow::Error::from)
-            .and_then(|text| Ok((scene::load(&path)?, text)));
-        let (scene, text) = match loaded {
+        let (scene, text) = match scene::load_with_text(&path) {
             Ok(loaded) => loaded,
-            Err(e) => return Some(format!("`{}` not reloaded: {e:#}", path.display())),
+            Err(e) => return Some(format!("`{}` not reloaded: {e}", path.display())),
         };
         let old = (
             self.scene.clone(),

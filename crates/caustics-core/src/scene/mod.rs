@@ -26,6 +26,12 @@ pub const DEFAULT_SCENE_TOML: &str = include_str!("default.toml");
 /// Reads and parses the scene file at `path`; relative paths inside it are resolved against
 /// its folder, and the returned scene's `source` is `path`.
 pub fn load(path: &Path) -> Result<Scene, SceneError> {
+    Ok(load_with_text(path)?.0)
+}
+
+/// [`load`], also returning the text the scene was parsed from (one read of the file, so
+/// the two always agree; what a viewer writes live values into).
+pub fn load_with_text(path: &Path) -> Result<(Scene, String), SceneError> {
     let text = std::fs::read_to_string(path).map_err(|source| SceneError::Io {
         path: path.to_owned(),
         source,
@@ -33,7 +39,7 @@ pub fn load(path: &Path) -> Result<Scene, SceneError> {
     let base = path.parent().unwrap_or(Path::new("."));
     let mut scene = parse(&text, base, &path.display().to_string())?;
     scene.source = Some(path.to_owned());
-    Ok(scene)
+    Ok((scene, text))
 }
 
 impl Scene {

@@ -183,6 +183,7 @@ pub(crate) fn vulkan_info(
     for line in tune.describe() {
         println!("    {line}");
     }
+    let margin = caustics_frame::autotune::MARGIN;
     match (
         caustics_raster::BeamPass::missing_feature(&ctx),
         tune.underwater_beams,
@@ -192,19 +193,16 @@ pub(crate) fn vulkan_info(
              device lacks)"
         ),
         (None, Some(UnderwaterBeams::Gather)) => println!(
-            "  --underwater-beams auto: gather (measured at least {}x faster than the hulls; \
-             the hulls with `[render] bounce`)",
-            caustics_frame::autotune::MARGIN
+            "  --underwater-beams auto: gather (measured at least {margin}x faster than the \
+             hulls; the hulls with `[render] bounce`)"
         ),
         (None, Some(_)) => println!(
-            "  --underwater-beams auto: hulls (measured; the gather was not {}x faster)",
-            caustics_frame::autotune::MARGIN
+            "  --underwater-beams auto: hulls (measured; the gather was not {margin}x faster)"
         ),
         (None, None) => println!(
             "  --underwater-beams auto: hulls (the device has tessellation and geometry shaders)"
         ),
     }
-    let margin = caustics_frame::autotune::MARGIN;
     match tune.caustics_map {
         Some(caustics_raster::MapMethod::Traced) => println!(
             "  --caustics-map-method auto: traced (its passes measured at least {margin}x \
@@ -218,8 +216,7 @@ pub(crate) fn vulkan_info(
     if let Some(b) = tune.trace {
         println!(
             "  --trace auto (the frame): {b} (measured; another backend replaces the fixed \
-             order's first only when {}x faster)",
-            caustics_frame::autotune::MARGIN
+             order's first only when {margin}x faster)"
         );
     }
     let traced = match trace {

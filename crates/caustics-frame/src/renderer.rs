@@ -248,7 +248,7 @@ impl GpuRenderer {
             }));
         }
         let timer = ctx
-            .create_timer("gpu frame timer", 32)
+            .create_timer("gpu frame timer", 64)
             .map_err(|e| pass_err("timer")(&e))?;
         let rec = ctx.recorder();
         let water = WaterMeshBuffers::upload(&ctx, &grid, "gpu frame water")

@@ -120,6 +120,28 @@ fn check_caller_recording(preset: &str) {
         times.iter().any(|p| p.name == "trace caustics maps"),
         "{preset}: the pass scopes are missing: {times:?}"
     );
+    // The parts of step 3, the surface gather and the beam gather divide their passes: each
+    // begins when the work before it is done, so together they fit in the pass's scope.
+    let ms = |pred: &dyn Fn(&str) -> bool| -> f64 {
+        times
+            .iter()
+            .filter(|p| pred(&p.name))
+            .map(|p| p.milliseconds)
+            .sum()
+    };
+    for (pass, parts) in [
+        ("trace caustics maps", "trace caustics maps: "),
+        ("gather surface caustics", "gather surface caustics: "),
+        ("beams", "beam gather: "),
+    ] {
+        let whole = ms(&|n| n == pass || (pass == "beams" && n == "mirror beams"));
+        let divided = ms(&|n| n.starts_with(parts));
+        let named = times.iter().filter(|p| p.name.starts_with(parts)).count();
+        assert!(
+            named >= 2 && divided > 0.0 && divided <= whole * 1.001 + 1e-3,
+            "{preset}: the {named} parts of `{pass}` take {divided} ms of its {whole}: {times:?}"
+        );
+    }
     let span = renderer.frame_milliseconds().expect("the frame's GPU span");
     assert!(
         span.is_finite() && span > 0.0,

@@ -51,7 +51,7 @@ pub use graphics::{
 pub use image::{Image, ImageDesc, format_aspect, texel_bytes};
 pub use pipeline::{ComputePipeline, ComputePipelineDesc};
 pub use requirements::{DeviceRequirements, FeatureChain, device_requirements};
-pub use timer::{GpuTimer, PassTime};
+pub use timer::{GpuTimer, PartTimer, PassTime};
 
 /// The context and the objects made from it can be shared between threads.
 const _: () = {

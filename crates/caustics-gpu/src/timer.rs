@@ -3,7 +3,8 @@
 //! Inputs: a command buffer and pass names (lowercase phrases, which also become debug
 //! labels). Outputs: per-pass GPU milliseconds once the command buffer has completed.
 //! Usage: `timer.reset(cmd)` once per recording, then `timer.begin(cmd, "name")` /
-//! `timer.end(cmd)` around each pass (scopes may nest), submit and wait, `timer.results()`.
+//! `timer.end(cmd)` around each pass (scopes may nest; `timer.begin_part` for the parts of
+//! a pass), submit and wait, `timer.results()`.
 
 use std::sync::Arc;
 
@@ -48,8 +49,19 @@ impl GpuTimer {
         self.overflow = 0;
     }
 
-    /// Opens scope `name`: a debug label and a timestamp after all earlier work.
+    /// Opens scope `name`: a debug label and a timestamp when the GPU reaches it (the
+    /// scope also holds whatever earlier work is still running then).
     pub fn begin(&mut self, cmd: vk::CommandBuffer, name: &str) {
+        self.open_scope(cmd, name, vk::PipelineStageFlags::TOP_OF_PIPE);
+    }
+
+    /// Opens scope `name` with its timestamp written once every earlier command is done: for
+    /// the parts of a pass, nested in its scope, so that they divide it without overlap.
+    pub fn begin_part(&mut self, cmd: vk::CommandBuffer, name: &str) {
+        self.open_scope(cmd, name, vk::PipelineStageFlags::BOTTOM_OF_PIPE);
+    }
+
+    fn open_scope(&mut self, cmd: vk::CommandBuffer, name: &str, stage: vk::PipelineStageFlags) {
         self.shared.begin_label(cmd, name);
         if self.scopes.len() as u32 >= self.capacity {
             self.overflow += 1;
@@ -61,12 +73,9 @@ impl GpuTimer {
         self.open.push(k);
         // SAFETY: query 2k was reset by `reset` in this recording.
         unsafe {
-            self.shared.device.cmd_write_timestamp(
-                cmd,
-                vk::PipelineStageFlags::TOP_OF_PIPE,
-                self.pool,
-                2 * k,
-            )
+            self.shared
+                .device
+                .cmd_write_timestamp(cmd, stage, self.pool, 2 * k)
         };
     }
 
@@ -131,6 +140,32 @@ impl GpuTimer {
                 }
             })
             .collect())
+    }
+}
+
+/// The parts of one pass timed in nested scopes when a timer is given, else nothing: what a
+/// pass's `record_timed` records with, and its `record` without a timer.
+pub struct PartTimer<'a> {
+    timer: Option<&'a mut GpuTimer>,
+}
+
+impl<'a> PartTimer<'a> {
+    pub fn new(timer: Option<&'a mut GpuTimer>) -> Self {
+        Self { timer }
+    }
+
+    /// Opens part `name` ([`GpuTimer::begin_part`]).
+    pub fn begin(&mut self, cmd: vk::CommandBuffer, name: &str) {
+        if let Some(t) = self.timer.as_deref_mut() {
+            t.begin_part(cmd, name);
+        }
+    }
+
+    /// Closes the part opened last.
+    pub fn end(&mut self, cmd: vk::CommandBuffer) {
+        if let Some(t) = self.timer.as_deref_mut() {
+            t.end(cmd);
+        }
     }
 }
 

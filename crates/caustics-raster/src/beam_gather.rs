@@ -51,7 +51,7 @@ use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::optics::{Refraction, refract};
 use caustics_core::scene::Light;
 use caustics_core::shader_types::RefractedVertex;
-use caustics_gpu::{Buffer, ComputePipeline, Context, MemoryLocation, vk};
+use caustics_gpu::{Buffer, ComputePipeline, Context, GpuTimer, MemoryLocation, PartTimer, vk};
 use glam::{Vec2, Vec3, Vec4};
 
 use crate::beams::{
@@ -66,6 +66,14 @@ const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/beams/gather.co
 
 /// The name of the pass in debug labels.
 pub const PASS_NAME: &str = "gather volumetric beams";
+
+/// The timer scopes of [`BeamGather::record_timed`]: the bounds and boxes, the
+/// half-resolution samples, and the gather (the fill at half resolution).
+pub const PART_NAMES: [&str; 3] = [
+    "beam gather: bounds and boxes",
+    "beam gather: samples",
+    "beam gather: gather or fill",
+];
 
 /// Most midpoint steps per chord.
 pub const MAX_CHORD_STEPS: u32 = 8;
@@ -392,6 +400,27 @@ impl BeamGather {
         cmd: vk::CommandBuffer,
         inputs: &BeamGatherInputs<'_>,
     ) -> Result<BeamGatherOutputs<'_>> {
+        self.record_parts(cmd, inputs, None)
+    }
+
+    /// As [`BeamGather::record`], with each part in a scope of `timer` nested in the
+    /// caller's ([`PART_NAMES`]: the bounds and boxes, the half-resolution samples, the
+    /// gather or fill; a part recorded once per channel adds up under one name).
+    pub fn record_timed(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BeamGatherInputs<'_>,
+        timer: &mut GpuTimer,
+    ) -> Result<BeamGatherOutputs<'_>> {
+        self.record_parts(cmd, inputs, Some(timer))
+    }
+
+    fn record_parts(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &BeamGatherInputs<'_>,
+        timer: Option<&mut GpuTimer>,
+    ) -> Result<BeamGatherOutputs<'_>> {
         let b = &inputs.beams;
         check_inputs(b)?;
         let s = &self.settings;
@@ -631,48 +660,56 @@ impl BeamGather {
         // The channels' bounds and boxes passes write disjoint buffers (the boxes read the
         // bounds passes' preimages); each gather pass after the first adds to the radiance
         // the one before wrote, so a barrier separates them.
-        let result = (0..channels)
-            .try_for_each(|c| {
-                self.bounds_pipeline
-                    .dispatch(cmd, &channel_push(c), dispatch_grid(b.vertex_count))
-            })
-            .and_then(|()| {
-                shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
-                (0..channels).try_for_each(|c| {
-                    self.boxes_pipeline.dispatch(
-                        cmd,
-                        &channel_push(c),
-                        dispatch_grid(b.triangle_count),
-                    )
-                })
-            })
-            .and_then(|()| {
-                (0..channels).try_for_each(|c| {
-                    let push = channel_push(c);
-                    if inputs.half_resolution {
-                        // This channel's samples, then its pass filling from them (the
-                        // next channel's samples overwrite them after it).
-                        shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
-                        let sparse = GatherPush {
-                            flags: flags | GATHER_SPARSE,
-                            ..push
-                        };
-                        self.gather
-                            .dispatch(cmd, &sparse, dispatch_grid(sample_w * sample_h))?;
-                    }
+        let mut part = PartTimer::new(timer);
+        let result = (|| -> Result<()> {
+            part.begin(cmd, PART_NAMES[0]);
+            for c in 0..channels {
+                self.bounds_pipeline.dispatch(
+                    cmd,
+                    &channel_push(c),
+                    dispatch_grid(b.vertex_count),
+                )?;
+            }
+            shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+            for c in 0..channels {
+                self.boxes_pipeline.dispatch(
+                    cmd,
+                    &channel_push(c),
+                    dispatch_grid(b.triangle_count),
+                )?;
+            }
+            part.end(cmd);
+            for c in 0..channels {
+                let push = channel_push(c);
+                if inputs.half_resolution {
+                    // This channel's samples, then its pass filling from them (the next
+                    // channel's samples overwrite them after it).
                     shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
-                    let fill = if inputs.half_resolution {
-                        GATHER_FILL
-                    } else {
-                        0
-                    };
-                    let push = GatherPush {
-                        flags: flags | fill,
+                    part.begin(cmd, PART_NAMES[1]);
+                    let sparse = GatherPush {
+                        flags: flags | GATHER_SPARSE,
                         ..push
                     };
-                    self.gather.dispatch(cmd, &push, dispatch_grid(count))
-                })
-            });
+                    self.gather
+                        .dispatch(cmd, &sparse, dispatch_grid(sample_w * sample_h))?;
+                    part.end(cmd);
+                }
+                shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+                part.begin(cmd, PART_NAMES[2]);
+                let fill = if inputs.half_resolution {
+                    GATHER_FILL
+                } else {
+                    0
+                };
+                let push = GatherPush {
+                    flags: flags | fill,
+                    ..push
+                };
+                self.gather.dispatch(cmd, &push, dispatch_grid(count))?;
+                part.end(cmd);
+            }
+            Ok(())
+        })();
         shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
         ctx.end_label(cmd);
         result?;

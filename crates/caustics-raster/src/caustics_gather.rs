@@ -57,7 +57,9 @@ use std::sync::Arc;
 use ash::vk;
 use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::shader_types::{CausticsMapHit, Status};
-use caustics_gpu::{Buffer, ComputePipeline, Context, GpuError, MemoryLocation};
+use caustics_gpu::{
+    Buffer, ComputePipeline, Context, GpuError, GpuTimer, MemoryLocation, PartTimer,
+};
 use glam::{Vec3, Vec4, Vec4Swizzles};
 
 use crate::gbuffer::{dispatch_grid, pipeline, shader_barrier, transfer_for_compute};
@@ -67,6 +69,13 @@ const INSERT_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather
 const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/gather.comp.spv");
 
 const NAME: &str = "gather surface caustics";
+
+/// The timer scopes of [`CausticsGatherPass::record_timed`]: the photon table's
+/// construction, then the gather.
+pub const PART_NAMES: [&str; 2] = [
+    "gather surface caustics: photon table",
+    "gather surface caustics: gather",
+];
 
 /// The pixel's kernel radius in pixel spacings on the surface: the biweight kernel of this
 /// radius weighs about the pixel's own area.
@@ -325,7 +334,28 @@ impl CausticsGatherPass {
         cmd: vk::CommandBuffer,
         inputs: &CausticsGatherInputs<'_>,
     ) -> Result<CausticsGatherOutputs<'_>> {
+        self.record_parts(cmd, inputs, None)
+    }
+
+    /// As [`CausticsGatherPass::record`], with the photon table's construction and the
+    /// gather each in a scope of `timer` ([`PART_NAMES`]) nested in the caller's.
+    pub fn record_timed(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &CausticsGatherInputs<'_>,
+        timer: &mut GpuTimer,
+    ) -> Result<CausticsGatherOutputs<'_>> {
+        self.record_parts(cmd, inputs, Some(timer))
+    }
+
+    fn record_parts(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        inputs: &CausticsGatherInputs<'_>,
+        timer: Option<&mut GpuTimer>,
+    ) -> Result<CausticsGatherOutputs<'_>> {
         let sides = self.check(inputs)?;
+        let mut part = PartTimer::new(timer);
         let ctx = &*self.ctx;
         let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
         let params: Vec<SplatMapParams> = inputs
@@ -335,6 +365,7 @@ impl CausticsGatherPass {
             .collect();
         ctx.begin_label(cmd, NAME);
         let result = (|| -> Result<()> {
+            part.begin(cmd, PART_NAMES[0]);
             transfer_for_compute(ctx, cmd, |d| {
                 // SAFETY: `cmd` is recording on this device, outside a render pass; the
                 // buckets and the parameters have TRANSFER_DST usage, sizes multiples of 4,
@@ -377,7 +408,9 @@ impl CausticsGatherPass {
                 self.insert.dispatch(cmd, &push, dispatch_grid(records))?;
                 base += records;
             }
+            part.end(cmd);
             shader_barrier(ctx, cmd, compute);
+            part.begin(cmd, PART_NAMES[1]);
             let push = GatherPush {
                 camera: inputs.camera.extend(inputs.pixel_angle),
                 photons: self.photons.device_address(),
@@ -410,6 +443,7 @@ impl CausticsGatherPass {
                 &push,
                 [self.width.div_ceil(8), self.height.div_ceil(8), 2],
             )?;
+            part.end(cmd);
             Ok(())
         })();
         ctx.end_label(cmd);

@@ -195,7 +195,7 @@ impl ImageStage {
                     .collect();
                 f.pass("mirror beams", Stage::Trace, &reads, &[])?;
                 gather
-                    .record(
+                    .record_timed(
                         cmd,
                         &BeamGatherInputs {
                             beams,
@@ -208,6 +208,7 @@ impl ImageStage {
                             light_ior: p.beam_ior,
                             half_resolution: p.half_gather,
                         },
+                        f.timer,
                     )
                     .map_err(|e| pass_err("mirror beams")(&e))?;
                 f.produced(Stage::Trace, &[gather.outputs().radiance])?;

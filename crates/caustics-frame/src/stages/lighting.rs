@@ -128,7 +128,7 @@ impl LightingStage {
             &[],
         )?;
         let maps = map_trace
-            .record(
+            .record_timed(
                 cmd,
                 f.tracer,
                 &caustics_trace::workloads::CausticsMapInputs {
@@ -157,6 +157,7 @@ impl LightingStage {
                         }),
                     },
                 },
+                f.timer,
             )
             .map_err(|e| pass_err("step 3")(&e))?;
         let traced: Vec<&Buffer> = std::iter::once(maps.refracted)
@@ -181,7 +182,7 @@ impl LightingStage {
                     .collect();
                 f.pass("gather surface caustics", Stage::Trace, &reads, &[])?;
                 let out = pass
-                    .record(
+                    .record_timed(
                         cmd,
                         &CausticsGatherInputs {
                             maps: &splat_maps(&maps, p.texel_flux, data),
@@ -196,6 +197,7 @@ impl LightingStage {
                             cell: plan.caustics_cell,
                             unnormalised: p.no_footprint,
                         },
+                        f.timer,
                     )
                     .map_err(|e| pass_err("surface caustics")(&e))?;
                 f.produced(Stage::Trace, &[out.irradiance, out.stats])?;
@@ -245,7 +247,7 @@ impl LightingStage {
                 .collect();
             f.pass("beams", Stage::Trace, &reads, &[])?;
             gather
-                .record(
+                .record_timed(
                     cmd,
                     &BeamGatherInputs {
                         beams,
@@ -258,6 +260,7 @@ impl LightingStage {
                         light_ior: p.beam_ior,
                         half_resolution: p.half_gather,
                     },
+                    f.timer,
                 )
                 .map_err(|e| pass_err("beams")(&e))?;
             f.produced(Stage::Trace, &[gather.outputs().radiance])?;

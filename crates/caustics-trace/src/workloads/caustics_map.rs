@@ -46,7 +46,7 @@ use ash::vk;
 use caustics_core::gpu_layout::{GpuStruct, Header, Item};
 use caustics_core::optics::{Refraction, fresnel_dielectric, reflect, refract};
 use caustics_core::shader_types::{CausticsMapHit, LightDesc, Status};
-use caustics_gpu::{Buffer, ComputePipeline, Context};
+use caustics_gpu::{Buffer, ComputePipeline, Context, GpuTimer, PartTimer};
 use glam::{Vec3, Vec4};
 use rayon::prelude::*;
 
@@ -64,6 +64,15 @@ const RESOLVE_SPV: &[u8] =
     include_bytes!("../../../../shaders/spirv/caustics_trace/resolve.comp.spv");
 
 const NAME: &str = "trace caustics maps";
+
+/// The timer scopes of [`CausticsMapTrace::record_timed`]: the shadow rays toward the light,
+/// the rays' setup, the traces and the records, each summed over the maps and channels.
+pub const PART_NAMES: [&str; 4] = [
+    "trace caustics maps: shadow rays",
+    "trace caustics maps: rays",
+    "trace caustics maps: trace",
+    "trace caustics maps: records",
+];
 
 caustics_core::gpu_consts! {
     /// `mode` of both pushes: which map a dispatch traces.
@@ -274,6 +283,30 @@ impl CausticsMapTrace {
         tracer: &dyn Tracer,
         inputs: &CausticsMapInputs<'_>,
     ) -> Result<CausticsMapOutputs<'_>> {
+        self.record_parts(cmd, tracer, inputs, None)
+    }
+
+    /// As [`CausticsMapTrace::record`], with its parts in scopes of `timer` nested in the
+    /// caller's ([`PART_NAMES`]: the shadow rays, the rays' setup, the traces, the records;
+    /// each summed over the maps and channels).
+    pub fn record_timed(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        tracer: &dyn Tracer,
+        inputs: &CausticsMapInputs<'_>,
+        timer: &mut GpuTimer,
+    ) -> Result<CausticsMapOutputs<'_>> {
+        self.record_parts(cmd, tracer, inputs, Some(timer))
+    }
+
+    fn record_parts(
+        &mut self,
+        cmd: vk::CommandBuffer,
+        tracer: &dyn Tracer,
+        inputs: &CausticsMapInputs<'_>,
+        timer: Option<&mut GpuTimer>,
+    ) -> Result<CausticsMapOutputs<'_>> {
+        let mut part = PartTimer::new(timer);
         let params = &inputs.params;
         check_recordable(NAME, tracer)?;
         check_params(params)?;
@@ -341,6 +374,7 @@ impl CausticsMapTrace {
         let (rays_pipeline, resolve_pipeline) = (&self.rays, &self.resolve);
         labelled(ctx, cmd, NAME, || {
             let visible = if params.flags.shadow_culling {
+                part.begin(cmd, PART_NAMES[0]);
                 let flags = visibility.record(
                     cmd,
                     tracer,
@@ -353,6 +387,7 @@ impl CausticsMapTrace {
                         mask: params.mask,
                     },
                 )?;
+                part.end(cmd);
                 flags.device_address()
             } else {
                 0
@@ -392,14 +427,21 @@ impl CausticsMapTrace {
                 channel,
             };
             // One map of one channel: rays, trace, records, each step after the last.
-            let trace_map = |name: &str, rays_push: RaysPush, resolve: ResolvePush| {
+            let mut trace_map = |name: &str, rays_push: RaysPush, resolve: ResolvePush| {
                 labelled(ctx, cmd, name, || {
                     shader_barrier(ctx, cmd, stages);
+                    part.begin(cmd, PART_NAMES[1]);
                     dispatch(rays_pipeline, cmd, &rays_push, n)?;
+                    part.end(cmd);
                     shader_barrier(ctx, cmd, stages);
+                    part.begin(cmd, PART_NAMES[2]);
                     tracer.record(cmd, rays, hits, n)?;
+                    part.end(cmd);
                     shader_barrier(ctx, cmd, stages);
-                    dispatch(resolve_pipeline, cmd, &resolve, n)
+                    part.begin(cmd, PART_NAMES[3]);
+                    dispatch(resolve_pipeline, cmd, &resolve, n)?;
+                    part.end(cmd);
+                    Ok(())
                 })
             };
             let slice = |buffer: &Buffer, c: u32| {

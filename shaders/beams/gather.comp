@@ -55,7 +55,8 @@
 layout(local_size_x = GATHER_GROUP_SIZE) in;
 
 // The radiance the beam of water triangle `tri` adds along eye + v t, t in [0, t_end]
-// (eye the water point W); w counts the chords.
+// (eye the water point W); w counts the chords. The beam is the record gather_boxes.comp
+// built (BeamRecord).
 //
 // Triangles whose compression ratio is at or below the threshold send no beam (their box is
 // empty). The chord is that of beam_radiance (beams.glsl), the volume the beam's rays sweep, past a
@@ -69,7 +70,7 @@ vec4 beam_chord(GatherParams g, uint tri, vec3 eye, vec3 v, float t_end, vec2 q0
     // preimage keeps convex combinations), widened for the slivers near tilted caps
     // (gather_boxes.comp; empty for a triangle that sends no beam); a ray whose preimage
     // segment q0 -> q1 misses the box misses the beam.
-    vec4 box = pc.boxes.v[tri];
+    vec4 box = pc.boxes.v[tri].preimage_box;
     vec2 lo = box.xy;
     vec2 hi = box.zw;
     if (any(greaterThan(lo, hi))) {
@@ -95,40 +96,37 @@ vec4 beam_chord(GatherParams g, uint tri, vec3 eye, vec3 v, float t_end, vec2 q0
             return vec4(0.0);
         }
     }
-    vec3 w[3];
-    vec3 a[3];
-    vec3 b[3];
-    float transmittance = 0.0;
-    for (int k = 0; k < 3; ++k) {
-        uint i = pc.indices.u[3u * tri + uint(k)];
-        if (i >= pc.vertex_count) {
+    // Then the corners' bounding sphere, as beam_radiance_framed tests it first.
+    vec4 sphere = pc.boxes.v[tri].sphere;
+    {
+        float tm = dot(sphere.xyz - eye, v);
+        vec3 off = eye + v * tm - sphere.xyz;
+        if (!(sphere.w * 1.0001 - dot(off, off) > 0.0)) {
             return vec4(0.0);
         }
-        vec4 hit = pc.refracted.v[i];
-        if (!(hit.w > 0.5)) {
-            return vec4(0.0);
-        }
-        w[k] = pc.water.v[i].position.xyz;
-        vec3 seg = hit.xyz - w[k];
-        a[k] = w[k] + BEAM_TOP * seg;
-        b[k] = w[k] + BEAM_BOTTOM * seg;
-        if (any(isnan(a[k])) || any(isinf(a[k])) || any(isnan(b[k])) || any(isinf(b[k]))) {
-            return vec4(0.0);
-        }
-        transmittance += pc.records.v[i].transmittance / 3.0;
     }
-    vec3 et;
-    float water_area;
-    if (!beam_light(p, w, transmittance, et, water_area)) {
-        return vec4(0.0);
-    }
-    BeamShape shape = beam_shape(a, b);
-    if (!(shape.along > 0.0)) {
-        return vec4(0.0);
-    }
-    BeamIntegrand integrand = beam_integrand(shape, eye, et, water_area,
-                                             (pc.flags & BEAM_IGNORE_COMPRESSION) != 0u);
-    return beam_radiance(a, b, shape, integrand, p, eye, v, t_end, g.sizes.y, g.water.z);
+    BeamRecord r = pc.boxes.v[tri];
+    vec3 a[3] = vec3[3](r.top0.xyz, r.top1.xyz, r.top2.xyz);
+    BeamFrame f;
+    f.mid = r.sphere.xyz;
+    f.r2 = r.sphere.w;
+    f.u_lo = r.top0.w;
+    f.u_hi = r.top1.w;
+    f.n_top = r.top_normal.xyz;
+    f.n_bottom = r.bottom_normal.xyz;
+    f.d_unit = r.unit_direction.xyz;
+    f.b0 = r.bottom_corner.xyz;
+    f.e = vec3[3](r.edge0.xyz, r.edge1.xyz, r.edge2.xyz);
+    f.valid = true;
+    BeamIntegrand integrand;
+    integrand.d = r.direction.xyz;
+    integrand.along = r.top2.w;
+    integrand.u_eye = dot(eye - r.top_centroid.xyz, integrand.d);
+    integrand.mean_length = r.direction.w;
+    integrand.section = r.section.xyz;
+    integrand.et = r.light.xyz;
+    return beam_radiance_framed(a, f, r.top_centroid.xyz, integrand, p, eye, v, t_end,
+                                g.sizes.y, g.water.z);
 }
 
 // The radiance of every beam the segment start + v t, t in [0, t_end], crosses (rgb; w the

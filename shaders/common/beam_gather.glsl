@@ -19,6 +19,11 @@ layout(buffer_reference, std430, buffer_reference_align = 16) buffer Vec4Rw {
     vec4 v[];
 };
 
+// Per water triangle, its beam (gather_boxes.comp writes it, gather.comp reads it).
+layout(buffer_reference, std430, buffer_reference_align = 16) buffer BeamRecordArray {
+    BeamRecord v[];
+};
+
 layout(push_constant) uniform GatherPush { GATHER_PUSH } pc;
 
 uint gather_index() {

@@ -261,45 +261,83 @@ void beam_sort2(inout float a, inout float b) {
     a = lo;
 }
 
-// The in-scattered radiance that the beam between caps a and b (shape s, integrand bi) adds
-// along eye + v t, t in [0, t_end]; w = 1 when the ray crossed it.
-//
-// The beam is the volume its rays sweep: a point x lies in it when it is between the caps'
-// planes and inside the triangle where the three rays cross the plane through x normal to d
-// (the cross-section perpendicular to the beam), whichever way round that triangle is, so
-// that the part past a focus, where the rays have crossed and the triangle turned over,
-// belongs to the beam as much as the part before it. Two beams sharing two rays share the
-// boundary between them up to the difference of their directions, so they tile the volume
-// whatever their rays' twist. Planes fitted to the side quads do not, where the rays fold:
-// a quad turns by up to a right angle between its ends there. Cut at the folds into pieces
-// with a plane per side (the gather before), neighbours' pieces overlap, and the folding
-// beams of tests/beams.rs's lens measured 15 % too bright; one plane per quad for the whole
-// beam, either way round, misses the turned sides by up to 12 % per pixel there. Along the
-// ray each of the three edge tests is quadratic in t, so the chord is the set of intervals
-// between their roots where all three agree, each run of them integrated by
-// beam_chord_radiance.
-vec4 beam_radiance(vec3 a[3], vec3 b[3], BeamShape s, BeamIntegrand bi, BeamParams p, vec3 eye,
-                   vec3 v, float t_end, uint max_steps, float max_compression) {
+// What beam_radiance needs of a beam besides its top cap a and its shape, whatever the ray:
+// the bounding sphere of its corners (mid, r2), the extent [u_lo, u_hi] of its corners
+// along d, the unit normals of its caps' planes pointing out of it (zero where degenerate),
+// the unit d, the bottom cap's first corner b0, and each side ray's direction scaled to unit rate along d (e[k]). Not valid
+// where a side ray does not advance along d: such a beam adds nothing. The compute gather
+// stores it per triangle (gather_boxes.comp) so that its rays do not rebuild it.
+struct BeamFrame {
+    vec3 mid;
+    float r2;
+    float u_lo;
+    float u_hi;
+    vec3 n_top;
+    vec3 n_bottom;
+    vec3 d_unit;
+    vec3 b0;
+    vec3 e[3];
+    bool valid;
+};
+
+// n scaled to unit length, or zero where it has none (beam_plane's "no plane").
+vec3 beam_unit_normal(vec3 n) {
+    float n2 = dot(n, n);
+    if (!(n2 > 0.0) || isinf(n2)) {
+        return vec3(0.0);
+    }
+    return n * inversesqrt(n2);
+}
+
+BeamFrame beam_frame(vec3 a[3], vec3 b[3], BeamShape s) {
+    BeamFrame f;
     vec3 d = s.d;
     vec3 cb = (b[0] + b[1] + b[2]) / 3.0;
-    float t0 = 0.0;
-    float t1 = t_end;
-    // A sphere around the corners: the chord is finite whatever the ray's direction.
-    vec3 mid = 0.5 * (s.ca + cb);
-    float r2 = 0.0;
-    float u_lo = 1e30;
-    float u_hi = -1e30;
+    f.mid = 0.5 * (s.ca + cb);
+    f.r2 = 0.0;
+    f.u_lo = 1e30;
+    f.u_hi = -1e30;
     for (int k = 0; k < 3; ++k) {
-        r2 = max(r2, max(dot(a[k] - mid, a[k] - mid), dot(b[k] - mid, b[k] - mid)));
+        f.r2 = max(f.r2, max(dot(a[k] - f.mid, a[k] - f.mid), dot(b[k] - f.mid, b[k] - f.mid)));
         float ua_k = dot(a[k] - s.ca, d);
         float ub_k = dot(b[k] - s.ca, d);
-        u_lo = min(u_lo, min(ua_k, ub_k));
-        u_hi = max(u_hi, max(ua_k, ub_k));
+        f.u_lo = min(f.u_lo, min(ua_k, ub_k));
+        f.u_hi = max(f.u_hi, max(ua_k, ub_k));
     }
+    vec3 n_top = cross(a[1] - a[0], a[2] - a[0]);
+    n_top = dot(n_top, cb - s.ca) > 0.0 ? -n_top : n_top;
+    vec3 n_bottom = cross(b[1] - b[0], b[2] - b[0]);
+    n_bottom = dot(n_bottom, s.ca - cb) > 0.0 ? -n_bottom : n_bottom;
+    f.n_top = beam_unit_normal(n_top);
+    f.n_bottom = beam_unit_normal(n_bottom);
+    f.d_unit = beam_unit_normal(d);
+    f.b0 = b[0];
+    f.valid = true;
+    for (int k = 0; k < 3; ++k) {
+        vec3 e = b[k] - a[k];
+        float rate = dot(e, d);
+        f.valid = f.valid && rate > 1e-6 * length(e);
+        f.e[k] = e / rate;
+    }
+    return f;
+}
+
+// The plane of unit normal n (zero: no plane) through o, relative to the eye (beam_plane).
+vec4 beam_unit_plane(vec3 n, vec3 o, vec3 eye) {
+    return n == vec3(0.0) ? vec4(0.0) : vec4(n, dot(n, o - eye));
+}
+
+// beam_radiance of a beam given by its top cap a, its frame f (valid), the top cap's
+// centroid ca and its integrand bi.
+vec4 beam_radiance_framed(vec3 a[3], BeamFrame f, vec3 ca, BeamIntegrand bi, BeamParams p,
+                          vec3 eye, vec3 v, float t_end, uint max_steps, float max_compression) {
+    vec3 d = bi.d;
+    float t0 = 0.0;
+    float t1 = t_end;
     {
-        float tm = dot(mid - eye, v);
-        vec3 off = eye + v * tm - mid;
-        float h2 = r2 * 1.0001 - dot(off, off);
+        float tm = dot(f.mid - eye, v);
+        vec3 off = eye + v * tm - f.mid;
+        float h2 = f.r2 * 1.0001 - dot(off, off);
         if (!(h2 > 0.0)) {
             return vec4(0.0);
         }
@@ -307,39 +345,22 @@ vec4 beam_radiance(vec3 a[3], vec3 b[3], BeamShape s, BeamIntegrand bi, BeamPara
         t0 = max(t0, tm - h);
         t1 = min(t1, tm + h);
     }
-    // The caps' planes, each keeping the side toward the other cap, and the slab of the
-    // corners along d (which bounds the chord where the ray runs along the caps).
-    vec3 n_top = cross(a[1] - a[0], a[2] - a[0]);
-    n_top = dot(n_top, cb - s.ca) > 0.0 ? -n_top : n_top;
-    vec3 n_bottom = cross(b[1] - b[0], b[2] - b[0]);
-    n_bottom = dot(n_bottom, s.ca - cb) > 0.0 ? -n_bottom : n_bottom;
     if (!(t1 > t0)
-        || !beam_clip(beam_plane(n_top, a[0], eye), v, t0, t1)
-        || !beam_clip(beam_plane(n_bottom, b[0], eye), v, t0, t1)
-        || !beam_clip(beam_plane(-d, s.ca + d * u_lo, eye), v, t0, t1)
-        || !beam_clip(beam_plane(d, s.ca + d * u_hi, eye), v, t0, t1)) {
+        || !beam_clip(beam_unit_plane(f.n_top, a[0], eye), v, t0, t1)
+        || !beam_clip(beam_unit_plane(f.n_bottom, f.b0, eye), v, t0, t1)
+        || !beam_clip(beam_unit_plane(-f.d_unit, ca + d * f.u_lo, eye), v, t0, t1)
+        || !beam_clip(beam_unit_plane(f.d_unit, ca + d * f.u_hi, eye), v, t0, t1)) {
         return vec4(0.0);
     }
-    // Relative to the interval's middle, so that the edge tests' coefficients are of the
-    // beam's size and not of its distance from the eye.
     float tc = 0.5 * (t0 + t1);
     vec3 xc = eye + v * tc;
     float vd = dot(v, d);
     vec3 pa[3];
     vec3 pb[3];
     for (int k = 0; k < 3; ++k) {
-        // Ray k crosses the plane through x(s) = xc + v s normal to d at
-        // a_k + e_k (dot(x(s) - a_k, d) / dot(e_k, d)); relative to x(s): pa + s pb.
-        vec3 e = b[k] - a[k];
-        float rate = dot(e, d);
-        if (!(rate > 1e-6 * length(e))) {
-            return vec4(0.0);
-        }
-        e /= rate;
-        pa[k] = a[k] + e * dot(xc - a[k], d) - xc;
-        pb[k] = e * vd - v;
+        pa[k] = a[k] + f.e[k] * dot(xc - a[k], d) - xc;
+        pb[k] = f.e[k] * vd - v;
     }
-    // Edge test k: the side of edge (k+1, k+2) x lies on, in the plane normal to d.
     vec3 c[3];
     for (int k = 0; k < 3; ++k) {
         int i = (k + 1) % 3;
@@ -389,6 +410,33 @@ vec4 beam_radiance(vec3 a[3], vec3 b[3], BeamShape s, BeamIntegrand bi, BeamPara
         crossed = true;
     }
     return vec4(sum, crossed ? 1.0 : 0.0);
+}
+
+// The in-scattered radiance that the beam between caps a and b (shape s, integrand bi) adds
+// along eye + v t, t in [0, t_end]; w = 1 when the ray crossed it: beam_frame, then
+// beam_radiance_framed.
+//
+// The beam is the volume its rays sweep: a point x lies in it when it is between the caps'
+// planes and inside the triangle where the three rays cross the plane through x normal to d
+// (the cross-section perpendicular to the beam), whichever way round that triangle is, so
+// that the part past a focus, where the rays have crossed and the triangle turned over,
+// belongs to the beam as much as the part before it. Two beams sharing two rays share the
+// boundary between them up to the difference of their directions, so they tile the volume
+// whatever their rays' twist. Planes fitted to the side quads do not, where the rays fold:
+// a quad turns by up to a right angle between its ends there. Cut at the folds into pieces
+// with a plane per side (the gather before), neighbours' pieces overlap, and the folding
+// beams of tests/beams.rs's lens measured 15 % too bright; one plane per quad for the whole
+// beam, either way round, misses the turned sides by up to 12 % per pixel there. Along the
+// ray each of the three edge tests is quadratic in t, so the chord is the set of intervals
+// between their roots where all three agree, each run of them integrated by
+// beam_chord_radiance.
+vec4 beam_radiance(vec3 a[3], vec3 b[3], BeamShape s, BeamIntegrand bi, BeamParams p, vec3 eye,
+                   vec3 v, float t_end, uint max_steps, float max_compression) {
+    BeamFrame f = beam_frame(a, b, s);
+    if (!f.valid) {
+        return vec4(0.0);
+    }
+    return beam_radiance_framed(a, f, s.ca, bi, p, eye, v, t_end, max_steps, max_compression);
 }
 
 #endif

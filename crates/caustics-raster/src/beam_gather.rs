@@ -213,6 +213,43 @@ caustics_core::gpu_struct! {
     }
 }
 
+caustics_core::gpu_struct! {
+    /// Per water triangle, what the gather's rays need of its beam, built once a frame by
+    /// `gather_boxes.comp` so that no ray rebuilds it from the corners (`BeamFrame` and
+    /// `BeamIntegrand` of `shaders/common/beams.glsl`; 256 bytes).
+    struct BeamRecord {
+        /// xy lo, zw hi of the box in the grid's plane that holds the beam's preimage (lo > hi:
+        /// no beam).
+        preimage_box: [f32; 4],
+        /// xyz the centre of the corners' bounding sphere, w its squared radius.
+        sphere: [f32; 4],
+        /// The top cap's corners; w: the corners' extent along the rays' mean direction (lo,
+        /// hi), then the caps' centroids' distance along it.
+        top0: [f32; 4],
+        top1: [f32; 4],
+        top2: [f32; 4],
+        /// xyz the rays' unit mean direction, w their mean length between the caps.
+        direction: [f32; 4],
+        /// xyz the top cap's centroid.
+        top_centroid: [f32; 4],
+        /// xyz the unit normals of the top and bottom caps' planes, out of the beam (zero:
+        /// degenerate), and the unit mean direction as the clipping planes normalise it.
+        top_normal: [f32; 4],
+        bottom_normal: [f32; 4],
+        unit_direction: [f32; 4],
+        /// xyz the bottom cap's first corner.
+        bottom_corner: [f32; 4],
+        /// Each side ray's direction per unit of advance along the mean direction.
+        edge0: [f32; 4],
+        edge1: [f32; 4],
+        edge2: [f32; 4],
+        /// xyz the cross-section's coefficients over the water triangle's lit area.
+        section: [f32; 4],
+        /// rgb the irradiance at the water times the corners' mean transmittance.
+        light: [f32; 4],
+    }
+}
+
 caustics_core::gpu_push! {
     /// The push constants of the gather's three shaders; 128 bytes, all that every Vulkan
     /// device offers.
@@ -249,8 +286,8 @@ caustics_core::gpu_push! {
         preimages: u64 as Vec4Rw,
         /// 0, or radiance the result is added to (the hulls' straight part)
         base: u64 as Vec4Array,
-        /// Per triangle: xy lo, zw hi of its beam's preimage (gather_boxes.comp)
-        boxes: u64 as Vec4Rw,
+        /// Per triangle: its beam's record (gather_boxes.comp)
+        boxes: u64 as BeamRecordArray,
     }
 }
 
@@ -293,6 +330,7 @@ pub(crate) const GLSL: Header = Header {
     items: &[
         Item::Consts(&GATHER_FLAGS),
         Item::Struct(&GatherParams::LAYOUT),
+        Item::Struct(&BeamRecord::LAYOUT),
         Item::Members(&GatherPush::LAYOUT),
     ],
 };
@@ -523,13 +561,14 @@ impl BeamGather {
                 "beam gather preimages",
             )?);
         }
-        let box_bytes = u64::from(b.channels) * u64::from(b.triangle_count) * 16;
+        let record_bytes = size_of::<BeamRecord>() as u64;
+        let box_bytes = u64::from(b.channels) * u64::from(b.triangle_count) * record_bytes;
         if self.boxes.as_ref().is_none_or(|p| p.size() < box_bytes) {
             self.boxes = Some(self.ctx.create_buffer(
-                box_bytes.max(16),
+                box_bytes.max(record_bytes),
                 vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS,
                 MemoryLocation::GpuOnly,
-                "beam gather triangle boxes",
+                "beam gather beam records",
             )?);
         }
         let preimages = self.preimages.as_ref().expect("made above");
@@ -609,7 +648,7 @@ impl BeamGather {
                 params: base.params + (c * size_of::<GatherParams>()) as u64,
                 bounds: base.bounds + c as u64 * BOUNDS_BYTES,
                 preimages: base.preimages + 16 * v,
-                boxes: base.boxes + 16 * t,
+                boxes: base.boxes + size_of::<BeamRecord>() as u64 * t,
                 channel: c as u32,
                 ..base
             }

@@ -52,6 +52,41 @@ struct GatherParams {
     uvec4 sparse;
 };
 
+// Per water triangle, what the gather's rays need of its beam, built once a frame by
+// `gather_boxes.comp` so that no ray rebuilds it from the corners (`BeamFrame` and
+// `BeamIntegrand` of `shaders/common/beams.glsl`; 256 bytes).
+struct BeamRecord {
+    // xy lo, zw hi of the box in the grid's plane that holds the beam's preimage (lo > hi:
+    // no beam).
+    vec4 preimage_box;
+    // xyz the centre of the corners' bounding sphere, w its squared radius.
+    vec4 sphere;
+    // The top cap's corners; w: the corners' extent along the rays' mean direction (lo,
+    // hi), then the caps' centroids' distance along it.
+    vec4 top0;
+    vec4 top1;
+    vec4 top2;
+    // xyz the rays' unit mean direction, w their mean length between the caps.
+    vec4 direction;
+    // xyz the top cap's centroid.
+    vec4 top_centroid;
+    // xyz the unit normals of the top and bottom caps' planes, out of the beam (zero:
+    // degenerate), and the unit mean direction as the clipping planes normalise it.
+    vec4 top_normal;
+    vec4 bottom_normal;
+    vec4 unit_direction;
+    // xyz the bottom cap's first corner.
+    vec4 bottom_corner;
+    // Each side ray's direction per unit of advance along the mean direction.
+    vec4 edge0;
+    vec4 edge1;
+    vec4 edge2;
+    // xyz the cross-section's coefficients over the water triangle's lit area.
+    vec4 section;
+    // rgb the irradiance at the water times the corners' mean transmittance.
+    vec4 light;
+};
+
 // The push constants of the gather's three shaders; 128 bytes, all that every Vulkan
 // device offers.
 // GATHER_PUSH: the members of GatherPush.
@@ -69,7 +104,7 @@ struct GatherParams {
 //   channel: GATHER_ALL_CHANNELS, or the one channel of this pass.
 //   preimages: Per vertex: xy water_preimage of the water point, zw of the hit.
 //   base: 0, or radiance the result is added to (the hulls' straight part)
-//   boxes: Per triangle: xy lo, zw hi of its beam's preimage (gather_boxes.comp)
+//   boxes: Per triangle: its beam's record (gather_boxes.comp)
 #define GATHER_PUSH \
     UintArray indices; \
     WaterVertexArray water; \
@@ -89,6 +124,6 @@ struct GatherParams {
     uint channel; \
     Vec4Rw preimages; \
     Vec4Array base; \
-    Vec4Rw boxes;
+    BeamRecordArray boxes;
 
 #endif

@@ -47,7 +47,8 @@ sed -n '/^vulkan:/,$p' "$out/info.txt"
 # QUICK=3, a before/after and scaling call (about 300 s): `caustics info` measuring `auto`
 # afresh (CAUSTICS_AUTO_TUNE=refresh); the default frame above and below by
 # `.device/caustics_before` (an earlier build, copied there by hand) and by this build, at
-# their defaults (auto) and below with each beam path and trace backend; bounce on, with
+# their defaults (auto), with every pixel gathered, and below with each beam path and trace
+# backend; bounce on, with
 # each beam path; then the scaling of the frame above (auto) against the caustics-map side
 # (256 to 4096), the image size (720p to 4K) and the scene's triangles (the sand ridge's
 # grid, 12k to 1M in all), 10 frames each, with each series' fitted exponent (the slope of
@@ -77,6 +78,8 @@ if [ "${QUICK:-0}" = 3 ]; then
     fi
     row "after: above, auto" .device/caustics bench --frames 20 --warmup 3 --json "$out/bench_frame.json"
     row "after: below, auto" .device/caustics bench --camera below --frames 20 --warmup 3 --json "$out/bench_frame_below.json"
+    row "after: above, --gather-resolution full" .device/caustics bench --gather-resolution full --frames 20 --warmup 3
+    row "after: below, --gather-resolution full" .device/caustics bench --camera below --gather-resolution full --frames 10 --warmup 2
     row "after: above, map raster" .device/caustics bench --caustics-map-method raster --frames 20 --warmup 3
     row "after: above, map traced" .device/caustics bench --caustics-map-method traced --frames 20 --warmup 3
     row "after: above, map traced, compute-bvh" .device/caustics bench --caustics-map-method traced --tracer compute-bvh --frames 20 --warmup 3

@@ -34,8 +34,11 @@
 // GATHER_STRAIGHT its straight eye ray's after all those; the GATHER_FILL pass after it
 // gives each pixel, per part, the mean of the samples of the blocks around it (one, two or
 // four, with the same weights on a pixel's own and its neighbours') where each sample's
-// ray runs like the pixel's and their sums agree (fill_from_samples), else gathers that
-// part itself, and weights the branch by the pixel's own Fresnel factor. Under dispersion
+// ray runs like the pixel's and their sums agree (fill_from_samples), and weights the branch
+// by the pixel's own Fresnel factor; a part whose samples disagree it lists (the regather
+// list, GatherParams.regather), and the GATHER_REGATHER pass after it gathers each listed
+// part, one thread per entry, and adds it to what the fill wrote. So the pixels that must
+// be gathered run side by side rather than each holding up the filled pixels around it. Under dispersion
 // each channel's pass has its own sparse pass before it, and the spread is that channel's.
 //
 // Under dispersion the host dispatches this once per channel (push constant `channel`), each
@@ -367,33 +370,64 @@ void main() {
         }
         return;
     }
-    if (i >= pc.count) {
+    bool fill = (pc.flags & GATHER_FILL) != 0u;
+    bool regather = (pc.flags & GATHER_REGATHER) != 0u;
+    UintArray list = UintArray(packUint2x32(g.regather.xy));
+    uint counter = pc.channel < GATHER_ALL_CHANNELS ? pc.channel : 0u;
+    uint parts = REGATHER_STRAIGHT | REGATHER_BRANCH;
+    if (regather) {
+        // Entry i of the list the fill pass wrote: a pixel and the parts it left.
+        if (i >= list.u[counter]) {
+            return;
+        }
+        uint entry = list.u[REGATHER_HEADER + i];
+        i = entry & 0x3FFFFFFFu;
+        parts = entry >> 30;
+    } else if (i >= pc.count) {
         return;
     }
-    bool fill = (pc.flags & GATHER_FILL) != 0u;
     vec4 result = vec4(0.0);
+    uint left = 0u;
     float twice = (pc.flags & BEAM_BLEND_BACK_FACES) != 0u ? 2.0 : 1.0;
     Branch b = pixel_branch(g, i);
-    if (straight) {
+    if (straight && (parts & REGATHER_STRAIGHT) != 0u) {
         // The eye ray of a camera in the water itself, attenuated from the eye.
         Straight s = pixel_straight(g, i);
-        vec4 sum;
-        if (!(fill && fill_from_samples(g, i, PART_STRAIGHT, b, s, sum))) {
+        vec4 sum = vec4(0.0);
+        if (!fill) {
             sum = gather_segment(g, eye, s.d, s.t_end);
+        } else if (!fill_from_samples(g, i, PART_STRAIGHT, b, s, sum)) {
+            sum = vec4(0.0);
+            left |= REGATHER_STRAIGHT;
         }
         result += vec4(sum.rgb * twice, sum.w);
     }
-    if (b.crossed) {
-        vec4 sum;
+    if (b.crossed && (parts & REGATHER_BRANCH) != 0u) {
+        vec4 sum = vec4(0.0);
         Straight none = Straight(false, vec3(0.0), 0.0);
-        if (!(fill && fill_from_samples(g, i, PART_BRANCH, b, none, sum))) {
+        if (!fill) {
             sum = gather_segment(g, b.start, b.v, b.t_end);
+        } else if (!fill_from_samples(g, i, PART_BRANCH, b, none, sum)) {
+            sum = vec4(0.0);
+            left |= REGATHER_BRANCH;
         }
         result += vec4(sum.rgb * b.weight * twice, sum.w);
     }
+    vec3 only = pc.channel < GATHER_ALL_CHANNELS
+        ? vec3(equal(uvec3(0u, 1u, 2u), uvec3(pc.channel)))
+        : vec3(1.0);
+    if (regather) {
+        // Added to what the fill pass wrote for this pixel (its base and filled parts).
+        vec4 filled = pc.radiance.v[i];
+        pc.radiance.v[i] = vec4(filled.rgb + only * result.rgb, filled.w + result.w);
+        return;
+    }
+    if (left != 0u) {
+        uint k = atomicAdd(list.u[counter], 1u);
+        list.u[REGATHER_HEADER + k] = i | (left << 30);
+    }
     vec4 base = uint64_t(pc.base) != 0ul ? pc.base.v[i] : vec4(0.0);
     if (pc.channel < GATHER_ALL_CHANNELS) {
-        vec3 only = vec3(equal(uvec3(0u, 1u, 2u), uvec3(pc.channel)));
         vec4 earlier = pc.channel == 0u ? base : pc.radiance.v[i];
         result = vec4(earlier.rgb + only * result.rgb, earlier.w + result.w);
     } else {

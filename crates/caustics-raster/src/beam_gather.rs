@@ -68,11 +68,13 @@ const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/beams/gather.co
 pub const PASS_NAME: &str = "gather volumetric beams";
 
 /// The timer scopes of [`BeamGather::record_timed`]: the bounds and boxes, the
-/// half-resolution samples, and the gather (the fill at half resolution).
-pub const PART_NAMES: [&str; 3] = [
+/// half-resolution samples, the gather (the fill at half resolution), and the pixels the fill
+/// could not fill.
+pub const PART_NAMES: [&str; 4] = [
     "beam gather: bounds and boxes",
     "beam gather: samples",
     "beam gather: gather or fill",
+    "beam gather: regather",
 ];
 
 /// Most midpoint steps per chord.
@@ -187,7 +189,7 @@ pub struct BeamGatherOutputs<'a> {
 }
 
 caustics_core::gpu_struct! {
-    /// The per-frame parameters the host writes, 288 bytes; one per channel under
+    /// The per-frame parameters the host writes, 304 bytes; one per channel under
     /// dispersion (its camera and light IORs).
     struct GatherParams {
         /// Light, medium; camera.xyz the eye.
@@ -210,6 +212,10 @@ caustics_core::gpu_struct! {
         /// `GATHER_SPARSE`, `GATHER_FILL`: xy the sample buffer's address (low, high word), zw
         /// the samples per row and column.
         sparse: [u32; 4],
+        /// `GATHER_FILL`, `GATHER_REGATHER`: xy the regather list's address (low, high word):
+        /// `REGATHER_HEADER` counts (one per channel's pass), then per entry a pixel in the
+        /// low 30 bits and its parts to gather in the top two (`REGATHER_*`).
+        regather: [u32; 4],
     }
 }
 
@@ -313,9 +319,19 @@ caustics_core::gpu_consts! {
         /// The half-resolution gather's pass over one sample pixel per 2x2 block into
         /// `GatherParams::sparse`'s buffer (gather.comp's header).
         const GATHER_SPARSE: u32 = 128;
-        /// The half-resolution gather's pass that fills every pixel from those samples, or
-        /// gathers it where they disagree.
+        /// The half-resolution gather's pass that fills every pixel from those samples, and
+        /// lists the pixels (and their parts) where they disagree for `GATHER_REGATHER`.
         const GATHER_FILL: u32 = 256;
+        /// The pass after `GATHER_FILL` that gathers the listed pixels' parts themselves and
+        /// adds them: one thread per entry, so the pixels that must be gathered run side by
+        /// side instead of each holding up the pixels filled beside it.
+        const GATHER_REGATHER: u32 = 512;
+        /// The regather list's counts before its entries (uints).
+        const REGATHER_HEADER: u32 = 4;
+        /// An entry's part bit: the straight eye ray (`GATHER_STRAIGHT`).
+        const REGATHER_STRAIGHT: u32 = 1;
+        /// An entry's part bit: the refracted or mirror branch.
+        const REGATHER_BRANCH: u32 = 2;
     ];
 }
 
@@ -353,6 +369,8 @@ pub struct BeamGather {
     /// [`BeamGatherInputs::half_resolution`]'s samples (`vec4` per 2x2 block), made on first
     /// use.
     samples: Option<Buffer>,
+    /// The half resolution's regather list (`GatherParams::regather`), made with the samples.
+    regather: Option<Buffer>,
     settings: BeamSettings,
 }
 
@@ -418,6 +436,7 @@ impl BeamGather {
             preimages: None,
             boxes: None,
             samples: None,
+            regather: None,
             settings: *settings,
             ctx: ctx.clone(),
         })
@@ -535,6 +554,22 @@ impl BeamGather {
         }
         let (sample_w, sample_h) = (s.width.div_ceil(2), s.height.div_ceil(2));
         if inputs.half_resolution {
+            if count >= 1 << 30 {
+                return Err(BeamError::BadInput(format!(
+                    "{}x{} pixels are too many for the half-resolution gather's list (2^30)",
+                    s.width, s.height
+                )));
+            }
+            if self.regather.is_none() {
+                self.regather = Some(self.ctx.create_buffer(
+                    4 * (u64::from(REGATHER_HEADER) + pixels),
+                    vk::BufferUsageFlags::STORAGE_BUFFER
+                        | vk::BufferUsageFlags::SHADER_DEVICE_ADDRESS
+                        | vk::BufferUsageFlags::TRANSFER_DST,
+                    MemoryLocation::GpuOnly,
+                    "beam gather regather list",
+                )?);
+            }
             // Two parts per sample (the branch, then the straight eye rays).
             if self.samples.is_none() {
                 self.samples = Some(self.ctx.create_buffer(
@@ -547,6 +582,7 @@ impl BeamGather {
             }
         }
         let sample_address = self.samples.as_ref().map_or(0, |b| b.device_address());
+        let regather_address = self.regather.as_ref().map_or(0, |b| b.device_address());
         let preimage_bytes = u64::from(b.channels) * u64::from(b.vertex_count) * 16;
         if self
             .preimages
@@ -594,6 +630,12 @@ impl BeamGather {
                     (sample_address >> 32) as u32,
                     sample_w,
                     sample_h,
+                ],
+                regather: [
+                    regather_address as u32,
+                    (regather_address >> 32) as u32,
+                    0,
+                    0,
                 ],
             })
             .collect();
@@ -688,6 +730,9 @@ impl BeamGather {
         unsafe {
             d.cmd_update_buffer(cmd, self.params.raw(), 0, bytemuck::cast_slice(&params));
             d.cmd_fill_buffer(cmd, self.bounds.raw(), 0, 3 * BOUNDS_BYTES, 0);
+            if let Some(list) = self.regather.as_ref().filter(|_| inputs.half_resolution) {
+                d.cmd_fill_buffer(cmd, list.raw(), 0, 4 * u64::from(REGATHER_HEADER), 0);
+            }
         }
         transfer(
             vk::AccessFlags::TRANSFER_WRITE,
@@ -740,12 +785,25 @@ impl BeamGather {
                 } else {
                     0
                 };
-                let push = GatherPush {
+                let fill_push = GatherPush {
                     flags: flags | fill,
                     ..push
                 };
-                self.gather.dispatch(cmd, &push, dispatch_grid(count))?;
+                self.gather
+                    .dispatch(cmd, &fill_push, dispatch_grid(count))?;
                 part.end(cmd);
+                if inputs.half_resolution {
+                    // The pixels the fill listed, one thread each (the list's length is on
+                    // the GPU: the threads past it return at once).
+                    shader_barrier(ctx, cmd, vk::PipelineStageFlags::COMPUTE_SHADER);
+                    part.begin(cmd, PART_NAMES[3]);
+                    let regather = GatherPush {
+                        flags: flags | GATHER_REGATHER,
+                        ..push
+                    };
+                    self.gather.dispatch(cmd, &regather, dispatch_grid(count))?;
+                    part.end(cmd);
+                }
             }
             Ok(())
         })();

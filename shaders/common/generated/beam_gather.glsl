@@ -23,11 +23,21 @@
 // The half-resolution gather's pass over one sample pixel per 2x2 block into
 // `GatherParams::sparse`'s buffer (gather.comp's header).
 #define GATHER_SPARSE 128u
-// The half-resolution gather's pass that fills every pixel from those samples, or
-// gathers it where they disagree.
+// The half-resolution gather's pass that fills every pixel from those samples, and
+// lists the pixels (and their parts) where they disagree for `GATHER_REGATHER`.
 #define GATHER_FILL 256u
+// The pass after `GATHER_FILL` that gathers the listed pixels' parts themselves and
+// adds them: one thread per entry, so the pixels that must be gathered run side by
+// side instead of each holding up the pixels filled beside it.
+#define GATHER_REGATHER 512u
+// The regather list's counts before its entries (uints).
+#define REGATHER_HEADER 4u
+// An entry's part bit: the straight eye ray (`GATHER_STRAIGHT`).
+#define REGATHER_STRAIGHT 1u
+// An entry's part bit: the refracted or mirror branch.
+#define REGATHER_BRANCH 2u
 
-// The per-frame parameters the host writes, 288 bytes; one per channel under
+// The per-frame parameters the host writes, 304 bytes; one per channel under
 // dispersion (its camera and light IORs).
 struct GatherParams {
     // Light, medium; camera.xyz the eye.
@@ -50,6 +60,10 @@ struct GatherParams {
     // `GATHER_SPARSE`, `GATHER_FILL`: xy the sample buffer's address (low, high word), zw
     // the samples per row and column.
     uvec4 sparse;
+    // `GATHER_FILL`, `GATHER_REGATHER`: xy the regather list's address (low, high word):
+    // `REGATHER_HEADER` counts (one per channel's pass), then per entry a pixel in the
+    // low 30 bits and its parts to gather in the top two (`REGATHER_*`).
+    uvec4 regather;
 };
 
 // Per water triangle, what the gather's rays need of its beam, built once a frame by

@@ -23,8 +23,15 @@ cargo build --release -p caustics-app
 cp target/release/caustics .device/caustics
 # The suites that run there: the trace backends' oracle suites, compute-bvh and rt-pipeline
 # (the H100 has ray-tracing pipelines but no ray queries), and the graphics-pipeline and
-# caustics-map suites of the raster passes.
-for pt in caustics-trace:compute_bvh caustics-trace:rt_pipeline caustics-trace:tracer caustics-trace:workloads caustics-gpu:graphics caustics-raster:caustics_map; do
+# caustics-map suites of the raster passes. SUITES="crate:test ..." picks others (the carry
+# holds 64 MiB: two caustics builds and a few suites), e.g. the gathers' for QUICK=3:
+# SUITES="caustics-raster:caustics_gather caustics-frame:volumetric".
+suites=${SUITES:-caustics-trace:compute_bvh caustics-trace:rt_pipeline caustics-trace:tracer caustics-trace:workloads caustics-gpu:graphics caustics-raster:caustics_map}
+rm -f .device/*_tests
+# Where the suites look for the repository's files (their CARGO_MANIFEST_DIR): run.sh links
+# it to its own copy.
+git rev-parse --show-toplevel > .device/build_root
+for pt in $suites; do
     p=${pt%%:*} t=${pt#*:}
     test_bin=$(cargo test --release -p "$p" --test "$t" --no-run --message-format=json 2>/dev/null \
         | grep -o "\"executable\":\"[^\"]*$t[^\"]*\"" | tail -1 | cut -d'"' -f4)

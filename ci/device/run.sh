@@ -58,8 +58,21 @@ fit() { # "x y" lines -> least-squares slope of log y on log x
     awk '$2 > 0 {lx = log($1); ly = log($2); n++; sx += lx; sy += ly; sxx += lx*lx; sxy += lx*ly}
         END {if (n > 1) printf "%.2f", (n*sxy - sx*sy) / (n*sxx - sx*sx); else print "-"}'
 }
+# The suites read the repository's files where it was built: point that path here.
+if [ -f .device/build_root ] && [ ! -e "$(cat .device/build_root)" ]; then
+    mkdir -p "$(dirname "$(cat .device/build_root)")" && ln -s "$PWD" "$(cat .device/build_root)"
+fi
 if [ "${QUICK:-0}" = 3 ]; then
     echo "== GPU: $gpu"
+    # The gathers' suites when prepare.sh packed them (SUITES), validation on.
+    suite_rows=()
+    for t in caustics_gather volumetric; do
+        [ -x ".device/${t}_tests" ] || continue
+        res=$(timeout 150 ".device/${t}_tests" 2>&1)
+        echo "$res" | grep -E "^test |test result" >> "$out/suites.txt"
+        echo "$res" | grep -E "^test |test result|panicked"
+        suite_rows+=("| $t tests (validation on) | $(echo "$res" | grep -m1 '^test result' ) | |")
+    done
     CAUSTICS_AUTO_TUNE=refresh timeout 120 .device/caustics info > "$out/info_auto.txt" 2>&1
     sed -n '/auto (caustics_frame/,/--trace auto (the frame)/p' "$out/info_auto.txt"
     rows=()
@@ -108,6 +121,7 @@ if [ "${QUICK:-0}" = 3 ]; then
     echo
     echo "| run (1920x1080, map 2048^2 unless named) | GPU total median ms | host |"
     echo "|---|---|---|"
+    [ ${#suite_rows[@]} -gt 0 ] && printf '%s\n' "${suite_rows[@]}"
     printf '%s\n' "${rows[@]}"
     echo "| fitted exponent: total vs map side | $(fit < /tmp/fit_map) | |"
     echo "| fitted exponent: total vs image pixels | $(fit < /tmp/fit_size) | |"

@@ -29,7 +29,7 @@ layout(push_constant) uniform Push { GATHER_PUSH } pc;
 const float PI = 3.14159265358979323846;
 
 // The irradiance is summed in 64-bit fixed point, 2^32 units per W/m^2, so that the sum does
-// not depend on the order of the photons in their buckets (which the GPU's scheduling sets):
+// not depend on the order of the photons in their lists (which the GPU's scheduling sets):
 // the same frame gives the same bits. One photon adds at most 2^30 W/m^2 (2^62 units), and
 // a pixel's sum stays below 2^63 units (2^31 W/m^2) for any real light.
 const float FIXED_SCALE = 4294967296.0;
@@ -54,10 +54,10 @@ void gather_level(vec3 p, vec3 nrm, float r_pixel, uint level, float cell, inout
         for (int cy = lo.y; cy <= hi.y; ++cy) {
             for (int cx = lo.x; cx <= hi.x; ++cx) {
                 ivec3 c = ivec3(cx, cy, cz);
-                uint bucket = photon_bucket(c, level, pc.table_mask);
-                uint end = pc.ends.u[bucket];
-                for (uint slot = end - pc.counts.u[bucket]; slot < end; ++slot) {
+                uint slot = pc.heads.u[photon_bucket(c, level, pc.table_mask)];
+                while (slot != PHOTON_NONE) {
                     vec4 pr = pc.photons.v[3u * slot];
+                    uint following = pc.next.u[slot];
                     vec3 d = p - pr.xyz;
                     float d2 = dot(d, d);
                     bool own_level = photon_level(pr.w, pc.cell) == level;
@@ -81,6 +81,7 @@ void gather_level(vec3 p, vec3 nrm, float r_pixel, uint level, float cell, inout
                             }
                         }
                     }
+                    slot = following;
                 }
             }
         }

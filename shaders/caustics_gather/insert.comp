@@ -1,15 +1,12 @@
 // World-space caustics gather, part 1 (crates/caustics-raster/src/caustics_gather.rs): every
 // hit record of one caustics map becomes a photon (position, the flux it carries as the
 // splat computes it, the normal facing the light, and its footprint radius from the
-// positions its neighbouring texels hit, the map's ray differentials) in its hash bucket,
-// by a counting sort in two runs of this pass around allocate.comp: INSERT_COUNT adds one to
-// its bucket's count, INSERT_PLACE writes it at its bucket's cursor (ends) and advances it.
-// Both runs make the same photons, so each bucket's range holds exactly its own.
+// positions its neighbouring texels hit, the map's ray differentials) and is pushed onto the
+// list of its hash bucket.
 //
 // Inputs (push constants): the map's records, the per-map parameters (caustics_flux.glsl),
 // the rays' origins (the caustics map's positions, or with FLAG_BOUNCE the parent records),
-// the table. Output: counts (INSERT_COUNT); photons[3 slot .. 3 slot + 2] and ends
-// (INSERT_PLACE).
+// the table. Output: photons[2 (base + i)] and [2 (base + i) + 1], heads, next.
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_GOOGLE_include_directive : require
@@ -95,15 +92,13 @@ void main() {
             r = pc.coarse_cell;
         }
     }
-    uint level = photon_level(r, pc.cell);
-    float cell = pc.cell * float(1u << level);
-    uint b = photon_bucket(photon_cell(h.position, cell), level, pc.table_mask);
-    if (pc.mode == INSERT_COUNT) {
-        atomicAdd(pc.counts.u[b], 1u);
-        return;
-    }
-    uint slot = atomicAdd(pc.ends.u[b], 1u);
+    uint slot = pc.base + i;
     pc.photons.v[3u * slot] = vec4(h.position, r);
     pc.photons.v[3u * slot + 1u] = vec4(flux, uintBitsToFloat(packSnorm2x16(photon_oct_encode(n))));
     pc.photons.v[3u * slot + 2u] = uv;
+    uint level = photon_level(r, pc.cell);
+    float cell = pc.cell * float(1u << level);
+    uint b = photon_bucket(photon_cell(h.position, cell), level, pc.table_mask);
+    uint old = atomicExchange(pc.heads.u[b], slot);
+    pc.next.u[slot] = old;
 }

@@ -2,20 +2,20 @@
 // caustics_gather.rs, whose module header gives the estimator), shared by its two shaders:
 // insert.comp writes it from the caustics maps' hit records, gather.comp reads it.
 //
-// * photons: three vec4 per photon slot: (world position, footprint radius R), (flux rgb in
+// * photons: three vec4 per record slot: (world position, footprint radius R), (flux rgb in
 //   W, the unit normal facing the incoming light, octahedral-packed into snorm16x2) and the
 //   footprint (u, v): the offsets to the neighbouring texels' hits in the photon's tangent
 //   frame (photon_basis), all 0 for a photon without both neighbours, whose footprint is the
 //   disk of radius R;
-// * a spatial hash of three levels of cells, `cell`, 2 `cell` and 4 `cell` metres wide, each
-//   photon in the narrowest that its radius fits (photon_level): per bucket, counts (its
-//   photons) and ends (one past its last slot); a bucket's photons lie in the slots
-//   [ends - counts, ends). Buckets may hold several cells of any level: a reader checks each
-//   photon's own cell and level (its radius).
+// * heads: one uint per bucket of a spatial hash of three levels of cells, `cell`, 2 `cell`
+//   and 4 `cell` metres wide, each photon in the narrowest that its radius fits
+//   (photon_level), the last slot inserted there (PHOTON_NONE for none); next: per slot, the
+//   slot inserted before it in the same bucket. Buckets may hold several cells of any level:
+//   a reader checks each photon's own cell and level (its radius).
 #ifndef PHOTONS_GLSL
 #define PHOTONS_GLSL
 
-// PHOTON_LEVELS and the insert pass's modes.
+// PHOTON_NONE, the list end.
 #include "generated/caustics_gather.glsl"
 
 layout(buffer_reference, std430, buffer_reference_align = 16) buffer PhotonArray {

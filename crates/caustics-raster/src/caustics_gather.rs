@@ -35,20 +35,18 @@
 //! narrow as the pixel across it. A photon without both neighbours has the disk of radius
 //! `h`. `alpha` is the pixel's angle and `k` [`PIXEL_RADIUS`].
 //!
-//! Invariants: photons go into a hash of three levels of cubic cells, each bucket's photons
-//! in a row of the photon array (a counting sort: count, allocate, place): cells of side `h`
-//! (the caller's), `2 h` and `4 h`, each photon
+//! Invariants: photons go into a hash of three levels of cubic cells, a list per bucket
+//! built with atomic exchanges: cells of side `h` (the caller's), `2 h` and `4 h`, each photon
 //! in the narrowest level that holds its kernel's reach before the pixel's (`R_j`, `c` times
 //! the footprint's larger singular value; a footprint wider than [`COARSE_CELLS`] `h` is
 //! scaled down to fit); a point visits the cells of each level within the larger of that
 //! level's cell and the pixel kernel (27 of each for most) and skips photons of other cells
-//! or levels sharing a bucket. The order within a bucket
-//! depends on the GPU's scheduling, so the irradiance is summed in 64-bit fixed point
+//! or levels sharing a bucket. The lists'
+//! order depends on the GPU's scheduling, so the irradiance is summed in 64-bit fixed point
 //! (2^32 units per W/m^2): a frame renders to the same bits every time (the statistics are
 //! summed in floats and may differ in their last bits).
 //!
-//! Shaders: `shaders/caustics_gather/insert.comp` (two dispatches per map, around
-//! `allocate.comp`) and `gather.comp`,
+//! Shaders: `shaders/caustics_gather/insert.comp` (one dispatch per map) and `gather.comp`,
 //! under the debug label "gather surface caustics". CPU twin: [`gather_reference`], which
 //! the GPU pass is tested against. Synchronisation: a compute barrier first (the trace's and
 //! G-buffer's writes, earlier frames' reads); the caller's reads wait for compute writes.
@@ -69,8 +67,6 @@ use crate::splat::{MAX_MAPS, SplatMap, SplatMapParams, check_maps, map_params};
 
 const INSERT_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/insert.comp.spv");
 const GATHER_SPV: &[u8] = include_bytes!("../../../shaders/spirv/caustics_gather/gather.comp.spv");
-const ALLOCATE_SPV: &[u8] =
-    include_bytes!("../../../shaders/spirv/caustics_gather/allocate.comp.spv");
 
 const NAME: &str = "gather surface caustics";
 
@@ -90,7 +86,7 @@ pub const PIXEL_RADIUS: f32 = 1.0;
 pub const FOOTPRINT_RADIUS: f32 = 1.5;
 
 /// The widest photon kernel in cells: photons whose footprint is wider than a cell (where the
-/// light spreads, or meets a surface at a grazing angle) go into the buckets of cells two or
+/// light spreads, or meets a surface at a grazing angle) go into the lists of cells two or
 /// four times as wide (`PHOTON_LEVELS` levels in all), and every point searches the cells of each level
 /// around it, so that a footprint may reach this many cells and the sparse rows of photons
 /// still overlap; a wider footprint is scaled down to fit.
@@ -102,19 +98,14 @@ pub const MIN_COS: f32 = 0.5;
 /// more gathers as if it covered this much (fewer photons per pixel, the same mean).
 pub const MAX_KERNEL_CELLS: f32 = 4.0;
 caustics_core::gpu_consts! {
-    /// The photon table's levels and the insert pass's modes.
+    /// The photon table's list end.
     const PHOTON_LISTS = [
+        /// The empty list of a bucket (`heads`), the end of one (`next`).
+        const PHOTON_NONE: u32 = u32::MAX;
         /// The levels of cells of the photon hash (`cell`, 2 `cell`, 4 `cell`).
         const PHOTON_LEVELS: u32 = 3;
-        /// `InsertPush::mode`: count each bucket's photons (`counts`).
-        const INSERT_COUNT: u32 = 0;
-        /// `InsertPush::mode`: write each photon at its bucket's cursor (`ends`) and advance it.
-        const INSERT_PLACE: u32 = 1;
     ];
 }
-
-/// The largest number of records the table holds (its slots are `u32`).
-const MAX_RECORDS: u64 = u32::MAX as u64 - 1;
 
 /// Why the gather refused its inputs or failed.
 #[derive(Debug, thiserror::Error)]
@@ -180,15 +171,11 @@ caustics_core::gpu_push! {
         params: u64 as SplatParamsArray,
         origins: u64 as Vec4Array,
         photons: u64 as PhotonArray,
-        /// Per bucket: where its next photon goes (after the allocation), one past its last
-        /// once placed.
-        ends: u64 as UintArray,
-        /// Per bucket: its photons; then the photons allocated so far.
-        counts: u64 as UintArray,
+        heads: u64 as UintArray,
+        next: u64 as UintArray,
         map: u32,
         side: u32,
-        /// `INSERT_COUNT` or `INSERT_PLACE`.
-        mode: u32,
+        base: u32,
         table_mask: u32,
         /// The fine cells' side: the widest footprint of a photon in the fine lists, and
         /// that of a photon without both neighbours.
@@ -202,22 +189,12 @@ caustics_core::gpu_push! {
 }
 
 caustics_core::gpu_push! {
-    struct AllocatePush {
-        ends: u64 as UintArray,
-        counts: u64 as UintArray,
-        /// Buckets in the table (`counts[buckets]` is the running total).
-        buckets: u32,
-        pad: u32,
-    }
-}
-
-caustics_core::gpu_push! {
     struct GatherPush {
         /// Xyz position, w the pixel's angle (2 tan(fov_y / 2) / height)
         camera: Vec4,
         photons: u64 as PhotonArray,
-        ends: u64 as UintArray,
-        counts: u64 as UintArray,
+        heads: u64 as UintArray,
+        next: u64 as UintArray,
         points: u64 as Vec4Array,
         main_normals: u64 as Vec4Array,
         mirror_normals: u64 as Vec4Array,
@@ -260,7 +237,6 @@ pub(crate) const GLSL: Header = Header {
         Item::Consts(&PHOTON_LISTS),
         Item::Consts(&GATHER_PUSH_FLAGS),
         Item::Members(&InsertPush::LAYOUT),
-        Item::Members(&AllocatePush::LAYOUT),
         Item::Members(&GatherPush::LAYOUT),
     ],
 };
@@ -285,13 +261,11 @@ pub struct CausticsGatherPass {
     capacity: u64,
     table_mask: u32,
     insert: ComputePipeline,
-    allocate: ComputePipeline,
     gather: ComputePipeline,
     params: Buffer,
     photons: Buffer,
-    ends: Buffer,
-    counts: Buffer,
-    buckets: u32,
+    heads: Buffer,
+    next: Buffer,
     irradiance: Buffer,
     stats: Buffer,
 }
@@ -303,7 +277,7 @@ impl CausticsGatherPass {
         if width == 0 || height == 0 || pixels > 1 << 26 {
             return Err(CausticsGatherError::BadSize(width, height));
         }
-        if capacity == 0 || capacity > MAX_RECORDS {
+        if capacity == 0 || capacity >= u64::from(PHOTON_NONE) {
             return Err(CausticsGatherError::BadInput(format!(
                 "{capacity} records cannot be gathered: between 1 and 2^32 - 2 expected"
             )));
@@ -327,21 +301,14 @@ impl CausticsGatherPass {
                 INSERT_SPV,
                 size_of::<InsertPush>(),
             )?,
-            allocate: pipeline(
-                ctx,
-                "caustics gather allocate",
-                ALLOCATE_SPV,
-                size_of::<AllocatePush>(),
-            )?,
             gather: pipeline(ctx, "caustics gather", GATHER_SPV, size_of::<GatherPush>())?,
             params: buffer(
                 (MAX_MAPS * size_of::<SplatMapParams>()) as u64,
                 "map parameters",
             )?,
             photons: buffer(capacity * PHOTON_BYTES, "photons")?,
-            ends: buffer(buckets * 4, "bucket ends")?,
-            counts: buffer((buckets + 1) * 4, "bucket counts")?,
-            buckets: buckets as u32,
+            heads: buffer(buckets * 4, "buckets")?,
+            next: buffer(capacity * 4, "lists")?,
             irradiance: buffer(2 * pixels * 16, "irradiance")?,
             stats: buffer(2 * pixels * 16, "statistics")?,
             table_mask: (buckets - 1) as u32,
@@ -401,10 +368,10 @@ impl CausticsGatherPass {
             part.begin(cmd, PART_NAMES[0]);
             transfer_for_compute(ctx, cmd, |d| {
                 // SAFETY: `cmd` is recording on this device, outside a render pass; the
-                // counts and the parameters have TRANSFER_DST usage, sizes multiples of 4,
+                // buckets and the parameters have TRANSFER_DST usage, sizes multiples of 4,
                 // and the parameters (at most MAX_MAPS records, checked) fit theirs.
                 unsafe {
-                    d.cmd_fill_buffer(cmd, self.counts.raw(), 0, vk::WHOLE_SIZE, 0);
+                    d.cmd_fill_buffer(cmd, self.heads.raw(), 0, vk::WHOLE_SIZE, PHOTON_NONE);
                     if !params.is_empty() {
                         d.cmd_update_buffer(
                             cmd,
@@ -415,56 +382,40 @@ impl CausticsGatherPass {
                     }
                 }
             });
-            // A counting sort by bucket: count each bucket's photons, give each bucket its
-            // range of the photon array, then write each photon into its bucket's range, so
-            // that the gather reads a bucket's photons in a row.
-            let insert = |mode: u32| -> Result<()> {
-                for (k, (map, side)) in inputs.maps.iter().zip(&sides).enumerate() {
-                    let records = map.texels * map.channels;
-                    if records == 0 {
-                        continue;
-                    }
-                    let push = InsertPush {
-                        records: map.records.device_address(),
-                        params: self.params.device_address(),
-                        origins: inputs.origins.device_address(),
-                        photons: self.photons.device_address(),
-                        ends: self.ends.device_address(),
-                        counts: self.counts.device_address(),
-                        map: k as u32,
-                        side: *side,
-                        mode,
-                        table_mask: self.table_mask,
-                        cell: inputs.cell,
-                        coarse_cell: COARSE_CELLS * inputs.cell,
-                        footprint_radius: FOOTPRINT_RADIUS,
-                        pad: 0,
-                    };
-                    self.insert.dispatch(cmd, &push, dispatch_grid(records))?;
+            shader_barrier(ctx, cmd, compute);
+            let mut base = 0u32;
+            for (k, (map, side)) in inputs.maps.iter().zip(&sides).enumerate() {
+                let records = map.texels * map.channels;
+                if records == 0 {
+                    continue;
                 }
-                Ok(())
-            };
-            shader_barrier(ctx, cmd, compute);
-            insert(INSERT_COUNT)?;
-            shader_barrier(ctx, cmd, compute);
-            let allocate = AllocatePush {
-                ends: self.ends.device_address(),
-                counts: self.counts.device_address(),
-                buckets: self.buckets,
-                pad: 0,
-            };
-            self.allocate
-                .dispatch(cmd, &allocate, dispatch_grid(self.buckets))?;
-            shader_barrier(ctx, cmd, compute);
-            insert(INSERT_PLACE)?;
+                let push = InsertPush {
+                    records: map.records.device_address(),
+                    params: self.params.device_address(),
+                    origins: inputs.origins.device_address(),
+                    photons: self.photons.device_address(),
+                    heads: self.heads.device_address(),
+                    next: self.next.device_address(),
+                    map: k as u32,
+                    side: *side,
+                    base,
+                    table_mask: self.table_mask,
+                    cell: inputs.cell,
+                    coarse_cell: COARSE_CELLS * inputs.cell,
+                    footprint_radius: FOOTPRINT_RADIUS,
+                    pad: 0,
+                };
+                self.insert.dispatch(cmd, &push, dispatch_grid(records))?;
+                base += records;
+            }
             part.end(cmd);
             shader_barrier(ctx, cmd, compute);
             part.begin(cmd, PART_NAMES[1]);
             let push = GatherPush {
                 camera: inputs.camera.extend(inputs.pixel_angle),
                 photons: self.photons.device_address(),
-                ends: self.ends.device_address(),
-                counts: self.counts.device_address(),
+                heads: self.heads.device_address(),
+                next: self.next.device_address(),
                 points: inputs.points.device_address(),
                 main_normals: inputs.main_normals.device_address(),
                 mirror_normals: inputs.mirror_normals.device_address(),

@@ -3,13 +3,11 @@
 #ifndef GENERATED_CAUSTICS_GATHER_GLSL
 #define GENERATED_CAUSTICS_GATHER_GLSL
 
-// The photon table's levels and the insert pass's modes.
+// The photon table's list end.
+// The empty list of a bucket (`heads`), the end of one (`next`).
+#define PHOTON_NONE 0xFFFFFFFFu
 // The levels of cells of the photon hash (`cell`, 2 `cell`, 4 `cell`).
 #define PHOTON_LEVELS 3u
-// `InsertPush::mode`: count each bucket's photons (`counts`).
-#define INSERT_COUNT 0u
-// `InsertPush::mode`: write each photon at its bucket's cursor (`ends`) and advance it.
-#define INSERT_PLACE 1u
 
 // Bits of `GatherPush::flags`.
 // `CausticsGatherInputs::unnormalised`, a negative control's fault: the kernel's
@@ -17,10 +15,6 @@
 #define FLAG_UNNORMALISED 1u
 
 // INSERT_PUSH: the members of InsertPush.
-//   ends: Per bucket: where its next photon goes (after the allocation), one past its last
-//     once placed.
-//   counts: Per bucket: its photons; then the photons allocated so far.
-//   mode: `INSERT_COUNT` or `INSERT_PLACE`.
 //   cell: The fine cells' side: the widest footprint of a photon in the fine lists, and
 //     that of a photon without both neighbours.
 //   coarse_cell: The coarse cells' side ([`COARSE_CELLS`] fine ones): the widest footprint.
@@ -30,23 +24,15 @@
     SplatParamsArray params; \
     Vec4Array origins; \
     PhotonArray photons; \
-    UintArray ends; \
-    UintArray counts; \
+    UintArray heads; \
+    UintArray next; \
     uint map; \
     uint side; \
-    uint mode; \
+    uint base; \
     uint table_mask; \
     float cell; \
     float coarse_cell; \
     float footprint_radius; \
-    uint pad;
-
-// ALLOCATE_PUSH: the members of AllocatePush.
-//   buckets: Buckets in the table (`counts[buckets]` is the running total).
-#define ALLOCATE_PUSH \
-    UintArray ends; \
-    UintArray counts; \
-    uint buckets; \
     uint pad;
 
 // GATHER_PUSH: the members of GatherPush.
@@ -59,8 +45,8 @@
 #define GATHER_PUSH \
     vec4 camera; \
     PhotonArray photons; \
-    UintArray ends; \
-    UintArray counts; \
+    UintArray heads; \
+    UintArray next; \
     Vec4Array points; \
     Vec4Array main_normals; \
     Vec4Array mirror_normals; \

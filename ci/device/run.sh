@@ -68,10 +68,10 @@ if [ "${QUICK:-0}" = 3 ]; then
     suite_rows=()
     for t in caustics_gather volumetric; do
         [ -x ".device/${t}_tests" ] || continue
-        res=$(timeout 150 ".device/${t}_tests" 2>&1)
-        echo "$res" | grep -E "^test |test result" >> "$out/suites.txt"
-        echo "$res" | grep -E "^test |test result|panicked"
-        suite_rows+=("| $t tests (validation on) | $(echo "$res" | grep -m1 '^test result' ) | |")
+        res=$(timeout 150 ".device/${t}_tests" 2>&1; echo "exit status $?")
+        { echo "== $t"; echo "$res"; } >> "$out/suites.txt"
+        echo "$res" | grep -E "^test |test result|panicked|^exit status"
+        suite_rows+=("| $t tests (validation on) | $(echo "$res" | grep -m1 '^test result') $(echo "$res" | tail -1) | |")
     done
     CAUSTICS_AUTO_TUNE=refresh timeout 120 .device/caustics info > "$out/info_auto.txt" 2>&1
     sed -n '/auto (caustics_frame/,/--trace auto (the frame)/p' "$out/info_auto.txt"

@@ -26,6 +26,7 @@ use winit::event::WindowEvent;
 use winit::event_loop::{ActiveEventLoop, ControlFlow, EventLoop};
 use winit::window::{Window, WindowId};
 
+use super::history::{PassHistory, Series};
 use super::orbit::OrbitCamera;
 use super::session::{Layer, Shown, Toggles, ViewerSession};
 use caustics_core::scene::LiveControls;
@@ -224,6 +225,8 @@ pub fn run(
         fresh: false,
         redraws: 0,
         rendered: Vec::new(),
+        history: PassHistory::new(HISTORY_SECONDS),
+        started: Instant::now(),
         last: None,
         message: None,
         fps: 0.0,
@@ -314,6 +317,10 @@ struct App {
     redraws: u32,
     /// Host seconds of each rendered frame (render, read-back and tone map).
     rendered: Vec<f32>,
+    /// The rendered frames' GPU times over the last seconds, for the panel's graph, by
+    /// seconds since `started`.
+    history: PassHistory,
+    started: Instant,
     /// The last rendered frame (its times are shown; `save` writes it).
     last: Option<Shown>,
     /// A setting that could not be applied, shown until the next change.
@@ -399,6 +406,11 @@ impl App {
             self.in_flight = false;
             let shown = reply.frame?;
             self.rendered.push(reply.seconds);
+            self.history.push(
+                self.started.elapsed().as_secs_f64(),
+                shown.frame_milliseconds,
+                &shown.times,
+            );
             let seconds = reply.seconds.max(1e-6);
             self.fps = if self.fps == 0.0 {
                 1.0 / seconds
@@ -491,6 +503,7 @@ impl App {
             .as_ref()
             .map(|l| (l.times.clone(), l.frame_milliseconds))
             .unwrap_or_default();
+        let graph = self.history.series(GRAPH_PASSES);
         let (view, presets, warnings, message) = (
             &mut self.view,
             (&self.presets[..], &self.preset_render[..]),
@@ -498,7 +511,12 @@ impl App {
             self.message.as_deref(),
         );
         let full = ctx.run_ui(input, |ui| {
-            controls(ui, view, presets, &info, warnings, message, &times);
+            let timing = Timing {
+                times: &times.0,
+                span: times.1,
+                graph: &graph,
+            };
+            controls(ui, view, presets, &info, warnings, message, &timing);
             image_view(ui, view, texture.as_ref());
         });
         gfx.egui
@@ -588,6 +606,15 @@ type Presets<'a> = (
     &'a [(String, caustics_core::scene::PresetRender)],
 );
 
+/// What the panel shows of the GPU's time: the last frame's passes and span, and the graph
+/// over the last seconds.
+#[derive(Clone, Copy)]
+struct Timing<'a> {
+    times: &'a [caustics_gpu::PassTime],
+    span: f64,
+    graph: &'a [Series],
+}
+
 fn controls(
     ui: &mut egui::Ui,
     s: &mut ViewState,
@@ -595,8 +622,9 @@ fn controls(
     info: &[String],
     warnings: &[String],
     message: Option<&str>,
-    (times, span): &(Vec<caustics_gpu::PassTime>, f64),
+    timing: &Timing<'_>,
 ) {
+    let Timing { times, span, graph } = *timing;
     egui::Panel::left("controls")
         .resizable(false)
         .exact_size(290.0)
@@ -676,6 +704,7 @@ fn controls(
                 }
                 ui.separator();
                 ui.label(format!("GPU frame: {span:.2} ms"));
+                time_graph(ui, graph);
                 egui::Grid::new("pass times").striped(true).show(ui, |ui| {
                     for t in times {
                         ui.label(&t.name);
@@ -690,6 +719,70 @@ fn controls(
                 );
             });
         });
+}
+
+/// Seconds of rendered frames the GPU-time graph shows.
+const HISTORY_SECONDS: f64 = 10.0;
+
+/// Passes the graph draws beside the span and the rest.
+const GRAPH_PASSES: usize = 5;
+
+/// The GPU-time graph (`history`): the span and the largest passes over the last
+/// [`HISTORY_SECONDS`], one line each, with a legend of their mean and largest times.
+fn time_graph(ui: &mut egui::Ui, series: &[Series]) {
+    if series.is_empty() {
+        return;
+    }
+    let colours = [
+        egui::Color32::WHITE,
+        egui::Color32::from_rgb(0x4e, 0xa8, 0xde),
+        egui::Color32::from_rgb(0xf2, 0x8e, 0x2b),
+        egui::Color32::from_rgb(0x59, 0xa1, 0x4f),
+        egui::Color32::from_rgb(0xe1, 0x57, 0x59),
+        egui::Color32::from_rgb(0xb0, 0x7a, 0xa1),
+        egui::Color32::from_rgb(0xed, 0xc9, 0x48),
+        egui::Color32::GRAY,
+    ];
+    let top = series
+        .iter()
+        .map(|s| s.max)
+        .fold(0.0_f64, f64::max)
+        .max(1e-3)
+        * 1.1;
+    let (rect, _) = ui.allocate_exact_size(
+        egui::vec2(ui.available_width(), 110.0),
+        egui::Sense::hover(),
+    );
+    let painter = ui.painter_at(rect);
+    painter.rect_filled(rect, 2.0, egui::Color32::from_gray(24));
+    let to_screen = |p: &[f64; 2]| {
+        let x = rect.right() + (p[0] / HISTORY_SECONDS) as f32 * rect.width();
+        let y = rect.bottom() - (p[1] / top) as f32 * rect.height();
+        egui::pos2(x.clamp(rect.left(), rect.right()), y)
+    };
+    for (k, s) in series.iter().enumerate() {
+        let colour = colours[k.min(colours.len() - 1)];
+        let points: Vec<egui::Pos2> = s.points.iter().map(to_screen).collect();
+        if points.len() == 1 {
+            painter.circle_filled(points[0], 2.0, colour);
+        } else {
+            painter.add(egui::Shape::line(points, egui::Stroke::new(1.5, colour)));
+        }
+    }
+    painter.text(
+        rect.left_top() + egui::vec2(4.0, 2.0),
+        egui::Align2::LEFT_TOP,
+        format!("{top:.1} ms, last {HISTORY_SECONDS:.0} s"),
+        egui::FontId::proportional(11.0),
+        egui::Color32::LIGHT_GRAY,
+    );
+    egui::Grid::new("graph legend").show(ui, |ui| {
+        for (k, s) in series.iter().enumerate() {
+            ui.colored_label(colours[k.min(colours.len() - 1)], &s.name);
+            ui.label(format!("{:.3} ms, max {:.3}", s.mean, s.max));
+            ui.end_row();
+        }
+    });
 }
 
 /// The panel's "scene" section: the live values of the light, the medium, the water and the

@@ -93,11 +93,15 @@ impl LayerImages<'_> {
     #[doc(hidden)]
     pub const GLSL: caustics_core::gpu_layout::Header = caustics_core::gpu_layout::Header {
         name: "frame",
-        doc: "The push constants and flags of the frame's layer-images pass (shaders/frame/).",
+        doc: "The push constants and flags of the frame's layer-images and debug-view passes (shaders/frame/).",
         items: &[
             caustics_core::gpu_layout::Item::Consts(&LAYERS_FLAGS),
             caustics_core::gpu_layout::Item::Members(
                 &<LayersPush as caustics_core::gpu_layout::GpuStruct>::LAYOUT,
+            ),
+            caustics_core::gpu_layout::Item::Consts(&crate::debug_view::DEBUG_MODES),
+            caustics_core::gpu_layout::Item::Members(
+                &<crate::debug_view::DebugViewPush as caustics_core::gpu_layout::GpuStruct>::LAYOUT,
             ),
         ],
     };

@@ -26,6 +26,7 @@
 
 pub mod autotune;
 mod breakage;
+pub mod debug_view;
 mod error;
 mod graph;
 mod layers;
@@ -40,6 +41,7 @@ mod traced;
 pub use autotune::AutoTune;
 #[cfg(feature = "negative-controls")]
 pub use breakage::Breakage;
+pub use debug_view::DebugView;
 pub use error::GpuFrameError;
 pub use layers::LayerImages;
 pub use readback::{FrameImages, Intermediate};

@@ -79,6 +79,8 @@ pub struct GpuRenderer {
     pub(crate) last_times: Vec<PassTime>,
     /// The layers as images, with `GpuRenderSettings::layer_images`.
     pub(crate) layers: Option<LayersPass>,
+    /// The debug views' pass, made on the first `debug_view`.
+    pub(crate) debug_pass: Option<crate::debug_view::DebugViewPass>,
 }
 
 /// The traced maps (the refracted one, the reflected and one-bounce ones when toggled on)
@@ -363,6 +365,7 @@ impl GpuRenderer {
             timer,
             rec,
             water_indices: grid.indices,
+            debug_pass: None,
             frame_ran: false,
             camera_in_water: false,
             map_channels: 1,

@@ -24,7 +24,7 @@ use glam::{Vec3, Vec4};
 
 use super::orbit::OrbitCamera;
 use crate::output;
-use caustics_frame::{FrameImages, GpuRenderSettings, GpuRenderer};
+use caustics_frame::{DebugView, FrameImages, GpuRenderSettings, GpuRenderer};
 
 /// The radiance layer the viewer shows.
 #[derive(Clone, Copy, Debug, PartialEq, Eq)]
@@ -34,26 +34,35 @@ pub enum Layer {
     SurfaceCaustics,
     Volumetric,
     Environment,
+    /// A debug view of the frame's buffers, drawn on the GPU (display colours, shown
+    /// without exposure or tone curve).
+    Debug(DebugView),
 }
 
 impl Layer {
-    pub const ALL: [Layer; 5] = [
+    pub const ALL: [Layer; 10] = [
         Layer::Beauty,
         Layer::Direct,
         Layer::SurfaceCaustics,
         Layer::Volumetric,
         Layer::Environment,
+        Layer::Debug(DebugView::CausticsMapPositions),
+        Layer::Debug(DebugView::CausticsMapNormals),
+        Layer::Debug(DebugView::TracedHits),
+        Layer::Debug(DebugView::GatherCount),
+        Layer::Debug(DebugView::GatherNoise),
     ];
 
-    /// This layer of a frame's images.
-    pub fn of(self, images: FrameImages) -> ImageRgb {
-        match self {
+    /// This radiance layer of a frame's images (`None` for a debug view).
+    pub fn of(self, images: FrameImages) -> Option<ImageRgb> {
+        Some(match self {
             Layer::Beauty => images.beauty,
             Layer::Direct => images.direct,
             Layer::SurfaceCaustics => images.surface_caustics,
             Layer::Volumetric => images.volumetric,
             Layer::Environment => images.environment,
-        }
+            Layer::Debug(_) => return None,
+        })
     }
 
     pub fn name(self) -> &'static str {
@@ -63,6 +72,7 @@ impl Layer {
             Layer::SurfaceCaustics => "surface caustics",
             Layer::Volumetric => "volumetric",
             Layer::Environment => "environment",
+            Layer::Debug(view) => view.name(),
         }
     }
 }
@@ -403,10 +413,34 @@ impl ViewerSession {
                 }
                 (image, times, renderer.frame_milliseconds().unwrap_or(0.0))
             }
+            Layer::Debug(view) => {
+                let times = renderer.run_frame(time)?;
+                let image = renderer.debug_view(view)?;
+                let span = renderer.frame_milliseconds().unwrap_or(0.0);
+                // Display colours: encoded for the screen as they are.
+                let rgba = image
+                    .pixels
+                    .iter()
+                    .flat_map(|p| {
+                        let [r, g, b] = p.to_array().map(|c| (srgb(c) * 255.0 + 0.5) as u8);
+                        [r, g, b, 255]
+                    })
+                    .collect();
+                return Ok(Shown {
+                    width: w,
+                    height: h,
+                    rgba,
+                    times,
+                    frame_milliseconds: span,
+                    time,
+                    camera_in_water: renderer.camera_in_water(),
+                });
+            }
             layer => {
                 let images = renderer.render_frame(time)?;
                 let (times, span) = (images.times.clone(), images.frame_milliseconds);
-                (layer.of(images), times, span)
+                let image = layer.of(images).expect("a radiance layer");
+                (image, times, span)
             }
         };
         let camera_in_water = renderer.camera_in_water();
@@ -433,6 +467,16 @@ impl ViewerSession {
         })
     }
 }
+/// The sRGB encoding of a display value in 0..1.
+fn srgb(c: f32) -> f32 {
+    let c = c.clamp(0.0, 1.0);
+    if c <= 0.003_130_8 {
+        12.92 * c
+    } else {
+        1.055 * c.powf(1.0 / 2.4) - 0.055
+    }
+}
+
 // The window renders on a thread of its own, which owns the session.
 const _: () = {
     const fn assert_send<T: Send>() {}

@@ -47,6 +47,7 @@ fn render_png_bytes(
         Layer::SurfaceCaustics => images.surface_caustics,
         Layer::Volumetric => images.volumetric,
         Layer::Environment => images.environment,
+        Layer::Debug(view) => panic!("{} is not a radiance layer", view.name()),
     };
     let scale = output::exposure_scale(&image, scene.render.exposure);
     output::tonemap(&image, scale)
@@ -256,6 +257,38 @@ fn each_layer_is_the_frames_layer() {
         let shown = session.render().unwrap();
         let expected = render_png_bytes(&ctx, &scene, &scene.camera, &settings(&scene), 0.0, layer);
         assert_same_image(&shown.rgba, &expected, layer.name());
+    }
+    drop(session);
+    assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
+}
+
+/// Each debug view of the panel is drawn from the frame's buffers (on the GPU) and is not
+/// black.
+#[test]
+fn each_debug_view_is_drawn_and_not_black() {
+    let ctx = Arc::new(validated_context());
+    let scene = scene();
+    let mut session = paused_session(&ctx, &scene);
+    let views: Vec<Layer> = Layer::ALL
+        .into_iter()
+        .filter(|l| matches!(l, Layer::Debug(_)))
+        .collect();
+    assert_eq!(views.len(), caustics_frame::DebugView::ALL.len());
+    for layer in views {
+        session.layer = layer;
+        let shown = session.render().unwrap();
+        let pixels = (shown.width * shown.height) as usize;
+        assert_eq!(shown.rgba.len(), 4 * pixels);
+        let drawn = shown
+            .rgba
+            .chunks_exact(4)
+            .filter(|p| p[..3].iter().any(|&c| c > 8))
+            .count();
+        assert!(
+            drawn > pixels / 10,
+            "{}: {drawn} of {pixels} pixels drawn",
+            layer.name()
+        );
     }
     drop(session);
     assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));

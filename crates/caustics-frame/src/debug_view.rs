@@ -1,0 +1,258 @@
+//! Debug views: one of the last frame's own buffers drawn as display colours by a compute
+//! pass on the GPU (`shaders/frame/debug_view.comp`), for the viewer's panel and for tools:
+//! the caustics map's positions and normals, step 3's traced hits, and the surface
+//! gather's photon count and relative noise per pixel.
+//!
+//! Input: the renderer after a frame ([`GpuRenderer::debug_view`]). Output: an `ImageRgb` of
+//! the frame's size, display colours in 0..1 (linear; not radiance, not to be exposed or
+//! tone-mapped). Invariants: the pass reads the frame's buffers as the frame left them and
+//! writes only its own, in a submission of its own after the frame's; a view whose buffer
+//! the renderer was made without (the gather's statistics under the splat) is an error
+//! naming the setting.
+
+use caustics_core::image::ImageRgb;
+use caustics_core::scene::Light;
+use caustics_gpu::{Buffer, ComputePipeline, ComputePipelineDesc, Context, MemoryLocation, vk};
+use glam::{Vec3, Vec4};
+
+use crate::error::{GpuFrameError, Result, pass_err};
+use crate::renderer::GpuRenderer;
+use crate::settings::SurfaceCaustics;
+use crate::stages::lighting::SurfacePass;
+
+const SPIRV: &[u8] = include_bytes!("../../../shaders/spirv/frame/debug_view.comp.spv");
+const LOCAL_SIZE: u32 = 8;
+
+caustics_core::gpu_consts! {
+    /// `DebugViewPush::mode`.
+    pub(crate) const DEBUG_MODES = [
+        const DEBUG_MAP_POSITIONS: u32 = 0;
+        const DEBUG_MAP_NORMALS: u32 = 1;
+        const DEBUG_TRACED_HITS: u32 = 2;
+        const DEBUG_GATHER_COUNT: u32 = 3;
+        const DEBUG_GATHER_VARIANCE: u32 = 4;
+    ];
+}
+
+caustics_core::gpu_push! {
+    /// The push constants of `debug_view.comp`.
+    pub(crate) struct DebugViewPush {
+        /// The map's positions or normals, or the gather's statistics.
+        src: u64 as DenoiseIn,
+        /// The map's positions (w 1 on water), for its validity.
+        valid: u64 as DenoiseIn,
+        /// Step 3's refracted records.
+        hits: u64 as DebugHits,
+        dst: u64 as DenoiseOut,
+        /// The positions' colour box.
+        lo: [f32; 4],
+        hi: [f32; 4],
+        /// xyz the direction the light travels (the traced hits' shading).
+        light: [f32; 4],
+        width: u32,
+        height: u32,
+        /// The caustics map's side.
+        side: u32,
+        mode: u32,
+        /// The ramp's top: photons (count), relative standard deviation (variance).
+        scale: f32,
+        pad0: u32,
+        pad1: u32,
+        pad2: u32,
+    }
+}
+
+/// Which buffer a debug view draws (see the module header).
+#[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
+pub enum DebugView {
+    /// Step 2's caustics map: where each texel's light meets the water, as colours over the
+    /// water's rectangle (x red, height green, z blue); black where no water.
+    CausticsMapPositions,
+    /// Step 2's caustics map: the water's normal there, `n / 2 + 1/2`.
+    CausticsMapNormals,
+    /// Step 3's refracted rays: where each texel's light lands, coloured by the instance it
+    /// hit and shaded by the surface's tilt to the light; dark blue where shadowed before the
+    /// water, purple under total internal reflection, dark red where it left the scene.
+    TracedHits,
+    /// The surface gather: the photons each pixel's main surface point summed, on a heat
+    /// ramp from 1 to [`GATHER_COUNT_SCALE`] (logarithmic).
+    GatherCount,
+    /// The surface gather: each pixel's relative standard deviation (Poisson, from the
+    /// photons' contributions), on a heat ramp from 0 to [`GATHER_NOISE_SCALE`].
+    GatherNoise,
+}
+
+/// The photon count at the heat ramp's top.
+pub const GATHER_COUNT_SCALE: f32 = 256.0;
+/// The relative standard deviation at the heat ramp's top.
+pub const GATHER_NOISE_SCALE: f32 = 1.0;
+
+impl DebugView {
+    pub const ALL: [DebugView; 5] = [
+        DebugView::CausticsMapPositions,
+        DebugView::CausticsMapNormals,
+        DebugView::TracedHits,
+        DebugView::GatherCount,
+        DebugView::GatherNoise,
+    ];
+
+    /// A lowercase name for menus and messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            DebugView::CausticsMapPositions => "caustics map positions",
+            DebugView::CausticsMapNormals => "caustics map normals",
+            DebugView::TracedHits => "step 3 traced hits",
+            DebugView::GatherCount => "gather photon count",
+            DebugView::GatherNoise => "gather relative noise",
+        }
+    }
+}
+
+/// The pass: its pipeline and output, made on first use.
+pub(crate) struct DebugViewPass {
+    pipeline: ComputePipeline,
+    output: Buffer,
+}
+
+impl DebugViewPass {
+    fn new(ctx: &Context, pixels: u64) -> Result<Self> {
+        let pipeline = ctx
+            .create_compute_pipeline(&ComputePipelineDesc {
+                name: "debug view",
+                spirv: SPIRV,
+                push_constant_bytes: size_of::<DebugViewPush>() as u32,
+                set_layouts: &[],
+            })
+            .map_err(|e| pass_err("debug view")(&e))?;
+        let output = ctx
+            .create_buffer(
+                pixels * 16,
+                vk::BufferUsageFlags::STORAGE_BUFFER | vk::BufferUsageFlags::TRANSFER_SRC,
+                MemoryLocation::GpuOnly,
+                "debug view",
+            )
+            .map_err(|e| pass_err("debug view")(&e))?;
+        Ok(Self { pipeline, output })
+    }
+}
+
+impl GpuRenderer {
+    /// Draws `view` from the last frame's buffers on the GPU and reads it back (see the
+    /// module `debug_view`): `width x height` display colours in 0..1, row 0 at the top.
+    /// Errors before a frame has run, and for the gather's views when the surface caustics
+    /// are splatted.
+    pub fn debug_view(&mut self, view: DebugView) -> Result<ImageRgb> {
+        if !self.frame_ran {
+            return Err(GpuFrameError::Pass(
+                "a debug view draws the last frame's buffers: render a frame first".to_string(),
+            ));
+        }
+        let (w, h) = (self.settings.width, self.settings.height);
+        let pixels = u64::from(w) * u64::from(h);
+        if self.debug_pass.is_none() {
+            self.debug_pass = Some(DebugViewPass::new(&self.ctx, pixels)?);
+        }
+        let map = self.geometry.caustics_map.outputs();
+        let water = &self.scene.water;
+        let half = (0.5 * water.size).extend(0.2);
+        let centre = Vec3::new(water.center.x, water.height, water.center.y);
+        let (lo, hi) = (
+            centre - Vec3::new(half.x, half.z, half.y),
+            centre + Vec3::new(half.x, half.z, half.y),
+        );
+        let light = match self.scene.light {
+            Light::Directional { direction, .. } | Light::Spot { direction, .. } => direction,
+        };
+        let (mode, src, hits, scale) = match view {
+            DebugView::CausticsMapPositions => (
+                DEBUG_MAP_POSITIONS,
+                map.position_buffer.device_address(),
+                0,
+                0.0,
+            ),
+            DebugView::CausticsMapNormals => (
+                DEBUG_MAP_NORMALS,
+                map.normal_buffer.device_address(),
+                0,
+                0.0,
+            ),
+            DebugView::TracedHits => {
+                let records = self.lighting.map_trace.refracted_output().ok_or_else(|| {
+                    GpuFrameError::Pass("no frame has traced step 3 yet".to_string())
+                })?;
+                (DEBUG_TRACED_HITS, 0, records.device_address(), 0.0)
+            }
+            DebugView::GatherCount | DebugView::GatherNoise => match &self.lighting.surface {
+                SurfacePass::Gather(pass) => {
+                    let (mode, scale) = if view == DebugView::GatherCount {
+                        (DEBUG_GATHER_COUNT, GATHER_COUNT_SCALE)
+                    } else {
+                        (DEBUG_GATHER_VARIANCE, GATHER_NOISE_SCALE)
+                    };
+                    (mode, pass.outputs().stats.device_address(), 0, scale)
+                }
+                SurfacePass::Splat(_) => {
+                    return Err(GpuFrameError::Pass(format!(
+                        "the debug view `{}` draws the surface gather's statistics, and this \
+                         renderer splats the surface caustics: make it with surface caustics \
+                         {:?}",
+                        view.name(),
+                        SurfaceCaustics::Gather
+                    )));
+                }
+            },
+        };
+        let pass = self.debug_pass.as_ref().expect("made above");
+        let push = DebugViewPush {
+            src: if src == 0 { hits } else { src },
+            valid: map.position_buffer.device_address(),
+            hits: if hits == 0 { src } else { hits },
+            dst: pass.output.device_address(),
+            lo: lo.extend(0.0).to_array(),
+            hi: hi.extend(0.0).to_array(),
+            light: light.extend(0.0).to_array(),
+            width: w,
+            height: h,
+            side: map.size,
+            mode,
+            scale,
+            pad0: 0,
+            pad1: 0,
+            pad2: 0,
+        };
+        let ctx = &self.ctx;
+        ctx.submit_and_wait("debug view", |cmd| {
+            // The frame's writes, in an earlier submission, made visible to this pass.
+            let barrier = vk::MemoryBarrier::default()
+                .src_access_mask(vk::AccessFlags::MEMORY_WRITE)
+                .dst_access_mask(vk::AccessFlags::SHADER_READ);
+            // SAFETY: `cmd` is recording on this device, outside a rendering.
+            unsafe {
+                ctx.device().cmd_pipeline_barrier(
+                    cmd,
+                    vk::PipelineStageFlags::ALL_COMMANDS,
+                    vk::PipelineStageFlags::COMPUTE_SHADER,
+                    vk::DependencyFlags::empty(),
+                    &[barrier],
+                    &[],
+                    &[],
+                )
+            };
+            pass.pipeline.dispatch(
+                cmd,
+                &push,
+                [w.div_ceil(LOCAL_SIZE), h.div_ceil(LOCAL_SIZE), 1],
+            )
+        })
+        .and_then(|r| r)
+        .map_err(|e| pass_err("debug view")(&e))?;
+        let data: Vec<Vec4> = ctx
+            .read_back(&pass.output)
+            .map_err(|e| pass_err("debug view")(&e))?;
+        let mut image = ImageRgb::new(w, h, Vec3::ZERO);
+        for (p, v) in image.pixels.iter_mut().zip(data) {
+            *p = v.truncate();
+        }
+        Ok(image)
+    }
+}

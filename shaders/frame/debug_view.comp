@@ -11,7 +11,12 @@
 //   GATHER_COUNT, GATHER_VARIANCE: the surface gather's statistics of the main branch
 //     (src: vec4 per pixel: photons counted, luminance sum, sum of squares): the count on a
 //     heat ramp over log2(1 + count) / log2(1 + scale), the relative standard deviation
-//     sqrt(sum2) / sum (Poisson) on the ramp over 0..scale; black where no photon counted.
+//     sqrt(sum2) / sum (Poisson) on the ramp over 0..scale; black where no photon counted;
+//   COMPRESSION, TESSELLATION: per pixel whose view meets the water (src: the G-buffer's
+//     water hits), step 1's ratio of the grid triangle whose rest cell holds the water
+//     point (ratios), on the ramp over log2(r) / log2(scale) from -1 to 1, or the hulls'
+//     tessellation level ceil(sqrt(r / scale)) in 1..max_factor; grey for a triangle
+//     without a beam, black where no water is seen.
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_GOOGLE_include_directive : require
@@ -22,6 +27,10 @@
 
 layout(buffer_reference, std430, buffer_reference_align = 16) readonly buffer DebugHits {
     CausticsMapHit h[];
+};
+
+layout(buffer_reference, std430, buffer_reference_align = 4) readonly buffer DebugFloats {
+    float f[];
 };
 
 layout(local_size_x = 8, local_size_y = 8) in;
@@ -56,7 +65,29 @@ void main() {
     }
     uint i = p.x + pc.width * p.y;
     vec3 c = vec3(0.0);
-    if (pc.mode == DEBUG_GATHER_COUNT || pc.mode == DEBUG_GATHER_VARIANCE) {
+    if (pc.mode == DEBUG_COMPRESSION || pc.mode == DEBUG_TESSELLATION) {
+        uint n = pc.width * pc.height;
+        // Ifs, not ?:, so that no load from the mirror half is issued for a pixel without it.
+        if (pc.src.v[n + i].w == 1.0) {
+            vec3 w = pc.src.v[i].xyz;
+            vec2 q = (w.xz - pc.lo.xy) / pc.lo.zw;
+            int cells = int(pc.side) - 1;
+            ivec2 cell = clamp(ivec2(floor(q)), ivec2(0), ivec2(cells - 1));
+            vec2 f = q - vec2(cell);
+            // Cell (i, j)'s triangles: 2c (v00, v01, v11) where f.y >= f.x, 2c + 1 past it.
+            uint tri = 2u * uint(cell.x + cells * cell.y) + (f.x > f.y ? 1u : 0u);
+            float r = pc.ratios.f[tri];
+            if (!(r > 0.0)) {
+                c = vec3(0.3);
+            } else if (pc.mode == DEBUG_COMPRESSION) {
+                c = heat(0.5 + 0.5 * log2(r) / log2(pc.scale));
+            } else {
+                float cap = float(max(pc.max_factor, 1u));
+                float level = clamp(ceil(sqrt(r / pc.scale)), 1.0, cap);
+                c = heat(cap > 1.0 ? (level - 1.0) / (cap - 1.0) : 0.0);
+            }
+        }
+    } else if (pc.mode == DEBUG_GATHER_COUNT || pc.mode == DEBUG_GATHER_VARIANCE) {
         vec4 s = pc.src.v[i];
         if (s.x > 0.0) {
             c = pc.mode == DEBUG_GATHER_COUNT

@@ -1,7 +1,8 @@
 //! Debug views: one of the last frame's own buffers drawn as display colours by a compute
 //! pass on the GPU (`shaders/frame/debug_view.comp`), for the viewer's panel and for tools:
-//! the caustics map's positions and normals, step 3's traced hits, and the surface
-//! gather's photon count and relative noise per pixel.
+//! the caustics map's positions and normals, step 3's traced hits, the surface gather's
+//! photon count and relative noise per pixel, and step 1's compression ratio and the hulls'
+//! tessellation factor of the water triangle each pixel sees.
 //!
 //! Input: the renderer after a frame ([`GpuRenderer::debug_view`]). Output: an `ImageRgb` of
 //! the frame's size, display colours in 0..1 (linear; not radiance, not to be exposed or
@@ -31,32 +32,39 @@ caustics_core::gpu_consts! {
         const DEBUG_TRACED_HITS: u32 = 2;
         const DEBUG_GATHER_COUNT: u32 = 3;
         const DEBUG_GATHER_VARIANCE: u32 = 4;
+        const DEBUG_COMPRESSION: u32 = 5;
+        const DEBUG_TESSELLATION: u32 = 6;
     ];
 }
 
 caustics_core::gpu_push! {
     /// The push constants of `debug_view.comp`.
     pub(crate) struct DebugViewPush {
+        /// The positions' colour box (the compression views: xy the water grid's origin, zw
+        /// its cell).
+        lo: [f32; 4],
+        hi: [f32; 4],
+        /// xyz the direction the light travels (the traced hits' shading).
+        light: [f32; 4],
         /// The map's positions or normals, or the gather's statistics.
         src: u64 as DenoiseIn,
         /// The map's positions (w 1 on water), for its validity.
         valid: u64 as DenoiseIn,
         /// Step 3's refracted records.
         hits: u64 as DebugHits,
+        /// Step 1's compression ratio per water triangle.
+        ratios: u64 as DebugFloats,
         dst: u64 as DenoiseOut,
-        /// The positions' colour box.
-        lo: [f32; 4],
-        hi: [f32; 4],
-        /// xyz the direction the light travels (the traced hits' shading).
-        light: [f32; 4],
         width: u32,
         height: u32,
-        /// The caustics map's side.
+        /// The caustics map's side (the compression views: the grid's vertices per side).
         side: u32,
         mode: u32,
-        /// The ramp's top: photons (count), relative standard deviation (variance).
+        /// The ramp's top: photons (count), relative standard deviation (variance), the
+        /// largest ratio (compression); the tessellation's reference ratio.
         scale: f32,
-        pad0: u32,
+        /// The tessellation's largest factor.
+        max_factor: u32,
         pad1: u32,
         pad2: u32,
     }
@@ -80,6 +88,15 @@ pub enum DebugView {
     /// The surface gather: each pixel's relative standard deviation (Poisson, from the
     /// photons' contributions), on a heat ramp from 0 to [`GATHER_NOISE_SCALE`].
     GatherNoise,
+    /// Step 1's compression ratio of the water triangle each pixel sees the water through,
+    /// on a heat ramp over its logarithm: 1/16 dark blue, 1 (no compression) green, 16 and
+    /// above red; grey where the triangle sends no beam, black where no water is seen. The
+    /// triangle is the one whose rest cell holds the water point (the waves' horizontal
+    /// displacement moves it by up to their sideways amplitude); a generated grid only.
+    Compression,
+    /// The beam hulls' tessellation factor of that triangle (`TessellationPolicy`: from 1,
+    /// dark blue, to the largest, red), grey where it is culled.
+    Tessellation,
 }
 
 /// The photon count at the heat ramp's top.
@@ -88,12 +105,14 @@ pub const GATHER_COUNT_SCALE: f32 = 256.0;
 pub const GATHER_NOISE_SCALE: f32 = 1.0;
 
 impl DebugView {
-    pub const ALL: [DebugView; 5] = [
+    pub const ALL: [DebugView; 7] = [
         DebugView::CausticsMapPositions,
         DebugView::CausticsMapNormals,
         DebugView::TracedHits,
         DebugView::GatherCount,
         DebugView::GatherNoise,
+        DebugView::Compression,
+        DebugView::Tessellation,
     ];
 
     /// A lowercase name for menus and messages.
@@ -104,6 +123,8 @@ impl DebugView {
             DebugView::TracedHits => "step 3 traced hits",
             DebugView::GatherCount => "gather photon count",
             DebugView::GatherNoise => "gather relative noise",
+            DebugView::Compression => "water compression ratio",
+            DebugView::Tessellation => "beam tessellation factor",
         }
     }
 }
@@ -137,6 +158,13 @@ impl DebugViewPass {
 }
 
 impl GpuRenderer {
+    /// The hulls' tessellation policy of this renderer's settings.
+    fn beam_policy(&self) -> caustics_core::beam::TessellationPolicy {
+        let mut policy = caustics_raster::BeamSettings::new(1, 1).policy;
+        policy.max_factor = self.settings.max_tessellation.max(1);
+        policy
+    }
+
     /// Draws `view` from the last frame's buffers on the GPU and reads it back (see the
     /// module `debug_view`): `width x height` display colours in 0..1, row 0 at the top.
     /// Errors before a frame has run, and for the gather's views when the surface caustics
@@ -163,7 +191,42 @@ impl GpuRenderer {
         let light = match self.scene.light {
             Light::Directional { direction, .. } | Light::Spot { direction, .. } => direction,
         };
+        let (mut lo, mut side, mut ratios, mut max_factor) = (lo.extend(0.0), map.size, 0, 0);
         let (mode, src, hits, scale) = match view {
+            DebugView::Compression | DebugView::Tessellation => {
+                let layout = self.grid_layout.ok_or_else(|| {
+                    GpuFrameError::Pass(format!(
+                        "the debug view `{}` maps pixels to the water grid's triangles, and \
+                         this scene's water is a mesh: use a generated water surface",
+                        view.name()
+                    ))
+                })?;
+                let water = self.geometry.gbuffer.water_outputs().ok_or_else(|| {
+                    GpuFrameError::Pass("the frame has no view through the water".to_string())
+                })?;
+                let r = self.geometry.refracted.ratios_output().ok_or_else(|| {
+                    GpuFrameError::Pass("no frame has traced step 1 yet".to_string())
+                })?;
+                lo = Vec4::new(
+                    layout.origin.x,
+                    layout.origin.y,
+                    layout.cell.x,
+                    layout.cell.y,
+                );
+                side = layout.resolution;
+                ratios = r.device_address();
+                let policy = self.beam_policy();
+                max_factor = policy.max_factor;
+                let (mode, scale) = if view == DebugView::Compression {
+                    (
+                        DEBUG_COMPRESSION,
+                        caustics_raster::beam_gather::MAX_COMPRESSION,
+                    )
+                } else {
+                    (DEBUG_TESSELLATION, policy.reference_ratio)
+                };
+                (mode, water.water_hit.device_address(), 0, scale)
+            }
             DebugView::CausticsMapPositions => (
                 DEBUG_MAP_POSITIONS,
                 map.position_buffer.device_address(),
@@ -207,16 +270,17 @@ impl GpuRenderer {
             src: if src == 0 { hits } else { src },
             valid: map.position_buffer.device_address(),
             hits: if hits == 0 { src } else { hits },
+            ratios: if ratios == 0 { src } else { ratios },
             dst: pass.output.device_address(),
-            lo: lo.extend(0.0).to_array(),
+            lo: lo.to_array(),
             hi: hi.extend(0.0).to_array(),
             light: light.extend(0.0).to_array(),
             width: w,
             height: h,
-            side: map.size,
+            side,
             mode,
             scale,
-            pad0: 0,
+            max_factor,
             pad1: 0,
             pad2: 0,
         };

@@ -81,6 +81,8 @@ pub struct GpuRenderer {
     pub(crate) layers: Option<LayersPass>,
     /// The debug views' pass, made on the first `debug_view`.
     pub(crate) debug_pass: Option<crate::debug_view::DebugViewPass>,
+    /// Where the water grid's vertices rest (`None` for a mesh water surface).
+    pub(crate) grid_layout: Option<WaterGridLayout>,
 }
 
 /// The traced maps (the refracted one, the reflected and one-bounce ones when toggled on)
@@ -221,7 +223,8 @@ impl GpuRenderer {
         beam_settings.blend_back_faces = settings.broken(Breakage::BeamsTwice);
         // The hulls where asked for (or, by default, where the device has their stages), and
         // always over a mesh water surface, which the gather cannot look beams up in.
-        let mesh_water = WaterGridLayout::of(&scene.water, &grid).is_none();
+        let grid_layout = WaterGridLayout::of(&scene.water, &grid);
+        let mesh_water = grid_layout.is_none();
         let missing = BeamPass::missing_feature(&ctx);
         // `auto` takes the hulls where the device has their stages unless the gather measured
         // clearly faster, and always with `[render] bounce`, whose one-bounce beams only the
@@ -366,6 +369,7 @@ impl GpuRenderer {
             rec,
             water_indices: grid.indices,
             debug_pass: None,
+            grid_layout,
             frame_ran: false,
             camera_in_water: false,
             map_channels: 1,

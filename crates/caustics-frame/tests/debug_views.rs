@@ -2,7 +2,7 @@
 //! from the last frame's buffers and is not black, and each shows what its buffer holds
 //! (the map's normals point up, its positions span the water, the traced hits land on
 //! instances, the gather counted photons where the surface caustics are lit and nowhere
-//! they are not); before a frame, and for the gather's views under the splat, the renderer
+//! they are not, the water's compression is near 1 and its factor 1 over most of it); before a frame, and for the gather's views under the splat, the renderer
 //! says what to do.
 
 use std::sync::Arc;
@@ -98,6 +98,37 @@ fn every_debug_view_draws_its_buffer() {
                         "{} of {} texels hit",
                         lit(&s),
                         s.len()
+                    );
+                }
+                DebugView::Compression | DebugView::Tessellation => {
+                    // From above most of the image sees the pool; light spreads about as much
+                    // as it focuses, so most triangles' ratios are near 1 (green), and
+                    // the factor is 1 (dark blue) on most of them.
+                    let water = image
+                        .pixels
+                        .iter()
+                        .filter(|p| p.max_element() > 0.0)
+                        .count();
+                    assert!(
+                        water * 10 >= n * 4,
+                        "{}: {water} of {n} see water",
+                        view.name()
+                    );
+                    let near_one = image
+                        .pixels
+                        .iter()
+                        .filter(|p| {
+                            if view == DebugView::Compression {
+                                p.y > p.x && p.y > p.z
+                            } else {
+                                p.z > p.x && p.z > p.y
+                            }
+                        })
+                        .count();
+                    assert!(
+                        near_one * 4 >= water,
+                        "{}: {near_one} of {water} near a ratio of 1",
+                        view.name()
                     );
                 }
                 DebugView::GatherCount | DebugView::GatherNoise => {

@@ -36,30 +36,37 @@
 #define DEBUG_TRACED_HITS 2u
 #define DEBUG_GATHER_COUNT 3u
 #define DEBUG_GATHER_VARIANCE 4u
+#define DEBUG_COMPRESSION 5u
+#define DEBUG_TESSELLATION 6u
 
 // The push constants of `debug_view.comp`.
 // DEBUG_VIEW_PUSH: the members of DebugViewPush.
+//   lo: The positions' colour box (the compression views: xy the water grid's origin, zw
+//     its cell).
+//   light: xyz the direction the light travels (the traced hits' shading).
 //   src: The map's positions or normals, or the gather's statistics.
 //   valid: The map's positions (w 1 on water), for its validity.
 //   hits: Step 3's refracted records.
-//   lo: The positions' colour box.
-//   light: xyz the direction the light travels (the traced hits' shading).
-//   side: The caustics map's side.
-//   scale: The ramp's top: photons (count), relative standard deviation (variance).
+//   ratios: Step 1's compression ratio per water triangle.
+//   side: The caustics map's side (the compression views: the grid's vertices per side).
+//   scale: The ramp's top: photons (count), relative standard deviation (variance), the
+//     largest ratio (compression); the tessellation's reference ratio.
+//   max_factor: The tessellation's largest factor.
 #define DEBUG_VIEW_PUSH \
-    DenoiseIn src; \
-    DenoiseIn valid; \
-    DebugHits hits; \
-    DenoiseOut dst; \
     vec4 lo; \
     vec4 hi; \
     vec4 light; \
+    DenoiseIn src; \
+    DenoiseIn valid; \
+    DebugHits hits; \
+    DebugFloats ratios; \
+    DenoiseOut dst; \
     uint width; \
     uint height; \
     uint side; \
     uint mode; \
     float scale; \
-    uint pad0; \
+    uint max_factor; \
     uint pad1; \
     uint pad2;
 

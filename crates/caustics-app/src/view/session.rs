@@ -40,7 +40,7 @@ pub enum Layer {
 }
 
 impl Layer {
-    pub const ALL: [Layer; 10] = [
+    pub const ALL: [Layer; 12] = [
         Layer::Beauty,
         Layer::Direct,
         Layer::SurfaceCaustics,
@@ -51,6 +51,8 @@ impl Layer {
         Layer::Debug(DebugView::TracedHits),
         Layer::Debug(DebugView::GatherCount),
         Layer::Debug(DebugView::GatherNoise),
+        Layer::Debug(DebugView::Compression),
+        Layer::Debug(DebugView::Tessellation),
     ];
 
     /// This radiance layer of a frame's images (`None` for a debug view).

@@ -346,6 +346,13 @@ pub struct RefractedMesh {
 }
 
 impl RefractedMesh {
+    /// The per-triangle compression ratios as the last recording left them (`None` before
+    /// the first): f32 per triangle and channel, [`RefractedMeshOutputs::ratios`]' layout;
+    /// for debug views of the frame.
+    pub fn ratios_output(&self) -> Option<&Buffer> {
+        self.ratios.buffer.as_ref()
+    }
+
     pub fn new(ctx: &Arc<Context>) -> Result<RefractedMesh> {
         Ok(RefractedMesh {
             rays: pipeline(

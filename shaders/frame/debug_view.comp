@@ -16,7 +16,8 @@
 //     water hits), step 1's ratio of the grid triangle whose rest cell holds the water
 //     point (ratios), on the ramp over log2(r) / log2(scale) from -1 to 1, or the hulls'
 //     tessellation level ceil(sqrt(r / scale)) in 1..max_factor; grey for a triangle
-//     without a beam, black where no water is seen.
+//     without a beam, black where no water is seen;
+//   BEAUTY: the beauty (src) as b / (b + scale), dimmed, under debug_lines.comp's lines.
 #version 460
 #extension GL_EXT_buffer_reference : require
 #extension GL_GOOGLE_include_directive : require
@@ -65,7 +66,12 @@ void main() {
     }
     uint i = p.x + pc.width * p.y;
     vec3 c = vec3(0.0);
-    if (pc.mode == DEBUG_COMPRESSION || pc.mode == DEBUG_TESSELLATION) {
+    if (pc.mode == DEBUG_BEAUTY) {
+        // The wireframes' background: the beauty over a white surface's radiance (scale),
+        // tone-mapped and dimmed.
+        vec3 b = max(pc.src.v[i].xyz, vec3(0.0));
+        c = 0.6 * b / (b + pc.scale);
+    } else if (pc.mode == DEBUG_COMPRESSION || pc.mode == DEBUG_TESSELLATION) {
         uint n = pc.width * pc.height;
         // Ifs, not ?:, so that no load from the mirror half is issued for a pixel without it.
         if (pc.src.v[n + i].w == 1.0) {

@@ -1,8 +1,9 @@
 //! Debug views: one of the last frame's own buffers drawn as display colours by a compute
 //! pass on the GPU (`shaders/frame/debug_view.comp`), for the viewer's panel and for tools:
 //! the caustics map's positions and normals, step 3's traced hits, the surface gather's
-//! photon count and relative noise per pixel, and step 1's compression ratio and the hulls'
-//! tessellation factor of the water triangle each pixel sees.
+//! photon count and relative noise per pixel, step 1's compression ratio and the hulls'
+//! tessellation factor of the water triangle each pixel sees, and the water mesh and the
+//! beam hulls as wireframes (`shaders/frame/debug_lines.comp`) over the dimmed beauty.
 //!
 //! Input: the renderer after a frame ([`GpuRenderer::debug_view`]). Output: an `ImageRgb` of
 //! the frame's size, display colours in 0..1 (linear; not radiance, not to be exposed or
@@ -22,7 +23,10 @@ use crate::settings::SurfaceCaustics;
 use crate::stages::lighting::SurfacePass;
 
 const SPIRV: &[u8] = include_bytes!("../../../shaders/spirv/frame/debug_view.comp.spv");
+const LINES_SPIRV: &[u8] = include_bytes!("../../../shaders/spirv/frame/debug_lines.comp.spv");
 const LOCAL_SIZE: u32 = 8;
+/// `debug_lines.comp`'s workgroup size.
+const LINE_GROUP: u32 = 64;
 
 caustics_core::gpu_consts! {
     /// `DebugViewPush::mode`.
@@ -70,6 +74,41 @@ caustics_core::gpu_push! {
     }
 }
 
+caustics_core::gpu_consts! {
+    /// `DebugLinesPush::mode`, and `DebugViewPush::mode`'s background for the lines.
+    pub(crate) const DEBUG_LINE_MODES = [
+        const LINES_WATER: u32 = 0;
+        const LINES_HULLS: u32 = 1;
+        /// `DebugViewPush::mode`: the beauty (src), its luminance tone-mapped and dimmed.
+        const DEBUG_BEAUTY: u32 = 7;
+    ];
+}
+
+caustics_core::gpu_push! {
+    /// The push constants of `debug_lines.comp`.
+    pub(crate) struct DebugLinesPush {
+        /// The camera: its position, right and up over the half-angles' tangents, forward.
+        origin: [f32; 4],
+        right: [f32; 4],
+        up: [f32; 4],
+        forward: [f32; 4],
+        indices: u64 as LineIndices,
+        water: u64 as LineWater,
+        /// Step 1's refracted hits (`vec4`, w 1 where there is one).
+        refracted: u64 as DenoiseIn,
+        /// Step 1's ratio per triangle.
+        ratios: u64 as DebugFloats,
+        dst: u64 as LineImage,
+        width: u32,
+        height: u32,
+        vertex_count: u32,
+        triangle_count: u32,
+        mode: u32,
+        /// A triangle sends a beam where its ratio is above this.
+        threshold: f32,
+    }
+}
+
 /// Which buffer a debug view draws (see the module header).
 #[derive(Clone, Copy, Debug, PartialEq, Eq, Hash)]
 pub enum DebugView {
@@ -97,6 +136,12 @@ pub enum DebugView {
     /// The beam hulls' tessellation factor of that triangle (`TessellationPolicy`: from 1,
     /// dark blue, to the largest, red), grey where it is culled.
     Tessellation,
+    /// The water mesh as this frame displaced it, as a wireframe over the dimmed beauty
+    /// (drawn over everything, not hidden by surfaces).
+    WaterWireframe,
+    /// Each lit water triangle's beam hull as step 1 built it (caps and side rays), as a
+    /// wireframe over the dimmed beauty: top caps yellow, bottom caps orange.
+    BeamHulls,
 }
 
 /// The photon count at the heat ramp's top.
@@ -105,7 +150,7 @@ pub const GATHER_COUNT_SCALE: f32 = 256.0;
 pub const GATHER_NOISE_SCALE: f32 = 1.0;
 
 impl DebugView {
-    pub const ALL: [DebugView; 7] = [
+    pub const ALL: [DebugView; 9] = [
         DebugView::CausticsMapPositions,
         DebugView::CausticsMapNormals,
         DebugView::TracedHits,
@@ -113,6 +158,8 @@ impl DebugView {
         DebugView::GatherNoise,
         DebugView::Compression,
         DebugView::Tessellation,
+        DebugView::WaterWireframe,
+        DebugView::BeamHulls,
     ];
 
     /// A lowercase name for menus and messages.
@@ -125,13 +172,16 @@ impl DebugView {
             DebugView::GatherNoise => "gather relative noise",
             DebugView::Compression => "water compression ratio",
             DebugView::Tessellation => "beam tessellation factor",
+            DebugView::WaterWireframe => "water mesh wireframe",
+            DebugView::BeamHulls => "beam hulls wireframe",
         }
     }
 }
 
-/// The pass: its pipeline and output, made on first use.
+/// The pass: its pipelines and output, made on first use.
 pub(crate) struct DebugViewPass {
     pipeline: ComputePipeline,
+    lines: ComputePipeline,
     output: Buffer,
 }
 
@@ -145,6 +195,14 @@ impl DebugViewPass {
                 set_layouts: &[],
             })
             .map_err(|e| pass_err("debug view")(&e))?;
+        let lines = ctx
+            .create_compute_pipeline(&ComputePipelineDesc {
+                name: "debug view lines",
+                spirv: LINES_SPIRV,
+                push_constant_bytes: size_of::<DebugLinesPush>() as u32,
+                set_layouts: &[],
+            })
+            .map_err(|e| pass_err("debug view")(&e))?;
         let output = ctx
             .create_buffer(
                 pixels * 16,
@@ -153,7 +211,11 @@ impl DebugViewPass {
                 "debug view",
             )
             .map_err(|e| pass_err("debug view")(&e))?;
-        Ok(Self { pipeline, output })
+        Ok(Self {
+            pipeline,
+            lines,
+            output,
+        })
     }
 }
 
@@ -191,8 +253,58 @@ impl GpuRenderer {
         let light = match self.scene.light {
             Light::Directional { direction, .. } | Light::Spot { direction, .. } => direction,
         };
+        let mut lines = None;
         let (mut lo, mut side, mut ratios, mut max_factor) = (lo.extend(0.0), map.size, 0, 0);
         let (mode, src, hits, scale) = match view {
+            DebugView::WaterWireframe | DebugView::BeamHulls => {
+                let basis = self
+                    .camera
+                    .basis(w, h)
+                    .map_err(|e| GpuFrameError::Pass(format!("debug view: {e}")))?;
+                let tan_x = basis.tan_half_y * basis.aspect;
+                let mesh = &self.geometry.water;
+                let refracted = self.geometry.refracted.positions_output();
+                let step1 = self.geometry.refracted.ratios_output();
+                let (Some(refracted), Some(step1)) = (refracted, step1) else {
+                    return Err(GpuFrameError::Pass(
+                        "no frame has traced step 1 yet".to_string(),
+                    ));
+                };
+                let triangles = mesh.index_count / 3;
+                let (mode, edges) = if view == DebugView::WaterWireframe {
+                    (LINES_WATER, 3 * triangles)
+                } else {
+                    (LINES_HULLS, 9 * triangles)
+                };
+                lines = Some((
+                    DebugLinesPush {
+                        origin: basis.origin.extend(0.0).to_array(),
+                        right: (basis.right / tan_x).extend(0.0).to_array(),
+                        up: (basis.up / basis.tan_half_y).extend(0.0).to_array(),
+                        forward: basis.forward.extend(0.0).to_array(),
+                        indices: mesh.indices.device_address(),
+                        water: mesh.vertices.device_address(),
+                        refracted: refracted.device_address(),
+                        ratios: step1.device_address(),
+                        dst: 0,
+                        width: w,
+                        height: h,
+                        vertex_count: mesh.vertex_count,
+                        triangle_count: triangles,
+                        mode,
+                        threshold: caustics_raster::BeamSettings::new(1, 1).threshold,
+                    },
+                    edges,
+                ));
+                // The background: the beauty, tone-mapped against a white surface's radiance
+                // under the light.
+                let white = match self.scene.light {
+                    Light::Directional { irradiance, .. } => irradiance.max_element(),
+                    Light::Spot { intensity, .. } => intensity.max_element(),
+                } / std::f32::consts::PI;
+                let beauty = self.image.combine.outputs().image.device_address();
+                (DEBUG_BEAUTY, beauty, 0, white.max(1e-6))
+            }
             DebugView::Compression | DebugView::Tessellation => {
                 let layout = self.grid_layout.ok_or_else(|| {
                     GpuFrameError::Pass(format!(
@@ -306,7 +418,34 @@ impl GpuRenderer {
                 cmd,
                 &push,
                 [w.div_ceil(LOCAL_SIZE), h.div_ceil(LOCAL_SIZE), 1],
-            )
+            )?;
+            if let Some((lines, edges)) = &lines {
+                // The background's writes, then the lines over them.
+                let barrier = vk::MemoryBarrier::default()
+                    .src_access_mask(vk::AccessFlags::SHADER_WRITE)
+                    .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
+                // SAFETY: as above.
+                unsafe {
+                    ctx.device().cmd_pipeline_barrier(
+                        cmd,
+                        vk::PipelineStageFlags::COMPUTE_SHADER,
+                        vk::PipelineStageFlags::COMPUTE_SHADER,
+                        vk::DependencyFlags::empty(),
+                        &[barrier],
+                        &[],
+                        &[],
+                    )
+                };
+                let push = DebugLinesPush {
+                    dst: pass.output.device_address(),
+                    ..*lines
+                };
+                let groups = edges.div_ceil(LINE_GROUP).max(1);
+                let x = groups.min(65535);
+                pass.lines
+                    .dispatch(cmd, &push, [x, groups.div_ceil(x), 1])?;
+            }
+            Ok(())
         })
         .and_then(|r| r)
         .map_err(|e| pass_err("debug view")(&e))?;

@@ -103,6 +103,10 @@ impl LayerImages<'_> {
             caustics_core::gpu_layout::Item::Members(
                 &<crate::debug_view::DebugViewPush as caustics_core::gpu_layout::GpuStruct>::LAYOUT,
             ),
+            caustics_core::gpu_layout::Item::Consts(&crate::debug_view::DEBUG_LINE_MODES),
+            caustics_core::gpu_layout::Item::Members(
+                &<crate::debug_view::DebugLinesPush as caustics_core::gpu_layout::GpuStruct>::LAYOUT,
+            ),
         ],
     };
 }

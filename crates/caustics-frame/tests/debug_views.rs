@@ -131,6 +131,27 @@ fn every_debug_view_draws_its_buffer() {
                         view.name()
                     );
                 }
+                DebugView::WaterWireframe | DebugView::BeamHulls => {
+                    // Lines in their colours over the dimmed beauty (below 0.6).
+                    let line = |p: &Vec3| {
+                        if view == DebugView::WaterWireframe {
+                            (*p - Vec3::new(0.85, 0.95, 1.0)).abs().max_element() < 1e-3
+                        } else {
+                            p.x >= 0.95 && p.z <= 0.3
+                        }
+                    };
+                    let lines = image.pixels.iter().filter(|p| line(p)).count();
+                    let background = image
+                        .pixels
+                        .iter()
+                        .filter(|p| !line(p) && p.max_element() > 0.0)
+                        .count();
+                    assert!(
+                        lines > n / 20 && background > n / 20,
+                        "{}: {lines} line and {background} background pixels of {n}",
+                        view.name()
+                    );
+                }
                 DebugView::GatherCount | DebugView::GatherNoise => {
                     // Photons were counted where the surface caustics are lit, and not where
                     // they are black (the sky, the walls' shade).

@@ -70,4 +70,33 @@
     uint pad1; \
     uint pad2;
 
+// `DebugLinesPush::mode`, and `DebugViewPush::mode`'s background for the lines.
+#define LINES_WATER 0u
+#define LINES_HULLS 1u
+// `DebugViewPush::mode`: the beauty (src), its luminance tone-mapped and dimmed.
+#define DEBUG_BEAUTY 7u
+
+// The push constants of `debug_lines.comp`.
+// DEBUG_LINES_PUSH: the members of DebugLinesPush.
+//   origin: The camera: its position, right and up over the half-angles' tangents, forward.
+//   refracted: Step 1's refracted hits (`vec4`, w 1 where there is one).
+//   ratios: Step 1's ratio per triangle.
+//   threshold: A triangle sends a beam where its ratio is above this.
+#define DEBUG_LINES_PUSH \
+    vec4 origin; \
+    vec4 right; \
+    vec4 up; \
+    vec4 forward; \
+    LineIndices indices; \
+    LineWater water; \
+    DenoiseIn refracted; \
+    DebugFloats ratios; \
+    LineImage dst; \
+    uint width; \
+    uint height; \
+    uint vertex_count; \
+    uint triangle_count; \
+    uint mode; \
+    float threshold;
+
 #endif

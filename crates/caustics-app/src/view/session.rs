@@ -40,7 +40,7 @@ pub enum Layer {
 }
 
 impl Layer {
-    pub const ALL: [Layer; 12] = [
+    pub const ALL: [Layer; 14] = [
         Layer::Beauty,
         Layer::Direct,
         Layer::SurfaceCaustics,
@@ -53,6 +53,8 @@ impl Layer {
         Layer::Debug(DebugView::GatherNoise),
         Layer::Debug(DebugView::Compression),
         Layer::Debug(DebugView::Tessellation),
+        Layer::Debug(DebugView::WaterWireframe),
+        Layer::Debug(DebugView::BeamHulls),
     ];
 
     /// This radiance layer of a frame's images (`None` for a debug view).

@@ -353,6 +353,12 @@ impl RefractedMesh {
         self.ratios.buffer.as_ref()
     }
 
+    /// The refracted hits (`vec4` per vertex and channel: xyz the hit, w 1 where there is
+    /// one) as the last recording left them; for debug views.
+    pub fn positions_output(&self) -> Option<&Buffer> {
+        self.positions.buffer.as_ref()
+    }
+
     pub fn new(ctx: &Arc<Context>) -> Result<RefractedMesh> {
         Ok(RefractedMesh {
             rays: pipeline(

@@ -1,7 +1,7 @@
 //! `caustics view` as a user runs it: in a window on a virtual X display (`xvfb-run`, which
 //! `ci/test.sh` installs) it shows the frame `caustics render` writes for the same settings,
-//! validation on; without a display, and with bad arguments, it exits with code 2 and one
-//! message saying what to do, before any slow work.
+//! validation on, and each debug view (`--layer`) drawn; without a display, and with bad
+//! arguments, it exits with code 2 and one message saying what to do, before any slow work.
 
 use std::path::Path;
 use std::process::{Command, Output};
@@ -151,6 +151,59 @@ fn without_a_display_the_viewer_says_what_to_do() {
     }
 }
 
+/// Each debug view (`--layer`), shown in the window on the virtual display and saved: drawn,
+/// not black, validation on.
+#[test]
+fn each_debug_view_is_shown_in_the_window() {
+    let dir = tempdir();
+    for layer in [
+        "caustics-map-positions",
+        "caustics-map-normals",
+        "step-3-traced-hits",
+        "gather-photon-count",
+        "gather-relative-noise",
+        "water-compression-ratio",
+        "beam-tessellation-factor",
+        "water-mesh-wireframe",
+        "beam-hulls-wireframe",
+    ] {
+        let saved = dir.join(format!("{layer}.png"));
+        let mut xvfb = Command::new("timeout");
+        xvfb.args(["300", "xvfb-run", "-a", "-s", "-screen 0 1280x800x24"])
+            .arg(env!("CARGO_BIN_EXE_caustics"))
+            .arg("view")
+            .args(["--width", "64", "--height", "36", "--caustics-map", "64"])
+            .args([
+                "--paused",
+                "--frames",
+                "1",
+                "--validate",
+                "--layer",
+                layer,
+                "--save",
+            ])
+            .arg(&saved);
+        let out = run(&mut xvfb);
+        let err = stderr(&out);
+        assert!(out.status.success(), "{layer}: the viewer failed: {err}");
+        assert!(
+            err.contains("validation: no errors, no leaks"),
+            "{layer}: the viewer's device should end clean: {err}"
+        );
+        let (w, h, bytes) = read_png(&saved);
+        assert_eq!((w, h), (64, 36), "{layer}");
+        let drawn = bytes
+            .chunks_exact(3)
+            .filter(|p| p.iter().any(|&c| c > 16))
+            .count();
+        assert!(
+            drawn > (w * h / 10) as usize,
+            "{layer}: {drawn} of {} pixels drawn",
+            w * h
+        );
+    }
+}
+
 #[test]
 fn bad_arguments_are_refused_before_the_window() {
     for (args, needle) in [
@@ -163,6 +216,7 @@ fn bad_arguments_are_refused_before_the_window() {
         (&["--time", "NaN"][..], "finite"),
         (&["--scene", "no/such/scene.toml"][..], "no/such/scene.toml"),
         (&["--watch"][..], "--watch needs a scene file"),
+        (&["--layer", "normals"][..], "unknown layer `normals`"),
     ] {
         // No display either: an argument error must come first.
         let out = run(caustics()

@@ -10,6 +10,8 @@ use caustics_trace::TraceChoice;
 use crate::common::*;
 use crate::trace;
 
+use super::session::Layer;
+
 #[derive(clap::Args)]
 pub(crate) struct ViewArgs {
     /// Scene file (TOML); the built-in default scene when absent.
@@ -58,10 +60,31 @@ pub(crate) struct ViewArgs {
     /// or leaked allocation makes the viewer fail at exit.
     #[arg(long)]
     pub(crate) validate: bool,
+    /// The layer shown first: beauty, direct, surface-caustics, volumetric, environment, or
+    /// a debug view (caustics-map-positions, caustics-map-normals, step-3-traced-hits,
+    /// gather-photon-count, gather-relative-noise, water-compression-ratio,
+    /// beam-tessellation-factor, water-mesh-wireframe, beam-hulls-wireframe).
+    #[arg(long, value_name = "LAYER", value_parser = parse_layer)]
+    pub(crate) layer: Option<Layer>,
     /// Reload the scene file (`--scene`) whenever it changes on disk, keeping the camera,
     /// clock and layer; a file that does not parse keeps the scene shown and says why.
     #[arg(long)]
     pub(crate) watch: bool,
+}
+
+/// A layer by its name in the panel, spaces written as dashes.
+fn parse_layer(name: &str) -> std::result::Result<Layer, String> {
+    let wanted = name.trim().to_lowercase().replace(' ', "-");
+    Layer::ALL
+        .into_iter()
+        .find(|l| l.name().replace(' ', "-") == wanted)
+        .ok_or_else(|| {
+            let names: Vec<String> = Layer::ALL
+                .iter()
+                .map(|l| l.name().replace(' ', "-"))
+                .collect();
+            format!("unknown layer `{name}`: one of {}", names.join(", "))
+        })
 }
 
 /// `caustics view`: checks the arguments, makes the renderer, then opens the window.
@@ -122,6 +145,9 @@ pub(crate) fn view(args: ViewArgs) -> Result<()> {
         super::session::ViewerSession::new(ctx.clone(), &scene, &camera, &settings, exposure)?;
     session.time = args.time;
     session.paused = args.paused;
+    if let Some(layer) = args.layer {
+        session.layer = layer;
+    }
     if args.watch {
         session.watch()?;
     }

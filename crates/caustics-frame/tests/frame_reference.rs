@@ -152,6 +152,20 @@ const DISPERSION_ABOVE: Case = Case {
     },
 };
 
+/// `tests/scenes/ripples.toml` from above: two drops' rings on still water over an open
+/// floor (`[[water.ripple]]`), both renderers on the same rippled grid. Measured: surface
+/// 0.0008 (worst block 0.0047), volumetric 0.0086 (worst 0.0126). The block means average
+/// the rings' bright and dark bands, so `tests/ripples.rs` checks where the rings change
+/// the caustics per pixel. Tolerances: about three times the measured error.
+const RIPPLES_ABOVE: Case = Case {
+    scene: "ripples",
+    camera: "default",
+    tolerance: Tolerance {
+        surface: 0.003,
+        volumetric: 0.03,
+    },
+};
+
 /// `tests/scenes/spot.toml`'s `below` preset: a spot 3 m above waves, from under the water at
 /// the pool's edge. Measured: surface 0.011 (0.024 at a 128^2 map, 0.0070 at 512^2, 0.0063
 /// at 1024^2), volumetric 0.0078 (0.0092 with the compression ratio capped at 4 rather than
@@ -498,6 +512,16 @@ fn default_scene_from_below_matches_the_reference() {
 #[test]
 fn default_scene_from_above_matches_the_reference() {
     check_scene(&DEFAULT_ABOVE);
+}
+
+/// The ripples' rings on the water, from above, against the reference renderer.
+#[test]
+fn ripples_from_above_match_the_reference() {
+    let e = check_scene(&RIPPLES_ABOVE);
+    eprintln!(
+        "ripples: surface {}, volumetric {}",
+        e.surface, e.volumetric
+    );
 }
 
 /// The spot light's pool from under the water: the cone's footprint on the floor (inverse

@@ -434,6 +434,7 @@ mod tests {
 
     fn water(center: Vec2, size: Vec2, height: f32) -> Water {
         Water {
+            ripples: Vec::new(),
             height,
             center,
             size,

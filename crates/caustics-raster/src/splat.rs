@@ -767,6 +767,7 @@ mod tests {
     #[test]
     fn spot_texel_flux_matches_the_exact_solid_angle() {
         let water = Water {
+            ripples: Vec::new(),
             height: 0.0,
             center: Vec2::ZERO,
             size: Vec2::splat(6.0),

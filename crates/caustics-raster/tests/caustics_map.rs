@@ -44,6 +44,7 @@ const NORMAL_TOLERANCE: f32 = 1e-3;
 
 fn water(surface: SurfaceKind, resolution: u32) -> Water {
     Water {
+        ripples: Vec::new(),
         height: 1.5,
         center: Vec2::new(2.0, -3.0),
         size: Vec2::new(8.0, 6.0),

@@ -121,6 +121,7 @@ fn upload(ctx: &Context, data: &[Vec4], name: &str) -> Buffer {
 
 fn run(ctx: &Arc<Context>, map_size: u32, occluder: bool, valid: bool, accept: Accept) -> Run {
     let water = Water {
+        ripples: Vec::new(),
         height: WATER_Y,
         center: Vec2::ZERO,
         size: Vec2::splat(2.0),

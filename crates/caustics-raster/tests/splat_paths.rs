@@ -130,6 +130,7 @@ fn run(
     accumulation: Accumulation,
 ) -> Run {
     let water = Water {
+        ripples: Vec::new(),
         height: WATER_Y,
         center: Vec2::ZERO,
         size: Vec2::splat(6.0),

@@ -162,6 +162,7 @@ fn jonswap_ocean_over_several_tiles_matches_the_cpu() {
     // on the FFT samples: wrap-around, negative sample indices and interpolation all matter.
     let ctx = Arc::new(validated_context());
     let water = Water {
+        ripples: Vec::new(),
         height: -0.4,
         center: Vec2::new(-3.3, 5.2),
         size: Vec2::new(20.0, 15.0),
@@ -207,6 +208,7 @@ fn sine_and_gerstner_waves_match_the_cpu() {
         steepness,
     };
     let steep = Water {
+        ripples: Vec::new(),
         height: 1.5,
         center: Vec2::new(2.0, -3.0),
         size: Vec2::new(8.0, 6.0),

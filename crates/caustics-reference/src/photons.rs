@@ -766,6 +766,7 @@ mod tests {
                 irradiance: E,
             },
             water: Water {
+                ripples: Vec::new(),
                 height: 0.0,
                 center: Vec2::ZERO,
                 size: Vec2::splat(2.0),

@@ -99,10 +99,16 @@ pub fn load_gltf_content(path: &Path) -> Result<GltfContent, SceneError> {
             format!("could not be read ({e}); paths are relative to the scene file's folder"),
         )
     })?;
+    load_gltf_content_from_bytes(path, &bytes)
+}
+
+/// As [`load_gltf_content`], for the bytes of a `.gltf` or `.glb` file already in memory;
+/// `path` names it in errors and its folder is where external buffers are looked up.
+pub fn load_gltf_content_from_bytes(path: &Path, bytes: &[u8]) -> Result<GltfContent, SceneError> {
     // The gltf crate indexes a few slices directly; a malformed file must become an error,
     // never a panic that takes the application down.
     std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
-        load_gltf_bytes(path, &bytes)
+        load_gltf_bytes(path, bytes)
     }))
     .unwrap_or_else(|_| {
         Err(gltf_error(

@@ -16,7 +16,9 @@ use std::path::Path;
 
 pub use controls::{LiveControls, Wind, write_live_values};
 pub use error::SceneError;
-pub use gltf::{load_gltf, merge_parts};
+pub use gltf::{
+    GltfContent, load_gltf, load_gltf_content, load_gltf_content_from_bytes, merge_parts,
+};
 pub use model::*;
 pub use parse::{DEFAULT_ALBEDO, DEFAULT_SPHERE_SEGMENTS, DEFAULT_TERRAIN_RESOLUTION, parse};
 

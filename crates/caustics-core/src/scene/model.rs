@@ -109,6 +109,21 @@ pub struct Water {
     pub surface: SurfaceKind,
     /// Simulation time offset in seconds, added to the frame time.
     pub time: f32,
+    /// Disturbances dropped on a generated surface (`[[water.ripple]]`), spreading as
+    /// damped waves over the pool (`water::ripples`).
+    pub ripples: Vec<Ripple>,
+}
+
+/// A disturbance dropped on the water: a bump of height `amplitude` (metres, negative for a
+/// dip) and Gaussian radius `radius` (metres) at xz `position`, released at rest at `time`
+/// on the clock the waves run on (`Water::time` plus the frame time, seconds); it spreads
+/// as a damped wave (`water::ripples`).
+#[derive(Clone, Copy, Debug, PartialEq)]
+pub struct Ripple {
+    pub position: Vec2,
+    pub time: f32,
+    pub amplitude: f32,
+    pub radius: f32,
 }
 
 impl Water {

@@ -42,7 +42,9 @@ const WATER_COMMON_KEYS: &[&str] = &[
     "ior",
     "surface",
     "time",
+    "ripple",
 ];
+const RIPPLE_KEYS: &[&str] = &["position", "time", "amplitude", "radius"];
 const WAVES_KEYS: &[&str] = &["waves"];
 const FFT_KEYS: &[&str] = &[
     "wind_speed",
@@ -494,6 +496,15 @@ impl<'a> Parser<'a> {
             }
             _ => SurfaceKind::Flat,
         };
+        let ripples = self.ripples(&r, size, resolution)?;
+        if !ripples.is_empty() && matches!(surface, SurfaceKind::Mesh { .. }) {
+            return Err(r.invalid(
+                "ripple",
+                "[[water.ripple]] needs a generated surface (flat, waves or fft): a mesh \
+                 surface has no grid for the ripples to spread over"
+                    .to_string(),
+            ));
+        }
         Ok(Water {
             height,
             center,
@@ -502,7 +513,58 @@ impl<'a> Parser<'a> {
             ior,
             surface,
             time,
+            ripples,
         })
+    }
+
+    fn ripples(
+        &self,
+        water: &TableReader,
+        size: Vec2,
+        resolution: u32,
+    ) -> Result<Vec<Ripple>, SceneError> {
+        let cell = (size / (resolution.max(2) - 1) as f32).max_element();
+        let mut ripples = Vec::new();
+        for (i, t) in water.tables("ripple")?.into_iter().enumerate() {
+            let path = format!("water.ripple[{i}]");
+            let r = self.reader(&path, t);
+            r.check_keys(RIPPLE_KEYS)?;
+            if !r.has("position") {
+                return Err(r.missing("position"));
+            }
+            let position = r.vec2_or("position", Vec2::ZERO)?;
+            let time = r.non_negative("time", r.f32_or("time", 0.0)?)?;
+            let amplitude = r
+                .f32_opt("amplitude")?
+                .ok_or_else(|| r.missing("amplitude"))?;
+            if !(amplitude.abs() <= 1.0) {
+                return Err(r.invalid(
+                    "amplitude",
+                    format!(
+                        "{path}.amplitude = {amplitude} must be within -1 and 1 (metres; a \
+                         drop is a few millimetres to centimetres)"
+                    ),
+                ));
+            }
+            // At least two grid cells wide, so the grid resolves the bump.
+            let radius = r.positive("radius", r.f32_or("radius", 2.0 * cell)?)?;
+            if !(radius >= cell) {
+                return Err(r.invalid(
+                    "radius",
+                    format!(
+                        "{path}.radius = {radius} m is narrower than the water grid's cell \
+                         ({cell} m): widen it or raise water.resolution"
+                    ),
+                ));
+            }
+            ripples.push(Ripple {
+                position,
+                time,
+                amplitude,
+                radius,
+            });
+        }
+        Ok(ripples)
     }
 
     fn waves(&self, water: &TableReader) -> Result<Vec<Wave>, SceneError> {

@@ -894,3 +894,48 @@ fn the_documented_example_parses() {
     assert_eq!(s.objects.len(), 4);
     assert!(s.camera_named("below").is_some());
 }
+
+#[test]
+fn ripples_are_read_with_their_defaults_and_bad_ones_are_refused() {
+    let scene = with(
+        "[[water.ripple]]\nposition = [0.5, -0.4]\ntime = 0.2\namplitude = 0.01\n\
+         [[water.ripple]]\nposition = [0, 0]\namplitude = -0.02\nradius = 0.2\n",
+    )
+    .unwrap();
+    let r = &scene.water.ripples;
+    assert_eq!(r.len(), 2);
+    assert_eq!(
+        (r[0].position, r[0].time, r[0].amplitude),
+        (glam::Vec2::new(0.5, -0.4), 0.2, 0.01)
+    );
+    // Two cells of the default 128 grid over 4 m.
+    assert!(
+        (r[0].radius - 2.0 * 4.0 / 127.0).abs() < 1e-6,
+        "{}",
+        r[0].radius
+    );
+    assert_eq!((r[1].time, r[1].radius), (0.0, 0.2));
+    assert!(with("").unwrap().water.ripples.is_empty());
+    let missing = with("[[water.ripple]]\namplitude = 0.01\n").unwrap_err();
+    assert!(missing.to_string().contains("position"), "{missing}");
+    let missing = with("[[water.ripple]]\nposition = [0, 0]\n").unwrap_err();
+    assert!(missing.to_string().contains("amplitude"), "{missing}");
+    for (bad, key) in [
+        ("position = [0, 0]\namplitude = 2.0", "amplitude"),
+        ("position = [0, 0]\namplitude = nan", "amplitude"),
+        ("position = [0, 0]\namplitude = 0.01\ntime = -1", "time"),
+        (
+            "position = [0, 0]\namplitude = 0.01\nradius = 0.001",
+            "radius",
+        ),
+    ] {
+        let message = invalid_message(
+            with(&format!("[[water.ripple]]\n{bad}\n")),
+            &format!("water.ripple[0].{key}"),
+        );
+        assert!(!message.is_empty());
+    }
+    let unknown =
+        with("[[water.ripple]]\nposition = [0, 0]\namplitude = 0.01\nspeed = 2\n").unwrap_err();
+    assert!(unknown.to_string().contains("speed"), "{unknown}");
+}

@@ -74,6 +74,7 @@ mod tests {
     #[test]
     fn gpu_vertices_follow_the_grid() {
         let water = Water {
+            ripples: Vec::new(),
             height: 0.5,
             center: Vec2::ZERO,
             size: Vec2::new(2.0, 4.0),

@@ -7,7 +7,9 @@
 //!
 //! Surfaces: [`SurfaceKind::Flat`] (height `water.height`, normals +y), explicit sine and
 //! Gerstner waves ([`waves`], analytic normals), the Tessendorf FFT ocean ([`ocean`], spectra in
-//! [`spectrum`]) and a loaded mesh, passed through as it is (time ignored).
+//! [`spectrum`]) and a loaded mesh, passed through as it is (time ignored). The ripples
+//! dropped on a generated surface ([`ripples`], `Water::ripples`) add their heights and
+//! slopes to it.
 //!
 //! # Grid layout
 //!
@@ -28,6 +30,7 @@
 
 pub mod gpu;
 pub mod ocean;
+pub mod ripples;
 pub mod spectrum;
 pub mod waves;
 
@@ -92,6 +95,39 @@ pub struct SurfaceSample {
 /// For an FFT ocean this draws the spectrum anew on every call; an animation should keep an
 /// [`OceanTile`] and call [`OceanTile::grid`] per frame instead.
 pub fn generate(water: &Water, frame_time: f32) -> WaterGrid {
+    let mut grid = generate_surface(water, frame_time);
+    add_ripples(water, frame_time, &mut grid);
+    grid
+}
+
+/// Adds the ripples of `water` at `frame_time` ([`ripples`]) to a generated grid: their
+/// heights to the vertices' and their slopes to the normals'.
+pub fn add_ripples(water: &Water, frame_time: f32, grid: &mut WaterGrid) {
+    let Some(field) = ripples::RippleField::of(water) else {
+        return;
+    };
+    let n = grid.resolution as usize;
+    if n < 2 || grid.positions.len() != n * n {
+        return;
+    }
+    let heights = field.heights(water, f64::from(water.time) + f64::from(frame_time));
+    for j in 0..n {
+        for i in 0..n {
+            let v = i + n * j;
+            grid.positions[v].y += heights[v] as f32;
+            let (hx, hz) = field.slope(&heights, i, j);
+            let m = grid.normals[v];
+            if m.y > 1e-6 {
+                // The surface's slopes (-m.x / m.y, -m.z / m.y) plus the ripples'.
+                let (sx, sz) = (-m.x as f64 / m.y as f64 + hx, -m.z as f64 / m.y as f64 + hz);
+                grid.normals[v] = DVec3::new(-sx, 1.0, -sz).normalize().as_vec3();
+            }
+        }
+    }
+}
+
+/// The surface of `water` at `water.time + frame_time` seconds, without its ripples.
+fn generate_surface(water: &Water, frame_time: f32) -> WaterGrid {
     let t = water.time as f64 + frame_time as f64;
     match &water.surface {
         SurfaceKind::Flat => build_grid(water, |_| SurfaceSample {
@@ -191,6 +227,7 @@ mod tests {
 
     pub(crate) fn water(surface: SurfaceKind, resolution: u32) -> Water {
         Water {
+            ripples: Vec::new(),
             height: 1.5,
             center: Vec2::new(2.0, -3.0),
             size: Vec2::new(8.0, 6.0),

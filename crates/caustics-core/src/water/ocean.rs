@@ -378,6 +378,7 @@ mod tests {
 
     fn water_over(o: FftOcean, center: Vec2, size: f32, resolution: u32) -> Water {
         Water {
+            ripples: Vec::new(),
             height: -0.5,
             center,
             size: Vec2::splat(size),

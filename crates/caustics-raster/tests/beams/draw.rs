@@ -54,6 +54,7 @@ pub fn lit_mesh_traced(
     bounce: bool,
 ) -> Mesh {
     let w = Water {
+        ripples: Vec::new(),
         height: 0.0,
         center: Vec2::ZERO,
         size: Vec2::splat(20.0),

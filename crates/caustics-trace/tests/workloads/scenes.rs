@@ -21,6 +21,7 @@ pub fn grid_mesh(grid: &WaterGrid) -> (Vec<WaterVertex>, Vec<u32>) {
 
 pub fn flat_water(center: Vec2, height: f32, size: f32, resolution: u32) -> Water {
     Water {
+        ripples: Vec::new(),
         height,
         center,
         size: Vec2::splat(size),

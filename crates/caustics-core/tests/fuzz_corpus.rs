@@ -100,10 +100,10 @@ fn replay(target: &str, seed: u64, check: impl Fn(&[u8]) -> Result<(), String>) 
 fn the_scene_parsers_corpus_and_its_mutations_do_not_panic() {
     let base = Path::new(env!("CARGO_MANIFEST_DIR")).join("../../tests/scenes");
     let ran = replay("scene_parse", 0x5ce2e, |bytes| {
-        if let Ok(text) = std::str::from_utf8(bytes) {
-            if let Err(e) = scene::parse(text, &base, "fuzz.toml") {
-                assert!(!e.to_string().is_empty());
-            }
+        if let Ok(text) = std::str::from_utf8(bytes)
+            && let Err(e) = scene::parse(text, &base, "fuzz.toml")
+        {
+            assert!(!e.to_string().is_empty());
         }
         Ok(())
     });

@@ -537,7 +537,7 @@ impl<'a> Parser<'a> {
             let amplitude = r
                 .f32_opt("amplitude")?
                 .ok_or_else(|| r.missing("amplitude"))?;
-            if !(amplitude.abs() <= 1.0) {
+            if amplitude.is_nan() || amplitude.abs() > 1.0 {
                 return Err(r.invalid(
                     "amplitude",
                     format!(
@@ -548,7 +548,7 @@ impl<'a> Parser<'a> {
             }
             // At least two grid cells wide, so the grid resolves the bump.
             let radius = r.positive("radius", r.f32_or("radius", 2.0 * cell)?)?;
-            if !(radius >= cell) {
+            if radius < cell {
                 return Err(r.invalid(
                     "radius",
                     format!(

@@ -16,11 +16,11 @@ use std::path::{Path, PathBuf};
 use std::sync::Arc;
 use std::time::SystemTime;
 
-use anyhow::{Context as _, Result, anyhow};
+use anyhow::{Context as _, Result, anyhow, bail};
 use caustics_core::image::ImageRgb;
 use caustics_core::scene::{self, Camera, LiveControls, Scene, write_live_values};
 use caustics_gpu::{Context, PassTime};
-use glam::{Vec3, Vec4};
+use glam::{Vec2, Vec3, Vec4};
 
 use super::orbit::OrbitCamera;
 use crate::output;
@@ -290,6 +290,69 @@ impl ViewerSession {
         self.rebuild_or_undo(|s| s.controls = old)
     }
 
+    /// Where the centre of pixel `(x, y)` of the view looks at the water's mean plane (xz),
+    /// inside the water's rectangle; `None` where its ray misses the plane or the water.
+    pub fn water_point(&self, x: f32, y: f32) -> Option<Vec2> {
+        let camera = self.camera();
+        let (w, h) = self.size();
+        let basis = caustics_raster::PinholeCamera {
+            position: camera.position,
+            look_at: camera.look_at,
+            up: Vec3::Y,
+            fov_y_deg: camera.fov_y_deg,
+        }
+        .basis(w, h)
+        .ok()?;
+        let tan_x = basis.tan_half_y * basis.aspect;
+        let u = (2.0 * x / w as f32 - 1.0) * tan_x;
+        let v = (1.0 - 2.0 * y / h as f32) * basis.tan_half_y;
+        let d = (basis.forward + u * basis.right + v * basis.up).normalize();
+        let water = &self.scene.water;
+        let t = (water.height - basis.origin.y) / d.y;
+        if !(t > 0.0 && t.is_finite()) {
+            return None;
+        }
+        let p = basis.origin + t * d;
+        let local = (Vec2::new(p.x, p.z) - water.center).abs();
+        (local.cmple(0.5 * water.size).all()).then_some(Vec2::new(p.x, p.z))
+    }
+
+    /// Drops a ripple ([`DROP_AMPLITUDE`], two grid cells wide) at each xz point of `at`
+    /// now (the clock's time on the waves' clock), where the water's grid spreads them
+    /// (`caustics_core::water::ripples`); one new renderer, as the live controls make. A
+    /// mesh water surface has no grid for them: an error, the scene unchanged.
+    pub fn drop_ripples(&mut self, at: &[Vec2]) -> Result<()> {
+        let water = &self.scene.water;
+        if matches!(
+            water.surface,
+            caustics_core::scene::SurfaceKind::Mesh { .. }
+        ) {
+            bail!("a mesh water surface has no grid for ripples to spread over");
+        }
+        let cell = (water.size / (water.resolution.max(2) - 1) as f32).max_element();
+        let time = (water.time + self.time).max(0.0);
+        let before = water.ripples.len();
+        self.scene
+            .water
+            .ripples
+            .extend(at.iter().map(|&position| caustics_core::scene::Ripple {
+                position,
+                time,
+                amplitude: DROP_AMPLITUDE,
+                radius: 2.0 * cell,
+            }));
+        self.rebuild_or_undo(|s| s.scene.water.ripples.truncate(before))
+    }
+
+    /// Removes every ripple, the scene file's and those dropped (a new renderer).
+    pub fn clear_ripples(&mut self) -> Result<()> {
+        if self.scene.water.ripples.is_empty() {
+            return Ok(());
+        }
+        let old = std::mem::take(&mut self.scene.water.ripples);
+        self.rebuild_or_undo(|s| s.scene.water.ripples = old)
+    }
+
     /// The scene as the controls and toggles set it, as a renderer and a saved file take it.
     fn live_scene(&self) -> Result<Scene> {
         let mut scene = self.controls.apply(&self.scene).map_err(|e| anyhow!(e))?;
@@ -471,6 +534,9 @@ impl ViewerSession {
         })
     }
 }
+/// The height of a ripple dropped by [`ViewerSession::drop_ripple`], metres.
+pub const DROP_AMPLITUDE: f32 = 0.02;
+
 /// The sRGB encoding of a display value in 0..1.
 fn srgb(c: f32) -> f32 {
     let c = c.clamp(0.0, 1.0);

@@ -262,6 +262,47 @@ fn each_layer_is_the_frames_layer() {
     assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
 }
 
+/// A right-click on the water drops a ripple there at the clock's time: the frame changes,
+/// the scene holds the drop, and "reset ripples" brings back the same bytes as before it.
+#[test]
+fn a_dropped_ripple_changes_the_frame_and_reset_takes_it_back() {
+    let ctx = Arc::new(validated_context());
+    let scene = scene();
+    let mut session = paused_session(&ctx, &scene);
+    session.time = 0.5;
+    let before = session.render().unwrap().rgba;
+    let (w, h) = session.size();
+    let at = session
+        .water_point(w as f32 / 2.0, h as f32 / 2.0)
+        .expect("the view's centre looks at the water");
+    assert!(
+        session.water_point(w as f32 / 2.0, -1000.0).is_none(),
+        "above the view"
+    );
+    session.drop_ripples(&[at]).unwrap();
+    let ripples = &session.scene().water.ripples;
+    assert_eq!(ripples.len(), 1);
+    assert_eq!((ripples[0].position, ripples[0].time), (at, 0.5));
+    session.time = 1.0;
+    let rippled = session.render().unwrap().rgba;
+    session.clear_ripples().unwrap();
+    assert!(session.scene().water.ripples.is_empty());
+    let cleared = session.render().unwrap().rgba;
+    session.time = 0.5;
+    assert_eq!(
+        session.render().unwrap().rgba,
+        before,
+        "the reset frame differs"
+    );
+    let differ = rippled.iter().zip(&cleared).filter(|(a, b)| a != b).count();
+    assert!(
+        differ > 20,
+        "the ripple changed {differ} bytes of the frame"
+    );
+    drop(session);
+    assert_clean(Arc::into_inner(ctx).expect("nothing else holds the context"));
+}
+
 /// Each debug view of the panel is drawn from the frame's buffers (on the GPU) and is not
 /// black.
 #[test]

@@ -82,6 +82,11 @@ struct Request {
     save_scene: Option<PathBuf>,
     /// The watched scene file changed on disk.
     reload: bool,
+    /// Pixels of the frame right-clicked since the last request: a ripple dropped where
+    /// each looks at the water.
+    drops: Vec<[f32; 2]>,
+    /// "reset ripples" was pressed.
+    clear_ripples: bool,
 }
 
 /// The render thread's answer.
@@ -124,6 +129,23 @@ fn serve(session: &mut ViewerSession, request: Request) -> Reply {
             .err()
             .map(|e| format!("{e:#}")),
     };
+    if request.clear_ripples
+        && let Err(e) = session.clear_ripples()
+    {
+        note = Some(format!("{e:#}"));
+    }
+    if !request.drops.is_empty() {
+        let points: Vec<_> = request
+            .drops
+            .iter()
+            .filter_map(|&[x, y]| session.water_point(x, y))
+            .collect();
+        if points.is_empty() {
+            note = Some("that point of the view does not look at the water".to_string());
+        } else if let Err(e) = session.drop_ripples(&points) {
+            note = Some(format!("{e:#}"));
+        }
+    }
     if let Some(path) = &request.save_scene {
         note = Some(match session.save_scene(path) {
             Ok(()) => format!("saved the scene to {}", path.display()),
@@ -168,6 +190,8 @@ pub fn run(
         toggles: session.toggles(),
         controls: session.controls(),
         save_scene: false,
+        drops: Vec::new(),
+        clear_ripples: false,
         preset: None,
     };
     // "save scene" writes beside the scene file (its relative paths then still resolve).
@@ -466,6 +490,8 @@ impl App {
                 controls: self.view.controls,
                 save_scene,
                 reload,
+                drops: std::mem::take(&mut self.view.drops),
+                clear_ripples: std::mem::take(&mut self.view.clear_ripples),
                 preset,
                 orbit: self.view.orbit,
                 time: self.view.time,
@@ -595,6 +621,10 @@ struct ViewState {
     controls: LiveControls,
     /// "save scene" pressed and not yet sent.
     save_scene: bool,
+    /// Frame pixels right-clicked (or right-dragged over) and not yet sent.
+    drops: Vec<[f32; 2]>,
+    /// "reset ripples" pressed and not yet sent.
+    clear_ripples: bool,
     /// A camera preset picked and not yet sent to the render thread.
     preset: Option<usize>,
 }
@@ -822,9 +852,15 @@ fn scene_controls(ui: &mut egui::Ui, s: &mut ViewState) {
                 ui.add(egui::Slider::new(&mut w.choppiness, 0.0..=2.0).text("choppiness"));
             }
             ui.checkbox(&mut c.animation, "objects move");
-            if ui.button("save scene").clicked() {
-                s.save_scene = true;
-            }
+            ui.horizontal(|ui| {
+                if ui.button("save scene").clicked() {
+                    s.save_scene = true;
+                }
+                if ui.button("reset ripples").clicked() {
+                    s.clear_ripples = true;
+                }
+            });
+            ui.label("right-click or right-drag on the water: drop ripples");
         });
 }
 
@@ -842,7 +878,27 @@ fn image_view(ui: &mut egui::Ui, s: &mut ViewState, texture: Option<&TextureHand
             egui::Image::new((texture.id(), egui::vec2(tw * scale, th * scale)))
                 .sense(egui::Sense::click_and_drag()),
         );
-        if response.dragged() {
+        // The right button drops ripples where it clicks, or every few pixels it drags.
+        let frame_pixel = |p: egui::Pos2| {
+            let q = (p - response.rect.min) / scale;
+            [q.x, q.y]
+        };
+        if response.secondary_clicked()
+            && let Some(p) = response.interact_pointer_pos()
+        {
+            s.drops.push(frame_pixel(p));
+        } else if response.dragged_by(egui::PointerButton::Secondary)
+            && let Some(p) = response.interact_pointer_pos()
+        {
+            let at = frame_pixel(p);
+            let far = s
+                .drops
+                .last()
+                .is_none_or(|l| (l[0] - at[0]).hypot(l[1] - at[1]) > 6.0);
+            if far {
+                s.drops.push(at);
+            }
+        } else if response.dragged() {
             let d = response.drag_delta();
             s.orbit.orbit(d.x * 0.01, d.y * 0.01);
         }

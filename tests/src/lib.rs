@@ -66,6 +66,7 @@ pub fn flat_water(size: f32, depth: f32, sun_dir: Vec3, e: Vec3, medium: Medium)
             irradiance: e,
         },
         water: Water {
+            ripples: Vec::new(),
             height: 0.0,
             center: Vec2::ZERO,
             size: Vec2::splat(size),

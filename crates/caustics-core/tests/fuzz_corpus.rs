@@ -5,7 +5,7 @@
 //! truncations, spliced runs); no input may panic. The glTF loader turns a panic of the
 //! glTF reader into an error, so an error saying the reader failed fails here too: the
 //! fuzzed inputs must be refused by our checks, not by a caught panic.
-//! `CAUSTICS_FUZZ_ITERATIONS` scales the mutations per input (default 4, a few seconds).
+//! `CAUSTICS_FUZZ_ITERATIONS` sets the mutations per input (default 16, under a second).
 
 use std::panic::{AssertUnwindSafe, catch_unwind};
 use std::path::{Path, PathBuf};
@@ -23,12 +23,10 @@ fn corpus(target: &str) -> Vec<(PathBuf, Vec<u8>)> {
         .filter(|p| p.is_file())
         .collect();
     files.sort();
+    // A fuzzer running beside the test may remove inputs as it minimises: skip those.
     files
         .into_iter()
-        .map(|p| {
-            let bytes = std::fs::read(&p).unwrap();
-            (p, bytes)
-        })
+        .filter_map(|p| std::fs::read(&p).ok().map(|bytes| (p, bytes)))
         .collect()
 }
 
@@ -36,7 +34,7 @@ fn iterations() -> usize {
     std::env::var("CAUSTICS_FUZZ_ITERATIONS")
         .ok()
         .and_then(|v| v.parse().ok())
-        .unwrap_or(4)
+        .unwrap_or(16)
 }
 
 /// One byte-level mutation of `input`, spliced from `other` at times.

@@ -126,6 +126,16 @@ fn load_gltf_bytes(path: &Path, bytes: &[u8]) -> Result<GltfContent, SceneError>
         )
     };
     let (json, blob) = if bytes.starts_with(b"glTF") {
+        // The glTF reader subtracts the header's 12 bytes from the length it declares
+        // without checking (found by fuzzing): a shorter claim is refused here.
+        let declared = bytes
+            .get(8..12)
+            .map(|b| u32::from_le_bytes([b[0], b[1], b[2], b[3]]));
+        if declared.is_none_or(|n| n < 12) {
+            return Err(parse_error(
+                &"its GLB header is truncated or declares fewer bytes than the header's own 12",
+            ));
+        }
         let glb = gltf::Glb::from_slice(bytes).map_err(|e| parse_error(&e))?;
         (glb.json, glb.bin.map(|b| b.into_owned()))
     } else {

@@ -156,3 +156,23 @@ fn unusable_lights_and_cameras_say_why() {
     assert!(e.contains("has no triangles"), "{e}");
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+/// Found by fuzzing (`fuzz/`, `crates/caustics-core/tests/fuzz_corpus.rs`): a GLB header
+/// declaring fewer bytes than its own 12 made the glTF reader subtract with overflow, a
+/// panic the loader caught as "malformed"; it is refused by our own check now, and so is a
+/// header cut short.
+#[test]
+fn a_glb_header_shorter_than_itself_is_refused_not_a_caught_panic() {
+    let path = Path::new("short.glb");
+    for bytes in [
+        b"glTF\x02\x00\x00\x00\x04\x00\x00\x00\x00\x00\x00\x00".to_vec(),
+        b"glTF\x02\x00\x00\x00".to_vec(),
+        b"glTF".to_vec(),
+    ] {
+        let e = super::load_gltf_content_from_bytes(path, &bytes)
+            .expect_err("a header shorter than itself");
+        let message = e.to_string();
+        assert!(message.contains("GLB header"), "{message}");
+        assert!(!message.contains("reader failed"), "{message}");
+    }
+}

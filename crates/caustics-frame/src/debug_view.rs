@@ -396,7 +396,7 @@ impl GpuRenderer {
             pad1: 0,
             pad2: 0,
         };
-        let ctx = &self.ctx;
+        let (ctx, rec) = (&self.ctx, &self.rec);
         ctx.submit_and_wait("debug view", |cmd| {
             // The frame's writes, in an earlier submission, made visible to this pass.
             let barrier = vk::MemoryBarrier::default()
@@ -421,21 +421,8 @@ impl GpuRenderer {
             )?;
             if let Some((lines, edges)) = &lines {
                 // The background's writes, then the lines over them.
-                let barrier = vk::MemoryBarrier::default()
-                    .src_access_mask(vk::AccessFlags::SHADER_WRITE)
-                    .dst_access_mask(vk::AccessFlags::SHADER_READ | vk::AccessFlags::SHADER_WRITE);
-                // SAFETY: as above.
-                unsafe {
-                    ctx.device().cmd_pipeline_barrier(
-                        cmd,
-                        vk::PipelineStageFlags::COMPUTE_SHADER,
-                        vk::PipelineStageFlags::COMPUTE_SHADER,
-                        vk::DependencyFlags::empty(),
-                        &[barrier],
-                        &[],
-                        &[],
-                    )
-                };
+                let compute = vk::PipelineStageFlags::COMPUTE_SHADER;
+                crate::recording::stage_barrier(rec, cmd, compute, compute);
                 let push = DebugLinesPush {
                     dst: pass.output.device_address(),
                     ..*lines

@@ -534,7 +534,7 @@ impl ViewerSession {
         })
     }
 }
-/// The height of a ripple dropped by [`ViewerSession::drop_ripple`], metres.
+/// The height of a ripple dropped by [`ViewerSession::drop_ripples`], metres.
 pub const DROP_AMPLITUDE: f32 = 0.02;
 
 /// The sRGB encoding of a display value in 0..1.

@@ -287,7 +287,7 @@ impl CausticsMapTrace {
     }
 
     /// As [`CausticsMapTrace::record`], with its parts in scopes of `timer` nested in the
-    /// caller's ([`PART_NAMES`]: the shadow rays, the rays' setup, the traces, the records;
+    /// caller's (`PART_NAMES`: the shadow rays, the rays' setup, the traces, the records;
     /// each summed over the maps and channels).
     pub fn record_timed(
         &mut self,

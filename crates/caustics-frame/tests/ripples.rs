@@ -9,6 +9,7 @@ mod common;
 
 use std::sync::Arc;
 
+use caustics_core::optics::refract;
 use caustics_frame::{GpuRenderSettings, GpuRenderer};
 use caustics_gpu::testing::{assert_clean, validated_context};
 use caustics_raster::PinholeCamera;
@@ -44,16 +45,13 @@ fn a_ripple_changes_the_caustics_where_it_was_dropped_and_nowhere_far_from_it() 
     }
     .basis(w, h)
     .unwrap();
-    let eta = 1.0 / scene.water.ior.y;
     let floor_x = |x: u32, y: u32| -> Option<f32> {
         let d = basis.pixel_direction(x, y, w, h);
         if d.y >= 0.0 {
             return None;
         }
         let at_water = basis.origin + d * ((scene.water.height - basis.origin.y) / d.y);
-        let cos_i = -d.y;
-        let k = 1.0 - eta * eta * (1.0 - cos_i * cos_i);
-        let t = eta * d + (eta * cos_i - k.sqrt()) * Vec3::Y;
+        let t = refract(d, Vec3::Y, 1.0, scene.water.ior.y).direction()?;
         let floor = at_water + t * ((FLOOR - at_water.y) / t.y);
         (floor.x.abs() < 4.0 && floor.z.abs() < 4.0).then_some(floor.x)
     };

@@ -290,8 +290,9 @@ impl ViewerSession {
         self.rebuild_or_undo(|s| s.controls = old)
     }
 
-    /// Where the centre of pixel `(x, y)` of the view looks at the water's mean plane (xz),
-    /// inside the water's rectangle; `None` where its ray misses the plane or the water.
+    /// Where the centre of the pixel holding point `(x, y)` of the view (in pixels) looks at
+    /// the water's mean plane (xz), inside the water's rectangle; `None` outside the view,
+    /// or where its ray misses the plane or the water.
     pub fn water_point(&self, x: f32, y: f32) -> Option<Vec2> {
         let camera = self.camera();
         let (w, h) = self.size();
@@ -303,10 +304,10 @@ impl ViewerSession {
         }
         .basis(w, h)
         .ok()?;
-        let tan_x = basis.tan_half_y * basis.aspect;
-        let u = (2.0 * x / w as f32 - 1.0) * tan_x;
-        let v = (1.0 - 2.0 * y / h as f32) * basis.tan_half_y;
-        let d = (basis.forward + u * basis.right + v * basis.up).normalize();
+        if !(x >= 0.0 && y >= 0.0 && x < w as f32 && y < h as f32) {
+            return None;
+        }
+        let d = basis.pixel_direction(x as u32, y as u32, w, h);
         let water = &self.scene.water;
         let t = (water.height - basis.origin.y) / d.y;
         if !(t > 0.0 && t.is_finite()) {
